@@ -1,0 +1,28 @@
+//! A Mamdani fuzzy inference engine that reads and writes MATLAB `.fis` files.
+//!
+//! The controller's two systems — the force system of paper Table 2 and the rotation-angle
+//! system of Table 3 — are data (`fis/*.fis`), not code: this module loads them into a
+//! fixed-capacity [`Fis`] whose [`Fis::evaluate`] allocates nothing, and defuzzifies
+//! piecewise-linear sets exactly (see [`defuzz`] for how, and for the sampled fallback's
+//! error bound).
+//!
+//! ```
+//! use omnifuzz_controller::fuzzy::Fis;
+//!
+//! let fis = Fis::from_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../fis/force.fis")).unwrap();
+//! let mut force = [f64::NAN];
+//! fis.evaluate(&[0.0], &mut force).unwrap();
+//! assert_eq!(force[0], 0.0); // at the target the force is exactly zero
+//! ```
+
+pub mod defuzz;
+pub mod fis_format;
+pub mod membership;
+pub mod system;
+
+pub use fis_format::{FisLoadError, FisParseError};
+pub use membership::{MembershipError, MembershipFunction};
+pub use system::{
+    Aggregation, AndMethod, Connective, Defuzzification, EvalError, Evaluation, Fis, Implication,
+    OrMethod, Rule, Term, Variable,
+};

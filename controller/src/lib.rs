@@ -1,0 +1,5 @@
+//! The controller of omnifuzz: the paper's two Mamdani fuzzy systems (section 4) and,
+//! in later work, the glue that turns their force and angle into wheel torques by input
+//! feedback linearization (eq. 16–17).
+
+pub mod fuzzy;

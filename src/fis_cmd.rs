@@ -1,0 +1,98 @@
+//! `omnifuzz fis eval` and `fis show`: evaluating a FIS on rows of numbers, and describing
+//! it in words.
+
+use std::fmt::Write as _;
+use std::io::{BufRead, Write};
+use std::path::Path;
+
+use anyhow::{Context, bail};
+use omnifuzz_controller::fuzzy::{Connective, Fis};
+
+/// Loads a `.fis` file; the error names the file, line and reason.
+pub fn load(path: &Path) -> anyhow::Result<Fis> {
+    Ok(Fis::from_file(path)?)
+}
+
+/// Reads rows of inputs from `input` and writes one row of outputs per row to `output`.
+pub fn eval(path: &Path, input: impl BufRead, output: impl Write) -> anyhow::Result<()> {
+    let fis = load(path)?;
+    let mut out = std::io::BufWriter::new(output);
+    let mut values = Vec::with_capacity(fis.num_inputs());
+    let mut results = vec![0.0; fis.num_outputs()];
+    for (i, line) in input.lines().enumerate() {
+        let n = i + 1;
+        let line = line.with_context(|| format!("stdin line {n}: cannot read"))?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        values.clear();
+        for tok in line.split_whitespace() {
+            let v: f64 = tok
+                .parse()
+                .map_err(|_| anyhow::anyhow!("stdin line {n}: '{tok}' is not a number"))?;
+            values.push(v);
+        }
+        if values.len() != fis.num_inputs() {
+            bail!(
+                "stdin line {n}: {} values, but {} has {} inputs ({})",
+                values.len(),
+                path.display(),
+                fis.num_inputs(),
+                fis.inputs.iter().map(|v| v.name.as_str()).collect::<Vec<_>>().join(", ")
+            );
+        }
+        let report = fis.evaluate(&values, &mut results).map_err(|e| anyhow::anyhow!("stdin line {n}: {e}"))?;
+        if report.any_defaulted() {
+            tracing::warn!("stdin line {n}: no rule fired; output set to the range midpoint");
+        }
+        let row: Vec<String> = results.iter().map(|v| v.to_string()).collect();
+        writeln!(out, "{}", row.join(" ")).context("cannot write to stdout")?;
+    }
+    out.flush().context("cannot write to stdout")?;
+    Ok(())
+}
+
+/// A readable summary of a system: methods, variables with their terms, rules in words.
+pub fn describe(fis: &Fis) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "system '{}' (mamdani): AND={} OR={} implication={} aggregation={} defuzzification={}",
+        fis.name,
+        fis.and_method.fis_name(),
+        fis.or_method.fis_name(),
+        fis.implication.fis_name(),
+        fis.aggregation.fis_name(),
+        fis.defuzzification.fis_name()
+    );
+    for (title, vars) in [("inputs", &fis.inputs[..]), ("outputs", &fis.outputs[..])] {
+        let _ = writeln!(s, "{title}:");
+        for v in vars {
+            let _ = writeln!(s, "  {} in [{}, {}]", v.name, v.range.0, v.range.1);
+            for t in &v.terms {
+                let _ = writeln!(s, "    {:<6} {}", t.name, t.mf);
+            }
+        }
+    }
+    let _ = writeln!(s, "rules ({}):", fis.rules.len());
+    for (k, r) in fis.rules.iter().enumerate() {
+        let clause = |idx: i8, v: &omnifuzz_controller::fuzzy::Variable| {
+            let t = &v.terms[idx.unsigned_abs() as usize - 1].name;
+            if idx < 0 { format!("{} is not {t}", v.name) } else { format!("{} is {t}", v.name) }
+        };
+        let joiner = match r.connective {
+            Connective::And => " AND ",
+            Connective::Or => " OR ",
+        };
+        let ifs: Vec<String> =
+            r.antecedent.iter().zip(&fis.inputs).filter(|(i, _)| **i != 0).map(|(&i, v)| clause(i, v)).collect();
+        let thens: Vec<String> =
+            r.consequent.iter().zip(&fis.outputs).filter(|(i, _)| **i != 0).map(|(&i, v)| clause(i, v)).collect();
+        let _ = write!(s, "  {:>3}. IF {} THEN {}", k + 1, ifs.join(joiner), thens.join(", "));
+        if r.weight != 1.0 {
+            let _ = write!(s, " (weight {})", r.weight);
+        }
+        let _ = writeln!(s);
+    }
+    s
+}

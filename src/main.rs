@@ -1,0 +1,15 @@
+//! `omnifuzz`: the launcher and tool CLI. Parses arguments, runs the command, reports errors.
+
+use clap::Parser;
+
+fn main() -> std::process::ExitCode {
+    omnifuzz::init_tracing();
+    let cli = omnifuzz::cli::Cli::parse();
+    match omnifuzz::cli::run(cli) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,186 @@
+//! PNG plots, drawn with `plotters` on its pure-Rust bitmap backend.
+//!
+//! Text is rendered with `ab_glyph` from a font bundled in the binary (DejaVu Sans, see
+//! `assets/fonts/`), so plotting needs no fontconfig or freetype on the machine: a fresh
+//! checkout builds and plots with nothing but cargo.
+
+pub mod fis;
+
+use std::path::Path;
+use std::sync::Once;
+
+use anyhow::Context;
+use plotters::prelude::*;
+
+static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+/// The family name every chart asks for; it maps to the bundled font.
+pub const FONT_FAMILY: &str = "sans-serif";
+
+/// Registers the bundled font with plotters (once per process).
+pub fn ensure_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The bundled file is a valid TrueType font; failure here is a build defect.
+        plotters::style::register_font(FONT_FAMILY, FontStyle::Normal, FONT)
+            .unwrap_or_else(|_| panic!("bundled font failed to load"));
+    });
+}
+
+/// Colours for successive series, readable on white.
+pub const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+];
+
+/// One named curve of a line chart.
+pub struct Series<'a> {
+    pub name: &'a str,
+    pub points: Vec<(f64, f64)>,
+    pub color: RGBColor,
+    /// Draw dots instead of a line (for noisy measurements, say).
+    pub dots: bool,
+}
+
+/// Axis labels and title of a chart.
+pub struct Labels<'a> {
+    pub title: &'a str,
+    pub x: &'a str,
+    pub y: &'a str,
+}
+
+fn padded(lo: f64, hi: f64) -> (f64, f64) {
+    let (lo, hi) = if lo.is_finite() && hi.is_finite() { (lo, hi) } else { (0.0, 1.0) };
+    let span = (hi - lo).abs().max(1e-9);
+    (lo - 0.05 * span, hi + 0.05 * span)
+}
+
+/// Draws an x–y line chart with a legend to `path` (800×600 PNG). `x_range`/`y_range`
+/// default to the data's extent.
+pub fn line_chart(
+    path: &Path,
+    labels: &Labels,
+    series: &[Series],
+    x_range: Option<(f64, f64)>,
+    y_range: Option<(f64, f64)>,
+    equal_aspect: bool,
+) -> anyhow::Result<()> {
+    ensure_font();
+    let ext = |f: fn(&(f64, f64)) -> f64| {
+        let vals = series.iter().flat_map(|s| s.points.iter().map(f)).filter(|v| v.is_finite());
+        vals.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)))
+    };
+    let (mut xr, mut yr) = (
+        x_range.unwrap_or_else(|| { let (a, b) = ext(|p| p.0); padded(a, b) }),
+        y_range.unwrap_or_else(|| { let (a, b) = ext(|p| p.1); padded(a, b) }),
+    );
+    let (w, h) = (800u32, 600u32);
+    if equal_aspect {
+        // Same metres per pixel on both axes, so a circle looks like one.
+        let (pw, ph) = (w as f64 - 90.0, h as f64 - 100.0);
+        let scale = ((xr.1 - xr.0) / pw).max((yr.1 - yr.0) / ph);
+        let (cx, cy) = (0.5 * (xr.0 + xr.1), 0.5 * (yr.0 + yr.1));
+        xr = (cx - 0.5 * scale * pw, cx + 0.5 * scale * pw);
+        yr = (cy - 0.5 * scale * ph, cy + 0.5 * scale * ph);
+    }
+    let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(labels.title, (FONT_FAMILY, 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)?;
+    chart
+        .configure_mesh()
+        .x_desc(labels.x)
+        .y_desc(labels.y)
+        .label_style((FONT_FAMILY, 14))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()?;
+    for s in series {
+        let color = s.color;
+        let pts = s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite());
+        if s.dots {
+            chart
+                .draw_series(pts.map(|p| Circle::new(p, 1, color.filled())))?
+                .label(s.name)
+                .legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled()));
+        } else {
+            chart
+                .draw_series(LineSeries::new(pts, color.stroke_width(2)))?
+                .label(s.name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+        }
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FONT_FAMILY, 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()?;
+    root.present().with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+/// Draws `value(x, y)` over a grid as a colour map with a colour bar (800×650 PNG).
+pub fn heatmap(
+    path: &Path,
+    labels: &Labels,
+    x_range: (f64, f64),
+    y_range: (f64, f64),
+    resolution: usize,
+    value_label: &str,
+    mut value: impl FnMut(f64, f64) -> anyhow::Result<f64>,
+) -> anyhow::Result<()> {
+    use plotters::style::colors::colormaps::ViridisRGB;
+    ensure_font();
+    let n = resolution.max(2);
+    let step = |r: (f64, f64), i: usize| r.0 + (r.1 - r.0) * i as f64 / (n - 1) as f64;
+    let mut grid = vec![0.0; n * n];
+    for j in 0..n {
+        for i in 0..n {
+            grid[j * n + i] = value(step(x_range, i), step(y_range, j))?;
+        }
+    }
+    let (lo, hi) = grid.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    let hi = if hi > lo { hi } else { lo + 1.0 };
+    let root = BitMapBackend::new(path, (800, 650)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (main, bar) = root.split_horizontally(690);
+    let mut chart = ChartBuilder::on(&main)
+        .caption(labels.title, (FONT_FAMILY, 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x_range.0..x_range.1, y_range.0..y_range.1)?;
+    chart.configure_mesh().x_desc(labels.x).y_desc(labels.y).label_style((FONT_FAMILY, 14)).disable_mesh().draw()?;
+    let (dx, dy) = ((x_range.1 - x_range.0) / (n - 1) as f64, (y_range.1 - y_range.0) / (n - 1) as f64);
+    chart.draw_series((0..n * n).map(|k| {
+        let (i, j) = (k % n, k / n);
+        let (x, y) = (step(x_range, i), step(y_range, j));
+        let c = ViridisRGB.get_color_normalized(grid[k] as f32, lo as f32, hi as f32);
+        Rectangle::new([(x - dx / 2.0, y - dy / 2.0), (x + dx / 2.0, y + dy / 2.0)], c.filled())
+    }))?;
+    let mut cb = ChartBuilder::on(&bar)
+        .margin_top(50)
+        .margin_bottom(52)
+        .margin_right(10)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..1.0, lo..hi)?;
+    cb.configure_mesh().disable_x_axis().disable_mesh().y_desc(value_label).label_style((FONT_FAMILY, 12)).draw()?;
+    let m = 200;
+    cb.draw_series((0..m).map(|k| {
+        let (a, b) = (lo + (hi - lo) * k as f64 / m as f64, lo + (hi - lo) * (k + 1) as f64 / m as f64);
+        let c = ViridisRGB.get_color_normalized(a as f32, lo as f32, hi as f32);
+        Rectangle::new([(0.0, a), (1.0, b)], c.filled())
+    }))?;
+    root.present().with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
