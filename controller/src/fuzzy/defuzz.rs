@@ -21,14 +21,13 @@
 //! Only the output range is integrated: parts of a set outside the range do not count.
 
 use super::membership::MembershipFunction;
-use super::system::{Aggregation, Defuzzification, Implication, MAX_RULES, MAX_TERMS, Variable};
+use super::system::{Aggregation, Defuzzification, Implication, MAX_RULES, MAX_TERMS, Variable, Vertices};
 
 /// Panels of the uniform grid used when a set cannot be integrated exactly.
 pub const SAMPLED_PANELS: usize = 8192;
 
-/// Most breakpoints one exact walk can need: range ends, 4 vertices and 2 clipping
-/// crossings per consequent.
-const MAX_BREAKS: usize = 2 + 6 * MAX_RULES;
+/// Most clipping crossings one exact walk can need: two per consequent.
+const MAX_CROSSINGS: usize = 2 * MAX_RULES;
 
 /// One rule's (or several merged rules') contribution to an output.
 #[derive(Debug, Clone, Copy)]
@@ -78,6 +77,7 @@ fn merge(cons: &mut heapless::Vec<Consequent, MAX_RULES>, imp: Implication, agg:
 /// no positive maximum) inside the range.
 pub(crate) fn defuzzify(
     var: &Variable,
+    vertices: &Vertices,
     cons: &mut heapless::Vec<Consequent, MAX_RULES>,
     imp: Implication,
     agg: Aggregation,
@@ -91,7 +91,7 @@ pub(crate) fn defuzzify(
         && cons.iter().all(|c| var.terms[c.term].mf.is_piecewise_linear());
     let walk = |f: &mut dyn FnMut(f64, f64, f64, f64)| {
         if exact {
-            walk_exact(var, cons, imp, agg, f)
+            walk_exact(var, vertices, cons, imp, agg, f)
         } else {
             walk_sampled(var, cons, imp, agg, f)
         }
@@ -212,43 +212,57 @@ fn walk_sampled(
 
 fn walk_exact(
     var: &Variable,
+    vertices: &Vertices,
     cons: &[Consequent],
     imp: Implication,
     agg: Aggregation,
     f: &mut dyn FnMut(f64, f64, f64, f64),
 ) {
     let (lo, hi) = var.range;
-    let mut breaks = heapless::Vec::<f64, MAX_BREAKS>::new();
-    let add = |x: f64, breaks: &mut heapless::Vec<f64, MAX_BREAKS>| {
-        if x > lo && x < hi {
-            let _ = breaks.push(x);
-        }
-    };
-    for c in cons {
-        let verts = var.terms[c.term].mf.vertices().unwrap_or_default();
-        for &(x, _) in &verts {
-            add(x, &mut breaks);
-        }
-        if imp == Implication::Min {
-            // Where the term's own membership crosses the clipping level.
+    // Breakpoints: the output terms' vertices (sorted once, at compile time) merged with
+    // the points where a term crosses its clipping level (few, sorted here).
+    let mut crossings = heapless::Vec::<f64, MAX_CROSSINGS>::new();
+    if imp == Implication::Min {
+        for c in cons {
             let level = if c.negated { 1.0 - c.weight } else { c.weight };
+            let verts = var.terms[c.term].mf.vertices().unwrap_or_default();
             for pair in verts.windows(2) {
                 let ((xa, ma), (xb, mb)) = (pair[0], pair[1]);
                 if (ma - level) * (mb - level) < 0.0 {
-                    add(xa + (level - ma) / (mb - ma) * (xb - xa), &mut breaks);
+                    let x = xa + (level - ma) / (mb - ma) * (xb - xa);
+                    if x > lo && x < hi {
+                        let _ = crossings.push(x);
+                    }
                 }
             }
         }
+        crossings.sort_unstable_by(f64::total_cmp);
     }
-    breaks.sort_unstable_by(f64::total_cmp);
-
+    let (mut i, mut j) = (0, 0);
     let mut left = lo;
-    for &right in breaks.iter().chain(std::iter::once(&hi)) {
-        if right <= left {
-            continue;
+    loop {
+        let right = match (vertices.get(i), crossings.get(j)) {
+            (Some(&a), Some(&b)) if a <= b => {
+                i += 1;
+                a
+            }
+            (_, Some(&b)) => {
+                j += 1;
+                b
+            }
+            (Some(&a), None) => {
+                i += 1;
+                a
+            }
+            (None, None) => hi,
+        };
+        if right > left {
+            elementary_interval(var, cons, imp, agg, left, right, f);
+            left = right;
         }
-        elementary_interval(var, cons, imp, agg, left, right, f);
-        left = right;
+        if right >= hi {
+            break;
+        }
     }
 }
 

@@ -25,7 +25,7 @@ use std::path::Path;
 
 use super::membership::MembershipFunction;
 use super::system::{
-    AndMethod, Aggregation, Connective, Defuzzification, Fis, Implication, MAX_INPUTS, MAX_NAME,
+    AndMethod, Aggregation, Connective, Defuzzification, Fis, FisSpec, Implication, MAX_INPUTS, MAX_NAME,
     MAX_OUTPUTS, MAX_RULES, MAX_TERMS, Name, OrMethod, Rule, Term, Variable,
 };
 
@@ -407,7 +407,9 @@ impl Fis {
         for e in &rules_sec.entries {
             let _ = rules.push(rule(&p, e, &inputs, &outputs)?);
         }
-        Ok(Fis { name: sys_name, and_method, or_method, implication, aggregation, defuzzification, inputs, outputs, rules })
+        let spec = FisSpec { name: sys_name, and_method, or_method, implication, aggregation, defuzzification, inputs, outputs, rules };
+        // The checks above are a superset of compile's; a failure here names the [Rules] line.
+        Fis::compile(spec).map_err(|e| p.err(rules_sec.line, e.to_string()))
     }
 
     /// Reads and parses a `.fis` file; errors name the path.

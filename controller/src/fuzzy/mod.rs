@@ -23,6 +23,6 @@ pub mod system;
 pub use fis_format::{FisLoadError, FisParseError};
 pub use membership::{MembershipError, MembershipFunction};
 pub use system::{
-    Aggregation, AndMethod, Connective, Defuzzification, EvalError, Evaluation, Fis, Implication,
-    OrMethod, Rule, Term, Variable,
+    Aggregation, AndMethod, Connective, Defuzzification, EvalError, Evaluation, Fis, FisSpec, Implication,
+    OrMethod, Rule, SpecError, Term, Variable,
 };

@@ -164,9 +164,10 @@ fis_names! {
     }
 }
 
-/// A compiled Mamdani system. Build it with [`Fis::from_fis_str`] / [`Fis::from_file`].
+/// The definition of a Mamdani system, as a `.fis` file states it. Build one by hand or
+/// read one with [`Fis::from_fis_str`]; [`Fis::compile`] checks it and makes it runnable.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Fis {
+pub struct FisSpec {
     pub name: Name,
     pub and_method: AndMethod,
     pub or_method: OrMethod,
@@ -176,6 +177,63 @@ pub struct Fis {
     pub inputs: heapless::Vec<Variable, MAX_INPUTS>,
     pub outputs: heapless::Vec<Variable, MAX_OUTPUTS>,
     pub rules: heapless::Vec<Rule, MAX_RULES>,
+}
+
+/// Size of the fuzzified-degree table: a slot per (input, term) in the lower half, its
+/// complement (for NOT) at `slot + 128` in the upper half. A `u8` literal indexes it with
+/// no bounds check and no branch.
+const DEGREE_TABLE: usize = 256;
+const NOT_OFFSET: u8 = 128;
+const _: () = assert!(MAX_INPUTS * MAX_TERMS <= NOT_OFFSET as usize);
+
+/// A rule compiled for evaluation: its non-don't-care clauses as degree-table indices.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct CompiledRule {
+    literals: [u8; MAX_INPUTS],
+    len: u8,
+    connective: Connective,
+    weight: f64,
+}
+
+/// One rule's conclusion about one output, for the rules that conclude anything about it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct CompiledConsequent {
+    rule: u16,
+    term: u8,
+    negated: bool,
+}
+
+/// Every distinct vertex of an output variable's piecewise-linear terms, sorted.
+pub(crate) type Vertices = heapless::Vec<f64, { 4 * MAX_TERMS }>;
+
+/// A compiled Mamdani system, ready to evaluate. Reads as its [`FisSpec`] (through
+/// `Deref`); it cannot be changed, so the compiled form never disagrees with the spec.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fis {
+    spec: FisSpec,
+    compiled: heapless::Vec<CompiledRule, MAX_RULES>,
+    consequents: heapless::Vec<heapless::Vec<CompiledConsequent, MAX_RULES>, MAX_OUTPUTS>,
+    vertices: heapless::Vec<Vertices, MAX_OUTPUTS>,
+}
+
+impl std::ops::Deref for Fis {
+    type Target = FisSpec;
+    fn deref(&self) -> &FisSpec {
+        &self.spec
+    }
+}
+
+/// Why a [`FisSpec`] cannot be compiled.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SpecError {
+    #[error("a system needs at least one input and one output")]
+    NoVariables,
+    #[error("variable '{0}' has no terms")]
+    NoTerms(Name),
+    #[error("variable '{name}': range [{lo}, {hi}] must be finite with min < max")]
+    BadRange { name: Name, lo: f64, hi: f64 },
+    #[error("rule {rule}: {reason}")]
+    BadRule { rule: usize, reason: &'static str },
 }
 
 /// Why an evaluation was refused. Nothing is written to the outputs then.
@@ -209,14 +267,102 @@ impl Evaluation {
 }
 
 impl Fis {
+    /// Checks a spec and compiles it into the form [`Fis::evaluate`] runs.
+    pub fn compile(spec: FisSpec) -> Result<Fis, SpecError> {
+        if spec.inputs.is_empty() || spec.outputs.is_empty() {
+            return Err(SpecError::NoVariables);
+        }
+        for v in spec.inputs.iter().chain(&spec.outputs) {
+            if v.terms.is_empty() {
+                return Err(SpecError::NoTerms(v.name.clone()));
+            }
+            let (lo, hi) = v.range;
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err(SpecError::BadRange { name: v.name.clone(), lo, hi });
+            }
+        }
+        let mut slot_base = [0u8; MAX_INPUTS];
+        let mut next = 0usize;
+        for (i, v) in spec.inputs.iter().enumerate() {
+            slot_base[i] = next as u8;
+            next += v.terms.len();
+        }
+        let mut compiled = heapless::Vec::new();
+        for (r, rule) in spec.rules.iter().enumerate() {
+            let bad = |reason| SpecError::BadRule { rule: r + 1, reason };
+            if rule.antecedent.len() != spec.inputs.len() || rule.consequent.len() != spec.outputs.len() {
+                return Err(bad("needs one index per input and per output"));
+            }
+            if !(0.0..=1.0).contains(&rule.weight) {
+                return Err(bad("weight must be in [0, 1]"));
+            }
+            let mut literals = [0u8; MAX_INPUTS];
+            let mut len = 0u8;
+            for (i, &idx) in rule.antecedent.iter().enumerate() {
+                if idx == 0 {
+                    continue;
+                }
+                if idx.unsigned_abs() as usize > spec.inputs[i].terms.len() {
+                    return Err(bad("names an input term that does not exist"));
+                }
+                let slot = slot_base[i] + idx.unsigned_abs() - 1;
+                literals[len as usize] = if idx < 0 { slot + NOT_OFFSET } else { slot };
+                len += 1;
+            }
+            if len == 0 {
+                return Err(bad("has no condition"));
+            }
+            for (o, &idx) in rule.consequent.iter().enumerate() {
+                if idx.unsigned_abs() as usize > spec.outputs[o].terms.len() {
+                    return Err(bad("names an output term that does not exist"));
+                }
+            }
+            if rule.consequent.iter().all(|&i| i == 0) {
+                return Err(bad("has no conclusion"));
+            }
+            let _ = compiled.push(CompiledRule { literals, len, connective: rule.connective, weight: rule.weight });
+        }
+        let mut consequents = heapless::Vec::new();
+        for o in 0..spec.outputs.len() {
+            let mut list = heapless::Vec::new();
+            for (r, rule) in spec.rules.iter().enumerate() {
+                let idx = rule.consequent[o];
+                if idx != 0 {
+                    let c = CompiledConsequent { rule: r as u16, term: idx.unsigned_abs() - 1, negated: idx < 0 };
+                    let _ = list.push(c);
+                }
+            }
+            let _ = consequents.push(list);
+        }
+        let mut vertices = heapless::Vec::new();
+        for v in &spec.outputs {
+            let mut xs = Vertices::new();
+            for t in &v.terms {
+                for (x, _) in t.mf.vertices().unwrap_or_default() {
+                    if x > v.range.0 && x < v.range.1 && !xs.contains(&x) {
+                        let _ = xs.push(x);
+                    }
+                }
+            }
+            xs.sort_unstable_by(f64::total_cmp);
+            let _ = vertices.push(xs);
+        }
+        Ok(Fis { spec, compiled, consequents, vertices })
+    }
+
+    /// The definition this system was compiled from.
+    pub fn spec(&self) -> &FisSpec {
+        &self.spec
+    }
+
     /// Number of inputs.
     pub fn num_inputs(&self) -> usize {
-        self.inputs.len()
+        self.spec.inputs.len()
     }
 
     /// Number of outputs.
     pub fn num_outputs(&self) -> usize {
-        self.outputs.len()
+        self.spec.outputs.len()
     }
 
     /// Evaluates the system: fuzzify (inputs clamped to their ranges), fire every rule,
@@ -224,58 +370,69 @@ impl Fis {
     ///
     /// Pure and allocation-free; `outputs` must have exactly one slot per output.
     pub fn evaluate(&self, inputs: &[f64], outputs: &mut [f64]) -> Result<Evaluation, EvalError> {
-        if inputs.len() != self.inputs.len() {
+        let spec = &self.spec;
+        if inputs.len() != spec.inputs.len() {
             return Err(EvalError::InputCount {
-                system: self.name.clone(),
-                expected: self.inputs.len(),
+                system: spec.name.clone(),
+                expected: spec.inputs.len(),
                 got: inputs.len(),
             });
         }
-        if outputs.len() != self.outputs.len() {
+        if outputs.len() != spec.outputs.len() {
             return Err(EvalError::OutputCount {
-                system: self.name.clone(),
-                expected: self.outputs.len(),
+                system: spec.name.clone(),
+                expected: spec.outputs.len(),
                 got: outputs.len(),
             });
         }
-        let mut degree = [[0.0f64; MAX_TERMS]; MAX_INPUTS];
-        for (i, (var, &x)) in self.inputs.iter().zip(inputs).enumerate() {
+        let mut degree = [0.0f64; DEGREE_TABLE];
+        let mut slot = 0usize;
+        for (i, (var, &x)) in spec.inputs.iter().zip(inputs).enumerate() {
             if !x.is_finite() {
                 return Err(EvalError::NotFinite { index: i, name: var.name.clone(), value: x });
             }
             let x = x.clamp(var.range.0, var.range.1);
-            for (t, term) in var.terms.iter().enumerate() {
-                degree[i][t] = term.mf.eval(x);
+            for term in &var.terms {
+                let m = term.mf.eval(x);
+                degree[slot] = m;
+                degree[slot + NOT_OFFSET as usize] = 1.0 - m;
+                slot += 1;
             }
         }
 
+        // Plain comparisons instead of f64::min/max: degrees are never NaN here, and that
+        // keeps the loops free of NaN handling.
         let mut strength = [0.0f64; MAX_RULES];
-        for (r, rule) in self.rules.iter().enumerate() {
-            strength[r] = self.fire(rule, &degree) * rule.weight;
+        for (r, rule) in self.compiled.iter().enumerate() {
+            let lits = &rule.literals[..rule.len as usize];
+            let mut acc = degree[lits[0] as usize];
+            let rest = lits[1..].iter().map(|&l| degree[l as usize]);
+            match (rule.connective, spec.and_method, spec.or_method) {
+                (Connective::And, AndMethod::Min, _) => rest.for_each(|m| acc = if m < acc { m } else { acc }),
+                (Connective::And, AndMethod::Prod, _) => rest.for_each(|m| acc *= m),
+                (Connective::Or, _, OrMethod::Max) => rest.for_each(|m| acc = if m > acc { m } else { acc }),
+                (Connective::Or, _, OrMethod::Probor) => rest.for_each(|m| acc = acc + m - acc * m),
+            }
+            strength[r] = acc * rule.weight;
         }
 
         let mut report = Evaluation::default();
-        for (o, var) in self.outputs.iter().enumerate() {
+        for (o, var) in spec.outputs.iter().enumerate() {
             let mut consequents = heapless::Vec::<Consequent, MAX_RULES>::new();
-            for (r, rule) in self.rules.iter().enumerate() {
-                let idx = rule.consequent[o];
-                if idx == 0 || strength[r] <= 0.0 {
-                    continue;
+            for c in &self.consequents[o] {
+                let w = strength[c.rule as usize];
+                if w > 0.0 {
+                    // Capacity equals MAX_RULES and there is at most one per rule.
+                    let _ = consequents.push(Consequent { term: c.term as usize, negated: c.negated, weight: w });
                 }
-                let c = Consequent {
-                    term: idx.unsigned_abs() as usize - 1,
-                    negated: idx < 0,
-                    weight: strength[r],
-                };
-                // Capacity equals MAX_RULES and there is at most one consequent per rule.
-                let _ = consequents.push(c);
             }
             match defuzz::defuzzify(
                 var,
+                &self.vertices[o],
                 &mut consequents,
-                self.implication,
-                self.aggregation,
-                self.defuzzification,
+                spec.implication,
+                spec.aggregation,
+                spec.defuzzification,
             ) {
                 Some(y) => outputs[o] = y,
                 None => {
@@ -285,29 +442,5 @@ impl Fis {
             }
         }
         Ok(report)
-    }
-
-    fn fire(&self, rule: &Rule, degree: &[[f64; MAX_TERMS]; MAX_INPUTS]) -> f64 {
-        let mut acc: Option<f64> = None;
-        for (i, &idx) in rule.antecedent.iter().enumerate() {
-            if idx == 0 {
-                continue;
-            }
-            let mu = degree[i][idx.unsigned_abs() as usize - 1];
-            let mu = if idx < 0 { 1.0 - mu } else { mu };
-            acc = Some(match (acc, rule.connective) {
-                (None, _) => mu,
-                (Some(a), Connective::And) => match self.and_method {
-                    AndMethod::Min => a.min(mu),
-                    AndMethod::Prod => a * mu,
-                },
-                (Some(a), Connective::Or) => match self.or_method {
-                    OrMethod::Max => a.max(mu),
-                    OrMethod::Probor => a + mu - a * mu,
-                },
-            });
-        }
-        // Loading guarantees at least one antecedent.
-        acc.unwrap_or(0.0)
     }
 }

@@ -1,0 +1,48 @@
+//! `Fis::evaluate` must not touch the heap: it runs inside the control loop's cycle.
+//! This test binary counts every allocation made while the shipped systems are evaluated.
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: forwards every call unchanged to the system allocator; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: `ptr` came from `System.alloc` with this layout.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn evaluating_the_shipped_systems_allocates_nothing() {
+    let mut r = common::rng(8);
+    for name in common::SHIPPED {
+        let fis = common::shipped(name);
+        let rows: Vec<Vec<f64>> = (0..2000).map(|_| common::random_inputs(&fis, &mut r)).collect();
+        let mut y = [0.0];
+        let before = ALLOCATIONS.load(Ordering::Relaxed);
+        for x in &rows {
+            fis.evaluate(x, &mut y).unwrap();
+        }
+        let after = ALLOCATIONS.load(Ordering::Relaxed);
+        assert_eq!(after - before, 0, "{name}: evaluate allocated");
+    }
+}

@@ -1,0 +1,278 @@
+//! Behaviour of the Mamdani engine: exactness of the closed-form centroid, every
+//! defuzzifier on hand-computed sets, the `.fis` round trip, and the shipped systems.
+
+mod common;
+
+use common::*;
+use omnifuzz_controller::fuzzy::Fis;
+use rand::RngExt;
+
+fn eval1(fis: &Fis, x: &[f64]) -> f64 {
+    let mut y = [0.0];
+    fis.evaluate(x, &mut y).unwrap();
+    y[0]
+}
+
+#[test]
+fn exact_centroid_matches_a_million_point_integral_on_the_shipped_systems() {
+    let mut r = rng(1);
+    for name in SHIPPED {
+        let fis = shipped(name);
+        let (lo, hi) = fis.outputs[0].range;
+        for _ in 0..40 {
+            let x = random_inputs(&fis, &mut r);
+            let exact = eval1(&fis, &x);
+            let sampled = sampled_centroid(&fis, &x, 0, 1_000_000).expect("shipped systems always fire");
+            assert!(
+                (exact - sampled).abs() <= 1e-6 * (hi - lo),
+                "{name} at {x:?}: exact {exact}, sampled {sampled}"
+            );
+        }
+    }
+}
+
+#[test]
+fn exact_centroid_matches_sampling_on_random_piecewise_linear_systems() {
+    let mut r = rng(2);
+    for (imp, agg) in [("min", "max"), ("prod", "max"), ("min", "sum"), ("prod", "sum")] {
+        for _ in 0..15 {
+            let fis = Fis::from_fis_str(&random_fis_text(&mut r, imp, agg, false), "random").unwrap();
+            let (lo, hi) = fis.outputs[0].range;
+            for _ in 0..5 {
+                let x = random_inputs(&fis, &mut r);
+                let mut y = [0.0];
+                let rep = fis.evaluate(&x, &mut y).unwrap();
+                match sampled_centroid(&fis, &x, 0, 1_000_000) {
+                    Some(s) => {
+                        assert!(!rep.defaulted(0));
+                        assert!((y[0] - s).abs() <= 1e-6 * (hi - lo), "{imp}/{agg} {x:?}: {} vs {s}\n{}", y[0], fis.to_fis_string());
+                    }
+                    None => assert!(rep.defaulted(0) && y[0] == 0.5 * (lo + hi)),
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn sampled_fallback_stays_within_its_stated_error() {
+    // Gaussian output sets and probor aggregation take the sampled path.
+    let mut r = rng(3);
+    for (imp, agg, smooth) in [("min", "max", true), ("min", "probor", false), ("prod", "probor", true)] {
+        for _ in 0..10 {
+            let fis = Fis::from_fis_str(&random_fis_text(&mut r, imp, agg, smooth), "random").unwrap();
+            let (lo, hi) = fis.outputs[0].range;
+            let x = random_inputs(&fis, &mut r);
+            if let Some(s) = sampled_centroid(&fis, &x, 0, 1_000_000) {
+                let y = eval1(&fis, &x);
+                assert!((y - s).abs() <= 1e-6 * (hi - lo), "{imp}/{agg}: {y} vs {s}");
+            }
+        }
+    }
+}
+
+/// A one-input system whose rules fire with exactly their weights (the input's only term
+/// is 1 everywhere), so output sets can be shaped by hand.
+fn hand_system(out_range: (f64, f64), out_terms: &[(&str, &str)], rules: &[(i32, f64)], imp: &str, agg: &str, defuzz: &str) -> Fis {
+    let mut s = format!(
+        "[System]\nName='hand'\nType='mamdani'\nNumInputs=1\nNumOutputs=1\nNumRules={}\nAndMethod='min'\n\
+         OrMethod='max'\nImpMethod='{imp}'\nAggMethod='{agg}'\nDefuzzMethod='{defuzz}'\n\n\
+         [Input1]\nName='x'\nRange=[0 1]\nNumMFs=2\nMF1='all':'trapmf',[0 0 1 1]\nMF2='none':'trimf',[5 6 7]\n\n\
+         [Output1]\nName='y'\nRange=[{} {}]\nNumMFs={}\n",
+        rules.len(),
+        out_range.0,
+        out_range.1,
+        out_terms.len()
+    );
+    for (k, (n, mf)) in out_terms.iter().enumerate() {
+        s += &format!("MF{}='{n}':{mf}\n", k + 1);
+    }
+    s += "\n[Rules]\n";
+    for (c, w) in rules {
+        s += &format!("1, {c} ({w}) : 1\n");
+    }
+    Fis::from_fis_str(&s, "hand").unwrap()
+}
+
+const AB: [(&str, &str); 2] = [("A", "'trimf',[0 1 2]"), ("B", "'trimf',[2 3 4]")];
+
+#[test]
+fn centroid_of_a_triangle_and_a_clipped_triangle() {
+    // A (area 1, centre 1) plus B clipped at 0.5 (a trapezoid of area 0.75, centre 3).
+    let f = hand_system((0.0, 4.0), &AB, &[(1, 1.0), (2, 0.5)], "min", "max", "centroid");
+    assert!((eval1(&f, &[0.5]) - 3.25 / 1.75).abs() < 1e-14);
+}
+
+#[test]
+fn bisector_splits_the_area_in_half() {
+    // Same set, total area 1.75: half is 0.875 = 1 - (2-y)²/2 on A's falling edge → y = 1.5.
+    let f = hand_system((0.0, 4.0), &AB, &[(1, 1.0), (2, 0.5)], "min", "max", "bisector");
+    assert!((eval1(&f, &[0.5]) - 1.5).abs() < 1e-12);
+}
+
+#[test]
+fn maxima_defuzzifiers_on_two_plateaus() {
+    // Both clipped at 0.5: plateaus [0.5, 1.5] and [2.5, 3.5].
+    let rules = [(1, 0.5), (2, 0.5)];
+    let som = hand_system((0.0, 4.0), &AB, &rules, "min", "max", "som");
+    let lom = hand_system((0.0, 4.0), &AB, &rules, "min", "max", "lom");
+    let mom = hand_system((0.0, 4.0), &AB, &rules, "min", "max", "mom");
+    assert!((eval1(&som, &[0.5]) - 0.5).abs() < 1e-12);
+    assert!((eval1(&lom, &[0.5]) - 3.5).abs() < 1e-12);
+    assert!((eval1(&mom, &[0.5]) - 2.0).abs() < 1e-12);
+    // One unclipped peak: all three are the peak.
+    let peak = hand_system((0.0, 4.0), &AB, &[(1, 1.0), (2, 0.5)], "min", "max", "mom");
+    assert!((eval1(&peak, &[0.5]) - 1.0).abs() < 1e-12);
+}
+
+#[test]
+fn prod_implication_scales_instead_of_clipping() {
+    // A scaled by 0.5 (area 0.5, centre 1), B whole (area 1, centre 3).
+    let f = hand_system((0.0, 4.0), &AB, &[(1, 0.5), (2, 1.0)], "prod", "max", "centroid");
+    assert!((eval1(&f, &[0.5]) - 3.5 / 1.5).abs() < 1e-14);
+}
+
+#[test]
+fn sum_aggregation_adds_overlapping_sets() {
+    let terms = [("A", "'trimf',[0 1 2]"), ("B", "'trimf',[1 2 3]")];
+    let f = hand_system((0.0, 3.0), &terms, &[(1, 1.0), (2, 1.0)], "min", "sum", "centroid");
+    assert!((eval1(&f, &[0.5]) - 1.5).abs() < 1e-14);
+    // Under max the overlap counts once: area 2 - 0.25, still centred at 1.5 by symmetry.
+    let g = hand_system((0.0, 3.0), &terms, &[(1, 1.0), (2, 1.0)], "min", "max", "centroid");
+    assert!((eval1(&g, &[0.5]) - 1.5).abs() < 1e-14);
+}
+
+#[test]
+fn not_on_a_consequent_uses_the_complement() {
+    // NOT A on [0, 4]: a V on [0, 2] (area 1, moment 1) and 1 on [2, 4] (area 2, moment 6).
+    let f = hand_system((0.0, 4.0), &AB, &[(-1, 1.0)], "min", "max", "centroid");
+    assert!((eval1(&f, &[0.5]) - 7.0 / 3.0).abs() < 1e-14);
+}
+
+#[test]
+fn not_on_an_antecedent_and_or_rules() {
+    let text = "[System]\nName='n'\nType='mamdani'\nNumInputs=2\nNumOutputs=1\nNumRules=2\nAndMethod='min'\n\
+        OrMethod='probor'\nImpMethod='prod'\nAggMethod='max'\nDefuzzMethod='centroid'\n\
+        [Input1]\nName='a'\nRange=[0 1]\nNumMFs=1\nMF1='hi':'trimf',[0 1 1]\n\
+        [Input2]\nName='b'\nRange=[0 1]\nNumMFs=1\nMF1='hi':'trimf',[0 1 1]\n\
+        [Output1]\nName='y'\nRange=[0 4]\nNumMFs=2\nMF1='A':'trimf',[0 1 2]\nMF2='B':'trimf',[2 3 4]\n\
+        [Rules]\n-1 0, 1 (1) : 1\n1 1, 2 (1) : 2\n";
+    let f = Fis::from_fis_str(text, "n").unwrap();
+    // a = 0.25, b = 0.5: rule 1 fires NOT 0.25 = 0.75; rule 2 fires 0.25 ⊕ 0.5 = 0.625.
+    let want = (0.75 * 1.0 + 0.625 * 3.0) / (0.75 + 0.625);
+    assert!((eval1(&f, &[0.25, 0.5]) - want).abs() < 1e-14);
+}
+
+#[test]
+fn no_rule_fired_gives_the_midpoint_and_says_so() {
+    let text = "[System]\nName='n'\nType='mamdani'\nNumInputs=1\nNumOutputs=1\nNumRules=1\nAndMethod='min'\n\
+        OrMethod='max'\nImpMethod='min'\nAggMethod='max'\nDefuzzMethod='centroid'\n\
+        [Input1]\nName='x'\nRange=[0 10]\nNumMFs=1\nMF1='mid':'trimf',[4 5 6]\n\
+        [Output1]\nName='y'\nRange=[-2 8]\nNumMFs=1\nMF1='A':'trimf',[0 1 2]\n[Rules]\n1, 1 (1) : 1\n";
+    let f = Fis::from_fis_str(text, "n").unwrap();
+    let mut y = [0.0];
+    let rep = f.evaluate(&[1.0], &mut y).unwrap();
+    assert!(rep.defaulted(0));
+    assert_eq!(y[0], 3.0);
+    let rep = f.evaluate(&[5.0], &mut y).unwrap();
+    assert!(!rep.defaulted(0));
+    assert!((y[0] - 1.0).abs() < 1e-14);
+}
+
+#[test]
+fn inputs_outside_the_range_are_clamped() {
+    let force = shipped("force.fis");
+    assert_eq!(eval1(&force, &[1e6]), eval1(&force, &[10.0]));
+    assert_eq!(eval1(&force, &[-3.0]), eval1(&force, &[0.0]));
+}
+
+#[test]
+fn bad_evaluation_arguments_are_errors() {
+    let force = shipped("force.fis");
+    let mut y = [0.0];
+    assert!(force.evaluate(&[f64::NAN], &mut y).is_err());
+    assert!(force.evaluate(&[1.0, 2.0], &mut y).is_err());
+    assert!(force.evaluate(&[1.0], &mut []).is_err());
+}
+
+#[test]
+fn fis_write_then_read_is_identical() {
+    let mut r = rng(4);
+    let mut systems: Vec<Fis> = SHIPPED.iter().map(|n| shipped(n)).collect();
+    for _ in 0..20 {
+        systems.push(Fis::from_fis_str(&random_fis_text(&mut r, "min", "max", true), "random").unwrap());
+    }
+    for fis in systems {
+        let again = Fis::from_fis_str(&fis.to_fis_string(), "written").unwrap();
+        assert_eq!(fis, again);
+        for _ in 0..50 {
+            let x = random_inputs(&fis, &mut r);
+            assert_eq!(eval1(&fis, &x).to_bits(), eval1(&again, &x).to_bits());
+        }
+    }
+}
+
+#[test]
+fn shipped_files_are_what_the_writer_writes() {
+    for name in SHIPPED {
+        assert_eq!(shipped(name).to_fis_string(), shipped_text(name), "{name} is not in canonical form");
+    }
+}
+
+#[test]
+fn force_is_zero_at_the_target_and_grows_with_distance() {
+    let force = shipped("force.fis");
+    assert_eq!(eval1(&force, &[0.0]), 0.0);
+    let mut prev = 0.0;
+    for i in 0..=4000 {
+        let f = eval1(&force, &[i as f64 * 0.0025]);
+        assert!(f >= prev - 1e-12, "F fell from {prev} to {f} at R2 = {}", i as f64 * 0.0025);
+        prev = f;
+    }
+    // Gentle near the target: the slope at 0 bounds the closed-loop stiffness.
+    assert!(eval1(&force, &[0.01]) < 0.2);
+    assert!(eval1(&force, &[10.0]) > 13.0);
+}
+
+#[test]
+fn angle_systems_are_mirror_symmetric() {
+    // Mirroring the world left↔right mirrors the steering: α(-θ1, -θ2, R12) = -α(θ1, θ2, R12),
+    // away from ±π, where the behind-sets meet.
+    let mut r = rng(5);
+    for name in ["angle.fis", "angle-paper.fis", "angle-swapped.fis"] {
+        let fis = shipped(name);
+        for _ in 0..500 {
+            let t1 = r.random_range(-3.0..3.0);
+            let t2 = r.random_range(-3.0..3.0);
+            let d = r.random_range(-10.0..10.0);
+            let a = eval1(&fis, &[t1, t2, d]);
+            let b = eval1(&fis, &[-t1, -t2, d]);
+            assert!((a + b).abs() < 1e-9, "{name} at ({t1}, {t2}, {d}): {a} vs {b}");
+        }
+    }
+}
+
+#[test]
+fn corrected_angle_system_dodges_a_near_obstacle_the_literal_one_ignores() {
+    let mine = shipped("angle.fis");
+    let paper = shipped("angle-paper.fis");
+    let ahead_left = std::f64::consts::FRAC_PI_4;
+    // Target dead ahead, obstacle ahead-left and nearer than the target.
+    assert!(eval1(&mine, &[ahead_left, 0.0, -3.0]) < -0.5, "corrected system must steer right");
+    assert_eq!(eval1(&paper, &[ahead_left, 0.0, -3.0]), 0.0);
+    // Obstacle far beyond the target: both just seek the target.
+    assert!(eval1(&mine, &[ahead_left, 0.0, 8.0]).abs() < 1e-12);
+    // Target ahead-left, nothing near: steer towards it.
+    assert!(eval1(&mine, &[-2.5, 0.5, 8.0]) > 0.3);
+}
+
+#[test]
+fn shipped_angle_system_always_fires() {
+    let mut r = rng(6);
+    let fis = shipped("angle.fis");
+    let mut y = [0.0];
+    for _ in 0..1000 {
+        let x = random_inputs(&fis, &mut r);
+        assert!(!fis.evaluate(&x, &mut y).unwrap().any_defaulted(), "{x:?}");
+    }
+}
