@@ -75,7 +75,13 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Fis(FisCommand::Plot { file, out, inputs, at, resolution }) => {
             let fis = crate::fis_cmd::load(&file)?;
-            let written = crate::plot::fis::plot_all(&fis, &out, (inputs[0], inputs[1]), at.as_deref(), resolution as usize)?;
+            let written = crate::plot::fis::plot_all(
+                &fis,
+                &out,
+                (inputs[0], inputs[1]),
+                at.as_deref(),
+                resolution as usize,
+            )?;
             for p in written {
                 println!("{}", p.display());
             }

@@ -27,9 +27,8 @@ pub fn eval(path: &Path, input: impl BufRead, output: impl Write) -> anyhow::Res
         }
         values.clear();
         for tok in line.split_whitespace() {
-            let v: f64 = tok
-                .parse()
-                .map_err(|_| anyhow::anyhow!("stdin line {n}: '{tok}' is not a number"))?;
+            let v: f64 =
+                tok.parse().map_err(|_| anyhow::anyhow!("stdin line {n}: '{tok}' is not a number"))?;
             values.push(v);
         }
         if values.len() != fis.num_inputs() {
@@ -41,7 +40,8 @@ pub fn eval(path: &Path, input: impl BufRead, output: impl Write) -> anyhow::Res
                 fis.inputs.iter().map(|v| v.name.as_str()).collect::<Vec<_>>().join(", ")
             );
         }
-        let report = fis.evaluate(&values, &mut results).map_err(|e| anyhow::anyhow!("stdin line {n}: {e}"))?;
+        let report =
+            fis.evaluate(&values, &mut results).map_err(|e| anyhow::anyhow!("stdin line {n}: {e}"))?;
         if report.any_defaulted() {
             tracing::warn!("stdin line {n}: no rule fired; output set to the range midpoint");
         }
@@ -84,10 +84,20 @@ pub fn describe(fis: &Fis) -> String {
             Connective::And => " AND ",
             Connective::Or => " OR ",
         };
-        let ifs: Vec<String> =
-            r.antecedent.iter().zip(&fis.inputs).filter(|(i, _)| **i != 0).map(|(&i, v)| clause(i, v)).collect();
-        let thens: Vec<String> =
-            r.consequent.iter().zip(&fis.outputs).filter(|(i, _)| **i != 0).map(|(&i, v)| clause(i, v)).collect();
+        let ifs: Vec<String> = r
+            .antecedent
+            .iter()
+            .zip(&fis.inputs)
+            .filter(|(i, _)| **i != 0)
+            .map(|(&i, v)| clause(i, v))
+            .collect();
+        let thens: Vec<String> = r
+            .consequent
+            .iter()
+            .zip(&fis.outputs)
+            .filter(|(i, _)| **i != 0)
+            .map(|(&i, v)| clause(i, v))
+            .collect();
         let _ = write!(s, "  {:>3}. IF {} THEN {}", k + 1, ifs.join(joiner), thens.join(", "));
         if r.weight != 1.0 {
             let _ = write!(s, " (weight {})", r.weight);

@@ -156,8 +156,32 @@ fn no_panic(text: &str, r: &mut rand_chacha::ChaCha8Rng) {
 fn truncated_and_mutated_files_never_panic() {
     let mut r = rng(7);
     let pieces = [
-        "[", "]", "=", "'", ",", ":", "(", ")", "[Input9]", "-", "0", "1e308", "-1e308", "nan", "inf",
-        "NumMFs=", "MF0=", "MF99=", "\n", "  ", "é", "[Rules]", "'trimf',[", "999", "-128", "4294967296",
+        "[",
+        "]",
+        "=",
+        "'",
+        ",",
+        ":",
+        "(",
+        ")",
+        "[Input9]",
+        "-",
+        "0",
+        "1e308",
+        "-1e308",
+        "nan",
+        "inf",
+        "NumMFs=",
+        "MF0=",
+        "MF99=",
+        "\n",
+        "  ",
+        "é",
+        "[Rules]",
+        "'trimf',[",
+        "999",
+        "-128",
+        "4294967296",
     ];
     for name in SHIPPED {
         let text = shipped_text(name);

@@ -4,16 +4,27 @@
 mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    // Per thread, so the test harness's own threads cannot disturb the count.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() -> usize {
+    ALLOCATIONS.with(|c| c.get())
+}
+
+fn bump() {
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
 
 // SAFETY: forwards every call unchanged to the system allocator; only counts.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        bump();
         // SAFETY: same contract as the caller's.
         unsafe { System.alloc(layout) }
     }
@@ -22,7 +33,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        bump();
         // SAFETY: same contract as the caller's.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -38,11 +49,11 @@ fn evaluating_the_shipped_systems_allocates_nothing() {
         let fis = common::shipped(name);
         let rows: Vec<Vec<f64>> = (0..2000).map(|_| common::random_inputs(&fis, &mut r)).collect();
         let mut y = [0.0];
-        let before = ALLOCATIONS.load(Ordering::Relaxed);
+        let before = count();
         for x in &rows {
             fis.evaluate(x, &mut y).unwrap();
         }
-        let after = ALLOCATIONS.load(Ordering::Relaxed);
+        let after = count();
         assert_eq!(after - before, 0, "{name}: evaluate allocated");
     }
 }

@@ -45,7 +45,12 @@ fn exact_centroid_matches_sampling_on_random_piecewise_linear_systems() {
                 match sampled_centroid(&fis, &x, 0, 1_000_000) {
                     Some(s) => {
                         assert!(!rep.defaulted(0));
-                        assert!((y[0] - s).abs() <= 1e-6 * (hi - lo), "{imp}/{agg} {x:?}: {} vs {s}\n{}", y[0], fis.to_fis_string());
+                        assert!(
+                            (y[0] - s).abs() <= 1e-6 * (hi - lo),
+                            "{imp}/{agg} {x:?}: {} vs {s}\n{}",
+                            y[0],
+                            fis.to_fis_string()
+                        );
                     }
                     None => assert!(rep.defaulted(0) && y[0] == 0.5 * (lo + hi)),
                 }
@@ -73,7 +78,14 @@ fn sampled_fallback_stays_within_its_stated_error() {
 
 /// A one-input system whose rules fire with exactly their weights (the input's only term
 /// is 1 everywhere), so output sets can be shaped by hand.
-fn hand_system(out_range: (f64, f64), out_terms: &[(&str, &str)], rules: &[(i32, f64)], imp: &str, agg: &str, defuzz: &str) -> Fis {
+fn hand_system(
+    out_range: (f64, f64),
+    out_terms: &[(&str, &str)],
+    rules: &[(i32, f64)],
+    imp: &str,
+    agg: &str,
+    defuzz: &str,
+) -> Fis {
     let mut s = format!(
         "[System]\nName='hand'\nType='mamdani'\nNumInputs=1\nNumOutputs=1\nNumRules={}\nAndMethod='min'\n\
          OrMethod='max'\nImpMethod='{imp}'\nAggMethod='{agg}'\nDefuzzMethod='{defuzz}'\n\n\

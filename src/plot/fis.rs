@@ -30,7 +30,14 @@ fn membership_plot(v: &Variable, role: &str, path: &Path) -> anyhow::Result<()> 
         })
         .collect();
     let title = format!("{role} {}: membership functions", v.name);
-    line_chart(path, &Labels { title: &title, x: &v.name, y: "membership" }, &series, Some(v.range), Some((-0.02, 1.1)), false)
+    line_chart(
+        path,
+        &Labels { title: &title, x: &v.name, y: "membership" },
+        &series,
+        Some(v.range),
+        Some((-0.02, 1.1)),
+        false,
+    )
 }
 
 /// Writes `<var>.png` for every variable and `surface-*.png` for every output into `out`;
@@ -71,7 +78,14 @@ pub fn plot_all(
             let p = out.join(format!("surface-{}.png", file_safe(&ov.name)));
             let title = format!("{}: {} over {}", fis.name, ov.name, iv.name);
             let s = [Series { name: &ov.name, points: pts, color: PALETTE[0], dots: false }];
-            line_chart(&p, &Labels { title: &title, x: &iv.name, y: &ov.name }, &s, Some(iv.range), None, false)?;
+            line_chart(
+                &p,
+                &Labels { title: &title, x: &iv.name, y: &ov.name },
+                &s,
+                Some(iv.range),
+                None,
+                false,
+            )?;
             written.push(p);
         } else {
             let (a, b) = axes;
@@ -92,13 +106,26 @@ pub fn plot_all(
             } else {
                 format!("{}: {} ({})", fis.name, ov.name, held.join(", "))
             };
-            let p = out.join(format!("surface-{}-{}-{}.png", file_safe(&ov.name), file_safe(&va.name), file_safe(&vb.name)));
-            heatmap(&p, &Labels { title: &title, x: &va.name, y: &vb.name }, va.range, vb.range, resolution, &ov.name, |x, yv| {
-                base[ia] = x;
-                base[ib] = yv;
-                fis.evaluate(&base, &mut y)?;
-                Ok(y[o])
-            })?;
+            let p = out.join(format!(
+                "surface-{}-{}-{}.png",
+                file_safe(&ov.name),
+                file_safe(&va.name),
+                file_safe(&vb.name)
+            ));
+            heatmap(
+                &p,
+                &Labels { title: &title, x: &va.name, y: &vb.name },
+                va.range,
+                vb.range,
+                resolution,
+                &ov.name,
+                |x, yv| {
+                    base[ia] = x;
+                    base[ib] = yv;
+                    fis.evaluate(&base, &mut y)?;
+                    Ok(y[o])
+                },
+            )?;
             written.push(p);
         }
     }

@@ -76,8 +76,14 @@ pub fn line_chart(
         vals.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)))
     };
     let (mut xr, mut yr) = (
-        x_range.unwrap_or_else(|| { let (a, b) = ext(|p| p.0); padded(a, b) }),
-        y_range.unwrap_or_else(|| { let (a, b) = ext(|p| p.1); padded(a, b) }),
+        x_range.unwrap_or_else(|| {
+            let (a, b) = ext(|p| p.0);
+            padded(a, b)
+        }),
+        y_range.unwrap_or_else(|| {
+            let (a, b) = ext(|p| p.1);
+            padded(a, b)
+        }),
     );
     let (w, h) = (800u32, 600u32);
     if equal_aspect {
@@ -160,7 +166,13 @@ pub fn heatmap(
         .x_label_area_size(40)
         .y_label_area_size(60)
         .build_cartesian_2d(x_range.0..x_range.1, y_range.0..y_range.1)?;
-    chart.configure_mesh().x_desc(labels.x).y_desc(labels.y).label_style((FONT_FAMILY, 14)).disable_mesh().draw()?;
+    chart
+        .configure_mesh()
+        .x_desc(labels.x)
+        .y_desc(labels.y)
+        .label_style((FONT_FAMILY, 14))
+        .disable_mesh()
+        .draw()?;
     let (dx, dy) = ((x_range.1 - x_range.0) / (n - 1) as f64, (y_range.1 - y_range.0) / (n - 1) as f64);
     chart.draw_series((0..n * n).map(|k| {
         let (i, j) = (k % n, k / n);
@@ -174,7 +186,12 @@ pub fn heatmap(
         .margin_right(10)
         .y_label_area_size(60)
         .build_cartesian_2d(0.0..1.0, lo..hi)?;
-    cb.configure_mesh().disable_x_axis().disable_mesh().y_desc(value_label).label_style((FONT_FAMILY, 12)).draw()?;
+    cb.configure_mesh()
+        .disable_x_axis()
+        .disable_mesh()
+        .y_desc(value_label)
+        .label_style((FONT_FAMILY, 12))
+        .draw()?;
     let m = 200;
     cb.draw_series((0..m).map(|k| {
         let (a, b) = (lo + (hi - lo) * k as f64 / m as f64, lo + (hi - lo) * (k + 1) as f64 / m as f64);

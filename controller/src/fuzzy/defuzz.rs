@@ -195,8 +195,7 @@ fn walk_sampled(
 ) {
     let (lo, hi) = var.range;
     let value = |x: f64| {
-        cons.iter()
-            .fold(0.0, |acc, c| aggregate(agg, acc, implied(&var.terms[c.term].mf, c, imp, x)))
+        cons.iter().fold(0.0, |acc, c| aggregate(agg, acc, implied(&var.terms[c.term].mf, c, imp, x)))
     };
     let h = (hi - lo) / SAMPLED_PANELS as f64;
     let mut x0 = lo;

@@ -25,7 +25,7 @@ use std::path::Path;
 
 use super::membership::MembershipFunction;
 use super::system::{
-    AndMethod, Aggregation, Connective, Defuzzification, Fis, FisSpec, Implication, MAX_INPUTS, MAX_NAME,
+    Aggregation, AndMethod, Connective, Defuzzification, Fis, FisSpec, Implication, MAX_INPUTS, MAX_NAME,
     MAX_OUTPUTS, MAX_RULES, MAX_TERMS, Name, OrMethod, Rule, Term, Variable,
 };
 
@@ -96,8 +96,7 @@ fn name(p: &Parser, line: usize, what: &str, s: &str) -> Result<Name, FisParseEr
     if s.contains('\'') {
         return Err(p.err(line, format!("{what} name '{s}' contains a quote")));
     }
-    Name::try_from(s)
-        .map_err(|_| p.err(line, format!("{what} name '{s}' is longer than {MAX_NAME} bytes")))
+    Name::try_from(s).map_err(|_| p.err(line, format!("{what} name '{s}' is longer than {MAX_NAME} bytes")))
 }
 
 fn number(p: &Parser, line: usize, what: &str, s: &str) -> Result<f64, FisParseError> {
@@ -110,11 +109,10 @@ fn number(p: &Parser, line: usize, what: &str, s: &str) -> Result<f64, FisParseE
 }
 
 fn count(p: &Parser, e: &Entry, max: usize) -> Result<usize, FisParseError> {
-    let n: usize = e
-        .value
-        .trim()
-        .parse()
-        .map_err(|_| p.err(e.line, format!("{} must be a whole number, got {}", e.key, e.value.trim())))?;
+    let n: usize =
+        e.value.trim().parse().map_err(|_| {
+            p.err(e.line, format!("{} must be a whole number, got {}", e.key, e.value.trim()))
+        })?;
     if n > max {
         return Err(p.err(e.line, format!("{}={n} exceeds this engine's limit of {max}", e.key)));
     }
@@ -190,7 +188,8 @@ fn split_sections<'a>(p: &Parser, text: &'a str) -> Result<Vec<Section<'a>>, Fis
 fn reject_unknown(p: &Parser, sec: &Section, known: &[&str]) -> Result<(), FisParseError> {
     for e in &sec.entries {
         let is_mf = e.key.strip_prefix("MF").is_some_and(|n| n.parse::<usize>().is_ok());
-        if !known.contains(&e.key) && !(is_mf && sec.name != "System") {
+        let allowed = known.contains(&e.key) || (is_mf && sec.name != "System");
+        if !allowed {
             return Err(p.err(e.line, format!("unknown key {} in [{}]", e.key, sec.name)));
         }
     }
@@ -259,21 +258,13 @@ fn quoted(s: &str) -> Option<&str> {
     (s.len() >= 2 && s.starts_with('\'') && s.ends_with('\'')).then(|| &s[1..s.len() - 1])
 }
 
-fn term_index(
-    p: &Parser,
-    line: usize,
-    tok: &str,
-    var: &Variable,
-    what: &str,
-) -> Result<i8, FisParseError> {
-    let v: i64 = tok
-        .parse()
-        .map_err(|_| p.err(line, format!("rule: '{tok}' is not a term index (an integer)")))?;
+fn term_index(p: &Parser, line: usize, tok: &str, var: &Variable, what: &str) -> Result<i8, FisParseError> {
+    let v: i64 =
+        tok.parse().map_err(|_| p.err(line, format!("rule: '{tok}' is not a term index (an integer)")))?;
     if v.unsigned_abs() as usize > var.terms.len() {
-        return Err(p.err(
-            line,
-            format!("rule: {what} '{}' has {} terms, no term {v}", var.name, var.terms.len()),
-        ));
+        return Err(
+            p.err(line, format!("rule: {what} '{}' has {} terms, no term {v}", var.name, var.terms.len()))
+        );
     }
     Ok(v as i8)
 }
@@ -281,11 +272,14 @@ fn term_index(
 fn rule(p: &Parser, e: &Entry, ins: &[Variable], outs: &[Variable]) -> Result<Rule, FisParseError> {
     let line = e.line;
     let shape = "a rule looks like '1 2 0, 3 (1) : 1'";
-    let (body, conn) = e.value.rsplit_once(':').ok_or_else(|| p.err(line, format!("rule: no ':' ({shape})")))?;
+    let (body, conn) =
+        e.value.rsplit_once(':').ok_or_else(|| p.err(line, format!("rule: no ':' ({shape})")))?;
     let connective = match conn.trim() {
         "1" => Connective::And,
         "2" => Connective::Or,
-        other => return Err(p.err(line, format!("rule: connective must be 1 (AND) or 2 (OR), got '{other}'"))),
+        other => {
+            return Err(p.err(line, format!("rule: connective must be 1 (AND) or 2 (OR), got '{other}'")));
+        }
     };
     let (terms, weight) =
         body.split_once('(').ok_or_else(|| p.err(line, format!("rule: no '(weight)' ({shape})")))?;
@@ -299,12 +293,19 @@ fn rule(p: &Parser, e: &Entry, ins: &[Variable], outs: &[Variable]) -> Result<Ru
     }
     let (ante, cons) = terms.split_once(',').ok_or_else(|| p.err(line, format!("rule: no ',' ({shape})")))?;
     let ante: Vec<&str> = ante.split_whitespace().collect();
-    let cons: Vec<&str> = cons.split(|c: char| c.is_whitespace() || c == ',').filter(|t| !t.is_empty()).collect();
+    let cons: Vec<&str> =
+        cons.split(|c: char| c.is_whitespace() || c == ',').filter(|t| !t.is_empty()).collect();
     if ante.len() != ins.len() {
-        return Err(p.err(line, format!("rule has {} input indices, the system has {} inputs", ante.len(), ins.len())));
+        return Err(p.err(
+            line,
+            format!("rule has {} input indices, the system has {} inputs", ante.len(), ins.len()),
+        ));
     }
     if cons.len() != outs.len() {
-        return Err(p.err(line, format!("rule has {} output indices, the system has {} outputs", cons.len(), outs.len())));
+        return Err(p.err(
+            line,
+            format!("rule has {} output indices, the system has {} outputs", cons.len(), outs.len()),
+        ));
     }
     let mut antecedent = heapless::Vec::new();
     for (tok, var) in ante.iter().zip(ins) {
@@ -335,8 +336,17 @@ impl Fis {
             &p,
             sys,
             &[
-                "Name", "Type", "Version", "NumInputs", "NumOutputs", "NumRules", "AndMethod",
-                "OrMethod", "ImpMethod", "AggMethod", "DefuzzMethod",
+                "Name",
+                "Type",
+                "Version",
+                "NumInputs",
+                "NumOutputs",
+                "NumRules",
+                "AndMethod",
+                "OrMethod",
+                "ImpMethod",
+                "AggMethod",
+                "DefuzzMethod",
             ],
         )?;
         let ne = sys.get(&p, "Name")?;
@@ -344,7 +354,10 @@ impl Fis {
         let te = sys.get(&p, "Type")?;
         let ty = unquote(&p, te)?;
         if ty != "mamdani" {
-            return Err(p.err(te.line, format!("Type='{ty}' is not supported: this engine runs Mamdani systems only")));
+            return Err(p.err(
+                te.line,
+                format!("Type='{ty}' is not supported: this engine runs Mamdani systems only"),
+            ));
         }
         let ni_e = sys.get(&p, "NumInputs")?;
         let ni = count(&p, ni_e, MAX_INPUTS)?;
@@ -368,8 +381,14 @@ impl Fis {
         for s in &sections {
             let known = s.name == "System"
                 || s.name == "Rules"
-                || s.name.strip_prefix("Input").and_then(|n| n.parse::<usize>().ok()).is_some_and(|k| k >= 1 && k <= ni)
-                || s.name.strip_prefix("Output").and_then(|n| n.parse::<usize>().ok()).is_some_and(|k| k >= 1 && k <= no);
+                || s.name
+                    .strip_prefix("Input")
+                    .and_then(|n| n.parse::<usize>().ok())
+                    .is_some_and(|k| k >= 1 && k <= ni)
+                || s.name
+                    .strip_prefix("Output")
+                    .and_then(|n| n.parse::<usize>().ok())
+                    .is_some_and(|k| k >= 1 && k <= no);
             if !known {
                 return Err(p.err(
                     s.line,
@@ -381,16 +400,18 @@ impl Fis {
         let mut all: Vec<Variable> = Vec::new();
         let mut inputs = heapless::Vec::new();
         for k in 1..=ni {
-            let sec = find(&format!("Input{k}"))
-                .ok_or_else(|| p.err(ni_e.line, format!("NumInputs={ni} but there is no [Input{k}] section")))?;
+            let sec = find(&format!("Input{k}")).ok_or_else(|| {
+                p.err(ni_e.line, format!("NumInputs={ni} but there is no [Input{k}] section"))
+            })?;
             let v = variable(&p, sec, &all)?;
             all.push(v.clone());
             let _ = inputs.push(v);
         }
         let mut outputs = heapless::Vec::new();
         for k in 1..=no {
-            let sec = find(&format!("Output{k}"))
-                .ok_or_else(|| p.err(no_e.line, format!("NumOutputs={no} but there is no [Output{k}] section")))?;
+            let sec = find(&format!("Output{k}")).ok_or_else(|| {
+                p.err(no_e.line, format!("NumOutputs={no} but there is no [Output{k}] section"))
+            })?;
             let v = variable(&p, sec, &all)?;
             all.push(v.clone());
             let _ = outputs.push(v);
@@ -400,14 +421,28 @@ impl Fis {
         if rules_sec.entries.len() != nr {
             return Err(p.err(
                 nr_e.line,
-                format!("NumRules={nr} but [Rules] (line {}) has {} rules", rules_sec.line, rules_sec.entries.len()),
+                format!(
+                    "NumRules={nr} but [Rules] (line {}) has {} rules",
+                    rules_sec.line,
+                    rules_sec.entries.len()
+                ),
             ));
         }
         let mut rules = heapless::Vec::new();
         for e in &rules_sec.entries {
             let _ = rules.push(rule(&p, e, &inputs, &outputs)?);
         }
-        let spec = FisSpec { name: sys_name, and_method, or_method, implication, aggregation, defuzzification, inputs, outputs, rules };
+        let spec = FisSpec {
+            name: sys_name,
+            and_method,
+            or_method,
+            implication,
+            aggregation,
+            defuzzification,
+            inputs,
+            outputs,
+            rules,
+        };
         // The checks above are a superset of compile's; a failure here names the [Rules] line.
         Fis::compile(spec).map_err(|e| p.err(rules_sec.line, e.to_string()))
     }

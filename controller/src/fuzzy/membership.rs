@@ -36,7 +36,9 @@ pub enum MembershipFunction {
 /// Why a membership function's parameters were refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MembershipError {
-    #[error("unknown membership function type '{0}' (known: trimf, trapmf, gaussmf, gauss2mf, gbellmf, sigmf)")]
+    #[error(
+        "unknown membership function type '{0}' (known: trimf, trapmf, gaussmf, gauss2mf, gbellmf, sigmf)"
+    )]
     UnknownType(String),
     #[error("'{kind}' takes {expected} parameters, got {got}")]
     ParameterCount { kind: &'static str, expected: usize, got: usize },
@@ -195,9 +197,7 @@ impl MembershipFunction {
         let mut v = heapless::Vec::new();
         let pts: &[(f64, f64)] = match *self {
             MembershipFunction::Triangle { a, b, c } => &[(a, 0.0), (b, 1.0), (c, 0.0)],
-            MembershipFunction::Trapezoid { a, b, c, d } => {
-                &[(a, 0.0), (b, 1.0), (c, 1.0), (d, 0.0)]
-            }
+            MembershipFunction::Trapezoid { a, b, c, d } => &[(a, 0.0), (b, 1.0), (c, 1.0), (d, 0.0)],
             _ => return None,
         };
         v.extend_from_slice(pts).expect("at most 4 vertices");
@@ -278,10 +278,7 @@ mod tests {
             MembershipFunction::new("trimf", &[0.0, 1.0]),
             Err(MembershipError::ParameterCount { expected: 3, got: 2, .. })
         ));
-        assert!(matches!(
-            MembershipFunction::new("foo", &[0.0]),
-            Err(MembershipError::UnknownType(_))
-        ));
+        assert!(matches!(MembershipFunction::new("foo", &[0.0]), Err(MembershipError::UnknownType(_))));
         assert!(MembershipFunction::new("trapmf", &[0.0, 2.0, 1.0, 3.0]).is_err());
         assert!(MembershipFunction::new("gaussmf", &[0.0, 1.0]).is_err());
         assert!(MembershipFunction::new("gaussmf", &[f64::NAN, 1.0]).is_err());

@@ -320,7 +320,12 @@ impl Fis {
             if rule.consequent.iter().all(|&i| i == 0) {
                 return Err(bad("has no conclusion"));
             }
-            let _ = compiled.push(CompiledRule { literals, len, connective: rule.connective, weight: rule.weight });
+            let _ = compiled.push(CompiledRule {
+                literals,
+                len,
+                connective: rule.connective,
+                weight: rule.weight,
+            });
         }
         let mut consequents = heapless::Vec::new();
         for o in 0..spec.outputs.len() {
@@ -328,7 +333,8 @@ impl Fis {
             for (r, rule) in spec.rules.iter().enumerate() {
                 let idx = rule.consequent[o];
                 if idx != 0 {
-                    let c = CompiledConsequent { rule: r as u16, term: idx.unsigned_abs() - 1, negated: idx < 0 };
+                    let c =
+                        CompiledConsequent { rule: r as u16, term: idx.unsigned_abs() - 1, negated: idx < 0 };
                     let _ = list.push(c);
                 }
             }
@@ -408,7 +414,9 @@ impl Fis {
             let mut acc = degree[lits[0] as usize];
             let rest = lits[1..].iter().map(|&l| degree[l as usize]);
             match (rule.connective, spec.and_method, spec.or_method) {
-                (Connective::And, AndMethod::Min, _) => rest.for_each(|m| acc = if m < acc { m } else { acc }),
+                (Connective::And, AndMethod::Min, _) => {
+                    rest.for_each(|m| acc = if m < acc { m } else { acc })
+                }
                 (Connective::And, AndMethod::Prod, _) => rest.for_each(|m| acc *= m),
                 (Connective::Or, _, OrMethod::Max) => rest.for_each(|m| acc = if m > acc { m } else { acc }),
                 (Connective::Or, _, OrMethod::Probor) => rest.for_each(|m| acc = acc + m - acc * m),
@@ -423,7 +431,8 @@ impl Fis {
                 let w = strength[c.rule as usize];
                 if w > 0.0 {
                     // Capacity equals MAX_RULES and there is at most one per rule.
-                    let _ = consequents.push(Consequent { term: c.term as usize, negated: c.negated, weight: w });
+                    let _ =
+                        consequents.push(Consequent { term: c.term as usize, negated: c.negated, weight: w });
                 }
             }
             match defuzz::defuzzify(

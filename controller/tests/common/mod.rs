@@ -134,7 +134,12 @@ pub fn random_fis_text(r: &mut ChaCha8Rng, imp: &str, agg: &str, smooth_outputs:
         for t in 0..nt {
             let shape = match r.random_range(0..4) {
                 0 => format!("'gaussmf',[{} {}]", r.random_range(0.05..0.5), r.random_range(0.0..1.0)),
-                1 => format!("'gbellmf',[{} {} {}]", r.random_range(0.1..0.5), r.random_range(1.0..3.0), r.random_range(0.0..1.0)),
+                1 => format!(
+                    "'gbellmf',[{} {} {}]",
+                    r.random_range(0.1..0.5),
+                    r.random_range(1.0..3.0),
+                    r.random_range(0.0..1.0)
+                ),
                 _ => pl(r, 0.0, 1.0),
             };
             s += &format!("MF{}='t{}':{shape}\n", t + 1, t + 1);
@@ -152,7 +157,8 @@ pub fn random_fis_text(r: &mut ChaCha8Rng, imp: &str, agg: &str, smooth_outputs:
     }
     s += "\n[Rules]\n";
     for _ in 0..nr {
-        let mut ante: Vec<i64> = terms_in.iter().map(|&nt| r.random_range(-(nt as i64)..=nt as i64)).collect();
+        let mut ante: Vec<i64> =
+            terms_in.iter().map(|&nt| r.random_range(-(nt as i64)..=nt as i64)).collect();
         if ante.iter().all(|&a| a == 0) {
             ante[0] = 1;
         }
