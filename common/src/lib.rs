@@ -1,8 +1,12 @@
-//! Shared vocabulary of the omnifuzz processes: the conventions every crate must agree on.
+//! Shared vocabulary of the omnifuzz processes: the conventions and models every crate
+//! must agree on.
 //!
-//! Today this holds the bearing convention used by the angle fuzzy system and by the
-//! controller that feeds it; the message layouts, service names and scenario types of the
-//! three-process loop will live here too, because they are the interface a foreign process
-//! implements.
+//! The bearing convention, the robot's dynamic model (used by the plant to integrate and
+//! by the controller to invert), the camera model (rendered by the plant, inverted by the
+//! estimator) and the scenario files live here, because they are the interface a foreign
+//! process implements.
 
 pub mod bearing;
+pub mod camera;
+pub mod robot;
+pub mod scenario;

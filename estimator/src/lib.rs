@@ -1,4 +1,9 @@
-//! The estimator: an extended Kalman filter tracking the obstacle.
+//! The estimator: an extended Kalman filter tracking the obstacle from camera pixels.
 //!
-//! Not implemented yet. It will hold the EKF of paper Table 1 on the constant-velocity
-//! model of eq. 8–10, with the pin-hole camera of eq. 11 as its measurement model.
+//! Paper Table 1 on the constant-velocity state of eq. 8, `X = (x, ẋ, y, ẏ)`, with the
+//! model of eq. 9–10 and the pin-hole camera of eq. 11 as `h(X)`. Fixed-size nalgebra
+//! matrices throughout: no heap, and a shape error is a compile error. See [`ekf`].
+
+pub mod ekf;
+
+pub use ekf::{Ekf, ObstacleEstimate, TrackStatus};

@@ -1,0 +1,245 @@
+//! The three-wheeled omnidirectional robot's dynamic model, paper eq. 13–15, shared by the
+//! plant (which integrates it) and the controller (which inverts it, eq. 16).
+//!
+//! **Derivation.** Wheel `i` sits at angle `φ_i` (body frame) at distance `L` from the
+//! centre; its drive direction in the world is `d_i = (−sin(θ+φ_i), cos(θ+φ_i))`. An omni
+//! wheel rolls along `d_i` only, so `r ω_i = d_i·v + L θ̇`. Eq. 13 gives the traction force
+//! `D_i = (k u_i − c ω_i − I_ω ω̇_i) / r`, and Newton–Euler `m a = Σ D_i d_i`,
+//! `I_v θ̈ = L Σ D_i`. With three wheels 120° apart `Σ d_i = 0`, `Σ d_i d_iᵀ = 3/2 I` and
+//! `Σ d_i n_iᵀ = 3/2 J` (`n_i` the radial direction, `J` the 90° rotation), which yields
+//!
+//! ```text
+//! ẍ = (−3c ẋ − 3I_ω θ̇ ẏ + 2kr Σ d_ix u_i) / (3I_ω + 2mr²)
+//! ÿ = (−3c ẏ + 3I_ω θ̇ ẋ + 2kr Σ d_iy u_i) / (3I_ω + 2mr²)
+//! θ̈ = (−3cL² θ̇ + krL Σ u_i) / (3I_ω L² + I_v r²)
+//! ```
+//!
+//! **Against the print.** A(x) of eq. 15 agrees term by term. B(x) does not: we place the
+//! wheels at `φ = 150°, 30°, 270°` (wheel 3 under the robot's centre on the −y_b side,
+//! driving along +x_b), which reproduces the print's third column and second row exactly,
+//! but the print's first row reads `−(√3 sinθ − cosθ)` and `(√3 sinθ − cosθ)` for wheels 1
+//! and 2 where the derivation gives `(√3 sinθ − cosθ)` and `−(√3 sinθ + cosθ)`. At θ = 0 the
+//! printed columns 1 and 2 are exactly opposite, so the three printed drive directions do
+//! not sum to zero and cannot be three wheels 120° apart. We use the derivation.
+//!
+//! ```
+//! use omnifuzz_common::robot::{RobotParams, RobotState};
+//! let p = RobotParams::default();
+//! let s = RobotState { x: 0.0, y: 0.0, theta: 0.3, vx: 0.5, vy: -0.2, omega: 0.1 };
+//! // Feedback linearization (eq. 16) is exact: u = B⁻¹(u* − A x) gives ẋ = u*.
+//! let want = nalgebra::Vector3::new(0.4, -0.3, 0.0);
+//! let u = p.feedback_linearize(&s, &want).unwrap();
+//! let got = p.acceleration(&s, &u);
+//! assert!((got - want).norm() < 1e-12);
+//! ```
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Body-frame angles of the three wheels (see the module doc for why these).
+pub const WHEEL_ANGLES: [f64; 3] =
+    [5.0 * std::f64::consts::PI / 6.0, std::f64::consts::PI / 6.0, 3.0 * std::f64::consts::FRAC_PI_2];
+
+/// Physical parameters. The paper gives none; the defaults describe a small research
+/// robot: 10 kg, 5 cm wheels on a 0.2 m arm.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotParams {
+    /// Robot mass `m`, kg.
+    pub mass_kg: f64,
+    /// Wheel inertia about its shaft `I_ω`, kg·m²: a 0.3 kg, 5 cm solid wheel, ½·m_w·r².
+    pub wheel_inertia: f64,
+    /// Body inertia about the vertical axis `I_v`, kg·m²: a 10 kg disc of radius 0.25 m.
+    pub body_inertia: f64,
+    /// Viscous friction of a wheel `c`, N·m·s/rad: light bearing and gearbox drag.
+    pub wheel_friction: f64,
+    /// Driving gain `k` (torque per unit input): inputs are motor torques in N·m.
+    pub drive_gain: f64,
+    /// Wheel radius `r`, m.
+    pub wheel_radius_m: f64,
+    /// Distance from the centre to each wheel `L`, m.
+    pub wheel_base_m: f64,
+    /// Actuator limit `|u_i| ≤ u_max`, N·m: 20 N of traction per wheel at r = 5 cm.
+    pub torque_limit: f64,
+    /// Footprint radius, for collision checks, m.
+    pub radius_m: f64,
+}
+
+impl Default for RobotParams {
+    fn default() -> Self {
+        RobotParams {
+            mass_kg: 10.0,
+            wheel_inertia: 0.5 * 0.3 * 0.05 * 0.05,
+            body_inertia: 0.5 * 10.0 * 0.25 * 0.25,
+            wheel_friction: 1e-3,
+            drive_gain: 1.0,
+            wheel_radius_m: 0.05,
+            wheel_base_m: 0.2,
+            torque_limit: 1.0,
+            radius_m: 0.25,
+        }
+    }
+}
+
+/// Pose and velocity in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct RobotState {
+    pub x: f64,
+    pub y: f64,
+    pub theta: f64,
+    pub vx: f64,
+    pub vy: f64,
+    pub omega: f64,
+}
+
+impl RobotState {
+    /// The velocity state of eq. 14, `x = [ẋ, ẏ, θ̇]ᵀ`.
+    pub fn velocity(&self) -> Vector3<f64> {
+        Vector3::new(self.vx, self.vy, self.omega)
+    }
+
+    pub fn speed(&self) -> f64 {
+        self.vx.hypot(self.vy)
+    }
+}
+
+/// The wheel inputs `u = [u1, u2, u3]ᵀ`, N·m.
+pub type WheelTorques = Vector3<f64>;
+
+impl RobotParams {
+    fn translational_denominator(&self) -> f64 {
+        3.0 * self.wheel_inertia + 2.0 * self.mass_kg * self.wheel_radius_m.powi(2)
+    }
+
+    fn rotational_denominator(&self) -> f64 {
+        3.0 * self.wheel_inertia * self.wheel_base_m.powi(2) + self.body_inertia * self.wheel_radius_m.powi(2)
+    }
+
+    /// A(x) of eq. 15.
+    pub fn a_matrix(&self, s: &RobotState) -> Matrix3<f64> {
+        let dt = self.translational_denominator();
+        let c = -3.0 * self.wheel_friction / dt;
+        let g = 3.0 * self.wheel_inertia * s.omega / dt;
+        let rot = -3.0 * self.wheel_friction * self.wheel_base_m.powi(2) / self.rotational_denominator();
+        Matrix3::new(c, -g, 0.0, g, c, 0.0, 0.0, 0.0, rot)
+    }
+
+    /// B(x) of eq. 15, from the derivation (see the module doc for how it differs from the print).
+    pub fn b_matrix(&self, s: &RobotState) -> Matrix3<f64> {
+        let kt = 2.0 * self.drive_gain * self.wheel_radius_m / self.translational_denominator();
+        let kr = self.drive_gain * self.wheel_radius_m * self.wheel_base_m / self.rotational_denominator();
+        let mut b = Matrix3::zeros();
+        for (i, phi) in WHEEL_ANGLES.iter().enumerate() {
+            let a = s.theta + phi;
+            b[(0, i)] = -kt * a.sin();
+            b[(1, i)] = kt * a.cos();
+            b[(2, i)] = kr;
+        }
+        b
+    }
+
+    /// `ẋ = A(x)x + B(x)u`, eq. 14: the accelerations `[ẍ, ÿ, θ̈]`.
+    pub fn acceleration(&self, s: &RobotState, u: &WheelTorques) -> Vector3<f64> {
+        self.a_matrix(s) * s.velocity() + self.b_matrix(s) * u
+    }
+
+    /// Input feedback linearization, eq. 16: `u = B(x)⁻¹(u* − A(x)x)`, so that `ẋ = u*`.
+    /// `None` only if B(x) is singular, which it never is for positive parameters.
+    pub fn feedback_linearize(&self, s: &RobotState, desired: &Vector3<f64>) -> Option<WheelTorques> {
+        let b = self.b_matrix(s);
+        b.lu().solve(&(desired - self.a_matrix(s) * s.velocity()))
+    }
+
+    /// Applies the actuator limit by scaling the whole vector, so the commanded
+    /// acceleration keeps its direction (clamping each wheel alone would bend it).
+    pub fn saturate(&self, u: &WheelTorques) -> (WheelTorques, bool) {
+        let peak = u.amax();
+        if peak > self.torque_limit {
+            (u * (self.torque_limit / peak), true)
+        } else {
+            (*u, false)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Newton–Euler written out per wheel, independently of A and B: the traction force
+    /// of each wheel from eq. 13, summed into the body's force and torque.
+    fn newton_euler(p: &RobotParams, s: &RobotState, u: &WheelTorques) -> Vector3<f64> {
+        // Unknown accelerations appear on both sides (through ω̇_i): solve the 3×3 system
+        // M a = f assembled wheel by wheel.
+        let mut m = Matrix3::zeros();
+        let mut f = Vector3::zeros();
+        m[(0, 0)] = p.mass_kg;
+        m[(1, 1)] = p.mass_kg;
+        m[(2, 2)] = p.body_inertia;
+        for (i, phi) in WHEEL_ANGLES.iter().enumerate() {
+            let a = s.theta + phi;
+            let d = nalgebra::Vector2::new(-a.sin(), a.cos());
+            let d_dot = -s.omega * nalgebra::Vector2::new(a.cos(), a.sin());
+            let v = nalgebra::Vector2::new(s.vx, s.vy);
+            let w = (d.dot(&v) + p.wheel_base_m * s.omega) / p.wheel_radius_m;
+            // ω̇_i = (ḋ·v + d·a + L θ̈) / r; D_i = (k u − c ω − I_ω ω̇) / r.
+            let known = (p.drive_gain * u[i] - p.wheel_friction * w
+                - p.wheel_inertia * d_dot.dot(&v) / p.wheel_radius_m)
+                / p.wheel_radius_m;
+            let coef = p.wheel_inertia / p.wheel_radius_m.powi(2);
+            // m a − Σ D_i d_i = 0 and I_v θ̈ − L Σ D_i = 0, with D_i = known − coef (d·a + L θ̈).
+            for row in 0..2 {
+                f[row] += known * d[row];
+                m[(row, 0)] += coef * d[row] * d[0];
+                m[(row, 1)] += coef * d[row] * d[1];
+                m[(row, 2)] += coef * d[row] * p.wheel_base_m;
+            }
+            f[2] += p.wheel_base_m * known;
+            m[(2, 0)] += p.wheel_base_m * coef * d[0];
+            m[(2, 1)] += p.wheel_base_m * coef * d[1];
+            m[(2, 2)] += p.wheel_base_m * coef * p.wheel_base_m;
+        }
+        m.lu().solve(&f).unwrap()
+    }
+
+    #[test]
+    fn model_matches_newton_euler() {
+        let p = RobotParams { wheel_inertia: 0.01, wheel_friction: 0.05, ..Default::default() };
+        for k in 0..50 {
+            let t = k as f64;
+            let s = RobotState {
+                x: 0.0,
+                y: 0.0,
+                theta: 0.37 * t,
+                vx: (0.7 * t).sin(),
+                vy: (1.3 * t).cos(),
+                omega: 0.5 * (0.9 * t).sin(),
+            };
+            let u = Vector3::new((0.3 * t).sin(), (0.5 * t).cos(), 0.2 - 0.01 * t);
+            let a = p.acceleration(&s, &u);
+            let b = newton_euler(&p, &s, &u);
+            assert!((a - b).norm() < 1e-10, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn drive_directions_sum_to_zero_and_third_column_matches_the_print() {
+        let p = RobotParams::default();
+        let s = RobotState { theta: 0.4, ..Default::default() };
+        let b = p.b_matrix(&s);
+        let sum = b.column(0) + b.column(1) + b.column(2);
+        assert!(sum[0].abs() < 1e-12 && sum[1].abs() < 1e-12);
+        let kt = 2.0 * p.drive_gain * p.wheel_radius_m / p.translational_denominator();
+        assert!((b[(0, 2)] - kt * 0.4f64.cos()).abs() < 1e-12);
+        assert!((b[(1, 2)] - kt * 0.4f64.sin()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn saturation_keeps_direction() {
+        let p = RobotParams::default();
+        let (u, hit) = p.saturate(&Vector3::new(3.0, -1.5, 0.5));
+        assert!(hit);
+        assert!((u.amax() - p.torque_limit).abs() < 1e-15);
+        assert!((u[1] / u[0] + 0.5).abs() < 1e-15);
+    }
+}

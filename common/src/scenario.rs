@@ -1,0 +1,324 @@
+//! Scenario files: everything one run needs — start, target, obstacle motion, camera,
+//! filter and controller settings, seed — in TOML, with unknown fields rejected and every
+//! value range-checked (errors name the file and the field).
+//!
+//! ```
+//! use omnifuzz_common::scenario::Scenario;
+//! let s = Scenario::from_toml_str(r#"
+//!     name = "demo"
+//!     seed = 7
+//!     [robot]
+//!     start = [6.0, 10.0]
+//!     [target]
+//!     position = [7.2, 0.8]
+//!     [obstacle.motion]
+//!     kind = "constant-velocity"
+//!     start = [4.0, 5.0]
+//!     velocity = [0.2, 0.0]
+//! "#, "demo.toml").unwrap();
+//! assert_eq!(s.rate_hz, 1000.0);
+//! let err = Scenario::from_toml_str("name = 'x'\nseed = 1\nspeed = 3\n", "bad.toml").unwrap_err();
+//! assert!(err.to_string().contains("bad.toml") && err.to_string().contains("speed"));
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::camera::CameraConfig;
+use crate::robot::RobotParams;
+
+/// A whole run's configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// Seeds every random stream of the run (camera noise, frame drops, obstacle motion).
+    pub seed: u64,
+    /// Loop rate; the plant's integration step is its period. Hz.
+    #[serde(default = "default_rate")]
+    pub rate_hz: f64,
+    /// A run that has neither reached the target nor collided by then is a timeout. s.
+    #[serde(default = "default_timeout")]
+    pub timeout_s: f64,
+    pub robot: RobotConfig,
+    pub target: TargetConfig,
+    pub obstacle: ObstacleConfig,
+    #[serde(default)]
+    pub camera: CameraConfig,
+    #[serde(default)]
+    pub estimator: EstimatorConfig,
+    #[serde(default)]
+    pub controller: ControllerConfig,
+    /// Directory of the scenario file: relative FIS paths are resolved against it.
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+fn default_rate() -> f64 {
+    1000.0
+}
+fn default_timeout() -> f64 {
+    60.0
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    /// Start position, m.
+    pub start: [f64; 2],
+    /// Start heading, rad.
+    #[serde(default)]
+    pub theta: f64,
+    #[serde(default)]
+    pub params: RobotParams,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TargetConfig {
+    /// Target position, m.
+    pub position: [f64; 2],
+    /// "Reached" means within this distance of the target… m.
+    #[serde(default = "default_tolerance")]
+    pub tolerance_m: f64,
+    /// …and slower than this. m/s.
+    #[serde(default = "default_speed_tolerance")]
+    pub speed_tolerance: f64,
+}
+
+fn default_tolerance() -> f64 {
+    0.05
+}
+fn default_speed_tolerance() -> f64 {
+    0.05
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleConfig {
+    /// Obstacle radius, m.
+    #[serde(default = "default_obstacle_radius")]
+    pub radius_m: f64,
+    pub motion: Motion,
+}
+
+fn default_obstacle_radius() -> f64 {
+    0.3
+}
+
+/// How the obstacle truly moves.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Motion {
+    /// Straight line at constant velocity.
+    ConstantVelocity { start: [f64; 2], velocity: [f64; 2] },
+    /// The paper's "moving arm": a circle about `center`.
+    Circular {
+        center: [f64; 2],
+        radius_m: f64,
+        /// rad/s, positive counter-clockwise.
+        angular_speed: f64,
+        /// Start angle, rad.
+        #[serde(default)]
+        phase: f64,
+    },
+    /// The EKF's own model (eq. 9): white acceleration, piecewise constant per step, of
+    /// spectral density `accel_psd` (m²/s³).
+    RandomAcceleration { start: [f64; 2], velocity: [f64; 2], accel_psd: f64 },
+}
+
+/// Extended Kalman filter settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorConfig {
+    /// Acceleration spectral density of the process noise q, m²/s³. Per step the
+    /// acceleration variance is q / t (so velocity diffuses by q per second).
+    pub accel_psd: f64,
+    /// NIS gate: a measurement with yᵀS⁻¹y above this is not fused. Default 13.8 is the
+    /// chi-square 99.9% point for 2 degrees of freedom.
+    pub gate_chi2: f64,
+    /// Prior standard deviation of the velocity at initialization, m/s (the position
+    /// prior comes from the pixel noise at the first measurement).
+    pub init_velocity_sigma: f64,
+    /// Coasting (no fused measurement) for longer than this makes the track "lost", s.
+    pub lost_after_s: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        EstimatorConfig { accel_psd: 0.05, gate_chi2: 13.8, init_velocity_sigma: 1.0, lost_after_s: 1.0 }
+    }
+}
+
+/// Controller settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    /// The force system (paper Table 2); relative to the scenario file.
+    pub force_fis: PathBuf,
+    /// The rotation-angle system (paper Table 3); relative to the scenario file.
+    pub angle_fis: PathBuf,
+    /// Viscous damping the controller adds, N·s/m: u* = F/m − (b/m)·v. The paper's force
+    /// law alone makes the linearized robot a frictionless double integrator that
+    /// overshoots and circles the target; b = 20 gives ~0.7 m/s cruise at full force
+    /// and a near-critically damped stop (F rises ~12 N/m near the target). 0 = the
+    /// paper's law verbatim.
+    pub damping: f64,
+    /// Heading hold: θ̈* = −k_d θ̇ − k_p (θ − θ₀). The paper takes θ̈* = 0, which holds θ
+    /// only while nothing saturates; this restores it after saturation. 1/s², 1/s.
+    pub heading_kp: f64,
+    pub heading_kd: f64,
+    /// Below this speed the bearing reference blends from the direction of motion to the
+    /// direction of the target, so the reference is defined at rest. m/s.
+    pub reference_blend_speed: f64,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        ControllerConfig {
+            force_fis: PathBuf::from("../fis/force.fis"),
+            angle_fis: PathBuf::from("../fis/angle.fis"),
+            damping: 20.0,
+            heading_kp: 4.0,
+            heading_kd: 4.0,
+            reference_blend_speed: 0.05,
+        }
+    }
+}
+
+/// Why a scenario could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("cannot read scenario {path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("{source_name}: {message}")]
+    Syntax { source_name: String, message: String },
+    #[error("{source_name}: field `{field}`: {reason}")]
+    Field { source_name: String, field: String, reason: String },
+}
+
+fn check(ok: bool, field: &str, reason: impl Into<String>) -> Result<(), (String, String)> {
+    if ok { Ok(()) } else { Err((field.to_string(), reason.into())) }
+}
+
+fn finite(v: &[f64], field: &str) -> Result<(), (String, String)> {
+    check(v.iter().all(|x| x.is_finite()), field, "must be finite numbers")
+}
+
+impl Scenario {
+    /// Parses and validates scenario text; `source_name` is what errors call it.
+    pub fn from_toml_str(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
+        let s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Syntax {
+            source_name: source_name.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        s.validate().map_err(|(field, reason)| ScenarioError::Field {
+            source_name: source_name.to_string(),
+            field,
+            reason,
+        })?;
+        Ok(s)
+    }
+
+    /// Reads a scenario file; relative FIS paths then resolve against its directory.
+    pub fn from_file(path: &Path) -> Result<Scenario, ScenarioError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ScenarioError::Io { path: path.display().to_string(), source })?;
+        let mut s = Scenario::from_toml_str(&text, &path.display().to_string())?;
+        s.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        Ok(s)
+    }
+
+    /// A path named in the scenario, resolved against the scenario file's directory.
+    pub fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() { p.to_path_buf() } else { self.base_dir.join(p) }
+    }
+
+    /// The loop period (and integration step), s.
+    pub fn period_s(&self) -> f64 {
+        1.0 / self.rate_hz
+    }
+
+    /// Number of cycles before a timeout.
+    pub fn max_cycles(&self) -> u64 {
+        (self.timeout_s * self.rate_hz).ceil() as u64
+    }
+
+    fn validate(&self) -> Result<(), (String, String)> {
+        check(!self.name.trim().is_empty(), "name", "must not be empty")?;
+        finite(&[self.rate_hz], "rate_hz")?;
+        check((1.0..=100_000.0).contains(&self.rate_hz), "rate_hz", format!("{} is outside [1, 100000] Hz", self.rate_hz))?;
+        finite(&[self.timeout_s], "timeout_s")?;
+        check(self.timeout_s > 0.0 && self.timeout_s <= 86_400.0, "timeout_s", "must be in (0, 86400] s")?;
+        finite(&self.robot.start, "robot.start")?;
+        finite(&[self.robot.theta], "robot.theta")?;
+        let p = &self.robot.params;
+        for (v, f) in [
+            (p.mass_kg, "robot.params.mass_kg"),
+            (p.wheel_inertia, "robot.params.wheel_inertia"),
+            (p.body_inertia, "robot.params.body_inertia"),
+            (p.drive_gain, "robot.params.drive_gain"),
+            (p.wheel_radius_m, "robot.params.wheel_radius_m"),
+            (p.wheel_base_m, "robot.params.wheel_base_m"),
+            (p.torque_limit, "robot.params.torque_limit"),
+            (p.radius_m, "robot.params.radius_m"),
+        ] {
+            finite(&[v], f)?;
+            check(v > 0.0, f, format!("must be positive, got {v}"))?;
+        }
+        finite(&[p.wheel_friction], "robot.params.wheel_friction")?;
+        check(p.wheel_friction >= 0.0, "robot.params.wheel_friction", "must not be negative")?;
+        finite(&self.target.position, "target.position")?;
+        for (v, f) in [(self.target.tolerance_m, "target.tolerance_m"), (self.target.speed_tolerance, "target.speed_tolerance")] {
+            finite(&[v], f)?;
+            check(v > 0.0, f, "must be positive")?;
+        }
+        finite(&[self.obstacle.radius_m], "obstacle.radius_m")?;
+        check(self.obstacle.radius_m > 0.0, "obstacle.radius_m", "must be positive")?;
+        match &self.obstacle.motion {
+            Motion::ConstantVelocity { start, velocity } => {
+                finite(start, "obstacle.motion.start")?;
+                finite(velocity, "obstacle.motion.velocity")?;
+            }
+            Motion::Circular { center, radius_m, angular_speed, phase } => {
+                finite(center, "obstacle.motion.center")?;
+                finite(&[*radius_m, *angular_speed, *phase], "obstacle.motion")?;
+                check(*radius_m > 0.0, "obstacle.motion.radius_m", "must be positive")?;
+            }
+            Motion::RandomAcceleration { start, velocity, accel_psd } => {
+                finite(start, "obstacle.motion.start")?;
+                finite(velocity, "obstacle.motion.velocity")?;
+                finite(&[*accel_psd], "obstacle.motion.accel_psd")?;
+                check(*accel_psd >= 0.0, "obstacle.motion.accel_psd", "must not be negative")?;
+            }
+        }
+        let c = &self.camera;
+        finite(&c.position, "camera.position")?;
+        finite(&c.look_at, "camera.look_at")?;
+        for (v, f) in [(c.fx, "camera.fx"), (c.fy, "camera.fy"), (c.width, "camera.width"), (c.height, "camera.height")] {
+            finite(&[v], f)?;
+            check(v > 0.0, f, "must be positive")?;
+        }
+        finite(&[c.cx, c.cy, c.point_height_m], "camera")?;
+        finite(&[c.pixel_noise_px], "camera.pixel_noise_px")?;
+        check(c.pixel_noise_px > 0.0, "camera.pixel_noise_px", "must be positive (the filter needs R > 0)")?;
+        check((0.0..1.0).contains(&c.drop_rate), "camera.drop_rate", "must be in [0, 1)")?;
+        check(c.position[2] > c.point_height_m, "camera.position", "the camera must be above the tracked point")?;
+        c.model().map_err(|e| ("camera".to_string(), e.to_string()))?;
+        let e = &self.estimator;
+        finite(&[e.accel_psd, e.gate_chi2, e.init_velocity_sigma, e.lost_after_s], "estimator")?;
+        check(e.accel_psd > 0.0, "estimator.accel_psd", "must be positive")?;
+        check(e.gate_chi2 > 0.0, "estimator.gate_chi2", "must be positive")?;
+        check(e.init_velocity_sigma > 0.0, "estimator.init_velocity_sigma", "must be positive")?;
+        check(e.lost_after_s > 0.0, "estimator.lost_after_s", "must be positive")?;
+        let k = &self.controller;
+        finite(&[k.damping, k.heading_kp, k.heading_kd, k.reference_blend_speed], "controller")?;
+        check(k.damping >= 0.0, "controller.damping", "must not be negative")?;
+        check(k.heading_kp >= 0.0 && k.heading_kd >= 0.0, "controller.heading_kp", "gains must not be negative")?;
+        check(k.reference_blend_speed > 0.0, "controller.reference_blend_speed", "must be positive")?;
+        Ok(())
+    }
+}

@@ -1,0 +1,225 @@
+//! The extended Kalman filter of paper Table 1.
+//!
+//! * Predict: `X⁻ = A X`, `P⁻ = A P Aᵀ + B Q Bᵀ` with `A`, `B` of eq. 10 for the sample
+//!   time `t`, and `Q = (q / t) I₂`: white acceleration of spectral density `q`, held
+//!   constant over a step (exactly how the truth moves in the random-acceleration case).
+//! * Update: `H = ∂h/∂X` analytically at `X⁻`; innovation `y = z − h(X⁻)`,
+//!   `S = H P⁻ Hᵀ + R` with `R = σ_px² I₂`; NIS `= yᵀ S⁻¹ y`. A measurement whose NIS
+//!   exceeds the gate is not fused (and is counted). Otherwise `K = P⁻ Hᵀ S⁻¹`,
+//!   `X = X⁻ + K y`, and the covariance takes the Joseph form
+//!   `P = (I − KH) P⁻ (I − KH)ᵀ + K R Kᵀ` (Table 1 prints the short form
+//!   `P⁻ − K H P⁻`, which loses symmetry and definiteness to rounding).
+//! * Initialization: from the first valid frame, the pixel is back-projected onto the
+//!   tracking plane; the position prior is the pixel noise mapped through the inverse
+//!   Jacobian (`J⁻¹ R J⁻ᵀ`), the velocity prior `N(0, σ_v² I)`.
+//! * Status: `Tracking` after a fused frame; `Coasting` while frames are invalid or gated
+//!   out (predict only); `Lost` after coasting longer than `lost_after_s`, upon which the
+//!   next valid frame re-initializes the track.
+//!
+//! ```
+//! use omnifuzz_common::{camera::CameraConfig, scenario::EstimatorConfig};
+//! use omnifuzz_estimator::{Ekf, TrackStatus};
+//! let cam = CameraConfig::default().model().unwrap();
+//! let mut ekf = Ekf::new(cam, EstimatorConfig::default(), 0.001);
+//! let (u, v) = cam.project(5.0, 7.0).unwrap();
+//! let e = ekf.step(Some((u, v)));
+//! assert_eq!(e.status, TrackStatus::Tracking);
+//! assert!((e.state[0] - 5.0).abs() < 1e-9 && (e.state[2] - 7.0).abs() < 1e-9);
+//! ```
+
+use nalgebra::{Matrix2, Matrix2x4, Matrix4, Matrix4x2, SMatrix, Vector2, Vector4};
+use omnifuzz_common::camera::PinholeCamera;
+use omnifuzz_common::scenario::EstimatorConfig;
+
+/// The obstacle state of eq. 8, `(x, ẋ, y, ẏ)`.
+pub type ObstacleState = Vector4<f64>;
+/// Its covariance.
+pub type Covariance = Matrix4<f64>;
+
+/// How much the filter currently knows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum TrackStatus {
+    Uninitialized = 0,
+    Tracking = 1,
+    Coasting = 2,
+    Lost = 3,
+}
+
+impl TrackStatus {
+    pub fn name(self) -> &'static str {
+        match self {
+            TrackStatus::Uninitialized => "uninitialized",
+            TrackStatus::Tracking => "tracking",
+            TrackStatus::Coasting => "coasting",
+            TrackStatus::Lost => "lost",
+        }
+    }
+
+    /// Whether the state means anything (a position to avoid).
+    pub fn has_estimate(self) -> bool {
+        !matches!(self, TrackStatus::Uninitialized)
+    }
+}
+
+/// The filter's output for one frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObstacleEstimate {
+    pub state: ObstacleState,
+    pub covariance: Covariance,
+    /// NIS of this frame's innovation; NaN if there was no measurement to test.
+    pub nis: f64,
+    pub status: TrackStatus,
+    /// This frame's measurement was fused.
+    pub fused: bool,
+    /// This frame's measurement was refused by the gate.
+    pub gated: bool,
+}
+
+/// The extended Kalman filter, with all its state explicit.
+#[derive(Debug, Clone)]
+pub struct Ekf {
+    camera: PinholeCamera,
+    config: EstimatorConfig,
+    a: Matrix4<f64>,
+    bqb: Matrix4<f64>,
+    r: Matrix2<f64>,
+    x: ObstacleState,
+    p: Covariance,
+    status: TrackStatus,
+    coasting_steps: u64,
+    lost_after_steps: u64,
+    gated_total: u64,
+    fused_total: u64,
+}
+
+impl Ekf {
+    /// A filter for frames `dt` seconds apart.
+    pub fn new(camera: PinholeCamera, config: EstimatorConfig, dt: f64) -> Ekf {
+        let a1 = Matrix2::new(1.0, dt, 0.0, 1.0);
+        let mut a = Matrix4::zeros();
+        a.fixed_view_mut::<2, 2>(0, 0).copy_from(&a1);
+        a.fixed_view_mut::<2, 2>(2, 2).copy_from(&a1);
+        let mut b = Matrix4x2::zeros();
+        b[(0, 0)] = 0.5 * dt * dt;
+        b[(1, 0)] = dt;
+        b[(2, 1)] = 0.5 * dt * dt;
+        b[(3, 1)] = dt;
+        let q = Matrix2::identity() * (config.accel_psd / dt);
+        let sigma = camera.config.pixel_noise_px;
+        Ekf {
+            camera,
+            config,
+            a,
+            bqb: b * q * b.transpose(),
+            r: Matrix2::identity() * sigma * sigma,
+            x: ObstacleState::zeros(),
+            p: Covariance::identity(),
+            status: TrackStatus::Uninitialized,
+            coasting_steps: 0,
+            lost_after_steps: (config.lost_after_s / dt).ceil() as u64,
+            gated_total: 0,
+            fused_total: 0,
+        }
+    }
+
+    /// Forgets the track (a new epoch or a gap in frames).
+    pub fn reset(&mut self) {
+        self.status = TrackStatus::Uninitialized;
+        self.coasting_steps = 0;
+    }
+
+    pub fn status(&self) -> TrackStatus {
+        self.status
+    }
+
+    /// Measurements refused by the gate so far.
+    pub fn gated_total(&self) -> u64 {
+        self.gated_total
+    }
+
+    /// Measurements fused so far.
+    pub fn fused_total(&self) -> u64 {
+        self.fused_total
+    }
+
+    fn initialize(&mut self, u: f64, v: f64) -> bool {
+        let Some((x, y)) = self.camera.back_project(u, v) else { return false };
+        let Some(h) = self.camera.jacobian(x, y) else { return false };
+        let j = Matrix2::new(h[(0, 0)], h[(0, 2)], h[(1, 0)], h[(1, 2)]);
+        let Some(ji) = j.try_inverse() else { return false };
+        let pos = ji * self.r * ji.transpose();
+        let sv = self.config.init_velocity_sigma.powi(2);
+        self.x = ObstacleState::new(x, 0.0, y, 0.0);
+        self.p = Covariance::zeros();
+        self.p[(0, 0)] = pos[(0, 0)];
+        self.p[(0, 2)] = pos[(0, 1)];
+        self.p[(2, 0)] = pos[(1, 0)];
+        self.p[(2, 2)] = pos[(1, 1)];
+        self.p[(1, 1)] = sv;
+        self.p[(3, 3)] = sv;
+        self.status = TrackStatus::Tracking;
+        self.coasting_steps = 0;
+        true
+    }
+
+    fn output(&self, nis: f64, fused: bool, gated: bool) -> ObstacleEstimate {
+        ObstacleEstimate { state: self.x, covariance: self.p, nis, status: self.status, fused, gated }
+    }
+
+    /// One frame: predict, then fuse `z = (u, v)` if there is one and it passes the gate.
+    pub fn step(&mut self, z: Option<(f64, f64)>) -> ObstacleEstimate {
+        let z = z.filter(|(u, v)| u.is_finite() && v.is_finite());
+        if matches!(self.status, TrackStatus::Uninitialized | TrackStatus::Lost) {
+            if let Some((u, v)) = z
+                && self.initialize(u, v)
+            {
+                self.fused_total += 1;
+                return self.output(f64::NAN, true, false);
+            }
+            return self.output(f64::NAN, false, false);
+        }
+        self.x = self.a * self.x;
+        let p = self.a * self.p * self.a.transpose() + self.bqb;
+        self.p = 0.5 * (p + p.transpose());
+
+        let mut nis = f64::NAN;
+        let mut fused = false;
+        let mut gated = false;
+        if let Some((u, v)) = z
+            && let (Some(h), Some((pu, pv))) =
+                (self.camera.jacobian(self.x[0], self.x[2]), self.camera.project(self.x[0], self.x[2]))
+        {
+            let y = Vector2::new(u - pu, v - pv);
+            let s = h * self.p * h.transpose() + self.r;
+            if let Some(si) = s.try_inverse() {
+                nis = (y.transpose() * si * y)[(0, 0)];
+                if nis <= self.config.gate_chi2 {
+                    self.update(&h, &si, &y);
+                    fused = true;
+                } else {
+                    gated = true;
+                    self.gated_total += 1;
+                }
+            }
+        }
+        if fused {
+            self.fused_total += 1;
+            self.status = TrackStatus::Tracking;
+            self.coasting_steps = 0;
+        } else {
+            self.coasting_steps += 1;
+            self.status =
+                if self.coasting_steps > self.lost_after_steps { TrackStatus::Lost } else { TrackStatus::Coasting };
+        }
+        self.output(nis, fused, gated)
+    }
+
+    fn update(&mut self, h: &Matrix2x4<f64>, s_inv: &Matrix2<f64>, y: &Vector2<f64>) {
+        let k: SMatrix<f64, 4, 2> = self.p * h.transpose() * s_inv;
+        self.x += k * y;
+        let ikh = Matrix4::identity() - k * h;
+        let p = ikh * self.p * ikh.transpose() + k * self.r * k.transpose();
+        self.p = 0.5 * (p + p.transpose());
+    }
+}

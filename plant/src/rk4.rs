@@ -1,0 +1,58 @@
+//! Fixed-step classical Runge–Kutta for the robot, with the wheel torques held constant
+//! over the step (zero-order hold, as a digital controller applies them).
+
+use omnifuzz_common::robot::{RobotParams, RobotState, WheelTorques};
+
+type S = [f64; 6];
+
+fn deriv(p: &RobotParams, s: &S, u: &WheelTorques) -> S {
+    let st = RobotState { x: s[0], y: s[1], theta: s[2], vx: s[3], vy: s[4], omega: s[5] };
+    let a = p.acceleration(&st, u);
+    [s[3], s[4], s[5], a[0], a[1], a[2]]
+}
+
+fn axpy(s: &S, h: f64, k: &S) -> S {
+    std::array::from_fn(|i| s[i] + h * k[i])
+}
+
+/// One RK4 step of length `h`.
+pub fn step(p: &RobotParams, st: &RobotState, u: &WheelTorques, h: f64) -> RobotState {
+    let s = [st.x, st.y, st.theta, st.vx, st.vy, st.omega];
+    let k1 = deriv(p, &s, u);
+    let k2 = deriv(p, &axpy(&s, h / 2.0, &k1), u);
+    let k3 = deriv(p, &axpy(&s, h / 2.0, &k2), u);
+    let k4 = deriv(p, &axpy(&s, h, &k3), u);
+    let n: S = std::array::from_fn(|i| s[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+    RobotState { x: n[0], y: n[1], theta: n[2], vx: n[3], vy: n[4], omega: n[5] }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    fn run(h: f64, t_end: f64) -> RobotState {
+        // Friction and a spinning body couple the axes (A(x) depends on θ̇), so the
+        // trajectory is genuinely non-linear.
+        let p = RobotParams { wheel_friction: 0.02, ..Default::default() };
+        let u = Vector3::new(0.3, -0.1, 0.25);
+        let mut s = RobotState { vx: 0.5, omega: 1.0, ..Default::default() };
+        let n = (t_end / h).round() as usize;
+        for _ in 0..n {
+            s = step(&p, &s, &u, h);
+        }
+        s
+    }
+
+    #[test]
+    fn halving_the_step_cuts_the_error_sixteen_fold() {
+        let reference = run(1e-4, 2.0);
+        let err = |h| {
+            let s = run(h, 2.0);
+            ((s.x - reference.x).powi(2) + (s.y - reference.y).powi(2) + (s.theta - reference.theta).powi(2)).sqrt()
+        };
+        let (e1, e2) = (err(0.04), err(0.02));
+        let ratio = e1 / e2;
+        assert!((12.0..20.0).contains(&ratio), "error ratio {ratio} ({e1} / {e2})");
+    }
+}
