@@ -19,6 +19,47 @@ pub enum Command {
     /// Inspect, evaluate and plot Mamdani fuzzy systems stored as MATLAB .fis files.
     #[command(subcommand)]
     Fis(FisCommand),
+    /// Run a scenario in one process (plant → estimator → controller, cycle by cycle) and
+    /// write summary.json, trajectory.csv, measurements.csv and the paper's figures.
+    Sim(SimArgs),
+    /// Extended Kalman filter tools.
+    #[command(subcommand)]
+    Ekf(EkfCommand),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct SimArgs {
+    /// A scenario name (case-a, case-b, case-c: files under scenarios/) or a TOML path.
+    #[arg(long, default_value = "case-a")]
+    pub scenario: String,
+    /// Override the scenario's seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Output directory [default: runs/<scenario>].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Use this angle FIS instead of the scenario's (e.g. fis/angle-paper.fis).
+    #[arg(long)]
+    pub angle_fis: Option<PathBuf>,
+    /// Skip the PNG plots.
+    #[arg(long)]
+    pub no_plots: bool,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum EkfCommand {
+    /// Run the estimator on a measurement CSV (t,u,v,valid — as `sim` writes it) with a
+    /// scenario's camera and filter settings; write the estimates as CSV.
+    Replay {
+        /// Scenario name or path (its camera, filter settings and rate are used).
+        #[arg(long)]
+        scenario: String,
+        /// The measurements.
+        measurements: PathBuf,
+        /// Output CSV [default: stdout].
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -60,9 +101,77 @@ pub enum FisCommand {
     },
 }
 
+/// Loads a scenario by name or path, with an optional seed override.
+pub fn load_scenario(name: &str, seed: Option<u64>) -> anyhow::Result<omnifuzz_common::scenario::Scenario> {
+    let path = crate::sim::locate(name)?;
+    let mut s = omnifuzz_common::scenario::Scenario::from_file(&path)?;
+    if let Some(seed) = seed {
+        s.seed = seed;
+    }
+    Ok(s)
+}
+
+fn sim(a: SimArgs) -> anyhow::Result<()> {
+    let mut s = load_scenario(&a.scenario, a.seed)?;
+    if let Some(f) = a.angle_fis {
+        s.controller.angle_fis = std::env::current_dir()?.join(f);
+    }
+    let out = a.out.unwrap_or_else(|| PathBuf::from("runs").join(&s.name));
+    std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("cannot create {}: {e}", out.display()))?;
+    let timeout = s.timeout_s;
+    let started = std::time::Instant::now();
+    let run = crate::sim::run(&s, |t| {
+        if t > 0.0 && (t as u64) % 10 == 0 {
+            eprintln!("  simulated {t:.0} s of at most {timeout:.0} s");
+        }
+    })?;
+    let wall = started.elapsed().as_secs_f64();
+    let summary = run.summary();
+    crate::output::write_trajectory(&run, &out.join("trajectory.csv"))?;
+    crate::output::write_measurements(&run, &out.join("measurements.csv"))?;
+    crate::output::write_summary(&summary, &out.join("summary.json"))?;
+    let plots = if a.no_plots { Vec::new() } else { crate::plot::run::plot_run(&run, &out)? };
+    println!("{}: {}", s.name, summary.outcome.name());
+    match summary.time_to_goal_s {
+        Some(t) => println!("  time to goal      {t:.3} s"),
+        None => println!("  ran for           {:.3} s", summary.duration_s),
+    }
+    println!("  min clearance     {:.3} m (t = {:.2} s)", summary.min_clearance_m, summary.min_clearance_t_s);
+    println!("  path length       {:.3} m", summary.path_length_m);
+    println!(
+        "  EKF position RMSE {:.4} m, mean NIS {:.3}, gated {}",
+        summary.ekf_rmse_m, summary.ekf_nis_mean, summary.ekf_gated
+    );
+    println!(
+        "  cycles            {} ({:.0} cycles/s of wall time)",
+        summary.cycles,
+        summary.cycles as f64 / wall.max(1e-9)
+    );
+    println!(
+        "  wrote {} (summary.json, trajectory.csv, measurements.csv, {} plots)",
+        out.display(),
+        plots.len()
+    );
+    Ok(())
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Sim(a) => sim(a),
+        Command::Ekf(EkfCommand::Replay { scenario, measurements, out }) => {
+            let s = load_scenario(&scenario, None)?;
+            let rows = match out {
+                Some(p) => {
+                    let f = std::fs::File::create(&p)
+                        .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", p.display()))?;
+                    crate::replay::replay(&s, &measurements, &mut std::io::BufWriter::new(f))?
+                }
+                None => crate::replay::replay(&s, &measurements, &mut std::io::stdout().lock())?,
+            };
+            eprintln!("replayed {rows} frames");
+            Ok(())
+        }
         Command::Fis(FisCommand::Eval { file }) => {
             let stdin = std::io::stdin();
             let stdout = std::io::stdout();

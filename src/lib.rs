@@ -5,7 +5,10 @@
 
 pub mod cli;
 pub mod fis_cmd;
+pub mod output;
 pub mod plot;
+pub mod replay;
+pub mod sim;
 
 /// Logs go to stderr, filtered by `RUST_LOG` (default `info`), so stdout stays machine
 /// readable for commands like `fis eval`.

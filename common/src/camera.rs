@@ -147,7 +147,8 @@ impl PinholeCamera {
     /// The point of the tracking plane seen at pixel `(u, v)` (ray–plane intersection);
     /// `None` if that ray never reaches the plane in front of the camera.
     pub fn back_project(&self, u: f64, v: f64) -> Option<(f64, f64)> {
-        let ray_cam = Vector3::new((u - self.config.cx) / self.config.fx, (v - self.config.cy) / self.config.fy, 1.0);
+        let ray_cam =
+            Vector3::new((u - self.config.cx) / self.config.fx, (v - self.config.cy) / self.config.fy, 1.0);
         let ray = self.rotation.transpose() * ray_cam;
         if ray.z.abs() < 1e-12 {
             return None;
@@ -181,7 +182,8 @@ mod tests {
             let (um, vm) = cam.project(x - e, y).unwrap();
             let (uq, vq) = cam.project(x, y + e).unwrap();
             let (un, vn) = cam.project(x, y - e).unwrap();
-            let fd = [(up - um) / (2.0 * e), (vp - vm) / (2.0 * e), (uq - un) / (2.0 * e), (vq - vn) / (2.0 * e)];
+            let fd =
+                [(up - um) / (2.0 * e), (vp - vm) / (2.0 * e), (uq - un) / (2.0 * e), (vq - vn) / (2.0 * e)];
             let an = [h[(0, 0)], h[(1, 0)], h[(0, 2)], h[(1, 2)]];
             for (a, f) in an.iter().zip(fd) {
                 // Relative to the entry's scale (hundreds of px/m).

@@ -154,11 +154,7 @@ impl RobotParams {
     /// acceleration keeps its direction (clamping each wheel alone would bend it).
     pub fn saturate(&self, u: &WheelTorques) -> (WheelTorques, bool) {
         let peak = u.amax();
-        if peak > self.torque_limit {
-            (u * (self.torque_limit / peak), true)
-        } else {
-            (*u, false)
-        }
+        if peak > self.torque_limit { (u * (self.torque_limit / peak), true) } else { (*u, false) }
     }
 }
 
@@ -183,7 +179,8 @@ mod tests {
             let v = nalgebra::Vector2::new(s.vx, s.vy);
             let w = (d.dot(&v) + p.wheel_base_m * s.omega) / p.wheel_radius_m;
             // ω̇_i = (ḋ·v + d·a + L θ̈) / r; D_i = (k u − c ω − I_ω ω̇) / r.
-            let known = (p.drive_gain * u[i] - p.wheel_friction * w
+            let known = (p.drive_gain * u[i]
+                - p.wheel_friction * w
                 - p.wheel_inertia * d_dot.dot(&v) / p.wheel_radius_m)
                 / p.wheel_radius_m;
             let coef = p.wheel_inertia / p.wheel_radius_m.powi(2);

@@ -174,6 +174,9 @@ pub struct ControllerConfig {
     /// Below this speed the bearing reference blends from the direction of motion to the
     /// direction of the target, so the reference is defined at rest. m/s.
     pub reference_blend_speed: f64,
+    /// The angle system sees the obstacle where it will be at the closest approach, at
+    /// most this far ahead (0 = where it is now, as the paper's inputs read literally). s.
+    pub lookahead_s: f64,
 }
 
 impl Default for ControllerConfig {
@@ -185,6 +188,7 @@ impl Default for ControllerConfig {
             heading_kp: 4.0,
             heading_kd: 4.0,
             reference_blend_speed: 0.05,
+            lookahead_s: 2.0,
         }
     }
 }
@@ -250,7 +254,11 @@ impl Scenario {
     fn validate(&self) -> Result<(), (String, String)> {
         check(!self.name.trim().is_empty(), "name", "must not be empty")?;
         finite(&[self.rate_hz], "rate_hz")?;
-        check((1.0..=100_000.0).contains(&self.rate_hz), "rate_hz", format!("{} is outside [1, 100000] Hz", self.rate_hz))?;
+        check(
+            (1.0..=100_000.0).contains(&self.rate_hz),
+            "rate_hz",
+            format!("{} is outside [1, 100000] Hz", self.rate_hz),
+        )?;
         finite(&[self.timeout_s], "timeout_s")?;
         check(self.timeout_s > 0.0 && self.timeout_s <= 86_400.0, "timeout_s", "must be in (0, 86400] s")?;
         finite(&self.robot.start, "robot.start")?;
@@ -272,7 +280,10 @@ impl Scenario {
         finite(&[p.wheel_friction], "robot.params.wheel_friction")?;
         check(p.wheel_friction >= 0.0, "robot.params.wheel_friction", "must not be negative")?;
         finite(&self.target.position, "target.position")?;
-        for (v, f) in [(self.target.tolerance_m, "target.tolerance_m"), (self.target.speed_tolerance, "target.speed_tolerance")] {
+        for (v, f) in [
+            (self.target.tolerance_m, "target.tolerance_m"),
+            (self.target.speed_tolerance, "target.speed_tolerance"),
+        ] {
             finite(&[v], f)?;
             check(v > 0.0, f, "must be positive")?;
         }
@@ -298,7 +309,9 @@ impl Scenario {
         let c = &self.camera;
         finite(&c.position, "camera.position")?;
         finite(&c.look_at, "camera.look_at")?;
-        for (v, f) in [(c.fx, "camera.fx"), (c.fy, "camera.fy"), (c.width, "camera.width"), (c.height, "camera.height")] {
+        for (v, f) in
+            [(c.fx, "camera.fx"), (c.fy, "camera.fy"), (c.width, "camera.width"), (c.height, "camera.height")]
+        {
             finite(&[v], f)?;
             check(v > 0.0, f, "must be positive")?;
         }
@@ -306,7 +319,11 @@ impl Scenario {
         finite(&[c.pixel_noise_px], "camera.pixel_noise_px")?;
         check(c.pixel_noise_px > 0.0, "camera.pixel_noise_px", "must be positive (the filter needs R > 0)")?;
         check((0.0..1.0).contains(&c.drop_rate), "camera.drop_rate", "must be in [0, 1)")?;
-        check(c.position[2] > c.point_height_m, "camera.position", "the camera must be above the tracked point")?;
+        check(
+            c.position[2] > c.point_height_m,
+            "camera.position",
+            "the camera must be above the tracked point",
+        )?;
         c.model().map_err(|e| ("camera".to_string(), e.to_string()))?;
         let e = &self.estimator;
         finite(&[e.accel_psd, e.gate_chi2, e.init_velocity_sigma, e.lost_after_s], "estimator")?;
@@ -315,9 +332,17 @@ impl Scenario {
         check(e.init_velocity_sigma > 0.0, "estimator.init_velocity_sigma", "must be positive")?;
         check(e.lost_after_s > 0.0, "estimator.lost_after_s", "must be positive")?;
         let k = &self.controller;
-        finite(&[k.damping, k.heading_kp, k.heading_kd, k.reference_blend_speed], "controller")?;
+        finite(
+            &[k.damping, k.heading_kp, k.heading_kd, k.reference_blend_speed, k.lookahead_s],
+            "controller",
+        )?;
+        check((0.0..=60.0).contains(&k.lookahead_s), "controller.lookahead_s", "must be in [0, 60] s")?;
         check(k.damping >= 0.0, "controller.damping", "must not be negative")?;
-        check(k.heading_kp >= 0.0 && k.heading_kd >= 0.0, "controller.heading_kp", "gains must not be negative")?;
+        check(
+            k.heading_kp >= 0.0 && k.heading_kd >= 0.0,
+            "controller.heading_kp",
+            "gains must not be negative",
+        )?;
         check(k.reference_blend_speed > 0.0, "controller.reference_blend_speed", "must be positive")?;
         Ok(())
     }

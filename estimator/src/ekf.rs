@@ -209,8 +209,11 @@ impl Ekf {
             self.coasting_steps = 0;
         } else {
             self.coasting_steps += 1;
-            self.status =
-                if self.coasting_steps > self.lost_after_steps { TrackStatus::Lost } else { TrackStatus::Coasting };
+            self.status = if self.coasting_steps > self.lost_after_steps {
+                TrackStatus::Lost
+            } else {
+                TrackStatus::Coasting
+            };
         }
         self.output(nis, fused, gated)
     }

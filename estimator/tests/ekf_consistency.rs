@@ -20,7 +20,11 @@ fn setup(seed: u64, psd: f64) -> (Ekf, Obstacle, omnifuzz_common::camera::Pinhol
     (Ekf::new(cam, cfg, DT), obstacle, cam, ChaCha8Rng::seed_from_u64(seed + 1000))
 }
 
-fn measure(cam: &omnifuzz_common::camera::PinholeCamera, o: &omnifuzz_plant::ObstacleState, r: &mut ChaCha8Rng) -> Option<(f64, f64)> {
+fn measure(
+    cam: &omnifuzz_common::camera::PinholeCamera,
+    o: &omnifuzz_plant::ObstacleState,
+    r: &mut ChaCha8Rng,
+) -> Option<(f64, f64)> {
     let (u, v) = cam.project(o.x, o.y)?;
     let s = cam.config.pixel_noise_px;
     let nu: f64 = StandardNormal.sample(r);
@@ -101,4 +105,3 @@ fn an_outlier_is_gated_and_coasting_turns_into_lost_then_reinitializes() {
     assert_eq!(e.status, TrackStatus::Tracking);
     assert!(e.fused);
 }
-

@@ -85,7 +85,12 @@ impl Plant {
     pub fn new(s: &Scenario) -> Result<Plant, CameraError> {
         Ok(Plant {
             params: s.robot.params,
-            robot: RobotState { x: s.robot.start[0], y: s.robot.start[1], theta: s.robot.theta, ..Default::default() },
+            robot: RobotState {
+                x: s.robot.start[0],
+                y: s.robot.start[1],
+                theta: s.robot.theta,
+                ..Default::default()
+            },
             obstacle: Obstacle::new(&s.obstacle.motion, s.period_s(), stream(s.seed, STREAM_OBSTACLE)),
             camera: s.camera.model()?,
             period: s.period_s(),

@@ -25,7 +25,8 @@ pub struct Obstacle {
 
 impl Obstacle {
     pub fn new(motion: &Motion, period: f64, rng: ChaCha8Rng) -> Obstacle {
-        let mut o = Obstacle { motion: motion.clone(), period, step: 0, state: ObstacleState::default(), rng };
+        let mut o =
+            Obstacle { motion: motion.clone(), period, step: 0, state: ObstacleState::default(), rng };
         o.state = match *motion {
             Motion::RandomAcceleration { start, velocity, .. } => {
                 ObstacleState { x: start[0], y: start[1], vx: velocity[0], vy: velocity[1] }

@@ -49,7 +49,8 @@ mod tests {
         let reference = run(1e-4, 2.0);
         let err = |h| {
             let s = run(h, 2.0);
-            ((s.x - reference.x).powi(2) + (s.y - reference.y).powi(2) + (s.theta - reference.theta).powi(2)).sqrt()
+            ((s.x - reference.x).powi(2) + (s.y - reference.y).powi(2) + (s.theta - reference.theta).powi(2))
+                .sqrt()
         };
         let (e1, e2) = (err(0.04), err(0.02));
         let ratio = e1 / e2;

@@ -5,6 +5,7 @@
 //! checkout builds and plots with nothing but cargo.
 
 pub mod fis;
+pub mod run;
 
 use std::path::Path;
 use std::sync::Once;
@@ -112,9 +113,10 @@ pub fn line_chart(
     for s in series {
         let color = s.color;
         let pts = s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite());
+        let dot = if s.points.len() < 10 { 5 } else { 1 };
         if s.dots {
             chart
-                .draw_series(pts.map(|p| Circle::new(p, 1, color.filled())))?
+                .draw_series(pts.map(|p| Circle::new(p, dot, color.filled())))?
                 .label(s.name)
                 .legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled()));
         } else {

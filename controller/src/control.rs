@@ -1,0 +1,173 @@
+//! The controller step: from robot state, obstacle estimate and target to wheel torques.
+//!
+//! 1. **Reference direction** ψ: the direction of motion, blended towards the direction
+//!    of the target at low speed so it is defined at rest:
+//!    `ψ = atan2(v + v_b·t̂)` with `t̂` the unit vector to the target and `v_b` the blend
+//!    speed. The paper leaves open what α is measured from; measuring it from the motion
+//!    makes θ2 meaningful (a target "left up" is ahead-left of where the robot goes) and α a
+//!    true steering command.
+//! 2. **Inputs** (section 4): `R2` = distance to the target; `θ1`, `θ2` = bearings of the
+//!    obstacle estimate and the target relative to ψ (convention of
+//!    `omnifuzz_common::bearing`); `R12` = distance to the obstacle minus `R2`. Without an
+//!    estimate the obstacle is taken as far behind (`θ1 = π`, `R12` = +∞, clamped to FA).
+//!    The obstacle's position is taken where it will be *at the closest approach* (within
+//!    `lookahead_s`), extrapolating both the robot and the estimate at their current
+//!    velocities: the paper's robot "considering the current and previous coordinates of
+//!    obstacle, will be able to detect the direction of obstacle's motion", and an obstacle
+//!    closing in from the side is only dangerous where it is going. `lookahead_s = 0` uses
+//!    the current position.
+//! 3. `F = force_fis(R2)`, `α = angle_fis(θ1, θ2, R12)`; eq. 17 with the angle measured
+//!    from ψ: `F_x = F cos(ψ+α)`, `F_y = F sin(ψ+α)`.
+//! 4. `u* = (F_x/m − (b/m)ẋ, F_y/m − (b/m)ẏ, −k_d θ̇ − k_p(θ−θ₀))`: the damping `b` and the
+//!    heading hold are our additions (see `ControllerConfig`); `b = 0`, `k = 0` is the
+//!    paper's law.
+//! 5. `u = B(x)⁻¹(u* − A(x)x)` (eq. 16), then the actuator limit, applied by scaling.
+
+use std::path::PathBuf;
+
+use nalgebra::Vector3;
+use omnifuzz_common::bearing::{bearing_from, wrap_angle};
+use omnifuzz_common::robot::{RobotParams, RobotState, WheelTorques};
+use omnifuzz_common::scenario::{ControllerConfig, Scenario};
+
+use crate::fuzzy::{Fis, FisLoadError};
+
+/// The fuzzy systems' inputs of one step (logged with every cycle).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FuzzyInputs {
+    pub r2: f64,
+    pub theta1: f64,
+    pub theta2: f64,
+    pub r12: f64,
+    /// The reference direction ψ the bearings are measured from, rad (world frame).
+    pub reference: f64,
+}
+
+/// Everything one controller step decided.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlOutput {
+    pub inputs: FuzzyInputs,
+    pub force: f64,
+    pub alpha: f64,
+    pub desired_accel: Vector3<f64>,
+    pub torques: WheelTorques,
+    pub saturated: bool,
+    /// A fuzzy system fired no rule and answered its range midpoint.
+    pub fis_defaulted: bool,
+}
+
+/// Why a controller could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum ControllerError {
+    #[error(transparent)]
+    Fis(#[from] FisLoadError),
+    #[error("{path}: the {role} system needs {inputs} input(s) and 1 output, it has {got_in} and {got_out}")]
+    Shape { path: PathBuf, role: &'static str, inputs: usize, got_in: usize, got_out: usize },
+}
+
+/// The controller, with the two fuzzy systems loaded.
+#[derive(Debug, Clone)]
+pub struct Controller {
+    force_fis: Fis,
+    angle_fis: Fis,
+    params: RobotParams,
+    config: ControllerConfig,
+    target: [f64; 2],
+    heading: f64,
+}
+
+fn load(path: PathBuf, role: &'static str, inputs: usize) -> Result<Fis, ControllerError> {
+    let fis = Fis::from_file(&path)?;
+    if fis.num_inputs() != inputs || fis.num_outputs() != 1 {
+        return Err(ControllerError::Shape {
+            path,
+            role,
+            inputs,
+            got_in: fis.num_inputs(),
+            got_out: fis.num_outputs(),
+        });
+    }
+    Ok(fis)
+}
+
+impl Controller {
+    /// Loads the scenario's FIS files (relative to the scenario file).
+    pub fn new(s: &Scenario) -> Result<Controller, ControllerError> {
+        let force_fis = load(s.resolve(&s.controller.force_fis), "force", 1)?;
+        let angle_fis = load(s.resolve(&s.controller.angle_fis), "angle", 3)?;
+        Ok(Controller::with_systems(s, force_fis, angle_fis))
+    }
+
+    /// A controller with systems already loaded.
+    pub fn with_systems(s: &Scenario, force_fis: Fis, angle_fis: Fis) -> Controller {
+        Controller {
+            force_fis,
+            angle_fis,
+            params: s.robot.params,
+            config: s.controller.clone(),
+            target: s.target.position,
+            heading: s.robot.theta,
+        }
+    }
+
+    /// The section-4 inputs for a robot state and an obstacle position (if known).
+    pub fn fuzzy_inputs(&self, robot: &RobotState, obstacle: Option<[f64; 4]>) -> FuzzyInputs {
+        let (dx, dy) = (self.target[0] - robot.x, self.target[1] - robot.y);
+        let r2 = dx.hypot(dy);
+        let (tx, ty) = if r2 > 1e-12 { (dx / r2, dy / r2) } else { (0.0, 0.0) };
+        let vb = self.config.reference_blend_speed;
+        let (rx, ry) = (robot.vx + vb * tx, robot.vy + vb * ty);
+        let reference = if rx == 0.0 && ry == 0.0 { robot.theta } else { ry.atan2(rx) };
+        let theta2 = if r2 > 1e-12 {
+            bearing_from(reference, (robot.x, robot.y), (self.target[0], self.target[1]))
+        } else {
+            0.0
+        };
+        let (theta1, r12) = match obstacle {
+            Some([ox, oy, ovx, ovy]) => {
+                let (px, py) = (ox - robot.x, oy - robot.y);
+                let (wx, wy) = (ovx - robot.vx, ovy - robot.vy);
+                let w2 = wx * wx + wy * wy;
+                let t = if w2 > 1e-12 {
+                    (-(px * wx + py * wy) / w2).clamp(0.0, self.config.lookahead_s)
+                } else {
+                    0.0
+                };
+                let (qx, qy) = (px + wx * t, py + wy * t);
+                (bearing_from(reference, (0.0, 0.0), (qx, qy)), qx.hypot(qy) - r2)
+            }
+            None => (std::f64::consts::PI, f64::MAX),
+        };
+        FuzzyInputs { r2, theta1, theta2, r12, reference }
+    }
+
+    /// One control step.
+    /// `obstacle` is the estimate `[x, y, ẋ, ẏ]`, if there is one.
+    pub fn step(&self, robot: &RobotState, obstacle: Option<[f64; 4]>) -> ControlOutput {
+        let inputs = self.fuzzy_inputs(robot, obstacle);
+        let mut f = [0.0];
+        let mut a = [0.0];
+        // Inputs are finite by construction and the shapes were checked at load, so the
+        // evaluations cannot fail; a defaulted output is reported, not hidden.
+        let r12 = inputs.r12.min(1e6);
+        let fd = self.force_fis.evaluate(&[inputs.r2], &mut f).map(|e| e.any_defaulted()).unwrap_or(true);
+        let ad = self
+            .angle_fis
+            .evaluate(&[inputs.theta1, inputs.theta2, r12], &mut a)
+            .map(|e| e.any_defaulted())
+            .unwrap_or(true);
+        let (force, alpha) = (f[0], a[0]);
+        let dir = wrap_angle(inputs.reference + alpha);
+        let m = self.params.mass_kg;
+        let b = self.config.damping;
+        let desired_accel = Vector3::new(
+            (force * dir.cos() - b * robot.vx) / m,
+            (force * dir.sin() - b * robot.vy) / m,
+            -self.config.heading_kd * robot.omega
+                - self.config.heading_kp * wrap_angle(robot.theta - self.heading),
+        );
+        let raw = self.params.feedback_linearize(robot, &desired_accel).unwrap_or_else(Vector3::zeros);
+        let (torques, saturated) = self.params.saturate(&raw);
+        ControlOutput { inputs, force, alpha, desired_accel, torques, saturated, fis_defaulted: fd || ad }
+    }
+}

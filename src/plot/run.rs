@@ -1,0 +1,156 @@
+//! The paper's figures for one run: the obstacle estimate against the truth (Figs 2–4)
+//! and the paths of robot, obstacle and target (Figs 5–13), each as x–y, x–t and y–t.
+
+use std::path::{Path, PathBuf};
+
+use plotters::style::RGBColor;
+
+use super::{Labels, PALETTE, Series, line_chart};
+use crate::sim::SimRun;
+
+/// Keeps every n-th point, so a 60 000-cycle run draws quickly.
+fn thin<T: Copy>(v: &[T], max: usize) -> Vec<T> {
+    let step = v.len().div_ceil(max).max(1);
+    v.iter().step_by(step).copied().collect()
+}
+
+/// Writes the PNGs into `dir`; returns their paths.
+pub fn plot_run(run: &SimRun, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let r = thin(&run.records, 4000);
+    let name = &run.scenario.name;
+    let tgt = run.scenario.target.position;
+    let closest =
+        run.records.iter().min_by(|a, b| a.clearance.total_cmp(&b.clearance)).expect("non-empty run");
+    let est: Vec<_> = r.iter().filter(|c| c.estimate.status.has_estimate()).copied().collect();
+    let pick = |f: &dyn Fn(&crate::sim::CycleRecord) -> (f64, f64),
+                v: &[crate::sim::CycleRecord]|
+     -> Vec<(f64, f64)> { v.iter().map(f).collect() };
+    let mut out = Vec::new();
+    let black = RGBColor(0, 0, 0);
+
+    // Figs 2–4: estimate vs truth.
+    let figs: [(
+        &str,
+        &str,
+        &str,
+        Box<dyn Fn(&crate::sim::CycleRecord) -> (f64, f64)>,
+        Box<dyn Fn(&crate::sim::CycleRecord) -> (f64, f64)>,
+    ); 3] = [
+        (
+            "estimate-xy",
+            "x (m)",
+            "y (m)",
+            Box::new(|c| (c.obs.obstacle.x, c.obs.obstacle.y)),
+            Box::new(|c| (c.estimate.state[0], c.estimate.state[2])),
+        ),
+        (
+            "estimate-xt",
+            "t (s)",
+            "x (m)",
+            Box::new(|c| (c.obs.t, c.obs.obstacle.x)),
+            Box::new(|c| (c.obs.t, c.estimate.state[0])),
+        ),
+        (
+            "estimate-yt",
+            "t (s)",
+            "y (m)",
+            Box::new(|c| (c.obs.t, c.obs.obstacle.y)),
+            Box::new(|c| (c.obs.t, c.estimate.state[2])),
+        ),
+    ];
+    for (file, xl, yl, truth, estimate) in &figs {
+        let p = dir.join(format!("{file}.png"));
+        let title = format!("{name}: obstacle estimate vs truth");
+        let s = [
+            Series { name: "truth", points: pick(truth.as_ref(), &r), color: PALETTE[0], dots: false },
+            Series {
+                name: "EKF estimate",
+                points: pick(estimate.as_ref(), &est),
+                color: PALETTE[1],
+                dots: false,
+            },
+        ];
+        line_chart(&p, &Labels { title: &title, x: xl, y: yl }, &s, None, None, *file == "estimate-xy")?;
+        out.push(p);
+    }
+
+    // Figs 5–13: robot, obstacle, target.
+    let (t0, t1) = (r[0].obs.t, r.last().map(|c| c.obs.t).unwrap_or(1.0).max(1e-3));
+    let ct = closest.obs.t;
+    let xy = dir.join("path-xy.png");
+    let title = format!(
+        "{name}: {} (closest approach {:.2} m at t = {:.2} s)",
+        run.outcome.name(),
+        closest.clearance,
+        ct
+    );
+    let s = [
+        Series {
+            name: "robot",
+            points: pick(&|c| (c.obs.robot.x, c.obs.robot.y), &r),
+            color: PALETTE[0],
+            dots: false,
+        },
+        Series {
+            name: "obstacle",
+            points: pick(&|c| (c.obs.obstacle.x, c.obs.obstacle.y), &r),
+            color: PALETTE[1],
+            dots: false,
+        },
+        Series { name: "target", points: vec![(tgt[0], tgt[1])], color: PALETTE[2], dots: true },
+        Series {
+            name: "closest approach",
+            points: vec![
+                (closest.obs.robot.x, closest.obs.robot.y),
+                (closest.obs.obstacle.x, closest.obs.obstacle.y),
+            ],
+            color: black,
+            dots: true,
+        },
+    ];
+    line_chart(&xy, &Labels { title: &title, x: "x (m)", y: "y (m)" }, &s, None, None, true)?;
+    out.push(xy);
+    for (axis, file) in [(0usize, "path-xt"), (1, "path-yt")] {
+        let p = dir.join(format!("{file}.png"));
+        let coord = move |c: &crate::sim::CycleRecord, robot: bool| {
+            let (rx, ry, ox, oy) = (c.obs.robot.x, c.obs.robot.y, c.obs.obstacle.x, c.obs.obstacle.y);
+            match (axis, robot) {
+                (0, true) => rx,
+                (0, false) => ox,
+                (_, true) => ry,
+                (_, false) => oy,
+            }
+        };
+        let label = if axis == 0 { "x (m)" } else { "y (m)" };
+        let title = format!("{name}: {label} over time (closest approach at t = {ct:.2} s)");
+        let s = [
+            Series {
+                name: "robot",
+                points: r.iter().map(|c| (c.obs.t, coord(c, true))).collect(),
+                color: PALETTE[0],
+                dots: false,
+            },
+            Series {
+                name: "obstacle",
+                points: r.iter().map(|c| (c.obs.t, coord(c, false))).collect(),
+                color: PALETTE[1],
+                dots: false,
+            },
+            Series {
+                name: "target",
+                points: vec![(t0, tgt[axis]), (t1, tgt[axis])],
+                color: PALETTE[2],
+                dots: false,
+            },
+            Series {
+                name: "closest approach",
+                points: vec![(ct, coord(closest, true)), (ct, coord(closest, false))],
+                color: black,
+                dots: true,
+            },
+        ];
+        line_chart(&p, &Labels { title: &title, x: "t (s)", y: label }, &s, None, None, false)?;
+        out.push(p);
+    }
+    Ok(out)
+}

@@ -1,0 +1,81 @@
+//! `omnifuzz ekf replay`: runs the estimator alone on a measurement CSV, so the filter can
+//! be compared with another EKF on exactly the same data.
+
+use std::io::{BufRead, Write};
+use std::path::Path;
+
+use anyhow::{Context, bail};
+use omnifuzz_common::scenario::Scenario;
+use omnifuzz_estimator::Ekf;
+
+use crate::output::MEASUREMENTS_HEADER;
+
+/// Reads `meas` (columns `t,u,v,valid`), writes estimates to `out`: `t,x,y,vx,vy`, the 16
+/// entries of P row by row (state order x, ẋ, y, ẏ), `nis` (empty if no test), `status`.
+/// Returns the number of rows.
+pub fn replay(s: &Scenario, meas: &Path, out: &mut dyn Write) -> anyhow::Result<u64> {
+    let file = std::fs::File::open(meas).with_context(|| format!("cannot open {}", meas.display()))?;
+    let camera = s.camera.model().context("scenario camera")?;
+    let mut ekf = Ekf::new(camera, s.estimator, s.period_s());
+    let mut header = String::from("t,x,y,vx,vy");
+    for i in 0..4 {
+        for j in 0..4 {
+            header += &format!(",p{i}{j}");
+        }
+    }
+    header += ",nis,status";
+    writeln!(out, "{header}")?;
+    let mut rows = 0;
+    for (i, line) in std::io::BufReader::new(file).lines().enumerate() {
+        let n = i + 1;
+        let line = line.with_context(|| format!("{}:{n}: cannot read", meas.display()))?;
+        if n == 1 {
+            if line.trim() != MEASUREMENTS_HEADER {
+                bail!(
+                    "{}:1: expected the header '{MEASUREMENTS_HEADER}', got '{}'",
+                    meas.display(),
+                    line.trim()
+                );
+            }
+            continue;
+        }
+        if line.trim().is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        if f.len() != 4 {
+            bail!("{}:{n}: expected 4 columns (t,u,v,valid), got {}", meas.display(), f.len());
+        }
+        let num = |k: usize, what: &str| -> anyhow::Result<f64> {
+            f[k].parse::<f64>()
+                .map_err(|_| anyhow::anyhow!("{}:{n}: {what} '{}' is not a number", meas.display(), f[k]))
+        };
+        let t = num(0, "t")?;
+        let valid = match f[3] {
+            "1" | "true" => true,
+            "0" | "false" => false,
+            other => bail!("{}:{n}: valid must be 0 or 1, got '{other}'", meas.display()),
+        };
+        let z = if valid {
+            let (u, v) = (num(1, "u")?, num(2, "v")?);
+            if !u.is_finite() || !v.is_finite() {
+                bail!("{}:{n}: a valid frame needs finite u and v", meas.display());
+            }
+            Some((u, v))
+        } else {
+            None
+        };
+        let e = ekf.step(z);
+        let mut row = format!("{t},{},{},{},{}", e.state[0], e.state[2], e.state[1], e.state[3]);
+        for i in 0..4 {
+            for j in 0..4 {
+                row += &format!(",{}", e.covariance[(i, j)]);
+            }
+        }
+        let nis = if e.nis.is_finite() { e.nis.to_string() } else { String::new() };
+        writeln!(out, "{row},{nis},{}", e.status.name())?;
+        rows += 1;
+    }
+    out.flush()?;
+    Ok(rows)
+}

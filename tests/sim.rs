@@ -1,0 +1,107 @@
+//! The in-process simulation as a user runs it: the paper's cases reach the target, the
+//! same seed gives the same bytes, and the measurements it writes replay to the same
+//! estimates.
+
+use std::path::{Path, PathBuf};
+
+use omnifuzz::cli::load_scenario;
+use omnifuzz::sim::{Outcome, run};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("omnifuzz-sim-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn scenario(name: &str) -> omnifuzz_common::scenario::Scenario {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(format!("{name}.toml"));
+    load_scenario(p.to_str().unwrap(), None).unwrap()
+}
+
+#[test]
+fn the_three_cases_reach_the_target_without_collision() {
+    for case in ["case-a", "case-b", "case-c"] {
+        let s = scenario(case);
+        let r = run(&s, |_| {}).unwrap();
+        let sum = r.summary();
+        assert_eq!(sum.outcome, Outcome::Reached, "{case}: {sum:?}");
+        assert!(sum.min_clearance_m > 0.0, "{case}");
+        let last = r.records.last().unwrap();
+        let d = (last.obs.robot.x - s.target.position[0]).hypot(last.obs.robot.y - s.target.position[1]);
+        assert!(
+            d < s.target.tolerance_m && last.obs.robot.speed() < s.target.speed_tolerance,
+            "{case}: at rest on target"
+        );
+        assert!(sum.ekf_rmse_m < 0.05, "{case}: EKF RMSE {}", sum.ekf_rmse_m);
+    }
+}
+
+#[test]
+fn the_robot_stops_at_the_target_instead_of_circling_it() {
+    // Without the damping term the paper's force law alone leaves a frictionless double
+    // integrator: it overshoots and never comes to rest within the time limit.
+    let mut s = scenario("case-a");
+    s.controller.damping = 0.0;
+    s.timeout_s = 40.0;
+    assert_eq!(run(&s, |_| {}).unwrap().outcome, Outcome::Timeout);
+}
+
+#[test]
+fn the_same_seed_gives_the_same_trajectory_bytes_and_another_seed_does_not() {
+    let s = scenario("case-c");
+    let dir = tmp("seed");
+    let write = |seed: u64, file: &str| {
+        let mut s = s.clone();
+        s.seed = seed;
+        let r = run(&s, |_| {}).unwrap();
+        let p = dir.join(file);
+        omnifuzz::output::write_trajectory(&r, &p).unwrap();
+        std::fs::read(p).unwrap()
+    };
+    let (a, b, c) = (write(5, "a.csv"), write(5, "b.csv"), write(6, "c.csv"));
+    assert_eq!(a, b);
+    assert_ne!(a, c);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn replaying_the_written_measurements_reproduces_the_estimates() {
+    let s = scenario("case-c");
+    let r = run(&s, |_| {}).unwrap();
+    let dir = tmp("replay");
+    let meas = dir.join("measurements.csv");
+    omnifuzz::output::write_measurements(&r, &meas).unwrap();
+    let mut out = Vec::new();
+    let rows = omnifuzz::replay::replay(&s, &meas, &mut out).unwrap();
+    assert_eq!(rows as usize, r.records.len());
+    let text = String::from_utf8(out).unwrap();
+    for (line, rec) in text.lines().skip(1).zip(&r.records) {
+        let f: Vec<&str> = line.split(',').collect();
+        let x: f64 = f[1].parse().unwrap();
+        let y: f64 = f[2].parse().unwrap();
+        assert_eq!(x.to_bits(), rec.estimate.state[0].to_bits());
+        assert_eq!(y.to_bits(), rec.estimate.state[2].to_bits());
+        assert_eq!(f[22], rec.estimate.status.name());
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_bad_scenario_names_the_file_and_field() {
+    let dir = tmp("bad");
+    let text =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/case-a.toml")).unwrap();
+    let cases = [
+        (text.replace("rate_hz = 1000.0", "rate_hz = -5.0"), "rate_hz"),
+        (text.replace("radius_m = 0.3", "radius_m = 0.3\ncolour = 'red'"), "colour"),
+        (text.replace("[target]", "[target]\ntolerance_m = 0.0"), "target.tolerance_m"),
+        (text.replace("kind = \"circular\"", "kind = \"teleport\""), "teleport"),
+    ];
+    for (i, (t, field)) in cases.iter().enumerate() {
+        let p = dir.join(format!("bad{i}.toml"));
+        std::fs::write(&p, t).unwrap();
+        let e = load_scenario(p.to_str().unwrap(), None).unwrap_err().to_string();
+        assert!(e.contains(&format!("bad{i}.toml")) && e.contains(field), "{e}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
