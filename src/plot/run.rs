@@ -8,6 +8,10 @@ use plotters::style::RGBColor;
 use super::{Labels, PALETTE, Series, line_chart};
 use crate::sim::SimRun;
 
+/// A figure: file stem, axis labels, and how to read the truth and the estimate off a cycle.
+type Figure = (&'static str, &'static str, &'static str, Box<Accessor>, Box<Accessor>);
+type Accessor = dyn Fn(&crate::sim::CycleRecord) -> (f64, f64);
+
 /// Keeps every n-th point, so a 60 000-cycle run draws quickly.
 fn thin<T: Copy>(v: &[T], max: usize) -> Vec<T> {
     let step = v.len().div_ceil(max).max(1);
@@ -29,13 +33,7 @@ pub fn plot_run(run: &SimRun, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let black = RGBColor(0, 0, 0);
 
     // Figs 2–4: estimate vs truth.
-    let figs: [(
-        &str,
-        &str,
-        &str,
-        Box<dyn Fn(&crate::sim::CycleRecord) -> (f64, f64)>,
-        Box<dyn Fn(&crate::sim::CycleRecord) -> (f64, f64)>,
-    ); 3] = [
+    let figs: [Figure; 3] = [
         (
             "estimate-xy",
             "x (m)",

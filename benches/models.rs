@@ -1,0 +1,66 @@
+//! One step of each per-cycle computation: the plant (RK4 + obstacle + camera frame), the
+//! EKF (predict + update), and the whole controller (both FIS + feedback linearization).
+
+use std::hint::black_box;
+use std::path::Path;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use omnifuzz_common::scenario::Scenario;
+use omnifuzz_controller::Controller;
+use omnifuzz_estimator::Ekf;
+use omnifuzz_plant::Plant;
+
+fn case_a() -> Scenario {
+    Scenario::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/case-a.toml")).unwrap()
+}
+
+fn bench_models(c: &mut Criterion) {
+    let s = case_a();
+    let mut plant = Plant::new(&s).unwrap();
+    let u = nalgebra::Vector3::new(0.2, -0.1, 0.05);
+    c.bench_function("plant_step", |b| {
+        b.iter(|| {
+            let o = plant.sense();
+            plant.advance(black_box(&u));
+            black_box(o.measurement.u)
+        })
+    });
+
+    let mut plant = Plant::new(&s).unwrap();
+    let frames: Vec<(f64, f64)> = (0..4096)
+        .map(|_| {
+            let m = plant.sense().measurement;
+            plant.advance(&u);
+            (m.u, m.v)
+        })
+        .collect();
+    let mut ekf = Ekf::new(*plant.camera(), s.estimator, s.period_s());
+    let mut i = 0;
+    c.bench_function("ekf_step", |b| {
+        b.iter(|| {
+            i = (i + 1) & 4095;
+            black_box(ekf.step(black_box(Some(frames[i]))).state)
+        })
+    });
+
+    let ctl = Controller::new(&s).unwrap();
+    let mut plant = Plant::new(&s).unwrap();
+    let states: Vec<_> = (0..4096)
+        .map(|k| {
+            let o = plant.sense();
+            plant.advance(&nalgebra::Vector3::new(0.3, -0.2, (k as f64 * 0.01).sin() * 0.1));
+            (o.robot, [o.obstacle.x, o.obstacle.y, o.obstacle.vx, o.obstacle.vy])
+        })
+        .collect();
+    let mut j = 0;
+    c.bench_function("controller_step", |b| {
+        b.iter(|| {
+            j = (j + 1) & 4095;
+            let (r, ob) = &states[j];
+            black_box(ctl.step(black_box(r), Some(*ob)).torques)
+        })
+    });
+}
+
+criterion_group!(benches, bench_models);
+criterion_main!(benches);
