@@ -24,7 +24,6 @@ pub fn replay(s: &Scenario, meas: &Path, out: &mut dyn Write) -> anyhow::Result<
         }
     }
     header += ",nis,status";
-    writeln!(out, "{header}")?;
     let mut rows = 0;
     for (i, line) in std::io::BufReader::new(file).lines().enumerate() {
         let n = i + 1;
@@ -37,6 +36,7 @@ pub fn replay(s: &Scenario, meas: &Path, out: &mut dyn Write) -> anyhow::Result<
                     line.trim()
                 );
             }
+            writeln!(out, "{header}")?;
             continue;
         }
         if line.trim().is_empty() {

@@ -100,6 +100,9 @@ pub fn locate(name: &str) -> anyhow::Result<PathBuf> {
     if p.is_file() {
         return Ok(p.to_path_buf());
     }
+    if name.contains(std::path::MAIN_SEPARATOR) {
+        anyhow::bail!("no scenario file {name}");
+    }
     let file = if name.ends_with(".toml") { name.to_string() } else { format!("{name}.toml") };
     for dir in [PathBuf::from("scenarios"), Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios")] {
         let c = dir.join(&file);

@@ -196,7 +196,7 @@ impl Default for ControllerConfig {
 /// Why a scenario could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
-    #[error("cannot read scenario {path}: {source}")]
+    #[error("cannot read scenario {path}")]
     Io { path: String, source: std::io::Error },
     #[error("{source_name}: {message}")]
     Syntax { source_name: String, message: String },

@@ -43,7 +43,7 @@ pub struct FisParseError {
 /// Why a `.fis` file could not be loaded from disk.
 #[derive(Debug, thiserror::Error)]
 pub enum FisLoadError {
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}")]
     Io { path: String, source: std::io::Error },
     #[error(transparent)]
     Parse(#[from] FisParseError),
