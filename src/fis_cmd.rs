@@ -84,20 +84,10 @@ pub fn describe(fis: &Fis) -> String {
             Connective::And => " AND ",
             Connective::Or => " OR ",
         };
-        let ifs: Vec<String> = r
-            .antecedent
-            .iter()
-            .zip(&fis.inputs)
-            .filter(|(i, _)| **i != 0)
-            .map(|(&i, v)| clause(i, v))
-            .collect();
-        let thens: Vec<String> = r
-            .consequent
-            .iter()
-            .zip(&fis.outputs)
-            .filter(|(i, _)| **i != 0)
-            .map(|(&i, v)| clause(i, v))
-            .collect();
+        let clauses = |idx: &[i8], vars: &[omnifuzz_controller::fuzzy::Variable]| -> Vec<String> {
+            idx.iter().zip(vars).filter(|(i, _)| **i != 0).map(|(&i, v)| clause(i, v)).collect()
+        };
+        let (ifs, thens) = (clauses(&r.antecedent, &fis.inputs), clauses(&r.consequent, &fis.outputs));
         let _ = write!(s, "  {:>3}. IF {} THEN {}", k + 1, ifs.join(joiner), thens.join(", "));
         if r.weight != 1.0 {
             let _ = write!(s, " (weight {})", r.weight);

@@ -19,7 +19,7 @@
 //! assert!((u2 - u - 10.0).abs() < 1e-9 && (v2 - v + 5.0).abs() < 1e-9);
 //! ```
 
-use nalgebra::{Matrix2x4, Matrix3, Vector2, Vector3};
+use nalgebra::{Matrix2x4, Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Camera intrinsics, pose and noise, as a scenario states them.
@@ -159,12 +159,6 @@ impl PinholeCamera {
         }
         let p = self.centre + s * ray;
         Some((p.x, p.y))
-    }
-
-    /// Pixel offset per metre at `(x, y)`, roughly: the scale for priors and plots.
-    pub fn pixels_per_metre(&self, x: f64, y: f64) -> Option<f64> {
-        let h = self.jacobian(x, y)?;
-        Some(Vector2::new(h[(0, 0)], h[(1, 2)]).norm() / std::f64::consts::SQRT_2)
     }
 }
 
