@@ -8,5 +8,8 @@
 
 pub mod bearing;
 pub mod camera;
+pub mod clock;
+pub mod ipc;
+pub mod messages;
 pub mod robot;
 pub mod scenario;

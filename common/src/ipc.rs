@@ -1,0 +1,209 @@
+//! The loop's iceoryx2 services: names, limits, and an event-driven wait with a
+//! nanosecond deadline.
+//!
+//! Every service name starts with the loop's namespace, so several loops (and tests) run
+//! side by side: `<ns>/sensor`, `<ns>/estimate`, `<ns>/command` carry the messages of
+//! [`crate::messages`] (publish–subscribe), and `<ns>/sensor.event`, `<ns>/estimate.event`,
+//! `<ns>/command.event` wake the receiver of each hop (event services).
+//!
+//! Waiting: `WaitSet` timeouts go through epoll and are rounded up to whole milliseconds,
+//! and a listener's own timed wait uses a socket receive timeout (jiffies). Neither can
+//! hold a sub-millisecond deadline, so [`wait_for_event`] polls the listener's file
+//! descriptor with `ppoll`, whose timeout is a high-resolution timer.
+//!
+//! ```no_run
+//! use omnifuzz_common::ipc::Loop;
+//! let lp = Loop::open("demo", "estimator").unwrap();
+//! let sensor = lp.sensor_subscriber().unwrap();
+//! ```
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event as ev, publish_subscribe as ps};
+
+use crate::messages::{ObstacleEstimate, SensorFrame, WheelCommand};
+
+pub type Service = ipc::Service;
+
+/// How many unread messages a subscriber keeps. A receiver that falls this far behind
+/// loses the oldest: the loop is about the newest state, and a lockstep receiver never
+/// has more than one waiting.
+pub const SUBSCRIBER_BUFFER: usize = 64;
+
+/// Why the loop's services could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    #[error("invalid namespace '{0}': use letters, digits, '-', '_' (at most 64)")]
+    Namespace(String),
+    #[error("iceoryx2: {0}")]
+    Iceoryx(String),
+}
+
+fn ice<E: std::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> IpcError {
+    move |e| IpcError::Iceoryx(format!("{what}: {e:?}"))
+}
+
+/// One process's view of a loop: its node and the services of the namespace.
+pub struct Loop {
+    pub namespace: String,
+    pub node: Node<Service>,
+    sensor: ps::PortFactory<Service, SensorFrame, ()>,
+    estimate: ps::PortFactory<Service, ObstacleEstimate, ()>,
+    command: ps::PortFactory<Service, WheelCommand, ()>,
+    sensor_ev: ev::PortFactory<Service>,
+    estimate_ev: ev::PortFactory<Service>,
+    command_ev: ev::PortFactory<Service>,
+}
+
+/// Checks a namespace for use as a service-name prefix.
+pub fn check_namespace(ns: &str) -> Result<(), IpcError> {
+    let ok = !ns.is_empty()
+        && ns.len() <= 64
+        && ns.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+    if ok { Ok(()) } else { Err(IpcError::Namespace(ns.to_string())) }
+}
+
+impl Loop {
+    /// Creates this process's node (named `role`) and opens (or creates) the services.
+    /// Stale resources of dead nodes are cleaned first, so a restart after a crash needs
+    /// no manual cleanup.
+    pub fn open(namespace: &str, role: &str) -> Result<Loop, IpcError> {
+        check_namespace(namespace)?;
+        cleanup_dead_nodes();
+        let name: NodeName = format!("{namespace}.{role}").as_str().try_into().map_err(ice("node name"))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Service>()
+            .map_err(ice("node"))?;
+        let svc = |suffix: &str| -> Result<ServiceName, IpcError> {
+            format!("{namespace}/{suffix}").as_str().try_into().map_err(ice("service name"))
+        };
+        macro_rules! pubsub {
+            ($t:ty, $name:expr) => {
+                node.service_builder(&svc($name)?)
+                    .publish_subscribe::<$t>()
+                    .max_publishers(2)
+                    .max_subscribers(4)
+                    .history_size(0)
+                    .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+                    .enable_safe_overflow(true)
+                    .open_or_create()
+                    .map_err(ice(concat!("service ", $name)))?
+            };
+        }
+        macro_rules! event {
+            ($name:expr) => {
+                node.service_builder(&svc($name)?)
+                    .event()
+                    .max_notifiers(4)
+                    .max_listeners(4)
+                    .open_or_create()
+                    .map_err(ice(concat!("service ", $name)))?
+            };
+        }
+        Ok(Loop {
+            namespace: namespace.to_string(),
+            sensor: pubsub!(SensorFrame, "sensor"),
+            estimate: pubsub!(ObstacleEstimate, "estimate"),
+            command: pubsub!(WheelCommand, "command"),
+            sensor_ev: event!("sensor.event"),
+            estimate_ev: event!("estimate.event"),
+            command_ev: event!("command.event"),
+            node,
+        })
+    }
+
+    pub fn sensor_publisher(&self) -> Result<Publisher<Service, SensorFrame, ()>, IpcError> {
+        self.sensor.publisher_builder().create().map_err(ice("sensor publisher"))
+    }
+    pub fn sensor_subscriber(&self) -> Result<Subscriber<Service, SensorFrame, ()>, IpcError> {
+        self.sensor.subscriber_builder().create().map_err(ice("sensor subscriber"))
+    }
+    pub fn estimate_publisher(&self) -> Result<Publisher<Service, ObstacleEstimate, ()>, IpcError> {
+        self.estimate.publisher_builder().create().map_err(ice("estimate publisher"))
+    }
+    pub fn estimate_subscriber(&self) -> Result<Subscriber<Service, ObstacleEstimate, ()>, IpcError> {
+        self.estimate.subscriber_builder().create().map_err(ice("estimate subscriber"))
+    }
+    pub fn command_publisher(&self) -> Result<Publisher<Service, WheelCommand, ()>, IpcError> {
+        self.command.publisher_builder().create().map_err(ice("command publisher"))
+    }
+    pub fn command_subscriber(&self) -> Result<Subscriber<Service, WheelCommand, ()>, IpcError> {
+        self.command.subscriber_builder().create().map_err(ice("command subscriber"))
+    }
+    pub fn sensor_notifier(&self) -> Result<Notifier<Service>, IpcError> {
+        self.sensor_ev.notifier_builder().create().map_err(ice("sensor notifier"))
+    }
+    pub fn sensor_listener(&self) -> Result<Listener<Service>, IpcError> {
+        self.sensor_ev.listener_builder().create().map_err(ice("sensor listener"))
+    }
+    pub fn estimate_notifier(&self) -> Result<Notifier<Service>, IpcError> {
+        self.estimate_ev.notifier_builder().create().map_err(ice("estimate notifier"))
+    }
+    pub fn estimate_listener(&self) -> Result<Listener<Service>, IpcError> {
+        self.estimate_ev.listener_builder().create().map_err(ice("estimate listener"))
+    }
+    pub fn command_notifier(&self) -> Result<Notifier<Service>, IpcError> {
+        self.command_ev.notifier_builder().create().map_err(ice("command notifier"))
+    }
+    pub fn command_listener(&self) -> Result<Listener<Service>, IpcError> {
+        self.command_ev.listener_builder().create().map_err(ice("command listener"))
+    }
+
+    /// Whether the other two processes are attached: the sensor stream has its two
+    /// subscribers, and estimate and command have their publishers.
+    pub fn peers_connected(&self) -> bool {
+        self.sensor.dynamic_config().number_of_subscribers() >= 2
+            && self.estimate.dynamic_config().number_of_publishers() >= 1
+            && self.estimate.dynamic_config().number_of_subscribers() >= 1
+            && self.command.dynamic_config().number_of_publishers() >= 1
+            && self.sensor_ev.dynamic_config().number_of_listeners() >= 1
+            && self.estimate_ev.dynamic_config().number_of_listeners() >= 1
+    }
+}
+
+/// Removes what dead nodes (a SIGKILLed process) left behind in shared memory.
+pub fn cleanup_dead_nodes() {
+    let config = iceoryx2::config::Config::global_config();
+    let _ = Node::<Service>::list(config, |state| {
+        if let NodeState::Dead(view) = state {
+            let _ = view.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    });
+}
+
+/// Publishes one message: loan a slot, write the payload, send (zero-copy).
+pub fn publish<T: Copy + std::fmt::Debug + ZeroCopySend>(
+    publisher: &Publisher<Service, T, ()>,
+    value: T,
+) -> Result<(), IpcError> {
+    let sample = publisher.loan_uninit().map_err(ice("loan"))?;
+    sample.write_payload(value).send().map_err(ice("send"))?;
+    Ok(())
+}
+
+/// Waits until `listener` has an event or CLOCK_MONOTONIC reaches `deadline_ns`; drains
+/// the events and returns true if there were any. A signal ends the wait early (false).
+pub fn wait_for_event(listener: &Listener<Service>, deadline_ns: u64) -> Result<bool, IpcError> {
+    use rustix::event::{PollFd, PollFlags, poll};
+    let now = crate::clock::monotonic_ns();
+    if now < deadline_ns {
+        // SAFETY: the descriptor belongs to `listener`, which outlives this borrow; poll
+        // only reads it.
+        let fd = unsafe { std::os::fd::BorrowedFd::borrow_raw(listener.file_descriptor().native_handle()) };
+        let mut fds = [PollFd::new(&fd, PollFlags::IN)];
+        let timeout = crate::clock::timespec(deadline_ns - now);
+        match poll(&mut fds, Some(&timeout)) {
+            Ok(_) | Err(rustix::io::Errno::INTR) => {}
+            Err(e) => return Err(IpcError::Iceoryx(format!("poll: {e}"))),
+        }
+    }
+    let mut any = false;
+    listener.try_wait(|_| any = true).map_err(ice("listener"))?;
+    Ok(any)
+}
