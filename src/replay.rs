@@ -8,7 +8,7 @@ use anyhow::{Context, bail};
 use omnifuzz_common::scenario::Scenario;
 use omnifuzz_estimator::Ekf;
 
-use crate::output::MEASUREMENTS_HEADER;
+use omnifuzz_common::record::MEASUREMENTS_HEADER;
 
 /// Reads `meas` (columns `t,u,v,valid`), writes estimates to `out`: `t,x,y,vx,vy`, the 16
 /// entries of P row by row (state order x, ẋ, y, ẏ), `nis` (empty if no test), `status`.

@@ -7,55 +7,52 @@ use anyhow::Context;
 use omnifuzz_common::robot::WheelTorques;
 use omnifuzz_common::scenario::Scenario;
 use omnifuzz_controller::Controller;
-use omnifuzz_estimator::{Ekf, ObstacleEstimate, TrackStatus};
+use omnifuzz_controller::ControlOutput;
+use omnifuzz_estimator::{Ekf, ObstacleEstimate};
 use omnifuzz_plant::{Observation, Plant, zero_torque};
 
-/// How a run ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Outcome {
-    Reached,
-    Collision,
-    Timeout,
-}
-
-impl Outcome {
-    pub fn name(self) -> &'static str {
-        match self {
-            Outcome::Reached => "reached",
-            Outcome::Collision => "collision",
-            Outcome::Timeout => "timeout",
-        }
-    }
-}
-
-/// Everything recorded about one cycle.
-#[derive(Debug, Clone, Copy)]
-pub struct CycleRecord {
-    pub obs: Observation,
-    pub estimate: ObstacleEstimate,
-    pub control: omnifuzz_controller::ControlOutput,
-    /// The torques the plant applied over this cycle's step (the previous command).
-    pub applied: WheelTorques,
-    pub clearance: f64,
-}
+pub use omnifuzz_common::record::{CycleRow, Outcome, judge};
 
 /// A finished run.
 pub struct SimRun {
     pub scenario: Scenario,
-    pub records: Vec<CycleRecord>,
+    pub rows: Vec<CycleRow>,
     pub outcome: Outcome,
     pub fis_files: [PathBuf; 2],
     pub gated: u64,
 }
 
-/// Checks the end conditions on the frame of a cycle.
-pub fn judge(s: &Scenario, obs: &Observation, clearance: f64) -> Option<Outcome> {
-    if clearance < 0.0 {
-        return Some(Outcome::Collision);
+/// The logged row of one cycle, from what the plant showed, the estimator and the
+/// controller answered, and the torques the plant applied over the step.
+pub fn cycle_row(
+    obs: &Observation,
+    estimate: &ObstacleEstimate,
+    control: &ControlOutput,
+    applied: &WheelTorques,
+    clearance: f64,
+) -> CycleRow {
+    let e = &estimate.state;
+    let i = &control.inputs;
+    CycleRow {
+        cycle: obs.cycle,
+        t: obs.t,
+        robot: obs.robot,
+        obstacle: [obs.obstacle.x, obs.obstacle.y],
+        estimate: [e[0], e[2], e[1], e[3]],
+        trace_p: estimate.covariance.trace(),
+        est_status: estimate.status as u32,
+        nis: estimate.nis,
+        fused: estimate.fused,
+        fuzzy: [i.r2, i.theta1, i.theta2, i.r12],
+        force: control.force,
+        alpha: control.alpha,
+        applied: [applied[0], applied[1], applied[2]],
+        clearance,
+        saturated: control.saturated,
+        missed: false,
+        pixel: [obs.measurement.u, obs.measurement.v],
+        pixel_valid: obs.measurement.valid,
     }
-    let r2 = (s.target.position[0] - obs.robot.x).hypot(s.target.position[1] - obs.robot.y);
-    (r2 < s.target.tolerance_m && obs.robot.speed() < s.target.speed_tolerance).then_some(Outcome::Reached)
 }
 
 /// Runs a scenario to its end; `progress` is called about once per simulated second.
@@ -65,7 +62,7 @@ pub fn run(s: &Scenario, mut progress: impl FnMut(f64)) -> anyhow::Result<SimRun
     let controller = Controller::new(s)?;
     let mut prev = zero_torque();
     let max = s.max_cycles();
-    let mut records = Vec::with_capacity(max.min(10_000_000) as usize + 1);
+    let mut rows = Vec::with_capacity(max.min(10_000_000) as usize + 1);
     let mut outcome = Outcome::Timeout;
     let per_second = s.rate_hz.round().max(1.0) as u64;
     loop {
@@ -76,8 +73,8 @@ pub fn run(s: &Scenario, mut progress: impl FnMut(f64)) -> anyhow::Result<SimRun
         let e = &estimate.state;
         let seen = estimate.status.has_estimate().then_some([e[0], e[2], e[1], e[3]]);
         let control = controller.step(&obs.robot, seen);
-        records.push(CycleRecord { obs, estimate, control, applied: prev, clearance });
-        if let Some(o) = judge(s, &obs, clearance) {
+        rows.push(cycle_row(&obs, &estimate, &control, &prev, clearance));
+        if let Some(o) = judge(s, &obs.robot, clearance) {
             outcome = o;
             break;
         }
@@ -91,7 +88,7 @@ pub fn run(s: &Scenario, mut progress: impl FnMut(f64)) -> anyhow::Result<SimRun
         }
     }
     let fis_files = [s.resolve(&s.controller.force_fis), s.resolve(&s.controller.angle_fis)];
-    Ok(SimRun { scenario: s.clone(), records, outcome, fis_files, gated: ekf.gated_total() })
+    Ok(SimRun { scenario: s.clone(), rows, outcome, fis_files, gated: ekf.gated_total() })
 }
 
 /// Finds a scenario by name (`case-a` → `scenarios/case-a.toml`) or path.
@@ -134,50 +131,53 @@ pub struct Summary {
     pub angle_fis: String,
 }
 
+/// Summary figures of a run's rows.
+pub fn summarize(s: &Scenario, rows: &[CycleRow], outcome: Outcome, fis_files: &[PathBuf; 2], gated: u64) -> Summary {
+    let last = rows.last().copied().unwrap_or_default();
+    let (mut min_c, mut min_t) = (f64::INFINITY, 0.0);
+    let mut path = 0.0;
+    let (mut se, mut n_est) = (0.0, 0usize);
+    let (mut nis, mut n_nis) = (0.0, 0usize);
+    for (i, c) in rows.iter().enumerate() {
+        if c.clearance < min_c {
+            min_c = c.clearance;
+            min_t = c.t;
+        }
+        if i > 0 {
+            let p = &rows[i - 1].robot;
+            path += (c.robot.x - p.x).hypot(c.robot.y - p.y);
+        }
+        if c.est_status != 0 && !c.missed {
+            se += (c.estimate[0] - c.obstacle[0]).powi(2) + (c.estimate[1] - c.obstacle[1]).powi(2);
+            n_est += 1;
+        }
+        if c.fused && c.nis.is_finite() {
+            nis += c.nis;
+            n_nis += 1;
+        }
+    }
+    Summary {
+        scenario: s.name.clone(),
+        outcome,
+        time_to_goal_s: (outcome == Outcome::Reached).then_some(last.t),
+        duration_s: last.t,
+        min_clearance_m: min_c,
+        min_clearance_t_s: min_t,
+        path_length_m: path,
+        ekf_rmse_m: if n_est > 0 { (se / n_est as f64).sqrt() } else { f64::NAN },
+        ekf_nis_mean: if n_nis > 0 { nis / n_nis as f64 } else { f64::NAN },
+        ekf_gated: gated,
+        cycles: rows.len() as u64,
+        saturated_cycles: rows.iter().filter(|c| c.saturated).count() as u64,
+        seed: s.seed,
+        rate_hz: s.rate_hz,
+        force_fis: fis_files[0].display().to_string(),
+        angle_fis: fis_files[1].display().to_string(),
+    }
+}
+
 impl SimRun {
     pub fn summary(&self) -> Summary {
-        let r = &self.records;
-        let last = r.last().expect("a run has at least one cycle");
-        let (mut min_c, mut min_t) = (f64::INFINITY, 0.0);
-        let mut path = 0.0;
-        let (mut se, mut n_est) = (0.0, 0usize);
-        let (mut nis, mut n_nis) = (0.0, 0usize);
-        for (i, c) in r.iter().enumerate() {
-            if c.clearance < min_c {
-                min_c = c.clearance;
-                min_t = c.obs.t;
-            }
-            if i > 0 {
-                let p = &r[i - 1].obs.robot;
-                path += (c.obs.robot.x - p.x).hypot(c.obs.robot.y - p.y);
-            }
-            if c.estimate.status != TrackStatus::Uninitialized {
-                se += (c.estimate.state[0] - c.obs.obstacle.x).powi(2)
-                    + (c.estimate.state[2] - c.obs.obstacle.y).powi(2);
-                n_est += 1;
-            }
-            if c.estimate.fused && c.estimate.nis.is_finite() {
-                nis += c.estimate.nis;
-                n_nis += 1;
-            }
-        }
-        Summary {
-            scenario: self.scenario.name.clone(),
-            outcome: self.outcome,
-            time_to_goal_s: (self.outcome == Outcome::Reached).then_some(last.obs.t),
-            duration_s: last.obs.t,
-            min_clearance_m: min_c,
-            min_clearance_t_s: min_t,
-            path_length_m: path,
-            ekf_rmse_m: if n_est > 0 { (se / n_est as f64).sqrt() } else { f64::NAN },
-            ekf_nis_mean: if n_nis > 0 { nis / n_nis as f64 } else { f64::NAN },
-            ekf_gated: self.gated,
-            cycles: r.len() as u64,
-            saturated_cycles: r.iter().filter(|c| c.control.saturated).count() as u64,
-            seed: self.scenario.seed,
-            rate_hz: self.scenario.rate_hz,
-            force_fis: self.fis_files[0].display().to_string(),
-            angle_fis: self.fis_files[1].display().to_string(),
-        }
+        summarize(&self.scenario, &self.rows, self.outcome, &self.fis_files, self.gated)
     }
 }

@@ -26,10 +26,10 @@ fn the_three_cases_reach_the_target_without_collision() {
         let sum = r.summary();
         assert_eq!(sum.outcome, Outcome::Reached, "{case}: {sum:?}");
         assert!(sum.min_clearance_m > 0.0, "{case}");
-        let last = r.records.last().unwrap();
-        let d = (last.obs.robot.x - s.target.position[0]).hypot(last.obs.robot.y - s.target.position[1]);
+        let last = r.rows.last().unwrap();
+        let d = (last.robot.x - s.target.position[0]).hypot(last.robot.y - s.target.position[1]);
         assert!(
-            d < s.target.tolerance_m && last.obs.robot.speed() < s.target.speed_tolerance,
+            d < s.target.tolerance_m && last.robot.speed() < s.target.speed_tolerance,
             "{case}: at rest on target"
         );
         assert!(sum.ekf_rmse_m < 0.05, "{case}: EKF RMSE {}", sum.ekf_rmse_m);
@@ -55,7 +55,7 @@ fn the_same_seed_gives_the_same_trajectory_bytes_and_another_seed_does_not() {
         s.seed = seed;
         let r = run(&s, |_| {}).unwrap();
         let p = dir.join(file);
-        omnifuzz::output::write_trajectory(&r, &p).unwrap();
+        omnifuzz::output::write_trajectory(&r.rows, &p).unwrap();
         std::fs::read(p).unwrap()
     };
     let (a, b, c) = (write(5, "a.csv"), write(5, "b.csv"), write(6, "c.csv"));
@@ -70,18 +70,18 @@ fn replaying_the_written_measurements_reproduces_the_estimates() {
     let r = run(&s, |_| {}).unwrap();
     let dir = tmp("replay");
     let meas = dir.join("measurements.csv");
-    omnifuzz::output::write_measurements(&r, &meas).unwrap();
+    omnifuzz::output::write_measurements(&r.rows, &meas).unwrap();
     let mut out = Vec::new();
     let rows = omnifuzz::replay::replay(&s, &meas, &mut out).unwrap();
-    assert_eq!(rows as usize, r.records.len());
+    assert_eq!(rows as usize, r.rows.len());
     let text = String::from_utf8(out).unwrap();
-    for (line, rec) in text.lines().skip(1).zip(&r.records) {
+    for (line, rec) in text.lines().skip(1).zip(&r.rows) {
         let f: Vec<&str> = line.split(',').collect();
         let x: f64 = f[1].parse().unwrap();
         let y: f64 = f[2].parse().unwrap();
-        assert_eq!(x.to_bits(), rec.estimate.state[0].to_bits());
-        assert_eq!(y.to_bits(), rec.estimate.state[2].to_bits());
-        assert_eq!(f[22], rec.estimate.status.name());
+        assert_eq!(x.to_bits(), rec.estimate[0].to_bits());
+        assert_eq!(y.to_bits(), rec.estimate[1].to_bits());
+        assert_eq!(f[22], omnifuzz_common::record::STATUS_NAMES[rec.est_status as usize]);
     }
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -11,5 +11,6 @@ pub mod camera;
 pub mod clock;
 pub mod ipc;
 pub mod messages;
+pub mod record;
 pub mod robot;
 pub mod scenario;

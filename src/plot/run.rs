@@ -6,11 +6,12 @@ use std::path::{Path, PathBuf};
 use plotters::style::RGBColor;
 
 use super::{Labels, PALETTE, Series, line_chart};
-use crate::sim::SimRun;
+use omnifuzz_common::record::{CycleRow, Outcome};
+use omnifuzz_common::scenario::Scenario;
 
 /// A figure: file stem, axis labels, and how to read the truth and the estimate off a cycle.
 type Figure = (&'static str, &'static str, &'static str, Box<Accessor>, Box<Accessor>);
-type Accessor = dyn Fn(&crate::sim::CycleRecord) -> (f64, f64);
+type Accessor = dyn Fn(&CycleRow) -> (f64, f64);
 
 /// Keeps every n-th point, so a 60 000-cycle run draws quickly.
 fn thin<T: Copy>(v: &[T], max: usize) -> Vec<T> {
@@ -19,15 +20,15 @@ fn thin<T: Copy>(v: &[T], max: usize) -> Vec<T> {
 }
 
 /// Writes the PNGs into `dir`; returns their paths.
-pub fn plot_run(run: &SimRun, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
-    let r = thin(&run.records, 4000);
-    let name = &run.scenario.name;
-    let tgt = run.scenario.target.position;
+pub fn plot_run(scenario: &Scenario, rows: &[CycleRow], outcome: Outcome, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let r = thin(rows, 4000);
+    let name = &scenario.name;
+    let tgt = scenario.target.position;
     let closest =
-        run.records.iter().min_by(|a, b| a.clearance.total_cmp(&b.clearance)).expect("non-empty run");
-    let est: Vec<_> = r.iter().filter(|c| c.estimate.status.has_estimate()).copied().collect();
-    let pick = |f: &dyn Fn(&crate::sim::CycleRecord) -> (f64, f64),
-                v: &[crate::sim::CycleRecord]|
+        rows.iter().filter(|c| c.clearance.is_finite()).min_by(|a, b| a.clearance.total_cmp(&b.clearance)).expect("non-empty run");
+    let est: Vec<_> = r.iter().filter(|c| c.est_status != 0 && !c.missed).copied().collect();
+    let pick = |f: &dyn Fn(&CycleRow) -> (f64, f64),
+                v: &[CycleRow]|
      -> Vec<(f64, f64)> { v.iter().map(f).collect() };
     let mut out = Vec::new();
     let black = RGBColor(0, 0, 0);
@@ -38,22 +39,22 @@ pub fn plot_run(run: &SimRun, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
             "estimate-xy",
             "x (m)",
             "y (m)",
-            Box::new(|c| (c.obs.obstacle.x, c.obs.obstacle.y)),
-            Box::new(|c| (c.estimate.state[0], c.estimate.state[2])),
+            Box::new(|c| (c.obstacle[0], c.obstacle[1])),
+            Box::new(|c| (c.estimate[0], c.estimate[1])),
         ),
         (
             "estimate-xt",
             "t (s)",
             "x (m)",
-            Box::new(|c| (c.obs.t, c.obs.obstacle.x)),
-            Box::new(|c| (c.obs.t, c.estimate.state[0])),
+            Box::new(|c| (c.t, c.obstacle[0])),
+            Box::new(|c| (c.t, c.estimate[0])),
         ),
         (
             "estimate-yt",
             "t (s)",
             "y (m)",
-            Box::new(|c| (c.obs.t, c.obs.obstacle.y)),
-            Box::new(|c| (c.obs.t, c.estimate.state[2])),
+            Box::new(|c| (c.t, c.obstacle[1])),
+            Box::new(|c| (c.t, c.estimate[1])),
         ),
     ];
     for (file, xl, yl, truth, estimate) in &figs {
@@ -73,25 +74,25 @@ pub fn plot_run(run: &SimRun, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     }
 
     // Figs 5–13: robot, obstacle, target.
-    let (t0, t1) = (r[0].obs.t, r.last().map(|c| c.obs.t).unwrap_or(1.0).max(1e-3));
-    let ct = closest.obs.t;
+    let (t0, t1) = (r[0].t, r.last().map(|c| c.t).unwrap_or(1.0).max(1e-3));
+    let ct = closest.t;
     let xy = dir.join("path-xy.png");
     let title = format!(
         "{name}: {} (closest approach {:.2} m at t = {:.2} s)",
-        run.outcome.name(),
+        outcome.name(),
         closest.clearance,
         ct
     );
     let s = [
         Series {
             name: "robot",
-            points: pick(&|c| (c.obs.robot.x, c.obs.robot.y), &r),
+            points: pick(&|c| (c.robot.x, c.robot.y), &r),
             color: PALETTE[0],
             dots: false,
         },
         Series {
             name: "obstacle",
-            points: pick(&|c| (c.obs.obstacle.x, c.obs.obstacle.y), &r),
+            points: pick(&|c| (c.obstacle[0], c.obstacle[1]), &r),
             color: PALETTE[1],
             dots: false,
         },
@@ -99,8 +100,8 @@ pub fn plot_run(run: &SimRun, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
         Series {
             name: "closest approach",
             points: vec![
-                (closest.obs.robot.x, closest.obs.robot.y),
-                (closest.obs.obstacle.x, closest.obs.obstacle.y),
+                (closest.robot.x, closest.robot.y),
+                (closest.obstacle[0], closest.obstacle[1]),
             ],
             color: black,
             dots: true,
@@ -110,8 +111,8 @@ pub fn plot_run(run: &SimRun, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     out.push(xy);
     for (axis, file) in [(0usize, "path-xt"), (1, "path-yt")] {
         let p = dir.join(format!("{file}.png"));
-        let coord = move |c: &crate::sim::CycleRecord, robot: bool| {
-            let (rx, ry, ox, oy) = (c.obs.robot.x, c.obs.robot.y, c.obs.obstacle.x, c.obs.obstacle.y);
+        let coord = move |c: &CycleRow, robot: bool| {
+            let (rx, ry, ox, oy) = (c.robot.x, c.robot.y, c.obstacle[0], c.obstacle[1]);
             match (axis, robot) {
                 (0, true) => rx,
                 (0, false) => ox,
@@ -124,13 +125,13 @@ pub fn plot_run(run: &SimRun, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
         let s = [
             Series {
                 name: "robot",
-                points: r.iter().map(|c| (c.obs.t, coord(c, true))).collect(),
+                points: r.iter().map(|c| (c.t, coord(c, true))).collect(),
                 color: PALETTE[0],
                 dots: false,
             },
             Series {
                 name: "obstacle",
-                points: r.iter().map(|c| (c.obs.t, coord(c, false))).collect(),
+                points: r.iter().map(|c| (c.t, coord(c, false))).collect(),
                 color: PALETTE[1],
                 dots: false,
             },

@@ -1,0 +1,172 @@
+//! One cycle of the loop as logged, its CSV form (`trajectory.csv`, `measurements.csv`),
+//! and the end-of-run judgement. The single-process simulation and the plant process
+//! write the same rows with the same code, which is what lets a lockstep run reproduce
+//! `sim` byte for byte.
+//!
+//! Numbers are written in Rust's shortest round-trip form and parse back to the same
+//! bits, so a reader gets exactly what the run used.
+//!
+//! ```
+//! use omnifuzz_common::record::CycleRow;
+//! let row = CycleRow { cycle: 3, t: 0.003, ..Default::default() };
+//! let mut line = String::new();
+//! row.write_csv(&mut line);
+//! assert_eq!(CycleRow::parse_csv(&line).unwrap(), row);
+//! ```
+
+use std::fmt::Write as _;
+
+use crate::robot::RobotState;
+use crate::scenario::Scenario;
+
+/// Names of the estimator's track status codes (`ObstacleEstimate::status`).
+pub const STATUS_NAMES: [&str; 4] = ["uninitialized", "tracking", "coasting", "lost"];
+
+/// Column names of `trajectory.csv`, one row per cycle.
+pub const TRAJECTORY_HEADER: &str = "cycle,t,x,y,theta,vx,vy,obstacle_x,obstacle_y,est_x,est_y,est_vx,est_vy,trace_p,\
+est_status,r2,theta1,theta2,r12,force,alpha,u1,u2,u3,nis,fused,clearance,saturated,missed";
+
+/// Column names of `measurements.csv` (the input of `omnifuzz ekf replay`).
+pub const MEASUREMENTS_HEADER: &str = "t,u,v,valid";
+
+/// Everything logged about one cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CycleRow {
+    pub cycle: u64,
+    pub t: f64,
+    pub robot: RobotState,
+    /// True obstacle position.
+    pub obstacle: [f64; 2],
+    /// Estimate `[x, y, ẋ, ẏ]` (note: not the EKF's state order).
+    pub estimate: [f64; 4],
+    pub trace_p: f64,
+    pub est_status: u32,
+    pub nis: f64,
+    pub fused: bool,
+    /// `[R2, θ1, θ2, R12]`.
+    pub fuzzy: [f64; 4],
+    pub force: f64,
+    pub alpha: f64,
+    /// Torques the plant applied over this cycle's step (the previous command).
+    pub applied: [f64; 3],
+    pub clearance: f64,
+    pub saturated: bool,
+    /// No command answered this cycle's frame in time (its controller fields are NaN).
+    pub missed: bool,
+    /// The camera frame of this cycle.
+    pub pixel: [f64; 2],
+    pub pixel_valid: bool,
+}
+
+impl CycleRow {
+    /// Appends the row's `trajectory.csv` line (no newline).
+    pub fn write_csv(&self, s: &mut String) {
+        let r = &self.robot;
+        let status = STATUS_NAMES.get(self.est_status as usize).copied().unwrap_or("invalid");
+        let _ = write!(
+            s,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            self.cycle,
+            self.t,
+            r.x,
+            r.y,
+            r.theta,
+            r.vx,
+            r.vy,
+            self.obstacle[0],
+            self.obstacle[1],
+            self.estimate[0],
+            self.estimate[1],
+            self.estimate[2],
+            self.estimate[3],
+            self.trace_p,
+            status,
+            self.fuzzy[0],
+            self.fuzzy[1],
+            self.fuzzy[2],
+            self.fuzzy[3].min(1e300),
+            self.force,
+            self.alpha,
+            self.applied[0],
+            self.applied[1],
+            self.applied[2],
+            self.nis,
+            self.fused as u8,
+            self.clearance,
+            self.saturated as u8,
+            self.missed as u8,
+        );
+    }
+
+    /// Appends the row's `measurements.csv` line (no newline).
+    pub fn write_measurement_csv(&self, s: &mut String) {
+        let _ = write!(s, "{},{},{},{}", self.t, self.pixel[0], self.pixel[1], self.pixel_valid as u8);
+    }
+
+    /// Parses a `trajectory.csv` line (the measurement columns are not in it).
+    pub fn parse_csv(line: &str) -> Result<CycleRow, String> {
+        let f: Vec<&str> = line.trim_end().split(',').collect();
+        if f.len() != 29 {
+            return Err(format!("expected 29 columns, got {}", f.len()));
+        }
+        let n = |k: usize| f[k].parse::<f64>().map_err(|_| format!("column {}: '{}' is not a number", k + 1, f[k]));
+        let b = |k: usize| match f[k] {
+            "0" => Ok(false),
+            "1" => Ok(true),
+            o => Err(format!("column {}: '{o}' is not 0 or 1", k + 1)),
+        };
+        Ok(CycleRow {
+            cycle: f[0].parse().map_err(|_| format!("column 1: '{}' is not a cycle number", f[0]))?,
+            t: n(1)?,
+            robot: RobotState { x: n(2)?, y: n(3)?, theta: n(4)?, vx: n(5)?, vy: n(6)?, omega: 0.0 },
+            obstacle: [n(7)?, n(8)?],
+            estimate: [n(9)?, n(10)?, n(11)?, n(12)?],
+            trace_p: n(13)?,
+            est_status: STATUS_NAMES.iter().position(|s| *s == f[14]).ok_or(format!("column 15: status '{}'", f[14]))?
+                as u32,
+            fuzzy: [n(15)?, n(16)?, n(17)?, n(18)?],
+            force: n(19)?,
+            alpha: n(20)?,
+            applied: [n(21)?, n(22)?, n(23)?],
+            nis: n(24)?,
+            fused: b(25)?,
+            clearance: n(26)?,
+            saturated: b(27)?,
+            missed: b(28)?,
+            pixel: [0.0; 2],
+            pixel_valid: false,
+        })
+    }
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Outcome {
+    Reached,
+    Collision,
+    Timeout,
+    /// Stopped early (a duration limit or a signal).
+    Stopped,
+}
+
+impl Outcome {
+    pub fn name(self) -> &'static str {
+        match self {
+            Outcome::Reached => "reached",
+            Outcome::Collision => "collision",
+            Outcome::Timeout => "timeout",
+            Outcome::Stopped => "stopped",
+        }
+    }
+}
+
+/// The end conditions on one cycle's state: collision (negative clearance), or reached
+/// (near the target and slow).
+pub fn judge(s: &Scenario, robot: &RobotState, clearance: f64) -> Option<Outcome> {
+    if clearance < 0.0 {
+        return Some(Outcome::Collision);
+    }
+    let r2 = (s.target.position[0] - robot.x).hypot(s.target.position[1] - robot.y);
+    (r2 < s.target.tolerance_m && robot.speed() < s.target.speed_tolerance).then_some(Outcome::Reached)
+}
