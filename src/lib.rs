@@ -7,6 +7,7 @@ pub mod cli;
 pub mod fis_cmd;
 pub mod output;
 pub mod plot;
+pub mod process_args;
 pub mod replay;
 pub mod sim;
 

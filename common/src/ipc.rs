@@ -190,20 +190,32 @@ pub fn publish<T: Copy + std::fmt::Debug + ZeroCopySend>(
 /// Waits until `listener` has an event or CLOCK_MONOTONIC reaches `deadline_ns`; drains
 /// the events and returns true if there were any. A signal ends the wait early (false).
 pub fn wait_for_event(listener: &Listener<Service>, deadline_ns: u64) -> Result<bool, IpcError> {
+    wait_for_any(&[listener], deadline_ns)
+}
+
+/// Like [`wait_for_event`] for several listeners: wakes on the first event of any.
+pub fn wait_for_any(listeners: &[&Listener<Service>], deadline_ns: u64) -> Result<bool, IpcError> {
     use rustix::event::{PollFd, PollFlags, poll};
+    const MAX: usize = 4;
     let now = crate::clock::monotonic_ns();
     if now < deadline_ns {
-        // SAFETY: the descriptor belongs to `listener`, which outlives this borrow; poll
-        // only reads it.
-        let fd = unsafe { std::os::fd::BorrowedFd::borrow_raw(listener.file_descriptor().native_handle()) };
-        let mut fds = [PollFd::new(&fd, PollFlags::IN)];
+        // SAFETY: each descriptor belongs to its listener, which outlives this borrow;
+        // poll only reads them.
+        let fds: heapless::Vec<std::os::fd::BorrowedFd<'_>, MAX> = listeners
+            .iter()
+            .take(MAX)
+            .map(|l| unsafe { std::os::fd::BorrowedFd::borrow_raw(l.file_descriptor().native_handle()) })
+            .collect();
+        let mut polls: heapless::Vec<PollFd<'_>, MAX> = fds.iter().map(|fd| PollFd::new(fd, PollFlags::IN)).collect();
         let timeout = crate::clock::timespec(deadline_ns - now);
-        match poll(&mut fds, Some(&timeout)) {
+        match poll(&mut polls, Some(&timeout)) {
             Ok(_) | Err(rustix::io::Errno::INTR) => {}
             Err(e) => return Err(IpcError::Iceoryx(format!("poll: {e}"))),
         }
     }
     let mut any = false;
-    listener.try_wait(|_| any = true).map_err(ice("listener"))?;
+    for l in listeners {
+        l.try_wait(|_| any = true).map_err(ice("listener"))?;
+    }
     Ok(any)
 }

@@ -120,6 +120,9 @@ pub struct WheelCommand {
     /// Status and flags of the estimate used.
     pub estimate_status: u32,
     pub estimate_flags: u32,
+    /// The estimator's compute time for that estimate, ns (passed on for the plant's
+    /// statistics).
+    pub estimate_compute_ns: u64,
 }
 
 /// Why a message was refused.
@@ -250,6 +253,7 @@ impl Default for WheelCommand {
             estimate_nis: f64::NAN,
             estimate_status: 0,
             estimate_flags: 0,
+            estimate_compute_ns: 0,
         }
     }
 }
@@ -303,7 +307,7 @@ mod tests {
 
     #[test]
     fn command_layout_is_pinned() {
-        assert_eq!(size_of::<WheelCommand>(), 192);
+        assert_eq!(size_of::<WheelCommand>(), 200);
         assert_eq!(offset_of!(WheelCommand, flags), 4);
         assert_eq!(offset_of!(WheelCommand, epoch), 8);
         assert_eq!(offset_of!(WheelCommand, cycle), 16);
@@ -320,6 +324,7 @@ mod tests {
         assert_eq!(offset_of!(WheelCommand, estimate_nis), 176);
         assert_eq!(offset_of!(WheelCommand, estimate_status), 184);
         assert_eq!(offset_of!(WheelCommand, estimate_flags), 188);
+        assert_eq!(offset_of!(WheelCommand, estimate_compute_ns), 192);
     }
 
     #[test]

@@ -4,5 +4,6 @@
 
 pub mod control;
 pub mod fuzzy;
+pub mod process;
 
 pub use control::{ControlOutput, Controller, ControllerError, FuzzyInputs};

@@ -5,5 +5,6 @@
 //! matrices throughout: no heap, and a shape error is a compile error. See [`ekf`].
 
 pub mod ekf;
+pub mod process;
 
 pub use ekf::{Ekf, ObstacleEstimate, TrackStatus};

@@ -23,6 +23,7 @@
 //! ```
 
 pub mod obstacle;
+pub mod process;
 pub mod rk4;
 
 use nalgebra::Vector3;

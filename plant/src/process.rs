@@ -1,0 +1,367 @@
+//! The plant process: the world and the loop's clock, over iceoryx2.
+//!
+//! Each tick `k`: take the command answering frame `k−1` (it must have arrived by now:
+//! otherwise a deadline miss, and the last command is held), log cycle `k−1`, step the
+//! world with the command of frame `k−2` (the timing rule of the crate docs), publish frame
+//! `k` and notify the estimator. In **realtime** mode tick `k` is at `t0 + k·T`
+//! (clock_nanosleep-grade deadlines through `ppoll`, no drift); while waiting for the tick
+//! the plant wakes on every command event, so "command taken" is when it arrived. In
+//! **lockstep** mode the tick is the command's arrival: deterministic, and equal to
+//! `omnifuzz sim` byte for byte.
+//!
+//! Nothing on the per-cycle path allocates, locks or writes: rows go through a bounded
+//! crossbeam channel to a writer thread (a full channel drops the row and counts it), and
+//! the histograms are pre-sized.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{Context, bail};
+use hdrhistogram::Histogram;
+use omnifuzz_common::clock::{monotonic_ns, sleep_until};
+use omnifuzz_common::ipc::{Loop, publish, wait_for_event};
+use omnifuzz_common::latency::{self, LatencyStats};
+use omnifuzz_common::messages::{
+    COMMAND_SATURATED, ESTIMATE_FUSED, FRAME_END_OF_RUN, FRAME_MEASUREMENT_VALID, SensorFrame, WheelCommand,
+};
+use omnifuzz_common::record::{CycleRow, MEASUREMENTS_HEADER, Outcome, TRAJECTORY_HEADER, judge};
+use omnifuzz_common::scenario::Scenario;
+use omnifuzz_common::signals::Termination;
+use serde::{Deserialize, Serialize};
+
+use crate::{Observation, Plant, zero_torque};
+
+/// How the loop is clocked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    Realtime,
+    Lockstep,
+}
+
+/// What the plant process is asked to do.
+pub struct PlantOptions {
+    pub scenario: Scenario,
+    pub namespace: String,
+    pub mode: Mode,
+    /// Stop after this much simulated time (before the scenario's own timeout).
+    pub duration_s: Option<f64>,
+    pub out_dir: PathBuf,
+    /// How long to wait for the estimator and controller to attach.
+    pub connect_timeout: Duration,
+    /// Lockstep: how long a missing command may take before the run is abandoned.
+    pub answer_timeout: Duration,
+}
+
+/// The plant's account of a run (`timing.json`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PlantReport {
+    pub outcome: Outcome,
+    pub mode: Mode,
+    pub rate_hz: f64,
+    pub epoch: u64,
+    /// Ticks the plant ran, and the monotonic time from the first to the last, s.
+    pub ticks: u64,
+    pub elapsed_s: f64,
+    pub deadline_misses: u64,
+    /// Commands that arrived after their deadline (each is also a miss).
+    pub late_commands: u64,
+    pub rejected_messages: u64,
+    pub dropped_log_records: u64,
+    pub timing: Timing,
+    /// Compute time inside the estimator and controller, as reported in the messages.
+    pub estimator_compute: LatencyStats,
+    pub controller_compute: LatencyStats,
+}
+
+/// The per-hop distributions (`summary.json`'s `timing`).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+pub struct Timing {
+    pub estimator_hop: LatencyStats,
+    pub controller_hop: LatencyStats,
+    pub return_hop: LatencyStats,
+    #[serde(rename = "loop")]
+    pub whole_loop: LatencyStats,
+    pub tick_lateness: LatencyStats,
+}
+
+/// Hop names, in `Timing`'s order, as the `.hgrm` files are named.
+pub const HOPS: [&str; 5] = ["estimator_hop", "controller_hop", "return_hop", "loop", "tick_lateness"];
+
+struct Histograms {
+    hops: [Histogram<u64>; 5],
+    est_compute: Histogram<u64>,
+    ctl_compute: Histogram<u64>,
+}
+
+fn spawn_writer(
+    out: PathBuf,
+    rx: crossbeam_channel::Receiver<CycleRow>,
+) -> std::thread::JoinHandle<anyhow::Result<u64>> {
+    std::thread::spawn(move || {
+        let open = |name: &str| -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
+            let p = out.join(name);
+            Ok(std::io::BufWriter::new(std::fs::File::create(&p).with_context(|| format!("cannot create {}", p.display()))?))
+        };
+        let (mut traj, mut meas) = (open("trajectory.csv")?, open("measurements.csv")?);
+        writeln!(traj, "{TRAJECTORY_HEADER}")?;
+        writeln!(meas, "{MEASUREMENTS_HEADER}")?;
+        let mut line = String::with_capacity(512);
+        let mut rows = 0;
+        for row in rx {
+            line.clear();
+            row.write_csv(&mut line);
+            line.push('\n');
+            traj.write_all(line.as_bytes())?;
+            line.clear();
+            row.write_measurement_csv(&mut line);
+            line.push('\n');
+            meas.write_all(line.as_bytes())?;
+            rows += 1;
+        }
+        traj.flush()?;
+        meas.flush()?;
+        Ok(rows)
+    })
+}
+
+fn row_from(obs: &Observation, clearance: f64, applied: [f64; 3], cmd: Option<&WheelCommand>) -> CycleRow {
+    let mut row = CycleRow {
+        cycle: obs.cycle,
+        t: obs.t,
+        robot: obs.robot,
+        obstacle: [obs.obstacle.x, obs.obstacle.y],
+        applied,
+        clearance,
+        pixel: [obs.measurement.u, obs.measurement.v],
+        pixel_valid: obs.measurement.valid,
+        ..Default::default()
+    };
+    match cmd {
+        Some(c) => {
+            let e = &c.estimate;
+            row.estimate = [e[0], e[2], e[1], e[3]];
+            row.trace_p = c.estimate_trace;
+            row.est_status = c.estimate_status;
+            row.nis = c.estimate_nis;
+            row.fused = c.estimate_flags & ESTIMATE_FUSED != 0;
+            row.fuzzy = [c.fuzzy_inputs[0], c.fuzzy_inputs[1], c.fuzzy_inputs[2], c.fuzzy_inputs[3]];
+            row.force = c.force;
+            row.alpha = c.alpha;
+            row.saturated = c.flags & COMMAND_SATURATED != 0;
+        }
+        None => {
+            let nan = f64::NAN;
+            row.estimate = [nan; 4];
+            row.trace_p = nan;
+            row.nis = nan;
+            row.fuzzy = [nan; 4];
+            row.force = nan;
+            row.alpha = nan;
+            row.missed = true;
+        }
+    }
+    row
+}
+
+/// Runs the plant until the scenario ends, the duration is up, or a signal arrives.
+pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport> {
+    let s = &opt.scenario;
+    let lp = Loop::open(&opt.namespace, "plant")?;
+    let frames = lp.sensor_publisher()?;
+    let frame_event = lp.sensor_notifier()?;
+    let commands = lp.command_subscriber()?;
+    let command_event = lp.command_listener()?;
+
+    let waited = monotonic_ns();
+    while !lp.peers_connected() {
+        if stop.requested() {
+            bail!("interrupted while waiting for the estimator and controller");
+        }
+        if monotonic_ns() - waited > opt.connect_timeout.as_nanos() as u64 {
+            bail!(
+                "the estimator and controller did not attach to namespace '{}' within {:?}",
+                opt.namespace,
+                opt.connect_timeout
+            );
+        }
+        // Start-up only: the services have no "peer attached" event to wait on.
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    tracing::info!(namespace = %opt.namespace, mode = ?opt.mode, rate = s.rate_hz, "peers attached, starting");
+
+    let mut plant = Plant::new(s).context("camera")?;
+    let epoch = monotonic_ns() ^ ((std::process::id() as u64) << 40) | 1;
+    let period_ns = (1e9 / s.rate_hz).round() as u64;
+    let max_cycle = match opt.duration_s {
+        Some(d) => s.max_cycles().min((d * s.rate_hz).round() as u64),
+        None => s.max_cycles(),
+    };
+    let stopped_by_duration = opt.duration_s.is_some_and(|d| (d * s.rate_hz).round() as u64 <= s.max_cycles());
+
+    let (tx, rx) = crossbeam_channel::bounded::<CycleRow>(1 << 16);
+    let writer = spawn_writer(opt.out_dir.clone(), rx);
+    let mut h = Histograms {
+        hops: std::array::from_fn(|_| latency::histogram()),
+        est_compute: latency::histogram(),
+        ctl_compute: latency::histogram(),
+    };
+    let (mut misses, mut late, mut rejected, mut dropped) = (0u64, 0u64, 0u64, 0u64);
+    let mut prev = zero_torque();
+    let mut last: Option<(Observation, f64)> = None;
+    let outcome;
+    let answer_timeout = opt.answer_timeout.as_nanos() as u64;
+
+    // Give the first tick a little slack after set-up.
+    let t0 = monotonic_ns() + 2 * period_ns.max(1_000_000);
+    let mut ticks = 0u64;
+    let mut first_tick = 0u64;
+    let mut last_tick = 0u64;
+    let mut k = 0u64;
+    loop {
+        let mut pending: Option<(WheelCommand, u64)> = None;
+        let mut drain = |pending: &mut Option<(WheelCommand, u64)>| -> anyhow::Result<()> {
+            while let Some(sample) = commands.receive().map_err(|e| anyhow::anyhow!("receive: {e:?}"))? {
+                let c = *sample;
+                let taken = monotonic_ns();
+                if c.validate().is_err() || c.epoch != epoch {
+                    rejected += 1;
+                } else if k > 0 && c.cycle == k - 1 && pending.is_none() {
+                    *pending = Some((c, taken));
+                } else if k > 0 && c.cycle < k - 1 {
+                    late += 1;
+                } else {
+                    rejected += 1;
+                }
+            }
+            Ok(())
+        };
+        let deadline = t0 + k * period_ns;
+        match opt.mode {
+            Mode::Realtime => {
+                loop {
+                    if monotonic_ns() >= deadline || stop.requested() {
+                        break;
+                    }
+                    if wait_for_event(&command_event, deadline)? {
+                        drain(&mut pending)?;
+                    }
+                }
+                sleep_until(deadline);
+            }
+            Mode::Lockstep if k > 0 => {
+                let since = monotonic_ns();
+                while pending.is_none() && !stop.requested() {
+                    wait_for_event(&command_event, monotonic_ns() + 100_000_000)?;
+                    drain(&mut pending)?;
+                    if pending.is_none() && monotonic_ns() - since > answer_timeout {
+                        bail!("no command for cycle {} within {:?}: is the controller alive?", k - 1, opt.answer_timeout);
+                    }
+                }
+            }
+            Mode::Lockstep => {}
+        }
+        let now = monotonic_ns();
+        if opt.mode == Mode::Realtime {
+            latency::record(&mut h.hops[4], now.saturating_sub(deadline));
+        }
+        drain(&mut pending)?;
+        if stop.requested() {
+            outcome = Outcome::Stopped;
+            break;
+        }
+        ticks += 1;
+        if k == 0 {
+            first_tick = now;
+        }
+        last_tick = now;
+
+        if let Some((obs, clearance)) = last.take() {
+            let cmd = pending.as_ref().map(|(c, _)| c);
+            match &pending {
+                Some((c, taken)) => {
+                    latency::record(&mut h.hops[0], c.t_estimate_ns.saturating_sub(c.t_sensor_ns));
+                    latency::record(&mut h.hops[1], c.t_command_ns.saturating_sub(c.t_estimate_ns));
+                    latency::record(&mut h.hops[2], taken.saturating_sub(c.t_command_ns));
+                    latency::record(&mut h.hops[3], taken.saturating_sub(c.t_sensor_ns));
+                    latency::record(&mut h.ctl_compute, c.compute_ns);
+                    latency::record(&mut h.est_compute, c.estimate_compute_ns);
+                }
+                None => misses += 1,
+            }
+            let row = row_from(&obs, clearance, [prev[0], prev[1], prev[2]], cmd);
+            if tx.try_send(row).is_err() {
+                dropped += 1;
+            }
+            if let Some(o) = judge(s, &obs.robot, clearance) {
+                outcome = o;
+                break;
+            }
+            if obs.cycle >= max_cycle {
+                outcome = if stopped_by_duration { Outcome::Stopped } else { Outcome::Timeout };
+                break;
+            }
+            plant.advance(&prev);
+            if let Some((c, _)) = pending {
+                prev = nalgebra::Vector3::from(c.torques);
+            }
+        }
+
+        let obs = plant.sense();
+        let clearance = plant.clearance(s.obstacle.radius_m);
+        let m = obs.measurement;
+        let r = &obs.robot;
+        let frame = SensorFrame {
+            flags: if m.valid { FRAME_MEASUREMENT_VALID } else { 0 },
+            epoch,
+            cycle: obs.cycle,
+            t_sensor_ns: monotonic_ns(),
+            sim_time: obs.t,
+            robot: [r.x, r.y, r.theta, r.vx, r.vy, r.omega],
+            pixel: [m.u, m.v],
+            ..Default::default()
+        };
+        publish(&frames, frame)?;
+        frame_event.notify().map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
+        last = Some((obs, clearance));
+        k += 1;
+    }
+
+    // Tell the others the run is over.
+    let end = SensorFrame { flags: FRAME_END_OF_RUN, epoch, cycle: k, t_sensor_ns: monotonic_ns(), ..Default::default() };
+    let _ = publish(&frames, end);
+    let _ = frame_event.notify();
+    drop(tx);
+    writer.join().map_err(|_| anyhow::anyhow!("log writer panicked"))??;
+
+    let stats: Vec<LatencyStats> = h.hops.iter().map(LatencyStats::of).collect();
+    for (name, hist) in HOPS.iter().zip(&h.hops) {
+        let p = opt.out_dir.join(format!("latency-{name}.hgrm"));
+        std::fs::write(&p, latency::to_hgrm(hist)).with_context(|| format!("cannot write {}", p.display()))?;
+    }
+    let report = PlantReport {
+        outcome,
+        mode: opt.mode,
+        rate_hz: s.rate_hz,
+        epoch,
+        ticks,
+        elapsed_s: (last_tick - first_tick) as f64 * 1e-9,
+        deadline_misses: misses,
+        late_commands: late,
+        rejected_messages: rejected,
+        dropped_log_records: dropped,
+        timing: Timing {
+            estimator_hop: stats[0],
+            controller_hop: stats[1],
+            return_hop: stats[2],
+            whole_loop: stats[3],
+            tick_lateness: stats[4],
+        },
+        estimator_compute: LatencyStats::of(&h.est_compute),
+        controller_compute: LatencyStats::of(&h.ctl_compute),
+    };
+    let p = opt.out_dir.join("timing.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&report)? + "\n").with_context(|| format!("cannot write {}", p.display()))?;
+    Ok(report)
+}
