@@ -22,6 +22,9 @@ pub enum Command {
     /// Run a scenario in one process (plant → estimator → controller, cycle by cycle) and
     /// write summary.json, trajectory.csv, measurements.csv and the paper's figures.
     Sim(SimArgs),
+    /// Run the three-process loop (plant, estimator, controller over iceoryx2) and report
+    /// like `sim` plus per-hop latencies, jitter and deadline misses.
+    Run(RunArgs),
     /// Extended Kalman filter tools.
     #[command(subcommand)]
     Ekf(EkfCommand),
@@ -44,6 +47,41 @@ pub struct SimArgs {
     /// Skip the PNG plots.
     #[arg(long)]
     pub no_plots: bool,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// A scenario name (case-a, case-b, case-c) or a TOML path.
+    #[arg(long, default_value = "case-a")]
+    pub scenario: String,
+    /// realtime: the plant ticks on absolute deadlines and a late command is a deadline
+    /// miss; lockstep: the plant waits for every command (deterministic, equals `sim`).
+    #[arg(long, value_enum, default_value_t = ModeArg::Realtime)]
+    pub mode: ModeArg,
+    /// Loop rate, Hz [default: the scenario's, 1000].
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// Stop after this many simulated seconds.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Output directory [default: runs/<scenario>-<mode>].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override the scenario's seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Prefix of the iceoryx2 service names [default: omnifuzz-<pid>].
+    #[arg(long)]
+    pub namespace: Option<String>,
+    /// Skip the PNG plots.
+    #[arg(long)]
+    pub no_plots: bool,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum ModeArg {
+    Realtime,
+    Lockstep,
 }
 
 #[derive(Debug, Subcommand)]
@@ -159,6 +197,26 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Sim(a) => sim(a),
+        Command::Run(a) => {
+            if a.duration.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
+                anyhow::bail!("--duration must be a positive number of seconds");
+            }
+            let o = crate::launcher::RunOptions {
+                scenario: a.scenario,
+                mode: match a.mode {
+                    ModeArg::Realtime => omnifuzz_plant::process::Mode::Realtime,
+                    ModeArg::Lockstep => omnifuzz_plant::process::Mode::Lockstep,
+                },
+                rate: a.rate,
+                duration: a.duration,
+                out: a.out,
+                seed: a.seed,
+                namespace: a.namespace,
+                plots: !a.no_plots,
+            };
+            crate::launcher::run(&o)?;
+            Ok(())
+        }
         Command::Ekf(EkfCommand::Replay { scenario, measurements, out }) => {
             let s = load_scenario(&scenario, None)?;
             let rows = match out {

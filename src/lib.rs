@@ -5,6 +5,7 @@
 
 pub mod cli;
 pub mod fis_cmd;
+pub mod launcher;
 pub mod output;
 pub mod plot;
 pub mod process_args;

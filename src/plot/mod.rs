@@ -5,6 +5,7 @@
 //! checkout builds and plots with nothing but cargo.
 
 pub mod fis;
+pub mod latency;
 pub mod run;
 
 use std::path::Path;

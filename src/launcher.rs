@@ -1,0 +1,308 @@
+//! `omnifuzz run`: the three-process loop — start the plant, estimator and controller
+//! binaries, wait for the run, stop them cleanly, and report like `sim` plus the timing.
+//!
+//! The children are the `omnifuzz-plant`, `omnifuzz-estimator` and `omnifuzz-controller`
+//! binaries beside this executable (`cargo run` builds them). Each child's stderr goes to
+//! `<out>/<role>.log`; if one fails to start or exits early, the others are stopped (by
+//! pid) and the error names it and quotes its log. Ctrl-C (SIGINT) or SIGTERM stops the
+//! run cleanly: the plant writes what it collected and every process releases its shared
+//! memory.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use omnifuzz_common::latency::LatencyStats;
+use omnifuzz_common::record::Outcome;
+use omnifuzz_common::signals::Termination;
+use omnifuzz_estimator::process::ReceiverReport;
+use omnifuzz_plant::process::{HOPS, Mode, PlantReport, Timing};
+
+use crate::sim::Summary;
+
+/// Options of one loop run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    pub scenario: String,
+    pub mode: Mode,
+    pub rate: Option<f64>,
+    pub duration: Option<f64>,
+    pub out: Option<PathBuf>,
+    pub seed: Option<u64>,
+    pub namespace: Option<String>,
+    pub plots: bool,
+}
+
+/// `summary.json` of a loop run: the simulation summary plus the timing.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct LoopSummary {
+    #[serde(flatten)]
+    pub sim: Summary,
+    pub mode: Mode,
+    pub namespace: String,
+    pub ticks: u64,
+    pub elapsed_s: f64,
+    pub deadline_misses: u64,
+    pub late_commands: u64,
+    pub rejected_messages: u64,
+    pub dropped_log_records: u64,
+    pub timing: Timing,
+    pub estimator_compute: LatencyStats,
+    pub controller_compute: LatencyStats,
+}
+
+const ROLES: [&str; 3] = ["estimator", "controller", "plant"];
+
+fn binary(role: &str) -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe().context("cannot find the running executable")?;
+    let dir = exe.parent().context("executable has no directory")?;
+    let p = dir.join(format!("omnifuzz-{role}"));
+    if !p.is_file() {
+        bail!("{} not found: build all binaries with `cargo build --release` (or use `cargo run --release -- run`)", p.display());
+    }
+    Ok(p)
+}
+
+fn tail(path: &Path, lines: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let v: Vec<&str> = text.lines().filter(|l| !l.contains("No config file was loaded")).collect();
+    v[v.len().saturating_sub(lines)..].join("\n")
+}
+
+fn signal(child: &Child, sig: rustix::process::Signal) {
+    if let Some(pid) = rustix::process::Pid::from_raw(child.id() as i32) {
+        let _ = rustix::process::kill_process(pid, sig);
+    }
+}
+
+fn describe(status: &ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (_, Some(s)) => format!("signal {s}"),
+        _ => "unknown status".into(),
+    }
+}
+
+/// Runs the loop and writes the results; returns the summary.
+pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
+    let scenario_path = crate::sim::locate(&o.scenario)?;
+    let scenario_path = std::fs::canonicalize(&scenario_path).unwrap_or(scenario_path);
+    let mut s = crate::cli::load_scenario(scenario_path.to_str().context("scenario path is not UTF-8")?, o.seed)?;
+    if let Some(r) = o.rate {
+        if !(1.0..=100_000.0).contains(&r) {
+            bail!("--rate {r}: must be between 1 and 100000 Hz");
+        }
+        s.rate_hz = r;
+    }
+    let mode_name = match o.mode {
+        Mode::Realtime => "realtime",
+        Mode::Lockstep => "lockstep",
+    };
+    let out = o.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{mode_name}", s.name)));
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let namespace = o.namespace.clone().unwrap_or_else(|| format!("omnifuzz-{}", std::process::id()));
+    omnifuzz_common::ipc::check_namespace(&namespace)?;
+    let stop = Termination::install()?;
+
+    let mut common: Vec<String> = vec![
+        "--scenario".into(),
+        scenario_path.display().to_string(),
+        "--namespace".into(),
+        namespace.clone(),
+        "--seed".into(),
+        s.seed.to_string(),
+        "--rate".into(),
+        s.rate_hz.to_string(),
+    ];
+    let mut children: Vec<(&str, Child)> = Vec::new();
+    let stop_all = |children: &mut Vec<(&str, Child)>| {
+        for (_, c) in children.iter() {
+            signal(c, rustix::process::Signal::TERM);
+        }
+        let t = Instant::now();
+        for (_, c) in children.iter_mut() {
+            while matches!(c.try_wait(), Ok(None)) && t.elapsed() < Duration::from_secs(3) {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            if matches!(c.try_wait(), Ok(None)) {
+                let _ = c.kill();
+            }
+            let _ = c.wait();
+        }
+    };
+    for role in ROLES {
+        let log = out.join(format!("{role}.log"));
+        let log_file = std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
+        let mut args = common.clone();
+        if role == "plant" {
+            args.extend(["--mode".into(), mode_name.into(), "--out".into(), out.display().to_string()]);
+            if let Some(d) = o.duration {
+                args.extend(["--duration".into(), d.to_string()]);
+            }
+        } else {
+            args.extend(["--report".into(), out.join(format!("{role}.json")).display().to_string()]);
+        }
+        let bin = match binary(role) {
+            Ok(b) => b,
+            Err(e) => {
+                stop_all(&mut children);
+                return Err(e);
+            }
+        };
+        match Command::new(&bin).args(&args).stdin(Stdio::null()).stdout(Stdio::null()).stderr(log_file).spawn() {
+            Ok(c) => children.push((role, c)),
+            Err(e) => {
+                stop_all(&mut children);
+                bail!("cannot start {}: {e}", bin.display());
+            }
+        }
+    }
+    common.clear();
+    eprintln!(
+        "running {} ({mode_name}, {} Hz) in namespace '{namespace}': plant pid {}, estimator {}, controller {}",
+        s.name,
+        s.rate_hz,
+        children[2].1.id(),
+        children[0].1.id(),
+        children[1].1.id()
+    );
+
+    // Wait for the plant; a receiver that exits first is a failure.
+    let started = Instant::now();
+    let mut last_progress = 0u64;
+    let mut forwarded = false;
+    let plant_status = loop {
+        if let Some(st) = children[2].1.try_wait()? {
+            break st;
+        }
+        for i in 0..2 {
+            // A clean exit is a receiver that saw the end-of-run frame.
+            if let Some(st) = children[i].1.try_wait()?
+                && !st.success()
+            {
+                let role = children[i].0;
+                stop_all(&mut children);
+                bail!(
+                    "the {role} exited early ({}); its log ({}):\n{}",
+                    describe(&st),
+                    out.join(format!("{role}.log")).display(),
+                    tail(&out.join(format!("{role}.log")), 15)
+                );
+            }
+        }
+        if stop.requested() && !forwarded {
+            // Children of a terminal got the same SIGINT; others need it forwarded.
+            for (_, c) in &children {
+                signal(c, rustix::process::Signal::INT);
+            }
+            forwarded = true;
+        }
+        let secs = started.elapsed().as_secs();
+        if secs >= last_progress + 10 {
+            last_progress = secs;
+            if secs > 0 {
+                eprintln!("  {secs} s…");
+            }
+        }
+        // The launcher is off the loop's path: a coarse poll of its children is enough.
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    // The receivers exit on the plant's end-of-run frame; give them a moment.
+    let t = Instant::now();
+    for i in 0..2 {
+        while matches!(children[i].1.try_wait(), Ok(None)) && t.elapsed() < Duration::from_secs(3) {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+    stop_all(&mut children);
+    if !plant_status.success() {
+        bail!("the plant failed ({}); its log ({}):\n{}", describe(&plant_status), out.join("plant.log").display(), tail(&out.join("plant.log"), 15));
+    }
+
+    let report: PlantReport = serde_json::from_str(
+        &std::fs::read_to_string(out.join("timing.json")).context("the plant wrote no timing.json")?,
+    )?;
+    let rows = crate::output::read_trajectory(&out.join("trajectory.csv"))?;
+    let receiver = |role: &str| -> ReceiverReport {
+        std::fs::read_to_string(out.join(format!("{role}.json")))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default()
+    };
+    let (est, ctl) = (receiver("estimator"), receiver("controller"));
+    let fis = [s.resolve(&s.controller.force_fis), s.resolve(&s.controller.angle_fis)];
+    let gated = rows.iter().filter(|r| !r.missed && !r.fused && r.nis.is_finite()).count() as u64;
+    let sim = crate::sim::summarize(&s, &rows, report.outcome, &fis, gated);
+    let summary = LoopSummary {
+        sim,
+        mode: report.mode,
+        namespace,
+        ticks: report.ticks,
+        elapsed_s: report.elapsed_s,
+        deadline_misses: report.deadline_misses,
+        late_commands: report.late_commands,
+        rejected_messages: report.rejected_messages + est.rejected + ctl.rejected,
+        dropped_log_records: report.dropped_log_records,
+        timing: report.timing,
+        estimator_compute: report.estimator_compute,
+        controller_compute: report.controller_compute,
+    };
+    crate::output::write_summary(&summary, &out.join("summary.json"))?;
+    if o.plots && !rows.is_empty() {
+        crate::plot::run::plot_run(&s, &rows, report.outcome, &out)?;
+        crate::plot::latency::plot_latency(&out, &s.name, mode_name)?;
+    }
+    print_report(&summary, &out);
+    Ok(summary)
+}
+
+fn print_report(x: &LoopSummary, out: &Path) {
+    let s = &x.sim;
+    println!("{}: {}", s.scenario, s.outcome.name());
+    match s.time_to_goal_s {
+        Some(t) => println!("  time to goal      {t:.3} s"),
+        None => println!("  ran for           {:.3} s", s.duration_s),
+    }
+    println!("  min clearance     {:.3} m (t = {:.2} s)", s.min_clearance_m, s.min_clearance_t_s);
+    println!("  EKF position RMSE {:.4} m", s.ekf_rmse_m);
+    println!(
+        "  {:?} at {} Hz: {} ticks in {:.3} s ({:.0} cycles/s)",
+        x.mode,
+        s.rate_hz,
+        x.ticks,
+        x.elapsed_s,
+        x.ticks as f64 / x.elapsed_s.max(1e-9)
+    );
+    let miss_rate = x.deadline_misses as f64 / x.ticks.max(1) as f64 * 100.0;
+    println!("  deadline misses   {} ({miss_rate:.3}%), late commands {}", x.deadline_misses, x.late_commands);
+    println!("  rejected messages {}, dropped log records {}", x.rejected_messages, x.dropped_log_records);
+    println!("  latency (µs)           p50      p90      p99    p99.9      max  samples");
+    let t = &x.timing;
+    for (name, v) in [
+        ("estimator hop", t.estimator_hop),
+        ("controller hop", t.controller_hop),
+        ("return hop", t.return_hop),
+        ("whole loop", t.whole_loop),
+        ("tick lateness", t.tick_lateness),
+    ] {
+        let us = |n: u64| n as f64 / 1000.0;
+        println!(
+            "  {name:<16} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8}",
+            us(v.p50_ns),
+            us(v.p90_ns),
+            us(v.p99_ns),
+            us(v.p999_ns),
+            us(v.max_ns),
+            v.samples
+        );
+    }
+    println!("  wrote {} (summary.json, trajectory.csv, latency-*.hgrm, plots)", out.display());
+    let _ = HOPS;
+}
+
+/// Whether a run reached its target (for tests and scripts).
+pub fn reached(x: &LoopSummary) -> bool {
+    x.sim.outcome == Outcome::Reached
+}
