@@ -168,7 +168,11 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     crate::output::write_trajectory(&run.rows, &out.join("trajectory.csv"))?;
     crate::output::write_measurements(&run.rows, &out.join("measurements.csv"))?;
     crate::output::write_summary(&summary, &out.join("summary.json"))?;
-    let plots = if a.no_plots { Vec::new() } else { crate::plot::run::plot_run(&run.scenario, &run.rows, run.outcome, &out)? };
+    let plots = if a.no_plots {
+        Vec::new()
+    } else {
+        crate::plot::run::plot_run(&run.scenario, &run.rows, run.outcome, &out)?
+    };
     println!("{}: {}", s.name, summary.outcome.name());
     match summary.time_to_goal_s {
         Some(t) => println!("  time to goal      {t:.3} s"),

@@ -59,7 +59,10 @@ fn binary(role: &str) -> anyhow::Result<PathBuf> {
     let dir = exe.parent().context("executable has no directory")?;
     let p = dir.join(format!("omnifuzz-{role}"));
     if !p.is_file() {
-        bail!("{} not found: build all binaries with `cargo build --release` (or use `cargo run --release -- run`)", p.display());
+        bail!(
+            "{} not found: build all binaries with `cargo build --release` (or use `cargo run --release -- run`)",
+            p.display()
+        );
     }
     Ok(p)
 }
@@ -89,7 +92,8 @@ fn describe(status: &ExitStatus) -> String {
 pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let scenario_path = crate::sim::locate(&o.scenario)?;
     let scenario_path = std::fs::canonicalize(&scenario_path).unwrap_or(scenario_path);
-    let mut s = crate::cli::load_scenario(scenario_path.to_str().context("scenario path is not UTF-8")?, o.seed)?;
+    let mut s =
+        crate::cli::load_scenario(scenario_path.to_str().context("scenario path is not UTF-8")?, o.seed)?;
     if let Some(r) = o.rate {
         if !(1.0..=100_000.0).contains(&r) {
             bail!("--rate {r}: must be between 1 and 100000 Hz");
@@ -134,7 +138,8 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     };
     for role in ROLES {
         let log = out.join(format!("{role}.log"));
-        let log_file = std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
+        let log_file =
+            std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
         let mut args = common.clone();
         if role == "plant" {
             args.extend(["--mode".into(), mode_name.into(), "--out".into(), out.display().to_string()]);
@@ -151,7 +156,13 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
                 return Err(e);
             }
         };
-        match Command::new(&bin).args(&args).stdin(Stdio::null()).stdout(Stdio::null()).stderr(log_file).spawn() {
+        match Command::new(&bin)
+            .args(&args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(log_file)
+            .spawn()
+        {
             Ok(c) => children.push((role, c)),
             Err(e) => {
                 stop_all(&mut children);
@@ -218,7 +229,12 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     }
     stop_all(&mut children);
     if !plant_status.success() {
-        bail!("the plant failed ({}); its log ({}):\n{}", describe(&plant_status), out.join("plant.log").display(), tail(&out.join("plant.log"), 15));
+        bail!(
+            "the plant failed ({}); its log ({}):\n{}",
+            describe(&plant_status),
+            out.join("plant.log").display(),
+            tail(&out.join("plant.log"), 15)
+        );
     }
 
     let report: PlantReport = serde_json::from_str(
@@ -276,7 +292,10 @@ fn print_report(x: &LoopSummary, out: &Path) {
         x.ticks as f64 / x.elapsed_s.max(1e-9)
     );
     let miss_rate = x.deadline_misses as f64 / x.ticks.max(1) as f64 * 100.0;
-    println!("  deadline misses   {} ({miss_rate:.3}%), late commands {}", x.deadline_misses, x.late_commands);
+    println!(
+        "  deadline misses   {} ({miss_rate:.3}%), late commands {}",
+        x.deadline_misses, x.late_commands
+    );
     println!("  rejected messages {}, dropped log records {}", x.rejected_messages, x.dropped_log_records);
     println!("  latency (µs)           p50      p90      p99    p99.9      max  samples");
     let t = &x.timing;

@@ -13,7 +13,9 @@ use omnifuzz_common::record::CycleRow;
 pub use omnifuzz_common::record::{MEASUREMENTS_HEADER, TRAJECTORY_HEADER};
 
 fn create(path: &Path) -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
-    Ok(std::io::BufWriter::new(std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?))
+    Ok(std::io::BufWriter::new(
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?,
+    ))
 }
 
 /// Writes `trajectory.csv`.
@@ -53,7 +55,9 @@ pub fn read_trajectory(path: &Path) -> anyhow::Result<Vec<CycleRow>> {
     lines
         .enumerate()
         .filter(|(_, l)| !l.is_empty())
-        .map(|(i, l)| CycleRow::parse_csv(l).map_err(|e| anyhow::anyhow!("{}:{}: {e}", path.display(), i + 2)))
+        .map(|(i, l)| {
+            CycleRow::parse_csv(l).map_err(|e| anyhow::anyhow!("{}:{}: {e}", path.display(), i + 2))
+        })
         .collect()
 }
 

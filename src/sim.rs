@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use omnifuzz_common::robot::WheelTorques;
 use omnifuzz_common::scenario::Scenario;
-use omnifuzz_controller::Controller;
 use omnifuzz_controller::ControlOutput;
+use omnifuzz_controller::Controller;
 use omnifuzz_estimator::{Ekf, ObstacleEstimate};
 use omnifuzz_plant::{Observation, Plant, zero_torque};
 
@@ -132,7 +132,13 @@ pub struct Summary {
 }
 
 /// Summary figures of a run's rows.
-pub fn summarize(s: &Scenario, rows: &[CycleRow], outcome: Outcome, fis_files: &[PathBuf; 2], gated: u64) -> Summary {
+pub fn summarize(
+    s: &Scenario,
+    rows: &[CycleRow],
+    outcome: Outcome,
+    fis_files: &[PathBuf; 2],
+    gated: u64,
+) -> Summary {
     let last = rows.last().copied().unwrap_or_default();
     let (mut min_c, mut min_t) = (f64::INFINITY, 0.0);
     let mut path = 0.0;

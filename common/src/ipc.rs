@@ -206,7 +206,8 @@ pub fn wait_for_any(listeners: &[&Listener<Service>], deadline_ns: u64) -> Resul
             .take(MAX)
             .map(|l| unsafe { std::os::fd::BorrowedFd::borrow_raw(l.file_descriptor().native_handle()) })
             .collect();
-        let mut polls: heapless::Vec<PollFd<'_>, MAX> = fds.iter().map(|fd| PollFd::new(fd, PollFlags::IN)).collect();
+        let mut polls: heapless::Vec<PollFd<'_>, MAX> =
+            fds.iter().map(|fd| PollFd::new(fd, PollFlags::IN)).collect();
         let timeout = crate::clock::timespec(deadline_ns - now);
         match poll(&mut polls, Some(&timeout)) {
             Ok(_) | Err(rustix::io::Errno::INTR) => {}
@@ -218,4 +219,41 @@ pub fn wait_for_any(listeners: &[&Listener<Service>], deadline_ns: u64) -> Resul
         l.try_wait(|_| any = true).map_err(ice("listener"))?;
     }
     Ok(any)
+}
+
+/// Services and nodes of `namespace` that still exist: after a clean shutdown, none.
+pub fn leftovers(namespace: &str) -> Vec<String> {
+    use iceoryx2::node::NodeView;
+    let config = iceoryx2::config::Config::global_config();
+    let mut found = Vec::new();
+    let prefix = format!("{namespace}/");
+    let _ = <Service as iceoryx2::service::Service>::list(config, |s| {
+        let name = s.static_details.name().to_string();
+        if name.starts_with(&prefix) {
+            found.push(format!("service {name}"));
+        }
+        CallbackProgression::Continue
+    });
+    let node_prefix = format!("{namespace}.");
+    let _ = Node::<Service>::list(config, |state| {
+        let name = match &state {
+            NodeState::Alive(v) => v.details().as_ref().map(|d| d.name().to_string()),
+            NodeState::Dead(v) => v.details().as_ref().map(|d| d.name().to_string()),
+            _ => None,
+        };
+        if let Some(n) = name
+            && n.starts_with(&node_prefix)
+        {
+            found.push(format!("node {n}"));
+        }
+        CallbackProgression::Continue
+    });
+    found
+}
+
+impl Loop {
+    /// Subscribers currently attached to the sensor stream (for start-up checks).
+    pub fn sensor_subscribers(&self) -> usize {
+        self.sensor.dynamic_config().number_of_subscribers()
+    }
 }

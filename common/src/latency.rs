@@ -49,13 +49,19 @@ impl LatencyStats {
 /// HdrHistogram's `outputPercentileDistribution` text, values in microseconds.
 pub fn to_hgrm(h: &Histogram<u64>) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "{:>12} {:>14} {:>10} {:>14}\n", "Value", "Percentile", "TotalCount", "1/(1-Percentile)");
+    let _ =
+        writeln!(s, "{:>12} {:>14} {:>10} {:>14}\n", "Value", "Percentile", "TotalCount", "1/(1-Percentile)");
     if !h.is_empty() {
         for v in h.iter_quantiles(5) {
             let q = v.quantile_iterated_to();
             let value = v.value_iterated_to() as f64 / 1000.0;
             if q < 1.0 {
-                let _ = writeln!(s, "{value:>12.3} {q:>14.12} {:>10} {:>14.2}", v.count_since_last_iteration(), 1.0 / (1.0 - q));
+                let _ = writeln!(
+                    s,
+                    "{value:>12.3} {q:>14.12} {:>10} {:>14.2}",
+                    v.count_since_last_iteration(),
+                    1.0 / (1.0 - q)
+                );
             } else {
                 let _ = writeln!(s, "{value:>12.3} {q:>14.12} {:>10}", v.count_since_last_iteration());
             }

@@ -331,7 +331,8 @@ mod tests {
     fn type_names_carry_the_version() {
         use iceoryx2::prelude::ZeroCopySend;
         // SAFETY: type_name only reads the name the derive attached.
-        let names = unsafe { [SensorFrame::type_name(), ObstacleEstimate::type_name(), WheelCommand::type_name()] };
+        let names =
+            unsafe { [SensorFrame::type_name(), ObstacleEstimate::type_name(), WheelCommand::type_name()] };
         for n in names {
             assert!(n.ends_with(&format!(".v{VERSION}")), "{n}");
         }
@@ -343,7 +344,8 @@ mod tests {
         assert_eq!(f.validate(), Err(Reject::Version));
         let f = SensorFrame { robot: [1e9, 0.0, 0.0, 0.0, 0.0, 0.0], ..Default::default() };
         assert_eq!(f.validate(), Err(Reject::OutOfRange));
-        let f = SensorFrame { flags: FRAME_MEASUREMENT_VALID, pixel: [f64::INFINITY, 0.0], ..Default::default() };
+        let f =
+            SensorFrame { flags: FRAME_MEASUREMENT_VALID, pixel: [f64::INFINITY, 0.0], ..Default::default() };
         assert_eq!(f.validate(), Err(Reject::NotFinite));
         let e = ObstacleEstimate { status: 1, state: [f64::NAN, 0.0, 0.0, 0.0], ..Default::default() };
         assert_eq!(e.validate(), Err(Reject::NotFinite));

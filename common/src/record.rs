@@ -109,7 +109,9 @@ impl CycleRow {
         if f.len() != 29 {
             return Err(format!("expected 29 columns, got {}", f.len()));
         }
-        let n = |k: usize| f[k].parse::<f64>().map_err(|_| format!("column {}: '{}' is not a number", k + 1, f[k]));
+        let n = |k: usize| {
+            f[k].parse::<f64>().map_err(|_| format!("column {}: '{}' is not a number", k + 1, f[k]))
+        };
         let b = |k: usize| match f[k] {
             "0" => Ok(false),
             "1" => Ok(true),
@@ -122,8 +124,10 @@ impl CycleRow {
             obstacle: [n(7)?, n(8)?],
             estimate: [n(9)?, n(10)?, n(11)?, n(12)?],
             trace_p: n(13)?,
-            est_status: STATUS_NAMES.iter().position(|s| *s == f[14]).ok_or(format!("column 15: status '{}'", f[14]))?
-                as u32,
+            est_status: STATUS_NAMES
+                .iter()
+                .position(|s| *s == f[14])
+                .ok_or(format!("column 15: status '{}'", f[14]))? as u32,
             fuzzy: [n(15)?, n(16)?, n(17)?, n(18)?],
             force: n(19)?,
             alpha: n(20)?,

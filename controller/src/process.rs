@@ -12,7 +12,9 @@ use anyhow::Context;
 use nalgebra::Matrix4;
 use omnifuzz_common::clock::monotonic_ns;
 use omnifuzz_common::ipc::{Loop, publish, wait_for_any};
-use omnifuzz_common::messages::{COMMAND_FIS_DEFAULTED, COMMAND_SATURATED, ObstacleEstimate, SensorFrame, WheelCommand};
+use omnifuzz_common::messages::{
+    COMMAND_FIS_DEFAULTED, COMMAND_SATURATED, ObstacleEstimate, SensorFrame, WheelCommand,
+};
 use omnifuzz_common::robot::RobotState;
 use omnifuzz_common::scenario::Scenario;
 use omnifuzz_common::signals::Termination;
@@ -24,7 +26,12 @@ use crate::Controller;
 const FRAME_WINDOW: usize = 16;
 
 /// Runs the controller until the end-of-run frame or a signal.
-pub fn run(s: &Scenario, namespace: &str, report: Option<PathBuf>, stop: &Termination) -> anyhow::Result<ReceiverReport> {
+pub fn run(
+    s: &Scenario,
+    namespace: &str,
+    report: Option<PathBuf>,
+    stop: &Termination,
+) -> anyhow::Result<ReceiverReport> {
     let controller = Controller::new(s)?;
     let lp = Loop::open(namespace, "controller")?;
     let frames = lp.sensor_subscriber()?;
@@ -109,7 +116,8 @@ pub fn run(s: &Scenario, namespace: &str, report: Option<PathBuf>, stop: &Termin
             let compute_ns = monotonic_ns() - t0;
             let i = &out.inputs;
             let cmd = WheelCommand {
-                flags: (out.saturated as u32 * COMMAND_SATURATED) | (out.fis_defaulted as u32 * COMMAND_FIS_DEFAULTED),
+                flags: (out.saturated as u32 * COMMAND_SATURATED)
+                    | (out.fis_defaulted as u32 * COMMAND_FIS_DEFAULTED),
                 epoch: e.epoch,
                 cycle: e.cycle,
                 t_sensor_ns: e.t_sensor_ns,
@@ -135,7 +143,8 @@ pub fn run(s: &Scenario, namespace: &str, report: Option<PathBuf>, stop: &Termin
         }
     }
     if let Some(p) = report {
-        std::fs::write(&p, serde_json::to_string(&rep)? + "\n").with_context(|| format!("cannot write {}", p.display()))?;
+        std::fs::write(&p, serde_json::to_string(&rep)? + "\n")
+            .with_context(|| format!("cannot write {}", p.display()))?;
     }
     Ok(rep)
 }

@@ -68,7 +68,12 @@ impl Sequencer {
 }
 
 /// Runs the estimator until the end-of-run frame or a signal.
-pub fn run(s: &Scenario, namespace: &str, report: Option<PathBuf>, stop: &Termination) -> anyhow::Result<ReceiverReport> {
+pub fn run(
+    s: &Scenario,
+    namespace: &str,
+    report: Option<PathBuf>,
+    stop: &Termination,
+) -> anyhow::Result<ReceiverReport> {
     let lp = Loop::open(namespace, "estimator")?;
     let frames = lp.sensor_subscriber()?;
     let frame_event = lp.sensor_listener()?;
@@ -124,7 +129,8 @@ pub fn run(s: &Scenario, namespace: &str, report: Option<PathBuf>, stop: &Termin
         }
     }
     if let Some(p) = report {
-        std::fs::write(&p, serde_json::to_string(&rep)? + "\n").with_context(|| format!("cannot write {}", p.display()))?;
+        std::fs::write(&p, serde_json::to_string(&rep)? + "\n")
+            .with_context(|| format!("cannot write {}", p.display()))?;
     }
     Ok(rep)
 }

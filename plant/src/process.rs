@@ -102,7 +102,9 @@ fn spawn_writer(
     std::thread::spawn(move || {
         let open = |name: &str| -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
             let p = out.join(name);
-            Ok(std::io::BufWriter::new(std::fs::File::create(&p).with_context(|| format!("cannot create {}", p.display()))?))
+            Ok(std::io::BufWriter::new(
+                std::fs::File::create(&p).with_context(|| format!("cannot create {}", p.display()))?,
+            ))
         };
         let (mut traj, mut meas) = (open("trajectory.csv")?, open("measurements.csv")?);
         writeln!(traj, "{TRAJECTORY_HEADER}")?;
@@ -198,7 +200,8 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
         Some(d) => s.max_cycles().min((d * s.rate_hz).round() as u64),
         None => s.max_cycles(),
     };
-    let stopped_by_duration = opt.duration_s.is_some_and(|d| (d * s.rate_hz).round() as u64 <= s.max_cycles());
+    let stopped_by_duration =
+        opt.duration_s.is_some_and(|d| (d * s.rate_hz).round() as u64 <= s.max_cycles());
 
     let (tx, rx) = crossbeam_channel::bounded::<CycleRow>(1 << 16);
     let writer = spawn_writer(opt.out_dir.clone(), rx);
@@ -256,7 +259,11 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
                     wait_for_event(&command_event, monotonic_ns() + 100_000_000)?;
                     drain(&mut pending)?;
                     if pending.is_none() && monotonic_ns() - since > answer_timeout {
-                        bail!("no command for cycle {} within {:?}: is the controller alive?", k - 1, opt.answer_timeout);
+                        bail!(
+                            "no command for cycle {} within {:?}: is the controller alive?",
+                            k - 1,
+                            opt.answer_timeout
+                        );
                     }
                 }
             }
@@ -329,7 +336,13 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
     }
 
     // Tell the others the run is over.
-    let end = SensorFrame { flags: FRAME_END_OF_RUN, epoch, cycle: k, t_sensor_ns: monotonic_ns(), ..Default::default() };
+    let end = SensorFrame {
+        flags: FRAME_END_OF_RUN,
+        epoch,
+        cycle: k,
+        t_sensor_ns: monotonic_ns(),
+        ..Default::default()
+    };
     let _ = publish(&frames, end);
     let _ = frame_event.notify();
     drop(tx);
@@ -338,7 +351,8 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
     let stats: Vec<LatencyStats> = h.hops.iter().map(LatencyStats::of).collect();
     for (name, hist) in HOPS.iter().zip(&h.hops) {
         let p = opt.out_dir.join(format!("latency-{name}.hgrm"));
-        std::fs::write(&p, latency::to_hgrm(hist)).with_context(|| format!("cannot write {}", p.display()))?;
+        std::fs::write(&p, latency::to_hgrm(hist))
+            .with_context(|| format!("cannot write {}", p.display()))?;
     }
     let report = PlantReport {
         outcome,
@@ -362,6 +376,7 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
         controller_compute: LatencyStats::of(&h.ctl_compute),
     };
     let p = opt.out_dir.join("timing.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&report)? + "\n").with_context(|| format!("cannot write {}", p.display()))?;
+    std::fs::write(&p, serde_json::to_string_pretty(&report)? + "\n")
+        .with_context(|| format!("cannot write {}", p.display()))?;
     Ok(report)
 }

@@ -22,7 +22,9 @@ pub fn plot_latency(dir: &Path, name: &str, mode: &str) -> anyhow::Result<()> {
     let title = format!("{name} ({mode}): latency by percentile");
     line_chart(
         &dir.join("latency.png"),
-        &Labels { title: &title, x: "percentile, in nines (1 = 90%, 2 = 99%, 3 = 99.9%)", y: "latency (µs)" },
+        &Labels {
+            title: &title, x: "percentile, in nines (1 = 90%, 2 = 99%, 3 = 99.9%)", y: "latency (µs)"
+        },
         &series,
         None,
         None,

@@ -20,16 +20,24 @@ fn thin<T: Copy>(v: &[T], max: usize) -> Vec<T> {
 }
 
 /// Writes the PNGs into `dir`; returns their paths.
-pub fn plot_run(scenario: &Scenario, rows: &[CycleRow], outcome: Outcome, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+pub fn plot_run(
+    scenario: &Scenario,
+    rows: &[CycleRow],
+    outcome: Outcome,
+    dir: &Path,
+) -> anyhow::Result<Vec<PathBuf>> {
     let r = thin(rows, 4000);
     let name = &scenario.name;
     let tgt = scenario.target.position;
-    let closest =
-        rows.iter().filter(|c| c.clearance.is_finite()).min_by(|a, b| a.clearance.total_cmp(&b.clearance)).expect("non-empty run");
+    let closest = rows
+        .iter()
+        .filter(|c| c.clearance.is_finite())
+        .min_by(|a, b| a.clearance.total_cmp(&b.clearance))
+        .expect("non-empty run");
     let est: Vec<_> = r.iter().filter(|c| c.est_status != 0 && !c.missed).copied().collect();
-    let pick = |f: &dyn Fn(&CycleRow) -> (f64, f64),
-                v: &[CycleRow]|
-     -> Vec<(f64, f64)> { v.iter().map(f).collect() };
+    let pick = |f: &dyn Fn(&CycleRow) -> (f64, f64), v: &[CycleRow]| -> Vec<(f64, f64)> {
+        v.iter().map(f).collect()
+    };
     let mut out = Vec::new();
     let black = RGBColor(0, 0, 0);
 
@@ -99,10 +107,7 @@ pub fn plot_run(scenario: &Scenario, rows: &[CycleRow], outcome: Outcome, dir: &
         Series { name: "target", points: vec![(tgt[0], tgt[1])], color: PALETTE[2], dots: true },
         Series {
             name: "closest approach",
-            points: vec![
-                (closest.robot.x, closest.robot.y),
-                (closest.obstacle[0], closest.obstacle[1]),
-            ],
+            points: vec![(closest.robot.x, closest.robot.y), (closest.obstacle[0], closest.obstacle[1])],
             color: black,
             dots: true,
         },

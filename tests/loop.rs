@@ -1,0 +1,238 @@
+//! The three-process loop, as a user runs it: the real binaries over iceoryx2, each test
+//! in its own namespace, and no shared memory of that namespace left afterwards.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use omnifuzz_common::clock::monotonic_ns;
+use omnifuzz_common::ipc::{Loop, leftovers, publish, wait_for_event};
+use omnifuzz_common::messages::{FRAME_END_OF_RUN, FRAME_MEASUREMENT_VALID, SensorFrame};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("omnifuzz-loop-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Stops a child this test started (by its pid) if the test fails before it exits.
+struct KillOnDrop(std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        if matches!(self.0.try_wait(), Ok(None)) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
+fn namespace(test: &str) -> String {
+    format!("t{}-{test}", std::process::id())
+}
+
+fn scenario(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(format!("{name}.toml")).display().to_string()
+}
+
+fn assert_clean(ns: &str) {
+    let left = leftovers(ns);
+    assert!(left.is_empty(), "left behind in namespace {ns}: {left:?}");
+}
+
+fn run_loop(case: &str, mode: &str, ns: &str, out: &Path, extra: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+        .args([
+            "run",
+            "--scenario",
+            &scenario(case),
+            "--mode",
+            mode,
+            "--namespace",
+            ns,
+            "--no-plots",
+            "--out",
+        ])
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+fn summary(out: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn lockstep_reproduces_sim_byte_for_byte_three_loops_side_by_side() {
+    // All three cases at once, each in its own namespace: equality with the in-process
+    // simulation also proves the loops did not hear each other.
+    let cases = ["case-a", "case-b", "case-c"];
+    let handles: Vec<_> = cases
+        .iter()
+        .map(|&case| {
+            std::thread::spawn(move || {
+                let ns = namespace(&format!("ls-{case}"));
+                let out = tmp(&format!("ls-{case}"));
+                let o = run_loop(case, "lockstep", &ns, &out, &[]);
+                (case, ns, out, o)
+            })
+        })
+        .collect();
+    for h in handles {
+        let (case, ns, out, o) = h.join().unwrap();
+        assert!(o.status.success(), "{case}: {}", String::from_utf8_lossy(&o.stderr));
+        let s = omnifuzz::cli::load_scenario(&scenario(case), None).unwrap();
+        let sim = omnifuzz::sim::run(&s, |_| {}).unwrap();
+        let sim_csv = out.join("sim-trajectory.csv");
+        omnifuzz::output::write_trajectory(&sim.rows, &sim_csv).unwrap();
+        let a = std::fs::read(out.join("trajectory.csv")).unwrap();
+        let b = std::fs::read(&sim_csv).unwrap();
+        assert!(
+            a == b,
+            "{case}: lockstep trajectory ({} bytes) differs from sim ({} bytes)",
+            a.len(),
+            b.len()
+        );
+        let sum = summary(&out);
+        assert_eq!(sum["outcome"], "reached", "{case}");
+        assert_eq!(sum["deadline_misses"], 0);
+        assert_eq!(sum["dropped_log_records"], 0);
+        assert_clean(&ns);
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+}
+
+#[test]
+fn realtime_case_a_reaches_the_target_at_the_requested_rate() {
+    let ns = namespace("rt");
+    let out = tmp("rt");
+    let o = run_loop("case-a", "realtime", &ns, &out, &["--rate", "1000"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("reached") && stdout.contains("whole loop"), "{stdout}");
+    let s = summary(&out);
+    assert_eq!(s["outcome"], "reached");
+    assert_eq!(s["mode"], "realtime");
+    assert_eq!(s["rate_hz"], 1000.0);
+    assert_eq!(s["dropped_log_records"], 0);
+    // Absolute deadlines: the tick count matches rate × elapsed time within 0.1%.
+    let ticks = s["ticks"].as_u64().unwrap() as f64;
+    let elapsed = s["elapsed_s"].as_f64().unwrap();
+    let want = elapsed * 1000.0 + 1.0;
+    assert!((ticks - want).abs() <= 0.001 * want, "{ticks} ticks in {elapsed} s");
+    for hop in ["estimator_hop", "controller_hop", "return_hop", "loop", "tick_lateness"] {
+        let h = &s["timing"][hop];
+        for k in ["p50_ns", "p90_ns", "p99_ns", "p999_ns", "p9999_ns", "max_ns", "samples"] {
+            assert!(h[k].is_u64(), "timing.{hop}.{k} missing: {h}");
+        }
+        assert!(h["samples"].as_u64().unwrap() > 1000, "{hop}");
+        assert!(h["p50_ns"].as_u64().unwrap() <= h["p99_ns"].as_u64().unwrap());
+    }
+    for f in ["latency-loop.hgrm", "latency-tick_lateness.hgrm", "trajectory.csv", "measurements.csv"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn the_estimator_counts_and_ignores_bad_frames_from_a_rogue_publisher() {
+    let ns = namespace("rogue");
+    let out = tmp("rogue");
+    let report = out.join("estimator.json");
+    let mut est = KillOnDrop(
+        Command::new(Path::new(env!("CARGO_BIN_EXE_omnifuzz")).with_file_name("omnifuzz-estimator"))
+            .args(["--scenario", &scenario("case-a"), "--namespace", &ns, "--report"])
+            .arg(&report)
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    {
+        let lp = Loop::open(&ns, "rogue").unwrap();
+        let frames = lp.sensor_publisher().unwrap();
+        let frame_event = lp.sensor_notifier().unwrap();
+        let estimates = lp.estimate_subscriber().unwrap();
+        let estimate_event = lp.estimate_listener().unwrap();
+        let since = monotonic_ns();
+        while lp.sensor_subscribers() < 1 {
+            assert!(monotonic_ns() - since < 20_000_000_000, "estimator never attached");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        let good = |cycle: u64, epoch: u64| SensorFrame {
+            flags: FRAME_MEASUREMENT_VALID,
+            epoch,
+            cycle,
+            robot: [6.0, 10.0, 0.0, 0.0, 0.0, 0.0],
+            pixel: [320.0, 200.0],
+            ..Default::default()
+        };
+        let mut nan = good(1, 100);
+        nan.robot[3] = f64::NAN;
+        let mut huge = good(1, 100);
+        huge.pixel[0] = 1e300;
+        let wrong_version = SensorFrame { version: 99, ..good(1, 100) };
+        let sent = [
+            good(0, 100),
+            nan,
+            huge,
+            wrong_version,
+            good(0, 100), // repeated cycle
+            good(7, 50),  // an older epoch
+            good(1, 100),
+        ];
+        let mut answers = Vec::new();
+        for f in sent {
+            publish(&frames, f).unwrap();
+            frame_event.notify().unwrap();
+            // Give each frame its chance to be answered before the next, so a wrongly
+            // accepted one would show up as an extra estimate.
+            let deadline = monotonic_ns() + 300_000_000;
+            while monotonic_ns() < deadline {
+                wait_for_event(&estimate_event, deadline).unwrap();
+                while let Some(e) = estimates.receive().unwrap() {
+                    answers.push((e.epoch, e.cycle));
+                }
+                if answers.len() >= 2 || (answers.len() == 1 && f.cycle == 0) {
+                    break;
+                }
+            }
+        }
+        assert_eq!(answers, vec![(100, 0), (100, 1)], "only the two good frames may be answered");
+        let end = SensorFrame { flags: FRAME_END_OF_RUN, epoch: 100, cycle: 2, ..Default::default() };
+        publish(&frames, end).unwrap();
+        frame_event.notify().unwrap();
+        let status = est.0.wait().unwrap();
+        assert!(status.success());
+    }
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(r["processed"], 2);
+    assert_eq!(r["rejected"], 5);
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn a_child_that_fails_is_named_with_its_error() {
+    let ns = namespace("fail");
+    let out = tmp("fail");
+    // A scenario whose FIS file does not exist: the controller fails at start.
+    let text = std::fs::read_to_string(scenario("case-a")).unwrap()
+        + &format!(
+            "\n[controller]\nforce_fis = \"{}/fis/force.fis\"\nangle_fis = \"/nonexistent/angle.fis\"\n",
+            env!("CARGO_MANIFEST_DIR")
+        );
+    let bad = out.join("bad.toml");
+    std::fs::write(&bad, text).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+        .args(["run", "--scenario", bad.to_str().unwrap(), "--namespace", &ns, "--no-plots", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("controller") && err.contains("/nonexistent/angle.fis"), "{err}");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
