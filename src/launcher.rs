@@ -222,8 +222,8 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     };
     // The receivers exit on the plant's end-of-run frame; give them a moment.
     let t = Instant::now();
-    for i in 0..2 {
-        while matches!(children[i].1.try_wait(), Ok(None)) && t.elapsed() < Duration::from_secs(3) {
+    for (_, child) in children.iter_mut().take(2) {
+        while matches!(child.try_wait(), Ok(None)) && t.elapsed() < Duration::from_secs(3) {
             std::thread::sleep(Duration::from_millis(10));
         }
     }

@@ -167,6 +167,21 @@ fn row_from(obs: &Observation, clearance: f64, applied: [f64; 3], cmd: Option<&W
     row
 }
 
+struct EndOfRun<'a> {
+    frames: &'a iceoryx2::port::publisher::Publisher<omnifuzz_common::ipc::Service, SensorFrame, ()>,
+    event: &'a iceoryx2::port::notifier::Notifier<omnifuzz_common::ipc::Service>,
+    epoch: u64,
+}
+
+impl Drop for EndOfRun<'_> {
+    fn drop(&mut self) {
+        let end =
+            SensorFrame { flags: FRAME_END_OF_RUN, epoch: self.epoch, t_sensor_ns: monotonic_ns(), ..Default::default() };
+        let _ = publish(self.frames, end);
+        let _ = self.event.notify();
+    }
+}
+
 /// Runs the plant until the scenario ends, the duration is up, or a signal arrives.
 pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport> {
     let s = &opt.scenario;
@@ -195,6 +210,8 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
 
     let mut plant = Plant::new(s).context("camera")?;
     let epoch = monotonic_ns() ^ ((std::process::id() as u64) << 40) | 1;
+    // However the run ends (done, signal, error), tell the receivers it is over.
+    let _end = EndOfRun { frames: &frames, event: &frame_event, epoch };
     let period_ns = (1e9 / s.rate_hz).round() as u64;
     let max_cycle = match opt.duration_s {
         Some(d) => s.max_cycles().min((d * s.rate_hz).round() as u64),
