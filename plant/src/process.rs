@@ -175,8 +175,12 @@ struct EndOfRun<'a> {
 
 impl Drop for EndOfRun<'_> {
     fn drop(&mut self) {
-        let end =
-            SensorFrame { flags: FRAME_END_OF_RUN, epoch: self.epoch, t_sensor_ns: monotonic_ns(), ..Default::default() };
+        let end = SensorFrame {
+            flags: FRAME_END_OF_RUN,
+            epoch: self.epoch,
+            t_sensor_ns: monotonic_ns(),
+            ..Default::default()
+        };
         let _ = publish(self.frames, end);
         let _ = self.event.notify();
     }
