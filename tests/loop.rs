@@ -236,3 +236,38 @@ fn a_child_that_fails_is_named_with_its_error() {
     assert_clean(&ns);
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+#[test]
+fn sigint_stops_the_loop_cleanly_and_keeps_what_was_collected() {
+    let ns = namespace("sigint");
+    let out = tmp("sigint");
+    let mut launcher = KillOnDrop(
+        Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+            .args(["run", "--scenario", &scenario("case-a"), "--namespace", &ns, "--no-plots", "--out"])
+            .arg(&out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    // Wait (bounded) until the plant has logged some cycles: the loop is running.
+    let since = monotonic_ns();
+    loop {
+        let lines =
+            std::fs::read_to_string(out.join("trajectory.csv")).map(|t| t.lines().count()).unwrap_or(0);
+        if lines > 200 {
+            break;
+        }
+        assert!(monotonic_ns() - since < 30_000_000_000, "the loop never started");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let pid = rustix::process::Pid::from_raw(launcher.0.id() as i32).unwrap();
+    rustix::process::kill_process(pid, rustix::process::Signal::INT).unwrap();
+    let status = launcher.0.wait().unwrap();
+    assert!(status.success());
+    let s = summary(&out);
+    assert_eq!(s["outcome"], "stopped");
+    assert!(s["cycles"].as_u64().unwrap() > 200);
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
