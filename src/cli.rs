@@ -76,6 +76,19 @@ pub struct RunArgs {
     /// Skip the PNG plots.
     #[arg(long)]
     pub no_plots: bool,
+    /// same-core: pin all three processes to one CPU (measured fastest here, see the
+    /// README); spread: let the OS place them.
+    #[arg(long, value_enum, default_value_t = PlacementArg::SameCore)]
+    pub placement: PlacementArg,
+    /// The CPU for --placement same-core [default: the last one available].
+    #[arg(long)]
+    pub cpu: Option<usize>,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum PlacementArg {
+    SameCore,
+    Spread,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -217,6 +230,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 seed: a.seed,
                 namespace: a.namespace,
                 plots: !a.no_plots,
+                placement: match a.placement {
+                    PlacementArg::SameCore => crate::launcher::Placement::SameCore(a.cpu),
+                    PlacementArg::Spread => crate::launcher::Placement::Spread,
+                },
             };
             crate::launcher::run(&o)?;
             Ok(())

@@ -32,6 +32,41 @@ pub struct RunOptions {
     pub seed: Option<u64>,
     pub namespace: Option<String>,
     pub plots: bool,
+    pub placement: Placement,
+}
+
+/// Where the three processes run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Placement {
+    /// All three pinned to one CPU (this one, or the last the launcher may use). The loop
+    /// is a chain — only one process works at a time — and on these VMs waking a process
+    /// on another vCPU costs tens of µs against ~1 µs on the same one: measured, one core
+    /// halves the loop latency (see the README).
+    SameCore(Option<usize>),
+    /// Left to the scheduler.
+    Spread,
+}
+
+/// Pins a child to the CPUs of `placement`; a refusal is reported, not fatal.
+fn place(child: &Child, role: &str, cpu: Option<usize>) {
+    let Some(cpu) = cpu else { return };
+    let mut set = rustix::thread::CpuSet::new();
+    set.set(cpu);
+    let pid = rustix::process::Pid::from_raw(child.id() as i32);
+    if let Err(e) = rustix::thread::sched_setaffinity(pid, &set) {
+        eprintln!("warning: cannot pin the {role} to CPU {cpu} ({e}); it runs where the OS puts it");
+    }
+}
+
+/// The CPU a same-core placement uses: the one asked for, else the highest the launcher
+/// may run on.
+fn same_core_cpu(asked: Option<usize>) -> Option<usize> {
+    if asked.is_some() {
+        return asked;
+    }
+    let set = rustix::thread::sched_getaffinity(None).ok()?;
+    (0..rustix::thread::CpuSet::MAX_CPU).rev().find(|&c| set.is_set(c))
 }
 
 /// `summary.json` of a loop run: the simulation summary plus the timing.
@@ -41,6 +76,7 @@ pub struct LoopSummary {
     pub sim: Summary,
     pub mode: Mode,
     pub namespace: String,
+    pub placement: Placement,
     pub ticks: u64,
     pub elapsed_s: f64,
     pub deadline_misses: u64,
@@ -120,6 +156,10 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         "--rate".into(),
         s.rate_hz.to_string(),
     ];
+    let cpu = match o.placement {
+        Placement::SameCore(asked) => same_core_cpu(asked),
+        Placement::Spread => None,
+    };
     let mut children: Vec<(&str, Child)> = Vec::new();
     let stop_all = |children: &mut Vec<(&str, Child)>| {
         for (_, c) in children.iter() {
@@ -163,7 +203,10 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             .stderr(log_file)
             .spawn()
         {
-            Ok(c) => children.push((role, c)),
+            Ok(c) => {
+                place(&c, role, cpu);
+                children.push((role, c));
+            }
             Err(e) => {
                 stop_all(&mut children);
                 bail!("cannot start {}: {e}", bin.display());
@@ -172,9 +215,13 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     }
     common.clear();
     eprintln!(
-        "running {} ({mode_name}, {} Hz) in namespace '{namespace}': plant pid {}, estimator {}, controller {}",
+        "running {} ({mode_name}, {} Hz, {}) in namespace '{namespace}': plant pid {}, estimator {}, controller {}",
         s.name,
         s.rate_hz,
+        match cpu {
+            Some(c) => format!("all on CPU {c}"),
+            None => "placement left to the OS".into(),
+        },
         children[2].1.id(),
         children[0].1.id(),
         children[1].1.id()
@@ -255,6 +302,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         sim,
         mode: report.mode,
         namespace,
+        placement: o.placement,
         ticks: report.ticks,
         elapsed_s: report.elapsed_s,
         deadline_misses: report.deadline_misses,

@@ -74,7 +74,9 @@ fn lockstep_reproduces_sim_byte_for_byte_three_loops_side_by_side() {
             std::thread::spawn(move || {
                 let ns = namespace(&format!("ls-{case}"));
                 let out = tmp(&format!("ls-{case}"));
-                let o = run_loop(case, "lockstep", &ns, &out, &[]);
+                // Throughput does not matter here: let the OS spread three loops' worth
+                // of processes over both cores.
+                let o = run_loop(case, "lockstep", &ns, &out, &["--placement", "spread"]);
                 (case, ns, out, o)
             })
         })
