@@ -83,6 +83,10 @@ pub struct RunArgs {
     /// The CPU for --placement same-core [default: the last one available].
     #[arg(long)]
     pub cpu: Option<usize>,
+    /// Inject SIGKILLs: PROCESS@SECONDS[,...] counted from the start of the processes, e.g.
+    /// `controller@2.0,estimator@4.5` (PROCESS: plant, estimator, controller).
+    #[arg(long)]
+    pub kill: Option<String>,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -230,6 +234,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 seed: a.seed,
                 namespace: a.namespace,
                 plots: !a.no_plots,
+                kills: match &a.kill {
+                    Some(k) => crate::launcher::parse_kills(k)?,
+                    None => Vec::new(),
+                },
                 placement: match a.placement {
                     PlacementArg::SameCore => crate::launcher::Placement::SameCore(a.cpu),
                     PlacementArg::Spread => crate::launcher::Placement::Spread,

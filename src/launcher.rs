@@ -33,6 +33,36 @@ pub struct RunOptions {
     pub namespace: Option<String>,
     pub plots: bool,
     pub placement: Placement,
+    /// SIGKILLs to inject.
+    pub kills: Vec<Kill>,
+}
+
+/// A scripted fault: SIGKILL `role` this many seconds after the loop starts.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Kill {
+    pub role: String,
+    pub at_s: f64,
+}
+
+/// Parses `--kill controller@2.0,estimator@4.5`.
+pub fn parse_kills(spec: &str) -> anyhow::Result<Vec<Kill>> {
+    spec.split(',')
+        .filter(|p| !p.trim().is_empty())
+        .map(|p| {
+            let (role, at) = p.trim().split_once('@').ok_or_else(|| {
+                anyhow::anyhow!("--kill '{p}': expected PROCESS@SECONDS, e.g. controller@2.0")
+            })?;
+            if !ROLES.contains(&role) {
+                bail!("--kill '{p}': process must be one of {}", ROLES.join(", "));
+            }
+            let at_s: f64 =
+                at.parse().map_err(|_| anyhow::anyhow!("--kill '{p}': '{at}' is not a number of seconds"))?;
+            if !(at_s >= 0.0 && at_s.is_finite()) {
+                bail!("--kill '{p}': the time must be a non-negative number of seconds");
+            }
+            Ok(Kill { role: role.to_string(), at_s })
+        })
+        .collect()
 }
 
 /// Where the three processes run.
@@ -81,6 +111,11 @@ pub struct LoopSummary {
     pub elapsed_s: f64,
     pub deadline_misses: u64,
     pub late_commands: u64,
+    pub holding_cycles: u64,
+    pub safe_stop_cycles: u64,
+    pub safe_stops: u64,
+    /// SIGKILLs the launcher injected (`--kill`): process and time after start, s.
+    pub kills: Vec<Kill>,
     pub rejected_messages: u64,
     pub dropped_log_records: u64,
     pub timing: Timing,
@@ -227,16 +262,36 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         children[1].1.id()
     );
 
-    // Wait for the plant; a receiver that exits first is a failure.
+    // Wait for the plant; a receiver that exits first is a failure (unless we killed it).
     let started = Instant::now();
+    let mut pending_kills = o.kills.clone();
+    pending_kills.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+    let mut done_kills = Vec::new();
+    let mut killed: Vec<&str> = Vec::new();
     let mut last_progress = 0u64;
     let mut forwarded = false;
     let plant_status = loop {
         if let Some(st) = children[2].1.try_wait()? {
             break st;
         }
+        while let Some(k) = pending_kills.first() {
+            if started.elapsed().as_secs_f64() < k.at_s {
+                break;
+            }
+            let k = pending_kills.remove(0);
+            if let Some((role, c)) = children.iter().find(|(r, _)| *r == k.role) {
+                signal(c, rustix::process::Signal::KILL);
+                eprintln!("  killed the {role} (pid {}) at {:.2} s", c.id(), started.elapsed().as_secs_f64());
+                killed.push(role);
+            }
+            done_kills.push(k);
+        }
         for i in 0..2 {
             // A clean exit is a receiver that saw the end-of-run frame.
+            if killed.contains(&children[i].0) {
+                let _ = children[i].1.try_wait();
+                continue;
+            }
             if let Some(st) = children[i].1.try_wait()?
                 && !st.success()
             {
@@ -275,6 +330,8 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         }
     }
     stop_all(&mut children);
+    // Every child is reaped now, so what a killed one left in shared memory can go.
+    omnifuzz_common::ipc::cleanup_dead_nodes();
     if !plant_status.success() {
         bail!(
             "the plant failed ({}); its log ({}):\n{}",
@@ -307,6 +364,10 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         elapsed_s: report.elapsed_s,
         deadline_misses: report.deadline_misses,
         late_commands: report.late_commands,
+        holding_cycles: report.holding_cycles,
+        safe_stop_cycles: report.safe_stop_cycles,
+        safe_stops: report.safe_stops,
+        kills: done_kills,
         rejected_messages: report.rejected_messages + est.rejected + ctl.rejected,
         dropped_log_records: report.dropped_log_records,
         timing: report.timing,
@@ -345,6 +406,15 @@ fn print_report(x: &LoopSummary, out: &Path) {
         x.deadline_misses, x.late_commands
     );
     println!("  rejected messages {}, dropped log records {}", x.rejected_messages, x.dropped_log_records);
+    if x.holding_cycles + x.safe_stop_cycles > 0 || !x.kills.is_empty() {
+        println!(
+            "  faults: {} kill(s); held the last command {} cycles; safe stop {} time(s), {} cycles",
+            x.kills.len(),
+            x.holding_cycles,
+            x.safe_stops,
+            x.safe_stop_cycles
+        );
+    }
     println!("  latency (µs)           p50      p90      p99    p99.9      max  samples");
     let t = &x.timing;
     for (name, v) in [

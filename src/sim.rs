@@ -50,6 +50,7 @@ pub fn cycle_row(
         clearance,
         saturated: control.saturated,
         missed: false,
+        plant_mode: omnifuzz_common::record::PLANT_NORMAL,
         pixel: [obs.measurement.u, obs.measurement.v],
         pixel_valid: obs.measurement.valid,
     }

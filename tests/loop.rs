@@ -273,3 +273,33 @@ fn sigint_stops_the_loop_cleanly_and_keeps_what_was_collected() {
     assert_clean(&ns);
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+#[test]
+fn a_killed_controller_makes_the_plant_hold_then_brake_to_rest() {
+    let ns = namespace("kill-ctl");
+    let out = tmp("kill-ctl");
+    let o = run_loop("case-a", "realtime", &ns, &out, &["--duration", "5", "--kill", "controller@2.5"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = omnifuzz::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
+    // The log is complete: every cycle the plant ran, once, in order.
+    assert!(rows.iter().enumerate().all(|(i, r)| r.cycle == i as u64));
+    let hold = 5;
+    // After the kill: `hold` held cycles, then the safe stop until the end. (A stall of
+    // the VM can cause a short safe stop earlier; the one after the kill never ends.)
+    let first_stop =
+        rows.iter().rposition(|r| r.plant_mode != omnifuzz_common::record::PLANT_SAFE_STOP).unwrap() + 1;
+    assert!(first_stop < rows.len() - 1000, "the safe stop must last from the kill to the end");
+    assert!(
+        rows[first_stop - hold..first_stop].iter().all(|r| r.missed && r.plant_mode == 1),
+        "hold before braking"
+    );
+    assert!(rows[first_stop..].iter().all(|r| r.missed && r.plant_mode == 2), "no command after the kill");
+    let last = rows.last().unwrap();
+    assert!(last.robot.speed() < 1e-3, "the robot must come to rest: {:?}", last.robot);
+    assert!(rows.iter().all(|r| r.clearance > 0.0), "no collision");
+    let s = summary(&out);
+    assert!(s["safe_stops"].as_u64().unwrap() >= 1);
+    assert_eq!(s["kills"][0]["role"], "controller");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}

@@ -22,9 +22,16 @@ use crate::scenario::Scenario;
 /// Names of the estimator's track status codes (`ObstacleEstimate::status`).
 pub const STATUS_NAMES: [&str; 4] = ["uninitialized", "tracking", "coasting", "lost"];
 
+/// `CycleRow::plant_mode`: commands arrive; the plant applies them.
+pub const PLANT_NORMAL: u8 = 0;
+/// `CycleRow::plant_mode`: a command is missing; the last one is held.
+pub const PLANT_HOLDING: u8 = 1;
+/// `CycleRow::plant_mode`: commands missing for longer than the hold; the plant brakes.
+pub const PLANT_SAFE_STOP: u8 = 2;
+
 /// Column names of `trajectory.csv`, one row per cycle.
 pub const TRAJECTORY_HEADER: &str = "cycle,t,x,y,theta,vx,vy,obstacle_x,obstacle_y,est_x,est_y,est_vx,est_vy,trace_p,\
-est_status,r2,theta1,theta2,r12,force,alpha,u1,u2,u3,nis,fused,clearance,saturated,missed";
+est_status,r2,theta1,theta2,r12,force,alpha,u1,u2,u3,nis,fused,clearance,saturated,missed,plant_mode";
 
 /// Column names of `measurements.csv` (the input of `omnifuzz ekf replay`).
 pub const MEASUREMENTS_HEADER: &str = "t,u,v,valid";
@@ -53,6 +60,9 @@ pub struct CycleRow {
     pub saturated: bool,
     /// No command answered this cycle's frame in time (its controller fields are NaN).
     pub missed: bool,
+    /// What the plant did after this cycle's verdict: [`PLANT_NORMAL`], [`PLANT_HOLDING`]
+    /// (command missing, the last one held) or [`PLANT_SAFE_STOP`] (braking on its own).
+    pub plant_mode: u8,
     /// The camera frame of this cycle.
     pub pixel: [f64; 2],
     pub pixel_valid: bool,
@@ -65,7 +75,7 @@ impl CycleRow {
         let status = STATUS_NAMES.get(self.est_status as usize).copied().unwrap_or("invalid");
         let _ = write!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             self.cycle,
             self.t,
             r.x,
@@ -95,6 +105,7 @@ impl CycleRow {
             self.clearance,
             self.saturated as u8,
             self.missed as u8,
+            self.plant_mode,
         );
     }
 
@@ -106,8 +117,8 @@ impl CycleRow {
     /// Parses a `trajectory.csv` line (the measurement columns are not in it).
     pub fn parse_csv(line: &str) -> Result<CycleRow, String> {
         let f: Vec<&str> = line.trim_end().split(',').collect();
-        if f.len() != 29 {
-            return Err(format!("expected 29 columns, got {}", f.len()));
+        if f.len() != 30 {
+            return Err(format!("expected 30 columns, got {}", f.len()));
         }
         let n = |k: usize| {
             f[k].parse::<f64>().map_err(|_| format!("column {}: '{}' is not a number", k + 1, f[k]))
@@ -137,6 +148,12 @@ impl CycleRow {
             clearance: n(26)?,
             saturated: b(27)?,
             missed: b(28)?,
+            plant_mode: match f[29] {
+                "0" => PLANT_NORMAL,
+                "1" => PLANT_HOLDING,
+                "2" => PLANT_SAFE_STOP,
+                o => return Err(format!("column 30: plant mode '{o}'")),
+            },
             pixel: [0.0; 2],
             pixel_valid: false,
         })

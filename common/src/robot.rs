@@ -150,6 +150,17 @@ impl RobotParams {
         b.lu().solve(&(desired - self.a_matrix(s) * s.velocity()))
     }
 
+    /// The safe-stop braking law: decelerate at `decel` (m/s²) against the velocity, never
+    /// past rest within one period `dt`, and damp any rotation; linearized like the
+    /// controller's command and saturated to the actuator limit.
+    pub fn brake(&self, s: &RobotState, decel: f64, dt: f64) -> WheelTorques {
+        let speed = s.speed();
+        let a = if speed > 0.0 { (decel).min(speed / dt) / speed } else { 0.0 };
+        let desired = Vector3::new(-a * s.vx, -a * s.vy, -(s.omega / dt).clamp(-decel, decel));
+        let u = self.feedback_linearize(s, &desired).unwrap_or_else(Vector3::zeros);
+        self.saturate(&u).0
+    }
+
     /// Applies the actuator limit by scaling the whole vector, so the commanded
     /// acceleration keeps its direction (clamping each wheel alone would bend it).
     pub fn saturate(&self, u: &WheelTorques) -> (WheelTorques, bool) {
@@ -229,6 +240,27 @@ mod tests {
         let kt = 2.0 * p.drive_gain * p.wheel_radius_m / p.translational_denominator();
         assert!((b[(0, 2)] - kt * 0.4f64.cos()).abs() < 1e-12);
         assert!((b[(1, 2)] - kt * 0.4f64.sin()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn braking_stops_the_robot_within_the_actuator_limit() {
+        let p = RobotParams::default();
+        let mut s = RobotState { vx: 0.8, vy: -0.5, omega: 0.3, ..Default::default() };
+        let dt = 1e-3;
+        let mut t = 0.0;
+        while s.speed() > 1e-6 || s.omega.abs() > 1e-6 {
+            let u = p.brake(&s, 1.0, dt);
+            assert!(u.amax() <= p.torque_limit + 1e-12);
+            let a = p.acceleration(&s, &u);
+            // Explicit Euler is enough to check the law's direction and bound.
+            s.vx += a[0] * dt;
+            s.vy += a[1] * dt;
+            s.omega += a[2] * dt;
+            t += dt;
+            assert!(t < 2.0, "not at rest after 2 s: {s:?}");
+        }
+        // 0.94 m/s at 1 m/s² takes ~0.94 s.
+        assert!(t > 0.8, "stopped implausibly fast: {t}");
     }
 
     #[test]

@@ -52,6 +52,8 @@ pub struct Scenario {
     pub estimator: EstimatorConfig,
     #[serde(default)]
     pub controller: ControllerConfig,
+    #[serde(default)]
+    pub watchdog: WatchdogConfig,
     /// Directory of the scenario file: relative FIS paths are resolved against it.
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -193,6 +195,23 @@ impl Default for ControllerConfig {
     }
 }
 
+/// What the plant does when commands stop coming (realtime mode).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WatchdogConfig {
+    /// Consecutive deadline misses during which the last valid command is held; after
+    /// that the plant brakes the robot to rest on its own (safe stop).
+    pub hold_cycles: u32,
+    /// Deceleration of the safe stop, m/s² (limited further by the actuators).
+    pub brake_decel: f64,
+}
+
+impl Default for WatchdogConfig {
+    fn default() -> Self {
+        WatchdogConfig { hold_cycles: 5, brake_decel: 1.0 }
+    }
+}
+
 /// Why a scenario could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
@@ -331,6 +350,10 @@ impl Scenario {
         check(e.gate_chi2 > 0.0, "estimator.gate_chi2", "must be positive")?;
         check(e.init_velocity_sigma > 0.0, "estimator.init_velocity_sigma", "must be positive")?;
         check(e.lost_after_s > 0.0, "estimator.lost_after_s", "must be positive")?;
+        let w = &self.watchdog;
+        check(w.hold_cycles <= 1_000_000, "watchdog.hold_cycles", "must be at most 1000000")?;
+        finite(&[w.brake_decel], "watchdog.brake_decel")?;
+        check(w.brake_decel > 0.0, "watchdog.brake_decel", "must be positive")?;
         let k = &self.controller;
         finite(
             &[k.damping, k.heading_kp, k.heading_kd, k.reference_blend_speed, k.lookahead_s],

@@ -25,7 +25,10 @@ use omnifuzz_common::latency::{self, LatencyStats};
 use omnifuzz_common::messages::{
     COMMAND_SATURATED, ESTIMATE_FUSED, FRAME_END_OF_RUN, FRAME_MEASUREMENT_VALID, SensorFrame, WheelCommand,
 };
-use omnifuzz_common::record::{CycleRow, MEASUREMENTS_HEADER, Outcome, TRAJECTORY_HEADER, judge};
+use omnifuzz_common::record::{
+    CycleRow, MEASUREMENTS_HEADER, Outcome, PLANT_HOLDING, PLANT_NORMAL, PLANT_SAFE_STOP, TRAJECTORY_HEADER,
+    judge,
+};
 use omnifuzz_common::scenario::Scenario;
 use omnifuzz_common::signals::Termination;
 use serde::{Deserialize, Serialize};
@@ -67,6 +70,11 @@ pub struct PlantReport {
     pub deadline_misses: u64,
     /// Commands that arrived after their deadline (each is also a miss).
     pub late_commands: u64,
+    /// Cycles spent holding the last command, and braking on the plant's own (safe stop).
+    pub holding_cycles: u64,
+    pub safe_stop_cycles: u64,
+    /// Times the plant entered the safe stop.
+    pub safe_stops: u64,
     pub rejected_messages: u64,
     pub dropped_log_records: u64,
     pub timing: Timing,
@@ -232,6 +240,8 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
         ctl_compute: latency::histogram(),
     };
     let (mut misses, mut late, mut rejected, mut dropped) = (0u64, 0u64, 0u64, 0u64);
+    let (mut consecutive_misses, mut holding, mut braking, mut safe_stops) = (0u32, 0u64, 0u64, 0u64);
+    let hold = s.watchdog.hold_cycles;
     let mut prev = zero_torque();
     let mut last: Option<(Observation, f64)> = None;
     let outcome;
@@ -318,7 +328,28 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
                 }
                 None => misses += 1,
             }
-            let row = row_from(&obs, clearance, [prev[0], prev[1], prev[2]], cmd);
+            let mode = if cmd.is_some() {
+                if consecutive_misses > hold {
+                    tracing::warn!(cycle = obs.cycle, "commands are back: leaving the safe stop");
+                }
+                consecutive_misses = 0;
+                PLANT_NORMAL
+            } else {
+                consecutive_misses = consecutive_misses.saturating_add(1);
+                if consecutive_misses <= hold {
+                    holding += 1;
+                    PLANT_HOLDING
+                } else {
+                    if consecutive_misses == hold + 1 {
+                        safe_stops += 1;
+                        tracing::warn!(cycle = obs.cycle, hold, "no command for the hold time: safe stop");
+                    }
+                    braking += 1;
+                    PLANT_SAFE_STOP
+                }
+            };
+            let mut row = row_from(&obs, clearance, [prev[0], prev[1], prev[2]], cmd);
+            row.plant_mode = mode;
             if tx.try_send(row).is_err() {
                 dropped += 1;
             }
@@ -331,8 +362,12 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
                 break;
             }
             plant.advance(&prev);
-            if let Some((c, _)) = pending {
-                prev = nalgebra::Vector3::from(c.torques);
+            match (pending, mode) {
+                (Some((c, _)), _) => prev = nalgebra::Vector3::from(c.torques),
+                (None, PLANT_SAFE_STOP) => {
+                    prev = s.robot.params.brake(plant.robot(), s.watchdog.brake_decel, 1.0 / s.rate_hz)
+                }
+                _ => {}
             }
         }
 
@@ -384,6 +419,9 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
         elapsed_s: (last_tick - first_tick) as f64 * 1e-9,
         deadline_misses: misses,
         late_commands: late,
+        holding_cycles: holding,
+        safe_stop_cycles: braking,
+        safe_stops,
         rejected_messages: rejected,
         dropped_log_records: dropped,
         timing: Timing {
