@@ -51,6 +51,7 @@ pub fn cycle_row(
         saturated: control.saturated,
         missed: false,
         plant_mode: omnifuzz_common::record::PLANT_NORMAL,
+        controller_mode: omnifuzz_common::record::CONTROLLER_NORMAL,
         pixel: [obs.measurement.u, obs.measurement.v],
         pixel_valid: obs.measurement.valid,
     }

@@ -303,3 +303,28 @@ fn a_killed_controller_makes_the_plant_hold_then_brake_to_rest() {
     assert_clean(&ns);
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+#[test]
+fn a_killed_estimator_makes_the_controller_coast_then_stop() {
+    use omnifuzz_common::record::{CONTROLLER_COASTING, CONTROLLER_NORMAL, CONTROLLER_STOPPING};
+    let ns = namespace("kill-est");
+    let out = tmp("kill-est");
+    let o = run_loop("case-a", "realtime", &ns, &out, &["--duration", "6", "--kill", "estimator@2.5"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = omnifuzz::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
+    assert!(rows.iter().enumerate().all(|(i, r)| r.cycle == i as u64), "the log is complete");
+    // Normal, then (after the kill) coasting for stop_after_s = 1 s, then stopping to the end.
+    let answered: Vec<u8> = rows.iter().filter(|r| !r.missed).map(|r| r.controller_mode).collect();
+    let first_coast = answered.iter().position(|&m| m == CONTROLLER_COASTING).expect("never coasted");
+    let first_stop = answered.iter().position(|&m| m == CONTROLLER_STOPPING).expect("never stopped");
+    assert!(answered[..first_coast].iter().all(|&m| m == CONTROLLER_NORMAL));
+    assert!(answered[first_coast..first_stop].iter().all(|&m| m == CONTROLLER_COASTING));
+    assert!(answered[first_stop..].iter().all(|&m| m == CONTROLLER_STOPPING));
+    let coasting = first_stop - first_coast;
+    assert!((900..=1100).contains(&coasting), "coasted {coasting} cycles, want ~1000 (1 s at 1 kHz)");
+    let last = rows.last().unwrap();
+    assert!(last.robot.speed() < 1e-2, "the robot must come to rest: {:?}", last.robot);
+    assert!(rows.iter().all(|r| r.clearance > 0.0), "no collision");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}

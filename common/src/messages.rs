@@ -86,6 +86,10 @@ pub struct ObstacleEstimate {
 pub const COMMAND_SATURATED: u32 = 1;
 /// `WheelCommand::flags`: a fuzzy system fired no rule.
 pub const COMMAND_FIS_DEFAULTED: u32 = 2;
+/// `WheelCommand::flags`: no fresh estimate; the obstacle was coasted on the last one.
+pub const COMMAND_COASTING: u32 = 4;
+/// `WheelCommand::flags`: the estimate is too old; the command brings the robot to rest.
+pub const COMMAND_STOPPING: u32 = 8;
 
 /// Controller → plant, once per frame. Besides the torques it echoes what the controller
 /// used (the estimate and the fuzzy inputs and outputs), so the plant's log of the loop is

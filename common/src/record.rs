@@ -29,9 +29,16 @@ pub const PLANT_HOLDING: u8 = 1;
 /// `CycleRow::plant_mode`: commands missing for longer than the hold; the plant brakes.
 pub const PLANT_SAFE_STOP: u8 = 2;
 
+/// `CycleRow::controller_mode`: answered from a fresh estimate.
+pub const CONTROLLER_NORMAL: u8 = 0;
+/// `CycleRow::controller_mode`: answered from an extrapolated old estimate.
+pub const CONTROLLER_COASTING: u8 = 1;
+/// `CycleRow::controller_mode`: estimate too old; commanded a stop.
+pub const CONTROLLER_STOPPING: u8 = 2;
+
 /// Column names of `trajectory.csv`, one row per cycle.
 pub const TRAJECTORY_HEADER: &str = "cycle,t,x,y,theta,vx,vy,obstacle_x,obstacle_y,est_x,est_y,est_vx,est_vy,trace_p,\
-est_status,r2,theta1,theta2,r12,force,alpha,u1,u2,u3,nis,fused,clearance,saturated,missed,plant_mode";
+est_status,r2,theta1,theta2,r12,force,alpha,u1,u2,u3,nis,fused,clearance,saturated,missed,plant_mode,controller_mode";
 
 /// Column names of `measurements.csv` (the input of `omnifuzz ekf replay`).
 pub const MEASUREMENTS_HEADER: &str = "t,u,v,valid";
@@ -63,6 +70,9 @@ pub struct CycleRow {
     /// What the plant did after this cycle's verdict: [`PLANT_NORMAL`], [`PLANT_HOLDING`]
     /// (command missing, the last one held) or [`PLANT_SAFE_STOP`] (braking on its own).
     pub plant_mode: u8,
+    /// How the controller answered: [`CONTROLLER_NORMAL`], [`CONTROLLER_COASTING`] (no
+    /// fresh estimate) or [`CONTROLLER_STOPPING`] (estimate far too old).
+    pub controller_mode: u8,
     /// The camera frame of this cycle.
     pub pixel: [f64; 2],
     pub pixel_valid: bool,
@@ -75,7 +85,7 @@ impl CycleRow {
         let status = STATUS_NAMES.get(self.est_status as usize).copied().unwrap_or("invalid");
         let _ = write!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             self.cycle,
             self.t,
             r.x,
@@ -106,6 +116,7 @@ impl CycleRow {
             self.saturated as u8,
             self.missed as u8,
             self.plant_mode,
+            self.controller_mode,
         );
     }
 
@@ -117,8 +128,8 @@ impl CycleRow {
     /// Parses a `trajectory.csv` line (the measurement columns are not in it).
     pub fn parse_csv(line: &str) -> Result<CycleRow, String> {
         let f: Vec<&str> = line.trim_end().split(',').collect();
-        if f.len() != 30 {
-            return Err(format!("expected 30 columns, got {}", f.len()));
+        if f.len() != 31 {
+            return Err(format!("expected 31 columns, got {}", f.len()));
         }
         let n = |k: usize| {
             f[k].parse::<f64>().map_err(|_| format!("column {}: '{}' is not a number", k + 1, f[k]))
@@ -153,6 +164,12 @@ impl CycleRow {
                 "1" => PLANT_HOLDING,
                 "2" => PLANT_SAFE_STOP,
                 o => return Err(format!("column 30: plant mode '{o}'")),
+            },
+            controller_mode: match f[30] {
+                "0" => CONTROLLER_NORMAL,
+                "1" => CONTROLLER_COASTING,
+                "2" => CONTROLLER_STOPPING,
+                o => return Err(format!("column 31: controller mode '{o}'")),
             },
             pixel: [0.0; 2],
             pixel_valid: false,

@@ -179,6 +179,15 @@ pub struct ControllerConfig {
     /// The angle system sees the obstacle where it will be at the closest approach, at
     /// most this far ahead (0 = where it is now, as the paper's inputs read literally). s.
     pub lookahead_s: f64,
+    /// Estimate older than this (in cycles, or 5 periods of wall time waiting for it):
+    /// the controller answers frames itself, coasting the obstacle on the last estimate's
+    /// velocity and treating it as `coast_margin_m` nearer.
+    pub coast_after_cycles: u32,
+    pub coast_margin_m: f64,
+    /// Estimate older than this: the controller commands a stop. s.
+    pub stop_after_s: f64,
+    /// Deceleration of that stop, m/s².
+    pub stop_decel: f64,
 }
 
 impl Default for ControllerConfig {
@@ -191,6 +200,10 @@ impl Default for ControllerConfig {
             heading_kd: 4.0,
             reference_blend_speed: 0.05,
             lookahead_s: 2.0,
+            coast_after_cycles: 3,
+            coast_margin_m: 0.5,
+            stop_after_s: 1.0,
+            stop_decel: 1.0,
         }
     }
 }
@@ -360,6 +373,11 @@ impl Scenario {
             "controller",
         )?;
         check((0.0..=60.0).contains(&k.lookahead_s), "controller.lookahead_s", "must be in [0, 60] s")?;
+        finite(&[k.coast_margin_m, k.stop_after_s, k.stop_decel], "controller")?;
+        check(k.coast_after_cycles >= 1, "controller.coast_after_cycles", "must be at least 1")?;
+        check(k.coast_margin_m >= 0.0, "controller.coast_margin_m", "must not be negative")?;
+        check(k.stop_after_s > 0.0, "controller.stop_after_s", "must be positive")?;
+        check(k.stop_decel > 0.0, "controller.stop_decel", "must be positive")?;
         check(k.damping >= 0.0, "controller.damping", "must not be negative")?;
         check(
             k.heading_kp >= 0.0 && k.heading_kd >= 0.0,

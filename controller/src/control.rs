@@ -144,7 +144,21 @@ impl Controller {
     /// One control step.
     /// `obstacle` is the estimate `[x, y, ẋ, ẏ]`, if there is one.
     pub fn step(&self, robot: &RobotState, obstacle: Option<[f64; 4]>) -> ControlOutput {
-        let inputs = self.fuzzy_inputs(robot, obstacle);
+        self.step_with_margin(robot, obstacle, 0.0)
+    }
+
+    /// A step that treats the obstacle as `margin` metres nearer than it is (R12 lowered),
+    /// for when its position is only extrapolated.
+    pub fn step_with_margin(
+        &self,
+        robot: &RobotState,
+        obstacle: Option<[f64; 4]>,
+        margin: f64,
+    ) -> ControlOutput {
+        let mut inputs = self.fuzzy_inputs(robot, obstacle);
+        if obstacle.is_some() {
+            inputs.r12 -= margin;
+        }
         let mut f = [0.0];
         let mut a = [0.0];
         // Inputs are finite by construction and the shapes were checked at load, so the
@@ -169,5 +183,10 @@ impl Controller {
         let raw = self.params.feedback_linearize(robot, &desired_accel).unwrap_or_else(Vector3::zeros);
         let (torques, saturated) = self.params.saturate(&raw);
         ControlOutput { inputs, force, alpha, desired_accel, torques, saturated, fis_defaulted: fd || ad }
+    }
+
+    /// Brings the robot to rest (the same braking law as the plant's safe stop).
+    pub fn stop(&self, robot: &RobotState, period: f64) -> WheelTorques {
+        self.params.brake(robot, self.config.stop_decel, period)
     }
 }

@@ -13,7 +13,8 @@ use nalgebra::Matrix4;
 use omnifuzz_common::clock::monotonic_ns;
 use omnifuzz_common::ipc::{Loop, publish, wait_for_any};
 use omnifuzz_common::messages::{
-    COMMAND_FIS_DEFAULTED, COMMAND_SATURATED, ObstacleEstimate, SensorFrame, WheelCommand,
+    COMMAND_COASTING, COMMAND_FIS_DEFAULTED, COMMAND_SATURATED, COMMAND_STOPPING, ObstacleEstimate,
+    SensorFrame, WheelCommand,
 };
 use omnifuzz_common::robot::RobotState;
 use omnifuzz_common::scenario::Scenario;
@@ -25,7 +26,91 @@ use crate::Controller;
 /// Frames kept while waiting for their estimates.
 const FRAME_WINDOW: usize = 16;
 
+/// How long a frame may wait for its estimate before the controller answers it alone,
+/// even if frames are not advancing (lockstep with a dead estimator). Far above any
+/// honest delay, so a live estimator is always waited for in lockstep.
+const ESTIMATE_WAIT_NS: u64 = 250_000_000;
+
+/// Everything needed to answer one frame.
+struct Answer<'a> {
+    controller: &'a Controller,
+    commands: &'a iceoryx2::port::publisher::Publisher<omnifuzz_common::ipc::Service, WheelCommand, ()>,
+    command_event: &'a iceoryx2::port::notifier::Notifier<omnifuzz_common::ipc::Service>,
+    period: f64,
+}
+
+impl Answer<'_> {
+    /// Answers frame `f` from estimate `e`, which is `age` cycles older than the frame
+    /// (0 normally; more when coasting). Stops if `stop`.
+    fn send(
+        &self,
+        f: &SensorFrame,
+        e: &ObstacleEstimate,
+        age: u64,
+        margin: f64,
+        stop: bool,
+    ) -> anyhow::Result<()> {
+        let t0 = monotonic_ns();
+        let r = f.robot;
+        let robot = RobotState { x: r[0], y: r[1], theta: r[2], vx: r[3], vy: r[4], omega: r[5] };
+        let mut st = e.state;
+        let dt = age as f64 * self.period;
+        st[0] += st[1] * dt;
+        st[2] += st[3] * dt;
+        let mut flags = 0;
+        let (torques, force, alpha, fuzzy) = if stop {
+            flags |= COMMAND_STOPPING;
+            let u = self.controller.stop(&robot, self.period);
+            (u, 0.0, 0.0, [f64::NAN; 5])
+        } else {
+            let seen = e.has_estimate().then_some([st[0], st[2], st[1], st[3]]);
+            let out = self.controller.step_with_margin(&robot, seen, margin);
+            if out.saturated {
+                flags |= COMMAND_SATURATED;
+            }
+            if out.fis_defaulted {
+                flags |= COMMAND_FIS_DEFAULTED;
+            }
+            let i = &out.inputs;
+            (out.torques, out.force, out.alpha, [i.r2, i.theta1, i.theta2, i.r12, i.reference])
+        };
+        if age > 0 && !stop {
+            flags |= COMMAND_COASTING;
+        }
+        let cmd = WheelCommand {
+            flags,
+            epoch: f.epoch,
+            cycle: f.cycle,
+            t_sensor_ns: f.t_sensor_ns,
+            t_estimate_ns: if age == 0 { e.t_estimate_ns } else { t0 },
+            t_command_ns: monotonic_ns(),
+            compute_ns: monotonic_ns() - t0,
+            torques: [torques[0], torques[1], torques[2]],
+            force,
+            alpha,
+            fuzzy_inputs: fuzzy,
+            estimate: st,
+            // The same summation as the single-process log (nalgebra's trace).
+            estimate_trace: Matrix4::from_row_slice(&e.covariance).trace(),
+            estimate_nis: if age == 0 { e.nis } else { f64::NAN },
+            estimate_status: e.status,
+            estimate_flags: if age == 0 { e.flags } else { 0 },
+            estimate_compute_ns: if age == 0 { e.compute_ns } else { 0 },
+            ..Default::default()
+        };
+        publish(self.commands, cmd)?;
+        self.command_event.notify().map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
+        Ok(())
+    }
+}
+
 /// Runs the controller until the end-of-run frame or a signal.
+///
+/// Normally each frame is answered when its estimate arrives. If the estimate falls more
+/// than `coast_after_cycles` behind the frames (the estimator died or stalls), the
+/// controller answers each new frame itself: up to `stop_after_s` it coasts the obstacle
+/// on the last estimate's velocity and treats it as `coast_margin_m` nearer; beyond, or
+/// with no estimate at all, it commands a stop. Fresh estimates bring it back.
 pub fn run(
     s: &Scenario,
     namespace: &str,
@@ -41,15 +126,32 @@ pub fn run(
     // arrive before frame k is visible here: wake on frames too, and keep an estimate
     // until its frame shows up.
     let frame_event = lp.sensor_listener()?;
-    let mut waiting: heapless::Deque<ObstacleEstimate, FRAME_WINDOW> = heapless::Deque::new();
     let commands = lp.command_publisher()?;
     let command_event = lp.command_notifier()?;
-    let mut window: heapless::Deque<SensorFrame, FRAME_WINDOW> = heapless::Deque::new();
+    let answer = Answer {
+        controller: &controller,
+        commands: &commands,
+        command_event: &command_event,
+        period: s.period_s(),
+    };
+    let cfg = &s.controller;
+    let stop_after_cycles = (cfg.stop_after_s * s.rate_hz).ceil() as u64;
+    let mut waiting: heapless::Deque<ObstacleEstimate, FRAME_WINDOW> = heapless::Deque::new();
+    let mut window: heapless::Deque<(SensorFrame, u64), FRAME_WINDOW> = heapless::Deque::new();
     let mut frame_seq = Sequencer::default();
     let mut est_seq = Sequencer::default();
+    let mut last_est: Option<ObstacleEstimate> = None;
+    let mut answered: Option<(u64, u64)> = None;
     let mut rep = ReceiverReport::default();
+    let is_answered = |answered: &Option<(u64, u64)>, epoch: u64, cycle: u64| {
+        answered.is_some_and(|(e, c)| e == epoch && c >= cycle)
+    };
     'run: while !stop.requested() {
-        wait_for_any(&[&estimate_event, &frame_event], monotonic_ns() + 100_000_000)?;
+        let deadline = match window.back() {
+            Some((f, rx)) if !is_answered(&answered, f.epoch, f.cycle) => rx + ESTIMATE_WAIT_NS,
+            _ => monotonic_ns() + 100_000_000,
+        };
+        wait_for_any(&[&estimate_event, &frame_event], deadline)?;
         while let Some(sample) = frames.receive().map_err(|e| anyhow::anyhow!("receive: {e:?}"))? {
             let f: SensorFrame = *sample;
             if let Err(why) = f.validate() {
@@ -67,6 +169,10 @@ pub fn run(
                 }
                 Sequence::Restart => {
                     window.clear();
+                    waiting.clear();
+                    if last_est.is_some_and(|e| e.epoch != f.epoch) {
+                        last_est = None;
+                    }
                     rep.resets += 1;
                 }
                 Sequence::Next => {}
@@ -74,7 +180,7 @@ pub fn run(
             if window.is_full() {
                 window.pop_front();
             }
-            let _ = window.push_back(f);
+            let _ = window.push_back((f, monotonic_ns()));
         }
         while let Some(sample) = estimates.receive().map_err(|e| anyhow::anyhow!("receive: {e:?}"))? {
             let e: ObstacleEstimate = *sample;
@@ -95,8 +201,9 @@ pub fn run(
             let _ = waiting.push_back(e);
         }
         while let Some(&e) = waiting.front() {
-            let Some(f) = window.iter().find(|f| f.epoch == e.epoch && f.cycle == e.cycle).copied() else {
-                let newest = window.back().map(|f| (f.epoch, f.cycle));
+            let Some((f, _)) = window.iter().find(|(f, _)| f.epoch == e.epoch && f.cycle == e.cycle).copied()
+            else {
+                let newest = window.back().map(|(f, _)| (f.epoch, f.cycle));
                 if newest.is_some_and(|(ep, c)| ep != e.epoch || c > e.cycle) {
                     // Its frame is gone (or of another run): it can never be answered.
                     tracing::debug!(cycle = e.cycle, "no frame for this estimate");
@@ -107,39 +214,34 @@ pub fn run(
                 break;
             };
             waiting.pop_front();
-            let t0 = monotonic_ns();
-            let r = f.robot;
-            let robot = RobotState { x: r[0], y: r[1], theta: r[2], vx: r[3], vy: r[4], omega: r[5] };
-            let st = e.state;
-            let seen = e.has_estimate().then_some([st[0], st[2], st[1], st[3]]);
-            let out = controller.step(&robot, seen);
-            let compute_ns = monotonic_ns() - t0;
-            let i = &out.inputs;
-            let cmd = WheelCommand {
-                flags: (out.saturated as u32 * COMMAND_SATURATED)
-                    | (out.fis_defaulted as u32 * COMMAND_FIS_DEFAULTED),
-                epoch: e.epoch,
-                cycle: e.cycle,
-                t_sensor_ns: e.t_sensor_ns,
-                t_estimate_ns: e.t_estimate_ns,
-                t_command_ns: monotonic_ns(),
-                compute_ns,
-                torques: [out.torques[0], out.torques[1], out.torques[2]],
-                force: out.force,
-                alpha: out.alpha,
-                fuzzy_inputs: [i.r2, i.theta1, i.theta2, i.r12, i.reference],
-                estimate: e.state,
-                // The same summation as the single-process log (nalgebra's trace).
-                estimate_trace: Matrix4::from_row_slice(&e.covariance).trace(),
-                estimate_nis: e.nis,
-                estimate_status: e.status,
-                estimate_flags: e.flags,
-                estimate_compute_ns: e.compute_ns,
-                ..Default::default()
-            };
-            publish(&commands, cmd)?;
-            command_event.notify().map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
+            last_est = Some(e);
+            if is_answered(&answered, f.epoch, f.cycle) {
+                // Already answered while coasting; the estimate still refreshes the track.
+                continue;
+            }
+            answer.send(&f, &e, 0, 0.0, false)?;
+            answered = Some((f.epoch, f.cycle));
             rep.processed += 1;
+        }
+        // Degraded modes: the newest frame is unanswered and its estimate is overdue.
+        if let Some(&(f, rx)) = window.back()
+            && !is_answered(&answered, f.epoch, f.cycle)
+        {
+            let age = last_est.filter(|e| e.epoch == f.epoch).map(|e| f.cycle.saturating_sub(e.cycle));
+            // Without any estimate yet (start-up, a new run) only waiting counts: the first
+            // estimate legitimately takes a moment.
+            let waited = monotonic_ns().saturating_sub(rx) >= ESTIMATE_WAIT_NS;
+            let overdue = waited || age.is_some_and(|a| a > cfg.coast_after_cycles as u64);
+            if overdue {
+                match (last_est.filter(|e| e.epoch == f.epoch), age) {
+                    (Some(e), Some(a)) if a <= stop_after_cycles => {
+                        answer.send(&f, &e, a, cfg.coast_margin_m, false)?
+                    }
+                    (e, _) => answer.send(&f, &e.unwrap_or_default(), age.unwrap_or(0), 0.0, true)?,
+                }
+                answered = Some((f.epoch, f.cycle));
+                rep.degraded += 1;
+            }
         }
     }
     if let Some(p) = report {

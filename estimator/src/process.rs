@@ -24,6 +24,9 @@ pub struct ReceiverReport {
     pub processed: u64,
     pub rejected: u64,
     pub resets: u64,
+    /// Frames the controller answered without a fresh estimate (coasting or stopping).
+    #[serde(default)]
+    pub degraded: u64,
 }
 
 /// Sequencing of one input stream: which epoch, which cycle comes next.

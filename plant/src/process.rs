@@ -23,7 +23,8 @@ use omnifuzz_common::clock::{monotonic_ns, sleep_until};
 use omnifuzz_common::ipc::{Loop, publish, wait_for_event};
 use omnifuzz_common::latency::{self, LatencyStats};
 use omnifuzz_common::messages::{
-    COMMAND_SATURATED, ESTIMATE_FUSED, FRAME_END_OF_RUN, FRAME_MEASUREMENT_VALID, SensorFrame, WheelCommand,
+    COMMAND_COASTING, COMMAND_SATURATED, COMMAND_STOPPING, ESTIMATE_FUSED, FRAME_END_OF_RUN,
+    FRAME_MEASUREMENT_VALID, SensorFrame, WheelCommand,
 };
 use omnifuzz_common::record::{
     CycleRow, MEASUREMENTS_HEADER, Outcome, PLANT_HOLDING, PLANT_NORMAL, PLANT_SAFE_STOP, TRAJECTORY_HEADER,
@@ -160,6 +161,13 @@ fn row_from(obs: &Observation, clearance: f64, applied: [f64; 3], cmd: Option<&W
             row.force = c.force;
             row.alpha = c.alpha;
             row.saturated = c.flags & COMMAND_SATURATED != 0;
+            row.controller_mode = if c.flags & COMMAND_STOPPING != 0 {
+                omnifuzz_common::record::CONTROLLER_STOPPING
+            } else if c.flags & COMMAND_COASTING != 0 {
+                omnifuzz_common::record::CONTROLLER_COASTING
+            } else {
+                omnifuzz_common::record::CONTROLLER_NORMAL
+            };
         }
         None => {
             let nan = f64::NAN;
