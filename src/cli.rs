@@ -87,6 +87,9 @@ pub struct RunArgs {
     /// `controller@2.0,estimator@4.5` (PROCESS: plant, estimator, controller).
     #[arg(long)]
     pub kill: Option<String>,
+    /// Restart an estimator or controller that dies (at most 20 times, 0.5 s apart).
+    #[arg(long)]
+    pub supervise: bool,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -234,6 +237,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 seed: a.seed,
                 namespace: a.namespace,
                 plots: !a.no_plots,
+                supervise: a.supervise,
                 kills: match &a.kill {
                     Some(k) => crate::launcher::parse_kills(k)?,
                     None => Vec::new(),

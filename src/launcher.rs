@@ -35,6 +35,87 @@ pub struct RunOptions {
     pub placement: Placement,
     /// SIGKILLs to inject.
     pub kills: Vec<Kill>,
+    /// Restart an estimator or controller that dies.
+    pub supervise: bool,
+}
+
+/// At most this many restarts per process, and not faster than this.
+const MAX_RESTARTS: u32 = 20;
+const MIN_RESTART_INTERVAL_S: f64 = 0.5;
+
+/// A death, kill or restart seen by the supervisor.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FaultEvent {
+    /// Seconds since the processes were started.
+    pub t_s: f64,
+    pub role: String,
+    /// "killed" (injected), "died", "restarted".
+    pub event: String,
+    /// Signal or exit code, or the new pid.
+    pub detail: String,
+}
+
+/// A stretch of consecutive cycles the loop spent outside normal operation.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct DegradedStretch {
+    pub first_cycle: u64,
+    /// Cycles until the first normal one (the recovery time).
+    pub cycles: u64,
+    pub holding: u64,
+    pub safe_stop: u64,
+    pub coasting: u64,
+    pub stopping: u64,
+    /// False if the run ended before the loop was normal again.
+    pub recovered: bool,
+}
+
+/// The `faults` object of `summary.json`.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct Faults {
+    pub events: Vec<FaultEvent>,
+    pub stretches: Vec<DegradedStretch>,
+    pub holding_cycles: u64,
+    pub safe_stop_cycles: u64,
+    pub coasting_cycles: u64,
+    pub stopping_cycles: u64,
+}
+
+/// Finds the degraded stretches of a run's rows (isolated single misses included).
+pub fn degraded_stretches(rows: &[omnifuzz_common::record::CycleRow]) -> Vec<DegradedStretch> {
+    use omnifuzz_common::record::{CONTROLLER_COASTING, CONTROLLER_STOPPING, PLANT_HOLDING, PLANT_SAFE_STOP};
+    let mut out: Vec<DegradedStretch> = Vec::new();
+    let mut cur: Option<DegradedStretch> = None;
+    for r in rows {
+        let bad = r.plant_mode != 0 || r.controller_mode != 0;
+        match (&mut cur, bad) {
+            (None, true) => {
+                cur = Some(DegradedStretch {
+                    first_cycle: r.cycle,
+                    cycles: 0,
+                    holding: 0,
+                    safe_stop: 0,
+                    coasting: 0,
+                    stopping: 0,
+                    recovered: false,
+                })
+            }
+            (Some(c), false) => {
+                c.recovered = true;
+                out.push(cur.take().expect("present"));
+                continue;
+            }
+            _ => {}
+        }
+        if let Some(c) = &mut cur {
+            c.cycles += 1;
+            c.holding += (r.plant_mode == PLANT_HOLDING) as u64;
+            c.safe_stop += (r.plant_mode == PLANT_SAFE_STOP) as u64;
+            c.coasting += (r.controller_mode == CONTROLLER_COASTING) as u64;
+            c.stopping += (r.controller_mode == CONTROLLER_STOPPING) as u64;
+        }
+    }
+    out.extend(cur);
+    out
 }
 
 /// A scripted fault: SIGKILL `role` this many seconds after the loop starts.
@@ -116,6 +197,7 @@ pub struct LoopSummary {
     pub safe_stops: u64,
     /// SIGKILLs the launcher injected (`--kill`): process and time after start, s.
     pub kills: Vec<Kill>,
+    pub faults: Faults,
     pub rejected_messages: u64,
     pub dropped_log_records: u64,
     pub timing: Timing,
@@ -181,7 +263,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     omnifuzz_common::ipc::check_namespace(&namespace)?;
     let stop = Termination::install()?;
 
-    let mut common: Vec<String> = vec![
+    let common: Vec<String> = vec![
         "--scenario".into(),
         scenario_path.display().to_string(),
         "--namespace".into(),
@@ -211,10 +293,15 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             let _ = c.wait();
         }
     };
-    for role in ROLES {
+    let spawn = |role: &str, append: bool| -> anyhow::Result<Child> {
         let log = out.join(format!("{role}.log"));
-        let log_file =
-            std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
+        let log_file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(append)
+            .write(true)
+            .truncate(!append)
+            .open(&log)
+            .with_context(|| format!("cannot create {}", log.display()))?;
         let mut args = common.clone();
         if role == "plant" {
             args.extend(["--mode".into(), mode_name.into(), "--out".into(), out.display().to_string()]);
@@ -224,31 +311,26 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         } else {
             args.extend(["--report".into(), out.join(format!("{role}.json")).display().to_string()]);
         }
-        let bin = match binary(role) {
-            Ok(b) => b,
-            Err(e) => {
-                stop_all(&mut children);
-                return Err(e);
-            }
-        };
-        match Command::new(&bin)
+        let bin = binary(role)?;
+        let c = Command::new(&bin)
             .args(&args)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(log_file)
             .spawn()
-        {
-            Ok(c) => {
-                place(&c, role, cpu);
-                children.push((role, c));
-            }
+            .with_context(|| format!("cannot start {}", bin.display()))?;
+        place(&c, role, cpu);
+        Ok(c)
+    };
+    for role in ROLES {
+        match spawn(role, false) {
+            Ok(c) => children.push((role, c)),
             Err(e) => {
                 stop_all(&mut children);
-                bail!("cannot start {}: {e}", bin.display());
+                return Err(e);
             }
         }
     }
-    common.clear();
     eprintln!(
         "running {} ({mode_name}, {} Hz, {}) in namespace '{namespace}': plant pid {}, estimator {}, controller {}",
         s.name,
@@ -268,6 +350,8 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     pending_kills.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
     let mut done_kills = Vec::new();
     let mut killed: Vec<&str> = Vec::new();
+    let mut faults: Vec<FaultEvent> = Vec::new();
+    let mut restarts: std::collections::HashMap<&str, (u32, f64)> = std::collections::HashMap::new();
     let mut last_progress = 0u64;
     let mut forwarded = false;
     let plant_status = loop {
@@ -281,21 +365,60 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             let k = pending_kills.remove(0);
             if let Some((role, c)) = children.iter().find(|(r, _)| *r == k.role) {
                 signal(c, rustix::process::Signal::KILL);
-                eprintln!("  killed the {role} (pid {}) at {:.2} s", c.id(), started.elapsed().as_secs_f64());
+                let t = started.elapsed().as_secs_f64();
+                eprintln!("  killed the {role} (pid {}) at {t:.2} s", c.id());
+                faults.push(FaultEvent {
+                    t_s: t,
+                    role: role.to_string(),
+                    event: "killed".into(),
+                    detail: "SIGKILL".into(),
+                });
                 killed.push(role);
             }
             done_kills.push(k);
         }
         for i in 0..2 {
+            let role = children[i].0;
+            let Some(st) = children[i].1.try_wait()? else { continue };
             // A clean exit is a receiver that saw the end-of-run frame.
-            if killed.contains(&children[i].0) {
-                let _ = children[i].1.try_wait();
+            if st.success() {
                 continue;
             }
-            if let Some(st) = children[i].1.try_wait()?
-                && !st.success()
-            {
-                let role = children[i].0;
+            let t = started.elapsed().as_secs_f64();
+            if o.supervise && !stop.requested() {
+                faults.push(FaultEvent {
+                    t_s: t,
+                    role: role.into(),
+                    event: "died".into(),
+                    detail: describe(&st),
+                });
+                let budget = restarts.entry(role).or_insert((0u32, 0.0f64));
+                if budget.0 >= MAX_RESTARTS || (budget.0 > 0 && t - budget.1 < MIN_RESTART_INTERVAL_S) {
+                    stop_all(&mut children);
+                    bail!(
+                        "the {role} keeps dying ({} restarts, last {:.2} s ago): giving up",
+                        budget.0,
+                        t - budget.1
+                    );
+                }
+                match spawn(role, true) {
+                    Ok(c) => {
+                        *budget = (budget.0 + 1, t);
+                        eprintln!("  restarted the {role} (pid {}) at {t:.2} s", c.id());
+                        faults.push(FaultEvent {
+                            t_s: started.elapsed().as_secs_f64(),
+                            role: role.into(),
+                            event: "restarted".into(),
+                            detail: format!("pid {}", c.id()),
+                        });
+                        children[i].1 = c;
+                    }
+                    Err(e) => {
+                        stop_all(&mut children);
+                        return Err(e.context(format!("restarting the {role}")));
+                    }
+                }
+            } else if !killed.contains(&role) {
                 stop_all(&mut children);
                 bail!(
                     "the {role} exited early ({}); its log ({}):\n{}",
@@ -368,6 +491,19 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         safe_stop_cycles: report.safe_stop_cycles,
         safe_stops: report.safe_stops,
         kills: done_kills,
+        faults: {
+            let stretches = degraded_stretches(&rows);
+            let sum = |f: fn(&DegradedStretch) -> u64| stretches.iter().map(f).sum();
+            Faults {
+                holding_cycles: sum(|d| d.holding),
+                safe_stop_cycles: sum(|d| d.safe_stop),
+                coasting_cycles: sum(|d| d.coasting),
+                stopping_cycles: sum(|d| d.stopping),
+                // Isolated deadline misses (a stretch of one or two cycles) are counted above, not listed.
+                stretches: stretches.into_iter().filter(|d| d.cycles > 2 || !d.recovered).collect(),
+                events: faults,
+            }
+        },
         rejected_messages: report.rejected_messages + est.rejected + ctl.rejected,
         dropped_log_records: report.dropped_log_records,
         timing: report.timing,
@@ -406,6 +542,21 @@ fn print_report(x: &LoopSummary, out: &Path) {
         x.deadline_misses, x.late_commands
     );
     println!("  rejected messages {}, dropped log records {}", x.rejected_messages, x.dropped_log_records);
+    for e in &x.faults.events {
+        println!("  fault: {:>7.2} s  {:<10} {:<9} {}", e.t_s, e.role, e.event, e.detail);
+    }
+    for d in &x.faults.stretches {
+        println!(
+            "  degraded from cycle {}: {} cycles ({} holding, {} safe stop, {} coasting, {} stopping){}",
+            d.first_cycle,
+            d.cycles,
+            d.holding,
+            d.safe_stop,
+            d.coasting,
+            d.stopping,
+            if d.recovered { ", then normal again" } else { ", not recovered by the end" }
+        );
+    }
     if x.holding_cycles + x.safe_stop_cycles > 0 || !x.kills.is_empty() {
         println!(
             "  faults: {} kill(s); held the last command {} cycles; safe stop {} time(s), {} cycles",

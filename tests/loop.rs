@@ -328,3 +328,34 @@ fn a_killed_estimator_makes_the_controller_coast_then_stop() {
     assert_clean(&ns);
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+#[test]
+fn supervised_loop_survives_killing_controller_and_estimator_and_reaches_the_target() {
+    let ns = namespace("supervise");
+    let out = tmp("supervise");
+    let o = run_loop("case-a", "realtime", &ns, &out, &["--supervise", "--kill", "controller@2,estimator@4"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&out);
+    assert_eq!(s["outcome"], "reached");
+    let events: Vec<(String, String)> = s["faults"]["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| (e["role"].as_str().unwrap().to_string(), e["event"].as_str().unwrap().to_string()))
+        .collect();
+    for role in ["controller", "estimator"] {
+        for ev in ["killed", "died", "restarted"] {
+            assert!(events.contains(&(role.to_string(), ev.to_string())), "{role} {ev} missing: {events:?}");
+        }
+    }
+    // Every degraded stretch ended: the loop came back to normal after each restart.
+    for d in s["faults"]["stretches"].as_array().unwrap() {
+        assert_eq!(d["recovered"], true, "{d}");
+        assert!(d["cycles"].as_u64().unwrap() < 2000, "recovery took {d}");
+    }
+    let rows = omnifuzz::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
+    assert!(rows.iter().enumerate().all(|(i, r)| r.cycle == i as u64), "the log is complete");
+    assert!(rows.iter().all(|r| r.clearance > 0.0), "no collision");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
