@@ -44,21 +44,37 @@ pub fn write_measurements(rows: &[CycleRow], path: &Path) -> anyhow::Result<()> 
     w.flush().with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// Reads `trajectory.csv` back.
-pub fn read_trajectory(path: &Path) -> anyhow::Result<Vec<CycleRow>> {
+/// Reads `trajectory.csv` back. A final line without its newline is a record torn by a
+/// crash mid-write (the plant SIGKILLed): it is dropped, never misread, and the return
+/// value says so. Any other malformed line is an error naming it.
+pub fn read_trajectory_tolerant(path: &Path) -> anyhow::Result<(Vec<CycleRow>, bool)> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut lines = text.lines();
+    let torn = !text.is_empty() && !text.ends_with('\n');
+    let complete = if torn { &text[..text.rfind('\n').map_or(0, |i| i + 1)] } else { &text[..] };
+    let mut lines = complete.lines();
     match lines.next() {
         Some(h) if h == TRAJECTORY_HEADER => {}
+        None if torn => return Ok((Vec::new(), true)),
         _ => anyhow::bail!("{}:1: not a trajectory.csv header", path.display()),
     }
-    lines
+    let rows = lines
         .enumerate()
         .filter(|(_, l)| !l.is_empty())
         .map(|(i, l)| {
             CycleRow::parse_csv(l).map_err(|e| anyhow::anyhow!("{}:{}: {e}", path.display(), i + 2))
         })
-        .collect()
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    Ok((rows, torn))
+}
+
+/// Reads `trajectory.csv` back (see [`read_trajectory_tolerant`]; a torn last record is
+/// dropped with a warning).
+pub fn read_trajectory(path: &Path) -> anyhow::Result<Vec<CycleRow>> {
+    let (rows, torn) = read_trajectory_tolerant(path)?;
+    if torn {
+        tracing::warn!("{}: dropped a torn final record", path.display());
+    }
+    Ok(rows)
 }
 
 /// Writes `summary.json`.

@@ -359,3 +359,37 @@ fn supervised_loop_survives_killing_controller_and_estimator_and_reaches_the_tar
     assert_clean(&ns);
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+#[test]
+fn a_second_plant_in_the_same_namespace_is_refused() {
+    let ns = namespace("dup");
+    let out = tmp("dup");
+    let plant_bin = Path::new(env!("CARGO_BIN_EXE_omnifuzz")).with_file_name("omnifuzz-plant");
+    let plant = |dir: &str| {
+        Command::new(&plant_bin)
+            .args(["--scenario", &scenario("case-a"), "--namespace", &ns, "--connect-timeout", "60", "--out"])
+            .arg(out.join(dir))
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let mut first = KillOnDrop(plant("first"));
+    // Wait (bounded) until the first plant holds its claim.
+    {
+        let lp = Loop::open(&ns, "probe").unwrap();
+        let since = monotonic_ns();
+        while !lp.role_claimed("plant") {
+            assert!(monotonic_ns() - since < 20_000_000_000, "the first plant never claimed its role");
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+    }
+    let second = plant("second").wait_with_output().unwrap();
+    assert!(!second.status.success());
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(err.contains("another plant is already running"), "{err}");
+    let pid = rustix::process::Pid::from_raw(first.0.id() as i32).unwrap();
+    rustix::process::kill_process(pid, rustix::process::Signal::TERM).unwrap();
+    first.0.wait().unwrap();
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}

@@ -105,3 +105,41 @@ fn a_bad_scenario_names_the_file_and_field() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn a_torn_final_record_is_dropped_never_misread() {
+    let s = scenario("case-a");
+    let r = run(&s, |_| {}).unwrap();
+    let dir = tmp("torn");
+    let p = dir.join("trajectory.csv");
+    omnifuzz::output::write_trajectory(&r.rows[..500], &p).unwrap();
+    let full = std::fs::read(&p).unwrap();
+    // Cut the file at every point inside the last record: the first 499 rows survive.
+    let last_start = full[..full.len() - 1].iter().rposition(|&b| b == b'\n').unwrap() + 1;
+    for cut in (last_start + 1..full.len()).step_by(7) {
+        std::fs::write(&p, &full[..cut]).unwrap();
+        let (rows, torn) = omnifuzz::output::read_trajectory_tolerant(&p).unwrap();
+        assert!(torn, "cut at {cut}");
+        assert_eq!(rows.len(), 499);
+        assert_eq!(rows[498], {
+            let mut want = r.rows[498];
+            want.robot.omega = 0.0; // not a logged column
+            want.pixel = [0.0; 2];
+            want.pixel_valid = false;
+            want
+        });
+    }
+    // A whole file reads back whole.
+    std::fs::write(&p, &full).unwrap();
+    let (rows, torn) = omnifuzz::output::read_trajectory_tolerant(&p).unwrap();
+    assert!(!torn);
+    assert_eq!(rows.len(), 500);
+    // Damage in the middle is an error, not silently skipped.
+    let mut bad = full.clone();
+    let mid = bad.len() / 2;
+    bad[mid] = b'x';
+    bad[mid + 1] = b',';
+    std::fs::write(&p, &bad).unwrap();
+    assert!(omnifuzz::output::read_trajectory_tolerant(&p).is_err());
+    std::fs::remove_dir_all(dir).unwrap();
+}

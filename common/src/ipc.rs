@@ -40,6 +40,15 @@ pub enum IpcError {
     Namespace(String),
     #[error("iceoryx2: {0}")]
     Iceoryx(String),
+    #[error("another {role} is already running in namespace '{namespace}': one loop has one {role}")]
+    RoleTaken { role: String, namespace: String },
+}
+
+/// Proof that this process is the only one of its role in the namespace; held for the
+/// process's life (the OS releases it if the process dies, and the next start cleans it).
+pub struct RoleClaim {
+    _publisher: Publisher<Service, u64, ()>,
+    _service: ps::PortFactory<Service, u64, ()>,
 }
 
 fn ice<E: std::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> IpcError {
@@ -115,6 +124,41 @@ impl Loop {
             command_ev: event!("command.event"),
             node,
         })
+    }
+
+    /// Claims `role` in this namespace: a single-publisher service `<ns>/<role>.claim`,
+    /// so a second plant (or estimator, or controller) is refused with a clear error
+    /// instead of driving the same loop.
+    pub fn claim_role(&self, role: &str) -> Result<RoleClaim, IpcError> {
+        let name: ServiceName =
+            format!("{}/{role}.claim", self.namespace).as_str().try_into().map_err(ice("service name"))?;
+        let service = self
+            .node
+            .service_builder(&name)
+            .publish_subscribe::<u64>()
+            .max_publishers(1)
+            .max_subscribers(1)
+            .open_or_create()
+            .map_err(ice("claim service"))?;
+        let publisher = service
+            .publisher_builder()
+            .create()
+            .map_err(|_| IpcError::RoleTaken { role: role.to_string(), namespace: self.namespace.clone() })?;
+        Ok(RoleClaim { _publisher: publisher, _service: service })
+    }
+
+    /// Whether some process holds the claim on `role` (without claiming it).
+    pub fn role_claimed(&self, role: &str) -> bool {
+        let Ok(name) = ServiceName::try_from(format!("{}/{role}.claim", self.namespace).as_str()) else {
+            return false;
+        };
+        self.node
+            .service_builder(&name)
+            .publish_subscribe::<u64>()
+            .max_publishers(1)
+            .max_subscribers(1)
+            .open_or_create()
+            .is_ok_and(|s| s.dynamic_config().number_of_publishers() > 0)
     }
 
     pub fn sensor_publisher(&self) -> Result<Publisher<Service, SensorFrame, ()>, IpcError> {

@@ -119,6 +119,7 @@ pub fn run(
 ) -> anyhow::Result<ReceiverReport> {
     let controller = Controller::new(s)?;
     let lp = Loop::open(namespace, "controller")?;
+    let _claim = lp.claim_role("controller")?;
     let frames = lp.sensor_subscriber()?;
     let estimates = lp.estimate_subscriber()?;
     let estimate_event = lp.estimate_listener()?;

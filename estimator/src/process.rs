@@ -78,6 +78,7 @@ pub fn run(
     stop: &Termination,
 ) -> anyhow::Result<ReceiverReport> {
     let lp = Loop::open(namespace, "estimator")?;
+    let _claim = lp.claim_role("estimator")?;
     let frames = lp.sensor_subscriber()?;
     let frame_event = lp.sensor_listener()?;
     let estimates = lp.estimate_publisher()?;

@@ -206,6 +206,7 @@ impl Drop for EndOfRun<'_> {
 pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport> {
     let s = &opt.scenario;
     let lp = Loop::open(&opt.namespace, "plant")?;
+    let _claim = lp.claim_role("plant")?;
     let frames = lp.sensor_publisher()?;
     let frame_event = lp.sensor_notifier()?;
     let commands = lp.command_subscriber()?;
