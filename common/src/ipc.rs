@@ -149,9 +149,8 @@ impl Loop {
 
     /// Whether some process holds the claim on `role` (without claiming it).
     pub fn role_claimed(&self, role: &str) -> bool {
-        let Ok(name) = ServiceName::try_from(format!("{}/{role}.claim", self.namespace).as_str()) else {
-            return false;
-        };
+        let name: Result<ServiceName, _> = format!("{}/{role}.claim", self.namespace).as_str().try_into();
+        let Ok(name) = name else { return false };
         self.node
             .service_builder(&name)
             .publish_subscribe::<u64>()
