@@ -393,3 +393,46 @@ fn a_second_plant_in_the_same_namespace_is_refused() {
     assert_clean(&ns);
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+#[test]
+fn after_sigkilling_every_process_a_fresh_loop_in_the_same_namespace_runs() {
+    let ns = namespace("killall");
+    let out = tmp("killall");
+    let bin =
+        |role: &str| Path::new(env!("CARGO_BIN_EXE_omnifuzz")).with_file_name(format!("omnifuzz-{role}"));
+    let common = ["--scenario".to_string(), scenario("case-a"), "--namespace".to_string(), ns.clone()];
+    let mut procs: Vec<KillOnDrop> = ["estimator", "controller"]
+        .iter()
+        .map(|r| KillOnDrop(Command::new(bin(r)).args(&common).stderr(Stdio::null()).spawn().unwrap()))
+        .collect();
+    procs.push(KillOnDrop(
+        Command::new(bin("plant"))
+            .args(&common)
+            .arg("--out")
+            .arg(out.join("first"))
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    ));
+    let since = monotonic_ns();
+    loop {
+        let lines =
+            std::fs::read_to_string(out.join("first/trajectory.csv")).map(|t| t.lines().count()).unwrap_or(0);
+        if lines > 100 {
+            break;
+        }
+        assert!(monotonic_ns() - since < 30_000_000_000, "the first loop never ran");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    for p in &mut procs {
+        p.0.kill().unwrap(); // SIGKILL, by pid
+        p.0.wait().unwrap();
+    }
+    assert!(!leftovers(&ns).is_empty(), "SIGKILL should leave the dead nodes' resources behind");
+    // No manual cleanup: the new processes clean up the dead nodes themselves.
+    let o = run_loop("case-a", "lockstep", &ns, &out.join("second"), &["--duration", "1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(summary(&out.join("second"))["cycles"], 1001);
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
