@@ -87,9 +87,14 @@ pub struct RunArgs {
     /// `controller@2.0,estimator@4.5` (PROCESS: plant, estimator, controller).
     #[arg(long)]
     pub kill: Option<String>,
-    /// Restart an estimator or controller that dies (at most 20 times, 0.5 s apart).
+    /// Restart a process that dies (at most 20 times each, 0.5 s apart). A restarted
+    /// plant continues the log with a new epoch; the others follow it.
     #[arg(long)]
     pub supervise: bool,
+    /// With --supervise: a restarted plant starts from its last logged state instead of
+    /// the scenario's start.
+    #[arg(long, requires = "supervise")]
+    pub resume: bool,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -238,6 +243,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 namespace: a.namespace,
                 plots: !a.no_plots,
                 supervise: a.supervise,
+                resume: a.resume,
                 kills: match &a.kill {
                     Some(k) => crate::launcher::parse_kills(k)?,
                     None => Vec::new(),

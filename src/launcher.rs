@@ -35,8 +35,10 @@ pub struct RunOptions {
     pub placement: Placement,
     /// SIGKILLs to inject.
     pub kills: Vec<Kill>,
-    /// Restart an estimator or controller that dies.
+    /// Restart a process that dies.
     pub supervise: bool,
+    /// A restarted plant starts from the last logged robot state (else from the start).
+    pub resume: bool,
 }
 
 /// At most this many restarts per process, and not faster than this.
@@ -294,6 +296,8 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         }
     };
     let spawn = |role: &str, append: bool| -> anyhow::Result<Child> {
+        // A restarted plant continues the log where the dead one stopped.
+        let restart_plant = role == "plant" && append;
         let log = out.join(format!("{role}.log"));
         let log_file = std::fs::OpenOptions::new()
             .create(true)
@@ -307,6 +311,12 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             args.extend(["--mode".into(), mode_name.into(), "--out".into(), out.display().to_string()]);
             if let Some(d) = o.duration {
                 args.extend(["--duration".into(), d.to_string()]);
+            }
+            if restart_plant {
+                args.push("--continue".into());
+                if o.resume {
+                    args.push("--resume".into());
+                }
             }
         } else {
             args.extend(["--report".into(), out.join(format!("{role}.json")).display().to_string()]);
@@ -356,7 +366,39 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let mut forwarded = false;
     let plant_status = loop {
         if let Some(st) = children[2].1.try_wait()? {
-            break st;
+            if st.success() || !o.supervise || stop.requested() {
+                break st;
+            }
+            let t = started.elapsed().as_secs_f64();
+            faults.push(FaultEvent {
+                t_s: t,
+                role: "plant".into(),
+                event: "died".into(),
+                detail: describe(&st),
+            });
+            let budget = restarts.entry("plant").or_insert((0u32, 0.0f64));
+            if budget.0 >= MAX_RESTARTS || (budget.0 > 0 && t - budget.1 < MIN_RESTART_INTERVAL_S) {
+                stop_all(&mut children);
+                bail!("the plant keeps dying ({} restarts): giving up", budget.0);
+            }
+            match spawn("plant", true) {
+                Ok(c) => {
+                    *budget = (budget.0 + 1, t);
+                    eprintln!("  restarted the plant (pid {}) at {t:.2} s", c.id());
+                    faults.push(FaultEvent {
+                        t_s: started.elapsed().as_secs_f64(),
+                        role: "plant".into(),
+                        event: "restarted".into(),
+                        detail: format!("pid {}", c.id()),
+                    });
+                    children[2].1 = c;
+                }
+                Err(e) => {
+                    stop_all(&mut children);
+                    return Err(e.context("restarting the plant"));
+                }
+            }
+            continue;
         }
         while let Some(k) = pending_kills.first() {
             if started.elapsed().as_secs_f64() < k.at_s {

@@ -49,21 +49,8 @@ pub fn write_measurements(rows: &[CycleRow], path: &Path) -> anyhow::Result<()> 
 /// value says so. Any other malformed line is an error naming it.
 pub fn read_trajectory_tolerant(path: &Path) -> anyhow::Result<(Vec<CycleRow>, bool)> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let torn = !text.is_empty() && !text.ends_with('\n');
-    let complete = if torn { &text[..text.rfind('\n').map_or(0, |i| i + 1)] } else { &text[..] };
-    let mut lines = complete.lines();
-    match lines.next() {
-        Some(h) if h == TRAJECTORY_HEADER => {}
-        None if torn => return Ok((Vec::new(), true)),
-        _ => anyhow::bail!("{}:1: not a trajectory.csv header", path.display()),
-    }
-    let rows = lines
-        .enumerate()
-        .filter(|(_, l)| !l.is_empty())
-        .map(|(i, l)| {
-            CycleRow::parse_csv(l).map_err(|e| anyhow::anyhow!("{}:{}: {e}", path.display(), i + 2))
-        })
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    let (rows, torn, _) = omnifuzz_common::record::parse_trajectory(&text)
+        .map_err(|e| anyhow::anyhow!("{}:{e}", path.display()))?;
     Ok((rows, torn))
 }
 

@@ -436,3 +436,32 @@ fn after_sigkilling_every_process_a_fresh_loop_in_the_same_namespace_runs() {
     assert_clean(&ns);
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+#[test]
+fn a_killed_plant_is_restarted_with_a_new_epoch_and_the_log_stays_whole() {
+    let ns = namespace("kill-plant");
+    let out = tmp("kill-plant");
+    let o = run_loop("case-a", "realtime", &ns, &out, &["--supervise", "--resume", "--kill", "plant@2.5"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&out);
+    assert_eq!(s["outcome"], "reached");
+    let events: Vec<String> = s["faults"]["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| format!("{} {}", e["role"].as_str().unwrap(), e["event"].as_str().unwrap()))
+        .collect();
+    assert!(events.contains(&"plant restarted".to_string()), "{events:?}");
+    // One timeline: every cycle once, in order, and the two logs line for line.
+    let rows = omnifuzz::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
+    assert!(rows.iter().enumerate().all(|(i, r)| r.cycle == i as u64), "gap or duplicate in the log");
+    let meas_lines = std::fs::read_to_string(out.join("measurements.csv")).unwrap().lines().count();
+    assert_eq!(meas_lines, rows.len() + 1);
+    assert!(rows.iter().all(|r| r.clearance > 0.0), "no collision");
+    // The receivers followed the new epoch (a reset each).
+    let est: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("estimator.json")).unwrap()).unwrap();
+    assert_eq!(est["resets"], 2);
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}

@@ -177,6 +177,27 @@ impl CycleRow {
     }
 }
 
+/// Parses `trajectory.csv` text. A final line without its newline is a record torn by a
+/// crash mid-write: it is left out, never misread. Returns the rows, whether a torn tail
+/// was dropped, and the length of the intact prefix in bytes. Any other malformed line is
+/// an error naming its (1-based) line.
+pub fn parse_trajectory(text: &str) -> Result<(Vec<CycleRow>, bool, usize), String> {
+    let torn = !text.is_empty() && !text.ends_with('\n');
+    let intact = if torn { text.rfind('\n').map_or(0, |i| i + 1) } else { text.len() };
+    let mut lines = text[..intact].lines();
+    match lines.next() {
+        Some(h) if h == TRAJECTORY_HEADER => {}
+        None => return Ok((Vec::new(), torn, 0)),
+        _ => return Err("1: not a trajectory.csv header".into()),
+    }
+    let rows = lines
+        .enumerate()
+        .filter(|(_, l)| !l.is_empty())
+        .map(|(i, l)| CycleRow::parse_csv(l).map_err(|e| format!("{}: {e}", i + 2)))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok((rows, torn, intact))
+}
+
 /// How a run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]

@@ -103,6 +103,24 @@ impl Plant {
         })
     }
 
+    /// Moves the world on by `cycles` without the robot: the obstacle follows its motion
+    /// and every random stream draws what `sense` would have, so a plant restarted at a
+    /// later cycle sees the same obstacle and noise as an uninterrupted one.
+    pub fn fast_forward(&mut self, cycles: u64) {
+        for _ in 0..cycles {
+            let _: f64 = self.noise.sample(StandardNormal);
+            let _: f64 = self.noise.sample(StandardNormal);
+            let _ = self.drops.random::<f64>();
+            self.obstacle.advance();
+            self.cycle += 1;
+        }
+    }
+
+    /// Puts the robot in a given state (a resumed run).
+    pub fn set_robot(&mut self, robot: RobotState) {
+        self.robot = robot;
+    }
+
     pub fn cycle(&self) -> u64 {
         self.cycle
     }

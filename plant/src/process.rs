@@ -56,6 +56,37 @@ pub struct PlantOptions {
     pub connect_timeout: Duration,
     /// Lockstep: how long a missing command may take before the run is abandoned.
     pub answer_timeout: Duration,
+    /// Continue the log in `out_dir` (a restart): start at the cycle after the last
+    /// logged one, appending; a torn last record is cut off first.
+    pub continue_log: bool,
+    /// With `continue_log`: start from the last logged robot state instead of the
+    /// scenario's start.
+    pub resume: bool,
+}
+
+/// Where a continued log leaves off: the next cycle, the last logged robot state.
+fn continue_point(
+    out: &std::path::Path,
+) -> anyhow::Result<Option<(u64, omnifuzz_common::robot::RobotState)>> {
+    let traj = out.join("trajectory.csv");
+    let meas = out.join("measurements.csv");
+    let Ok(text) = std::fs::read_to_string(&traj) else { return Ok(None) };
+    let (rows, torn, _) = omnifuzz_common::record::parse_trajectory(&text)
+        .map_err(|e| anyhow::anyhow!("{}:{e}", traj.display()))?;
+    if torn {
+        tracing::warn!("{}: cutting off a torn final record", traj.display());
+    }
+    // The two logs are flushed independently: keep the cycles both have whole, so they
+    // stay line for line aligned.
+    let m = std::fs::read_to_string(&meas).unwrap_or_default();
+    let meas_rows = m.matches('\n').count().saturating_sub(1);
+    let n = rows.len().min(meas_rows);
+    let prefix = |t: &str, lines: usize| -> u64 {
+        t.split_inclusive('\n').take(lines).map(str::len).sum::<usize>() as u64
+    };
+    std::fs::OpenOptions::new().write(true).open(&traj)?.set_len(prefix(&text, n + 1))?;
+    std::fs::OpenOptions::new().write(true).open(&meas)?.set_len(prefix(&m, n + 1))?;
+    Ok(n.checked_sub(1).map(|i| (rows[i].cycle + 1, rows[i].robot)))
 }
 
 /// The plant's account of a run (`timing.json`).
@@ -107,17 +138,25 @@ struct Histograms {
 fn spawn_writer(
     out: PathBuf,
     rx: crossbeam_channel::Receiver<CycleRow>,
+    append: bool,
 ) -> std::thread::JoinHandle<anyhow::Result<u64>> {
     std::thread::spawn(move || {
         let open = |name: &str| -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
             let p = out.join(name);
-            Ok(std::io::BufWriter::new(
-                std::fs::File::create(&p).with_context(|| format!("cannot create {}", p.display()))?,
-            ))
+            let f = std::fs::OpenOptions::new()
+                .create(true)
+                .write(true)
+                .append(append)
+                .truncate(!append)
+                .open(&p)
+                .with_context(|| format!("cannot create {}", p.display()))?;
+            Ok(std::io::BufWriter::new(f))
         };
         let (mut traj, mut meas) = (open("trajectory.csv")?, open("measurements.csv")?);
-        writeln!(traj, "{TRAJECTORY_HEADER}")?;
-        writeln!(meas, "{MEASUREMENTS_HEADER}")?;
+        if !append {
+            writeln!(traj, "{TRAJECTORY_HEADER}")?;
+            writeln!(meas, "{MEASUREMENTS_HEADER}")?;
+        }
         let mut line = String::with_capacity(512);
         let mut rows = 0;
         for row in rx {
@@ -230,7 +269,17 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
     tracing::info!(namespace = %opt.namespace, mode = ?opt.mode, rate = s.rate_hz, "peers attached, starting");
 
     let mut plant = Plant::new(s).context("camera")?;
-    let epoch = monotonic_ns() ^ ((std::process::id() as u64) << 40) | 1;
+    let resumed = if opt.continue_log { continue_point(&opt.out_dir)? } else { None };
+    let start_cycle = resumed.map_or(0, |(c, _)| c);
+    if let Some((cycle, robot)) = resumed {
+        plant.fast_forward(cycle);
+        if opt.resume {
+            plant.set_robot(omnifuzz_common::robot::RobotState { omega: 0.0, ..robot });
+        }
+        tracing::info!(cycle, resume = opt.resume, "continuing the log of an earlier plant");
+    }
+    // Strictly later for a restarted plant, which is how the receivers know to follow it.
+    let epoch = monotonic_ns().max(1);
     // However the run ends (done, signal, error), tell the receivers it is over.
     let _end = EndOfRun { frames: &frames, event: &frame_event, epoch };
     let period_ns = (1e9 / s.rate_hz).round() as u64;
@@ -242,7 +291,7 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
         opt.duration_s.is_some_and(|d| (d * s.rate_hz).round() as u64 <= s.max_cycles());
 
     let (tx, rx) = crossbeam_channel::bounded::<CycleRow>(1 << 16);
-    let writer = spawn_writer(opt.out_dir.clone(), rx);
+    let writer = spawn_writer(opt.out_dir.clone(), rx, resumed.is_some());
     let mut h = Histograms {
         hops: std::array::from_fn(|_| latency::histogram()),
         est_compute: latency::histogram(),
@@ -261,7 +310,7 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
     let mut ticks = 0u64;
     let mut first_tick = 0u64;
     let mut last_tick = 0u64;
-    let mut k = 0u64;
+    let mut k = start_cycle;
     loop {
         let mut pending: Option<(WheelCommand, u64)> = None;
         let mut drain = |pending: &mut Option<(WheelCommand, u64)>| -> anyhow::Result<()> {
@@ -270,7 +319,7 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
                 let taken = monotonic_ns();
                 if c.validate().is_err() || c.epoch != epoch {
                     rejected += 1;
-                } else if k > 0 && c.cycle == k - 1 && pending.is_none() {
+                } else if k > start_cycle && c.cycle == k - 1 && pending.is_none() {
                     *pending = Some((c, taken));
                 } else if k > 0 && c.cycle < k - 1 {
                     late += 1;
@@ -280,7 +329,7 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
             }
             Ok(())
         };
-        let deadline = t0 + k * period_ns;
+        let deadline = t0 + (k - start_cycle) * period_ns;
         match opt.mode {
             Mode::Realtime => {
                 loop {
@@ -293,7 +342,7 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
                 }
                 sleep_until(deadline);
             }
-            Mode::Lockstep if k > 0 => {
+            Mode::Lockstep if k > start_cycle => {
                 let since = monotonic_ns();
                 while pending.is_none() && !stop.requested() {
                     wait_for_event(&command_event, monotonic_ns() + 100_000_000)?;
@@ -319,7 +368,7 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
             break;
         }
         ticks += 1;
-        if k == 0 {
+        if k == start_cycle {
             first_tick = now;
         }
         last_tick = now;

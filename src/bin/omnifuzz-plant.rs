@@ -23,6 +23,13 @@ struct Args {
     /// Directory for the logs (created if missing).
     #[arg(long)]
     out: PathBuf,
+    /// Continue the log in --out (a restart after a crash): start at the cycle after the
+    /// last logged one, with a new epoch.
+    #[arg(long = "continue")]
+    continue_log: bool,
+    /// With --continue: start from the last logged robot state, not the scenario's start.
+    #[arg(long, requires = "continue_log")]
+    resume: bool,
     /// Seconds to wait for the estimator and controller to attach.
     #[arg(long, default_value_t = 20.0)]
     connect_timeout: f64,
@@ -56,6 +63,8 @@ fn main() -> std::process::ExitCode {
                 out_dir: a.out.clone(),
                 connect_timeout: Duration::from_secs_f64(a.connect_timeout.max(0.0)),
                 answer_timeout: Duration::from_secs(10),
+                continue_log: a.continue_log,
+                resume: a.resume,
             };
             run(opt, &stop)?;
             Ok(())
