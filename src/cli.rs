@@ -95,6 +95,9 @@ pub struct RunArgs {
     /// the scenario's start.
     #[arg(long, requires = "supervise")]
     pub resume: bool,
+    /// Soak test: SIGKILL a random process about every SECONDS (needs --supervise).
+    #[arg(long, value_name = "SECONDS", requires = "supervise")]
+    pub chaos: Option<f64>,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -244,6 +247,12 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 plots: !a.no_plots,
                 supervise: a.supervise,
                 resume: a.resume,
+                chaos_s: match a.chaos {
+                    Some(c) if !(c > 0.0 && c.is_finite()) => {
+                        anyhow::bail!("--chaos must be a positive number of seconds")
+                    }
+                    c => c,
+                },
                 kills: match &a.kill {
                     Some(k) => crate::launcher::parse_kills(k)?,
                     None => Vec::new(),

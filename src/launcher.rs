@@ -39,6 +39,9 @@ pub struct RunOptions {
     pub supervise: bool,
     /// A restarted plant starts from the last logged robot state (else from the start).
     pub resume: bool,
+    /// Soak testing: SIGKILL a random process about every this many seconds (uniform in
+    /// [½, 1½]× it), seeded by the scenario seed.
+    pub chaos_s: Option<f64>,
 }
 
 /// At most this many restarts per process, and not faster than this.
@@ -357,6 +360,16 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     // Wait for the plant; a receiver that exits first is a failure (unless we killed it).
     let started = Instant::now();
     let mut pending_kills = o.kills.clone();
+    // Chaos: a small deterministic generator (splitmix64) seeded by the scenario seed.
+    let mut chaos_state = s.seed ^ 0x9e37_79b9_7f4a_7c15;
+    let mut chaos_next = || {
+        chaos_state = chaos_state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = chaos_state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        (z ^ (z >> 31)) as f64 / u64::MAX as f64
+    };
+    let mut chaos_at = o.chaos_s.map(|m| m * (0.5 + chaos_next()));
     pending_kills.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
     let mut done_kills = Vec::new();
     let mut killed: Vec<&str> = Vec::new();
@@ -400,11 +413,19 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             }
             continue;
         }
+        if let (Some(at), Some(mean)) = (chaos_at, o.chaos_s)
+            && started.elapsed().as_secs_f64() >= at
+        {
+            let role = ROLES[((chaos_next() * 3.0) as usize).min(2)];
+            pending_kills.insert(0, Kill { role: role.to_string(), at_s: at });
+            chaos_at = Some(at + mean * (0.5 + chaos_next()));
+        }
         while let Some(k) = pending_kills.first() {
             if started.elapsed().as_secs_f64() < k.at_s {
                 break;
             }
             let k = pending_kills.remove(0);
+            killed.retain(|r| *r != k.role);
             if let Some((role, c)) = children.iter().find(|(r, _)| *r == k.role) {
                 signal(c, rustix::process::Signal::KILL);
                 let t = started.elapsed().as_secs_f64();
