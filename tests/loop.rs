@@ -348,6 +348,13 @@ fn supervised_loop_survives_killing_controller_and_estimator_and_reaches_the_tar
             assert!(events.contains(&(role.to_string(), ev.to_string())), "{role} {ev} missing: {events:?}");
         }
     }
+    // The controller's death made the plant hold (and brake); the estimator's made the
+    // controller coast.
+    let stretches = s["faults"]["stretches"].as_array().unwrap();
+    assert!(
+        stretches.iter().any(|d| d["holding"].as_u64().unwrap() > 0 && d["cycles"].as_u64().unwrap() > 5)
+    );
+    assert!(stretches.iter().any(|d| d["coasting"].as_u64().unwrap() > 0));
     // Every degraded stretch ended: the loop came back to normal after each restart.
     for d in s["faults"]["stretches"].as_array().unwrap() {
         assert_eq!(d["recovered"], true, "{d}");
@@ -464,4 +471,24 @@ fn a_killed_plant_is_restarted_with_a_new_epoch_and_the_log_stays_whole() {
     assert_eq!(est["resets"], 2);
     assert_clean(&ns);
     std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn a_process_of_another_layout_version_fails_at_connect_time_with_a_clear_error() {
+    use iceoryx2::prelude::{NodeBuilder, ServiceName, ipc};
+    let ns = namespace("layout");
+    // A foreign "v0" sensor service: same name, another payload type.
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let name: ServiceName = format!("{ns}/sensor").as_str().try_into().unwrap();
+    let foreign = node.service_builder(&name).publish_subscribe::<[u64; 3]>().open_or_create().unwrap();
+    let o = Command::new(Path::new(env!("CARGO_BIN_EXE_omnifuzz")).with_file_name("omnifuzz-estimator"))
+        .args(["--scenario", &scenario("case-a"), "--namespace", &ns])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("another message layout") && err.contains(&format!("{ns}/sensor")), "{err}");
+    drop(foreign);
+    drop(node);
+    assert_clean(&ns);
 }

@@ -40,6 +40,11 @@ pub enum IpcError {
     Namespace(String),
     #[error("iceoryx2: {0}")]
     Iceoryx(String),
+    #[error(
+        "service '{service}' exists with another message layout or settings ({detail}): \
+         the processes of one loop must be built from the same omnifuzz version (layout v{version})"
+    )]
+    Mismatch { service: String, detail: String, version: u32 },
     #[error("another {role} is already running in namespace '{namespace}': one loop has one {role}")]
     RoleTaken { role: String, namespace: String },
 }
@@ -53,6 +58,16 @@ pub struct RoleClaim {
 
 fn ice<E: std::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> IpcError {
     move |e| IpcError::Iceoryx(format!("{what}: {e:?}"))
+}
+
+/// An opening error, made explicit when it is a layout or settings mismatch (a binary of
+/// another version on the same namespace).
+fn mismatch(service: &str, detail: String) -> IpcError {
+    if detail.contains("Incompatible") || detail.contains("DoesNotSupport") {
+        IpcError::Mismatch { service: service.to_string(), detail, version: crate::messages::VERSION }
+    } else {
+        IpcError::Iceoryx(format!("service {service}: {detail}"))
+    }
 }
 
 /// One process's view of a loop: its node and the services of the namespace.
@@ -101,7 +116,7 @@ impl Loop {
                     .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
                     .enable_safe_overflow(true)
                     .open_or_create()
-                    .map_err(ice(concat!("service ", $name)))?
+                    .map_err(|e| mismatch(&format!("{namespace}/{}", $name), format!("{e:?}")))?
             };
         }
         macro_rules! event {
