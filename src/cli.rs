@@ -87,7 +87,7 @@ pub struct RunArgs {
     /// `controller@2.0,estimator@4.5` (PROCESS: plant, estimator, controller).
     #[arg(long)]
     pub kill: Option<String>,
-    /// Restart a process that dies (at most 20 times each, 0.5 s apart). A restarted
+    /// Restart a process that dies (at most 20 times a minute each, 0.5 s apart). A restarted
     /// plant continues the log with a new epoch; the others follow it.
     #[arg(long)]
     pub supervise: bool,

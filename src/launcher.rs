@@ -44,9 +44,21 @@ pub struct RunOptions {
     pub chaos_s: Option<f64>,
 }
 
-/// At most this many restarts per process, and not faster than this.
-const MAX_RESTARTS: u32 = 20;
+/// The restart rate limit: at most this many restarts of one process within the window,
+/// and never two closer than the interval. A process that dies faster is given up on.
+const MAX_RESTARTS: usize = 20;
+const RESTART_WINDOW_S: f64 = 60.0;
 const MIN_RESTART_INTERVAL_S: f64 = 0.5;
+
+/// Records a restart at `t` if the rate limit allows it.
+fn restart_allowed(history: &mut Vec<f64>, t: f64) -> bool {
+    history.retain(|&r| t - r < RESTART_WINDOW_S);
+    if history.len() >= MAX_RESTARTS || history.last().is_some_and(|&r| t - r < MIN_RESTART_INTERVAL_S) {
+        return false;
+    }
+    history.push(t);
+    true
+}
 
 /// A death, kill or restart seen by the supervisor.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -374,7 +386,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let mut done_kills = Vec::new();
     let mut killed: Vec<&str> = Vec::new();
     let mut faults: Vec<FaultEvent> = Vec::new();
-    let mut restarts: std::collections::HashMap<&str, (u32, f64)> = std::collections::HashMap::new();
+    let mut restarts: std::collections::HashMap<&str, Vec<f64>> = std::collections::HashMap::new();
     let mut last_progress = 0u64;
     let mut forwarded = false;
     let plant_status = loop {
@@ -389,14 +401,14 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
                 event: "died".into(),
                 detail: describe(&st),
             });
-            let budget = restarts.entry("plant").or_insert((0u32, 0.0f64));
-            if budget.0 >= MAX_RESTARTS || (budget.0 > 0 && t - budget.1 < MIN_RESTART_INTERVAL_S) {
+            if !restart_allowed(restarts.entry("plant").or_default(), t) {
                 stop_all(&mut children);
-                bail!("the plant keeps dying ({} restarts): giving up", budget.0);
+                bail!(
+                    "the plant keeps dying (restart limit: {MAX_RESTARTS} per {RESTART_WINDOW_S} s): giving up"
+                );
             }
             match spawn("plant", true) {
                 Ok(c) => {
-                    *budget = (budget.0 + 1, t);
                     eprintln!("  restarted the plant (pid {}) at {t:.2} s", c.id());
                     faults.push(FaultEvent {
                         t_s: started.elapsed().as_secs_f64(),
@@ -455,18 +467,14 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
                     event: "died".into(),
                     detail: describe(&st),
                 });
-                let budget = restarts.entry(role).or_insert((0u32, 0.0f64));
-                if budget.0 >= MAX_RESTARTS || (budget.0 > 0 && t - budget.1 < MIN_RESTART_INTERVAL_S) {
+                if !restart_allowed(restarts.entry(role).or_default(), t) {
                     stop_all(&mut children);
                     bail!(
-                        "the {role} keeps dying ({} restarts, last {:.2} s ago): giving up",
-                        budget.0,
-                        t - budget.1
+                        "the {role} keeps dying (restart limit: {MAX_RESTARTS} per {RESTART_WINDOW_S} s): giving up"
                     );
                 }
                 match spawn(role, true) {
                     Ok(c) => {
-                        *budget = (budget.0 + 1, t);
                         eprintln!("  restarted the {role} (pid {}) at {t:.2} s", c.id());
                         faults.push(FaultEvent {
                             t_s: started.elapsed().as_secs_f64(),
