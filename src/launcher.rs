@@ -556,11 +556,23 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         placement: o.placement,
         ticks: report.ticks,
         elapsed_s: report.elapsed_s,
-        deadline_misses: report.deadline_misses,
+        // From the log, so a run with plant restarts counts every incarnation (timing.json
+        // is the last plant's alone).
+        deadline_misses: rows.iter().filter(|r| r.missed).count() as u64,
         late_commands: report.late_commands,
-        holding_cycles: report.holding_cycles,
-        safe_stop_cycles: report.safe_stop_cycles,
-        safe_stops: report.safe_stops,
+        holding_cycles: rows.iter().filter(|r| r.plant_mode == omnifuzz_common::record::PLANT_HOLDING).count()
+            as u64,
+        safe_stop_cycles: rows
+            .iter()
+            .filter(|r| r.plant_mode == omnifuzz_common::record::PLANT_SAFE_STOP)
+            .count() as u64,
+        safe_stops: rows
+            .windows(2)
+            .filter(|w| {
+                w[0].plant_mode != omnifuzz_common::record::PLANT_SAFE_STOP
+                    && w[1].plant_mode == omnifuzz_common::record::PLANT_SAFE_STOP
+            })
+            .count() as u64,
         kills: done_kills,
         faults: {
             let stretches = degraded_stretches(&rows);
