@@ -27,6 +27,24 @@ impl Drop for KillOnDrop {
     }
 }
 
+/// Waits (bounded, 30 s) until a plant has logged more than `rows` cycles: its loop runs.
+/// The file is the only sign of progress a running plant gives, so it is polled.
+fn wait_for_logged_rows(trajectory: &Path, rows: usize) {
+    let since = monotonic_ns();
+    loop {
+        let lines = std::fs::read_to_string(trajectory).map(|t| t.lines().count()).unwrap_or(0);
+        if lines > rows {
+            return;
+        }
+        assert!(
+            monotonic_ns() - since < 30_000_000_000,
+            "{} never reached {rows} rows",
+            trajectory.display()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
 fn namespace(test: &str) -> String {
     format!("t{}-{test}", std::process::id())
 }
@@ -252,17 +270,7 @@ fn sigint_stops_the_loop_cleanly_and_keeps_what_was_collected() {
             .spawn()
             .unwrap(),
     );
-    // Wait (bounded) until the plant has logged some cycles: the loop is running.
-    let since = monotonic_ns();
-    loop {
-        let lines =
-            std::fs::read_to_string(out.join("trajectory.csv")).map(|t| t.lines().count()).unwrap_or(0);
-        if lines > 200 {
-            break;
-        }
-        assert!(monotonic_ns() - since < 30_000_000_000, "the loop never started");
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
+    wait_for_logged_rows(&out.join("trajectory.csv"), 200);
     let pid = rustix::process::Pid::from_raw(launcher.0.id() as i32).unwrap();
     rustix::process::kill_process(pid, rustix::process::Signal::INT).unwrap();
     let status = launcher.0.wait().unwrap();
@@ -425,16 +433,7 @@ fn after_sigkilling_every_process_a_fresh_loop_in_the_same_namespace_runs() {
             .spawn()
             .unwrap(),
     ));
-    let since = monotonic_ns();
-    loop {
-        let lines =
-            std::fs::read_to_string(out.join("first/trajectory.csv")).map(|t| t.lines().count()).unwrap_or(0);
-        if lines > 100 {
-            break;
-        }
-        assert!(monotonic_ns() - since < 30_000_000_000, "the first loop never ran");
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
+    wait_for_logged_rows(&out.join("first/trajectory.csv"), 100);
     for p in &mut procs {
         p.0.kill().unwrap(); // SIGKILL, by pid
         p.0.wait().unwrap();
