@@ -28,6 +28,72 @@ pub enum Command {
     /// Extended Kalman filter tools.
     #[command(subcommand)]
     Ekf(EkfCommand),
+    /// Timing benchmark: at each rate, the OS timer floor, a raw iceoryx2 hop and the real
+    /// loop, side by side; tables, ratios, .hgrm files, bench.json and plots.
+    ///
+    /// Per rate the three phases run one after the other, each for --duration seconds, with
+    /// the same placement, scheduling and memory locking. Deadline misses are judged against
+    /// the timer floor's own late wake-ups: on a kernel without PREEMPT_RT even an idle
+    /// periodic thread sometimes wakes a whole period late.
+    Bench(BenchArgs),
+    /// One side of the raw iceoryx2 hop `bench` measures (started by `bench`).
+    #[command(hide = true)]
+    RawHop(RawHopArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// Loop rates to measure, Hz.
+    #[arg(long, value_delimiter = ',', default_values_t = [1000.0, 2000.0, 5000.0, 10000.0])]
+    pub rates: Vec<f64>,
+    /// Seconds each phase runs at each rate (the whole run takes about rates × phases × this).
+    #[arg(long, default_value_t = 30.0)]
+    pub duration: f64,
+    /// Output directory.
+    #[arg(long, default_value = "runs/bench")]
+    pub out: PathBuf,
+    /// The loop's scenario; `bench` keeps the robot moving for a day.
+    #[arg(long, default_value = "bench")]
+    pub scenario: String,
+    /// Override the scenario's seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Which phases to run at each rate.
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [crate::bench::Phase::TimerFloor, crate::bench::Phase::RawHop, crate::bench::Phase::Loop])]
+    pub phases: Vec<crate::bench::Phase>,
+    /// same-core: every process (and the timer floor) on one CPU; spread: left to the OS.
+    #[arg(long, value_enum, default_value_t = PlacementArg::SameCore)]
+    pub placement: PlacementArg,
+    /// Prefix of the iceoryx2 service names [default: omnifuzz-bench-<pid>].
+    #[arg(long)]
+    pub namespace: Option<String>,
+    /// Skip the PNG plots.
+    #[arg(long)]
+    pub no_plots: bool,
+    #[command(flatten)]
+    pub realtime: RealtimeArgs,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct RawHopArgs {
+    #[arg(long, value_enum)]
+    pub role: crate::bench::raw_hop::Role,
+    #[arg(long)]
+    pub namespace: String,
+    #[arg(long)]
+    pub rate: f64,
+    #[arg(long)]
+    pub duration: f64,
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
+    pub fifo: Option<u8>,
+    #[arg(long)]
+    pub pin: Option<String>,
+    #[arg(long)]
+    pub spin: bool,
+    #[arg(long)]
+    pub no_mlock: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -98,6 +164,46 @@ pub struct RunArgs {
     /// Soak test: SIGKILL a random process about every SECONDS (needs --supervise).
     #[arg(long, value_name = "SECONDS", requires = "supervise")]
     pub chaos: Option<f64>,
+    #[command(flatten)]
+    pub realtime: RealtimeArgs,
+}
+
+/// Real-time settings of the three loop processes.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RealtimeArgs {
+    /// Run each process's cycle loop under SCHED_FIFO at this priority (1–99). Needs root
+    /// or CAP_SYS_NICE; if the OS refuses, each process says so and carries on time-shared.
+    #[arg(long, value_name = "PRIO", value_parser = clap::value_parser!(u8).range(1..=99))]
+    pub fifo: Option<u8>,
+    /// Confine the three processes to these CPUs (as `taskset -c` takes them: 1, 0-1, 0,2);
+    /// overrides --placement. With --spin and three or more CPUs, each process gets one.
+    #[arg(long, value_name = "CPUS")]
+    pub pin: Option<String>,
+    /// Busy-poll the message queues instead of sleeping on events. Only worth it with a
+    /// CPU per process; refused with --fifo when CPUs would be shared.
+    #[arg(long)]
+    pub spin: bool,
+    /// Do not mlockall (by default each process locks and pre-faults its memory before
+    /// its loop, so the loop takes no page faults).
+    #[arg(long)]
+    pub no_mlock: bool,
+}
+
+impl RealtimeArgs {
+    pub fn options(&self) -> anyhow::Result<crate::launcher::RealtimeOptions> {
+        Ok(crate::launcher::RealtimeOptions {
+            fifo: self.fifo,
+            pin: match &self.pin {
+                Some(p) => Some(
+                    omnifuzz_common::realtime::parse_cpu_list(p)
+                        .map_err(|e| anyhow::anyhow!("--pin {p}: {e}"))?,
+                ),
+                None => None,
+            },
+            spin: self.spin,
+            no_mlock: self.no_mlock,
+        })
+    }
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -261,8 +367,65 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                     PlacementArg::SameCore => crate::launcher::Placement::SameCore(a.cpu),
                     PlacementArg::Spread => crate::launcher::Placement::Spread,
                 },
+                realtime: a.realtime.options()?,
             };
-            crate::launcher::run(&o)?;
+            if a.cpu.is_some() && o.realtime.pin.is_some() {
+                anyhow::bail!(
+                    "--cpu and --pin both choose CPUs: give one (--pin N is --cpu N for all three)"
+                );
+            }
+            let summary = crate::launcher::run(&o)?;
+            crate::launcher::print_report(&summary);
+            Ok(())
+        }
+        Command::Bench(a) => {
+            let o = crate::bench::BenchOptions {
+                rates: a.rates,
+                duration_s: a.duration,
+                out: a.out,
+                scenario: a.scenario,
+                seed: a.seed,
+                placement: match a.placement {
+                    PlacementArg::SameCore => crate::launcher::Placement::SameCore(None),
+                    PlacementArg::Spread => crate::launcher::Placement::Spread,
+                },
+                realtime: a.realtime.options()?,
+                phases: a.phases,
+                namespace: a.namespace,
+                plots: !a.no_plots,
+            };
+            crate::bench::run(&o)?;
+            Ok(())
+        }
+        Command::RawHop(a) => {
+            if let Some(spec) = &a.pin {
+                let cpus = omnifuzz_common::realtime::parse_cpu_list(spec)
+                    .map_err(|e| anyhow::anyhow!("--pin {spec}: {e}"))?;
+                if let Err(e) = omnifuzz_common::realtime::pin_current_thread(&cpus) {
+                    tracing::warn!("raw hop: cannot pin to CPUs {spec} ({e})");
+                }
+            }
+            omnifuzz_common::ipc::check_namespace(&a.namespace)?;
+            let stop = omnifuzz_common::signals::Termination::install()?;
+            crate::bench::raw_hop::run_side(
+                &crate::bench::raw_hop::SideOptions {
+                    role: a.role,
+                    namespace: a.namespace,
+                    rate_hz: a.rate,
+                    duration_s: a.duration,
+                    realtime: omnifuzz_common::realtime::RealtimeRequest {
+                        fifo_priority: a.fifo,
+                        lock_memory: !a.no_mlock,
+                    },
+                    wait: if a.spin {
+                        omnifuzz_common::ipc::WaitMode::Spin
+                    } else {
+                        omnifuzz_common::ipc::WaitMode::Event
+                    },
+                    out: a.out,
+                },
+                &stop,
+            )?;
             Ok(())
         }
         Command::Ekf(EkfCommand::Replay { scenario, measurements, out }) => {

@@ -42,6 +42,81 @@ pub struct RunOptions {
     /// Soak testing: SIGKILL a random process about every this many seconds (uniform in
     /// [½, 1½]× it), seeded by the scenario seed.
     pub chaos_s: Option<f64>,
+    /// Real-time settings of the three processes.
+    pub realtime: RealtimeOptions,
+}
+
+/// SCHED_FIFO, CPU pinning, memory locking and busy-polling for the three processes.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RealtimeOptions {
+    /// SCHED_FIFO priority of every process's cycle loop.
+    pub fifo: Option<u8>,
+    /// CPUs the processes are confined to; overrides the placement.
+    pub pin: Option<Vec<usize>>,
+    /// Busy-poll instead of sleeping on events.
+    pub spin: bool,
+    /// Do not mlockall.
+    pub no_mlock: bool,
+}
+
+/// The CPUs each process is confined to (None: anywhere), in [`ROLES`] order.
+pub type CpuAssignment = [Option<Vec<usize>>; 3];
+
+/// Decides where each process runs. Spinning processes get a CPU each when there are
+/// enough; under SCHED_FIFO a spinning process sharing a CPU would starve the others, so
+/// that is refused. Returns the assignment and warnings to print.
+pub fn assign_cpus(
+    placement: Placement,
+    rt: &RealtimeOptions,
+) -> anyhow::Result<(CpuAssignment, Vec<String>)> {
+    use omnifuzz_common::realtime::{allowed_cpus, format_cpu_list};
+    let allowed = allowed_cpus();
+    let mut warnings = Vec::new();
+    let set: Option<Vec<usize>> = match (&rt.pin, placement) {
+        (Some(pin), _) => {
+            if pin.is_empty() {
+                bail!("--pin: the CPU list is empty");
+            }
+            if let Some(c) = pin.iter().find(|c| !allowed.is_empty() && !allowed.contains(c)) {
+                bail!(
+                    "--pin: CPU {c} is not available here (this process may use CPUs {})",
+                    format_cpu_list(&allowed)
+                );
+            }
+            Some(pin.clone())
+        }
+        (None, Placement::SameCore(asked)) => same_core_cpu(asked).map(|c| vec![c]),
+        (None, Placement::Spread) => None,
+    };
+    if !rt.spin {
+        return Ok((std::array::from_fn(|_| set.clone()), warnings));
+    }
+    let pool = set.clone().unwrap_or_else(|| allowed.clone());
+    if pool.len() >= ROLES.len() {
+        // One CPU each: plant first, then estimator, then controller.
+        let cpu = |role: &str| {
+            let i = match role {
+                "plant" => 0,
+                "estimator" => 1,
+                _ => 2,
+            };
+            Some(vec![pool[i]])
+        };
+        return Ok((std::array::from_fn(|i| cpu(ROLES[i])), warnings));
+    }
+    if rt.fifo.is_some() {
+        bail!(
+            "--spin with --fifo needs a CPU for each of the three processes, but only CPUs {} are available: \
+             a busy-polling SCHED_FIFO process never yields its CPU and would starve the others",
+            format_cpu_list(&pool)
+        );
+    }
+    warnings.push(format!(
+        "--spin: three processes share CPUs {}; the spinning ones take CPU time from the others \
+         (measure with it, do not deploy it)",
+        format_cpu_list(&pool)
+    ));
+    Ok((std::array::from_fn(|_| set.clone()), warnings))
 }
 
 /// The restart rate limit: at most this many restarts of one process within the window,
@@ -176,17 +251,6 @@ pub enum Placement {
     Spread,
 }
 
-/// Pins a child to the CPUs of `placement`; a refusal is reported, not fatal.
-fn place(child: &Child, role: &str, cpu: Option<usize>) {
-    let Some(cpu) = cpu else { return };
-    let mut set = rustix::thread::CpuSet::new();
-    set.set(cpu);
-    let pid = rustix::process::Pid::from_raw(child.id() as i32);
-    if let Err(e) = rustix::thread::sched_setaffinity(pid, &set) {
-        eprintln!("warning: cannot pin the {role} to CPU {cpu} ({e}); it runs where the OS puts it");
-    }
-}
-
 /// The CPU a same-core placement uses: the one asked for, else the highest the launcher
 /// may run on.
 fn same_core_cpu(asked: Option<usize>) -> Option<usize> {
@@ -220,9 +284,31 @@ pub struct LoopSummary {
     pub timing: Timing,
     pub estimator_compute: LatencyStats,
     pub controller_compute: LatencyStats,
+    /// Per process: where it ran, what the OS granted, what it cost.
+    pub processes: Processes,
+    /// Where the results were written.
+    #[serde(skip)]
+    pub out_dir: PathBuf,
 }
 
-const ROLES: [&str; 3] = ["estimator", "controller", "plant"];
+/// One process's real-time status and resource usage.
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+pub struct ProcessInfo {
+    /// The CPUs it was confined to ("" if anywhere).
+    pub cpus: String,
+    pub realtime: omnifuzz_common::realtime::RealtimeStatus,
+    pub usage: omnifuzz_common::rusage::ProcessUsage,
+}
+
+/// The `processes` object of `summary.json` (the last incarnation of each).
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+pub struct Processes {
+    pub plant: ProcessInfo,
+    pub estimator: ProcessInfo,
+    pub controller: ProcessInfo,
+}
+
+pub const ROLES: [&str; 3] = ["estimator", "controller", "plant"];
 
 fn binary(role: &str) -> anyhow::Result<PathBuf> {
     let exe = std::env::current_exe().context("cannot find the running executable")?;
@@ -258,6 +344,26 @@ fn describe(status: &ExitStatus) -> String {
     }
 }
 
+/// "all on CPU 1", "plant on 0, estimator on 1, …", or "placement left to the OS".
+pub fn describe_cpus(cpus: &CpuAssignment) -> String {
+    use omnifuzz_common::realtime::format_cpu_list;
+    match cpus {
+        [None, None, None] => "placement left to the OS".into(),
+        [Some(a), Some(b), Some(c)] if a == b && b == c => {
+            format!("all on CPU{} {}", if a.len() > 1 { "s" } else { "" }, format_cpu_list(a))
+        }
+        _ => ROLES
+            .iter()
+            .zip(cpus)
+            .map(|(r, c)| match c {
+                Some(c) => format!("{r} on CPU {}", format_cpu_list(c)),
+                None => format!("{r} anywhere"),
+            })
+            .collect::<Vec<_>>()
+            .join(", "),
+    }
+}
+
 /// Runs the loop and writes the results; returns the summary.
 pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let scenario_path = crate::sim::locate(&o.scenario)?;
@@ -290,10 +396,11 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         "--rate".into(),
         s.rate_hz.to_string(),
     ];
-    let cpu = match o.placement {
-        Placement::SameCore(asked) => same_core_cpu(asked),
-        Placement::Spread => None,
-    };
+    let (cpus, warnings) = assign_cpus(o.placement, &o.realtime)?;
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    let cpus_of = |role: &str| cpus[ROLES.iter().position(|r| *r == role).expect("a role")].clone();
     let mut children: Vec<(&str, Child)> = Vec::new();
     let stop_all = |children: &mut Vec<(&str, Child)>| {
         for (_, c) in children.iter() {
@@ -322,6 +429,19 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             .open(&log)
             .with_context(|| format!("cannot create {}", log.display()))?;
         let mut args = common.clone();
+        let rt = &o.realtime;
+        if let Some(c) = cpus_of(role) {
+            args.extend(["--pin".into(), omnifuzz_common::realtime::format_cpu_list(&c)]);
+        }
+        if let Some(p) = rt.fifo {
+            args.extend(["--fifo".into(), p.to_string()]);
+        }
+        if rt.no_mlock {
+            args.push("--no-mlock".into());
+        }
+        if rt.spin {
+            args.push("--spin".into());
+        }
         if role == "plant" {
             args.extend(["--mode".into(), mode_name.into(), "--out".into(), out.display().to_string()]);
             if let Some(d) = o.duration {
@@ -344,7 +464,6 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             .stderr(log_file)
             .spawn()
             .with_context(|| format!("cannot start {}", bin.display()))?;
-        place(&c, role, cpu);
         Ok(c)
     };
     for role in ROLES {
@@ -360,10 +479,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         "running {} ({mode_name}, {} Hz, {}) in namespace '{namespace}': plant pid {}, estimator {}, controller {}",
         s.name,
         s.rate_hz,
-        match cpu {
-            Some(c) => format!("all on CPU {c}"),
-            None => "placement left to the OS".into(),
-        },
+        describe_cpus(&cpus),
         children[2].1.id(),
         children[0].1.id(),
         children[1].1.id()
@@ -546,6 +662,16 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             .unwrap_or_default()
     };
     let (est, ctl) = (receiver("estimator"), receiver("controller"));
+    let info = |role: &str, realtime: &omnifuzz_common::realtime::RealtimeStatus, usage| ProcessInfo {
+        cpus: cpus_of(role).map(|c| omnifuzz_common::realtime::format_cpu_list(&c)).unwrap_or_default(),
+        realtime: realtime.clone(),
+        usage,
+    };
+    let processes = Processes {
+        plant: info("plant", &report.realtime, report.usage),
+        estimator: info("estimator", &est.realtime, est.usage),
+        controller: info("controller", &ctl.realtime, ctl.usage),
+    };
     let fis = [s.resolve(&s.controller.force_fis), s.resolve(&s.controller.angle_fis)];
     let gated = rows.iter().filter(|r| !r.missed && !r.fused && r.nis.is_finite()).count() as u64;
     let sim = crate::sim::summarize(&s, &rows, report.outcome, &fis, gated);
@@ -592,17 +718,20 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         timing: report.timing,
         estimator_compute: report.estimator_compute,
         controller_compute: report.controller_compute,
+        processes,
+        out_dir: out.clone(),
     };
     crate::output::write_summary(&summary, &out.join("summary.json"))?;
     if o.plots && !rows.is_empty() {
         crate::plot::run::plot_run(&s, &rows, report.outcome, &out)?;
         crate::plot::latency::plot_latency(&out, &s.name, mode_name)?;
     }
-    print_report(&summary, &out);
     Ok(summary)
 }
 
-fn print_report(x: &LoopSummary, out: &Path) {
+/// Prints a run's results (what `omnifuzz run` shows).
+pub fn print_report(x: &LoopSummary) {
+    let out = &x.out_dir;
     let s = &x.sim;
     println!("{}: {}", s.scenario, s.outcome.name());
     match s.time_to_goal_s {

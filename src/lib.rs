@@ -3,6 +3,7 @@
 //! Each subcommand lives in a module of its own; `main` only parses arguments and reports
 //! errors, so everything here is callable (and tested) in-process.
 
+pub mod bench;
 pub mod cli;
 pub mod fis_cmd;
 pub mod launcher;

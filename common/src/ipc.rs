@@ -279,6 +279,48 @@ pub fn wait_for_any(listeners: &[&Listener<Service>], deadline_ns: u64) -> Resul
     Ok(any)
 }
 
+/// How a receiver waits for its next message.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WaitMode {
+    /// Sleep on the event services (ppoll on the listeners): costs a wake-up per hop
+    /// (~1 µs on the same CPU, tens of µs across vCPUs here), leaves the CPU free.
+    #[default]
+    Event,
+    /// Busy-poll the subscribers' queues: a hop costs a cache-line transfer (~0.2 µs
+    /// across CPUs), and the CPU is burnt. Only for a process with a CPU of its own, and
+    /// never under SCHED_FIFO on a shared CPU (it would starve the others).
+    Spin,
+}
+
+/// Waits, in `mode`, until `ready()` (a subscriber has a message: `has_samples`), an
+/// event arrives on one of `listeners`, or CLOCK_MONOTONIC reaches `deadline_ns`.
+/// Spinning still drains the listeners, so the notifiers' sockets never fill up.
+pub fn wait_until(
+    mode: WaitMode,
+    listeners: &[&Listener<Service>],
+    ready: impl Fn() -> bool,
+    deadline_ns: u64,
+) -> Result<bool, IpcError> {
+    match mode {
+        WaitMode::Event => wait_for_any(listeners, deadline_ns),
+        WaitMode::Spin => {
+            while !ready() && crate::clock::monotonic_ns() < deadline_ns {
+                std::hint::spin_loop();
+            }
+            for l in listeners {
+                l.try_wait(|_| {}).map_err(ice("listener"))?;
+            }
+            Ok(ready())
+        }
+    }
+}
+
+/// Whether a subscriber has a message waiting (a lost connection counts as "look").
+pub fn has_samples<T: std::fmt::Debug + ZeroCopySend>(s: &Subscriber<Service, T, ()>) -> bool {
+    s.has_samples().unwrap_or(true)
+}
+
 /// Services and nodes of `namespace` that still exist: after a clean shutdown, none.
 pub fn leftovers(namespace: &str) -> Vec<String> {
     use iceoryx2::node::NodeView;
@@ -313,5 +355,10 @@ impl Loop {
     /// Subscribers currently attached to the sensor stream (for start-up checks).
     pub fn sensor_subscribers(&self) -> usize {
         self.sensor.dynamic_config().number_of_subscribers()
+    }
+
+    /// Listeners currently attached to the sensor event.
+    pub fn sensor_listeners(&self) -> usize {
+        self.sensor_ev.dynamic_config().number_of_listeners()
     }
 }

@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use nalgebra::Matrix4;
 use omnifuzz_common::clock::monotonic_ns;
-use omnifuzz_common::ipc::{Loop, publish, wait_for_any};
+use omnifuzz_common::ipc::{Loop, has_samples, publish, wait_until};
 use omnifuzz_common::messages::{
     COMMAND_COASTING, COMMAND_FIS_DEFAULTED, COMMAND_SATURATED, COMMAND_STOPPING, ObstacleEstimate,
     SensorFrame, WheelCommand,
@@ -19,7 +19,7 @@ use omnifuzz_common::messages::{
 use omnifuzz_common::robot::RobotState;
 use omnifuzz_common::scenario::Scenario;
 use omnifuzz_common::signals::Termination;
-use omnifuzz_estimator::process::{ReceiverReport, Sequence, Sequencer};
+use omnifuzz_estimator::process::{ReceiverOptions, ReceiverReport, Sequence, Sequencer};
 
 use crate::Controller;
 
@@ -115,6 +115,7 @@ pub fn run(
     s: &Scenario,
     namespace: &str,
     report: Option<PathBuf>,
+    options: ReceiverOptions,
     stop: &Termination,
 ) -> anyhow::Result<ReceiverReport> {
     let controller = Controller::new(s)?;
@@ -123,9 +124,9 @@ pub fn run(
     let frames = lp.sensor_subscriber()?;
     let estimates = lp.estimate_subscriber()?;
     let estimate_event = lp.estimate_listener()?;
-    // A frame reaches its subscribers one after the other, so the estimate of frame k can
-    // arrive before frame k is visible here: wake on frames too, and keep an estimate
-    // until its frame shows up.
+    // A frame reaches its subscribers one after the other, so a spinning estimator's
+    // estimate of frame k can arrive before frame k is visible here: an estimate is kept
+    // until its frame shows up (and frames wake us meanwhile; see the wait below).
     let frame_event = lp.sensor_listener()?;
     let commands = lp.command_publisher()?;
     let command_event = lp.command_notifier()?;
@@ -143,16 +144,50 @@ pub fn run(
     let mut est_seq = Sequencer::default();
     let mut last_est: Option<ObstacleEstimate> = None;
     let mut answered: Option<(u64, u64)> = None;
-    let mut rep = ReceiverReport::default();
+    let mut rep = ReceiverReport { realtime: options.realtime.apply(), ..Default::default() };
+    // Opened at the first command sent: iceoryx2 maps a connection's memory on first
+    // use, and that belongs to start-up.
+    let mut usage_window: Option<omnifuzz_common::rusage::Window> = None;
     let is_answered = |answered: &Option<(u64, u64)>, epoch: u64, cycle: u64| {
         answered.is_some_and(|(e, c)| e == epoch && c >= cycle)
     };
+    let period_ns = (1e9 / s.rate_hz).round() as u64;
+    let coast_check_ns = (cfg.coast_after_cycles as u64 + 1) * period_ns;
+    // When the last estimate arrived: while estimates flow, only they wake the controller.
+    let mut last_estimate_rx: Option<u64> = None;
     'run: while !stop.requested() {
-        let deadline = match window.back() {
+        let now = monotonic_ns();
+        let mut deadline = match window.back() {
             Some((f, rx)) if !is_answered(&answered, f.epoch, f.cycle) => rx + ESTIMATE_WAIT_NS,
-            _ => monotonic_ns() + 100_000_000,
+            _ => now + 100_000_000,
         };
-        wait_for_any(&[&estimate_event, &frame_event], deadline)?;
+        // Every frame goes to the estimator and to us, each with an event. Waking on both
+        // would cost a second wake-up per cycle, on the loop's path (measured: the estimator
+        // hop doubled). So while estimates keep coming, sleep on estimates alone — their
+        // frame is always queued here first, since the plant publishes before it notifies —
+        // with a timer at the point where the next one is overdue. Listen to frames too
+        // when there is no estimate yet, when one is overdue (the estimator died or
+        // stalls: the degraded modes answer frames), or when an estimate is waiting for its
+        // frame (a spinning estimator may see the frame before our queue has it).
+        let listen_frames = match last_estimate_rx {
+            Some(t) if t + coast_check_ns > now && waiting.is_empty() => {
+                deadline = deadline.min(t + coast_check_ns);
+                false
+            }
+            _ => true,
+        };
+        if listen_frames {
+            wait_until(
+                options.wait,
+                &[&estimate_event, &frame_event],
+                || has_samples(&estimates) || has_samples(&frames),
+                deadline,
+            )?;
+        } else {
+            // The frame events are not waited on; clear them so their socket never fills.
+            frame_event.try_wait(|_| {}).map_err(|e| anyhow::anyhow!("listener: {e:?}"))?;
+            wait_until(options.wait, &[&estimate_event], || has_samples(&estimates), deadline)?;
+        }
         while let Some(sample) = frames.receive().map_err(|e| anyhow::anyhow!("receive: {e:?}"))? {
             let f: SensorFrame = *sample;
             if let Err(why) = f.validate() {
@@ -199,6 +234,7 @@ pub fn run(
                 waiting.pop_front();
                 rep.rejected += 1;
             }
+            last_estimate_rx = Some(monotonic_ns());
             let _ = waiting.push_back(e);
         }
         while let Some(&e) = waiting.front() {
@@ -223,6 +259,7 @@ pub fn run(
             answer.send(&f, &e, 0, 0.0, false)?;
             answered = Some((f.epoch, f.cycle));
             rep.processed += 1;
+            usage_window.get_or_insert_with(omnifuzz_common::rusage::Window::open);
         }
         // Degraded modes: the newest frame is unanswered and its estimate is overdue.
         if let Some(&(f, rx)) = window.back()
@@ -245,6 +282,7 @@ pub fn run(
             }
         }
     }
+    rep.usage = usage_window.map(|w| w.close()).unwrap_or_default();
     if let Some(p) = report {
         std::fs::write(&p, serde_json::to_string(&rep)? + "\n")
             .with_context(|| format!("cannot write {}", p.display()))?;

@@ -11,8 +11,10 @@ use std::path::PathBuf;
 use anyhow::Context;
 use nalgebra::Matrix4;
 use omnifuzz_common::clock::monotonic_ns;
-use omnifuzz_common::ipc::{Loop, publish, wait_for_event};
+use omnifuzz_common::ipc::{Loop, WaitMode, has_samples, publish, wait_until};
 use omnifuzz_common::messages::{ESTIMATE_FUSED, ESTIMATE_GATED, ObstacleEstimate, SensorFrame};
+use omnifuzz_common::realtime::{RealtimeRequest, RealtimeStatus};
+use omnifuzz_common::rusage::ProcessUsage;
 use omnifuzz_common::scenario::Scenario;
 use omnifuzz_common::signals::Termination;
 
@@ -27,6 +29,18 @@ pub struct ReceiverReport {
     /// Frames the controller answered without a fresh estimate (coasting or stopping).
     #[serde(default)]
     pub degraded: u64,
+    /// What the OS granted, and what the process cost from its set-up to its exit.
+    #[serde(default)]
+    pub realtime: RealtimeStatus,
+    #[serde(default)]
+    pub usage: ProcessUsage,
+}
+
+/// How a receiver process runs: its real-time set-up and how it waits for input.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ReceiverOptions {
+    pub realtime: RealtimeRequest,
+    pub wait: WaitMode,
 }
 
 /// Sequencing of one input stream: which epoch, which cycle comes next.
@@ -75,6 +89,7 @@ pub fn run(
     s: &Scenario,
     namespace: &str,
     report: Option<PathBuf>,
+    options: ReceiverOptions,
     stop: &Termination,
 ) -> anyhow::Result<ReceiverReport> {
     let lp = Loop::open(namespace, "estimator")?;
@@ -86,9 +101,12 @@ pub fn run(
     let camera = s.camera.model().context("camera")?;
     let mut ekf = Ekf::new(camera, s.estimator, s.period_s());
     let mut seq = Sequencer::default();
-    let mut rep = ReceiverReport::default();
+    let mut rep = ReceiverReport { realtime: options.realtime.apply(), ..Default::default() };
+    // Opened at the first estimate sent: iceoryx2 maps a connection's memory on first
+    // use, and that belongs to start-up.
+    let mut window: Option<omnifuzz_common::rusage::Window> = None;
     'run: while !stop.requested() {
-        wait_for_event(&frame_event, monotonic_ns() + 100_000_000)?;
+        wait_until(options.wait, &[&frame_event], || has_samples(&frames), monotonic_ns() + 100_000_000)?;
         while let Some(sample) = frames.receive().map_err(|e| anyhow::anyhow!("receive: {e:?}"))? {
             let f: SensorFrame = *sample;
             if f.validate().is_err() {
@@ -130,8 +148,10 @@ pub fn run(
             publish(&estimates, msg)?;
             estimate_event.notify().map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
             rep.processed += 1;
+            window.get_or_insert_with(omnifuzz_common::rusage::Window::open);
         }
     }
+    rep.usage = window.map(|w| w.close()).unwrap_or_default();
     if let Some(p) = report {
         std::fs::write(&p, serde_json::to_string(&rep)? + "\n")
             .with_context(|| format!("cannot write {}", p.display()))?;

@@ -20,16 +20,18 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 use hdrhistogram::Histogram;
 use omnifuzz_common::clock::{monotonic_ns, sleep_until};
-use omnifuzz_common::ipc::{Loop, publish, wait_for_event};
+use omnifuzz_common::ipc::{Loop, WaitMode, has_samples, publish, wait_for_event, wait_until};
 use omnifuzz_common::latency::{self, LatencyStats};
 use omnifuzz_common::messages::{
     COMMAND_COASTING, COMMAND_SATURATED, COMMAND_STOPPING, ESTIMATE_FUSED, FRAME_END_OF_RUN,
     FRAME_MEASUREMENT_VALID, SensorFrame, WheelCommand,
 };
+use omnifuzz_common::realtime::{RealtimeRequest, RealtimeStatus};
 use omnifuzz_common::record::{
     CycleRow, MEASUREMENTS_HEADER, Outcome, PLANT_HOLDING, PLANT_NORMAL, PLANT_SAFE_STOP, TRAJECTORY_HEADER,
     judge,
 };
+use omnifuzz_common::rusage::ProcessUsage;
 use omnifuzz_common::scenario::Scenario;
 use omnifuzz_common::signals::Termination;
 use serde::{Deserialize, Serialize};
@@ -62,6 +64,10 @@ pub struct PlantOptions {
     /// With `continue_log`: start from the last logged robot state instead of the
     /// scenario's start.
     pub resume: bool,
+    /// SCHED_FIFO and mlockall for the cycle loop (the log writer stays time-shared).
+    pub realtime: RealtimeRequest,
+    /// How to wait for the command between publishing a frame and the next tick.
+    pub wait: WaitMode,
 }
 
 /// Where a continued log leaves off: the next cycle, the last logged robot state.
@@ -113,6 +119,11 @@ pub struct PlantReport {
     /// Compute time inside the estimator and controller, as reported in the messages.
     pub estimator_compute: LatencyStats,
     pub controller_compute: LatencyStats,
+    /// What the OS granted, and what the process cost over the cycle loop.
+    #[serde(default)]
+    pub realtime: RealtimeStatus,
+    #[serde(default)]
+    pub usage: ProcessUsage,
 }
 
 /// The per-hop distributions (`summary.json`'s `timing`).
@@ -133,6 +144,23 @@ struct Histograms {
     hops: [Histogram<u64>; 5],
     est_compute: Histogram<u64>,
     ctl_compute: Histogram<u64>,
+}
+
+/// How often the log writer drains the row channel: 100 batches a second, each far
+/// smaller than the channel (65536 rows = 6.5 s at 10 kHz).
+const WRITER_POLL: Duration = Duration::from_millis(10);
+
+/// Moves the calling (writer) thread off the CPUs the loop is pinned to, when the machine
+/// has others: its bursts of formatting and writing then never delay a tick or a hop.
+fn off_the_loop_cpus() {
+    use omnifuzz_common::realtime::{allowed_cpus, parse_cpu_list, pin_current_thread};
+    let loop_cpus = allowed_cpus();
+    let online = std::fs::read_to_string("/sys/devices/system/cpu/online").unwrap_or_default();
+    let Ok(online) = parse_cpu_list(online.trim()) else { return };
+    let others: Vec<usize> = online.into_iter().filter(|c| !loop_cpus.contains(c)).collect();
+    if !others.is_empty() && pin_current_thread(&others).is_err() {
+        tracing::debug!("the log writer stays on the loop's CPUs");
+    }
 }
 
 fn spawn_writer(
@@ -157,18 +185,31 @@ fn spawn_writer(
             writeln!(traj, "{TRAJECTORY_HEADER}")?;
             writeln!(meas, "{MEASUREMENTS_HEADER}")?;
         }
+        off_the_loop_cpus();
         let mut line = String::with_capacity(512);
         let mut rows = 0;
-        for row in rx {
-            line.clear();
-            row.write_csv(&mut line);
-            line.push('\n');
-            traj.write_all(line.as_bytes())?;
-            line.clear();
-            row.write_measurement_csv(&mut line);
-            line.push('\n');
-            meas.write_all(line.as_bytes())?;
-            rows += 1;
+        // Polled in batches, never woken per row: a blocking receive would make every
+        // cycle's send a futex wake of this thread — a context switch on the loop's CPU,
+        // right in the middle of a hop (measured: the return hop doubled at 5 kHz).
+        'run: loop {
+            loop {
+                match rx.try_recv() {
+                    Ok(row) => {
+                        line.clear();
+                        row.write_csv(&mut line);
+                        line.push('\n');
+                        traj.write_all(line.as_bytes())?;
+                        line.clear();
+                        row.write_measurement_csv(&mut line);
+                        line.push('\n');
+                        meas.write_all(line.as_bytes())?;
+                        rows += 1;
+                    }
+                    Err(crossbeam_channel::TryRecvError::Empty) => break,
+                    Err(crossbeam_channel::TryRecvError::Disconnected) => break 'run,
+                }
+            }
+            std::thread::sleep(WRITER_POLL);
         }
         traj.flush()?;
         meas.flush()?;
@@ -305,6 +346,12 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
     let outcome;
     let answer_timeout = opt.answer_timeout.as_nanos() as u64;
 
+    // Everything the loop touches exists now: lock it in and go real-time.
+    let realtime = opt.realtime.apply();
+    tracing::info!(fifo = %realtime.fifo.describe(), mlockall = %realtime.mlockall.describe(), "real-time set-up");
+    // Opened at the first answered cycle: iceoryx2 maps a connection's memory on first
+    // use, and that belongs to start-up.
+    let mut window: Option<omnifuzz_common::rusage::Window> = None;
     // Give the first tick a little slack after set-up.
     let t0 = monotonic_ns() + 2 * period_ns.max(1_000_000);
     let mut ticks = 0u64;
@@ -332,11 +379,11 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
         let deadline = t0 + (k - start_cycle) * period_ns;
         match opt.mode {
             Mode::Realtime => {
-                loop {
-                    if monotonic_ns() >= deadline || stop.requested() {
-                        break;
-                    }
-                    if wait_for_event(&command_event, deadline)? {
+                // Wake on commands until this cycle's is in, then sleep to the tick on
+                // clock_nanosleep (TIMER_ABSTIME): exactly the timer floor `omnifuzz
+                // bench` measures, so tick lateness compares like with like.
+                while pending.is_none() && monotonic_ns() < deadline && !stop.requested() {
+                    if wait_until(opt.wait, &[&command_event], || has_samples(&commands), deadline)? {
                         drain(&mut pending)?;
                     }
                 }
@@ -377,6 +424,7 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
             let cmd = pending.as_ref().map(|(c, _)| c);
             match &pending {
                 Some((c, taken)) => {
+                    window.get_or_insert_with(omnifuzz_common::rusage::Window::open);
                     latency::record(&mut h.hops[0], c.t_estimate_ns.saturating_sub(c.t_sensor_ns));
                     latency::record(&mut h.hops[1], c.t_command_ns.saturating_sub(c.t_estimate_ns));
                     latency::record(&mut h.hops[2], taken.saturating_sub(c.t_command_ns));
@@ -459,6 +507,7 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
     };
     let _ = publish(&frames, end);
     let _ = frame_event.notify();
+    let usage = window.map(|w| w.close()).unwrap_or_default();
     drop(tx);
     writer.join().map_err(|_| anyhow::anyhow!("log writer panicked"))??;
 
@@ -491,6 +540,8 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
         },
         estimator_compute: LatencyStats::of(&h.est_compute),
         controller_compute: LatencyStats::of(&h.ctl_compute),
+        realtime,
+        usage,
     };
     let p = opt.out_dir.join("timing.json");
     std::fs::write(&p, serde_json::to_string_pretty(&report)? + "\n")

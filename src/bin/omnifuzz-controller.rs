@@ -17,9 +17,18 @@ fn main() -> std::process::ExitCode {
     omnifuzz::process_args::exit_with(
         "controller",
         (|| {
+            let rt = a.common.realtime("controller")?;
             let stop = omnifuzz_common::signals::Termination::install()?;
             let s = a.common.scenario()?;
-            omnifuzz_controller::process::run(&s, &a.common.namespace, a.common.report.clone(), &stop)?;
+            let options =
+                omnifuzz_estimator::process::ReceiverOptions { realtime: rt.request, wait: rt.wait };
+            omnifuzz_controller::process::run(
+                &s,
+                &a.common.namespace,
+                a.common.report.clone(),
+                options,
+                &stop,
+            )?;
             Ok(())
         })(),
     )

@@ -47,6 +47,7 @@ fn main() -> std::process::ExitCode {
     omnifuzz::process_args::exit_with(
         "plant",
         (|| {
+            let rt = a.common.realtime("plant")?;
             let stop = omnifuzz_common::signals::Termination::install()?;
             if a.duration.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
                 anyhow::bail!("--duration must be a positive number of seconds");
@@ -65,6 +66,8 @@ fn main() -> std::process::ExitCode {
                 answer_timeout: Duration::from_secs(10),
                 continue_log: a.continue_log,
                 resume: a.resume,
+                realtime: rt.request,
+                wait: rt.wait,
             };
             run(opt, &stop)?;
             Ok(())

@@ -1,0 +1,275 @@
+//! The raw hop: a bare iceoryx2 publish → event notify → wake between two processes,
+//! with the loop's own message (`SensorFrame`), services, placement and scheduling — the
+//! floor under every hop of the loop.
+//!
+//! A *sender* ticks like the plant (absolute deadlines, the same real-time set-up),
+//! stamps each frame with CLOCK_MONOTONIC, publishes it and notifies; a *receiver* waits
+//! as the estimator does ([`omnifuzz_common::ipc::wait_until`], events or spinning) and
+//! records, per frame, the time from the stamp to the frame in its hands. No validation
+//! and no compute: what a loop hop adds to this is the loop's own cost.
+//!
+//! The two roles are the hidden `omnifuzz raw-hop` subcommand; [`measure`] starts both,
+//! pinned as the plant and the estimator would be, and collects the receiver's
+//! histogram.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use omnifuzz_common::clock::{monotonic_ns, sleep_until};
+use omnifuzz_common::ipc::{Loop, WaitMode, has_samples, publish, wait_until};
+use omnifuzz_common::latency::{self, LatencyStats};
+use omnifuzz_common::messages::{FRAME_END_OF_RUN, FRAME_MEASUREMENT_VALID, SensorFrame};
+use omnifuzz_common::realtime::{RealtimeRequest, RealtimeStatus};
+use omnifuzz_common::rusage::{ProcessUsage, Window};
+use omnifuzz_common::signals::Termination;
+use serde::{Deserialize, Serialize};
+
+/// One side of the raw hop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Role {
+    Sender,
+    Receiver,
+}
+
+/// What one side reports at exit.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct HopReport {
+    /// Frames sent (sender) or received (receiver).
+    pub frames: u64,
+    /// Receiver: stamp-to-receipt latency.
+    pub latency: LatencyStats,
+    /// Sender: its tick lateness (a second look at the timer floor, with publishing).
+    pub tick_lateness: LatencyStats,
+    pub realtime: RealtimeStatus,
+    pub usage: ProcessUsage,
+}
+
+/// The settings both sides share.
+#[derive(Debug, Clone)]
+pub struct SideOptions {
+    pub role: Role,
+    pub namespace: String,
+    pub rate_hz: f64,
+    pub duration_s: f64,
+    pub realtime: RealtimeRequest,
+    pub wait: WaitMode,
+    /// Where the report (`<role>.json`) and, for the receiver, `raw_hop.hgrm` go.
+    pub out: PathBuf,
+}
+
+/// How long the sender waits for the receiver to attach.
+const ATTACH_TIMEOUT: Duration = Duration::from_secs(20);
+
+/// Runs one side until the run is over; writes its report.
+pub fn run_side(o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport> {
+    let name = match o.role {
+        Role::Sender => "rawhop-sender",
+        Role::Receiver => "rawhop-receiver",
+    };
+    let lp = Loop::open(&o.namespace, name)?;
+    let report = match o.role {
+        Role::Sender => send(&lp, o, stop)?,
+        Role::Receiver => receive(&lp, o, stop)?,
+    };
+    let p = o.out.join(format!("{name}.json"));
+    std::fs::write(&p, serde_json::to_string_pretty(&report)? + "\n")
+        .with_context(|| format!("cannot write {}", p.display()))?;
+    Ok(report)
+}
+
+fn send(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport> {
+    let frames = lp.sensor_publisher()?;
+    let event = lp.sensor_notifier()?;
+    let waited = Instant::now();
+    while lp.sensor_subscribers() < 1 || lp.sensor_listeners() < 1 {
+        if stop.requested() || waited.elapsed() > ATTACH_TIMEOUT {
+            bail!("the raw-hop receiver did not attach to namespace '{}'", o.namespace);
+        }
+        // Start-up only: the services have no "peer attached" event to wait on.
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let realtime = o.realtime.apply();
+    // Opened after the first frame: iceoryx2 maps a connection's memory on first use.
+    let mut window: Option<Window> = None;
+    let period = (1e9 / o.rate_hz).round().max(1.0) as u64;
+    let n = (o.duration_s * o.rate_hz).round() as u64;
+    let mut lateness = latency::histogram();
+    let epoch = monotonic_ns();
+    let t0 = monotonic_ns() + 2 * period.max(1_000_000);
+    let mut sent = 0;
+    for k in 0..n {
+        if stop.requested() {
+            break;
+        }
+        let deadline = t0 + k * period;
+        sleep_until(deadline);
+        latency::record(&mut lateness, monotonic_ns().saturating_sub(deadline));
+        let frame = SensorFrame {
+            flags: FRAME_MEASUREMENT_VALID,
+            epoch,
+            cycle: k,
+            t_sensor_ns: monotonic_ns(),
+            ..Default::default()
+        };
+        publish(&frames, frame)?;
+        event.notify().map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
+        sent += 1;
+        window.get_or_insert_with(Window::open);
+    }
+    let usage = window.map(|w| w.close()).unwrap_or_default();
+    let end =
+        SensorFrame { flags: FRAME_END_OF_RUN, epoch, t_sensor_ns: monotonic_ns(), ..Default::default() };
+    publish(&frames, end)?;
+    event.notify().map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
+    Ok(HopReport {
+        frames: sent,
+        tick_lateness: LatencyStats::of(&lateness),
+        realtime,
+        usage,
+        ..Default::default()
+    })
+}
+
+fn receive(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport> {
+    let frames = lp.sensor_subscriber()?;
+    let event = lp.sensor_listener()?;
+    let mut hist = latency::histogram();
+    let realtime = o.realtime.apply();
+    let mut window: Option<Window> = None;
+    let mut received = 0;
+    let started = Instant::now();
+    // The sender ends the run with an end-of-run frame; silence this long means it died.
+    let silence = Duration::from_secs_f64(o.duration_s + ATTACH_TIMEOUT.as_secs_f64());
+    'run: while !stop.requested() && started.elapsed() < silence {
+        wait_until(o.wait, &[&event], || has_samples(&frames), monotonic_ns() + 100_000_000)?;
+        while let Some(sample) = frames.receive().map_err(|e| anyhow::anyhow!("receive: {e:?}"))? {
+            let now = monotonic_ns();
+            if sample.flags & FRAME_END_OF_RUN != 0 {
+                break 'run;
+            }
+            latency::record(&mut hist, now.saturating_sub(sample.t_sensor_ns));
+            received += 1;
+            window.get_or_insert_with(Window::open);
+        }
+    }
+    let usage = window.map(|w| w.close()).unwrap_or_default();
+    let p = o.out.join("raw_hop.hgrm");
+    std::fs::write(&p, latency::to_hgrm(&hist)).with_context(|| format!("cannot write {}", p.display()))?;
+    Ok(HopReport {
+        frames: received,
+        latency: LatencyStats::of(&hist),
+        realtime,
+        usage,
+        ..Default::default()
+    })
+}
+
+/// What [`measure`] needs: the rate, how long, where each side runs and how.
+#[derive(Debug, Clone)]
+pub struct HopOptions {
+    pub namespace: String,
+    pub rate_hz: f64,
+    pub duration_s: f64,
+    /// The plant's CPUs (for the sender) and the estimator's (for the receiver).
+    pub sender_cpus: Option<Vec<usize>>,
+    pub receiver_cpus: Option<Vec<usize>>,
+    pub fifo: Option<u8>,
+    pub no_mlock: bool,
+    pub spin: bool,
+    pub out: PathBuf,
+}
+
+/// The raw hop measured: the receiver's histogram (from its `.hgrm`) and both reports.
+#[derive(Debug, Clone)]
+pub struct HopResult {
+    pub sender: HopReport,
+    pub receiver: HopReport,
+}
+
+/// Starts the receiver and the sender, waits for both, and collects their reports.
+pub fn measure(o: &HopOptions, stop: &Termination) -> anyhow::Result<HopResult> {
+    let exe = std::env::current_exe().context("cannot find the running executable")?;
+    let spawn = |role: &str, cpus: &Option<Vec<usize>>| -> anyhow::Result<std::process::Child> {
+        let log = o.out.join(format!("rawhop-{role}.log"));
+        let log_file =
+            std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
+        let mut cmd = Command::new(&exe);
+        cmd.args(["raw-hop", "--role", role, "--namespace", &o.namespace])
+            .args(["--rate", &o.rate_hz.to_string(), "--duration", &o.duration_s.to_string()])
+            .arg("--out")
+            .arg(&o.out);
+        if let Some(c) = cpus {
+            cmd.args(["--pin", &omnifuzz_common::realtime::format_cpu_list(c)]);
+        }
+        if let Some(p) = o.fifo {
+            cmd.args(["--fifo", &p.to_string()]);
+        }
+        if o.no_mlock {
+            cmd.arg("--no-mlock");
+        }
+        if o.spin && role == "receiver" {
+            cmd.arg("--spin");
+        }
+        cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(log_file);
+        cmd.spawn().with_context(|| format!("cannot start the raw-hop {role}"))
+    };
+    let mut receiver = spawn("receiver", &o.receiver_cpus)?;
+    let mut sender = match spawn("sender", &o.sender_cpus) {
+        Ok(s) => s,
+        Err(e) => {
+            let _ = receiver.kill();
+            let _ = receiver.wait();
+            return Err(e);
+        }
+    };
+    let limit = Duration::from_secs_f64(o.duration_s) + 2 * ATTACH_TIMEOUT;
+    let started = Instant::now();
+    let mut last_progress = 0;
+    let statuses = loop {
+        let (s, r) = (sender.try_wait()?, receiver.try_wait()?);
+        if let (Some(s), Some(r)) = (s, r) {
+            break (s, r);
+        }
+        let failed = s.is_some_and(|s| !s.success()) || r.is_some_and(|r| !r.success());
+        if failed || started.elapsed() > limit || stop.requested() {
+            for c in [&mut sender, &mut receiver] {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+            omnifuzz_common::ipc::cleanup_dead_nodes();
+            if stop.requested() {
+                bail!("interrupted");
+            }
+            bail!(
+                "the raw hop failed (sender: {}; receiver: {})",
+                tail(&o.out.join("rawhop-sender.log")),
+                tail(&o.out.join("rawhop-receiver.log"))
+            );
+        }
+        let secs = started.elapsed().as_secs();
+        if secs >= last_progress + 10 {
+            last_progress = secs;
+            if secs > 0 {
+                eprintln!("    {secs} s…");
+            }
+        }
+        // Off the measured path: a coarse poll of the two children is enough.
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    if !statuses.0.success() || !statuses.1.success() {
+        bail!("the raw hop failed: {}", tail(&o.out.join("rawhop-sender.log")));
+    }
+    let read = |name: &str| -> anyhow::Result<HopReport> {
+        let p = o.out.join(format!("rawhop-{name}.json"));
+        let text = std::fs::read_to_string(&p).with_context(|| format!("cannot read {}", p.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("{} is not a raw-hop report", p.display()))
+    };
+    Ok(HopResult { sender: read("sender")?, receiver: read("receiver")? })
+}
+
+fn tail(p: &Path) -> String {
+    let t = std::fs::read_to_string(p).unwrap_or_default();
+    t.lines().last().unwrap_or("no output").to_string()
+}

@@ -1,0 +1,77 @@
+//! The timer floor: how late the OS wakes a periodic thread that sleeps to absolute
+//! deadlines — the best any loop ticking on this machine can do.
+//!
+//! The thread ticks exactly as the plant does: deadline `t0 + k·T` on CLOCK_MONOTONIC,
+//! `clock_nanosleep(TIMER_ABSTIME)` through [`omnifuzz_common::clock::sleep_until`], the
+//! same CPU, scheduling policy, memory locking and timer slack. It does no work between
+//! ticks, so its lateness is the OS's alone. A wake-up a whole period late or more is a
+//! tick any loop would have missed: [`FloorResult::late_periods`] is what the loop's
+//! deadline misses are judged against.
+//!
+//! ```
+//! use omnifuzz::bench::timer_floor::{FloorOptions, measure};
+//! let r = measure(&FloorOptions { rate_hz: 2000.0, duration_s: 0.05, ..Default::default() }, &|| false);
+//! assert_eq!(r.ticks, 100);
+//! assert!(r.late_periods <= r.ticks);
+//! ```
+
+use hdrhistogram::Histogram;
+use omnifuzz_common::clock::{monotonic_ns, sleep_until};
+use omnifuzz_common::latency;
+use omnifuzz_common::realtime::{RealtimeRequest, RealtimeStatus, pin_current_thread};
+
+/// What to measure, and under which settings.
+#[derive(Debug, Clone, Default)]
+pub struct FloorOptions {
+    pub rate_hz: f64,
+    pub duration_s: f64,
+    /// The plant's CPUs (None: anywhere).
+    pub cpus: Option<Vec<usize>>,
+    pub realtime: RealtimeRequest,
+}
+
+/// Wake-up lateness at one rate.
+#[derive(Debug, Clone)]
+pub struct FloorResult {
+    pub lateness: Histogram<u64>,
+    pub ticks: u64,
+    /// Wake-ups one period or more after their deadline.
+    pub late_periods: u64,
+    pub realtime: RealtimeStatus,
+}
+
+/// Runs the periodic thread for `duration_s` (or until `stop()`); blocks until done.
+pub fn measure(o: &FloorOptions, stop: &(dyn Fn() -> bool + Sync)) -> FloorResult {
+    std::thread::scope(|scope| {
+        scope
+            .spawn(|| {
+                if let Some(c) = &o.cpus
+                    && let Err(e) = pin_current_thread(c)
+                {
+                    tracing::warn!("timer floor: cannot pin to the plant's CPUs ({e})");
+                }
+                let realtime = o.realtime.apply();
+                let period = (1e9 / o.rate_hz).round().max(1.0) as u64;
+                let n = (o.duration_s * o.rate_hz).round() as u64;
+                let mut lateness = latency::histogram();
+                let mut late_periods = 0;
+                let mut ticks = 0;
+                // The plant's start: two periods (at least 1 ms) of slack after set-up.
+                let t0 = monotonic_ns() + 2 * period.max(1_000_000);
+                for k in 0..n {
+                    let deadline = t0 + k * period;
+                    sleep_until(deadline);
+                    let late = monotonic_ns().saturating_sub(deadline);
+                    latency::record(&mut lateness, late);
+                    late_periods += (late >= period) as u64;
+                    ticks += 1;
+                    if k % 1024 == 0 && stop() {
+                        break;
+                    }
+                }
+                FloorResult { lateness, ticks, late_periods, realtime }
+            })
+            .join()
+            .expect("the timer-floor thread does not panic")
+    })
+}

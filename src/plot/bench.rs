@@ -1,0 +1,157 @@
+//! The benchmark's plots: per rate, the latency percentile curves of the loop against
+//! its floors (HdrHistogram style: the x axis counts nines, so the tail gets the room);
+//! over all rates, deadline misses against the timer floor's late wake-ups.
+
+use std::path::Path;
+
+use anyhow::Context;
+use plotters::prelude::*;
+
+use super::{FONT_FAMILY, PALETTE, ensure_font};
+use crate::bench::RateResult;
+
+/// The distributions drawn, in legend order, with their `.hgrm` names.
+const CURVES: [(&str, &str); 7] = [
+    ("timer_floor", "timer floor"),
+    ("raw_hop", "raw hop"),
+    ("estimator_hop", "estimator hop"),
+    ("controller_hop", "controller hop"),
+    ("return_hop", "return hop"),
+    ("loop", "loop"),
+    ("tick_lateness", "tick lateness"),
+];
+
+/// "90%", "99.9%"… for a number of nines.
+fn nines_label(x: f64) -> String {
+    if x < 0.5 {
+        return "0%".into();
+    }
+    let q = 100.0 * (1.0 - 10f64.powf(-x));
+    let digits = (x.round() as usize).saturating_sub(2);
+    format!("{q:.digits$}%")
+}
+
+/// Draws `<dir>/percentiles.png` from the `.hgrm` files in `dir`.
+pub fn percentiles(dir: &Path, rate: f64) -> anyhow::Result<()> {
+    ensure_font();
+    let mut series = Vec::new();
+    for (k, (file, label)) in CURVES.iter().enumerate() {
+        let Ok(text) = std::fs::read_to_string(dir.join(format!("{file}.hgrm"))) else { continue };
+        let pts: Vec<(f64, f64)> = omnifuzz_common::latency::parse_hgrm(&text)
+            .into_iter()
+            .filter(|(v, q)| *q < 1.0 && *v > 0.0)
+            .map(|(v, q)| (-(1.0 - q).log10(), v))
+            .collect();
+        if !pts.is_empty() {
+            series.push((*label, pts, PALETTE[k % PALETTE.len()]));
+        }
+    }
+    if series.is_empty() {
+        return Ok(());
+    }
+    let all = series.iter().flat_map(|s| s.1.iter());
+    let (x_max, y_lo, y_hi) =
+        all.fold((1.0f64, f64::INFINITY, 0.0f64), |(x, lo, hi), p| (x.max(p.0), lo.min(p.1), hi.max(p.1)));
+    let (y_lo, y_hi) = (y_lo.max(0.01) / 1.5, y_hi.max(y_lo * 2.0) * 1.5);
+    let path = dir.join("percentiles.png");
+    let root = BitMapBackend::new(&path, (900, 620)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("{rate} Hz: latency by percentile"), (FONT_FAMILY, 22))
+        .margin(14)
+        .x_label_area_size(44)
+        .y_label_area_size(64)
+        .build_cartesian_2d(0.0..x_max.ceil().max(1.0), (y_lo..y_hi).log_scale())?;
+    chart
+        .configure_mesh()
+        .x_desc("percentile")
+        .y_desc("latency (µs, log scale)")
+        .x_labels(x_max.ceil() as usize + 1)
+        .x_label_formatter(&|x| nines_label(*x))
+        .y_label_formatter(&|y| format!("{y}"))
+        .label_style((FONT_FAMILY, 14))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()?;
+    for (label, pts, color) in series {
+        chart
+            .draw_series(LineSeries::new(pts, color.stroke_width(2)))?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FONT_FAMILY, 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()?;
+    root.present().with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+/// Draws `<out>/misses.png`: the loop's deadline-miss rate and the timer floor's rate of
+/// wake-ups a period or more late, against the loop rate, with the 0.1% line.
+pub fn misses(out: &Path, rates: &[RateResult]) -> anyhow::Result<()> {
+    ensure_font();
+    let pct = |f: fn(&RateResult) -> Option<f64>| -> Vec<(f64, f64)> {
+        rates.iter().filter_map(|r| f(r).map(|v| (r.rate_hz, 100.0 * v))).collect()
+    };
+    let loop_pts = pct(|r| (r.loop_ticks > 0).then_some(r.miss_rate));
+    let floor_pts = pct(|r| (r.timer_floor_ticks > 0).then_some(r.timer_floor_late_rate));
+    let x_lo = rates.iter().map(|r| r.rate_hz).fold(f64::INFINITY, f64::min);
+    let x_hi = rates.iter().map(|r| r.rate_hz).fold(0.0, f64::max);
+    let (x_lo, x_hi) = if x_hi > x_lo { (x_lo / 1.3, x_hi * 1.3) } else { (x_lo / 2.0, x_lo * 2.0) };
+    let y_hi = loop_pts.iter().chain(&floor_pts).map(|p| p.1).fold(0.15, f64::max) * 1.15;
+    let path = out.join("misses.png");
+    let root = BitMapBackend::new(&path, (800, 560)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("deadline misses against rate", (FONT_FAMILY, 22))
+        .margin(14)
+        .x_label_area_size(44)
+        .y_label_area_size(64)
+        .build_cartesian_2d((x_lo..x_hi).log_scale(), 0.0..y_hi)?;
+    chart
+        .configure_mesh()
+        .x_desc("loop rate (Hz, log scale)")
+        .y_desc("% of periods")
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .label_style((FONT_FAMILY, 14))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()?;
+    chart
+        .draw_series(LineSeries::new([(x_lo, 0.1), (x_hi, 0.1)], RGBColor(150, 150, 150).stroke_width(1)))?
+        .label("0.1%")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(150, 150, 150)));
+    for (label, pts, color) in [
+        ("loop: deadline misses", loop_pts, PALETTE[1]),
+        ("timer floor: wake-ups ≥ 1 period late", floor_pts, PALETTE[0]),
+    ] {
+        chart.draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?;
+        chart
+            .draw_series(pts.into_iter().map(|p| Circle::new(p, 5, color.filled())))?
+            .label(label)
+            .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FONT_FAMILY, 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()?;
+    root.present().with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn nines_read_as_percentiles() {
+        assert_eq!(super::nines_label(0.0), "0%");
+        assert_eq!(super::nines_label(1.0), "90%");
+        assert_eq!(super::nines_label(2.0), "99%");
+        assert_eq!(super::nines_label(3.0), "99.9%");
+        assert_eq!(super::nines_label(5.0), "99.999%");
+    }
+}
