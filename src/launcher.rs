@@ -178,7 +178,9 @@ pub fn degraded_stretches(rows: &[omnifuzz_common::record::CycleRow]) -> Vec<Deg
     let mut out: Vec<DegradedStretch> = Vec::new();
     let mut cur: Option<DegradedStretch> = None;
     for r in rows {
-        let bad = r.plant_mode != 0 || r.controller_mode != 0;
+        // Overrun cycles are the OS's late wake-ups, counted on their own, not a fault.
+        let bad = (r.plant_mode != 0 && r.plant_mode != omnifuzz_common::record::PLANT_OVERRUN)
+            || r.controller_mode != 0;
         match (&mut cur, bad) {
             (None, true) => {
                 cur = Some(DegradedStretch {
@@ -273,6 +275,9 @@ pub struct LoopSummary {
     pub elapsed_s: f64,
     pub deadline_misses: u64,
     pub late_commands: u64,
+    /// Ticks the OS woke a period or more late, and the periods skipped after them.
+    pub tick_overruns: u64,
+    pub skipped_periods: u64,
     pub holding_cycles: u64,
     pub safe_stop_cycles: u64,
     pub safe_stops: u64,
@@ -686,6 +691,17 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         // is the last plant's alone).
         deadline_misses: rows.iter().filter(|r| r.missed).count() as u64,
         late_commands: report.late_commands,
+        tick_overruns: rows
+            .windows(2)
+            .filter(|w| {
+                w[0].plant_mode != omnifuzz_common::record::PLANT_OVERRUN
+                    && w[1].plant_mode == omnifuzz_common::record::PLANT_OVERRUN
+            })
+            .count() as u64,
+        skipped_periods: rows
+            .iter()
+            .filter(|r| r.plant_mode == omnifuzz_common::record::PLANT_OVERRUN)
+            .count() as u64,
         holding_cycles: rows.iter().filter(|r| r.plant_mode == omnifuzz_common::record::PLANT_HOLDING).count()
             as u64,
         safe_stop_cycles: rows
@@ -752,6 +768,10 @@ pub fn print_report(x: &LoopSummary) {
     println!(
         "  deadline misses   {} ({miss_rate:.3}%), late commands {}",
         x.deadline_misses, x.late_commands
+    );
+    println!(
+        "  tick overruns     {} (woken a period or more late; {} periods skipped)",
+        x.tick_overruns, x.skipped_periods
     );
     println!("  rejected messages {}, dropped log records {}", x.rejected_messages, x.dropped_log_records);
     for e in &x.faults.events {

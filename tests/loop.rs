@@ -136,8 +136,9 @@ fn realtime_case_a_reaches_the_target_at_the_requested_rate() {
     assert_eq!(s["mode"], "realtime");
     assert_eq!(s["rate_hz"], 1000.0);
     assert_eq!(s["dropped_log_records"], 0);
-    // Absolute deadlines: the tick count matches rate × elapsed time within 0.1%.
-    let ticks = s["ticks"].as_u64().unwrap() as f64;
+    // Absolute deadlines: the ticks, with the periods skipped after late wake-ups, match
+    // rate × elapsed time within 0.1%.
+    let ticks = (s["ticks"].as_u64().unwrap() + s["skipped_periods"].as_u64().unwrap()) as f64;
     let elapsed = s["elapsed_s"].as_f64().unwrap();
     let want = elapsed * 1000.0 + 1.0;
     assert!((ticks - want).abs() <= 0.001 * want, "{ticks} ticks in {elapsed} s");
@@ -291,6 +292,9 @@ fn a_killed_controller_makes_the_plant_hold_then_brake_to_rest() {
     let rows = omnifuzz::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
     // The log is complete: every cycle the plant ran, once, in order.
     assert!(rows.iter().enumerate().all(|(i, r)| r.cycle == i as u64));
+    // The ticks: without the periods skipped after a late wake-up of the OS.
+    let rows: Vec<_> =
+        rows.into_iter().filter(|r| r.plant_mode != omnifuzz_common::record::PLANT_OVERRUN).collect();
     let hold = 5;
     // After the kill: `hold` held cycles, then the safe stop until the end. (A stall of
     // the VM can cause a short safe stop earlier; the one after the kill never ends.)
@@ -323,7 +327,11 @@ fn a_killed_estimator_makes_the_controller_coast_then_stop() {
     assert!(rows.iter().enumerate().all(|(i, r)| r.cycle == i as u64), "the log is complete");
     // After the kill: coasting for stop_after_s = 1 s, then stopping to the end. (Under
     // load a stalled estimator can cause a short coast earlier; that one ends in normal.)
-    let answered: Vec<u8> = rows.iter().filter(|r| !r.missed).map(|r| r.controller_mode).collect();
+    let answered: Vec<u8> = rows
+        .iter()
+        .filter(|r| !r.missed && r.plant_mode != omnifuzz_common::record::PLANT_OVERRUN)
+        .map(|r| r.controller_mode)
+        .collect();
     let first_stop = answered.iter().position(|&m| m == CONTROLLER_STOPPING).expect("never stopped");
     let first_coast =
         answered[..first_stop].iter().rposition(|&m| m != CONTROLLER_COASTING).map_or(0, |i| i + 1);

@@ -28,6 +28,10 @@ pub const PLANT_NORMAL: u8 = 0;
 pub const PLANT_HOLDING: u8 = 1;
 /// `CycleRow::plant_mode`: commands missing for longer than the hold; the plant brakes.
 pub const PLANT_SAFE_STOP: u8 = 2;
+/// `CycleRow::plant_mode`: a period the OS skipped — the plant woke a whole period late
+/// or more, so the world advanced through it on the held command with no frame sent
+/// (see `omnifuzz_common::clock::Ticker`).
+pub const PLANT_OVERRUN: u8 = 3;
 
 /// `CycleRow::controller_mode`: answered from a fresh estimate.
 pub const CONTROLLER_NORMAL: u8 = 0;
@@ -163,6 +167,7 @@ impl CycleRow {
                 "0" => PLANT_NORMAL,
                 "1" => PLANT_HOLDING,
                 "2" => PLANT_SAFE_STOP,
+                "3" => PLANT_OVERRUN,
                 o => return Err(format!("column 30: plant mode '{o}'")),
             },
             controller_mode: match f[30] {

@@ -211,7 +211,8 @@ pub fn run(
                     }
                     rep.resets += 1;
                 }
-                Sequence::Next => {}
+                // Skipped periods: the frames that remain are still good.
+                Sequence::Gap(_) | Sequence::Next => {}
             }
             if window.is_full() {
                 window.pop_front();

@@ -167,6 +167,27 @@ impl Ekf {
         ObstacleEstimate { state: self.x, covariance: self.p, nis, status: self.status, fused, gated }
     }
 
+    /// `n` frames that never came (periods the plant skipped): predict through them, as a
+    /// coasting step each, so the next frame is fused at the right time. Costs `n`
+    /// predictions; a gap long enough to lose the track just loses it.
+    pub fn skip(&mut self, n: u64) {
+        if matches!(self.status, TrackStatus::Uninitialized | TrackStatus::Lost) || n == 0 {
+            return;
+        }
+        if self.coasting_steps + n > self.lost_after_steps {
+            self.coasting_steps += n;
+            self.status = TrackStatus::Lost;
+            return;
+        }
+        for _ in 0..n {
+            self.x = self.a * self.x;
+            let p = self.a * self.p * self.a.transpose() + self.bqb;
+            self.p = 0.5 * (p + p.transpose());
+        }
+        self.coasting_steps += n;
+        self.status = TrackStatus::Coasting;
+    }
+
     /// One frame: predict, then fuse `z = (u, v)` if there is one and it passes the gate.
     pub fn step(&mut self, z: Option<(f64, f64)>) -> ObstacleEstimate {
         let z = z.filter(|(u, v)| u.is_finite() && v.is_finite());
@@ -224,5 +245,34 @@ impl Ekf {
         let ikh = Matrix4::identity() - k * h;
         let p = ikh * self.p * ikh.transpose() + k * self.r * k.transpose();
         self.p = 0.5 * (p + p.transpose());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use omnifuzz_common::camera::CameraConfig;
+
+    #[test]
+    fn skipping_frames_predicts_through_them_as_missing_frames_would() {
+        let cam = CameraConfig::default().model().unwrap();
+        let mut a = Ekf::new(cam, EstimatorConfig::default(), 0.001);
+        let track = |t: f64| cam.project(5.0 + 0.4 * t, 7.0 - 0.2 * t).unwrap();
+        for k in 0..200 {
+            a.step(Some(track(k as f64 * 0.001)));
+        }
+        let mut b = a.clone();
+        for _ in 0..7 {
+            a.step(None);
+        }
+        b.skip(7);
+        let z = Some(track(0.207));
+        let (ea, eb) = (a.step(z), b.step(z));
+        assert_eq!(ea.status, TrackStatus::Tracking);
+        assert!((ea.state - eb.state).abs().max() < 1e-12, "{} vs {}", ea.state, eb.state);
+        assert!((ea.covariance - eb.covariance).abs().max() < 1e-15);
+        // A gap longer than the track survives coasting loses it.
+        b.skip(10_000);
+        assert_eq!(b.status(), TrackStatus::Lost);
     }
 }

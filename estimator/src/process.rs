@@ -3,8 +3,9 @@
 //! It sleeps on the sensor event, runs one EKF step per frame in cycle order, and
 //! publishes the estimate with the frame's timestamps plus its own. A frame that fails
 //! validation, belongs to another epoch than the newest, or repeats or precedes the last
-//! cycle is dropped and counted. A new epoch (the plant restarted) or a gap in the cycle
-//! numbers resets the filter. The end-of-run frame ends the process.
+//! cycle is dropped and counted. A new epoch (the plant restarted) resets the filter; a
+//! gap in the cycle numbers (periods the plant skipped after a late wake-up, or frames
+//! lost to a full queue) is predicted through. The end-of-run frame ends the process.
 
 use std::path::PathBuf;
 
@@ -55,7 +56,9 @@ pub struct Sequencer {
 pub enum Sequence {
     /// The next cycle of the current run.
     Next,
-    /// A new run, or a gap in this one: reset, then use it.
+    /// A later cycle of the current run, after this many missing ones.
+    Gap(u64),
+    /// A new run (or the first message): reset, then use it.
     Restart,
     /// Old, repeated, or of a stale epoch: drop it.
     Drop,
@@ -71,7 +74,7 @@ impl Sequencer {
                     Sequence::Drop
                 } else {
                     self.last = Some(cycle);
-                    if cycle == l + 1 { Sequence::Next } else { Sequence::Restart }
+                    if cycle == l + 1 { Sequence::Next } else { Sequence::Gap(cycle - l - 1) }
                 }
             }
             (Some(e), _) if epoch < e => Sequence::Drop,
@@ -125,6 +128,7 @@ pub fn run(
                     ekf.reset();
                     rep.resets += 1;
                 }
+                Sequence::Gap(n) => ekf.skip(n),
                 Sequence::Next => {}
             }
             let t0 = monotonic_ns();
@@ -170,7 +174,7 @@ mod tests {
         assert_eq!(s.classify(10, 1), Sequence::Next);
         assert_eq!(s.classify(10, 1), Sequence::Drop);
         assert_eq!(s.classify(10, 0), Sequence::Drop);
-        assert_eq!(s.classify(10, 5), Sequence::Restart);
+        assert_eq!(s.classify(10, 5), Sequence::Gap(3));
         assert_eq!(s.classify(9, 6), Sequence::Drop);
         assert_eq!(s.classify(11, 0), Sequence::Restart);
         assert_eq!(s.classify(11, 1), Sequence::Next);

@@ -28,8 +28,8 @@ use omnifuzz_common::messages::{
 };
 use omnifuzz_common::realtime::{RealtimeRequest, RealtimeStatus};
 use omnifuzz_common::record::{
-    CycleRow, MEASUREMENTS_HEADER, Outcome, PLANT_HOLDING, PLANT_NORMAL, PLANT_SAFE_STOP, TRAJECTORY_HEADER,
-    judge,
+    CycleRow, MEASUREMENTS_HEADER, Outcome, PLANT_HOLDING, PLANT_NORMAL, PLANT_OVERRUN, PLANT_SAFE_STOP,
+    TRAJECTORY_HEADER, judge,
 };
 use omnifuzz_common::rusage::ProcessUsage;
 use omnifuzz_common::scenario::Scenario;
@@ -113,6 +113,12 @@ pub struct PlantReport {
     pub safe_stop_cycles: u64,
     /// Times the plant entered the safe stop.
     pub safe_stops: u64,
+    /// Ticks the OS woke a period or more late (what the timer floor's late wake-ups
+    /// count), and the periods skipped after them (logged as overrun cycles).
+    #[serde(default)]
+    pub tick_overruns: u64,
+    #[serde(default)]
+    pub skipped_periods: u64,
     pub rejected_messages: u64,
     pub dropped_log_records: u64,
     pub timing: Timing,
@@ -340,6 +346,7 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
     };
     let (mut misses, mut late, mut rejected, mut dropped) = (0u64, 0u64, 0u64, 0u64);
     let (mut consecutive_misses, mut holding, mut braking, mut safe_stops) = (0u32, 0u64, 0u64, 0u64);
+    let (mut overruns, mut skipped) = (0u64, 0u64);
     let hold = s.watchdog.hold_cycles;
     let mut prev = zero_torque();
     let mut last: Option<(Observation, f64)> = None;
@@ -477,6 +484,47 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
             }
         }
 
+        // Woken a period or more late (the OS's doing: see `clock::Ticker`): the deadlines
+        // since are gone. The world advances through them on the held command — a
+        // physical plant would not wait — logged as overrun cycles with no frame, and the
+        // next frame is the present. One late wake-up is one late tick, not a burst of
+        // ticks that could only miss.
+        let overrun = match opt.mode {
+            Mode::Realtime => now.saturating_sub(deadline) / period_ns.max(1),
+            Mode::Lockstep => 0,
+        };
+        overruns += (overrun > 0) as u64;
+        let mut ended = None;
+        for _ in 0..overrun {
+            let obs = plant.sense();
+            let clearance = plant.clearance(s.obstacle.radius_m);
+            let mut row = row_from(&obs, clearance, [prev[0], prev[1], prev[2]], None);
+            (row.missed, row.plant_mode) = (false, PLANT_OVERRUN);
+            if tx.try_send(row).is_err() {
+                dropped += 1;
+            }
+            skipped += 1;
+            ended = judge(s, &obs.robot, clearance).or_else(|| {
+                (obs.cycle >= max_cycle).then_some(if stopped_by_duration {
+                    Outcome::Stopped
+                } else {
+                    Outcome::Timeout
+                })
+            });
+            if ended.is_some() {
+                break;
+            }
+            if consecutive_misses > hold {
+                prev = s.robot.params.brake(plant.robot(), s.watchdog.brake_decel, 1.0 / s.rate_hz);
+            }
+            plant.advance(&prev);
+            k += 1;
+        }
+        if let Some(o) = ended {
+            outcome = o;
+            break;
+        }
+
         let obs = plant.sense();
         let clearance = plant.clearance(s.obstacle.radius_m);
         let m = obs.measurement;
@@ -529,6 +577,8 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
         holding_cycles: holding,
         safe_stop_cycles: braking,
         safe_stops,
+        tick_overruns: overruns,
+        skipped_periods: skipped,
         rejected_messages: rejected,
         dropped_log_records: dropped,
         timing: Timing {

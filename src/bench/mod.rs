@@ -99,6 +99,11 @@ pub struct RateResult {
     pub timer_floor_late_periods: u64,
     pub timer_floor_ticks: u64,
     pub timer_floor_late_rate: f64,
+    pub timer_floor_skipped_periods: u64,
+    /// The loop's own late wake-ups (a period or more, as the floor's are counted) and the
+    /// periods skipped after them.
+    pub tick_overruns: u64,
+    pub skipped_periods: u64,
     pub timer_floor: LatencyStats,
     pub raw_hop: LatencyStats,
     #[serde(rename = "loop")]
@@ -223,6 +228,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                     r.timer_floor_ticks = f.ticks;
                     r.timer_floor_late_periods = f.late_periods;
                     r.timer_floor_late_rate = f.late_periods as f64 / f.ticks.max(1) as f64;
+                    r.timer_floor_skipped_periods = f.skipped_periods;
                     hgrm("timer_floor", &latency::to_hgrm(&f.lateness))?;
                     r.processes
                         .insert("timer_floor".into(), info(&plant_cpus, f.realtime, ProcessUsage::default()));
@@ -279,6 +285,8 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                     r.miss_rate = summary.deadline_misses as f64 / summary.ticks.max(1) as f64;
                     r.loop_outcome = Some(summary.sim.outcome.name().to_string());
                     r.late_commands = summary.late_commands;
+                    r.tick_overruns = summary.tick_overruns;
+                    r.skipped_periods = summary.skipped_periods;
                     r.rejected_messages = summary.rejected_messages;
                     r.dropped_log_records = summary.dropped_log_records;
                     for hop in omnifuzz_plant::process::HOPS {
@@ -452,20 +460,24 @@ pub fn rate_table(r: &RateResult) -> String {
     if r.loop_ticks > 0 {
         let _ = writeln!(
             s,
-            "  loop deadline misses: {} of {} ticks ({:.4}%), late commands {}",
+            "  loop deadline misses: {} of {} ticks ({:.4}%), late commands {}; ticks woken ≥ 1 period late: {} ({:.4}%, {} periods skipped)",
             r.deadline_misses,
             r.loop_ticks,
             100.0 * r.miss_rate,
-            r.late_commands
+            r.late_commands,
+            r.tick_overruns,
+            100.0 * r.tick_overruns as f64 / r.loop_ticks.max(1) as f64,
+            r.skipped_periods
         );
     }
     if r.timer_floor_ticks > 0 {
         let _ = writeln!(
             s,
-            "  timer floor wake-ups ≥ 1 period late: {} of {} ({:.4}%)",
+            "  timer floor wake-ups ≥ 1 period late: {} of {} ({:.4}%, {} periods skipped)",
             r.timer_floor_late_periods,
             r.timer_floor_ticks,
-            100.0 * r.timer_floor_late_rate
+            100.0 * r.timer_floor_late_rate,
+            r.timer_floor_skipped_periods
         );
     }
     if !r.processes.is_empty() {

@@ -17,7 +17,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use omnifuzz_common::clock::{monotonic_ns, sleep_until};
+use omnifuzz_common::clock::{Ticker, monotonic_ns};
 use omnifuzz_common::ipc::{Loop, WaitMode, has_samples, publish, wait_until};
 use omnifuzz_common::latency::{self, LatencyStats};
 use omnifuzz_common::messages::{FRAME_END_OF_RUN, FRAME_MEASUREMENT_VALID, SensorFrame};
@@ -97,19 +97,15 @@ fn send(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopRep
     let n = (o.duration_s * o.rate_hz).round() as u64;
     let mut lateness = latency::histogram();
     let epoch = monotonic_ns();
-    let t0 = monotonic_ns() + 2 * period.max(1_000_000);
+    let mut ticker = Ticker::new(monotonic_ns() + 2 * period.max(1_000_000), period);
     let mut sent = 0;
-    for k in 0..n {
-        if stop.requested() {
-            break;
-        }
-        let deadline = t0 + k * period;
-        sleep_until(deadline);
-        latency::record(&mut lateness, monotonic_ns().saturating_sub(deadline));
+    while ticker.index() < n && !stop.requested() {
+        let tick = ticker.wait();
+        latency::record(&mut lateness, tick.late_ns);
         let frame = SensorFrame {
             flags: FRAME_MEASUREMENT_VALID,
             epoch,
-            cycle: k,
+            cycle: tick.index,
             t_sensor_ns: monotonic_ns(),
             ..Default::default()
         };

@@ -1,12 +1,13 @@
 //! The timer floor: how late the OS wakes a periodic thread that sleeps to absolute
 //! deadlines — the best any loop ticking on this machine can do.
 //!
-//! The thread ticks exactly as the plant does: deadline `t0 + k·T` on CLOCK_MONOTONIC,
-//! `clock_nanosleep(TIMER_ABSTIME)` through [`omnifuzz_common::clock::sleep_until`], the
-//! same CPU, scheduling policy, memory locking and timer slack. It does no work between
-//! ticks, so its lateness is the OS's alone. A wake-up a whole period late or more is a
-//! tick any loop would have missed: [`FloorResult::late_periods`] is what the loop's
-//! deadline misses are judged against.
+//! The thread ticks exactly as the plant does, through the same
+//! [`omnifuzz_common::clock::Ticker`]: deadline `t0 + k·T` on CLOCK_MONOTONIC,
+//! `clock_nanosleep(TIMER_ABSTIME)`, deadlines already past skipped as cyclictest skips
+//! them, on the same CPU with the same scheduling policy, memory locking and timer slack.
+//! It does no work between ticks, so its lateness is the OS's alone. A wake-up a whole
+//! period late or more is a deadline any loop would have missed:
+//! [`FloorResult::late_periods`] is what the loop's deadline misses are judged against.
 //!
 //! ```
 //! use omnifuzz::bench::timer_floor::{FloorOptions, measure};
@@ -16,7 +17,7 @@
 //! ```
 
 use hdrhistogram::Histogram;
-use omnifuzz_common::clock::{monotonic_ns, sleep_until};
+use omnifuzz_common::clock::{Ticker, monotonic_ns};
 use omnifuzz_common::latency;
 use omnifuzz_common::realtime::{RealtimeRequest, RealtimeStatus, pin_current_thread};
 
@@ -37,6 +38,8 @@ pub struct FloorResult {
     pub ticks: u64,
     /// Wake-ups one period or more after their deadline.
     pub late_periods: u64,
+    /// Deadlines skipped after those.
+    pub skipped_periods: u64,
     pub realtime: RealtimeStatus,
 }
 
@@ -54,22 +57,20 @@ pub fn measure(o: &FloorOptions, stop: &(dyn Fn() -> bool + Sync)) -> FloorResul
                 let period = (1e9 / o.rate_hz).round().max(1.0) as u64;
                 let n = (o.duration_s * o.rate_hz).round() as u64;
                 let mut lateness = latency::histogram();
-                let mut late_periods = 0;
-                let mut ticks = 0;
+                let (mut late_periods, mut skipped_periods, mut ticks) = (0, 0, 0);
                 // The plant's start: two periods (at least 1 ms) of slack after set-up.
-                let t0 = monotonic_ns() + 2 * period.max(1_000_000);
-                for k in 0..n {
-                    let deadline = t0 + k * period;
-                    sleep_until(deadline);
-                    let late = monotonic_ns().saturating_sub(deadline);
-                    latency::record(&mut lateness, late);
-                    late_periods += (late >= period) as u64;
+                let mut ticker = Ticker::new(monotonic_ns() + 2 * period.max(1_000_000), period);
+                while ticker.index() < n {
+                    let tick = ticker.wait();
+                    latency::record(&mut lateness, tick.late_ns);
+                    late_periods += (tick.skipped > 0) as u64;
+                    skipped_periods += tick.skipped;
                     ticks += 1;
-                    if k % 1024 == 0 && stop() {
+                    if ticks % 1024 == 0 && stop() {
                         break;
                     }
                 }
-                FloorResult { lateness, ticks, late_periods, realtime }
+                FloorResult { lateness, ticks, late_periods, skipped_periods, realtime }
             })
             .join()
             .expect("the timer-floor thread does not panic")
