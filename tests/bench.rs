@@ -1,0 +1,112 @@
+//! `omnifuzz bench` as a user runs it: the real binaries, a short run at two rates, and
+//! everything it promises on disk — tables, bench.json, .hgrm files, plots — with no
+//! shared memory left behind.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use omnifuzz_common::ipc::leftovers;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("omnifuzz-bench-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn bench(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_omnifuzz")).arg("bench").args(args).output().unwrap()
+}
+
+const DISTRIBUTIONS: [&str; 7] =
+    ["timer_floor", "raw_hop", "loop", "estimator_hop", "controller_hop", "return_hop", "tick_lateness"];
+
+#[test]
+fn a_short_bench_writes_tables_json_histograms_and_plots() {
+    omnifuzz::init_tracing();
+    let out = tmp("short");
+    let ns = format!("t{}-bench", std::process::id());
+    let o = bench(&[
+        "--rates",
+        "500,1000",
+        "--duration",
+        "1.5",
+        "--out",
+        out.to_str().unwrap(),
+        "--namespace",
+        &ns,
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}\n{}", stdout, String::from_utf8_lossy(&o.stderr));
+    for want in
+        ["500 Hz", "1000 Hz", "timer floor", "raw hop", "estimator_hop/raw_hop", "tick_lateness/timer_floor"]
+    {
+        assert!(stdout.contains(want), "no '{want}' in:\n{stdout}");
+    }
+    assert!(stdout.contains("kernel") && stdout.contains("PREEMPT_RT"), "machine line missing:\n{stdout}");
+
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    let rates = json["rates"].as_array().unwrap();
+    assert_eq!(rates.len(), 2);
+    for (r, hz) in rates.iter().zip([500.0, 1000.0]) {
+        assert_eq!(r["rate_hz"], hz);
+        assert!(r["deadline_misses"].is_u64() && r["timer_floor_late_periods"].is_u64(), "{r}");
+        let periods = (1.5 * hz) as u64;
+        let floor =
+            r["timer_floor_ticks"].as_u64().unwrap() + r["timer_floor_skipped_periods"].as_u64().unwrap();
+        assert_eq!(floor, periods, "every period of the floor is woken or skipped");
+        for d in DISTRIBUTIONS {
+            let s = &r[d];
+            for k in ["p50_ns", "p90_ns", "p99_ns", "p999_ns", "p9999_ns", "max_ns", "samples"] {
+                assert!(s[k].is_u64(), "{hz} Hz {d}.{k} missing: {s}");
+            }
+            // Every distribution is measured: most periods carry a sample (start-up, misses
+            // and a loaded CI machine lose some; speed is for the benchmark, not this test).
+            assert!(s["samples"].as_u64().unwrap() as f64 > 0.5 * periods as f64, "{hz} Hz {d}: {s}");
+            assert!(
+                s["p50_ns"].as_u64() <= s["p99_ns"].as_u64() && s["p99_ns"].as_u64() <= s["max_ns"].as_u64()
+            );
+            let hgrm = std::fs::read_to_string(out.join(format!("{hz}hz/{d}.hgrm"))).unwrap();
+            assert!(omnifuzz_common::latency::parse_hgrm(&hgrm).len() > 10, "{d}.hgrm");
+        }
+        let ratio = &r["ratios"]["estimator_hop/raw_hop"]["p50"];
+        assert!(ratio.as_f64().is_some_and(|x| x > 0.0), "{ratio}");
+        for p in ["plant", "estimator", "controller", "rawhop_sender", "rawhop_receiver", "timer_floor"] {
+            assert!(
+                r["processes"][p]["realtime"]["mlockall"]["requested"] == true,
+                "{p}: {}",
+                r["processes"]
+            );
+        }
+        assert!(r["processes"]["plant"]["usage"]["window"]["user_cpu_s"].is_f64());
+        assert_eq!(r["conditions"].as_array().unwrap().len(), 3);
+        assert!(out.join(format!("{hz}hz/percentiles.png")).metadata().unwrap().len() > 10_000);
+    }
+    assert!(json["machine"]["kernel"].as_str().is_some_and(|k| !k.is_empty()));
+    assert!(json["machine"]["preempt_rt"].is_boolean());
+    assert!(out.join("misses.png").is_file() && out.join("bench.txt").is_file());
+    for suffix in ["rawhop-500", "rawhop-1000", "loop-500", "loop-1000"] {
+        let left = leftovers(&format!("{ns}-{suffix}"));
+        assert!(left.is_empty(), "left behind: {left:?}");
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn bad_arguments_are_refused_before_anything_runs() {
+    let out = tmp("bad");
+    let o = bench(&["--rates", "0", "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("outside 1–100000 Hz"));
+    let o = bench(&["--duration", "-1", "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success());
+    // Busy-polling under SCHED_FIFO on fewer CPUs than processes would starve the others.
+    let o = bench(&["--spin", "--fifo", "50", "--pin", "0", "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("--spin with --fifo"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(!out.join("bench.json").exists(), "nothing measured, nothing written");
+}
