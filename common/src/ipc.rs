@@ -295,7 +295,10 @@ pub enum WaitMode {
 
 /// Waits, in `mode`, until `ready()` (a subscriber has a message: `has_samples`), an
 /// event arrives on one of `listeners`, or CLOCK_MONOTONIC reaches `deadline_ns`.
-/// Spinning still drains the listeners, so the notifiers' sockets never fill up.
+///
+/// Spinning leaves the listeners undrained: iceoryx2 sends a listener one wake-up
+/// datagram per drain and skips the send while one is pending, so an undrained listener
+/// costs its notifiers nothing (and a full socket is not an error).
 pub fn wait_until(
     mode: WaitMode,
     listeners: &[&Listener<Service>],
@@ -305,11 +308,9 @@ pub fn wait_until(
     match mode {
         WaitMode::Event => wait_for_any(listeners, deadline_ns),
         WaitMode::Spin => {
+            let _ = listeners;
             while !ready() && crate::clock::monotonic_ns() < deadline_ns {
                 std::hint::spin_loop();
-            }
-            for l in listeners {
-                l.try_wait(|_| {}).map_err(ice("listener"))?;
             }
             Ok(ready())
         }

@@ -30,6 +30,9 @@ pub const MAX_MAGNITUDE: f64 = 1.0e6;
 pub const FRAME_MEASUREMENT_VALID: u32 = 1;
 /// `SensorFrame::flags`: the run is over; receivers exit.
 pub const FRAME_END_OF_RUN: u32 = 2;
+/// `SensorFrame::flags`: the plant skipped the periods before this frame (it woke a
+/// period or more late; the cycle numbers jump): predict through the gap, don't reset.
+pub const FRAME_AFTER_SKIP: u32 = 4;
 
 /// Plant → estimator and controller, once per cycle.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]

@@ -110,6 +110,11 @@ fn lock_all_memory() -> Result<(), String> {
     })
 }
 
+/// Undoes mlockall (for a process that locked memory for one measured phase only).
+pub fn unlock_memory() {
+    let _ = rustix::mm::munlockall();
+}
+
 /// Touches the next [`STACK_PREFAULT_BYTES`] of stack, so those pages are present (and,
 /// after mlockall, locked) before the loop needs them.
 #[inline(never)]

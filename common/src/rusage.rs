@@ -51,10 +51,17 @@ impl Usage {
             return Usage::default();
         }
         let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+        // ru_maxrss of a process started by fork + exec begins at its parent's peak (the
+        // kernel carries it over exec), so a small child of a big launcher would report
+        // the launcher's size. The memory map's own peak, VmHWM, starts fresh at exec.
+        let max_rss_kib = match who {
+            libc::RUSAGE_SELF => vm_hwm_kib().unwrap_or(ru.ru_maxrss.max(0) as u64),
+            _ => ru.ru_maxrss.max(0) as u64,
+        };
         Usage {
             user_cpu_s: secs(ru.ru_utime),
             system_cpu_s: secs(ru.ru_stime),
-            max_rss_kib: ru.ru_maxrss.max(0) as u64,
+            max_rss_kib,
             minor_faults: ru.ru_minflt.max(0) as u64,
             major_faults: ru.ru_majflt.max(0) as u64,
             voluntary_switches: ru.ru_nvcsw.max(0) as u64,
@@ -79,6 +86,17 @@ impl Usage {
             involuntary_switches: self.involuntary_switches.saturating_sub(start.involuntary_switches),
         }
     }
+}
+
+/// `VmHWM` of `/proc/self/status`: this process image's peak resident set, KiB.
+fn vm_hwm_kib() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    parse_vm_hwm(&status)
+}
+
+fn parse_vm_hwm(status: &str) -> Option<u64> {
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
 }
 
 /// A process's usage: its start-up, and its measured window (the cycle loop).
@@ -116,6 +134,12 @@ impl Window {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn peak_rss_is_read_from_proc_status() {
+        assert_eq!(parse_vm_hwm("Name:\tx\nVmPeak:\t  9000 kB\nVmHWM:\t    1234 kB\n"), Some(1234));
+        assert_eq!(parse_vm_hwm("Name:\tx\n"), None);
+    }
 
     #[test]
     fn touching_fresh_memory_shows_as_minor_faults_and_cpu_time() {

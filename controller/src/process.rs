@@ -184,8 +184,9 @@ pub fn run(
                 deadline,
             )?;
         } else {
-            // The frame events are not waited on; clear them so their socket never fills.
-            frame_event.try_wait(|_| {}).map_err(|e| anyhow::anyhow!("listener: {e:?}"))?;
+            // The frame events pile up undrained, which costs nothing: iceoryx2 sends one
+            // wake-up datagram per drain, and later notifications see it pending and skip
+            // the send (cheaper for the plant, too). The first wait on frames drains them.
             wait_until(options.wait, &[&estimate_event], || has_samples(&estimates), deadline)?;
         }
         while let Some(sample) = frames.receive().map_err(|e| anyhow::anyhow!("receive: {e:?}"))? {

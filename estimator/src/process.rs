@@ -3,9 +3,10 @@
 //! It sleeps on the sensor event, runs one EKF step per frame in cycle order, and
 //! publishes the estimate with the frame's timestamps plus its own. A frame that fails
 //! validation, belongs to another epoch than the newest, or repeats or precedes the last
-//! cycle is dropped and counted. A new epoch (the plant restarted) resets the filter; a
-//! gap in the cycle numbers (periods the plant skipped after a late wake-up, or frames
-//! lost to a full queue) is predicted through. The end-of-run frame ends the process.
+//! cycle is dropped and counted. A new epoch (the plant restarted) or a gap in the cycle
+//! numbers resets the filter — except the gap the plant announces (`FRAME_AFTER_SKIP`:
+//! periods it skipped after a late wake-up of the OS), which is predicted through, so an
+//! OS stall does not throw the track away. The end-of-run frame ends the process.
 
 use std::path::PathBuf;
 
@@ -13,7 +14,9 @@ use anyhow::Context;
 use nalgebra::Matrix4;
 use omnifuzz_common::clock::monotonic_ns;
 use omnifuzz_common::ipc::{Loop, WaitMode, has_samples, publish, wait_until};
-use omnifuzz_common::messages::{ESTIMATE_FUSED, ESTIMATE_GATED, ObstacleEstimate, SensorFrame};
+use omnifuzz_common::messages::{
+    ESTIMATE_FUSED, ESTIMATE_GATED, FRAME_AFTER_SKIP, ObstacleEstimate, SensorFrame,
+};
 use omnifuzz_common::realtime::{RealtimeRequest, RealtimeStatus};
 use omnifuzz_common::rusage::ProcessUsage;
 use omnifuzz_common::scenario::Scenario;
@@ -128,7 +131,11 @@ pub fn run(
                     ekf.reset();
                     rep.resets += 1;
                 }
-                Sequence::Gap(n) => ekf.skip(n),
+                Sequence::Gap(n) if f.flags & FRAME_AFTER_SKIP != 0 => ekf.skip(n),
+                Sequence::Gap(_) => {
+                    ekf.reset();
+                    rep.resets += 1;
+                }
                 Sequence::Next => {}
             }
             let t0 = monotonic_ns();

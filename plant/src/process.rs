@@ -23,8 +23,8 @@ use omnifuzz_common::clock::{monotonic_ns, sleep_until};
 use omnifuzz_common::ipc::{Loop, WaitMode, has_samples, publish, wait_for_event, wait_until};
 use omnifuzz_common::latency::{self, LatencyStats};
 use omnifuzz_common::messages::{
-    COMMAND_COASTING, COMMAND_SATURATED, COMMAND_STOPPING, ESTIMATE_FUSED, FRAME_END_OF_RUN,
-    FRAME_MEASUREMENT_VALID, SensorFrame, WheelCommand,
+    COMMAND_COASTING, COMMAND_SATURATED, COMMAND_STOPPING, ESTIMATE_FUSED, FRAME_AFTER_SKIP,
+    FRAME_END_OF_RUN, FRAME_MEASUREMENT_VALID, SensorFrame, WheelCommand,
 };
 use omnifuzz_common::realtime::{RealtimeRequest, RealtimeStatus};
 use omnifuzz_common::record::{
@@ -530,7 +530,8 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
         let m = obs.measurement;
         let r = &obs.robot;
         let frame = SensorFrame {
-            flags: if m.valid { FRAME_MEASUREMENT_VALID } else { 0 },
+            flags: if m.valid { FRAME_MEASUREMENT_VALID } else { 0 }
+                | if overrun > 0 { FRAME_AFTER_SKIP } else { 0 },
             epoch,
             cycle: obs.cycle,
             t_sensor_ns: monotonic_ns(),

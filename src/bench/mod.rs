@@ -236,7 +236,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                 Phase::RawHop => {
                     let h = raw_hop::measure(
                         &raw_hop::HopOptions {
-                            namespace: format!("{namespace}-rawhop-{}", rate_label(rate)),
+                            namespace: format!("{namespace}-rawhop-{}", rate_label(rate).replace('.', "_")),
                             rate_hz: rate,
                             duration_s: o.duration_s,
                             sender_cpus: plant_cpus.clone(),
@@ -265,7 +265,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                         duration: Some(o.duration_s),
                         out: Some(loop_dir.clone()),
                         seed: o.seed,
-                        namespace: Some(format!("{namespace}-loop-{}", rate_label(rate))),
+                        namespace: Some(format!("{namespace}-loop-{}", rate_label(rate).replace('.', "_"))),
                         plots: false,
                         placement: o.placement,
                         kills: Vec::new(),

@@ -70,6 +70,11 @@ pub fn measure(o: &FloorOptions, stop: &(dyn Fn() -> bool + Sync)) -> FloorResul
                         break;
                     }
                 }
+                // The bench process locked its memory for this phase only: its later
+                // allocations (the loop's logs it reads back) need not be resident.
+                if realtime.mlockall.granted {
+                    omnifuzz_common::realtime::unlock_memory();
+                }
                 FloorResult { lateness, ticks, late_periods, skipped_periods, realtime }
             })
             .join()
