@@ -774,6 +774,20 @@ pub fn print_report(x: &LoopSummary) {
         x.tick_overruns, x.skipped_periods
     );
     println!("  rejected messages {}, dropped log records {}", x.rejected_messages, x.dropped_log_records);
+    let p = &x.processes;
+    for (role, info) in [("plant", &p.plant), ("estimator", &p.estimator), ("controller", &p.controller)] {
+        let rt = &info.realtime;
+        let w = &info.usage.window;
+        println!(
+            "  {role:<10} CPUs {:<4} SCHED_FIFO {}, mlockall {}; over its loop {:.3} s CPU, {} minor / {} major faults",
+            if info.cpus.is_empty() { "any" } else { &info.cpus },
+            rt.fifo.describe(),
+            rt.mlockall.describe(),
+            w.cpu_s(),
+            w.minor_faults,
+            w.major_faults
+        );
+    }
     for e in &x.faults.events {
         println!("  fault: {:>7.2} s  {:<10} {:<9} {}", e.t_s, e.role, e.event, e.detail);
     }

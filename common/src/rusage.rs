@@ -42,6 +42,11 @@ impl Usage {
         Usage::of(libc::RUSAGE_CHILDREN)
     }
 
+    /// The calling thread's usage (RUSAGE_THREAD); its peak RSS is the process's.
+    pub fn thread() -> Usage {
+        Usage::of(libc::RUSAGE_THREAD)
+    }
+
     fn of(who: libc::c_int) -> Usage {
         // SAFETY: an all-zero rusage is a valid value of this plain C struct.
         let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
@@ -55,8 +60,8 @@ impl Usage {
         // kernel carries it over exec), so a small child of a big launcher would report
         // the launcher's size. The memory map's own peak, VmHWM, starts fresh at exec.
         let max_rss_kib = match who {
-            libc::RUSAGE_SELF => vm_hwm_kib().unwrap_or(ru.ru_maxrss.max(0) as u64),
-            _ => ru.ru_maxrss.max(0) as u64,
+            libc::RUSAGE_CHILDREN => ru.ru_maxrss.max(0) as u64,
+            _ => vm_hwm_kib().unwrap_or(ru.ru_maxrss.max(0) as u64),
         };
         Usage {
             user_cpu_s: secs(ru.ru_utime),

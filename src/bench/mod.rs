@@ -230,8 +230,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                     r.timer_floor_late_rate = f.late_periods as f64 / f.ticks.max(1) as f64;
                     r.timer_floor_skipped_periods = f.skipped_periods;
                     hgrm("timer_floor", &latency::to_hgrm(&f.lateness))?;
-                    r.processes
-                        .insert("timer_floor".into(), info(&plant_cpus, f.realtime, ProcessUsage::default()));
+                    r.processes.insert("timer_floor".into(), info(&plant_cpus, f.realtime, f.usage));
                 }
                 Phase::RawHop => {
                     let h = raw_hop::measure(

@@ -20,6 +20,7 @@ use hdrhistogram::Histogram;
 use omnifuzz_common::clock::{Ticker, monotonic_ns};
 use omnifuzz_common::latency;
 use omnifuzz_common::realtime::{RealtimeRequest, RealtimeStatus, pin_current_thread};
+use omnifuzz_common::rusage::{ProcessUsage, Usage};
 
 /// What to measure, and under which settings.
 #[derive(Debug, Clone, Default)]
@@ -41,6 +42,8 @@ pub struct FloorResult {
     /// Deadlines skipped after those.
     pub skipped_periods: u64,
     pub realtime: RealtimeStatus,
+    /// The thread's own usage over its ticks.
+    pub usage: omnifuzz_common::rusage::ProcessUsage,
 }
 
 /// Runs the periodic thread for `duration_s` (or until `stop()`); blocks until done.
@@ -60,6 +63,7 @@ pub fn measure(o: &FloorOptions, stop: &(dyn Fn() -> bool + Sync)) -> FloorResul
                 let (mut late_periods, mut skipped_periods, mut ticks) = (0, 0, 0);
                 // The plant's start: two periods (at least 1 ms) of slack after set-up.
                 let mut ticker = Ticker::new(monotonic_ns() + 2 * period.max(1_000_000), period);
+                let (start, started_ns) = (Usage::thread(), monotonic_ns());
                 while ticker.index() < n {
                     let tick = ticker.wait();
                     latency::record(&mut lateness, tick.late_ns);
@@ -70,12 +74,17 @@ pub fn measure(o: &FloorOptions, stop: &(dyn Fn() -> bool + Sync)) -> FloorResul
                         break;
                     }
                 }
+                let usage = ProcessUsage {
+                    startup: start,
+                    window: Usage::thread().since(&start),
+                    window_s: (monotonic_ns() - started_ns) as f64 * 1e-9,
+                };
                 // The bench process locked its memory for this phase only: its later
                 // allocations (the loop's logs it reads back) need not be resident.
                 if realtime.mlockall.granted {
                     omnifuzz_common::realtime::unlock_memory();
                 }
-                FloorResult { lateness, ticks, late_periods, skipped_periods, realtime }
+                FloorResult { lateness, ticks, late_periods, skipped_periods, realtime, usage }
             })
             .join()
             .expect("the timer-floor thread does not panic")

@@ -89,6 +89,17 @@ pub fn percentiles(dir: &Path, rate: f64) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A log axis's tick label: only the 1-2-5 values (1000, 2000, 5000, 10000…), so the
+/// labels between them don't run into each other.
+fn round_label(x: f64) -> String {
+    if x <= 0.0 {
+        return String::new();
+    }
+    let mag = 10f64.powf(x.log10().floor());
+    let lead = x / mag;
+    if [1.0, 2.0, 5.0].iter().any(|d| (lead - d).abs() < 1e-6) { format!("{x:.0}") } else { String::new() }
+}
+
 /// Draws `<out>/misses.png`: the loop's deadline-miss rate and the timer floor's rate of
 /// wake-ups a period or more late, against the loop rate, with the 0.1% line.
 pub fn misses(out: &Path, rates: &[RateResult]) -> anyhow::Result<()> {
@@ -115,14 +126,14 @@ pub fn misses(out: &Path, rates: &[RateResult]) -> anyhow::Result<()> {
         .configure_mesh()
         .x_desc("loop rate (Hz, log scale)")
         .y_desc("% of periods")
-        .x_label_formatter(&|x| format!("{x:.0}"))
+        .x_label_formatter(&|x| round_label(*x))
         .label_style((FONT_FAMILY, 14))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()?;
     chart
-        .draw_series(LineSeries::new([(x_lo, 0.1), (x_hi, 0.1)], RGBColor(150, 150, 150).stroke_width(1)))?
-        .label("0.1%")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(150, 150, 150)));
+        .draw_series(LineSeries::new([(x_lo, 0.1), (x_hi, 0.1)], RGBColor(90, 90, 90).stroke_width(2)))?
+        .label("0.1% of periods")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(90, 90, 90).stroke_width(2)));
     for (label, pts, color) in [
         ("loop: deadline misses", loop_pts, PALETTE[1]),
         ("timer floor: wake-ups ≥ 1 period late", floor_pts, PALETTE[0]),
@@ -153,5 +164,8 @@ mod tests {
         assert_eq!(super::nines_label(2.0), "99%");
         assert_eq!(super::nines_label(3.0), "99.9%");
         assert_eq!(super::nines_label(5.0), "99.999%");
+        assert_eq!(super::round_label(2000.0), "2000");
+        assert_eq!(super::round_label(10000.0), "10000");
+        assert_eq!(super::round_label(7000.0), "");
     }
 }
