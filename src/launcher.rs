@@ -305,6 +305,19 @@ pub struct ProcessInfo {
     pub usage: omnifuzz_common::rusage::ProcessUsage,
 }
 
+impl ProcessInfo {
+    /// The CPUs it actually ran on, noting a pin the OS refused ("1", "any", "0-1 (asked 1)").
+    pub fn cpus_ran(&self) -> String {
+        let ran = omnifuzz_common::realtime::format_cpu_list(&self.realtime.cpus);
+        match (self.cpus.is_empty(), ran.is_empty()) {
+            (true, _) => "any".into(),
+            (false, true) => self.cpus.clone(),
+            (false, false) if ran == self.cpus => ran,
+            (false, false) => format!("{ran} (asked {})", self.cpus),
+        }
+    }
+}
+
 /// The `processes` object of `summary.json` (the last incarnation of each).
 #[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct Processes {
@@ -780,7 +793,7 @@ pub fn print_report(x: &LoopSummary) {
         let w = &info.usage.window;
         println!(
             "  {role:<10} CPUs {:<4} SCHED_FIFO {}, mlockall {}; over its loop {:.3} s CPU, {} minor / {} major faults",
-            if info.cpus.is_empty() { "any" } else { &info.cpus },
+            info.cpus_ran(),
             rt.fifo.describe(),
             rt.mlockall.describe(),
             w.cpu_s(),

@@ -490,7 +490,7 @@ pub fn rate_table(r: &RateResult) -> String {
             let _ = writeln!(
                 s,
                 "  {name:<16} {:>6} {:>8.3} {:>9.1} {:>8} {:>8} {:>10}  {} / {}",
-                if p.cpus.is_empty() { "any" } else { &p.cpus },
+                p.cpus_ran(),
                 w.cpu_s(),
                 w.max_rss_kib as f64 / 1024.0,
                 w.minor_faults,
