@@ -86,14 +86,8 @@ pub struct RawHopArgs {
     pub duration: f64,
     #[arg(long)]
     pub out: PathBuf,
-    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
-    pub fifo: Option<u8>,
-    #[arg(long)]
-    pub pin: Option<String>,
-    #[arg(long)]
-    pub spin: bool,
-    #[arg(long)]
-    pub no_mlock: bool,
+    #[command(flatten)]
+    pub realtime: crate::process_args::ProcessRealtimeArgs,
 }
 
 #[derive(Debug, clap::Args)]
@@ -398,13 +392,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::RawHop(a) => {
-            if let Some(spec) = &a.pin {
-                let cpus = omnifuzz_common::realtime::parse_cpu_list(spec)
-                    .map_err(|e| anyhow::anyhow!("--pin {spec}: {e}"))?;
-                if let Err(e) = omnifuzz_common::realtime::pin_current_thread(&cpus) {
-                    tracing::warn!("raw hop: cannot pin to CPUs {spec} ({e})");
-                }
-            }
+            let rt = a.realtime.setup("raw-hop side")?;
             omnifuzz_common::ipc::check_namespace(&a.namespace)?;
             let stop = omnifuzz_common::signals::Termination::install()?;
             crate::bench::raw_hop::run_side(
@@ -413,15 +401,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                     namespace: a.namespace,
                     rate_hz: a.rate,
                     duration_s: a.duration,
-                    realtime: omnifuzz_common::realtime::RealtimeRequest {
-                        fifo_priority: a.fifo,
-                        lock_memory: !a.no_mlock,
-                    },
-                    wait: if a.spin {
-                        omnifuzz_common::ipc::WaitMode::Spin
-                    } else {
-                        omnifuzz_common::ipc::WaitMode::Event
-                    },
+                    realtime: rt.request,
+                    wait: rt.wait,
                     out: a.out,
                 },
                 &stop,

@@ -341,10 +341,34 @@ fn binary(role: &str) -> anyhow::Result<PathBuf> {
     Ok(p)
 }
 
-fn tail(path: &Path, lines: usize) -> String {
+/// The last `lines` lines of a child's log, without iceoryx2's config-file notice.
+pub(crate) fn tail(path: &Path, lines: usize) -> String {
     let text = std::fs::read_to_string(path).unwrap_or_default();
     let v: Vec<&str> = text.lines().filter(|l| !l.contains("No config file was loaded")).collect();
     v[v.len().saturating_sub(lines)..].join("\n")
+}
+
+/// Prints "N s…" every 10 s of a long wait, so a user sees the run is alive.
+pub(crate) struct Progress {
+    started: Instant,
+    last: u64,
+    indent: &'static str,
+}
+
+impl Progress {
+    pub(crate) fn new(indent: &'static str) -> Progress {
+        Progress { started: Instant::now(), last: 0, indent }
+    }
+
+    pub(crate) fn tick(&mut self) {
+        let secs = self.started.elapsed().as_secs();
+        if secs >= self.last + 10 {
+            self.last = secs;
+            if secs > 0 {
+                eprintln!("{}{secs} s…", self.indent);
+            }
+        }
+    }
 }
 
 fn signal(child: &Child, sig: rustix::process::Signal) {
@@ -521,7 +545,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let mut killed: Vec<&str> = Vec::new();
     let mut faults: Vec<FaultEvent> = Vec::new();
     let mut restarts: std::collections::HashMap<&str, Vec<f64>> = std::collections::HashMap::new();
-    let mut last_progress = 0u64;
+    let mut progress = Progress::new("  ");
     let mut forwarded = false;
     let plant_status = loop {
         if let Some(st) = children[2].1.try_wait()? {
@@ -640,13 +664,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             }
             forwarded = true;
         }
-        let secs = started.elapsed().as_secs();
-        if secs >= last_progress + 10 {
-            last_progress = secs;
-            if secs > 0 {
-                eprintln!("  {secs} s…");
-            }
-        }
+        progress.tick();
         // The launcher is off the loop's path: a coarse poll of its children is enough.
         std::thread::sleep(Duration::from_millis(20));
     };

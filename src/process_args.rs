@@ -24,6 +24,13 @@ pub struct LoopArgs {
     /// Write a JSON report (message counts) here at exit.
     #[arg(long)]
     pub report: Option<PathBuf>,
+    #[command(flatten)]
+    pub realtime: ProcessRealtimeArgs,
+}
+
+/// The real-time arguments of one measured process (a loop process, a raw-hop side).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ProcessRealtimeArgs {
     /// Run the cycle loop under SCHED_FIFO at this priority (1–99). If the OS refuses,
     /// the process says so in its log and report and carries on time-shared.
     #[arg(long, value_name = "PRIO", value_parser = clap::value_parser!(u8).range(1..=99))]
@@ -60,9 +67,16 @@ impl LoopArgs {
         Ok(s)
     }
 
+    /// See [`ProcessRealtimeArgs::setup`].
+    pub fn realtime(&self, role: &str) -> anyhow::Result<Realtime> {
+        self.realtime.setup(role)
+    }
+}
+
+impl ProcessRealtimeArgs {
     /// Pins the process (first thing, so every thread it starts inherits the set) and
     /// returns the rest of the real-time request, applied later, just before the loop.
-    pub fn realtime(&self, role: &str) -> anyhow::Result<Realtime> {
+    pub fn setup(&self, role: &str) -> anyhow::Result<Realtime> {
         use omnifuzz_common::realtime::{RealtimeRequest, parse_cpu_list, pin_current_thread};
         if let Some(spec) = &self.pin {
             let cpus = parse_cpu_list(spec).map_err(|e| anyhow::anyhow!("--pin {spec}: {e}"))?;

@@ -19,7 +19,7 @@ use std::time::Duration;
 
 use anyhow::{Context, bail};
 use hdrhistogram::Histogram;
-use omnifuzz_common::clock::{monotonic_ns, sleep_until};
+use omnifuzz_common::clock::{Ticker, monotonic_ns, sleep_until};
 use omnifuzz_common::ipc::{Loop, WaitMode, has_samples, publish, wait_for_event, wait_until};
 use omnifuzz_common::latency::{self, LatencyStats};
 use omnifuzz_common::messages::{
@@ -359,8 +359,9 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
     // Opened at the first answered cycle: iceoryx2 maps a connection's memory on first
     // use, and that belongs to start-up.
     let mut window: Option<omnifuzz_common::rusage::Window> = None;
-    // Give the first tick a little slack after set-up.
-    let t0 = monotonic_ns() + 2 * period_ns.max(1_000_000);
+    // Give the first tick a little slack after set-up. Realtime ticks are the ticker's
+    // (its index stays `k − start_cycle`); lockstep ignores it.
+    let mut ticker = Ticker::new(monotonic_ns() + 2 * period_ns.max(1_000_000), period_ns);
     let mut ticks = 0u64;
     let mut first_tick = 0u64;
     let mut last_tick = 0u64;
@@ -383,7 +384,7 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
             }
             Ok(())
         };
-        let deadline = t0 + (k - start_cycle) * period_ns;
+        let deadline = ticker.deadline();
         match opt.mode {
             Mode::Realtime => {
                 // Wake on commands until this cycle's is in, then sleep to the tick on
@@ -413,9 +414,16 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
             Mode::Lockstep => {}
         }
         let now = monotonic_ns();
-        if opt.mode == Mode::Realtime {
-            latency::record(&mut h.hops[4], now.saturating_sub(deadline));
-        }
+        // Woken a period or more late (the OS's doing: see `clock::Ticker`), the deadlines
+        // since are gone: `overrun` of them, handled after this tick's log row.
+        let overrun = match opt.mode {
+            Mode::Realtime => {
+                let tick = ticker.complete(now);
+                latency::record(&mut h.hops[4], tick.late_ns);
+                tick.skipped
+            }
+            Mode::Lockstep => 0,
+        };
         drain(&mut pending)?;
         if stop.requested() {
             outcome = Outcome::Stopped;
@@ -484,15 +492,10 @@ pub fn run(opt: PlantOptions, stop: &Termination) -> anyhow::Result<PlantReport>
             }
         }
 
-        // Woken a period or more late (the OS's doing: see `clock::Ticker`): the deadlines
-        // since are gone. The world advances through them on the held command — a
+        // The skipped periods: the world advances through them on the held command — a
         // physical plant would not wait — logged as overrun cycles with no frame, and the
         // next frame is the present. One late wake-up is one late tick, not a burst of
         // ticks that could only miss.
-        let overrun = match opt.mode {
-            Mode::Realtime => now.saturating_sub(deadline) / period_ns.max(1),
-            Mode::Lockstep => 0,
-        };
         overruns += (overrun > 0) as u64;
         let mut ended = None;
         for _ in 0..overrun {

@@ -12,10 +12,11 @@
 //! pinned as the plant and the estimator would be, and collects the receiver's
 //! histogram.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use crate::launcher::tail;
 use anyhow::{Context, bail};
 use omnifuzz_common::clock::{Ticker, monotonic_ns};
 use omnifuzz_common::ipc::{Loop, WaitMode, has_samples, publish, wait_until};
@@ -222,7 +223,7 @@ pub fn measure(o: &HopOptions, stop: &Termination) -> anyhow::Result<HopResult> 
     };
     let limit = Duration::from_secs_f64(o.duration_s) + 2 * ATTACH_TIMEOUT;
     let started = Instant::now();
-    let mut last_progress = 0;
+    let mut progress = crate::launcher::Progress::new("    ");
     let statuses = loop {
         let (s, r) = (sender.try_wait()?, receiver.try_wait()?);
         if let (Some(s), Some(r)) = (s, r) {
@@ -240,22 +241,16 @@ pub fn measure(o: &HopOptions, stop: &Termination) -> anyhow::Result<HopResult> 
             }
             bail!(
                 "the raw hop failed (sender: {}; receiver: {})",
-                tail(&o.out.join("rawhop-sender.log")),
-                tail(&o.out.join("rawhop-receiver.log"))
+                tail(&o.out.join("rawhop-sender.log"), 1),
+                tail(&o.out.join("rawhop-receiver.log"), 1)
             );
         }
-        let secs = started.elapsed().as_secs();
-        if secs >= last_progress + 10 {
-            last_progress = secs;
-            if secs > 0 {
-                eprintln!("    {secs} s…");
-            }
-        }
+        progress.tick();
         // Off the measured path: a coarse poll of the two children is enough.
         std::thread::sleep(Duration::from_millis(20));
     };
     if !statuses.0.success() || !statuses.1.success() {
-        bail!("the raw hop failed: {}", tail(&o.out.join("rawhop-sender.log")));
+        bail!("the raw hop failed: {}", tail(&o.out.join("rawhop-sender.log"), 1));
     }
     let read = |name: &str| -> anyhow::Result<HopReport> {
         let p = o.out.join(format!("rawhop-{name}.json"));
@@ -263,9 +258,4 @@ pub fn measure(o: &HopOptions, stop: &Termination) -> anyhow::Result<HopResult> 
         serde_json::from_str(&text).with_context(|| format!("{} is not a raw-hop report", p.display()))
     };
     Ok(HopResult { sender: read("sender")?, receiver: read("receiver")? })
-}
-
-fn tail(p: &Path) -> String {
-    let t = std::fs::read_to_string(p).unwrap_or_default();
-    t.lines().last().unwrap_or("no output").to_string()
 }

@@ -7,7 +7,7 @@ use std::path::Path;
 use anyhow::Context;
 use plotters::prelude::*;
 
-use super::{FONT_FAMILY, PALETTE, ensure_font};
+use super::{FONT_FAMILY, PALETTE, draw_legend, ensure_font};
 use crate::bench::RateResult;
 
 /// The distributions drawn, in legend order, with their `.hgrm` names.
@@ -78,13 +78,7 @@ pub fn percentiles(dir: &Path, rate: f64) -> anyhow::Result<()> {
             .label(label)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .label_font((FONT_FAMILY, 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperLeft)
-        .draw()?;
+    draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
     root.present().with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }
@@ -144,13 +138,7 @@ pub fn misses(out: &Path, rates: &[RateResult]) -> anyhow::Result<()> {
             .label(label)
             .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
     }
-    chart
-        .configure_series_labels()
-        .label_font((FONT_FAMILY, 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperLeft)
-        .draw()?;
+    draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
     root.present().with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }

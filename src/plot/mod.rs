@@ -128,14 +128,23 @@ pub fn line_chart(
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
         }
     }
+    draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
+    root.present().with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+/// The legend every chart here uses: the series labels in a framed, translucent box.
+pub fn draw_legend<'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, CT>,
+    position: SeriesLabelPosition,
+) -> anyhow::Result<()> {
     chart
         .configure_series_labels()
         .label_font((FONT_FAMILY, 14))
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
+        .position(position)
         .draw()?;
-    root.present().with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }
 
