@@ -1,8 +1,19 @@
-//! Argument definitions of the `omnifuzz` command and their dispatch.
+//! The command line: every argument definition of `omnifuzz` (and of the per-process
+//! shims), and the dispatch from parsed arguments to the library. Arguments become the
+//! library's option types here, once; nothing below this module parses a flag.
 
 use std::path::PathBuf;
 
+use anyhow::bail;
 use clap::{Parser, Subcommand};
+use omnifuzz_common::ipc::WaitMode;
+use omnifuzz_common::mode::{Mode, Role};
+use omnifuzz_common::process::ProcessOptions;
+use omnifuzz_common::realtime::{RealtimeRequest, parse_cpu_list};
+use omnifuzz_plant::process::PlantOptions;
+
+use crate::child::{ChildOptions, RoleOptions};
+use crate::launcher::{Placement, RealtimeOptions, RunOptions};
 
 /// omnifuzz — a hardware-in-the-loop stand-in and timing benchmark for a fuzzy-controlled
 /// omnidirectional robot that dodges a moving obstacle (Asadi et al., "Fuzzy Control of a
@@ -10,10 +21,12 @@ use clap::{Parser, Subcommand};
 #[derive(Debug, Parser)]
 #[command(version, about, long_about = None)]
 pub struct Cli {
+    /// The command.
     #[command(subcommand)]
     pub command: Command,
 }
 
+/// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Inspect, evaluate and plot Mamdani fuzzy systems stored as MATLAB .fis files.
@@ -39,8 +52,12 @@ pub enum Command {
     /// One side of the raw iceoryx2 hop `bench` measures (started by `bench`).
     #[command(hide = true)]
     RawHop(RawHopArgs),
+    /// One loop process, as `omnifuzz run` starts it.
+    #[command(hide = true)]
+    Child(ChildArgs),
 }
 
+/// `omnifuzz bench`.
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
     /// Loop rates to measure, Hz.
@@ -70,29 +87,51 @@ pub struct BenchArgs {
     /// Skip the PNG plots.
     #[arg(long)]
     pub no_plots: bool,
+    /// Real-time settings.
     #[command(flatten)]
     pub realtime: RealtimeArgs,
 }
 
+/// `omnifuzz raw-hop` (hidden).
 #[derive(Debug, clap::Args)]
 pub struct RawHopArgs {
+    /// Which side.
     #[arg(long, value_enum)]
-    pub role: crate::bench::raw_hop::Role,
+    pub side: crate::bench::raw_hop::Side,
+    /// The services' namespace.
     #[arg(long)]
     pub namespace: String,
+    /// Frames per second.
     #[arg(long)]
     pub rate: f64,
+    /// How long, s.
     #[arg(long)]
     pub duration: f64,
+    /// Where the report goes.
     #[arg(long)]
     pub out: PathBuf,
+    /// Real-time settings.
     #[command(flatten)]
-    pub realtime: crate::process_args::ProcessRealtimeArgs,
+    pub realtime: ProcessRealtimeArgs,
 }
 
+/// `omnifuzz child` (hidden): what the launcher starts.
+#[derive(Debug, clap::Args)]
+pub struct ChildArgs {
+    /// plant, estimator or controller.
+    pub role: Role,
+    /// The effective scenario file the launcher wrote.
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// The process's options (JSON, as `ChildOptions` serializes).
+    #[arg(long)]
+    pub options: String,
+}
+
+/// `omnifuzz sim`.
 #[derive(Debug, clap::Args)]
 pub struct SimArgs {
-    /// A scenario name (case-a, case-b, case-c: files under scenarios/) or a TOML path.
+    /// A built-in scenario (case-a, case-b, case-c, soak, bench) or a TOML path.
     #[arg(long, default_value = "case-a")]
     pub scenario: String,
     /// Override the scenario's seed.
@@ -101,7 +140,8 @@ pub struct SimArgs {
     /// Output directory [default: runs/<scenario>].
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Use this angle FIS instead of the scenario's (e.g. fis/angle-paper.fis).
+    /// Use this angle FIS instead of the scenario's: a .fis path, or a built-in system
+    /// (angle, angle-paper, angle-swapped).
     #[arg(long)]
     pub angle_fis: Option<PathBuf>,
     /// Skip the PNG plots.
@@ -109,15 +149,16 @@ pub struct SimArgs {
     pub no_plots: bool,
 }
 
+/// `omnifuzz run`.
 #[derive(Debug, clap::Args)]
 pub struct RunArgs {
-    /// A scenario name (case-a, case-b, case-c) or a TOML path.
+    /// A built-in scenario (case-a, case-b, case-c, soak, bench) or a TOML path.
     #[arg(long, default_value = "case-a")]
     pub scenario: String,
     /// realtime: the plant ticks on absolute deadlines and a late command is a deadline
     /// miss; lockstep: the plant waits for every command (deterministic, equals `sim`).
-    #[arg(long, value_enum, default_value_t = ModeArg::Realtime)]
-    pub mode: ModeArg,
+    #[arg(long, default_value_t = Mode::Realtime)]
+    pub mode: Mode,
     /// Loop rate, Hz [default: the scenario's, 1000].
     #[arg(long)]
     pub rate: Option<f64>,
@@ -158,6 +199,7 @@ pub struct RunArgs {
     /// Soak test: SIGKILL a random process about every SECONDS (needs --supervise).
     #[arg(long, value_name = "SECONDS", requires = "supervise")]
     pub chaos: Option<f64>,
+    /// Real-time settings.
     #[command(flatten)]
     pub realtime: RealtimeArgs,
 }
@@ -184,34 +226,70 @@ pub struct RealtimeArgs {
 }
 
 impl RealtimeArgs {
-    pub fn options(&self) -> anyhow::Result<crate::launcher::RealtimeOptions> {
-        Ok(crate::launcher::RealtimeOptions {
+    /// The launcher's real-time options.
+    pub fn options(&self) -> anyhow::Result<RealtimeOptions> {
+        Ok(RealtimeOptions {
             fifo: self.fifo,
-            pin: match &self.pin {
-                Some(p) => Some(
-                    omnifuzz_common::realtime::parse_cpu_list(p)
-                        .map_err(|e| anyhow::anyhow!("--pin {p}: {e}"))?,
-                ),
-                None => None,
-            },
+            pin: self.pin.as_deref().map(cpu_list).transpose()?,
             spin: self.spin,
             no_mlock: self.no_mlock,
         })
     }
 }
 
+fn cpu_list(spec: &str) -> anyhow::Result<Vec<usize>> {
+    parse_cpu_list(spec).map_err(|e| anyhow::anyhow!("--pin {spec}: {e}"))
+}
+
+/// The real-time arguments of one measured process (a loop process run by hand, a
+/// raw-hop side).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ProcessRealtimeArgs {
+    /// Run the cycle loop under SCHED_FIFO at this priority (1–99). If the OS refuses,
+    /// the process says so in its log and report and carries on time-shared.
+    #[arg(long, value_name = "PRIO", value_parser = clap::value_parser!(u8).range(1..=99))]
+    pub fifo: Option<u8>,
+    /// Do not mlockall (by default all memory is locked and pre-faulted before the loop).
+    #[arg(long)]
+    pub no_mlock: bool,
+    /// Confine the process to these CPUs (a list as `taskset -c` takes it: 1, 0-1, 0,2).
+    #[arg(long, value_name = "CPUS")]
+    pub pin: Option<String>,
+    /// Busy-poll the input queues instead of sleeping on events (needs a CPU of its own).
+    #[arg(long)]
+    pub spin: bool,
+}
+
+impl ProcessRealtimeArgs {
+    /// The request, wait mode and CPUs these arguments ask for.
+    pub fn parts(&self) -> anyhow::Result<(RealtimeRequest, WaitMode, Option<Vec<usize>>)> {
+        Ok((
+            RealtimeRequest { fifo_priority: self.fifo, lock_memory: !self.no_mlock },
+            if self.spin { WaitMode::Spin } else { WaitMode::Event },
+            self.pin.as_deref().map(cpu_list).transpose()?,
+        ))
+    }
+}
+
+/// Where the three processes run.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 pub enum PlacementArg {
+    /// All on one CPU.
     SameCore,
+    /// Left to the OS.
     Spread,
 }
 
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum ModeArg {
-    Realtime,
-    Lockstep,
+impl PlacementArg {
+    fn placement(self, cpu: Option<usize>) -> Placement {
+        match self {
+            PlacementArg::SameCore => Placement::SameCore(cpu),
+            PlacementArg::Spread => Placement::Spread,
+        }
+    }
 }
 
+/// `omnifuzz ekf`.
 #[derive(Debug, Subcommand)]
 pub enum EkfCommand {
     /// Run the estimator on a measurement CSV (t,u,v,valid — as `sim` writes it) with a
@@ -228,6 +306,7 @@ pub enum EkfCommand {
     },
 }
 
+/// `omnifuzz fis`.
 #[derive(Debug, Subcommand)]
 pub enum FisCommand {
     /// Evaluate a FIS on rows read from stdin.
@@ -267,27 +346,17 @@ pub enum FisCommand {
     },
 }
 
-/// Loads a scenario by name or path, with an optional seed override.
-pub fn load_scenario(name: &str, seed: Option<u64>) -> anyhow::Result<omnifuzz_common::scenario::Scenario> {
-    let path = crate::sim::locate(name)?;
-    let mut s = omnifuzz_common::scenario::Scenario::from_file(&path)?;
-    if let Some(seed) = seed {
-        s.seed = seed;
-    }
-    Ok(s)
-}
-
 fn sim(a: SimArgs) -> anyhow::Result<()> {
-    let mut s = load_scenario(&a.scenario, a.seed)?;
-    if let Some(f) = a.angle_fis {
-        s.controller.angle_fis = std::env::current_dir()?.join(f);
+    let mut s = crate::catalog::load_scenario(&a.scenario, a.seed)?;
+    if let Some(f) = &a.angle_fis {
+        s.controller.angle_fis = crate::catalog::fis_arg(f)?;
     }
     let out = a.out.unwrap_or_else(|| PathBuf::from("runs").join(&s.name));
     std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("cannot create {}: {e}", out.display()))?;
     let timeout = s.timeout_s;
     let started = std::time::Instant::now();
     let run = crate::sim::run(&s, |t| {
-        if t > 0.0 && (t as u64) % 10 == 0 {
+        if t > 0.0 && (t.round() as u64) % 10 == 0 {
             eprintln!("  simulated {t:.0} s of at most {timeout:.0} s");
         }
     })?;
@@ -301,17 +370,7 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     } else {
         crate::plot::run::plot_run(&run.scenario, &run.rows, run.outcome, &out)?
     };
-    println!("{}: {}", s.name, summary.outcome.name());
-    match summary.time_to_goal_s {
-        Some(t) => println!("  time to goal      {t:.3} s"),
-        None => println!("  ran for           {:.3} s", summary.duration_s),
-    }
-    println!("  min clearance     {:.3} m (t = {:.2} s)", summary.min_clearance_m, summary.min_clearance_t_s);
-    println!("  path length       {:.3} m", summary.path_length_m);
-    println!(
-        "  EKF position RMSE {:.4} m, mean NIS {:.3}, gated {}",
-        summary.ekf_rmse_m, summary.ekf_nis_mean, summary.ekf_gated
-    );
+    summary.print();
     println!(
         "  cycles            {} ({:.0} cycles/s of wall time)",
         summary.cycles,
@@ -325,53 +384,40 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn run_loop(a: RunArgs) -> anyhow::Result<()> {
+    let realtime = a.realtime.options()?;
+    if a.cpu.is_some() && realtime.pin.is_some() {
+        bail!("--cpu and --pin both choose CPUs: give one (--pin N is --cpu N for all three)");
+    }
+    if a.chaos.is_some_and(|c| !(c > 0.0 && c.is_finite())) {
+        bail!("--chaos must be a positive number of seconds");
+    }
+    let o = RunOptions {
+        mode: a.mode,
+        rate: a.rate,
+        duration: a.duration,
+        out: a.out,
+        seed: a.seed,
+        namespace: a.namespace,
+        plots: !a.no_plots,
+        placement: a.placement.placement(a.cpu),
+        kills: a.kill.as_deref().map(crate::launcher::parse_kills).transpose()?.unwrap_or_default(),
+        supervise: a.supervise,
+        resume: a.resume,
+        chaos_s: a.chaos,
+        realtime,
+        ..RunOptions::new(&a.scenario)
+    };
+    let summary = crate::launcher::run(&o)?;
+    crate::launcher::print_report(&summary);
+    Ok(())
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Sim(a) => sim(a),
-        Command::Run(a) => {
-            if a.duration.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
-                anyhow::bail!("--duration must be a positive number of seconds");
-            }
-            let o = crate::launcher::RunOptions {
-                scenario: a.scenario,
-                mode: match a.mode {
-                    ModeArg::Realtime => omnifuzz_plant::process::Mode::Realtime,
-                    ModeArg::Lockstep => omnifuzz_plant::process::Mode::Lockstep,
-                },
-                rate: a.rate,
-                duration: a.duration,
-                out: a.out,
-                seed: a.seed,
-                namespace: a.namespace,
-                plots: !a.no_plots,
-                supervise: a.supervise,
-                resume: a.resume,
-                chaos_s: match a.chaos {
-                    Some(c) if !(c > 0.0 && c.is_finite()) => {
-                        anyhow::bail!("--chaos must be a positive number of seconds")
-                    }
-                    c => c,
-                },
-                kills: match &a.kill {
-                    Some(k) => crate::launcher::parse_kills(k)?,
-                    None => Vec::new(),
-                },
-                placement: match a.placement {
-                    PlacementArg::SameCore => crate::launcher::Placement::SameCore(a.cpu),
-                    PlacementArg::Spread => crate::launcher::Placement::Spread,
-                },
-                realtime: a.realtime.options()?,
-            };
-            if a.cpu.is_some() && o.realtime.pin.is_some() {
-                anyhow::bail!(
-                    "--cpu and --pin both choose CPUs: give one (--pin N is --cpu N for all three)"
-                );
-            }
-            let summary = crate::launcher::run(&o)?;
-            crate::launcher::print_report(&summary);
-            Ok(())
-        }
+        Command::Run(a) => run_loop(a),
         Command::Bench(a) => {
             let o = crate::bench::BenchOptions {
                 rates: a.rates,
@@ -379,10 +425,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 out: a.out,
                 scenario: a.scenario,
                 seed: a.seed,
-                placement: match a.placement {
-                    PlacementArg::SameCore => crate::launcher::Placement::SameCore(None),
-                    PlacementArg::Spread => crate::launcher::Placement::Spread,
-                },
+                placement: a.placement.placement(None),
                 realtime: a.realtime.options()?,
                 phases: a.phases,
                 namespace: a.namespace,
@@ -392,25 +435,31 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::RawHop(a) => {
-            let rt = a.realtime.setup("raw-hop side")?;
+            let (realtime, wait, pin) = a.realtime.parts()?;
+            if let Some(cpus) = &pin
+                && let Err(e) = omnifuzz_common::realtime::pin_current_thread(cpus)
+            {
+                tracing::warn!("the raw-hop side cannot be pinned ({e}); it runs where the OS puts it");
+            }
             omnifuzz_common::ipc::check_namespace(&a.namespace)?;
             let stop = omnifuzz_common::signals::Termination::install()?;
             crate::bench::raw_hop::run_side(
                 &crate::bench::raw_hop::SideOptions {
-                    role: a.role,
+                    side: a.side,
                     namespace: a.namespace,
                     rate_hz: a.rate,
                     duration_s: a.duration,
-                    realtime: rt.request,
-                    wait: rt.wait,
+                    realtime,
+                    wait,
                     out: a.out,
                 },
                 &stop,
             )?;
             Ok(())
         }
+        Command::Child(a) => crate::child::run_from_launcher(a.role, &a.scenario, &a.options),
         Command::Ekf(EkfCommand::Replay { scenario, measurements, out }) => {
-            let s = load_scenario(&scenario, None)?;
+            let s = crate::catalog::load_scenario(&scenario, None)?;
             let rows = match out {
                 Some(p) => {
                     let f = std::fs::File::create(&p)
@@ -423,9 +472,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Fis(FisCommand::Eval { file }) => {
-            let stdin = std::io::stdin();
-            let stdout = std::io::stdout();
-            crate::fis_cmd::eval(&file, stdin.lock(), stdout.lock())
+            crate::fis_cmd::eval(&file, std::io::stdin().lock(), std::io::stdout().lock())
         }
         Command::Fis(FisCommand::Show { file }) => {
             let fis = crate::fis_cmd::load(&file)?;
@@ -445,6 +492,109 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 println!("{}", p.display());
             }
             Ok(())
+        }
+    }
+}
+
+/// One loop process run by hand (`omnifuzz-plant`, `omnifuzz-estimator`,
+/// `omnifuzz-controller`): until the plant ends the run, or SIGINT/SIGTERM.
+#[derive(Debug, Parser)]
+#[command(version)]
+pub struct ShimArgs {
+    /// A built-in scenario (case-a, …) or a TOML path; all three processes must get the
+    /// same one.
+    #[arg(long)]
+    pub scenario: String,
+    /// Prefix of every iceoryx2 service name: loops in different namespaces are
+    /// independent.
+    #[arg(long)]
+    pub namespace: String,
+    /// Override the scenario's seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Override the scenario's loop rate, Hz.
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// realtime or lockstep (the plant clocks the loop; the others adapt their
+    /// degraded modes to it).
+    #[arg(long, default_value_t = Mode::Realtime)]
+    pub mode: Mode,
+    /// Write a JSON report (message counts, what the OS granted) here at exit [default:
+    /// timing.json in --out for the plant, none for the others].
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// Plant: directory for the logs (created if missing).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Plant: stop after this many simulated seconds.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Plant: continue the log in --out (a restart after a crash) with a new epoch.
+    #[arg(long = "continue")]
+    pub continue_log: bool,
+    /// Plant: with --continue, start from the last logged robot state.
+    #[arg(long, requires = "continue_log")]
+    pub resume: bool,
+    /// Plant: seconds to wait for the estimator and controller to attach.
+    #[arg(long, default_value_t = 20.0)]
+    pub connect_timeout: f64,
+    /// Real-time settings.
+    #[command(flatten)]
+    pub realtime: ProcessRealtimeArgs,
+}
+
+impl ShimArgs {
+    /// The scenario (overrides applied) and the options of `role`.
+    pub fn resolve(&self, role: Role) -> anyhow::Result<(omnifuzz_common::scenario::Scenario, ChildOptions)> {
+        let mut s = crate::catalog::load_scenario(&self.scenario, self.seed)?;
+        if let Some(r) = self.rate {
+            if !(1.0..=100_000.0).contains(&r) {
+                bail!("--rate {r}: must be between 1 and 100000 Hz");
+            }
+            s.rate_hz = r;
+        }
+        omnifuzz_common::ipc::check_namespace(&self.namespace)?;
+        if self.duration.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
+            bail!("--duration must be a positive number of seconds");
+        }
+        if !(self.connect_timeout >= 0.0 && self.connect_timeout.is_finite()) {
+            bail!("--connect-timeout must be a non-negative number of seconds");
+        }
+        let plant_only = self.out.is_some() || self.duration.is_some() || self.continue_log;
+        if role != Role::Plant && plant_only {
+            bail!("--out, --duration and --continue are the plant's");
+        }
+        let (realtime, wait, pin) = self.realtime.parts()?;
+        let process =
+            ProcessOptions { namespace: self.namespace.clone(), mode: self.mode, realtime, wait, pin };
+        let (report, role) = match role {
+            Role::Plant => {
+                let Some(out) = self.out.clone() else { bail!("the plant needs --out DIR for its logs") };
+                let p = PlantOptions {
+                    duration_s: self.duration,
+                    connect_timeout_s: self.connect_timeout,
+                    continue_log: self.continue_log,
+                    resume: self.resume,
+                    ..PlantOptions::new(out.clone())
+                };
+                (Some(self.report.clone().unwrap_or_else(|| out.join("timing.json"))), RoleOptions::Plant(p))
+            }
+            Role::Estimator => (self.report.clone(), RoleOptions::Estimator),
+            Role::Controller => (self.report.clone(), RoleOptions::Controller),
+        };
+        Ok((s, ChildOptions { process, report, role }))
+    }
+}
+
+/// The `main` of the three per-process binaries.
+pub fn shim_main(role: Role) -> std::process::ExitCode {
+    crate::init_tracing();
+    let args = ShimArgs::parse();
+    match args.resolve(role).and_then(|(s, o)| crate::child::run_role(&s, &o)) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("omnifuzz-{role}: error: {e:#}");
+            std::process::ExitCode::FAILURE
         }
     }
 }

@@ -1,17 +1,38 @@
-//! The `omnifuzz` launcher: command-line front end over the workspace's libraries.
+//! The `omnifuzz` command: the launcher and tools over the workspace's libraries.
 //!
-//! Each subcommand lives in a module of its own; `main` only parses arguments and reports
-//! errors, so everything here is callable (and tested) in-process.
+//! Each subcommand lives in a module of its own and `main` only parses arguments and
+//! reports errors, so everything here is callable (and tested) in-process:
+//!
+//! * [`sim`] — the loop in one process (the three nodes, on simulated time);
+//! * [`launcher`] — `omnifuzz run`: the three processes over iceoryx2, supervised, and
+//!   [`child`], what each of them runs;
+//! * [`bench`] — the timing benchmark;
+//! * [`catalog`] — the built-in scenarios; [`summary`] and [`output`] — what a run
+//!   writes; [`plot`] — its figures; [`replay`], [`fis_cmd`] — the EKF and FIS tools;
+//! * [`cli`] — every argument definition, and the dispatch.
+//!
+//! ```
+//! // The paper's case A, in one process, from the built-in scenario:
+//! let s = omnifuzz::catalog::load_scenario("case-a", None)?;
+//! let summary = omnifuzz::sim::run(&s, |_| {})?.summary();
+//! assert!(summary.min_clearance_m > 0.0);
+//! # Ok::<(), anyhow::Error>(())
+//! ```
+
+#![forbid(unsafe_code)]
 
 pub mod bench;
+pub mod catalog;
+pub mod child;
 pub mod cli;
 pub mod fis_cmd;
 pub mod launcher;
 pub mod output;
 pub mod plot;
-pub mod process_args;
+pub mod progress;
 pub mod replay;
 pub mod sim;
+pub mod summary;
 
 /// Logs go to stderr, filtered by `RUST_LOG` (default `info`), so stdout stays machine
 /// readable for commands like `fis eval`.

@@ -5,8 +5,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 use omnifuzz_common::clock::monotonic_ns;
-use omnifuzz_common::ipc::{Loop, leftovers, publish, wait_for_event};
-use omnifuzz_common::messages::{FRAME_END_OF_RUN, FRAME_MEASUREMENT_VALID, SensorFrame};
+use omnifuzz_common::ipc::{Loop, WaitMode, leftovers, wait};
+use omnifuzz_common::messages::{FrameFlags, SensorFrame};
+use omnifuzz_common::mode::Role;
+use omnifuzz_common::record::{ControllerMode, PlantMode};
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("omnifuzz-loop-{}-{name}", std::process::id()));
@@ -102,7 +104,7 @@ fn lockstep_reproduces_sim_byte_for_byte_three_loops_side_by_side() {
     for h in handles {
         let (case, ns, out, o) = h.join().unwrap();
         assert!(o.status.success(), "{case}: {}", String::from_utf8_lossy(&o.stderr));
-        let s = omnifuzz::cli::load_scenario(&scenario(case), None).unwrap();
+        let s = omnifuzz::catalog::load_scenario(&scenario(case), None).unwrap();
         let sim = omnifuzz::sim::run(&s, |_| {}).unwrap();
         let sim_csv = out.join("sim-trajectory.csv");
         omnifuzz::output::write_trajectory(&sim.rows, &sim_csv).unwrap();
@@ -172,17 +174,15 @@ fn the_estimator_counts_and_ignores_bad_frames_from_a_rogue_publisher() {
     );
     {
         let lp = Loop::open(&ns, "rogue").unwrap();
-        let frames = lp.sensor_publisher().unwrap();
-        let frame_event = lp.sensor_notifier().unwrap();
-        let estimates = lp.estimate_subscriber().unwrap();
-        let estimate_event = lp.estimate_listener().unwrap();
+        let frames = lp.sensor.outbox().unwrap();
+        let estimates = lp.estimate.inbox().unwrap();
         let since = monotonic_ns();
-        while lp.sensor_subscribers() < 1 {
+        while lp.sensor.subscribers() < 1 {
             assert!(monotonic_ns() - since < 20_000_000_000, "estimator never attached");
             std::thread::sleep(std::time::Duration::from_millis(5));
         }
         let good = |cycle: u64, epoch: u64| SensorFrame {
-            flags: FRAME_MEASUREMENT_VALID,
+            flags: FrameFlags::MEASUREMENT_VALID,
             epoch,
             cycle,
             robot: [6.0, 10.0, 0.0, 0.0, 0.0, 0.0],
@@ -205,15 +205,14 @@ fn the_estimator_counts_and_ignores_bad_frames_from_a_rogue_publisher() {
         ];
         let mut answers = Vec::new();
         for f in sent {
-            publish(&frames, f).unwrap();
-            frame_event.notify().unwrap();
+            frames.send(f).unwrap();
             // Give each frame its chance to be answered before the next, so a wrongly
             // accepted one would show up as an extra estimate.
             let deadline = monotonic_ns() + 300_000_000;
             while monotonic_ns() < deadline {
-                wait_for_event(&estimate_event, deadline).unwrap();
+                wait(WaitMode::Event, &[&estimates], deadline).unwrap();
                 while let Some(e) = estimates.receive().unwrap() {
-                    answers.push((e.epoch, e.cycle));
+                    answers.push((e.message.epoch, e.message.cycle));
                 }
                 if answers.len() >= 2 || (answers.len() == 1 && f.cycle == 0) {
                     break;
@@ -221,9 +220,8 @@ fn the_estimator_counts_and_ignores_bad_frames_from_a_rogue_publisher() {
             }
         }
         assert_eq!(answers, vec![(100, 0), (100, 1)], "only the two good frames may be answered");
-        let end = SensorFrame { flags: FRAME_END_OF_RUN, epoch: 100, cycle: 2, ..Default::default() };
-        publish(&frames, end).unwrap();
-        frame_event.notify().unwrap();
+        let end = SensorFrame { flags: FrameFlags::END_OF_RUN, epoch: 100, cycle: 2, ..Default::default() };
+        frames.send(end).unwrap();
         let status = est.0.wait().unwrap();
         assert!(status.success());
     }
@@ -293,19 +291,20 @@ fn a_killed_controller_makes_the_plant_hold_then_brake_to_rest() {
     // The log is complete: every cycle the plant ran, once, in order.
     assert!(rows.iter().enumerate().all(|(i, r)| r.cycle == i as u64));
     // The ticks: without the periods skipped after a late wake-up of the OS.
-    let rows: Vec<_> =
-        rows.into_iter().filter(|r| r.plant_mode != omnifuzz_common::record::PLANT_OVERRUN).collect();
+    let rows: Vec<_> = rows.into_iter().filter(|r| r.plant_mode != PlantMode::Overrun).collect();
     let hold = 5;
     // After the kill: `hold` held cycles, then the safe stop until the end. (A stall of
     // the VM can cause a short safe stop earlier; the one after the kill never ends.)
-    let first_stop =
-        rows.iter().rposition(|r| r.plant_mode != omnifuzz_common::record::PLANT_SAFE_STOP).unwrap() + 1;
+    let first_stop = rows.iter().rposition(|r| r.plant_mode != PlantMode::SafeStop).unwrap() + 1;
     assert!(first_stop < rows.len() - 1000, "the safe stop must last from the kill to the end");
     assert!(
-        rows[first_stop - hold..first_stop].iter().all(|r| r.missed && r.plant_mode == 1),
+        rows[first_stop - hold..first_stop].iter().all(|r| r.missed && r.plant_mode == PlantMode::Holding),
         "hold before braking"
     );
-    assert!(rows[first_stop..].iter().all(|r| r.missed && r.plant_mode == 2), "no command after the kill");
+    assert!(
+        rows[first_stop..].iter().all(|r| r.missed && r.plant_mode == PlantMode::SafeStop),
+        "no command after the kill"
+    );
     let last = rows.last().unwrap();
     assert!(last.robot.speed() < 1e-3, "the robot must come to rest: {:?}", last.robot);
     assert!(rows.iter().all(|r| r.clearance > 0.0), "no collision");
@@ -318,7 +317,6 @@ fn a_killed_controller_makes_the_plant_hold_then_brake_to_rest() {
 
 #[test]
 fn a_killed_estimator_makes_the_controller_coast_then_stop() {
-    use omnifuzz_common::record::{CONTROLLER_COASTING, CONTROLLER_NORMAL, CONTROLLER_STOPPING};
     let ns = namespace("kill-est");
     let out = tmp("kill-est");
     let o = run_loop("case-a", "realtime", &ns, &out, &["--duration", "6", "--kill", "estimator@2.5"]);
@@ -327,19 +325,19 @@ fn a_killed_estimator_makes_the_controller_coast_then_stop() {
     assert!(rows.iter().enumerate().all(|(i, r)| r.cycle == i as u64), "the log is complete");
     // After the kill: coasting for stop_after_s = 1 s, then stopping to the end. (Under
     // load a stalled estimator can cause a short coast earlier; that one ends in normal.)
-    let answered: Vec<u8> = rows
+    let answered: Vec<ControllerMode> = rows
         .iter()
-        .filter(|r| !r.missed && r.plant_mode != omnifuzz_common::record::PLANT_OVERRUN)
+        .filter(|r| !r.missed && r.plant_mode != PlantMode::Overrun)
         .map(|r| r.controller_mode)
         .collect();
-    let first_stop = answered.iter().position(|&m| m == CONTROLLER_STOPPING).expect("never stopped");
+    let first_stop = answered.iter().position(|&m| m == ControllerMode::Stopping).expect("never stopped");
     let first_coast =
-        answered[..first_stop].iter().rposition(|&m| m != CONTROLLER_COASTING).map_or(0, |i| i + 1);
+        answered[..first_stop].iter().rposition(|&m| m != ControllerMode::Coasting).map_or(0, |i| i + 1);
     assert!(
-        first_coast > 0 && answered[first_coast - 1] == CONTROLLER_NORMAL,
+        first_coast > 0 && answered[first_coast - 1] == ControllerMode::Normal,
         "normal before the final coast"
     );
-    assert!(answered[first_stop..].iter().all(|&m| m == CONTROLLER_STOPPING));
+    assert!(answered[first_stop..].iter().all(|&m| m == ControllerMode::Stopping));
     let coasting = first_stop - first_coast;
     assert!((900..=1100).contains(&coasting), "coasted {coasting} cycles, want ~1000 (1 s at 1 kHz)");
     let last = rows.last().unwrap();
@@ -405,7 +403,7 @@ fn a_second_plant_in_the_same_namespace_is_refused() {
     {
         let lp = Loop::open(&ns, "probe").unwrap();
         let since = monotonic_ns();
-        while !lp.role_claimed("plant") {
+        while !lp.role_claimed(Role::Plant) {
             assert!(monotonic_ns() - since < 20_000_000_000, "the first plant never claimed its role");
             std::thread::sleep(std::time::Duration::from_millis(10));
         }

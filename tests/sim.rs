@@ -4,8 +4,9 @@
 
 use std::path::{Path, PathBuf};
 
-use omnifuzz::cli::load_scenario;
-use omnifuzz::sim::{Outcome, run};
+use omnifuzz::catalog::load_scenario;
+use omnifuzz::sim::run;
+use omnifuzz_common::record::Outcome;
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("omnifuzz-sim-{}-{name}", std::process::id()));
@@ -79,9 +80,9 @@ fn replaying_the_written_measurements_reproduces_the_estimates() {
         let f: Vec<&str> = line.split(',').collect();
         let x: f64 = f[1].parse().unwrap();
         let y: f64 = f[2].parse().unwrap();
-        assert_eq!(x.to_bits(), rec.estimate[0].to_bits());
-        assert_eq!(y.to_bits(), rec.estimate[1].to_bits());
-        assert_eq!(f[22], omnifuzz_common::record::STATUS_NAMES[rec.est_status as usize]);
+        assert_eq!(x.to_bits(), rec.estimate.x.to_bits());
+        assert_eq!(y.to_bits(), rec.estimate.y.to_bits());
+        assert_eq!(f[22], rec.est_status.name());
     }
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -1,20 +1,38 @@
-//! The loop's iceoryx2 services: names, limits, and an event-driven wait with a
-//! nanosecond deadline.
+//! The loop's iceoryx2 services: names, limits, typed ports, the role claims, and an
+//! event-driven wait with a nanosecond deadline.
 //!
 //! Every service name starts with the loop's namespace, so several loops (and tests) run
-//! side by side: `<ns>/sensor`, `<ns>/estimate`, `<ns>/command` carry the messages of
-//! [`crate::messages`] (publish–subscribe), and `<ns>/sensor.event`, `<ns>/estimate.event`,
-//! `<ns>/command.event` wake the receiver of each hop (event services).
+//! side by side. Each message type has one [`Topic`]: a publish–subscribe service
+//! (`<ns>/sensor`, `<ns>/estimate`, `<ns>/command`) and the event service that wakes its
+//! receiver (`<ns>/sensor.event`, …). A process gets its ports as an [`Outbox`] (publish,
+//! then notify: the only way to send, so no sender forgets the wake-up) or an [`Inbox`]
+//! (receive with the sender's id, and the listener to sleep on).
+//!
+//! Each process first claims its [`Role`] ([`Loop::claim`]): a single-publisher claim
+//! service, `<ns>/<role>.claim`, whose one sample is the id of the role's data publisher.
+//! A second plant is refused; and receivers learn from the claim which publisher is the
+//! real plant ([`ClaimWatch`]), so a forged frame from any other publisher can be told
+//! apart.
 //!
 //! Waiting: `WaitSet` timeouts go through epoll and are rounded up to whole milliseconds,
 //! and a listener's own timed wait uses a socket receive timeout (jiffies). Neither can
-//! hold a sub-millisecond deadline, so [`wait_for_event`] polls the listener's file
-//! descriptor with `ppoll`, whose timeout is a high-resolution timer.
+//! hold a sub-millisecond deadline, so [`wait`] polls the listeners' file descriptors with
+//! `ppoll`, whose timeout is a high-resolution timer.
 //!
-//! ```no_run
-//! use omnifuzz_common::ipc::Loop;
-//! let lp = Loop::open("demo", "estimator").unwrap();
-//! let sensor = lp.sensor_subscriber().unwrap();
+//! ```
+//! use omnifuzz_common::ipc::{Loop, WaitMode, wait};
+//! use omnifuzz_common::messages::SensorFrame;
+//! use omnifuzz_common::mode::Role;
+//! let lp = Loop::open(&format!("doc-ipc-{}", std::process::id()), "demo")?;
+//! let frames = lp.sensor.outbox()?;
+//! let inbox = lp.sensor.inbox()?;
+//! let claim = lp.claim(Role::Plant, frames.id())?;
+//! frames.send(SensorFrame { cycle: 7, ..Default::default() })?;
+//! assert!(wait(WaitMode::Event, &[&inbox], u64::MAX)?);
+//! let got = inbox.receive()?.expect("the frame just sent");
+//! assert_eq!((got.message.cycle, got.origin), (7, frames.id()));
+//! # drop((claim, inbox, frames, lp));
+//! # Ok::<(), omnifuzz_common::ipc::IpcError>(())
 //! ```
 
 use iceoryx2::port::listener::Listener;
@@ -22,10 +40,18 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::event::EventOpenError;
+use iceoryx2::service::builder::event::EventOpenOrCreateError;
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
 use iceoryx2::service::port_factory::{event as ev, publish_subscribe as ps};
 
-use crate::messages::{ObstacleEstimate, SensorFrame, WheelCommand};
+use crate::intake::Origin;
+use crate::messages::{LoopMessage, ObstacleEstimate, SensorFrame, VERSION, WheelCommand};
+use crate::mode::Role;
 
+/// The iceoryx2 service flavour of the loop (inter-process, shared memory).
 pub type Service = ipc::Service;
 
 /// How many unread messages a subscriber keeps. A receiver that falls this far behind
@@ -33,53 +59,86 @@ pub type Service = ipc::Service;
 /// has more than one waiting.
 pub const SUBSCRIBER_BUFFER: usize = 64;
 
-/// Why the loop's services could not be set up.
+/// Publishers a data service admits: the role's own, and one more, so that a foreign or
+/// forged one (a test, a tool, a hostile process) reaches the receivers and is shown to be
+/// ignored rather than silently locked out.
+pub const MAX_PUBLISHERS: usize = 2;
+
+/// Why the loop's services could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum IpcError {
+    /// The namespace cannot prefix a service name.
     #[error("invalid namespace '{0}': use letters, digits, '-', '_' (at most 64)")]
     Namespace(String),
-    #[error("iceoryx2: {0}")]
-    Iceoryx(String),
+    /// A service exists with another payload type or settings.
     #[error(
         "service '{service}' exists with another message layout or settings ({detail}): \
          the processes of one loop must be built from the same omnifuzz version (layout v{version})"
     )]
-    Mismatch { service: String, detail: String, version: u32 },
+    Mismatch {
+        /// The service.
+        service: String,
+        /// iceoryx2's reason.
+        detail: String,
+        /// This build's layout version.
+        version: u32,
+    },
+    /// Another process holds the role.
     #[error("another {role} is already running in namespace '{namespace}': one loop has one {role}")]
-    RoleTaken { role: String, namespace: String },
+    RoleTaken {
+        /// The role.
+        role: Role,
+        /// The namespace.
+        namespace: String,
+    },
+    /// iceoryx2 refused an operation.
+    #[error("iceoryx2: {what}: {detail}")]
+    Iceoryx {
+        /// What was being done ("node", "service x/sensor", "send").
+        what: String,
+        /// iceoryx2's error.
+        detail: String,
+    },
+    /// Waiting on the listeners failed.
+    #[error("poll: {0}")]
+    Poll(rustix::io::Errno),
 }
 
-/// Proof that this process is the only one of its role in the namespace; held for the
-/// process's life (the OS releases it if the process dies, and the next start cleans it).
-pub struct RoleClaim {
-    _publisher: Publisher<Service, u64, ()>,
-    _service: ps::PortFactory<Service, u64, ()>,
+fn ice<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> IpcError {
+    let what = what.into();
+    move |e| IpcError::Iceoryx { what, detail: format!("{e:?}") }
 }
 
-fn ice<E: std::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> IpcError {
-    move |e| IpcError::Iceoryx(format!("{what}: {e:?}"))
-}
-
-/// An opening error, made explicit when it is a layout or settings mismatch (a binary of
-/// another version on the same namespace).
-fn mismatch(service: &str, detail: String) -> IpcError {
-    if detail.contains("Incompatible") || detail.contains("DoesNotSupport") {
-        IpcError::Mismatch { service: service.to_string(), detail, version: crate::messages::VERSION }
-    } else {
-        IpcError::Iceoryx(format!("service {service}: {detail}"))
+fn pubsub_error(service: &str, e: PublishSubscribeOpenOrCreateError) -> IpcError {
+    use PublishSubscribeOpenError as O;
+    match e {
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+            o @ (O::IncompatibleTypes
+            | O::IncompatibleMessagingPattern
+            | O::IncompatibleAttributes
+            | O::IncompatibleOverflowBehavior
+            | O::DoesNotSupportRequestedMinBufferSize
+            | O::DoesNotSupportRequestedMinHistorySize
+            | O::DoesNotSupportRequestedMinSubscriberBorrowedSamples
+            | O::DoesNotSupportRequestedAmountOfPublishers
+            | O::DoesNotSupportRequestedAmountOfSubscribers
+            | O::VersionMismatch),
+        ) => IpcError::Mismatch { service: service.to_string(), detail: format!("{o:?}"), version: VERSION },
+        other => ice(format!("service {service}"))(other),
     }
 }
 
-/// One process's view of a loop: its node and the services of the namespace.
-pub struct Loop {
-    pub namespace: String,
-    pub node: Node<Service>,
-    sensor: ps::PortFactory<Service, SensorFrame, ()>,
-    estimate: ps::PortFactory<Service, ObstacleEstimate, ()>,
-    command: ps::PortFactory<Service, WheelCommand, ()>,
-    sensor_ev: ev::PortFactory<Service>,
-    estimate_ev: ev::PortFactory<Service>,
-    command_ev: ev::PortFactory<Service>,
+fn event_error(service: &str, e: EventOpenOrCreateError) -> IpcError {
+    use EventOpenError as O;
+    match e {
+        EventOpenOrCreateError::EventOpenError(
+            o @ (O::IncompatibleMessagingPattern
+            | O::IncompatibleAttributes
+            | O::DoesNotSupportRequestedAmountOfNotifiers
+            | O::DoesNotSupportRequestedAmountOfListeners),
+        ) => IpcError::Mismatch { service: service.to_string(), detail: format!("{o:?}"), version: VERSION },
+        other => ice(format!("service {service}"))(other),
+    }
 }
 
 /// Checks a namespace for use as a service-name prefix.
@@ -90,137 +149,287 @@ pub fn check_namespace(ns: &str) -> Result<(), IpcError> {
     if ok { Ok(()) } else { Err(IpcError::Namespace(ns.to_string())) }
 }
 
+fn service_name(name: &str) -> Result<ServiceName, IpcError> {
+    name.try_into().map_err(ice(format!("service name {name}")))
+}
+
+/// One message type's services: its publish–subscribe stream and its wake-up event.
+pub struct Topic<T: LoopMessage + ZeroCopySend> {
+    name: String,
+    data: ps::PortFactory<Service, T, ()>,
+    event: ev::PortFactory<Service>,
+}
+
+impl<T: LoopMessage + ZeroCopySend> Topic<T> {
+    fn open(node: &Node<Service>, namespace: &str, suffix: &str) -> Result<Topic<T>, IpcError> {
+        let name = format!("{namespace}/{suffix}");
+        let data = node
+            .service_builder(&service_name(&name)?)
+            .publish_subscribe::<T>()
+            .max_publishers(MAX_PUBLISHERS)
+            .max_subscribers(4)
+            .history_size(0)
+            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| pubsub_error(&name, e))?;
+        let event_name = format!("{name}.event");
+        let event = node
+            .service_builder(&service_name(&event_name)?)
+            .event()
+            .max_notifiers(4)
+            .max_listeners(4)
+            .open_or_create()
+            .map_err(|e| event_error(&event_name, e))?;
+        Ok(Topic { name, data, event })
+    }
+
+    /// A sending port.
+    pub fn outbox(&self) -> Result<Outbox<T>, IpcError> {
+        Ok(Outbox {
+            publisher: self
+                .data
+                .publisher_builder()
+                .create()
+                .map_err(ice(format!("{} publisher", self.name)))?,
+            notifier: self
+                .event
+                .notifier_builder()
+                .create()
+                .map_err(ice(format!("{} notifier", self.name)))?,
+        })
+    }
+
+    /// A receiving port.
+    pub fn inbox(&self) -> Result<Inbox<T>, IpcError> {
+        Ok(Inbox {
+            subscriber: self
+                .data
+                .subscriber_builder()
+                .create()
+                .map_err(ice(format!("{} subscriber", self.name)))?,
+            listener: self
+                .event
+                .listener_builder()
+                .create()
+                .map_err(ice(format!("{} listener", self.name)))?,
+        })
+    }
+
+    /// Publishers attached now.
+    pub fn publishers(&self) -> usize {
+        self.data.dynamic_config().number_of_publishers()
+    }
+
+    /// Subscribers attached now.
+    pub fn subscribers(&self) -> usize {
+        self.data.dynamic_config().number_of_subscribers()
+    }
+
+    /// Listeners attached to the wake-up event now.
+    pub fn listeners(&self) -> usize {
+        self.event.dynamic_config().number_of_listeners()
+    }
+}
+
+/// A sending port: a message is stamped, published zero-copy, then its receivers are
+/// notified — in that order, always (a receiver woken by the event finds the message).
+pub struct Outbox<T: LoopMessage + ZeroCopySend> {
+    publisher: Publisher<Service, T, ()>,
+    notifier: Notifier<Service>,
+}
+
+impl<T: LoopMessage + ZeroCopySend> Outbox<T> {
+    /// Stamps `message` with CLOCK_MONOTONIC (its `LoopMessage::stamp` field), publishes
+    /// it and notifies.
+    pub fn send(&self, mut message: T) -> Result<(), IpcError> {
+        message.stamp(crate::clock::monotonic_ns());
+        self.send_as_is(message)
+    }
+
+    /// Publishes and notifies without touching the stamp (a test forging a message).
+    pub fn send_as_is(&self, message: T) -> Result<(), IpcError> {
+        let sample = self.publisher.loan_uninit().map_err(ice("loan"))?;
+        sample.write_payload(message).send().map_err(ice("send"))?;
+        self.notifier.notify().map_err(ice("notify"))?;
+        Ok(())
+    }
+
+    /// This publisher's system-wide id: what its samples carry as their origin.
+    pub fn id(&self) -> Origin {
+        Origin(self.publisher.id().value())
+    }
+}
+
+/// One received message and the publisher it came from.
+#[derive(Debug, Clone, Copy)]
+pub struct Delivery<T> {
+    /// The message, copied out of shared memory.
+    pub message: T,
+    /// Its publisher's id.
+    pub origin: Origin,
+}
+
+/// A receiving port.
+pub struct Inbox<T: LoopMessage + ZeroCopySend> {
+    subscriber: Subscriber<Service, T, ()>,
+    listener: Listener<Service>,
+}
+
+impl<T: LoopMessage + ZeroCopySend> Inbox<T> {
+    /// The oldest unread message, if any.
+    pub fn receive(&self) -> Result<Option<Delivery<T>>, IpcError> {
+        Ok(self
+            .subscriber
+            .receive()
+            .map_err(ice("receive"))?
+            .map(|s| Delivery { message: *s, origin: Origin(s.header().publisher_id().value()) }))
+    }
+}
+
+/// Something a process can sleep on: a listener, and a cheap test for pending input.
+pub trait Wakeable {
+    /// The event listener that wakes it.
+    fn listener(&self) -> &Listener<Service>;
+    /// Whether input is waiting (a lost connection counts as "look").
+    fn ready(&self) -> bool;
+}
+
+impl<T: LoopMessage + ZeroCopySend> Wakeable for Inbox<T> {
+    fn listener(&self) -> &Listener<Service> {
+        &self.listener
+    }
+    fn ready(&self) -> bool {
+        self.subscriber.has_samples().unwrap_or(true)
+    }
+}
+
+/// The claim service's payload: the id of the claiming process's data publisher.
+type ClaimRecord = u128;
+
+/// Proof that this process is the only one of its role in the namespace; held for the
+/// process's life (the OS releases it if the process dies, and the next start cleans it).
+pub struct RoleClaim {
+    _publisher: Publisher<Service, ClaimRecord, ()>,
+    _service: ps::PortFactory<Service, ClaimRecord, ()>,
+}
+
+/// Follows who holds a role's claim: the publisher id its data comes from.
+pub struct ClaimWatch {
+    subscriber: Subscriber<Service, ClaimRecord, ()>,
+    _service: ps::PortFactory<Service, ClaimRecord, ()>,
+}
+
+impl ClaimWatch {
+    /// A new owner to believe, if a message from `origin` is not from the one `believed`
+    /// and the claim has changed since (a restarted role); `None` means "no change": the
+    /// message is either the believed owner's or a stranger's.
+    pub fn changed_owner(
+        &self,
+        believed: Option<Origin>,
+        origin: Origin,
+    ) -> Result<Option<Origin>, IpcError> {
+        if believed == Some(origin) {
+            return Ok(None);
+        }
+        self.latest()
+    }
+
+    /// The newest claim published since the last call (a restarted role's new id), if any.
+    pub fn latest(&self) -> Result<Option<Origin>, IpcError> {
+        let mut newest = None;
+        while let Some(s) = self.subscriber.receive().map_err(ice("claim receive"))? {
+            newest = Some(Origin(*s));
+        }
+        Ok(newest)
+    }
+}
+
+/// One process's view of a loop: its node and the three topics of the namespace.
+pub struct Loop {
+    /// The namespace every service name starts with.
+    pub namespace: String,
+    node: Node<Service>,
+    /// Plant → estimator and controller.
+    pub sensor: Topic<SensorFrame>,
+    /// Estimator → controller.
+    pub estimate: Topic<ObstacleEstimate>,
+    /// Controller → plant.
+    pub command: Topic<WheelCommand>,
+}
+
 impl Loop {
-    /// Creates this process's node (named `role`) and opens (or creates) the services.
-    /// Stale resources of dead nodes are cleaned first, so a restart after a crash needs
-    /// no manual cleanup.
-    pub fn open(namespace: &str, role: &str) -> Result<Loop, IpcError> {
+    /// Creates this process's node (named `<ns>.<name>`) and opens (or creates) the
+    /// services. Stale resources of dead nodes are cleaned first, so a restart after a
+    /// crash needs no manual cleanup.
+    pub fn open(namespace: &str, name: &str) -> Result<Loop, IpcError> {
         check_namespace(namespace)?;
         cleanup_dead_nodes();
-        let name: NodeName = format!("{namespace}.{role}").as_str().try_into().map_err(ice("node name"))?;
+        let node_name: NodeName =
+            format!("{namespace}.{name}").as_str().try_into().map_err(ice("node name"))?;
         let node = NodeBuilder::new()
-            .name(&name)
+            .name(&node_name)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Service>()
             .map_err(ice("node"))?;
-        let svc = |suffix: &str| -> Result<ServiceName, IpcError> {
-            format!("{namespace}/{suffix}").as_str().try_into().map_err(ice("service name"))
-        };
-        macro_rules! pubsub {
-            ($t:ty, $name:expr) => {
-                node.service_builder(&svc($name)?)
-                    .publish_subscribe::<$t>()
-                    .max_publishers(2)
-                    .max_subscribers(4)
-                    .history_size(0)
-                    .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
-                    .enable_safe_overflow(true)
-                    .open_or_create()
-                    .map_err(|e| mismatch(&format!("{namespace}/{}", $name), format!("{e:?}")))?
-            };
-        }
-        macro_rules! event {
-            ($name:expr) => {
-                node.service_builder(&svc($name)?)
-                    .event()
-                    .max_notifiers(4)
-                    .max_listeners(4)
-                    .open_or_create()
-                    .map_err(ice(concat!("service ", $name)))?
-            };
-        }
         Ok(Loop {
             namespace: namespace.to_string(),
-            sensor: pubsub!(SensorFrame, "sensor"),
-            estimate: pubsub!(ObstacleEstimate, "estimate"),
-            command: pubsub!(WheelCommand, "command"),
-            sensor_ev: event!("sensor.event"),
-            estimate_ev: event!("estimate.event"),
-            command_ev: event!("command.event"),
+            sensor: Topic::open(&node, namespace, "sensor")?,
+            estimate: Topic::open(&node, namespace, "estimate")?,
+            command: Topic::open(&node, namespace, "command")?,
             node,
         })
     }
 
-    /// Claims `role` in this namespace: a single-publisher service `<ns>/<role>.claim`,
-    /// so a second plant (or estimator, or controller) is refused with a clear error
-    /// instead of driving the same loop.
-    pub fn claim_role(&self, role: &str) -> Result<RoleClaim, IpcError> {
-        let name: ServiceName =
-            format!("{}/{role}.claim", self.namespace).as_str().try_into().map_err(ice("service name"))?;
-        let service = self
-            .node
-            .service_builder(&name)
-            .publish_subscribe::<u64>()
+    fn claim_service(&self, role: Role) -> Result<ps::PortFactory<Service, ClaimRecord, ()>, IpcError> {
+        let name = format!("{}/{role}.claim", self.namespace);
+        self.node
+            .service_builder(&service_name(&name)?)
+            .publish_subscribe::<ClaimRecord>()
             .max_publishers(1)
-            .max_subscribers(1)
+            .max_subscribers(8)
+            .history_size(1)
+            .subscriber_max_buffer_size(4)
+            .enable_safe_overflow(true)
             .open_or_create()
-            .map_err(ice("claim service"))?;
-        let publisher = service
+            .map_err(|e| pubsub_error(&name, e))
+    }
+
+    /// Claims `role` in this namespace for the data publisher `publisher`: a second plant
+    /// (or estimator, or controller) is refused with [`IpcError::RoleTaken`], and
+    /// receivers that [`watch`](Loop::watch) the role learn which publisher to believe.
+    pub fn claim(&self, role: Role, publisher: Origin) -> Result<RoleClaim, IpcError> {
+        let service = self.claim_service(role)?;
+        let claimant = service
             .publisher_builder()
             .create()
-            .map_err(|_| IpcError::RoleTaken { role: role.to_string(), namespace: self.namespace.clone() })?;
-        Ok(RoleClaim { _publisher: publisher, _service: service })
+            .map_err(|_| IpcError::RoleTaken { role, namespace: self.namespace.clone() })?;
+        let sample = claimant.loan_uninit().map_err(ice("claim loan"))?;
+        sample.write_payload(publisher.0).send().map_err(ice("claim send"))?;
+        Ok(RoleClaim { _publisher: claimant, _service: service })
+    }
+
+    /// Follows the claims on `role` (the current one first, then each new claimant's).
+    pub fn watch(&self, role: Role) -> Result<ClaimWatch, IpcError> {
+        let service = self.claim_service(role)?;
+        let subscriber = service.subscriber_builder().create().map_err(ice("claim subscriber"))?;
+        Ok(ClaimWatch { subscriber, _service: service })
     }
 
     /// Whether some process holds the claim on `role` (without claiming it).
-    pub fn role_claimed(&self, role: &str) -> bool {
-        let name: Result<ServiceName, _> = format!("{}/{role}.claim", self.namespace).as_str().try_into();
-        let Ok(name) = name else { return false };
-        self.node
-            .service_builder(&name)
-            .publish_subscribe::<u64>()
-            .max_publishers(1)
-            .max_subscribers(1)
-            .open_or_create()
-            .is_ok_and(|s| s.dynamic_config().number_of_publishers() > 0)
-    }
-
-    pub fn sensor_publisher(&self) -> Result<Publisher<Service, SensorFrame, ()>, IpcError> {
-        self.sensor.publisher_builder().create().map_err(ice("sensor publisher"))
-    }
-    pub fn sensor_subscriber(&self) -> Result<Subscriber<Service, SensorFrame, ()>, IpcError> {
-        self.sensor.subscriber_builder().create().map_err(ice("sensor subscriber"))
-    }
-    pub fn estimate_publisher(&self) -> Result<Publisher<Service, ObstacleEstimate, ()>, IpcError> {
-        self.estimate.publisher_builder().create().map_err(ice("estimate publisher"))
-    }
-    pub fn estimate_subscriber(&self) -> Result<Subscriber<Service, ObstacleEstimate, ()>, IpcError> {
-        self.estimate.subscriber_builder().create().map_err(ice("estimate subscriber"))
-    }
-    pub fn command_publisher(&self) -> Result<Publisher<Service, WheelCommand, ()>, IpcError> {
-        self.command.publisher_builder().create().map_err(ice("command publisher"))
-    }
-    pub fn command_subscriber(&self) -> Result<Subscriber<Service, WheelCommand, ()>, IpcError> {
-        self.command.subscriber_builder().create().map_err(ice("command subscriber"))
-    }
-    pub fn sensor_notifier(&self) -> Result<Notifier<Service>, IpcError> {
-        self.sensor_ev.notifier_builder().create().map_err(ice("sensor notifier"))
-    }
-    pub fn sensor_listener(&self) -> Result<Listener<Service>, IpcError> {
-        self.sensor_ev.listener_builder().create().map_err(ice("sensor listener"))
-    }
-    pub fn estimate_notifier(&self) -> Result<Notifier<Service>, IpcError> {
-        self.estimate_ev.notifier_builder().create().map_err(ice("estimate notifier"))
-    }
-    pub fn estimate_listener(&self) -> Result<Listener<Service>, IpcError> {
-        self.estimate_ev.listener_builder().create().map_err(ice("estimate listener"))
-    }
-    pub fn command_notifier(&self) -> Result<Notifier<Service>, IpcError> {
-        self.command_ev.notifier_builder().create().map_err(ice("command notifier"))
-    }
-    pub fn command_listener(&self) -> Result<Listener<Service>, IpcError> {
-        self.command_ev.listener_builder().create().map_err(ice("command listener"))
+    pub fn role_claimed(&self, role: Role) -> bool {
+        self.claim_service(role).is_ok_and(|s| s.dynamic_config().number_of_publishers() > 0)
     }
 
     /// Whether the other two processes are attached: the sensor stream has its two
     /// subscribers, and estimate and command have their publishers.
     pub fn peers_connected(&self) -> bool {
-        self.sensor.dynamic_config().number_of_subscribers() >= 2
-            && self.estimate.dynamic_config().number_of_publishers() >= 1
-            && self.estimate.dynamic_config().number_of_subscribers() >= 1
-            && self.command.dynamic_config().number_of_publishers() >= 1
-            && self.sensor_ev.dynamic_config().number_of_listeners() >= 1
-            && self.estimate_ev.dynamic_config().number_of_listeners() >= 1
+        self.sensor.subscribers() >= 2
+            && self.estimate.publishers() >= 1
+            && self.estimate.subscribers() >= 1
+            && self.command.publishers() >= 1
+            && self.sensor.listeners() >= 1
+            && self.estimate.listeners() >= 1
     }
 }
 
@@ -233,50 +442,6 @@ pub fn cleanup_dead_nodes() {
         }
         CallbackProgression::Continue
     });
-}
-
-/// Publishes one message: loan a slot, write the payload, send (zero-copy).
-pub fn publish<T: Copy + std::fmt::Debug + ZeroCopySend>(
-    publisher: &Publisher<Service, T, ()>,
-    value: T,
-) -> Result<(), IpcError> {
-    let sample = publisher.loan_uninit().map_err(ice("loan"))?;
-    sample.write_payload(value).send().map_err(ice("send"))?;
-    Ok(())
-}
-
-/// Waits until `listener` has an event or CLOCK_MONOTONIC reaches `deadline_ns`; drains
-/// the events and returns true if there were any. A signal ends the wait early (false).
-pub fn wait_for_event(listener: &Listener<Service>, deadline_ns: u64) -> Result<bool, IpcError> {
-    wait_for_any(&[listener], deadline_ns)
-}
-
-/// Like [`wait_for_event`] for several listeners: wakes on the first event of any.
-pub fn wait_for_any(listeners: &[&Listener<Service>], deadline_ns: u64) -> Result<bool, IpcError> {
-    use rustix::event::{PollFd, PollFlags, poll};
-    const MAX: usize = 4;
-    let now = crate::clock::monotonic_ns();
-    if now < deadline_ns {
-        // SAFETY: each descriptor belongs to its listener, which outlives this borrow;
-        // poll only reads them.
-        let fds: heapless::Vec<std::os::fd::BorrowedFd<'_>, MAX> = listeners
-            .iter()
-            .take(MAX)
-            .map(|l| unsafe { std::os::fd::BorrowedFd::borrow_raw(l.file_descriptor().native_handle()) })
-            .collect();
-        let mut polls: heapless::Vec<PollFd<'_>, MAX> =
-            fds.iter().map(|fd| PollFd::new(fd, PollFlags::IN)).collect();
-        let timeout = crate::clock::timespec(deadline_ns - now);
-        match poll(&mut polls, Some(&timeout)) {
-            Ok(_) | Err(rustix::io::Errno::INTR) => {}
-            Err(e) => return Err(IpcError::Iceoryx(format!("poll: {e}"))),
-        }
-    }
-    let mut any = false;
-    for l in listeners {
-        l.try_wait(|_| any = true).map_err(ice("listener"))?;
-    }
-    Ok(any)
 }
 
 /// How a receiver waits for its next message.
@@ -293,22 +458,21 @@ pub enum WaitMode {
     Spin,
 }
 
-/// Waits, in `mode`, until `ready()` (a subscriber has a message: `has_samples`), an
-/// event arrives on one of `listeners`, or CLOCK_MONOTONIC reaches `deadline_ns`.
+/// The most inputs one [`wait`] watches.
+const MAX_WAIT: usize = 4;
+
+/// Waits, in `mode`, until one of `inputs` has input or CLOCK_MONOTONIC reaches
+/// `deadline_ns`; returns whether any had. Events drain their listeners; a signal ends
+/// the wait early (false).
 ///
 /// Spinning leaves the listeners undrained: iceoryx2 sends a listener one wake-up
 /// datagram per drain and skips the send while one is pending, so an undrained listener
 /// costs its notifiers nothing (and a full socket is not an error).
-pub fn wait_until(
-    mode: WaitMode,
-    listeners: &[&Listener<Service>],
-    ready: impl Fn() -> bool,
-    deadline_ns: u64,
-) -> Result<bool, IpcError> {
+pub fn wait(mode: WaitMode, inputs: &[&dyn Wakeable], deadline_ns: u64) -> Result<bool, IpcError> {
     match mode {
-        WaitMode::Event => wait_for_any(listeners, deadline_ns),
+        WaitMode::Event => wait_for_events(inputs, deadline_ns),
         WaitMode::Spin => {
-            let _ = listeners;
+            let ready = || inputs.iter().any(|i| i.ready());
             while !ready() && crate::clock::monotonic_ns() < deadline_ns {
                 std::hint::spin_loop();
             }
@@ -317,9 +481,32 @@ pub fn wait_until(
     }
 }
 
-/// Whether a subscriber has a message waiting (a lost connection counts as "look").
-pub fn has_samples<T: std::fmt::Debug + ZeroCopySend>(s: &Subscriber<Service, T, ()>) -> bool {
-    s.has_samples().unwrap_or(true)
+fn wait_for_events(inputs: &[&dyn Wakeable], deadline_ns: u64) -> Result<bool, IpcError> {
+    use rustix::event::{PollFd, PollFlags, poll};
+    let now = crate::clock::monotonic_ns();
+    if now < deadline_ns {
+        // SAFETY: each descriptor belongs to its listener, which outlives this borrow;
+        // poll only reads them.
+        let fds: heapless::Vec<std::os::fd::BorrowedFd<'_>, MAX_WAIT> = inputs
+            .iter()
+            .take(MAX_WAIT)
+            .map(|i| unsafe {
+                std::os::fd::BorrowedFd::borrow_raw(i.listener().file_descriptor().native_handle())
+            })
+            .collect();
+        let mut polls: heapless::Vec<PollFd<'_>, MAX_WAIT> =
+            fds.iter().map(|fd| PollFd::new(fd, PollFlags::IN)).collect();
+        let timeout = crate::clock::timespec(deadline_ns - now);
+        match poll(&mut polls, Some(&timeout)) {
+            Ok(_) | Err(rustix::io::Errno::INTR) => {}
+            Err(e) => return Err(IpcError::Poll(e)),
+        }
+    }
+    let mut any = false;
+    for i in inputs {
+        i.listener().try_wait(|_| any = true).map_err(ice("listener"))?;
+    }
+    Ok(any)
 }
 
 /// Services and nodes of `namespace` that still exist: after a clean shutdown, none.
@@ -350,16 +537,4 @@ pub fn leftovers(namespace: &str) -> Vec<String> {
         CallbackProgression::Continue
     });
     found
-}
-
-impl Loop {
-    /// Subscribers currently attached to the sensor stream (for start-up checks).
-    pub fn sensor_subscribers(&self) -> usize {
-        self.sensor.dynamic_config().number_of_subscribers()
-    }
-
-    /// Listeners currently attached to the sensor event.
-    pub fn sensor_listeners(&self) -> usize {
-        self.sensor_ev.dynamic_config().number_of_listeners()
-    }
 }

@@ -1,5 +1,19 @@
-//! Latency distributions: percentile summaries (the `timing` objects of `summary.json`)
-//! and HdrHistogram's percentile-distribution text format (`.hgrm`).
+//! Latency distributions: the loop's [`Hop`]s, percentile summaries (the `timing` object
+//! of `summary.json`) and HdrHistogram's percentile-distribution text format (`.hgrm`).
+//!
+//! The plant measures every cycle's hops from the timestamps the messages carry
+//! (`docs/protocol.md`): one histogram per [`Hop`], pre-sized, so recording never
+//! allocates.
+//!
+//! ```
+//! use omnifuzz_common::latency::{Hop, HopHistograms};
+//! let mut h = HopHistograms::new();
+//! h.record(Hop::Loop, 42_000);
+//! let timing = h.timing();
+//! assert_eq!(timing[Hop::Loop].samples, 1);
+//! assert_eq!(Hop::Loop.name(), "loop");
+//! assert_eq!(Hop::ALL.len(), 5);
+//! ```
 
 use std::fmt::Write as _;
 
@@ -20,16 +34,24 @@ pub fn record(h: &mut Histogram<u64>, ns: u64) {
 /// Percentiles of one distribution, ns.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct LatencyStats {
+    /// Median.
     pub p50_ns: u64,
+    /// 90th percentile.
     pub p90_ns: u64,
+    /// 99th percentile.
     pub p99_ns: u64,
+    /// 99.9th percentile.
     pub p999_ns: u64,
+    /// 99.99th percentile.
     pub p9999_ns: u64,
+    /// Largest value.
     pub max_ns: u64,
+    /// Number of values.
     pub samples: u64,
 }
 
 impl LatencyStats {
+    /// The percentiles of a histogram (all zero if it is empty).
     pub fn of(h: &Histogram<u64>) -> LatencyStats {
         if h.is_empty() {
             return LatencyStats::default();
@@ -43,6 +65,130 @@ impl LatencyStats {
             max_ns: h.max(),
             samples: h.len(),
         }
+    }
+}
+
+/// One measured stretch of a cycle, as the plant computes it from the message stamps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Hop {
+    /// Frame published → estimate published.
+    EstimatorHop,
+    /// Estimate published → command published.
+    ControllerHop,
+    /// Command published → command taken by the plant.
+    ReturnHop,
+    /// Frame published → command taken: the whole loop.
+    Loop,
+    /// How late the plant woke for its tick (realtime only).
+    TickLateness,
+}
+
+impl Hop {
+    /// Every hop, in `summary.json`'s order.
+    pub const ALL: [Hop; 5] =
+        [Hop::EstimatorHop, Hop::ControllerHop, Hop::ReturnHop, Hop::Loop, Hop::TickLateness];
+
+    /// Its key in `summary.json` and `bench.json`, and its `.hgrm` file's stem.
+    pub fn name(self) -> &'static str {
+        match self {
+            Hop::EstimatorHop => "estimator_hop",
+            Hop::ControllerHop => "controller_hop",
+            Hop::ReturnHop => "return_hop",
+            Hop::Loop => "loop",
+            Hop::TickLateness => "tick_lateness",
+        }
+    }
+
+    /// How a person reads it ("controller hop").
+    pub fn label(self) -> &'static str {
+        match self {
+            Hop::EstimatorHop => "estimator hop",
+            Hop::ControllerHop => "controller hop",
+            Hop::ReturnHop => "return hop",
+            Hop::Loop => "whole loop",
+            Hop::TickLateness => "tick lateness",
+        }
+    }
+
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// The per-hop distributions of a run (`summary.json`'s `timing`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Timing {
+    /// [`Hop::EstimatorHop`].
+    pub estimator_hop: LatencyStats,
+    /// [`Hop::ControllerHop`].
+    pub controller_hop: LatencyStats,
+    /// [`Hop::ReturnHop`].
+    pub return_hop: LatencyStats,
+    /// [`Hop::Loop`].
+    #[serde(rename = "loop")]
+    pub whole_loop: LatencyStats,
+    /// [`Hop::TickLateness`].
+    pub tick_lateness: LatencyStats,
+}
+
+impl std::ops::Index<Hop> for Timing {
+    type Output = LatencyStats;
+    fn index(&self, hop: Hop) -> &LatencyStats {
+        match hop {
+            Hop::EstimatorHop => &self.estimator_hop,
+            Hop::ControllerHop => &self.controller_hop,
+            Hop::ReturnHop => &self.return_hop,
+            Hop::Loop => &self.whole_loop,
+            Hop::TickLateness => &self.tick_lateness,
+        }
+    }
+}
+
+impl std::ops::IndexMut<Hop> for Timing {
+    fn index_mut(&mut self, hop: Hop) -> &mut LatencyStats {
+        match hop {
+            Hop::EstimatorHop => &mut self.estimator_hop,
+            Hop::ControllerHop => &mut self.controller_hop,
+            Hop::ReturnHop => &mut self.return_hop,
+            Hop::Loop => &mut self.whole_loop,
+            Hop::TickLateness => &mut self.tick_lateness,
+        }
+    }
+}
+
+/// One histogram per [`Hop`].
+#[derive(Debug, Clone)]
+pub struct HopHistograms([Histogram<u64>; 5]);
+
+impl Default for HopHistograms {
+    fn default() -> Self {
+        HopHistograms::new()
+    }
+}
+
+impl HopHistograms {
+    /// Empty histograms (allocated here, once).
+    pub fn new() -> HopHistograms {
+        HopHistograms(std::array::from_fn(|_| histogram()))
+    }
+
+    /// Records one value of `hop`.
+    pub fn record(&mut self, hop: Hop, ns: u64) {
+        record(&mut self.0[hop.index()], ns);
+    }
+
+    /// The histogram of `hop`.
+    pub fn get(&self, hop: Hop) -> &Histogram<u64> {
+        &self.0[hop.index()]
+    }
+
+    /// The percentiles of every hop.
+    pub fn timing(&self) -> Timing {
+        let mut t = Timing::default();
+        for hop in Hop::ALL {
+            t[hop] = LatencyStats::of(self.get(hop));
+        }
+        t
     }
 }
 

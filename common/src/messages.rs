@@ -7,16 +7,24 @@
 //! every field with its offset; a test pins the offsets, so changing a layout is a
 //! deliberate act that bumps [`VERSION`] and the `type_name`s.
 //!
-//! Receivers call `validate()` and drop (and count) anything that fails it.
+//! Flags are typed bit sets over the wire's `u32` ([`FrameFlags`], [`EstimateFlags`],
+//! [`CommandFlags`]): any bit pattern a foreign process writes is a valid value, and no
+//! caller tests a raw bit. The track status stays a raw `u32` on the wire for the same
+//! reason and is read through [`ObstacleEstimate::track_status`].
+//!
+//! Every message implements [`LoopMessage`]: its content check, epoch, cycle and the
+//! timestamp its publisher stamps — what `crate::intake` and the transport need, written
+//! once. Receivers drop (and count) anything whose `validate()` fails.
 //!
 //! ```
-//! use omnifuzz_common::messages::{SensorFrame, Reject};
-//! let mut f = SensorFrame::default();
-//! assert!(f.validate().is_ok());
+//! use omnifuzz_common::messages::{FrameFlags, LoopMessage, Reject, SensorFrame};
+//! let mut f = SensorFrame { flags: FrameFlags::MEASUREMENT_VALID, ..Default::default() };
+//! assert!(f.validate().is_ok() && f.flags.contains(FrameFlags::MEASUREMENT_VALID));
 //! f.robot[0] = f64::NAN;
 //! assert_eq!(f.validate(), Err(Reject::NotFinite));
 //! ```
 
+#[cfg(feature = "ipc")]
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Layout version of every message.
@@ -26,23 +34,150 @@ pub const VERSION: u32 = 1;
 /// beyond is a corrupt or hostile message, not physics.
 pub const MAX_MAGNITUDE: f64 = 1.0e6;
 
-/// `SensorFrame::flags`: the pixel measurement is valid.
-pub const FRAME_MEASUREMENT_VALID: u32 = 1;
-/// `SensorFrame::flags`: the run is over; receivers exit.
-pub const FRAME_END_OF_RUN: u32 = 2;
-/// `SensorFrame::flags`: the plant skipped the periods before this frame (it woke a
-/// period or more late; the cycle numbers jump): predict through the gap, don't reset.
-pub const FRAME_AFTER_SKIP: u32 = 4;
+/// A typed set of flag bits over a wire `u32`.
+macro_rules! flag_set {
+    ($(#[$doc:meta])* $name:ident { $($(#[$fdoc:meta])* $flag:ident = $bit:expr;)* }) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+        #[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
+        #[repr(C)]
+        pub struct $name {
+            /// The raw bits, as on the wire.
+            pub bits: u32,
+        }
+
+        impl $name {
+            $($(#[$fdoc])* pub const $flag: $name = $name { bits: $bit };)*
+            /// No flag set.
+            pub const NONE: $name = $name { bits: 0 };
+
+            /// Whether every bit of `other` is set.
+            pub const fn contains(self, other: $name) -> bool {
+                self.bits & other.bits == other.bits
+            }
+
+            /// `self` with `other` set if `on`.
+            #[must_use]
+            pub const fn with(self, other: $name, on: bool) -> $name {
+                if on { $name { bits: self.bits | other.bits } } else { self }
+            }
+        }
+
+        impl std::ops::BitOr for $name {
+            type Output = $name;
+            fn bitor(self, rhs: $name) -> $name {
+                $name { bits: self.bits | rhs.bits }
+            }
+        }
+
+        impl std::ops::BitOrAssign for $name {
+            fn bitor_assign(&mut self, rhs: $name) {
+                self.bits |= rhs.bits;
+            }
+        }
+    };
+}
+
+flag_set! {
+    /// [`SensorFrame::flags`].
+    FrameFlags {
+        /// The pixel measurement is valid.
+        MEASUREMENT_VALID = 1;
+        /// The run is over; receivers exit.
+        END_OF_RUN = 2;
+        /// The plant skipped the periods before this frame (it woke a period or more late;
+        /// the cycle numbers jump): predict through the gap, don't reset.
+        AFTER_SKIP = 4;
+    }
+}
+
+flag_set! {
+    /// [`ObstacleEstimate::flags`].
+    EstimateFlags {
+        /// This frame's measurement was fused.
+        FUSED = 1;
+        /// This frame's measurement was refused by the gate.
+        GATED = 2;
+    }
+}
+
+flag_set! {
+    /// [`WheelCommand::flags`].
+    CommandFlags {
+        /// The torques were scaled down to the actuator limit.
+        SATURATED = 1;
+        /// A fuzzy system fired no rule.
+        FIS_DEFAULTED = 2;
+        /// No fresh estimate; the obstacle was coasted on the last one.
+        COASTING = 4;
+        /// The estimate is too old; the command brings the robot to rest.
+        STOPPING = 8;
+    }
+}
+
+/// How much the estimator knows of the obstacle (`ObstacleEstimate::status` on the wire).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[repr(u8)]
+pub enum TrackStatus {
+    /// No measurement yet (or the track was reset): the state means nothing.
+    #[default]
+    Uninitialized = 0,
+    /// The last frame's measurement was fused.
+    Tracking = 1,
+    /// Predicting without fused measurements, for at most `lost_after_s`.
+    Coasting = 2,
+    /// Coasted too long: the next valid frame re-initializes the track.
+    Lost = 3,
+}
+
+impl TrackStatus {
+    /// Every status, in wire order.
+    pub const ALL: [TrackStatus; 4] =
+        [TrackStatus::Uninitialized, TrackStatus::Tracking, TrackStatus::Coasting, TrackStatus::Lost];
+
+    /// The status a wire value stands for, if any.
+    pub fn from_wire(v: u32) -> Option<TrackStatus> {
+        TrackStatus::ALL.get(v as usize).copied()
+    }
+
+    /// Its wire value.
+    pub fn to_wire(self) -> u32 {
+        self as u32
+    }
+
+    /// Its name in logs and CSV files.
+    pub fn name(self) -> &'static str {
+        match self {
+            TrackStatus::Uninitialized => "uninitialized",
+            TrackStatus::Tracking => "tracking",
+            TrackStatus::Coasting => "coasting",
+            TrackStatus::Lost => "lost",
+        }
+    }
+
+    /// The status a name stands for (the inverse of [`TrackStatus::name`]).
+    pub fn from_name(name: &str) -> Option<TrackStatus> {
+        TrackStatus::ALL.into_iter().find(|s| s.name() == name)
+    }
+
+    /// Whether the state means anything (a position to avoid).
+    pub fn has_estimate(self) -> bool {
+        !matches!(self, TrackStatus::Uninitialized)
+    }
+}
 
 /// Plant → estimator and controller, once per cycle.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("omnifuzz.SensorFrame.v1"))]
 #[repr(C)]
-#[type_name("omnifuzz.SensorFrame.v1")]
 pub struct SensorFrame {
+    /// [`VERSION`].
     pub version: u32,
-    /// `FRAME_*` bits.
-    pub flags: u32,
+    /// What the frame carries and announces.
+    pub flags: FrameFlags,
+    /// The plant's run (a new plant, a new and larger epoch).
     pub epoch: u64,
+    /// The frame number `k`.
     pub cycle: u64,
     /// CLOCK_MONOTONIC when the plant published the frame, ns.
     pub t_sensor_ns: u64,
@@ -54,60 +189,55 @@ pub struct SensorFrame {
     pub pixel: [f64; 2],
 }
 
-/// `ObstacleEstimate::flags`: this frame's measurement was fused.
-pub const ESTIMATE_FUSED: u32 = 1;
-/// `ObstacleEstimate::flags`: this frame's measurement was refused by the gate.
-pub const ESTIMATE_GATED: u32 = 2;
-
 /// Estimator → controller, once per frame.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("omnifuzz.ObstacleEstimate.v1"))]
 #[repr(C)]
-#[type_name("omnifuzz.ObstacleEstimate.v1")]
 pub struct ObstacleEstimate {
+    /// [`VERSION`].
     pub version: u32,
-    /// 0 uninitialized, 1 tracking, 2 coasting, 3 lost.
+    /// [`TrackStatus`] as its wire value (read it with [`ObstacleEstimate::track_status`]).
     pub status: u32,
+    /// Copied from the frame.
     pub epoch: u64,
+    /// Copied from the frame.
     pub cycle: u64,
+    /// Copied from the frame.
     pub t_sensor_ns: u64,
     /// CLOCK_MONOTONIC when the estimate was published, ns.
     pub t_estimate_ns: u64,
     /// Time the EKF step took inside the estimator, ns.
     pub compute_ns: u64,
-    /// `[x, ẋ, y, ẏ]` (eq. 8).
+    /// `[x, ẋ, y, ẏ]` (eq. 8; read it with [`ObstacleEstimate::obstacle`]).
     pub state: [f64; 4],
     /// P, row-major, in the state's order.
     pub covariance: [f64; 16],
     /// NIS of this frame's innovation; NaN if there was none.
     pub nis: f64,
-    /// `ESTIMATE_*` bits.
-    pub flags: u32,
+    /// What happened to this frame's measurement.
+    pub flags: EstimateFlags,
+    /// Zero.
     pub reserved: u32,
 }
-
-/// `WheelCommand::flags`: the torques were scaled down to the actuator limit.
-pub const COMMAND_SATURATED: u32 = 1;
-/// `WheelCommand::flags`: a fuzzy system fired no rule.
-pub const COMMAND_FIS_DEFAULTED: u32 = 2;
-/// `WheelCommand::flags`: no fresh estimate; the obstacle was coasted on the last one.
-pub const COMMAND_COASTING: u32 = 4;
-/// `WheelCommand::flags`: the estimate is too old; the command brings the robot to rest.
-pub const COMMAND_STOPPING: u32 = 8;
 
 /// Controller → plant, once per frame. Besides the torques it echoes what the controller
 /// used (the estimate and the fuzzy inputs and outputs), so the plant's log of the loop is
 /// the same as the single-process simulation's.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("omnifuzz.WheelCommand.v1"))]
 #[repr(C)]
-#[type_name("omnifuzz.WheelCommand.v1")]
 pub struct WheelCommand {
+    /// [`VERSION`].
     pub version: u32,
-    /// `COMMAND_*` bits.
-    pub flags: u32,
+    /// How the command was made.
+    pub flags: CommandFlags,
+    /// Copied from the frame.
     pub epoch: u64,
     /// The frame this command answers.
     pub cycle: u64,
+    /// Copied from the frame.
     pub t_sensor_ns: u64,
+    /// Copied from the estimate (or when the controller answered without one).
     pub t_estimate_ns: u64,
     /// CLOCK_MONOTONIC when the command was published, ns.
     pub t_command_ns: u64,
@@ -115,36 +245,72 @@ pub struct WheelCommand {
     pub compute_ns: u64,
     /// Wheel torques `[u1, u2, u3]`, N·m.
     pub torques: [f64; 3],
-    /// Force F (N) and rotation angle α (rad) of the fuzzy systems.
+    /// Force F of the force system, N.
     pub force: f64,
+    /// Rotation angle α of the angle system, rad.
     pub alpha: f64,
     /// `[R2, θ1, θ2, R12, ψ]`: the fuzzy inputs and the bearing reference.
     pub fuzzy_inputs: [f64; 5],
-    /// The estimate used, `[x, ẋ, y, ẏ]`, its trace(P), its NIS.
+    /// The estimate used, `[x, ẋ, y, ẏ]` (extrapolated when coasting).
     pub estimate: [f64; 4],
+    /// trace(P) of the estimate used.
     pub estimate_trace: f64,
+    /// NIS of the estimate used (NaN when coasting).
     pub estimate_nis: f64,
-    /// Status and flags of the estimate used.
+    /// Status of the estimate used (wire value of [`TrackStatus`]).
     pub estimate_status: u32,
-    pub estimate_flags: u32,
+    /// Flags of the estimate used (none when coasting).
+    pub estimate_flags: EstimateFlags,
     /// The estimator's compute time for that estimate, ns (passed on for the plant's
     /// statistics).
     pub estimate_compute_ns: u64,
 }
 
 /// Why a message was refused.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, thiserror::Error)]
 pub enum Reject {
+    /// Another layout version.
     #[error("layout version differs")]
     Version,
+    /// A value the receiver would act on is NaN or infinite.
     #[error("a value is NaN or infinite")]
     NotFinite,
+    /// A value is beyond [`MAX_MAGNITUDE`] or a code is unknown.
     #[error("a value is out of range")]
     OutOfRange,
+    /// The message belongs to an older run.
     #[error("epoch of another run")]
     Epoch,
+    /// The cycle was already seen or is older than one already seen.
     #[error("cycle out of order or repeated")]
     Cycle,
+    /// Another publisher than the one holding the role's claim sent it.
+    #[error("not from the publisher that holds the role")]
+    Foreign,
+}
+
+/// What every loop message offers its receivers and its transport.
+pub trait LoopMessage: Copy + std::fmt::Debug + 'static {
+    /// The message's name in logs ("frame", "estimate", "command").
+    const KIND: &'static str;
+
+    /// Content checks (version, finite and plausible values); epoch and order are the
+    /// receiver's to judge.
+    fn validate(&self) -> Result<(), Reject>;
+
+    /// The run it belongs to.
+    fn epoch(&self) -> u64;
+
+    /// The frame number it carries or answers.
+    fn cycle(&self) -> u64;
+
+    /// Whether it announces the end of the run (only frames do).
+    fn end_of_run(&self) -> bool {
+        false
+    }
+
+    /// Sets its publisher's CLOCK_MONOTONIC timestamp (called as it is sent).
+    fn stamp(&mut self, now_ns: u64);
 }
 
 fn check_values(v: &[f64]) -> Result<(), Reject> {
@@ -161,7 +327,7 @@ impl Default for SensorFrame {
     fn default() -> Self {
         SensorFrame {
             version: VERSION,
-            flags: 0,
+            flags: FrameFlags::NONE,
             epoch: 0,
             cycle: 0,
             t_sensor_ns: 0,
@@ -173,17 +339,26 @@ impl Default for SensorFrame {
 }
 
 impl SensorFrame {
+    /// Whether the pixel measurement is valid.
     pub fn measurement_valid(&self) -> bool {
-        self.flags & FRAME_MEASUREMENT_VALID != 0
+        self.flags.contains(FrameFlags::MEASUREMENT_VALID)
     }
 
-    pub fn end_of_run(&self) -> bool {
-        self.flags & FRAME_END_OF_RUN != 0
+    /// The measurement, if valid.
+    pub fn measurement(&self) -> Option<(f64, f64)> {
+        self.measurement_valid().then_some((self.pixel[0], self.pixel[1]))
     }
 
-    /// Content checks (version, finite and plausible values); epoch and order are the
-    /// receiver's to judge.
-    pub fn validate(&self) -> Result<(), Reject> {
+    /// The robot state it carries.
+    pub fn robot_state(&self) -> crate::robot::RobotState {
+        crate::robot::RobotState::from_array(self.robot)
+    }
+}
+
+impl LoopMessage for SensorFrame {
+    const KIND: &'static str = "frame";
+
+    fn validate(&self) -> Result<(), Reject> {
         if self.version != VERSION {
             return Err(Reject::Version);
         }
@@ -193,6 +368,22 @@ impl SensorFrame {
             check_values(&self.pixel)?;
         }
         Ok(())
+    }
+
+    fn epoch(&self) -> u64 {
+        self.epoch
+    }
+
+    fn cycle(&self) -> u64 {
+        self.cycle
+    }
+
+    fn end_of_run(&self) -> bool {
+        self.flags.contains(FrameFlags::END_OF_RUN)
+    }
+
+    fn stamp(&mut self, now_ns: u64) {
+        self.t_sensor_ns = now_ns;
     }
 }
 
@@ -209,21 +400,46 @@ impl Default for ObstacleEstimate {
             state: [0.0; 4],
             covariance: [0.0; 16],
             nis: f64::NAN,
-            flags: 0,
+            flags: EstimateFlags::NONE,
             reserved: 0,
         }
     }
 }
 
 impl ObstacleEstimate {
-    pub fn validate(&self) -> Result<(), Reject> {
+    /// The track status (None for a code no estimator sends; `validate` refuses those).
+    pub fn track_status(&self) -> Option<TrackStatus> {
+        TrackStatus::from_wire(self.status)
+    }
+
+    /// Whether the state means anything.
+    pub fn has_estimate(&self) -> bool {
+        self.track_status().is_some_and(TrackStatus::has_estimate)
+    }
+
+    /// The estimated obstacle state.
+    pub fn obstacle(&self) -> crate::obstacle::ObstacleState {
+        crate::obstacle::ObstacleState::from_eq8(self.state)
+    }
+
+    /// trace(P), summed as nalgebra's `trace` sums it (so the loop logs the same bits as
+    /// the filter's own matrix would give).
+    pub fn covariance_trace(&self) -> f64 {
+        nalgebra::Matrix4::from_row_slice(&self.covariance).trace()
+    }
+}
+
+impl LoopMessage for ObstacleEstimate {
+    const KIND: &'static str = "estimate";
+
+    fn validate(&self) -> Result<(), Reject> {
         if self.version != VERSION {
             return Err(Reject::Version);
         }
-        if self.status > 3 {
+        if self.track_status().is_none() {
             return Err(Reject::OutOfRange);
         }
-        if self.status != 0 {
+        if self.has_estimate() {
             check_values(&self.state)?;
             if self.covariance.iter().any(|x| !x.is_finite()) {
                 return Err(Reject::NotFinite);
@@ -235,8 +451,16 @@ impl ObstacleEstimate {
         Ok(())
     }
 
-    pub fn has_estimate(&self) -> bool {
-        self.status != 0
+    fn epoch(&self) -> u64 {
+        self.epoch
+    }
+
+    fn cycle(&self) -> u64 {
+        self.cycle
+    }
+
+    fn stamp(&mut self, now_ns: u64) {
+        self.t_estimate_ns = now_ns;
     }
 }
 
@@ -244,7 +468,7 @@ impl Default for WheelCommand {
     fn default() -> Self {
         WheelCommand {
             version: VERSION,
-            flags: 0,
+            flags: CommandFlags::NONE,
             epoch: 0,
             cycle: 0,
             t_sensor_ns: 0,
@@ -259,22 +483,36 @@ impl Default for WheelCommand {
             estimate_trace: 0.0,
             estimate_nis: f64::NAN,
             estimate_status: 0,
-            estimate_flags: 0,
+            estimate_flags: EstimateFlags::NONE,
             estimate_compute_ns: 0,
         }
     }
 }
 
-impl WheelCommand {
+impl LoopMessage for WheelCommand {
+    const KIND: &'static str = "command";
+
     /// Only the torques are acted on, so only they must be finite and in range; the
     /// echoed diagnostics may carry NaN (an absent NIS) or huge values (R12 without an
     /// obstacle).
-    pub fn validate(&self) -> Result<(), Reject> {
+    fn validate(&self) -> Result<(), Reject> {
         if self.version != VERSION {
             return Err(Reject::Version);
         }
         check_values(&self.torques)?;
         Ok(())
+    }
+
+    fn epoch(&self) -> u64 {
+        self.epoch
+    }
+
+    fn cycle(&self) -> u64 {
+        self.cycle
+    }
+
+    fn stamp(&mut self, now_ns: u64) {
+        self.t_command_ns = now_ns;
     }
 }
 
@@ -334,6 +572,7 @@ mod tests {
         assert_eq!(offset_of!(WheelCommand, estimate_compute_ns), 192);
     }
 
+    #[cfg(feature = "ipc")]
     #[test]
     fn type_names_carry_the_version() {
         use iceoryx2::prelude::ZeroCopySend;
@@ -351,8 +590,11 @@ mod tests {
         assert_eq!(f.validate(), Err(Reject::Version));
         let f = SensorFrame { robot: [1e9, 0.0, 0.0, 0.0, 0.0, 0.0], ..Default::default() };
         assert_eq!(f.validate(), Err(Reject::OutOfRange));
-        let f =
-            SensorFrame { flags: FRAME_MEASUREMENT_VALID, pixel: [f64::INFINITY, 0.0], ..Default::default() };
+        let f = SensorFrame {
+            flags: FrameFlags::MEASUREMENT_VALID,
+            pixel: [f64::INFINITY, 0.0],
+            ..Default::default()
+        };
         assert_eq!(f.validate(), Err(Reject::NotFinite));
         let e = ObstacleEstimate { status: 1, state: [f64::NAN, 0.0, 0.0, 0.0], ..Default::default() };
         assert_eq!(e.validate(), Err(Reject::NotFinite));

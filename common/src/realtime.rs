@@ -18,7 +18,7 @@
 use serde::{Deserialize, Serialize};
 
 /// What a process asks of the OS.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct RealtimeRequest {
     /// SCHED_FIFO at this priority (1–99) for the calling thread.
     pub fifo_priority: Option<u8>,

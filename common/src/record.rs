@@ -16,29 +16,88 @@
 
 use std::fmt::Write as _;
 
+use crate::messages::TrackStatus;
+use crate::obstacle::ObstacleState;
 use crate::robot::RobotState;
 use crate::scenario::Scenario;
 
-/// Names of the estimator's track status codes (`ObstacleEstimate::status`).
-pub const STATUS_NAMES: [&str; 4] = ["uninitialized", "tracking", "coasting", "lost"];
+/// What the plant did after a cycle's verdict (`trajectory.csv`'s `plant_mode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum PlantMode {
+    /// Commands arrive; the plant applies them.
+    #[default]
+    Normal,
+    /// A command is missing; the last one is held.
+    Holding,
+    /// Commands missing for longer than the hold; the plant brakes on its own.
+    SafeStop,
+    /// A period the OS skipped — the plant woke a whole period late or more, so the world
+    /// advanced through it on the held command with no frame sent (see
+    /// `omnifuzz_common::clock::Ticker`).
+    Overrun,
+}
 
-/// `CycleRow::plant_mode`: commands arrive; the plant applies them.
-pub const PLANT_NORMAL: u8 = 0;
-/// `CycleRow::plant_mode`: a command is missing; the last one is held.
-pub const PLANT_HOLDING: u8 = 1;
-/// `CycleRow::plant_mode`: commands missing for longer than the hold; the plant brakes.
-pub const PLANT_SAFE_STOP: u8 = 2;
-/// `CycleRow::plant_mode`: a period the OS skipped — the plant woke a whole period late
-/// or more, so the world advanced through it on the held command with no frame sent
-/// (see `omnifuzz_common::clock::Ticker`).
-pub const PLANT_OVERRUN: u8 = 3;
+impl PlantMode {
+    /// Every mode, in code order.
+    pub const ALL: [PlantMode; 4] =
+        [PlantMode::Normal, PlantMode::Holding, PlantMode::SafeStop, PlantMode::Overrun];
 
-/// `CycleRow::controller_mode`: answered from a fresh estimate.
-pub const CONTROLLER_NORMAL: u8 = 0;
-/// `CycleRow::controller_mode`: answered from an extrapolated old estimate.
-pub const CONTROLLER_COASTING: u8 = 1;
-/// `CycleRow::controller_mode`: estimate too old; commanded a stop.
-pub const CONTROLLER_STOPPING: u8 = 2;
+    /// Its code in `trajectory.csv` (0–3).
+    pub fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// The mode of a code.
+    pub fn from_code(code: u8) -> Option<PlantMode> {
+        PlantMode::ALL.get(code as usize).copied()
+    }
+
+    /// Whether the loop was degraded (a missing command); an overrun is the OS's doing and
+    /// counted on its own.
+    pub fn is_degraded(self) -> bool {
+        matches!(self, PlantMode::Holding | PlantMode::SafeStop)
+    }
+}
+
+/// How the controller answered a frame (`trajectory.csv`'s `controller_mode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum ControllerMode {
+    /// From a fresh estimate.
+    #[default]
+    Normal,
+    /// From an old estimate extrapolated at its velocity, with a wider margin.
+    Coasting,
+    /// The estimate is far too old: a stop.
+    Stopping,
+}
+
+impl ControllerMode {
+    /// Every mode, in code order.
+    pub const ALL: [ControllerMode; 3] =
+        [ControllerMode::Normal, ControllerMode::Coasting, ControllerMode::Stopping];
+
+    /// Its code in `trajectory.csv` (0–2).
+    pub fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// The mode of a code.
+    pub fn from_code(code: u8) -> Option<ControllerMode> {
+        ControllerMode::ALL.get(code as usize).copied()
+    }
+
+    /// The mode a command's flags announce.
+    pub fn of_command(flags: crate::messages::CommandFlags) -> ControllerMode {
+        use crate::messages::CommandFlags;
+        if flags.contains(CommandFlags::STOPPING) {
+            ControllerMode::Stopping
+        } else if flags.contains(CommandFlags::COASTING) {
+            ControllerMode::Coasting
+        } else {
+            ControllerMode::Normal
+        }
+    }
+}
 
 /// Column names of `trajectory.csv`, one row per cycle.
 pub const TRAJECTORY_HEADER: &str = "cycle,t,x,y,theta,vx,vy,obstacle_x,obstacle_y,est_x,est_y,est_vx,est_vy,trace_p,\
@@ -50,35 +109,46 @@ pub const MEASUREMENTS_HEADER: &str = "t,u,v,valid";
 /// Everything logged about one cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CycleRow {
+    /// The frame number `k`.
     pub cycle: u64,
+    /// Simulated time, s.
     pub t: f64,
+    /// The robot at the tick (θ̇ is not logged, so it reads back as 0).
     pub robot: RobotState,
-    /// True obstacle position.
+    /// True obstacle position `[x, y]`, m.
     pub obstacle: [f64; 2],
-    /// Estimate `[x, y, ẋ, ẏ]` (note: not the EKF's state order).
-    pub estimate: [f64; 4],
+    /// The estimate the controller used (NaN where no command answered).
+    pub estimate: ObstacleState,
+    /// trace(P) of that estimate.
     pub trace_p: f64,
-    pub est_status: u32,
+    /// Its track status.
+    pub est_status: TrackStatus,
+    /// Its NIS (NaN if none).
     pub nis: f64,
+    /// Whether this frame's measurement was fused.
     pub fused: bool,
     /// `[R2, θ1, θ2, R12]`.
     pub fuzzy: [f64; 4],
+    /// Force F, N.
     pub force: f64,
+    /// Rotation angle α, rad.
     pub alpha: f64,
-    /// Torques the plant applied over this cycle's step (the previous command).
+    /// Torques the plant applied over this cycle's step (the previous command, already
+    /// saturated), N·m.
     pub applied: [f64; 3],
+    /// Distance between the robot's and the obstacle's edges, m (negative: collision).
     pub clearance: f64,
+    /// The answering command was saturated.
     pub saturated: bool,
     /// No command answered this cycle's frame in time (its controller fields are NaN).
     pub missed: bool,
-    /// What the plant did after this cycle's verdict: [`PLANT_NORMAL`], [`PLANT_HOLDING`]
-    /// (command missing, the last one held) or [`PLANT_SAFE_STOP`] (braking on its own).
-    pub plant_mode: u8,
-    /// How the controller answered: [`CONTROLLER_NORMAL`], [`CONTROLLER_COASTING`] (no
-    /// fresh estimate) or [`CONTROLLER_STOPPING`] (estimate far too old).
-    pub controller_mode: u8,
+    /// What the plant did after this cycle's verdict.
+    pub plant_mode: PlantMode,
+    /// How the controller answered.
+    pub controller_mode: ControllerMode,
     /// The camera frame of this cycle.
     pub pixel: [f64; 2],
+    /// Whether the camera frame is valid.
     pub pixel_valid: bool,
 }
 
@@ -86,7 +156,7 @@ impl CycleRow {
     /// Appends the row's `trajectory.csv` line (no newline).
     pub fn write_csv(&self, s: &mut String) {
         let r = &self.robot;
-        let status = STATUS_NAMES.get(self.est_status as usize).copied().unwrap_or("invalid");
+        let e = &self.estimate;
         let _ = write!(
             s,
             "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
@@ -99,12 +169,12 @@ impl CycleRow {
             r.vy,
             self.obstacle[0],
             self.obstacle[1],
-            self.estimate[0],
-            self.estimate[1],
-            self.estimate[2],
-            self.estimate[3],
+            e.x,
+            e.y,
+            e.vx,
+            e.vy,
             self.trace_p,
-            status,
+            self.est_status.name(),
             self.fuzzy[0],
             self.fuzzy[1],
             self.fuzzy[2],
@@ -119,8 +189,8 @@ impl CycleRow {
             self.clearance,
             self.saturated as u8,
             self.missed as u8,
-            self.plant_mode,
-            self.controller_mode,
+            self.plant_mode.code(),
+            self.controller_mode.code(),
         );
     }
 
@@ -143,17 +213,15 @@ impl CycleRow {
             "1" => Ok(true),
             o => Err(format!("column {}: '{o}' is not 0 or 1", k + 1)),
         };
+        let code = |k: usize| f[k].parse::<u8>().ok();
         Ok(CycleRow {
             cycle: f[0].parse().map_err(|_| format!("column 1: '{}' is not a cycle number", f[0]))?,
             t: n(1)?,
             robot: RobotState { x: n(2)?, y: n(3)?, theta: n(4)?, vx: n(5)?, vy: n(6)?, omega: 0.0 },
             obstacle: [n(7)?, n(8)?],
-            estimate: [n(9)?, n(10)?, n(11)?, n(12)?],
+            estimate: ObstacleState { x: n(9)?, y: n(10)?, vx: n(11)?, vy: n(12)? },
             trace_p: n(13)?,
-            est_status: STATUS_NAMES
-                .iter()
-                .position(|s| *s == f[14])
-                .ok_or(format!("column 15: status '{}'", f[14]))? as u32,
+            est_status: TrackStatus::from_name(f[14]).ok_or(format!("column 15: status '{}'", f[14]))?,
             fuzzy: [n(15)?, n(16)?, n(17)?, n(18)?],
             force: n(19)?,
             alpha: n(20)?,
@@ -163,22 +231,28 @@ impl CycleRow {
             clearance: n(26)?,
             saturated: b(27)?,
             missed: b(28)?,
-            plant_mode: match f[29] {
-                "0" => PLANT_NORMAL,
-                "1" => PLANT_HOLDING,
-                "2" => PLANT_SAFE_STOP,
-                "3" => PLANT_OVERRUN,
-                o => return Err(format!("column 30: plant mode '{o}'")),
-            },
-            controller_mode: match f[30] {
-                "0" => CONTROLLER_NORMAL,
-                "1" => CONTROLLER_COASTING,
-                "2" => CONTROLLER_STOPPING,
-                o => return Err(format!("column 31: controller mode '{o}'")),
-            },
+            plant_mode: code(29)
+                .and_then(PlantMode::from_code)
+                .ok_or(format!("column 30: plant mode '{}'", f[29]))?,
+            controller_mode: code(30)
+                .and_then(ControllerMode::from_code)
+                .ok_or(format!("column 31: controller mode '{}'", f[30]))?,
             pixel: [0.0; 2],
             pixel_valid: false,
         })
+    }
+}
+
+/// Where a run's rows go, one per cycle, as they are made: a file writer, a channel to
+/// one, or a `Vec` (which implements it).
+pub trait RowSink {
+    /// Takes one row.
+    fn push_row(&mut self, row: CycleRow);
+}
+
+impl RowSink for Vec<CycleRow> {
+    fn push_row(&mut self, row: CycleRow) {
+        self.push(row);
     }
 }
 
@@ -207,14 +281,18 @@ pub fn parse_trajectory(text: &str) -> Result<(Vec<CycleRow>, bool, usize), Stri
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Outcome {
+    /// Near the target and slow.
     Reached,
+    /// The robot touched the obstacle.
     Collision,
+    /// Neither by the scenario's `timeout_s`.
     Timeout,
     /// Stopped early (a duration limit or a signal).
     Stopped,
 }
 
 impl Outcome {
+    /// Its name in reports.
     pub fn name(self) -> &'static str {
         match self {
             Outcome::Reached => "reached",

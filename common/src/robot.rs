@@ -98,8 +98,19 @@ impl RobotState {
         Vector3::new(self.vx, self.vy, self.omega)
     }
 
+    /// The translational speed `|(ẋ, ẏ)|`, m/s.
     pub fn speed(&self) -> f64 {
         self.vx.hypot(self.vy)
+    }
+
+    /// From `[x, y, θ, ẋ, ẏ, θ̇]` (the wire's order, `SensorFrame::robot`).
+    pub fn from_array(a: [f64; 6]) -> RobotState {
+        RobotState { x: a[0], y: a[1], theta: a[2], vx: a[3], vy: a[4], omega: a[5] }
+    }
+
+    /// As `[x, y, θ, ẋ, ẏ, θ̇]`.
+    pub fn to_array(&self) -> [f64; 6] {
+        [self.x, self.y, self.theta, self.vx, self.vy, self.omega]
     }
 }
 

@@ -54,9 +54,59 @@ pub struct Scenario {
     pub controller: ControllerConfig,
     #[serde(default)]
     pub watchdog: WatchdogConfig,
-    /// Directory of the scenario file: relative FIS paths are resolved against it.
+    /// Directory of the scenario file: relative FIS paths are resolved against it (None
+    /// for a scenario that is not a file: built in, or text; relative paths are then the
+    /// working directory's).
     #[serde(skip)]
-    pub base_dir: PathBuf,
+    pub base_dir: Option<PathBuf>,
+}
+
+/// Where a fuzzy system comes from: one of the systems built into the controller
+/// (`builtin:angle`), or a `.fis` file (a path; relative to the scenario file).
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub enum FisRef {
+    /// A system shipped inside the controller, by name (`force`, `angle`, …).
+    Builtin(String),
+    /// A `.fis` file.
+    File(PathBuf),
+}
+
+impl FisRef {
+    /// The prefix that names a built-in system in a scenario file.
+    pub const BUILTIN_PREFIX: &'static str = "builtin:";
+
+    /// Reads a reference as a scenario file writes it.
+    pub fn parse(s: &str) -> FisRef {
+        match s.strip_prefix(FisRef::BUILTIN_PREFIX) {
+            Some(name) => FisRef::Builtin(name.trim_end_matches(".fis").to_string()),
+            None => FisRef::File(PathBuf::from(s)),
+        }
+    }
+}
+
+impl std::fmt::Display for FisRef {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            FisRef::Builtin(name) => write!(f, "{}{name}", FisRef::BUILTIN_PREFIX),
+            FisRef::File(p) => write!(f, "{}", p.display()),
+        }
+    }
+}
+
+impl Serialize for FisRef {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for FisRef {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<FisRef, D::Error> {
+        let s = String::deserialize(d)?;
+        if s.trim().is_empty() {
+            return Err(serde::de::Error::custom("a FIS reference must not be empty"));
+        }
+        Ok(FisRef::parse(&s))
+    }
 }
 
 fn default_rate() -> f64 {
@@ -66,6 +116,7 @@ fn default_timeout() -> f64 {
     60.0
 }
 
+/// Where the robot starts, and what it is.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RobotConfig {
@@ -74,10 +125,12 @@ pub struct RobotConfig {
     /// Start heading, rad.
     #[serde(default)]
     pub theta: f64,
+    /// Its physical parameters.
     #[serde(default)]
     pub params: RobotParams,
 }
 
+/// Where the robot must go, and what "reached" means.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TargetConfig {
@@ -98,12 +151,14 @@ fn default_speed_tolerance() -> f64 {
     0.05
 }
 
+/// The moving obstacle.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObstacleConfig {
     /// Obstacle radius, m.
     #[serde(default = "default_obstacle_radius")]
     pub radius_m: f64,
+    /// How it truly moves.
     pub motion: Motion,
 }
 
@@ -116,10 +171,17 @@ fn default_obstacle_radius() -> f64 {
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Motion {
     /// Straight line at constant velocity.
-    ConstantVelocity { start: [f64; 2], velocity: [f64; 2] },
+    ConstantVelocity {
+        /// Position at t = 0, m.
+        start: [f64; 2],
+        /// m/s.
+        velocity: [f64; 2],
+    },
     /// The paper's "moving arm": a circle about `center`.
     Circular {
+        /// Centre of the circle, m.
         center: [f64; 2],
+        /// Its radius, m.
         radius_m: f64,
         /// rad/s, positive counter-clockwise.
         angular_speed: f64,
@@ -129,7 +191,14 @@ pub enum Motion {
     },
     /// The EKF's own model (eq. 9): white acceleration, piecewise constant per step, of
     /// spectral density `accel_psd` (m²/s³).
-    RandomAcceleration { start: [f64; 2], velocity: [f64; 2], accel_psd: f64 },
+    RandomAcceleration {
+        /// Position at t = 0, m.
+        start: [f64; 2],
+        /// Velocity at t = 0, m/s.
+        velocity: [f64; 2],
+        /// Acceleration spectral density, m²/s³.
+        accel_psd: f64,
+    },
 }
 
 /// Extended Kalman filter settings.
@@ -159,10 +228,12 @@ impl Default for EstimatorConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerConfig {
-    /// The force system (paper Table 2); relative to the scenario file.
-    pub force_fis: PathBuf,
-    /// The rotation-angle system (paper Table 3); relative to the scenario file.
-    pub angle_fis: PathBuf,
+    /// The force system (paper Table 2): `builtin:force` (the default) or a `.fis` path,
+    /// relative to the scenario file.
+    pub force_fis: FisRef,
+    /// The rotation-angle system (paper Table 3): `builtin:angle` (the default; also
+    /// `builtin:angle-paper`, `builtin:angle-swapped`) or a `.fis` path.
+    pub angle_fis: FisRef,
     /// Viscous damping the controller adds, N·s/m: u* = F/m − (b/m)·v. The paper's force
     /// law alone makes the linearized robot a frictionless double integrator that
     /// overshoots and circles the target; b = 20 gives ~0.7 m/s cruise at full force
@@ -170,8 +241,9 @@ pub struct ControllerConfig {
     /// paper's law verbatim.
     pub damping: f64,
     /// Heading hold: θ̈* = −k_d θ̇ − k_p (θ − θ₀). The paper takes θ̈* = 0, which holds θ
-    /// only while nothing saturates; this restores it after saturation. 1/s², 1/s.
+    /// only while nothing saturates; this restores it after saturation. k_p, 1/s².
     pub heading_kp: f64,
+    /// k_d of the heading hold, 1/s.
     pub heading_kd: f64,
     /// Below this speed the bearing reference blends from the direction of motion to the
     /// direction of the target, so the reference is defined at rest. m/s.
@@ -183,6 +255,7 @@ pub struct ControllerConfig {
     /// the controller answers frames itself, coasting the obstacle on the last estimate's
     /// velocity and treating it as `coast_margin_m` nearer.
     pub coast_after_cycles: u32,
+    /// How much nearer a coasted obstacle is taken to be (R12 lowered), m.
     pub coast_margin_m: f64,
     /// Estimate older than this: the controller commands a stop. s.
     pub stop_after_s: f64,
@@ -193,8 +266,8 @@ pub struct ControllerConfig {
 impl Default for ControllerConfig {
     fn default() -> Self {
         ControllerConfig {
-            force_fis: PathBuf::from("../fis/force.fis"),
-            angle_fis: PathBuf::from("../fis/angle.fis"),
+            force_fis: FisRef::Builtin("force".into()),
+            angle_fis: FisRef::Builtin("angle".into()),
             damping: 20.0,
             heading_kp: 4.0,
             heading_kd: 4.0,
@@ -228,12 +301,32 @@ impl Default for WatchdogConfig {
 /// Why a scenario could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
+    /// The file could not be read.
     #[error("cannot read scenario {path}")]
-    Io { path: String, source: std::io::Error },
+    Io {
+        /// The file.
+        path: String,
+        /// The OS's reason.
+        source: std::io::Error,
+    },
+    /// Not TOML, or not a scenario's shape (an unknown field, a wrong type).
     #[error("{source_name}: {message}")]
-    Syntax { source_name: String, message: String },
+    Syntax {
+        /// The file (or the name the text was given).
+        source_name: String,
+        /// The parser's message, with the line.
+        message: String,
+    },
+    /// A value out of its range.
     #[error("{source_name}: field `{field}`: {reason}")]
-    Field { source_name: String, field: String, reason: String },
+    Field {
+        /// The file (or the name the text was given).
+        source_name: String,
+        /// The field, as a dotted path.
+        field: String,
+        /// What is wrong with it.
+        reason: String,
+    },
 }
 
 fn check(ok: bool, field: &str, reason: impl Into<String>) -> Result<(), (String, String)> {
@@ -264,13 +357,33 @@ impl Scenario {
         let text = std::fs::read_to_string(path)
             .map_err(|source| ScenarioError::Io { path: path.display().to_string(), source })?;
         let mut s = Scenario::from_toml_str(&text, &path.display().to_string())?;
-        s.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        s.base_dir = Some(path.parent().map(Path::to_path_buf).unwrap_or_default());
         Ok(s)
     }
 
-    /// A path named in the scenario, resolved against the scenario file's directory.
-    pub fn resolve(&self, p: &Path) -> PathBuf {
-        if p.is_absolute() { p.to_path_buf() } else { self.base_dir.join(p) }
+    /// A FIS reference with a relative path resolved against the scenario file's
+    /// directory (built-in systems as they are).
+    pub fn resolve(&self, r: &FisRef) -> FisRef {
+        match (r, &self.base_dir) {
+            (FisRef::File(p), Some(dir)) if p.is_relative() => FisRef::File(dir.join(p)),
+            _ => r.clone(),
+        }
+    }
+
+    /// The scenario as a self-contained file: every FIS path absolute, so the text means
+    /// the same from any directory (what the launcher hands its children).
+    pub fn to_effective_toml(&self) -> Result<String, ScenarioError> {
+        let mut s = self.clone();
+        for r in [&mut s.controller.force_fis, &mut s.controller.angle_fis] {
+            *r = match self.resolve(r) {
+                FisRef::File(p) => FisRef::File(std::path::absolute(&p).unwrap_or(p)),
+                b => b,
+            };
+        }
+        toml::to_string(&s).map_err(|e| ScenarioError::Syntax {
+            source_name: format!("scenario {}", self.name),
+            message: format!("cannot be written as TOML: {e}"),
+        })
     }
 
     /// The loop period (and integration step), s.

@@ -23,21 +23,25 @@
 //!    paper's law.
 //! 5. `u = B(x)⁻¹(u* − A(x)x)` (eq. 16), then the actuator limit, applied by scaling.
 
-use std::path::PathBuf;
-
 use nalgebra::Vector3;
 use omnifuzz_common::bearing::{bearing_from, wrap_angle};
+use omnifuzz_common::obstacle::ObstacleState;
 use omnifuzz_common::robot::{RobotParams, RobotState, WheelTorques};
 use omnifuzz_common::scenario::{ControllerConfig, Scenario};
 
-use crate::fuzzy::{Fis, FisLoadError};
+use crate::fuzzy::{Fis, FisLoadError, FisParseError};
 
 /// The fuzzy systems' inputs of one step (logged with every cycle).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct FuzzyInputs {
+    /// Distance to the target, m.
     pub r2: f64,
+    /// Bearing of the obstacle from ψ, rad.
     pub theta1: f64,
+    /// Bearing of the target from ψ, rad.
     pub theta2: f64,
+    /// Distance to the obstacle minus `r2`, m (`f64::MAX` without an obstacle; the angle
+    /// system sees it clamped to 10⁶).
     pub r12: f64,
     /// The reference direction ψ the bearings are measured from, rad (world frame).
     pub reference: f64,
@@ -46,11 +50,17 @@ pub struct FuzzyInputs {
 /// Everything one controller step decided.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControlOutput {
+    /// What the fuzzy systems saw.
     pub inputs: FuzzyInputs,
+    /// `F = force_fis(R2)`, N.
     pub force: f64,
+    /// `α = angle_fis(θ1, θ2, R12)`, rad.
     pub alpha: f64,
+    /// `u* = (ẍ*, ÿ*, θ̈*)`, the acceleration asked of the linearized robot.
     pub desired_accel: Vector3<f64>,
+    /// `u = B(x)⁻¹(u* − A(x)x)` after the actuator limit, N·m.
     pub torques: WheelTorques,
+    /// The torques had to be scaled down to the limit.
     pub saturated: bool,
     /// A fuzzy system fired no rule and answered its range midpoint.
     pub fis_defaulted: bool,
@@ -59,10 +69,36 @@ pub struct ControlOutput {
 /// Why a controller could not be built.
 #[derive(Debug, thiserror::Error)]
 pub enum ControllerError {
+    /// A `.fis` file could not be read or parsed.
     #[error(transparent)]
     Fis(#[from] FisLoadError),
-    #[error("{path}: the {role} system needs {inputs} input(s) and 1 output, it has {got_in} and {got_out}")]
-    Shape { path: PathBuf, role: &'static str, inputs: usize, got_in: usize, got_out: usize },
+    /// A built-in system's text did not parse (a build defect).
+    #[error(transparent)]
+    Parse(#[from] FisParseError),
+    /// A scenario names a built-in system that does not exist.
+    #[error("no built-in fuzzy system '{name}' (built in: {known})")]
+    UnknownBuiltin {
+        /// The name asked for.
+        name: String,
+        /// The names there are.
+        known: String,
+    },
+    /// A system has the wrong number of inputs or outputs for its role.
+    #[error(
+        "{source_name}: the {role} system needs {inputs} input(s) and 1 output, it has {got_in} and {got_out}"
+    )]
+    Shape {
+        /// The system's file or built-in name.
+        source_name: String,
+        /// "force" or "angle".
+        role: &'static str,
+        /// Inputs the role needs.
+        inputs: usize,
+        /// Inputs it has.
+        got_in: usize,
+        /// Outputs it has.
+        got_out: usize,
+    },
 }
 
 /// The controller, with the two fuzzy systems loaded.
@@ -76,42 +112,105 @@ pub struct Controller {
     heading: f64,
 }
 
-fn load(path: PathBuf, role: &'static str, inputs: usize) -> Result<Fis, ControllerError> {
-    let fis = Fis::from_file(&path)?;
+fn check_shape(fis: &Fis, role: &'static str, inputs: usize) -> Result<(), ControllerError> {
     if fis.num_inputs() != inputs || fis.num_outputs() != 1 {
         return Err(ControllerError::Shape {
-            path,
+            source_name: fis.spec().name.to_string(),
             role,
             inputs,
             got_in: fis.num_inputs(),
             got_out: fis.num_outputs(),
         });
     }
-    Ok(fis)
+    Ok(())
+}
+
+/// Builds a [`Controller`] from its two systems; everything else has the defaults of
+/// `ControllerConfig` and `RobotParams` until set.
+#[derive(Debug, Clone)]
+pub struct ControllerBuilder {
+    force_fis: Fis,
+    angle_fis: Fis,
+    params: RobotParams,
+    config: ControllerConfig,
+    target: [f64; 2],
+    heading: f64,
+}
+
+impl ControllerBuilder {
+    /// The robot being controlled.
+    pub fn robot(mut self, params: RobotParams) -> Self {
+        self.params = params;
+        self
+    }
+
+    /// The control law's settings (damping, heading hold, look-ahead, degraded modes).
+    pub fn config(mut self, config: ControllerConfig) -> Self {
+        self.config = config;
+        self
+    }
+
+    /// Where to go, m.
+    pub fn target(mut self, target: [f64; 2]) -> Self {
+        self.target = target;
+        self
+    }
+
+    /// The heading to hold, rad.
+    pub fn heading(mut self, heading: f64) -> Self {
+        self.heading = heading;
+        self
+    }
+
+    /// The controller, if the systems have the shapes their roles need (force: 1 input,
+    /// angle: 3; one output each).
+    pub fn build(self) -> Result<Controller, ControllerError> {
+        check_shape(&self.force_fis, "force", 1)?;
+        check_shape(&self.angle_fis, "angle", 3)?;
+        Ok(Controller {
+            force_fis: self.force_fis,
+            angle_fis: self.angle_fis,
+            params: self.params,
+            config: self.config,
+            target: self.target,
+            heading: self.heading,
+        })
+    }
 }
 
 impl Controller {
-    /// Loads the scenario's FIS files (relative to the scenario file).
-    pub fn new(s: &Scenario) -> Result<Controller, ControllerError> {
-        let force_fis = load(s.resolve(&s.controller.force_fis), "force", 1)?;
-        let angle_fis = load(s.resolve(&s.controller.angle_fis), "angle", 3)?;
-        Ok(Controller::with_systems(s, force_fis, angle_fis))
-    }
-
-    /// A controller with systems already loaded.
-    pub fn with_systems(s: &Scenario, force_fis: Fis, angle_fis: Fis) -> Controller {
-        Controller {
+    /// Starts a controller from its force system (Table 2) and angle system (Table 3).
+    pub fn builder(force_fis: Fis, angle_fis: Fis) -> ControllerBuilder {
+        ControllerBuilder {
             force_fis,
             angle_fis,
-            params: s.robot.params,
-            config: s.controller.clone(),
-            target: s.target.position,
-            heading: s.robot.theta,
+            params: RobotParams::default(),
+            config: ControllerConfig::default(),
+            target: [0.0, 0.0],
+            heading: 0.0,
         }
     }
 
+    /// The controller of a scenario: its systems (built in, or files relative to the
+    /// scenario), robot, settings, target and start heading.
+    pub fn from_scenario(s: &Scenario) -> Result<Controller, ControllerError> {
+        let force = crate::systems::load(&s.resolve(&s.controller.force_fis))?;
+        let angle = crate::systems::load(&s.resolve(&s.controller.angle_fis))?;
+        Controller::builder(force, angle)
+            .robot(s.robot.params)
+            .config(s.controller.clone())
+            .target(s.target.position)
+            .heading(s.robot.theta)
+            .build()
+    }
+
+    /// The control law's settings.
+    pub fn config(&self) -> &ControllerConfig {
+        &self.config
+    }
+
     /// The section-4 inputs for a robot state and an obstacle position (if known).
-    pub fn fuzzy_inputs(&self, robot: &RobotState, obstacle: Option<[f64; 4]>) -> FuzzyInputs {
+    pub fn fuzzy_inputs(&self, robot: &RobotState, obstacle: Option<ObstacleState>) -> FuzzyInputs {
         let (dx, dy) = (self.target[0] - robot.x, self.target[1] - robot.y);
         let r2 = dx.hypot(dy);
         let (tx, ty) = if r2 > 1e-12 { (dx / r2, dy / r2) } else { (0.0, 0.0) };
@@ -124,7 +223,7 @@ impl Controller {
             0.0
         };
         let (theta1, r12) = match obstacle {
-            Some([ox, oy, ovx, ovy]) => {
+            Some(ObstacleState { x: ox, y: oy, vx: ovx, vy: ovy }) => {
                 let (px, py) = (ox - robot.x, oy - robot.y);
                 let (wx, wy) = (ovx - robot.vx, ovy - robot.vy);
                 let w2 = wx * wx + wy * wy;
@@ -141,9 +240,8 @@ impl Controller {
         FuzzyInputs { r2, theta1, theta2, r12, reference }
     }
 
-    /// One control step.
-    /// `obstacle` is the estimate `[x, y, ẋ, ẏ]`, if there is one.
-    pub fn step(&self, robot: &RobotState, obstacle: Option<[f64; 4]>) -> ControlOutput {
+    /// One control step; `obstacle` is the estimate, if there is one.
+    pub fn step(&self, robot: &RobotState, obstacle: Option<ObstacleState>) -> ControlOutput {
         self.step_with_margin(robot, obstacle, 0.0)
     }
 
@@ -152,7 +250,7 @@ impl Controller {
     pub fn step_with_margin(
         &self,
         robot: &RobotState,
-        obstacle: Option<[f64; 4]>,
+        obstacle: Option<ObstacleState>,
         margin: f64,
     ) -> ControlOutput {
         let mut inputs = self.fuzzy_inputs(robot, obstacle);

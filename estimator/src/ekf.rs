@@ -16,56 +16,41 @@
 //!   out (predict only); `Lost` after coasting longer than `lost_after_s`, upon which the
 //!   next valid frame re-initializes the track.
 //!
+//! * Lost: the estimate is **held**, not predicted (the state and P stay where the track
+//!   was lost, `status = Lost`), until a valid frame re-initializes it; a consumer should
+//!   treat a lost track as "somewhere, no longer known" rather than as a position.
+//!
 //! ```
 //! use omnifuzz_common::{camera::CameraConfig, scenario::EstimatorConfig};
 //! use omnifuzz_estimator::{Ekf, TrackStatus};
-//! let cam = CameraConfig::default().model().unwrap();
+//! let cam = CameraConfig::default().model()?;
 //! let mut ekf = Ekf::new(cam, EstimatorConfig::default(), 0.001);
-//! let (u, v) = cam.project(5.0, 7.0).unwrap();
+//! let (u, v) = cam.project(5.0, 7.0).expect("in front of the camera");
 //! let e = ekf.step(Some((u, v)));
 //! assert_eq!(e.status, TrackStatus::Tracking);
-//! assert!((e.state[0] - 5.0).abs() < 1e-9 && (e.state[2] - 7.0).abs() < 1e-9);
+//! let o = e.obstacle();
+//! assert!((o.x - 5.0).abs() < 1e-9 && (o.y - 7.0).abs() < 1e-9);
+//! # Ok::<(), omnifuzz_common::camera::CameraError>(())
 //! ```
 
 use nalgebra::{Matrix2, Matrix2x4, Matrix4, Matrix4x2, SMatrix, Vector2, Vector4};
 use omnifuzz_common::camera::PinholeCamera;
+use omnifuzz_common::obstacle::ObstacleState;
 use omnifuzz_common::scenario::EstimatorConfig;
 
-/// The obstacle state of eq. 8, `(x, ẋ, y, ẏ)`.
-pub type ObstacleState = Vector4<f64>;
+pub use omnifuzz_common::messages::TrackStatus;
+
+/// The filter's state vector, eq. 8's `X = (x, ẋ, y, ẏ)`.
+pub type StateVector = Vector4<f64>;
 /// Its covariance.
 pub type Covariance = Matrix4<f64>;
 
-/// How much the filter currently knows.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[repr(u8)]
-pub enum TrackStatus {
-    Uninitialized = 0,
-    Tracking = 1,
-    Coasting = 2,
-    Lost = 3,
-}
-
-impl TrackStatus {
-    pub fn name(self) -> &'static str {
-        match self {
-            TrackStatus::Uninitialized => "uninitialized",
-            TrackStatus::Tracking => "tracking",
-            TrackStatus::Coasting => "coasting",
-            TrackStatus::Lost => "lost",
-        }
-    }
-
-    /// Whether the state means anything (a position to avoid).
-    pub fn has_estimate(self) -> bool {
-        !matches!(self, TrackStatus::Uninitialized)
-    }
-}
-
 /// The filter's output for one frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ObstacleEstimate {
-    pub state: ObstacleState,
+pub struct TrackEstimate {
+    /// `X` after this frame.
+    pub state: StateVector,
+    /// `P` after this frame.
     pub covariance: Covariance,
     /// NIS of this frame's innovation; NaN if there was no measurement to test.
     pub nis: f64,
@@ -76,6 +61,13 @@ pub struct ObstacleEstimate {
     pub gated: bool,
 }
 
+impl TrackEstimate {
+    /// The state as the obstacle's position and velocity.
+    pub fn obstacle(&self) -> ObstacleState {
+        ObstacleState::from_vector(&self.state)
+    }
+}
+
 /// The extended Kalman filter, with all its state explicit.
 #[derive(Debug, Clone)]
 pub struct Ekf {
@@ -84,7 +76,7 @@ pub struct Ekf {
     a: Matrix4<f64>,
     bqb: Matrix4<f64>,
     r: Matrix2<f64>,
-    x: ObstacleState,
+    x: StateVector,
     p: Covariance,
     status: TrackStatus,
     coasting_steps: u64,
@@ -113,7 +105,7 @@ impl Ekf {
             a,
             bqb: b * q * b.transpose(),
             r: Matrix2::identity() * sigma * sigma,
-            x: ObstacleState::zeros(),
+            x: StateVector::zeros(),
             p: Covariance::identity(),
             status: TrackStatus::Uninitialized,
             coasting_steps: 0,
@@ -129,6 +121,7 @@ impl Ekf {
         self.coasting_steps = 0;
     }
 
+    /// The track's status now.
     pub fn status(&self) -> TrackStatus {
         self.status
     }
@@ -150,7 +143,7 @@ impl Ekf {
         let Some(ji) = j.try_inverse() else { return false };
         let pos = ji * self.r * ji.transpose();
         let sv = self.config.init_velocity_sigma.powi(2);
-        self.x = ObstacleState::new(x, 0.0, y, 0.0);
+        self.x = ObstacleState { x, y, vx: 0.0, vy: 0.0 }.to_vector();
         self.p = Covariance::zeros();
         self.p[(0, 0)] = pos[(0, 0)];
         self.p[(0, 2)] = pos[(0, 1)];
@@ -163,8 +156,8 @@ impl Ekf {
         true
     }
 
-    fn output(&self, nis: f64, fused: bool, gated: bool) -> ObstacleEstimate {
-        ObstacleEstimate { state: self.x, covariance: self.p, nis, status: self.status, fused, gated }
+    fn output(&self, nis: f64, fused: bool, gated: bool) -> TrackEstimate {
+        TrackEstimate { state: self.x, covariance: self.p, nis, status: self.status, fused, gated }
     }
 
     /// `n` frames that never came (periods the plant skipped): predict through them, as a
@@ -180,16 +173,14 @@ impl Ekf {
             return;
         }
         for _ in 0..n {
-            self.x = self.a * self.x;
-            let p = self.a * self.p * self.a.transpose() + self.bqb;
-            self.p = 0.5 * (p + p.transpose());
+            self.predict();
         }
         self.coasting_steps += n;
         self.status = TrackStatus::Coasting;
     }
 
     /// One frame: predict, then fuse `z = (u, v)` if there is one and it passes the gate.
-    pub fn step(&mut self, z: Option<(f64, f64)>) -> ObstacleEstimate {
+    pub fn step(&mut self, z: Option<(f64, f64)>) -> TrackEstimate {
         let z = z.filter(|(u, v)| u.is_finite() && v.is_finite());
         if matches!(self.status, TrackStatus::Uninitialized | TrackStatus::Lost) {
             if let Some((u, v)) = z
@@ -200,9 +191,7 @@ impl Ekf {
             }
             return self.output(f64::NAN, false, false);
         }
-        self.x = self.a * self.x;
-        let p = self.a * self.p * self.a.transpose() + self.bqb;
-        self.p = 0.5 * (p + p.transpose());
+        self.predict();
 
         let mut nis = f64::NAN;
         let mut fused = false;
@@ -237,6 +226,13 @@ impl Ekf {
             };
         }
         self.output(nis, fused, gated)
+    }
+
+    /// `X⁻ = A X`, `P⁻ = A P Aᵀ + B Q Bᵀ` (symmetrized against rounding).
+    fn predict(&mut self) {
+        self.x = self.a * self.x;
+        let p = self.a * self.p * self.a.transpose() + self.bqb;
+        self.p = 0.5 * (p + p.transpose());
     }
 
     fn update(&mut self, h: &Matrix2x4<f64>, s_inv: &Matrix2<f64>, y: &Vector2<f64>) {

@@ -1,20 +1,14 @@
 //! The obstacle's true motion: constant velocity, a circle (the paper's "moving arm"), or
 //! the EKF's own random-acceleration model (eq. 9–10).
 
+use omnifuzz_common::obstacle::ObstacleState;
 use omnifuzz_common::scenario::Motion;
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-/// Position and velocity, m and m/s.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct ObstacleState {
-    pub x: f64,
-    pub y: f64,
-    pub vx: f64,
-    pub vy: f64,
-}
-
+/// The obstacle's true motion, stepped one period at a time.
+#[derive(Debug, Clone)]
 pub struct Obstacle {
     motion: Motion,
     period: f64,
@@ -24,6 +18,8 @@ pub struct Obstacle {
 }
 
 impl Obstacle {
+    /// The obstacle at t = 0, moving per `motion`, stepped by `period` s; `rng` draws the
+    /// random acceleration.
     pub fn new(motion: &Motion, period: f64, rng: ChaCha8Rng) -> Obstacle {
         let mut o =
             Obstacle { motion: motion.clone(), period, step: 0, state: ObstacleState::default(), rng };
@@ -57,6 +53,7 @@ impl Obstacle {
         }
     }
 
+    /// Its state now.
     pub fn state(&self) -> ObstacleState {
         self.state
     }

@@ -6,8 +6,7 @@ use omnifuzz_common::robot::{RobotParams, RobotState, WheelTorques};
 type S = [f64; 6];
 
 fn deriv(p: &RobotParams, s: &S, u: &WheelTorques) -> S {
-    let st = RobotState { x: s[0], y: s[1], theta: s[2], vx: s[3], vy: s[4], omega: s[5] };
-    let a = p.acceleration(&st, u);
+    let a = p.acceleration(&RobotState::from_array(*s), u);
     [s[3], s[4], s[5], a[0], a[1], a[2]]
 }
 
@@ -17,13 +16,13 @@ fn axpy(s: &S, h: f64, k: &S) -> S {
 
 /// One RK4 step of length `h`.
 pub fn step(p: &RobotParams, st: &RobotState, u: &WheelTorques, h: f64) -> RobotState {
-    let s = [st.x, st.y, st.theta, st.vx, st.vy, st.omega];
+    let s = st.to_array();
     let k1 = deriv(p, &s, u);
     let k2 = deriv(p, &axpy(&s, h / 2.0, &k1), u);
     let k3 = deriv(p, &axpy(&s, h / 2.0, &k2), u);
     let k4 = deriv(p, &axpy(&s, h, &k3), u);
     let n: S = std::array::from_fn(|i| s[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
-    RobotState { x: n[0], y: n[1], theta: n[2], vx: n[3], vy: n[4], omega: n[5] }
+    RobotState::from_array(n)
 }
 
 #[cfg(test)]

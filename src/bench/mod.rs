@@ -16,22 +16,24 @@
 //! hop's reports and the loop's run directory; `misses.png` over all rates.
 
 pub mod machine;
+pub mod plots;
 pub mod raw_hop;
+pub mod report;
 pub mod timer_floor;
 
-use std::collections::BTreeMap;
-use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
-use omnifuzz_common::latency::{self, LatencyStats};
-use omnifuzz_common::realtime::{RealtimeRequest, RealtimeStatus, format_cpu_list};
-use omnifuzz_common::rusage::ProcessUsage;
+use omnifuzz_common::latency::{self, Hop, LatencyStats};
+use omnifuzz_common::mode::{Mode, Role};
+use omnifuzz_common::realtime::RealtimeRequest;
 use omnifuzz_common::signals::Termination;
 use serde::Serialize;
 
-use crate::launcher::{Placement, ProcessInfo, RealtimeOptions, RunOptions, assign_cpus, describe_cpus};
-use machine::{Conditions, Machine, Snapshot};
+use crate::launcher::ProcessInfo;
+use crate::launcher::{Placement, RealtimeOptions, RunOptions, assign_cpus, describe_cpus};
+use machine::{Machine, Snapshot};
+use report::{BenchReport, RateResult, Ratio, Settings, machine_header, rate_table, summary_text};
 
 /// The phases a benchmark can run at each rate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, clap::ValueEnum, Serialize)]
@@ -61,102 +63,6 @@ pub struct BenchOptions {
 /// The miss rate a loop must stay under to count as holding a rate.
 pub const MISS_RATE_LIMIT: f64 = 0.001;
 
-/// `p / q` at each percentile (None where the floor is zero or absent).
-#[derive(Debug, Clone, Copy, Default, Serialize)]
-pub struct Ratio {
-    pub p50: Option<f64>,
-    pub p90: Option<f64>,
-    pub p99: Option<f64>,
-    pub p999: Option<f64>,
-    pub p9999: Option<f64>,
-    pub max: Option<f64>,
-}
-
-impl Ratio {
-    pub fn of(p: &LatencyStats, q: &LatencyStats) -> Ratio {
-        let r = |a: u64, b: u64| (p.samples > 0 && q.samples > 0 && b > 0).then(|| a as f64 / b as f64);
-        Ratio {
-            p50: r(p.p50_ns, q.p50_ns),
-            p90: r(p.p90_ns, q.p90_ns),
-            p99: r(p.p99_ns, q.p99_ns),
-            p999: r(p.p999_ns, q.p999_ns),
-            p9999: r(p.p9999_ns, q.p9999_ns),
-            max: r(p.max_ns, q.max_ns),
-        }
-    }
-}
-
-/// All figures of one rate.
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct RateResult {
-    pub rate_hz: f64,
-    pub period_ns: u64,
-    /// Loop ticks whose command was not in by the tick.
-    pub deadline_misses: u64,
-    pub loop_ticks: u64,
-    pub miss_rate: f64,
-    /// Timer-floor wake-ups one period or more late: ticks any loop would have missed.
-    pub timer_floor_late_periods: u64,
-    pub timer_floor_ticks: u64,
-    pub timer_floor_late_rate: f64,
-    pub timer_floor_skipped_periods: u64,
-    /// The loop's own late wake-ups (a period or more, as the floor's are counted) and the
-    /// periods skipped after them.
-    pub tick_overruns: u64,
-    pub skipped_periods: u64,
-    pub timer_floor: LatencyStats,
-    pub raw_hop: LatencyStats,
-    #[serde(rename = "loop")]
-    pub whole_loop: LatencyStats,
-    pub estimator_hop: LatencyStats,
-    pub controller_hop: LatencyStats,
-    pub return_hop: LatencyStats,
-    pub tick_lateness: LatencyStats,
-    /// `estimator_hop/raw_hop`, …, `tick_lateness/timer_floor`.
-    pub ratios: BTreeMap<String, Ratio>,
-    /// How the loop's run ended ("stopped" when the duration was up).
-    pub loop_outcome: Option<String>,
-    pub late_commands: u64,
-    pub rejected_messages: u64,
-    pub dropped_log_records: u64,
-    /// Per process (timer_floor, rawhop_sender, rawhop_receiver, plant, estimator,
-    /// controller): where it ran, what the OS granted, what it cost over its window.
-    pub processes: BTreeMap<String, ProcessInfo>,
-    pub conditions: Vec<Conditions>,
-    /// False when a phase was contended (see `conditions`).
-    pub clean: bool,
-}
-
-/// The settings a benchmark ran with.
-#[derive(Debug, Clone, Serialize)]
-pub struct Settings {
-    pub rates: Vec<f64>,
-    pub duration_s: f64,
-    pub scenario: String,
-    pub placement: String,
-    pub fifo_priority: Option<u8>,
-    pub mlockall: bool,
-    pub spin: bool,
-    pub phases: Vec<Phase>,
-}
-
-/// `bench.json`.
-#[derive(Debug, Clone, Serialize)]
-pub struct BenchReport {
-    pub machine: Machine,
-    pub settings: Settings,
-    pub rates: Vec<RateResult>,
-    /// The highest rate whose loop missed fewer than 0.1% of its deadlines.
-    pub highest_rate_below_0_1pct_misses: Option<f64>,
-    /// Every phase of every rate ran on a quiet machine.
-    pub clean: bool,
-    pub elapsed_s: f64,
-}
-
-fn info(cpus: &Option<Vec<usize>>, realtime: RealtimeStatus, usage: ProcessUsage) -> ProcessInfo {
-    ProcessInfo { cpus: cpus.as_deref().map(format_cpu_list).unwrap_or_default(), realtime, usage }
-}
-
 /// Runs the benchmark; prints the tables as it goes and writes the results.
 pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
     if o.rates.is_empty() {
@@ -172,8 +78,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
     for w in &warnings {
         eprintln!("warning: {w}");
     }
-    // ROLES order: estimator, controller, plant.
-    let (estimator_cpus, plant_cpus) = (cpus[0].clone(), cpus[2].clone());
+    let (estimator_cpus, plant_cpus) = (cpus[Role::Estimator].clone(), cpus[Role::Plant].clone());
     std::fs::create_dir_all(&o.out).with_context(|| format!("cannot create {}", o.out.display()))?;
     let namespace = o.namespace.clone().unwrap_or_else(|| format!("omnifuzz-bench-{}", std::process::id()));
     omnifuzz_common::ipc::check_namespace(&format!("{namespace}-loop-100000"))?;
@@ -230,7 +135,8 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                     r.timer_floor_late_rate = f.late_periods as f64 / f.ticks.max(1) as f64;
                     r.timer_floor_skipped_periods = f.skipped_periods;
                     hgrm("timer_floor", &latency::to_hgrm(&f.lateness))?;
-                    r.processes.insert("timer_floor".into(), info(&plant_cpus, f.realtime, f.usage));
+                    r.processes
+                        .insert("timer_floor".into(), ProcessInfo::new(&plant_cpus, f.realtime, f.usage));
                 }
                 Phase::RawHop => {
                     let h = raw_hop::measure(
@@ -248,18 +154,19 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                         &stop,
                     )?;
                     r.raw_hop = h.receiver.latency;
-                    r.processes
-                        .insert("rawhop_sender".into(), info(&plant_cpus, h.sender.realtime, h.sender.usage));
+                    r.processes.insert(
+                        "rawhop_sender".into(),
+                        ProcessInfo::new(&plant_cpus, h.sender.realtime, h.sender.usage),
+                    );
                     r.processes.insert(
                         "rawhop_receiver".into(),
-                        info(&estimator_cpus, h.receiver.realtime, h.receiver.usage),
+                        ProcessInfo::new(&estimator_cpus, h.receiver.realtime, h.receiver.usage),
                     );
                 }
                 Phase::Loop => {
                     let loop_dir = dir.join("loop");
                     let summary = crate::launcher::run(&RunOptions {
-                        scenario: o.scenario.clone(),
-                        mode: omnifuzz_plant::process::Mode::Realtime,
+                        mode: Mode::Realtime,
                         rate: Some(rate),
                         duration: Some(o.duration_s),
                         out: Some(loop_dir.clone()),
@@ -267,11 +174,8 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                         namespace: Some(format!("{namespace}-loop-{}", rate_label(rate).replace('.', "_"))),
                         plots: false,
                         placement: o.placement,
-                        kills: Vec::new(),
-                        supervise: false,
-                        resume: false,
-                        chaos_s: None,
                         realtime: o.realtime.clone(),
+                        ..RunOptions::new(&o.scenario)
                     })?;
                     let t = &summary.timing;
                     r.whole_loop = t.whole_loop;
@@ -288,15 +192,16 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                     r.skipped_periods = summary.skipped_periods;
                     r.rejected_messages = summary.rejected_messages;
                     r.dropped_log_records = summary.dropped_log_records;
-                    for hop in omnifuzz_plant::process::HOPS {
-                        let src = loop_dir.join(format!("latency-{hop}.hgrm"));
-                        std::fs::copy(&src, dir.join(format!("{hop}.hgrm")))
+                    for hop in Hop::ALL {
+                        let src = loop_dir.join(format!("latency-{}.hgrm", hop.name()));
+                        std::fs::copy(&src, dir.join(format!("{}.hgrm", hop.name())))
                             .with_context(|| format!("cannot copy {}", src.display()))?;
                     }
-                    let p = summary.processes;
-                    r.processes.insert("plant".into(), p.plant);
-                    r.processes.insert("estimator".into(), p.estimator);
-                    r.processes.insert("controller".into(), p.controller);
+                    for (role, p) in summary.processes.iter() {
+                        if let Some(p) = p {
+                            r.processes.insert(role.name().into(), p.clone());
+                        }
+                    }
                 }
             }
             let c = Snapshot::take().conditions_since(&before, &name.replace(' ', "_"));
@@ -318,7 +223,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
         print!("{table}");
         text.push_str(&table);
         if o.plots {
-            crate::plot::bench::percentiles(&dir, rate)?;
+            plots::percentiles(&dir, rate)?;
         }
         results.push(r);
     }
@@ -349,7 +254,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
     print!("{footer}");
     text.push_str(&footer);
     if o.plots && report.rates.iter().any(|r| r.loop_ticks > 0 || r.timer_floor_ticks > 0) {
-        crate::plot::bench::misses(&o.out, &report.rates)?;
+        plots::misses(&o.out, &report.rates)?;
     }
     let p = o.out.join("bench.json");
     std::fs::write(&p, serde_json::to_string_pretty(&report)? + "\n")
@@ -363,185 +268,4 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
 /// `1000` for 1000 Hz, `2500.5` for 2500.5 Hz: the per-rate directory names.
 pub fn rate_label(rate: f64) -> String {
     if rate.fract() == 0.0 { format!("{rate:.0}") } else { format!("{rate}") }
-}
-
-fn machine_header(m: &Machine, placement: &str, rt: &RealtimeOptions) -> String {
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "machine: {} ({} CPUs{}), kernel {} ({}), clocksource {}",
-        if m.cpu_model.is_empty() { "unknown CPU" } else { &m.cpu_model },
-        m.cpus_online,
-        if m.virtualized { ", virtualized" } else { "" },
-        m.kernel,
-        if m.preempt_rt { "PREEMPT_RT" } else { "not PREEMPT_RT" },
-        if m.clocksource.is_empty() { "unknown" } else { &m.clocksource },
-    );
-    let _ = writeln!(
-        s,
-        "settings: {placement}; {}; mlockall {}; {}",
-        match rt.fifo {
-            Some(p) => format!("SCHED_FIFO {p} requested"),
-            None => "SCHED_OTHER".into(),
-        },
-        if rt.no_mlock { "off" } else { "requested" },
-        if rt.spin { "receivers busy-poll" } else { "receivers sleep on events" },
-    );
-    s
-}
-
-fn us(ns: u64) -> f64 {
-    ns as f64 / 1000.0
-}
-
-/// The table of one rate, as printed and written to `bench.txt`.
-pub fn rate_table(r: &RateResult) -> String {
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "\n{} Hz (period {:.1} µs){}",
-        r.rate_hz,
-        us(r.period_ns),
-        if r.clean {
-            ""
-        } else {
-            "  ** contended: see the warnings; read these numbers as an upper bound **"
-        }
-    );
-    let _ = writeln!(
-        s,
-        "  {:<15} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
-        "latency (µs)", "p50", "p90", "p99", "p99.9", "p99.99", "max", "samples"
-    );
-    for (name, v) in [
-        ("timer floor", r.timer_floor),
-        ("raw hop", r.raw_hop),
-        ("estimator hop", r.estimator_hop),
-        ("controller hop", r.controller_hop),
-        ("return hop", r.return_hop),
-        ("loop", r.whole_loop),
-        ("tick lateness", r.tick_lateness),
-    ] {
-        if v.samples == 0 {
-            let _ = writeln!(s, "  {name:<15} {:>9}", "—");
-            continue;
-        }
-        let _ = writeln!(
-            s,
-            "  {name:<15} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9}",
-            us(v.p50_ns),
-            us(v.p90_ns),
-            us(v.p99_ns),
-            us(v.p999_ns),
-            us(v.p9999_ns),
-            us(v.max_ns),
-            v.samples
-        );
-    }
-    let _ = writeln!(
-        s,
-        "  {:<27} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
-        "ratio", "p50", "p90", "p99", "p99.9", "p99.99", "max"
-    );
-    let f = |x: Option<f64>| x.map_or_else(|| "—".to_string(), |x| format!("{x:.2}×"));
-    for (name, q) in &r.ratios {
-        let _ = writeln!(
-            s,
-            "  {name:<27} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
-            f(q.p50),
-            f(q.p90),
-            f(q.p99),
-            f(q.p999),
-            f(q.p9999),
-            f(q.max)
-        );
-    }
-    if r.loop_ticks > 0 {
-        let _ = writeln!(
-            s,
-            "  loop deadline misses: {} of {} ticks ({:.4}%), late commands {}; ticks woken ≥ 1 period late: {} ({:.4}%, {} periods skipped)",
-            r.deadline_misses,
-            r.loop_ticks,
-            100.0 * r.miss_rate,
-            r.late_commands,
-            r.tick_overruns,
-            100.0 * r.tick_overruns as f64 / r.loop_ticks.max(1) as f64,
-            r.skipped_periods
-        );
-    }
-    if r.timer_floor_ticks > 0 {
-        let _ = writeln!(
-            s,
-            "  timer floor wake-ups ≥ 1 period late: {} of {} ({:.4}%, {} periods skipped)",
-            r.timer_floor_late_periods,
-            r.timer_floor_ticks,
-            100.0 * r.timer_floor_late_rate,
-            r.timer_floor_skipped_periods
-        );
-    }
-    if !r.processes.is_empty() {
-        let _ = writeln!(
-            s,
-            "  {:<16} {:>6} {:>8} {:>9} {:>8} {:>8} {:>10}  SCHED_FIFO / mlockall",
-            "process", "CPUs", "CPU s", "RSS MiB", "minflt", "majflt", "invol.csw"
-        );
-        for (name, p) in &r.processes {
-            let w = &p.usage.window;
-            let _ = writeln!(
-                s,
-                "  {name:<16} {:>6} {:>8.3} {:>9.1} {:>8} {:>8} {:>10}  {} / {}",
-                p.cpus_ran(),
-                w.cpu_s(),
-                w.max_rss_kib as f64 / 1024.0,
-                w.minor_faults,
-                w.major_faults,
-                w.involuntary_switches,
-                p.realtime.fifo.describe(),
-                p.realtime.mlockall.describe()
-            );
-        }
-    }
-    for c in &r.conditions {
-        let _ = writeln!(
-            s,
-            "  {:<12} load {:.2} → {:.2}, other tasks {:.1}% of the CPUs, steal {:.1}%{}",
-            c.phase,
-            c.load_before[0],
-            c.load_after[0],
-            c.other_cpu_pct,
-            c.steal_pct,
-            if c.clean { "" } else { "  ** contended **" }
-        );
-    }
-    s
-}
-
-fn summary_text(b: &BenchReport) -> String {
-    let mut s = String::new();
-    let _ = writeln!(s);
-    let measured: Vec<&RateResult> = b.rates.iter().filter(|r| r.loop_ticks > 0).collect();
-    if !measured.is_empty() {
-        match b.highest_rate_below_0_1pct_misses {
-            Some(r) => {
-                let _ = writeln!(s, "highest rate with loop misses below 0.1%: {r} Hz");
-            }
-            None => {
-                let _ = writeln!(s, "no rate kept the loop's misses below 0.1%");
-            }
-        }
-        for r in measured.iter().filter(|r| r.timer_floor_ticks > 0) {
-            let verdict = if r.miss_rate <= r.timer_floor_late_rate { "within" } else { "above" };
-            let _ = writeln!(
-                s,
-                "  {} Hz: loop misses {:.4}% vs timer floor ≥1-period-late {:.4}% ({verdict} the floor)",
-                r.rate_hz,
-                100.0 * r.miss_rate,
-                100.0 * r.timer_floor_late_rate
-            );
-        }
-    }
-    if !b.clean {
-        let _ = writeln!(s, "** some phases ran on a busy machine: see the per-rate warnings **");
-    }
-    s
 }

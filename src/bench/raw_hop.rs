@@ -16,21 +16,24 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::launcher::tail;
 use anyhow::{Context, bail};
 use omnifuzz_common::clock::{Ticker, monotonic_ns};
-use omnifuzz_common::ipc::{Loop, WaitMode, has_samples, publish, wait_until};
+use omnifuzz_common::ipc::{Loop, WaitMode, wait};
 use omnifuzz_common::latency::{self, LatencyStats};
-use omnifuzz_common::messages::{FRAME_END_OF_RUN, FRAME_MEASUREMENT_VALID, SensorFrame};
+use omnifuzz_common::messages::{FrameFlags, LoopMessage, SensorFrame};
 use omnifuzz_common::realtime::{RealtimeRequest, RealtimeStatus};
 use omnifuzz_common::rusage::{ProcessUsage, Window};
 use omnifuzz_common::signals::Termination;
 use serde::{Deserialize, Serialize};
 
+use crate::progress::{Progress, tail};
+
 /// One side of the raw hop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Role {
+pub enum Side {
+    /// Ticks and sends, like the plant.
     Sender,
+    /// Waits and receives, like the estimator.
     Receiver,
 }
 
@@ -50,11 +53,17 @@ pub struct HopReport {
 /// The settings both sides share.
 #[derive(Debug, Clone)]
 pub struct SideOptions {
-    pub role: Role,
+    /// Which side.
+    pub side: Side,
+    /// The services' namespace.
     pub namespace: String,
+    /// Frames per second.
     pub rate_hz: f64,
+    /// How long, s.
     pub duration_s: f64,
+    /// SCHED_FIFO and mlockall.
     pub realtime: RealtimeRequest,
+    /// How the receiver waits.
     pub wait: WaitMode,
     /// Where the report (`<role>.json`) and, for the receiver, `raw_hop.hgrm` go.
     pub out: PathBuf,
@@ -65,14 +74,14 @@ const ATTACH_TIMEOUT: Duration = Duration::from_secs(20);
 
 /// Runs one side until the run is over; writes its report.
 pub fn run_side(o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport> {
-    let name = match o.role {
-        Role::Sender => "rawhop-sender",
-        Role::Receiver => "rawhop-receiver",
+    let name = match o.side {
+        Side::Sender => "rawhop-sender",
+        Side::Receiver => "rawhop-receiver",
     };
     let lp = Loop::open(&o.namespace, name)?;
-    let report = match o.role {
-        Role::Sender => send(&lp, o, stop)?,
-        Role::Receiver => receive(&lp, o, stop)?,
+    let report = match o.side {
+        Side::Sender => send(&lp, o, stop)?,
+        Side::Receiver => receive(&lp, o, stop)?,
     };
     let p = o.out.join(format!("{name}.json"));
     std::fs::write(&p, serde_json::to_string_pretty(&report)? + "\n")
@@ -81,10 +90,9 @@ pub fn run_side(o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport
 }
 
 fn send(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport> {
-    let frames = lp.sensor_publisher()?;
-    let event = lp.sensor_notifier()?;
+    let frames = lp.sensor.outbox()?;
     let waited = Instant::now();
-    while lp.sensor_subscribers() < 1 || lp.sensor_listeners() < 1 {
+    while lp.sensor.subscribers() < 1 || lp.sensor.listeners() < 1 {
         if stop.requested() || waited.elapsed() > ATTACH_TIMEOUT {
             bail!("the raw-hop receiver did not attach to namespace '{}'", o.namespace);
         }
@@ -104,22 +112,18 @@ fn send(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopRep
         let tick = ticker.wait();
         latency::record(&mut lateness, tick.late_ns);
         let frame = SensorFrame {
-            flags: FRAME_MEASUREMENT_VALID,
+            flags: FrameFlags::MEASUREMENT_VALID,
             epoch,
             cycle: tick.index,
-            t_sensor_ns: monotonic_ns(),
             ..Default::default()
         };
-        publish(&frames, frame)?;
-        event.notify().map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
+        // Stamped, published and notified as the plant does it.
+        frames.send(frame)?;
         sent += 1;
         window.get_or_insert_with(Window::open);
     }
     let usage = window.map(|w| w.close()).unwrap_or_default();
-    let end =
-        SensorFrame { flags: FRAME_END_OF_RUN, epoch, t_sensor_ns: monotonic_ns(), ..Default::default() };
-    publish(&frames, end)?;
-    event.notify().map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
+    frames.send(SensorFrame { flags: FrameFlags::END_OF_RUN, epoch, ..Default::default() })?;
     Ok(HopReport {
         frames: sent,
         tick_lateness: LatencyStats::of(&lateness),
@@ -130,8 +134,7 @@ fn send(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopRep
 }
 
 fn receive(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport> {
-    let frames = lp.sensor_subscriber()?;
-    let event = lp.sensor_listener()?;
+    let frames = lp.sensor.inbox()?;
     let mut hist = latency::histogram();
     let realtime = o.realtime.apply();
     let mut window: Option<Window> = None;
@@ -140,13 +143,13 @@ fn receive(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<Hop
     // The sender ends the run with an end-of-run frame; silence this long means it died.
     let silence = Duration::from_secs_f64(o.duration_s + ATTACH_TIMEOUT.as_secs_f64());
     'run: while !stop.requested() && started.elapsed() < silence {
-        wait_until(o.wait, &[&event], || has_samples(&frames), monotonic_ns() + 100_000_000)?;
-        while let Some(sample) = frames.receive().map_err(|e| anyhow::anyhow!("receive: {e:?}"))? {
+        wait(o.wait, &[&frames], monotonic_ns() + 100_000_000)?;
+        while let Some(d) = frames.receive()? {
             let now = monotonic_ns();
-            if sample.flags & FRAME_END_OF_RUN != 0 {
+            if d.message.end_of_run() {
                 break 'run;
             }
-            latency::record(&mut hist, now.saturating_sub(sample.t_sensor_ns));
+            latency::record(&mut hist, now.saturating_sub(d.message.t_sensor_ns));
             received += 1;
             window.get_or_insert_with(Window::open);
         }
@@ -193,7 +196,7 @@ pub fn measure(o: &HopOptions, stop: &Termination) -> anyhow::Result<HopResult> 
         let log_file =
             std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
         let mut cmd = Command::new(&exe);
-        cmd.args(["raw-hop", "--role", role, "--namespace", &o.namespace])
+        cmd.args(["raw-hop", "--side", role, "--namespace", &o.namespace])
             .args(["--rate", &o.rate_hz.to_string(), "--duration", &o.duration_s.to_string()])
             .arg("--out")
             .arg(&o.out);
@@ -223,7 +226,7 @@ pub fn measure(o: &HopOptions, stop: &Termination) -> anyhow::Result<HopResult> 
     };
     let limit = Duration::from_secs_f64(o.duration_s) + 2 * ATTACH_TIMEOUT;
     let started = Instant::now();
-    let mut progress = crate::launcher::Progress::new("    ");
+    let mut progress = Progress::new("    ");
     let statuses = loop {
         let (s, r) = (sender.try_wait()?, receiver.try_wait()?);
         if let (Some(s), Some(r)) = (s, r) {

@@ -1,35 +1,5 @@
-//! `omnifuzz-controller`: the controller process of an omnifuzz loop (see `omnifuzz_controller::process`).
-
-use clap::Parser;
-
-/// The controller process of an omnifuzz loop. Runs until the plant ends the run or it gets
-/// SIGINT/SIGTERM.
-#[derive(Debug, Parser)]
-#[command(version)]
-struct Args {
-    #[command(flatten)]
-    common: omnifuzz::process_args::LoopArgs,
-}
+//! `omnifuzz-controller`: the controller of an omnifuzz loop, run by hand (`--help` for its flags).
 
 fn main() -> std::process::ExitCode {
-    omnifuzz::init_tracing();
-    let a = Args::parse();
-    omnifuzz::process_args::exit_with(
-        "controller",
-        (|| {
-            let rt = a.common.realtime("controller")?;
-            let stop = omnifuzz_common::signals::Termination::install()?;
-            let s = a.common.scenario()?;
-            let options =
-                omnifuzz_estimator::process::ReceiverOptions { realtime: rt.request, wait: rt.wait };
-            omnifuzz_controller::process::run(
-                &s,
-                &a.common.namespace,
-                a.common.report.clone(),
-                options,
-                &stop,
-            )?;
-            Ok(())
-        })(),
-    )
+    omnifuzz::cli::shim_main(omnifuzz_common::mode::Role::Controller)
 }

@@ -4,7 +4,6 @@
 //! `assets/fonts/`), so plotting needs no fontconfig or freetype on the machine: a fresh
 //! checkout builds and plots with nothing but cargo.
 
-pub mod bench;
 pub mod fis;
 pub mod latency;
 pub mod run;

@@ -34,7 +34,7 @@ pub fn plot_run(
         .filter(|c| c.clearance.is_finite())
         .min_by(|a, b| a.clearance.total_cmp(&b.clearance))
         .expect("non-empty run");
-    let est: Vec<_> = r.iter().filter(|c| c.est_status != 0 && !c.missed).copied().collect();
+    let est: Vec<_> = r.iter().filter(|c| c.est_status.has_estimate() && !c.missed).copied().collect();
     let pick = |f: &dyn Fn(&CycleRow) -> (f64, f64), v: &[CycleRow]| -> Vec<(f64, f64)> {
         v.iter().map(f).collect()
     };
@@ -48,21 +48,21 @@ pub fn plot_run(
             "x (m)",
             "y (m)",
             Box::new(|c| (c.obstacle[0], c.obstacle[1])),
-            Box::new(|c| (c.estimate[0], c.estimate[1])),
+            Box::new(|c| (c.estimate.x, c.estimate.y)),
         ),
         (
             "estimate-xt",
             "t (s)",
             "x (m)",
             Box::new(|c| (c.t, c.obstacle[0])),
-            Box::new(|c| (c.t, c.estimate[0])),
+            Box::new(|c| (c.t, c.estimate.x)),
         ),
         (
             "estimate-yt",
             "t (s)",
             "y (m)",
             Box::new(|c| (c.t, c.obstacle[1])),
-            Box::new(|c| (c.t, c.estimate[1])),
+            Box::new(|c| (c.t, c.estimate.y)),
         ),
     ];
     for (file, xl, yl, truth, estimate) in &figs {

@@ -7,8 +7,8 @@ use std::path::Path;
 use anyhow::Context;
 use plotters::prelude::*;
 
-use super::{FONT_FAMILY, PALETTE, draw_legend, ensure_font};
-use crate::bench::RateResult;
+use super::RateResult;
+use crate::plot::{FONT_FAMILY, PALETTE, draw_legend, ensure_font};
 
 /// The distributions drawn, in legend order, with their `.hgrm` names.
 const CURVES: [(&str, &str); 7] = [

@@ -1,0 +1,66 @@
+//! The paper's fuzzy systems, built in: the force system of Table 2 and three readings of
+//! the garbled Table 3 (`fis/README.md` argues each range, shape and rule). They ship
+//! inside every binary, so a controller needs no file on disk; a scenario names one as
+//! `builtin:<name>` (the default) or points at a `.fis` file instead.
+//!
+//! ```
+//! use omnifuzz_common::scenario::FisRef;
+//! use omnifuzz_controller::systems;
+//! let angle = systems::load(&FisRef::Builtin("angle".into()))?;
+//! assert_eq!(angle.num_inputs(), 3);
+//! assert!(systems::load(&FisRef::Builtin("nope".into())).unwrap_err().to_string().contains("angle-paper"));
+//! # Ok::<(), omnifuzz_controller::ControllerError>(())
+//! ```
+
+use omnifuzz_common::scenario::FisRef;
+
+use crate::ControllerError;
+use crate::fuzzy::Fis;
+
+/// The built-in systems: name and `.fis` text.
+pub const BUILTIN: [(&str, &str); 4] = [
+    ("force", include_str!("../../fis/force.fis")),
+    ("angle", include_str!("../../fis/angle.fis")),
+    ("angle-paper", include_str!("../../fis/angle-paper.fis")),
+    ("angle-swapped", include_str!("../../fis/angle-swapped.fis")),
+];
+
+/// The `.fis` text of a built-in system.
+pub fn builtin(name: &str) -> Option<&'static str> {
+    BUILTIN.iter().find(|(n, _)| *n == name).map(|(_, text)| *text)
+}
+
+/// The names of the built-in systems, for messages.
+pub fn builtin_names() -> String {
+    BUILTIN.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+}
+
+/// Loads a system: a built-in one, or a `.fis` file (a relative path is the working
+/// directory's; resolve it against the scenario first, `Scenario::resolve`).
+pub fn load(r: &FisRef) -> Result<Fis, ControllerError> {
+    match r {
+        FisRef::Builtin(name) => {
+            let text = builtin(name).ok_or_else(|| ControllerError::UnknownBuiltin {
+                name: name.clone(),
+                known: builtin_names(),
+            })?;
+            Ok(Fis::from_fis_str(text, &r.to_string())?)
+        }
+        FisRef::File(path) => Ok(Fis::from_file(path)?),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_builtin_system_parses_and_equals_its_file() {
+        for (name, _) in BUILTIN {
+            let built_in = load(&FisRef::Builtin(name.into())).unwrap();
+            let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../fis/{name}.fis"));
+            let on_disk = load(&FisRef::File(path)).unwrap();
+            assert_eq!(built_in.to_fis_string(), on_disk.to_fis_string(), "{name}");
+        }
+    }
+}

@@ -1,0 +1,593 @@
+//! The plant node: the plant process's whole per-cycle behaviour, without a transport or a
+//! clock — commands and tick times in, frames and log rows out.
+//!
+//! **When a command takes effect** (the one rule of `sim`, lockstep and realtime, because
+//! all three run this node): the command answering frame `k` drives the step from
+//! `t_{k+1}` to `t_{k+2}`. Frame `k` is published at tick `k`, its answer arrives during
+//! `[t_k, t_{k+1})` and is judged at tick `k+1`, and applied from then on — the one-sample
+//! delay of any digital controller. Before the first answer the wheels get zero torque.
+//!
+//! At each tick the node:
+//!
+//! 1. judges the frame published at the previous tick: answered in time (its command is
+//!    taken, the hops are measured) or a deadline miss; the [`Watchdog`] turns that into
+//!    the period's mode; the cycle is logged and the end conditions are checked;
+//! 2. steps the world one period on the torques decided before, and decides the next ones
+//!    (the fresh command; the brake in a safe stop; else the held command);
+//! 3. steps the world through the periods the driver skipped (it woke a whole period late
+//!    or more: see `omnifuzz_common::clock::Ticker`) — each a period without a command for
+//!    the watchdog, logged as an overrun cycle with no frame;
+//! 4. senses the world and returns the frame to publish.
+//!
+//! ```
+//! use omnifuzz_common::intake::Origin;
+//! use omnifuzz_common::messages::WheelCommand;
+//! use omnifuzz_common::record::CycleRow;
+//! use omnifuzz_common::scenario::Scenario;
+//! use omnifuzz_plant::{PlantNode, Start, Step, TickTime};
+//! let s = Scenario::from_toml_str(r#"
+//!     name = "demo"
+//!     seed = 1
+//!     [robot]
+//!     start = [6.0, 10.0]
+//!     [target]
+//!     position = [7.2, 0.8]
+//!     [obstacle.motion]
+//!     kind = "constant-velocity"
+//!     start = [4.0, 5.0]
+//!     velocity = [0.2, 0.0]
+//! "#, "demo.toml")?;
+//! let mut node = PlantNode::new(&s, 1, Start::Fresh, None)?;
+//! let mut rows: Vec<CycleRow> = Vec::new();
+//! let Step::Publish(frame) = node.tick(TickTime::at(0), &mut rows) else { panic!() };
+//! assert_eq!((frame.epoch, frame.cycle), (1, 0));
+//! let answer = WheelCommand { epoch: 1, cycle: 0, ..Default::default() };
+//! node.offer(&answer, Origin::default(), 10);
+//! let Step::Publish(next) = node.tick(TickTime::at(1_000_000), &mut rows) else { panic!() };
+//! assert_eq!((next.cycle, rows.len(), rows[0].missed), (1, 1, false));
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use hdrhistogram::Histogram;
+use omnifuzz_common::camera::CameraError;
+use omnifuzz_common::intake::{AnswerAdmission, AnswerIntake, Origin};
+use omnifuzz_common::latency::{self, Hop, HopHistograms, LatencyStats};
+use omnifuzz_common::messages::{
+    CommandFlags, EstimateFlags, FrameFlags, SensorFrame, TrackStatus, WheelCommand,
+};
+use omnifuzz_common::obstacle::ObstacleState;
+use omnifuzz_common::record::{ControllerMode, CycleRow, Outcome, PlantMode, RowSink, judge};
+use omnifuzz_common::robot::{RobotState, WheelTorques};
+use omnifuzz_common::scenario::Scenario;
+use serde::{Deserialize, Serialize};
+
+use crate::{Observation, Plant, Watchdog, WatchdogCounts, zero_torque};
+
+/// Where a plant starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Start {
+    /// At cycle 0, from the scenario's start.
+    Fresh,
+    /// At `cycle`, continuing an earlier plant's run: the obstacle and every random
+    /// stream are where an uninterrupted run would have them; the robot is at `robot`, or
+    /// at the scenario's start if `None`.
+    Continue {
+        /// The first cycle to run.
+        cycle: u64,
+        /// The robot's state then (a resumed run).
+        robot: Option<RobotState>,
+    },
+}
+
+/// When the driver woke for a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TickTime {
+    /// CLOCK_MONOTONIC at the tick, ns (any monotonic count in a simulation).
+    pub now_ns: u64,
+    /// How late the tick woke, ns (None when the loop is not clocked: lockstep, sim).
+    pub late_ns: Option<u64>,
+    /// Periods the driver skipped before this tick (it woke a period or more late).
+    pub skipped: u64,
+}
+
+impl TickTime {
+    /// An unclocked tick at `now_ns` (lockstep, sim).
+    pub fn at(now_ns: u64) -> TickTime {
+        TickTime { now_ns, late_ns: None, skipped: 0 }
+    }
+}
+
+/// What a tick produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Step {
+    /// Publish this frame (its `t_sensor_ns` is the transport's to stamp).
+    Publish(SensorFrame),
+    /// The run is over.
+    End(Outcome),
+}
+
+/// The plant's account of its run (`timing.json`, with the driver's additions).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlantStats {
+    /// Ticks the plant ran.
+    pub ticks: u64,
+    /// The monotonic time from the first tick to the last, s.
+    pub elapsed_s: f64,
+    /// Frames whose command was not in by the next tick.
+    pub deadline_misses: u64,
+    /// Commands that arrived after their deadline (each is also a miss).
+    pub late_commands: u64,
+    /// What the watchdog did.
+    #[serde(flatten)]
+    pub watchdog: WatchdogCounts,
+    /// Ticks woken a period or more late (what the timer floor's late wake-ups count).
+    pub tick_overruns: u64,
+    /// Periods skipped after them (logged as overrun cycles).
+    pub skipped_periods: u64,
+    /// Commands rejected (foreign ones included).
+    pub rejected_messages: u64,
+    /// Commands rejected because another publisher than the controller sent them.
+    #[serde(default)]
+    pub foreign_messages: u64,
+    /// The per-hop distributions.
+    pub timing: latency::Timing,
+    /// Compute time inside the estimator, as reported in the messages.
+    pub estimator_compute: LatencyStats,
+    /// Compute time inside the controller.
+    pub controller_compute: LatencyStats,
+}
+
+/// The plant's per-cycle behaviour (see the module docs).
+#[derive(Debug, Clone)]
+pub struct PlantNode {
+    world: Plant,
+    scenario: Scenario,
+    epoch: u64,
+    /// The cycle of the next frame.
+    next_cycle: u64,
+    /// The last cycle a run may reach, and the outcome if it does.
+    max_cycle: u64,
+    at_max: Outcome,
+    commands: AnswerIntake,
+    watchdog: Watchdog,
+    /// The torques of the step being decided.
+    applied: WheelTorques,
+    /// The frame published at the last tick, awaiting its answer.
+    awaiting: Option<(Observation, f64)>,
+    /// Its answer, once taken, with the time it was taken.
+    answer: Option<(WheelCommand, u64)>,
+    hops: HopHistograms,
+    estimator_compute: Histogram<u64>,
+    controller_compute: Histogram<u64>,
+    ticks: u64,
+    first_tick_ns: Option<u64>,
+    last_tick_ns: u64,
+    misses: u64,
+    tick_overruns: u64,
+    skipped_periods: u64,
+}
+
+impl PlantNode {
+    /// A node for scenario `s` in run `epoch`, starting at `start`, stopping after
+    /// `duration_s` of simulated time if given (before the scenario's own timeout).
+    pub fn new(
+        s: &Scenario,
+        epoch: u64,
+        start: Start,
+        duration_s: Option<f64>,
+    ) -> Result<PlantNode, CameraError> {
+        let mut world = Plant::new(s)?;
+        if let Start::Continue { cycle, robot } = start {
+            world.fast_forward(cycle);
+            if let Some(r) = robot {
+                world.set_robot(r);
+            }
+        }
+        let by_duration = duration_s.map(|d| (d * s.rate_hz).round() as u64).filter(|&c| c <= s.max_cycles());
+        Ok(PlantNode {
+            next_cycle: world.cycle(),
+            world,
+            scenario: s.clone(),
+            epoch,
+            max_cycle: by_duration.unwrap_or(s.max_cycles()),
+            at_max: if by_duration.is_some() { Outcome::Stopped } else { Outcome::Timeout },
+            commands: AnswerIntake::new(epoch),
+            watchdog: Watchdog::new(s.watchdog.hold_cycles),
+            applied: zero_torque(),
+            awaiting: None,
+            answer: None,
+            hops: HopHistograms::new(),
+            estimator_compute: latency::histogram(),
+            controller_compute: latency::histogram(),
+            ticks: 0,
+            first_tick_ns: None,
+            last_tick_ns: 0,
+            misses: 0,
+            tick_overruns: 0,
+            skipped_periods: 0,
+        })
+    }
+
+    /// The run's epoch.
+    pub fn epoch(&self) -> u64 {
+        self.epoch
+    }
+
+    /// Believe commands from `controller` only (the publisher holding its claim).
+    pub fn follow_controller(&mut self, controller: Origin) {
+        self.commands.follow(controller);
+    }
+
+    /// The publisher whose commands are believed, if known.
+    pub fn controller(&self) -> Option<Origin> {
+        self.commands.owner()
+    }
+
+    /// Offers a command from `origin`, taken at `now_ns`.
+    pub fn offer(&mut self, c: &WheelCommand, origin: Origin, now_ns: u64) -> AnswerAdmission {
+        let awaited = match (&self.awaiting, &self.answer) {
+            (Some((obs, _)), None) => Some(obs.cycle),
+            _ => None,
+        };
+        let verdict = self.commands.admit(c, origin, awaited);
+        if verdict == AnswerAdmission::Accepted {
+            self.answer = Some((*c, now_ns));
+        }
+        verdict
+    }
+
+    /// Whether the frame published at the last tick has its answer (or none is awaited).
+    pub fn answered(&self) -> bool {
+        self.awaiting.is_none() || self.answer.is_some()
+    }
+
+    /// The cycle whose answer is awaited, if one is.
+    pub fn awaited_cycle(&self) -> Option<u64> {
+        self.awaiting.as_ref().filter(|_| self.answer.is_none()).map(|(o, _)| o.cycle)
+    }
+
+    /// One tick (see the module docs); rows go to `rows`.
+    pub fn tick(&mut self, t: TickTime, rows: &mut impl RowSink) -> Step {
+        self.ticks += 1;
+        self.first_tick_ns.get_or_insert(t.now_ns);
+        self.last_tick_ns = t.now_ns;
+        if let Some(late) = t.late_ns {
+            self.hops.record(Hop::TickLateness, late);
+        }
+        if let Some((obs, clearance)) = self.awaiting.take() {
+            let answer = self.answer.take();
+            if let Some(outcome) = self.judged_period(&obs, clearance, answer, rows) {
+                return Step::End(outcome);
+            }
+        }
+        self.tick_overruns += (t.skipped > 0) as u64;
+        for _ in 0..t.skipped {
+            if let Some(outcome) = self.skipped_period(rows) {
+                return Step::End(outcome);
+            }
+        }
+        let obs = self.world.sense();
+        let clearance = self.world.clearance(self.scenario.obstacle.radius_m);
+        let m = obs.measurement;
+        let frame = SensorFrame {
+            flags: FrameFlags::NONE
+                .with(FrameFlags::MEASUREMENT_VALID, m.valid)
+                .with(FrameFlags::AFTER_SKIP, t.skipped > 0),
+            epoch: self.epoch,
+            cycle: obs.cycle,
+            sim_time: obs.t,
+            robot: obs.robot.to_array(),
+            pixel: [m.u, m.v],
+            ..Default::default()
+        };
+        self.awaiting = Some((obs, clearance));
+        self.next_cycle = obs.cycle + 1;
+        Step::Publish(frame)
+    }
+
+    /// Cycle `obs.cycle`, whose frame was published: judge its answer, log it, step on.
+    fn judged_period(
+        &mut self,
+        obs: &Observation,
+        clearance: f64,
+        answer: Option<(WheelCommand, u64)>,
+        rows: &mut impl RowSink,
+    ) -> Option<Outcome> {
+        match &answer {
+            Some((c, taken)) => {
+                self.hops.record(Hop::EstimatorHop, c.t_estimate_ns.saturating_sub(c.t_sensor_ns));
+                self.hops.record(Hop::ControllerHop, c.t_command_ns.saturating_sub(c.t_estimate_ns));
+                self.hops.record(Hop::ReturnHop, taken.saturating_sub(c.t_command_ns));
+                self.hops.record(Hop::Loop, taken.saturating_sub(c.t_sensor_ns));
+                latency::record(&mut self.controller_compute, c.compute_ns);
+                latency::record(&mut self.estimator_compute, c.estimate_compute_ns);
+            }
+            None => self.misses += 1,
+        }
+        let mode = self.watchdog.period(answer.is_some());
+        let mut row = row_from(obs, clearance, self.applied, answer.as_ref().map(|(c, _)| c));
+        row.plant_mode = mode;
+        rows.push_row(row);
+        if let Some(end) = self.end_of(obs, clearance) {
+            return Some(end);
+        }
+        self.world.advance(&self.applied);
+        match answer {
+            Some((c, _)) => self.applied = WheelTorques::from(c.torques),
+            None if mode == PlantMode::SafeStop => self.applied = self.brake(),
+            None => {}
+        }
+        None
+    }
+
+    /// A period the driver skipped: no frame, no answer — a silent period for the
+    /// watchdog — logged as an overrun cycle; step on.
+    fn skipped_period(&mut self, rows: &mut impl RowSink) -> Option<Outcome> {
+        if self.watchdog.period(false) == PlantMode::SafeStop {
+            self.applied = self.brake();
+        }
+        let obs = self.world.sense();
+        let clearance = self.world.clearance(self.scenario.obstacle.radius_m);
+        let mut row = row_from(&obs, clearance, self.applied, None);
+        (row.missed, row.plant_mode) = (false, PlantMode::Overrun);
+        rows.push_row(row);
+        self.skipped_periods += 1;
+        if let Some(end) = self.end_of(&obs, clearance) {
+            return Some(end);
+        }
+        self.world.advance(&self.applied);
+        None
+    }
+
+    fn end_of(&self, obs: &Observation, clearance: f64) -> Option<Outcome> {
+        judge(&self.scenario, &obs.robot, clearance).or((obs.cycle >= self.max_cycle).then_some(self.at_max))
+    }
+
+    fn brake(&self) -> WheelTorques {
+        self.world.params().brake(
+            self.world.robot(),
+            self.scenario.watchdog.brake_decel,
+            self.scenario.period_s(),
+        )
+    }
+
+    /// The frame that tells the receivers the run is over.
+    pub fn end_of_run_frame(&self) -> SensorFrame {
+        SensorFrame {
+            flags: FrameFlags::END_OF_RUN,
+            epoch: self.epoch,
+            cycle: self.next_cycle,
+            ..Default::default()
+        }
+    }
+
+    /// The per-hop histograms (for `.hgrm` files).
+    pub fn hop_histograms(&self) -> &HopHistograms {
+        &self.hops
+    }
+
+    /// The account so far.
+    pub fn stats(&self) -> PlantStats {
+        PlantStats {
+            ticks: self.ticks,
+            elapsed_s: self.first_tick_ns.map_or(0.0, |f| (self.last_tick_ns - f) as f64 * 1e-9),
+            deadline_misses: self.misses,
+            late_commands: self.commands.late(),
+            watchdog: self.watchdog.counts(),
+            tick_overruns: self.tick_overruns,
+            skipped_periods: self.skipped_periods,
+            rejected_messages: self.commands.rejected(),
+            foreign_messages: self.commands.foreign(),
+            timing: self.hops.timing(),
+            estimator_compute: LatencyStats::of(&self.estimator_compute),
+            controller_compute: LatencyStats::of(&self.controller_compute),
+        }
+    }
+}
+
+/// The log row of one cycle: what the plant showed, and what the command that answered it
+/// (if any) echoes of the estimate and the controller.
+fn row_from(
+    obs: &Observation,
+    clearance: f64,
+    applied: WheelTorques,
+    cmd: Option<&WheelCommand>,
+) -> CycleRow {
+    let mut row = CycleRow {
+        cycle: obs.cycle,
+        t: obs.t,
+        robot: obs.robot,
+        obstacle: [obs.obstacle.x, obs.obstacle.y],
+        applied: [applied[0], applied[1], applied[2]],
+        clearance,
+        pixel: [obs.measurement.u, obs.measurement.v],
+        pixel_valid: obs.measurement.valid,
+        ..Default::default()
+    };
+    match cmd {
+        Some(c) => {
+            row.estimate = ObstacleState::from_eq8(c.estimate);
+            row.trace_p = c.estimate_trace;
+            row.est_status = TrackStatus::from_wire(c.estimate_status).unwrap_or_default();
+            row.nis = c.estimate_nis;
+            row.fused = c.estimate_flags.contains(EstimateFlags::FUSED);
+            row.fuzzy = [c.fuzzy_inputs[0], c.fuzzy_inputs[1], c.fuzzy_inputs[2], c.fuzzy_inputs[3]];
+            row.force = c.force;
+            row.alpha = c.alpha;
+            row.saturated = c.flags.contains(CommandFlags::SATURATED);
+            row.controller_mode = ControllerMode::of_command(c.flags);
+        }
+        None => {
+            let nan = f64::NAN;
+            row.estimate = ObstacleState::NAN;
+            (row.trace_p, row.nis, row.force, row.alpha) = (nan, nan, nan, nan);
+            row.fuzzy = [nan; 4];
+            row.missed = true;
+        }
+    }
+    row
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const T: u64 = 1_000_000;
+    const CTL: Origin = Origin(0);
+
+    fn scenario() -> Scenario {
+        Scenario::from_toml_str(
+            r#"
+            name = "t"
+            seed = 3
+            [robot]
+            start = [0.0, 0.0]
+            [target]
+            position = [50.0, 0.0]
+            [obstacle.motion]
+            kind = "constant-velocity"
+            start = [20.0, 20.0]
+            velocity = [0.0, 0.0]
+            [watchdog]
+            hold_cycles = 5
+            "#,
+            "t.toml",
+        )
+        .unwrap()
+    }
+
+    /// A command that pushes the robot along +x.
+    fn push(epoch: u64, cycle: u64) -> WheelCommand {
+        // Wheel 1 sits at 0°: the other two push the robot along +x, it idles.
+        WheelCommand { epoch, cycle, torques: [0.0, -0.5, 0.5], ..Default::default() }
+    }
+
+    struct Run {
+        node: PlantNode,
+        rows: Vec<CycleRow>,
+        frame: SensorFrame,
+        k: u64,
+    }
+
+    impl Run {
+        fn new() -> Run {
+            let mut node = PlantNode::new(&scenario(), 7, Start::Fresh, None).unwrap();
+            let mut rows = Vec::new();
+            let Step::Publish(frame) = node.tick(TickTime::at(0), &mut rows) else { panic!() };
+            Run { node, rows, frame, k: 0 }
+        }
+
+        /// Answers the current frame (or not), then ticks, skipping `skipped` periods.
+        fn cycle(&mut self, answer: bool, skipped: u64) {
+            if answer {
+                let c = push(7, self.frame.cycle);
+                assert_eq!(self.node.offer(&c, CTL, self.k * T + 10), AnswerAdmission::Accepted);
+            }
+            self.k += 1 + skipped;
+            let t = TickTime { now_ns: self.k * T, late_ns: Some(0), skipped };
+            match self.node.tick(t, &mut self.rows) {
+                Step::Publish(f) => self.frame = f,
+                Step::End(o) => panic!("ended: {o:?}"),
+            }
+        }
+
+        fn modes(&self) -> Vec<PlantMode> {
+            self.rows.iter().map(|r| r.plant_mode).collect()
+        }
+    }
+
+    #[test]
+    fn a_command_drives_the_step_after_the_next_tick() {
+        let mut r = Run::new();
+        r.cycle(true, 0); // frame 0 answered, judged at tick 1
+        r.cycle(true, 0);
+        // A row's `applied` is what drove its cycle's step, k → k+1.
+        assert_eq!(r.rows[0].applied, [0.0; 3], "zero torque before the first answer");
+        assert_eq!(r.rows[1].applied, push(7, 0).torques, "frame 0's answer drives step 1 → 2");
+        assert!(!r.rows[0].missed && !r.rows[1].missed);
+    }
+
+    #[test]
+    fn the_watchdog_holds_for_hold_cycles_then_brakes_within_the_actuator_limit_then_resumes() {
+        let mut r = Run::new();
+        for _ in 0..300 {
+            r.cycle(true, 0);
+        }
+        let moving = r.node.world.robot().speed();
+        assert!(moving > 0.01, "the pushes got the robot going: {moving}");
+        for _ in 0..2000 {
+            r.cycle(false, 0);
+        }
+        let modes = r.modes();
+        let silent = &modes[300..];
+        assert!(silent[..5].iter().all(|m| *m == PlantMode::Holding), "{:?}", &silent[..6]);
+        assert!(silent[5..].iter().all(|m| *m == PlantMode::SafeStop));
+        let limit = scenario().robot.params.torque_limit;
+        assert!(r.rows[306..].iter().all(|row| row.applied.iter().all(|u| u.abs() <= limit + 1e-12)));
+        assert!(r.node.world.robot().speed() < 1e-3, "braked to rest: {:?}", r.node.world.robot());
+        // Commands resume: normal again at once.
+        r.cycle(true, 0);
+        r.cycle(true, 0);
+        assert_eq!(*r.modes().last().unwrap(), PlantMode::Normal);
+        let s = r.node.stats();
+        assert_eq!((s.watchdog.holding_cycles, s.watchdog.safe_stops), (5, 1));
+        assert_eq!(s.deadline_misses, 2000);
+    }
+
+    #[test]
+    fn skipped_periods_count_for_the_watchdog() {
+        let mut r = Run::new();
+        for _ in 0..300 {
+            r.cycle(true, 0);
+        }
+        // The plant's thread stalls for 40 periods: the controller is blind for all of them.
+        r.cycle(true, 40);
+        let skipped: Vec<_> = r.rows[301..].iter().map(|row| (row.plant_mode, row.applied)).collect();
+        assert_eq!(skipped.len(), 40);
+        assert!(skipped.iter().all(|(m, _)| *m == PlantMode::Overrun));
+        // Held for 5 periods, then braked: the torques change after the hold.
+        assert!(skipped[..5].iter().all(|(_, u)| *u == push(7, 0).torques));
+        assert!(skipped[5..].iter().all(|(_, u)| *u != push(7, 0).torques));
+        assert_eq!(r.node.stats().watchdog.safe_stops, 1);
+        assert_eq!(r.node.stats().skipped_periods, 40);
+        assert!(r.frame.flags.contains(FrameFlags::AFTER_SKIP));
+    }
+
+    #[test]
+    fn late_foreign_and_stale_commands_are_not_taken() {
+        let mut r = Run::new();
+        r.cycle(true, 0);
+        r.node.follow_controller(CTL);
+        // Frame 1 is awaited now.
+        assert_eq!(r.node.offer(&push(7, 0), CTL, 0), AnswerAdmission::Late);
+        assert_eq!(
+            r.node.offer(&push(6, 1), CTL, 0),
+            AnswerAdmission::Rejected(omnifuzz_common::messages::Reject::Epoch)
+        );
+        assert!(matches!(r.node.offer(&push(7, 1), Origin(99), 0), AnswerAdmission::Rejected(_)));
+        assert!(!r.node.answered());
+        assert_eq!(r.node.offer(&push(7, 1), CTL, 0), AnswerAdmission::Accepted);
+        assert!(r.node.answered());
+        let s = r.node.stats();
+        assert_eq!((s.late_commands, s.rejected_messages, s.foreign_messages), (1, 2, 1));
+    }
+
+    #[test]
+    fn the_run_ends_at_the_duration() {
+        let mut node = PlantNode::new(&scenario(), 1, Start::Fresh, Some(0.01)).unwrap();
+        let mut rows = Vec::new();
+        let mut k = 0;
+        let outcome = loop {
+            match node.tick(TickTime::at(k), &mut rows) {
+                Step::Publish(f) => {
+                    node.offer(&push(1, f.cycle), CTL, k);
+                }
+                Step::End(o) => break o,
+            }
+            k += 1;
+        };
+        assert_eq!(outcome, Outcome::Stopped);
+        assert_eq!(rows.len(), 11, "cycles 0..=10");
+        assert_eq!(node.end_of_run_frame().cycle, 11);
+    }
+}

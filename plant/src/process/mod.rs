@@ -1,0 +1,256 @@
+//! The plant process: the [`PlantNode`] driven over iceoryx2, on the loop's clock.
+//!
+//! In **realtime** mode tick `k` is at `t0 + k·T` ([`Ticker`]: absolute deadlines, late
+//! wake-ups skip the deadlines already past). Between ticks the driver wakes on every
+//! command event until the awaited command is in — so "command taken" is when it arrived
+//! — then sleeps to the tick on clock_nanosleep (TIMER_ABSTIME): exactly the timer floor
+//! `omnifuzz bench` measures. In **lockstep** mode the tick is the command's arrival:
+//! deterministic, and equal to `omnifuzz sim` byte for byte (both run the same node).
+//!
+//! Every decision — which command counts, the watchdog, what is logged — is the node's;
+//! the driver waits, receives, ticks and publishes. Rows go through a bounded channel to
+//! the [`writer`] thread, so nothing on the per-cycle path allocates, locks or writes.
+//! However the run ends (done, signal, error), the receivers get the end-of-run frame.
+
+pub mod resume;
+pub mod writer;
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{Context, bail};
+use omnifuzz_common::clock::{Ticker, monotonic_ns, sleep_until};
+use omnifuzz_common::intake::AnswerAdmission;
+use omnifuzz_common::ipc::{ClaimWatch, Inbox, Loop, Outbox, wait};
+use omnifuzz_common::latency::HopHistograms;
+use omnifuzz_common::messages::{SensorFrame, WheelCommand};
+use omnifuzz_common::mode::{Mode, Role};
+use omnifuzz_common::process::ProcessOptions;
+use omnifuzz_common::realtime::RealtimeStatus;
+use omnifuzz_common::record::Outcome;
+use omnifuzz_common::rusage::{ProcessUsage, Window};
+use omnifuzz_common::scenario::Scenario;
+use omnifuzz_common::signals::Termination;
+use serde::{Deserialize, Serialize};
+
+use crate::{PlantNode, PlantStats, Start, Step, TickTime};
+use writer::LogWriter;
+
+/// What the plant process is asked to do, besides what every process is
+/// ([`ProcessOptions`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantOptions {
+    /// Stop after this much simulated time (before the scenario's own timeout), s.
+    pub duration_s: Option<f64>,
+    /// Where the logs go (it must exist).
+    pub out_dir: PathBuf,
+    /// How long to wait for the estimator and controller to attach, s.
+    pub connect_timeout_s: f64,
+    /// Lockstep: how long a missing command may take before the run is abandoned, s.
+    pub answer_timeout_s: f64,
+    /// Continue the log in `out_dir` (a restart): see [`resume`].
+    pub continue_log: bool,
+    /// With `continue_log`: start from the last logged robot state instead of the
+    /// scenario's start.
+    pub resume: bool,
+}
+
+impl PlantOptions {
+    /// A fresh run logging to `out_dir`, with the default timeouts (20 s to attach, 10 s
+    /// for a lockstep answer).
+    pub fn new(out_dir: PathBuf) -> PlantOptions {
+        PlantOptions {
+            duration_s: None,
+            out_dir,
+            connect_timeout_s: 20.0,
+            answer_timeout_s: 10.0,
+            continue_log: false,
+            resume: false,
+        }
+    }
+}
+
+/// The plant's account of a run (`timing.json`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PlantReport {
+    /// How the run ended.
+    pub outcome: Outcome,
+    /// How it was clocked.
+    pub mode: Mode,
+    /// Its rate, Hz.
+    pub rate_hz: f64,
+    /// Its epoch.
+    pub epoch: u64,
+    /// The node's counts and distributions.
+    #[serde(flatten)]
+    pub stats: PlantStats,
+    /// Rows the log channel had to drop.
+    pub dropped_log_records: u64,
+    /// What the OS granted.
+    #[serde(default)]
+    pub realtime: RealtimeStatus,
+    /// What the process cost over the cycle loop.
+    #[serde(default)]
+    pub usage: ProcessUsage,
+}
+
+/// A finished plant run: the report, and the histograms behind its percentiles.
+pub struct PlantRun {
+    /// The report.
+    pub report: PlantReport,
+    /// Per hop.
+    pub hops: HopHistograms,
+}
+
+/// The plant's ports.
+struct Ports {
+    frames: Outbox<SensorFrame>,
+    commands: Inbox<WheelCommand>,
+    controller: ClaimWatch,
+}
+
+impl Ports {
+    /// Hands every command waiting to the node, taken now; returns whether one was the
+    /// awaited answer.
+    fn drain(&self, node: &mut PlantNode) -> anyhow::Result<bool> {
+        let mut answered = false;
+        while let Some(d) = self.commands.receive()? {
+            if let Some(owner) = self.controller.changed_owner(node.controller(), d.origin)? {
+                node.follow_controller(owner);
+            }
+            answered |= node.offer(&d.message, d.origin, monotonic_ns()) == AnswerAdmission::Accepted;
+        }
+        Ok(answered)
+    }
+}
+
+/// Runs the plant until the scenario ends, the duration is up, or a signal arrives.
+pub fn run(
+    s: &Scenario,
+    o: &ProcessOptions,
+    p: &PlantOptions,
+    stop: &Termination,
+) -> anyhow::Result<PlantRun> {
+    let lp = Loop::open(&o.namespace, Role::Plant.name())?;
+    let frames = lp.sensor.outbox()?;
+    let _claim = lp.claim(Role::Plant, frames.id())?;
+    let ports = Ports { frames, commands: lp.command.inbox()?, controller: lp.watch(Role::Controller)? };
+
+    let waited = monotonic_ns();
+    let connect_timeout = Duration::from_secs_f64(p.connect_timeout_s.max(0.0));
+    while !lp.peers_connected() {
+        if stop.requested() {
+            bail!("interrupted while waiting for the estimator and controller");
+        }
+        if monotonic_ns() - waited > connect_timeout.as_nanos() as u64 {
+            bail!(
+                "the estimator and controller did not attach to namespace '{}' within {connect_timeout:?}",
+                o.namespace
+            );
+        }
+        // Start-up only: the services have no "peer attached" event to wait on.
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    tracing::info!(namespace = %o.namespace, mode = %o.mode, rate = s.rate_hz, "peers attached, starting");
+
+    let resumed = if p.continue_log { resume::resume_point(&p.out_dir)? } else { None };
+    let start = match resumed {
+        Some(r) => {
+            tracing::info!(cycle = r.cycle, resume = p.resume, "continuing the log of an earlier plant");
+            Start::Continue { cycle: r.cycle, robot: p.resume.then_some(r.robot) }
+        }
+        None => Start::Fresh,
+    };
+    // Strictly later for a restarted plant, which is how the receivers know to follow it.
+    let epoch = monotonic_ns().max(1);
+    let mut node = PlantNode::new(s, epoch, start, p.duration_s).context("camera")?;
+    let (writer, mut sink) = LogWriter::start(&p.out_dir, resumed.is_some())?;
+
+    let result = cycle_loop(s, o, p, stop, &ports, &mut node, &mut sink);
+    // However the loop ended, the receivers are told; a failed send is no worse than the
+    // silence they would notice anyway.
+    let _ = ports.frames.send(node.end_of_run_frame());
+    let (_, dropped) = writer.finish(sink)?;
+    let (outcome, realtime, usage) = result?;
+    let report = PlantReport {
+        outcome,
+        mode: o.mode,
+        rate_hz: s.rate_hz,
+        epoch,
+        stats: node.stats(),
+        dropped_log_records: dropped,
+        realtime,
+        usage,
+    };
+    Ok(PlantRun { report, hops: node.hop_histograms().clone() })
+}
+
+fn cycle_loop(
+    s: &Scenario,
+    o: &ProcessOptions,
+    p: &PlantOptions,
+    stop: &Termination,
+    ports: &Ports,
+    node: &mut PlantNode,
+    sink: &mut writer::ChannelSink,
+) -> anyhow::Result<(Outcome, RealtimeStatus, ProcessUsage)> {
+    let period_ns = (1e9 / s.rate_hz).round() as u64;
+    let answer_timeout = Duration::from_secs_f64(p.answer_timeout_s.max(0.0)).as_nanos() as u64;
+    // Everything the loop touches exists now: lock it in and go real-time.
+    let realtime = o.realtime.apply();
+    tracing::info!(fifo = %realtime.fifo.describe(), mlockall = %realtime.mlockall.describe(), "real-time set-up");
+    // Opened at the first answer taken: iceoryx2 maps a connection's memory on first use,
+    // and that belongs to start-up.
+    let mut window: Option<Window> = None;
+    // Give the first tick a little slack after set-up; lockstep ignores the ticker.
+    let mut ticker = Ticker::new(monotonic_ns() + 2 * period_ns.max(1_000_000), period_ns);
+    let outcome = loop {
+        let mut answered = false;
+        match o.mode {
+            Mode::Realtime => {
+                let deadline = ticker.deadline();
+                while !node.answered() && monotonic_ns() < deadline && !stop.requested() {
+                    if wait(o.wait, &[&ports.commands], deadline)? {
+                        answered |= ports.drain(node)?;
+                    }
+                }
+                sleep_until(deadline);
+            }
+            Mode::Lockstep => {
+                let since = monotonic_ns();
+                while !node.answered() && !stop.requested() {
+                    wait(o.wait, &[&ports.commands], monotonic_ns() + 100_000_000)?;
+                    answered |= ports.drain(node)?;
+                    if !node.answered() && monotonic_ns() - since > answer_timeout {
+                        bail!(
+                            "no command for cycle {} within {:.1} s: is the controller alive?",
+                            node.awaited_cycle().unwrap_or_default(),
+                            p.answer_timeout_s
+                        );
+                    }
+                }
+            }
+        }
+        let now = monotonic_ns();
+        let tick = match o.mode {
+            Mode::Realtime => {
+                let t = ticker.complete(now);
+                TickTime { now_ns: now, late_ns: Some(t.late_ns), skipped: t.skipped }
+            }
+            Mode::Lockstep => TickTime::at(now),
+        };
+        answered |= ports.drain(node)?;
+        if answered {
+            window.get_or_insert_with(Window::open);
+        }
+        if stop.requested() {
+            break Outcome::Stopped;
+        }
+        match node.tick(tick, sink) {
+            Step::Publish(frame) => ports.frames.send(frame)?,
+            Step::End(outcome) => break outcome,
+        }
+    };
+    Ok((outcome, realtime, window.map(|w| w.close()).unwrap_or_default()))
+}

@@ -1,0 +1,203 @@
+//! The simulated world: the robot (paper eq. 14, via [`omnifuzz_common::robot`]) integrated
+//! with fixed-step RK4, the obstacle on its true motion, and what the camera sees (eq. 11).
+//! All state is explicit in [`Plant`]; one [`Plant::sense`] and one [`Plant::advance`] per
+//! cycle, so a node can own it unchanged.
+//!
+//! ```
+//! use omnifuzz_common::scenario::Scenario;
+//! use omnifuzz_plant::Plant;
+//! let s = Scenario::from_toml_str(r#"
+//!     name = "demo"
+//!     seed = 1
+//!     [robot]
+//!     start = [6.0, 10.0]
+//!     [target]
+//!     position = [7.2, 0.8]
+//!     [obstacle.motion]
+//!     kind = "constant-velocity"
+//!     start = [4.0, 5.0]
+//!     velocity = [0.2, 0.0]
+//! "#, "demo.toml")?;
+//! let mut plant = Plant::new(&s)?;
+//! let frame = plant.sense();
+//! assert_eq!(frame.cycle, 0);
+//! plant.advance(&nalgebra::Vector3::zeros());
+//! assert_eq!(plant.cycle(), 1);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use nalgebra::Vector3;
+use omnifuzz_common::camera::{CameraError, PinholeCamera};
+use omnifuzz_common::obstacle::ObstacleState;
+use omnifuzz_common::robot::{RobotParams, RobotState, WheelTorques};
+use omnifuzz_common::scenario::Scenario;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use crate::obstacle::Obstacle;
+use crate::rk4;
+
+/// What the plant knows and shows at one tick: robot truth, obstacle truth, camera frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    /// The cycle `k`.
+    pub cycle: u64,
+    /// Simulated time `k·T`, s.
+    pub t: f64,
+    /// The robot's true state.
+    pub robot: RobotState,
+    /// The obstacle's true state.
+    pub obstacle: ObstacleState,
+    /// The camera frame.
+    pub measurement: Measurement,
+}
+
+/// One camera frame: the obstacle's pixel coordinates, or nothing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement {
+    /// Column, px.
+    pub u: f64,
+    /// Row, px.
+    pub v: f64,
+    /// False when the obstacle is out of view or the frame was dropped.
+    pub valid: bool,
+}
+
+/// Independent random streams, one per source, so that changing (say) the drop rate does
+/// not change the pixel noise of the frames that survive.
+const STREAM_NOISE: u64 = 1;
+const STREAM_DROP: u64 = 2;
+const STREAM_OBSTACLE: u64 = 3;
+
+/// The simulated world.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    params: RobotParams,
+    robot: RobotState,
+    obstacle: Obstacle,
+    camera: PinholeCamera,
+    period: f64,
+    cycle: u64,
+    noise: ChaCha8Rng,
+    drops: ChaCha8Rng,
+    pixel_noise: f64,
+    drop_rate: f64,
+}
+
+fn stream(seed: u64, stream: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(stream);
+    r
+}
+
+impl Plant {
+    /// The world at cycle 0 of a scenario.
+    pub fn new(s: &Scenario) -> Result<Plant, CameraError> {
+        Ok(Plant {
+            params: s.robot.params,
+            robot: RobotState {
+                x: s.robot.start[0],
+                y: s.robot.start[1],
+                theta: s.robot.theta,
+                ..Default::default()
+            },
+            obstacle: Obstacle::new(&s.obstacle.motion, s.period_s(), stream(s.seed, STREAM_OBSTACLE)),
+            camera: s.camera.model()?,
+            period: s.period_s(),
+            cycle: 0,
+            noise: stream(s.seed, STREAM_NOISE),
+            drops: stream(s.seed, STREAM_DROP),
+            pixel_noise: s.camera.pixel_noise_px,
+            drop_rate: s.camera.drop_rate,
+        })
+    }
+
+    /// Moves the world on by `cycles` without the robot: the obstacle follows its motion
+    /// and every random stream draws what `sense` would have, so a plant restarted at a
+    /// later cycle sees the same obstacle and noise as an uninterrupted one.
+    pub fn fast_forward(&mut self, cycles: u64) {
+        for _ in 0..cycles {
+            let _: f64 = self.noise.sample(StandardNormal);
+            let _: f64 = self.noise.sample(StandardNormal);
+            let _ = self.drops.random::<f64>();
+            self.obstacle.advance();
+            self.cycle += 1;
+        }
+    }
+
+    /// Puts the robot in a given state (a resumed run).
+    pub fn set_robot(&mut self, robot: RobotState) {
+        self.robot = robot;
+    }
+
+    /// The cycle the world is at.
+    pub fn cycle(&self) -> u64 {
+        self.cycle
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.cycle as f64 * self.period
+    }
+
+    /// The robot's true state.
+    pub fn robot(&self) -> &RobotState {
+        &self.robot
+    }
+
+    /// The robot's parameters.
+    pub fn params(&self) -> &RobotParams {
+        &self.params
+    }
+
+    /// The obstacle's true state.
+    pub fn obstacle(&self) -> ObstacleState {
+        self.obstacle.state()
+    }
+
+    /// The camera.
+    pub fn camera(&self) -> &PinholeCamera {
+        &self.camera
+    }
+
+    /// Renders the camera frame of the current tick. Draws from the noise streams, so call
+    /// it exactly once per cycle.
+    pub fn sense(&mut self) -> Observation {
+        let o = self.obstacle.state();
+        // Draw both noises and the drop every cycle, whatever happens, to keep the streams
+        // aligned with the cycle number.
+        let nu: f64 = self.noise.sample(StandardNormal);
+        let nv: f64 = self.noise.sample(StandardNormal);
+        let dropped = self.drops.random::<f64>() < self.drop_rate;
+        let measurement = match self.camera.project(o.x, o.y) {
+            Some((u, v)) => {
+                let (u, v) = (u + self.pixel_noise * nu, v + self.pixel_noise * nv);
+                Measurement { u, v, valid: !dropped && self.camera.in_image(u, v) }
+            }
+            None => Measurement { u: f64::NAN, v: f64::NAN, valid: false },
+        };
+        Observation { cycle: self.cycle, t: self.time(), robot: self.robot, obstacle: o, measurement }
+    }
+
+    /// Integrates one period with `u` held (saturated to the actuator limit) and moves the
+    /// obstacle; returns whether `u` had to be saturated.
+    pub fn advance(&mut self, u: &WheelTorques) -> bool {
+        let (u, saturated) = self.params.saturate(u);
+        self.robot = rk4::step(&self.params, &self.robot, &u, self.period);
+        self.obstacle.advance();
+        self.cycle += 1;
+        saturated
+    }
+
+    /// Distance between the robot's and the obstacle's edges (negative = collision).
+    pub fn clearance(&self, obstacle_radius: f64) -> f64 {
+        let o = self.obstacle.state();
+        (o.x - self.robot.x).hypot(o.y - self.robot.y) - obstacle_radius - self.params.radius_m
+    }
+}
+
+/// Zero torque: what the wheels get before the first command.
+pub fn zero_torque() -> WheelTorques {
+    Vector3::zeros()
+}

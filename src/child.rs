@@ -1,0 +1,162 @@
+//! One loop process, as the launcher starts it: the contract between the two
+//! ([`ChildOptions`]) and the one entry point every role runs through ([`run_role`]).
+//!
+//! The launcher writes the effective scenario once into the run directory and starts
+//! `omnifuzz child <role> --scenario <that file> --options <json>` — its own executable, so
+//! nothing but `omnifuzz` needs to be built or installed. The options are this module's
+//! type, serialized; the child parses them with the same type (a round-trip test keeps
+//! them honest) and never re-applies an override. The `omnifuzz-plant`,
+//! `omnifuzz-estimator` and `omnifuzz-controller` binaries are shims over the same entry
+//! point for people who run (or replace) one process by hand.
+//!
+//! ```
+//! use omnifuzz::child::{ChildOptions, RoleOptions};
+//! use omnifuzz_common::process::ProcessOptions;
+//! let o = ChildOptions {
+//!     process: ProcessOptions::new("demo"),
+//!     report: Some("runs/x/estimator.json".into()),
+//!     role: RoleOptions::Estimator,
+//! };
+//! assert_eq!(ChildOptions::from_arg(&o.to_arg())?, o);
+//! # Ok::<(), anyhow::Error>(())
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use omnifuzz_common::latency::{Hop, to_hgrm};
+use omnifuzz_common::mode::Role;
+use omnifuzz_common::process::ProcessOptions;
+use omnifuzz_common::scenario::Scenario;
+use omnifuzz_common::signals::Termination;
+use omnifuzz_plant::process::PlantOptions;
+use serde::{Deserialize, Serialize};
+
+/// What one process is told to do.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChildOptions {
+    /// Namespace, mode, real-time set-up, placement.
+    pub process: ProcessOptions,
+    /// Where the process writes its report (JSON) when it exits, if anywhere.
+    pub report: Option<PathBuf>,
+    /// The role, with what only that role needs.
+    pub role: RoleOptions,
+}
+
+/// The role of a process, with its own options.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase", deny_unknown_fields)]
+pub enum RoleOptions {
+    /// The plant: where it logs, when it stops, whether it continues a run.
+    Plant(PlantOptions),
+    /// The estimator.
+    Estimator,
+    /// The controller.
+    Controller,
+}
+
+impl RoleOptions {
+    /// Which role.
+    pub fn role(&self) -> Role {
+        match self {
+            RoleOptions::Plant(_) => Role::Plant,
+            RoleOptions::Estimator => Role::Estimator,
+            RoleOptions::Controller => Role::Controller,
+        }
+    }
+}
+
+impl ChildOptions {
+    /// The options as one command-line argument.
+    pub fn to_arg(&self) -> String {
+        serde_json::to_string(self).expect("plain data serializes")
+    }
+
+    /// Parses [`ChildOptions::to_arg`]'s form.
+    pub fn from_arg(arg: &str) -> anyhow::Result<ChildOptions> {
+        serde_json::from_str(arg).context("--options is not a valid omnifuzz child options object")
+    }
+}
+
+/// Runs one loop process to its end and writes its report (and, for the plant, the
+/// `latency-<hop>.hgrm` files): what the hidden `omnifuzz child` subcommand and the shims
+/// run.
+pub fn run_role(s: &Scenario, o: &ChildOptions) -> anyhow::Result<()> {
+    // First thing, so every thread the process starts inherits the set.
+    if let Some(cpus) = &o.process.pin
+        && let Err(e) = omnifuzz_common::realtime::pin_current_thread(cpus)
+    {
+        tracing::warn!(
+            "the {} cannot be pinned to CPUs {} ({e}); it runs where the OS puts it",
+            o.role.role(),
+            omnifuzz_common::realtime::format_cpu_list(cpus)
+        );
+    }
+    let stop = Termination::install()?;
+    match &o.role {
+        RoleOptions::Plant(p) => {
+            std::fs::create_dir_all(&p.out_dir)
+                .with_context(|| format!("cannot create {}", p.out_dir.display()))?;
+            let run = omnifuzz_plant::process::run(s, &o.process, p, &stop)?;
+            for hop in Hop::ALL {
+                let path = p.out_dir.join(format!("latency-{}.hgrm", hop.name()));
+                std::fs::write(&path, to_hgrm(run.hops.get(hop)))
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+            }
+            write_report(&o.report, &run.report)
+        }
+        RoleOptions::Estimator => {
+            write_report(&o.report, &omnifuzz_estimator::process::run(s, &o.process, &stop)?)
+        }
+        RoleOptions::Controller => {
+            write_report(&o.report, &omnifuzz_controller::process::run(s, &o.process, &stop)?)
+        }
+    }
+}
+
+/// Writes a process's report, if it was asked for one: the one place reports are written.
+pub fn write_report<T: Serialize>(path: &Option<PathBuf>, report: &T) -> anyhow::Result<()> {
+    let Some(path) = path else { return Ok(()) };
+    let text = serde_json::to_string_pretty(report)? + "\n";
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// The hidden `omnifuzz child <role>`: the effective scenario file and the options, as
+/// the launcher hands them over.
+pub fn run_from_launcher(role: Role, scenario: &Path, options: &str) -> anyhow::Result<()> {
+    let o = ChildOptions::from_arg(options)?;
+    if o.role.role() != role {
+        bail!("the options are for the {}, not the {role}", o.role.role());
+    }
+    let s = Scenario::from_file(scenario)?;
+    run_role(&s, &o)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use omnifuzz_common::ipc::WaitMode;
+    use omnifuzz_common::mode::Mode;
+
+    #[test]
+    fn options_round_trip_through_their_argument_for_every_role() {
+        let mut process = ProcessOptions::new("ns-1");
+        process.mode = Mode::Lockstep;
+        process.pin = Some(vec![0, 1]);
+        process.wait = WaitMode::Spin;
+        process.realtime.fifo_priority = Some(80);
+        let plant = PlantOptions {
+            duration_s: Some(2.5),
+            continue_log: true,
+            resume: true,
+            ..PlantOptions::new("runs/x".into())
+        };
+        for role in [RoleOptions::Plant(plant), RoleOptions::Estimator, RoleOptions::Controller] {
+            let o = ChildOptions { process: process.clone(), report: Some("r.json".into()), role };
+            assert_eq!(ChildOptions::from_arg(&o.to_arg()).unwrap(), o);
+        }
+        let err = ChildOptions::from_arg(r#"{"process":{},"bogus":1}"#).unwrap_err();
+        assert!(format!("{err:#}").contains("child options"), "{err:#}");
+    }
+}

@@ -1,0 +1,124 @@
+//! The launcher's three child processes: how each is started (its own executable, the
+//! hidden `child` subcommand, the effective scenario, its options), signalled and stopped —
+//! only ever by the pid it was given.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use omnifuzz_common::mode::Role;
+
+use super::PerRole;
+use super::supervise::Exit;
+use crate::child::ChildOptions;
+
+/// How long a child may take to exit after SIGTERM before it is SIGKILLed.
+const STOP_GRACE: Duration = Duration::from_secs(3);
+
+/// What every start of a child needs.
+pub struct Spawner {
+    exe: PathBuf,
+    scenario: PathBuf,
+    out: PathBuf,
+}
+
+impl Spawner {
+    /// Children of this executable, on the effective scenario at `scenario`, logging to
+    /// `<out>/<role>.log`.
+    pub fn new(scenario: &Path, out: &Path) -> anyhow::Result<Spawner> {
+        let exe = std::env::current_exe().context("cannot find the running executable")?;
+        Ok(Spawner { exe, scenario: scenario.to_path_buf(), out: out.to_path_buf() })
+    }
+
+    /// A child's log file.
+    pub fn log(&self, role: Role) -> PathBuf {
+        self.out.join(format!("{role}.log"))
+    }
+
+    /// Starts `role` with `options`; a restart (`append`) continues its log.
+    pub fn spawn(&self, options: &ChildOptions, append: bool) -> anyhow::Result<Child> {
+        let role = options.role.role();
+        let log = self.log(role);
+        let log_file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(append)
+            .write(true)
+            .truncate(!append)
+            .open(&log)
+            .with_context(|| format!("cannot create {}", log.display()))?;
+        Command::new(&self.exe)
+            .args(["child", role.name(), "--scenario"])
+            .arg(&self.scenario)
+            .args(["--options", &options.to_arg()])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(log_file)
+            .spawn()
+            .with_context(|| format!("cannot start the {role} ({})", self.exe.display()))
+    }
+}
+
+/// Sends `sig` to `child` (by its pid).
+pub fn signal(child: &Child, sig: rustix::process::Signal) {
+    if let Some(pid) = rustix::process::Pid::from_raw(child.id() as i32) {
+        let _ = rustix::process::kill_process(pid, sig);
+    }
+}
+
+/// The children still running, by role.
+pub struct Running(pub PerRole<Option<Child>>);
+
+impl Running {
+    /// An exited child's status, reaping it.
+    pub fn try_exit(&mut self, role: Role) -> anyhow::Result<Option<Exit>> {
+        let Some(c) = &mut self.0[role] else { return Ok(None) };
+        Ok(match c.try_wait().with_context(|| format!("cannot wait for the {role}"))? {
+            Some(st) => {
+                self.0[role] = None;
+                Some(Exit::of(&st))
+            }
+            None => None,
+        })
+    }
+
+    /// Signals every running child.
+    pub fn signal_all(&self, sig: rustix::process::Signal) {
+        for (_, c) in self.0.iter() {
+            if let Some(c) = c {
+                signal(c, sig);
+            }
+        }
+    }
+
+    /// Waits up to `limit` for every child to exit on its own.
+    pub fn wait_all(&mut self, limit: Duration) {
+        let t = Instant::now();
+        for role in Role::ALL {
+            while self.0[role].is_some() && t.elapsed() < limit {
+                if matches!(self.try_exit(role), Ok(None)) {
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+            }
+        }
+    }
+
+    /// Stops every child: SIGTERM, then SIGKILL after a grace period; all reaped.
+    pub fn stop_all(&mut self) {
+        self.signal_all(rustix::process::Signal::TERM);
+        self.wait_all(STOP_GRACE);
+        for role in Role::ALL {
+            if let Some(mut c) = self.0[role].take() {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        // An error path must not leave a child behind.
+        self.stop_all();
+    }
+}

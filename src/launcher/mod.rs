@@ -1,0 +1,222 @@
+//! `omnifuzz run`: the three-process loop — start the plant, estimator and controller,
+//! supervise them, stop them cleanly, and report like `sim` plus the timing.
+//!
+//! The children are this executable's hidden `child` subcommand, so a run needs nothing
+//! but `omnifuzz` itself. The launcher writes the effective scenario (overrides applied,
+//! paths absolute) once into the run directory and hands each child that file plus its
+//! options ([`crate::child::ChildOptions`]). Each child's stderr goes to
+//! `<out>/<role>.log`; if one fails, the others are stopped (by pid) and the error names it
+//! and quotes its log. Ctrl-C (SIGINT) or SIGTERM stops the run cleanly: the plant writes
+//! what it collected and every process releases its shared memory.
+//!
+//! One concern per file: [`options`] (what a run is asked), [`placement`] (CPUs),
+//! [`children`] (starting and stopping processes), [`faults`] (injected kills),
+//! [`supervise`] (the restart rule), [`collect`] (reports into `summary.json`), [`report`]
+//! (the terminal).
+
+pub mod children;
+pub mod collect;
+pub mod faults;
+pub mod options;
+pub mod placement;
+pub mod report;
+pub mod roles;
+pub mod supervise;
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use omnifuzz_common::mode::Role;
+use omnifuzz_common::process::ProcessOptions;
+use omnifuzz_common::realtime::RealtimeRequest;
+use omnifuzz_common::signals::Termination;
+use omnifuzz_plant::process::PlantOptions;
+
+pub use children::Spawner;
+pub use collect::{DegradedStretch, Faults, LoopSummary, ProcessInfo, degraded_stretches};
+pub use faults::{FaultEvent, FaultKind, Kill, KillSchedule, parse_kills};
+pub use options::{RealtimeOptions, RunOptions};
+pub use placement::{CpuAssignment, Placement, assign_cpus, describe_cpus};
+pub use report::print_report;
+pub use roles::PerRole;
+pub use supervise::{Exit, Supervisor, Verdict};
+
+use crate::child::{ChildOptions, RoleOptions};
+use crate::progress::{Progress, tail};
+use children::Running;
+
+/// The fastest loop a run may ask for, Hz (the scenario files' limit).
+const MAX_RATE_HZ: f64 = 100_000.0;
+
+/// Runs the loop and writes the results; returns the summary.
+pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
+    let mut s = crate::catalog::load_scenario(&o.scenario, o.seed)?;
+    if let Some(r) = o.rate {
+        if !(1.0..=MAX_RATE_HZ).contains(&r) {
+            bail!("--rate {r}: must be between 1 and {MAX_RATE_HZ} Hz");
+        }
+        s.rate_hz = r;
+    }
+    if o.duration.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
+        bail!("--duration must be a positive number of seconds");
+    }
+    // What a child would fail on at start, refused here with the same words.
+    omnifuzz_controller::Controller::from_scenario(&s).context("the controller cannot start")?;
+    let out = o.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", s.name, o.mode)));
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let namespace = o.namespace.clone().unwrap_or_else(|| format!("omnifuzz-{}", std::process::id()));
+    omnifuzz_common::ipc::check_namespace(&namespace)?;
+    let (cpus, warnings) = assign_cpus(o.placement, &o.realtime)?;
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    let stop = Termination::install()?;
+    let scenario_path = out.join("scenario.toml");
+    std::fs::write(&scenario_path, s.to_effective_toml()?)
+        .with_context(|| format!("cannot write {}", scenario_path.display()))?;
+
+    let options = |role: Role, restart: bool| -> ChildOptions {
+        let process = ProcessOptions {
+            namespace: namespace.clone(),
+            mode: o.mode,
+            realtime: RealtimeRequest { fifo_priority: o.realtime.fifo, lock_memory: !o.realtime.no_mlock },
+            wait: if o.realtime.spin {
+                omnifuzz_common::ipc::WaitMode::Spin
+            } else {
+                omnifuzz_common::ipc::WaitMode::Event
+            },
+            pin: cpus[role].clone(),
+        };
+        let (report, role) = match role {
+            Role::Plant => (
+                out.join("timing.json"),
+                RoleOptions::Plant(PlantOptions {
+                    duration_s: o.duration,
+                    continue_log: restart,
+                    resume: restart && o.resume,
+                    ..PlantOptions::new(out.clone())
+                }),
+            ),
+            Role::Estimator => (out.join("estimator.json"), RoleOptions::Estimator),
+            Role::Controller => (out.join("controller.json"), RoleOptions::Controller),
+        };
+        ChildOptions { process, report: Some(report), role }
+    };
+    let spawner = Spawner::new(&scenario_path, &out)?;
+    let mut running = Running(PerRole::from_fn(|_| None));
+    for role in [Role::Estimator, Role::Controller, Role::Plant] {
+        running.0[role] = Some(spawner.spawn(&options(role, false), false)?);
+    }
+    let pid = |r: Role| running.0[r].as_ref().map_or(0, |c| c.id());
+    eprintln!(
+        "running {} ({}, {} Hz, {}) in namespace '{namespace}': plant pid {}, estimator {}, controller {}",
+        s.name,
+        o.mode,
+        s.rate_hz,
+        describe_cpus(&cpus),
+        pid(Role::Plant),
+        pid(Role::Estimator),
+        pid(Role::Controller)
+    );
+
+    let started = Instant::now();
+    let mut schedule = KillSchedule::new(o.kills.clone(), o.chaos_s, s.seed);
+    let mut supervisor = Supervisor::new(o.supervise);
+    // Whether the launcher SIGKILLed the current incarnation of each process.
+    let mut killed = PerRole::from_fn(|_| false);
+    let mut events: Vec<FaultEvent> = Vec::new();
+    let mut done_kills = Vec::new();
+    let mut progress = Progress::new("  ");
+    let mut forwarded = false;
+    let event = |role, event, detail: String| FaultEvent {
+        t_s: started.elapsed().as_secs_f64(),
+        role,
+        event,
+        detail,
+    };
+    let plant_exit = 'supervise: loop {
+        let t = started.elapsed().as_secs_f64();
+        for k in schedule.due(t) {
+            if let Some(c) = &running.0[k.role] {
+                children::signal(c, rustix::process::Signal::KILL);
+                eprintln!("  killed the {} (pid {}) at {t:.2} s", k.role, c.id());
+                events.push(event(k.role, FaultKind::Killed, "SIGKILL".into()));
+                killed[k.role] = true;
+            }
+            done_kills.push(k);
+        }
+        for role in Role::ALL {
+            let Some(exit) = running.try_exit(role)? else { continue };
+            if stop.requested() {
+                if role == Role::Plant {
+                    break 'supervise exit;
+                }
+                continue;
+            }
+            if !exit.success() && o.supervise {
+                events.push(event(role, FaultKind::Died, exit.to_string()));
+            }
+            match supervisor.on_exit(role, &exit, t, killed[role]) {
+                Verdict::RunOver if role == Role::Plant => break 'supervise exit,
+                Verdict::RunOver | Verdict::Ignore => {}
+                Verdict::Restart => {
+                    let child = spawner
+                        .spawn(&options(role, true), true)
+                        .with_context(|| format!("restarting the {role}"))?;
+                    eprintln!("  restarted the {role} (pid {}) at {t:.2} s", child.id());
+                    events.push(event(role, FaultKind::Restarted, format!("pid {}", child.id())));
+                    running.0[role] = Some(child);
+                    killed[role] = false;
+                }
+                Verdict::Fail(why) => {
+                    running.stop_all();
+                    let log = spawner.log(role);
+                    bail!("{why}; its log ({}):\n{}", log.display(), tail(&log, 15));
+                }
+            }
+        }
+        if stop.requested() && !forwarded {
+            // Children of a terminal got the same SIGINT; others need it forwarded.
+            running.signal_all(rustix::process::Signal::INT);
+            forwarded = true;
+        }
+        progress.tick();
+        // The launcher is off the loop's path: a coarse poll of its children is enough.
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    // The receivers exit on the plant's end-of-run frame; give them a moment.
+    running.wait_all(Duration::from_secs(3));
+    running.stop_all();
+    // Every child is reaped now, so what a killed one left in shared memory can go.
+    omnifuzz_common::ipc::cleanup_dead_nodes();
+    if !plant_exit.success() {
+        let log = spawner.log(Role::Plant);
+        bail!("the plant failed ({plant_exit}); its log ({}):\n{}", log.display(), tail(&log, 15));
+    }
+    let dead: Vec<Role> = Role::ALL.into_iter().filter(|r| killed[*r]).collect();
+    let collected = collect::collect(&out, &dead)?;
+    let summary = collect::summarize(
+        &collected,
+        collect::RunContext {
+            scenario: &s,
+            namespace: &namespace,
+            placement: o.placement,
+            cpus: &cpus,
+            kills: done_kills,
+            events,
+            out: &out,
+        },
+    );
+    crate::output::write_summary(&summary, &out.join("summary.json"))?;
+    if o.plots && !collected.rows.is_empty() {
+        crate::plot::run::plot_run(&s, &collected.rows, summary.sim.outcome, &out)?;
+        crate::plot::latency::plot_latency(&out, &s.name, o.mode.name())?;
+    }
+    Ok(summary)
+}
+
+/// Whether a run reached its target (for tests and scripts).
+pub fn reached(x: &LoopSummary) -> bool {
+    x.sim.outcome == omnifuzz_common::record::Outcome::Reached
+}

@@ -1,0 +1,84 @@
+//! What one `omnifuzz run` is asked to do.
+//!
+//! ```
+//! use omnifuzz::launcher::RunOptions;
+//! use omnifuzz_common::mode::Mode;
+//! let o = RunOptions { mode: Mode::Lockstep, duration: Some(1.0), ..RunOptions::new("case-a") };
+//! assert!(o.plots && !o.supervise);
+//! ```
+
+use std::path::PathBuf;
+
+use omnifuzz_common::mode::Mode;
+
+use super::faults::Kill;
+use super::placement::Placement;
+
+/// Options of one loop run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Scenario name or TOML path.
+    pub scenario: String,
+    /// How the plant clocks the loop.
+    pub mode: Mode,
+    /// Override the scenario's rate, Hz.
+    pub rate: Option<f64>,
+    /// Stop after this much simulated time, s.
+    pub duration: Option<f64>,
+    /// Output directory [default: `runs/<scenario>-<mode>`].
+    pub out: Option<PathBuf>,
+    /// Override the scenario's seed.
+    pub seed: Option<u64>,
+    /// Prefix of the service names [default: `omnifuzz-<pid>`].
+    pub namespace: Option<String>,
+    /// Draw the PNG plots.
+    pub plots: bool,
+    /// Where the processes run.
+    pub placement: Placement,
+    /// SIGKILLs to inject.
+    pub kills: Vec<Kill>,
+    /// Restart a process that dies.
+    pub supervise: bool,
+    /// A restarted plant starts from the last logged robot state (else from the start).
+    pub resume: bool,
+    /// Soak testing: SIGKILL a random process about every this many seconds (uniform in
+    /// [½, 1½]× it), seeded by the scenario seed.
+    pub chaos_s: Option<f64>,
+    /// Real-time settings of the three processes.
+    pub realtime: RealtimeOptions,
+}
+
+impl RunOptions {
+    /// A realtime run of `scenario` with every default.
+    pub fn new(scenario: &str) -> RunOptions {
+        RunOptions {
+            scenario: scenario.to_string(),
+            mode: Mode::Realtime,
+            rate: None,
+            duration: None,
+            out: None,
+            seed: None,
+            namespace: None,
+            plots: true,
+            placement: Placement::SameCore(None),
+            kills: Vec::new(),
+            supervise: false,
+            resume: false,
+            chaos_s: None,
+            realtime: RealtimeOptions::default(),
+        }
+    }
+}
+
+/// SCHED_FIFO, CPU pinning, memory locking and busy-polling for the three processes.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RealtimeOptions {
+    /// SCHED_FIFO priority of every process's cycle loop.
+    pub fifo: Option<u8>,
+    /// CPUs the processes are confined to; overrides the placement.
+    pub pin: Option<Vec<usize>>,
+    /// Busy-poll instead of sleeping on events.
+    pub spin: bool,
+    /// Do not mlockall.
+    pub no_mlock: bool,
+}

@@ -1,0 +1,103 @@
+//! The terminal report of a loop run: what `sim` prints, then the timing, the faults and
+//! what each process was granted and cost.
+
+use omnifuzz_common::latency::Hop;
+use omnifuzz_common::mode::Mode;
+
+use super::collect::LoopSummary;
+
+/// Prints a run's results (what `omnifuzz run` shows).
+pub fn print_report(x: &LoopSummary) {
+    x.sim.print();
+    let clock = match x.mode {
+        Mode::Realtime => format!("{} Hz", x.sim.rate_hz),
+        Mode::Lockstep => "as fast as the processes answer".to_string(),
+    };
+    println!(
+        "  {} at {clock}: {} ticks in {:.3} s ({:.0} cycles/s)",
+        x.mode,
+        x.ticks,
+        x.elapsed_s,
+        x.ticks as f64 / x.elapsed_s.max(1e-9)
+    );
+    let miss_rate = x.deadline_misses as f64 / x.sim.cycles.max(1) as f64 * 100.0;
+    println!(
+        "  deadline misses   {} ({miss_rate:.3}%), late commands {}",
+        x.deadline_misses, x.late_commands
+    );
+    println!(
+        "  tick overruns     {} (woken a period or more late; {} periods skipped)",
+        x.tick_overruns, x.skipped_periods
+    );
+    println!("  rejected messages {}, dropped log records {}", x.rejected_messages, x.dropped_log_records);
+    for (role, info) in x.processes.iter() {
+        let Some(info) = info else {
+            println!("  {role:<10} no report (killed, not restarted)");
+            continue;
+        };
+        let rt = &info.realtime;
+        let w = &info.usage.window;
+        println!(
+            "  {role:<10} CPUs {:<4} SCHED_FIFO {}, mlockall {}; over its loop {:.3} s CPU, {} minor / {} major faults",
+            info.cpus_ran(),
+            rt.fifo.describe(),
+            rt.mlockall.describe(),
+            w.cpu_s(),
+            w.minor_faults,
+            w.major_faults
+        );
+    }
+    for e in &x.faults.events {
+        println!("  fault: {:>7.2} s  {:<10} {:<9} {}", e.t_s, e.role.name(), e.event.name(), e.detail);
+    }
+    for d in &x.faults.stretches {
+        println!(
+            "  degraded from cycle {}: {} cycles ({} holding, {} safe stop, {} coasting, {} stopping){}",
+            d.first_cycle,
+            d.cycles,
+            d.holding,
+            d.safe_stop,
+            d.coasting,
+            d.stopping,
+            if d.recovered { ", then normal again" } else { ", not recovered by the end" }
+        );
+    }
+    if x.holding_cycles + x.safe_stop_cycles > 0 || !x.kills.is_empty() {
+        println!(
+            "  faults: {} kill(s); held the last command {} cycles; safe stop {} time(s), {} cycles",
+            x.kills.len(),
+            x.holding_cycles,
+            x.safe_stops,
+            x.safe_stop_cycles
+        );
+    }
+    println!("  latency (µs)           p50      p90      p99    p99.9      max  samples");
+    for hop in Hop::ALL {
+        let v = x.timing[hop];
+        if v.samples == 0 {
+            println!(
+                "  {:<16} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
+                hop.label(),
+                "n/a",
+                "n/a",
+                "n/a",
+                "n/a",
+                "n/a",
+                0
+            );
+            continue;
+        }
+        let us = |n: u64| n as f64 / 1000.0;
+        println!(
+            "  {:<16} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8}",
+            hop.label(),
+            us(v.p50_ns),
+            us(v.p90_ns),
+            us(v.p99_ns),
+            us(v.p999_ns),
+            us(v.max_ns),
+            v.samples
+        );
+    }
+    println!("  wrote {} (summary.json, trajectory.csv, latency-*.hgrm, plots)", x.out_dir.display());
+}

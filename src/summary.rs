@@ -1,0 +1,169 @@
+//! What a run amounted to — outcome, time to goal, closest approach, path, EKF error —
+//! computed row by row as the run is logged ([`SummaryBuilder`] is a `RowSink`), the same
+//! way for `sim` and for the three-process loop, and printed the same way.
+//!
+//! ```
+//! use omnifuzz_common::record::{CycleRow, Outcome, RowSink};
+//! use omnifuzz::summary::SummaryBuilder;
+//! let s = omnifuzz::catalog::load_scenario("case-a", None)?;
+//! let mut b = SummaryBuilder::new(&s);
+//! b.push_row(CycleRow { clearance: 2.0, ..Default::default() });
+//! b.push_row(CycleRow { cycle: 1, t: 0.001, clearance: 1.5, ..Default::default() });
+//! let summary = b.finish(Outcome::Stopped);
+//! assert_eq!((summary.cycles, summary.min_clearance_m), (2, 1.5));
+//! # Ok::<(), anyhow::Error>(())
+//! ```
+
+use omnifuzz_common::record::{CycleRow, Outcome, RowSink};
+use omnifuzz_common::scenario::Scenario;
+
+/// The summary figures of a run (the common part of `summary.json`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Summary {
+    /// The scenario's name.
+    pub scenario: String,
+    /// How the run ended.
+    pub outcome: Outcome,
+    /// Simulated time to the target, if reached, s.
+    pub time_to_goal_s: Option<f64>,
+    /// Simulated time of the last cycle, s.
+    pub duration_s: f64,
+    /// Smallest distance between the robot's and the obstacle's edges, m.
+    pub min_clearance_m: f64,
+    /// When it happened, s.
+    pub min_clearance_t_s: f64,
+    /// Length of the robot's path, m.
+    pub path_length_m: f64,
+    /// RMS distance between the estimated and the true obstacle position, over the cycles
+    /// with an estimate, m.
+    pub ekf_rmse_m: f64,
+    /// Mean NIS of the fused frames (the gate cuts χ²(2)'s tail: expect 1.986, not 2).
+    pub ekf_nis_mean: f64,
+    /// Frames the EKF's gate refused.
+    pub ekf_gated: u64,
+    /// Cycles logged.
+    pub cycles: u64,
+    /// Cycles whose command was saturated.
+    pub saturated_cycles: u64,
+    /// The seed.
+    pub seed: u64,
+    /// The loop rate, Hz.
+    pub rate_hz: f64,
+    /// The force system used.
+    pub force_fis: String,
+    /// The angle system used.
+    pub angle_fis: String,
+}
+
+/// Accumulates a [`Summary`] one row at a time.
+#[derive(Debug, Clone)]
+pub struct SummaryBuilder {
+    head: Summary,
+    last: Option<CycleRow>,
+    squared_error: f64,
+    estimated: u64,
+    nis_sum: f64,
+    nis_count: u64,
+}
+
+impl SummaryBuilder {
+    /// An empty summary of a run of `s`.
+    pub fn new(s: &Scenario) -> SummaryBuilder {
+        SummaryBuilder {
+            head: Summary {
+                scenario: s.name.clone(),
+                outcome: Outcome::Stopped,
+                time_to_goal_s: None,
+                duration_s: 0.0,
+                min_clearance_m: f64::INFINITY,
+                min_clearance_t_s: 0.0,
+                path_length_m: 0.0,
+                ekf_rmse_m: f64::NAN,
+                ekf_nis_mean: f64::NAN,
+                ekf_gated: 0,
+                cycles: 0,
+                saturated_cycles: 0,
+                seed: s.seed,
+                rate_hz: s.rate_hz,
+                force_fis: s.resolve(&s.controller.force_fis).to_string(),
+                angle_fis: s.resolve(&s.controller.angle_fis).to_string(),
+            },
+            last: None,
+            squared_error: 0.0,
+            estimated: 0,
+            nis_sum: 0.0,
+            nis_count: 0,
+        }
+    }
+
+    /// The summary of the rows so far, for a run that ended with `outcome`.
+    pub fn finish(&self, outcome: Outcome) -> Summary {
+        let mut s = self.head.clone();
+        s.outcome = outcome;
+        let last_t = self.last.map_or(0.0, |r| r.t);
+        s.duration_s = last_t;
+        s.time_to_goal_s = (outcome == Outcome::Reached).then_some(last_t);
+        if self.estimated > 0 {
+            s.ekf_rmse_m = (self.squared_error / self.estimated as f64).sqrt();
+        }
+        if self.nis_count > 0 {
+            s.ekf_nis_mean = self.nis_sum / self.nis_count as f64;
+        }
+        s
+    }
+}
+
+impl RowSink for SummaryBuilder {
+    fn push_row(&mut self, c: CycleRow) {
+        let s = &mut self.head;
+        if c.clearance < s.min_clearance_m {
+            s.min_clearance_m = c.clearance;
+            s.min_clearance_t_s = c.t;
+        }
+        if let Some(p) = &self.last {
+            s.path_length_m += (c.robot.x - p.robot.x).hypot(c.robot.y - p.robot.y);
+        }
+        if c.est_status.has_estimate() && !c.missed {
+            self.squared_error +=
+                (c.estimate.x - c.obstacle[0]).powi(2) + (c.estimate.y - c.obstacle[1]).powi(2);
+            self.estimated += 1;
+        }
+        if !c.missed && c.nis.is_finite() {
+            if c.fused {
+                self.nis_sum += c.nis;
+                self.nis_count += 1;
+            } else {
+                s.ekf_gated += 1;
+            }
+        }
+        s.cycles += 1;
+        s.saturated_cycles += c.saturated as u64;
+        self.last = Some(c);
+    }
+}
+
+impl Summary {
+    /// The summary of a run's rows.
+    pub fn of(s: &Scenario, rows: &[CycleRow], outcome: Outcome) -> Summary {
+        let mut b = SummaryBuilder::new(s);
+        for r in rows {
+            b.push_row(*r);
+        }
+        b.finish(outcome)
+    }
+
+    /// Prints what every run reports (`sim` and `run` add their own lines).
+    pub fn print(&self) {
+        println!("{}: {}", self.scenario, self.outcome.name());
+        match self.time_to_goal_s {
+            Some(t) => println!("  time to goal      {t:.3} s"),
+            None => println!("  ran for           {:.3} s", self.duration_s),
+        }
+        println!("  min clearance     {:.3} m (t = {:.2} s)", self.min_clearance_m, self.min_clearance_t_s);
+        println!("  path length       {:.3} m", self.path_length_m);
+        println!(
+            "  EKF position RMSE {:.4} m, mean NIS {:.3}, gated {}",
+            self.ekf_rmse_m, self.ekf_nis_mean, self.ekf_gated
+        );
+    }
+}
