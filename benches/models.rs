@@ -2,7 +2,6 @@
 //! EKF (predict + update), and the whole controller (both FIS + feedback linearization).
 
 use std::hint::black_box;
-use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use omnifuzz_common::scenario::Scenario;
@@ -11,7 +10,7 @@ use omnifuzz_estimator::Ekf;
 use omnifuzz_plant::Plant;
 
 fn case_a() -> Scenario {
-    Scenario::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/case-a.toml")).unwrap()
+    omnifuzz::catalog::load_scenario("case-a", None).unwrap()
 }
 
 fn bench_models(c: &mut Criterion) {
@@ -43,13 +42,13 @@ fn bench_models(c: &mut Criterion) {
         })
     });
 
-    let ctl = Controller::new(&s).unwrap();
+    let ctl = Controller::from_scenario(&s).unwrap();
     let mut plant = Plant::new(&s).unwrap();
     let states: Vec<_> = (0..4096)
         .map(|k| {
             let o = plant.sense();
             plant.advance(&nalgebra::Vector3::new(0.3, -0.2, (k as f64 * 0.01).sin() * 0.1));
-            (o.robot, [o.obstacle.x, o.obstacle.y, o.obstacle.vx, o.obstacle.vy])
+            (o.robot, o.obstacle)
         })
         .collect();
     let mut j = 0;

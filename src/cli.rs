@@ -356,7 +356,7 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     let timeout = s.timeout_s;
     let started = std::time::Instant::now();
     let run = crate::sim::run(&s, |t| {
-        if t > 0.0 && (t.round() as u64) % 10 == 0 {
+        if t > 0.0 && (t.round() as u64).is_multiple_of(10) {
             eprintln!("  simulated {t:.0} s of at most {timeout:.0} s");
         }
     })?;

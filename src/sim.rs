@@ -72,7 +72,7 @@ pub fn run_into(
             plant.offer(&command, me, now);
         }
         k += 1;
-        if k % per_second == 0 {
+        if k.is_multiple_of(per_second) {
             progress(frame.sim_time);
         }
     }

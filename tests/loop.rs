@@ -502,3 +502,42 @@ fn a_process_of_another_layout_version_fails_at_connect_time_with_a_clear_error(
     drop(node);
     assert_clean(&ns);
 }
+
+#[test]
+fn the_launcher_needs_nothing_but_its_own_executable_and_finds_builtin_scenarios_anywhere() {
+    let ns = namespace("alone");
+    let dir = tmp("alone");
+    // The executable alone, in a directory of its own; run from another (no scenarios/,
+    // no fis/, no sibling binaries, no checkout).
+    let bin = dir.join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let exe = bin.join("omnifuzz");
+    std::fs::copy(env!("CARGO_BIN_EXE_omnifuzz"), &exe).unwrap();
+    let cwd = dir.join("elsewhere");
+    std::fs::create_dir_all(&cwd).unwrap();
+    let o = Command::new(&exe)
+        .current_dir(&cwd)
+        .args([
+            "run",
+            "--scenario",
+            "case-a",
+            "--mode",
+            "lockstep",
+            "--namespace",
+            &ns,
+            "--no-plots",
+            "--out",
+            "out",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = cwd.join("out");
+    assert_eq!(summary(&out)["outcome"], "reached");
+    assert_eq!(summary(&out)["force_fis"], "builtin:force");
+    // The children got the effective scenario the launcher wrote, and nothing else.
+    assert!(out.join("scenario.toml").is_file());
+    assert_eq!(std::fs::read_dir(&bin).unwrap().count(), 1);
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -30,14 +30,17 @@ pub struct CameraConfig {
     pub position: [f64; 3],
     /// The world point on the optical axis, m.
     pub look_at: [f64; 3],
-    /// Focal lengths, px.
+    /// Focal length along the image's columns, px.
     pub fx: f64,
+    /// Focal length along its rows, px.
     pub fy: f64,
-    /// Principal point, px.
+    /// Principal point, column, px.
     pub cx: f64,
+    /// Principal point, row, px.
     pub cy: f64,
-    /// Image size, px; a projection outside it is not seen.
+    /// Image width, px; a projection outside the image is not seen.
     pub width: f64,
+    /// Image height, px.
     pub height: f64,
     /// Height of the tracked point (the obstacle's centre) above the floor, m.
     pub point_height_m: f64,
@@ -70,8 +73,10 @@ impl Default for CameraConfig {
 /// Why a camera pose or intrinsics cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CameraError {
+    /// The optical axis is vertical: the image's axes are undefined.
     #[error("camera looks straight up or down (position and look_at differ only in z); tilt it")]
     Vertical,
+    /// There is no optical axis.
     #[error("camera position equals look_at")]
     NoDirection,
 }
@@ -79,6 +84,7 @@ pub enum CameraError {
 /// The compiled camera: rotation and intrinsics ready for projection.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PinholeCamera {
+    /// What it was compiled from.
     pub config: CameraConfig,
     rotation: Matrix3<f64>,
     centre: Vector3<f64>,

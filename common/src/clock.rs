@@ -18,6 +18,7 @@ pub fn monotonic_ns() -> u64 {
     t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
 }
 
+/// Nanoseconds as a `timespec`.
 pub fn timespec(ns: u64) -> Timespec {
     Timespec { tv_sec: (ns / 1_000_000_000) as i64, tv_nsec: (ns % 1_000_000_000) as i64 }
 }
@@ -66,6 +67,7 @@ impl Ticker {
         Ticker { t0: t0_ns, period: period_ns.max(1), next: 0 }
     }
 
+    /// The period, ns.
     pub fn period_ns(&self) -> u64 {
         self.period
     }

@@ -21,6 +21,7 @@
 
 pub mod bearing;
 pub mod camera;
+pub mod counts;
 pub mod intake;
 pub mod latency;
 pub mod messages;

@@ -14,6 +14,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::counts::ReceiverCounts;
 use crate::ipc::WaitMode;
 use crate::mode::Mode;
 use crate::realtime::{RealtimeRequest, RealtimeStatus};
@@ -51,18 +52,9 @@ impl ProcessOptions {
 /// What a receiving process (estimator, controller) tells the launcher at exit.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ReceiverReport {
-    /// Inputs answered (frames estimated, frames commanded).
-    pub processed: u64,
-    /// Inputs rejected by the intake (foreign ones included).
-    pub rejected: u64,
-    /// Inputs rejected because another publisher than the role's owner sent them.
-    #[serde(default)]
-    pub foreign: u64,
-    /// Times the process reset its state (a new epoch, an unannounced gap).
-    pub resets: u64,
-    /// Frames the controller answered without a fresh estimate (coasting or stopping).
-    #[serde(default)]
-    pub degraded: u64,
+    /// Its node's counts.
+    #[serde(flatten)]
+    pub counts: ReceiverCounts,
     /// What the OS granted.
     #[serde(default)]
     pub realtime: RealtimeStatus,

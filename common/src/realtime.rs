@@ -30,7 +30,9 @@ pub struct RealtimeRequest {
 /// Whether one request was granted.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Grant {
+    /// It was asked for.
     pub requested: bool,
+    /// The OS granted it.
     pub granted: bool,
     /// The OS's answer when refused.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -59,9 +61,12 @@ impl Grant {
 /// What the process got.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct RealtimeStatus {
+    /// The SCHED_FIFO priority asked for.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fifo_priority: Option<u8>,
+    /// SCHED_FIFO.
     pub fifo: Grant,
+    /// mlockall.
     pub mlockall: Grant,
     /// The thread's timer slack after set-up (None if it could not be read).
     pub timer_slack_ns: Option<u64>,

@@ -84,11 +84,17 @@ impl Default for RobotParams {
 /// Pose and velocity in the world frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct RobotState {
+    /// Position along `x`, m.
     pub x: f64,
+    /// Position along `y`, m.
     pub y: f64,
+    /// Heading θ, rad.
     pub theta: f64,
+    /// Velocity ẋ, m/s.
     pub vx: f64,
+    /// Velocity ẏ, m/s.
     pub vy: f64,
+    /// Turn rate θ̇, rad/s.
     pub omega: f64,
 }
 

@@ -21,13 +21,19 @@ use serde::{Deserialize, Serialize};
 /// getrusage(RUSAGE_SELF): every thread of the process.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Usage {
+    /// CPU time in user mode, s.
     pub user_cpu_s: f64,
+    /// CPU time in the kernel, s.
     pub system_cpu_s: f64,
     /// Peak resident set size so far, KiB (a high-water mark: not a difference).
     pub max_rss_kib: u64,
+    /// Page faults served without I/O.
     pub minor_faults: u64,
+    /// Page faults that needed I/O.
     pub major_faults: u64,
+    /// Context switches the process asked for (it waited).
     pub voluntary_switches: u64,
+    /// Context switches forced on it (preempted).
     pub involuntary_switches: u64,
 }
 
@@ -107,7 +113,9 @@ fn parse_vm_hwm(status: &str) -> Option<u64> {
 /// A process's usage: its start-up, and its measured window (the cycle loop).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct ProcessUsage {
+    /// From the process's start to its window's.
     pub startup: Usage,
+    /// Over the window.
     pub window: Usage,
     /// Length of the window, s.
     pub window_s: f64,

@@ -32,7 +32,9 @@ use crate::robot::RobotParams;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
+    /// Its name: reports and run directories are named after it.
     pub name: String,
+    /// What it is for.
     #[serde(default)]
     pub description: String,
     /// Seeds every random stream of the run (camera noise, frame drops, obstacle motion).
@@ -43,15 +45,22 @@ pub struct Scenario {
     /// A run that has neither reached the target nor collided by then is a timeout. s.
     #[serde(default = "default_timeout")]
     pub timeout_s: f64,
+    /// The robot.
     pub robot: RobotConfig,
+    /// Where it must go.
     pub target: TargetConfig,
+    /// What it must avoid.
     pub obstacle: ObstacleConfig,
+    /// The camera that sees the obstacle.
     #[serde(default)]
     pub camera: CameraConfig,
+    /// The EKF.
     #[serde(default)]
     pub estimator: EstimatorConfig,
+    /// The fuzzy controller.
     #[serde(default)]
     pub controller: ControllerConfig,
+    /// The plant's watchdog.
     #[serde(default)]
     pub watchdog: WatchdogConfig,
     /// Directory of the scenario file: relative FIS paths are resolved against it (None

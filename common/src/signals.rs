@@ -18,6 +18,7 @@ impl Termination {
         Ok(Termination(flag))
     }
 
+    /// Whether a stop was asked for.
     pub fn requested(&self) -> bool {
         self.0.load(Ordering::Relaxed)
     }

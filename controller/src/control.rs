@@ -126,69 +126,56 @@ fn check_shape(fis: &Fis, role: &'static str, inputs: usize) -> Result<(), Contr
 }
 
 /// Builds a [`Controller`] from its two systems; everything else has the defaults of
-/// `ControllerConfig` and `RobotParams` until set.
+/// `ControllerConfig` and `RobotParams` until set, and the systems' shapes are checked
+/// when it is built.
 #[derive(Debug, Clone)]
-pub struct ControllerBuilder {
-    force_fis: Fis,
-    angle_fis: Fis,
-    params: RobotParams,
-    config: ControllerConfig,
-    target: [f64; 2],
-    heading: f64,
-}
+pub struct ControllerBuilder(Controller);
 
 impl ControllerBuilder {
     /// The robot being controlled.
     pub fn robot(mut self, params: RobotParams) -> Self {
-        self.params = params;
+        self.0.params = params;
         self
     }
 
     /// The control law's settings (damping, heading hold, look-ahead, degraded modes).
     pub fn config(mut self, config: ControllerConfig) -> Self {
-        self.config = config;
+        self.0.config = config;
         self
     }
 
     /// Where to go, m.
     pub fn target(mut self, target: [f64; 2]) -> Self {
-        self.target = target;
+        self.0.target = target;
         self
     }
 
     /// The heading to hold, rad.
     pub fn heading(mut self, heading: f64) -> Self {
-        self.heading = heading;
+        self.0.heading = heading;
         self
     }
 
     /// The controller, if the systems have the shapes their roles need (force: 1 input,
     /// angle: 3; one output each).
     pub fn build(self) -> Result<Controller, ControllerError> {
-        check_shape(&self.force_fis, "force", 1)?;
-        check_shape(&self.angle_fis, "angle", 3)?;
-        Ok(Controller {
-            force_fis: self.force_fis,
-            angle_fis: self.angle_fis,
-            params: self.params,
-            config: self.config,
-            target: self.target,
-            heading: self.heading,
-        })
+        check_shape(&self.0.force_fis, "force", 1)?;
+        check_shape(&self.0.angle_fis, "angle", 3)?;
+        Ok(self.0)
     }
 }
 
 impl Controller {
     /// Starts a controller from its force system (Table 2) and angle system (Table 3).
     pub fn builder(force_fis: Fis, angle_fis: Fis) -> ControllerBuilder {
-        ControllerBuilder {
+        ControllerBuilder(Controller {
             force_fis,
             angle_fis,
             params: RobotParams::default(),
             config: ControllerConfig::default(),
             target: [0.0, 0.0],
             heading: 0.0,
-        }
+        })
     }
 
     /// The controller of a scenario: its systems (built in, or files relative to the

@@ -37,4 +37,4 @@ pub mod process;
 pub mod systems;
 
 pub use control::{ControlOutput, Controller, ControllerBuilder, ControllerError, FuzzyInputs};
-pub use node::{ControllerCounts, ControllerNode, FrameIntake, WakePlan};
+pub use node::{ControllerNode, FrameIntake, WakePlan};

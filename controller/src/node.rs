@@ -33,6 +33,7 @@
 //! ```
 
 use heapless::Deque;
+use omnifuzz_common::counts::ReceiverCounts;
 use omnifuzz_common::intake::{Admission, Intake, Origin, Sequence};
 use omnifuzz_common::messages::{CommandFlags, EstimateFlags, ObstacleEstimate, SensorFrame, WheelCommand};
 use omnifuzz_common::obstacle::ObstacleState;
@@ -62,21 +63,6 @@ pub struct WakePlan {
     /// the estimator hop). Frames must wake it when there is no estimate yet, when one is
     /// overdue (the degraded modes answer frames) or while an estimate waits for its frame.
     pub listen_frames: bool,
-}
-
-/// What the node has done so far.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct ControllerCounts {
-    /// Frames answered from a fresh estimate.
-    pub processed: u64,
-    /// Frames answered without one (coasting or stopping).
-    pub degraded: u64,
-    /// Messages rejected: by the intakes, or estimates that can never be answered.
-    pub rejected: u64,
-    /// Messages rejected because another publisher than the role's owner sent them.
-    pub foreign: u64,
-    /// New runs followed.
-    pub resets: u64,
 }
 
 /// Whether a frame arrival ended the run.
@@ -258,8 +244,8 @@ impl ControllerNode {
     }
 
     /// The counts so far.
-    pub fn counts(&self) -> ControllerCounts {
-        ControllerCounts {
+    pub fn counts(&self) -> ReceiverCounts {
+        ReceiverCounts {
             processed: self.processed,
             degraded: self.degraded,
             rejected: self.frames.rejected() + self.estimates.rejected() + self.unanswerable,
@@ -467,7 +453,7 @@ mod tests {
 
     #[test]
     fn while_estimates_flow_frames_need_not_wake_it() {
-        let mut n = node_after(3);
+        let n = node_after(3);
         let plan = n.wake_plan(3 * PERIOD_NS);
         assert!(!plan.listen_frames);
         let coast_after = n.controller.config().coast_after_cycles as u64;

@@ -61,13 +61,8 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
             window.get_or_insert_with(Window::open);
         }
     }
-    let c = node.counts();
     Ok(ReceiverReport {
-        processed: c.processed,
-        rejected: c.rejected,
-        foreign: c.foreign,
-        resets: c.resets,
-        degraded: c.degraded,
+        counts: node.counts(),
         realtime,
         usage: window.map(|w| w.close()).unwrap_or_default(),
     })

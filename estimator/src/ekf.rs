@@ -54,6 +54,7 @@ pub struct TrackEstimate {
     pub covariance: Covariance,
     /// NIS of this frame's innovation; NaN if there was no measurement to test.
     pub nis: f64,
+    /// What the filter knows now.
     pub status: TrackStatus,
     /// This frame's measurement was fused.
     pub fused: bool,

@@ -35,4 +35,4 @@ pub mod node;
 pub mod process;
 
 pub use ekf::{Ekf, TrackEstimate, TrackStatus};
-pub use node::{EstimatorCounts, EstimatorNode, EstimatorStep};
+pub use node::{EstimatorNode, EstimatorStep};

@@ -30,6 +30,7 @@
 
 use nalgebra::Matrix4;
 use omnifuzz_common::camera::{CameraError, PinholeCamera};
+use omnifuzz_common::counts::ReceiverCounts;
 use omnifuzz_common::intake::{Admission, Intake, Origin, Sequence};
 use omnifuzz_common::messages::{EstimateFlags, FrameFlags, ObstacleEstimate, SensorFrame};
 use omnifuzz_common::scenario::{EstimatorConfig, Scenario};
@@ -37,6 +38,8 @@ use omnifuzz_common::scenario::{EstimatorConfig, Scenario};
 use crate::Ekf;
 
 /// What the node made of one frame.
+// Returned by value once per frame; boxing the estimate would allocate on the hot path.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum EstimatorStep {
     /// Publish this estimate (its `t_estimate_ns` and `compute_ns` are the driver's to
@@ -46,19 +49,6 @@ pub enum EstimatorStep {
     Ignored,
     /// The plant ended the run.
     EndOfRun,
-}
-
-/// What the node has done so far.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct EstimatorCounts {
-    /// Frames answered with an estimate.
-    pub processed: u64,
-    /// Frames rejected by the intake (foreign ones included).
-    pub rejected: u64,
-    /// Frames rejected because another publisher than the plant sent them.
-    pub foreign: u64,
-    /// Times the track was forgotten (new epoch, unannounced gap).
-    pub resets: u64,
 }
 
 /// The estimator's per-frame behaviour.
@@ -130,13 +120,14 @@ impl EstimatorNode {
         })
     }
 
-    /// The counts so far.
-    pub fn counts(&self) -> EstimatorCounts {
-        EstimatorCounts {
+    /// The counts so far (`degraded` is the controller's and stays 0).
+    pub fn counts(&self) -> ReceiverCounts {
+        ReceiverCounts {
             processed: self.processed,
             rejected: self.frames.rejected(),
             foreign: self.frames.foreign(),
             resets: self.resets,
+            degraded: 0,
         }
     }
 
@@ -228,7 +219,10 @@ mod tests {
         let e = estimate(&mut n, &frame(2, 0, FrameFlags::NONE));
         assert_eq!((e.epoch, e.cycle), (2, 0));
         assert_eq!(n.on_frame(&frame(1, 50, FrameFlags::NONE), Origin::default()), EstimatorStep::Ignored);
-        assert_eq!(n.counts(), EstimatorCounts { processed: 51, rejected: 3, foreign: 0, resets: 2 });
+        assert_eq!(
+            n.counts(),
+            ReceiverCounts { processed: 51, rejected: 3, foreign: 0, resets: 2, degraded: 0 }
+        );
         let end = SensorFrame { flags: FrameFlags::END_OF_RUN, ..frame(2, 1, FrameFlags::NONE) };
         assert_eq!(n.on_frame(&end, Origin::default()), EstimatorStep::EndOfRun);
     }

@@ -49,13 +49,8 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
             }
         }
     }
-    let c = node.counts();
     Ok(ReceiverReport {
-        processed: c.processed,
-        rejected: c.rejected,
-        foreign: c.foreign,
-        resets: c.resets,
-        degraded: 0,
+        counts: node.counts(),
         realtime,
         usage: window.map(|w| w.close()).unwrap_or_default(),
     })

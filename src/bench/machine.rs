@@ -26,16 +26,21 @@ pub struct Machine {
     pub kernel: String,
     /// `uname -v` (names the preemption model).
     pub kernel_version: String,
+    /// The kernel is PREEMPT_RT.
     pub preempt_rt: bool,
+    /// `/proc/cpuinfo`'s model name.
     pub cpu_model: String,
+    /// CPUs online.
     pub cpus_online: usize,
     /// CPUs this process may use (`taskset -p`).
     pub cpus_allowed: String,
     /// CPUs isolated from the scheduler (`isolcpus=`): where busy-polling is safe.
     pub cpus_isolated: String,
+    /// The clock source (`tsc`, `kvm-clock`, …).
     pub clocksource: String,
     /// A hypervisor was detected (the `hypervisor` CPU flag).
     pub virtualized: bool,
+    /// The host's name.
     pub hostname: String,
 }
 
@@ -44,6 +49,7 @@ fn read(path: &str) -> String {
 }
 
 impl Machine {
+    /// Reads what this machine is.
     pub fn probe() -> Machine {
         let u = rustix::system::uname();
         let s = |c: &std::ffi::CStr| c.to_string_lossy().into_owned();
@@ -115,6 +121,7 @@ pub fn parse_loadavg(text: &str) -> [f64; 3] {
 }
 
 impl Snapshot {
+    /// Reads the machine's counters now.
     pub fn take() -> Snapshot {
         let (idle, steal, cpus) = parse_proc_stat(&read("/proc/stat")).unwrap_or((0, 0, 1));
         Snapshot {
@@ -169,10 +176,13 @@ pub const STEAL_LIMIT_PCT: f64 = 2.0;
 /// What else the machine was doing during one phase.
 #[derive(Debug, Clone, Serialize)]
 pub struct Conditions {
+    /// The phase.
     pub phase: String,
+    /// Its length, s.
     pub duration_s: f64,
     /// 1-, 5- and 15-minute load averages before and after.
     pub load_before: [f64; 3],
+    /// Load averages after.
     pub load_after: [f64; 3],
     /// CPU time of this process and its children in the phase, s.
     pub own_cpu_s: f64,
@@ -180,7 +190,9 @@ pub struct Conditions {
     pub other_cpu_pct: f64,
     /// Share of CPU time the hypervisor gave to other guests, %.
     pub steal_pct: f64,
+    /// Nothing else used more than 5% of the CPUs and steal stayed under 2%.
     pub clean: bool,
+    /// Why not, if not.
     pub notes: Vec<String>,
 }
 

@@ -39,24 +39,36 @@ use report::{BenchReport, RateResult, Ratio, Settings, machine_header, rate_tabl
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, clap::ValueEnum, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Phase {
+    /// How late this OS wakes a periodic thread.
     TimerFloor,
+    /// A bare iceoryx2 hop between two processes.
     RawHop,
+    /// The real three-process loop.
     Loop,
 }
 
 /// What to benchmark.
 #[derive(Debug, Clone)]
 pub struct BenchOptions {
+    /// The rates, Hz.
     pub rates: Vec<f64>,
     /// Seconds per phase and rate.
     pub duration_s: f64,
+    /// Where the results go.
     pub out: PathBuf,
+    /// The loop's scenario.
     pub scenario: String,
+    /// Override its seed.
     pub seed: Option<u64>,
+    /// Where the processes run.
     pub placement: Placement,
+    /// Real-time settings.
     pub realtime: RealtimeOptions,
+    /// Which phases to run.
     pub phases: Vec<Phase>,
+    /// Prefix of the service names.
     pub namespace: Option<String>,
+    /// Draw the plots.
     pub plots: bool,
 }
 

@@ -46,7 +46,9 @@ pub struct HopReport {
     pub latency: LatencyStats,
     /// Sender: its tick lateness (a second look at the timer floor, with publishing).
     pub tick_lateness: LatencyStats,
+    /// What the OS granted.
     pub realtime: RealtimeStatus,
+    /// What the side cost.
     pub usage: ProcessUsage,
 }
 
@@ -169,22 +171,32 @@ fn receive(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<Hop
 /// What [`measure`] needs: the rate, how long, where each side runs and how.
 #[derive(Debug, Clone)]
 pub struct HopOptions {
+    /// The services' namespace.
     pub namespace: String,
+    /// Frames per second.
     pub rate_hz: f64,
+    /// How long, s.
     pub duration_s: f64,
     /// The plant's CPUs (for the sender) and the estimator's (for the receiver).
     pub sender_cpus: Option<Vec<usize>>,
+    /// The receiver's CPUs.
     pub receiver_cpus: Option<Vec<usize>>,
+    /// SCHED_FIFO priority.
     pub fifo: Option<u8>,
+    /// Do not mlockall.
     pub no_mlock: bool,
+    /// The receiver busy-polls.
     pub spin: bool,
+    /// Where the reports go.
     pub out: PathBuf,
 }
 
 /// The raw hop measured: the receiver's histogram (from its `.hgrm`) and both reports.
 #[derive(Debug, Clone)]
 pub struct HopResult {
+    /// The sender's report.
     pub sender: HopReport,
+    /// The receiver's report.
     pub receiver: HopReport,
 }
 

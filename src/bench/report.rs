@@ -14,15 +14,22 @@ use crate::launcher::{ProcessInfo, RealtimeOptions};
 /// `p / q` at each percentile (None where the floor is zero or absent).
 #[derive(Debug, Clone, Copy, Default, Serialize)]
 pub struct Ratio {
+    /// At the median.
     pub p50: Option<f64>,
+    /// At the 90th percentile.
     pub p90: Option<f64>,
+    /// At the 99th percentile.
     pub p99: Option<f64>,
+    /// At the 99.9th percentile.
     pub p999: Option<f64>,
+    /// At the 99.99th percentile.
     pub p9999: Option<f64>,
+    /// At the maximum.
     pub max: Option<f64>,
 }
 
 impl Ratio {
+    /// `p / q`, percentile by percentile.
     pub fn of(p: &LatencyStats, q: &LatencyStats) -> Ratio {
         let r = |a: u64, b: u64| (p.samples > 0 && q.samples > 0 && b > 0).then(|| a as f64 / b as f64);
         Ratio {
@@ -39,39 +46,58 @@ impl Ratio {
 /// All figures of one rate.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct RateResult {
+    /// The loop rate, Hz.
     pub rate_hz: f64,
+    /// Its period, ns.
     pub period_ns: u64,
     /// Loop ticks whose command was not in by the tick.
     pub deadline_misses: u64,
+    /// Ticks the loop ran.
     pub loop_ticks: u64,
+    /// `deadline_misses / loop_ticks`.
     pub miss_rate: f64,
     /// Timer-floor wake-ups one period or more late: ticks any loop would have missed.
     pub timer_floor_late_periods: u64,
+    /// Ticks the timer floor ran.
     pub timer_floor_ticks: u64,
+    /// `timer_floor_late_periods / timer_floor_ticks`.
     pub timer_floor_late_rate: f64,
+    /// Deadlines the floor skipped after its late wake-ups.
     pub timer_floor_skipped_periods: u64,
     /// The loop's own late wake-ups (a period or more, as the floor's are counted) and the
     /// periods skipped after them.
     pub tick_overruns: u64,
+    /// Periods skipped after them.
     pub skipped_periods: u64,
+    /// How late the floor's thread woke.
     pub timer_floor: LatencyStats,
+    /// A bare iceoryx2 hop.
     pub raw_hop: LatencyStats,
+    /// The loop, frame published to command taken.
     #[serde(rename = "loop")]
     pub whole_loop: LatencyStats,
+    /// Frame published to estimate published.
     pub estimator_hop: LatencyStats,
+    /// Estimate published to command published.
     pub controller_hop: LatencyStats,
+    /// Command published to command taken.
     pub return_hop: LatencyStats,
+    /// How late the loop's plant woke for its ticks.
     pub tick_lateness: LatencyStats,
     /// `estimator_hop/raw_hop`, …, `tick_lateness/timer_floor`.
     pub ratios: BTreeMap<String, Ratio>,
     /// How the loop's run ended ("stopped" when the duration was up).
     pub loop_outcome: Option<String>,
+    /// Commands that came after their deadline.
     pub late_commands: u64,
+    /// Messages the loop's processes rejected.
     pub rejected_messages: u64,
+    /// Log rows the plant dropped.
     pub dropped_log_records: u64,
     /// Per process (timer_floor, rawhop_sender, rawhop_receiver, plant, estimator,
     /// controller): where it ran, what the OS granted, what it cost over its window.
     pub processes: BTreeMap<String, ProcessInfo>,
+    /// What else the machine did in each phase.
     pub conditions: Vec<Conditions>,
     /// False when a phase was contended (see `conditions`).
     pub clean: bool,
@@ -80,26 +106,38 @@ pub struct RateResult {
 /// The settings a benchmark ran with.
 #[derive(Debug, Clone, Serialize)]
 pub struct Settings {
+    /// The rates measured, Hz.
     pub rates: Vec<f64>,
+    /// Seconds per phase.
     pub duration_s: f64,
+    /// The loop's scenario.
     pub scenario: String,
+    /// Where the processes ran.
     pub placement: String,
+    /// SCHED_FIFO priority asked for.
     pub fifo_priority: Option<u8>,
+    /// mlockall asked for.
     pub mlockall: bool,
+    /// The receivers busy-polled.
     pub spin: bool,
+    /// The phases run at each rate.
     pub phases: Vec<Phase>,
 }
 
 /// `bench.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
+    /// The machine.
     pub machine: Machine,
+    /// The settings.
     pub settings: Settings,
+    /// Per rate.
     pub rates: Vec<RateResult>,
     /// The highest rate whose loop missed fewer than 0.1% of its deadlines.
     pub highest_rate_below_0_1pct_misses: Option<f64>,
     /// Every phase of every rate ran on a quiet machine.
     pub clean: bool,
+    /// Wall time of the whole benchmark, s.
     pub elapsed_s: f64,
 }
 

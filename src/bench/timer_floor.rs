@@ -12,7 +12,8 @@
 //! ```
 //! use omnifuzz::bench::timer_floor::{FloorOptions, measure};
 //! let r = measure(&FloorOptions { rate_hz: 2000.0, duration_s: 0.05, ..Default::default() }, &|| false);
-//! assert_eq!(r.ticks, 100);
+//! // Every one of the 100 deadlines was either woken for or skipped after a late wake-up.
+//! assert!(r.ticks <= 100 && r.ticks + r.skipped_periods >= 100);
 //! assert!(r.late_periods <= r.ticks);
 //! ```
 
@@ -25,22 +26,28 @@ use omnifuzz_common::rusage::{ProcessUsage, Usage};
 /// What to measure, and under which settings.
 #[derive(Debug, Clone, Default)]
 pub struct FloorOptions {
+    /// Wake-ups per second.
     pub rate_hz: f64,
+    /// How long, s.
     pub duration_s: f64,
     /// The plant's CPUs (None: anywhere).
     pub cpus: Option<Vec<usize>>,
+    /// SCHED_FIFO and mlockall for the thread.
     pub realtime: RealtimeRequest,
 }
 
 /// Wake-up lateness at one rate.
 #[derive(Debug, Clone)]
 pub struct FloorResult {
+    /// How late each wake-up was, ns.
     pub lateness: Histogram<u64>,
+    /// Wake-ups measured.
     pub ticks: u64,
     /// Wake-ups one period or more after their deadline.
     pub late_periods: u64,
     /// Deadlines skipped after those.
     pub skipped_periods: u64,
+    /// What the OS granted.
     pub realtime: RealtimeStatus,
     /// The thread's own usage over its ticks.
     pub usage: omnifuzz_common::rusage::ProcessUsage,

@@ -277,7 +277,7 @@ pub fn summarize(c: &Collected, ctx: RunContext<'_>) -> LoopSummary {
         kills: ctx.kills,
         faults: Faults::of(rows, ctx.events),
         rejected_messages: p.stats.rejected_messages
-            + receivers.iter().filter_map(|r| r.as_ref()).map(|r| r.rejected).sum::<u64>(),
+            + receivers.iter().filter_map(|r| r.as_ref()).map(|r| r.counts.rejected).sum::<u64>(),
         dropped_log_records: p.dropped_log_records,
         timing: p.stats.timing,
         estimator_compute: p.stats.estimator_compute,

@@ -42,8 +42,11 @@ pub const PALETTE: [RGBColor; 8] = [
 
 /// One named curve of a line chart.
 pub struct Series<'a> {
+    /// Its legend entry.
     pub name: &'a str,
+    /// Its points.
     pub points: Vec<(f64, f64)>,
+    /// Its colour.
     pub color: RGBColor,
     /// Draw dots instead of a line (for noisy measurements, say).
     pub dots: bool,
@@ -51,8 +54,11 @@ pub struct Series<'a> {
 
 /// Axis labels and title of a chart.
 pub struct Labels<'a> {
+    /// The chart's title.
     pub title: &'a str,
+    /// The x axis.
     pub x: &'a str,
+    /// The y axis.
     pub y: &'a str,
 }
 

@@ -37,14 +37,22 @@ pub struct FisParseError {
     pub source_name: String,
     /// 1-based line number; for something missing, the line that promised it.
     pub line: usize,
+    /// What is wrong.
     pub reason: String,
 }
 
 /// Why a `.fis` file could not be loaded from disk.
 #[derive(Debug, thiserror::Error)]
 pub enum FisLoadError {
+    /// The file could not be read.
     #[error("cannot read {path}")]
-    Io { path: String, source: std::io::Error },
+    Io {
+        /// The file.
+        path: String,
+        /// The OS's reason.
+        source: std::io::Error,
+    },
+    /// The file is not a valid `.fis`.
     #[error(transparent)]
     Parse(#[from] FisParseError),
 }
@@ -154,17 +162,16 @@ fn split_sections<'a>(p: &Parser, text: &'a str) -> Result<Vec<Section<'a>>, Fis
         if l.is_empty() {
             continue;
         }
-        if let Some(rest) = l.strip_prefix('[') {
-            if let Some(n) = rest.strip_suffix(']')
-                && !n.is_empty()
-                && n.chars().all(|c| c.is_ascii_alphanumeric())
-            {
-                if let Some(prev) = sections.iter().find(|s| s.name == n) {
-                    return Err(p.err(line, format!("section [{n}] repeated (first at line {})", prev.line)));
-                }
-                sections.push(Section { name: n, line, entries: Vec::new() });
-                continue;
+        if let Some(rest) = l.strip_prefix('[')
+            && let Some(n) = rest.strip_suffix(']')
+            && !n.is_empty()
+            && n.chars().all(|c| c.is_ascii_alphanumeric())
+        {
+            if let Some(prev) = sections.iter().find(|s| s.name == n) {
+                return Err(p.err(line, format!("section [{n}] repeated (first at line {})", prev.line)));
             }
+            sections.push(Section { name: n, line, entries: Vec::new() });
+            continue;
         }
         let Some(sec) = sections.last_mut() else {
             return Err(p.err(line, "text before the first section; a .fis file starts with [System]"));

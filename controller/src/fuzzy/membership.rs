@@ -16,6 +16,8 @@
 use std::fmt;
 
 /// A membership function with its parameters, in MATLAB's order.
+// The fields are the MATLAB parameters each variant's doc names and constrains.
+#[allow(missing_docs)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum MembershipFunction {
     /// `trimf [a b c]`, `a ≤ b ≤ c`: 0 at `a`, 1 at `b`, 0 at `c`.
@@ -36,16 +38,35 @@ pub enum MembershipFunction {
 /// Why a membership function's parameters were refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MembershipError {
+    /// A type name the engine does not know.
     #[error(
         "unknown membership function type '{0}' (known: trimf, trapmf, gaussmf, gauss2mf, gbellmf, sigmf)"
     )]
     UnknownType(String),
+    /// Too many or too few parameters.
     #[error("'{kind}' takes {expected} parameters, got {got}")]
-    ParameterCount { kind: &'static str, expected: usize, got: usize },
+    ParameterCount {
+        /// The type.
+        kind: &'static str,
+        /// Parameters it takes.
+        expected: usize,
+        /// Parameters given.
+        got: usize,
+    },
+    /// A parameter is NaN or infinite.
     #[error("'{kind}' parameters must be finite numbers")]
-    NotFinite { kind: &'static str },
+    NotFinite {
+        /// The type.
+        kind: &'static str,
+    },
+    /// The parameters break the type's rule (order, sign).
     #[error("'{kind}' parameters {rule}")]
-    Invalid { kind: &'static str, rule: &'static str },
+    Invalid {
+        /// The type.
+        kind: &'static str,
+        /// The rule broken.
+        rule: &'static str,
+    },
 }
 
 impl MembershipFunction {

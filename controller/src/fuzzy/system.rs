@@ -45,15 +45,20 @@ pub type Name = heapless::String<MAX_NAME>;
 /// One linguistic term of a variable: a name and its membership function.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Term {
+    /// Its name (`Z`, `FA`, …).
     pub name: Name,
+    /// Its membership function.
     pub mf: MembershipFunction,
 }
 
 /// An input or output variable: its range (the universe of discourse) and its terms.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Variable {
+    /// Its name.
     pub name: Name,
+    /// The universe of discourse `(min, max)`; inputs are clamped into it.
     pub range: (f64, f64),
+    /// Its linguistic terms.
     pub terms: heapless::Vec<Term, MAX_TERMS>,
 }
 
@@ -72,7 +77,9 @@ impl Variable {
 /// How the antecedents of one rule combine.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Connective {
+    /// All antecedents (the system's AND method).
     And,
+    /// Any antecedent (the system's OR method).
     Or,
 }
 
@@ -80,22 +87,29 @@ pub enum Connective {
 /// negative index for NOT that term.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rule {
+    /// Per input: the term index (1-based), 0 for don't care, negative for NOT.
     pub antecedent: heapless::Vec<i8, MAX_INPUTS>,
+    /// Per output: the term index, likewise.
     pub consequent: heapless::Vec<i8, MAX_OUTPUTS>,
+    /// Its weight in `[0, 1]`.
     pub weight: f64,
+    /// How its antecedents combine.
     pub connective: Connective,
 }
 
 /// AND operator.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum AndMethod {
+    /// The minimum.
     Min,
+    /// The product.
     Prod,
 }
 
 /// OR operator.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum OrMethod {
+    /// The maximum.
     Max,
     /// Probabilistic OR, `a + b - ab`.
     Probor,
@@ -113,8 +127,11 @@ pub enum Implication {
 /// Aggregation of the implied sets of all rules into one output set.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Aggregation {
+    /// Pointwise maximum.
     Max,
+    /// Pointwise sum.
     Sum,
+    /// Pointwise probabilistic OR.
     Probor,
 }
 
@@ -168,14 +185,23 @@ fis_names! {
 /// read one with [`Fis::from_fis_str`]; [`Fis::compile`] checks it and makes it runnable.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FisSpec {
+    /// The system's name.
     pub name: Name,
+    /// The AND operator.
     pub and_method: AndMethod,
+    /// The OR operator.
     pub or_method: OrMethod,
+    /// How a rule shapes its output set.
     pub implication: Implication,
+    /// How the rules' sets combine.
     pub aggregation: Aggregation,
+    /// How the combined set becomes a number.
     pub defuzzification: Defuzzification,
+    /// The inputs, in order.
     pub inputs: heapless::Vec<Variable, MAX_INPUTS>,
+    /// The outputs, in order.
     pub outputs: heapless::Vec<Variable, MAX_OUTPUTS>,
+    /// The rules.
     pub rules: heapless::Vec<Rule, MAX_RULES>,
 }
 
@@ -226,25 +252,65 @@ impl std::ops::Deref for Fis {
 /// Why a [`FisSpec`] cannot be compiled.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SpecError {
+    /// No input or no output.
     #[error("a system needs at least one input and one output")]
     NoVariables,
+    /// A variable without terms.
     #[error("variable '{0}' has no terms")]
     NoTerms(Name),
+    /// A range that is not finite, empty, or wider than an `f64` can hold.
     #[error("variable '{name}': range [{lo}, {hi}] must be finite with min < max")]
-    BadRange { name: Name, lo: f64, hi: f64 },
+    BadRange {
+        /// The variable.
+        name: Name,
+        /// Its minimum.
+        lo: f64,
+        /// Its maximum.
+        hi: f64,
+    },
+    /// A rule naming what does not exist.
     #[error("rule {rule}: {reason}")]
-    BadRule { rule: usize, reason: &'static str },
+    BadRule {
+        /// The rule, 1-based.
+        rule: usize,
+        /// What is wrong.
+        reason: &'static str,
+    },
 }
 
 /// Why an evaluation was refused. Nothing is written to the outputs then.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EvalError {
+    /// The wrong number of inputs.
     #[error("system '{system}' has {expected} inputs, got {got}")]
-    InputCount { system: Name, expected: usize, got: usize },
+    InputCount {
+        /// The system.
+        system: Name,
+        /// Its inputs.
+        expected: usize,
+        /// Inputs given.
+        got: usize,
+    },
+    /// Room for the wrong number of outputs.
     #[error("system '{system}' has {expected} outputs, got room for {got}")]
-    OutputCount { system: Name, expected: usize, got: usize },
+    OutputCount {
+        /// The system.
+        system: Name,
+        /// Its outputs.
+        expected: usize,
+        /// Room given.
+        got: usize,
+    },
+    /// An input is NaN or infinite.
     #[error("input {index} ('{name}') is {value}, not a finite number")]
-    NotFinite { index: usize, name: Name, value: f64 },
+    NotFinite {
+        /// Its index, 0-based.
+        index: usize,
+        /// Its name.
+        name: Name,
+        /// Its value.
+        value: f64,
+    },
 }
 
 /// What happened during one evaluation, beyond the output values.
