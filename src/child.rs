@@ -15,6 +15,7 @@
 //! let o = ChildOptions {
 //!     process: ProcessOptions::new("demo"),
 //!     report: Some("runs/x/estimator.json".into()),
+//!     parent: Some(4242),
 //!     role: RoleOptions::Estimator,
 //! };
 //! assert_eq!(ChildOptions::from_arg(&o.to_arg())?, o);
@@ -40,6 +41,10 @@ pub struct ChildOptions {
     pub process: ProcessOptions,
     /// Where the process writes its report (JSON) when it exits, if anywhere.
     pub report: Option<PathBuf>,
+    /// The launcher's pid: the process stops (cleanly, as on SIGTERM) when the launcher
+    /// dies, and refuses to start if it is already gone. None for a process run by hand.
+    #[serde(default)]
+    pub parent: Option<u32>,
     /// The role, with what only that role needs.
     pub role: RoleOptions,
 }
@@ -81,8 +86,26 @@ impl ChildOptions {
 
 /// Runs one loop process to its end and writes its report (and, for the plant, the
 /// `latency-<hop>.hgrm` files): what the hidden `omnifuzz child` subcommand and the shims
-/// run.
-pub fn run_role(s: &Scenario, o: &ChildOptions) -> anyhow::Result<()> {
+/// run. Returns the exit code: 0 when the run ended (the plant's end, or a receiver that
+/// saw it), `128 + signal` when a signal stopped the process first — so whoever started
+/// it can tell a finished process from a stopped one.
+pub fn run_role(s: &Scenario, o: &ChildOptions) -> anyhow::Result<u8> {
+    let stop = Termination::install()?;
+    if let Some(parent) = o.parent {
+        // The launcher's death is this process's SIGTERM: it stops cleanly and writes what
+        // it has. Set before looking, so a launcher that dies in between is still noticed.
+        rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::TERM))
+            .context("cannot ask for the parent-death signal")?;
+        let ppid = rustix::process::getppid().map_or(0, |p| p.as_raw_nonzero().get() as u32);
+        if ppid != parent {
+            bail!("the launcher (pid {parent}) is gone: not starting the {}", o.role.role());
+        }
+    }
+    run_body(s, o, &stop)?;
+    Ok(Termination::exit_code(stop.signal()))
+}
+
+fn run_body(s: &Scenario, o: &ChildOptions, stop: &Termination) -> anyhow::Result<()> {
     // First thing, so every thread the process starts inherits the set.
     if let Some(cpus) = &o.process.pin
         && let Err(e) = omnifuzz_common::realtime::pin_current_thread(cpus)
@@ -93,12 +116,11 @@ pub fn run_role(s: &Scenario, o: &ChildOptions) -> anyhow::Result<()> {
             omnifuzz_common::realtime::format_cpu_list(cpus)
         );
     }
-    let stop = Termination::install()?;
     match &o.role {
         RoleOptions::Plant(p) => {
             std::fs::create_dir_all(&p.out_dir)
                 .with_context(|| format!("cannot create {}", p.out_dir.display()))?;
-            let run = omnifuzz_plant::process::run(s, &o.process, p, &stop)?;
+            let run = omnifuzz_plant::process::run(s, &o.process, p, stop)?;
             for hop in Hop::ALL {
                 let path = p.out_dir.join(format!("latency-{}.hgrm", hop.name()));
                 std::fs::write(&path, to_hgrm(run.hops.get(hop)))
@@ -107,10 +129,10 @@ pub fn run_role(s: &Scenario, o: &ChildOptions) -> anyhow::Result<()> {
             write_report(&o.report, &run.report)
         }
         RoleOptions::Estimator => {
-            write_report(&o.report, &omnifuzz_estimator::process::run(s, &o.process, &stop)?)
+            write_report(&o.report, &omnifuzz_estimator::process::run(s, &o.process, stop)?)
         }
         RoleOptions::Controller => {
-            write_report(&o.report, &omnifuzz_controller::process::run(s, &o.process, &stop)?)
+            write_report(&o.report, &omnifuzz_controller::process::run(s, &o.process, stop)?)
         }
     }
 }
@@ -124,7 +146,7 @@ pub fn write_report<T: Serialize>(path: &Option<PathBuf>, report: &T) -> anyhow:
 
 /// The hidden `omnifuzz child <role>`: the effective scenario file and the options, as
 /// the launcher hands them over.
-pub fn run_from_launcher(role: Role, scenario: &Path, options: &str) -> anyhow::Result<()> {
+pub fn run_from_launcher(role: Role, scenario: &Path, options: &str) -> anyhow::Result<u8> {
     let o = ChildOptions::from_arg(options)?;
     if o.role.role() != role {
         bail!("the options are for the {}, not the {role}", o.role.role());
@@ -153,7 +175,12 @@ mod tests {
             ..PlantOptions::new("runs/x".into())
         };
         for role in [RoleOptions::Plant(plant), RoleOptions::Estimator, RoleOptions::Controller] {
-            let o = ChildOptions { process: process.clone(), report: Some("r.json".into()), role };
+            let o = ChildOptions {
+                process: process.clone(),
+                report: Some("r.json".into()),
+                parent: Some(1),
+                role,
+            };
             assert_eq!(ChildOptions::from_arg(&o.to_arg()).unwrap(), o);
         }
         let err = ChildOptions::from_arg(r#"{"process":{},"bogus":1}"#).unwrap_err();

@@ -3,6 +3,7 @@
 //! library's option types here, once; nothing below this module parses a flag.
 
 use std::path::PathBuf;
+use std::process::ExitCode;
 
 use anyhow::bail;
 use clap::{Parser, Subcommand};
@@ -196,9 +197,22 @@ pub struct RunArgs {
     /// the scenario's start.
     #[arg(long, requires = "supervise")]
     pub resume: bool,
+    /// Inject stalls: PROCESS@SECONDS:DURATION[,...] — SIGSTOP the process, SIGCONT it
+    /// DURATION seconds later (alive but silent, as a starved or debugged process is).
+    #[arg(long)]
+    pub stall: Option<String>,
     /// Soak test: SIGKILL a random process about every SECONDS (needs --supervise).
     #[arg(long, value_name = "SECONDS", requires = "supervise")]
     pub chaos: Option<f64>,
+    /// Soak test: stall a random process about every SECONDS, for 10 ms to 2 s.
+    #[arg(long, value_name = "SECONDS")]
+    pub chaos_stall: Option<f64>,
+    /// Forge messages from a rogue publisher in the namespace while the loop runs: ends of
+    /// run, jumps of epoch and cycle, teleports, ghost obstacles, full-torque commands. Only
+    /// each role's claimed publisher is believed, so all must be rejected (counted in
+    /// summary.json's foreign_messages).
+    #[arg(long)]
+    pub rogue: bool,
     /// Real-time settings.
     #[command(flatten)]
     pub realtime: RealtimeArgs,
@@ -389,8 +403,10 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
     if a.cpu.is_some() && realtime.pin.is_some() {
         bail!("--cpu and --pin both choose CPUs: give one (--pin N is --cpu N for all three)");
     }
-    if a.chaos.is_some_and(|c| !(c > 0.0 && c.is_finite())) {
-        bail!("--chaos must be a positive number of seconds");
+    for (flag, v) in [("--chaos", a.chaos), ("--chaos-stall", a.chaos_stall)] {
+        if v.is_some_and(|c| !(c > 0.0 && c.is_finite())) {
+            bail!("{flag} must be a positive number of seconds");
+        }
     }
     let o = RunOptions {
         mode: a.mode,
@@ -402,6 +418,9 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
         plots: !a.no_plots,
         placement: a.placement.placement(a.cpu),
         kills: a.kill.as_deref().map(crate::launcher::parse_kills).transpose()?.unwrap_or_default(),
+        stalls: a.stall.as_deref().map(crate::launcher::parse_stalls).transpose()?.unwrap_or_default(),
+        chaos_stall_s: a.chaos_stall,
+        rogue: a.rogue,
         supervise: a.supervise,
         resume: a.resume,
         chaos_s: a.chaos,
@@ -413,11 +432,12 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Runs a parsed command line.
-pub fn run(cli: Cli) -> anyhow::Result<()> {
+/// Runs a parsed command line; the exit code is success unless a loop process was
+/// stopped by a signal (`128 + signal`, see `child::run_role`).
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
-        Command::Sim(a) => sim(a),
-        Command::Run(a) => run_loop(a),
+        Command::Sim(a) => sim(a).map(|()| ExitCode::SUCCESS),
+        Command::Run(a) => run_loop(a).map(|()| ExitCode::SUCCESS),
         Command::Bench(a) => {
             let o = crate::bench::BenchOptions {
                 rates: a.rates,
@@ -432,7 +452,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 plots: !a.no_plots,
             };
             crate::bench::run(&o)?;
-            Ok(())
+            Ok(ExitCode::SUCCESS)
         }
         Command::RawHop(a) => {
             let (realtime, wait, pin) = a.realtime.parts()?;
@@ -455,9 +475,11 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 },
                 &stop,
             )?;
-            Ok(())
+            Ok(ExitCode::SUCCESS)
         }
-        Command::Child(a) => crate::child::run_from_launcher(a.role, &a.scenario, &a.options),
+        Command::Child(a) => {
+            crate::child::run_from_launcher(a.role, &a.scenario, &a.options).map(ExitCode::from)
+        }
         Command::Ekf(EkfCommand::Replay { scenario, measurements, out }) => {
             let s = crate::catalog::load_scenario(&scenario, None)?;
             let rows = match out {
@@ -469,15 +491,16 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 None => crate::replay::replay(&s, &measurements, &mut std::io::stdout().lock())?,
             };
             eprintln!("replayed {rows} frames");
-            Ok(())
+            Ok(ExitCode::SUCCESS)
         }
         Command::Fis(FisCommand::Eval { file }) => {
-            crate::fis_cmd::eval(&file, std::io::stdin().lock(), std::io::stdout().lock())
+            crate::fis_cmd::eval(&file, std::io::stdin().lock(), std::io::stdout().lock())?;
+            Ok(ExitCode::SUCCESS)
         }
         Command::Fis(FisCommand::Show { file }) => {
             let fis = crate::fis_cmd::load(&file)?;
             print!("{}", crate::fis_cmd::describe(&fis));
-            Ok(())
+            Ok(ExitCode::SUCCESS)
         }
         Command::Fis(FisCommand::Plot { file, out, inputs, at, resolution }) => {
             let fis = crate::fis_cmd::load(&file)?;
@@ -491,7 +514,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             for p in written {
                 println!("{}", p.display());
             }
-            Ok(())
+            Ok(ExitCode::SUCCESS)
         }
     }
 }
@@ -582,19 +605,19 @@ impl ShimArgs {
             Role::Estimator => (self.report.clone(), RoleOptions::Estimator),
             Role::Controller => (self.report.clone(), RoleOptions::Controller),
         };
-        Ok((s, ChildOptions { process, report, role }))
+        Ok((s, ChildOptions { process, report, parent: None, role }))
     }
 }
 
 /// The `main` of the three per-process binaries.
-pub fn shim_main(role: Role) -> std::process::ExitCode {
+pub fn shim_main(role: Role) -> ExitCode {
     crate::init_tracing();
     let args = ShimArgs::parse();
     match args.resolve(role).and_then(|(s, o)| crate::child::run_role(&s, &o)) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+        Ok(code) => ExitCode::from(code),
         Err(e) => {
             eprintln!("omnifuzz-{role}: error: {e:#}");
-            std::process::ExitCode::FAILURE
+            ExitCode::FAILURE
         }
     }
 }

@@ -6,7 +6,7 @@ fn main() -> std::process::ExitCode {
     omnifuzz::init_tracing();
     let cli = omnifuzz::cli::Cli::parse();
     match omnifuzz::cli::run(cli) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
             std::process::ExitCode::FAILURE

@@ -51,8 +51,12 @@ pub fn run_into(
     let mut plant = PlantNode::new(s, SIM_EPOCH, Start::Fresh, None).context("camera")?;
     let mut estimator = EstimatorNode::from_scenario(s).context("camera")?;
     let mut controller = ControllerNode::new(Controller::from_scenario(s)?, s.rate_hz);
-    // One process, one origin: every message is believed.
+    // One process: every message has one origin, and it owns every role.
     let me = Origin::default();
+    plant.follow_controller(me);
+    estimator.follow_plant(me);
+    controller.follow_plant(me);
+    controller.follow_estimator(me);
     // The nodes' clock is simulated time: nothing here depends on the machine.
     let period_ns = (1e9 / s.rate_hz).round() as u64;
     let per_second = s.rate_hz.round().max(1.0) as u64;

@@ -160,7 +160,7 @@ fn realtime_case_a_reaches_the_target_at_the_requested_rate() {
 }
 
 #[test]
-fn the_estimator_counts_and_ignores_bad_frames_from_a_rogue_publisher() {
+fn the_estimator_believes_only_the_claimed_plant_and_counts_what_it_ignores() {
     let ns = namespace("rogue");
     let out = tmp("rogue");
     let report = out.join("estimator.json");
@@ -173,9 +173,14 @@ fn the_estimator_counts_and_ignores_bad_frames_from_a_rogue_publisher() {
             .unwrap(),
     );
     {
-        let lp = Loop::open(&ns, "rogue").unwrap();
+        // This test is the plant: it holds the plant's claim, so its node's publisher is
+        // the one to believe. The rogue is another node's publisher on the same service.
+        let lp = Loop::open(&ns, "test-plant").unwrap();
         let frames = lp.sensor.outbox().unwrap();
+        let _claim = lp.claim(Role::Plant).unwrap();
         let estimates = lp.estimate.inbox().unwrap();
+        let rogue_loop = Loop::open(&ns, "rogue").unwrap();
+        let rogue = rogue_loop.sensor.outbox().unwrap();
         let since = monotonic_ns();
         while lp.sensor.subscribers() < 1 {
             assert!(monotonic_ns() - since < 20_000_000_000, "estimator never attached");
@@ -194,18 +199,26 @@ fn the_estimator_counts_and_ignores_bad_frames_from_a_rogue_publisher() {
         let mut huge = good(1, 100);
         huge.pixel[0] = 1e300;
         let wrong_version = SensorFrame { version: 99, ..good(1, 100) };
+        let forged_end =
+            SensorFrame { flags: FrameFlags::END_OF_RUN, epoch: 100, cycle: 1, ..Default::default() };
         let sent = [
-            good(0, 100),
-            nan,
-            huge,
-            wrong_version,
-            good(0, 100), // repeated cycle
-            good(7, 50),  // an older epoch
-            good(1, 100),
+            (&frames, good(0, 100)),
+            // Well-formed forgeries: each would derail the filter if believed.
+            (&rogue, forged_end),
+            (&rogue, good(0, u64::MAX)),
+            (&rogue, good(u64::MAX, 100)),
+            (&rogue, good(1, 100)),
+            // The plant's own bad frames.
+            (&frames, nan),
+            (&frames, huge),
+            (&frames, wrong_version),
+            (&frames, good(0, 100)), // repeated cycle
+            (&frames, good(7, 50)),  // an older epoch
+            (&frames, good(1, 100)),
         ];
         let mut answers = Vec::new();
-        for f in sent {
-            frames.send(f).unwrap();
+        for (from, f) in sent {
+            from.send(f).unwrap();
             // Give each frame its chance to be answered before the next, so a wrongly
             // accepted one would show up as an extra estimate.
             let deadline = monotonic_ns() + 300_000_000;
@@ -214,20 +227,57 @@ fn the_estimator_counts_and_ignores_bad_frames_from_a_rogue_publisher() {
                 while let Some(e) = estimates.receive().unwrap() {
                     answers.push((e.message.epoch, e.message.cycle));
                 }
-                if answers.len() >= 2 || (answers.len() == 1 && f.cycle == 0) {
+                if answers.len() >= 2 || (answers.len() == 1 && f.cycle == 0 && f.epoch == 100) {
                     break;
                 }
             }
+            assert!(matches!(est.0.try_wait(), Ok(None)), "the estimator obeyed a forged frame: {f:?}");
         }
-        assert_eq!(answers, vec![(100, 0), (100, 1)], "only the two good frames may be answered");
+        assert_eq!(answers, vec![(100, 0), (100, 1)], "only the plant's two good frames may be answered");
         let end = SensorFrame { flags: FrameFlags::END_OF_RUN, epoch: 100, cycle: 2, ..Default::default() };
         frames.send(end).unwrap();
         let status = est.0.wait().unwrap();
-        assert!(status.success());
+        assert!(status.success(), "the plant's own end of run is a clean exit: {status}");
     }
     let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert_eq!(r["processed"], 2);
-    assert_eq!(r["rejected"], 5);
+    assert_eq!(r["rejected"], 9);
+    assert_eq!(r["foreign"], 4);
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn a_rogue_publisher_forging_every_message_changes_nothing_lockstep_still_equals_sim() {
+    let ns = namespace("rogue-loop");
+    let out = tmp("rogue-loop");
+    let o = run_loop("case-a", "lockstep", &ns, &out, &["--rogue"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = omnifuzz::catalog::load_scenario("case-a", None).unwrap();
+    let sim = omnifuzz::sim::run(&s, |_| {}).unwrap();
+    let sim_csv = out.join("sim-trajectory.csv");
+    omnifuzz::output::write_trajectory(&sim.rows, &sim_csv).unwrap();
+    assert!(
+        std::fs::read(out.join("trajectory.csv")).unwrap() == std::fs::read(&sim_csv).unwrap(),
+        "forged messages changed the lockstep trajectory"
+    );
+    let sum = summary(&out);
+    let forged = &sum["forged"];
+    let sent = forged["frames"].as_u64().unwrap()
+        + forged["estimates"].as_u64().unwrap()
+        + forged["commands"].as_u64().unwrap();
+    assert!(sent >= 7, "the rogue sent every kind of forgery at least once: {forged}");
+    // Each forged frame reaches two receivers; everything forged was rejected as foreign
+    // (the last few may still have been in flight when the run ended).
+    let reached_receivers = 2 * forged["frames"].as_u64().unwrap()
+        + forged["estimates"].as_u64().unwrap()
+        + forged["commands"].as_u64().unwrap();
+    let foreign = sum["foreign_messages"].as_u64().unwrap();
+    assert!(
+        foreign <= reached_receivers && foreign + 8 >= reached_receivers,
+        "{foreign} foreign vs {forged}"
+    );
+    assert_eq!(sum["deadline_misses"], 0);
     assert_clean(&ns);
     std::fs::remove_dir_all(&out).unwrap();
 }
@@ -290,19 +340,19 @@ fn a_killed_controller_makes_the_plant_hold_then_brake_to_rest() {
     let rows = omnifuzz::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
     // The log is complete: every cycle the plant ran, once, in order.
     assert!(rows.iter().enumerate().all(|(i, r)| r.cycle == i as u64));
-    // The ticks: without the periods skipped after a late wake-up of the OS.
-    let rows: Vec<_> = rows.into_iter().filter(|r| r.plant_mode != PlantMode::Overrun).collect();
     let hold = 5;
-    // After the kill: `hold` held cycles, then the safe stop until the end. (A stall of
-    // the VM can cause a short safe stop earlier; the one after the kill never ends.)
+    // After the kill: `hold` periods held, then the safe stop until the end — periods the
+    // plant skipped after a late wake-up of the OS count like missed ones. (A stall of the
+    // VM can cause a short safe stop earlier; the one after the kill never ends.)
+    let silent = |r: &omnifuzz_common::record::CycleRow| r.missed || r.skipped;
     let first_stop = rows.iter().rposition(|r| r.plant_mode != PlantMode::SafeStop).unwrap() + 1;
     assert!(first_stop < rows.len() - 1000, "the safe stop must last from the kill to the end");
     assert!(
-        rows[first_stop - hold..first_stop].iter().all(|r| r.missed && r.plant_mode == PlantMode::Holding),
+        rows[first_stop - hold..first_stop].iter().all(|r| silent(r) && r.plant_mode == PlantMode::Holding),
         "hold before braking"
     );
     assert!(
-        rows[first_stop..].iter().all(|r| r.missed && r.plant_mode == PlantMode::SafeStop),
+        rows[first_stop..].iter().all(|r| silent(r) && r.plant_mode == PlantMode::SafeStop),
         "no command after the kill"
     );
     let last = rows.last().unwrap();
@@ -325,11 +375,8 @@ fn a_killed_estimator_makes_the_controller_coast_then_stop() {
     assert!(rows.iter().enumerate().all(|(i, r)| r.cycle == i as u64), "the log is complete");
     // After the kill: coasting for stop_after_s = 1 s, then stopping to the end. (Under
     // load a stalled estimator can cause a short coast earlier; that one ends in normal.)
-    let answered: Vec<ControllerMode> = rows
-        .iter()
-        .filter(|r| !r.missed && r.plant_mode != PlantMode::Overrun)
-        .map(|r| r.controller_mode)
-        .collect();
+    let answered: Vec<ControllerMode> =
+        rows.iter().filter(|r| !r.missed && !r.skipped).map(|r| r.controller_mode).collect();
     let first_stop = answered.iter().position(|&m| m == ControllerMode::Stopping).expect("never stopped");
     let first_coast =
         answered[..first_stop].iter().rposition(|&m| m != ControllerMode::Coasting).map_or(0, |i| i + 1);

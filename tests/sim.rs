@@ -124,7 +124,6 @@ fn a_torn_final_record_is_dropped_never_misread() {
         assert_eq!(rows.len(), 499);
         assert_eq!(rows[498], {
             let mut want = r.rows[498];
-            want.robot.omega = 0.0; // not a logged column
             want.pixel = [0.0; 2];
             want.pixel_valid = false;
             want

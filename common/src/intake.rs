@@ -5,9 +5,10 @@
 //! puts each message through an [`Intake`] before looking at it, so "what is dropped and
 //! counted" is decided in one place:
 //!
-//! 0. origin: once the intake knows which publisher owns the stream (the role's claim,
-//!    [`Intake::follow`]), a message of any other publisher is rejected, whatever it says —
-//!    a forged end of run or a jump to epoch `u64::MAX` changes nothing;
+//! 0. origin: only the publisher that owns the stream (the one holding the role's claim,
+//!    [`Intake::follow`]) is believed; a message of any other publisher — or of anyone
+//!    before an owner is known — is rejected, whatever it says: a forged end of run or a
+//!    jump to epoch `u64::MAX` changes nothing;
 //! 1. content ([`LoopMessage::validate`]): a bad version, NaN or out-of-range value →
 //!    rejected;
 //! 2. the end-of-run flag → [`Admission::EndOfRun`];
@@ -104,7 +105,7 @@ pub struct Intake {
 
 impl Intake {
     /// From now on, believe only `owner` (the publisher that holds the role's claim; a
-    /// restarted role claims anew and is followed). Until the first call every origin is
+    /// restarted role claims anew and is followed). Until the first call nobody is
     /// believed.
     pub fn follow(&mut self, owner: Origin) {
         self.owner = Some(owner);
@@ -118,7 +119,7 @@ impl Intake {
     /// Judges one message from `origin` (see the module docs for the order of the checks).
     pub fn admit<M: LoopMessage>(&mut self, m: &M, origin: Origin) -> Admission {
         let verdict = match m.validate() {
-            _ if self.owner.is_some_and(|o| o != origin) => {
+            _ if self.owner != Some(origin) => {
                 self.foreign += 1;
                 Admission::Rejected(Reject::Foreign)
             }
@@ -180,7 +181,8 @@ impl AnswerIntake {
         AnswerIntake { epoch, owner: None, late: 0, rejected: 0, foreign: 0 }
     }
 
-    /// From now on, believe only `owner` (the publisher holding the controller's claim).
+    /// From now on, believe only `owner` (the publisher holding the controller's claim);
+    /// until then, nobody.
     pub fn follow(&mut self, owner: Origin) {
         self.owner = Some(owner);
     }
@@ -193,7 +195,7 @@ impl AnswerIntake {
     /// Judges a command from `origin` while the answer to frame `awaited` is wanted (None:
     /// no frame is waiting for an answer, or it has one already).
     pub fn admit<M: LoopMessage>(&mut self, m: &M, origin: Origin, awaited: Option<u64>) -> AnswerAdmission {
-        let verdict = if self.owner.is_some_and(|o| o != origin) {
+        let verdict = if self.owner != Some(origin) {
             self.foreign += 1;
             AnswerAdmission::Rejected(Reject::Foreign)
         } else if let Err(why) = m.validate() {
@@ -257,6 +259,8 @@ mod tests {
     fn intake_rejects_stale_epochs_old_cycles_and_bad_content_and_sees_the_end() {
         let mut i = Intake::default();
         let o = Origin::default();
+        assert_eq!(i.admit(&frame(5, 3), o), Admission::Rejected(Reject::Foreign), "no owner known yet");
+        i.follow(o);
         assert_eq!(i.admit(&frame(5, 3), o), Admission::Accepted(Sequence::Restart));
         assert_eq!(i.admit(&frame(4, 9), o), Admission::Rejected(Reject::Epoch));
         assert_eq!(i.admit(&frame(5, 2), o), Admission::Rejected(Reject::Cycle));
@@ -272,7 +276,7 @@ mod tests {
         assert_eq!(i.admit(&frame(5, 4), o), Admission::Accepted(Sequence::Next));
         let end = SensorFrame { flags: FrameFlags::END_OF_RUN, ..frame(5, 5) };
         assert_eq!(i.admit(&end, o), Admission::EndOfRun);
-        assert_eq!(i.rejected(), 5);
+        assert_eq!(i.rejected(), 6);
         assert_eq!(i.epoch(), Some(5));
     }
 
@@ -280,6 +284,7 @@ mod tests {
     fn estimates_go_through_the_same_intake() {
         let mut i = Intake::default();
         let o = Origin::default();
+        i.follow(o);
         let e = |cycle| ObstacleEstimate { epoch: 1, cycle, ..Default::default() };
         assert_eq!(i.admit(&e(0), o), Admission::Accepted(Sequence::Restart));
         assert_eq!(

@@ -8,11 +8,10 @@
 //! then notify: the only way to send, so no sender forgets the wake-up) or an [`Inbox`]
 //! (receive with the sender's id, and the listener to sleep on).
 //!
-//! Each process first claims its [`Role`] ([`Loop::claim`]): a single-publisher claim
-//! service, `<ns>/<role>.claim`, whose one sample is the id of the role's data publisher.
-//! A second plant is refused; and receivers learn from the claim which publisher is the
-//! real plant ([`ClaimWatch`]), so a forged frame from any other publisher can be told
-//! apart.
+//! Each process first claims its [`Role`] ([`Loop::claim`]): it holds the one publisher of
+//! the claim service `<ns>/<role>.claim`. A second plant is refused; and receivers learn
+//! from the claim which publisher is the real plant ([`ClaimWatch`]: the one its node
+//! created), so a forged frame from any other publisher can be told apart.
 //!
 //! Waiting: `WaitSet` timeouts go through epoll and are rounded up to whole milliseconds,
 //! and a listener's own timed wait uses a socket receive timeout (jiffies). Neither can
@@ -26,11 +25,13 @@
 //! let lp = Loop::open(&format!("doc-ipc-{}", std::process::id()), "demo")?;
 //! let frames = lp.sensor.outbox()?;
 //! let inbox = lp.sensor.inbox()?;
-//! let claim = lp.claim(Role::Plant, frames.id())?;
+//! let claim = lp.claim(Role::Plant)?;
 //! frames.send(SensorFrame { cycle: 7, ..Default::default() })?;
 //! assert!(wait(WaitMode::Event, &[&inbox], u64::MAX)?);
 //! let got = inbox.receive()?.expect("the frame just sent");
 //! assert_eq!((got.message.cycle, got.origin), (7, frames.id()));
+//! // The plant's claim names the publisher to believe.
+//! assert_eq!(lp.watch(Role::Plant)?.owner(&lp.sensor), Some(frames.id()));
 //! # drop((claim, inbox, frames, lp));
 //! # Ok::<(), omnifuzz_common::ipc::IpcError>(())
 //! ```
@@ -304,8 +305,9 @@ impl<T: LoopMessage + ZeroCopySend> Wakeable for Inbox<T> {
     }
 }
 
-/// The claim service's payload: the id of the claiming process's data publisher.
-type ClaimRecord = u128;
+/// The claim service's payload type (nothing is sent: holding its one publisher is the
+/// claim, and the publisher's node identifies the claimant).
+type ClaimRecord = u64;
 
 /// Proof that this process is the only one of its role in the namespace; held for the
 /// process's life (the OS releases it if the process dies, and the next start cleans it).
@@ -314,34 +316,52 @@ pub struct RoleClaim {
     _service: ps::PortFactory<Service, ClaimRecord, ()>,
 }
 
-/// Follows who holds a role's claim: the publisher id its data comes from.
+/// Follows who holds a role's claim, and so which publisher of the role's topic to
+/// believe: the one created by the claimant's node.
 pub struct ClaimWatch {
-    subscriber: Subscriber<Service, ClaimRecord, ()>,
-    _service: ps::PortFactory<Service, ClaimRecord, ()>,
+    service: ps::PortFactory<Service, ClaimRecord, ()>,
 }
 
 impl ClaimWatch {
-    /// A new owner to believe, if a message from `origin` is not from the one `believed`
-    /// and the claim has changed since (a restarted role); `None` means "no change": the
-    /// message is either the believed owner's or a stranger's.
-    pub fn changed_owner(
-        &self,
-        believed: Option<Origin>,
-        origin: Origin,
-    ) -> Result<Option<Origin>, IpcError> {
-        if believed == Some(origin) {
-            return Ok(None);
-        }
-        self.latest()
+    /// The node holding the claim now, if any.
+    fn claimant(&self) -> Option<iceoryx2::identifiers::UniqueNodeId> {
+        let mut node = None;
+        self.service.dynamic_config().list_publishers(|p| {
+            node = Some(p.node_id);
+            CallbackProgression::Stop
+        });
+        node
     }
 
-    /// The newest claim published since the last call (a restarted role's new id), if any.
-    pub fn latest(&self) -> Result<Option<Origin>, IpcError> {
-        let mut newest = None;
-        while let Some(s) = self.subscriber.receive().map_err(ice("claim receive"))? {
-            newest = Some(Origin(*s));
+    /// The claimant's publisher on `topic`: the role's owner, to believe.
+    pub fn owner<T: LoopMessage + ZeroCopySend>(&self, topic: &Topic<T>) -> Option<Origin> {
+        let claimant = self.claimant()?;
+        let mut owner = None;
+        topic.data.dynamic_config().list_publishers(|p| {
+            if p.node_id == claimant {
+                owner = Some(Origin(p.publisher_id.value()));
+                return CallbackProgression::Stop;
+            }
+            CallbackProgression::Continue
+        });
+        owner
+    }
+
+    /// The owner to believe before judging `message` from `origin`: the claim is looked at
+    /// when the message is not from the owner `believed` (a restarted role claims anew),
+    /// and before an end of run (which must not be believed from an owner already
+    /// replaced). `None` means "no change to make".
+    pub fn changed_owner<T: LoopMessage + ZeroCopySend>(
+        &self,
+        topic: &Topic<T>,
+        believed: Option<Origin>,
+        origin: Origin,
+        message: &T,
+    ) -> Option<Origin> {
+        if believed == Some(origin) && !message.end_of_run() {
+            return None;
         }
-        Ok(newest)
+        self.owner(topic).filter(|o| believed != Some(*o))
     }
 }
 
@@ -387,33 +407,27 @@ impl Loop {
             .service_builder(&service_name(&name)?)
             .publish_subscribe::<ClaimRecord>()
             .max_publishers(1)
-            .max_subscribers(8)
-            .history_size(1)
-            .subscriber_max_buffer_size(4)
-            .enable_safe_overflow(true)
+            .max_subscribers(1)
+            .history_size(0)
             .open_or_create()
             .map_err(|e| pubsub_error(&name, e))
     }
 
-    /// Claims `role` in this namespace for the data publisher `publisher`: a second plant
-    /// (or estimator, or controller) is refused with [`IpcError::RoleTaken`], and
-    /// receivers that [`watch`](Loop::watch) the role learn which publisher to believe.
-    pub fn claim(&self, role: Role, publisher: Origin) -> Result<RoleClaim, IpcError> {
+    /// Claims `role` in this namespace for this process's node: a second plant (or
+    /// estimator, or controller) is refused with [`IpcError::RoleTaken`], and receivers
+    /// that [`watch`](Loop::watch) the role believe the publishers this node creates.
+    pub fn claim(&self, role: Role) -> Result<RoleClaim, IpcError> {
         let service = self.claim_service(role)?;
         let claimant = service
             .publisher_builder()
             .create()
             .map_err(|_| IpcError::RoleTaken { role, namespace: self.namespace.clone() })?;
-        let sample = claimant.loan_uninit().map_err(ice("claim loan"))?;
-        sample.write_payload(publisher.0).send().map_err(ice("claim send"))?;
         Ok(RoleClaim { _publisher: claimant, _service: service })
     }
 
-    /// Follows the claims on `role` (the current one first, then each new claimant's).
+    /// Follows the claims on `role`.
     pub fn watch(&self, role: Role) -> Result<ClaimWatch, IpcError> {
-        let service = self.claim_service(role)?;
-        let subscriber = service.subscriber_builder().create().map_err(ice("claim subscriber"))?;
-        Ok(ClaimWatch { subscriber, _service: service })
+        Ok(ClaimWatch { service: self.claim_service(role)? })
     }
 
     /// Whether some process holds the claim on `role` (without claiming it).

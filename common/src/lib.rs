@@ -15,8 +15,10 @@
 //! use omnifuzz_common::messages::SensorFrame;
 //! // What a receiving node does with every frame, before it looks at it:
 //! let mut frames = Intake::default();
+//! let plant = Origin(7); // the publisher that holds the plant's claim
+//! frames.follow(plant);
 //! let f = SensorFrame { epoch: 3, cycle: 0, ..Default::default() };
-//! assert_eq!(frames.admit(&f, Origin::default()), Admission::Accepted(Sequence::Restart));
+//! assert_eq!(frames.admit(&f, plant), Admission::Accepted(Sequence::Restart));
 //! ```
 
 pub mod bearing;

@@ -31,18 +31,13 @@ pub enum PlantMode {
     Holding,
     /// Commands missing for longer than the hold; the plant brakes on its own.
     SafeStop,
-    /// A period the OS skipped — the plant woke a whole period late or more, so the world
-    /// advanced through it on the held command with no frame sent (see
-    /// `omnifuzz_common::clock::Ticker`).
-    Overrun,
 }
 
 impl PlantMode {
     /// Every mode, in code order.
-    pub const ALL: [PlantMode; 4] =
-        [PlantMode::Normal, PlantMode::Holding, PlantMode::SafeStop, PlantMode::Overrun];
+    pub const ALL: [PlantMode; 3] = [PlantMode::Normal, PlantMode::Holding, PlantMode::SafeStop];
 
-    /// Its code in `trajectory.csv` (0–3).
+    /// Its code in `trajectory.csv` (0–2).
     pub fn code(self) -> u8 {
         self as u8
     }
@@ -52,8 +47,7 @@ impl PlantMode {
         PlantMode::ALL.get(code as usize).copied()
     }
 
-    /// Whether the loop was degraded (a missing command); an overrun is the OS's doing and
-    /// counted on its own.
+    /// Whether the plant ran without a fresh command (holding or braking).
     pub fn is_degraded(self) -> bool {
         matches!(self, PlantMode::Holding | PlantMode::SafeStop)
     }
@@ -99,9 +93,13 @@ impl ControllerMode {
     }
 }
 
-/// Column names of `trajectory.csv`, one row per cycle.
-pub const TRAJECTORY_HEADER: &str = "cycle,t,x,y,theta,vx,vy,obstacle_x,obstacle_y,est_x,est_y,est_vx,est_vy,trace_p,\
-est_status,r2,theta1,theta2,r12,force,alpha,u1,u2,u3,nis,fused,clearance,saturated,missed,plant_mode,controller_mode";
+/// Column names of `trajectory.csv`, one row per cycle (`docs/logs.md` explains each).
+pub const TRAJECTORY_HEADER: &str = "cycle,t,x,y,theta,vx,vy,omega,obstacle_x,obstacle_y,est_x,est_y,est_vx,est_vy,\
+trace_p,est_status,r2,theta1,theta2,r12,force,alpha,u1,u2,u3,nis,fused,clearance,saturated,missed,plant_mode,\
+controller_mode,skipped";
+
+/// The number of columns of `trajectory.csv`.
+const TRAJECTORY_COLUMNS: usize = 33;
 
 /// Column names of `measurements.csv` (the input of `omnifuzz ekf replay`).
 pub const MEASUREMENTS_HEADER: &str = "t,u,v,valid";
@@ -113,7 +111,7 @@ pub struct CycleRow {
     pub cycle: u64,
     /// Simulated time, s.
     pub t: f64,
-    /// The robot at the tick (θ̇ is not logged, so it reads back as 0).
+    /// The robot at the tick.
     pub robot: RobotState,
     /// True obstacle position `[x, y]`, m.
     pub obstacle: [f64; 2],
@@ -142,6 +140,10 @@ pub struct CycleRow {
     pub saturated: bool,
     /// No command answered this cycle's frame in time (its controller fields are NaN).
     pub missed: bool,
+    /// The plant skipped this period (it woke a period or more late): no frame was sent,
+    /// the world ran on through it, and the watchdog counted it as a period without a
+    /// command (its controller fields are NaN).
+    pub skipped: bool,
     /// What the plant did after this cycle's verdict.
     pub plant_mode: PlantMode,
     /// How the controller answered.
@@ -159,7 +161,7 @@ impl CycleRow {
         let e = &self.estimate;
         let _ = write!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             self.cycle,
             self.t,
             r.x,
@@ -167,6 +169,7 @@ impl CycleRow {
             r.theta,
             r.vx,
             r.vy,
+            r.omega,
             self.obstacle[0],
             self.obstacle[1],
             e.x,
@@ -191,6 +194,7 @@ impl CycleRow {
             self.missed as u8,
             self.plant_mode.code(),
             self.controller_mode.code(),
+            self.skipped as u8,
         );
     }
 
@@ -202,8 +206,8 @@ impl CycleRow {
     /// Parses a `trajectory.csv` line (the measurement columns are not in it).
     pub fn parse_csv(line: &str) -> Result<CycleRow, String> {
         let f: Vec<&str> = line.trim_end().split(',').collect();
-        if f.len() != 31 {
-            return Err(format!("expected 31 columns, got {}", f.len()));
+        if f.len() != TRAJECTORY_COLUMNS {
+            return Err(format!("expected {TRAJECTORY_COLUMNS} columns, got {}", f.len()));
         }
         let n = |k: usize| {
             f[k].parse::<f64>().map_err(|_| format!("column {}: '{}' is not a number", k + 1, f[k]))
@@ -217,26 +221,27 @@ impl CycleRow {
         Ok(CycleRow {
             cycle: f[0].parse().map_err(|_| format!("column 1: '{}' is not a cycle number", f[0]))?,
             t: n(1)?,
-            robot: RobotState { x: n(2)?, y: n(3)?, theta: n(4)?, vx: n(5)?, vy: n(6)?, omega: 0.0 },
-            obstacle: [n(7)?, n(8)?],
-            estimate: ObstacleState { x: n(9)?, y: n(10)?, vx: n(11)?, vy: n(12)? },
-            trace_p: n(13)?,
-            est_status: TrackStatus::from_name(f[14]).ok_or(format!("column 15: status '{}'", f[14]))?,
-            fuzzy: [n(15)?, n(16)?, n(17)?, n(18)?],
-            force: n(19)?,
-            alpha: n(20)?,
-            applied: [n(21)?, n(22)?, n(23)?],
-            nis: n(24)?,
-            fused: b(25)?,
-            clearance: n(26)?,
-            saturated: b(27)?,
-            missed: b(28)?,
-            plant_mode: code(29)
+            robot: RobotState { x: n(2)?, y: n(3)?, theta: n(4)?, vx: n(5)?, vy: n(6)?, omega: n(7)? },
+            obstacle: [n(8)?, n(9)?],
+            estimate: ObstacleState { x: n(10)?, y: n(11)?, vx: n(12)?, vy: n(13)? },
+            trace_p: n(14)?,
+            est_status: TrackStatus::from_name(f[15]).ok_or(format!("column 16: status '{}'", f[15]))?,
+            fuzzy: [n(16)?, n(17)?, n(18)?, n(19)?],
+            force: n(20)?,
+            alpha: n(21)?,
+            applied: [n(22)?, n(23)?, n(24)?],
+            nis: n(25)?,
+            fused: b(26)?,
+            clearance: n(27)?,
+            saturated: b(28)?,
+            missed: b(29)?,
+            plant_mode: code(30)
                 .and_then(PlantMode::from_code)
-                .ok_or(format!("column 30: plant mode '{}'", f[29]))?,
-            controller_mode: code(30)
+                .ok_or(format!("column 31: plant mode '{}'", f[30]))?,
+            controller_mode: code(31)
                 .and_then(ControllerMode::from_code)
-                .ok_or(format!("column 31: controller mode '{}'", f[30]))?,
+                .ok_or(format!("column 32: controller mode '{}'", f[31]))?,
+            skipped: b(32)?,
             pixel: [0.0; 2],
             pixel_valid: false,
         })

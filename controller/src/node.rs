@@ -23,6 +23,8 @@
 //! let angle = Fis::from_fis_str(systems::builtin("angle").unwrap(), "angle.fis")?;
 //! let controller = Controller::builder(force, angle).target([7.2, 0.8]).build()?;
 //! let mut node = ControllerNode::new(controller, 1000.0);
+//! node.follow_plant(Origin::default());
+//! node.follow_estimator(Origin::default());
 //! let frame = SensorFrame { epoch: 1, cycle: 0, robot: [6.0, 10.0, 0.0, 0.0, 0.0, 0.0], ..Default::default() };
 //! node.on_frame(&frame, Origin::default(), 0);
 //! assert!(node.next_command(0).is_none(), "waits for the estimate");
@@ -327,7 +329,10 @@ mod tests {
     fn node() -> ControllerNode {
         let fis = |n| Fis::from_fis_str(systems::builtin(n).unwrap(), n).unwrap();
         let c = Controller::builder(fis("force"), fis("angle")).target([7.2, 0.8]).build().unwrap();
-        ControllerNode::new(c, RATE)
+        let mut n = ControllerNode::new(c, RATE);
+        n.follow_plant(O);
+        n.follow_estimator(O);
+        n
     }
 
     fn frame(cycle: u64) -> SensorFrame {

@@ -23,7 +23,7 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
     let frames = lp.sensor.inbox()?;
     let estimates = lp.estimate.inbox()?;
     let commands = lp.command.outbox()?;
-    let _claim = lp.claim(Role::Controller, commands.id())?;
+    let _claim = lp.claim(Role::Controller)?;
     let (plant, estimator) = (lp.watch(Role::Plant)?, lp.watch(Role::Estimator)?);
     let realtime = o.realtime.apply();
     // Opened at the first command sent: iceoryx2 maps a connection's memory on first
@@ -40,7 +40,7 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
             wait(o.wait, &[&estimates], plan.deadline_ns)?;
         }
         while let Some(d) = frames.receive()? {
-            if let Some(owner) = plant.changed_owner(node.owners().0, d.origin)? {
+            if let Some(owner) = plant.changed_owner(&lp.sensor, node.owners().0, d.origin, &d.message) {
                 node.follow_plant(owner);
             }
             if node.on_frame(&d.message, d.origin, monotonic_ns()) == FrameIntake::EndOfRun {
@@ -48,7 +48,8 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
             }
         }
         while let Some(d) = estimates.receive()? {
-            if let Some(owner) = estimator.changed_owner(node.owners().1, d.origin)? {
+            if let Some(owner) = estimator.changed_owner(&lp.estimate, node.owners().1, d.origin, &d.message)
+            {
                 node.follow_estimator(owner);
             }
             node.on_estimate(&d.message, d.origin, monotonic_ns());

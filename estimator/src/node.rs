@@ -21,6 +21,7 @@
 //! use omnifuzz_estimator::{EstimatorNode, EstimatorStep, TrackStatus};
 //! let cam = CameraConfig::default().model()?;
 //! let mut node = EstimatorNode::new(cam, EstimatorConfig::default(), 0.001);
+//! node.follow_plant(Origin::default()); // whoever holds the plant's claim
 //! let (u, v) = cam.project(5.0, 7.0).expect("in view");
 //! let frame = SensorFrame { epoch: 1, cycle: 0, flags: FrameFlags::MEASUREMENT_VALID, pixel: [u, v], ..Default::default() };
 //! let EstimatorStep::Estimate(e) = node.on_frame(&frame, Origin::default()) else { panic!() };
@@ -159,7 +160,10 @@ mod tests {
     }
 
     fn node() -> EstimatorNode {
-        EstimatorNode::new(CameraConfig::default().model().unwrap(), EstimatorConfig::default(), DT)
+        let mut n =
+            EstimatorNode::new(CameraConfig::default().model().unwrap(), EstimatorConfig::default(), DT);
+        n.follow_plant(Origin::default());
+        n
     }
 
     fn estimate(n: &mut EstimatorNode, f: &SensorFrame) -> ObstacleEstimate {

@@ -25,7 +25,7 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
     let lp = Loop::open(&o.namespace, Role::Estimator.name())?;
     let frames = lp.sensor.inbox()?;
     let estimates = lp.estimate.outbox()?;
-    let _claim = lp.claim(Role::Estimator, estimates.id())?;
+    let _claim = lp.claim(Role::Estimator)?;
     let plant = lp.watch(Role::Plant)?;
     let realtime = o.realtime.apply();
     // Opened at the first estimate sent: iceoryx2 maps a connection's memory on first
@@ -34,7 +34,7 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
     'run: while !stop.requested() {
         wait(o.wait, &[&frames], monotonic_ns() + IDLE_WAIT_NS)?;
         while let Some(d) = frames.receive()? {
-            if let Some(owner) = plant.changed_owner(node.plant(), d.origin)? {
+            if let Some(owner) = plant.changed_owner(&lp.sensor, node.plant(), d.origin, &d.message) {
                 node.follow_plant(owner);
             }
             let t0 = monotonic_ns();

@@ -16,7 +16,7 @@
 //!    (the fresh command; the brake in a safe stop; else the held command);
 //! 3. steps the world through the periods the driver skipped (it woke a whole period late
 //!    or more: see `omnifuzz_common::clock::Ticker`) — each a period without a command for
-//!    the watchdog, logged as an overrun cycle with no frame;
+//!    the watchdog, logged as skipped, with no frame;
 //! 4. senses the world and returns the frame to publish.
 //!
 //! ```
@@ -38,6 +38,7 @@
 //!     velocity = [0.2, 0.0]
 //! "#, "demo.toml")?;
 //! let mut node = PlantNode::new(&s, 1, Start::Fresh, None)?;
+//! node.follow_controller(Origin::default());
 //! let mut rows: Vec<CycleRow> = Vec::new();
 //! let Step::Publish(frame) = node.tick(TickTime::at(0), &mut rows) else { panic!() };
 //! assert_eq!((frame.epoch, frame.cycle), (1, 0));
@@ -321,15 +322,16 @@ impl PlantNode {
     }
 
     /// A period the driver skipped: no frame, no answer — a silent period for the
-    /// watchdog — logged as an overrun cycle; step on.
+    /// watchdog, logged as skipped; step on.
     fn skipped_period(&mut self, rows: &mut impl RowSink) -> Option<Outcome> {
-        if self.watchdog.period(false) == PlantMode::SafeStop {
+        let mode = self.watchdog.period(false);
+        if mode == PlantMode::SafeStop {
             self.applied = self.brake();
         }
         let obs = self.world.sense();
         let clearance = self.world.clearance(self.scenario.obstacle.radius_m);
         let mut row = row_from(&obs, clearance, self.applied, None);
-        (row.missed, row.plant_mode) = (false, PlantMode::Overrun);
+        (row.missed, row.skipped, row.plant_mode) = (false, true, mode);
         rows.push_row(row);
         self.skipped_periods += 1;
         if let Some(end) = self.end_of(&obs, clearance) {
@@ -472,6 +474,7 @@ mod tests {
     impl Run {
         fn new() -> Run {
             let mut node = PlantNode::new(&scenario(), 7, Start::Fresh, None).unwrap();
+            node.follow_controller(CTL);
             let mut rows = Vec::new();
             let Step::Publish(frame) = node.tick(TickTime::at(0), &mut rows) else { panic!() };
             Run { node, rows, frame, k: 0 }
@@ -542,12 +545,13 @@ mod tests {
         }
         // The plant's thread stalls for 40 periods: the controller is blind for all of them.
         r.cycle(true, 40);
-        let skipped: Vec<_> = r.rows[301..].iter().map(|row| (row.plant_mode, row.applied)).collect();
+        let skipped: Vec<_> =
+            r.rows[301..].iter().map(|row| (row.plant_mode, row.applied, row.skipped)).collect();
         assert_eq!(skipped.len(), 40);
-        assert!(skipped.iter().all(|(m, _)| *m == PlantMode::Overrun));
+        assert!(skipped.iter().all(|(_, _, s)| *s));
         // Held for 5 periods, then braked: the torques change after the hold.
-        assert!(skipped[..5].iter().all(|(_, u)| *u == push(7, 0).torques));
-        assert!(skipped[5..].iter().all(|(_, u)| *u != push(7, 0).torques));
+        assert!(skipped[..5].iter().all(|(m, u, _)| *m == PlantMode::Holding && *u == push(7, 0).torques));
+        assert!(skipped[5..].iter().all(|(m, u, _)| *m == PlantMode::SafeStop && *u != push(7, 0).torques));
         assert_eq!(r.node.stats().watchdog.safe_stops, 1);
         assert_eq!(r.node.stats().skipped_periods, 40);
         assert!(r.frame.flags.contains(FrameFlags::AFTER_SKIP));
@@ -557,7 +561,6 @@ mod tests {
     fn late_foreign_and_stale_commands_are_not_taken() {
         let mut r = Run::new();
         r.cycle(true, 0);
-        r.node.follow_controller(CTL);
         // Frame 1 is awaited now.
         assert_eq!(r.node.offer(&push(7, 0), CTL, 0), AnswerAdmission::Late);
         assert_eq!(
@@ -575,6 +578,7 @@ mod tests {
     #[test]
     fn the_run_ends_at_the_duration() {
         let mut node = PlantNode::new(&scenario(), 1, Start::Fresh, Some(0.01)).unwrap();
+        node.follow_controller(CTL);
         let mut rows = Vec::new();
         let mut k = 0;
         let outcome = loop {

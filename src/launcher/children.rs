@@ -31,6 +31,11 @@ impl Spawner {
         Ok(Spawner { exe, scenario: scenario.to_path_buf(), out: out.to_path_buf() })
     }
 
+    /// The run directory.
+    pub fn out(&self) -> &Path {
+        &self.out
+    }
+
     /// A child's log file.
     pub fn log(&self, role: Role) -> PathBuf {
         self.out.join(format!("{role}.log"))
@@ -103,9 +108,11 @@ impl Running {
         }
     }
 
-    /// Stops every child: SIGTERM, then SIGKILL after a grace period; all reaped.
+    /// Stops every child: SIGTERM (and SIGCONT, for one a stall left stopped), then
+    /// SIGKILL after a grace period; all reaped.
     pub fn stop_all(&mut self) {
         self.signal_all(rustix::process::Signal::TERM);
+        self.signal_all(rustix::process::Signal::CONT);
         self.wait_all(STOP_GRACE);
         for role in Role::ALL {
             if let Some(mut c) = self.0[role].take() {

@@ -20,6 +20,7 @@ use serde::Serialize;
 use super::PerRole;
 use super::faults::{FaultEvent, Kill};
 use super::placement::{CpuAssignment, Placement};
+use super::rogue::Forged;
 use crate::summary::Summary;
 
 /// A stretch of consecutive cycles the loop spent outside normal operation.
@@ -46,7 +47,7 @@ pub fn degraded_stretches(rows: &[CycleRow]) -> Vec<DegradedStretch> {
     let mut out: Vec<DegradedStretch> = Vec::new();
     let mut cur: Option<DegradedStretch> = None;
     for r in rows {
-        // Overrun cycles are the OS's late wake-ups, counted on their own, not a fault.
+        // A skipped period is degraded by the watchdog's verdict like any other.
         let bad = r.plant_mode.is_degraded() || r.controller_mode != ControllerMode::Normal;
         match (&mut cur, bad) {
             (None, true) => {
@@ -176,8 +177,12 @@ pub struct LoopSummary {
     pub kills: Vec<Kill>,
     /// Deaths, restarts and degraded stretches.
     pub faults: Faults,
-    /// Messages the three processes rejected.
+    /// Messages the three processes rejected (their last incarnations).
     pub rejected_messages: u64,
+    /// Of which: from another publisher than the role's claimed one.
+    pub foreign_messages: u64,
+    /// What `--rogue` forged (null without it); every one must be among the rejected.
+    pub forged: Option<Forged>,
     /// Log rows the plant had to drop.
     pub dropped_log_records: u64,
     /// Per-hop latency distributions.
@@ -192,6 +197,9 @@ pub struct LoopSummary {
     /// Where the results were written.
     #[serde(skip)]
     pub out_dir: PathBuf,
+    /// Whether the plots were drawn.
+    #[serde(skip)]
+    pub plotted: bool,
 }
 
 /// What the run left behind, before it is summarized.
@@ -246,6 +254,8 @@ pub struct RunContext<'a> {
     pub kills: Vec<Kill>,
     /// What the launcher saw.
     pub events: Vec<FaultEvent>,
+    /// What `--rogue` forged.
+    pub forged: Option<Forged>,
     /// The run directory.
     pub out: &'a Path,
 }
@@ -255,9 +265,9 @@ pub fn summarize(c: &Collected, ctx: RunContext<'_>) -> LoopSummary {
     let rows = &c.rows;
     let p = &c.plant;
     let count = |mode: PlantMode| rows.iter().filter(|r| r.plant_mode == mode).count() as u64;
-    let entries = |mode: PlantMode| {
-        rows.windows(2).filter(|w| w[0].plant_mode != mode && w[1].plant_mode == mode).count() as u64
-            + rows.first().is_some_and(|r| r.plant_mode == mode) as u64
+    // Runs of rows that satisfy `f`.
+    let runs = |f: &dyn Fn(&CycleRow) -> bool| {
+        rows.windows(2).filter(|w| !f(&w[0]) && f(&w[1])).count() as u64 + rows.first().is_some_and(f) as u64
     };
     let receivers = [&c.estimator, &c.controller];
     LoopSummary {
@@ -269,15 +279,18 @@ pub fn summarize(c: &Collected, ctx: RunContext<'_>) -> LoopSummary {
         elapsed_s: p.stats.elapsed_s,
         deadline_misses: rows.iter().filter(|r| r.missed).count() as u64,
         late_commands: p.stats.late_commands,
-        tick_overruns: entries(PlantMode::Overrun),
-        skipped_periods: count(PlantMode::Overrun),
+        tick_overruns: runs(&|r| r.skipped),
+        skipped_periods: rows.iter().filter(|r| r.skipped).count() as u64,
         holding_cycles: count(PlantMode::Holding),
         safe_stop_cycles: count(PlantMode::SafeStop),
-        safe_stops: entries(PlantMode::SafeStop),
+        safe_stops: runs(&|r| r.plant_mode == PlantMode::SafeStop),
         kills: ctx.kills,
         faults: Faults::of(rows, ctx.events),
         rejected_messages: p.stats.rejected_messages
             + receivers.iter().filter_map(|r| r.as_ref()).map(|r| r.counts.rejected).sum::<u64>(),
+        foreign_messages: p.stats.foreign_messages
+            + receivers.iter().filter_map(|r| r.as_ref()).map(|r| r.counts.foreign).sum::<u64>(),
+        forged: ctx.forged,
         dropped_log_records: p.dropped_log_records,
         timing: p.stats.timing,
         estimator_compute: p.stats.estimator_compute,
@@ -294,5 +307,6 @@ pub fn summarize(c: &Collected, ctx: RunContext<'_>) -> LoopSummary {
                 .map(|r| ProcessInfo::new(&ctx.cpus[Role::Controller], r.realtime.clone(), r.usage)),
         },
         out_dir: ctx.out.to_path_buf(),
+        plotted: false,
     }
 }

@@ -10,9 +10,10 @@
 //! what it collected and every process releases its shared memory.
 //!
 //! One concern per file: [`options`] (what a run is asked), [`placement`] (CPUs),
-//! [`children`] (starting and stopping processes), [`faults`] (injected kills),
-//! [`supervise`] (the restart rule), [`collect`] (reports into `summary.json`), [`report`]
-//! (the terminal).
+//! [`children`] (starting and stopping processes), [`faults`] (injected kills and stalls),
+//! [`rogue`] (forged messages), [`supervise`] (the restart rule), [`collect`] (reports into
+//! `summary.json`), [`report`] (the terminal). One launcher per namespace: a second one is
+//! refused at once ([`NamespaceLock`]).
 
 pub mod children;
 pub mod collect;
@@ -20,6 +21,7 @@ pub mod faults;
 pub mod options;
 pub mod placement;
 pub mod report;
+pub mod rogue;
 pub mod roles;
 pub mod supervise;
 
@@ -35,7 +37,7 @@ use omnifuzz_plant::process::PlantOptions;
 
 pub use children::Spawner;
 pub use collect::{DegradedStretch, Faults, LoopSummary, ProcessInfo, degraded_stretches};
-pub use faults::{FaultEvent, FaultKind, Kill, KillSchedule, parse_kills};
+pub use faults::{FaultEvent, FaultKind, FaultSchedule, Injection, Kill, Stall, parse_kills, parse_stalls};
 pub use options::{RealtimeOptions, RunOptions};
 pub use placement::{CpuAssignment, Placement, assign_cpus, describe_cpus};
 pub use report::print_report;
@@ -44,7 +46,8 @@ pub use supervise::{Exit, Supervisor, Verdict};
 
 use crate::child::{ChildOptions, RoleOptions};
 use crate::progress::{Progress, tail};
-use children::Running;
+use children::{Running, signal};
+use rustix::process::Signal;
 
 /// The fastest loop a run may ask for, Hz (the scenario files' limit).
 const MAX_RATE_HZ: f64 = 100_000.0;
@@ -67,6 +70,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let namespace = o.namespace.clone().unwrap_or_else(|| format!("omnifuzz-{}", std::process::id()));
     omnifuzz_common::ipc::check_namespace(&namespace)?;
+    let namespace_lock = NamespaceLock::take(&namespace)?;
     let (cpus, warnings) = assign_cpus(o.placement, &o.realtime)?;
     for w in &warnings {
         eprintln!("warning: {w}");
@@ -101,7 +105,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             Role::Estimator => (out.join("estimator.json"), RoleOptions::Estimator),
             Role::Controller => (out.join("controller.json"), RoleOptions::Controller),
         };
-        ChildOptions { process, report: Some(report), role }
+        ChildOptions { process, report: Some(report), parent: Some(std::process::id()), role }
     };
     let spawner = Spawner::new(&scenario_path, &out)?;
     let mut running = Running(PerRole::from_fn(|_| None));
@@ -119,14 +123,86 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         pid(Role::Estimator),
         pid(Role::Controller)
     );
+    let rogue = o.rogue.then(|| rogue::Rogue::start(&namespace));
+    let supervised = supervise_loop(o, &s, &spawner, &options, &mut running, &stop);
+    let forged = rogue.map(rogue::Rogue::finish).transpose();
+    let Supervised { plant_exit, killed, events, injected } = supervised?;
+    let forged = forged?;
+    // The receivers exit on the plant's end-of-run frame; give them a moment.
+    running.wait_all(Duration::from_secs(3));
+    running.stop_all();
+    drop(running);
+    // Every child is reaped now, so what a killed one left in shared memory can go.
+    omnifuzz_common::ipc::cleanup_dead_nodes();
+    if !plant_exit.success() && !(stop.requested() && matches!(plant_exit, Exit::Code(c) if c > 128)) {
+        let log = spawner.log(Role::Plant);
+        bail!("the plant failed ({plant_exit}); its log ({}):\n{}", log.display(), tail(&log, 15));
+    }
+    let dead: Vec<Role> = Role::ALL.into_iter().filter(|r| killed[*r]).collect();
+    drop(namespace_lock);
+    let collected = collect::collect(&out, &dead)?;
+    let mut summary = collect::summarize(
+        &collected,
+        collect::RunContext {
+            scenario: &s,
+            namespace: &namespace,
+            placement: o.placement,
+            cpus: &cpus,
+            kills: injected,
+            events,
+            forged,
+            out: &out,
+        },
+    );
+    crate::output::write_summary(&summary, &out.join("summary.json"))?;
+    if o.plots && !collected.rows.is_empty() {
+        crate::plot::run::plot_run(&s, &collected.rows, summary.sim.outcome, &out)?;
+        crate::plot::latency::plot_latency(&out, &s.name, o.mode.name())?;
+        summary.plotted = true;
+    }
+    Ok(summary)
+}
 
+/// What the supervision loop ends with.
+struct Supervised {
+    /// How the (last) plant exited.
+    plant_exit: Exit,
+    /// Whether the launcher SIGKILLed each process's last incarnation.
+    killed: PerRole<bool>,
+    /// Every kill, stall, death and restart.
+    events: Vec<FaultEvent>,
+    /// The kills injected.
+    injected: Vec<Kill>,
+}
+
+/// The size of the plant's log, to tell whether a plant ran a cycle.
+fn log_size(out: &std::path::Path) -> u64 {
+    std::fs::metadata(out.join("trajectory.csv")).map_or(0, |m| m.len())
+}
+
+/// Watches the children until the run is over: injects the faults, applies the
+/// supervision rule to every exit, forwards a stop.
+fn supervise_loop(
+    o: &RunOptions,
+    s: &omnifuzz_common::scenario::Scenario,
+    spawner: &Spawner,
+    options: &dyn Fn(Role, bool) -> ChildOptions,
+    running: &mut Running,
+    stop: &Termination,
+) -> anyhow::Result<Supervised> {
+    let out = spawner.out();
     let started = Instant::now();
-    let mut schedule = KillSchedule::new(o.kills.clone(), o.chaos_s, s.seed);
+    let mut schedule =
+        FaultSchedule::new(o.kills.clone(), o.stalls.clone(), o.chaos_s, o.chaos_stall_s, s.seed);
     let mut supervisor = Supervisor::new(o.supervise);
-    // Whether the launcher SIGKILLed the current incarnation of each process.
     let mut killed = PerRole::from_fn(|_| false);
+    let mut finished = PerRole::from_fn(|_| false);
+    let mut restart_at: PerRole<Option<f64>> = PerRole::from_fn(|_| None);
+    let mut plant_log_at_start = log_size(out);
+    // Stalled processes to resume: when, which, which pid.
+    let mut resumes: Vec<(f64, Role, u32)> = Vec::new();
     let mut events: Vec<FaultEvent> = Vec::new();
-    let mut done_kills = Vec::new();
+    let mut injected = Vec::new();
     let mut progress = Progress::new("  ");
     let mut forwarded = false;
     let event = |role, event, detail: String| FaultEvent {
@@ -135,39 +211,86 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         event,
         detail,
     };
-    let plant_exit = 'supervise: loop {
+    loop {
         let t = started.elapsed().as_secs_f64();
-        for k in schedule.due(t) {
-            if let Some(c) = &running.0[k.role] {
-                children::signal(c, rustix::process::Signal::KILL);
-                eprintln!("  killed the {} (pid {}) at {t:.2} s", k.role, c.id());
-                events.push(event(k.role, FaultKind::Killed, "SIGKILL".into()));
-                killed[k.role] = true;
+        for i in schedule.due(t) {
+            match i {
+                Injection::Kill(k) => {
+                    if let Some(c) = &running.0[k.role] {
+                        signal(c, Signal::KILL);
+                        eprintln!("  killed the {} (pid {}) at {t:.2} s", k.role, c.id());
+                        events.push(event(k.role, FaultKind::Killed, "SIGKILL".into()));
+                        killed[k.role] = true;
+                    }
+                    injected.push(k);
+                }
+                Injection::Stall(st) => {
+                    if let Some(c) = &running.0[st.role] {
+                        signal(c, Signal::STOP);
+                        events.push(event(
+                            st.role,
+                            FaultKind::Stalled,
+                            format!("SIGSTOP for {:.3} s", st.for_s),
+                        ));
+                        resumes.push((t + st.for_s, st.role, c.id()));
+                    }
+                }
             }
-            done_kills.push(k);
+        }
+        resumes.retain(|&(at, role, pid)| {
+            if at > t {
+                return true;
+            }
+            if let Some(c) = running.0[role].as_ref().filter(|c| c.id() == pid) {
+                signal(c, Signal::CONT);
+                events.push(event(role, FaultKind::Resumed, "SIGCONT".into()));
+            }
+            false
+        });
+        for role in Role::ALL {
+            if let Some(at) = restart_at[role]
+                && at <= t
+                && !stop.requested()
+            {
+                let child = spawner
+                    .spawn(&options(role, true), true)
+                    .with_context(|| format!("restarting the {role}"))?;
+                eprintln!("  restarted the {role} (pid {}) at {t:.2} s", child.id());
+                events.push(event(role, FaultKind::Restarted, format!("pid {}", child.id())));
+                running.0[role] = Some(child);
+                (restart_at[role], killed[role], finished[role]) = (None, false, false);
+                if role == Role::Plant {
+                    plant_log_at_start = log_size(out);
+                }
+            }
         }
         for role in Role::ALL {
             let Some(exit) = running.try_exit(role)? else { continue };
             if stop.requested() {
                 if role == Role::Plant {
-                    break 'supervise exit;
+                    return Ok(Supervised { plant_exit: exit, killed, events, injected });
                 }
                 continue;
             }
             if !exit.success() && o.supervise {
                 events.push(event(role, FaultKind::Died, exit.to_string()));
             }
-            match supervisor.on_exit(role, &exit, t, killed[role]) {
-                Verdict::RunOver if role == Role::Plant => break 'supervise exit,
-                Verdict::RunOver | Verdict::Ignore => {}
-                Verdict::Restart => {
-                    let child = spawner
-                        .spawn(&options(role, true), true)
-                        .with_context(|| format!("restarting the {role}"))?;
-                    eprintln!("  restarted the {role} (pid {}) at {t:.2} s", child.id());
-                    events.push(event(role, FaultKind::Restarted, format!("pid {}", child.id())));
-                    running.0[role] = Some(child);
-                    killed[role] = false;
+            let progressed = role != Role::Plant || log_size(out) > plant_log_at_start;
+            match supervisor.on_exit(role, &exit, t, killed[role], progressed) {
+                Verdict::RunOver => return Ok(Supervised { plant_exit: exit, killed, events, injected }),
+                Verdict::Finished => finished[role] = true,
+                Verdict::Ignore => {}
+                Verdict::Restart { at_s } => {
+                    restart_at[role] = Some(at_s);
+                    if role == Role::Plant {
+                        // Receivers that saw the dead plant's end of run come back with
+                        // the new one (it does not count against their restart limit).
+                        for r in [Role::Estimator, Role::Controller] {
+                            if running.0[r].is_none() && restart_at[r].is_none() {
+                                restart_at[r] = Some(at_s);
+                            }
+                        }
+                    }
                 }
                 Verdict::Fail(why) => {
                     running.stop_all();
@@ -178,42 +301,42 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         }
         if stop.requested() && !forwarded {
             // Children of a terminal got the same SIGINT; others need it forwarded.
-            running.signal_all(rustix::process::Signal::INT);
+            running.signal_all(Signal::INT);
+            running.signal_all(Signal::CONT);
             forwarded = true;
         }
         progress.tick();
         // The launcher is off the loop's path: a coarse poll of its children is enough.
         std::thread::sleep(Duration::from_millis(20));
-    };
-    // The receivers exit on the plant's end-of-run frame; give them a moment.
-    running.wait_all(Duration::from_secs(3));
-    running.stop_all();
-    // Every child is reaped now, so what a killed one left in shared memory can go.
-    omnifuzz_common::ipc::cleanup_dead_nodes();
-    if !plant_exit.success() {
-        let log = spawner.log(Role::Plant);
-        bail!("the plant failed ({plant_exit}); its log ({}):\n{}", log.display(), tail(&log, 15));
     }
-    let dead: Vec<Role> = Role::ALL.into_iter().filter(|r| killed[*r]).collect();
-    let collected = collect::collect(&out, &dead)?;
-    let summary = collect::summarize(
-        &collected,
-        collect::RunContext {
-            scenario: &s,
-            namespace: &namespace,
-            placement: o.placement,
-            cpus: &cpus,
-            kills: done_kills,
-            events,
-            out: &out,
-        },
-    );
-    crate::output::write_summary(&summary, &out.join("summary.json"))?;
-    if o.plots && !collected.rows.is_empty() {
-        crate::plot::run::plot_run(&s, &collected.rows, summary.sim.outcome, &out)?;
-        crate::plot::latency::plot_latency(&out, &s.name, o.mode.name())?;
+}
+
+/// The launcher's hold on its namespace: an exclusive lock on a file named after it, held
+/// for the run and released by the OS however the launcher ends. A second `omnifuzz run`
+/// in the same namespace is refused at once, instead of both losing a role claim each.
+pub struct NamespaceLock {
+    _file: std::fs::File,
+}
+
+impl NamespaceLock {
+    /// Takes the lock of `namespace`, or says who has it.
+    pub fn take(namespace: &str) -> anyhow::Result<NamespaceLock> {
+        let path = std::env::temp_dir().join(format!("omnifuzz-{namespace}.lock"));
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .with_context(|| format!("cannot open {}", path.display()))?;
+        match rustix::fs::flock(&file, rustix::fs::FlockOperation::NonBlockingLockExclusive) {
+            Ok(()) => Ok(NamespaceLock { _file: file }),
+            Err(rustix::io::Errno::WOULDBLOCK) => bail!(
+                "another omnifuzz run is using namespace '{namespace}' (it holds {}): give this one its own --namespace",
+                path.display()
+            ),
+            Err(e) => Err(e).with_context(|| format!("cannot lock {}", path.display())),
+        }
     }
-    Ok(summary)
 }
 
 /// Whether a run reached its target (for tests and scripts).

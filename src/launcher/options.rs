@@ -11,7 +11,7 @@ use std::path::PathBuf;
 
 use omnifuzz_common::mode::Mode;
 
-use super::faults::Kill;
+use super::faults::{Kill, Stall};
 use super::placement::Placement;
 
 /// Options of one loop run.
@@ -37,6 +37,8 @@ pub struct RunOptions {
     pub placement: Placement,
     /// SIGKILLs to inject.
     pub kills: Vec<Kill>,
+    /// SIGSTOP/SIGCONT stalls to inject.
+    pub stalls: Vec<Stall>,
     /// Restart a process that dies.
     pub supervise: bool,
     /// A restarted plant starts from the last logged robot state (else from the start).
@@ -44,6 +46,11 @@ pub struct RunOptions {
     /// Soak testing: SIGKILL a random process about every this many seconds (uniform in
     /// [½, 1½]× it), seeded by the scenario seed.
     pub chaos_s: Option<f64>,
+    /// Soak testing: SIGSTOP a random process about every this many seconds, for 10 ms to
+    /// 2 s (log-uniform), then SIGCONT it.
+    pub chaos_stall_s: Option<f64>,
+    /// Forge messages from a rogue publisher while the loop runs (see [`super::rogue`]).
+    pub rogue: bool,
     /// Real-time settings of the three processes.
     pub realtime: RealtimeOptions,
 }
@@ -62,9 +69,12 @@ impl RunOptions {
             plots: true,
             placement: Placement::SameCore(None),
             kills: Vec::new(),
+            stalls: Vec::new(),
             supervise: false,
             resume: false,
             chaos_s: None,
+            chaos_stall_s: None,
+            rogue: false,
             realtime: RealtimeOptions::default(),
         }
     }

@@ -10,11 +10,11 @@ use super::collect::LoopSummary;
 pub fn print_report(x: &LoopSummary) {
     x.sim.print();
     let clock = match x.mode {
-        Mode::Realtime => format!("{} Hz", x.sim.rate_hz),
-        Mode::Lockstep => "as fast as the processes answer".to_string(),
+        Mode::Realtime => format!("at {} Hz", x.sim.rate_hz),
+        Mode::Lockstep => "(each step waits for its command)".to_string(),
     };
     println!(
-        "  {} at {clock}: {} ticks in {:.3} s ({:.0} cycles/s)",
+        "  {} {clock}: {} ticks in {:.3} s ({:.0} cycles/s)",
         x.mode,
         x.ticks,
         x.elapsed_s,
@@ -29,7 +29,16 @@ pub fn print_report(x: &LoopSummary) {
         "  tick overruns     {} (woken a period or more late; {} periods skipped)",
         x.tick_overruns, x.skipped_periods
     );
-    println!("  rejected messages {}, dropped log records {}", x.rejected_messages, x.dropped_log_records);
+    println!(
+        "  rejected messages {} ({} from foreign publishers), dropped log records {}",
+        x.rejected_messages, x.foreign_messages, x.dropped_log_records
+    );
+    if let Some(f) = &x.forged {
+        println!(
+            "  rogue publisher   forged {} frames, {} estimates, {} commands",
+            f.frames, f.estimates, f.commands
+        );
+    }
     for (role, info) in x.processes.iter() {
         let Some(info) = info else {
             println!("  {role:<10} no report (killed, not restarted)");
@@ -99,5 +108,9 @@ pub fn print_report(x: &LoopSummary) {
             v.samples
         );
     }
-    println!("  wrote {} (summary.json, trajectory.csv, latency-*.hgrm, plots)", x.out_dir.display());
+    println!(
+        "  wrote {} (summary.json, trajectory.csv, latency-*.hgrm{})",
+        x.out_dir.display(),
+        if x.plotted { ", plots" } else { "" }
+    );
 }

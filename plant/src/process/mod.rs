@@ -104,19 +104,22 @@ pub struct PlantRun {
 }
 
 /// The plant's ports.
-struct Ports {
+struct Ports<'a> {
     frames: Outbox<SensorFrame>,
     commands: Inbox<WheelCommand>,
     controller: ClaimWatch,
+    lp: &'a Loop,
 }
 
-impl Ports {
+impl Ports<'_> {
     /// Hands every command waiting to the node, taken now; returns whether one was the
     /// awaited answer.
     fn drain(&self, node: &mut PlantNode) -> anyhow::Result<bool> {
         let mut answered = false;
         while let Some(d) = self.commands.receive()? {
-            if let Some(owner) = self.controller.changed_owner(node.controller(), d.origin)? {
+            if let Some(owner) =
+                self.controller.changed_owner(&self.lp.command, node.controller(), d.origin, &d.message)
+            {
                 node.follow_controller(owner);
             }
             answered |= node.offer(&d.message, d.origin, monotonic_ns()) == AnswerAdmission::Accepted;
@@ -134,8 +137,9 @@ pub fn run(
 ) -> anyhow::Result<PlantRun> {
     let lp = Loop::open(&o.namespace, Role::Plant.name())?;
     let frames = lp.sensor.outbox()?;
-    let _claim = lp.claim(Role::Plant, frames.id())?;
-    let ports = Ports { frames, commands: lp.command.inbox()?, controller: lp.watch(Role::Controller)? };
+    let _claim = lp.claim(Role::Plant)?;
+    let ports =
+        Ports { frames, commands: lp.command.inbox()?, controller: lp.watch(Role::Controller)?, lp: &lp };
 
     let waited = monotonic_ns();
     let connect_timeout = Duration::from_secs_f64(p.connect_timeout_s.max(0.0));
@@ -191,7 +195,7 @@ fn cycle_loop(
     o: &ProcessOptions,
     p: &PlantOptions,
     stop: &Termination,
-    ports: &Ports,
+    ports: &Ports<'_>,
     node: &mut PlantNode,
     sink: &mut writer::ChannelSink,
 ) -> anyhow::Result<(Outcome, RealtimeStatus, ProcessUsage)> {
