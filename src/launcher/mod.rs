@@ -134,7 +134,10 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     drop(running);
     // Every child is reaped now, so what a killed one left in shared memory can go.
     omnifuzz_common::ipc::cleanup_dead_nodes();
-    if !plant_exit.success() && !(stop.requested() && matches!(plant_exit, Exit::Code(c) if c > 128)) {
+    // A plant a stop request ended (128 + signal) has written what it had: that is a
+    // clean end too.
+    let stopped_cleanly = stop.requested() && matches!(plant_exit, Exit::Code(c) if c > 128);
+    if !(plant_exit.success() || stopped_cleanly) {
         let log = spawner.log(Role::Plant);
         bail!("the plant failed ({plant_exit}); its log ({}):\n{}", log.display(), tail(&log, 15));
     }
