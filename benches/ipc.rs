@@ -9,7 +9,7 @@ use omnifuzz_common::ipc::{Loop, Wakeable};
 use omnifuzz_common::messages::SensorFrame;
 
 fn bench_ipc(c: &mut Criterion) {
-    omnifuzz::init_tracing();
+    omnifuzz::init_process();
     let lp = Loop::open(&format!("bench-ipc-{}", std::process::id()), "bench").unwrap();
     let outbox = lp.sensor.outbox().unwrap();
     let inbox = lp.sensor.inbox().unwrap();

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::bail;
+use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
 use omnifuzz_common::ipc::WaitMode;
 use omnifuzz_common::mode::{Mode, Role};
@@ -145,6 +145,9 @@ pub struct SimArgs {
     /// (angle, angle-paper, angle-swapped).
     #[arg(long)]
     pub angle_fis: Option<PathBuf>,
+    /// Stop after this many simulated seconds (before the scenario's own timeout).
+    #[arg(long)]
+    pub duration: Option<f64>,
     /// Skip the PNG plots.
     #[arg(long)]
     pub no_plots: bool,
@@ -365,37 +368,46 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     if let Some(f) = &a.angle_fis {
         s.controller.angle_fis = crate::catalog::fis_arg(f)?;
     }
+    if a.duration.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
+        bail!("--duration must be a positive number of seconds");
+    }
     let out = a.out.unwrap_or_else(|| PathBuf::from("runs").join(&s.name));
-    std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("cannot create {}: {e}", out.display()))?;
-    let timeout = s.timeout_s;
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let limit = a.duration.map_or(s.timeout_s, |d| d.min(s.timeout_s));
     let started = std::time::Instant::now();
-    let run = crate::sim::run(&s, |t| {
-        if t > 0.0 && (t.round() as u64).is_multiple_of(10) {
-            eprintln!("  simulated {t:.0} s of at most {timeout:.0} s");
+    // Rows stream to the files, the summary and the plots' sample: a day-long scenario
+    // runs in bounded memory, and a log that cannot be written stops the run at once.
+    let mut logs = crate::output::LogFiles::create(&out)?;
+    let mut summary = crate::summary::SummaryBuilder::new(&s);
+    let mut plot = crate::plot::run::PlotRows::default();
+    let outcome = crate::sim::run_into(&s, a.duration, &mut (&mut logs, (&mut summary, &mut plot)), |t| {
+        if (t.round() as u64).is_multiple_of(10) {
+            crate::note!("  simulated {t:.0} s of at most {limit:.0} s");
         }
+        std::ops::ControlFlow::Continue(())
     })?;
+    logs.finish()?;
     let wall = started.elapsed().as_secs_f64();
-    let summary = run.summary();
-    crate::output::write_trajectory(&run.rows, &out.join("trajectory.csv"))?;
-    crate::output::write_measurements(&run.rows, &out.join("measurements.csv"))?;
+    let summary = summary.finish(outcome);
     crate::output::write_summary(&summary, &out.join("summary.json"))?;
-    let plots = if a.no_plots {
+    let rows = plot.into_rows();
+    let plots = if a.no_plots || rows.is_empty() {
         Vec::new()
     } else {
-        crate::plot::run::plot_run(&run.scenario, &run.rows, run.outcome, &out)?
+        crate::plot::run::plot_run(&s, &rows, outcome, &out)?
     };
-    summary.print();
-    println!(
-        "  cycles            {} ({:.0} cycles/s of wall time)",
+    let mut text = summary.text();
+    text += &format!(
+        "  cycles            {} ({:.0} cycles/s of wall time)\n",
         summary.cycles,
         summary.cycles as f64 / wall.max(1e-9)
     );
-    println!(
-        "  wrote {} (summary.json, trajectory.csv, measurements.csv, {} plots)",
+    text += &format!(
+        "  wrote {} (summary.json, trajectory.csv, measurements.csv, {} plots)\n",
         out.display(),
         plots.len()
     );
-    Ok(())
+    crate::output::print(&text)
 }
 
 fn run_loop(a: RunArgs) -> anyhow::Result<()> {
@@ -428,8 +440,7 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
         ..RunOptions::new(&a.scenario)
     };
     let summary = crate::launcher::run(&o)?;
-    crate::launcher::print_report(&summary);
-    Ok(())
+    crate::output::print(&crate::launcher::report_text(&summary))
 }
 
 /// Runs a parsed command line; the exit code is success unless a loop process was
@@ -490,7 +501,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
                 None => crate::replay::replay(&s, &measurements, &mut std::io::stdout().lock())?,
             };
-            eprintln!("replayed {rows} frames");
+            crate::note!("replayed {rows} frames");
             Ok(ExitCode::SUCCESS)
         }
         Command::Fis(FisCommand::Eval { file }) => {
@@ -499,7 +510,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Command::Fis(FisCommand::Show { file }) => {
             let fis = crate::fis_cmd::load(&file)?;
-            print!("{}", crate::fis_cmd::describe(&fis));
+            crate::output::print(&crate::fis_cmd::describe(&fis))?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Fis(FisCommand::Plot { file, out, inputs, at, resolution }) => {
@@ -511,9 +522,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 at.as_deref(),
                 resolution as usize,
             )?;
-            for p in written {
-                println!("{}", p.display());
-            }
+            let list: String = written.iter().map(|p| format!("{}\n", p.display())).collect();
+            crate::output::print(&list)?;
             Ok(ExitCode::SUCCESS)
         }
     }
@@ -611,12 +621,12 @@ impl ShimArgs {
 
 /// The `main` of the three per-process binaries.
 pub fn shim_main(role: Role) -> ExitCode {
-    crate::init_tracing();
+    crate::init_process();
     let args = ShimArgs::parse();
     match args.resolve(role).and_then(|(s, o)| crate::child::run_role(&s, &o)) {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
-            eprintln!("omnifuzz-{role}: error: {e:#}");
+            crate::note!("omnifuzz-{role}: error: {e:#}");
             ExitCode::FAILURE
         }
     }

@@ -46,10 +46,16 @@ pub fn eval(path: &Path, input: impl BufRead, output: impl Write) -> anyhow::Res
             tracing::warn!("stdin line {n}: no rule fired; output set to the range midpoint");
         }
         let row: Vec<String> = results.iter().map(|v| v.to_string()).collect();
-        writeln!(out, "{}", row.join(" ")).context("cannot write to stdout")?;
+        match writeln!(out, "{}", row.join(" ")) {
+            // The reader went away (`| head`): nothing more is wanted.
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(()),
+            r => r.context("cannot write to standard output")?,
+        }
     }
-    out.flush().context("cannot write to stdout")?;
-    Ok(())
+    match out.flush() {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => r.context("cannot write to standard output"),
+    }
 }
 
 /// A readable summary of a system: methods, variables with their terms, rules in words.

@@ -34,12 +34,22 @@ pub mod replay;
 pub mod sim;
 pub mod summary;
 
-/// Logs go to stderr, filtered by `RUST_LOG` (default `info`), so stdout stays machine
-/// readable for commands like `fis eval`.
-pub fn init_tracing() {
+/// What every `omnifuzz` process sets up first: logs to stderr, filtered by `RUST_LOG`
+/// (default `info`), so stdout stays machine readable for commands like `fis eval`; and
+/// writes past a file-size limit reported as errors rather than killing the process.
+pub fn init_process() {
+    if let Err(e) = omnifuzz_common::signals::Termination::survive_file_size_limit() {
+        note!("warning: cannot catch SIGXFSZ ({e}): a file-size limit will kill this process");
+    }
     // iceoryx2's own logger would warn about the absent config file on every start.
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    // Colours only for a terminal: a child's stderr is its log file.
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_ansi(ansi)
+        .with_writer(std::io::stderr)
+        .try_init();
 }

@@ -3,12 +3,12 @@
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {
-    omnifuzz::init_tracing();
+    omnifuzz::init_process();
     let cli = omnifuzz::cli::Cli::parse();
     match omnifuzz::cli::run(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            omnifuzz::note!("error: {e:#}");
             std::process::ExitCode::FAILURE
         }
     }

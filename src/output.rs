@@ -1,16 +1,33 @@
-//! The files a run writes: `trajectory.csv`, `measurements.csv`, `summary.json`.
+//! The files a run writes and reads back: `trajectory.csv`, `measurements.csv`,
+//! `timing.csv`, `summary.json`, and what the terminal shows.
 //!
 //! Numbers are written in Rust's shortest round-trip form, so the same seed gives the
-//! same bytes and a reader gets back exactly the values the run used.
+//! same bytes and a reader gets back exactly the values the run used. Logs are written and
+//! read a row at a time ([`LogFiles`], [`for_each_row`]): a day-long run never has to fit
+//! in memory. A final line without its newline is a record torn by a crash mid-write (a
+//! SIGKILLed plant): it is left out, never misread.
+//!
+//! ```
+//! use omnifuzz_common::record::{CycleRow, RowSink};
+//! let dir = std::env::temp_dir().join(format!("omnifuzz-output-{}", std::process::id()));
+//! std::fs::create_dir_all(&dir)?;
+//! let mut logs = omnifuzz::output::LogFiles::create(&dir)?;
+//! logs.push_row(CycleRow { cycle: 0, ..Default::default() });
+//! logs.finish()?;
+//! let mut cycles = Vec::new();
+//! omnifuzz::output::for_each_row(&dir.join("trajectory.csv"), |r| cycles.push(r.cycle))?;
+//! assert_eq!(cycles, [0]);
+//! # std::fs::remove_dir_all(dir)?;
+//! # Ok::<(), anyhow::Error>(())
+//! ```
 
-use std::io::Write;
-use std::path::Path;
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
 
-use anyhow::Context;
-
-use omnifuzz_common::record::CycleRow;
-
-pub use omnifuzz_common::record::{MEASUREMENTS_HEADER, TRAJECTORY_HEADER};
+use anyhow::{Context, bail};
+use omnifuzz_common::record::{
+    CycleRow, MEASUREMENTS_HEADER, RowSink, TIMING_HEADER, TRAJECTORY_HEADER, TickRecord,
+};
 
 fn create(path: &Path) -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
     Ok(std::io::BufWriter::new(
@@ -18,7 +35,75 @@ fn create(path: &Path) -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
     ))
 }
 
-/// Writes `trajectory.csv`.
+/// `trajectory.csv` and `measurements.csv` written as rows come (a `RowSink`). A write
+/// that fails is kept and reported by [`LogFiles::finish`], naming the file (and the sink
+/// says it `failed`, so the run stops).
+pub struct LogFiles {
+    traj: (PathBuf, std::io::BufWriter<std::fs::File>),
+    meas: (PathBuf, std::io::BufWriter<std::fs::File>),
+    line: String,
+    error: Option<anyhow::Error>,
+}
+
+impl LogFiles {
+    /// Creates both files in `dir`, with their headers.
+    pub fn create(dir: &Path) -> anyhow::Result<LogFiles> {
+        let open =
+            |name: &str, header: &str| -> anyhow::Result<(PathBuf, std::io::BufWriter<std::fs::File>)> {
+                let p = dir.join(name);
+                let mut w = create(&p)?;
+                writeln!(w, "{header}").with_context(|| format!("cannot write {}", p.display()))?;
+                Ok((p, w))
+            };
+        Ok(LogFiles {
+            traj: open("trajectory.csv", TRAJECTORY_HEADER)?,
+            meas: open("measurements.csv", MEASUREMENTS_HEADER)?,
+            line: String::with_capacity(512),
+            error: None,
+        })
+    }
+
+    /// Flushes both files; the first write error, if any.
+    pub fn finish(mut self) -> anyhow::Result<()> {
+        if let Some(e) = self.error.take() {
+            return Err(e);
+        }
+        for (p, w) in [&mut self.traj, &mut self.meas] {
+            w.flush().with_context(|| format!("cannot write {}", p.display()))?;
+        }
+        Ok(())
+    }
+}
+
+impl RowSink for LogFiles {
+    fn failed(&self) -> bool {
+        self.error.is_some()
+    }
+
+    fn push_row(&mut self, row: CycleRow) {
+        if self.error.is_some() {
+            return;
+        }
+        let write = |(p, w): &mut (PathBuf, std::io::BufWriter<std::fs::File>), line: &str| {
+            w.write_all(line.as_bytes()).with_context(|| format!("cannot write {}", p.display()))
+        };
+        self.line.clear();
+        row.write_csv(&mut self.line);
+        self.line.push('\n');
+        if let Err(e) = write(&mut self.traj, &self.line) {
+            self.error = Some(e);
+            return;
+        }
+        self.line.clear();
+        row.write_measurement_csv(&mut self.line);
+        self.line.push('\n');
+        if let Err(e) = write(&mut self.meas, &self.line) {
+            self.error = Some(e);
+        }
+    }
+}
+
+/// Writes `trajectory.csv` from rows in memory.
 pub fn write_trajectory(rows: &[CycleRow], path: &Path) -> anyhow::Result<()> {
     let mut w = create(path)?;
     writeln!(w, "{TRAJECTORY_HEADER}")?;
@@ -26,12 +111,12 @@ pub fn write_trajectory(rows: &[CycleRow], path: &Path) -> anyhow::Result<()> {
     for r in rows {
         line.clear();
         r.write_csv(&mut line);
-        writeln!(w, "{line}")?;
+        writeln!(w, "{line}").with_context(|| format!("cannot write {}", path.display()))?;
     }
     w.flush().with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// Writes `measurements.csv`.
+/// Writes `measurements.csv` from rows in memory.
 pub fn write_measurements(rows: &[CycleRow], path: &Path) -> anyhow::Result<()> {
     let mut w = create(path)?;
     writeln!(w, "{MEASUREMENTS_HEADER}")?;
@@ -39,23 +124,69 @@ pub fn write_measurements(rows: &[CycleRow], path: &Path) -> anyhow::Result<()> 
     for r in rows {
         line.clear();
         r.write_measurement_csv(&mut line);
-        writeln!(w, "{line}")?;
+        writeln!(w, "{line}").with_context(|| format!("cannot write {}", path.display()))?;
     }
     w.flush().with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// Reads `trajectory.csv` back. A final line without its newline is a record torn by a
-/// crash mid-write (the plant SIGKILLed): it is dropped, never misread, and the return
-/// value says so. Any other malformed line is an error naming it.
+/// Calls `f` with every whole line of a CSV file after its header (which must be
+/// `header`) and the line's 1-based number; a torn last line is left out and reported.
+fn for_each_line(
+    path: &Path,
+    header: &str,
+    mut f: impl FnMut(&str, usize) -> Result<(), String>,
+) -> anyhow::Result<bool> {
+    let file = std::fs::File::open(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut r = std::io::BufReader::new(file);
+    let mut line = String::new();
+    let mut n = 0;
+    loop {
+        line.clear();
+        if r.read_line(&mut line).with_context(|| format!("cannot read {}", path.display()))? == 0 {
+            return Ok(false);
+        }
+        n += 1;
+        if !line.ends_with('\n') {
+            return Ok(true);
+        }
+        let l = line.trim_end_matches(['\n', '\r']);
+        if n == 1 {
+            if l != header {
+                bail!("{}:1: not the header this version writes (expected '{header}')", path.display());
+            }
+            continue;
+        }
+        if l.is_empty() {
+            continue;
+        }
+        f(l, n).map_err(|e| anyhow::anyhow!("{}:{n}: {e}", path.display()))?;
+    }
+}
+
+/// Calls `f` with every row of a `trajectory.csv`, in order; a torn last record is
+/// dropped with a warning, any other malformed line is an error naming it.
+pub fn for_each_row(path: &Path, mut f: impl FnMut(CycleRow)) -> anyhow::Result<()> {
+    let torn = for_each_line(path, TRAJECTORY_HEADER, |l, _| CycleRow::parse_csv(l).map(&mut f))?;
+    if torn {
+        tracing::warn!("{}: dropped a torn final record", path.display());
+    }
+    Ok(())
+}
+
+/// Calls `f` with every record of a `timing.csv`, in order (a torn last one dropped).
+pub fn for_each_tick(path: &Path, mut f: impl FnMut(TickRecord)) -> anyhow::Result<()> {
+    for_each_line(path, TIMING_HEADER, |l, _| TickRecord::parse_csv(l).map(&mut f)).map(|_| ())
+}
+
+/// Reads `trajectory.csv` back whole, and whether a torn last record was dropped.
 pub fn read_trajectory_tolerant(path: &Path) -> anyhow::Result<(Vec<CycleRow>, bool)> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let (rows, torn, _) = omnifuzz_common::record::parse_trajectory(&text)
-        .map_err(|e| anyhow::anyhow!("{}:{e}", path.display()))?;
+    let mut rows = Vec::new();
+    let torn = for_each_line(path, TRAJECTORY_HEADER, |l, _| CycleRow::parse_csv(l).map(|r| rows.push(r)))?;
     Ok((rows, torn))
 }
 
-/// Reads `trajectory.csv` back (see [`read_trajectory_tolerant`]; a torn last record is
-/// dropped with a warning).
+/// Reads `trajectory.csv` back whole (see [`read_trajectory_tolerant`]; a torn last
+/// record is dropped with a warning).
 pub fn read_trajectory(path: &Path) -> anyhow::Result<Vec<CycleRow>> {
     let (rows, torn) = read_trajectory_tolerant(path)?;
     if torn {
@@ -68,4 +199,15 @@ pub fn read_trajectory(path: &Path) -> anyhow::Result<Vec<CycleRow>> {
 pub fn write_summary<T: serde::Serialize>(summary: &T, path: &Path) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(summary)?;
     std::fs::write(path, text + "\n").with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Writes `text` to stdout. A reader that went away (`| head`) ends the output quietly;
+/// any other failure (a full disk behind `>`) is an error that says so — never a panic.
+pub fn print(text: &str) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        Err(e) => Err(e).context("cannot write to standard output"),
+    }
 }

@@ -10,8 +10,23 @@
 //! # Ok::<(), std::io::Error>(())
 //! ```
 
+use std::io::Write as _;
 use std::path::Path;
 use std::time::Instant;
+
+/// Writes a line of progress or warning to stderr, like `eprintln!` but never panicking:
+/// a terminal that went away (SIGHUP) must not abort a run that is writing its results.
+pub fn note(line: std::fmt::Arguments<'_>) {
+    let _ = writeln!(std::io::stderr().lock(), "{line}");
+}
+
+/// [`note`] with `format!` arguments.
+#[macro_export]
+macro_rules! note {
+    ($($t:tt)*) => {
+        $crate::progress::note(format_args!($($t)*))
+    };
+}
 
 /// The last `lines` lines of a child's log, without iceoryx2's config-file notice.
 pub fn tail(path: &Path, lines: usize) -> String {
@@ -39,7 +54,7 @@ impl Progress {
         if secs >= self.last + 10 {
             self.last = secs;
             if secs > 0 {
-                eprintln!("{}{secs} s…", self.indent);
+                note(format_args!("{}{secs} s…", self.indent));
             }
         }
     }

@@ -11,6 +11,8 @@
 //! # Ok::<(), anyhow::Error>(())
 //! ```
 
+use std::ops::ControlFlow;
+
 use anyhow::Context;
 use omnifuzz_common::intake::Origin;
 use omnifuzz_common::record::{CycleRow, Outcome, RowSink};
@@ -41,14 +43,16 @@ impl SimRun {
     }
 }
 
-/// Runs a scenario to its end, rows into `rows`; `progress` is called about once per
-/// simulated second with the simulated time.
+/// Runs a scenario to its end (or `duration_s` of simulated time), rows into `rows`;
+/// `progress` is called about once per simulated second with the simulated time, and the
+/// run stops (as `Stopped`) if it answers `Break` or the sink has failed.
 pub fn run_into(
     s: &Scenario,
+    duration_s: Option<f64>,
     rows: &mut impl RowSink,
-    mut progress: impl FnMut(f64),
+    mut progress: impl FnMut(f64) -> ControlFlow<()>,
 ) -> anyhow::Result<Outcome> {
-    let mut plant = PlantNode::new(s, SIM_EPOCH, Start::Fresh, None).context("camera")?;
+    let mut plant = PlantNode::new(s, SIM_EPOCH, Start::Fresh, duration_s).context("camera")?;
     let mut estimator = EstimatorNode::from_scenario(s).context("camera")?;
     let mut controller = ControllerNode::new(Controller::from_scenario(s)?, s.rate_hz);
     // One process: every message has one origin, and it owns every role.
@@ -76,15 +80,19 @@ pub fn run_into(
             plant.offer(&command, me, now);
         }
         k += 1;
-        if k.is_multiple_of(per_second) {
-            progress(frame.sim_time);
+        if k.is_multiple_of(per_second) && (rows.failed() || progress(frame.sim_time).is_break()) {
+            return Ok(Outcome::Stopped);
         }
     }
 }
 
-/// Runs a scenario to its end, keeping every row.
-pub fn run(s: &Scenario, progress: impl FnMut(f64)) -> anyhow::Result<SimRun> {
-    let mut rows = Vec::with_capacity(s.max_cycles().min(10_000_000) as usize + 1);
-    let outcome = run_into(s, &mut rows, progress)?;
+/// Runs a scenario to its end, keeping every row (for tests and short runs; `omnifuzz
+/// sim` streams them).
+pub fn run(s: &Scenario, mut progress: impl FnMut(f64)) -> anyhow::Result<SimRun> {
+    let mut rows = Vec::with_capacity(s.max_cycles().min(1_000_000) as usize + 1);
+    let outcome = run_into(s, None, &mut rows, |t| {
+        progress(t);
+        ControlFlow::Continue(())
+    })?;
     Ok(SimRun { scenario: s.clone(), rows, outcome })
 }

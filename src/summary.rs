@@ -152,18 +152,26 @@ impl Summary {
         b.finish(outcome)
     }
 
-    /// Prints what every run reports (`sim` and `run` add their own lines).
-    pub fn print(&self) {
-        println!("{}: {}", self.scenario, self.outcome.name());
-        match self.time_to_goal_s {
-            Some(t) => println!("  time to goal      {t:.3} s"),
-            None => println!("  ran for           {:.3} s", self.duration_s),
-        }
-        println!("  min clearance     {:.3} m (t = {:.2} s)", self.min_clearance_m, self.min_clearance_t_s);
-        println!("  path length       {:.3} m", self.path_length_m);
-        println!(
+    /// What every run reports on the terminal (`sim` and `run` add their own lines).
+    pub fn text(&self) -> String {
+        use std::fmt::Write as _;
+        let mut s = String::new();
+        let _ = writeln!(s, "{}: {}", self.scenario, self.outcome.name());
+        let _ = match self.time_to_goal_s {
+            Some(t) => writeln!(s, "  time to goal      {t:.3} s"),
+            None => writeln!(s, "  ran for           {:.3} s", self.duration_s),
+        };
+        let _ = writeln!(
+            s,
+            "  min clearance     {:.3} m (t = {:.2} s)",
+            self.min_clearance_m, self.min_clearance_t_s
+        );
+        let _ = writeln!(s, "  path length       {:.3} m", self.path_length_m);
+        let _ = writeln!(
+            s,
             "  EKF position RMSE {:.4} m, mean NIS {:.3}, gated {}",
             self.ekf_rmse_m, self.ekf_nis_mean, self.ekf_gated
         );
+        s
     }
 }

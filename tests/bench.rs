@@ -22,7 +22,7 @@ const DISTRIBUTIONS: [&str; 7] =
 
 #[test]
 fn a_short_bench_writes_tables_json_histograms_and_plots() {
-    omnifuzz::init_tracing();
+    omnifuzz::init_process();
     let out = tmp("short");
     let ns = format!("t{}-bench", std::process::id());
     let o = bench(&[

@@ -248,11 +248,106 @@ impl CycleRow {
     }
 }
 
+/// Column names of `timing.csv`: one row per tick of the plant (`docs/logs.md`).
+pub const TIMING_HEADER: &str =
+    "cycle,tick_ns,tick_late_ns,estimator_hop_ns,controller_hop_ns,return_hop_ns,loop_ns";
+
+/// What one tick of the plant measured: when it woke, how late, and the hops of the frame
+/// it judged (if a command answered it). Kept apart from [`CycleRow`], so a log of the
+/// loop's behaviour stays the same bytes whatever the machine's timing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct TickRecord {
+    /// The cycle judged at this tick (the frame published at the tick before).
+    pub cycle: u64,
+    /// CLOCK_MONOTONIC at the tick, ns.
+    pub tick_ns: u64,
+    /// How late the tick woke, ns (None when the loop is not clocked: lockstep).
+    pub late_ns: Option<u64>,
+    /// Estimator, controller, return hop and the whole loop, ns (None for a miss).
+    pub hops_ns: Option<[u64; 4]>,
+}
+
+impl TickRecord {
+    /// Appends the record's `timing.csv` line (no newline); an absent value is empty.
+    pub fn write_csv(&self, s: &mut String) {
+        let _ = write!(s, "{},{},", self.cycle, self.tick_ns);
+        if let Some(l) = self.late_ns {
+            let _ = write!(s, "{l}");
+        }
+        match self.hops_ns {
+            Some([a, b, c, d]) => {
+                let _ = write!(s, ",{a},{b},{c},{d}");
+            }
+            None => s.push_str(",,,,"),
+        }
+    }
+
+    /// Parses a `timing.csv` line.
+    pub fn parse_csv(line: &str) -> Result<TickRecord, String> {
+        let f: Vec<&str> = line.trim_end().split(',').collect();
+        if f.len() != 7 {
+            return Err(format!("expected 7 columns, got {}", f.len()));
+        }
+        let n = |k: usize| {
+            f[k].parse::<u64>().map_err(|_| format!("column {}: '{}' is not a count", k + 1, f[k]))
+        };
+        let opt = |k: usize| if f[k].is_empty() { Ok(None) } else { n(k).map(Some) };
+        let hops = match (opt(3)?, opt(4)?, opt(5)?, opt(6)?) {
+            (Some(a), Some(b), Some(c), Some(d)) => Some([a, b, c, d]),
+            (None, None, None, None) => None,
+            _ => return Err("columns 4-7: all four hops or none".into()),
+        };
+        Ok(TickRecord { cycle: n(0)?, tick_ns: n(1)?, late_ns: opt(2)?, hops_ns: hops })
+    }
+}
+
 /// Where a run's rows go, one per cycle, as they are made: a file writer, a channel to
 /// one, or a `Vec` (which implements it).
 pub trait RowSink {
     /// Takes one row.
     fn push_row(&mut self, row: CycleRow);
+
+    /// Takes what one tick measured (ignored unless the sink keeps timing).
+    fn push_tick(&mut self, tick: TickRecord) {
+        let _ = tick;
+    }
+
+    /// Whether the sink can take no more (a log file that cannot be written): the run
+    /// should stop, and the sink's owner say why.
+    fn failed(&self) -> bool {
+        false
+    }
+}
+
+impl<T: RowSink + ?Sized> RowSink for &mut T {
+    fn push_row(&mut self, row: CycleRow) {
+        (**self).push_row(row);
+    }
+
+    fn push_tick(&mut self, tick: TickRecord) {
+        (**self).push_tick(tick);
+    }
+
+    fn failed(&self) -> bool {
+        (**self).failed()
+    }
+}
+
+/// Both sinks get every row (a log file and a summary, say).
+impl<A: RowSink, B: RowSink> RowSink for (A, B) {
+    fn push_row(&mut self, row: CycleRow) {
+        self.0.push_row(row);
+        self.1.push_row(row);
+    }
+
+    fn push_tick(&mut self, tick: TickRecord) {
+        self.0.push_tick(tick);
+        self.1.push_tick(tick);
+    }
+
+    fn failed(&self) -> bool {
+        self.0.failed() || self.1.failed()
+    }
 }
 
 impl RowSink for Vec<CycleRow> {

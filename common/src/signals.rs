@@ -50,6 +50,14 @@ impl Termination {
         }
     }
 
+    /// Lets writes past a file-size limit (`ulimit -f`) fail with an error instead of
+    /// killing the process with SIGXFSZ: a log that cannot grow is reported, naming the
+    /// file, like a full disk.
+    pub fn survive_file_size_limit() -> std::io::Result<()> {
+        let ignored = Arc::new(AtomicUsize::new(0));
+        signal_hook::flag::register_usize(signal_hook::consts::SIGXFSZ, ignored, 1).map(|_| ())
+    }
+
     /// The exit code of a process that finished (`None`: 0) or was stopped by a signal
     /// (`128 + signal`).
     pub fn exit_code(signal: Option<i32>) -> u8 {

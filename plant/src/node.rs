@@ -57,7 +57,7 @@ use omnifuzz_common::messages::{
     CommandFlags, EstimateFlags, FrameFlags, SensorFrame, TrackStatus, WheelCommand,
 };
 use omnifuzz_common::obstacle::ObstacleState;
-use omnifuzz_common::record::{ControllerMode, CycleRow, Outcome, PlantMode, RowSink, judge};
+use omnifuzz_common::record::{ControllerMode, CycleRow, Outcome, PlantMode, RowSink, TickRecord, judge};
 use omnifuzz_common::robot::{RobotState, WheelTorques};
 use omnifuzz_common::scenario::Scenario;
 use serde::{Deserialize, Serialize};
@@ -257,6 +257,12 @@ impl PlantNode {
         }
         if let Some((obs, clearance)) = self.awaiting.take() {
             let answer = self.answer.take();
+            rows.push_tick(TickRecord {
+                cycle: obs.cycle,
+                tick_ns: t.now_ns,
+                late_ns: t.late_ns,
+                hops_ns: answer.as_ref().map(|(c, taken)| hops_of(c, *taken)),
+            });
             if let Some(outcome) = self.judged_period(&obs, clearance, answer, rows) {
                 return Step::End(outcome);
             }
@@ -296,10 +302,11 @@ impl PlantNode {
     ) -> Option<Outcome> {
         match &answer {
             Some((c, taken)) => {
-                self.hops.record(Hop::EstimatorHop, c.t_estimate_ns.saturating_sub(c.t_sensor_ns));
-                self.hops.record(Hop::ControllerHop, c.t_command_ns.saturating_sub(c.t_estimate_ns));
-                self.hops.record(Hop::ReturnHop, taken.saturating_sub(c.t_command_ns));
-                self.hops.record(Hop::Loop, taken.saturating_sub(c.t_sensor_ns));
+                let [e, k, r, l] = hops_of(c, *taken);
+                self.hops.record(Hop::EstimatorHop, e);
+                self.hops.record(Hop::ControllerHop, k);
+                self.hops.record(Hop::ReturnHop, r);
+                self.hops.record(Hop::Loop, l);
                 latency::record(&mut self.controller_compute, c.compute_ns);
                 latency::record(&mut self.estimator_compute, c.estimate_compute_ns);
             }
@@ -385,6 +392,17 @@ impl PlantNode {
             controller_compute: LatencyStats::of(&self.controller_compute),
         }
     }
+}
+
+/// The estimator, controller, return hop and whole loop of a command taken at `taken`, ns,
+/// from the stamps it carries.
+fn hops_of(c: &WheelCommand, taken: u64) -> [u64; 4] {
+    [
+        c.t_estimate_ns.saturating_sub(c.t_sensor_ns),
+        c.t_command_ns.saturating_sub(c.t_estimate_ns),
+        taken.saturating_sub(c.t_command_ns),
+        taken.saturating_sub(c.t_sensor_ns),
+    ]
 }
 
 /// The log row of one cycle: what the plant showed, and what the command that answered it

@@ -88,7 +88,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
     }
     let (cpus, warnings) = assign_cpus(o.placement, &o.realtime)?;
     for w in &warnings {
-        eprintln!("warning: {w}");
+        crate::note!("warning: {w}");
     }
     let (estimator_cpus, plant_cpus) = (cpus[Role::Estimator].clone(), cpus[Role::Plant].clone());
     std::fs::create_dir_all(&o.out).with_context(|| format!("cannot create {}", o.out.display()))?;
@@ -103,7 +103,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
     let request = RealtimeRequest { fifo_priority: o.realtime.fifo, lock_memory: !o.realtime.no_mlock };
     let mut text = String::new();
     let header = machine_header(&machine, &describe_cpus(&cpus), &o.realtime);
-    print!("{header}");
+    crate::output::print(&header)?;
     text.push_str(&header);
 
     let total = o.rates.len() * phases.len();
@@ -128,7 +128,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                 Phase::RawHop => "raw hop",
                 Phase::Loop => "loop",
             };
-            eprintln!("[{step}/{total}] {rate} Hz: {name}, {} s…", o.duration_s);
+            crate::note!("[{step}/{total}] {rate} Hz: {name}, {} s…", o.duration_s);
             let before = Snapshot::take();
             match phase {
                 Phase::TimerFloor => {
@@ -218,7 +218,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
             }
             let c = Snapshot::take().conditions_since(&before, &name.replace(' ', "_"));
             for n in &c.notes {
-                eprintln!("  warning: {name} at {rate} Hz ran on a busy machine: {n}");
+                crate::note!("  warning: {name} at {rate} Hz ran on a busy machine: {n}");
             }
             r.clean &= c.clean;
             r.conditions.push(c);
@@ -232,7 +232,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
         }
         r.ratios.insert("tick_lateness/timer_floor".into(), Ratio::of(&r.tick_lateness, &r.timer_floor));
         let table = rate_table(&r);
-        print!("{table}");
+        crate::output::print(&table)?;
         text.push_str(&table);
         if o.plots {
             plots::percentiles(&dir, rate)?;
@@ -263,7 +263,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
         rates: results,
     };
     let footer = summary_text(&report);
-    print!("{footer}");
+    crate::output::print(&footer)?;
     text.push_str(&footer);
     if o.plots && report.rates.iter().any(|r| r.loop_ticks > 0 || r.timer_floor_ticks > 0) {
         plots::misses(&o.out, &report.rates)?;
@@ -273,7 +273,10 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
         .with_context(|| format!("cannot write {}", p.display()))?;
     let p = o.out.join("bench.txt");
     std::fs::write(&p, &text).with_context(|| format!("cannot write {}", p.display()))?;
-    println!("wrote {} (bench.json, bench.txt, <rate>hz/*.hgrm, plots)", o.out.display());
+    crate::output::print(&format!(
+        "wrote {} (bench.json, bench.txt, <rate>hz/*.hgrm, plots)\n",
+        o.out.display()
+    ))?;
     Ok(report)
 }
 

@@ -2,18 +2,20 @@
 //! `summary.json`'s [`LoopSummary`] — the outcome and figures of `sim`, the timing, the
 //! faults, and what each process was granted and cost.
 //!
-//! Fault accounting comes from the log (`trajectory.csv`), which spans every plant
-//! incarnation; a process's own report covers its last incarnation.
+//! Everything that counts cycles or ticks comes from the logs — `trajectory.csv` (a row
+//! per cycle) and `timing.csv` (a row per tick) — which span every plant incarnation, read
+//! once a row at a time; a process's own report covers its last incarnation.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use omnifuzz_common::latency::{LatencyStats, Timing};
+use omnifuzz_common::latency::{Hop, HopHistograms, LatencyStats, Timing, to_hgrm};
 use omnifuzz_common::mode::{Mode, Role};
 use omnifuzz_common::process::ReceiverReport;
 use omnifuzz_common::realtime::{RealtimeStatus, format_cpu_list};
-use omnifuzz_common::record::{ControllerMode, CycleRow, PlantMode};
+use omnifuzz_common::record::{ControllerMode, CycleRow, PlantMode, RowSink, TickRecord};
 use omnifuzz_common::rusage::ProcessUsage;
+use omnifuzz_common::scenario::Scenario;
 use omnifuzz_plant::process::PlantReport;
 use serde::Serialize;
 
@@ -21,7 +23,8 @@ use super::PerRole;
 use super::faults::{FaultEvent, Kill};
 use super::placement::{CpuAssignment, Placement};
 use super::rogue::Forged;
-use crate::summary::Summary;
+use crate::plot::run::PlotRows;
+use crate::summary::{Summary, SummaryBuilder};
 
 /// A stretch of consecutive cycles the loop spent outside normal operation.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -42,42 +45,55 @@ pub struct DegradedStretch {
     pub recovered: bool,
 }
 
-/// Finds the degraded stretches of a run's rows (isolated single misses included).
-pub fn degraded_stretches(rows: &[CycleRow]) -> Vec<DegradedStretch> {
-    let mut out: Vec<DegradedStretch> = Vec::new();
-    let mut cur: Option<DegradedStretch> = None;
-    for r in rows {
+/// Finds the degraded stretches of a run's rows as they stream by.
+#[derive(Debug, Clone, Default)]
+pub struct Stretches {
+    done: Vec<DegradedStretch>,
+    current: Option<DegradedStretch>,
+}
+
+impl Stretches {
+    /// Takes the next row.
+    pub fn push(&mut self, r: &CycleRow) {
         // A skipped period is degraded by the watchdog's verdict like any other.
         let bad = r.plant_mode.is_degraded() || r.controller_mode != ControllerMode::Normal;
-        match (&mut cur, bad) {
-            (None, true) => {
-                cur = Some(DegradedStretch {
-                    first_cycle: r.cycle,
-                    cycles: 0,
-                    holding: 0,
-                    safe_stop: 0,
-                    coasting: 0,
-                    stopping: 0,
-                    recovered: false,
-                })
-            }
-            (Some(c), false) => {
+        if !bad {
+            if let Some(mut c) = self.current.take() {
                 c.recovered = true;
-                out.extend(cur.take());
-                continue;
+                self.done.push(c);
             }
-            _ => {}
+            return;
         }
-        if let Some(c) = &mut cur {
-            c.cycles += 1;
-            c.holding += (r.plant_mode == PlantMode::Holding) as u64;
-            c.safe_stop += (r.plant_mode == PlantMode::SafeStop) as u64;
-            c.coasting += (r.controller_mode == ControllerMode::Coasting) as u64;
-            c.stopping += (r.controller_mode == ControllerMode::Stopping) as u64;
-        }
+        let c = self.current.get_or_insert(DegradedStretch {
+            first_cycle: r.cycle,
+            cycles: 0,
+            holding: 0,
+            safe_stop: 0,
+            coasting: 0,
+            stopping: 0,
+            recovered: false,
+        });
+        c.cycles += 1;
+        c.holding += (r.plant_mode == PlantMode::Holding) as u64;
+        c.safe_stop += (r.plant_mode == PlantMode::SafeStop) as u64;
+        c.coasting += (r.controller_mode == ControllerMode::Coasting) as u64;
+        c.stopping += (r.controller_mode == ControllerMode::Stopping) as u64;
     }
-    out.extend(cur);
-    out
+
+    /// Every stretch, the last one (if the run ended degraded) not recovered.
+    pub fn finish(mut self) -> Vec<DegradedStretch> {
+        self.done.extend(self.current.take());
+        self.done
+    }
+}
+
+/// The degraded stretches of a run's rows (isolated single misses included).
+pub fn degraded_stretches(rows: &[CycleRow]) -> Vec<DegradedStretch> {
+    let mut s = Stretches::default();
+    for r in rows {
+        s.push(r);
+    }
+    s.finish()
 }
 
 /// The `faults` object of `summary.json`.
@@ -98,8 +114,7 @@ pub struct Faults {
 }
 
 impl Faults {
-    fn of(rows: &[CycleRow], events: Vec<FaultEvent>) -> Faults {
-        let stretches = degraded_stretches(rows);
+    fn of(stretches: Vec<DegradedStretch>, events: Vec<FaultEvent>) -> Faults {
         let sum = |f: fn(&DegradedStretch) -> u64| stretches.iter().map(f).sum();
         Faults {
             holding_cycles: sum(|d| d.holding),
@@ -202,16 +217,104 @@ pub struct LoopSummary {
     pub plotted: bool,
 }
 
+/// What the plant's log says, read once, a row at a time.
+#[derive(Debug, Clone)]
+pub struct LogDigest {
+    /// What `sim` would report.
+    pub summary: SummaryBuilder,
+    /// The degraded stretches.
+    pub stretches: Stretches,
+    /// The rows the figures are drawn from.
+    pub plot: PlotRows,
+    misses: u64,
+    skipped: u64,
+    skipped_runs: u64,
+    holding: u64,
+    safe_stop: u64,
+    safe_stop_runs: u64,
+    last: Option<CycleRow>,
+}
+
+impl LogDigest {
+    fn new(s: &Scenario) -> LogDigest {
+        LogDigest {
+            summary: SummaryBuilder::new(s),
+            stretches: Stretches::default(),
+            plot: PlotRows::default(),
+            misses: 0,
+            skipped: 0,
+            skipped_runs: 0,
+            holding: 0,
+            safe_stop: 0,
+            safe_stop_runs: 0,
+            last: None,
+        }
+    }
+}
+
+impl RowSink for LogDigest {
+    fn push_row(&mut self, r: CycleRow) {
+        let prev = self.last;
+        self.misses += r.missed as u64;
+        self.skipped += r.skipped as u64;
+        self.skipped_runs += (r.skipped && !prev.is_some_and(|p| p.skipped)) as u64;
+        self.holding += (r.plant_mode == PlantMode::Holding) as u64;
+        let stop = r.plant_mode == PlantMode::SafeStop;
+        self.safe_stop += stop as u64;
+        self.safe_stop_runs += (stop && !prev.is_some_and(|p| p.plant_mode == PlantMode::SafeStop)) as u64;
+        self.stretches.push(&r);
+        self.summary.push_row(r);
+        self.plot.push_row(r);
+        self.last = Some(r);
+    }
+}
+
+/// What the plant's `timing.csv` says: every tick of every plant incarnation.
+#[derive(Debug, Clone, Default)]
+pub struct TimingDigest {
+    /// The hop distributions.
+    pub hops: HopHistograms,
+    /// Ticks.
+    pub ticks: u64,
+    first_ns: Option<u64>,
+    last_ns: u64,
+}
+
+impl TimingDigest {
+    fn push(&mut self, t: TickRecord) {
+        self.ticks += 1;
+        self.first_ns.get_or_insert(t.tick_ns);
+        self.last_ns = self.last_ns.max(t.tick_ns);
+        if let Some(l) = t.late_ns {
+            self.hops.record(Hop::TickLateness, l);
+        }
+        if let Some(h) = t.hops_ns {
+            for (hop, v) in
+                [Hop::EstimatorHop, Hop::ControllerHop, Hop::ReturnHop, Hop::Loop].into_iter().zip(h)
+            {
+                self.hops.record(hop, v);
+            }
+        }
+    }
+
+    /// From the first tick to the last, s (a restart's downtime included).
+    pub fn elapsed_s(&self) -> f64 {
+        self.first_ns.map_or(0.0, |f| (self.last_ns - f) as f64 * 1e-9)
+    }
+}
+
 /// What the run left behind, before it is summarized.
 pub struct Collected {
-    /// The plant's report.
+    /// The plant's report (its last incarnation).
     pub plant: PlantReport,
     /// The receivers' reports (None for one killed and left dead).
     pub estimator: Option<ReceiverReport>,
     /// The controller's.
     pub controller: Option<ReceiverReport>,
-    /// Every logged cycle.
-    pub rows: Vec<CycleRow>,
+    /// The log, digested.
+    pub log: LogDigest,
+    /// The timing, digested.
+    pub timing: TimingDigest,
 }
 
 /// Reads a report a process must have written.
@@ -221,9 +324,10 @@ fn read_report<T: serde::de::DeserializeOwned>(path: &Path) -> anyhow::Result<T>
     serde_json::from_str(&text).with_context(|| format!("{} is not a valid report", path.display()))
 }
 
-/// Reads the reports and the log in `out`. A receiver whose last incarnation was killed
-/// and not restarted wrote no report (`dead`); every other report must be there.
-pub fn collect(out: &Path, dead: &[Role]) -> anyhow::Result<Collected> {
+/// Reads the reports and the logs in `out`, and rewrites `latency-<hop>.hgrm` from every
+/// tick of every plant incarnation. A receiver whose last incarnation was killed and not
+/// restarted wrote no report (`dead`); every other report must be there.
+pub fn collect(out: &Path, s: &Scenario, dead: &[Role]) -> anyhow::Result<Collected> {
     let receiver = |role: Role| -> anyhow::Result<Option<ReceiverReport>> {
         if dead.contains(&role) {
             return Ok(None);
@@ -232,18 +336,26 @@ pub fn collect(out: &Path, dead: &[Role]) -> anyhow::Result<Collected> {
             .map(Some)
             .with_context(|| format!("the {role} exited without its report"))
     };
+    let mut log = LogDigest::new(s);
+    crate::output::for_each_row(&out.join("trajectory.csv"), |r| log.push_row(r))?;
+    let mut timing = TimingDigest::default();
+    crate::output::for_each_tick(&out.join("timing.csv"), |t| timing.push(t))?;
+    for hop in Hop::ALL {
+        let path = out.join(format!("latency-{}.hgrm", hop.name()));
+        std::fs::write(&path, to_hgrm(timing.hops.get(hop)))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
     Ok(Collected {
         plant: read_report(&out.join("timing.json")).context("the plant exited without its report")?,
         estimator: receiver(Role::Estimator)?,
         controller: receiver(Role::Controller)?,
-        rows: crate::output::read_trajectory(&out.join("trajectory.csv"))?,
+        log,
+        timing,
     })
 }
 
 /// Where, how and with what faults the run went, for [`summarize`].
 pub struct RunContext<'a> {
-    /// The effective scenario.
-    pub scenario: &'a omnifuzz_common::scenario::Scenario,
     /// Its namespace.
     pub namespace: &'a str,
     /// Its placement.
@@ -260,39 +372,34 @@ pub struct RunContext<'a> {
     pub out: &'a Path,
 }
 
-/// The summary of a collected run.
-pub fn summarize(c: &Collected, ctx: RunContext<'_>) -> LoopSummary {
-    let rows = &c.rows;
+/// The summary of a collected run. Everything that counts cycles or ticks comes from the
+/// logs, which span every plant incarnation, so one denominator serves all.
+pub fn summarize(c: Collected, ctx: RunContext<'_>) -> (LoopSummary, Vec<CycleRow>) {
     let p = &c.plant;
-    let count = |mode: PlantMode| rows.iter().filter(|r| r.plant_mode == mode).count() as u64;
-    // Runs of rows that satisfy `f`.
-    let runs = |f: &dyn Fn(&CycleRow) -> bool| {
-        rows.windows(2).filter(|w| !f(&w[0]) && f(&w[1])).count() as u64 + rows.first().is_some_and(f) as u64
-    };
+    let l = c.log;
     let receivers = [&c.estimator, &c.controller];
-    LoopSummary {
-        sim: Summary::of(ctx.scenario, rows, p.outcome),
+    let reported = || receivers.iter().filter_map(|r| r.as_ref());
+    let summary = LoopSummary {
+        sim: l.summary.finish(p.outcome),
         mode: p.mode,
         namespace: ctx.namespace.to_string(),
         placement: ctx.placement,
-        ticks: p.stats.ticks,
-        elapsed_s: p.stats.elapsed_s,
-        deadline_misses: rows.iter().filter(|r| r.missed).count() as u64,
+        ticks: c.timing.ticks,
+        elapsed_s: c.timing.elapsed_s(),
+        deadline_misses: l.misses,
         late_commands: p.stats.late_commands,
-        tick_overruns: runs(&|r| r.skipped),
-        skipped_periods: rows.iter().filter(|r| r.skipped).count() as u64,
-        holding_cycles: count(PlantMode::Holding),
-        safe_stop_cycles: count(PlantMode::SafeStop),
-        safe_stops: runs(&|r| r.plant_mode == PlantMode::SafeStop),
+        tick_overruns: l.skipped_runs,
+        skipped_periods: l.skipped,
+        holding_cycles: l.holding,
+        safe_stop_cycles: l.safe_stop,
+        safe_stops: l.safe_stop_runs,
         kills: ctx.kills,
-        faults: Faults::of(rows, ctx.events),
-        rejected_messages: p.stats.rejected_messages
-            + receivers.iter().filter_map(|r| r.as_ref()).map(|r| r.counts.rejected).sum::<u64>(),
-        foreign_messages: p.stats.foreign_messages
-            + receivers.iter().filter_map(|r| r.as_ref()).map(|r| r.counts.foreign).sum::<u64>(),
+        faults: Faults::of(l.stretches.finish(), ctx.events),
+        rejected_messages: p.stats.rejected_messages + reported().map(|r| r.counts.rejected).sum::<u64>(),
+        foreign_messages: p.stats.foreign_messages + reported().map(|r| r.counts.foreign).sum::<u64>(),
         forged: ctx.forged,
         dropped_log_records: p.dropped_log_records,
-        timing: p.stats.timing,
+        timing: c.timing.hops.timing(),
         estimator_compute: p.stats.estimator_compute,
         controller_compute: p.stats.controller_compute,
         processes: PerRole {
@@ -308,5 +415,6 @@ pub fn summarize(c: &Collected, ctx: RunContext<'_>) -> LoopSummary {
         },
         out_dir: ctx.out.to_path_buf(),
         plotted: false,
-    }
+    };
+    (summary, l.plot.into_rows())
 }

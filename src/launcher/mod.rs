@@ -40,7 +40,7 @@ pub use collect::{DegradedStretch, Faults, LoopSummary, ProcessInfo, degraded_st
 pub use faults::{FaultEvent, FaultKind, FaultSchedule, Injection, Kill, Stall, parse_kills, parse_stalls};
 pub use options::{RealtimeOptions, RunOptions};
 pub use placement::{CpuAssignment, Placement, assign_cpus, describe_cpus};
-pub use report::print_report;
+pub use report::report_text;
 pub use roles::PerRole;
 pub use supervise::{Exit, Supervisor, Verdict};
 
@@ -73,7 +73,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let namespace_lock = NamespaceLock::take(&namespace)?;
     let (cpus, warnings) = assign_cpus(o.placement, &o.realtime)?;
     for w in &warnings {
-        eprintln!("warning: {w}");
+        crate::note!("warning: {w}");
     }
     let stop = Termination::install()?;
     let scenario_path = out.join("scenario.toml");
@@ -113,7 +113,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         running.0[role] = Some(spawner.spawn(&options(role, false), false)?);
     }
     let pid = |r: Role| running.0[r].as_ref().map_or(0, |c| c.id());
-    eprintln!(
+    crate::note!(
         "running {} ({}, {} Hz, {}) in namespace '{namespace}': plant pid {}, estimator {}, controller {}",
         s.name,
         o.mode,
@@ -142,12 +142,10 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         bail!("the plant failed ({plant_exit}); its log ({}):\n{}", log.display(), tail(&log, 15));
     }
     let dead: Vec<Role> = Role::ALL.into_iter().filter(|r| killed[*r]).collect();
-    drop(namespace_lock);
-    let collected = collect::collect(&out, &dead)?;
-    let mut summary = collect::summarize(
-        &collected,
+    let collected = collect::collect(&out, &s, &dead)?;
+    let (mut summary, plot_rows) = collect::summarize(
+        collected,
         collect::RunContext {
-            scenario: &s,
             namespace: &namespace,
             placement: o.placement,
             cpus: &cpus,
@@ -158,11 +156,12 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         },
     );
     crate::output::write_summary(&summary, &out.join("summary.json"))?;
-    if o.plots && !collected.rows.is_empty() {
-        crate::plot::run::plot_run(&s, &collected.rows, summary.sim.outcome, &out)?;
+    if o.plots && !plot_rows.is_empty() {
+        crate::plot::run::plot_run(&s, &plot_rows, summary.sim.outcome, &out)?;
         crate::plot::latency::plot_latency(&out, &s.name, o.mode.name())?;
         summary.plotted = true;
     }
+    drop(namespace_lock);
     Ok(summary)
 }
 
@@ -221,7 +220,7 @@ fn supervise_loop(
                 Injection::Kill(k) => {
                     if let Some(c) = &running.0[k.role] {
                         signal(c, Signal::KILL);
-                        eprintln!("  killed the {} (pid {}) at {t:.2} s", k.role, c.id());
+                        crate::note!("  killed the {} (pid {}) at {t:.2} s", k.role, c.id());
                         events.push(event(k.role, FaultKind::Killed, "SIGKILL".into()));
                         killed[k.role] = true;
                     }
@@ -258,7 +257,7 @@ fn supervise_loop(
                 let child = spawner
                     .spawn(&options(role, true), true)
                     .with_context(|| format!("restarting the {role}"))?;
-                eprintln!("  restarted the {role} (pid {}) at {t:.2} s", child.id());
+                crate::note!("  restarted the {role} (pid {}) at {t:.2} s", child.id());
                 events.push(event(role, FaultKind::Restarted, format!("pid {}", child.id())));
                 running.0[role] = Some(child);
                 (restart_at[role], killed[role], finished[role]) = (None, false, false);

@@ -1,52 +1,60 @@
 //! The terminal report of a loop run: what `sim` prints, then the timing, the faults and
 //! what each process was granted and cost.
 
+use std::fmt::Write as _;
+
 use omnifuzz_common::latency::Hop;
 use omnifuzz_common::mode::Mode;
 
 use super::collect::LoopSummary;
 
-/// Prints a run's results (what `omnifuzz run` shows).
-pub fn print_report(x: &LoopSummary) {
-    x.sim.print();
+/// A run's results as `omnifuzz run` shows them.
+pub fn report_text(x: &LoopSummary) -> String {
+    let mut out = x.sim.text();
     let clock = match x.mode {
         Mode::Realtime => format!("at {} Hz", x.sim.rate_hz),
         Mode::Lockstep => "(each step waits for its command)".to_string(),
     };
-    println!(
+    let _ = writeln!(
+        out,
         "  {} {clock}: {} ticks in {:.3} s ({:.0} cycles/s)",
         x.mode,
         x.ticks,
         x.elapsed_s,
         x.ticks as f64 / x.elapsed_s.max(1e-9)
     );
-    let miss_rate = x.deadline_misses as f64 / x.sim.cycles.max(1) as f64 * 100.0;
-    println!(
+    let miss_rate = x.deadline_misses as f64 / x.ticks.max(1) as f64 * 100.0;
+    let _ = writeln!(
+        out,
         "  deadline misses   {} ({miss_rate:.3}%), late commands {}",
         x.deadline_misses, x.late_commands
     );
-    println!(
+    let _ = writeln!(
+        out,
         "  tick overruns     {} (woken a period or more late; {} periods skipped)",
         x.tick_overruns, x.skipped_periods
     );
-    println!(
+    let _ = writeln!(
+        out,
         "  rejected messages {} ({} from foreign publishers), dropped log records {}",
         x.rejected_messages, x.foreign_messages, x.dropped_log_records
     );
     if let Some(f) = &x.forged {
-        println!(
+        let _ = writeln!(
+            out,
             "  rogue publisher   forged {} frames, {} estimates, {} commands",
             f.frames, f.estimates, f.commands
         );
     }
     for (role, info) in x.processes.iter() {
         let Some(info) = info else {
-            println!("  {role:<10} no report (killed, not restarted)");
+            let _ = writeln!(out, "  {role:<10} no report (killed, not restarted)");
             continue;
         };
         let rt = &info.realtime;
         let w = &info.usage.window;
-        println!(
+        let _ = writeln!(
+            out,
             "  {role:<10} CPUs {:<4} SCHED_FIFO {}, mlockall {}; over its loop {:.3} s CPU, {} minor / {} major faults",
             info.cpus_ran(),
             rt.fifo.describe(),
@@ -57,10 +65,18 @@ pub fn print_report(x: &LoopSummary) {
         );
     }
     for e in &x.faults.events {
-        println!("  fault: {:>7.2} s  {:<10} {:<9} {}", e.t_s, e.role.name(), e.event.name(), e.detail);
+        let _ = writeln!(
+            out,
+            "  fault: {:>7.2} s  {:<10} {:<9} {}",
+            e.t_s,
+            e.role.name(),
+            e.event.name(),
+            e.detail
+        );
     }
     for d in &x.faults.stretches {
-        println!(
+        let _ = writeln!(
+            out,
             "  degraded from cycle {}: {} cycles ({} holding, {} safe stop, {} coasting, {} stopping){}",
             d.first_cycle,
             d.cycles,
@@ -72,7 +88,8 @@ pub fn print_report(x: &LoopSummary) {
         );
     }
     if x.holding_cycles + x.safe_stop_cycles > 0 || !x.kills.is_empty() {
-        println!(
+        let _ = writeln!(
+            out,
             "  faults: {} kill(s); held the last command {} cycles; safe stop {} time(s), {} cycles",
             x.kills.len(),
             x.holding_cycles,
@@ -80,11 +97,12 @@ pub fn print_report(x: &LoopSummary) {
             x.safe_stop_cycles
         );
     }
-    println!("  latency (µs)           p50      p90      p99    p99.9      max  samples");
+    let _ = writeln!(out, "  latency (µs)           p50      p90      p99    p99.9      max  samples");
     for hop in Hop::ALL {
         let v = x.timing[hop];
         if v.samples == 0 {
-            println!(
+            let _ = writeln!(
+                out,
                 "  {:<16} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
                 hop.label(),
                 "n/a",
@@ -97,7 +115,8 @@ pub fn print_report(x: &LoopSummary) {
             continue;
         }
         let us = |n: u64| n as f64 / 1000.0;
-        println!(
+        let _ = writeln!(
+            out,
             "  {:<16} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8}",
             hop.label(),
             us(v.p50_ns),
@@ -108,9 +127,11 @@ pub fn print_report(x: &LoopSummary) {
             v.samples
         );
     }
-    println!(
+    let _ = writeln!(
+        out,
         "  wrote {} (summary.json, trajectory.csv, latency-*.hgrm{})",
         x.out_dir.display(),
         if x.plotted { ", plots" } else { "" }
     );
+    out
 }

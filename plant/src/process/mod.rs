@@ -27,7 +27,7 @@ use omnifuzz_common::messages::{SensorFrame, WheelCommand};
 use omnifuzz_common::mode::{Mode, Role};
 use omnifuzz_common::process::ProcessOptions;
 use omnifuzz_common::realtime::RealtimeStatus;
-use omnifuzz_common::record::Outcome;
+use omnifuzz_common::record::{Outcome, RowSink};
 use omnifuzz_common::rusage::{ProcessUsage, Window};
 use omnifuzz_common::scenario::Scenario;
 use omnifuzz_common::signals::Termination;
@@ -175,6 +175,7 @@ pub fn run(
     // However the loop ended, the receivers are told; a failed send is no worse than the
     // silence they would notice anyway.
     let _ = ports.frames.send(node.end_of_run_frame());
+    // A writer that failed ended the loop: its error (which names the file) comes first.
     let (_, dropped) = writer.finish(sink)?;
     let (outcome, realtime, usage) = result?;
     let report = PlantReport {
@@ -254,6 +255,9 @@ fn cycle_loop(
         match node.tick(tick, sink) {
             Step::Publish(frame) => ports.frames.send(frame)?,
             Step::End(outcome) => break outcome,
+        }
+        if sink.failed() {
+            bail!("the log writer stopped");
         }
     };
     Ok((outcome, realtime, window.map(|w| w.close()).unwrap_or_default()))

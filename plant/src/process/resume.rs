@@ -7,7 +7,7 @@
 
 use std::path::Path;
 
-use omnifuzz_common::record::parse_trajectory;
+use omnifuzz_common::record::{TickRecord, parse_trajectory};
 use omnifuzz_common::robot::RobotState;
 
 /// Where to continue: the cycle, and the robot's state at it.
@@ -41,7 +41,15 @@ pub fn resume_point(out: &Path) -> anyhow::Result<Option<ResumePoint>> {
     };
     std::fs::OpenOptions::new().write(true).open(&traj)?.set_len(prefix(&text, last + 1))?;
     std::fs::OpenOptions::new().write(true).open(&meas)?.set_len(prefix(&m, last + 1))?;
-    Ok(Some(ResumePoint { cycle: rows[last].cycle, robot: rows[last].robot }))
+    let cycle = rows[last].cycle;
+    // The ticks that judged the cycles cut off go too (a torn last line with them).
+    let timing = out.join("timing.csv");
+    if let Ok(t) = std::fs::read_to_string(&timing) {
+        let whole = t.split_inclusive('\n').skip(1).take_while(|l| l.ends_with('\n'));
+        let keep = 1 + whole.take_while(|l| TickRecord::parse_csv(l).is_ok_and(|r| r.cycle < cycle)).count();
+        std::fs::OpenOptions::new().write(true).open(&timing)?.set_len(prefix(&t, keep))?;
+    }
+    Ok(Some(ResumePoint { cycle, robot: rows[last].robot }))
 }
 
 #[cfg(test)]

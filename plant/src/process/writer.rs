@@ -1,15 +1,32 @@
-//! The plant's log writer: rows leave the cycle loop through a bounded channel and are
-//! written by a thread of their own, so nothing on the loop's path formats or touches a
-//! file. A full channel drops the row and counts it (it must stay 0 in every normal run).
+//! The plant's log writer: rows (`trajectory.csv`, `measurements.csv`) and tick timings
+//! (`timing.csv`) leave the cycle loop through a bounded channel and are written by a
+//! thread of their own, so nothing on the loop's path formats or touches a file. A full
+//! channel drops the record and counts it (it must stay 0 in every normal run). A write
+//! that fails (a full disk, a file-size limit) stops the writer, and the loop sees it at
+//! its next tick ([`ChannelSink::failed`]), so the run ends at once with the file named.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::Context;
-use omnifuzz_common::record::{CycleRow, MEASUREMENTS_HEADER, RowSink, TRAJECTORY_HEADER};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
-/// Rows the channel holds: 6.5 s at 10 kHz, far more than one batch.
+use omnifuzz_common::record::{
+    CycleRow, MEASUREMENTS_HEADER, RowSink, TIMING_HEADER, TRAJECTORY_HEADER, TickRecord,
+};
+
+/// What goes through the channel.
+// By value: boxing the row would allocate on the loop's path, once per cycle.
+#[allow(clippy::large_enum_variant)]
+enum Record {
+    Row(CycleRow),
+    Tick(TickRecord),
+}
+
+/// Records the channel holds (a row and a tick per cycle): 3.2 s at 10 kHz, far more
+/// than one batch.
 const CHANNEL_ROWS: usize = 1 << 16;
 
 /// How often the writer drains the channel: 100 batches a second, each far smaller than
@@ -18,20 +35,32 @@ const POLL: Duration = Duration::from_millis(10);
 
 /// The loop's end of the channel.
 pub struct ChannelSink {
-    tx: crossbeam_channel::Sender<CycleRow>,
+    tx: crossbeam_channel::Sender<Record>,
     dropped: u64,
+    failed: Arc<AtomicBool>,
 }
 
 impl RowSink for ChannelSink {
     fn push_row(&mut self, row: CycleRow) {
-        if self.tx.try_send(row).is_err() {
+        if self.tx.try_send(Record::Row(row)).is_err() {
             self.dropped += 1;
         }
+    }
+
+    fn push_tick(&mut self, tick: TickRecord) {
+        if self.tx.try_send(Record::Tick(tick)).is_err() {
+            self.dropped += 1;
+        }
+    }
+
+    /// Whether the writer has stopped on an error ([`LogWriter::finish`] says which).
+    fn failed(&self) -> bool {
+        self.failed.load(Ordering::Relaxed)
     }
 }
 
 impl ChannelSink {
-    /// Rows dropped because the channel was full.
+    /// Records dropped because the channel was full.
     pub fn dropped(&self) -> u64 {
         self.dropped
     }
@@ -58,11 +87,20 @@ impl LogWriter {
             Ok((p, std::io::BufWriter::new(f)))
         };
         // Opened here, so a directory that cannot be written fails the start, not the end.
-        let traj = open("trajectory.csv")?;
-        let meas = open("measurements.csv")?;
-        let (tx, rx) = crossbeam_channel::bounded::<CycleRow>(CHANNEL_ROWS);
-        let thread = std::thread::spawn(move || write_rows(rx, traj, meas, append));
-        Ok((LogWriter { thread }, ChannelSink { tx, dropped: 0 }))
+        let logs = Logs {
+            traj: open("trajectory.csv")?,
+            meas: open("measurements.csv")?,
+            timing: open("timing.csv")?,
+        };
+        let (tx, rx) = crossbeam_channel::bounded::<Record>(CHANNEL_ROWS);
+        let failed = Arc::new(AtomicBool::new(false));
+        let flag = failed.clone();
+        let thread = std::thread::spawn(move || {
+            let r = write_records(rx, logs, append);
+            flag.store(r.is_err(), Ordering::Relaxed);
+            r
+        });
+        Ok((LogWriter { thread }, ChannelSink { tx, dropped: 0, failed }))
     }
 
     /// Closes the channel (by taking the sink), writes what is left, and returns the rows
@@ -77,16 +115,26 @@ impl LogWriter {
 
 type Log = (PathBuf, std::io::BufWriter<std::fs::File>);
 
-fn write_rows(
-    rx: crossbeam_channel::Receiver<CycleRow>,
-    mut traj: Log,
-    mut meas: Log,
+/// The three files.
+struct Logs {
+    traj: Log,
+    meas: Log,
+    timing: Log,
+}
+
+fn put(log: &mut Log, text: &str) -> anyhow::Result<()> {
+    log.1.write_all(text.as_bytes()).with_context(|| format!("cannot write {}", log.0.display()))
+}
+
+fn write_records(
+    rx: crossbeam_channel::Receiver<Record>,
+    mut logs: Logs,
     append: bool,
 ) -> anyhow::Result<u64> {
-    let fail = |p: &Path| format!("cannot write {}", p.display());
     if !append {
-        writeln!(traj.1, "{TRAJECTORY_HEADER}").with_context(|| fail(&traj.0))?;
-        writeln!(meas.1, "{MEASUREMENTS_HEADER}").with_context(|| fail(&meas.0))?;
+        put(&mut logs.traj, &format!("{TRAJECTORY_HEADER}\n"))?;
+        put(&mut logs.meas, &format!("{MEASUREMENTS_HEADER}\n"))?;
+        put(&mut logs.timing, &format!("{TIMING_HEADER}\n"))?;
     }
     off_the_loop_cpus();
     let mut line = String::with_capacity(512);
@@ -96,17 +144,22 @@ fn write_rows(
     // middle of a hop (measured: the return hop doubled at 5 kHz).
     'run: loop {
         loop {
+            line.clear();
             match rx.try_recv() {
-                Ok(row) => {
-                    line.clear();
+                Ok(Record::Row(row)) => {
                     row.write_csv(&mut line);
                     line.push('\n');
-                    traj.1.write_all(line.as_bytes()).with_context(|| fail(&traj.0))?;
+                    put(&mut logs.traj, &line)?;
                     line.clear();
                     row.write_measurement_csv(&mut line);
                     line.push('\n');
-                    meas.1.write_all(line.as_bytes()).with_context(|| fail(&meas.0))?;
+                    put(&mut logs.meas, &line)?;
                     rows += 1;
+                }
+                Ok(Record::Tick(tick)) => {
+                    tick.write_csv(&mut line);
+                    line.push('\n');
+                    put(&mut logs.timing, &line)?;
                 }
                 Err(crossbeam_channel::TryRecvError::Empty) => break,
                 Err(crossbeam_channel::TryRecvError::Disconnected) => break 'run,
@@ -114,8 +167,9 @@ fn write_rows(
         }
         std::thread::sleep(POLL);
     }
-    traj.1.flush().with_context(|| fail(&traj.0))?;
-    meas.1.flush().with_context(|| fail(&meas.0))?;
+    for log in [&mut logs.traj, &mut logs.meas, &mut logs.timing] {
+        log.1.flush().with_context(|| format!("cannot write {}", log.0.display()))?;
+    }
     Ok(rows)
 }
 
