@@ -568,7 +568,8 @@ pub struct ShimArgs {
     /// Plant: with --continue, start from the last logged robot state.
     #[arg(long, requires = "continue_log")]
     pub resume: bool,
-    /// Plant: seconds to wait for the estimator and controller to attach.
+    /// Seconds to wait for the rest of the loop at start (the plant for the estimator and
+    /// controller to attach; the others for the plant's first frame); 0 waits for ever.
     #[arg(long, default_value_t = 20.0)]
     pub connect_timeout: f64,
     /// Real-time settings.
@@ -598,14 +599,19 @@ impl ShimArgs {
             bail!("--out, --duration and --continue are the plant's");
         }
         let (realtime, wait, pin) = self.realtime.parts()?;
-        let process =
-            ProcessOptions { namespace: self.namespace.clone(), mode: self.mode, realtime, wait, pin };
+        let process = ProcessOptions {
+            namespace: self.namespace.clone(),
+            mode: self.mode,
+            realtime,
+            wait,
+            pin,
+            connect_timeout_s: self.connect_timeout,
+        };
         let (report, role) = match role {
             Role::Plant => {
                 let Some(out) = self.out.clone() else { bail!("the plant needs --out DIR for its logs") };
                 let p = PlantOptions {
                     duration_s: self.duration,
-                    connect_timeout_s: self.connect_timeout,
                     continue_log: self.continue_log,
                     resume: self.resume,
                     ..PlantOptions::new(out.clone())

@@ -25,6 +25,8 @@ pub fn replay(s: &Scenario, meas: &Path, out: &mut dyn Write) -> anyhow::Result<
     }
     header += ",nis,status";
     let mut rows = 0;
+    let period = s.period_s();
+    let mut prev_t: Option<f64> = None;
     for (i, line) in std::io::BufReader::new(file).lines().enumerate() {
         let n = i + 1;
         let line = line.with_context(|| format!("{}:{n}: cannot read", meas.display()))?;
@@ -51,6 +53,22 @@ pub fn replay(s: &Scenario, meas: &Path, out: &mut dyn Write) -> anyhow::Result<
                 .map_err(|_| anyhow::anyhow!("{}:{n}: {what} '{}' is not a number", meas.display(), f[k]))
         };
         let t = num(0, "t")?;
+        if !t.is_finite() || t < 0.0 {
+            bail!("{}:{n}: t must be a non-negative time, got {t}", meas.display());
+        }
+        // One row per period, as sim and the plant write them: the filter steps by the
+        // scenario's period, so rows at another spacing would be filtered wrongly.
+        if let Some(p) = prev_t
+            && ((t - p) - period).abs() > 1e-6 * period
+        {
+            bail!(
+                "{}:{n}: t steps from {p} to {t} (Δt = {} s), but the scenario's period is {period} s: \
+                 one row per period, in order",
+                meas.display(),
+                t - p
+            );
+        }
+        prev_t = Some(t);
         let valid = match f[3] {
             "1" | "true" => true,
             "0" | "false" => false,
@@ -75,6 +93,12 @@ pub fn replay(s: &Scenario, meas: &Path, out: &mut dyn Write) -> anyhow::Result<
         let nis = if e.nis.is_finite() { e.nis.to_string() } else { String::new() };
         writeln!(out, "{row},{nis},{}", e.status.name())?;
         rows += 1;
+    }
+    if rows == 0 {
+        bail!(
+            "{}: no measurements (expected the header '{MEASUREMENTS_HEADER}' and one row per period)",
+            meas.display()
+        );
     }
     out.flush()?;
     Ok(rows)

@@ -70,6 +70,7 @@ pub fn run_into(
         let frame = match plant.tick(TickTime::at(now), rows) {
             Step::Publish(f) => f,
             Step::End(outcome) => return Ok(outcome),
+            Step::Diverged(d) => return Err(d.into()),
         };
         // As in the loop: the frame reaches the controller, the estimator answers it.
         controller.on_frame(&frame, me, now);

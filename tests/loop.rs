@@ -1,7 +1,7 @@
 //! The three-process loop, as a user runs it: the real binaries over iceoryx2, each test
 //! in its own namespace, and no shared memory of that namespace left afterwards.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 
 use omnifuzz_common::clock::monotonic_ns;
@@ -10,78 +10,9 @@ use omnifuzz_common::messages::{FrameFlags, SensorFrame};
 use omnifuzz_common::mode::Role;
 use omnifuzz_common::record::{ControllerMode, PlantMode};
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("omnifuzz-loop-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
 
-/// Stops a child this test started (by its pid) if the test fails before it exits.
-struct KillOnDrop(std::process::Child);
-
-impl Drop for KillOnDrop {
-    fn drop(&mut self) {
-        if matches!(self.0.try_wait(), Ok(None)) {
-            let _ = self.0.kill();
-            let _ = self.0.wait();
-        }
-    }
-}
-
-/// Waits (bounded, 30 s) until a plant has logged more than `rows` cycles: its loop runs.
-/// The file is the only sign of progress a running plant gives, so it is polled.
-fn wait_for_logged_rows(trajectory: &Path, rows: usize) {
-    let since = monotonic_ns();
-    loop {
-        let lines = std::fs::read_to_string(trajectory).map(|t| t.lines().count()).unwrap_or(0);
-        if lines > rows {
-            return;
-        }
-        assert!(
-            monotonic_ns() - since < 30_000_000_000,
-            "{} never reached {rows} rows",
-            trajectory.display()
-        );
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-}
-
-fn namespace(test: &str) -> String {
-    format!("t{}-{test}", std::process::id())
-}
-
-fn scenario(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(format!("{name}.toml")).display().to_string()
-}
-
-fn assert_clean(ns: &str) {
-    let left = leftovers(ns);
-    assert!(left.is_empty(), "left behind in namespace {ns}: {left:?}");
-}
-
-fn run_loop(case: &str, mode: &str, ns: &str, out: &Path, extra: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
-        .args([
-            "run",
-            "--scenario",
-            &scenario(case),
-            "--mode",
-            mode,
-            "--namespace",
-            ns,
-            "--no-plots",
-            "--out",
-        ])
-        .arg(out)
-        .args(extra)
-        .output()
-        .unwrap()
-}
-
-fn summary(out: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
-}
+use common::*;
 
 #[test]
 fn lockstep_reproduces_sim_byte_for_byte_three_loops_side_by_side() {
@@ -375,8 +306,8 @@ fn a_killed_estimator_makes_the_controller_coast_then_stop() {
     assert!(rows.iter().enumerate().all(|(i, r)| r.cycle == i as u64), "the log is complete");
     // After the kill: coasting for stop_after_s = 1 s, then stopping to the end. (Under
     // load a stalled estimator can cause a short coast earlier; that one ends in normal.)
-    let answered: Vec<ControllerMode> =
-        rows.iter().filter(|r| !r.missed && !r.skipped).map(|r| r.controller_mode).collect();
+    let answered_rows: Vec<_> = rows.iter().filter(|r| !r.missed && !r.skipped).collect();
+    let answered: Vec<ControllerMode> = answered_rows.iter().map(|r| r.controller_mode).collect();
     let first_stop = answered.iter().position(|&m| m == ControllerMode::Stopping).expect("never stopped");
     let first_coast =
         answered[..first_stop].iter().rposition(|&m| m != ControllerMode::Coasting).map_or(0, |i| i + 1);
@@ -385,8 +316,10 @@ fn a_killed_estimator_makes_the_controller_coast_then_stop() {
         "normal before the final coast"
     );
     assert!(answered[first_stop..].iter().all(|&m| m == ControllerMode::Stopping));
-    let coasting = first_stop - first_coast;
-    assert!((900..=1100).contains(&coasting), "coasted {coasting} cycles, want ~1000 (1 s at 1 kHz)");
+    // Measured in cycles (the estimate's age), which periods the OS made the plant skip
+    // count in too.
+    let coasting = answered_rows[first_stop].cycle - answered_rows[first_coast].cycle;
+    assert!((950..=1050).contains(&coasting), "coasted {coasting} cycles, want ~1000 (1 s at 1 kHz)");
     let last = rows.last().unwrap();
     assert!(last.robot.speed() < 1e-2, "the robot must come to rest: {:?}", last.robot);
     assert!(rows.iter().all(|r| r.clearance > 0.0), "no collision");

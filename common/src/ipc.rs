@@ -435,6 +435,24 @@ impl Loop {
         self.claim_service(role).is_ok_and(|s| s.dynamic_config().number_of_publishers() > 0)
     }
 
+    /// Whether a live process holds the node of `role` in this namespace (a dead one's
+    /// node lingers until someone cleans up; a stalled one is alive).
+    pub fn role_alive(&self, role: Role) -> bool {
+        use iceoryx2::node::NodeView;
+        let name = format!("{}.{role}", self.namespace);
+        let mut alive = false;
+        let _ = Node::<Service>::list(iceoryx2::config::Config::global_config(), |state| {
+            if let NodeState::Alive(v) = &state
+                && v.details().as_ref().is_some_and(|d| d.name().to_string() == name)
+            {
+                alive = true;
+                return CallbackProgression::Stop;
+            }
+            CallbackProgression::Continue
+        });
+        alive
+    }
+
     /// Whether the other two processes are attached: the sensor stream has its two
     /// subscribers, and estimate and command have their publishers.
     pub fn peers_connected(&self) -> bool {

@@ -14,6 +14,41 @@
 
 use serde::{Deserialize, Serialize};
 
+/// How a receiver waits for the plant's first frame: saying so, and not for ever.
+#[derive(Debug, Clone, Copy)]
+pub struct ConnectWait {
+    started_ns: u64,
+    timeout_ns: Option<u64>,
+    said_ns: u64,
+}
+
+impl ConnectWait {
+    /// How often a waiting process says it is still waiting, ns.
+    const REMIND_NS: u64 = 10_000_000_000;
+
+    /// Starts waiting at `now_ns` for at most `timeout_s` (0: for ever).
+    pub fn new(now_ns: u64, timeout_s: f64) -> ConnectWait {
+        let timeout_ns = (timeout_s > 0.0).then_some((timeout_s * 1e9) as u64);
+        ConnectWait { started_ns: now_ns, timeout_ns, said_ns: now_ns }
+    }
+
+    /// At `now_ns`, without a frame yet: `Err` if the wait is over, else whether to say
+    /// again that the process is waiting.
+    pub fn check(&mut self, now_ns: u64) -> Result<bool, std::time::Duration> {
+        let waited = now_ns.saturating_sub(self.started_ns);
+        if let Some(t) = self.timeout_ns
+            && waited > t
+        {
+            return Err(std::time::Duration::from_nanos(t));
+        }
+        let remind = now_ns.saturating_sub(self.said_ns) >= Self::REMIND_NS;
+        if remind {
+            self.said_ns = now_ns;
+        }
+        Ok(remind)
+    }
+}
+
 use crate::counts::ReceiverCounts;
 use crate::ipc::WaitMode;
 use crate::mode::Mode;
@@ -21,7 +56,7 @@ use crate::realtime::{RealtimeRequest, RealtimeStatus};
 use crate::rusage::ProcessUsage;
 
 /// How one loop process runs: where, clocked how, with what real-time set-up.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProcessOptions {
     /// Prefix of every iceoryx2 service name.
@@ -34,10 +69,14 @@ pub struct ProcessOptions {
     pub wait: WaitMode,
     /// The CPUs to confine the process to (None: anywhere).
     pub pin: Option<Vec<usize>>,
+    /// How long to wait for the rest of the loop at start, s: the plant for its
+    /// estimator and controller to attach, a receiver for the plant's first frame. 0 waits
+    /// for ever.
+    pub connect_timeout_s: f64,
 }
 
 impl ProcessOptions {
-    /// Realtime mode, memory locked, sleeping on events, anywhere.
+    /// Realtime mode, memory locked, sleeping on events, anywhere, 20 s to connect.
     pub fn new(namespace: &str) -> ProcessOptions {
         ProcessOptions {
             namespace: namespace.to_string(),
@@ -45,6 +84,7 @@ impl ProcessOptions {
             realtime: RealtimeRequest { fifo_priority: None, lock_memory: true },
             wait: WaitMode::Event,
             pin: None,
+            connect_timeout_s: 20.0,
         }
     }
 }

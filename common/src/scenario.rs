@@ -346,6 +346,20 @@ fn finite(v: &[f64], field: &str) -> Result<(), (String, String)> {
     check(v.iter().all(|x| x.is_finite()), field, "must be finite numbers")
 }
 
+/// Half the side of the arena a scenario may use, m: ten times below what a message
+/// carries (`messages::MAX_MAGNITUDE`), so a robot that starts inside stays within what
+/// the loop accepts — a scenario the wire would refuse is refused here, before it runs.
+pub const ARENA_M: f64 = 1.0e5;
+
+/// The largest speed, acceleration, gain or rate a scenario may give, in its unit.
+const PLAUSIBLE: f64 = 1.0e6;
+
+/// Finite, and each within ±`limit`.
+fn within(v: &[f64], limit: f64, field: &str) -> Result<(), (String, String)> {
+    finite(v, field)?;
+    check(v.iter().all(|x| x.abs() <= limit), field, format!("must be within ±{limit:e}"))
+}
+
 impl Scenario {
     /// Parses and validates scenario text; `source_name` is what errors call it.
     pub fn from_toml_str(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
@@ -415,8 +429,8 @@ impl Scenario {
         )?;
         finite(&[self.timeout_s], "timeout_s")?;
         check(self.timeout_s > 0.0 && self.timeout_s <= 86_400.0, "timeout_s", "must be in (0, 86400] s")?;
-        finite(&self.robot.start, "robot.start")?;
-        finite(&[self.robot.theta], "robot.theta")?;
+        within(&self.robot.start, ARENA_M, "robot.start")?;
+        within(&[self.robot.theta], std::f64::consts::TAU, "robot.theta")?;
         let p = &self.robot.params;
         for (v, f) in [
             (p.mass_kg, "robot.params.mass_kg"),
@@ -428,49 +442,52 @@ impl Scenario {
             (p.torque_limit, "robot.params.torque_limit"),
             (p.radius_m, "robot.params.radius_m"),
         ] {
-            finite(&[v], f)?;
-            check(v > 0.0, f, format!("must be positive, got {v}"))?;
+            within(&[v], PLAUSIBLE, f)?;
+            check(v >= 1e-9, f, format!("must be positive (at least 1e-9), got {v}"))?;
         }
-        finite(&[p.wheel_friction], "robot.params.wheel_friction")?;
+        within(&[p.wheel_friction], PLAUSIBLE, "robot.params.wheel_friction")?;
         check(p.wheel_friction >= 0.0, "robot.params.wheel_friction", "must not be negative")?;
-        finite(&self.target.position, "target.position")?;
+        within(&self.target.position, ARENA_M, "target.position")?;
         for (v, f) in [
             (self.target.tolerance_m, "target.tolerance_m"),
             (self.target.speed_tolerance, "target.speed_tolerance"),
         ] {
-            finite(&[v], f)?;
+            within(&[v], ARENA_M, f)?;
             check(v > 0.0, f, "must be positive")?;
         }
-        finite(&[self.obstacle.radius_m], "obstacle.radius_m")?;
+        within(&[self.obstacle.radius_m], ARENA_M, "obstacle.radius_m")?;
         check(self.obstacle.radius_m > 0.0, "obstacle.radius_m", "must be positive")?;
         match &self.obstacle.motion {
             Motion::ConstantVelocity { start, velocity } => {
-                finite(start, "obstacle.motion.start")?;
-                finite(velocity, "obstacle.motion.velocity")?;
+                within(start, ARENA_M, "obstacle.motion.start")?;
+                within(velocity, PLAUSIBLE, "obstacle.motion.velocity")?;
             }
             Motion::Circular { center, radius_m, angular_speed, phase } => {
-                finite(center, "obstacle.motion.center")?;
-                finite(&[*radius_m, *angular_speed, *phase], "obstacle.motion")?;
+                within(center, ARENA_M, "obstacle.motion.center")?;
+                within(&[*radius_m], ARENA_M, "obstacle.motion.radius_m")?;
+                within(&[*angular_speed], PLAUSIBLE, "obstacle.motion.angular_speed")?;
+                within(&[*phase], std::f64::consts::TAU, "obstacle.motion.phase")?;
                 check(*radius_m > 0.0, "obstacle.motion.radius_m", "must be positive")?;
             }
             Motion::RandomAcceleration { start, velocity, accel_psd } => {
-                finite(start, "obstacle.motion.start")?;
-                finite(velocity, "obstacle.motion.velocity")?;
-                finite(&[*accel_psd], "obstacle.motion.accel_psd")?;
+                within(start, ARENA_M, "obstacle.motion.start")?;
+                within(velocity, PLAUSIBLE, "obstacle.motion.velocity")?;
+                within(&[*accel_psd], PLAUSIBLE, "obstacle.motion.accel_psd")?;
                 check(*accel_psd >= 0.0, "obstacle.motion.accel_psd", "must not be negative")?;
             }
         }
         let c = &self.camera;
-        finite(&c.position, "camera.position")?;
-        finite(&c.look_at, "camera.look_at")?;
+        within(&c.position, ARENA_M, "camera.position")?;
+        within(&c.look_at, ARENA_M, "camera.look_at")?;
         for (v, f) in
             [(c.fx, "camera.fx"), (c.fy, "camera.fy"), (c.width, "camera.width"), (c.height, "camera.height")]
         {
-            finite(&[v], f)?;
+            within(&[v], PLAUSIBLE, f)?;
             check(v > 0.0, f, "must be positive")?;
         }
-        finite(&[c.cx, c.cy, c.point_height_m], "camera")?;
-        finite(&[c.pixel_noise_px], "camera.pixel_noise_px")?;
+        within(&[c.cx, c.cy], PLAUSIBLE, "camera")?;
+        within(&[c.point_height_m], ARENA_M, "camera.point_height_m")?;
+        within(&[c.pixel_noise_px], PLAUSIBLE, "camera.pixel_noise_px")?;
         check(c.pixel_noise_px > 0.0, "camera.pixel_noise_px", "must be positive (the filter needs R > 0)")?;
         check((0.0..1.0).contains(&c.drop_rate), "camera.drop_rate", "must be in [0, 1)")?;
         check(
@@ -480,23 +497,25 @@ impl Scenario {
         )?;
         c.model().map_err(|e| ("camera".to_string(), e.to_string()))?;
         let e = &self.estimator;
-        finite(&[e.accel_psd, e.gate_chi2, e.init_velocity_sigma, e.lost_after_s], "estimator")?;
+        within(&[e.accel_psd, e.gate_chi2, e.init_velocity_sigma], PLAUSIBLE, "estimator")?;
+        within(&[e.lost_after_s], 86_400.0, "estimator.lost_after_s")?;
         check(e.accel_psd > 0.0, "estimator.accel_psd", "must be positive")?;
         check(e.gate_chi2 > 0.0, "estimator.gate_chi2", "must be positive")?;
         check(e.init_velocity_sigma > 0.0, "estimator.init_velocity_sigma", "must be positive")?;
         check(e.lost_after_s > 0.0, "estimator.lost_after_s", "must be positive")?;
         let w = &self.watchdog;
         check(w.hold_cycles <= 1_000_000, "watchdog.hold_cycles", "must be at most 1000000")?;
-        finite(&[w.brake_decel], "watchdog.brake_decel")?;
+        within(&[w.brake_decel], PLAUSIBLE, "watchdog.brake_decel")?;
         check(w.brake_decel > 0.0, "watchdog.brake_decel", "must be positive")?;
         let k = &self.controller;
-        finite(
-            &[k.damping, k.heading_kp, k.heading_kd, k.reference_blend_speed, k.lookahead_s],
-            "controller",
-        )?;
+        within(&[k.damping, k.heading_kp, k.heading_kd, k.reference_blend_speed], PLAUSIBLE, "controller")?;
+        finite(&[k.lookahead_s], "controller.lookahead_s")?;
         check((0.0..=60.0).contains(&k.lookahead_s), "controller.lookahead_s", "must be in [0, 60] s")?;
-        finite(&[k.coast_margin_m, k.stop_after_s, k.stop_decel], "controller")?;
+        within(&[k.coast_margin_m], ARENA_M, "controller.coast_margin_m")?;
+        within(&[k.stop_after_s], 86_400.0, "controller.stop_after_s")?;
+        within(&[k.stop_decel], PLAUSIBLE, "controller.stop_decel")?;
         check(k.coast_after_cycles >= 1, "controller.coast_after_cycles", "must be at least 1")?;
+        check(k.coast_after_cycles <= 1_000_000, "controller.coast_after_cycles", "must be at most 1000000")?;
         check(k.coast_margin_m >= 0.0, "controller.coast_margin_m", "must not be negative")?;
         check(k.stop_after_s > 0.0, "controller.stop_after_s", "must be positive")?;
         check(k.stop_decel > 0.0, "controller.stop_decel", "must be positive")?;

@@ -5,8 +5,11 @@
 //! Normally each frame is answered when the estimate of the same cycle arrives (the robot
 //! state comes from the frame, the obstacle from the estimate). Frames and estimates go
 //! through one [`Intake`] each. When the newest frame is unanswered and its estimate is
-//! overdue — more than `coast_after_cycles` behind, or [`ESTIMATE_WAIT_NS`] of waiting
-//! for the very first one — the node answers the frame itself:
+//! overdue, the node answers the frame itself. In realtime, overdue means more than
+//! `coast_after_cycles` behind, or [`ESTIMATE_WAIT_NS`] of waiting for the very first one.
+//! In lockstep, where frames wait for their answers, waiting says nothing — a stalled
+//! estimator must not change a deterministic run — so overdue means the estimator is gone
+//! ([`ControllerNode::estimator_gone`], which the driver learns from the OS):
 //!
 //! * **coasting**, up to `stop_after_s` of estimate age: the last estimate extrapolated at
 //!   its velocity ([`ObstacleState::extrapolate`]), taken `coast_margin_m` nearer;
@@ -91,6 +94,9 @@ pub struct ControllerNode {
     waiting: Deque<ObstacleEstimate, WINDOW>,
     last_estimate: Option<ObstacleEstimate>,
     last_estimate_rx: Option<u64>,
+    /// Lockstep: only a gone estimator makes an estimate overdue.
+    lockstep: bool,
+    estimator_gone: bool,
     /// The newest frame answered, `(epoch, cycle)`.
     answered: Option<(u64, u64)>,
     processed: u64,
@@ -115,12 +121,30 @@ impl ControllerNode {
             waiting: Deque::new(),
             last_estimate: None,
             last_estimate_rx: None,
+            lockstep: false,
+            estimator_gone: false,
             answered: None,
             processed: 0,
             degraded: 0,
             unanswerable: 0,
             resets: 0,
         }
+    }
+
+    /// Lockstep mode (see the module docs): waiting never makes an estimate overdue.
+    pub fn set_lockstep(&mut self, lockstep: bool) {
+        self.lockstep = lockstep;
+    }
+
+    /// Whether the estimator process is gone (dead, not merely slow); an estimate arriving
+    /// says it is back.
+    pub fn estimator_gone(&mut self, gone: bool) {
+        self.estimator_gone = gone;
+    }
+
+    /// When the newest frame, still unanswered, arrived.
+    pub fn unanswered_since(&self) -> Option<u64> {
+        self.window.back().filter(|(f, _)| !self.is_answered(f.epoch, f.cycle)).map(|(_, rx)| *rx)
     }
 
     /// Believe frames from `plant` only.
@@ -174,6 +198,7 @@ impl ControllerNode {
             self.waiting.pop_front();
             self.unanswerable += 1;
         }
+        self.estimator_gone = false;
         self.last_estimate_rx = Some(now_ns);
         let _ = self.waiting.push_back(*e);
     }
@@ -215,7 +240,9 @@ impl ControllerNode {
         // estimate legitimately takes a moment.
         let waited = now_ns.saturating_sub(rx) >= ESTIMATE_WAIT_NS;
         let coast_after = self.controller.config().coast_after_cycles as u64;
-        if !(waited || age.is_some_and(|a| a > coast_after)) {
+        let overdue =
+            if self.lockstep { self.estimator_gone } else { waited || age.is_some_and(|a| a > coast_after) };
+        if !overdue {
             return None;
         }
         let cmd = match (last, age) {
@@ -454,6 +481,23 @@ mod tests {
         assert!(plan.listen_frames && plan.deadline_ns == ESTIMATE_WAIT_NS);
         let c = n.next_command(ESTIMATE_WAIT_NS).expect("answered alone after the wait");
         assert_eq!(mode(&c), "stop");
+    }
+
+    #[test]
+    fn in_lockstep_a_slow_estimator_is_waited_for_and_only_a_gone_one_is_coasted_around() {
+        let mut n = node_after(5);
+        n.set_lockstep(true);
+        // Frame 5 waits, however long: a stall must not change a lockstep trajectory.
+        n.on_frame(&frame(5), O, 5 * PERIOD_NS);
+        assert!(n.next_command(5 * PERIOD_NS + 100 * ESTIMATE_WAIT_NS).is_none());
+        assert_eq!(n.unanswered_since(), Some(5 * PERIOD_NS));
+        // The estimator died: frames are answered alone, coasting, one per frame.
+        n.estimator_gone(true);
+        let c = n.next_command(5 * PERIOD_NS + 100 * ESTIMATE_WAIT_NS).expect("answered alone");
+        assert_eq!((c.cycle, mode(&c)), (5, "coast"));
+        // It is back: normal again.
+        let out = cycle(&mut n, 6, true);
+        assert_eq!((out[0].cycle, mode(&out[0])), (6, "normal"));
     }
 
     #[test]

@@ -6,19 +6,24 @@
 //! publisher it has not seen, it reads that role's claim, so a restarted plant or estimator
 //! is followed and anyone else is rejected by the node.
 
+use anyhow::bail;
 use omnifuzz_common::clock::monotonic_ns;
 use omnifuzz_common::ipc::{Loop, wait};
-use omnifuzz_common::mode::Role;
-use omnifuzz_common::process::{ProcessOptions, ReceiverReport};
+use omnifuzz_common::mode::{Mode, Role};
+use omnifuzz_common::process::{ConnectWait, ProcessOptions, ReceiverReport};
 use omnifuzz_common::rusage::Window;
 use omnifuzz_common::scenario::Scenario;
 use omnifuzz_common::signals::Termination;
 
+use crate::node::ESTIMATE_WAIT_NS;
 use crate::{Controller, ControllerNode, FrameIntake};
 
 /// Runs the controller until the end-of-run frame or a signal.
 pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Result<ReceiverReport> {
     let mut node = ControllerNode::new(Controller::from_scenario(s)?, s.rate_hz);
+    node.set_lockstep(o.mode == Mode::Lockstep);
+    // Lockstep: when the estimator was last looked for, after a frame waited too long.
+    let mut looked_for_estimator = 0;
     let lp = Loop::open(&o.namespace, Role::Controller.name())?;
     let frames = lp.sensor.inbox()?;
     let estimates = lp.estimate.inbox()?;
@@ -29,7 +34,19 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
     // Opened at the first command sent: iceoryx2 maps a connection's memory on first
     // use, and that belongs to start-up.
     let mut window: Option<Window> = None;
+    tracing::info!(namespace = %o.namespace, "waiting for the plant's first frame");
+    let mut connecting = Some(ConnectWait::new(monotonic_ns(), o.connect_timeout_s));
     'run: while !stop.requested() {
+        if let Some(c) = &mut connecting {
+            match c.check(monotonic_ns()) {
+                Err(t) => bail!(
+                    "no frame from a plant in namespace '{}' within {t:?}: is the plant running?",
+                    o.namespace
+                ),
+                Ok(true) => tracing::info!(namespace = %o.namespace, "still waiting for the plant"),
+                Ok(false) => {}
+            }
+        }
         let plan = node.wake_plan(monotonic_ns());
         if plan.listen_frames {
             wait(o.wait, &[&estimates, &frames], plan.deadline_ns)?;
@@ -39,12 +56,24 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
             // the send (cheaper for the plant, too). The first wait on frames drains them.
             wait(o.wait, &[&estimates], plan.deadline_ns)?;
         }
+        if o.mode == Mode::Lockstep
+            && let Some(since) = node.unanswered_since()
+        {
+            let now = monotonic_ns();
+            if now.saturating_sub(since) >= ESTIMATE_WAIT_NS && now - looked_for_estimator >= ESTIMATE_WAIT_NS
+            {
+                looked_for_estimator = now;
+                node.estimator_gone(!lp.role_alive(Role::Estimator));
+            }
+        }
         while let Some(d) = frames.receive()? {
             if let Some(owner) = plant.changed_owner(&lp.sensor, node.owners().0, d.origin, &d.message) {
                 node.follow_plant(owner);
             }
-            if node.on_frame(&d.message, d.origin, monotonic_ns()) == FrameIntake::EndOfRun {
-                break 'run;
+            match node.on_frame(&d.message, d.origin, monotonic_ns()) {
+                FrameIntake::EndOfRun => break 'run,
+                FrameIntake::Taken if node.owners().0 == Some(d.origin) => connecting = None,
+                FrameIntake::Taken => {}
             }
         }
         while let Some(d) = estimates.receive()? {

@@ -43,6 +43,21 @@ fn a_missing_section_names_the_line_that_promised_it() {
 }
 
 #[test]
+fn a_range_or_parameter_so_wide_that_arithmetic_overflows_is_refused_on_its_line() {
+    // Each bound is finite, but max − min is not: the engine would compute NaN, `sim` would
+    // drive the robot state to NaN and `fis plot` would never finish.
+    let text = shipped_text("force.fis");
+    let l = line_of(&text, "Range=");
+    let e = err(&edit(l, Some("Range=[-1e308 1e308]")));
+    assert_eq!(e.line, l);
+    assert!(e.reason.contains("overflows"), "{e}");
+    let l = line_of(&text, "MF2='VC'");
+    let e = err(&edit(l, Some("MF2='VC':'trimf',[-1e300 0 1e300]")));
+    assert_eq!(e.line, l);
+    assert!(e.reason.contains("1e100"), "{e}");
+}
+
+#[test]
 fn an_unknown_membership_type_is_refused_on_its_line() {
     let text = shipped_text("force.fis");
     let l = line_of(&text, "MF2='VC'");

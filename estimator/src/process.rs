@@ -5,11 +5,11 @@
 //! believes a frame from a publisher it has not seen, it reads the plant's claim, so a
 //! restarted plant is followed and any other publisher's frames are rejected by the node.
 
-use anyhow::Context;
+use anyhow::{Context, bail};
 use omnifuzz_common::clock::monotonic_ns;
 use omnifuzz_common::ipc::{Loop, wait};
 use omnifuzz_common::mode::Role;
-use omnifuzz_common::process::{ProcessOptions, ReceiverReport};
+use omnifuzz_common::process::{ConnectWait, ProcessOptions, ReceiverReport};
 use omnifuzz_common::rusage::Window;
 use omnifuzz_common::scenario::Scenario;
 use omnifuzz_common::signals::Termination;
@@ -31,8 +31,20 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
     // Opened at the first estimate sent: iceoryx2 maps a connection's memory on first
     // use, and that belongs to start-up.
     let mut window: Option<Window> = None;
+    tracing::info!(namespace = %o.namespace, "waiting for the plant's first frame");
+    let mut connecting = Some(ConnectWait::new(monotonic_ns(), o.connect_timeout_s));
     'run: while !stop.requested() {
         wait(o.wait, &[&frames], monotonic_ns() + IDLE_WAIT_NS)?;
+        if let Some(c) = &mut connecting {
+            match c.check(monotonic_ns()) {
+                Err(t) => bail!(
+                    "no frame from a plant in namespace '{}' within {t:?}: is the plant running?",
+                    o.namespace
+                ),
+                Ok(true) => tracing::info!(namespace = %o.namespace, "still waiting for the plant"),
+                Ok(false) => {}
+            }
+        }
         while let Some(d) = frames.receive()? {
             if let Some(owner) = plant.changed_owner(&lp.sensor, node.plant(), d.origin, &d.message) {
                 node.follow_plant(owner);
@@ -40,6 +52,7 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
             let t0 = monotonic_ns();
             match node.on_frame(&d.message, d.origin) {
                 EstimatorStep::Estimate(mut e) => {
+                    connecting = None;
                     e.compute_ns = monotonic_ns() - t0;
                     estimates.send(e)?;
                     window.get_or_insert_with(Window::open);

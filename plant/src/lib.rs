@@ -28,7 +28,7 @@ pub mod rk4;
 pub mod watchdog;
 pub mod world;
 
-pub use node::{PlantNode, PlantStats, Start, Step, TickTime};
+pub use node::{Divergence, PlantNode, PlantStats, Start, Step, TickTime};
 pub use obstacle::Obstacle;
 pub use omnifuzz_common::obstacle::ObstacleState;
 pub use watchdog::{Watchdog, WatchdogCounts};

@@ -105,6 +105,29 @@ pub enum Step {
     Publish(SensorFrame),
     /// The run is over.
     End(Outcome),
+    /// The simulation left what the loop can carry: an error, not a result.
+    Diverged(Divergence),
+}
+
+/// The robot's state became non-finite or larger than a message may carry
+/// (`messages::MAX_MAGNITUDE`): the scenario's parameters make the integration blow up,
+/// and every frame would be refused by the receivers.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error(
+    "the simulation diverged at cycle {cycle}: the robot's state {robot:?} is beyond what the loop's \
+     messages carry (|value| ≤ 1e6); check the scenario's robot.params and controller gains"
+)]
+pub struct Divergence {
+    /// The first cycle with the bad state.
+    pub cycle: u64,
+    /// The state.
+    pub robot: RobotState,
+}
+
+fn check_state(cycle: u64, r: &RobotState) -> Result<(), Divergence> {
+    let ok =
+        r.to_array().iter().all(|v| v.is_finite() && v.abs() <= omnifuzz_common::messages::MAX_MAGNITUDE);
+    if ok { Ok(()) } else { Err(Divergence { cycle, robot: *r }) }
 }
 
 /// The plant's account of its run (`timing.json`, with the driver's additions).
@@ -272,6 +295,9 @@ impl PlantNode {
             if let Some(outcome) = self.skipped_period(rows) {
                 return Step::End(outcome);
             }
+        }
+        if let Err(d) = check_state(self.world.cycle(), self.world.robot()) {
+            return Step::Diverged(d);
         }
         let obs = self.world.sense();
         let clearance = self.world.clearance(self.scenario.obstacle.radius_m);
@@ -508,7 +534,7 @@ mod tests {
             let t = TickTime { now_ns: self.k * T, late_ns: Some(0), skipped };
             match self.node.tick(t, &mut self.rows) {
                 Step::Publish(f) => self.frame = f,
-                Step::End(o) => panic!("ended: {o:?}"),
+                other => panic!("ended: {other:?}"),
             }
         }
 
@@ -594,6 +620,39 @@ mod tests {
     }
 
     #[test]
+    fn a_state_beyond_what_messages_carry_is_a_divergence_not_a_silent_run() {
+        // Wheels a millionth of a gram: the first push flings the robot out of the arena.
+        let mut s = scenario();
+        s.robot.params.mass_kg = 1e-9;
+        s.robot.params.wheel_inertia = 1e-9;
+        s.robot.params.body_inertia = 1e-9;
+        s.robot.params.torque_limit = 1e6;
+        let mut node = PlantNode::new(&s, 1, Start::Fresh, None).unwrap();
+        node.follow_controller(CTL);
+        let mut rows = Vec::new();
+        let mut end = None;
+        for k in 0..100 {
+            match node.tick(TickTime::at(k), &mut rows) {
+                Step::Publish(f) => {
+                    let c = WheelCommand {
+                        epoch: 1,
+                        cycle: f.cycle,
+                        torques: [0.0, -1e6, 1e6],
+                        ..Default::default()
+                    };
+                    node.offer(&c, CTL, k);
+                }
+                other => {
+                    end = Some(other);
+                    break;
+                }
+            }
+        }
+        let Some(Step::Diverged(d)) = end else { panic!("no divergence: {end:?}") };
+        assert!(d.to_string().contains("robot.params"), "{d}");
+    }
+
+    #[test]
     fn the_run_ends_at_the_duration() {
         let mut node = PlantNode::new(&scenario(), 1, Start::Fresh, Some(0.01)).unwrap();
         node.follow_controller(CTL);
@@ -605,6 +664,7 @@ mod tests {
                     node.offer(&push(1, f.cycle), CTL, k);
                 }
                 Step::End(o) => break o,
+                Step::Diverged(d) => panic!("{d}"),
             }
             k += 1;
         };

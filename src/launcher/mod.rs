@@ -66,12 +66,12 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     }
     // What a child would fail on at start, refused here with the same words.
     omnifuzz_controller::Controller::from_scenario(&s).context("the controller cannot start")?;
-    let out = o.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", s.name, o.mode)));
-    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let (cpus, warnings) = assign_cpus(o.placement, &o.realtime)?;
     let namespace = o.namespace.clone().unwrap_or_else(|| format!("omnifuzz-{}", std::process::id()));
     omnifuzz_common::ipc::check_namespace(&namespace)?;
     let namespace_lock = NamespaceLock::take(&namespace)?;
-    let (cpus, warnings) = assign_cpus(o.placement, &o.realtime)?;
+    let out = o.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", s.name, o.mode)));
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     for w in &warnings {
         crate::note!("warning: {w}");
     }
@@ -91,6 +91,8 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
                 omnifuzz_common::ipc::WaitMode::Event
             },
             pin: cpus[role].clone(),
+            // A restarted receiver may wait for a plant that is itself being restarted.
+            connect_timeout_s: 60.0,
         };
         let (report, role) = match role {
             Role::Plant => (

@@ -218,6 +218,9 @@ fn variable(p: &Parser, sec: &Section, taken: &[Variable]) -> Result<Variable, F
     if r[0] >= r[1] {
         return Err(p.err(re.line, format!("Range=[{} {}]: min must be less than max", r[0], r[1])));
     }
+    if !(r[1] - r[0]).is_finite() {
+        return Err(p.err(re.line, format!("Range=[{} {}]: its width overflows a number", r[0], r[1])));
+    }
     let ce = sec.get(p, "NumMFs")?;
     let n = count(p, ce, MAX_TERMS)?;
     if n == 0 {

@@ -15,6 +15,10 @@
 
 use std::fmt;
 
+/// The largest parameter magnitude accepted: far beyond any real universe, and small
+/// enough that no difference, product or square of parameters overflows.
+pub const MAX_PARAMETER: f64 = 1e100;
+
 /// A membership function with its parameters, in MATLAB's order.
 // The fields are the MATLAB parameters each variant's doc names and constrains.
 #[allow(missing_docs)]
@@ -89,6 +93,10 @@ impl MembershipFunction {
             return Err(MembershipError::NotFinite { kind: name });
         }
         let invalid = |rule| Err(MembershipError::Invalid { kind: name, rule });
+        // Differences and products of parameters must stay finite in the engine.
+        if p.iter().any(|v| v.abs() > MAX_PARAMETER) {
+            return invalid("must be within ±1e100");
+        }
         Ok(match name {
             "trimf" => {
                 if !(p[0] <= p[1] && p[1] <= p[2]) || p[0] == p[2] {

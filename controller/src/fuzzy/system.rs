@@ -343,7 +343,7 @@ impl Fis {
                 return Err(SpecError::NoTerms(v.name.clone()));
             }
             let (lo, hi) = v.range;
-            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            if !(lo.is_finite() && hi.is_finite() && lo < hi && (hi - lo).is_finite()) {
                 return Err(SpecError::BadRange { name: v.name.clone(), lo, hi });
             }
         }

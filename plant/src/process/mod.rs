@@ -45,8 +45,6 @@ pub struct PlantOptions {
     pub duration_s: Option<f64>,
     /// Where the logs go (it must exist).
     pub out_dir: PathBuf,
-    /// How long to wait for the estimator and controller to attach, s.
-    pub connect_timeout_s: f64,
     /// Lockstep: how long a missing command may take before the run is abandoned, s.
     pub answer_timeout_s: f64,
     /// Continue the log in `out_dir` (a restart): see [`resume`].
@@ -57,17 +55,9 @@ pub struct PlantOptions {
 }
 
 impl PlantOptions {
-    /// A fresh run logging to `out_dir`, with the default timeouts (20 s to attach, 10 s
-    /// for a lockstep answer).
+    /// A fresh run logging to `out_dir`, waiting 10 s at most for a lockstep answer.
     pub fn new(out_dir: PathBuf) -> PlantOptions {
-        PlantOptions {
-            duration_s: None,
-            out_dir,
-            connect_timeout_s: 20.0,
-            answer_timeout_s: 10.0,
-            continue_log: false,
-            resume: false,
-        }
+        PlantOptions { duration_s: None, out_dir, answer_timeout_s: 10.0, continue_log: false, resume: false }
     }
 }
 
@@ -142,12 +132,12 @@ pub fn run(
         Ports { frames, commands: lp.command.inbox()?, controller: lp.watch(Role::Controller)?, lp: &lp };
 
     let waited = monotonic_ns();
-    let connect_timeout = Duration::from_secs_f64(p.connect_timeout_s.max(0.0));
+    let connect_timeout = Duration::from_secs_f64(o.connect_timeout_s.max(0.0));
     while !lp.peers_connected() {
         if stop.requested() {
             bail!("interrupted while waiting for the estimator and controller");
         }
-        if monotonic_ns() - waited > connect_timeout.as_nanos() as u64 {
+        if o.connect_timeout_s > 0.0 && monotonic_ns() - waited > connect_timeout.as_nanos() as u64 {
             bail!(
                 "the estimator and controller did not attach to namespace '{}' within {connect_timeout:?}",
                 o.namespace
@@ -255,6 +245,7 @@ fn cycle_loop(
         match node.tick(tick, sink) {
             Step::Publish(frame) => ports.frames.send(frame)?,
             Step::End(outcome) => break outcome,
+            Step::Diverged(d) => return Err(d.into()),
         }
         if sink.failed() {
             bail!("the log writer stopped");

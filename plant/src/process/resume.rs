@@ -19,34 +19,46 @@ pub struct ResumePoint {
     pub robot: RobotState,
 }
 
-/// Cuts the logs in `out` back to before the last row both `trajectory.csv` and
-/// `measurements.csv` hold whole, and returns that row's cycle and robot — `None` if
-/// there is no log, or it has no row.
+/// Cuts the logs in `out` back to before the last cycle all three files — the rows of
+/// `trajectory.csv` and `measurements.csv`, the ticks of `timing.csv` — hold whole, and
+/// returns that row's cycle and robot; `None` if there is no log, or it has no row. The
+/// three are flushed independently, so a crash leaves each at its own point: cut to the
+/// earliest, every cycle kept has its row, its measurement and (if judged) its tick.
 pub fn resume_point(out: &Path) -> anyhow::Result<Option<ResumePoint>> {
     let traj = out.join("trajectory.csv");
     let meas = out.join("measurements.csv");
+    let timing = out.join("timing.csv");
     let Ok(text) = std::fs::read_to_string(&traj) else { return Ok(None) };
     let (rows, torn, _) = parse_trajectory(&text).map_err(|e| anyhow::anyhow!("{}:{e}", traj.display()))?;
     if torn {
         tracing::warn!("{}: cutting off a torn final record", traj.display());
     }
     let m = std::fs::read_to_string(&meas).unwrap_or_default();
-    let meas_rows = m.matches('\n').count().saturating_sub(1);
-    let whole = rows.len().min(meas_rows);
-    let Some(last) = whole.checked_sub(1) else { return Ok(None) };
-    // Keep the header and the rows before the last whole one, in both files, so they stay
-    // line for line aligned.
+    let t = std::fs::read_to_string(&timing).unwrap_or_default();
+    let whole_lines =
+        |text: &str| text.split_inclusive('\n').skip(1).take_while(|l| l.ends_with('\n')).count();
+    let ticks: Vec<TickRecord> = t
+        .split_inclusive('\n')
+        .skip(1)
+        .take_while(|l| l.ends_with('\n'))
+        .map_while(|l| TickRecord::parse_csv(l).ok())
+        .collect();
+    // The last cycle with a tick: the rows after it lost theirs in the crash.
+    let ticked = ticks.last().map_or(0, |r| r.cycle);
+    let whole = rows.len().min(whole_lines(&m));
+    let Some(mut last) = whole.checked_sub(1) else { return Ok(None) };
+    while last > 0 && rows[last].cycle > ticked {
+        last -= 1;
+    }
+    let cycle = rows[last].cycle;
+    // Keep the header and the rows before `cycle`, in all three files.
     let prefix = |t: &str, lines: usize| -> u64 {
         t.split_inclusive('\n').take(lines).map(str::len).sum::<usize>() as u64
     };
     std::fs::OpenOptions::new().write(true).open(&traj)?.set_len(prefix(&text, last + 1))?;
     std::fs::OpenOptions::new().write(true).open(&meas)?.set_len(prefix(&m, last + 1))?;
-    let cycle = rows[last].cycle;
-    // The ticks that judged the cycles cut off go too (a torn last line with them).
-    let timing = out.join("timing.csv");
-    if let Ok(t) = std::fs::read_to_string(&timing) {
-        let whole = t.split_inclusive('\n').skip(1).take_while(|l| l.ends_with('\n'));
-        let keep = 1 + whole.take_while(|l| TickRecord::parse_csv(l).is_ok_and(|r| r.cycle < cycle)).count();
+    if !t.is_empty() {
+        let keep = 1 + ticks.iter().take_while(|r| r.cycle < cycle).count();
         std::fs::OpenOptions::new().write(true).open(&timing)?.set_len(prefix(&t, keep))?;
     }
     Ok(Some(ResumePoint { cycle, robot: rows[last].robot }))
@@ -55,7 +67,7 @@ pub fn resume_point(out: &Path) -> anyhow::Result<Option<ResumePoint>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use omnifuzz_common::record::{CycleRow, MEASUREMENTS_HEADER, TRAJECTORY_HEADER};
+    use omnifuzz_common::record::{CycleRow, MEASUREMENTS_HEADER, TIMING_HEADER, TRAJECTORY_HEADER};
 
     #[test]
     fn resumes_at_the_last_row_both_logs_hold_whole_and_cuts_it_off() {
@@ -80,13 +92,24 @@ mod tests {
         traj.push_str("4,0.004,1"); // torn
         std::fs::write(dir.join("trajectory.csv"), &traj).unwrap();
         std::fs::write(dir.join("measurements.csv"), &meas).unwrap();
-        // Both hold cycles 0..=2 whole: continue at 2, from its state; 0 and 1 stay.
+        let mut timing = format!("{TIMING_HEADER}\n");
+        for k in 0..4u64 {
+            TickRecord { cycle: k, tick_ns: k, late_ns: None, hops_ns: None }.write_csv(&mut timing);
+            timing.push('\n');
+        }
+        std::fs::write(dir.join("timing.csv"), &timing).unwrap();
+        // All three hold cycles 0..=2 whole: continue at 2, from its state; 0 and 1 stay.
         let p = resume_point(&dir).unwrap().unwrap();
         assert_eq!((p.cycle, p.robot.x), (2, 2.0));
         let t = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
         let m = std::fs::read_to_string(dir.join("measurements.csv")).unwrap();
-        assert_eq!((t.lines().count(), m.lines().count()), (3, 3));
+        let k = std::fs::read_to_string(dir.join("timing.csv")).unwrap();
+        assert_eq!((t.lines().count(), m.lines().count(), k.lines().count()), (3, 3, 3));
         assert!(t.ends_with('\n') && m.ends_with('\n'));
+        // The tick log lagging behind: the rows beyond its last tick go too.
+        std::fs::write(dir.join("timing.csv"), format!("{TIMING_HEADER}\n0,0,,,,,\n")).unwrap();
+        let p = resume_point(&dir).unwrap().unwrap();
+        assert_eq!(p.cycle, 0);
         std::fs::remove_dir_all(dir).unwrap();
     }
 }

@@ -1,0 +1,180 @@
+//! Bad input and a hostile environment get a clear error naming what is wrong — never a
+//! panic, never a silent run of something the loop would reject.
+
+mod common;
+
+use std::process::{Command, Stdio};
+
+use common::*;
+
+fn omnifuzz(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_omnifuzz")).args(args).output().unwrap()
+}
+
+fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn no_panic(o: &std::process::Output) {
+    let e = stderr(o);
+    assert!(!e.contains("panicked") && o.status.code() != Some(101), "{e}");
+}
+
+/// case-a with `from` replaced by `to`, written to `dir`.
+fn edited_case_a(dir: &std::path::Path, from: &str, to: &str) -> String {
+    let text = std::fs::read_to_string(scenario("case-a")).unwrap();
+    assert!(text.contains(from), "{from}");
+    let p = dir.join("edited.toml");
+    std::fs::write(&p, text.replace(from, to)).unwrap();
+    p.display().to_string()
+}
+
+#[test]
+fn a_scenario_the_loop_would_reject_is_refused_before_anything_runs() {
+    let dir = tmp("far");
+    let ns = namespace("far");
+    for (from, to, field) in [
+        // Positions beyond what a message carries: every frame would be rejected.
+        ("start = [6.0, 10.0]", "start = [2e6, 10.0]", "robot.start"),
+        // A heading of 1e300 rad: finite, and meaningless.
+        ("[robot]", "[robot]\ntheta = 1e300", "robot.theta"),
+        ("position = [7.2, 0.8]", "position = [7.2, 1e9]", "target.position"),
+    ] {
+        let p = edited_case_a(&dir, from, to);
+        for cmd in
+            [vec!["sim", "--scenario", &p, "--no-plots"], vec!["run", "--scenario", &p, "--namespace", &ns]]
+        {
+            let o =
+                Command::new(env!("CARGO_BIN_EXE_omnifuzz")).args(&cmd).current_dir(&dir).output().unwrap();
+            assert!(!o.status.success(), "{cmd:?} accepted {to}");
+            let e = stderr(&o);
+            assert!(e.contains(field) && e.contains("edited.toml"), "{cmd:?}: {e}");
+            no_panic(&o);
+        }
+    }
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_cpu_that_does_not_exist_is_refused() {
+    let o = omnifuzz(&["run", "--scenario", "case-a", "--cpu", "99"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("CPU 99 is not available"), "{}", stderr(&o));
+    let o = omnifuzz(&["run", "--scenario", "case-a", "--pin", "99"]);
+    assert!(stderr(&o).contains("CPU 99 is not available"), "{}", stderr(&o));
+}
+
+#[test]
+fn sim_stops_at_its_duration_and_streams_a_day_long_scenario() {
+    let dir = tmp("sim-duration");
+    let o = omnifuzz(&[
+        "sim",
+        "--scenario",
+        "bench",
+        "--duration",
+        "5",
+        "--no-plots",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = summary(&dir);
+    assert_eq!(s["outcome"], "stopped");
+    assert_eq!(s["cycles"], 5001);
+    assert_eq!(std::fs::read_to_string(dir.join("trajectory.csv")).unwrap().lines().count(), 5002);
+    let o = omnifuzz(&["sim", "--scenario", "case-a", "--duration=-1"]);
+    assert!(!o.status.success() && stderr(&o).contains("--duration"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `omnifuzz ARGS` with writes limited to about 100 KiB (a full disk, without root).
+fn with_small_disk(args: &str) -> std::process::Output {
+    let exe = env!("CARGO_BIN_EXE_omnifuzz");
+    Command::new("sh").arg("-c").arg(format!("ulimit -f 200; exec {exe} {args}")).output().unwrap()
+}
+
+#[test]
+fn a_log_that_cannot_be_written_ends_the_run_at_once_naming_the_file() {
+    let dir = tmp("full");
+    let o = with_small_disk(&format!("sim --scenario case-a --no-plots --out {}", dir.join("sim").display()));
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("cannot write") && stderr(&o).contains("sim/trajectory.csv"),
+        "{}",
+        stderr(&o)
+    );
+    no_panic(&o);
+    let ns = namespace("full");
+    let o = with_small_disk(&format!(
+        "run --scenario case-a --no-plots --namespace {ns} --out {}",
+        dir.join("run").display()
+    ));
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(
+        e.contains("the plant failed") && e.contains("run/trajectory.csv") && e.contains("File too large"),
+        "{e}"
+    );
+    no_panic(&o);
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn output_to_a_closed_pipe_or_a_full_device_is_no_panic() {
+    let fis = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fis/angle.fis");
+    let fis = fis.to_str().unwrap();
+    let dir = tmp("pipes");
+    let plot_out = dir.join("plot");
+    let plot = ["fis", "plot", fis, "--resolution", "8", "--out", plot_out.to_str().unwrap()];
+    for args in [vec!["fis", "show", fis], plot.to_vec()] {
+        // A reader that has gone away: the command ends quietly.
+        let mut child = Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+            .args(&args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take());
+        let o = child.wait_with_output().unwrap();
+        no_panic(&o);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        // A full device: an error that says so.
+        let full = std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap();
+        let o = Command::new(env!("CARGO_BIN_EXE_omnifuzz")).args(&args).stdout(full).output().unwrap();
+        no_panic(&o);
+        assert!(
+            !o.status.success() && stderr(&o).contains("cannot write to standard output"),
+            "{}",
+            stderr(&o)
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn ekf_replay_refuses_an_empty_file_and_times_out_of_step() {
+    let dir = tmp("replay");
+    let empty = dir.join("empty.csv");
+    std::fs::write(&empty, "").unwrap();
+    let o = omnifuzz(&["ekf", "replay", "--scenario", "case-a", empty.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("no measurements"), "{}", stderr(&o));
+    let header_only = dir.join("header.csv");
+    std::fs::write(&header_only, "t,u,v,valid\n").unwrap();
+    let o = omnifuzz(&["ekf", "replay", "--scenario", "case-a", header_only.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("no measurements"), "{}", stderr(&o));
+    for (rows, why) in [
+        ("0,320,240,1\n0.5,320,240,1\n", "steps from 0 to 0.5"),
+        ("0,320,240,1\n0.001,320,240,1\n0.001,320,240,1\n", "steps from 0.001 to 0.001"),
+        ("0,320,240,1\n-0.001,320,240,1\n", "non-negative time"),
+        ("inf,320,240,1\n", "non-negative time"),
+    ] {
+        let p = dir.join("bad.csv");
+        std::fs::write(&p, format!("t,u,v,valid\n{rows}")).unwrap();
+        let o = omnifuzz(&["ekf", "replay", "--scenario", "case-a", p.to_str().unwrap()]);
+        assert!(!o.status.success(), "{rows:?} accepted");
+        assert!(stderr(&o).contains(why) && stderr(&o).contains("bad.csv:"), "{rows:?}: {}", stderr(&o));
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,0 +1,171 @@
+//! What the process-level tests share: a directory and a namespace of their own per test,
+//! the real `omnifuzz` binary, bounded waits, and the check that a namespace is left clean.
+#![allow(dead_code)]
+
+use std::io::BufRead;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use omnifuzz_common::clock::monotonic_ns;
+use omnifuzz_common::ipc::leftovers;
+
+/// A fresh directory for one test.
+pub fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("omnifuzz-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Stops a child this test started (by its pid) if the test fails before it exits.
+pub struct KillOnDrop(pub std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        if matches!(self.0.try_wait(), Ok(None)) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
+/// Waits (bounded, 30 s) until a plant has logged more than `rows` cycles: its loop runs.
+/// The file is the only sign of progress a running plant gives, so it is polled.
+pub fn wait_for_logged_rows(trajectory: &Path, rows: usize) {
+    let since = monotonic_ns();
+    loop {
+        let lines = std::fs::read_to_string(trajectory).map(|t| t.lines().count()).unwrap_or(0);
+        if lines > rows {
+            return;
+        }
+        assert!(
+            monotonic_ns() - since < 30_000_000_000,
+            "{} never reached {rows} rows",
+            trajectory.display()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// A namespace no other test uses.
+pub fn namespace(test: &str) -> String {
+    format!("t{}-{test}", std::process::id())
+}
+
+/// A scenario of the repository, by path (the launcher also knows them by name).
+pub fn scenario(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(format!("{name}.toml")).display().to_string()
+}
+
+/// Nothing of `ns` is left in shared memory.
+pub fn assert_clean(ns: &str) {
+    let left = leftovers(ns);
+    assert!(left.is_empty(), "left behind in namespace {ns}: {left:?}");
+}
+
+/// `omnifuzz run` of a case, waited for.
+pub fn run_loop(case: &str, mode: &str, ns: &str, out: &Path, extra: &[&str]) -> std::process::Output {
+    loop_command(case, mode, ns, out, extra).output().unwrap()
+}
+
+/// The command line of `omnifuzz run` of a case.
+pub fn loop_command(case: &str, mode: &str, ns: &str, out: &Path, extra: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_omnifuzz"));
+    c.args(["run", "--scenario", &scenario(case), "--mode", mode, "--namespace", ns, "--no-plots", "--out"])
+        .arg(out)
+        .args(extra);
+    c
+}
+
+/// `summary.json` of a run.
+pub fn summary(out: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+/// A launcher running in the background, in a process group of its own, with the pids of
+/// its three children (read from its "running … plant pid P, estimator E, controller C"
+/// line) and the rest of its stderr.
+pub struct Launched {
+    /// The launcher.
+    pub launcher: KillOnDrop,
+    /// Plant, estimator, controller.
+    pub pids: [u32; 3],
+    /// The stderr lines after the "running" one, as they come.
+    pub stderr: std::sync::mpsc::Receiver<String>,
+}
+
+impl Launched {
+    /// Starts `cmd` and waits (bounded) for its "running" line.
+    pub fn start(mut cmd: Command) -> Launched {
+        use std::os::unix::process::CommandExt;
+        let mut child = cmd.stdout(Stdio::null()).stderr(Stdio::piped()).process_group(0).spawn().unwrap();
+        let stderr = child.stderr.take().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        let since = monotonic_ns();
+        let line = loop {
+            let l =
+                rx.recv_timeout(std::time::Duration::from_secs(30)).expect("the launcher never said it runs");
+            if l.starts_with("running ") {
+                break l;
+            }
+            assert!(monotonic_ns() - since < 30_000_000_000, "no running line");
+        };
+        let pid = |key: &str| -> u32 {
+            let rest = &line[line.find(key).unwrap_or_else(|| panic!("{key} in {line}")) + key.len()..];
+            rest.trim_start().split(|c: char| !c.is_ascii_digit()).next().unwrap().parse().unwrap()
+        };
+        Launched {
+            launcher: KillOnDrop(child),
+            pids: [pid("plant pid"), pid("estimator"), pid("controller")],
+            stderr: rx,
+        }
+    }
+
+    /// Sends `sig` to one of the children, by pid.
+    pub fn signal(&self, which: usize, sig: rustix::process::Signal) {
+        let pid = rustix::process::Pid::from_raw(self.pids[which] as i32).unwrap();
+        rustix::process::kill_process(pid, sig).unwrap();
+    }
+
+    /// Waits (bounded, `secs`) for the launcher to exit.
+    pub fn wait(&mut self, secs: u64) -> std::process::ExitStatus {
+        let since = monotonic_ns();
+        loop {
+            if let Some(st) = self.launcher.0.try_wait().unwrap() {
+                return st;
+            }
+            assert!(
+                monotonic_ns() - since < secs * 1_000_000_000,
+                "the launcher did not finish within {secs} s"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    }
+}
+
+/// Whether a process exists (a zombie counts as gone).
+pub fn alive(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(s) => !s.rsplit(')').next().unwrap_or("").trim_start().starts_with('Z'),
+        Err(_) => false,
+    }
+}
+
+/// Waits (bounded, `secs`) until none of `pids` is alive.
+pub fn wait_gone(pids: &[u32], secs: u64) {
+    let since = monotonic_ns();
+    while pids.iter().any(|&p| alive(p)) {
+        assert!(
+            monotonic_ns() - since < secs * 1_000_000_000,
+            "processes {pids:?} still running after {secs} s"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}

@@ -1,0 +1,354 @@
+//! The faults the loop must survive, each as a hostile tester causes it — with real
+//! processes where the fault is about processes (exits, stalls, signals, the launcher's
+//! death), and what the reports must say about it.
+
+mod common;
+
+use std::process::Command;
+
+use common::*;
+use omnifuzz_common::record::{ControllerMode, CycleRow, PlantMode};
+use rustix::process::Signal;
+
+fn rows(out: &std::path::Path) -> Vec<CycleRow> {
+    omnifuzz::output::read_trajectory(&out.join("trajectory.csv")).unwrap()
+}
+
+fn events(s: &serde_json::Value) -> Vec<(String, String)> {
+    s["faults"]["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| (e["role"].as_str().unwrap().to_string(), e["event"].as_str().unwrap().to_string()))
+        .collect()
+}
+
+fn complete(rows: &[CycleRow]) {
+    assert!(rows.iter().enumerate().all(|(i, r)| r.cycle == i as u64), "a gap or a duplicate in the log");
+}
+
+#[test]
+fn a_process_stopped_by_someone_else_s_sigterm_is_a_death_and_is_restarted() {
+    let ns = namespace("sigterm");
+    let out = tmp("sigterm");
+    let mut l = Launched::start(loop_command("case-a", "realtime", &ns, &out, &["--supervise"]));
+    wait_for_logged_rows(&out.join("trajectory.csv"), 2000);
+    // Not the launcher's doing: a clean exit by signal, mid-run.
+    l.signal(2, Signal::TERM);
+    let st = l.wait(120);
+    assert!(st.success(), "{st}");
+    let s = summary(&out);
+    assert_eq!(s["outcome"], "reached");
+    let ev = events(&s);
+    for want in ["died", "restarted"] {
+        assert!(ev.contains(&("controller".into(), want.into())), "controller {want} missing: {ev:?}");
+    }
+    let died =
+        s["faults"]["events"].as_array().unwrap().iter().find(|e| e["event"] == "died").unwrap().clone();
+    assert!(died["detail"].as_str().unwrap().contains("signal 15"), "{died}");
+    for d in s["faults"]["stretches"].as_array().unwrap() {
+        assert_eq!(d["recovered"], true, "{d}");
+    }
+    complete(&rows(&out));
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn a_supervised_lockstep_run_with_a_long_stalled_controller_ends_instead_of_hanging() {
+    // The plant gives up on the silent controller after 10 s and fails; the estimator sees
+    // its end of run and finishes. The supervisor must restart the plant *and* the
+    // estimator, and the controller, resumed, must follow the new plant — not the dead
+    // plant's end of run still in its queue.
+    let ns = namespace("hang");
+    let out = tmp("hang");
+    let mut l = Launched::start(loop_command(
+        "case-a",
+        "lockstep",
+        &ns,
+        &out,
+        &["--supervise", "--resume", "--stall", "controller@0.3:11"],
+    ));
+    let st = l.wait(120);
+    assert!(st.success(), "{st}");
+    let s = summary(&out);
+    assert_eq!(s["outcome"], "reached");
+    let ev = events(&s);
+    assert!(ev.contains(&("plant".into(), "restarted".into())), "{ev:?}");
+    assert!(ev.contains(&("estimator".into(), "restarted".into())), "{ev:?}");
+    complete(&rows(&out));
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn a_stalled_plant_brakes_through_the_periods_it_skipped() {
+    let ns = namespace("plant-stall");
+    let out = tmp("plant-stall");
+    let o = run_loop("case-a", "realtime", &ns, &out, &["--stall", "plant@3:2", "--duration", "8"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = rows(&out);
+    complete(&rows);
+    // The longest run of skipped periods is the stall.
+    let (mut best, mut at, mut run) = (0, 0, 0);
+    for (i, r) in rows.iter().enumerate() {
+        run = if r.skipped { run + 1 } else { 0 };
+        if run > best {
+            (best, at) = (run, i + 1 - run);
+        }
+    }
+    assert!(best > 1500, "the 2 s stall must show as skipped periods: {best}");
+    let stall = &rows[at..at + best];
+    let hold = 5;
+    assert!(stall[..hold].iter().all(|r| r.plant_mode == PlantMode::Holding), "held first");
+    assert!(stall[hold..].iter().all(|r| r.plant_mode == PlantMode::SafeStop), "then braked");
+    // Moving at ~0.7 m/s when it stalled, the robot braked to rest instead of driving on
+    // open-loop for 2 s (1.4 m).
+    let (first, last) = (&stall[0], stall.last().unwrap());
+    let travelled = (last.robot.x - first.robot.x).hypot(last.robot.y - first.robot.y);
+    assert!(first.robot.speed() > 0.3, "moving when it stalled: {:?}", first.robot);
+    assert!(
+        travelled < 0.5 && last.robot.speed() < 0.01,
+        "travelled {travelled} m, ends at {:?}",
+        last.robot
+    );
+    let s = summary(&out);
+    assert!(s["safe_stops"].as_u64().unwrap() >= 1);
+    assert!(
+        s["faults"]["stretches"].as_array().unwrap().iter().any(|d| d["safe_stop"].as_u64().unwrap() > 1000)
+    );
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn the_launcher_s_death_stops_its_children_cleanly() {
+    let ns = namespace("orphans");
+    let out = tmp("orphans");
+    let mut l = Launched::start(loop_command("bench", "realtime", &ns, &out, &[]));
+    wait_for_logged_rows(&out.join("trajectory.csv"), 500);
+    l.launcher.0.kill().unwrap(); // SIGKILL, by pid
+    l.launcher.0.wait().unwrap();
+    // Each child gets SIGTERM from the kernel, stops and writes what it has.
+    wait_gone(&l.pids, 20);
+    let (rows, torn) = omnifuzz::output::read_trajectory_tolerant(&out.join("trajectory.csv")).unwrap();
+    assert!(!torn && rows.len() > 500, "the plant flushed its whole log");
+    assert!(out.join("timing.json").is_file() && out.join("estimator.json").is_file());
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn a_hangup_stops_everything_cleanly_and_keeps_what_was_collected() {
+    let ns = namespace("hup");
+    let out = tmp("hup");
+    let mut l = Launched::start(loop_command("bench", "realtime", &ns, &out, &[]));
+    wait_for_logged_rows(&out.join("trajectory.csv"), 500);
+    // Closing the terminal: SIGHUP to the whole (foreground) process group.
+    let group = rustix::process::Pid::from_raw(l.launcher.0.id() as i32).unwrap();
+    rustix::process::kill_process_group(group, Signal::HUP).unwrap();
+    let st = l.wait(30);
+    assert!(st.code().is_some(), "ended by the signal instead of handling it: {st}");
+    wait_gone(&l.pids, 10);
+    assert_eq!(summary(&out)["outcome"], "stopped");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn a_second_run_in_the_same_namespace_is_refused_and_the_first_goes_on() {
+    let ns = namespace("twice");
+    let (a, b) = (tmp("twice-a"), tmp("twice-b"));
+    let mut first = Launched::start(loop_command("case-a", "realtime", &ns, &a, &["--duration", "3"]));
+    let second = run_loop("case-a", "realtime", &ns, &b, &["--duration", "3"]);
+    assert!(!second.status.success());
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(err.contains("another omnifuzz run is using namespace"), "{err}");
+    assert!(first.wait(60).success());
+    assert_eq!(summary(&a)["outcome"], "stopped");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&a).unwrap();
+    std::fs::remove_dir_all(&b).unwrap();
+}
+
+#[test]
+fn two_kills_of_one_process_within_the_restart_interval_are_both_survived() {
+    let ns = namespace("kill-twice");
+    let out = tmp("kill-twice");
+    let o = run_loop(
+        "case-a",
+        "realtime",
+        &ns,
+        &out,
+        &["--supervise", "--resume", "--kill", "plant@2,plant@2.3"],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&out);
+    assert_eq!(s["outcome"], "reached");
+    complete(&rows(&out));
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn a_lockstep_run_is_deterministic_whatever_stalls_its_estimator() {
+    let ns = namespace("lockstep-stall");
+    let out = tmp("lockstep-stall");
+    let o = run_loop("case-a", "lockstep", &ns, &out, &["--stall", "estimator@0.2:2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = omnifuzz::catalog::load_scenario("case-a", None).unwrap();
+    let sim = omnifuzz::sim::run(&s, |_| {}).unwrap();
+    let sim_csv = out.join("sim.csv");
+    omnifuzz::output::write_trajectory(&sim.rows, &sim_csv).unwrap();
+    assert!(
+        std::fs::read(out.join("trajectory.csv")).unwrap() == std::fs::read(sim_csv).unwrap(),
+        "a 2 s stall of the estimator changed the lockstep trajectory"
+    );
+    assert!(events(&summary(&out)).contains(&("estimator".into(), "stalled".into())));
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn a_resumed_plant_neither_freezes_nor_jumps() {
+    let ns = namespace("resume");
+    let out = tmp("resume");
+    let o =
+        run_loop("case-a", "realtime", &ns, &out, &["--supervise", "--resume", "--kill", "plant@3,plant@6"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = rows(&out);
+    complete(&rows);
+    // A moving robot moves every period: no row repeats its predecessor's position, and
+    // no step is longer than its speed allows.
+    for w in rows.windows(2) {
+        let d = (w[1].robot.x - w[0].robot.x).hypot(w[1].robot.y - w[0].robot.y);
+        let dt = w[1].t - w[0].t;
+        if w[0].robot.speed() > 0.05 {
+            assert!(d > 0.0, "frozen at cycle {}: {:?}", w[1].cycle, w[1].robot);
+        }
+        assert!(
+            d <= 2.0 * w[0].robot.speed().max(w[1].robot.speed()) * dt + 1e-9,
+            "jump at cycle {}",
+            w[1].cycle
+        );
+    }
+    assert_eq!(summary(&out)["outcome"], "reached");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+/// Counts the faults from `trajectory.csv` with nothing of the launcher's code.
+fn recount(rows: &[CycleRow]) -> serde_json::Value {
+    let degraded = |r: &CycleRow| {
+        matches!(r.plant_mode, PlantMode::Holding | PlantMode::SafeStop)
+            || r.controller_mode != ControllerMode::Normal
+    };
+    let mut stretches = Vec::new();
+    let mut i = 0;
+    while i < rows.len() {
+        if !degraded(&rows[i]) {
+            i += 1;
+            continue;
+        }
+        let start = i;
+        while i < rows.len() && degraded(&rows[i]) {
+            i += 1;
+        }
+        let part = &rows[start..i];
+        let n = |f: &dyn Fn(&CycleRow) -> bool| part.iter().filter(|r| f(r)).count() as u64;
+        let recovered = i < rows.len();
+        if part.len() > 2 || !recovered {
+            stretches.push(serde_json::json!({
+                "first_cycle": rows[start].cycle,
+                "cycles": part.len(),
+                "holding": n(&|r| r.plant_mode == PlantMode::Holding),
+                "safe_stop": n(&|r| r.plant_mode == PlantMode::SafeStop),
+                "coasting": n(&|r| r.controller_mode == ControllerMode::Coasting),
+                "stopping": n(&|r| r.controller_mode == ControllerMode::Stopping),
+                "recovered": recovered,
+            }));
+        }
+    }
+    let count = |f: &dyn Fn(&CycleRow) -> bool| rows.iter().filter(|r| f(r)).count() as u64;
+    let starts = |f: &dyn Fn(&CycleRow) -> bool| {
+        rows.iter().enumerate().filter(|(i, r)| f(r) && (*i == 0 || !f(&rows[i - 1]))).count() as u64
+    };
+    serde_json::json!({
+        "stretches": stretches,
+        "holding_cycles": count(&|r| r.plant_mode == PlantMode::Holding),
+        "safe_stop_cycles": count(&|r| r.plant_mode == PlantMode::SafeStop),
+        "coasting_cycles": count(&|r| r.controller_mode == ControllerMode::Coasting),
+        "stopping_cycles": count(&|r| r.controller_mode == ControllerMode::Stopping),
+        "safe_stops": starts(&|r| r.plant_mode == PlantMode::SafeStop),
+        "deadline_misses": count(&|r| r.missed),
+        "skipped_periods": count(&|r| r.skipped),
+        "tick_overruns": starts(&|r| r.skipped),
+    })
+}
+
+#[test]
+fn the_summary_s_fault_accounting_equals_a_recount_from_the_log_across_restarts() {
+    let ns = namespace("recount");
+    let out = tmp("recount");
+    let o = run_loop(
+        "case-a",
+        "realtime",
+        &ns,
+        &out,
+        &[
+            "--supervise",
+            "--resume",
+            "--kill",
+            "plant@2.5,estimator@5",
+            "--stall",
+            "plant@8:0.4,controller@11:0.3",
+        ],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = rows(&out);
+    complete(&rows);
+    let s = summary(&out);
+    let want = recount(&rows);
+    for key in ["holding_cycles", "safe_stop_cycles", "coasting_cycles", "stopping_cycles", "stretches"] {
+        assert_eq!(s["faults"][key], want[key], "faults.{key}");
+    }
+    for key in [
+        "holding_cycles",
+        "safe_stop_cycles",
+        "safe_stops",
+        "deadline_misses",
+        "skipped_periods",
+        "tick_overruns",
+    ] {
+        assert_eq!(s[key], want[key], "{key}");
+    }
+    // One denominator across the plant's restarts: every tick of every plant is counted,
+    // and the loop's samples are the ticks that were answered.
+    let ticks = s["ticks"].as_u64().unwrap();
+    let judged = rows.iter().filter(|r| !r.skipped).count() as u64;
+    assert!(ticks + 3 >= judged && ticks <= judged + 3, "{ticks} ticks for {judged} judged cycles");
+    let answered = rows.iter().filter(|r| !r.skipped && !r.missed).count() as u64;
+    let samples = s["timing"]["loop"]["samples"].as_u64().unwrap();
+    assert!(
+        samples + 3 >= answered && samples <= answered + 3,
+        "{samples} loop samples for {answered} answered cycles"
+    );
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn a_lone_receiver_says_it_waits_for_a_plant_and_gives_up() {
+    let ns = namespace("lone");
+    let o = Command::new(
+        std::path::Path::new(env!("CARGO_BIN_EXE_omnifuzz")).with_file_name("omnifuzz-controller"),
+    )
+    .args(["--scenario", "case-a", "--namespace", &ns, "--connect-timeout", "1"])
+    .output()
+    .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("waiting for the plant"), "{err}");
+    assert!(err.contains("no frame from a plant") && err.contains(&ns), "{err}");
+    assert_clean(&ns);
+}
