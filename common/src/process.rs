@@ -15,31 +15,45 @@
 use serde::{Deserialize, Serialize};
 
 /// How a receiver waits for the plant's first frame: saying so, and not for ever.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct ConnectWait {
+    namespace: String,
     started_ns: u64,
     timeout_ns: Option<u64>,
     said_ns: u64,
+}
+
+/// No plant came.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("no frame from a plant in namespace '{namespace}' within {waited:?}: is the plant running?")]
+pub struct NoPlant {
+    /// The namespace.
+    pub namespace: String,
+    /// How long it waited.
+    pub waited: std::time::Duration,
 }
 
 impl ConnectWait {
     /// How often a waiting process says it is still waiting, ns.
     const REMIND_NS: u64 = 10_000_000_000;
 
-    /// Starts waiting at `now_ns` for at most `timeout_s` (0: for ever).
-    pub fn new(now_ns: u64, timeout_s: f64) -> ConnectWait {
+    /// Starts waiting in `namespace` at `now_ns` for at most `timeout_s` (0: for ever).
+    pub fn new(namespace: &str, now_ns: u64, timeout_s: f64) -> ConnectWait {
         let timeout_ns = (timeout_s > 0.0).then_some((timeout_s * 1e9) as u64);
-        ConnectWait { started_ns: now_ns, timeout_ns, said_ns: now_ns }
+        ConnectWait { namespace: namespace.to_string(), started_ns: now_ns, timeout_ns, said_ns: now_ns }
     }
 
     /// At `now_ns`, without a frame yet: `Err` if the wait is over, else whether to say
     /// again that the process is waiting.
-    pub fn check(&mut self, now_ns: u64) -> Result<bool, std::time::Duration> {
+    pub fn check(&mut self, now_ns: u64) -> Result<bool, NoPlant> {
         let waited = now_ns.saturating_sub(self.started_ns);
         if let Some(t) = self.timeout_ns
             && waited > t
         {
-            return Err(std::time::Duration::from_nanos(t));
+            return Err(NoPlant {
+                namespace: self.namespace.clone(),
+                waited: std::time::Duration::from_nanos(t),
+            });
         }
         let remind = now_ns.saturating_sub(self.said_ns) >= Self::REMIND_NS;
         if remind {

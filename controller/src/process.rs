@@ -6,7 +6,6 @@
 //! publisher it has not seen, it reads that role's claim, so a restarted plant or estimator
 //! is followed and anyone else is rejected by the node.
 
-use anyhow::bail;
 use omnifuzz_common::clock::monotonic_ns;
 use omnifuzz_common::ipc::{Loop, wait};
 use omnifuzz_common::mode::{Mode, Role};
@@ -35,17 +34,12 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
     // use, and that belongs to start-up.
     let mut window: Option<Window> = None;
     tracing::info!(namespace = %o.namespace, "waiting for the plant's first frame");
-    let mut connecting = Some(ConnectWait::new(monotonic_ns(), o.connect_timeout_s));
+    let mut connecting = Some(ConnectWait::new(&o.namespace, monotonic_ns(), o.connect_timeout_s));
     'run: while !stop.requested() {
-        if let Some(c) = &mut connecting {
-            match c.check(monotonic_ns()) {
-                Err(t) => bail!(
-                    "no frame from a plant in namespace '{}' within {t:?}: is the plant running?",
-                    o.namespace
-                ),
-                Ok(true) => tracing::info!(namespace = %o.namespace, "still waiting for the plant"),
-                Ok(false) => {}
-            }
+        if let Some(c) = &mut connecting
+            && c.check(monotonic_ns())?
+        {
+            tracing::info!(namespace = %o.namespace, "still waiting for the plant");
         }
         let plan = node.wake_plan(monotonic_ns());
         if plan.listen_frames {

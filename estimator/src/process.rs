@@ -5,7 +5,7 @@
 //! believes a frame from a publisher it has not seen, it reads the plant's claim, so a
 //! restarted plant is followed and any other publisher's frames are rejected by the node.
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use omnifuzz_common::clock::monotonic_ns;
 use omnifuzz_common::ipc::{Loop, wait};
 use omnifuzz_common::mode::Role;
@@ -32,18 +32,13 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
     // use, and that belongs to start-up.
     let mut window: Option<Window> = None;
     tracing::info!(namespace = %o.namespace, "waiting for the plant's first frame");
-    let mut connecting = Some(ConnectWait::new(monotonic_ns(), o.connect_timeout_s));
+    let mut connecting = Some(ConnectWait::new(&o.namespace, monotonic_ns(), o.connect_timeout_s));
     'run: while !stop.requested() {
         wait(o.wait, &[&frames], monotonic_ns() + IDLE_WAIT_NS)?;
-        if let Some(c) = &mut connecting {
-            match c.check(monotonic_ns()) {
-                Err(t) => bail!(
-                    "no frame from a plant in namespace '{}' within {t:?}: is the plant running?",
-                    o.namespace
-                ),
-                Ok(true) => tracing::info!(namespace = %o.namespace, "still waiting for the plant"),
-                Ok(false) => {}
-            }
+        if let Some(c) = &mut connecting
+            && c.check(monotonic_ns())?
+        {
+            tracing::info!(namespace = %o.namespace, "still waiting for the plant");
         }
         while let Some(d) = frames.receive()? {
             if let Some(owner) = plant.changed_owner(&lp.sensor, node.plant(), d.origin, &d.message) {

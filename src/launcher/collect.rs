@@ -192,11 +192,12 @@ pub struct LoopSummary {
     pub kills: Vec<Kill>,
     /// Deaths, restarts and degraded stretches.
     pub faults: Faults,
-    /// Messages the three processes rejected (their last incarnations).
+    /// Messages the three processes rejected (as each one's last incarnation reports:
+    /// a killed process takes its counts with it).
     pub rejected_messages: u64,
     /// Of which: from another publisher than the role's claimed one.
     pub foreign_messages: u64,
-    /// What `--rogue` forged (null without it); every one must be among the rejected.
+    /// What `--rogue` forged over the whole run (null without it).
     pub forged: Option<Forged>,
     /// Log rows the plant had to drop.
     pub dropped_log_records: u64,

@@ -148,7 +148,7 @@ pub fn run(
     }
     tracing::info!(namespace = %o.namespace, mode = %o.mode, rate = s.rate_hz, "peers attached, starting");
 
-    let resumed = if p.continue_log { resume::resume_point(&p.out_dir)? } else { None };
+    let resumed = if p.continue_log { resume::resume_point(&p.out_dir, s.period_s())? } else { None };
     let start = match resumed {
         Some(r) => {
             tracing::info!(cycle = r.cycle, resume = p.resume, "continuing the log of an earlier plant");
