@@ -342,8 +342,3 @@ impl NamespaceLock {
         }
     }
 }
-
-/// Whether a run reached its target (for tests and scripts).
-pub fn reached(x: &LoopSummary) -> bool {
-    x.sim.outcome == omnifuzz_common::record::Outcome::Reached
-}
