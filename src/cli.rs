@@ -11,6 +11,7 @@ use omnifuzz_common::ipc::WaitMode;
 use omnifuzz_common::mode::{Mode, Role};
 use omnifuzz_common::process::ProcessOptions;
 use omnifuzz_common::realtime::{RealtimeRequest, parse_cpu_list};
+use omnifuzz_common::scenario::ControllerKind;
 use omnifuzz_plant::process::PlantOptions;
 
 use crate::child::{ChildOptions, RoleOptions};
@@ -50,12 +51,64 @@ pub enum Command {
     /// the timer floor's own late wake-ups: on a kernel without PREEMPT_RT even an idle
     /// periodic thread sometimes wakes a whole period late.
     Bench(BenchArgs),
+    /// Navigation quality: many scenarios × several controllers, simulated in one process
+    /// on every core, with success rates, clearances and times compared.
+    ///
+    /// Cases come from scenario files (or directories of them) and from randomized
+    /// families (--count): an obstacle timed to meet the robot on its straight path
+    /// (constant velocity, a circle, random acceleration) and controls the straight line
+    /// clearly misses, starts and targets anywhere in the camera's view, each with a camera
+    /// drop rate. Writes sweep.csv (a row per run), sweep.json (per controller and group:
+    /// success rate with a 95% interval, collisions, clearance p5/median, time to goal),
+    /// speed.json, sweep.png, and failures/ (the cases some controller did not reach, as
+    /// scenario files for `omnifuzz sim`). The same seed gives the same sweep.csv whatever
+    /// --threads is.
+    Sweep(SweepArgs),
     /// One side of the raw iceoryx2 hop `bench` measures (started by `bench`).
     #[command(hide = true)]
     RawHop(RawHopArgs),
     /// One loop process, as `omnifuzz run` starts it.
     #[command(hide = true)]
     Child(ChildArgs),
+}
+
+/// `omnifuzz sweep`.
+#[derive(Debug, clap::Args)]
+pub struct SweepArgs {
+    /// Scenario files or directories of them (their *.toml), run besides the generated cases.
+    pub scenarios: Vec<PathBuf>,
+    /// Generated cases [default: 200 without scenario files, else 0].
+    #[arg(long)]
+    pub count: Option<usize>,
+    /// Seed of the generated cases (case i is a function of the seed and i alone).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The families the generated cases take turns in: constant-velocity, circular,
+    /// random-acceleration (obstacles timed to meet the robot; 80%) and control (a straight
+    /// line misses by 1.5 m or more; 20%).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "constant-velocity,circular,random-acceleration,control"
+    )]
+    pub families: Vec<crate::sweep::families::Family>,
+    /// Camera drop rates each generated case draws one of.
+    #[arg(long, value_delimiter = ',', default_values_t = [0.0, 0.2, 0.5])]
+    pub drop_rates: Vec<f64>,
+    /// Controllers to compare: fuzzy (the default reading), fuzzy-paper (Table 3 read
+    /// literally), potential-field (Ge & Cui 2002), or a TOML file of [controller] fields;
+    /// append :truth to feed one the true obstacle state instead of the EKF's estimate.
+    #[arg(long, value_delimiter = ',', default_value = "fuzzy,fuzzy-paper,potential-field")]
+    pub controllers: Vec<String>,
+    /// Worker threads [default: one per CPU].
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Output directory.
+    #[arg(long, default_value = "runs/sweep")]
+    pub out: PathBuf,
+    /// Skip the plot.
+    #[arg(long)]
+    pub no_plots: bool,
 }
 
 /// `omnifuzz bench`.
@@ -148,6 +201,14 @@ pub struct SimArgs {
     /// Stop after this many simulated seconds (before the scenario's own timeout).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// The control law: fuzzy (the paper's) or potential-field (Ge & Cui's, the baseline)
+    /// [default: the scenario's `controller.kind`, fuzzy].
+    #[arg(long)]
+    pub controller: Option<ControllerKind>,
+    /// Feed the controller the obstacle's true state instead of the EKF's estimate, to
+    /// separate what sensing costs from what control costs.
+    #[arg(long)]
+    pub truth: bool,
     /// Skip the PNG plots.
     #[arg(long)]
     pub no_plots: bool,
@@ -169,6 +230,10 @@ pub struct RunArgs {
     /// Stop after this many simulated seconds.
     #[arg(long)]
     pub duration: Option<f64>,
+    /// The control law: fuzzy (the paper's) or potential-field (Ge & Cui's, the baseline)
+    /// [default: the scenario's `controller.kind`, fuzzy].
+    #[arg(long)]
+    pub controller: Option<ControllerKind>,
     /// Output directory [default: runs/<scenario>-<mode>].
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -368,6 +433,9 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     if let Some(f) = &a.angle_fis {
         s.controller.angle_fis = crate::catalog::fis_arg(f)?;
     }
+    if let Some(k) = a.controller {
+        s.controller.kind = k;
+    }
     if a.duration.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
         bail!("--duration must be a positive number of seconds");
     }
@@ -380,7 +448,15 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     let mut logs = crate::output::LogFiles::create(&out)?;
     let mut summary = crate::summary::SummaryBuilder::new(&s);
     let mut plot = crate::plot::run::PlotRows::default();
-    let outcome = crate::sim::run_into(&s, a.duration, &mut (&mut logs, (&mut summary, &mut plot)), |t| {
+    let o = crate::sim::SimOptions {
+        duration_s: a.duration,
+        obstacle: if a.truth {
+            crate::sim::ObstacleSource::Truth
+        } else {
+            crate::sim::ObstacleSource::Estimate
+        },
+    };
+    let outcome = crate::sim::run_into(&s, o, &mut (&mut logs, (&mut summary, &mut plot)), |t| {
         if (t.round() as u64).is_multiple_of(10) {
             crate::note!("  simulated {t:.0} s of at most {limit:.0} s");
         }
@@ -410,6 +486,24 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     crate::output::print(&text)
 }
 
+fn sweep(a: SweepArgs) -> anyhow::Result<()> {
+    if a.threads == Some(0) {
+        bail!("--threads must be at least 1");
+    }
+    let mut o = crate::sweep::SweepOptions::new(a.out);
+    o.count = a.count.unwrap_or(if a.scenarios.is_empty() { 200 } else { 0 });
+    o.files = a.scenarios;
+    o.seed = a.seed;
+    o.families = a.families;
+    o.drop_rates = a.drop_rates;
+    o.controllers = crate::sweep::controllers::parse_list(&a.controllers)?;
+    if let Some(t) = a.threads {
+        o.threads = t;
+    }
+    o.plots = !a.no_plots;
+    crate::sweep::run(&o).map(|_| ())
+}
+
 fn run_loop(a: RunArgs) -> anyhow::Result<()> {
     let realtime = a.realtime.options()?;
     if a.cpu.is_some() && realtime.pin.is_some() {
@@ -423,6 +517,7 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
     let o = RunOptions {
         mode: a.mode,
         rate: a.rate,
+        controller: a.controller,
         duration: a.duration,
         out: a.out,
         seed: a.seed,
@@ -448,6 +543,7 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Sim(a) => sim(a).map(|()| ExitCode::SUCCESS),
+        Command::Sweep(a) => sweep(a).map(|()| ExitCode::SUCCESS),
         Command::Run(a) => run_loop(a).map(|()| ExitCode::SUCCESS),
         Command::Bench(a) => {
             let o = crate::bench::BenchOptions {

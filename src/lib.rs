@@ -33,6 +33,7 @@ pub mod progress;
 pub mod replay;
 pub mod sim;
 pub mod summary;
+pub mod sweep;
 
 /// What every `omnifuzz` process sets up first: logs to stderr, filtered by `RUST_LOG`
 /// (default `info`), so stdout stays machine readable for commands like `fis eval`; and

@@ -15,6 +15,7 @@ use std::ops::ControlFlow;
 
 use anyhow::Context;
 use omnifuzz_common::intake::Origin;
+use omnifuzz_common::messages::TrackStatus;
 use omnifuzz_common::record::{CycleRow, Outcome, RowSink};
 use omnifuzz_common::scenario::Scenario;
 use omnifuzz_controller::{Controller, ControllerNode};
@@ -43,16 +44,38 @@ impl SimRun {
     }
 }
 
-/// Runs a scenario to its end (or `duration_s` of simulated time), rows into `rows`;
+/// What the controller is told about the obstacle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ObstacleSource {
+    /// The EKF's estimate from the camera, as in the three-process loop.
+    #[default]
+    Estimate,
+    /// The obstacle's true state, every cycle (the estimator still runs and is logged as
+    /// seeing it exactly): what the control law achieves with perfect sensing, so that a
+    /// comparison can tell what sensing costs from what control costs. Only `sim` and
+    /// `sweep` have it; the loop's wire carries camera frames, not the truth.
+    Truth,
+}
+
+/// How a simulated run is run.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SimOptions {
+    /// Stop after this much simulated time, s (before the scenario's own timeout).
+    pub duration_s: Option<f64>,
+    /// What the controller sees.
+    pub obstacle: ObstacleSource,
+}
+
+/// Runs a scenario to its end (or `o.duration_s` of simulated time), rows into `rows`;
 /// `progress` is called about once per simulated second with the simulated time, and the
 /// run stops (as `Stopped`) if it answers `Break` or the sink has failed.
 pub fn run_into(
     s: &Scenario,
-    duration_s: Option<f64>,
+    o: SimOptions,
     rows: &mut impl RowSink,
     mut progress: impl FnMut(f64) -> ControlFlow<()>,
 ) -> anyhow::Result<Outcome> {
-    let mut plant = PlantNode::new(s, SIM_EPOCH, Start::Fresh, duration_s).context("camera")?;
+    let mut plant = PlantNode::new(s, SIM_EPOCH, Start::Fresh, o.duration_s).context("camera")?;
     let mut estimator = EstimatorNode::from_scenario(s).context("camera")?;
     let mut controller = ControllerNode::new(Controller::from_scenario(s)?, s.rate_hz);
     // One process: every message has one origin, and it owns every role.
@@ -74,7 +97,12 @@ pub fn run_into(
         };
         // As in the loop: the frame reaches the controller, the estimator answers it.
         controller.on_frame(&frame, me, now);
-        if let EstimatorStep::Estimate(e) = estimator.on_frame(&frame, me) {
+        if let EstimatorStep::Estimate(mut e) = estimator.on_frame(&frame, me) {
+            if o.obstacle == ObstacleSource::Truth {
+                e.state = plant.true_obstacle().to_eq8();
+                e.covariance = [0.0; 16];
+                e.status = TrackStatus::Tracking as u32;
+            }
             controller.on_estimate(&e, me, now);
         }
         while let Some(command) = controller.next_command(now) {
@@ -91,7 +119,7 @@ pub fn run_into(
 /// sim` streams them).
 pub fn run(s: &Scenario, mut progress: impl FnMut(f64)) -> anyhow::Result<SimRun> {
     let mut rows = Vec::with_capacity(s.max_cycles().min(1_000_000) as usize + 1);
-    let outcome = run_into(s, None, &mut rows, |t| {
+    let outcome = run_into(s, SimOptions::default(), &mut rows, |t| {
         progress(t);
         ControlFlow::Continue(())
     })?;

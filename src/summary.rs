@@ -34,9 +34,14 @@ pub struct Summary {
     pub min_clearance_t_s: f64,
     /// Length of the robot's path, m.
     pub path_length_m: f64,
-    /// RMS distance between the estimated and the true obstacle position, over the cycles
-    /// with an estimate, m.
+    /// RMS distance between the estimated and the true obstacle position over the cycles
+    /// whose track is current (tracking or coasting: what the controller avoids), m.
     pub ekf_rmse_m: f64,
+    /// The same over the cycles whose track is lost (the held, last-known position: large
+    /// by nature, and not used), m; NaN if the track was never lost.
+    pub ekf_rmse_lost_m: f64,
+    /// Cycles whose track was lost.
+    pub lost_cycles: u64,
     /// Mean NIS of the fused frames (the gate cuts χ²(2)'s tail: expect 1.986, not 2).
     pub ekf_nis_mean: f64,
     /// Frames the EKF's gate refused.
@@ -62,6 +67,7 @@ pub struct SummaryBuilder {
     last: Option<CycleRow>,
     squared_error: f64,
     estimated: u64,
+    lost_squared_error: f64,
     nis_sum: f64,
     nis_count: u64,
 }
@@ -79,6 +85,8 @@ impl SummaryBuilder {
                 min_clearance_t_s: 0.0,
                 path_length_m: 0.0,
                 ekf_rmse_m: f64::NAN,
+                ekf_rmse_lost_m: f64::NAN,
+                lost_cycles: 0,
                 ekf_nis_mean: f64::NAN,
                 ekf_gated: 0,
                 cycles: 0,
@@ -91,6 +99,7 @@ impl SummaryBuilder {
             last: None,
             squared_error: 0.0,
             estimated: 0,
+            lost_squared_error: 0.0,
             nis_sum: 0.0,
             nis_count: 0,
         }
@@ -105,6 +114,9 @@ impl SummaryBuilder {
         s.time_to_goal_s = (outcome == Outcome::Reached).then_some(last_t);
         if self.estimated > 0 {
             s.ekf_rmse_m = (self.squared_error / self.estimated as f64).sqrt();
+        }
+        if s.lost_cycles > 0 {
+            s.ekf_rmse_lost_m = (self.lost_squared_error / s.lost_cycles as f64).sqrt();
         }
         if self.nis_count > 0 {
             s.ekf_nis_mean = self.nis_sum / self.nis_count as f64;
@@ -124,9 +136,14 @@ impl RowSink for SummaryBuilder {
             s.path_length_m += (c.robot.x - p.robot.x).hypot(c.robot.y - p.robot.y);
         }
         if c.est_status.has_estimate() && !c.missed {
-            self.squared_error +=
-                (c.estimate.x - c.obstacle[0]).powi(2) + (c.estimate.y - c.obstacle[1]).powi(2);
-            self.estimated += 1;
+            let e2 = (c.estimate.x - c.obstacle[0]).powi(2) + (c.estimate.y - c.obstacle[1]).powi(2);
+            if c.est_status.is_current() {
+                self.squared_error += e2;
+                self.estimated += 1;
+            } else {
+                self.lost_squared_error += e2;
+                s.lost_cycles += 1;
+            }
         }
         if !c.missed && c.nis.is_finite() {
             if c.fused {
@@ -169,9 +186,16 @@ impl Summary {
         let _ = writeln!(s, "  path length       {:.3} m", self.path_length_m);
         let _ = writeln!(
             s,
-            "  EKF position RMSE {:.4} m, mean NIS {:.3}, gated {}",
+            "  EKF position RMSE {:.4} m while tracked, mean NIS {:.3}, gated {}",
             self.ekf_rmse_m, self.ekf_nis_mean, self.ekf_gated
         );
+        if self.lost_cycles > 0 {
+            let _ = writeln!(
+                s,
+                "  track lost        {} cycles (held estimate {:.2} m off, not avoided)",
+                self.lost_cycles, self.ekf_rmse_lost_m
+            );
+        }
         s
     }
 }

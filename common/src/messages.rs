@@ -160,9 +160,19 @@ impl TrackStatus {
         TrackStatus::ALL.into_iter().find(|s| s.name() == name)
     }
 
-    /// Whether the state means anything (a position to avoid).
+    /// Whether the state means anything (a position, current or last known).
     pub fn has_estimate(self) -> bool {
         !matches!(self, TrackStatus::Uninitialized)
+    }
+
+    /// Whether the state is the obstacle's *current* position: tracking, or coasting on
+    /// the motion model for less than `lost_after_s`. This is what the controller avoids.
+    /// A lost track is not: its position is where the obstacle was last seen, a second or
+    /// more ago, and steering round that ghost costs detours (and can steer the robot into
+    /// the real obstacle). The camera sees the whole arena, so in practice a track is lost
+    /// when the obstacle has left the field of view — far from anywhere the robot goes.
+    pub fn is_current(self) -> bool {
+        matches!(self, TrackStatus::Tracking | TrackStatus::Coasting)
     }
 }
 
@@ -415,6 +425,11 @@ impl ObstacleEstimate {
     /// Whether the state means anything.
     pub fn has_estimate(&self) -> bool {
         self.track_status().is_some_and(TrackStatus::has_estimate)
+    }
+
+    /// Whether the state is the obstacle's current position ([`TrackStatus::is_current`]).
+    pub fn is_current(&self) -> bool {
+        self.track_status().is_some_and(TrackStatus::is_current)
     }
 
     /// The estimated obstacle state.

@@ -233,10 +233,90 @@ impl Default for EstimatorConfig {
     }
 }
 
+/// Which control law turns the estimate into a force.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerKind {
+    /// The paper's two Mamdani systems (force, rotation angle) and eq. 17.
+    #[default]
+    Fuzzy,
+    /// Ge & Cui's potential field (the paper's ref. [16]), the baseline.
+    PotentialField,
+}
+
+impl ControllerKind {
+    /// Every kind.
+    pub const ALL: [ControllerKind; 2] = [ControllerKind::Fuzzy, ControllerKind::PotentialField];
+
+    /// Its name in scenario files and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::Fuzzy => "fuzzy",
+            ControllerKind::PotentialField => "potential-field",
+        }
+    }
+}
+
+impl std::str::FromStr for ControllerKind {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<ControllerKind, String> {
+        ControllerKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| format!("no controller kind '{s}' (fuzzy, potential-field)"))
+    }
+}
+
+impl std::fmt::Display for ControllerKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.name())
+    }
+}
+
+/// The potential field's gains (Ge & Cui 2002 with `m = n = 2`; see
+/// `omnifuzz_controller::potential`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PotentialFieldConfig {
+    /// α_p of the attraction to the target's position, 1/s² (the spring is 2α_p).
+    pub alpha_p: f64,
+    /// α_v of the attraction to the target's velocity, 1/s (the damper is 2α_v).
+    pub alpha_v: f64,
+    /// The speed the capped spring settles at in free space, m/s. Default: the fuzzy
+    /// controller's cruise at full force (F_max / damping ≈ 0.7 m/s), so that the two are
+    /// compared on how they avoid, not on how fast they drive.
+    pub cruise_speed: f64,
+    /// η, the strength of the repulsion, m³/s².
+    pub eta: f64,
+    /// ρ_0, the influence distance of the obstacle beyond the braking distance, m.
+    pub influence_m: f64,
+    /// a_max: the acceleration the command is limited to and braking distances assume, m/s².
+    pub max_accel: f64,
+}
+
+impl Default for PotentialFieldConfig {
+    fn default() -> Self {
+        PotentialFieldConfig {
+            alpha_p: 0.5,
+            alpha_v: 1.0,
+            cruise_speed: 0.7,
+            eta: 0.1,
+            influence_m: 1.5,
+            max_accel: 1.0,
+        }
+    }
+}
+
 /// Controller settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerConfig {
+    /// The control law: `fuzzy` (the paper's, the default) or `potential-field` (the
+    /// baseline). Both get the same estimate and the same feedback linearization.
+    pub kind: ControllerKind,
+    /// The potential field's gains (used by `kind = "potential-field"`).
+    pub potential_field: PotentialFieldConfig,
     /// The force system (paper Table 2): `builtin:force` (the default) or a `.fis` path,
     /// relative to the scenario file.
     pub force_fis: FisRef,
@@ -275,6 +355,8 @@ pub struct ControllerConfig {
 impl Default for ControllerConfig {
     fn default() -> Self {
         ControllerConfig {
+            kind: ControllerKind::Fuzzy,
+            potential_field: PotentialFieldConfig::default(),
             force_fis: FisRef::Builtin("force".into()),
             angle_fis: FisRef::Builtin("angle".into()),
             damping: 20.0,
@@ -526,6 +608,18 @@ impl Scenario {
             "gains must not be negative",
         )?;
         check(k.reference_blend_speed > 0.0, "controller.reference_blend_speed", "must be positive")?;
+        let f = &k.potential_field;
+        for (v, name) in [
+            (f.alpha_p, "controller.potential_field.alpha_p"),
+            (f.alpha_v, "controller.potential_field.alpha_v"),
+            (f.cruise_speed, "controller.potential_field.cruise_speed"),
+            (f.eta, "controller.potential_field.eta"),
+            (f.influence_m, "controller.potential_field.influence_m"),
+            (f.max_accel, "controller.potential_field.max_accel"),
+        ] {
+            within(&[v], PLAUSIBLE, name)?;
+            check(v > 0.0, name, "must be positive")?;
+        }
         Ok(())
     }
 }

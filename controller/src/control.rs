@@ -27,7 +27,7 @@ use nalgebra::Vector3;
 use omnifuzz_common::bearing::{bearing_from, wrap_angle};
 use omnifuzz_common::obstacle::ObstacleState;
 use omnifuzz_common::robot::{RobotParams, RobotState, WheelTorques};
-use omnifuzz_common::scenario::{ControllerConfig, Scenario};
+use omnifuzz_common::scenario::{ControllerConfig, ControllerKind, Scenario};
 
 use crate::fuzzy::{Fis, FisLoadError, FisParseError};
 
@@ -110,6 +110,7 @@ pub struct Controller {
     config: ControllerConfig,
     target: [f64; 2],
     heading: f64,
+    obstacle_radius_m: f64,
 }
 
 fn check_shape(fis: &Fis, role: &'static str, inputs: usize) -> Result<(), ControllerError> {
@@ -156,6 +157,12 @@ impl ControllerBuilder {
         self
     }
 
+    /// The obstacle's radius, m (the potential field keeps its distance to its edge).
+    pub fn obstacle_radius(mut self, radius_m: f64) -> Self {
+        self.0.obstacle_radius_m = radius_m;
+        self
+    }
+
     /// The controller, if the systems have the shapes their roles need (force: 1 input,
     /// angle: 3; one output each).
     pub fn build(self) -> Result<Controller, ControllerError> {
@@ -175,6 +182,7 @@ impl Controller {
             config: ControllerConfig::default(),
             target: [0.0, 0.0],
             heading: 0.0,
+            obstacle_radius_m: 0.3,
         })
     }
 
@@ -188,6 +196,7 @@ impl Controller {
             .config(s.controller.clone())
             .target(s.target.position)
             .heading(s.robot.theta)
+            .obstacle_radius(s.obstacle.radius_m)
             .build()
     }
 
@@ -244,6 +253,9 @@ impl Controller {
         if obstacle.is_some() {
             inputs.r12 -= margin;
         }
+        if self.config.kind == ControllerKind::PotentialField {
+            return self.potential_field_step(robot, obstacle, margin, inputs);
+        }
         let mut f = [0.0];
         let mut a = [0.0];
         // Inputs are finite by construction and the shapes were checked at load, so the
@@ -262,12 +274,45 @@ impl Controller {
         let desired_accel = Vector3::new(
             (force * dir.cos() - b * robot.vx) / m,
             (force * dir.sin() - b * robot.vy) / m,
-            -self.config.heading_kd * robot.omega
-                - self.config.heading_kp * wrap_angle(robot.theta - self.heading),
+            self.heading_accel(robot),
         );
         let raw = self.params.feedback_linearize(robot, &desired_accel).unwrap_or_else(Vector3::zeros);
         let (torques, saturated) = self.params.saturate(&raw);
         ControlOutput { inputs, force, alpha, desired_accel, torques, saturated, fis_defaulted: fd || ad }
+    }
+
+    /// The potential field's step: its acceleration, then the same heading hold, feedback
+    /// linearization and actuator limit as the fuzzy law. `force` and `alpha` report the
+    /// command as the fuzzy law would have: the force `m·|a|` and its angle from ψ.
+    fn potential_field_step(
+        &self,
+        robot: &RobotState,
+        obstacle: Option<ObstacleState>,
+        margin: f64,
+        inputs: FuzzyInputs,
+    ) -> ControlOutput {
+        let radii = self.params.radius_m + self.obstacle_radius_m + margin;
+        let field = crate::potential::PotentialField::new(self.config.potential_field, radii);
+        let (ax, ay) = field.acceleration(robot, self.target, obstacle);
+        let desired_accel = Vector3::new(ax, ay, self.heading_accel(robot));
+        let raw = self.params.feedback_linearize(robot, &desired_accel).unwrap_or_else(Vector3::zeros);
+        let (torques, saturated) = self.params.saturate(&raw);
+        let alpha = if ax == 0.0 && ay == 0.0 { 0.0 } else { wrap_angle(ay.atan2(ax) - inputs.reference) };
+        ControlOutput {
+            inputs,
+            force: self.params.mass_kg * ax.hypot(ay),
+            alpha,
+            desired_accel,
+            torques,
+            saturated,
+            fis_defaulted: false,
+        }
+    }
+
+    /// θ̈* of the heading hold.
+    fn heading_accel(&self, robot: &RobotState) -> f64 {
+        -self.config.heading_kd * robot.omega
+            - self.config.heading_kp * wrap_angle(robot.theta - self.heading)
     }
 
     /// Brings the robot to rest (the same braking law as the plant's safe stop).

@@ -32,6 +32,7 @@
 pub mod control;
 pub mod fuzzy;
 pub mod node;
+pub mod potential;
 #[cfg(feature = "process")]
 pub mod process;
 pub mod systems;

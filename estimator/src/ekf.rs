@@ -18,7 +18,10 @@
 //!
 //! * Lost: the estimate is **held**, not predicted (the state and P stay where the track
 //!   was lost, `status = Lost`), until a valid frame re-initializes it; a consumer should
-//!   treat a lost track as "somewhere, no longer known" rather than as a position.
+//!   treat a lost track as "somewhere, no longer known" rather than as a position. The
+//!   controller does: it avoids only a tracking or coasting track
+//!   (`TrackStatus::is_current`), and drives as if the arena were empty while the track
+//!   is lost.
 //!
 //! ```
 //! use omnifuzz_common::{camera::CameraConfig, scenario::EstimatorConfig};

@@ -386,6 +386,12 @@ impl PlantNode {
         )
     }
 
+    /// The obstacle's true state now (at the last tick's frame): for a simulation that
+    /// feeds the controller the truth instead of the estimate.
+    pub fn true_obstacle(&self) -> ObstacleState {
+        self.world.obstacle()
+    }
+
     /// The frame that tells the receivers the run is over.
     pub fn end_of_run_frame(&self) -> SensorFrame {
         SensorFrame {

@@ -61,6 +61,9 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         }
         s.rate_hz = r;
     }
+    if let Some(k) = o.controller {
+        s.controller.kind = k;
+    }
     if o.duration.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
         bail!("--duration must be a positive number of seconds");
     }

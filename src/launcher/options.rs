@@ -10,6 +10,7 @@
 use std::path::PathBuf;
 
 use omnifuzz_common::mode::Mode;
+use omnifuzz_common::scenario::ControllerKind;
 
 use super::faults::{Kill, Stall};
 use super::placement::Placement;
@@ -23,6 +24,8 @@ pub struct RunOptions {
     pub mode: Mode,
     /// Override the scenario's rate, Hz.
     pub rate: Option<f64>,
+    /// Override the scenario's control law.
+    pub controller: Option<ControllerKind>,
     /// Stop after this much simulated time, s.
     pub duration: Option<f64>,
     /// Output directory [default: `runs/<scenario>-<mode>`].
@@ -62,6 +65,7 @@ impl RunOptions {
             scenario: scenario.to_string(),
             mode: Mode::Realtime,
             rate: None,
+            controller: None,
             duration: None,
             out: None,
             seed: None,

@@ -88,7 +88,7 @@ pub fn plot_run(
         .filter(|c| c.clearance.is_finite())
         .min_by(|a, b| a.clearance.total_cmp(&b.clearance))
         .expect("non-empty run");
-    let est: Vec<_> = r.iter().filter(|c| c.est_status.has_estimate() && !c.missed).copied().collect();
+    let est: Vec<_> = r.iter().filter(|c| c.est_status.is_current() && !c.missed).copied().collect();
     let pick = |f: &dyn Fn(&CycleRow) -> (f64, f64), v: &[CycleRow]| -> Vec<(f64, f64)> {
         v.iter().map(f).collect()
     };

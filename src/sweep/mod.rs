@@ -1,0 +1,403 @@
+//! `omnifuzz sweep`: many scenarios × several controllers, simulated in one process on
+//! every core — the navigation-quality measurement. Cases come from scenario files and
+//! from the randomized [`families`]; controllers from [`controllers`]. Each run is an
+//! `omnifuzz sim` run (the same nodes, on simulated time, reduced to its summary as it
+//! goes, so memory stays flat), and results are kept in case order: the same seed gives
+//! the same `sweep.csv` whatever the thread count.
+//!
+//! ```
+//! use omnifuzz::sweep::{SweepOptions, families::Family, controllers::parse_list};
+//! let mut o = SweepOptions::new(std::env::temp_dir().join("omnifuzz-sweep-doc"));
+//! o.count = 2;
+//! o.families = vec![Family::ConstantVelocity];
+//! o.controllers = parse_list(&["potential-field".into()])?;
+//! let cases = omnifuzz::sweep::cases(&o)?;
+//! let records = omnifuzz::sweep::run_cases(&cases, &o.controllers, 1, |_, _| {})?;
+//! assert_eq!(records.len(), 2);
+//! assert!(records.iter().all(|r| r.controller == "potential-field"));
+//! # Ok::<(), anyhow::Error>(())
+//! ```
+
+pub mod controllers;
+pub mod families;
+pub mod plots;
+pub mod report;
+
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use omnifuzz_common::record::Outcome;
+use omnifuzz_common::scenario::Scenario;
+
+use crate::sim::{ObstacleSource, SimOptions};
+use crate::summary::SummaryBuilder;
+use controllers::ControllerSpec;
+use families::{Case, Family};
+use report::Record;
+
+/// What a sweep runs and where it writes.
+#[derive(Debug, Clone)]
+pub struct SweepOptions {
+    /// Scenario files, or directories of them (their `*.toml`, in name order).
+    pub files: Vec<PathBuf>,
+    /// Generated cases.
+    pub count: usize,
+    /// Their seed.
+    pub seed: u64,
+    /// The families they are drawn from.
+    pub families: Vec<Family>,
+    /// The camera drop rates they draw from.
+    pub drop_rates: Vec<f64>,
+    /// The controllers every case runs with.
+    pub controllers: Vec<ControllerSpec>,
+    /// Worker threads.
+    pub threads: usize,
+    /// Output directory.
+    pub out: PathBuf,
+    /// Draw the comparison plot.
+    pub plots: bool,
+}
+
+impl SweepOptions {
+    /// No cases, the three built-in controllers, one thread per CPU, writing to `out`.
+    pub fn new(out: PathBuf) -> SweepOptions {
+        SweepOptions {
+            files: Vec::new(),
+            count: 0,
+            seed: 1,
+            families: Family::ALL.to_vec(),
+            drop_rates: vec![0.0, 0.2, 0.5],
+            controllers: controllers::BUILTIN
+                .iter()
+                .map(|n| ControllerSpec::parse(n))
+                .collect::<anyhow::Result<_>>()
+                .unwrap_or_default(),
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            out,
+            plots: true,
+        }
+    }
+}
+
+/// A sweep's results in case order, with what it cost.
+#[derive(Debug, Clone)]
+pub struct SweepResult {
+    /// One record per run: case-major, controllers in the order given.
+    pub records: Vec<Record>,
+    /// Wall time of the runs (not the generation), s.
+    pub wall_s: f64,
+    /// Simulated cycles, all runs.
+    pub cycles: u64,
+    /// Threads used.
+    pub threads: usize,
+    /// What else the machine did meanwhile.
+    pub conditions: crate::bench::machine::Conditions,
+}
+
+/// The sweep's cases: the files' scenarios, then `count` generated ones.
+pub fn cases(o: &SweepOptions) -> anyhow::Result<Vec<Case>> {
+    let mut out = Vec::new();
+    for path in scenario_files(&o.files)? {
+        let scenario = Scenario::from_file(&path)?;
+        let label = families::label_of(&scenario)?;
+        out.push(Case { scenario, label });
+    }
+    if o.drop_rates.iter().any(|d| !(0.0..1.0).contains(d)) {
+        bail!("--drop-rates: each must be in [0, 1)");
+    }
+    let generated = parallel_map(
+        o.count,
+        o.threads,
+        |i| families::generate(o.seed, i, &o.families, &o.drop_rates),
+        |_, _| {},
+    );
+    for c in generated {
+        out.push(c?);
+    }
+    Ok(out)
+}
+
+/// The scenario files named: files as given, directories' `*.toml` in name order.
+fn scenario_files(paths: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let mut v: Vec<PathBuf> = std::fs::read_dir(p)
+                .with_context(|| format!("cannot read {}", p.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| f.extension().is_some_and(|x| x == "toml") && f.is_file())
+                .collect();
+            if v.is_empty() {
+                bail!("{}: no .toml scenario files in it", p.display());
+            }
+            v.sort();
+            out.extend(v);
+        } else if p.is_file() {
+            out.push(p.clone());
+        } else {
+            bail!("no scenario file or directory {}", p.display());
+        }
+    }
+    Ok(out)
+}
+
+/// Runs every case with every controller on `threads` threads; `progress(done, total)` is
+/// called from this thread about twice a second. Records come back in case order.
+pub fn run_cases(
+    cases: &[Case],
+    controllers: &[ControllerSpec],
+    threads: usize,
+    progress: impl FnMut(usize, usize),
+) -> anyhow::Result<Vec<Record>> {
+    // A controller that cannot be built fails the sweep before it starts, not per run.
+    if let Some(c) = cases.first() {
+        for spec in controllers {
+            omnifuzz_controller::Controller::from_scenario(&spec.apply(&c.scenario))
+                .with_context(|| format!("controller {}", spec.name))?;
+        }
+    }
+    let n = controllers.len();
+    let records = parallel_map(
+        cases.len() * n,
+        threads,
+        |j| run_one(j / n, &cases[j / n], &controllers[j % n]),
+        progress,
+    );
+    records.into_iter().collect()
+}
+
+/// One run, reduced to its record.
+fn run_one(index: usize, case: &Case, spec: &ControllerSpec) -> anyhow::Result<Record> {
+    let s = spec.apply(&case.scenario);
+    let mut b = SummaryBuilder::new(&s);
+    let o = SimOptions { duration_s: None, obstacle: spec.obstacle };
+    let outcome = match crate::sim::run_into(&s, o, &mut b, |_| ControlFlow::Continue(())) {
+        Ok(outcome) => Ok(outcome),
+        // A diverged plant is a result (the controller drove the model out of its
+        // range), not a reason to lose the sweep.
+        Err(e) if e.downcast_ref::<omnifuzz_plant::Divergence>().is_some() => Err(()),
+        Err(e) => return Err(e.context(format!("{} with {}", s.name, spec.name))),
+    };
+    let summary = b.finish(outcome.unwrap_or(Outcome::Stopped));
+    Ok(Record::new(index, case, spec, &summary, outcome.is_err()))
+}
+
+/// `f(0..n)` on `threads` threads, in index order; `progress(done, n)` on this thread.
+fn parallel_map<T: Send>(
+    n: usize,
+    threads: usize,
+    f: impl Fn(usize) -> T + Sync,
+    mut progress: impl FnMut(usize, usize),
+) -> Vec<T> {
+    let next = AtomicUsize::new(0);
+    let stop = AtomicBool::new(false);
+    let (tx, rx) = crossbeam_channel::unbounded::<(usize, T)>();
+    let mut out: Vec<Option<T>> = (0..n).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        for _ in 0..threads.clamp(1, n.max(1)) {
+            let tx = tx.clone();
+            let (next, stop, f) = (&next, &stop, &f);
+            scope.spawn(move || {
+                while !stop.load(Ordering::Relaxed) {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= n || tx.send((i, f(i))).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        drop(tx);
+        let mut done = 0;
+        let mut last = Instant::now();
+        loop {
+            match rx.recv_timeout(Duration::from_millis(500)) {
+                Ok((i, v)) => {
+                    out[i] = Some(v);
+                    done += 1;
+                }
+                Err(crossbeam_channel::RecvTimeoutError::Timeout) => {}
+                Err(crossbeam_channel::RecvTimeoutError::Disconnected) => break,
+            }
+            if last.elapsed() >= Duration::from_millis(500) || done == n {
+                last = Instant::now();
+                progress(done, n);
+            }
+        }
+        stop.store(true, Ordering::Relaxed);
+    });
+    // Every index below n was sent exactly once before the channel closed.
+    out.into_iter().map(|v| v.unwrap_or_else(|| unreachable!("every index is computed"))).collect()
+}
+
+/// Runs a whole sweep: cases, runs, `sweep.csv`, `sweep.json`, `speed.json`, the failing
+/// cases' scenario files and the plot; prints the table.
+pub fn run(o: &SweepOptions) -> anyhow::Result<SweepResult> {
+    if o.files.is_empty() && o.count == 0 {
+        bail!("nothing to run: give scenario files or directories, or --count N generated cases");
+    }
+    std::fs::create_dir_all(&o.out).with_context(|| format!("cannot create {}", o.out.display()))?;
+    let generation = Instant::now();
+    crate::note!("sweep: generating {} cases (seed {}) …", o.count, o.seed);
+    let cases = cases(o)?;
+    let total = cases.len() * o.controllers.len();
+    crate::note!(
+        "sweep: {} cases × {} controllers = {total} runs on {} threads ({:.1} s to generate)",
+        cases.len(),
+        o.controllers.len(),
+        o.threads,
+        generation.elapsed().as_secs_f64()
+    );
+    let started = Instant::now();
+    let before = crate::bench::machine::Snapshot::take();
+    let mut shown = 0;
+    let records = run_cases(&cases, &o.controllers, o.threads, |done, n| {
+        // A line every 5 % (and at the end): a log, not a terminal animation.
+        if done * 20 / n.max(1) > shown || done == n {
+            shown = done * 20 / n.max(1);
+            let t = started.elapsed().as_secs_f64();
+            let left = if done > 0 { t * (n - done) as f64 / done as f64 } else { f64::NAN };
+            crate::note!(
+                "  {done}/{n} runs ({:.0} %), {t:.0} s, ~{left:.0} s left",
+                100.0 * done as f64 / n as f64
+            );
+        }
+    })?;
+    let wall_s = started.elapsed().as_secs_f64();
+    let conditions = crate::bench::machine::Snapshot::take().conditions_since(&before, "sweep");
+    for n in &conditions.notes {
+        crate::note!("warning: while the sweep ran, {n}: its speed is not a clean measurement");
+    }
+    let cycles = records.iter().map(|r| r.cycles).sum();
+    let result = SweepResult { records, wall_s, cycles, threads: o.threads, conditions };
+    write_outputs(o, &cases, &result)?;
+    Ok(result)
+}
+
+fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::Result<()> {
+    let names: Vec<String> = o.controllers.iter().map(|c| c.name.clone()).collect();
+    let csv = o.out.join("sweep.csv");
+    std::fs::write(&csv, report::csv(&r.records))
+        .with_context(|| format!("cannot write {}", csv.display()))?;
+    let aggregates = report::aggregate(&r.records, &names);
+    let json = o.out.join("sweep.json");
+    let doc = serde_json::json!({
+        "seed": o.seed,
+        "count": o.count,
+        "files": o.files,
+        "families": o.families.iter().map(|f| f.name()).collect::<Vec<_>>(),
+        "drop_rates": o.drop_rates,
+        "controllers": names,
+        "cases": cases.len(),
+        "runs": r.records.len(),
+        "groups": aggregates.groups,
+        "comparisons": aggregates.comparisons,
+    });
+    write_json(&json, &doc)?;
+    let speed = serde_json::json!({
+        "threads": r.threads,
+        "wall_s": r.wall_s,
+        "simulated_cycles": r.cycles,
+        "cycles_per_s": r.cycles as f64 / r.wall_s.max(1e-9),
+        "cycles_per_s_per_thread": r.cycles as f64 / r.wall_s.max(1e-9) / r.threads.max(1) as f64,
+        "machine": crate::bench::machine::Machine::probe(),
+        "conditions": r.conditions,
+    });
+    write_json(&o.out.join("speed.json"), &speed)?;
+    let failures = write_failures(&o.out, cases, &r.records, &o.controllers)?;
+    let plot = if o.plots { Some(plots::plot_sweep(&o.out, &aggregates, &r.records, &names)?) } else { None };
+    let mut text = report::text(&aggregates, &names);
+    text += &format!(
+        "\n{} runs, {} simulated cycles in {:.1} s on {} threads: {:.0} cycles/s ({:.0} per thread)\n",
+        r.records.len(),
+        r.cycles,
+        r.wall_s,
+        r.threads,
+        r.cycles as f64 / r.wall_s.max(1e-9),
+        r.cycles as f64 / r.wall_s.max(1e-9) / r.threads.max(1) as f64
+    );
+    text += &format!("wrote {} (sweep.csv, sweep.json, speed.json", o.out.display());
+    if failures > 0 {
+        text += &format!(", failures/ with the {failures} cases some controller did not reach");
+    }
+    if let Some(p) = plot {
+        text += &format!(", {}", p.file_name().and_then(|n| n.to_str()).unwrap_or_default());
+    }
+    text += ")\n";
+    crate::output::print(&text)
+}
+
+fn write_json(path: &Path, v: &serde_json::Value) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(v)? + "\n";
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Writes each failed run as a scenario file with its controller in it, headed by how it
+/// failed, so `omnifuzz sim --scenario failures/<case>--<controller>.toml` replays it
+/// (with `--truth` for a `:truth` controller). Returns how many cases had a failure.
+fn write_failures(
+    out: &Path,
+    cases: &[Case],
+    records: &[Record],
+    controllers: &[ControllerSpec],
+) -> anyhow::Result<usize> {
+    let dir = out.join("failures");
+    if dir.is_dir() {
+        // Only this sweep's failures: a stale file would claim a failure that is gone.
+        for e in std::fs::read_dir(&dir)?.flatten() {
+            if e.path().extension().is_some_and(|x| x == "toml") {
+                std::fs::remove_file(e.path())?;
+            }
+        }
+    }
+    let mut n = 0;
+    for (case, runs) in cases.iter().zip(records.chunks(controllers.len().max(1))) {
+        let mut failed = false;
+        for (r, spec) in runs.iter().zip(controllers).filter(|(r, _)| !r.reached()) {
+            failed = true;
+            std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+            let mut text = format!(
+                "# omnifuzz sweep: {} with {}: {} (min clearance {:.3} m, straight-line miss {:.3} m)\n",
+                case.scenario.name, r.controller, r.outcome, r.min_clearance_m, case.label.straight_miss_m
+            );
+            if spec.obstacle == ObstacleSource::Truth {
+                text += "# the controller saw the true obstacle state: replay with `omnifuzz sim --truth`\n";
+            }
+            let mut s = spec.apply(&case.scenario);
+            s.base_dir = None;
+            text += &s.to_effective_toml()?;
+            let path = dir.join(format!("{}--{}.toml", sanitize(&s.name), sanitize(&r.controller)));
+            std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+        }
+        n += failed as usize;
+    }
+    Ok(n)
+}
+
+fn sanitize(name: &str) -> String {
+    name.chars().map(|c| if c.is_ascii_alphanumeric() || "-_.".contains(c) { c } else { '_' }).collect()
+}
+
+/// What the controller is told, for reports.
+pub fn source_name(o: ObstacleSource) -> &'static str {
+    match o {
+        ObstacleSource::Estimate => "estimate",
+        ObstacleSource::Truth => "truth",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parallel_map_keeps_index_order_whatever_the_threads() {
+        for threads in [1, 2, 7] {
+            let v = parallel_map(50, threads, |i| i * i, |_, _| {});
+            assert_eq!(v, (0..50).map(|i| i * i).collect::<Vec<_>>());
+        }
+        assert!(parallel_map(0, 3, |i| i, |_, _| {}).is_empty());
+    }
+}

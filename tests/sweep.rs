@@ -1,0 +1,112 @@
+//! `omnifuzz sweep` as a user runs it: the real binary, its files, its errors.
+
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn sweep(out: &Path, extra: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+        .arg("sweep")
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("omnifuzz runs")
+}
+
+fn ok(out: &Output) -> String {
+    assert!(out.status.success(), "sweep failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+#[test]
+fn the_same_seed_gives_the_same_csv_whatever_the_threads() {
+    let dir = common::tmp("sweep-threads");
+    let args = ["--count", "15", "--seed", "9", "--controllers", "fuzzy,potential-field:truth", "--no-plots"];
+    let one = dir.join("one");
+    let two = dir.join("two");
+    ok(&sweep(&one, &[&args[..], &["--threads", "1"]].concat()));
+    let text = ok(&sweep(&two, &[&args[..], &["--threads", "3"]].concat()));
+    let a = std::fs::read_to_string(one.join("sweep.csv")).unwrap();
+    let b = std::fs::read_to_string(two.join("sweep.csv")).unwrap();
+    assert_eq!(a, b, "thread count changed the results");
+    // A row per case and controller, in case order, with every family represented.
+    let rows: Vec<&str> = a.lines().skip(1).collect();
+    assert_eq!(rows.len(), 30);
+    assert!(rows[0].starts_with("0,") && rows[1].starts_with("0,") && rows[29].starts_with("14,"));
+    for family in ["constant-velocity", "circular", "random-acceleration", "control"] {
+        assert!(rows.iter().any(|r| r.split(',').nth(2) == Some(family)), "no {family} case");
+    }
+    assert!(
+        rows.iter().all(|r| r.contains(",potential-field:truth,truth,") || r.contains(",fuzzy,estimate,"))
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(two.join("sweep.json")).unwrap()).unwrap();
+    let groups = json["groups"].as_array().unwrap();
+    let all = groups.iter().find(|g| g["controller"] == "fuzzy" && g["group"] == "all").unwrap();
+    assert_eq!(all["runs"], 15);
+    let ci = all["success_ci95"].as_array().unwrap();
+    let rate = all["success_rate"].as_f64().unwrap();
+    assert!(ci[0].as_f64().unwrap() <= rate && rate <= ci[1].as_f64().unwrap());
+    assert!(text.contains("conflicts") && text.contains("controls"), "{text}");
+    let speed: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(two.join("speed.json")).unwrap()).unwrap();
+    assert_eq!(speed["threads"], 3);
+    assert!(speed["simulated_cycles"].as_u64().unwrap() > 15 * 1000);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn scenario_files_run_beside_generated_cases_and_failures_replay() {
+    let dir = common::tmp("sweep-files");
+    let out = dir.join("out");
+    // The literal Table 3 collides in case B: its failure must be written as a scenario
+    // that `sim` replays to the same end.
+    ok(&sweep(&out, &["scenarios/case-b.toml", "--controllers", "fuzzy-paper,fuzzy"]));
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 2);
+    assert!(rows.iter().all(|r| r.contains(",case-b,file,constant-velocity,")), "{csv}");
+    let paper = rows.iter().find(|r| r.contains(",fuzzy-paper,")).unwrap();
+    assert_eq!(paper.split(',').nth(9), Some("collision"), "{paper}");
+    assert!(out.join("sweep.png").is_file());
+    // Only the failed run is written, with its controller in it.
+    let failures: Vec<_> =
+        std::fs::read_dir(out.join("failures")).unwrap().flatten().map(|e| e.file_name()).collect();
+    assert_eq!(failures, ["case-b--fuzzy-paper.toml"]);
+    let failure = out.join("failures/case-b--fuzzy-paper.toml");
+    let text = std::fs::read_to_string(&failure).unwrap();
+    assert!(text.starts_with("# omnifuzz sweep: case-b with fuzzy-paper: collision"), "{text}");
+    let replay = Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+        .args(["sim", "--no-plots", "--scenario"])
+        .arg(&failure)
+        .arg("--out")
+        .arg(dir.join("replay"))
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&replay.stdout).contains("case-b: collision"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_arguments_are_refused_with_reasons() {
+    let dir = common::tmp("sweep-bad");
+    let cases: [(&[&str], &str); 7] = [
+        (&["--count", "0"], "nothing to run"),
+        (&["--count", "2", "--controllers", "pid"], "no controller 'pid'"),
+        (&["--count", "2", "--controllers", "fuzzy,fuzzy"], "listed twice"),
+        (&["--count", "2", "--controllers", "fuzzy:lies"], "unknown suffix"),
+        (&["--count", "2", "--families", "spiral"], "no family 'spiral'"),
+        (&["--count", "2", "--drop-rates", "1.5"], "[0, 1)"),
+        (&["/nowhere/x.toml"], "no scenario file or directory"),
+    ];
+    for (args, expect) in cases {
+        let out = sweep(&dir.join("o"), args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(expect), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
