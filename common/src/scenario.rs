@@ -344,6 +344,13 @@ pub struct ControllerConfig {
     /// the controller answers frames itself, coasting the obstacle on the last estimate's
     /// velocity and treating it as `coast_margin_m` nearer.
     pub coast_after_cycles: u32,
+    /// R12 compares the obstacle's distance with the target's, but no farther than this:
+    /// `R12 = R1 − min(R2, target_horizon_m)`. The paper's R12 (`inf`) makes any obstacle
+    /// nearer than a far target "near". m.
+    pub target_horizon_m: f64,
+    /// An obstacle moving away from the robot counts as farther by its receding speed
+    /// times this (0: the paper's distance). s.
+    pub receding_discount_s: f64,
     /// How much nearer a coasted obstacle is taken to be (R12 lowered), m.
     pub coast_margin_m: f64,
     /// Estimate older than this: the controller commands a stop. s.
@@ -364,6 +371,8 @@ impl Default for ControllerConfig {
             heading_kd: 4.0,
             reference_blend_speed: 0.05,
             lookahead_s: 2.0,
+            target_horizon_m: f64::INFINITY,
+            receding_discount_s: 0.0,
             coast_after_cycles: 3,
             coast_margin_m: 0.5,
             stop_after_s: 1.0,
@@ -593,6 +602,13 @@ impl Scenario {
         within(&[k.damping, k.heading_kp, k.heading_kd, k.reference_blend_speed], PLAUSIBLE, "controller")?;
         finite(&[k.lookahead_s], "controller.lookahead_s")?;
         check((0.0..=60.0).contains(&k.lookahead_s), "controller.lookahead_s", "must be in [0, 60] s")?;
+        check(k.target_horizon_m > 0.0, "controller.target_horizon_m", "must be positive (inf: no limit)")?;
+        finite(&[k.receding_discount_s], "controller.receding_discount_s")?;
+        check(
+            (0.0..=60.0).contains(&k.receding_discount_s),
+            "controller.receding_discount_s",
+            "must be in [0, 60] s",
+        )?;
         within(&[k.coast_margin_m], ARENA_M, "controller.coast_margin_m")?;
         within(&[k.stop_after_s], 86_400.0, "controller.stop_after_s")?;
         within(&[k.stop_decel], PLAUSIBLE, "controller.stop_decel")?;

@@ -92,8 +92,8 @@ pub enum ControllerError {
         source_name: String,
         /// "force" or "angle".
         role: &'static str,
-        /// Inputs the role needs.
-        inputs: usize,
+        /// Inputs the role takes ("1 or 2").
+        inputs: String,
         /// Inputs it has.
         got_in: usize,
         /// Outputs it has.
@@ -113,12 +113,12 @@ pub struct Controller {
     obstacle_radius_m: f64,
 }
 
-fn check_shape(fis: &Fis, role: &'static str, inputs: usize) -> Result<(), ControllerError> {
-    if fis.num_inputs() != inputs || fis.num_outputs() != 1 {
+fn check_shape(fis: &Fis, role: &'static str, inputs: &[usize]) -> Result<(), ControllerError> {
+    if !inputs.contains(&fis.num_inputs()) || fis.num_outputs() != 1 {
         return Err(ControllerError::Shape {
             source_name: fis.spec().name.to_string(),
             role,
-            inputs,
+            inputs: inputs.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(" or "),
             got_in: fis.num_inputs(),
             got_out: fis.num_outputs(),
         });
@@ -164,10 +164,10 @@ impl ControllerBuilder {
     }
 
     /// The controller, if the systems have the shapes their roles need (force: 1 input,
-    /// angle: 3; one output each).
+    /// R2, as Table 2 has it, or 2, R2 and R12; angle: 3; one output each).
     pub fn build(self) -> Result<Controller, ControllerError> {
-        check_shape(&self.0.force_fis, "force", 1)?;
-        check_shape(&self.0.angle_fis, "angle", 3)?;
+        check_shape(&self.0.force_fis, "force", &[1, 2])?;
+        check_shape(&self.0.angle_fis, "angle", &[3])?;
         Ok(self.0)
     }
 }
@@ -229,7 +229,13 @@ impl Controller {
                     0.0
                 };
                 let (qx, qy) = (px + wx * t, py + wy * t);
-                (bearing_from(reference, (0.0, 0.0), (qx, qy)), qx.hypot(qy) - r2)
+                // An obstacle moving away is at its closest now (t = 0); it counts as
+                // farther by how fast it leaves, so that one keeping pace beside the robot
+                // or falling behind does not hold it in "near".
+                let d = px.hypot(py);
+                let receding = if d > 1e-9 { ((px * wx + py * wy) / d).max(0.0) } else { 0.0 };
+                let r1 = qx.hypot(qy) + self.config.receding_discount_s * receding;
+                (bearing_from(reference, (0.0, 0.0), (qx, qy)), r1 - r2.min(self.config.target_horizon_m))
             }
             None => (std::f64::consts::PI, f64::MAX),
         };
@@ -261,7 +267,12 @@ impl Controller {
         // Inputs are finite by construction and the shapes were checked at load, so the
         // evaluations cannot fail; a defaulted output is reported, not hidden.
         let r12 = inputs.r12.min(1e6);
-        let fd = self.force_fis.evaluate(&[inputs.r2], &mut f).map(|e| e.any_defaulted()).unwrap_or(true);
+        let force_inputs = [inputs.r2, r12];
+        let fd = self
+            .force_fis
+            .evaluate(&force_inputs[..self.force_fis.num_inputs()], &mut f)
+            .map(|e| e.any_defaulted())
+            .unwrap_or(true);
         let ad = self
             .angle_fis
             .evaluate(&[inputs.theta1, inputs.theta2, r12], &mut a)
@@ -318,5 +329,111 @@ impl Controller {
     /// Brings the robot to rest (the same braking law as the plant's safe stop).
     pub fn stop(&self, robot: &RobotState, period: f64) -> WheelTorques {
         self.params.brake(robot, self.config.stop_decel, period)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::systems;
+    use omnifuzz_common::scenario::FisRef;
+
+    fn controller(config: ControllerConfig) -> Controller {
+        let force = systems::load(&config.force_fis).unwrap();
+        let angle = systems::load(&config.angle_fis).unwrap();
+        Controller::builder(force, angle).config(config).target([10.0, 0.0]).build().unwrap()
+    }
+
+    /// The robot at the origin, moving towards the target at (10, 0).
+    fn moving() -> RobotState {
+        RobotState { vx: 0.7, ..Default::default() }
+    }
+
+    #[test]
+    fn r12_compares_with_the_target_no_farther_than_the_horizon() {
+        let paper = ControllerConfig {
+            target_horizon_m: f64::INFINITY,
+            receding_discount_s: 0.0,
+            lookahead_s: 10.0,
+            ..Default::default()
+        };
+        let ours = ControllerConfig { target_horizon_m: 1.0, ..paper.clone() };
+        // Standing still 4 m off the path, halfway: never nearer than 4 m.
+        let beside = ObstacleState { x: 5.0, y: 4.0, vx: 0.0, vy: 0.0 };
+        let r1 = {
+            let i = controller(paper.clone()).fuzzy_inputs(&moving(), Some(beside));
+            i.r12 + i.r2
+        };
+        assert!((r1 - 4.0).abs() < 1e-9, "the closest approach is abeam: {r1}");
+        assert!((controller(paper).fuzzy_inputs(&moving(), Some(beside)).r12 - (4.0 - 10.0)).abs() < 1e-9);
+        assert!((controller(ours.clone()).fuzzy_inputs(&moving(), Some(beside)).r12 - 3.0).abs() < 1e-9);
+        // Near the target the two readings agree.
+        let near = RobotState { x: 9.5, ..moving() };
+        let c = ObstacleState { x: 9.5, y: 2.0, ..beside };
+        let a = controller(ours).fuzzy_inputs(&near, Some(c));
+        assert!((a.r12 - (2.0 - 0.5)).abs() < 1e-9, "{a:?}");
+    }
+
+    #[test]
+    fn an_obstacle_moving_away_counts_as_farther_and_one_closing_in_is_seen_where_it_will_be() {
+        let config = ControllerConfig {
+            target_horizon_m: 1.0,
+            receding_discount_s: 2.0,
+            lookahead_s: 3.0,
+            ..Default::default()
+        };
+        let k = controller(config);
+        let behind = |vx: f64| ObstacleState { x: -2.0, y: 0.0, vx, vy: 0.0 };
+        // Falling behind at 0.3 m/s relative: 2 m + 2 s × 0.3 m/s.
+        let leaving = k.fuzzy_inputs(&moving(), Some(behind(0.4)));
+        assert!((leaving.r12 - (2.0 + 0.6 - 1.0)).abs() < 1e-9, "{leaving:?}");
+        // Catching up at 0.5 m/s relative, 1 m to the left: seen abeam, where it will pass.
+        let catching = k.fuzzy_inputs(&moving(), Some(ObstacleState { x: -1.0, y: 1.0, vx: 1.2, vy: 0.0 }));
+        assert!((catching.r12 - (1.0 - 1.0)).abs() < 1e-9, "{catching:?}");
+        assert!(
+            (catching.theta1 - std::f64::consts::FRAC_PI_2).abs() < 1e-9,
+            "abeam on the left: {catching:?}"
+        );
+        // Without a track there is nothing to avoid.
+        let none = k.fuzzy_inputs(&moving(), None);
+        assert_eq!((none.theta1, none.r12), (std::f64::consts::PI, f64::MAX));
+    }
+
+    #[test]
+    fn a_force_system_may_read_r12_too() {
+        // A two-input force system: the paper's R2 terms, and full force whatever R2 while
+        // the obstacle is near (so a robot creeping up to its target can still get away).
+        let text = systems::builtin("force").unwrap().replace("NumInputs=1", "NumInputs=2").replace(
+            "[Output1]",
+            "[Input2]\nName='R12'\nRange=[-10 10]\nNumMFs=2\nMF1='N':'trapmf',[-10 -10 0 2]\nMF2='FA':'trapmf',[0 2 10 10]\n\n[Output1]",
+        );
+        let rules = "[Rules]\n1 2, 1 (1) : 1\n2 2, 2 (1) : 1\n3 2, 3 (1) : 1\n4 2, 4 (1) : 1\n1 1, 4 (1) : 1\n2 1, 4 (1) : 1\n3 1, 4 (1) : 1\n4 1, 4 (1) : 1\n";
+        let text = text.replace("NumRules=4", "NumRules=8");
+        let text = format!("{}{rules}", &text[..text.find("[Rules]").unwrap()]);
+        let force = crate::fuzzy::Fis::from_fis_str(&text, "force2").unwrap();
+        let angle = systems::load(&FisRef::Builtin("angle".into())).unwrap();
+        let k = Controller::builder(force, angle).target([10.0, 0.0]).build().unwrap();
+        let creeping = RobotState { x: 9.9, vx: 0.05, ..Default::default() };
+        let free = k.step(&creeping, None);
+        let threatened = k.step(&creeping, Some(ObstacleState { x: 10.2, y: 0.6, vx: 0.0, vy: -0.8 }));
+        assert!(free.force < 2.0 && threatened.force > 12.0, "{} {}", free.force, threatened.force);
+        // Three inputs is no force system.
+        let angle_as_force = systems::load(&FisRef::Builtin("angle".into())).unwrap();
+        let err =
+            Controller::builder(angle_as_force.clone(), angle_as_force).build().unwrap_err().to_string();
+        assert!(err.contains("1 or 2 input(s)"), "{err}");
+    }
+
+    #[test]
+    fn the_potential_field_kind_steers_with_the_field_through_the_same_linearization() {
+        let pf = ControllerConfig { kind: ControllerKind::PotentialField, ..Default::default() };
+        let k = controller(pf);
+        let free = k.step(&RobotState::default(), None);
+        assert!(free.desired_accel.x > 0.0 && free.desired_accel.y.abs() < 1e-12, "{:?}", free.desired_accel);
+        assert!(!free.fis_defaulted && free.alpha.abs() < 1e-12);
+        // The torques are the linearization of its acceleration, like the fuzzy law's.
+        let robot = RobotState::default();
+        let raw = k.params.feedback_linearize(&robot, &free.desired_accel).unwrap();
+        assert_eq!(k.params.saturate(&raw).0, free.torques);
     }
 }

@@ -537,4 +537,37 @@ mod tests {
         let c = n.next_command(0).unwrap();
         assert_eq!((c.epoch, c.cycle, mode(&c)), (2, 0, "normal"));
     }
+
+    #[test]
+    fn a_lost_track_is_not_avoided_and_a_coasting_one_is() {
+        // The obstacle right in the robot's way (it moves at (0.1, −0.3) from (6, 10)).
+        let in_the_way = |status: TrackStatus| ObstacleEstimate {
+            status: status.to_wire(),
+            state: [6.1, 0.0, 9.6, 0.0],
+            ..estimate(0)
+        };
+        let answer = |status: Option<TrackStatus>| {
+            let mut n = node();
+            n.on_frame(&frame(0), O, 0);
+            let e = status.map_or(
+                ObstacleEstimate { status: TrackStatus::Uninitialized.to_wire(), ..estimate(0) },
+                in_the_way,
+            );
+            n.on_estimate(&e, O, 0);
+            n.next_command(0).unwrap()
+        };
+        let free = answer(None);
+        let lost = answer(Some(TrackStatus::Lost));
+        assert_eq!(
+            (lost.alpha, lost.fuzzy_inputs),
+            (free.alpha, free.fuzzy_inputs),
+            "a lost track steers like no track"
+        );
+        for current in [TrackStatus::Tracking, TrackStatus::Coasting] {
+            let c = answer(Some(current));
+            assert_ne!(c.alpha, free.alpha, "{current:?} must be avoided");
+        }
+        // What the robot was told is still logged: the held estimate and its status.
+        assert_eq!(lost.estimate_status, TrackStatus::Lost.to_wire());
+    }
 }

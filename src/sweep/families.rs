@@ -13,8 +13,9 @@
 //! included): below 0, driving straight would collide.
 //!
 //! **What a family guarantees.** A conflict's straight line collides (`straight_miss_m <
-//! 0`); a control's misses by at least [`CONTROL_MISS_M`]. Start and target lie in the
-//! camera's image (with a margin), 5–12 m apart; the obstacle starts at least 1 m from the
+//! 0`), and the obstacle has been in the camera's view for [`MIN_SEEN_S`] when it would;
+//! a control's straight line misses by at least [`CONTROL_MISS_M`]. Start and target lie in the
+//! camera's image (with a margin) no more than 18 m out, 5–12 m apart; the obstacle starts at least 1 m from the
 //! robot (edge to edge) and a circling one never passes within 1 m of the start or the
 //! target, so no case is lost before it begins or unwinnable by construction. Each case
 //! draws one camera drop rate from the sweep's list.
@@ -35,6 +36,7 @@
 use std::f64::consts::PI;
 
 use anyhow::{Context, bail};
+use omnifuzz_common::bearing::wrap_angle;
 use omnifuzz_common::camera::PinholeCamera;
 use omnifuzz_common::scenario::{Motion, Scenario};
 use omnifuzz_plant::Plant;
@@ -48,8 +50,16 @@ pub const NOMINAL_SPEED: f64 = 0.7;
 /// A control's straight line misses the obstacle by at least this, m.
 pub const CONTROL_MISS_M: f64 = 1.5;
 
+/// A conflict's obstacle is in the camera's view for at least this long before it would
+/// meet the straight-line robot, s: long enough for the EKF to have its velocity (a track
+/// begun a second before a collision is a test of the camera's placement, not of control).
+pub const MIN_SEEN_S: f64 = 3.0;
+
 /// Attempts at drawing a case that meets its family's guarantee before giving up.
 const ATTEMPTS: usize = 500;
+
+/// How far out (y, m) starts and targets may lie.
+const FAR_Y_M: f64 = 18.0;
 
 /// Pixels of margin a start or target keeps from the image's edges.
 const VIEW_MARGIN_PX: f64 = 20.0;
@@ -162,8 +172,13 @@ pub fn generate(seed: u64, index: usize, families: &[Family], drop_rates: &[f64]
         s.camera.drop_rate = drop_rates[rng.random_range(0..drop_rates.len())];
         s.seed = rng.next_u64();
         s.name = format!("s{seed}-{index:05}-{}", family.name());
-        let miss = straight_miss(&s)?;
-        let ok = if family.is_conflict() { miss < 0.0 } else { miss >= CONTROL_MISS_M };
+        let line = straight_line(&s)?;
+        let miss = line.miss_m;
+        let ok = if family.is_conflict() {
+            miss < 0.0 && line.seen_s >= MIN_SEEN_S
+        } else {
+            miss >= CONTROL_MISS_M
+        };
         if !ok {
             continue;
         }
@@ -227,10 +242,13 @@ fn visible(camera: &PinholeCamera, p: [f64; 2]) -> bool {
     })
 }
 
-/// A point in the camera's view (the default camera sees about x ∈ [−3, 15], y ∈ [0, 17]).
+/// A point in the camera's view, at most [`FAR_Y_M`] out: the default camera (8 m up at
+/// y = −6, tilted 34° down) sees a trapezoid from 12 m wide at y = 0 to 30 m wide at
+/// y = 18, and on out to the horizon, but beyond ~24 m from the camera a pixel covers
+/// more than 20 cm of floor and the scene is no longer one the paper's camera watches.
 fn point_in_view(rng: &mut ChaCha8Rng, camera: &PinholeCamera) -> Option<[f64; 2]> {
     (0..100)
-        .map(|_| [rng.random_range(-6.0..18.0), rng.random_range(-2.0..22.0)])
+        .map(|_| [rng.random_range(-10.0..22.0), rng.random_range(-1.0..FAR_Y_M)])
         .find(|p| visible(camera, *p))
 }
 
@@ -263,7 +281,7 @@ fn draw(rng: &mut ChaCha8Rng, family: Family, base: &Scenario, camera: &PinholeC
     let heading = rng.random_range(-PI..PI);
     let length = rng.random_range(5.0..12.0);
     let target = [start[0] + length * heading.cos(), start[1] + length * heading.sin()];
-    if !visible(camera, target) {
+    if !visible(camera, target) || target[1] > FAR_Y_M {
         return None;
     }
     let mut s = base.clone();
@@ -299,7 +317,7 @@ fn draw(rng: &mut ChaCha8Rng, family: Family, base: &Scenario, camera: &PinholeC
             if ring(start) < keep || ring(target) < keep {
                 return None;
             }
-            Motion::Circular { center, radius_m, angular_speed, phase: at - angular_speed * when }
+            Motion::Circular { center, radius_m, angular_speed, phase: wrap_angle(at - angular_speed * when) }
         }
         kind => {
             let speed = if kind == Family::ConstantVelocity {
@@ -324,6 +342,21 @@ fn draw(rng: &mut ChaCha8Rng, family: Family, base: &Scenario, camera: &PinholeC
 /// Also 0 or less when the obstacle starts within 1 m of the robot, so that no case begins
 /// in a collision the controller cannot avoid.
 fn straight_miss(s: &Scenario) -> anyhow::Result<f64> {
+    straight_line(s).map(|l| l.miss_m)
+}
+
+/// What the straight-line robot meets.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct StraightLine {
+    /// The smallest edge distance, m (see [`straight_miss`]).
+    miss_m: f64,
+    /// How long the obstacle had been in the camera's image, without a break, when that
+    /// closest approach came (since t = 0 if it was in view all along), s.
+    seen_s: f64,
+}
+
+fn straight_line(s: &Scenario) -> anyhow::Result<StraightLine> {
+    let camera = s.camera.model().context("camera")?;
     let mut plant = Plant::new(s).context("camera")?;
     let (a, b) = (s.robot.start, s.target.position);
     let length = length(s);
@@ -332,19 +365,25 @@ fn straight_miss(s: &Scenario) -> anyhow::Result<f64> {
     let tau = tau(s);
     let period = s.period_s();
     let arrival = nominal_time(length, tau) + 1.0;
-    let mut miss = f64::INFINITY;
+    let mut line = StraightLine { miss_m: f64::INFINITY, seen_s: 0.0 };
+    let mut seen_since = 0.0;
     let mut k = 0u64;
     loop {
         let t = k as f64 * period;
         let d = nominal_distance(t, tau, length);
         let o = plant.obstacle();
+        if !camera.project(o.x, o.y).is_some_and(|(u, v)| camera.in_image(u, v)) {
+            seen_since = t + period;
+        }
         let edge = (o.x - a[0] - d * ux).hypot(o.y - a[1] - d * uy) - radii;
         if k == 0 && edge < 1.0 {
-            return Ok(edge.min(0.0) - f64::EPSILON);
+            return Ok(StraightLine { miss_m: edge.min(0.0) - f64::EPSILON, seen_s: 0.0 });
         }
-        miss = miss.min(edge);
+        if edge < line.miss_m {
+            line = StraightLine { miss_m: edge, seen_s: (t - seen_since).max(0.0) };
+        }
         if t > arrival || t > s.timeout_s {
-            return Ok(miss);
+            return Ok(line);
         }
         plant.fast_forward(1);
         k += 1;

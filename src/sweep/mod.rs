@@ -352,6 +352,22 @@ fn write_failures(
             }
         }
     }
+    // A controller given as a file is named by its stem (`ablation/r12.toml` → `r12`),
+    // unless two share one.
+    let stem = |name: &str| {
+        let base = name.trim_end_matches(":truth");
+        let stem = Path::new(base).file_stem().and_then(|s| s.to_str()).unwrap_or(base);
+        if name.ends_with(":truth") { format!("{stem}-truth") } else { stem.to_string() }
+    };
+    let stems: Vec<String> = controllers.iter().map(|c| stem(&c.name)).collect();
+    let file_names: std::collections::HashMap<&String, String> = controllers
+        .iter()
+        .zip(&stems)
+        .map(|(c, s)| {
+            let unique = stems.iter().filter(|x| *x == s).count() == 1;
+            (&c.name, sanitize(if unique { s } else { &c.name }))
+        })
+        .collect();
     let mut n = 0;
     for (case, runs) in cases.iter().zip(records.chunks(controllers.len().max(1))) {
         let mut failed = false;
@@ -368,7 +384,7 @@ fn write_failures(
             let mut s = spec.apply(&case.scenario);
             s.base_dir = None;
             text += &s.to_effective_toml()?;
-            let path = dir.join(format!("{}--{}.toml", sanitize(&s.name), sanitize(&r.controller)));
+            let path = dir.join(format!("{}--{}.toml", sanitize(&s.name), file_names[&r.controller]));
             std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
         }
         n += failed as usize;
