@@ -95,8 +95,9 @@ pub struct SweepArgs {
     /// Camera drop rates each generated case draws one of.
     #[arg(long, value_delimiter = ',', default_values_t = [0.0, 0.2, 0.5])]
     pub drop_rates: Vec<f64>,
-    /// Controllers to compare: fuzzy (the default reading), fuzzy-paper (Table 3 read
-    /// literally), potential-field (Ge & Cui 2002), or a TOML file of [controller] fields;
+    /// Controllers to compare: fuzzy (the default reading), fuzzy-paper (the paper's inputs
+    /// and Table 3 read literally), potential-field (Ge & Cui 2002), or a TOML file of
+    /// [controller] fields (fis/ablation/ has the steps from one to the other);
     /// append :truth to feed one the true obstacle state instead of the EKF's estimate.
     #[arg(long, value_delimiter = ',', default_value = "fuzzy,fuzzy-paper,potential-field")]
     pub controllers: Vec<String>,

@@ -23,7 +23,8 @@ fn numbers(out: &Output) -> Vec<f64> {
 
 #[test]
 fn force_eval_starts_at_zero_and_never_decreases() {
-    let out = omnifuzz(&["fis", "eval", "fis/force.fis"], "0\n0.5\n3\n100\n");
+    // R2 with the obstacle far (R12 = 10).
+    let out = omnifuzz(&["fis", "eval", "fis/force.fis"], "0 10\n0.5 10\n3 10\n100 10\n");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let f = numbers(&out);
     assert_eq!(f.len(), 4);
@@ -65,7 +66,7 @@ fn a_bad_file_is_an_error_naming_file_and_line() {
     let dir = std::env::temp_dir().join(format!("omnifuzz-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let bad = dir.join("bad.fis");
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/fis/force.fis")).unwrap();
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/fis/force-v1.fis")).unwrap();
     std::fs::write(&bad, text.replace("'trimf',[0 0.5 1.5]", "'trimf',[0 0.5]")).unwrap();
     let out = omnifuzz(&["fis", "eval", bad.to_str().unwrap()], "1\n");
     assert!(!out.status.success());
@@ -78,8 +79,9 @@ fn a_bad_file_is_an_error_naming_file_and_line() {
 fn show_states_the_rules_in_words() {
     let out = omnifuzz(&["fis", "show", "fis/force.fis"], "");
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("IF R2 is FA THEN F is FS"), "{text}");
-    assert!(text.contains("rules (4)"));
+    assert!(text.contains("IF R2 is FA AND R12 is FA THEN F is FS"), "{text}");
+    assert!(text.contains("IF R2 is Z AND R12 is N THEN F is VSL"), "{text}");
+    assert!(text.contains("rules (8)"));
 }
 
 #[test]

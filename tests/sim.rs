@@ -40,11 +40,13 @@ fn the_three_cases_reach_the_target_without_collision() {
 #[test]
 fn the_robot_stops_at_the_target_instead_of_circling_it() {
     // Without the damping term the paper's force law alone leaves a frictionless double
-    // integrator: it overshoots and never comes to rest within the time limit.
+    // integrator: it speeds up without bound (here into the obstacle, 2.8 s in) or
+    // overshoots, and never comes to rest on the target within the time limit.
     let mut s = scenario("case-a");
     s.controller.damping = 0.0;
     s.timeout_s = 40.0;
-    assert_eq!(run(&s, |_| {}).unwrap().outcome, Outcome::Timeout);
+    let outcome = run(&s, |_| {}).unwrap().outcome;
+    assert!(matches!(outcome, Outcome::Timeout | Outcome::Collision), "{outcome:?}");
 }
 
 #[test]

@@ -346,7 +346,8 @@ pub struct ControllerConfig {
     pub coast_after_cycles: u32,
     /// R12 compares the obstacle's distance with the target's, but no farther than this:
     /// `R12 = R1 − min(R2, target_horizon_m)`. The paper's R12 (`inf`) makes any obstacle
-    /// nearer than a far target "near". m.
+    /// nearer than a far target "near", which held the robot 45° off course for seconds;
+    /// 1 m asks only "is the obstacle within a metre or two?" until the target is that near. m.
     pub target_horizon_m: f64,
     /// An obstacle moving away from the robot counts as farther by its receding speed
     /// times this (0: the paper's distance). s.
@@ -370,9 +371,11 @@ impl Default for ControllerConfig {
             heading_kp: 4.0,
             heading_kd: 4.0,
             reference_blend_speed: 0.05,
-            lookahead_s: 2.0,
-            target_horizon_m: f64::INFINITY,
-            receding_discount_s: 0.0,
+            // The three below were chosen together with `fis/angle.fis` on sweeps (seeds 2
+            // and 3, never the reporting seed 1); fis/README.md has the ablation.
+            lookahead_s: 3.0,
+            target_horizon_m: 1.0,
+            receding_discount_s: 2.0,
             coast_after_cycles: 3,
             coast_margin_m: 0.5,
             stop_after_s: 1.0,

@@ -8,7 +8,9 @@
 //!    true steering command.
 //! 2. **Inputs** (section 4): `R2` = distance to the target; `θ1`, `θ2` = bearings of the
 //!    obstacle estimate and the target relative to ψ (convention of
-//!    `omnifuzz_common::bearing`); `R12` = distance to the obstacle minus `R2`. Without an
+//!    `omnifuzz_common::bearing`); `R12 = R1 − min(R2, target_horizon_m)`, with `R1` the
+//!    distance to the obstacle plus `receding_discount_s` times the speed at which it
+//!    moves away (the paper: `R1 − R2`; `ControllerConfig` says why each differs). Without an
 //!    estimate the obstacle is taken as far behind (`θ1 = π`, `R12` = +∞, clamped to FA).
 //!    The obstacle's position is taken where it will be *at the closest approach* (within
 //!    `lookahead_s`), extrapolating both the robot and the estimate at their current
@@ -40,8 +42,8 @@ pub struct FuzzyInputs {
     pub theta1: f64,
     /// Bearing of the target from ψ, rad.
     pub theta2: f64,
-    /// Distance to the obstacle minus `r2`, m (`f64::MAX` without an obstacle; the angle
-    /// system sees it clamped to 10⁶).
+    /// Distance to the obstacle minus `r2`, m (10⁶ without an obstacle; the angle
+    /// systems clamp it to FA).
     pub r12: f64,
     /// The reference direction ψ the bearings are measured from, rad (world frame).
     pub reference: f64,
@@ -237,7 +239,8 @@ impl Controller {
                 let r1 = qx.hypot(qy) + self.config.receding_discount_s * receding;
                 (bearing_from(reference, (0.0, 0.0), (qx, qy)), r1 - r2.min(self.config.target_horizon_m))
             }
-            None => (std::f64::consts::PI, f64::MAX),
+            // Far beyond any R12 range (the systems clamp it to FA), and printable in a log.
+            None => (std::f64::consts::PI, 1e6),
         };
         FuzzyInputs { r2, theta1, theta2, r12, reference }
     }
@@ -396,14 +399,14 @@ mod tests {
         );
         // Without a track there is nothing to avoid.
         let none = k.fuzzy_inputs(&moving(), None);
-        assert_eq!((none.theta1, none.r12), (std::f64::consts::PI, f64::MAX));
+        assert_eq!((none.theta1, none.r12), (std::f64::consts::PI, 1e6));
     }
 
     #[test]
     fn a_force_system_may_read_r12_too() {
         // A two-input force system: the paper's R2 terms, and full force whatever R2 while
         // the obstacle is near (so a robot creeping up to its target can still get away).
-        let text = systems::builtin("force").unwrap().replace("NumInputs=1", "NumInputs=2").replace(
+        let text = systems::builtin("force-v1").unwrap().replace("NumInputs=1", "NumInputs=2").replace(
             "[Output1]",
             "[Input2]\nName='R12'\nRange=[-10 10]\nNumMFs=2\nMF1='N':'trapmf',[-10 -10 0 2]\nMF2='FA':'trapmf',[0 2 10 10]\n\n[Output1]",
         );

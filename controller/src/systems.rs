@@ -1,5 +1,5 @@
-//! The paper's fuzzy systems, built in: the force system of Table 2 and three readings of
-//! the garbled Table 3 (`fis/README.md` argues each range, shape and rule). They ship
+//! The paper's fuzzy systems, built in: the force system of Table 2 and readings of the
+//! garbled Table 3, with the first versions of both kept for the ablation (`fis/README.md` argues each range, shape and rule). They ship
 //! inside every binary, so a controller needs no file on disk; a scenario names one as
 //! `builtin:<name>` (the default) or points at a `.fis` file instead.
 //!
@@ -18,11 +18,13 @@ use crate::ControllerError;
 use crate::fuzzy::Fis;
 
 /// The built-in systems: name and `.fis` text.
-pub const BUILTIN: [(&str, &str); 4] = [
+pub const BUILTIN: [(&str, &str); 6] = [
     ("force", include_str!("../../fis/force.fis")),
+    ("force-v1", include_str!("../../fis/force-v1.fis")),
     ("angle", include_str!("../../fis/angle.fis")),
     ("angle-paper", include_str!("../../fis/angle-paper.fis")),
     ("angle-swapped", include_str!("../../fis/angle-swapped.fis")),
+    ("angle-v1", include_str!("../../fis/angle-v1.fis")),
 ];
 
 /// The `.fis` text of a built-in system.

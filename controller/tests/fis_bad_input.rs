@@ -13,7 +13,7 @@ fn err(text: &str) -> FisParseError {
 
 /// The shipped force system with line `line` (1-based) replaced by `with` (or removed).
 fn edit(line: usize, with: Option<&str>) -> String {
-    let text = shipped_text("force.fis");
+    let text = shipped_text("force-v1.fis");
     let mut lines: Vec<&str> = text.lines().collect();
     match with {
         Some(w) => lines[line - 1] = w,
@@ -30,7 +30,7 @@ fn line_of(text: &str, starts: &str) -> usize {
 
 #[test]
 fn a_missing_section_names_the_line_that_promised_it() {
-    let text = shipped_text("force.fis");
+    let text = shipped_text("force-v1.fis");
     let cut: String = text.split("[Output1]").next().unwrap().to_string();
     let e = err(&cut);
     assert_eq!(e.line, line_of(&text, "NumOutputs="));
@@ -46,7 +46,7 @@ fn a_missing_section_names_the_line_that_promised_it() {
 fn a_range_or_parameter_so_wide_that_arithmetic_overflows_is_refused_on_its_line() {
     // Each bound is finite, but max − min is not: the engine would compute NaN, `sim` would
     // drive the robot state to NaN and `fis plot` would never finish.
-    let text = shipped_text("force.fis");
+    let text = shipped_text("force-v1.fis");
     let l = line_of(&text, "Range=");
     let e = err(&edit(l, Some("Range=[-1e308 1e308]")));
     assert_eq!(e.line, l);
@@ -59,7 +59,7 @@ fn a_range_or_parameter_so_wide_that_arithmetic_overflows_is_refused_on_its_line
 
 #[test]
 fn an_unknown_membership_type_is_refused_on_its_line() {
-    let text = shipped_text("force.fis");
+    let text = shipped_text("force-v1.fis");
     let l = line_of(&text, "MF2='VC'");
     let e = err(&edit(l, Some("MF2='VC':'wiggle',[0 0.5 1.5]")));
     assert_eq!(e.line, l);
@@ -68,7 +68,7 @@ fn an_unknown_membership_type_is_refused_on_its_line() {
 
 #[test]
 fn a_wrong_parameter_count_is_refused_on_its_line() {
-    let text = shipped_text("force.fis");
+    let text = shipped_text("force-v1.fis");
     let l = line_of(&text, "MF2='VC'");
     let e = err(&edit(l, Some("MF2='VC':'trimf',[0 0.5]")));
     assert_eq!(e.line, l);
@@ -77,7 +77,7 @@ fn a_wrong_parameter_count_is_refused_on_its_line() {
 
 #[test]
 fn an_empty_or_inverted_range_is_refused() {
-    let text = shipped_text("force.fis");
+    let text = shipped_text("force-v1.fis");
     let l = line_of(&text, "Range=[0 10]");
     for bad in ["Range=[10 0]", "Range=[3 3]"] {
         let e = err(&edit(l, Some(bad)));
@@ -90,7 +90,7 @@ fn an_empty_or_inverted_range_is_refused() {
 
 #[test]
 fn a_rule_naming_a_missing_term_or_variable_is_refused() {
-    let text = shipped_text("force.fis");
+    let text = shipped_text("force-v1.fis");
     let l = line_of(&text, "4, 4 (1) : 1");
     let e = err(&edit(l, Some("5, 4 (1) : 1")));
     assert_eq!(e.line, l);
@@ -110,7 +110,7 @@ fn a_rule_naming_a_missing_term_or_variable_is_refused() {
 
 #[test]
 fn duplicate_names_are_refused() {
-    let text = shipped_text("force.fis");
+    let text = shipped_text("force-v1.fis");
     let l = line_of(&text, "MF2='VC'");
     let e = err(&edit(l, Some("MF2='Z':'trimf',[0 0.5 1.5]")));
     assert_eq!(e.line, l);
@@ -123,7 +123,7 @@ fn duplicate_names_are_refused() {
 
 #[test]
 fn counts_keys_and_methods_are_checked() {
-    let text = shipped_text("force.fis");
+    let text = shipped_text("force-v1.fis");
     let l = line_of(&text, "NumRules=");
     let e = err(&edit(l, Some("NumRules=5")));
     assert_eq!(e.line, l);
@@ -139,7 +139,7 @@ fn counts_keys_and_methods_are_checked() {
     assert!(err(&edit(l, Some("Type='sugeno'"))).reason.contains("Mamdani"));
     let e = err(&edit(l, Some("Colour='blue'")));
     assert!(e.reason.contains("unknown key Colour"), "{e}");
-    let l = line_of(&text, "Name='force'");
+    let l = line_of(&text, "Name='force_v1'");
     let e = err(&edit(l + 1, Some("Name='again'")));
     assert_eq!(e.line, l + 1);
     assert!(e.reason.contains("repeated"), "{e}");

@@ -194,17 +194,19 @@ fn no_rule_fired_gives_the_midpoint_and_says_so() {
 #[test]
 fn inputs_outside_the_range_are_clamped() {
     let force = shipped("force.fis");
-    assert_eq!(eval1(&force, &[1e6]), eval1(&force, &[10.0]));
-    assert_eq!(eval1(&force, &[-3.0]), eval1(&force, &[0.0]));
+    assert_eq!(eval1(&force, &[1e6, 10.0]), eval1(&force, &[10.0, 10.0]));
+    assert_eq!(eval1(&force, &[-3.0, 10.0]), eval1(&force, &[0.0, 10.0]));
+    assert_eq!(eval1(&force, &[0.2, -1e9]), eval1(&force, &[0.2, -10.0]));
 }
 
 #[test]
 fn bad_evaluation_arguments_are_errors() {
     let force = shipped("force.fis");
     let mut y = [0.0];
-    assert!(force.evaluate(&[f64::NAN], &mut y).is_err());
-    assert!(force.evaluate(&[1.0, 2.0], &mut y).is_err());
-    assert!(force.evaluate(&[1.0], &mut []).is_err());
+    assert!(force.evaluate(&[f64::NAN, 0.0], &mut y).is_err());
+    assert!(force.evaluate(&[1.0], &mut y).is_err());
+    assert!(force.evaluate(&[1.0, 2.0, 3.0], &mut y).is_err());
+    assert!(force.evaluate(&[1.0, 2.0], &mut []).is_err());
 }
 
 #[test]
@@ -233,17 +235,39 @@ fn shipped_files_are_what_the_writer_writes() {
 
 #[test]
 fn force_is_zero_at_the_target_and_grows_with_distance() {
-    let force = shipped("force.fis");
-    assert_eq!(eval1(&force, &[0.0]), 0.0);
-    let mut prev = 0.0;
-    for i in 0..=4000 {
-        let f = eval1(&force, &[i as f64 * 0.0025]);
-        assert!(f >= prev - 1e-12, "F fell from {prev} to {f} at R2 = {}", i as f64 * 0.0025);
-        prev = f;
+    for (name, free) in [("force.fis", &[10.0][..]), ("force-v1.fis", &[][..])] {
+        let force = shipped(name);
+        let f = |r2: f64| eval1(&force, &[&[r2][..], free].concat());
+        assert_eq!(f(0.0), 0.0, "{name}");
+        let mut prev = 0.0;
+        for i in 0..=4000 {
+            let y = f(i as f64 * 0.0025);
+            assert!(y >= prev - 1e-12, "{name}: F fell from {prev} to {y} at R2 = {}", i as f64 * 0.0025);
+            prev = y;
+        }
+        // Gentle near the target: the slope at 0 bounds the closed-loop stiffness.
+        assert!(f(0.01) < 0.2, "{name}");
+        assert!(f(10.0) > 13.0, "{name}");
     }
-    // Gentle near the target: the slope at 0 bounds the closed-loop stiffness.
-    assert!(eval1(&force, &[0.01]) < 0.2);
-    assert!(eval1(&force, &[10.0]) > 13.0);
+}
+
+#[test]
+fn force_stays_up_while_the_obstacle_is_near() {
+    // With the obstacle near (R12 in N) a robot at or creeping up to its target keeps enough
+    // force to get out of the way; with it far the force is the free one. Fully near, never
+    // less; in between, min-AND clips the free rule a little lower than its own R2 term
+    // (measured: under 0.5 N).
+    let force = shipped("force.fis");
+    assert!(eval1(&force, &[0.0, -5.0]) > 3.0);
+    assert!(eval1(&force, &[0.3, -5.0]) > 7.0);
+    for i in 0..=400 {
+        let r2 = i as f64 * 0.025;
+        let free = eval1(&force, &[r2, 10.0]);
+        assert!(eval1(&force, &[r2, -5.0]) >= free - 1e-12, "R2 {r2}");
+        for r12 in [0.5, 1.0, 1.5] {
+            assert!(eval1(&force, &[r2, r12]) >= free - 0.5, "R2 {r2} R12 {r12}");
+        }
+    }
 }
 
 #[test]
@@ -251,7 +275,7 @@ fn angle_systems_are_mirror_symmetric() {
     // Mirroring the world left↔right mirrors the steering: α(-θ1, -θ2, R12) = -α(θ1, θ2, R12),
     // away from ±π, where the behind-sets meet.
     let mut r = rng(5);
-    for name in ["angle.fis", "angle-paper.fis", "angle-swapped.fis"] {
+    for name in ["angle.fis", "angle-paper.fis", "angle-swapped.fis", "angle-v1.fis"] {
         let fis = shipped(name);
         for _ in 0..500 {
             let t1 = r.random_range(-3.0..3.0);
@@ -265,13 +289,19 @@ fn angle_systems_are_mirror_symmetric() {
 }
 
 #[test]
-fn corrected_angle_system_dodges_a_near_obstacle_the_literal_one_ignores() {
+fn corrected_angle_system_leaves_a_near_obstacles_path_the_literal_one_goes_straight() {
     let mine = shipped("angle.fis");
     let paper = shipped("angle-paper.fis");
     let ahead_left = std::f64::consts::FRAC_PI_4;
-    // Target dead ahead, obstacle ahead-left and nearer than the target.
-    assert!(eval1(&mine, &[ahead_left, 0.0, -3.0]) < -0.5, "corrected system must steer right");
+    // Target dead ahead, the obstacle's closest approach ahead-left and near: θ1 is taken
+    // where the obstacle will be (up to 3 s ahead), so it is still coming from the left
+    // and the robot turns left, behind it (fis/README.md); the literal table holds course.
+    assert!(eval1(&mine, &[ahead_left, 0.0, -3.0]) > 0.5, "corrected system must pass behind");
     assert_eq!(eval1(&paper, &[ahead_left, 0.0, -3.0]), 0.0);
+    // Target ahead-right, obstacle ahead-left and near: away from it, to the right.
+    assert!(eval1(&mine, &[ahead_left, -ahead_left, -3.0]) < -0.5);
+    // Obstacle behind-left and near, target ahead-left: never turn back into it.
+    assert!(eval1(&mine, &[3.0 * ahead_left, ahead_left, -3.0]) < -0.5);
     // Obstacle far beyond the target: both just seek the target.
     assert!(eval1(&mine, &[ahead_left, 0.0, 8.0]).abs() < 1e-12);
     // Target ahead-left, nothing near: steer towards it.

@@ -39,7 +39,10 @@ pub struct ControllerSpec {
 enum Law {
     /// The scenario's fuzzy controller as configured (the project's defaults).
     Fuzzy,
-    /// The paper's Table 3 read literally (`builtin:angle-paper`), all else the same.
+    /// The paper's inputs and Table 3 read literally: `builtin:angle-paper`, R12 = R1 − R2,
+    /// θ1 of the obstacle where it is now, and the first reading of Table 2
+    /// (`builtin:force-v1`; the paper gives no membership functions). The damping, heading
+    /// hold and feedback linearization stay the scenario's, so only the fuzzy part differs.
     FuzzyPaper,
     /// Ge & Cui's potential field on the scenario's settings.
     PotentialField,
@@ -76,7 +79,12 @@ impl ControllerSpec {
             Law::Fuzzy => s.controller.kind = ControllerKind::Fuzzy,
             Law::FuzzyPaper => {
                 s.controller.kind = ControllerKind::Fuzzy;
-                s.controller.angle_fis = FisRef::Builtin("angle-paper".into());
+                let c = &mut s.controller;
+                c.angle_fis = FisRef::Builtin("angle-paper".into());
+                c.force_fis = FisRef::Builtin("force-v1".into());
+                c.target_horizon_m = f64::INFINITY;
+                c.receding_discount_s = 0.0;
+                c.lookahead_s = 0.0;
             }
             Law::PotentialField => s.controller.kind = ControllerKind::PotentialField,
             Law::File(c) => s.controller = (**c).clone(),
@@ -146,6 +154,28 @@ mod tests {
         std::fs::write(&file, "damping = -1.0\n").unwrap();
         assert!(ControllerSpec::parse(file.to_str().unwrap()).is_err());
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_ablation_steps_load_and_the_last_is_the_default_controller() {
+        // fis/README.md's ablation table is reproducible only while its files load; its
+        // last row must be what `fuzzy` runs, and its first what the previous default was.
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fis/ablation");
+        let mut steps: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+            .collect();
+        steps.sort();
+        assert_eq!(steps.len(), 7);
+        let case_a = crate::catalog::load_scenario("case-a", None).unwrap();
+        let configs: Vec<_> = steps
+            .iter()
+            .map(|p| ControllerSpec::parse(p.to_str().unwrap()).unwrap().apply(&case_a).controller)
+            .collect();
+        assert_eq!(configs.last().unwrap(), &ControllerConfig::default());
+        assert_eq!(configs[0].angle_fis, FisRef::Builtin("angle-v1".into()));
+        assert!(configs.windows(2).all(|w| w[0] != w[1]), "every step changes something");
     }
 
     #[test]

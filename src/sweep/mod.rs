@@ -244,10 +244,11 @@ pub fn run(o: &SweepOptions) -> anyhow::Result<SweepResult> {
     let cases = cases(o)?;
     let total = cases.len() * o.controllers.len();
     crate::note!(
-        "sweep: {} cases × {} controllers = {total} runs on {} threads ({:.1} s to generate)",
+        "sweep: {} cases × {} controllers = {total} runs on {} thread{} ({:.1} s to generate)",
         cases.len(),
         o.controllers.len(),
         o.threads,
+        if o.threads == 1 { "" } else { "s" },
         generation.elapsed().as_secs_f64()
     );
     let started = Instant::now();
@@ -310,11 +311,12 @@ fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::R
     let plot = if o.plots { Some(plots::plot_sweep(&o.out, &aggregates, &r.records, &names)?) } else { None };
     let mut text = report::text(&aggregates, &names);
     text += &format!(
-        "\n{} runs, {} simulated cycles in {:.1} s on {} threads: {:.0} cycles/s ({:.0} per thread)\n",
+        "\n{} runs, {} simulated cycles in {:.1} s on {} thread{}: {:.0} cycles/s ({:.0} per thread)\n",
         r.records.len(),
         r.cycles,
         r.wall_s,
         r.threads,
+        if r.threads == 1 { "" } else { "s" },
         r.cycles as f64 / r.wall_s.max(1e-9),
         r.cycles as f64 / r.wall_s.max(1e-9) / r.threads.max(1) as f64
     );

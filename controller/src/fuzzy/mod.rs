@@ -11,7 +11,8 @@
 //!
 //! let fis = Fis::from_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../fis/force.fis")).unwrap();
 //! let mut force = [f64::NAN];
-//! fis.evaluate(&[0.0], &mut force).unwrap();
+//! // Inputs R2 = 0 (at the target) and R12 = 5 (the obstacle far).
+//! fis.evaluate(&[0.0, 5.0], &mut force).unwrap();
 //! assert_eq!(force[0], 0.0); // at the target the force is exactly zero
 //! ```
 

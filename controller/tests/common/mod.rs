@@ -7,7 +7,8 @@ use omnifuzz_controller::fuzzy::{Aggregation, AndMethod, Connective, Fis, Implic
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-pub const SHIPPED: [&str; 4] = ["force.fis", "angle.fis", "angle-paper.fis", "angle-swapped.fis"];
+pub const SHIPPED: [&str; 6] =
+    ["force.fis", "force-v1.fis", "angle.fis", "angle-paper.fis", "angle-swapped.fis", "angle-v1.fis"];
 
 pub fn shipped_path(name: &str) -> String {
     format!("{}/../fis/{name}", env!("CARGO_MANIFEST_DIR"))
