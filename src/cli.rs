@@ -38,7 +38,8 @@ pub enum Command {
     /// write summary.json, trajectory.csv, measurements.csv and the paper's figures.
     Sim(SimArgs),
     /// Run the three-process loop (plant, estimator, controller over iceoryx2) and report
-    /// like `sim` plus per-hop latencies, jitter and deadline misses.
+    /// like `sim` plus per-hop latencies, jitter (how late each tick woke, as percentiles)
+    /// and deadline misses.
     Run(RunArgs),
     /// Extended Kalman filter tools.
     #[command(subcommand)]
@@ -116,7 +117,7 @@ pub struct SweepArgs {
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
     /// Loop rates to measure, Hz.
-    #[arg(long, value_delimiter = ',', default_values_t = [1000.0, 2000.0, 5000.0, 10000.0])]
+    #[arg(long, value_delimiter = ',', default_value = "1000,2000,5000,10000")]
     pub rates: Vec<f64>,
     /// Seconds each phase runs at each rate (the whole run takes about rates × phases × this).
     #[arg(long, default_value_t = 30.0)]
@@ -480,9 +481,12 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
         summary.cycles as f64 / wall.max(1e-9)
     );
     text += &format!(
-        "  wrote {} (summary.json, trajectory.csv, measurements.csv, {} plots)\n",
+        "  wrote {} (summary.json, trajectory.csv, measurements.csv{})\n",
         out.display(),
-        plots.len()
+        match plots.len() {
+            0 => String::new(),
+            n => format!(", {n} plots"),
+        }
     );
     crate::output::print(&text)
 }

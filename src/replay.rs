@@ -10,20 +10,25 @@ use omnifuzz_estimator::Ekf;
 
 use omnifuzz_common::record::MEASUREMENTS_HEADER;
 
-/// Reads `meas` (columns `t,u,v,valid`), writes estimates to `out`: `t,x,y,vx,vy`, the 16
-/// entries of P row by row (state order x, ẋ, y, ẏ), `nis` (empty if no test), `status`.
-/// Returns the number of rows.
-pub fn replay(s: &Scenario, meas: &Path, out: &mut dyn Write) -> anyhow::Result<u64> {
-    let file = std::fs::File::open(meas).with_context(|| format!("cannot open {}", meas.display()))?;
-    let camera = s.camera.model().context("scenario camera")?;
-    let mut ekf = Ekf::new(camera, s.estimator, s.period_s());
+/// The output's header: `t,x,y,vx,vy`, the 16 entries of P row by row (state order x, ẋ,
+/// y, ẏ), `nis` (empty if no test), `status` (`docs/logs.md` has the table).
+pub fn header() -> String {
     let mut header = String::from("t,x,y,vx,vy");
     for i in 0..4 {
         for j in 0..4 {
             header += &format!(",p{i}{j}");
         }
     }
-    header += ",nis,status";
+    header + ",nis,status"
+}
+
+/// Reads `meas` (columns `t,u,v,valid`) and writes the estimates to `out` under
+/// [`header`]. Returns the number of rows.
+pub fn replay(s: &Scenario, meas: &Path, out: &mut dyn Write) -> anyhow::Result<u64> {
+    let file = std::fs::File::open(meas).with_context(|| format!("cannot open {}", meas.display()))?;
+    let camera = s.camera.model().context("scenario camera")?;
+    let mut ekf = Ekf::new(camera, s.estimator, s.period_s());
+    let header = header();
     let mut rows = 0;
     let period = s.period_s();
     let mut prev_t: Option<f64> = None;

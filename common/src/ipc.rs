@@ -453,10 +453,15 @@ impl Loop {
         alive
     }
 
-    /// Whether the other two processes are attached: the sensor stream has its two
-    /// subscribers, and estimate and command have their publishers.
+    /// Whether the other two processes are attached: the estimator and the controller
+    /// hold their claims (each claims only once its ports exist), the sensor stream has
+    /// its two subscribers, and estimate and command have their publishers. The claims
+    /// come first because port counts alone can be met by anyone: a `--rogue` publisher's
+    /// ports made the plant start before the estimator subscribed, and frame 0 was lost.
     pub fn peers_connected(&self) -> bool {
-        self.sensor.subscribers() >= 2
+        self.role_claimed(Role::Estimator)
+            && self.role_claimed(Role::Controller)
+            && self.sensor.subscribers() >= 2
             && self.estimate.publishers() >= 1
             && self.estimate.subscribers() >= 1
             && self.command.publishers() >= 1

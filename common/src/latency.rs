@@ -220,7 +220,10 @@ pub fn to_hgrm(h: &Histogram<u64>) -> String {
         h.stdev() / 1000.0
     );
     let _ = writeln!(s, "#[Max     = {:>12.3}, Total count    = {:>12}]", h.max() as f64 / 1000.0, h.len());
-    let _ = writeln!(s, "#[Buckets = {:>12}, SubBuckets     = {:>12}]", h.buckets(), h.distinct_values());
+    // HdrHistogram's own footer: SubBuckets is the sub-bucket count per bucket (2048 at 3
+    // significant digits: the next power of two above 2·10^digits), not a count of values.
+    let sub_buckets = (2 * 10u64.pow(u32::from(h.sigfig()))).next_power_of_two();
+    let _ = writeln!(s, "#[Buckets = {:>12}, SubBuckets     = {:>12}]", h.buckets(), sub_buckets);
     s
 }
 
@@ -254,5 +257,8 @@ mod tests {
         assert!(pts.len() > 20);
         assert!(pts.windows(2).all(|w| w[0].1 <= w[1].1));
         assert!((pts.last().unwrap().0 - 10_000.0).abs() < 10.0);
+        // The footer reads as HdrHistogram's: 2048 sub-buckets at 3 significant digits,
+        // whatever was recorded.
+        assert!(to_hgrm(&h).ends_with(&format!("SubBuckets     = {:>12}]\n", 2048)), "{}", to_hgrm(&h));
     }
 }

@@ -28,7 +28,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Layout version of every message.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 
 /// Largest magnitude a position, velocity or torque may have (m, m/s, N·m): anything
 /// beyond is a corrupt or hostile message, not physics.
@@ -178,7 +178,7 @@ impl TrackStatus {
 
 /// Plant → estimator and controller, once per cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("omnifuzz.SensorFrame.v1"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("omnifuzz.SensorFrame.v2"))]
 #[repr(C)]
 pub struct SensorFrame {
     /// [`VERSION`].
@@ -201,7 +201,7 @@ pub struct SensorFrame {
 
 /// Estimator → controller, once per frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("omnifuzz.ObstacleEstimate.v1"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("omnifuzz.ObstacleEstimate.v2"))]
 #[repr(C)]
 pub struct ObstacleEstimate {
     /// [`VERSION`].
@@ -234,7 +234,7 @@ pub struct ObstacleEstimate {
 /// used (the estimate and the fuzzy inputs and outputs), so the plant's log of the loop is
 /// the same as the single-process simulation's.
 #[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("omnifuzz.WheelCommand.v1"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("omnifuzz.WheelCommand.v2"))]
 #[repr(C)]
 pub struct WheelCommand {
     /// [`VERSION`].
@@ -274,6 +274,9 @@ pub struct WheelCommand {
     /// The estimator's compute time for that estimate, ns (passed on for the plant's
     /// statistics).
     pub estimate_compute_ns: u64,
+    /// The commanded acceleration u* = (ẍ*, ÿ*, θ̈*) the torques were solved for (eq. 16),
+    /// before the actuator limit; NaN for a stop command. m/s², m/s², rad/s².
+    pub desired_accel: [f64; 3],
 }
 
 /// Why a message was refused.
@@ -500,6 +503,7 @@ impl Default for WheelCommand {
             estimate_status: 0,
             estimate_flags: EstimateFlags::NONE,
             estimate_compute_ns: 0,
+            desired_accel: [0.0; 3],
         }
     }
 }
@@ -567,7 +571,7 @@ mod tests {
 
     #[test]
     fn command_layout_is_pinned() {
-        assert_eq!(size_of::<WheelCommand>(), 200);
+        assert_eq!(size_of::<WheelCommand>(), 224);
         assert_eq!(offset_of!(WheelCommand, flags), 4);
         assert_eq!(offset_of!(WheelCommand, epoch), 8);
         assert_eq!(offset_of!(WheelCommand, cycle), 16);
@@ -585,6 +589,7 @@ mod tests {
         assert_eq!(offset_of!(WheelCommand, estimate_status), 184);
         assert_eq!(offset_of!(WheelCommand, estimate_flags), 188);
         assert_eq!(offset_of!(WheelCommand, estimate_compute_ns), 192);
+        assert_eq!(offset_of!(WheelCommand, desired_accel), 200);
     }
 
     #[cfg(feature = "ipc")]

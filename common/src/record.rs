@@ -95,11 +95,11 @@ impl ControllerMode {
 
 /// Column names of `trajectory.csv`, one row per cycle (`docs/logs.md` explains each).
 pub const TRAJECTORY_HEADER: &str = "cycle,t,x,y,theta,vx,vy,omega,obstacle_x,obstacle_y,est_x,est_y,est_vx,est_vy,\
-trace_p,est_status,r2,theta1,theta2,r12,force,alpha,u1,u2,u3,nis,fused,clearance,saturated,missed,plant_mode,\
+trace_p,est_status,r2,theta1,theta2,r12,force,alpha,ustar_x,ustar_y,ustar_theta,u1,u2,u3,nis,fused,clearance,saturated,missed,plant_mode,\
 controller_mode,skipped";
 
 /// The number of columns of `trajectory.csv`.
-const TRAJECTORY_COLUMNS: usize = 33;
+const TRAJECTORY_COLUMNS: usize = 36;
 
 /// Column names of `measurements.csv` (the input of `omnifuzz ekf replay`).
 pub const MEASUREMENTS_HEADER: &str = "t,u,v,valid";
@@ -131,6 +131,9 @@ pub struct CycleRow {
     pub force: f64,
     /// Rotation angle α, rad.
     pub alpha: f64,
+    /// The commanded acceleration u* = (ẍ*, ÿ*, θ̈*) the answering command's torques were
+    /// solved for (eq. 16), before the actuator limit; NaN without one or for a stop.
+    pub desired_accel: [f64; 3],
     /// Torques the plant applied over this cycle's step (the previous command, already
     /// saturated), N·m.
     pub applied: [f64; 3],
@@ -161,7 +164,7 @@ impl CycleRow {
         let e = &self.estimate;
         let _ = write!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             self.cycle,
             self.t,
             r.x,
@@ -184,6 +187,9 @@ impl CycleRow {
             self.fuzzy[3].min(1e300),
             self.force,
             self.alpha,
+            self.desired_accel[0],
+            self.desired_accel[1],
+            self.desired_accel[2],
             self.applied[0],
             self.applied[1],
             self.applied[2],
@@ -229,19 +235,20 @@ impl CycleRow {
             fuzzy: [n(16)?, n(17)?, n(18)?, n(19)?],
             force: n(20)?,
             alpha: n(21)?,
-            applied: [n(22)?, n(23)?, n(24)?],
-            nis: n(25)?,
-            fused: b(26)?,
-            clearance: n(27)?,
-            saturated: b(28)?,
-            missed: b(29)?,
-            plant_mode: code(30)
+            desired_accel: [n(22)?, n(23)?, n(24)?],
+            applied: [n(25)?, n(26)?, n(27)?],
+            nis: n(28)?,
+            fused: b(29)?,
+            clearance: n(30)?,
+            saturated: b(31)?,
+            missed: b(32)?,
+            plant_mode: code(33)
                 .and_then(PlantMode::from_code)
-                .ok_or(format!("column 31: plant mode '{}'", f[30]))?,
-            controller_mode: code(31)
+                .ok_or(format!("column 34: plant mode '{}'", f[33]))?,
+            controller_mode: code(34)
                 .and_then(ControllerMode::from_code)
-                .ok_or(format!("column 32: controller mode '{}'", f[31]))?,
-            skipped: b(32)?,
+                .ok_or(format!("column 35: controller mode '{}'", f[34]))?,
+            skipped: b(35)?,
             pixel: [0.0; 2],
             pixel_valid: false,
         })

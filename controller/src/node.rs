@@ -296,10 +296,10 @@ impl ControllerNode {
         let robot = f.robot_state();
         let seen: ObstacleState = e.obstacle().extrapolate(age as f64 * self.period_s);
         let mut flags = CommandFlags::NONE;
-        let (torques, force, alpha, fuzzy) = match how {
+        let (torques, force, alpha, fuzzy, accel) = match how {
             Answer::Stop => {
                 flags |= CommandFlags::STOPPING;
-                (self.controller.stop(&robot, self.period_s), 0.0, 0.0, [f64::NAN; 5])
+                (self.controller.stop(&robot, self.period_s), 0.0, 0.0, [f64::NAN; 5], [f64::NAN; 3])
             }
             Answer::Normal | Answer::Coast => {
                 let margin = if how == Answer::Coast { self.controller.config().coast_margin_m } else { 0.0 };
@@ -309,7 +309,14 @@ impl ControllerNode {
                     .with(CommandFlags::FIS_DEFAULTED, out.fis_defaulted)
                     .with(CommandFlags::COASTING, age > 0);
                 let i = &out.inputs;
-                (out.torques, out.force, out.alpha, [i.r2, i.theta1, i.theta2, i.r12, i.reference])
+                let a = out.desired_accel;
+                (
+                    out.torques,
+                    out.force,
+                    out.alpha,
+                    [i.r2, i.theta1, i.theta2, i.r12, i.reference],
+                    [a.x, a.y, a.z],
+                )
             }
         };
         let fresh = age == 0;
@@ -329,6 +336,7 @@ impl ControllerNode {
             estimate_status: e.status,
             estimate_flags: if fresh { e.flags } else { EstimateFlags::NONE },
             estimate_compute_ns: if fresh { e.compute_ns } else { 0 },
+            desired_accel: accel,
             ..Default::default()
         }
     }

@@ -466,6 +466,7 @@ fn row_from(
             row.fuzzy = [c.fuzzy_inputs[0], c.fuzzy_inputs[1], c.fuzzy_inputs[2], c.fuzzy_inputs[3]];
             row.force = c.force;
             row.alpha = c.alpha;
+            row.desired_accel = c.desired_accel;
             row.saturated = c.flags.contains(CommandFlags::SATURATED);
             row.controller_mode = ControllerMode::of_command(c.flags);
         }
@@ -474,6 +475,7 @@ fn row_from(
             row.estimate = ObstacleState::NAN;
             (row.trace_p, row.nis, row.force, row.alpha) = (nan, nan, nan, nan);
             row.fuzzy = [nan; 4];
+            row.desired_accel = [nan; 3];
             row.missed = true;
         }
     }

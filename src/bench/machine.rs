@@ -136,7 +136,8 @@ impl Snapshot {
 
     /// The conditions of the phase from `start` to this snapshot.
     pub fn conditions_since(&self, start: &Snapshot, phase: &str) -> Conditions {
-        let hz = 100.0; // USER_HZ: /proc/stat counts in 1/100 s on Linux.
+        // USER_HZ, the unit /proc/stat counts in: 100 on every Linux seen, but the kernel says.
+        let hz = rustix::param::clock_ticks_per_second() as f64;
         let ticks = |a: u64, b: u64| a.saturating_sub(b) as f64;
         let (idle, steal) = (ticks(self.idle, start.idle), ticks(self.steal, start.steal));
         let duration_s = self.at.duration_since(start.at).as_secs_f64();

@@ -274,8 +274,9 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
     let p = o.out.join("bench.txt");
     std::fs::write(&p, &text).with_context(|| format!("cannot write {}", p.display()))?;
     crate::output::print(&format!(
-        "wrote {} (bench.json, bench.txt, <rate>hz/*.hgrm, plots)\n",
-        o.out.display()
+        "wrote {} (bench.json, bench.txt, <rate>hz/*.hgrm{})\n",
+        o.out.display(),
+        if o.plots { ", plots" } else { "" }
     ))?;
     Ok(report)
 }

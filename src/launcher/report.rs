@@ -87,14 +87,16 @@ pub fn report_text(x: &LoopSummary) -> String {
             if d.recovered { ", then normal again" } else { ", not recovered by the end" }
         );
     }
-    if x.holding_cycles + x.safe_stop_cycles > 0 || !x.kills.is_empty() {
+    // "faults" only for what was injected; holding and safe stops also follow a late
+    // wake-up or a slow process, which is degradation, not a fault.
+    if !x.kills.is_empty() {
+        let _ = writeln!(out, "  faults: {} kill(s)", x.kills.len());
+    }
+    if x.holding_cycles + x.safe_stop_cycles > 0 {
         let _ = writeln!(
             out,
-            "  faults: {} kill(s); held the last command {} cycles; safe stop {} time(s), {} cycles",
-            x.kills.len(),
-            x.holding_cycles,
-            x.safe_stops,
-            x.safe_stop_cycles
+            "  degraded: held the last command {} cycles; safe stop {} time(s), {} cycles",
+            x.holding_cycles, x.safe_stops, x.safe_stop_cycles
         );
     }
     let _ = writeln!(out, "  latency (µs)           p50      p90      p99    p99.9      max  samples");

@@ -1,0 +1,57 @@
+//! What the terminal says is true: no plots claimed that were not drawn, defaults shown in
+//! the form the option takes, counts in the right number.
+
+mod common;
+
+use std::process::Command;
+
+use common::*;
+
+fn omnifuzz(args: &[&str]) -> (String, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_omnifuzz")).args(args).output().unwrap();
+    assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    (String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned())
+}
+
+#[test]
+fn a_short_sim_without_plots_claims_neither_plots_nor_progress_it_did_not_make() {
+    let out = tmp("report-sim");
+    let (stdout, stderr) = omnifuzz(&[
+        "sim",
+        "--scenario",
+        "case-a",
+        "--duration",
+        "0.1",
+        "--no-plots",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(stdout.contains("wrote") && !stdout.contains("plots"), "{stdout}");
+    assert!(!stderr.contains("simulated 10 s"), "{stderr}");
+    std::fs::remove_dir_all(out).unwrap();
+}
+
+#[test]
+fn bench_help_shows_the_default_rates_as_the_option_takes_them() {
+    let (stdout, _) = omnifuzz(&["bench", "--help"]);
+    assert!(stdout.contains("[default: 1000,2000,5000,10000]"), "{stdout}");
+}
+
+#[test]
+fn a_one_thread_sweep_says_one_thread() {
+    let out = tmp("report-sweep");
+    let (stdout, stderr) = omnifuzz(&[
+        "sweep",
+        "--count",
+        "2",
+        "--controllers",
+        "fuzzy",
+        "--threads",
+        "1",
+        "--no-plots",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(stdout.contains("on 1 thread:") && stderr.contains("on 1 thread ("), "{stdout}{stderr}");
+    std::fs::remove_dir_all(out).unwrap();
+}
