@@ -40,6 +40,9 @@ fn lockstep_reproduces_sim_byte_for_byte_three_loops_side_by_side() {
         let stdout = String::from_utf8_lossy(&o.stdout);
         assert!(stdout.contains("lockstep (each step waits for its command)"), "{stdout}");
         assert!(!stdout.contains("faults:") && !stdout.contains("Lockstep"), "{stdout}");
+        // Lockstep ticks have no deadline, so no lateness: "n/a", not zeros.
+        let lateness = stdout.lines().find(|l| l.contains("tick lateness")).unwrap_or_default();
+        assert!(lateness.contains("n/a") && !lateness.contains("0.0"), "{stdout}");
         let s = omnifuzz::catalog::load_scenario(&scenario(case), None).unwrap();
         let sim = omnifuzz::sim::run(&s, |_| {}).unwrap();
         let sim_csv = out.join("sim-trajectory.csv");
