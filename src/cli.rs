@@ -44,6 +44,9 @@ pub enum Command {
     /// Extended Kalman filter tools.
     #[command(subcommand)]
     Ekf(EkfCommand),
+    /// Convert a run directory's logs for other tools.
+    #[command(subcommand)]
+    Export(ExportCommand),
     /// Timing benchmark: at each rate, the OS timer floor, a raw iceoryx2 hop and the real
     /// loop, side by side; tables, ratios, .hgrm files, bench.json and plots.
     ///
@@ -214,6 +217,9 @@ pub struct SimArgs {
     /// Skip the PNG plots.
     #[arg(long)]
     pub no_plots: bool,
+    /// Also write run.mcap (robot pose, 3D scene, every cycle) for Foxglove.
+    #[arg(long)]
+    pub mcap: bool,
 }
 
 /// `omnifuzz run`.
@@ -248,6 +254,9 @@ pub struct RunArgs {
     /// Skip the PNG plots.
     #[arg(long)]
     pub no_plots: bool,
+    /// Also write run.mcap (robot pose, 3D scene, every cycle and tick) for Foxglove.
+    #[arg(long)]
+    pub mcap: bool,
     /// same-core: pin all three processes to one CPU (measured fastest here, see the
     /// README); spread: let the OS place them.
     #[arg(long, value_enum, default_value_t = PlacementArg::SameCore)]
@@ -390,6 +399,23 @@ pub enum EkfCommand {
     },
 }
 
+/// `omnifuzz export`.
+#[derive(Debug, Subcommand)]
+pub enum ExportCommand {
+    /// Write a run directory's logs as MCAP for Foxglove (docs/mcap.md): the robot's pose,
+    /// a 3D scene, every cycle's record and, for `run`, every tick's timing.
+    Mcap {
+        /// A directory `sim` or `run` wrote (trajectory.csv, scenario.toml).
+        dir: PathBuf,
+        /// Output file [default: DIR/run.mcap].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// The scenario the run used [default: DIR/scenario.toml].
+        #[arg(long)]
+        scenario: Option<String>,
+    },
+}
+
 /// `omnifuzz fis`.
 #[derive(Debug, Subcommand)]
 pub enum FisCommand {
@@ -448,6 +474,11 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     // Rows stream to the files, the summary and the plots' sample: a day-long scenario
     // runs in bounded memory, and a log that cannot be written stops the run at once.
     let mut logs = crate::output::LogFiles::create(&out)?;
+    // As `run` does: the exact scenario beside its logs, so `export` and a replay need
+    // nothing else.
+    let scenario_path = out.join("scenario.toml");
+    std::fs::write(&scenario_path, s.to_effective_toml()?)
+        .with_context(|| format!("cannot write {}", scenario_path.display()))?;
     let mut summary = crate::summary::SummaryBuilder::new(&s);
     let mut plot = crate::plot::run::PlotRows::default();
     let o = crate::sim::SimOptions {
@@ -474,6 +505,7 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     } else {
         crate::plot::run::plot_run(&s, &rows, outcome, &out)?
     };
+    let mcap = if a.mcap { Some(crate::mcap::export(&out, &s, &out.join("run.mcap"))?) } else { None };
     let mut text = summary.text();
     text += &format!(
         "  cycles            {} ({:.0} cycles/s of wall time)\n",
@@ -488,7 +520,16 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
             n => format!(", {n} plots"),
         }
     );
+    if let Some(w) = &mcap {
+        text += &format!("  {}", mcap_line(&out.join("run.mcap"), w));
+    }
     crate::output::print(&text)
+}
+
+/// "wrote run.mcap (…)" with its size and messages per topic.
+fn mcap_line(path: &std::path::Path, w: &crate::mcap::Written) -> String {
+    let topics: Vec<String> = w.messages.iter().map(|(t, n)| format!("{t} {n}")).collect();
+    format!("wrote {} ({:.1} MB: {})\n", path.display(), w.bytes as f64 / 1e6, topics.join(", "))
 }
 
 fn sweep(a: SweepArgs) -> anyhow::Result<()> {
@@ -528,6 +569,7 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
         seed: a.seed,
         namespace: a.namespace,
         plots: !a.no_plots,
+        mcap: a.mcap,
         placement: a.placement.placement(a.cpu),
         kills: a.kill.as_deref().map(crate::launcher::parse_kills).transpose()?.unwrap_or_default(),
         stalls: a.stall.as_deref().map(crate::launcher::parse_stalls).transpose()?.unwrap_or_default(),
@@ -591,6 +633,23 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Command::Child(a) => {
             crate::child::run_from_launcher(a.role, &a.scenario, &a.options).map(ExitCode::from)
+        }
+        Command::Export(ExportCommand::Mcap { dir, out, scenario }) => {
+            let s = match scenario {
+                Some(name) => crate::catalog::load_scenario(&name, None)?,
+                None => {
+                    let p = dir.join("scenario.toml");
+                    anyhow::ensure!(
+                        p.is_file(),
+                        "{}: no scenario.toml (written by sim and run); name the run's scenario with --scenario",
+                        dir.display()
+                    );
+                    omnifuzz_common::scenario::Scenario::from_file(&p)?
+                }
+            };
+            let out = out.unwrap_or_else(|| dir.join("run.mcap"));
+            let w = crate::mcap::export(&dir, &s, &out)?;
+            crate::output::print(&mcap_line(&out, &w)).map(|()| ExitCode::SUCCESS)
         }
         Command::Ekf(EkfCommand::Replay { scenario, measurements, out }) => {
             let s = crate::catalog::load_scenario(&scenario, None)?;

@@ -27,6 +27,7 @@ pub mod child;
 pub mod cli;
 pub mod fis_cmd;
 pub mod launcher;
+pub mod mcap;
 pub mod output;
 pub mod plot;
 pub mod progress;

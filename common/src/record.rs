@@ -47,6 +47,15 @@ impl PlantMode {
         PlantMode::ALL.get(code as usize).copied()
     }
 
+    /// Its name: `normal`, `holding`, `safe-stop`.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlantMode::Normal => "normal",
+            PlantMode::Holding => "holding",
+            PlantMode::SafeStop => "safe-stop",
+        }
+    }
+
     /// Whether the plant ran without a fresh command (holding or braking).
     pub fn is_degraded(self) -> bool {
         matches!(self, PlantMode::Holding | PlantMode::SafeStop)
@@ -78,6 +87,15 @@ impl ControllerMode {
     /// The mode of a code.
     pub fn from_code(code: u8) -> Option<ControllerMode> {
         ControllerMode::ALL.get(code as usize).copied()
+    }
+
+    /// Its name: `normal`, `coasting`, `stopping`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerMode::Normal => "normal",
+            ControllerMode::Coasting => "coasting",
+            ControllerMode::Stopping => "stopping",
+        }
     }
 
     /// The mode a command's flags announce.

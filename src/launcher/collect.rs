@@ -216,6 +216,9 @@ pub struct LoopSummary {
     /// Whether the plots were drawn.
     #[serde(skip)]
     pub plotted: bool,
+    /// Whether `run.mcap` was written.
+    #[serde(skip)]
+    pub mcap: bool,
 }
 
 /// What the plant's log says, read once, a row at a time.
@@ -416,6 +419,7 @@ pub fn summarize(c: Collected, ctx: RunContext<'_>) -> (LoopSummary, Vec<CycleRo
         },
         out_dir: ctx.out.to_path_buf(),
         plotted: false,
+        mcap: false,
     };
     (summary, l.plot.into_rows())
 }

@@ -166,6 +166,10 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         crate::plot::latency::plot_latency(&out, &s.name, o.mode.name())?;
         summary.plotted = true;
     }
+    if o.mcap {
+        crate::mcap::export(&out, &s, &out.join("run.mcap"))?;
+        summary.mcap = true;
+    }
     drop(namespace_lock);
     Ok(summary)
 }

@@ -36,6 +36,8 @@ pub struct RunOptions {
     pub namespace: Option<String>,
     /// Draw the PNG plots.
     pub plots: bool,
+    /// Export the run as `run.mcap` (see [`crate::mcap`]).
+    pub mcap: bool,
     /// Where the processes run.
     pub placement: Placement,
     /// SIGKILLs to inject.
@@ -71,6 +73,7 @@ impl RunOptions {
             seed: None,
             namespace: None,
             plots: true,
+            mcap: false,
             placement: Placement::SameCore(None),
             kills: Vec::new(),
             stalls: Vec::new(),

@@ -131,9 +131,10 @@ pub fn report_text(x: &LoopSummary) -> String {
     }
     let _ = writeln!(
         out,
-        "  wrote {} (summary.json, trajectory.csv, latency-*.hgrm{})",
+        "  wrote {} (summary.json, trajectory.csv, latency-*.hgrm{}{})",
         x.out_dir.display(),
-        if x.plotted { ", plots" } else { "" }
+        if x.plotted { ", plots" } else { "" },
+        if x.mcap { ", run.mcap" } else { "" }
     );
     out
 }

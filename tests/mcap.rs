@@ -1,0 +1,85 @@
+//! A run's MCAP, read back with the Rust `mcap` reader: the channels and schemas
+//! docs/mcap.md promises, one message per cycle (and per tick) on each, in time order.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::process::Command;
+
+use common::*;
+
+/// Per topic: schema name, message count, whether log times never decrease.
+fn read(path: &std::path::Path) -> BTreeMap<String, (String, u64, bool)> {
+    let bytes = std::fs::read(path).unwrap();
+    let mut out: BTreeMap<String, (String, u64, bool)> = BTreeMap::new();
+    let mut last: BTreeMap<String, u64> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let topic = m.channel.topic.clone();
+        let schema = m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
+        assert_eq!(m.channel.message_encoding, "json");
+        serde_json::from_slice::<serde_json::Value>(&m.data).unwrap_or_else(|e| panic!("{topic}: {e}"));
+        let e = out.entry(topic.clone()).or_insert((schema, 0, true));
+        e.1 += 1;
+        let prev = last.insert(topic, m.log_time).unwrap_or(0);
+        e.2 &= m.log_time >= prev;
+    }
+    out
+}
+
+#[test]
+fn a_case_a_run_exports_every_cycle_and_tick_as_documented() {
+    let ns = namespace("mcap");
+    let out = tmp("mcap");
+    let o = run_loop("case-a", "lockstep", &ns, &out, &["--mcap"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("run.mcap"));
+    let rows = omnifuzz::output::read_trajectory(&out.join("trajectory.csv")).unwrap().len() as u64;
+    let mut ticks = 0;
+    omnifuzz::output::for_each_tick(&out.join("timing.csv"), |_| ticks += 1).unwrap();
+    let got = read(&out.join("run.mcap"));
+    let want = [
+        ("/omnifuzz/cycle", "omnifuzz.Cycle", rows),
+        ("/omnifuzz/tick", "omnifuzz.Tick", ticks),
+        ("/robot/pose", "foxglove.PoseInFrame", rows),
+        ("/scene", "foxglove.SceneUpdate", rows),
+    ];
+    assert_eq!(got.len(), want.len(), "{got:?}");
+    for (topic, schema, n) in want {
+        assert_eq!(got[topic], (schema.to_string(), n, true), "{topic}");
+    }
+    assert!(rows > 20_000, "case A runs 22 s at 1 kHz: {rows} rows");
+
+    // `export mcap` of the same directory writes the same messages.
+    let again = out.join("again.mcap");
+    let e = Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+        .args(["export", "mcap", out.to_str().unwrap(), "--out", again.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(e.status.success(), "{}", String::from_utf8_lossy(&e.stderr));
+    assert_eq!(read(&again), got);
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn export_says_what_is_missing() {
+    let dir = tmp("mcap-empty");
+    let e = Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+        .args(["export", "mcap", dir.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!e.status.success());
+    let err = String::from_utf8_lossy(&e.stderr);
+    assert!(err.contains("no scenario.toml") && err.contains("--scenario"), "{err}");
+    let e = Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+        .args(["export", "mcap", dir.to_str().unwrap(), "--scenario", "case-a"])
+        .output()
+        .unwrap();
+    assert!(
+        String::from_utf8_lossy(&e.stderr).contains("no trajectory.csv"),
+        "{}",
+        String::from_utf8_lossy(&e.stderr)
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
