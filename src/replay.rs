@@ -6,7 +6,7 @@ use std::path::Path;
 
 use anyhow::{Context, bail};
 use omnifuzz_common::scenario::Scenario;
-use omnifuzz_estimator::Ekf;
+use omnifuzz_estimator::{Ekf, TrackEstimate};
 
 use omnifuzz_common::record::MEASUREMENTS_HEADER;
 
@@ -25,10 +25,40 @@ pub fn header() -> String {
 /// Reads `meas` (columns `t,u,v,valid`) and writes the estimates to `out` under
 /// [`header`]. Returns the number of rows.
 pub fn replay(s: &Scenario, meas: &Path, out: &mut dyn Write) -> anyhow::Result<u64> {
+    writeln!(out, "{}", header())?;
+    let mut failed = None;
+    let rows = for_each_estimate(s, meas, |t, e| {
+        if failed.is_some() {
+            return;
+        }
+        let mut row = format!("{t},{},{},{},{}", e.state[0], e.state[2], e.state[1], e.state[3]);
+        for i in 0..4 {
+            for j in 0..4 {
+                row += &format!(",{}", e.covariance[(i, j)]);
+            }
+        }
+        let nis = if e.nis.is_finite() { e.nis.to_string() } else { String::new() };
+        if let Err(err) = writeln!(out, "{row},{nis},{}", e.status.name()) {
+            failed = Some(err);
+        }
+    })?;
+    if let Some(e) = failed {
+        return Err(e.into());
+    }
+    out.flush()?;
+    Ok(rows)
+}
+
+/// Runs the scenario's EKF over `meas` and calls `f` with each frame's time and estimate.
+/// Returns the number of frames.
+pub fn for_each_estimate(
+    s: &Scenario,
+    meas: &Path,
+    mut each: impl FnMut(f64, &TrackEstimate),
+) -> anyhow::Result<u64> {
     let file = std::fs::File::open(meas).with_context(|| format!("cannot open {}", meas.display()))?;
     let camera = s.camera.model().context("scenario camera")?;
     let mut ekf = Ekf::new(camera, s.estimator, s.period_s());
-    let header = header();
     let mut rows = 0;
     let period = s.period_s();
     let mut prev_t: Option<f64> = None;
@@ -43,7 +73,6 @@ pub fn replay(s: &Scenario, meas: &Path, out: &mut dyn Write) -> anyhow::Result<
                     line.trim()
                 );
             }
-            writeln!(out, "{header}")?;
             continue;
         }
         if line.trim().is_empty() {
@@ -88,15 +117,7 @@ pub fn replay(s: &Scenario, meas: &Path, out: &mut dyn Write) -> anyhow::Result<
         } else {
             None
         };
-        let e = ekf.step(z);
-        let mut row = format!("{t},{},{},{},{}", e.state[0], e.state[2], e.state[1], e.state[3]);
-        for i in 0..4 {
-            for j in 0..4 {
-                row += &format!(",{}", e.covariance[(i, j)]);
-            }
-        }
-        let nis = if e.nis.is_finite() { e.nis.to_string() } else { String::new() };
-        writeln!(out, "{row},{nis},{}", e.status.name())?;
+        each(t, &ekf.step(z));
         rows += 1;
     }
     if rows == 0 {
@@ -105,6 +126,5 @@ pub fn replay(s: &Scenario, meas: &Path, out: &mut dyn Write) -> anyhow::Result<
             meas.display()
         );
     }
-    out.flush()?;
     Ok(rows)
 }

@@ -8,6 +8,7 @@ use anyhow::Context;
 use plotters::prelude::*;
 
 use super::RateResult;
+use crate::plot::latency::{Curve, hgrm_points, percentile_chart};
 use crate::plot::{FONT_FAMILY, PALETTE, draw_legend, ensure_font};
 
 /// The distributions drawn, in legend order, with their `.hgrm` names.
@@ -21,66 +22,18 @@ const CURVES: [(&str, &str); 7] = [
     ("tick_lateness", "tick lateness"),
 ];
 
-/// "90%", "99.9%"… for a number of nines.
-fn nines_label(x: f64) -> String {
-    if x < 0.5 {
-        return "0%".into();
-    }
-    let q = 100.0 * (1.0 - 10f64.powf(-x));
-    let digits = (x.round() as usize).saturating_sub(2);
-    format!("{q:.digits$}%")
-}
-
-/// Draws `<dir>/percentiles.png` from the `.hgrm` files in `dir`.
+/// Draws `<dir>/percentiles.png` from the `.hgrm` files in `dir`, with the period line.
 pub fn percentiles(dir: &Path, rate: f64) -> anyhow::Result<()> {
-    ensure_font();
-    let mut series = Vec::new();
-    for (k, (file, label)) in CURVES.iter().enumerate() {
-        let Ok(text) = std::fs::read_to_string(dir.join(format!("{file}.hgrm"))) else { continue };
-        let pts: Vec<(f64, f64)> = omnifuzz_common::latency::parse_hgrm(&text)
-            .into_iter()
-            .filter(|(v, q)| *q < 1.0 && *v > 0.0)
-            .map(|(v, q)| (-(1.0 - q).log10(), v))
-            .collect();
-        if !pts.is_empty() {
-            series.push((*label, pts, PALETTE[k % PALETTE.len()]));
-        }
-    }
-    if series.is_empty() {
-        return Ok(());
-    }
-    let all = series.iter().flat_map(|s| s.1.iter());
-    let (x_max, y_lo, y_hi) =
-        all.fold((1.0f64, f64::INFINITY, 0.0f64), |(x, lo, hi), p| (x.max(p.0), lo.min(p.1), hi.max(p.1)));
-    let (y_lo, y_hi) = (y_lo.max(0.01) / 1.5, y_hi.max(y_lo * 2.0) * 1.5);
-    let path = dir.join("percentiles.png");
-    let root = BitMapBackend::new(&path, (900, 620)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(format!("{rate} Hz: latency by percentile"), (FONT_FAMILY, 22))
-        .margin(14)
-        .x_label_area_size(44)
-        .y_label_area_size(64)
-        .build_cartesian_2d(0.0..x_max.ceil().max(1.0), (y_lo..y_hi).log_scale())?;
-    chart
-        .configure_mesh()
-        .x_desc("percentile")
-        .y_desc("latency (µs, log scale)")
-        .x_labels(x_max.ceil() as usize + 1)
-        .x_label_formatter(&|x| nines_label(*x))
-        .y_label_formatter(&|y| format!("{y}"))
-        .label_style((FONT_FAMILY, 14))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()?;
-    for (label, pts, color) in series {
-        chart
-            .draw_series(LineSeries::new(pts, color.stroke_width(2)))?
-            .label(label)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
-    }
-    draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
-    root.present().with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(())
+    let curves: Vec<Curve> = CURVES
+        .iter()
+        .filter_map(|(file, label)| {
+            let text = std::fs::read_to_string(dir.join(format!("{file}.hgrm"))).ok()?;
+            let pts = hgrm_points(&text);
+            (!pts.is_empty()).then_some((*label, pts))
+        })
+        .collect();
+    let title = format!("{rate} Hz: latency by percentile");
+    percentile_chart(&dir.join("percentiles.png"), &title, &curves, Some(1e6 / rate))
 }
 
 /// A log axis's tick label: only the 1-2-5 values (1000, 2000, 5000, 10000…), so the
@@ -146,12 +99,7 @@ pub fn misses(out: &Path, rates: &[RateResult]) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     #[test]
-    fn nines_read_as_percentiles() {
-        assert_eq!(super::nines_label(0.0), "0%");
-        assert_eq!(super::nines_label(1.0), "90%");
-        assert_eq!(super::nines_label(2.0), "99%");
-        assert_eq!(super::nines_label(3.0), "99.9%");
-        assert_eq!(super::nines_label(5.0), "99.999%");
+    fn log_axis_labels_only_the_1_2_5_values() {
         assert_eq!(super::round_label(2000.0), "2000");
         assert_eq!(super::round_label(10000.0), "10000");
         assert_eq!(super::round_label(7000.0), "");

@@ -163,7 +163,12 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     crate::output::write_summary(&summary, &out.join("summary.json"))?;
     if o.plots && !plot_rows.is_empty() {
         crate::plot::run::plot_run(&s, &plot_rows, summary.sim.outcome, &out)?;
-        crate::plot::latency::plot_latency(&out, &s.name, o.mode.name())?;
+        crate::plot::latency::plot_latency(
+            &out,
+            &s.name,
+            o.mode.name(),
+            (o.mode == omnifuzz_common::mode::Mode::Realtime).then_some(s.rate_hz),
+        )?;
         summary.plotted = true;
     }
     if o.mcap {

@@ -138,6 +138,112 @@ pub fn line_chart(
     Ok(())
 }
 
+/// A shaded band between two curves sampled at the same x (a ±2σ envelope, say).
+pub struct Band<'a> {
+    /// Its legend entry.
+    pub name: &'a str,
+    /// (x, lower, upper) points.
+    pub points: Vec<(f64, f64, f64)>,
+    /// Its colour (drawn translucent).
+    pub color: RGBColor,
+}
+
+/// A dashed horizontal reference line (a bound, a limit).
+pub struct Level<'a> {
+    /// Its legend entry (shared by lines of the same name: only the first is listed).
+    pub name: &'a str,
+    /// Where it is.
+    pub y: f64,
+    /// Its colour.
+    pub color: RGBColor,
+}
+
+/// Draws bands, then series, then reference levels over a time axis to `path` (1000×500
+/// PNG): what the estimate-error, NIS and control plots share.
+pub fn band_chart(
+    path: &Path,
+    labels: &Labels,
+    series: &[Series],
+    bands: &[Band],
+    levels: &[Level],
+) -> anyhow::Result<()> {
+    ensure_font();
+    let xs = series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.0))
+        .chain(bands.iter().flat_map(|b| b.points.iter().map(|p| p.0)))
+        .filter(|v| v.is_finite());
+    let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let ys = series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.1))
+        .chain(bands.iter().flat_map(|b| b.points.iter().flat_map(|p| [p.1, p.2])))
+        .chain(levels.iter().map(|l| l.y))
+        .filter(|v| v.is_finite());
+    let (y0, y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let (xr, yr) = (padded(x0, x1), padded(y0, y1));
+    let root = BitMapBackend::new(path, (1000, 500)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(labels.title, (FONT_FAMILY, 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(64)
+        .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)?;
+    chart
+        .configure_mesh()
+        .x_desc(labels.x)
+        .y_desc(labels.y)
+        .label_style((FONT_FAMILY, 14))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()?;
+    for b in bands {
+        let color = b.color;
+        let fine = |p: &&(f64, f64, f64)| p.0.is_finite() && p.1.is_finite() && p.2.is_finite();
+        let upper = b.points.iter().filter(fine).map(|p| (p.0, p.2));
+        let lower: Vec<(f64, f64)> = b.points.iter().filter(fine).map(|p| (p.0, p.1)).collect();
+        let outline: Vec<(f64, f64)> = upper.chain(lower.into_iter().rev()).collect();
+        chart
+            .draw_series(std::iter::once(Polygon::new(outline, color.mix(0.25).filled())))?
+            .label(b.name)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], color.mix(0.25).filled()));
+    }
+    for s in series {
+        let color = s.color;
+        let pts = s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite());
+        if s.dots {
+            chart
+                .draw_series(pts.map(|p| Circle::new(p, 1, color.filled())))?
+                .label(s.name)
+                .legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled()));
+        } else {
+            chart
+                .draw_series(LineSeries::new(pts, color.stroke_width(1)))?
+                .label(s.name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+        }
+    }
+    let mut named: Vec<&str> = Vec::new();
+    for l in levels {
+        let color = l.color;
+        let drawn = chart.draw_series(DashedLineSeries::new(
+            vec![(xr.0, l.y), (xr.1, l.y)],
+            8,
+            5,
+            color.stroke_width(1),
+        ))?;
+        if !named.contains(&l.name) {
+            named.push(l.name);
+            drawn
+                .label(l.name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(1)));
+        }
+    }
+    draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
+    root.present().with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
 /// The legend every chart here uses: the series labels in a framed, translucent box.
 pub fn draw_legend<'a, CT: plotters::coord::CoordTranslate>(
     chart: &mut ChartContext<'a, BitMapBackend<'a>, CT>,
