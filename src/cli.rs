@@ -444,7 +444,7 @@ pub enum FisCommand {
         out: PathBuf,
         /// The two inputs (1-based) the surface is drawn over, for systems with two or
         /// more inputs.
-        #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [1, 2])]
+        #[arg(long, value_delimiter = ',', num_args = 1..=2, default_values_t = [1, 2])]
         inputs: Vec<usize>,
         /// Values of all inputs, in order; those not on the surface's axes are held at
         /// these. Default: each range's midpoint.
@@ -674,6 +674,10 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Fis(FisCommand::Plot { file, out, inputs, at, resolution }) => {
+            // `--inputs 1,2` and `--inputs 1 2` alike.
+            if inputs.len() != 2 {
+                bail!("--inputs takes two input numbers, as 1,2 or 1 2; got {inputs:?}");
+            }
             let fis = crate::fis_cmd::load(&file)?;
             let written = crate::plot::fis::plot_all(
                 &fis,

@@ -57,6 +57,25 @@ fn a_scenario_the_loop_would_reject_is_refused_before_anything_runs() {
 }
 
 #[test]
+fn a_copied_scenario_s_relative_fis_path_is_named_as_relative_to_the_file() {
+    let dir = tmp("copied-scenario");
+    let text = std::fs::read_to_string(scenario("case-a")).unwrap();
+    let p = dir.join("copy.toml");
+    std::fs::write(&p, format!("{text}\n[controller]\nforce_fis = \"../fis/force.fis\"\n")).unwrap();
+    let o = omnifuzz(&["sim", "--scenario", p.to_str().unwrap(), "--out", dir.join("out").to_str().unwrap()]);
+    no_panic(&o);
+    let e = stderr(&o);
+    assert!(!o.status.success());
+    assert!(
+        e.contains(
+            "controller.force_fis = \"../fis/force.fis\" is relative to the scenario file's directory"
+        ),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn a_cpu_that_does_not_exist_is_refused() {
     let o = omnifuzz(&["run", "--scenario", "case-a", "--cpu", "99"]);
     assert!(!o.status.success());

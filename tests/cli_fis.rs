@@ -100,5 +100,25 @@ fn plot_writes_a_png_per_variable_and_the_surface() {
         let bytes = std::fs::read(dir.join(f)).unwrap_or_else(|_| panic!("{f} missing"));
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{f} is not a PNG");
     }
+    // The documented comma form and the space form choose the same surface.
+    for inputs in [&["1,3"][..], &["1", "3"][..]] {
+        let mut args = vec![
+            "fis",
+            "plot",
+            "fis/angle.fis",
+            "--out",
+            dir.to_str().unwrap(),
+            "--resolution",
+            "5",
+            "--inputs",
+        ];
+        args.extend_from_slice(inputs);
+        let out = omnifuzz(&args, "");
+        assert!(out.status.success(), "{inputs:?}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(dir.join("surface-alpha-theta1-R12.png").is_file());
+    }
+    let out =
+        omnifuzz(&["fis", "plot", "fis/angle.fis", "--out", dir.to_str().unwrap(), "--inputs", "1"], "");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("two input numbers"));
     std::fs::remove_dir_all(&dir).unwrap();
 }

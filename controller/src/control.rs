@@ -29,7 +29,7 @@ use nalgebra::Vector3;
 use omnifuzz_common::bearing::{bearing_from, wrap_angle};
 use omnifuzz_common::obstacle::ObstacleState;
 use omnifuzz_common::robot::{RobotParams, RobotState, WheelTorques};
-use omnifuzz_common::scenario::{ControllerConfig, ControllerKind, Scenario};
+use omnifuzz_common::scenario::{ControllerConfig, ControllerKind, FisRef, Scenario};
 
 use crate::fuzzy::{Fis, FisLoadError, FisParseError};
 
@@ -71,6 +71,20 @@ pub struct ControlOutput {
 /// Why a controller could not be built.
 #[derive(Debug, thiserror::Error)]
 pub enum ControllerError {
+    /// A scenario's relative `.fis` path, which is the scenario file's directory's, could
+    /// not be loaded (say so: a copied scenario keeps paths that were right where it was).
+    #[error("controller.{field} = \"{given}\" is relative to the scenario file's directory ({dir})")]
+    ScenarioFis {
+        /// `force_fis` or `angle_fis`.
+        field: &'static str,
+        /// The path as the scenario gives it.
+        given: String,
+        /// The directory it is relative to.
+        dir: String,
+        /// Why it could not be loaded.
+        #[source]
+        source: Box<ControllerError>,
+    },
     /// A `.fis` file could not be read or parsed.
     #[error(transparent)]
     Fis(#[from] FisLoadError),
@@ -191,8 +205,19 @@ impl Controller {
     /// The controller of a scenario: its systems (built in, or files relative to the
     /// scenario), robot, settings, target and start heading.
     pub fn from_scenario(s: &Scenario) -> Result<Controller, ControllerError> {
-        let force = crate::systems::load(&s.resolve(&s.controller.force_fis))?;
-        let angle = crate::systems::load(&s.resolve(&s.controller.angle_fis))?;
+        let load = |field: &'static str, r: &FisRef| {
+            crate::systems::load(&s.resolve(r)).map_err(|e| match (r, &s.base_dir) {
+                (FisRef::File(p), Some(dir)) if p.is_relative() => ControllerError::ScenarioFis {
+                    field,
+                    given: p.display().to_string(),
+                    dir: dir.display().to_string(),
+                    source: Box::new(e),
+                },
+                _ => e,
+            })
+        };
+        let force = load("force_fis", &s.controller.force_fis)?;
+        let angle = load("angle_fis", &s.controller.angle_fis)?;
         Controller::builder(force, angle)
             .robot(s.robot.params)
             .config(s.controller.clone())
