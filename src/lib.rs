@@ -28,6 +28,7 @@ pub mod cli;
 pub mod fis_cmd;
 pub mod launcher;
 pub mod mcap;
+pub mod meta;
 pub mod output;
 pub mod plot;
 pub mod progress;

@@ -76,6 +76,22 @@ fn realtime_case_a_reaches_the_target_at_the_requested_rate() {
     let s = summary(&out);
     assert_eq!(s["outcome"], "reached");
     assert_eq!(s["mode"], "realtime");
+    // The context a reader needs later: the command, the build, when, where, how busy.
+    let c = &s["context"];
+    assert!(c["command"].as_array().unwrap().iter().any(|a| a == "--rate"), "{c}");
+    assert_eq!(c["version"], env!("CARGO_PKG_VERSION"));
+    assert!(
+        c["started_utc"].as_str().unwrap().ends_with('Z') && c["machine"]["clocksource"].is_string(),
+        "{c}"
+    );
+    assert!(s["conditions"]["clean"].is_boolean(), "{}", s["conditions"]);
+    // Coordinated omission: the corrected view holds every plain sample and those the
+    // late wake-ups swallowed, so it is never smaller.
+    let (plain, fixed) = (&s["timing"]["tick_lateness"], &s["tick_lateness_corrected"]);
+    assert!(fixed["samples"].as_u64() >= plain["samples"].as_u64(), "{plain} {fixed}");
+    assert!(fixed["p99_ns"].as_u64() >= plain["p99_ns"].as_u64(), "{plain} {fixed}");
+    let l = &s["timing"]["loop"];
+    assert!(l["min_ns"].as_u64() <= l["p50_ns"].as_u64() && l["mean_ns"].as_f64().unwrap() > 0.0, "{l}");
     assert_eq!(s["rate_hz"], 1000.0);
     assert_eq!(s["dropped_log_records"], 0);
     // Absolute deadlines: the ticks, with the periods skipped after late wake-ups, match

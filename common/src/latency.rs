@@ -31,9 +31,18 @@ pub fn record(h: &mut Histogram<u64>, ns: u64) {
     let _ = h.record(ns.clamp(1, h.high()));
 }
 
-/// Percentiles of one distribution, ns.
+/// Percentiles of one distribution, with its least value, mean and standard deviation, ns.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct LatencyStats {
+    /// Least value.
+    #[serde(default)]
+    pub min_ns: u64,
+    /// Mean (HdrHistogram's, from the recorded buckets).
+    #[serde(default)]
+    pub mean_ns: f64,
+    /// Standard deviation (likewise).
+    #[serde(default)]
+    pub stddev_ns: f64,
     /// Median.
     pub p50_ns: u64,
     /// 90th percentile.
@@ -57,6 +66,9 @@ impl LatencyStats {
             return LatencyStats::default();
         }
         LatencyStats {
+            min_ns: h.min(),
+            mean_ns: h.mean(),
+            stddev_ns: h.stdev(),
             p50_ns: h.value_at_quantile(0.5),
             p90_ns: h.value_at_quantile(0.9),
             p99_ns: h.value_at_quantile(0.99),

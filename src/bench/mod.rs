@@ -32,7 +32,7 @@ use serde::Serialize;
 
 use crate::launcher::ProcessInfo;
 use crate::launcher::{Placement, RealtimeOptions, RunOptions, assign_cpus, describe_cpus};
-use machine::{Machine, Snapshot};
+use machine::Snapshot;
 use report::{BenchReport, RateResult, Ratio, Settings, machine_header, rate_table, summary_text};
 
 /// The phases a benchmark can run at each rate.
@@ -95,7 +95,8 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
     let namespace = o.namespace.clone().unwrap_or_else(|| format!("omnifuzz-bench-{}", std::process::id()));
     omnifuzz_common::ipc::check_namespace(&format!("{namespace}-loop-100000"))?;
     let stop = Termination::install()?;
-    let machine = Machine::probe();
+    let context = crate::meta::RunMeta::now();
+    let machine = context.machine.clone();
     let started = std::time::Instant::now();
     let mut phases = o.phases.clone();
     phases.sort();
@@ -246,6 +247,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
         .fold(None, |a: Option<f64>, b| Some(a.map_or(b, |a| a.max(b))));
     let clean = results.iter().all(|r| r.clean);
     let report = BenchReport {
+        context,
         machine,
         settings: Settings {
             rates: o.rates.clone(),

@@ -127,6 +127,8 @@ pub struct Settings {
 /// `bench.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
+    /// The command line, version, commit and start time (and the machine again).
+    pub context: crate::meta::RunMeta,
     /// The machine.
     pub machine: Machine,
     /// The settings.

@@ -203,6 +203,9 @@ pub struct LoopSummary {
     pub dropped_log_records: u64,
     /// Per-hop latency distributions.
     pub timing: Timing,
+    /// `timing.tick_lateness` corrected for coordinated omission ([`TimingDigest`]): what a
+    /// tick scheduled during a stall would have waited.
+    pub tick_lateness_corrected: LatencyStats,
     /// The estimator's compute time per frame.
     pub estimator_compute: LatencyStats,
     /// The controller's compute time per frame.
@@ -210,6 +213,11 @@ pub struct LoopSummary {
     /// Per process (its last incarnation): where it ran, what the OS granted, what it
     /// cost; null for a process that was killed and left dead.
     pub processes: PerRole<Option<ProcessInfo>>,
+    /// The command line, version, commit, start time and machine of the run.
+    pub context: Option<crate::meta::RunMeta>,
+    /// What else the machine did while the loop ran (`bench`'s measure: other processes'
+    /// CPU, steal time, load); `busy` says whether it was contended.
+    pub conditions: Option<crate::bench::machine::Conditions>,
     /// Where the results were written.
     #[serde(skip)]
     pub out_dir: PathBuf,
@@ -274,10 +282,15 @@ impl RowSink for LogDigest {
 }
 
 /// What the plant's `timing.csv` says: every tick of every plant incarnation.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct TimingDigest {
     /// The hop distributions.
     pub hops: HopHistograms,
+    /// Tick lateness corrected for coordinated omission: a wake-up `L` late also stands
+    /// for the ticks it swallowed, `L − T`, `L − 2T`, … late (HdrHistogram's
+    /// `record_correct`), where `hops` records it once.
+    pub lateness_corrected: hdrhistogram::Histogram<u64>,
+    period_ns: u64,
     /// Ticks.
     pub ticks: u64,
     first_ns: Option<u64>,
@@ -285,12 +298,27 @@ pub struct TimingDigest {
 }
 
 impl TimingDigest {
+    /// An empty digest for a loop of period `period_ns`.
+    pub fn new(period_ns: u64) -> TimingDigest {
+        TimingDigest {
+            hops: HopHistograms::default(),
+            lateness_corrected: omnifuzz_common::latency::histogram(),
+            period_ns: period_ns.max(1),
+            ticks: 0,
+            first_ns: None,
+            last_ns: 0,
+        }
+    }
+
     fn push(&mut self, t: TickRecord) {
         self.ticks += 1;
         self.first_ns.get_or_insert(t.tick_ns);
         self.last_ns = self.last_ns.max(t.tick_ns);
         if let Some(l) = t.late_ns {
             self.hops.record(Hop::TickLateness, l);
+            let _ = self
+                .lateness_corrected
+                .record_correct(l.clamp(1, self.lateness_corrected.high()), self.period_ns);
         }
         if let Some(h) = t.hops_ns {
             for (hop, v) in
@@ -342,7 +370,7 @@ pub fn collect(out: &Path, s: &Scenario, dead: &[Role]) -> anyhow::Result<Collec
     };
     let mut log = LogDigest::new(s);
     crate::output::for_each_row(&out.join("trajectory.csv"), |r| log.push_row(r))?;
-    let mut timing = TimingDigest::default();
+    let mut timing = TimingDigest::new((s.period_s() * 1e9).round() as u64);
     crate::output::for_each_tick(&out.join("timing.csv"), |t| timing.push(t))?;
     for hop in Hop::ALL {
         let path = out.join(format!("latency-{}.hgrm", hop.name()));
@@ -404,6 +432,7 @@ pub fn summarize(c: Collected, ctx: RunContext<'_>) -> (LoopSummary, Vec<CycleRo
         forged: ctx.forged,
         dropped_log_records: p.dropped_log_records,
         timing: c.timing.hops.timing(),
+        tick_lateness_corrected: LatencyStats::of(&c.timing.lateness_corrected),
         estimator_compute: p.stats.estimator_compute,
         controller_compute: p.stats.controller_compute,
         processes: PerRole {
@@ -420,6 +449,8 @@ pub fn summarize(c: Collected, ctx: RunContext<'_>) -> (LoopSummary, Vec<CycleRo
         out_dir: ctx.out.to_path_buf(),
         plotted: false,
         mcap: false,
+        context: None,
+        conditions: None,
     };
     (summary, l.plot.into_rows())
 }

@@ -79,6 +79,8 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         crate::note!("warning: {w}");
     }
     let stop = Termination::install()?;
+    let context = crate::meta::RunMeta::now();
+    let before = crate::bench::machine::Snapshot::take();
     let scenario_path = out.join("scenario.toml");
     std::fs::write(&scenario_path, s.to_effective_toml()?)
         .with_context(|| format!("cannot write {}", scenario_path.display()))?;
@@ -160,6 +162,8 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             out: &out,
         },
     );
+    summary.context = Some(context);
+    summary.conditions = Some(crate::bench::machine::Snapshot::take().conditions_since(&before, "run"));
     crate::output::write_summary(&summary, &out.join("summary.json"))?;
     if o.plots && !plot_rows.is_empty() {
         crate::plot::run::plot_run(&s, &plot_rows, summary.sim.outcome, &out)?;

@@ -129,6 +129,24 @@ pub fn report_text(x: &LoopSummary) -> String {
             v.samples
         );
     }
+    let c = x.tick_lateness_corrected;
+    if c.samples > x.timing.tick_lateness.samples {
+        let us = |n: u64| n as f64 / 1000.0;
+        let _ = writeln!(
+            out,
+            "  {:<16} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8}  (for coordinated omission)",
+            "  corrected",
+            us(c.p50_ns),
+            us(c.p90_ns),
+            us(c.p99_ns),
+            us(c.p999_ns),
+            us(c.max_ns),
+            c.samples
+        );
+    }
+    if let Some(k) = x.conditions.as_ref().filter(|k| !k.clean) {
+        let _ = writeln!(out, "  warning: the machine was busy during the run: {}", k.notes.join("; "));
+    }
     let _ = writeln!(
         out,
         "  wrote {} (summary.json, trajectory.csv, latency-*.hgrm{}{})",
