@@ -523,6 +523,13 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     if let Some(w) = &mcap {
         text += &format!("  {}", mcap_line(&out.join("run.mcap"), w));
     }
+    let page = crate::html::Page {
+        title: &s.name,
+        text: &text,
+        summary: &serde_json::to_value(&summary)?,
+        images: &plots,
+    };
+    text += &format!("  wrote {}\n", page.write(&out)?.display());
     crate::output::print(&text)
 }
 
@@ -582,7 +589,16 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
         ..RunOptions::new(&a.scenario)
     };
     let summary = crate::launcher::run(&o)?;
-    crate::output::print(&crate::launcher::report_text(&summary))
+    let mut text = crate::launcher::report_text(&summary);
+    let images = if summary.plotted { crate::html::pngs_in(&summary.out_dir) } else { Vec::new() };
+    let page = crate::html::Page {
+        title: &summary.sim.scenario,
+        text: &text,
+        summary: &serde_json::to_value(&summary)?,
+        images: &images,
+    };
+    text += &format!("  wrote {}\n", page.write(&summary.out_dir)?.display());
+    crate::output::print(&text)
 }
 
 /// Runs a parsed command line; the exit code is success unless a loop process was

@@ -32,6 +32,28 @@ fn a_short_sim_without_plots_claims_neither_plots_nor_progress_it_did_not_make()
 }
 
 #[test]
+fn a_sim_s_report_html_is_self_contained_with_every_plot() {
+    let out = tmp("report-html");
+    let (stdout, _) =
+        omnifuzz(&["sim", "--scenario", "case-a", "--duration", "2", "--out", out.to_str().unwrap()]);
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    let pngs = std::fs::read_dir(&out)
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "png"))
+        .count();
+    assert!(pngs >= 10, "{stdout}");
+    assert_eq!(html.matches("<img ").count(), pngs);
+    assert_eq!(
+        html.matches("src=\"data:image/png;base64,iVBORw0KGgo").count(),
+        pngs,
+        "every image inlined as a PNG"
+    );
+    assert!(!html.contains("http://") && !html.contains("https://"), "no network needed");
+    assert!(html.contains("<td>outcome</td>") && stdout.contains("report.html"));
+    std::fs::remove_dir_all(out).unwrap();
+}
+
+#[test]
 fn bench_help_shows_the_default_rates_as_the_option_takes_them() {
     let (stdout, _) = omnifuzz(&["bench", "--help"]);
     assert!(stdout.contains("[default: 1000,2000,5000,10000]"), "{stdout}");

@@ -275,8 +275,11 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
         .with_context(|| format!("cannot write {}", p.display()))?;
     let p = o.out.join("bench.txt");
     std::fs::write(&p, &text).with_context(|| format!("cannot write {}", p.display()))?;
+    let images = if o.plots { crate::html::pngs_in(&o.out) } else { Vec::new() };
+    let summary = serde_json::to_value(&report)?;
+    crate::html::Page { title: "bench", text: &text, summary: &summary, images: &images }.write(&o.out)?;
     crate::output::print(&format!(
-        "wrote {} (bench.json, bench.txt, <rate>hz/*.hgrm{})\n",
+        "wrote {} (bench.json, bench.txt, <rate>hz/*.hgrm{}, report.html)\n",
         o.out.display(),
         if o.plots { ", plots" } else { "" }
     ))?;

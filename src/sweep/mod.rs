@@ -324,10 +324,15 @@ fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::R
     if failures > 0 {
         text += &format!(", failures/ with the {failures} cases some controller did not reach");
     }
-    if let Some(p) = plot {
+    if let Some(p) = &plot {
         text += &format!(", {}", p.file_name().and_then(|n| n.to_str()).unwrap_or_default());
     }
-    text += ")\n";
+    text += ", report.html)\n";
+    // The page shows the aggregates and the speed, not a row per run (sweep.csv has those).
+    let mut page_doc = doc.clone();
+    page_doc["speed"] = speed;
+    let images: Vec<_> = plot.into_iter().collect();
+    crate::html::Page { title: "sweep", text: &text, summary: &page_doc, images: &images }.write(&o.out)?;
     crate::output::print(&text)
 }
 

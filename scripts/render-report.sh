@@ -1,0 +1,17 @@
+#!/bin/sh
+# Renders a report.html in headless Chromium, as a browser would show it, to a PNG.
+#
+#   apt-get install chromium        # Debian's; any Chromium or Chrome will do
+#   scripts/render-report.sh runs/case-a/report.html /tmp/case-a-report.png
+#
+# The page needs no network (its images are inlined), so the render shows exactly what a
+# user opening the file sees. Exits non-zero if the browser fails or writes no image.
+set -eu
+page=$(realpath "$1")
+out=${2:-report.png}
+browser=$(command -v chromium || command -v chromium-browser || command -v google-chrome || true)
+[ -n "$browser" ] || { echo "no chromium found (apt-get install chromium)" >&2; exit 2; }
+"$browser" --headless --no-sandbox --disable-gpu --hide-scrollbars \
+  --window-size=1200,4000 --screenshot="$out" "file://$page" 2>/dev/null
+[ -s "$out" ] || { echo "chromium wrote no image" >&2; exit 1; }
+echo "rendered $page to $out"
