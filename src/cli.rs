@@ -47,6 +47,15 @@ pub enum Command {
     /// Convert a run directory's logs for other tools.
     #[command(subcommand)]
     Export(ExportCommand),
+    /// Print a running loop's messages as they pass, one JSON object per line, without
+    /// disturbing it (a passive subscriber: no claim, and a slow reader never blocks the
+    /// loop). Ends at the plant's end of run, after --count messages, or when nothing
+    /// arrives for --timeout seconds.
+    Echo(EchoArgs),
+    /// Serve a running loop to Foxglove over its WebSocket protocol (foxglove.websocket.v1):
+    /// in Foxglove, "Open connection" → "Foxglove WebSocket" → ws://HOST:PORT. A passive
+    /// subscriber like `echo`; the loop never waits for it.
+    View(ViewArgs),
     /// Timing benchmark: at each rate, the OS timer floor, a raw iceoryx2 hop and the real
     /// loop, side by side; tables, ratios, .hgrm files, bench.json and plots.
     ///
@@ -399,6 +408,34 @@ pub enum EkfCommand {
     },
 }
 
+/// `omnifuzz echo`.
+#[derive(Debug, clap::Args)]
+pub struct EchoArgs {
+    /// The loop's namespace (`run --namespace`, or the `omnifuzz-<pid>` it printed).
+    #[arg(long)]
+    pub namespace: String,
+    /// Topics to print: sensor, estimate, command.
+    #[arg(long, value_delimiter = ',', default_value = "sensor,estimate,command")]
+    pub topics: Vec<String>,
+    /// Stop after this many messages.
+    #[arg(long)]
+    pub count: Option<u64>,
+    /// Give up when nothing arrives for this long, s.
+    #[arg(long, default_value_t = 10.0)]
+    pub timeout: f64,
+}
+
+/// `omnifuzz view`.
+#[derive(Debug, clap::Args)]
+pub struct ViewArgs {
+    /// The loop's namespace.
+    #[arg(long)]
+    pub namespace: String,
+    /// Address to listen on (port 0: any free port; the one chosen is printed).
+    #[arg(long, default_value = "127.0.0.1:8765")]
+    pub listen: String,
+}
+
 /// `omnifuzz export`.
 #[derive(Debug, Subcommand)]
 pub enum ExportCommand {
@@ -533,6 +570,57 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     crate::output::print(&text)
 }
 
+fn echo(a: EchoArgs) -> anyhow::Result<()> {
+    use std::io::Write;
+    for t in &a.topics {
+        if !crate::tap::TOPICS.contains(&t.as_str()) {
+            bail!("--topics: no topic '{t}' (topics: {})", crate::tap::TOPICS.join(", "));
+        }
+    }
+    if !(a.timeout > 0.0 && a.timeout.is_finite()) {
+        bail!("--timeout must be a positive number of seconds");
+    }
+    omnifuzz_common::ipc::check_namespace(&a.namespace)?;
+    let stop = omnifuzz_common::signals::Termination::install()?;
+    let tap = crate::tap::Tap::open(&a.namespace)?;
+    crate::note!("echo: listening on namespace '{}' ({})", a.namespace, a.topics.join(", "));
+    let (mut printed, mut quiet_since) = (0u64, std::time::Instant::now());
+    let mut out = std::io::stdout().lock();
+    while !stop.requested() {
+        let got = tap.next(100_000_000)?;
+        if got.is_empty() {
+            if quiet_since.elapsed().as_secs_f64() > a.timeout {
+                bail!(
+                    "no message on namespace '{}' for {} s: is a loop running there? (omnifuzz run --namespace {})",
+                    a.namespace,
+                    a.timeout,
+                    a.namespace
+                );
+            }
+            continue;
+        }
+        quiet_since = std::time::Instant::now();
+        for m in got {
+            let (topic, mut v) = m.to_json();
+            if a.topics.iter().any(|t| t == topic) {
+                v["topic"] = serde_json::json!(topic);
+                if writeln!(out, "{v}").is_err() {
+                    return Ok(()); // a closed pipe (`| head`) ends the echo
+                }
+                printed += 1;
+                if a.count.is_some_and(|n| printed >= n) {
+                    return Ok(());
+                }
+            }
+            if m.is_end_of_run() {
+                crate::note!("echo: the plant ended its run");
+                return Ok(());
+            }
+        }
+    }
+    Ok(())
+}
+
 /// "wrote run.mcap (…)" with its size and messages per topic.
 fn mcap_line(path: &std::path::Path, w: &crate::mcap::Written) -> String {
     let topics: Vec<String> = w.messages.iter().map(|(t, n)| format!("{t} {n}")).collect();
@@ -650,6 +738,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Child(a) => {
             crate::child::run_from_launcher(a.role, &a.scenario, &a.options).map(ExitCode::from)
         }
+        Command::Echo(a) => echo(a).map(|()| ExitCode::SUCCESS),
+        Command::View(a) => crate::view::serve(&a.namespace, &a.listen).map(|()| ExitCode::SUCCESS),
         Command::Export(ExportCommand::Mcap { dir, out, scenario }) => {
             let s = match scenario {
                 Some(name) => crate::catalog::load_scenario(&name, None)?,

@@ -37,6 +37,8 @@ pub mod replay;
 pub mod sim;
 pub mod summary;
 pub mod sweep;
+pub mod tap;
+pub mod view;
 
 /// What every `omnifuzz` process sets up first: logs to stderr, filtered by `RUST_LOG`
 /// (default `info`), so stdout stays machine readable for commands like `fis eval`; and

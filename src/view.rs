@@ -1,0 +1,261 @@
+//! `omnifuzz view`: a running loop served live to Foxglove over its WebSocket protocol
+//! (`foxglove.websocket.v1`), from a [`crate::tap::Tap`] — a passive subscriber the loop
+//! never waits for.
+//!
+//! One thread reads the tap and hands every message to each client's bounded queue; a
+//! client that falls behind loses messages (counted in the log) rather than slowing the
+//! tap, and the tap could not slow the loop anyway. Each client gets the server's info and
+//! the channel list, then what it subscribes to: the three loop topics as JSON and the
+//! robot's pose as `foxglove.PoseInFrame`, stamped with the frame's simulated time (as in
+//! `run.mcap`). The protocol subset is the one Foxglove's own servers start with:
+//! `serverInfo`, `advertise`, `subscribe`/`unsubscribe`, binary message data (opcode 1).
+
+use std::collections::HashMap;
+use std::net::{TcpListener, TcpStream};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::Context;
+use crossbeam_channel::{Receiver, Sender, TrySendError, bounded};
+use serde_json::{Value, json};
+use tungstenite::Message;
+use tungstenite::handshake::server::{Request, Response};
+
+use crate::tap::{Tap, Tapped};
+
+/// The WebSocket subprotocol Foxglove speaks.
+pub const SUBPROTOCOL: &str = "foxglove.websocket.v1";
+
+/// The channels served: id, topic, schema name.
+pub const CHANNELS: [(u32, &str, &str); 4] = [
+    (1, "/omnifuzz/sensor", "omnifuzz.SensorFrame"),
+    (2, "/omnifuzz/estimate", "omnifuzz.ObstacleEstimate"),
+    (3, "/omnifuzz/command", "omnifuzz.WheelCommand"),
+    (4, "/robot/pose", "foxglove.PoseInFrame"),
+];
+
+/// Messages a client may queue before it starts losing them (~1 s at 1 kHz, 4 channels).
+const CLIENT_QUEUE: usize = 4096;
+
+/// One message for the clients: channel, timestamp (ns), JSON bytes.
+type Outgoing = (u32, u64, Arc<Vec<u8>>);
+
+/// Serves the loop in `namespace` on `listen` until SIGINT/SIGTERM.
+pub fn serve(namespace: &str, listen: &str) -> anyhow::Result<()> {
+    omnifuzz_common::ipc::check_namespace(namespace)?;
+    let stop = omnifuzz_common::signals::Termination::install()?;
+    let listener = TcpListener::bind(listen).with_context(|| format!("cannot listen on {listen}"))?;
+    let addr = listener.local_addr()?;
+    listener.set_nonblocking(true)?;
+    let clients: Arc<Mutex<Vec<Sender<Outgoing>>>> = Arc::default();
+    let tap_clients = Arc::clone(&clients);
+    let tap_stop = stop.clone();
+    let ns = namespace.to_string();
+    // iceoryx2 ports stay on the thread that made them: the tap is opened there, and says
+    // whether it could be.
+    let (opened_tx, opened) = bounded::<anyhow::Result<()>>(1);
+    let reader = std::thread::spawn(move || -> anyhow::Result<()> {
+        let tap = match Tap::open(&ns) {
+            Ok(t) => {
+                let _ = opened_tx.send(Ok(()));
+                t
+            }
+            Err(e) => {
+                let _ = opened_tx.send(Err(e));
+                return Ok(());
+            }
+        };
+        let mut lost = 0u64;
+        while !tap_stop.requested() {
+            for m in tap.next(100_000_000)? {
+                for (channel, ts, bytes) in outgoing(&m) {
+                    let bytes = Arc::new(bytes);
+                    let mut list = tap_clients.lock().expect("no panics hold this lock");
+                    list.retain(|c| match c.try_send((channel, ts, Arc::clone(&bytes))) {
+                        Ok(()) => true,
+                        Err(TrySendError::Full(_)) => {
+                            lost += 1;
+                            true
+                        }
+                        Err(TrySendError::Disconnected(_)) => false,
+                    });
+                }
+            }
+        }
+        if lost > 0 {
+            tracing::warn!("view: {lost} messages dropped for clients that fell behind");
+        }
+        Ok(())
+    });
+    opened.recv().context("the tap thread ended before opening")??;
+    crate::note!(
+        "view: serving namespace '{namespace}' on ws://{addr} (Foxglove: Open connection → Foxglove WebSocket)"
+    );
+    while !stop.requested() && !reader.is_finished() {
+        match listener.accept() {
+            Ok((stream, peer)) => {
+                let (tx, rx) = bounded(CLIENT_QUEUE);
+                clients.lock().expect("no panics hold this lock").push(tx);
+                let stop = stop.clone();
+                std::thread::spawn(move || {
+                    if let Err(e) = client(stream, rx, &stop) {
+                        tracing::info!("view: client {peer} left: {e:#}");
+                    }
+                });
+            }
+            // Start-up and idle only: the listener has no readiness event to wait on here.
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                std::thread::sleep(Duration::from_millis(20))
+            }
+            Err(e) => return Err(e).context("accept"),
+        }
+    }
+    match reader.join() {
+        Ok(r) => r,
+        Err(_) => anyhow::bail!("the tap thread panicked"),
+    }
+}
+
+/// The frames a tapped message becomes (the robot's pose besides a frame).
+fn outgoing(m: &Tapped) -> Vec<(u32, u64, Vec<u8>)> {
+    let (topic, v) = m.to_json();
+    let channel = match topic {
+        "sensor" => 1,
+        "estimate" => 2,
+        _ => 3,
+    };
+    let mut out = Vec::with_capacity(2);
+    let ts = match m {
+        Tapped::Frame(f) => (f.sim_time.max(0.0) * 1e9) as u64,
+        _ => 0,
+    };
+    out.push((channel, ts, serde_json::to_vec(&v).unwrap_or_default()));
+    if let Tapped::Frame(f) = m {
+        let [x, y, theta, ..] = f.robot;
+        let pose = json!({
+            "timestamp": { "sec": ts / 1_000_000_000, "nsec": ts % 1_000_000_000 },
+            "frame_id": crate::mcap::FRAME,
+            "pose": {
+                "position": { "x": x, "y": y, "z": 0.0 },
+                "orientation": { "x": 0.0, "y": 0.0, "z": (theta / 2.0).sin(), "w": (theta / 2.0).cos() },
+            },
+        });
+        out.push((4, ts, serde_json::to_vec(&pose).unwrap_or_default()));
+    }
+    out
+}
+
+/// The `advertise` message: every channel, JSON with a permissive JSON schema.
+fn advertise() -> Value {
+    let channels: Vec<Value> = CHANNELS
+        .iter()
+        .map(|(id, topic, schema)| {
+            json!({
+                "id": id, "topic": topic, "encoding": "json", "schemaName": schema,
+                "schema": json!({ "type": "object", "title": schema }).to_string(), "schemaEncoding": "jsonschema",
+            })
+        })
+        .collect();
+    json!({ "op": "advertise", "channels": channels })
+}
+
+/// One client: handshake, info, channels, then its subscriptions until it leaves.
+fn client(
+    stream: TcpStream,
+    rx: Receiver<Outgoing>,
+    stop: &omnifuzz_common::signals::Termination,
+) -> anyhow::Result<()> {
+    stream.set_nonblocking(false)?;
+    let mut ws = tungstenite::accept_hdr(stream, |req: &Request, mut resp: Response| {
+        let offered = req.headers().get("Sec-WebSocket-Protocol").and_then(|v| v.to_str().ok()).unwrap_or("");
+        if offered.split(',').any(|p| p.trim() == SUBPROTOCOL) {
+            resp.headers_mut()
+                .insert("Sec-WebSocket-Protocol", SUBPROTOCOL.parse().expect("a valid header value"));
+        }
+        Ok(resp)
+    })
+    .map_err(|e| anyhow::anyhow!("handshake: {e}"))?;
+    let info = json!({
+        "op": "serverInfo", "name": "omnifuzz view", "capabilities": [], "supportedEncodings": [],
+        "metadata": {}, "sessionId": format!("{}", std::process::id()),
+    });
+    ws.send(Message::text(info.to_string()))?;
+    ws.send(Message::text(advertise().to_string()))?;
+    ws.get_ref().set_read_timeout(Some(Duration::from_millis(10)))?;
+    // channel → subscription id
+    let mut subscribed: HashMap<u32, u32> = HashMap::new();
+    while !stop.requested() {
+        match ws.read() {
+            Ok(Message::Text(t)) => on_request(&t, &mut subscribed),
+            Ok(Message::Close(_)) => return Ok(()),
+            Ok(_) => {}
+            Err(tungstenite::Error::Io(e))
+                if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {}
+            Err(e) => return Err(e.into()),
+        }
+        let mut sent = false;
+        for (channel, ts, bytes) in rx.try_iter().take(1024) {
+            if let Some(sub) = subscribed.get(&channel) {
+                ws.write(Message::binary(frame(*sub, ts, &bytes)))?;
+                sent = true;
+            }
+        }
+        if sent {
+            ws.flush()?;
+        }
+    }
+    let _ = ws.close(None);
+    Ok(())
+}
+
+/// Applies a client's `subscribe`/`unsubscribe` (anything else is ignored, as the
+/// protocol allows for capabilities a server does not have).
+fn on_request(text: &str, subscribed: &mut HashMap<u32, u32>) {
+    let Ok(v) = serde_json::from_str::<Value>(text) else { return };
+    match v["op"].as_str() {
+        Some("subscribe") => {
+            for s in v["subscriptions"].as_array().into_iter().flatten() {
+                if let (Some(id), Some(ch)) = (s["id"].as_u64(), s["channelId"].as_u64()) {
+                    subscribed.insert(ch as u32, id as u32);
+                }
+            }
+        }
+        Some("unsubscribe") => {
+            let ids: Vec<u64> =
+                v["subscriptionIds"].as_array().into_iter().flatten().filter_map(Value::as_u64).collect();
+            subscribed.retain(|_, sub| !ids.contains(&u64::from(*sub)));
+        }
+        _ => {}
+    }
+}
+
+/// A binary message-data frame: opcode 1, subscription id (u32 LE), timestamp (u64 LE),
+/// payload.
+pub fn frame(subscription: u32, timestamp_ns: u64, payload: &[u8]) -> Vec<u8> {
+    let mut f = Vec::with_capacity(13 + payload.len());
+    f.push(1);
+    f.extend_from_slice(&subscription.to_le_bytes());
+    f.extend_from_slice(&timestamp_ns.to_le_bytes());
+    f.extend_from_slice(payload);
+    f
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn subscriptions_follow_the_client_and_frames_have_the_protocol_layout() {
+        let mut s = HashMap::new();
+        on_request(
+            r#"{"op":"subscribe","subscriptions":[{"id":7,"channelId":4},{"id":8,"channelId":1}]}"#,
+            &mut s,
+        );
+        assert_eq!((s.get(&4), s.get(&1)), (Some(&7), Some(&8)));
+        on_request(r#"{"op":"unsubscribe","subscriptionIds":[7]}"#, &mut s);
+        assert_eq!(s.len(), 1);
+        on_request("not json", &mut s);
+        let f = frame(8, 0x0102, b"{}");
+        assert_eq!(&f[..], &[1, 8, 0, 0, 0, 2, 1, 0, 0, 0, 0, 0, 0, b'{', b'}']);
+    }
+}

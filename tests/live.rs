@@ -1,0 +1,88 @@
+//! Looking at a loop while it runs: `echo` prints its messages, `view` serves them to a
+//! Foxglove WebSocket client; neither disturbs the loop, which still reaches its target.
+
+mod common;
+
+use std::io::BufRead;
+use std::process::{Command, Stdio};
+
+use common::*;
+
+#[test]
+fn echo_and_a_websocket_client_see_a_running_loop_which_runs_on_undisturbed() {
+    let ns = namespace("live");
+    let out = tmp("live");
+    let mut run = Launched::start(loop_command("case-a", "realtime", &ns, &out, &[]));
+
+    // echo: the next 30 frames and commands, as JSON lines, in cycle order per topic.
+    let echo = Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+        .args(["echo", "--namespace", &ns, "--count", "30", "--topics", "sensor,command"])
+        .output()
+        .unwrap();
+    assert!(echo.status.success(), "{}", String::from_utf8_lossy(&echo.stderr));
+    let lines: Vec<serde_json::Value> =
+        String::from_utf8_lossy(&echo.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 30);
+    for topic in ["sensor", "command"] {
+        let cycles: Vec<u64> =
+            lines.iter().filter(|v| v["topic"] == topic).map(|v| v["cycle"].as_u64().unwrap()).collect();
+        assert!(!cycles.is_empty() && cycles.windows(2).all(|w| w[0] < w[1]), "{topic}: {cycles:?}");
+    }
+
+    // view: a client speaking foxglove.websocket.v1 subscribes and receives message data.
+    let mut view = KillOnDrop(
+        Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+            .args(["view", "--namespace", &ns, "--listen", "127.0.0.1:0"])
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let mut err = std::io::BufReader::new(view.0.stderr.take().unwrap());
+    let addr = loop {
+        let mut l = String::new();
+        assert!(err.read_line(&mut l).unwrap() > 0, "view ended before serving");
+        if let Some(i) = l.find("ws://") {
+            break l[i..].split_whitespace().next().unwrap().to_string();
+        }
+    };
+    let mut req = tungstenite::client::IntoClientRequest::into_client_request(addr.as_str()).unwrap();
+    req.headers_mut().insert("Sec-WebSocket-Protocol", "foxglove.websocket.v1".parse().unwrap());
+    let (mut ws, resp) = tungstenite::connect(req).unwrap();
+    assert_eq!(resp.headers()["Sec-WebSocket-Protocol"], "foxglove.websocket.v1");
+    let text = |ws: &mut tungstenite::WebSocket<_>| -> serde_json::Value {
+        match ws.read().unwrap() {
+            tungstenite::Message::Text(t) => serde_json::from_str(&t).unwrap(),
+            other => panic!("expected text, got {other:?}"),
+        }
+    };
+    assert_eq!(text(&mut ws)["op"], "serverInfo");
+    let adv = text(&mut ws);
+    assert_eq!(adv["op"], "advertise");
+    let pose = adv["channels"].as_array().unwrap().iter().find(|c| c["topic"] == "/robot/pose").unwrap();
+    assert_eq!(pose["schemaName"], "foxglove.PoseInFrame");
+    let sub =
+        serde_json::json!({ "op": "subscribe", "subscriptions": [{ "id": 42, "channelId": pose["id"] }] });
+    ws.send(tungstenite::Message::text(sub.to_string())).unwrap();
+    let data = loop {
+        if let tungstenite::Message::Binary(b) = ws.read().unwrap() {
+            break b;
+        }
+    };
+    assert_eq!(data[0], 1, "message data opcode");
+    assert_eq!(u32::from_le_bytes(data[1..5].try_into().unwrap()), 42);
+    let msg: serde_json::Value = serde_json::from_slice(&data[13..]).unwrap();
+    assert_eq!(msg["frame_id"], "world");
+    assert!(msg["pose"]["position"]["x"].is_number());
+    drop(ws);
+    rustix::process::kill_process(
+        rustix::process::Pid::from_raw(view.0.id() as i32).unwrap(),
+        rustix::process::Signal::TERM,
+    )
+    .unwrap();
+    assert!(view.0.wait().unwrap().success(), "view stops cleanly on SIGTERM");
+
+    assert!(run.wait(120).success());
+    assert_eq!(summary(&out)["outcome"], "reached", "the loop ran on undisturbed");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
