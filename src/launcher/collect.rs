@@ -371,7 +371,20 @@ pub fn collect(out: &Path, s: &Scenario, dead: &[Role]) -> anyhow::Result<Collec
     let mut log = LogDigest::new(s);
     crate::output::for_each_row(&out.join("trajectory.csv"), |r| log.push_row(r))?;
     let mut timing = TimingDigest::new((s.period_s() * 1e9).round() as u64);
-    crate::output::for_each_tick(&out.join("timing.csv"), |t| timing.push(t))?;
+    let mut hlog = super::hlog::IntervalLog::create(&out.join("latency.hlog"))?;
+    let mut hlog_error = None;
+    crate::output::for_each_tick(&out.join("timing.csv"), |t| {
+        if hlog_error.is_none()
+            && let Err(e) = hlog.push(&t)
+        {
+            hlog_error = Some(e);
+        }
+        timing.push(t)
+    })?;
+    if let Some(e) = hlog_error {
+        return Err(e.context("cannot write latency.hlog"));
+    }
+    hlog.finish().context("cannot write latency.hlog")?;
     for hop in Hop::ALL {
         let path = out.join(format!("latency-{}.hgrm", hop.name()));
         std::fs::write(&path, to_hgrm(timing.hops.get(hop)))

@@ -18,6 +18,7 @@
 pub mod children;
 pub mod collect;
 pub mod faults;
+pub mod hlog;
 pub mod options;
 pub mod placement;
 pub mod report;
