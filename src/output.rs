@@ -129,8 +129,49 @@ pub fn write_measurements(rows: &[CycleRow], path: &Path) -> anyhow::Result<()> 
     w.flush().with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// Calls `f` with every whole line of a CSV file after its header (which must be
-/// `header`) and the line's 1-based number; a torn last line is left out and reported.
+/// How a file's columns map onto those this version writes (`header`): by name, so a file
+/// with more columns (a later version's, or one a user added) or in another order still
+/// reads; only a missing column is an error.
+struct ColumnMap {
+    /// For each of `header`'s columns, its index in the file; None when the file's header is
+    /// `header` itself.
+    picks: Option<Vec<usize>>,
+    width: usize,
+}
+
+impl ColumnMap {
+    fn new(path: &Path, found: &str, header: &str) -> anyhow::Result<ColumnMap> {
+        let found: Vec<&str> = found.split(',').map(str::trim).collect();
+        if found.join(",") == header {
+            return Ok(ColumnMap { picks: None, width: found.len() });
+        }
+        let (mut picks, mut missing) = (Vec::new(), Vec::new());
+        for want in header.split(',') {
+            match found.iter().position(|f| *f == want) {
+                Some(i) => picks.push(i),
+                None => missing.push(want),
+            }
+        }
+        if !missing.is_empty() {
+            bail!("{}:1: no column {} (this version reads {header})", path.display(), missing.join(", "));
+        }
+        Ok(ColumnMap { picks: Some(picks), width: found.len() })
+    }
+
+    /// The line with this version's columns, in its order.
+    fn apply<'a>(&self, line: &'a str) -> Result<std::borrow::Cow<'a, str>, String> {
+        let Some(picks) = &self.picks else { return Ok(line.into()) };
+        let fields: Vec<&str> = line.split(',').collect();
+        if fields.len() != self.width {
+            return Err(format!("expected {} columns as in the header, got {}", self.width, fields.len()));
+        }
+        Ok(picks.iter().map(|&i| fields[i]).collect::<Vec<_>>().join(",").into())
+    }
+}
+
+/// Calls `f` with every whole line of a CSV file after its header and the line's 1-based
+/// number, the line's columns those of `header` by name ([`ColumnMap`]); a torn last line
+/// is left out and reported.
 fn for_each_line(
     path: &Path,
     header: &str,
@@ -140,6 +181,7 @@ fn for_each_line(
     let mut r = std::io::BufReader::new(file);
     let mut line = String::new();
     let mut n = 0;
+    let mut columns: Option<ColumnMap> = None;
     loop {
         line.clear();
         if r.read_line(&mut line).with_context(|| format!("cannot read {}", path.display()))? == 0 {
@@ -151,15 +193,14 @@ fn for_each_line(
         }
         let l = line.trim_end_matches(['\n', '\r']);
         if n == 1 {
-            if l != header {
-                bail!("{}:1: not the header this version writes (expected '{header}')", path.display());
-            }
+            columns = Some(ColumnMap::new(path, l, header)?);
             continue;
         }
         if l.is_empty() {
             continue;
         }
-        f(l, n).map_err(|e| anyhow::anyhow!("{}:{n}: {e}", path.display()))?;
+        let map = columns.as_ref().expect("set at line 1");
+        map.apply(l).and_then(|l| f(&l, n)).map_err(|e| anyhow::anyhow!("{}:{n}: {e}", path.display()))?;
     }
 }
 
@@ -209,5 +250,47 @@ pub fn print(text: &str) -> anyhow::Result<()> {
         Ok(()) => Ok(()),
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
         Err(e) => Err(e).context("cannot write to standard output"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_log_is_read_by_column_name_not_position() {
+        let dir = std::env::temp_dir().join(format!("omnifuzz-columns-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let rows: Vec<CycleRow> = (0..3)
+            .map(|k| CycleRow {
+                cycle: k,
+                t: k as f64 * 1e-3,
+                clearance: 1.5 - k as f64,
+                ..Default::default()
+            })
+            .collect();
+        let plain = dir.join("plain.csv");
+        write_trajectory(&rows, &plain).unwrap();
+        // The same file with a column a user added in front and `t` moved to the end.
+        let text = std::fs::read_to_string(&plain).unwrap();
+        let moved: String = text
+            .lines()
+            .enumerate()
+            .map(|(i, l)| {
+                let mut f: Vec<&str> = l.split(',').collect();
+                let t = f.remove(1);
+                f.push(t);
+                format!("{},{}\n", if i == 0 { "note" } else { "x" }, f.join(","))
+            })
+            .collect();
+        let edited = dir.join("edited.csv");
+        std::fs::write(&edited, moved).unwrap();
+        assert_eq!(read_trajectory(&edited).unwrap(), read_trajectory(&plain).unwrap());
+        // A column that is gone is named.
+        let cut: String = text.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string() + "\n").collect();
+        std::fs::write(&edited, cut).unwrap();
+        let err = format!("{:#}", read_trajectory(&edited).unwrap_err());
+        assert!(err.contains(":1: no column skipped"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
