@@ -76,15 +76,29 @@ pub fn export(dir: &Path, s: &Scenario, out: &Path) -> anyhow::Result<Written> {
         obstacle_radius: s.obstacle.radius_m,
         target: s.target.position,
     };
+    // The covariance ellipse needs the full P, which trajectory.csv does not carry: the
+    // measurements are replayed through the scenario's EKF alongside the rows (exactly the
+    // live filter for sim and lockstep; for a realtime run with an estimator restart, the
+    // filter that was never restarted).
+    let meas = dir.join("measurements.csv");
+    let mut replay = if meas.is_file() { Some(crate::replay::Replayer::open(s, &meas)?) } else { None };
     let mut failed = None;
     crate::output::for_each_row(&trajectory, |row| {
         if failed.is_some() {
             return;
         }
+        let ellipse = match replay.as_mut().map(|r| r.next_estimate()) {
+            Some(Ok(Some((_, e)))) if e.status.is_current() => Some(Ellipse::of(&e)),
+            Some(Err(e)) => {
+                failed = Some(e);
+                return;
+            }
+            _ => None,
+        };
         let t = log_time(row.t);
         let r = w
             .write(pose, row.cycle, t, t, &pose_message(&row))
-            .and_then(|_| w.write(scene, row.cycle, t, t, &geometry.scene(&row)))
+            .and_then(|_| w.write(scene, row.cycle, t, t, &geometry.scene(&row, ellipse)))
             .and_then(|_| w.write(cycle, row.cycle, t, t, &cycle_message(&row)));
         if let Err(e) = r {
             failed = Some(e);
@@ -206,6 +220,42 @@ fn pose_message(row: &CycleRow) -> Value {
     })
 }
 
+/// The filter's 2σ position ellipse: centre, semi-axes, orientation of the major one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ellipse {
+    /// Centre (the filter's estimate), m.
+    pub centre: [f64; 2],
+    /// 2σ along the major and minor axes, m.
+    pub semi_axes: [f64; 2],
+    /// Angle of the major axis from x, rad.
+    pub angle: f64,
+}
+
+impl Ellipse {
+    /// The 2σ ellipse of an estimate's position block (P in state order x, ẋ, y, ẏ).
+    pub fn of(e: &omnifuzz_estimator::TrackEstimate) -> Ellipse {
+        let p = &e.covariance;
+        Ellipse::of_covariance([e.state[0], e.state[2]], p[(0, 0)], p[(0, 2)], p[(2, 2)])
+    }
+
+    /// The 2σ ellipse of the covariance [[a, b], [b, c]] about `centre`.
+    ///
+    /// ```
+    /// use omnifuzz::mcap::Ellipse;
+    /// let e = Ellipse::of_covariance([1.0, 2.0], 4e-4, 0.0, 1e-4);
+    /// assert!((e.semi_axes[0] - 0.04).abs() < 1e-12 && (e.semi_axes[1] - 0.02).abs() < 1e-12 && e.angle == 0.0);
+    /// let tilted = Ellipse::of_covariance([0.0, 0.0], 2e-4, 1e-4, 2e-4);
+    /// assert!((tilted.angle - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+    /// ```
+    pub fn of_covariance(centre: [f64; 2], a: f64, b: f64, c: f64) -> Ellipse {
+        // Eigen-decomposition of a symmetric 2×2 in closed form.
+        let mean = 0.5 * (a + c);
+        let d = (0.25 * (a - c).powi(2) + b * b).sqrt();
+        let (l1, l2) = (mean + d, (mean - d).max(0.0));
+        Ellipse { centre, semi_axes: [2.0 * l1.sqrt(), 2.0 * l2.sqrt()], angle: 0.5 * (2.0 * b).atan2(a - c) }
+    }
+}
+
 /// What the scene draws besides the rows.
 struct Geometry {
     robot_radius: f64,
@@ -246,7 +296,7 @@ impl Geometry {
     /// The scene at a row: the robot's footprint with a heading arrow, the obstacle's
     /// true disc, the disc where the controller's estimate put it (none on a missed
     /// cycle), the target.
-    fn scene(&self, row: &CycleRow) -> Value {
+    fn scene(&self, row: &CycleRow, ellipse: Option<Ellipse>) -> Value {
         let r = &row.robot;
         let heading = json!({
             "pose": { "position": { "x": r.x, "y": r.y, "z": 0.12 }, "orientation": yaw(r.theta) },
@@ -290,6 +340,14 @@ impl Geometry {
             vec![]
         };
         entities.push(self.entity(row.t, "estimate", estimate, vec![]));
+        let covariance = ellipse
+            .map(|el| {
+                let mut d = self.disc(el.centre[0], el.centre[1], 1.0, 0.01, [1.0, 0.5, 0.05, 0.6], el.angle);
+                d["size"] = json!({ "x": 2.0 * el.semi_axes[0], "y": 2.0 * el.semi_axes[1], "z": 0.01 });
+                vec![d]
+            })
+            .unwrap_or_default();
+        entities.push(self.entity(row.t, "estimate_2sigma", covariance, vec![]));
         json!({ "deletions": [], "entities": entities })
     }
 }
