@@ -580,6 +580,9 @@ fn echo(a: EchoArgs) -> anyhow::Result<()> {
     if !(a.timeout > 0.0 && a.timeout.is_finite()) {
         bail!("--timeout must be a positive number of seconds");
     }
+    if a.count == Some(0) {
+        bail!("--count must be at least 1 (leave it out to print until the end of the run)");
+    }
     omnifuzz_common::ipc::check_namespace(&a.namespace)?;
     let stop = omnifuzz_common::signals::Termination::install()?;
     let tap = crate::tap::Tap::open(&a.namespace)?;
@@ -604,8 +607,11 @@ fn echo(a: EchoArgs) -> anyhow::Result<()> {
             let (topic, mut v) = m.to_json();
             if a.topics.iter().any(|t| t == topic) {
                 v["topic"] = serde_json::json!(topic);
-                if writeln!(out, "{v}").is_err() {
-                    return Ok(()); // a closed pipe (`| head`) ends the echo
+                match writeln!(out, "{v}").and_then(|()| out.flush()) {
+                    Ok(()) => {}
+                    // A closed pipe (`| head`) ends the echo; any other failure is an error.
+                    Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(()),
+                    Err(e) => return Err(e).context("cannot write to standard output"),
                 }
                 printed += 1;
                 if a.count.is_some_and(|n| printed >= n) {
@@ -741,6 +747,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Echo(a) => echo(a).map(|()| ExitCode::SUCCESS),
         Command::View(a) => crate::view::serve(&a.namespace, &a.listen).map(|()| ExitCode::SUCCESS),
         Command::Export(ExportCommand::Mcap { dir, out, scenario }) => {
+            anyhow::ensure!(dir.is_dir(), "{}: no such run directory", dir.display());
             let s = match scenario {
                 Some(name) => crate::catalog::load_scenario(&name, None)?,
                 None => {

@@ -64,10 +64,38 @@ impl Written {
 /// Writes `out` from the logs in `dir` (`trajectory.csv`, and `timing.csv` if there is one)
 /// for a run of `s`.
 pub fn export(dir: &Path, s: &Scenario, out: &Path) -> anyhow::Result<Written> {
+    anyhow::ensure!(dir.is_dir(), "{}: no such run directory", dir.display());
+    // Written aside and renamed into place only when whole: a failed export never leaves
+    // (or replaces a good file with) a short MCAP that reads as complete.
+    let partial = out.with_file_name(format!(
+        ".{}.partial-{}",
+        out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+        std::process::id()
+    ));
+    match export_to(dir, s, out, &partial) {
+        Ok(w) => {
+            std::fs::rename(&partial, out).with_context(|| format!("cannot write {}", out.display()))?;
+            Ok(w)
+        }
+        Err(e) => {
+            let _ = std::fs::remove_file(&partial);
+            Err(e)
+        }
+    }
+}
+
+fn export_to(dir: &Path, s: &Scenario, out: &Path, partial: &Path) -> anyhow::Result<Written> {
     let trajectory = dir.join("trajectory.csv");
     anyhow::ensure!(trajectory.is_file(), "{}: no trajectory.csv to export", dir.display());
-    let file = std::fs::File::create(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let mut w = McapFile::new(BufWriter::new(file), out)?;
+    // Creating `out` truncates it: never one of the logs it is made from.
+    for input in ["trajectory.csv", "timing.csv", "measurements.csv", "scenario.toml", "summary.json"] {
+        let p = dir.join(input);
+        if out.exists() && p.exists() && std::fs::canonicalize(out)? == std::fs::canonicalize(&p)? {
+            anyhow::bail!("--out {} is the run's own {input}: choose another file", out.display());
+        }
+    }
+    let file = std::fs::File::create(partial).with_context(|| format!("cannot create {}", out.display()))?;
+    let mut w = McapFile::new(BufWriter::new(file), partial)?;
     let pose = w.channel(POSE_TOPIC, "foxglove.PoseInFrame", &pose_schema())?;
     let scene = w.channel(SCENE_TOPIC, "foxglove.SceneUpdate", &scene_schema())?;
     let cycle = w.channel(CYCLE_TOPIC, "omnifuzz.Cycle", &cycle_schema())?;
@@ -95,6 +123,15 @@ pub fn export(dir: &Path, s: &Scenario, out: &Path) -> anyhow::Result<Written> {
             }
             _ => None,
         };
+        if !row.t.is_finite() {
+            failed = Some(anyhow::anyhow!(
+                "{}: cycle {}: t is {}, not a time",
+                trajectory.display(),
+                row.cycle,
+                row.t
+            ));
+            return;
+        }
         let t = log_time(row.t);
         let r = w
             .write(pose, row.cycle, t, t, &pose_message(&row))
@@ -107,6 +144,7 @@ pub fn export(dir: &Path, s: &Scenario, out: &Path) -> anyhow::Result<Written> {
     if let Some(e) = failed {
         return Err(e);
     }
+    anyhow::ensure!(w.count(pose) > 0, "{}: no rows to export", trajectory.display());
     let timing = dir.join("timing.csv");
     if timing.is_file() {
         let tick = w.channel(TICK_TOPIC, "omnifuzz.Tick", &tick_schema())?;
@@ -186,6 +224,10 @@ impl<'a> McapFile<'a> {
             *n += 1;
         }
         Ok(())
+    }
+
+    fn count(&self, channel: u16) -> u64 {
+        self.topics.get(&channel).map_or(0, |t| t.1)
     }
 
     fn finish(mut self) -> anyhow::Result<Written> {

@@ -83,3 +83,49 @@ fn export_says_what_is_missing() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn an_export_never_destroys_its_input_nor_leaves_a_short_file() {
+    let dir = tmp("mcap-safe");
+    let exe = env!("CARGO_BIN_EXE_omnifuzz");
+    let run = |args: &[&str]| Command::new(exe).args(args).output().unwrap();
+    let d = dir.to_str().unwrap();
+    assert!(
+        run(&["sim", "--scenario", "case-a", "--duration", "1", "--no-plots", "--mcap", "--out", d])
+            .status
+            .success()
+    );
+    let traj = dir.join("trajectory.csv");
+    let before = std::fs::read(&traj).unwrap();
+    // --out naming an input, directly or through a symlink, is refused and the input kept.
+    std::os::unix::fs::symlink(&traj, dir.join("link.mcap")).unwrap();
+    for out in [traj.to_str().unwrap().to_string(), format!("{d}/./scenario.toml"), format!("{d}/link.mcap")]
+    {
+        let e = run(&["export", "mcap", d, "--out", &out]);
+        assert!(
+            !e.status.success() && String::from_utf8_lossy(&e.stderr).contains("is the run's own"),
+            "{out}"
+        );
+    }
+    assert_eq!(std::fs::read(&traj).unwrap(), before);
+    // A log broken half-way: an error, and the good run.mcap stays as it was.
+    let good = std::fs::read(dir.join("run.mcap")).unwrap();
+    let text = String::from_utf8(before).unwrap();
+    let broken: String = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| if i == 500 { "zz\n".to_string() } else { format!("{l}\n") })
+        .collect();
+    std::fs::write(&traj, broken).unwrap();
+    let e = run(&["export", "mcap", d]);
+    assert!(!e.status.success());
+    assert_eq!(std::fs::read(dir.join("run.mcap")).unwrap(), good, "a failed export replaced run.mcap");
+    assert!(
+        std::fs::read_dir(&dir).unwrap().all(|f| !f
+            .unwrap()
+            .file_name()
+            .to_string_lossy()
+            .contains("partial"))
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -77,3 +77,21 @@ fn a_one_thread_sweep_says_one_thread() {
     assert!(stdout.contains("on 1 thread:") && stderr.contains("on 1 thread ("), "{stdout}{stderr}");
     std::fs::remove_dir_all(out).unwrap();
 }
+
+#[test]
+fn bad_arguments_are_refused_before_anything_is_written_or_waited_for() {
+    let exe = env!("CARGO_BIN_EXE_omnifuzz");
+    let e = Command::new(exe).args(["echo", "--namespace", "nobody-here", "--count", "0"]).output().unwrap();
+    assert!(!e.status.success() && String::from_utf8_lossy(&e.stderr).contains("--count must be at least 1"));
+    let out = tmp("report-fisplot");
+    let dir = out.join("plots");
+    for inputs in ["0,1", "1,1", "9,9"] {
+        let e = Command::new(exe)
+            .args(["fis", "plot", "fis/angle.fis", "--out", dir.to_str().unwrap(), "--inputs", inputs])
+            .output()
+            .unwrap();
+        assert!(!e.status.success(), "{inputs}");
+        assert!(!dir.exists(), "{inputs}: files written before the arguments were checked");
+    }
+    std::fs::remove_dir_all(out).unwrap();
+}

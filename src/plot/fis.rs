@@ -49,6 +49,15 @@ pub fn plot_all(
     at: Option<&[f64]>,
     resolution: usize,
 ) -> anyhow::Result<Vec<PathBuf>> {
+    // Every argument checked before the first file is written.
+    let ni = fis.num_inputs();
+    if let Some(a) = at.filter(|a| a.len() != ni) {
+        bail!("--at needs {ni} values (one per input), got {}", a.len());
+    }
+    let (a, b) = axes;
+    if ni > 1 && (a == 0 || b == 0 || a > ni || b > ni || a == b) {
+        bail!("--inputs must name two different inputs between 1 and {ni}, got {a},{b}");
+    }
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut written = Vec::new();
     for (role, vars) in [("input", &fis.inputs[..]), ("output", &fis.outputs[..])] {
@@ -58,9 +67,7 @@ pub fn plot_all(
             written.push(p);
         }
     }
-    let ni = fis.num_inputs();
     let mut base: Vec<f64> = match at {
-        Some(a) if a.len() != ni => bail!("--at needs {ni} values (one per input), got {}", a.len()),
         Some(a) => a.to_vec(),
         None => fis.inputs.iter().map(|v| v.midpoint()).collect(),
     };
@@ -88,10 +95,6 @@ pub fn plot_all(
             )?;
             written.push(p);
         } else {
-            let (a, b) = axes;
-            if a == 0 || b == 0 || a > ni || b > ni || a == b {
-                bail!("--inputs must name two different inputs between 1 and {ni}, got {a},{b}");
-            }
             let (ia, ib) = (a - 1, b - 1);
             let (va, vb) = (&fis.inputs[ia], &fis.inputs[ib]);
             let held: Vec<String> = fis
