@@ -167,7 +167,7 @@ fn export_to(dir: &Path, s: &Scenario, out: &Path, partial: &Path) -> anyhow::Re
 
 /// Simulated seconds as MCAP's nanosecond log time (negative or NaN times, which no log
 /// holds, become 0).
-fn log_time(t_s: f64) -> u64 {
+pub(crate) fn log_time(t_s: f64) -> u64 {
     (t_s * 1e9).round().max(0.0) as u64
 }
 
@@ -250,15 +250,21 @@ fn yaw(theta: f64) -> Value {
 }
 
 /// JSON has no NaN: an absent value (a missed cycle's command fields) is null.
-fn num(x: f64) -> Value {
+pub(crate) fn num(x: f64) -> Value {
     if x.is_finite() { json!(x) } else { Value::Null }
 }
 
 fn pose_message(row: &CycleRow) -> Value {
+    pose_in_frame(row.t, row.robot.x, row.robot.y, row.robot.theta)
+}
+
+/// A `foxglove.PoseInFrame` of a planar pose at simulated time `t_s` (also what `view`
+/// serves live).
+pub(crate) fn pose_in_frame(t_s: f64, x: f64, y: f64, theta: f64) -> Value {
     json!({
-        "timestamp": stamp(row.t),
+        "timestamp": stamp(t_s),
         "frame_id": FRAME,
-        "pose": { "position": { "x": row.robot.x, "y": row.robot.y, "z": 0.0 }, "orientation": yaw(row.robot.theta) },
+        "pose": { "position": { "x": x, "y": y, "z": 0.0 }, "orientation": yaw(theta) },
     })
 }
 

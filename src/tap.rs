@@ -19,6 +19,8 @@ use omnifuzz_common::ipc::{Inbox, Loop, WaitMode, wait};
 use omnifuzz_common::messages::{FrameFlags, ObstacleEstimate, SensorFrame, WheelCommand};
 use serde_json::{Value, json};
 
+use crate::mcap::num;
+
 /// One message seen on the loop.
 #[derive(Debug, Clone, Copy)]
 pub enum Tapped {
@@ -32,11 +34,6 @@ pub enum Tapped {
 
 /// The topics, as `echo --topics` names them.
 pub const TOPICS: [&str; 3] = ["sensor", "estimate", "command"];
-
-/// JSON has no NaN or infinity: those are null.
-fn num(x: f64) -> Value {
-    if x.is_finite() { json!(x) } else { Value::Null }
-}
 
 fn nums(v: &[f64]) -> Value {
     Value::Array(v.iter().map(|x| num(*x)).collect())

@@ -126,20 +126,13 @@ fn outgoing(m: &Tapped) -> Vec<(u32, u64, Vec<u8>)> {
     };
     let mut out = Vec::with_capacity(2);
     let ts = match m {
-        Tapped::Frame(f) => (f.sim_time.max(0.0) * 1e9) as u64,
+        Tapped::Frame(f) => crate::mcap::log_time(f.sim_time),
         _ => 0,
     };
     out.push((channel, ts, serde_json::to_vec(&v).unwrap_or_default()));
     if let Tapped::Frame(f) = m {
         let [x, y, theta, ..] = f.robot;
-        let pose = json!({
-            "timestamp": { "sec": ts / 1_000_000_000, "nsec": ts % 1_000_000_000 },
-            "frame_id": crate::mcap::FRAME,
-            "pose": {
-                "position": { "x": x, "y": y, "z": 0.0 },
-                "orientation": { "x": 0.0, "y": 0.0, "z": (theta / 2.0).sin(), "w": (theta / 2.0).cos() },
-            },
-        });
+        let pose = crate::mcap::pose_in_frame(f.sim_time.max(0.0), x, y, theta);
         out.push((4, ts, serde_json::to_vec(&pose).unwrap_or_default()));
     }
     out

@@ -194,6 +194,26 @@ impl HopHistograms {
         &self.0[hop.index()]
     }
 
+    /// Records what one tick of `timing.csv` measured: its lateness (if clocked) and the
+    /// hops of the frame it judged (if answered).
+    pub fn record_tick(&mut self, t: &crate::record::TickRecord) {
+        if let Some(l) = t.late_ns {
+            self.record(Hop::TickLateness, l);
+        }
+        if let Some(h) = t.hops_ns {
+            for (hop, v) in
+                [Hop::EstimatorHop, Hop::ControllerHop, Hop::ReturnHop, Hop::Loop].into_iter().zip(h)
+            {
+                self.record(hop, v);
+            }
+        }
+    }
+
+    /// Empties every histogram (keeping its storage).
+    pub fn reset(&mut self) {
+        self.0.iter_mut().for_each(Histogram::reset);
+    }
+
     /// The percentiles of every hop.
     pub fn timing(&self) -> Timing {
         let mut t = Timing::default();

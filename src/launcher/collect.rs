@@ -314,18 +314,11 @@ impl TimingDigest {
         self.ticks += 1;
         self.first_ns.get_or_insert(t.tick_ns);
         self.last_ns = self.last_ns.max(t.tick_ns);
+        self.hops.record_tick(&t);
         if let Some(l) = t.late_ns {
-            self.hops.record(Hop::TickLateness, l);
             let _ = self
                 .lateness_corrected
                 .record_correct(l.clamp(1, self.lateness_corrected.high()), self.period_ns);
-        }
-        if let Some(h) = t.hops_ns {
-            for (hop, v) in
-                [Hop::EstimatorHop, Hop::ControllerHop, Hop::ReturnHop, Hop::Loop].into_iter().zip(h)
-            {
-                self.hops.record(hop, v);
-            }
         }
     }
 

@@ -10,10 +10,9 @@ use std::path::Path;
 use std::time::Duration;
 
 use anyhow::Context;
-use hdrhistogram::Histogram;
 use hdrhistogram::serialization::V2DeflateSerializer;
 use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
-use omnifuzz_common::latency::{Hop, histogram, record};
+use omnifuzz_common::latency::{Hop, HopHistograms};
 use omnifuzz_common::record::TickRecord;
 
 /// The length of an interval.
@@ -26,7 +25,7 @@ pub struct IntervalLog<W: Write> {
     first_ns: Option<u64>,
     /// Start of the open interval, ns since the first tick.
     open_ns: u64,
-    hists: Vec<Histogram<u64>>,
+    hists: HopHistograms,
     /// Intervals written (per hop with samples).
     pub written: u64,
 }
@@ -58,7 +57,7 @@ impl<W: Write> IntervalLog<W> {
             serializer,
             first_ns: None,
             open_ns: 0,
-            hists: Hop::ALL.iter().map(|_| histogram()).collect(),
+            hists: HopHistograms::new(),
             written: 0,
         })
     }
@@ -71,22 +70,14 @@ impl<W: Write> IntervalLog<W> {
             self.close()?;
             self.open_ns += INTERVAL_NS;
         }
-        if let Some(l) = t.late_ns {
-            record(&mut self.hists[Hop::TickLateness as usize], l);
-        }
-        if let Some(h) = t.hops_ns {
-            for (hop, v) in
-                [Hop::EstimatorHop, Hop::ControllerHop, Hop::ReturnHop, Hop::Loop].into_iter().zip(h)
-            {
-                record(&mut self.hists[hop as usize], v);
-            }
-        }
+        self.hists.record_tick(t);
         Ok(())
     }
 
     /// Writes the open interval (each hop that has samples) and empties it.
     fn close(&mut self) -> anyhow::Result<()> {
-        for (hop, h) in Hop::ALL.iter().zip(&mut self.hists) {
+        for hop in Hop::ALL {
+            let h = self.hists.get(hop);
             if h.is_empty() {
                 continue;
             }
@@ -109,8 +100,8 @@ impl<W: Write> IntervalLog<W> {
                 writeln!(self.out, "{l}")?;
                 self.written += 1;
             }
-            h.reset();
         }
+        self.hists.reset();
         Ok(())
     }
 
@@ -125,6 +116,7 @@ impl<W: Write> IntervalLog<W> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use hdrhistogram::Histogram;
     use hdrhistogram::serialization::Deserializer;
     use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
 

@@ -118,20 +118,7 @@ pub fn line_chart(
         .light_line_style(RGBColor(235, 235, 235))
         .draw()?;
     for s in series {
-        let color = s.color;
-        let pts = s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite());
-        let dot = if s.points.len() < 10 { 5 } else { 1 };
-        if s.dots {
-            chart
-                .draw_series(pts.map(|p| Circle::new(p, dot, color.filled())))?
-                .label(s.name)
-                .legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled()));
-        } else {
-            chart
-                .draw_series(LineSeries::new(pts, color.stroke_width(2)))?
-                .label(s.name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
-        }
+        draw_curve(&mut chart, s, if s.points.len() < 10 { 5 } else { 1 }, 2)?;
     }
     draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
     root.present().with_context(|| format!("cannot write {}", path.display()))?;
@@ -209,19 +196,7 @@ pub fn band_chart(
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], color.mix(0.25).filled()));
     }
     for s in series {
-        let color = s.color;
-        let pts = s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite());
-        if s.dots {
-            chart
-                .draw_series(pts.map(|p| Circle::new(p, 1, color.filled())))?
-                .label(s.name)
-                .legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled()));
-        } else {
-            chart
-                .draw_series(LineSeries::new(pts, color.stroke_width(1)))?
-                .label(s.name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
-        }
+        draw_curve(&mut chart, s, 1, 1)?;
     }
     let mut named: Vec<&str> = Vec::new();
     for l in levels {
@@ -241,6 +216,34 @@ pub fn band_chart(
     }
     draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
     root.present().with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+/// Draws one series (its finite points) with its legend entry: dots of radius `dot`, or a
+/// line `width` pixels wide.
+fn draw_curve(
+    chart: &mut ChartContext<
+        '_,
+        BitMapBackend<'_>,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    s: &Series,
+    dot: u32,
+    width: u32,
+) -> anyhow::Result<()> {
+    let color = s.color;
+    let pts = s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite());
+    if s.dots {
+        chart
+            .draw_series(pts.map(|p| Circle::new(p, dot, color.filled())))?
+            .label(s.name)
+            .legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled()));
+    } else {
+        chart
+            .draw_series(LineSeries::new(pts, color.stroke_width(width)))?
+            .label(s.name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+    }
     Ok(())
 }
 
