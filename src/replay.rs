@@ -112,12 +112,12 @@ impl Replayer {
 
     /// The next frame's time and estimate; None at the end of the file.
     pub fn next_estimate(&mut self) -> anyhow::Result<Option<(f64, TrackEstimate)>> {
-        let meas = self.path.clone();
-        let meas = meas.as_path();
+        let Replayer { lines, ekf, path, period, prev_t, n } = self;
+        let meas = path.as_path();
         loop {
-            let Some(line) = self.lines.next() else { return Ok(None) };
-            self.n += 1;
-            let n = self.n;
+            let Some(line) = lines.next() else { return Ok(None) };
+            *n += 1;
+            let n = *n;
             let line = line.with_context(|| format!("{}:{n}: cannot read", meas.display()))?;
             if line.trim().is_empty() {
                 continue;
@@ -136,8 +136,8 @@ impl Replayer {
             }
             // One row per period, as sim and the plant write them: the filter steps by the
             // scenario's period, so rows at another spacing would be filtered wrongly.
-            let period = self.period;
-            if let Some(p) = self.prev_t
+            let period = *period;
+            if let Some(p) = *prev_t
                 && ((t - p) - period).abs() > 1e-6 * period
             {
                 bail!(
@@ -147,7 +147,7 @@ impl Replayer {
                     t - p
                 );
             }
-            self.prev_t = Some(t);
+            *prev_t = Some(t);
             let valid = match f[3] {
                 "1" | "true" => true,
                 "0" | "false" => false,
@@ -162,7 +162,7 @@ impl Replayer {
             } else {
                 None
             };
-            return Ok(Some((t, self.ekf.step(z))));
+            return Ok(Some((t, ekf.step(z))));
         }
     }
 }
