@@ -318,3 +318,67 @@ fn shipped_angle_system_always_fires() {
         assert!(!fis.evaluate(&x, &mut y).unwrap().any_defaulted(), "{x:?}");
     }
 }
+
+/// `evaluate` fires only the rules its active terms select and walks only the fired terms'
+/// breakpoints; `evaluate_reference` fires every rule over every vertex. They must agree
+/// (to rounding) on every operator combination, every defuzzifier, NOT and OR rules, and
+/// on the same systems with every clause made plain so that the index does all the work.
+#[test]
+fn the_indexed_evaluation_is_the_reference_one() {
+    use omnifuzz_controller::fuzzy::{Defuzzification, FisSpec};
+    let mut r = rng(9);
+    let methods = [
+        Defuzzification::Centroid,
+        Defuzzification::Bisector,
+        Defuzzification::MeanOfMaximum,
+        Defuzzification::SmallestOfMaximum,
+        Defuzzification::LargestOfMaximum,
+    ];
+    let mut systems: Vec<(String, FisSpec)> =
+        SHIPPED.iter().map(|n| (n.to_string(), shipped(n).spec().clone())).collect();
+    for (imp, agg) in [("min", "max"), ("prod", "max"), ("min", "sum"), ("prod", "sum"), ("min", "probor")] {
+        for k in 0..12 {
+            let fis = Fis::from_fis_str(&random_fis_text(&mut r, imp, agg, k % 4 == 3), "random").unwrap();
+            let mut plain = fis.spec().clone();
+            for rule in plain.rules.iter_mut() {
+                rule.antecedent.iter_mut().for_each(|i| *i = i.abs());
+                rule.consequent.iter_mut().for_each(|i| *i = i.abs());
+                rule.connective = omnifuzz_controller::fuzzy::Connective::And;
+            }
+            systems.push((format!("{imp}/{agg} #{k}"), fis.spec().clone()));
+            systems.push((format!("{imp}/{agg} #{k} plain"), plain));
+        }
+    }
+    let mut compared = 0;
+    for (name, spec) in systems {
+        for method in methods {
+            let fis = Fis::compile(FisSpec { defuzzification: method, ..spec.clone() }).unwrap();
+            let (lo, hi) = fis.outputs[0].range;
+            for _ in 0..100 {
+                let x = random_inputs(&fis, &mut r);
+                let (mut fast, mut slow) = ([f64::NAN], [f64::NAN]);
+                let a = fis.evaluate(&x, &mut fast).unwrap();
+                let b = fis.evaluate_reference(&x, &mut slow).unwrap();
+                assert_eq!(a, b, "{name} {method:?} at {x:?}: one defaulted, the other not");
+                // The maxima defuzzifiers take a top "within 10⁻⁹" to absorb rounding; on a
+                // top that slopes by less than that, the walks' different breakpoints may
+                // pick different points of it. Both must then be maxima.
+                let both_maxima =
+                    method != Defuzzification::Centroid && method != Defuzzification::Bisector && {
+                        let s = reference_strengths(&fis, &x);
+                        let (mf, ms) =
+                            (reference_mu(&fis, &s, 0, fast[0]), reference_mu(&fis, &s, 0, slow[0]));
+                        (mf - ms).abs() <= 1e-9 * mf.max(ms)
+                    };
+                assert!(
+                    both_maxima || (fast[0] - slow[0]).abs() <= 1e-12 * (hi - lo),
+                    "{name} {method:?} at {x:?}: indexed {}, reference {}",
+                    fast[0],
+                    slow[0]
+                );
+                compared += 1;
+            }
+        }
+    }
+    assert!(compared > 50_000, "{compared}");
+}

@@ -21,13 +21,65 @@
 //! Only the output range is integrated: parts of a set outside the range do not count.
 
 use super::membership::MembershipFunction;
-use super::system::{Aggregation, Defuzzification, Implication, MAX_RULES, MAX_TERMS, Variable, Vertices};
+use super::system::{Aggregation, Defuzzification, Implication, MAX_RULES, MAX_TERMS, Variable};
 
 /// Panels of the uniform grid used when a set cannot be integrated exactly.
 pub const SAMPLED_PANELS: usize = 8192;
 
 /// Most clipping crossings one exact walk can need: two per consequent.
 const MAX_CROSSINGS: usize = 2 * MAX_RULES;
+
+/// Every distinct vertex of an output variable's piecewise-linear terms, sorted.
+pub(crate) type Vertices = heapless::Vec<f64, { 4 * MAX_TERMS }>;
+
+/// What the walks need of an output variable, worked out once when a system is compiled.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct OutputGeometry {
+    /// Every term's interior vertices, merged (the general exact walk breaks at all of them).
+    vertices: Vertices,
+    /// Per term, its shape if it is piecewise linear.
+    shapes: heapless::Vec<Option<TermShape>, MAX_TERMS>,
+}
+
+impl OutputGeometry {
+    /// The geometry of an output variable.
+    pub fn of(var: &Variable) -> OutputGeometry {
+        let mut vertices = Vertices::new();
+        let mut shapes = heapless::Vec::new();
+        for t in &var.terms {
+            for (x, _) in t.mf.vertices().unwrap_or_default() {
+                if x > var.range.0 && x < var.range.1 && !vertices.contains(&x) {
+                    let _ = vertices.push(x);
+                }
+            }
+            let _ = shapes.push(TermShape::of(&t.mf));
+        }
+        vertices.sort_unstable_by(f64::total_cmp);
+        OutputGeometry { vertices, shapes }
+    }
+}
+
+/// A piecewise-linear term as the trapezoid `[a b c d]` it is (a triangle has `b = c`),
+/// with the slopes of its edges (0 for a vertical edge, which no walk evaluates).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct TermShape {
+    x: [f64; 4],
+    rise: f64,
+    fall: f64,
+}
+
+impl TermShape {
+    fn of(mf: &MembershipFunction) -> Option<TermShape> {
+        let x = match *mf {
+            MembershipFunction::Triangle { a, b, c } => [a, b, b, c],
+            MembershipFunction::Trapezoid { a, b, c, d } => [a, b, c, d],
+            _ => return None,
+        };
+        let rise = if x[1] > x[0] { 1.0 / (x[1] - x[0]) } else { 0.0 };
+        let fall = if x[3] > x[2] { -1.0 / (x[3] - x[2]) } else { 0.0 };
+        Some(TermShape { x, rise, fall })
+    }
+}
 
 /// One rule's (or several merged rules') contribution to an output.
 #[derive(Debug, Clone, Copy)]
@@ -50,61 +102,137 @@ fn implied(mf: &MembershipFunction, c: &Consequent, imp: Implication, x: f64) ->
     }
 }
 
-/// Merges consequents that name the same (term, NOT) pair where the algebra allows it:
-/// under `max` aggregation `max_r f(w_r, μ) = f(max_r w_r, μ)` for both implications, and
-/// under `sum` with `prod` implication `Σ w_r μ = (Σ w_r) μ`. This bounds the walk's work by
-/// the number of terms instead of the number of rules.
-fn merge(cons: &mut heapless::Vec<Consequent, MAX_RULES>, imp: Implication, agg: Aggregation) {
-    let sum = match (agg, imp) {
-        (Aggregation::Max, _) => false,
-        (Aggregation::Sum, Implication::Prod) => true,
-        _ => return,
-    };
-    let mut acc = [0.0f64; 2 * MAX_TERMS];
-    for c in cons.iter() {
-        let slot = &mut acc[2 * c.term + c.negated as usize];
-        *slot = if sum { *slot + c.weight } else { slot.max(c.weight) };
-    }
-    cons.clear();
-    for (slot, &w) in acc.iter().enumerate() {
-        if w > 0.0 {
-            let _ = cons.push(Consequent { term: slot / 2, negated: slot % 2 == 1, weight: w });
+/// How consequents that name the same (term, NOT) pair merge into one, where the algebra
+/// allows it: under `max` aggregation `max_r f(w_r, μ) = f(max_r w_r, μ)` for both
+/// implications, and under `sum` with `prod` implication `Σ w_r μ = (Σ w_r) μ`. Merging
+/// bounds the walk's work by the number of terms instead of the number of rules.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Merge {
+    /// Keep the largest strength.
+    Max,
+    /// Add the strengths.
+    Sum,
+}
+
+impl Merge {
+    /// The merged strength of `acc` and `w`.
+    #[inline]
+    pub fn combine(self, acc: f64, w: f64) -> f64 {
+        match self {
+            Merge::Max => acc.max(w),
+            Merge::Sum => acc + w,
         }
     }
 }
 
+/// How an implication and aggregation let consequents merge; `None` when they do not.
+pub(crate) fn merging(imp: Implication, agg: Aggregation) -> Option<Merge> {
+    match (agg, imp) {
+        (Aggregation::Max, _) => Some(Merge::Max),
+        (Aggregation::Sum, Implication::Prod) => Some(Merge::Sum),
+        _ => None,
+    }
+}
+
+/// Most consequents the polyline walk takes (merged: two per term); more go the general way.
+const MAX_POLYLINES: usize = 2 * MAX_TERMS;
+
 /// Defuzzifies one output; `None` when no rule fired for it or its set has no area (or
-/// no positive maximum) inside the range.
+/// no positive maximum) inside the range. `cons` are merged already where [`merging`]
+/// allows. `indexed` lets plain piecewise-linear consequents take the polyline walk, over
+/// their own breakpoints only; otherwise the general exact walk runs over every term's.
 pub(crate) fn defuzzify(
     var: &Variable,
-    vertices: &Vertices,
-    cons: &mut heapless::Vec<Consequent, MAX_RULES>,
+    geometry: &OutputGeometry,
+    cons: &[Consequent],
     imp: Implication,
     agg: Aggregation,
     method: Defuzzification,
+    indexed: bool,
 ) -> Option<f64> {
     if cons.is_empty() {
         return None;
     }
-    merge(cons, imp, agg);
-    let exact = matches!(agg, Aggregation::Max | Aggregation::Sum)
-        && cons.iter().all(|c| var.terms[c.term].mf.is_piecewise_linear());
-    let walk = |f: &mut dyn FnMut(f64, f64, f64, f64)| {
-        if exact {
-            walk_exact(var, vertices, cons, imp, agg, f)
-        } else {
-            walk_sampled(var, cons, imp, agg, f)
+    let shape = |c: &Consequent| geometry.shapes[c.term].as_ref();
+    let exact = matches!(agg, Aggregation::Max | Aggregation::Sum) && cons.iter().all(|c| shape(c).is_some());
+    if exact && indexed && cons.len() <= MAX_POLYLINES && cons.iter().all(|c| !c.negated) {
+        let mut lines = heapless::Vec::<Polyline, MAX_POLYLINES>::new();
+        for c in cons {
+            if let Some(s) = shape(c) {
+                let _ = lines.push(Polyline::implied(s, c.weight, imp));
+            }
         }
-    };
+        from_pieces(&Polylines { range: var.range, lines: &lines, agg }, var.range, method)
+    } else if exact {
+        from_pieces(&Exact { var, vertices: &geometry.vertices, cons, imp, agg }, var.range, method)
+    } else {
+        from_pieces(&Sampled { var, cons, imp, agg }, var.range, method)
+    }
+}
+
+/// A source of the aggregated set's linear pieces `(x0, x1, μ(x0⁺), μ(x1⁻))`, left to right.
+trait Pieces {
+    fn walk(&self, f: &mut impl FnMut(f64, f64, f64, f64));
+}
+
+/// The polyline walk's pieces (plain piecewise-linear consequents).
+struct Polylines<'a> {
+    range: (f64, f64),
+    lines: &'a [Polyline],
+    agg: Aggregation,
+}
+
+impl Pieces for Polylines<'_> {
+    #[inline]
+    fn walk(&self, f: &mut impl FnMut(f64, f64, f64, f64)) {
+        walk_polylines(self.range, self.lines, self.agg, f)
+    }
+}
+
+/// The general exact walk's pieces (any piecewise-linear consequents, NOT included).
+struct Exact<'a> {
+    var: &'a Variable,
+    vertices: &'a Vertices,
+    cons: &'a [Consequent],
+    imp: Implication,
+    agg: Aggregation,
+}
+
+impl Pieces for Exact<'_> {
+    fn walk(&self, f: &mut impl FnMut(f64, f64, f64, f64)) {
+        walk_exact(self.var, self.vertices, self.cons, self.imp, self.agg, f)
+    }
+}
+
+/// The sampled walk's pieces (smooth sets, `probor`).
+struct Sampled<'a> {
+    var: &'a Variable,
+    cons: &'a [Consequent],
+    imp: Implication,
+    agg: Aggregation,
+}
+
+impl Pieces for Sampled<'_> {
+    fn walk(&self, f: &mut impl FnMut(f64, f64, f64, f64)) {
+        walk_sampled(self.var, self.cons, self.imp, self.agg, f)
+    }
+}
+
+/// Every defuzzifier, in closed form over the linear pieces of the aggregated set. The
+/// centroid (what the shipped systems use) walks with its accumulation inlined; the others
+/// go through one indirect call per piece.
+fn from_pieces(pieces: &impl Pieces, range: (f64, f64), method: Defuzzification) -> Option<f64> {
+    let walk = |f: &mut dyn FnMut(f64, f64, f64, f64)| pieces.walk(&mut |a, b, c, d| f(a, b, c, d));
     match method {
         Defuzzification::Centroid => {
-            let (mut area, mut moment) = (0.0, 0.0);
-            walk(&mut |x0, x1, m0, m1| {
+            // Twice the area and six times the moment, so that a piece costs no division.
+            let (mut area2, mut moment6) = (0.0, 0.0);
+            pieces.walk(&mut |x0, x1, m0, m1| {
                 let h = x1 - x0;
-                area += 0.5 * h * (m0 + m1);
-                moment += h / 6.0 * (m0 * (2.0 * x0 + x1) + m1 * (x0 + 2.0 * x1));
+                area2 += h * (m0 + m1);
+                moment6 += h * (m0 * (2.0 * x0 + x1) + m1 * (x0 + 2.0 * x1));
             });
-            (area > f64::MIN_POSITIVE).then(|| (moment / area).clamp(var.range.0, var.range.1))
+            (area2 > 2.0 * f64::MIN_POSITIVE).then(|| (moment6 / (3.0 * area2)).clamp(range.0, range.1))
         }
         Defuzzification::Bisector => {
             let mut total = 0.0;
@@ -132,13 +260,14 @@ pub(crate) fn defuzzify(
                 }
                 acc += a;
             });
-            Some(found.unwrap_or(var.range.1))
+            Some(found.unwrap_or(range.1))
         }
         Defuzzification::MeanOfMaximum
         | Defuzzification::SmallestOfMaximum
         | Defuzzification::LargestOfMaximum => {
             let mut top = 0.0f64;
             walk(&mut |_, _, m0, m1| top = top.max(m0).max(m1));
+
             if top <= 0.0 {
                 return None;
             }
@@ -276,7 +405,6 @@ fn elementary_interval(
     x1: f64,
     f: &mut dyn FnMut(f64, f64, f64, f64),
 ) {
-    const MAX_LINES: usize = 2 * MAX_TERMS;
     let h = x1 - x0;
     // Each implied set is linear on the open interval; evaluating it at two interior
     // points and extrapolating gives its one-sided limits at the ends, which is what the
@@ -294,7 +422,9 @@ fn elementary_interval(
         }
         let v1 = implied(mf, c, imp, q1);
         let v3 = implied(mf, c, imp, q3);
-        let (a, b) = ((1.5 * v1 - 0.5 * v3).max(0.0), (1.5 * v3 - 0.5 * v1).max(0.0));
+        // An implied set never exceeds its strength: the clamp keeps the extrapolation's
+        // rounding on a sliver of an interval from making a spike above it.
+        let (a, b) = ((1.5 * v1 - 0.5 * v3).clamp(0.0, c.weight), (1.5 * v3 - 0.5 * v1).clamp(0.0, c.weight));
         if agg == Aggregation::Sum {
             sum0 += a;
             sum1 += b;
@@ -304,13 +434,36 @@ fn elementary_interval(
     }
     if agg == Aggregation::Sum {
         f(x0, x1, sum0, sum1);
-        return;
+    } else {
+        envelope(x0, x1, &lines, f);
     }
+}
+
+/// Most lines one elementary interval's envelope takes.
+const MAX_LINES: usize = 2 * MAX_TERMS;
+
+/// Emits the upper envelope of `lines` (each `(value at x0, value at x1)`) on `[x0, x1]`
+/// as linear pieces: it is linear between the points where two of them cross.
+#[inline]
+fn envelope<F: FnMut(f64, f64, f64, f64) + ?Sized>(x0: f64, x1: f64, lines: &[(f64, f64)], f: &mut F) {
     match lines.len() {
         0 => f(x0, x1, 0.0, 0.0),
         1 => f(x0, x1, lines[0].0, lines[0].1),
+        2 => {
+            let ((a0, a1), (b0, b1)) = (lines[0], lines[1]);
+            let (d0, d1) = (a0 - b0, a1 - b1);
+            if d0 * d1 < 0.0 {
+                let t = d0 / (d0 - d1);
+                let xm = x0 + (x1 - x0) * t;
+                let mm = a0 + (a1 - a0) * t;
+                f(x0, xm, a0.max(b0), mm);
+                f(xm, x1, mm, a1.max(b1));
+            } else {
+                f(x0, x1, a0.max(b0), a1.max(b1));
+            }
+        }
         _ => {
-            // Upper envelope: linear between the parameters where two lines cross.
+            let h = x1 - x0;
             let mut ts = heapless::Vec::<f64, { MAX_LINES * (MAX_LINES - 1) / 2 + 1 }>::new();
             for i in 0..lines.len() {
                 for j in i + 1..lines.len() {
@@ -321,7 +474,7 @@ fn elementary_interval(
                     }
                 }
             }
-            ts.sort_unstable_by(f64::total_cmp);
+            sort_small(&mut ts);
             let env = |t: f64| lines.iter().fold(0.0f64, |m, &(a, b)| m.max(a + (b - a) * t));
             let (mut t_prev, mut m_prev) = (0.0, env(0.0));
             for &t in ts.iter().chain(std::iter::once(&1.0)) {
@@ -334,5 +487,129 @@ fn elementary_interval(
                 m_prev = m;
             }
         }
+    }
+}
+
+/// One implied set of a plain (not NOT) piecewise-linear term: a trapezoid again, 0 up to
+/// `x[0]`, rising to `top` at `x[1]`, level to `x[2]`, falling to 0 at `x[3]`. A vertical
+/// edge or a triangle's apex is a segment of length 0.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Polyline {
+    x: [f64; 4],
+    top: f64,
+    rise: f64,
+    fall: f64,
+}
+
+impl Polyline {
+    /// The term's set clipped at (`min`) or scaled by (`prod`) the strength `w`, in closed
+    /// form: clipping at `w < 1` moves the top corners to where the edges cross `w`
+    /// (computed as the general walk computes a crossing, so both agree to the bit there).
+    #[inline]
+    pub fn implied(t: &TermShape, w: f64, imp: Implication) -> Polyline {
+        let [a, b, c, d] = t.x;
+        match imp {
+            Implication::Prod => Polyline { x: t.x, top: w, rise: t.rise * w, fall: t.fall * w },
+            Implication::Min if w >= 1.0 => Polyline { x: t.x, top: 1.0, rise: t.rise, fall: t.fall },
+            Implication::Min => Polyline {
+                x: [a, a + w * (b - a), c + (1.0 - w) * (d - c), d],
+                top: w,
+                rise: t.rise,
+                fall: t.fall,
+            },
+        }
+    }
+
+    /// Its value on `[left, right]` at both ends, given that no corner lies strictly
+    /// inside and that the interval is within the support.
+    #[inline]
+    fn on(&self, left: f64, right: f64) -> (f64, f64) {
+        let [a, p, q, d] = self.x;
+        // The segment holding the interval: falling, level or rising.
+        let (x0, m0, slope) = if left >= q {
+            (d, 0.0, self.fall)
+        } else if left >= p {
+            (p, self.top, 0.0)
+        } else {
+            (a, 0.0, self.rise)
+        };
+        (m0 + slope * (left - x0), m0 + slope * (right - x0))
+    }
+}
+
+/// Walks the aggregate of the implied sets `lines` over the range, breaking only at their
+/// own vertices: between two consecutive ones every set is a single straight line (or 0),
+/// and [`envelope`] takes care of where two lines cross.
+fn walk_polylines(
+    range: (f64, f64),
+    polylines: &[Polyline],
+    agg: Aggregation,
+    f: &mut impl FnMut(f64, f64, f64, f64),
+) {
+    // Only the hull of the sets' supports: outside it the aggregate is 0, which no
+    // defuzzifier counts (no area, no moment, not a maximum).
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for p in polylines {
+        lo = lo.min(p.x[0]);
+        hi = hi.max(p.x[3]);
+    }
+    let (lo, hi) = (lo.max(range.0), hi.min(range.1));
+    let mut xs = heapless::Vec::<f64, { 4 * MAX_POLYLINES + 2 }>::new();
+    let _ = xs.push(lo);
+    for p in polylines {
+        for &x in &p.x {
+            if x > lo && x < hi {
+                let _ = xs.push(x);
+            }
+        }
+    }
+    let _ = xs.push(hi);
+    sort_small(&mut xs);
+    let mut lines = heapless::Vec::<(f64, f64), MAX_LINES>::new();
+    for pair in xs.windows(2) {
+        let (left, right) = (pair[0], pair[1]);
+        if right <= left {
+            continue;
+        }
+        lines.clear();
+        let (mut sum0, mut sum1) = (0.0, 0.0);
+        for p in polylines {
+            // Outside its support (which holds the interval whole, or not at all) it is 0,
+            // and leaving it out keeps the envelope to the one or two sets overlapping.
+            if left < p.x[0] || right > p.x[3] {
+                continue;
+            }
+            let (a, b) = p.on(left, right);
+            if agg == Aggregation::Sum {
+                sum0 += a;
+                sum1 += b;
+            } else {
+                let _ = lines.push((a, b));
+            }
+        }
+        if agg == Aggregation::Sum {
+            f(left, right, sum0, sum1);
+        } else {
+            envelope(left, right, &lines, f);
+        }
+    }
+}
+
+/// Sorts a few numbers (no NaN among them): insertion sort, which on the dozen
+/// breakpoints of a typical walk beats the general sort's set-up.
+#[inline]
+fn sort_small(xs: &mut [f64]) {
+    if xs.len() > 32 {
+        xs.sort_unstable_by(f64::total_cmp);
+        return;
+    }
+    for i in 1..xs.len() {
+        let x = xs[i];
+        let mut j = i;
+        while j > 0 && xs[j - 1] > x {
+            xs[j] = xs[j - 1];
+            j -= 1;
+        }
+        xs[j] = x;
     }
 }

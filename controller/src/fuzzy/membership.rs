@@ -167,6 +167,11 @@ impl MembershipFunction {
     #[inline]
     pub fn eval(&self, x: f64) -> f64 {
         match *self {
+            // Without branches (a fuzzy system's inputs are random to the branch predictor):
+            // the lesser of the rising and falling edge, floored at 0. On the rising side
+            // the falling ratio is above 1 and the other way round, so each side is its
+            // own edge's ratio, bit for bit. A vertical edge divides by 0: ±∞ away from
+            // it, NaN on it, and `min` then takes the other edge (which is 1 there).
             MembershipFunction::Triangle { a, b, c } => {
                 if x < a || x > c {
                     0.0
@@ -281,6 +286,12 @@ mod tests {
     #[test]
     fn shoulders_belong_to_the_top() {
         assert_eq!(mf("trimf", &[0.0, 0.0, 1.0]).eval(0.0), 1.0);
+        assert_eq!(mf("trimf", &[0.0, 0.0, 1.0]).eval(-0.1), 0.0);
+        assert_eq!(mf("trimf", &[0.0, 1.0, 1.0]).eval(1.0), 1.0);
+        assert_eq!(mf("trimf", &[0.0, 1.0, 1.0]).eval(1.1), 0.0);
+        assert_eq!(mf("trapmf", &[0.0, 0.0, 1.0, 1.0]).eval(0.0), 1.0);
+        assert_eq!(mf("trapmf", &[0.0, 0.0, 1.0, 1.0]).eval(1.0), 1.0);
+        assert_eq!(mf("trapmf", &[0.0, 0.0, 1.0, 1.0]).eval(1.0 + 1e-12), 0.0);
         assert_eq!(mf("trapmf", &[0.0, 0.0, 1.0, 2.0]).eval(0.0), 1.0);
         assert_eq!(mf("trapmf", &[0.0, 1.0, 2.0, 2.0]).eval(2.0), 1.0);
     }

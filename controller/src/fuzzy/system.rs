@@ -25,7 +25,7 @@
 //! assert!((y[0] - 2.0 / 3.0).abs() < 1e-12);
 //! ```
 
-use super::defuzz::{self, Consequent};
+use super::defuzz::{self, Consequent, OutputGeometry};
 use super::membership::MembershipFunction;
 
 /// Most inputs a system may have.
@@ -205,32 +205,79 @@ pub struct FisSpec {
     pub rules: heapless::Vec<Rule, MAX_RULES>,
 }
 
-/// Size of the fuzzified-degree table: a slot per (input, term) in the lower half, its
-/// complement (for NOT) at `slot + 128` in the upper half. A `u8` literal indexes it with
-/// no bounds check and no branch.
-const DEGREE_TABLE: usize = 256;
-const NOT_OFFSET: u8 = 128;
-const _: () = assert!(MAX_INPUTS * MAX_TERMS <= NOT_OFFSET as usize);
+/// Size of the fuzzified-degree table: a slot per (input, term). A rule's literal is its
+/// slot, with [`NOT_BIT`] set for NOT, so `literal & !NOT_BIT` indexes the table with no
+/// bounds check.
+const DEGREES: usize = MAX_INPUTS * MAX_TERMS;
+const NOT_BIT: u8 = 0x80;
+const _: () = assert!(DEGREES <= NOT_BIT as usize);
 
-/// A rule compiled for evaluation: its non-don't-care clauses as degree-table indices.
+/// Words of a [`RuleSet`].
+const RULE_WORDS: usize = MAX_RULES.div_ceil(64);
+
+/// A set of rules, a bit per rule.
+type RuleSet = [u64; RULE_WORDS];
+
+/// A rule compiled for evaluation: its non-don't-care clauses as degree-table literals,
+/// and its conclusion about each output.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct CompiledRule {
     literals: [u8; MAX_INPUTS],
     len: u8,
     connective: Connective,
     weight: f64,
+    /// Per output: 0 for none, else the 1-based term index, negative for NOT.
+    consequent: [i8; MAX_OUTPUTS],
 }
 
-/// One rule's conclusion about one output, for the rules that conclude anything about it.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct CompiledConsequent {
-    rule: u16,
-    term: u8,
-    negated: bool,
+/// Which rules can fire, by which terms are active: what lets an evaluation touch only
+/// the rules the ≤ 2 active terms per input select (4 of 40 for the angle system on a
+/// typical row) instead of all of them.
+///
+/// A rule that ANDs plain (not NOT) clauses fires with strength 0 unless every one of its
+/// terms has a positive degree (`min` and `prod` both give 0 then), so skipping it changes
+/// nothing. An OR rule or one with a NOT clause can fire with some terms at 0: it is in
+/// [`RuleIndex::always`] and is evaluated every time.
+#[derive(Debug, Clone, PartialEq)]
+struct RuleIndex {
+    /// Per degree slot (input, term): the AND rules whose clause on that input is that term.
+    by_term: [RuleSet; DEGREES],
+    /// Per input: the AND rules that don't care about it.
+    dont_care: [RuleSet; MAX_INPUTS],
+    /// The rules evaluated whatever the degrees.
+    always: RuleSet,
+    /// Every rule (the reference evaluation fires them all).
+    all: RuleSet,
 }
 
-/// Every distinct vertex of an output variable's piecewise-linear terms, sorted.
-pub(crate) type Vertices = heapless::Vec<f64, { 4 * MAX_TERMS }>;
+impl RuleIndex {
+    fn new(spec: &[Rule], compiled: &[CompiledRule]) -> RuleIndex {
+        let mut index = RuleIndex {
+            by_term: [[0; RULE_WORDS]; DEGREES],
+            dont_care: [[0; RULE_WORDS]; MAX_INPUTS],
+            always: [0; RULE_WORDS],
+            all: [0; RULE_WORDS],
+        };
+        for (r, (rule, c)) in spec.iter().zip(compiled).enumerate() {
+            let (w, bit) = (r / 64, 1u64 << (r % 64));
+            index.all[w] |= bit;
+            let lits = &c.literals[..c.len as usize];
+            if c.connective == Connective::Or || lits.iter().any(|&l| l & NOT_BIT != 0) {
+                index.always[w] |= bit;
+                continue;
+            }
+            for &l in lits {
+                index.by_term[l as usize][w] |= bit;
+            }
+            for (i, &term) in rule.antecedent.iter().enumerate() {
+                if term == 0 {
+                    index.dont_care[i][w] |= bit;
+                }
+            }
+        }
+        index
+    }
+}
 
 /// A compiled Mamdani system, ready to evaluate. Reads as its [`FisSpec`] (through
 /// `Deref`); it cannot be changed, so the compiled form never disagrees with the spec.
@@ -238,8 +285,8 @@ pub(crate) type Vertices = heapless::Vec<f64, { 4 * MAX_TERMS }>;
 pub struct Fis {
     spec: FisSpec,
     compiled: heapless::Vec<CompiledRule, MAX_RULES>,
-    consequents: heapless::Vec<heapless::Vec<CompiledConsequent, MAX_RULES>, MAX_OUTPUTS>,
-    vertices: heapless::Vec<Vertices, MAX_OUTPUTS>,
+    index: RuleIndex,
+    outputs: heapless::Vec<OutputGeometry, MAX_OUTPUTS>,
 }
 
 impl std::ops::Deref for Fis {
@@ -372,7 +419,7 @@ impl Fis {
                     return Err(bad("names an input term that does not exist"));
                 }
                 let slot = slot_base[i] + idx.unsigned_abs() - 1;
-                literals[len as usize] = if idx < 0 { slot + NOT_OFFSET } else { slot };
+                literals[len as usize] = if idx < 0 { slot | NOT_BIT } else { slot };
                 len += 1;
             }
             if len == 0 {
@@ -386,40 +433,22 @@ impl Fis {
             if rule.consequent.iter().all(|&i| i == 0) {
                 return Err(bad("has no conclusion"));
             }
+            let mut consequent = [0i8; MAX_OUTPUTS];
+            consequent[..rule.consequent.len()].copy_from_slice(&rule.consequent);
             let _ = compiled.push(CompiledRule {
                 literals,
                 len,
                 connective: rule.connective,
                 weight: rule.weight,
+                consequent,
             });
         }
-        let mut consequents = heapless::Vec::new();
-        for o in 0..spec.outputs.len() {
-            let mut list = heapless::Vec::new();
-            for (r, rule) in spec.rules.iter().enumerate() {
-                let idx = rule.consequent[o];
-                if idx != 0 {
-                    let c =
-                        CompiledConsequent { rule: r as u16, term: idx.unsigned_abs() - 1, negated: idx < 0 };
-                    let _ = list.push(c);
-                }
-            }
-            let _ = consequents.push(list);
-        }
-        let mut vertices = heapless::Vec::new();
+        let index = RuleIndex::new(&spec.rules, &compiled);
+        let mut outputs = heapless::Vec::new();
         for v in &spec.outputs {
-            let mut xs = Vertices::new();
-            for t in &v.terms {
-                for (x, _) in t.mf.vertices().unwrap_or_default() {
-                    if x > v.range.0 && x < v.range.1 && !xs.contains(&x) {
-                        let _ = xs.push(x);
-                    }
-                }
-            }
-            xs.sort_unstable_by(f64::total_cmp);
-            let _ = vertices.push(xs);
+            let _ = outputs.push(OutputGeometry::of(v));
         }
-        Ok(Fis { spec, compiled, consequents, vertices })
+        Ok(Fis { spec, compiled, index, outputs })
     }
 
     /// The definition this system was compiled from.
@@ -437,11 +466,26 @@ impl Fis {
         self.spec.outputs.len()
     }
 
-    /// Evaluates the system: fuzzify (inputs clamped to their ranges), fire every rule,
+    /// Evaluates the system: fuzzify (inputs clamped to their ranges), fire the rules,
     /// imply, aggregate and defuzzify each output.
     ///
-    /// Pure and allocation-free; `outputs` must have exactly one slot per output.
+    /// Pure and allocation-free; `outputs` must have exactly one slot per output. Only the
+    /// rules whose terms are all active are fired, and a piecewise-linear output set is
+    /// integrated over the breakpoints of the terms that fired only; the result is
+    /// [`Fis::evaluate_reference`]'s up to floating-point rounding (a test holds them to
+    /// 10⁻¹² of the range).
     pub fn evaluate(&self, inputs: &[f64], outputs: &mut [f64]) -> Result<Evaluation, EvalError> {
+        self.run(inputs, outputs, Path::Indexed)
+    }
+
+    /// The same evaluation done the plain way: every rule fired, and every output set
+    /// walked over all its terms' vertices. Slower (about 2× on the shipped systems); it is
+    /// what [`Fis::evaluate`] is tested against.
+    pub fn evaluate_reference(&self, inputs: &[f64], outputs: &mut [f64]) -> Result<Evaluation, EvalError> {
+        self.run(inputs, outputs, Path::Reference)
+    }
+
+    fn run(&self, inputs: &[f64], outputs: &mut [f64], path: Path) -> Result<Evaluation, EvalError> {
         let spec = &self.spec;
         if inputs.len() != spec.inputs.len() {
             return Err(EvalError::InputCount {
@@ -457,57 +501,117 @@ impl Fis {
                 got: outputs.len(),
             });
         }
-        let mut degree = [0.0f64; DEGREE_TABLE];
+        let index = &self.index;
+        let words = self.compiled.len().div_ceil(64);
+        // Pushed, not zeroed: a table sized for the largest system would cost a memset of
+        // its own per evaluation.
+        let mut degree = heapless::Vec::<f64, DEGREES>::new();
+        let mut candidates = index.all;
         let mut slot = 0usize;
         for (i, (var, &x)) in spec.inputs.iter().zip(inputs).enumerate() {
             if !x.is_finite() {
                 return Err(EvalError::NotFinite { index: i, name: var.name.clone(), value: x });
             }
             let x = x.clamp(var.range.0, var.range.1);
+            let mut reach = index.dont_care[i];
             for term in &var.terms {
                 let m = term.mf.eval(x);
-                degree[slot] = m;
-                degree[slot + NOT_OFFSET as usize] = 1.0 - m;
+                // At most MAX_TERMS terms of MAX_INPUTS inputs: the table holds them all.
+                let _ = degree.push(m);
+                if m > 0.0 {
+                    let by = &index.by_term[slot % DEGREES];
+                    reach.iter_mut().zip(by).take(words).for_each(|(r, b)| *r |= b);
+                }
                 slot += 1;
             }
+            candidates.iter_mut().zip(&reach).take(words).for_each(|(c, r)| *c &= r);
+        }
+        if path == Path::Reference {
+            candidates = index.all;
+        } else {
+            candidates.iter_mut().zip(&index.always).take(words).for_each(|(c, a)| *c |= a);
         }
 
         // Plain comparisons instead of f64::min/max: degrees are never NaN here, and that
         // keeps the loops free of NaN handling.
-        let mut strength = [0.0f64; MAX_RULES];
-        for (r, rule) in self.compiled.iter().enumerate() {
-            let lits = &rule.literals[..rule.len as usize];
-            let mut acc = degree[lits[0] as usize];
-            let rest = lits[1..].iter().map(|&l| degree[l as usize]);
-            match (rule.connective, spec.and_method, spec.or_method) {
-                (Connective::And, AndMethod::Min, _) => {
-                    rest.for_each(|m| acc = if m < acc { m } else { acc })
+        let degree_of = |l: u8| {
+            let d = degree.get((l & !NOT_BIT) as usize).copied().unwrap_or(0.0);
+            if l & NOT_BIT != 0 { 1.0 - d } else { d }
+        };
+        let mut fired = heapless::Vec::<(u16, f64), MAX_RULES>::new();
+        for (w, &word) in candidates.iter().enumerate().take(words) {
+            let mut bits = word;
+            while bits != 0 {
+                let r = w * 64 + bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let rule = &self.compiled[r];
+                let lits = &rule.literals[..rule.len as usize];
+                let mut acc = degree_of(lits[0]);
+                let rest = lits[1..].iter().map(|&l| degree_of(l));
+                match (rule.connective, spec.and_method, spec.or_method) {
+                    (Connective::And, AndMethod::Min, _) => {
+                        rest.for_each(|m| acc = if m < acc { m } else { acc })
+                    }
+                    (Connective::And, AndMethod::Prod, _) => rest.for_each(|m| acc *= m),
+                    (Connective::Or, _, OrMethod::Max) => {
+                        rest.for_each(|m| acc = if m > acc { m } else { acc })
+                    }
+                    (Connective::Or, _, OrMethod::Probor) => rest.for_each(|m| acc = acc + m - acc * m),
                 }
-                (Connective::And, AndMethod::Prod, _) => rest.for_each(|m| acc *= m),
-                (Connective::Or, _, OrMethod::Max) => rest.for_each(|m| acc = if m > acc { m } else { acc }),
-                (Connective::Or, _, OrMethod::Probor) => rest.for_each(|m| acc = acc + m - acc * m),
+                let strength = acc * rule.weight;
+                if strength > 0.0 {
+                    // One entry per rule at most, and the capacity is MAX_RULES.
+                    let _ = fired.push((r as u16, strength));
+                }
             }
-            strength[r] = acc * rule.weight;
         }
 
         let mut report = Evaluation::default();
         for (o, var) in spec.outputs.iter().enumerate() {
             let mut consequents = heapless::Vec::<Consequent, MAX_RULES>::new();
-            for c in &self.consequents[o] {
-                let w = strength[c.rule as usize];
-                if w > 0.0 {
-                    // Capacity equals MAX_RULES and there is at most one per rule.
-                    let _ =
-                        consequents.push(Consequent { term: c.term as usize, negated: c.negated, weight: w });
+            let conclusion = |r: u16| self.compiled[r as usize].consequent[o];
+            match defuzz::merging(spec.implication, spec.aggregation) {
+                // Rules naming the same (term, NOT) merge into one consequent, so the walk's
+                // work is bounded by the terms, not the rules (see `defuzz::merging`).
+                Some(merge) => {
+                    let mut slots = [0.0f64; 2 * MAX_TERMS];
+                    for &(r, w) in &fired {
+                        let c = conclusion(r);
+                        if c != 0 {
+                            let s = &mut slots
+                                [(2 * (c.unsigned_abs() as usize - 1) + (c < 0) as usize) % (2 * MAX_TERMS)];
+                            *s = merge.combine(*s, w);
+                        }
+                    }
+                    for (slot, &w) in slots.iter().enumerate().take(2 * var.terms.len()) {
+                        if w > 0.0 {
+                            let _ = consequents.push(Consequent {
+                                term: slot / 2,
+                                negated: slot % 2 == 1,
+                                weight: w,
+                            });
+                        }
+                    }
+                }
+                None => {
+                    for &(r, w) in &fired {
+                        let c = conclusion(r);
+                        if c != 0 {
+                            let c =
+                                Consequent { term: c.unsigned_abs() as usize - 1, negated: c < 0, weight: w };
+                            let _ = consequents.push(c);
+                        }
+                    }
                 }
             }
             match defuzz::defuzzify(
                 var,
-                &self.vertices[o],
-                &mut consequents,
+                &self.outputs[o],
+                &consequents,
                 spec.implication,
                 spec.aggregation,
                 spec.defuzzification,
+                path == Path::Indexed,
             ) {
                 Some(y) => outputs[o] = y,
                 None => {
@@ -518,4 +622,11 @@ impl Fis {
         }
         Ok(report)
     }
+}
+
+/// Which evaluation runs: the indexed one, or the plain reference.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Path {
+    Indexed,
+    Reference,
 }
