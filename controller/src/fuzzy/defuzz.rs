@@ -162,6 +162,11 @@ pub(crate) fn defuzzify(
                 let _ = lines.push(Polyline::implied(s, c.weight, imp));
             }
         }
+        if method == Defuzzification::Centroid
+            && let Some(moments) = overlap_moments(&lines, var.range, agg)
+        {
+            return moments.centroid(var.range);
+        }
         from_pieces(&Polylines { range: var.range, lines: &lines, agg }, var.range, method)
     } else if exact {
         from_pieces(&Exact { var, vertices: &geometry.vertices, cons, imp, agg }, var.range, method)
@@ -225,14 +230,9 @@ fn from_pieces(pieces: &impl Pieces, range: (f64, f64), method: Defuzzification)
     let walk = |f: &mut dyn FnMut(f64, f64, f64, f64)| pieces.walk(&mut |a, b, c, d| f(a, b, c, d));
     match method {
         Defuzzification::Centroid => {
-            // Twice the area and six times the moment, so that a piece costs no division.
-            let (mut area2, mut moment6) = (0.0, 0.0);
-            pieces.walk(&mut |x0, x1, m0, m1| {
-                let h = x1 - x0;
-                area2 += h * (m0 + m1);
-                moment6 += h * (m0 * (2.0 * x0 + x1) + m1 * (x0 + 2.0 * x1));
-            });
-            (area2 > 2.0 * f64::MIN_POSITIVE).then(|| (moment6 / (3.0 * area2)).clamp(range.0, range.1))
+            let mut m = Moments::default();
+            pieces.walk(&mut |x0, x1, m0, m1| m.add(x0, x1, m0, m1));
+            m.centroid(range)
         }
         Defuzzification::Bisector => {
             let mut total = 0.0;
@@ -535,6 +535,105 @@ impl Polyline {
         };
         (m0 + slope * (left - x0), m0 + slope * (right - x0))
     }
+}
+
+/// Area and first moment of a set, accumulated piece by piece: twice the area and six
+/// times the moment, so that a piece costs no division.
+#[derive(Debug, Clone, Copy, Default)]
+struct Moments {
+    area2: f64,
+    moment6: f64,
+}
+
+impl Moments {
+    /// Adds the linear piece from `(x0, m0)` to `(x1, m1)`.
+    #[inline]
+    fn add(&mut self, x0: f64, x1: f64, m0: f64, m1: f64) {
+        let h = x1 - x0;
+        self.area2 += h * (m0 + m1);
+        self.moment6 += h * (m0 * (2.0 * x0 + x1) + m1 * (x0 + 2.0 * x1));
+    }
+
+    /// The centre of area, if there is any area.
+    fn centroid(&self, range: (f64, f64)) -> Option<f64> {
+        (self.area2 > 2.0 * f64::MIN_POSITIVE)
+            .then(|| (self.moment6 / (3.0 * self.area2)).clamp(range.0, range.1))
+    }
+}
+
+/// The centroid's moments of the aggregate without walking it, where that is exact and
+/// cheaper: each implied set's own moments are closed-form (three segments), `sum` adds
+/// them, and `max` is `Σ fᵢ − Σ min(fᵢ, fⱼ)` over the pairs that overlap — true as long as
+/// no point lies inside three supports, which is the usual lay-out of terms (each
+/// overlaps its neighbours). `None` when three overlap: then the walk does it.
+fn overlap_moments(lines: &[Polyline], range: (f64, f64), agg: Aggregation) -> Option<Moments> {
+    let (lo, hi) = range;
+    let support = |p: &Polyline| (p.x[0].max(lo), p.x[3].min(hi));
+    if agg == Aggregation::Max {
+        for i in 0..lines.len() {
+            for j in i + 1..lines.len() {
+                for k in j + 1..lines.len() {
+                    let (l, r) = (support(&lines[i]), support(&lines[j]));
+                    let s = support(&lines[k]);
+                    if l.0.max(r.0).max(s.0) < l.1.min(r.1).min(s.1) {
+                        return None;
+                    }
+                }
+            }
+        }
+    }
+    let mut m = Moments::default();
+    for p in lines {
+        let [a, b, c, d] = p.x;
+        for (x0, x1) in [(a, b), (b, c), (c, d)] {
+            let (l, r) = (x0.max(lo), x1.min(hi));
+            if r > l {
+                let (m0, m1) = p.on(l, r);
+                m.add(l, r, m0, m1);
+            }
+        }
+    }
+    if agg == Aggregation::Sum {
+        return Some(m);
+    }
+    // Subtract what max does not count twice: min(fᵢ, fⱼ) over each overlap.
+    let mut overlap = Moments::default();
+    for i in 0..lines.len() {
+        for j in i + 1..lines.len() {
+            let (f, g) = (&lines[i], &lines[j]);
+            let (l, r) = (f.x[0].max(g.x[0]).max(lo), f.x[3].min(g.x[3]).min(hi));
+            if r <= l {
+                continue;
+            }
+            let mut xs = heapless::Vec::<f64, 10>::new();
+            let _ = xs.push(l);
+            for &x in f.x.iter().chain(&g.x) {
+                if x > l && x < r {
+                    let _ = xs.push(x);
+                }
+            }
+            let _ = xs.push(r);
+            sort_small(&mut xs);
+            for pair in xs.windows(2) {
+                let (x0, x1) = (pair[0], pair[1]);
+                if x1 <= x0 {
+                    continue;
+                }
+                let ((a0, a1), (b0, b1)) = (f.on(x0, x1), g.on(x0, x1));
+                let (d0, d1) = (a0 - b0, a1 - b1);
+                if d0 * d1 < 0.0 {
+                    let t = d0 / (d0 - d1);
+                    let xm = x0 + (x1 - x0) * t;
+                    let mm = a0 + (a1 - a0) * t;
+                    overlap.add(x0, xm, a0.min(b0), mm);
+                    overlap.add(xm, x1, mm, a1.min(b1));
+                } else {
+                    overlap.add(x0, x1, a0.min(b0), a1.min(b1));
+                }
+            }
+        }
+    }
+    Some(Moments { area2: m.area2 - overlap.area2, moment6: m.moment6 - overlap.moment6 })
 }
 
 /// Walks the aggregate of the implied sets `lines` over the range, breaking only at their
