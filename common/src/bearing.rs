@@ -33,7 +33,14 @@ use std::f64::consts::{FRAC_PI_2, PI, TAU};
 pub const ALPHA_STEP: f64 = PI / 4.0;
 
 /// Wraps an angle into `(-π, π]`.
+///
+/// An angle already there is returned as it is (most are: a bearing, a heading error),
+/// which also spares the `fmod` the general case costs.
+#[inline]
 pub fn wrap_angle(a: f64) -> f64 {
+    if a > -PI && a <= PI {
+        return a;
+    }
     let mut w = a.rem_euclid(TAU); // [0, 2π)
     if w > PI {
         w -= TAU;

@@ -40,6 +40,12 @@ use serde::{Deserialize, Serialize};
 pub const WHEEL_ANGLES: [f64; 3] =
     [5.0 * std::f64::consts::PI / 6.0, std::f64::consts::PI / 6.0, 3.0 * std::f64::consts::FRAC_PI_2];
 
+/// `(sin φ_i, cos φ_i)` of [`WHEEL_ANGLES`], exactly (to the nearest double): the drive
+/// directions at any heading follow from one `sin_cos(θ)` by the angle-addition formulas,
+/// instead of one per wheel, in the plant's four RK4 stages and the controller's inverse.
+const WHEEL_SIN_COS: [(f64, f64); 3] = [(0.5, -HALF_SQRT_3), (0.5, HALF_SQRT_3), (-1.0, 0.0)];
+const HALF_SQRT_3: f64 = 0.866_025_403_784_438_6;
+
 /// Physical parameters. The paper gives none; the defaults describe a small research
 /// robot: 10 kg, 5 cm wheels on a 0.2 m arm.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -141,15 +147,21 @@ impl RobotParams {
         Matrix3::new(c, -g, 0.0, g, c, 0.0, 0.0, 0.0, rot)
     }
 
-    /// B(x) of eq. 15, from the derivation (see the module doc for how it differs from the print).
-    pub fn b_matrix(&self, s: &RobotState) -> Matrix3<f64> {
+    /// The gains of B(x): translational `2kr / (3I_ω + 2mr²)` and rotational
+    /// `krL / (3I_ω L² + I_v r²)`.
+    fn b_gains(&self) -> (f64, f64) {
         let kt = 2.0 * self.drive_gain * self.wheel_radius_m / self.translational_denominator();
         let kr = self.drive_gain * self.wheel_radius_m * self.wheel_base_m / self.rotational_denominator();
+        (kt, kr)
+    }
+
+    /// B(x) of eq. 15, from the derivation (see the module doc for how it differs from the print).
+    pub fn b_matrix(&self, s: &RobotState) -> Matrix3<f64> {
+        let (kt, kr) = self.b_gains();
         let mut b = Matrix3::zeros();
-        for (i, phi) in WHEEL_ANGLES.iter().enumerate() {
-            let a = s.theta + phi;
-            b[(0, i)] = -kt * a.sin();
-            b[(1, i)] = kt * a.cos();
+        for (i, (dx, dy)) in drive_directions(s.theta).into_iter().enumerate() {
+            b[(0, i)] = kt * dx;
+            b[(1, i)] = kt * dy;
             b[(2, i)] = kr;
         }
         b
@@ -161,10 +173,27 @@ impl RobotParams {
     }
 
     /// Input feedback linearization, eq. 16: `u = B(x)⁻¹(u* − A(x)x)`, so that `ẋ = u*`.
-    /// `None` only if B(x) is singular, which it never is for positive parameters.
+    /// `None` only if B(x) is singular, which it never is for positive parameters. B(x) is
+    /// inverted in closed form (see [`Linearization::torques`]).
     pub fn feedback_linearize(&self, s: &RobotState, desired: &Vector3<f64>) -> Option<WheelTorques> {
-        let b = self.b_matrix(s);
-        b.lu().solve(&(desired - self.a_matrix(s) * s.velocity()))
+        self.linearization()?.torques(s, desired)
+    }
+
+    /// Eq. 16's constants, worked out once (a controller keeps them, and pays none of the
+    /// divisions of A and B per cycle); `None` if B(x) is singular.
+    pub fn linearization(&self) -> Option<Linearization> {
+        let (kt, kr) = self.b_gains();
+        if !(kt.is_normal() && kr.is_normal()) {
+            return None;
+        }
+        let dt = self.translational_denominator();
+        Some(Linearization {
+            friction: -3.0 * self.wheel_friction / dt,
+            gyro: 3.0 * self.wheel_inertia / dt,
+            rotation: -3.0 * self.wheel_friction * self.wheel_base_m.powi(2) / self.rotational_denominator(),
+            inv_kt: 2.0 / (3.0 * kt),
+            inv_kr: 1.0 / (3.0 * kr),
+        })
     }
 
     /// The safe-stop braking law: decelerate at `decel` (m/s²) against the velocity, never
@@ -186,9 +215,92 @@ impl RobotParams {
     }
 }
 
+/// Input feedback linearization (eq. 16) for one set of [`RobotParams`], from
+/// [`RobotParams::linearization`].
+///
+/// ```
+/// use omnifuzz_common::robot::{RobotParams, RobotState};
+/// let p = RobotParams::default();
+/// let s = RobotState { theta: 0.3, vx: 0.5, omega: 0.1, ..Default::default() };
+/// let want = nalgebra::Vector3::new(0.4, -0.3, 0.0);
+/// let u = p.linearization().unwrap().torques(&s, &want).unwrap();
+/// assert_eq!(Some(u), p.feedback_linearize(&s, &want));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Linearization {
+    /// A's translational damping, `−3c / (3I_ω + 2mr²)`.
+    friction: f64,
+    /// A's gyroscopic coupling per unit θ̇, `3I_ω / (3I_ω + 2mr²)`.
+    gyro: f64,
+    /// A's rotational damping.
+    rotation: f64,
+    /// `2 / (3k_t)`.
+    inv_kt: f64,
+    /// `1 / (3k_r)`.
+    inv_kr: f64,
+}
+
+impl Linearization {
+    /// `u = B(x)⁻¹(u* − A(x)x)`. B(x) is inverted in closed form: its columns are
+    /// `(k_t d_i, k_r)` with the drive directions 120° apart, so `Σ d_i = 0` and
+    /// `Σ d_i d_iᵀ = 3/2 I` give `u_i = 2/(3k_t) d_i·f + f_θ/(3k_r)` for `f = u* − A(x)x`.
+    /// `None` if the result is not finite.
+    #[inline]
+    pub fn torques(&self, s: &RobotState, desired: &Vector3<f64>) -> Option<WheelTorques> {
+        let g = self.gyro * s.omega;
+        let f = Vector3::new(
+            desired.x - (self.friction * s.vx - g * s.vy),
+            desired.y - (g * s.vx + self.friction * s.vy),
+            desired.z - self.rotation * s.omega,
+        );
+        let cr = f.z * self.inv_kr;
+        let d = drive_directions(s.theta);
+        let u = WheelTorques::from_fn(|i, _| self.inv_kt * (d[i].0 * f.x + d[i].1 * f.y) + cr);
+        u.iter().all(|v| v.is_finite()).then_some(u)
+    }
+}
+
+/// The wheels' drive directions `d_i = (−sin(θ+φ_i), cos(θ+φ_i))` in the world frame.
+#[inline]
+fn drive_directions(theta: f64) -> [(f64, f64); 3] {
+    let (st, ct) = theta.sin_cos();
+    WHEEL_SIN_COS.map(|(sp, cp)| (-(st * cp + ct * sp), ct * cp - st * sp))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_closed_form_inverse_is_the_factorized_one() {
+        let p = RobotParams { wheel_inertia: 0.01, wheel_friction: 0.05, ..Default::default() };
+        for k in 0..200 {
+            let t = k as f64 * 0.173;
+            let s = RobotState {
+                theta: 7.0 * t.sin(),
+                vx: t.cos(),
+                vy: -0.4,
+                omega: 0.3 * t.sin(),
+                ..Default::default()
+            };
+            let want = Vector3::new((2.0 * t).sin(), (3.0 * t).cos(), 0.1 * t.sin());
+            let lu = p.b_matrix(&s).lu().solve(&(want - p.a_matrix(&s) * s.velocity())).unwrap();
+            let closed = p.feedback_linearize(&s, &want).unwrap();
+            assert!((lu - closed).norm() <= 1e-12 * lu.norm().max(1.0), "{lu} vs {closed}");
+        }
+        assert_eq!(
+            RobotParams { drive_gain: 0.0, ..Default::default() }
+                .feedback_linearize(&RobotState::default(), &Vector3::zeros()),
+            None
+        );
+    }
+
+    #[test]
+    fn wheel_sines_and_cosines_are_the_wheel_angles() {
+        for (phi, (s, c)) in WHEEL_ANGLES.iter().zip(WHEEL_SIN_COS) {
+            assert!((phi.sin() - s).abs() < 1e-15 && (phi.cos() - c).abs() < 1e-15);
+        }
+    }
 
     /// Newton–Euler written out per wheel, independently of A and B: the traction force
     /// of each wheel from eq. 13, summed into the body's force and torque.

@@ -26,9 +26,9 @@
 //! 5. `u = B(x)⁻¹(u* − A(x)x)` (eq. 16), then the actuator limit, applied by scaling.
 
 use nalgebra::Vector3;
-use omnifuzz_common::bearing::{bearing_from, wrap_angle};
+use omnifuzz_common::bearing::wrap_angle;
 use omnifuzz_common::obstacle::ObstacleState;
-use omnifuzz_common::robot::{RobotParams, RobotState, WheelTorques};
+use omnifuzz_common::robot::{Linearization, RobotParams, RobotState, WheelTorques};
 use omnifuzz_common::scenario::{ControllerConfig, ControllerKind, FisRef, Scenario};
 
 use crate::fuzzy::{Fis, FisLoadError, FisParseError};
@@ -123,6 +123,8 @@ pub struct Controller {
     force_fis: Fis,
     angle_fis: Fis,
     params: RobotParams,
+    /// Eq. 16's constants for `params` (set when built).
+    linearization: Option<Linearization>,
     config: ControllerConfig,
     target: [f64; 2],
     heading: f64,
@@ -184,7 +186,9 @@ impl ControllerBuilder {
     pub fn build(self) -> Result<Controller, ControllerError> {
         check_shape(&self.0.force_fis, "force", &[1, 2])?;
         check_shape(&self.0.angle_fis, "angle", &[3])?;
-        Ok(self.0)
+        let mut c = self.0;
+        c.linearization = c.params.linearization();
+        Ok(c)
     }
 }
 
@@ -195,6 +199,7 @@ impl Controller {
             force_fis,
             angle_fis,
             params: RobotParams::default(),
+            linearization: None,
             config: ControllerConfig::default(),
             target: [0.0, 0.0],
             heading: 0.0,
@@ -234,17 +239,26 @@ impl Controller {
 
     /// The section-4 inputs for a robot state and an obstacle position (if known).
     pub fn fuzzy_inputs(&self, robot: &RobotState, obstacle: Option<ObstacleState>) -> FuzzyInputs {
+        // Distances by `sqrt`, not `hypot`: these are metres on a floor, nowhere near the
+        // overflow `hypot` guards against, and it costs several times more.
         let (dx, dy) = (self.target[0] - robot.x, self.target[1] - robot.y);
-        let r2 = dx.hypot(dy);
+        let r2 = (dx * dx + dy * dy).sqrt();
         let (tx, ty) = if r2 > 1e-12 { (dx / r2, dy / r2) } else { (0.0, 0.0) };
         let vb = self.config.reference_blend_speed;
         let (rx, ry) = (robot.vx + vb * tx, robot.vy + vb * ty);
-        let reference = if rx == 0.0 && ry == 0.0 { robot.theta } else { ry.atan2(rx) };
-        let theta2 = if r2 > 1e-12 {
-            bearing_from(reference, (robot.x, robot.y), (self.target[0], self.target[1]))
+        let (reference, ahead) = if rx == 0.0 && ry == 0.0 {
+            (robot.theta, robot.theta.sin_cos())
         } else {
-            0.0
+            (ry.atan2(rx), (ry, rx))
         };
+        // A bearing from ψ as one atan2 of (ψ̂ × v, ψ̂ · v), with no angle subtracted and
+        // wrapped; −π (behind, exactly) is π, as `wrap_angle` has it.
+        let bearing = |(vx, vy): (f64, f64)| {
+            let (sy, sx) = ahead;
+            let b = (sx * vy - sy * vx).atan2(sx * vx + sy * vy);
+            if b > -std::f64::consts::PI { b } else { std::f64::consts::PI }
+        };
+        let theta2 = if r2 > 1e-12 { bearing((dx, dy)) } else { 0.0 };
         let (theta1, r12) = match obstacle {
             Some(ObstacleState { x: ox, y: oy, vx: ovx, vy: ovy }) => {
                 let (px, py) = (ox - robot.x, oy - robot.y);
@@ -259,10 +273,10 @@ impl Controller {
                 // An obstacle moving away is at its closest now (t = 0); it counts as
                 // farther by how fast it leaves, so that one keeping pace beside the robot
                 // or falling behind does not hold it in "near".
-                let d = px.hypot(py);
+                let d = (px * px + py * py).sqrt();
                 let receding = if d > 1e-9 { ((px * wx + py * wy) / d).max(0.0) } else { 0.0 };
-                let r1 = qx.hypot(qy) + self.config.receding_discount_s * receding;
-                (bearing_from(reference, (0.0, 0.0), (qx, qy)), r1 - r2.min(self.config.target_horizon_m))
+                let r1 = (qx * qx + qy * qy).sqrt() + self.config.receding_discount_s * receding;
+                (bearing((qx, qy)), r1 - r2.min(self.config.target_horizon_m))
             }
             // Far beyond any R12 range (the systems clamp it to FA), and printable in a log.
             None => (std::f64::consts::PI, 1e6),
@@ -315,7 +329,7 @@ impl Controller {
             (force * dir.sin() - b * robot.vy) / m,
             self.heading_accel(robot),
         );
-        let raw = self.params.feedback_linearize(robot, &desired_accel).unwrap_or_else(Vector3::zeros);
+        let raw = self.linearize(robot, &desired_accel);
         let (torques, saturated) = self.params.saturate(&raw);
         ControlOutput { inputs, force, alpha, desired_accel, torques, saturated, fis_defaulted: fd || ad }
     }
@@ -334,7 +348,7 @@ impl Controller {
         let field = crate::potential::PotentialField::new(self.config.potential_field, radii);
         let (ax, ay) = field.acceleration(robot, self.target, obstacle);
         let desired_accel = Vector3::new(ax, ay, self.heading_accel(robot));
-        let raw = self.params.feedback_linearize(robot, &desired_accel).unwrap_or_else(Vector3::zeros);
+        let raw = self.linearize(robot, &desired_accel);
         let (torques, saturated) = self.params.saturate(&raw);
         let alpha = if ax == 0.0 && ay == 0.0 { 0.0 } else { wrap_angle(ay.atan2(ax) - inputs.reference) };
         ControlOutput {
@@ -346,6 +360,11 @@ impl Controller {
             saturated,
             fis_defaulted: false,
         }
+    }
+
+    /// `u = B(x)⁻¹(u* − A(x)x)` (eq. 16), or no torque if the robot's B(x) is singular.
+    fn linearize(&self, robot: &RobotState, desired: &Vector3<f64>) -> WheelTorques {
+        self.linearization.and_then(|l| l.torques(robot, desired)).unwrap_or_else(Vector3::zeros)
     }
 
     /// θ̈* of the heading hold.

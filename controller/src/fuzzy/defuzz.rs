@@ -584,13 +584,19 @@ fn overlap_moments(lines: &[Polyline], range: (f64, f64), agg: Aggregation) -> O
     }
     let mut m = Moments::default();
     for p in lines {
+        // Its three segments, each where it is known to be: no search for the segment.
         let [a, b, c, d] = p.x;
-        for (x0, x1) in [(a, b), (b, c), (c, d)] {
-            let (l, r) = (x0.max(lo), x1.min(hi));
-            if r > l {
-                let (m0, m1) = p.on(l, r);
-                m.add(l, r, m0, m1);
-            }
+        let (l, r) = (a.max(lo), b.min(hi));
+        if r > l {
+            m.add(l, r, p.rise * (l - a), p.rise * (r - a));
+        }
+        let (l, r) = (b.max(lo), c.min(hi));
+        if r > l {
+            m.add(l, r, p.top, p.top);
+        }
+        let (l, r) = (c.max(lo), d.min(hi));
+        if r > l {
+            m.add(l, r, p.fall * (l - d), p.fall * (r - d));
         }
     }
     if agg == Aggregation::Sum {
