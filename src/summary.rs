@@ -133,7 +133,7 @@ impl RowSink for SummaryBuilder {
             s.min_clearance_t_s = c.t;
         }
         if let Some(p) = &self.last {
-            s.path_length_m += (c.robot.x - p.robot.x).hypot(c.robot.y - p.robot.y);
+            s.path_length_m += omnifuzz_common::bearing::length(c.robot.x - p.robot.x, c.robot.y - p.robot.y);
         }
         if c.est_status.has_estimate() && !c.missed {
             let e2 = (c.estimate.x - c.obstacle[0]).powi(2) + (c.estimate.y - c.obstacle[1]).powi(2);

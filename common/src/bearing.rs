@@ -32,6 +32,14 @@ use std::f64::consts::{FRAC_PI_2, PI, TAU};
 /// perpendicular to the motion, the most a steering (not braking) command should do.
 pub const ALPHA_STEP: f64 = PI / 4.0;
 
+/// The length of the plane vector `(x, y)`: `√(x² + y²)` without `hypot`'s guard against
+/// overflow, which distances and speeds on a floor (metres, metres per second) never come
+/// near, and which costs several times the square root on the loop's every cycle.
+#[inline]
+pub fn length(x: f64, y: f64) -> f64 {
+    (x * x + y * y).sqrt()
+}
+
 /// Wraps an angle into `(-π, π]`.
 ///
 /// An angle already there is returned as it is (most are: a bearing, a heading error),

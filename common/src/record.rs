@@ -434,6 +434,6 @@ pub fn judge(s: &Scenario, robot: &RobotState, clearance: f64) -> Option<Outcome
     if clearance < 0.0 {
         return Some(Outcome::Collision);
     }
-    let r2 = (s.target.position[0] - robot.x).hypot(s.target.position[1] - robot.y);
+    let r2 = crate::bearing::length(s.target.position[0] - robot.x, s.target.position[1] - robot.y);
     (r2 < s.target.tolerance_m && robot.speed() < s.target.speed_tolerance).then_some(Outcome::Reached)
 }

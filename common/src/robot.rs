@@ -112,7 +112,7 @@ impl RobotState {
 
     /// The translational speed `|(ẋ, ẏ)|`, m/s.
     pub fn speed(&self) -> f64 {
-        self.vx.hypot(self.vy)
+        crate::bearing::length(self.vx, self.vy)
     }
 
     /// From `[x, y, θ, ẋ, ẏ, θ̇]` (the wire's order, `SensorFrame::robot`).
@@ -174,26 +174,25 @@ impl RobotParams {
 
     /// Input feedback linearization, eq. 16: `u = B(x)⁻¹(u* − A(x)x)`, so that `ẋ = u*`.
     /// `None` only if B(x) is singular, which it never is for positive parameters. B(x) is
-    /// inverted in closed form (see [`Linearization::torques`]).
+    /// inverted in closed form (see [`Dynamics::torques`]).
     pub fn feedback_linearize(&self, s: &RobotState, desired: &Vector3<f64>) -> Option<WheelTorques> {
-        self.linearization()?.torques(s, desired)
+        self.dynamics().torques(s, desired)
     }
 
-    /// Eq. 16's constants, worked out once (a controller keeps them, and pays none of the
-    /// divisions of A and B per cycle); `None` if B(x) is singular.
-    pub fn linearization(&self) -> Option<Linearization> {
+    /// Eq. 14–16's constants, worked out once (the plant and the controller keep them, and
+    /// pay none of the divisions of A and B per cycle).
+    pub fn dynamics(&self) -> Dynamics {
         let (kt, kr) = self.b_gains();
-        if !(kt.is_normal() && kr.is_normal()) {
-            return None;
-        }
         let dt = self.translational_denominator();
-        Some(Linearization {
+        Dynamics {
             friction: -3.0 * self.wheel_friction / dt,
             gyro: 3.0 * self.wheel_inertia / dt,
             rotation: -3.0 * self.wheel_friction * self.wheel_base_m.powi(2) / self.rotational_denominator(),
+            kt,
+            kr,
             inv_kt: 2.0 / (3.0 * kt),
             inv_kr: 1.0 / (3.0 * kr),
-        })
+        }
     }
 
     /// The safe-stop braking law: decelerate at `decel` (m/s²) against the velocity, never
@@ -215,36 +214,60 @@ impl RobotParams {
     }
 }
 
-/// Input feedback linearization (eq. 16) for one set of [`RobotParams`], from
-/// [`RobotParams::linearization`].
+/// The robot's dynamics (eq. 14) and their inversion (eq. 16) for one set of
+/// [`RobotParams`], with every constant of A(x) and B(x) worked out once, from
+/// [`RobotParams::dynamics`]: what the plant integrates and the controller inverts.
 ///
 /// ```
 /// use omnifuzz_common::robot::{RobotParams, RobotState};
 /// let p = RobotParams::default();
+/// let d = p.dynamics();
 /// let s = RobotState { theta: 0.3, vx: 0.5, omega: 0.1, ..Default::default() };
 /// let want = nalgebra::Vector3::new(0.4, -0.3, 0.0);
-/// let u = p.linearization().unwrap().torques(&s, &want).unwrap();
+/// let u = d.torques(&s, &want).unwrap();
 /// assert_eq!(Some(u), p.feedback_linearize(&s, &want));
+/// assert!((d.acceleration(&s, &u) - want).norm() < 1e-12);
+/// assert!((d.acceleration(&s, &u) - p.acceleration(&s, &u)).norm() < 1e-12);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Linearization {
+pub struct Dynamics {
     /// A's translational damping, `−3c / (3I_ω + 2mr²)`.
     friction: f64,
     /// A's gyroscopic coupling per unit θ̇, `3I_ω / (3I_ω + 2mr²)`.
     gyro: f64,
     /// A's rotational damping.
     rotation: f64,
+    /// B's translational gain `k_t`.
+    kt: f64,
+    /// B's rotational gain `k_r`.
+    kr: f64,
     /// `2 / (3k_t)`.
     inv_kt: f64,
     /// `1 / (3k_r)`.
     inv_kr: f64,
 }
 
-impl Linearization {
+impl Dynamics {
+    /// `ẋ = A(x)x + B(x)u`, eq. 14, written out: `A(x)` has the damping on its diagonal
+    /// and the gyroscopic coupling `±3I_ω θ̇ / (3I_ω + 2mr²)` off it, `B(x)` the drive
+    /// directions scaled by `k_t` over the constant row `k_r`.
+    #[inline]
+    pub fn acceleration(&self, s: &RobotState, u: &WheelTorques) -> Vector3<f64> {
+        let g = self.gyro * s.omega;
+        let d = drive_directions(s.theta);
+        let fx = d[0].0 * u[0] + d[1].0 * u[1] + d[2].0 * u[2];
+        let fy = d[0].1 * u[0] + d[1].1 * u[1] + d[2].1 * u[2];
+        Vector3::new(
+            self.friction * s.vx - g * s.vy + self.kt * fx,
+            g * s.vx + self.friction * s.vy + self.kt * fy,
+            self.rotation * s.omega + self.kr * (u[0] + u[1] + u[2]),
+        )
+    }
+
     /// `u = B(x)⁻¹(u* − A(x)x)`. B(x) is inverted in closed form: its columns are
     /// `(k_t d_i, k_r)` with the drive directions 120° apart, so `Σ d_i = 0` and
     /// `Σ d_i d_iᵀ = 3/2 I` give `u_i = 2/(3k_t) d_i·f + f_θ/(3k_r)` for `f = u* − A(x)x`.
-    /// `None` if the result is not finite.
+    /// `None` if B(x) is singular (a zero gain), or the result is not finite.
     #[inline]
     pub fn torques(&self, s: &RobotState, desired: &Vector3<f64>) -> Option<WheelTorques> {
         let g = self.gyro * s.omega;

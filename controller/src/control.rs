@@ -26,9 +26,9 @@
 //! 5. `u = B(x)⁻¹(u* − A(x)x)` (eq. 16), then the actuator limit, applied by scaling.
 
 use nalgebra::Vector3;
-use omnifuzz_common::bearing::wrap_angle;
+use omnifuzz_common::bearing::{length, wrap_angle};
 use omnifuzz_common::obstacle::ObstacleState;
-use omnifuzz_common::robot::{Linearization, RobotParams, RobotState, WheelTorques};
+use omnifuzz_common::robot::{Dynamics, RobotParams, RobotState, WheelTorques};
 use omnifuzz_common::scenario::{ControllerConfig, ControllerKind, FisRef, Scenario};
 
 use crate::fuzzy::{Fis, FisLoadError, FisParseError};
@@ -124,7 +124,7 @@ pub struct Controller {
     angle_fis: Fis,
     params: RobotParams,
     /// Eq. 16's constants for `params` (set when built).
-    linearization: Option<Linearization>,
+    dynamics: Dynamics,
     config: ControllerConfig,
     target: [f64; 2],
     heading: f64,
@@ -187,7 +187,7 @@ impl ControllerBuilder {
         check_shape(&self.0.force_fis, "force", &[1, 2])?;
         check_shape(&self.0.angle_fis, "angle", &[3])?;
         let mut c = self.0;
-        c.linearization = c.params.linearization();
+        c.dynamics = c.params.dynamics();
         Ok(c)
     }
 }
@@ -199,7 +199,7 @@ impl Controller {
             force_fis,
             angle_fis,
             params: RobotParams::default(),
-            linearization: None,
+            dynamics: RobotParams::default().dynamics(),
             config: ControllerConfig::default(),
             target: [0.0, 0.0],
             heading: 0.0,
@@ -239,10 +239,8 @@ impl Controller {
 
     /// The section-4 inputs for a robot state and an obstacle position (if known).
     pub fn fuzzy_inputs(&self, robot: &RobotState, obstacle: Option<ObstacleState>) -> FuzzyInputs {
-        // Distances by `sqrt`, not `hypot`: these are metres on a floor, nowhere near the
-        // overflow `hypot` guards against, and it costs several times more.
         let (dx, dy) = (self.target[0] - robot.x, self.target[1] - robot.y);
-        let r2 = (dx * dx + dy * dy).sqrt();
+        let r2 = length(dx, dy);
         let (tx, ty) = if r2 > 1e-12 { (dx / r2, dy / r2) } else { (0.0, 0.0) };
         let vb = self.config.reference_blend_speed;
         let (rx, ry) = (robot.vx + vb * tx, robot.vy + vb * ty);
@@ -273,9 +271,9 @@ impl Controller {
                 // An obstacle moving away is at its closest now (t = 0); it counts as
                 // farther by how fast it leaves, so that one keeping pace beside the robot
                 // or falling behind does not hold it in "near".
-                let d = (px * px + py * py).sqrt();
+                let d = length(px, py);
                 let receding = if d > 1e-9 { ((px * wx + py * wy) / d).max(0.0) } else { 0.0 };
-                let r1 = (qx * qx + qy * qy).sqrt() + self.config.receding_discount_s * receding;
+                let r1 = length(qx, qy) + self.config.receding_discount_s * receding;
                 (bearing((qx, qy)), r1 - r2.min(self.config.target_horizon_m))
             }
             // Far beyond any R12 range (the systems clamp it to FA), and printable in a log.
@@ -353,7 +351,7 @@ impl Controller {
         let alpha = if ax == 0.0 && ay == 0.0 { 0.0 } else { wrap_angle(ay.atan2(ax) - inputs.reference) };
         ControlOutput {
             inputs,
-            force: self.params.mass_kg * ax.hypot(ay),
+            force: self.params.mass_kg * length(ax, ay),
             alpha,
             desired_accel,
             torques,
@@ -364,7 +362,7 @@ impl Controller {
 
     /// `u = B(x)⁻¹(u* − A(x)x)` (eq. 16), or no torque if the robot's B(x) is singular.
     fn linearize(&self, robot: &RobotState, desired: &Vector3<f64>) -> WheelTorques {
-        self.linearization.and_then(|l| l.torques(robot, desired)).unwrap_or_else(Vector3::zeros)
+        self.dynamics.torques(robot, desired).unwrap_or_else(Vector3::zeros)
     }
 
     /// θ̈* of the heading hold.

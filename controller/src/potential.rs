@@ -43,6 +43,7 @@
 //! assert!(ax < free.0, "an obstacle in the way holds the robot back");
 //! ```
 
+use omnifuzz_common::bearing::length;
 use omnifuzz_common::obstacle::ObstacleState;
 use omnifuzz_common::robot::RobotState;
 use omnifuzz_common::scenario::PotentialFieldConfig;
@@ -70,7 +71,7 @@ impl PotentialField {
         let (dx, dy) = (target[0] - robot.x, target[1] - robot.y);
         let (mut sx, mut sy) = (2.0 * c.alpha_p * dx, 2.0 * c.alpha_p * dy);
         let cap = 2.0 * c.alpha_v * c.cruise_speed;
-        let spring = sx.hypot(sy);
+        let spring = length(sx, sy);
         if spring > cap {
             (sx, sy) = (sx * cap / spring, sy * cap / spring);
         }
@@ -81,7 +82,7 @@ impl PotentialField {
     fn repulsion(&self, robot: &RobotState, o: &ObstacleState) -> (f64, f64) {
         let c = &self.config;
         let (px, py) = (o.x - robot.x, o.y - robot.y);
-        let centre = px.hypot(py);
+        let centre = length(px, py);
         if centre < 1e-9 {
             return (0.0, 0.0);
         }
@@ -100,7 +101,7 @@ impl PotentialField {
         let d = margin.max(MIN_MARGIN_M);
         let back = -c.eta / (d * d) * (1.0 + v_ro / c.max_accel);
         let (ux, uy) = (wx - v_ro * n.0, wy - v_ro * n.1);
-        let v_perp = ux.hypot(uy);
+        let v_perp = length(ux, uy);
         // The derivative of n_RO in position goes with the centre distance, which is
         // Ge & Cui's ρ_s for their point robot.
         let side = if v_perp > 1e-12 { c.eta * v_ro * v_perp / (centre * c.max_accel * d * d) } else { 0.0 };
@@ -121,7 +122,7 @@ impl PotentialField {
             let (rx, ry) = self.repulsion(robot, &o);
             (ax, ay) = (ax + rx, ay + ry);
         }
-        let a = ax.hypot(ay);
+        let a = length(ax, ay);
         let limit = self.config.max_accel;
         if a > limit { (ax * limit / a, ay * limit / a) } else { (ax, ay) }
     }

@@ -1,11 +1,11 @@
 //! Fixed-step classical Runge–Kutta for the robot, with the wheel torques held constant
 //! over the step (zero-order hold, as a digital controller applies them).
 
-use omnifuzz_common::robot::{RobotParams, RobotState, WheelTorques};
+use omnifuzz_common::robot::{Dynamics, RobotState, WheelTorques};
 
 type S = [f64; 6];
 
-fn deriv(p: &RobotParams, s: &S, u: &WheelTorques) -> S {
+fn deriv(p: &Dynamics, s: &S, u: &WheelTorques) -> S {
     let a = p.acceleration(&RobotState::from_array(*s), u);
     [s[3], s[4], s[5], a[0], a[1], a[2]]
 }
@@ -15,7 +15,7 @@ fn axpy(s: &S, h: f64, k: &S) -> S {
 }
 
 /// One RK4 step of length `h`.
-pub fn step(p: &RobotParams, st: &RobotState, u: &WheelTorques, h: f64) -> RobotState {
+pub fn step(p: &Dynamics, st: &RobotState, u: &WheelTorques, h: f64) -> RobotState {
     let s = st.to_array();
     let k1 = deriv(p, &s, u);
     let k2 = deriv(p, &axpy(&s, h / 2.0, &k1), u);
@@ -29,6 +29,7 @@ pub fn step(p: &RobotParams, st: &RobotState, u: &WheelTorques, h: f64) -> Robot
 mod tests {
     use super::*;
     use nalgebra::Vector3;
+    use omnifuzz_common::robot::RobotParams;
 
     fn run(h: f64, t_end: f64) -> RobotState {
         // Friction and a spinning body couple the axes (A(x) depends on θ̇), so the
@@ -38,7 +39,7 @@ mod tests {
         let mut s = RobotState { vx: 0.5, omega: 1.0, ..Default::default() };
         let n = (t_end / h).round() as usize;
         for _ in 0..n {
-            s = step(&p, &s, &u, h);
+            s = step(&p.dynamics(), &s, &u, h);
         }
         s
     }

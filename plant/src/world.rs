@@ -29,7 +29,7 @@
 use nalgebra::Vector3;
 use omnifuzz_common::camera::{CameraError, PinholeCamera};
 use omnifuzz_common::obstacle::ObstacleState;
-use omnifuzz_common::robot::{RobotParams, RobotState, WheelTorques};
+use omnifuzz_common::robot::{Dynamics, RobotParams, RobotState, WheelTorques};
 use omnifuzz_common::scenario::Scenario;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -74,6 +74,8 @@ const STREAM_OBSTACLE: u64 = 3;
 #[derive(Debug, Clone)]
 pub struct Plant {
     params: RobotParams,
+    /// `params`' dynamics, their constants worked out once.
+    dynamics: Dynamics,
     robot: RobotState,
     obstacle: Obstacle,
     camera: PinholeCamera,
@@ -96,6 +98,7 @@ impl Plant {
     pub fn new(s: &Scenario) -> Result<Plant, CameraError> {
         Ok(Plant {
             params: s.robot.params,
+            dynamics: s.robot.params.dynamics(),
             robot: RobotState {
                 x: s.robot.start[0],
                 y: s.robot.start[1],
@@ -184,7 +187,7 @@ impl Plant {
     /// obstacle; returns whether `u` had to be saturated.
     pub fn advance(&mut self, u: &WheelTorques) -> bool {
         let (u, saturated) = self.params.saturate(u);
-        self.robot = rk4::step(&self.params, &self.robot, &u, self.period);
+        self.robot = rk4::step(&self.dynamics, &self.robot, &u, self.period);
         self.obstacle.advance();
         self.cycle += 1;
         saturated
@@ -193,7 +196,9 @@ impl Plant {
     /// Distance between the robot's and the obstacle's edges (negative = collision).
     pub fn clearance(&self, obstacle_radius: f64) -> f64 {
         let o = self.obstacle.state();
-        (o.x - self.robot.x).hypot(o.y - self.robot.y) - obstacle_radius - self.params.radius_m
+        omnifuzz_common::bearing::length(o.x - self.robot.x, o.y - self.robot.y)
+            - obstacle_radius
+            - self.params.radius_m
     }
 }
 
