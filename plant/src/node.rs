@@ -161,6 +161,14 @@ pub struct PlantStats {
     pub controller_compute: LatencyStats,
 }
 
+/// The latency distributions a realtime plant keeps.
+#[derive(Debug, Clone)]
+struct Latencies {
+    hops: HopHistograms,
+    estimator_compute: Histogram<u64>,
+    controller_compute: Histogram<u64>,
+}
+
 /// The plant's per-cycle behaviour (see the module docs).
 #[derive(Debug, Clone)]
 pub struct PlantNode {
@@ -180,9 +188,10 @@ pub struct PlantNode {
     awaiting: Option<(Observation, f64)>,
     /// Its answer, once taken, with the time it was taken.
     answer: Option<(WheelCommand, u64)>,
-    hops: HopHistograms,
-    estimator_compute: Histogram<u64>,
-    controller_compute: Histogram<u64>,
+    /// Where latencies are measured (a realtime run); `None` on a simulated clock, where
+    /// they are all 0 and the histograms (1.6 MB zeroed per run) would cost a sweep more
+    /// than its short runs' simulation.
+    latency: Option<Box<Latencies>>,
     ticks: u64,
     first_tick_ns: Option<u64>,
     last_tick_ns: u64,
@@ -220,9 +229,7 @@ impl PlantNode {
             applied: zero_torque(),
             awaiting: None,
             answer: None,
-            hops: HopHistograms::new(),
-            estimator_compute: latency::histogram(),
-            controller_compute: latency::histogram(),
+            latency: None,
             ticks: 0,
             first_tick_ns: None,
             last_tick_ns: 0,
@@ -230,6 +237,18 @@ impl PlantNode {
             tick_overruns: 0,
             skipped_periods: 0,
         })
+    }
+
+    /// Measures latencies (hops, lateness, compute times) into histograms, allocated here,
+    /// before the loop: what a realtime run does. Without it [`PlantNode::stats`] has no
+    /// timing, which is right on a simulated clock.
+    pub fn measuring_latency(mut self) -> PlantNode {
+        self.latency = Some(Box::new(Latencies {
+            hops: HopHistograms::new(),
+            estimator_compute: latency::histogram(),
+            controller_compute: latency::histogram(),
+        }));
+        self
     }
 
     /// The run's epoch.
@@ -275,8 +294,8 @@ impl PlantNode {
         self.ticks += 1;
         self.first_tick_ns.get_or_insert(t.now_ns);
         self.last_tick_ns = t.now_ns;
-        if let Some(late) = t.late_ns {
-            self.hops.record(Hop::TickLateness, late);
+        if let (Some(late), Some(l)) = (t.late_ns, self.latency.as_mut()) {
+            l.hops.record(Hop::TickLateness, late);
         }
         if let Some((obs, clearance)) = self.awaiting.take() {
             let answer = self.answer.take();
@@ -328,13 +347,15 @@ impl PlantNode {
     ) -> Option<Outcome> {
         match &answer {
             Some((c, taken)) => {
-                let [e, k, r, l] = hops_of(c, *taken);
-                self.hops.record(Hop::EstimatorHop, e);
-                self.hops.record(Hop::ControllerHop, k);
-                self.hops.record(Hop::ReturnHop, r);
-                self.hops.record(Hop::Loop, l);
-                latency::record(&mut self.controller_compute, c.compute_ns);
-                latency::record(&mut self.estimator_compute, c.estimate_compute_ns);
+                if let Some(m) = self.latency.as_mut() {
+                    let [e, k, r, l] = hops_of(c, *taken);
+                    m.hops.record(Hop::EstimatorHop, e);
+                    m.hops.record(Hop::ControllerHop, k);
+                    m.hops.record(Hop::ReturnHop, r);
+                    m.hops.record(Hop::Loop, l);
+                    latency::record(&mut m.controller_compute, c.compute_ns);
+                    latency::record(&mut m.estimator_compute, c.estimate_compute_ns);
+                }
             }
             None => self.misses += 1,
         }
@@ -402,9 +423,9 @@ impl PlantNode {
         }
     }
 
-    /// The per-hop histograms (for `.hgrm` files).
-    pub fn hop_histograms(&self) -> &HopHistograms {
-        &self.hops
+    /// The per-hop histograms (for `.hgrm` files), if latency is measured.
+    pub fn hop_histograms(&self) -> Option<&HopHistograms> {
+        self.latency.as_ref().map(|l| &l.hops)
     }
 
     /// The account so far.
@@ -419,9 +440,17 @@ impl PlantNode {
             skipped_periods: self.skipped_periods,
             rejected_messages: self.commands.rejected(),
             foreign_messages: self.commands.foreign(),
-            timing: self.hops.timing(),
-            estimator_compute: LatencyStats::of(&self.estimator_compute),
-            controller_compute: LatencyStats::of(&self.controller_compute),
+            timing: self.latency.as_ref().map(|l| l.hops.timing()).unwrap_or_default(),
+            estimator_compute: self
+                .latency
+                .as_ref()
+                .map(|l| LatencyStats::of(&l.estimator_compute))
+                .unwrap_or_default(),
+            controller_compute: self
+                .latency
+                .as_ref()
+                .map(|l| LatencyStats::of(&l.controller_compute))
+                .unwrap_or_default(),
         }
     }
 }

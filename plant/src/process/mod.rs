@@ -158,7 +158,7 @@ pub fn run(
     };
     // Strictly later for a restarted plant, which is how the receivers know to follow it.
     let epoch = monotonic_ns().max(1);
-    let mut node = PlantNode::new(s, epoch, start, p.duration_s).context("camera")?;
+    let mut node = PlantNode::new(s, epoch, start, p.duration_s).context("camera")?.measuring_latency();
     let (writer, mut sink) = LogWriter::start(&p.out_dir, resumed.is_some())?;
 
     let result = cycle_loop(s, o, p, stop, &ports, &mut node, &mut sink);
@@ -178,7 +178,7 @@ pub fn run(
         realtime,
         usage,
     };
-    Ok(PlantRun { report, hops: node.hop_histograms().clone() })
+    Ok(PlantRun { report, hops: node.hop_histograms().cloned().unwrap_or_default() })
 }
 
 fn cycle_loop(
