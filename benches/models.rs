@@ -1,5 +1,7 @@
 //! One step of each per-cycle computation: the plant (RK4 + obstacle + camera frame), the
-//! EKF (predict + update), and the whole controller (both FIS + feedback linearization).
+//! EKF (predict + update), and the whole controller (both FIS + feedback linearization);
+//! and the loop they make, simulated in one process as a sweep runs it (`sim_cycles`: its
+//! throughput is simulated cycles per second, one thread, summary only — no CSV, no plot).
 
 use std::hint::black_box;
 
@@ -61,5 +63,31 @@ fn bench_models(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench_models);
+fn bench_sim(c: &mut Criterion) {
+    use omnifuzz::sim::{SimOptions, run_into};
+    use std::ops::ControlFlow;
+    let mut group = c.benchmark_group("sim_cycles");
+    for (name, kind) in [
+        ("fuzzy", omnifuzz_common::scenario::ControllerKind::Fuzzy),
+        ("potential-field", omnifuzz_common::scenario::ControllerKind::PotentialField),
+    ] {
+        let mut s = case_a();
+        s.controller.kind = kind;
+        // 5 s of simulated time: the robot is on its way and the obstacle near.
+        let o = SimOptions { duration_s: Some(5.0), ..Default::default() };
+        let cycles = (5.0 * s.rate_hz).round() as u64;
+        group.throughput(criterion::Throughput::Elements(cycles));
+        group.sample_size(20);
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                let mut sink = omnifuzz::summary::SummaryBuilder::new(&s);
+                let outcome = run_into(&s, o, &mut sink, |_| ControlFlow::Continue(())).unwrap();
+                black_box(sink.finish(outcome).min_clearance_m)
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_models, bench_sim);
 criterion_main!(benches);
