@@ -173,8 +173,9 @@ impl RobotParams {
     }
 
     /// Input feedback linearization, eq. 16: `u = B(x)⁻¹(u* − A(x)x)`, so that `ẋ = u*`.
-    /// `None` only if B(x) is singular, which it never is for positive parameters. B(x) is
-    /// inverted in closed form (see [`Dynamics::torques`]).
+    /// `None` if B(x) is singular, which it never is for positive parameters, or the result
+    /// is not finite (a NaN state). B(x) is inverted in closed form (see
+    /// [`Dynamics::torques`]).
     pub fn feedback_linearize(&self, s: &RobotState, desired: &Vector3<f64>) -> Option<WheelTorques> {
         self.dynamics().torques(s, desired)
     }

@@ -10,8 +10,9 @@
 //! At each tick the node:
 //!
 //! 1. judges the frame published at the previous tick: answered in time (its command is
-//!    taken, the hops are measured) or a deadline miss; the [`Watchdog`] turns that into
-//!    the period's mode; the cycle is logged and the end conditions are checked;
+//!    taken, its hops measured if [`PlantNode::measuring_latency`] asked) or a deadline
+//!    miss; the [`Watchdog`] turns that into the period's mode; the cycle is logged and
+//!    the end conditions are checked;
 //! 2. steps the world one period on the torques decided before, and decides the next ones
 //!    (the fresh command; the brake in a safe stop; else the held command);
 //! 3. steps the world through the periods the driver skipped (it woke a whole period late
@@ -161,7 +162,7 @@ pub struct PlantStats {
     pub controller_compute: LatencyStats,
 }
 
-/// The latency distributions a realtime plant keeps.
+/// The latency distributions a plant process keeps (realtime or lockstep).
 #[derive(Debug, Clone)]
 struct Latencies {
     hops: HopHistograms,
@@ -240,8 +241,8 @@ impl PlantNode {
     }
 
     /// Measures latencies (hops, lateness, compute times) into histograms, allocated here,
-    /// before the loop: what a realtime run does. Without it [`PlantNode::stats`] has no
-    /// timing, which is right on a simulated clock.
+    /// before the loop: what the plant process does (realtime or lockstep). Without it
+    /// [`PlantNode::stats`] has no timing, which is right on `sim`'s simulated clock.
     pub fn measuring_latency(mut self) -> PlantNode {
         self.latency = Some(Box::new(Latencies {
             hops: HopHistograms::new(),

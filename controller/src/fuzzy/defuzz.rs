@@ -2,9 +2,16 @@
 //!
 //! The aggregated output set is walked as a sequence of *linear pieces*
 //! `(x0, x1, μ(x0⁺), μ(x1⁻))`, and every defuzzifier is computed from those pieces in
-//! closed form. Two sources produce the pieces:
+//! closed form. Three sources produce the pieces:
 //!
+//! * **Polylines** — the usual case: every consequent is a plain (not NOT) `trimf` or
+//!   `trapmf`, and aggregation is `max` or `sum`. Each implied set is again a trapezoid
+//!   (`Polyline`, corners in closed form), and the walk breaks only at the fired sets' own
+//!   corners. The centroid needs no walk at all when no point lies inside three supports:
+//!   each trapezoid's moments are closed-form, `sum` adds them, and `max` subtracts the
+//!   pairwise overlaps `∫min(fᵢ, fⱼ)` (`overlap_moments`).
 //! * **Exact** — every consequent set is piecewise linear (`trimf`, `trapmf`, or their NOT),
+//!   the general walk (and [`super::Fis::evaluate_reference`]'s, for all of them),
 //!   implication is `min` or `prod` and aggregation `max` or `sum`. Then the aggregated set
 //!   is itself piecewise linear: between the sets' vertices and the points where a set
 //!   crosses its clipping level, every implied set is one straight line, and the upper

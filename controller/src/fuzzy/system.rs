@@ -206,8 +206,7 @@ pub struct FisSpec {
 }
 
 /// Size of the fuzzified-degree table: a slot per (input, term). A rule's literal is its
-/// slot, with [`NOT_BIT`] set for NOT, so `literal & !NOT_BIT` indexes the table with no
-/// bounds check.
+/// slot, with [`NOT_BIT`] set for NOT.
 const DEGREES: usize = MAX_INPUTS * MAX_TERMS;
 const NOT_BIT: u8 = 0x80;
 const _: () = assert!(DEGREES <= NOT_BIT as usize);
@@ -470,10 +469,11 @@ impl Fis {
     /// imply, aggregate and defuzzify each output.
     ///
     /// Pure and allocation-free; `outputs` must have exactly one slot per output. Only the
-    /// rules whose terms are all active are fired, and a piecewise-linear output set is
-    /// integrated over the breakpoints of the terms that fired only; the result is
-    /// [`Fis::evaluate_reference`]'s up to floating-point rounding (a test holds them to
-    /// 10⁻¹² of the range).
+    /// rules whose terms are all active are fired, and the implied sets of plain
+    /// piecewise-linear terms are integrated in closed form (see [`super::defuzz`]); the
+    /// result is [`Fis::evaluate_reference`]'s up to floating-point rounding (a test holds
+    /// them to 10⁻¹² of the range; the maxima defuzzifiers may pick another point of a top
+    /// flat to within their 10⁻⁹ tolerance).
     pub fn evaluate(&self, inputs: &[f64], outputs: &mut [f64]) -> Result<Evaluation, EvalError> {
         self.run(inputs, outputs, Path::Indexed)
     }
