@@ -160,22 +160,28 @@ pub(crate) fn defuzzify(
     if cons.is_empty() {
         return None;
     }
-    let shape = |c: &Consequent| geometry.shapes[c.term].as_ref();
-    let exact = matches!(agg, Aggregation::Max | Aggregation::Sum) && cons.iter().all(|c| shape(c).is_some());
-    if exact && indexed && cons.len() <= MAX_POLYLINES && cons.iter().all(|c| !c.negated) {
-        let mut lines = heapless::Vec::<Polyline, MAX_POLYLINES>::new();
-        for c in cons {
-            if let Some(s) = shape(c) {
-                let _ = lines.push(Polyline::implied(s, c.weight, imp));
-            }
+    let shape = |c: &Consequent| geometry.shapes.get(c.term).and_then(Option::as_ref);
+    let additive = matches!(agg, Aggregation::Max | Aggregation::Sum);
+    // One pass: the polylines, as long as every consequent is a plain piecewise-linear one.
+    let mut lines = heapless::Vec::<Polyline, MAX_POLYLINES>::new();
+    let mut plain = additive && indexed;
+    for c in cons {
+        if !plain {
+            break;
         }
+        match shape(c) {
+            Some(s) if !c.negated => plain = lines.push(Polyline::implied(s, c.weight, imp)).is_ok(),
+            _ => plain = false,
+        }
+    }
+    if plain {
         if method == Defuzzification::Centroid
             && let Some(moments) = overlap_moments(&lines, var.range, agg)
         {
             return moments.centroid(var.range);
         }
         from_pieces(&Polylines { range: var.range, lines: &lines, agg }, var.range, method)
-    } else if exact {
+    } else if additive && cons.iter().all(|c| shape(c).is_some()) {
         from_pieces(&Exact { var, vertices: &geometry.vertices, cons, imp, agg }, var.range, method)
     } else {
         from_pieces(&Sampled { var, cons, imp, agg }, var.range, method)
