@@ -180,66 +180,45 @@ pub(crate) fn defuzzify(
         {
             return moments.centroid(var.range);
         }
-        from_pieces(&Polylines { range: var.range, lines: &lines, agg }, var.range, method)
+        from_pieces(&Pieces::Polylines { range: var.range, lines: &lines, agg }, var.range, method)
     } else if additive && cons.iter().all(|c| shape(c).is_some()) {
-        from_pieces(&Exact { var, vertices: &geometry.vertices, cons, imp, agg }, var.range, method)
+        from_pieces(&Pieces::Exact { var, vertices: &geometry.vertices, cons, imp, agg }, var.range, method)
     } else {
-        from_pieces(&Sampled { var, cons, imp, agg }, var.range, method)
+        from_pieces(&Pieces::Sampled { var, cons, imp, agg }, var.range, method)
     }
 }
 
 /// A source of the aggregated set's linear pieces `(x0, x1, μ(x0⁺), μ(x1⁻))`, left to right.
-trait Pieces {
-    fn walk(&self, f: &mut impl FnMut(f64, f64, f64, f64));
+enum Pieces<'a> {
+    /// The polyline walk (plain piecewise-linear consequents).
+    Polylines { range: (f64, f64), lines: &'a [Polyline], agg: Aggregation },
+    /// The general exact walk (any piecewise-linear consequents, NOT included).
+    Exact {
+        var: &'a Variable,
+        vertices: &'a Vertices,
+        cons: &'a [Consequent],
+        imp: Implication,
+        agg: Aggregation,
+    },
+    /// The sampled walk (smooth sets, `probor`).
+    Sampled { var: &'a Variable, cons: &'a [Consequent], imp: Implication, agg: Aggregation },
 }
 
-/// The polyline walk's pieces (plain piecewise-linear consequents).
-struct Polylines<'a> {
-    range: (f64, f64),
-    lines: &'a [Polyline],
-    agg: Aggregation,
-}
-
-impl Pieces for Polylines<'_> {
+impl Pieces<'_> {
     #[inline]
     fn walk(&self, f: &mut impl FnMut(f64, f64, f64, f64)) {
-        walk_polylines(self.range, self.lines, self.agg, f)
-    }
-}
-
-/// The general exact walk's pieces (any piecewise-linear consequents, NOT included).
-struct Exact<'a> {
-    var: &'a Variable,
-    vertices: &'a Vertices,
-    cons: &'a [Consequent],
-    imp: Implication,
-    agg: Aggregation,
-}
-
-impl Pieces for Exact<'_> {
-    fn walk(&self, f: &mut impl FnMut(f64, f64, f64, f64)) {
-        walk_exact(self.var, self.vertices, self.cons, self.imp, self.agg, f)
-    }
-}
-
-/// The sampled walk's pieces (smooth sets, `probor`).
-struct Sampled<'a> {
-    var: &'a Variable,
-    cons: &'a [Consequent],
-    imp: Implication,
-    agg: Aggregation,
-}
-
-impl Pieces for Sampled<'_> {
-    fn walk(&self, f: &mut impl FnMut(f64, f64, f64, f64)) {
-        walk_sampled(self.var, self.cons, self.imp, self.agg, f)
+        match *self {
+            Pieces::Polylines { range, lines, agg } => walk_polylines(range, lines, agg, f),
+            Pieces::Exact { var, vertices, cons, imp, agg } => walk_exact(var, vertices, cons, imp, agg, f),
+            Pieces::Sampled { var, cons, imp, agg } => walk_sampled(var, cons, imp, agg, f),
+        }
     }
 }
 
 /// Every defuzzifier, in closed form over the linear pieces of the aggregated set. The
 /// centroid (what the shipped systems use) walks with its accumulation inlined; the others
 /// go through one indirect call per piece.
-fn from_pieces(pieces: &impl Pieces, range: (f64, f64), method: Defuzzification) -> Option<f64> {
+fn from_pieces(pieces: &Pieces<'_>, range: (f64, f64), method: Defuzzification) -> Option<f64> {
     let walk = |f: &mut dyn FnMut(f64, f64, f64, f64)| pieces.walk(&mut |a, b, c, d| f(a, b, c, d));
     match method {
         Defuzzification::Centroid => {
@@ -462,19 +441,7 @@ fn envelope<F: FnMut(f64, f64, f64, f64) + ?Sized>(x0: f64, x1: f64, lines: &[(f
     match lines.len() {
         0 => f(x0, x1, 0.0, 0.0),
         1 => f(x0, x1, lines[0].0, lines[0].1),
-        2 => {
-            let ((a0, a1), (b0, b1)) = (lines[0], lines[1]);
-            let (d0, d1) = (a0 - b0, a1 - b1);
-            if d0 * d1 < 0.0 {
-                let t = d0 / (d0 - d1);
-                let xm = x0 + (x1 - x0) * t;
-                let mm = a0 + (a1 - a0) * t;
-                f(x0, xm, a0.max(b0), mm);
-                f(xm, x1, mm, a1.max(b1));
-            } else {
-                f(x0, x1, a0.max(b0), a1.max(b1));
-            }
-        }
+        2 => two_lines(x0, x1, lines[0], lines[1], f64::max, f),
         _ => {
             let h = x1 - x0;
             let mut ts = heapless::Vec::<f64, { MAX_LINES * (MAX_LINES - 1) / 2 + 1 }>::new();
@@ -500,6 +467,29 @@ fn envelope<F: FnMut(f64, f64, f64, f64) + ?Sized>(x0: f64, x1: f64, lines: &[(f
                 m_prev = m;
             }
         }
+    }
+}
+
+/// The pieces of `pick` (max or min) of two lines on `[x0, x1]`, each given by its values
+/// at the ends: one piece, or two split where the lines cross.
+#[inline]
+fn two_lines<F: FnMut(f64, f64, f64, f64) + ?Sized>(
+    x0: f64,
+    x1: f64,
+    (a0, a1): (f64, f64),
+    (b0, b1): (f64, f64),
+    pick: fn(f64, f64) -> f64,
+    f: &mut F,
+) {
+    let (d0, d1) = (a0 - b0, a1 - b1);
+    if d0 * d1 < 0.0 {
+        let t = d0 / (d0 - d1);
+        let xm = x0 + (x1 - x0) * t;
+        let mm = a0 + (a1 - a0) * t;
+        f(x0, xm, pick(a0, b0), mm);
+        f(xm, x1, mm, pick(a1, b1));
+    } else {
+        f(x0, x1, pick(a0, b0), pick(a1, b1));
     }
 }
 
@@ -638,17 +628,9 @@ fn overlap_moments(lines: &[Polyline], range: (f64, f64), agg: Aggregation) -> O
                 if x1 <= x0 {
                     continue;
                 }
-                let ((a0, a1), (b0, b1)) = (f.on(x0, x1), g.on(x0, x1));
-                let (d0, d1) = (a0 - b0, a1 - b1);
-                if d0 * d1 < 0.0 {
-                    let t = d0 / (d0 - d1);
-                    let xm = x0 + (x1 - x0) * t;
-                    let mm = a0 + (a1 - a0) * t;
-                    overlap.add(x0, xm, a0.min(b0), mm);
-                    overlap.add(xm, x1, mm, a1.min(b1));
-                } else {
-                    overlap.add(x0, x1, a0.min(b0), a1.min(b1));
-                }
+                two_lines(x0, x1, f.on(x0, x1), g.on(x0, x1), f64::min, &mut |a, b, c, d| {
+                    overlap.add(a, b, c, d)
+                });
             }
         }
     }
