@@ -91,16 +91,8 @@ impl ChildOptions {
 /// it can tell a finished process from a stopped one.
 pub fn run_role(s: &Scenario, o: &ChildOptions) -> anyhow::Result<u8> {
     let stop = Termination::install()?;
-    if let Some(parent) = o.parent {
-        // The launcher's death is this process's SIGTERM: it stops cleanly and writes what
-        // it has. Set before looking, so a launcher that dies in between is still noticed.
-        rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::TERM))
-            .context("cannot ask for the parent-death signal")?;
-        let ppid = rustix::process::getppid().map_or(0, |p| p.as_raw_nonzero().get() as u32);
-        if ppid != parent {
-            bail!("the launcher (pid {parent}) is gone: not starting the {}", o.role.role());
-        }
-    }
+    // The launcher's death is this process's SIGTERM: it stops cleanly and writes what it has.
+    follow_parent(o.parent, o.role.role().name())?;
     run_body(s, o, &stop)?;
     Ok(Termination::exit_code(stop.signal()))
 }
@@ -142,6 +134,37 @@ pub fn write_report<T: Serialize>(path: &Option<PathBuf>, report: &T) -> anyhow:
     let Some(path) = path else { return Ok(()) };
     let text = serde_json::to_string_pretty(report)? + "\n";
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Stops a process started by the launcher `parent` when the launcher dies (SIGTERM, the
+/// parent-death signal); refuses to start if it is already gone.
+fn follow_parent(parent: Option<u32>, what: &str) -> anyhow::Result<()> {
+    let Some(parent) = parent else { return Ok(()) };
+    // Set before looking, so a launcher that dies in between is still noticed.
+    rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::TERM))
+        .context("cannot ask for the parent-death signal")?;
+    let ppid = rustix::process::getppid().map_or(0, |p| p.as_raw_nonzero().get() as u32);
+    if ppid != parent {
+        bail!("the launcher (pid {parent}) is gone: not starting the {what}");
+    }
+    Ok(())
+}
+
+/// `omnifuzz bridge`: one host's side of a loop split over zenoh.
+#[cfg(feature = "zenoh")]
+pub fn run_bridge(a: crate::cli::BridgeArgs) -> anyhow::Result<u8> {
+    let stop = Termination::install()?;
+    follow_parent(a.parent, "bridge")?;
+    let o = omnifuzz_bridge::process::BridgeOptions {
+        link: a.link.unwrap_or_else(|| a.namespace.clone()),
+        namespace: a.namespace,
+        remote: a.remote,
+        listen: a.listen,
+        connect: a.connect,
+    };
+    let report = omnifuzz_bridge::process::run(&o, &stop)?;
+    write_report(&a.report, &report)?;
+    Ok(Termination::exit_code(stop.signal()))
 }
 
 /// The hidden `omnifuzz child <role>`: the effective scenario file and the options, as

@@ -77,6 +77,12 @@ pub enum Command {
     /// scenario files for `omnifuzz sim`). The same seed gives the same sweep.csv whatever
     /// --threads is.
     Sweep(SweepArgs),
+    /// Carry a loop between two hosts over zenoh: run one bridge on each host, each told
+    /// which roles run on the other one (`--remote`), one listening and one connecting.
+    /// On each host the bridge claims the other host's roles, so the processes there see
+    /// a whole loop. Exits 0 once the run's end has crossed (docs/distributed.md).
+    #[cfg(feature = "zenoh")]
+    Bridge(BridgeArgs),
     /// One side of the raw iceoryx2 hop `bench` measures (started by `bench`).
     #[command(hide = true)]
     RawHop(RawHopArgs),
@@ -181,6 +187,36 @@ pub struct RawHopArgs {
     /// Real-time settings.
     #[command(flatten)]
     pub realtime: ProcessRealtimeArgs,
+}
+
+/// `omnifuzz bridge`.
+#[cfg(feature = "zenoh")]
+#[derive(Debug, clap::Args)]
+pub struct BridgeArgs {
+    /// This host's loop namespace (the `--namespace` of its processes).
+    #[arg(long)]
+    pub namespace: String,
+    /// The name both bridges of the pair share: their zenoh keys are `omnifuzz/<link>/…`
+    /// [default: the namespace].
+    #[arg(long)]
+    pub link: Option<String>,
+    /// The roles that run on the other host, comma-separated (e.g. `controller` on the
+    /// plant's host, `plant,estimator` on the controller's).
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub remote: Vec<Role>,
+    /// A zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// A zenoh endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable).
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// Write what the bridge carried (counts, rejections, the link's round trip) here as
+    /// JSON when it exits.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// The launcher's pid (set by `omnifuzz run`): stop when it dies.
+    #[arg(long, hide = true)]
+    pub parent: Option<u32>,
 }
 
 /// `omnifuzz child` (hidden): what the launcher starts.
@@ -745,6 +781,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             crate::child::run_from_launcher(a.role, &a.scenario, &a.options).map(ExitCode::from)
         }
         Command::Echo(a) => echo(a).map(|()| ExitCode::SUCCESS),
+        #[cfg(feature = "zenoh")]
+        Command::Bridge(a) => crate::child::run_bridge(a).map(ExitCode::from),
         Command::View(a) => crate::view::serve(&a.namespace, &a.listen).map(|()| ExitCode::SUCCESS),
         Command::Export(ExportCommand::Mcap { dir, out, scenario }) => {
             anyhow::ensure!(dir.is_dir(), "{}: no such run directory", dir.display());

@@ -55,6 +55,18 @@ use crate::mode::Role;
 /// The iceoryx2 service flavour of the loop (inter-process, shared memory).
 pub type Service = ipc::Service;
 
+/// The same services with thread-safe ports, for a process that publishes from another
+/// thread than the one that made the port (the bridge, from zenoh's callbacks). It differs
+/// from [`Service`] only in how a port guards its own reference counts, so the two meet in
+/// the same shared memory.
+pub type ThreadsafeService = ipc_threadsafe::Service;
+
+/// What [`Topic`], [`Outbox`], [`Inbox`] and [`Loop`] are generic over: an iceoryx2
+/// inter-process service flavour ([`Service`] by default).
+pub trait Flavour: iceoryx2::service::Service {}
+impl Flavour for Service {}
+impl Flavour for ThreadsafeService {}
+
 /// How many unread messages a subscriber keeps. A receiver that falls this far behind
 /// loses the oldest: the loop is about the newest state, and a lockstep receiver never
 /// has more than one waiting.
@@ -155,14 +167,14 @@ fn service_name(name: &str) -> Result<ServiceName, IpcError> {
 }
 
 /// One message type's services: its publish–subscribe stream and its wake-up event.
-pub struct Topic<T: LoopMessage + ZeroCopySend> {
+pub struct Topic<T: LoopMessage + ZeroCopySend, S: Flavour = Service> {
     name: String,
-    data: ps::PortFactory<Service, T, ()>,
-    event: ev::PortFactory<Service>,
+    data: ps::PortFactory<S, T, ()>,
+    event: ev::PortFactory<S>,
 }
 
-impl<T: LoopMessage + ZeroCopySend> Topic<T> {
-    fn open(node: &Node<Service>, namespace: &str, suffix: &str) -> Result<Topic<T>, IpcError> {
+impl<T: LoopMessage + ZeroCopySend, S: Flavour> Topic<T, S> {
+    fn open(node: &Node<S>, namespace: &str, suffix: &str) -> Result<Topic<T, S>, IpcError> {
         let name = format!("{namespace}/{suffix}");
         let data = node
             .service_builder(&service_name(&name)?)
@@ -186,7 +198,7 @@ impl<T: LoopMessage + ZeroCopySend> Topic<T> {
     }
 
     /// A sending port.
-    pub fn outbox(&self) -> Result<Outbox<T>, IpcError> {
+    pub fn outbox(&self) -> Result<Outbox<T, S>, IpcError> {
         Ok(Outbox {
             publisher: self
                 .data
@@ -202,7 +214,7 @@ impl<T: LoopMessage + ZeroCopySend> Topic<T> {
     }
 
     /// A receiving port.
-    pub fn inbox(&self) -> Result<Inbox<T>, IpcError> {
+    pub fn inbox(&self) -> Result<Inbox<T, S>, IpcError> {
         Ok(Inbox {
             subscriber: self
                 .data
@@ -235,12 +247,12 @@ impl<T: LoopMessage + ZeroCopySend> Topic<T> {
 
 /// A sending port: a message is stamped, published zero-copy, then its receivers are
 /// notified — in that order, always (a receiver woken by the event finds the message).
-pub struct Outbox<T: LoopMessage + ZeroCopySend> {
-    publisher: Publisher<Service, T, ()>,
-    notifier: Notifier<Service>,
+pub struct Outbox<T: LoopMessage + ZeroCopySend, S: Flavour = Service> {
+    publisher: Publisher<S, T, ()>,
+    notifier: Notifier<S>,
 }
 
-impl<T: LoopMessage + ZeroCopySend> Outbox<T> {
+impl<T: LoopMessage + ZeroCopySend, S: Flavour> Outbox<T, S> {
     /// Stamps `message` with CLOCK_MONOTONIC (its `LoopMessage::stamp` field), publishes
     /// it and notifies.
     pub fn send(&self, mut message: T) -> Result<(), IpcError> {
@@ -272,12 +284,12 @@ pub struct Delivery<T> {
 }
 
 /// A receiving port.
-pub struct Inbox<T: LoopMessage + ZeroCopySend> {
-    subscriber: Subscriber<Service, T, ()>,
-    listener: Listener<Service>,
+pub struct Inbox<T: LoopMessage + ZeroCopySend, S: Flavour = Service> {
+    subscriber: Subscriber<S, T, ()>,
+    listener: Listener<S>,
 }
 
-impl<T: LoopMessage + ZeroCopySend> Inbox<T> {
+impl<T: LoopMessage + ZeroCopySend, S: Flavour> Inbox<T, S> {
     /// The oldest unread message, if any.
     pub fn receive(&self) -> Result<Option<Delivery<T>>, IpcError> {
         Ok(self
@@ -311,18 +323,18 @@ type ClaimRecord = u64;
 
 /// Proof that this process is the only one of its role in the namespace; held for the
 /// process's life (the OS releases it if the process dies, and the next start cleans it).
-pub struct RoleClaim {
-    _publisher: Publisher<Service, ClaimRecord, ()>,
-    _service: ps::PortFactory<Service, ClaimRecord, ()>,
+pub struct RoleClaim<S: Flavour = Service> {
+    _publisher: Publisher<S, ClaimRecord, ()>,
+    _service: ps::PortFactory<S, ClaimRecord, ()>,
 }
 
 /// Follows who holds a role's claim, and so which publisher of the role's topic to
 /// believe: the one created by the claimant's node.
-pub struct ClaimWatch {
-    service: ps::PortFactory<Service, ClaimRecord, ()>,
+pub struct ClaimWatch<S: Flavour = Service> {
+    service: ps::PortFactory<S, ClaimRecord, ()>,
 }
 
-impl ClaimWatch {
+impl<S: Flavour> ClaimWatch<S> {
     /// The node holding the claim now, if any.
     fn claimant(&self) -> Option<iceoryx2::identifiers::UniqueNodeId> {
         let mut node = None;
@@ -334,7 +346,7 @@ impl ClaimWatch {
     }
 
     /// The claimant's publisher on `topic`: the role's owner, to believe.
-    pub fn owner<T: LoopMessage + ZeroCopySend>(&self, topic: &Topic<T>) -> Option<Origin> {
+    pub fn owner<T: LoopMessage + ZeroCopySend>(&self, topic: &Topic<T, S>) -> Option<Origin> {
         let claimant = self.claimant()?;
         let mut owner = None;
         topic.data.dynamic_config().list_publishers(|p| {
@@ -353,7 +365,7 @@ impl ClaimWatch {
     /// replaced). `None` means "no change to make".
     pub fn changed_owner<T: LoopMessage + ZeroCopySend>(
         &self,
-        topic: &Topic<T>,
+        topic: &Topic<T, S>,
         believed: Option<Origin>,
         origin: Origin,
         message: &T,
@@ -366,16 +378,16 @@ impl ClaimWatch {
 }
 
 /// One process's view of a loop: its node and the three topics of the namespace.
-pub struct Loop {
+pub struct Loop<S: Flavour = Service> {
     /// The namespace every service name starts with.
     pub namespace: String,
-    node: Node<Service>,
+    node: Node<S>,
     /// Plant → estimator and controller.
-    pub sensor: Topic<SensorFrame>,
+    pub sensor: Topic<SensorFrame, S>,
     /// Estimator → controller.
-    pub estimate: Topic<ObstacleEstimate>,
+    pub estimate: Topic<ObstacleEstimate, S>,
     /// Controller → plant.
-    pub command: Topic<WheelCommand>,
+    pub command: Topic<WheelCommand, S>,
 }
 
 impl Loop {
@@ -383,6 +395,13 @@ impl Loop {
     /// services. Stale resources of dead nodes are cleaned first, so a restart after a
     /// crash needs no manual cleanup.
     pub fn open(namespace: &str, name: &str) -> Result<Loop, IpcError> {
+        Loop::open_as(namespace, name)
+    }
+}
+
+impl<S: Flavour> Loop<S> {
+    /// [`Loop::open`] in another service flavour (e.g. [`ThreadsafeService`]).
+    pub fn open_as(namespace: &str, name: &str) -> Result<Loop<S>, IpcError> {
         check_namespace(namespace)?;
         cleanup_dead_nodes();
         let node_name: NodeName =
@@ -390,7 +409,7 @@ impl Loop {
         let node = NodeBuilder::new()
             .name(&node_name)
             .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<Service>()
+            .create::<S>()
             .map_err(ice("node"))?;
         Ok(Loop {
             namespace: namespace.to_string(),
@@ -401,7 +420,7 @@ impl Loop {
         })
     }
 
-    fn claim_service(&self, role: Role) -> Result<ps::PortFactory<Service, ClaimRecord, ()>, IpcError> {
+    fn claim_service(&self, role: Role) -> Result<ps::PortFactory<S, ClaimRecord, ()>, IpcError> {
         let name = format!("{}/{role}.claim", self.namespace);
         self.node
             .service_builder(&service_name(&name)?)
@@ -416,7 +435,7 @@ impl Loop {
     /// Claims `role` in this namespace for this process's node: a second plant (or
     /// estimator, or controller) is refused with [`IpcError::RoleTaken`], and receivers
     /// that [`watch`](Loop::watch) the role believe the publishers this node creates.
-    pub fn claim(&self, role: Role) -> Result<RoleClaim, IpcError> {
+    pub fn claim(&self, role: Role) -> Result<RoleClaim<S>, IpcError> {
         let service = self.claim_service(role)?;
         let claimant = service
             .publisher_builder()
@@ -426,7 +445,7 @@ impl Loop {
     }
 
     /// Follows the claims on `role`.
-    pub fn watch(&self, role: Role) -> Result<ClaimWatch, IpcError> {
+    pub fn watch(&self, role: Role) -> Result<ClaimWatch<S>, IpcError> {
         Ok(ClaimWatch { service: self.claim_service(role)? })
     }
 
@@ -441,7 +460,7 @@ impl Loop {
         use iceoryx2::node::NodeView;
         let name = format!("{}.{role}", self.namespace);
         let mut alive = false;
-        let _ = Node::<Service>::list(iceoryx2::config::Config::global_config(), |state| {
+        let _ = Node::<S>::list(iceoryx2::config::Config::global_config(), |state| {
             if let NodeState::Alive(v) = &state
                 && v.details().as_ref().is_some_and(|d| d.name().to_string() == name)
             {

@@ -32,6 +32,7 @@ pub mod obstacle;
 pub mod record;
 pub mod robot;
 pub mod scenario;
+pub mod wire;
 
 #[cfg(feature = "ipc")]
 pub mod clock;

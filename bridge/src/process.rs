@@ -1,0 +1,478 @@
+//! The bridge process: the [`Plan`] carried out over iceoryx2 on this host and zenoh
+//! between hosts.
+//!
+//! Two paths, each as short as it can be:
+//! - **out** (this thread): wait on the sent topics' iceoryx2 events, take each message
+//!   from the publisher that holds its role's claim here (any other is counted and
+//!   dropped, as a receiver would), validate it, and `put` its wire form over zenoh —
+//!   express (unbatched), dropped rather than queued when the link is congested (the loop
+//!   wants the newest state, not a backlog);
+//! - **in** (zenoh's callback, on its own thread): check the envelope, believe only the
+//!   peer bridge ([`PeerLock`]), decode and validate, and publish the message here under
+//!   the claim of its producer role, with its original timestamps. That is why the proxies
+//!   use iceoryx2's thread-safe ports: they are made here and used from zenoh's thread.
+//!
+//! The proxied roles are claimed only once the peer's hello says their real processes run
+//! over there, so a plant does not start its clock against a controller that is not there
+//! yet. A claim, once taken, is held: a partition then looks to the plant like a silent
+//! controller (misses, hold, safe stop) and the loop recovers when the link returns.
+//! The bridge exits 0 after the run's end-of-run frame has crossed, `128 + signal` on a
+//! stop request.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+
+use anyhow::{Context, bail};
+use hdrhistogram::Histogram;
+use iceoryx2::prelude::ZeroCopySend;
+use omnifuzz_common::clock::monotonic_ns;
+use omnifuzz_common::intake::Origin;
+use omnifuzz_common::ipc::{ClaimWatch, Inbox, Loop, Outbox, RoleClaim, ThreadsafeService, WaitMode, wait};
+use omnifuzz_common::messages::{LoopMessage, ObstacleEstimate, SensorFrame, WheelCommand};
+use omnifuzz_common::signals::Termination;
+use omnifuzz_common::wire::Wire;
+use serde::{Deserialize, Serialize};
+use zenoh::Wait;
+
+use crate::link::{BridgeId, Envelope, HELLO_PERIOD_NS, Hello, Kind, PeerLock};
+use crate::plan::{Plan, RoleSet, TopicKind};
+
+/// A peer bridge not heard from for this long is released (another may take over).
+const PEER_TIMEOUT_NS: u64 = 1_000_000_000;
+
+/// How long the bridge stays after the end of the run crossed, so the last samples leave.
+const LINGER_NS: u64 = 300_000_000;
+
+/// What one bridge is told.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BridgeOptions {
+    /// This host's loop namespace (iceoryx2 service prefix).
+    pub namespace: String,
+    /// The zenoh key prefix both bridges of the pair use (`omnifuzz/<link>/…`).
+    pub link: String,
+    /// The roles that run on the other host.
+    pub remote: Vec<omnifuzz_common::mode::Role>,
+    /// zenoh endpoints to listen on (e.g. `tcp/10.0.0.1:7447`).
+    pub listen: Vec<String>,
+    /// zenoh endpoints to connect to.
+    pub connect: Vec<String>,
+}
+
+/// Per topic: messages carried.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TopicCounts {
+    /// Frames.
+    pub sensor: u64,
+    /// Estimates.
+    pub estimate: u64,
+    /// Commands.
+    pub command: u64,
+}
+
+impl TopicCounts {
+    fn add(&mut self, t: TopicKind) {
+        match t {
+            TopicKind::Sensor => self.sensor += 1,
+            TopicKind::Estimate => self.estimate += 1,
+            TopicKind::Command => self.command += 1,
+        }
+    }
+}
+
+/// Round-trip percentiles of the link, µs (from the hellos, each side on its own clock).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct RoundTrip {
+    /// Hellos that measured one.
+    pub count: u64,
+    /// Median.
+    pub p50_us: f64,
+    /// 99th percentile.
+    pub p99_us: f64,
+    /// Largest.
+    pub max_us: f64,
+}
+
+/// What a bridge did, written as JSON when it exits.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct BridgeReport {
+    /// The roles on the other host.
+    pub remote: String,
+    /// Read here and sent over zenoh.
+    pub sent: TopicCounts,
+    /// Received over zenoh and published here.
+    pub proxied: TopicCounts,
+    /// Messages here from another publisher than the role's claimed one (not sent).
+    pub rejected_local: u64,
+    /// Messages that failed validation, either way (not carried).
+    pub invalid: u64,
+    /// Samples on the link's keys that were not envelopes (or not of this version).
+    pub undecodable: u64,
+    /// Samples from another bridge than the peer.
+    pub foreign_link: u64,
+    /// How many times a peer bridge was taken (1 without a bridge restart).
+    pub peer_changes: u64,
+    /// Stretches with no word from the peer for a second or more.
+    pub link_losses: u64,
+    /// The link's round trip.
+    pub round_trip: RoundTrip,
+}
+
+/// What zenoh's callback and this thread share.
+struct Shared {
+    me: BridgeId,
+    peer: PeerLock,
+    /// The peer's newest hello: its send time and when it arrived here.
+    last_hello: Option<(u64, u64)>,
+    /// What the peer says runs over there.
+    present_there: RoleSet,
+    proxy: Proxy,
+    proxied: TopicCounts,
+    invalid: u64,
+    undecodable: u64,
+    round_trip: Histogram<u64>,
+}
+
+/// The proxied topics' publishers and the claims of their roles.
+struct Proxy {
+    lp: Loop<ThreadsafeService>,
+    sensor: Option<Outbox<SensorFrame, ThreadsafeService>>,
+    estimate: Option<Outbox<ObstacleEstimate, ThreadsafeService>>,
+    command: Option<Outbox<WheelCommand, ThreadsafeService>>,
+    claims: Vec<RoleClaim<ThreadsafeService>>,
+}
+
+/// One sent topic: where it is read, whose claim to believe, and where it goes.
+struct Sent<T: LoopMessage + ZeroCopySend> {
+    inbox: Inbox<T>,
+    watch: ClaimWatch,
+    believed: Option<Origin>,
+    publisher: zenoh::pubsub::Publisher<'static>,
+}
+
+fn zenoh_error(what: &str) -> impl FnOnce(zenoh::Error) -> anyhow::Error + '_ {
+    move |e| anyhow::anyhow!("zenoh: {what}: {e}")
+}
+
+/// The zenoh configuration of a bridge: a peer on the given endpoints, no multicast
+/// scouting (the pair finds each other by address, and nothing else joins by accident).
+fn zenoh_config(o: &BridgeOptions) -> anyhow::Result<zenoh::Config> {
+    let mut c = zenoh::Config::default();
+    let list =
+        |v: &[String]| format!("[{}]", v.iter().map(|e| format!("{e:?}")).collect::<Vec<_>>().join(","));
+    let set = |c: &mut zenoh::Config, k: &str, v: &str| {
+        c.insert_json5(k, v).map_err(|e| anyhow::anyhow!("zenoh configuration {k} = {v}: {e}"))
+    };
+    set(&mut c, "mode", "\"peer\"")?;
+    set(&mut c, "scouting/multicast/enabled", "false")?;
+    set(&mut c, "listen/endpoints", &list(&o.listen))?;
+    set(&mut c, "connect/endpoints", &list(&o.connect))?;
+    Ok(c)
+}
+
+/// The zenoh key of a topic (or of the hellos) on `link`.
+pub fn key(link: &str, what: &str) -> String {
+    format!("omnifuzz/{link}/{what}")
+}
+
+impl<T: LoopMessage + Wire + ZeroCopySend> Sent<T> {
+    /// Carries every waiting message; returns whether an end of run went.
+    fn pump(
+        &mut self,
+        topic: &omnifuzz_common::ipc::Topic<T>,
+        me: BridgeId,
+        buf: &mut Vec<u8>,
+        report: &mut BridgeReport,
+        kind: TopicKind,
+    ) -> anyhow::Result<bool> {
+        let mut ended = false;
+        while let Some(d) = self.inbox.receive()? {
+            if let Some(owner) = self.watch.changed_owner(topic, self.believed, d.origin, &d.message) {
+                self.believed = Some(owner);
+            }
+            if self.believed != Some(d.origin) {
+                report.rejected_local += 1;
+                continue;
+            }
+            if d.message.validate().is_err() {
+                report.invalid += 1;
+                continue;
+            }
+            let mut body = [0u8; 224];
+            d.message.encode(&mut body[..T::WIRE_SIZE]);
+            Envelope { kind: Kind::Message(kind), sender: me, t_send_ns: monotonic_ns() }
+                .write(buf, &body[..T::WIRE_SIZE]);
+            // A put fails only when the session is closed: the next hello says so.
+            if self.publisher.put(buf.as_slice()).wait().is_ok() {
+                report.sent.add(kind);
+            }
+            ended |= d.message.end_of_run();
+        }
+        Ok(ended)
+    }
+}
+
+/// Handles one sample from zenoh (the callback's body); returns whether it carried the
+/// end of the run.
+fn on_sample(shared: &Mutex<Shared>, bytes: &[u8]) -> bool {
+    let now = monotonic_ns();
+    let mut s = shared.lock().unwrap_or_else(|p| p.into_inner());
+    let Ok((env, body)) = Envelope::read(bytes) else {
+        s.undecodable += 1;
+        return false;
+    };
+    if env.sender == s.me {
+        return false;
+    }
+    match env.kind {
+        Kind::Hello => {
+            let Ok(h) = Hello::parse(body) else {
+                s.undecodable += 1;
+                return false;
+            };
+            if s.peer.hello(env.sender, now) {
+                s.last_hello = Some((env.t_send_ns, now));
+                s.present_there = h.present;
+                if let Some(rt) = h.round_trip_ns(now) {
+                    let _ = s.round_trip.record(rt.max(1));
+                }
+            }
+            false
+        }
+        Kind::Message(t) => {
+            if !s.peer.admit(env.sender, now) {
+                return false;
+            }
+            let s = &mut *s;
+            let carried = match t {
+                TopicKind::Sensor => proxy(&s.proxy.sensor, body, &mut s.invalid, &mut s.undecodable),
+                TopicKind::Estimate => proxy(&s.proxy.estimate, body, &mut s.invalid, &mut s.undecodable),
+                TopicKind::Command => proxy(&s.proxy.command, body, &mut s.invalid, &mut s.undecodable),
+            };
+            match carried {
+                Some(end) => {
+                    s.proxied.add(t);
+                    end
+                }
+                None => false,
+            }
+        }
+    }
+}
+
+/// Decodes, validates and publishes one proxied message; `Some(end of run)` if it went.
+fn proxy<T: LoopMessage + Wire + ZeroCopySend>(
+    out: &Option<Outbox<T, ThreadsafeService>>,
+    body: &[u8],
+    invalid: &mut u64,
+    undecodable: &mut u64,
+) -> Option<bool> {
+    // A topic this bridge does not proxy (the peer's plan disagrees): not ours to carry.
+    let out = out.as_ref()?;
+    let Ok(m) = T::decode(body) else {
+        *undecodable += 1;
+        return None;
+    };
+    if m.validate().is_err() {
+        *invalid += 1;
+        return None;
+    }
+    out.send_as_is(m).ok().map(|()| m.end_of_run())
+}
+
+/// Runs a bridge until the end of the run has crossed, or a stop request.
+pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport> {
+    let remote = RoleSet::of(&o.remote);
+    let plan = Plan::new(remote)?;
+    if o.listen.is_empty() && o.connect.is_empty() {
+        bail!("the bridge needs an endpoint to listen on or to connect to (e.g. tcp/127.0.0.1:7447)");
+    }
+    omnifuzz_common::ipc::check_namespace(&o.namespace)?;
+    if o.link.is_empty() || o.link.contains(['/', '*', '$', '?', '#']) {
+        bail!("--link '{}': use letters, digits, '-', '_'", o.link);
+    }
+    let session = zenoh::open(zenoh_config(o)?).wait().map_err(zenoh_error("open the session"))?;
+    let me: BridgeId = session.zid().to_le_bytes();
+
+    let lp = Loop::open(&o.namespace, "bridge").context("the bridge's iceoryx2 node")?;
+    let proxied = plan.proxied();
+    let plp: Loop<ThreadsafeService> =
+        Loop::open_as(&o.namespace, "bridge-proxy").context("the bridge's proxy node")?;
+    let proxy = Proxy {
+        sensor: proxied.contains(&TopicKind::Sensor).then(|| plp.sensor.outbox()).transpose()?,
+        estimate: proxied.contains(&TopicKind::Estimate).then(|| plp.estimate.outbox()).transpose()?,
+        command: proxied.contains(&TopicKind::Command).then(|| plp.command.outbox()).transpose()?,
+        claims: Vec::new(),
+        lp: plp,
+    };
+    let shared = Arc::new(Mutex::new(Shared {
+        me,
+        peer: PeerLock::new(PEER_TIMEOUT_NS),
+        last_hello: None,
+        present_there: RoleSet(0),
+        proxy,
+        proxied: TopicCounts::default(),
+        invalid: 0,
+        undecodable: 0,
+        round_trip: Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds"),
+    }));
+
+    let express = |k: String| {
+        session
+            .declare_publisher(k)
+            .express(true)
+            .congestion_control(zenoh::qos::CongestionControl::Drop)
+            .priority(zenoh::qos::Priority::RealTime)
+            .wait()
+            .map_err(zenoh_error("declare a publisher"))
+    };
+    let sent_topics = plan.sent();
+    let has = |t: TopicKind| sent_topics.contains(&t);
+    let mut sensor = has(TopicKind::Sensor)
+        .then(|| -> anyhow::Result<_> {
+            Ok(Sent {
+                inbox: lp.sensor.inbox()?,
+                watch: lp.watch(TopicKind::Sensor.producer())?,
+                believed: None,
+                publisher: express(key(&o.link, "sensor"))?,
+            })
+        })
+        .transpose()?;
+    let mut estimate = has(TopicKind::Estimate)
+        .then(|| -> anyhow::Result<_> {
+            Ok(Sent {
+                inbox: lp.estimate.inbox()?,
+                watch: lp.watch(TopicKind::Estimate.producer())?,
+                believed: None,
+                publisher: express(key(&o.link, "estimate"))?,
+            })
+        })
+        .transpose()?;
+    let mut command = has(TopicKind::Command)
+        .then(|| -> anyhow::Result<_> {
+            Ok(Sent {
+                inbox: lp.command.inbox()?,
+                watch: lp.watch(TopicKind::Command.producer())?,
+                believed: None,
+                publisher: express(key(&o.link, "command"))?,
+            })
+        })
+        .transpose()?;
+    let hello_pub = express(key(&o.link, "hello"))?;
+
+    // The far side learns the end of the run from the frame it proxies.
+    let ended_in = Arc::new(AtomicBool::new(false));
+    let callback_shared = Arc::clone(&shared);
+    let callback_ended = Arc::clone(&ended_in);
+    let _subscriber = session
+        .declare_subscriber(format!("omnifuzz/{}/**", o.link))
+        .callback(move |sample| {
+            if on_sample(&callback_shared, &sample.payload().to_bytes()) {
+                callback_ended.store(true, Ordering::Release);
+            }
+        })
+        .wait()
+        .map_err(zenoh_error("declare the subscriber"))?;
+
+    tracing::info!(
+        namespace = %o.namespace,
+        link = %o.link,
+        remote = %remote.describe(),
+        sent = ?sent_topics.iter().map(|t| t.name()).collect::<Vec<_>>(),
+        proxied = ?proxied.iter().map(|t| t.name()).collect::<Vec<_>>(),
+        "bridge up; waiting for the peer"
+    );
+    let mut report = BridgeReport { remote: remote.describe(), ..Default::default() };
+    let mut buf = Vec::with_capacity(256);
+    let mut next_hello = 0u64;
+    let mut end_at: Option<u64> = None;
+    let mut was_connected = false;
+    loop {
+        if stop.requested() {
+            break;
+        }
+        let now = monotonic_ns();
+        if end_at.is_some_and(|t| now >= t) {
+            break;
+        }
+        if end_at.is_none() && ended_in.load(Ordering::Acquire) {
+            end_at = Some(now + LINGER_NS);
+        }
+        if now >= next_hello {
+            next_hello = now + HELLO_PERIOD_NS;
+            let s = shared.lock().unwrap_or_else(|p| p.into_inner());
+            // Present here: the local roles whose real processes hold their claims.
+            let present =
+                RoleSet::of(&plan.local().roles().filter(|&r| lp.role_claimed(r)).collect::<Vec<_>>());
+            let (echo_t_ns, held_ns) = s.last_hello.map_or((0, 0), |(t, at)| (t, now - at));
+            let hello = Hello { present, echo_t_ns, held_ns };
+            Envelope { kind: Kind::Hello, sender: me, t_send_ns: now }.write(&mut buf, &hello.body());
+            // Not under the lock: zenoh hands a put to this session's own subscriber on
+            // this thread, and its callback takes the lock.
+            drop(s);
+            let _ = hello_pub.put(buf.as_slice()).wait();
+            let mut s = shared.lock().unwrap_or_else(|p| p.into_inner());
+            let connected = s.peer.connected(now);
+            if was_connected && !connected {
+                report.link_losses += 1;
+                tracing::warn!("no word from the peer bridge for a second");
+            } else if !was_connected && connected {
+                tracing::info!(there = %s.present_there.describe(), "peer bridge heard");
+            }
+            was_connected = connected;
+            // Claim the proxies once their real processes run over there; hold them after.
+            let wanted = plan.claimed();
+            if s.proxy.claims.is_empty() && connected && s.present_there.includes(wanted) {
+                let claims: Result<Vec<_>, _> = wanted.roles().map(|r| s.proxy.lp.claim(r)).collect();
+                s.proxy.claims = claims.with_context(|| {
+                    format!(
+                        "claiming {} in namespace '{}' for the other host",
+                        wanted.describe(),
+                        o.namespace
+                    )
+                })?;
+                tracing::info!(claimed = %wanted.describe(), "proxies claimed");
+            }
+        }
+        let deadline = next_hello.min(end_at.unwrap_or(u64::MAX));
+        let mut inputs: Vec<&dyn omnifuzz_common::ipc::Wakeable> = Vec::with_capacity(3);
+        if let Some(x) = &sensor {
+            inputs.push(&x.inbox);
+        }
+        if let Some(x) = &estimate {
+            inputs.push(&x.inbox);
+        }
+        if let Some(x) = &command {
+            inputs.push(&x.inbox);
+        }
+        wait(WaitMode::Event, &inputs, deadline)?;
+        drop(inputs);
+        let mut ended = false;
+        if let Some(x) = &mut sensor {
+            ended |= x.pump(&lp.sensor, me, &mut buf, &mut report, TopicKind::Sensor)?;
+        }
+        if let Some(x) = &mut estimate {
+            x.pump(&lp.estimate, me, &mut buf, &mut report, TopicKind::Estimate)?;
+        }
+        if let Some(x) = &mut command {
+            x.pump(&lp.command, me, &mut buf, &mut report, TopicKind::Command)?;
+        }
+        if ended && end_at.is_none() {
+            end_at = Some(monotonic_ns() + LINGER_NS);
+        }
+    }
+    let s = shared.lock().unwrap_or_else(|p| p.into_inner());
+    report.proxied = s.proxied;
+    report.invalid += s.invalid;
+    report.undecodable = s.undecodable;
+    report.foreign_link = s.peer.foreign();
+    report.peer_changes = s.peer.changes();
+    let h = &s.round_trip;
+    report.round_trip = RoundTrip {
+        count: h.len(),
+        p50_us: h.value_at_quantile(0.5) as f64 / 1e3,
+        p99_us: h.value_at_quantile(0.99) as f64 / 1e3,
+        max_us: h.max() as f64 / 1e3,
+    };
+    Ok(report)
+}
