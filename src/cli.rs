@@ -337,6 +337,25 @@ pub struct RunArgs {
     /// summary.json's foreign_messages).
     #[arg(long)]
     pub rogue: bool,
+    /// Run these roles (controller, estimator, or both, comma-separated) as if on another
+    /// host: in their own namespace, behind a pair of zenoh bridges (needs the `zenoh`
+    /// feature; see docs/distributed.md).
+    #[arg(long, value_delimiter = ',', value_name = "ROLES")]
+    pub remote: Vec<Role>,
+    /// With --remote: put each side in a network namespace of its own, joined by a veth
+    /// pair (root; removed after the run), instead of bridging over loopback.
+    #[arg(long, requires = "remote")]
+    pub netns: bool,
+    /// With --remote: the TCP port the plant's side listens on for the other bridge.
+    #[arg(long, default_value_t = 7447, requires = "remote")]
+    pub zenoh_port: u16,
+    /// With --netns: take the link down at START for DURATION seconds: START:DURATION[,...].
+    #[arg(long, requires = "netns")]
+    pub partition: Option<String>,
+    /// With --netns: drop PERCENT of the packets each way from START for DURATION seconds:
+    /// START:DURATION:PERCENT[,...].
+    #[arg(long, requires = "netns")]
+    pub loss: Option<String>,
     /// Real-time settings.
     #[command(flatten)]
     pub realtime: RealtimeArgs,
@@ -716,6 +735,23 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
         resume: a.resume,
         chaos_s: a.chaos,
         realtime,
+        remote: (!a.remote.is_empty()).then(|| crate::launcher::network::Remote {
+            roles: a.remote,
+            netns: a.netns,
+            port: a.zenoh_port,
+        }),
+        partitions: a
+            .partition
+            .as_deref()
+            .map(crate::launcher::network::parse_partitions)
+            .transpose()?
+            .unwrap_or_default(),
+        losses: a
+            .loss
+            .as_deref()
+            .map(crate::launcher::network::parse_losses)
+            .transpose()?
+            .unwrap_or_default(),
         ..RunOptions::new(&a.scenario)
     };
     let summary = crate::launcher::run(&o)?;

@@ -21,6 +21,8 @@ pub struct Spawner {
     exe: PathBuf,
     scenario: PathBuf,
     out: PathBuf,
+    /// Per role, what its command line starts with (e.g. `ip netns exec <ns>`).
+    prefix: PerRole<Vec<String>>,
 }
 
 impl Spawner {
@@ -28,7 +30,45 @@ impl Spawner {
     /// `<out>/<role>.log`.
     pub fn new(scenario: &Path, out: &Path) -> anyhow::Result<Spawner> {
         let exe = std::env::current_exe().context("cannot find the running executable")?;
-        Ok(Spawner { exe, scenario: scenario.to_path_buf(), out: out.to_path_buf() })
+        Ok(Spawner {
+            exe,
+            scenario: scenario.to_path_buf(),
+            out: out.to_path_buf(),
+            prefix: PerRole::default(),
+        })
+    }
+
+    /// Starts `role`'s command line with `prefix` (a wrapper that execs the rest).
+    pub fn with_prefix(mut self, role: Role, prefix: Vec<String>) -> Spawner {
+        self.prefix[role] = prefix;
+        self
+    }
+
+    /// The command that starts this executable with `args`, under `prefix`.
+    fn command(&self, prefix: &[String]) -> Command {
+        match prefix.split_first() {
+            Some((first, rest)) => {
+                let mut c = Command::new(first);
+                c.args(rest).arg(&self.exe);
+                c
+            }
+            None => Command::new(&self.exe),
+        }
+    }
+
+    /// Starts a helper process (`omnifuzz <args>`, e.g. a bridge) under `prefix`, its
+    /// stderr to `<out>/<name>.log`.
+    pub fn spawn_helper(&self, name: &str, prefix: &[String], args: &[String]) -> anyhow::Result<Child> {
+        let log = self.out.join(format!("{name}.log"));
+        let log_file =
+            std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
+        self.command(prefix)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(log_file)
+            .spawn()
+            .with_context(|| format!("cannot start the {name} ({})", self.exe.display()))
     }
 
     /// The run directory.
@@ -52,7 +92,7 @@ impl Spawner {
             .truncate(!append)
             .open(&log)
             .with_context(|| format!("cannot create {}", log.display()))?;
-        Command::new(&self.exe)
+        self.command(&self.prefix[role])
             .args(["child", role.name(), "--scenario"])
             .arg(&self.scenario)
             .args(["--options", &options.to_arg()])
@@ -126,6 +166,51 @@ impl Running {
 impl Drop for Running {
     fn drop(&mut self) {
         // An error path must not leave a child behind.
+        self.stop_all();
+    }
+}
+
+/// Helper processes of a run (the bridges): started before the loop, stopped after it —
+/// by their pids, SIGTERM then SIGKILL after the grace period — also on an error path.
+#[derive(Default)]
+pub struct Helpers(pub Vec<(String, Child)>);
+
+impl Helpers {
+    /// Waits up to `limit` for every helper to exit on its own; returns who did not.
+    pub fn wait_all(&mut self, limit: Duration) -> Vec<String> {
+        let t = Instant::now();
+        let mut left = Vec::new();
+        for (name, c) in &mut self.0 {
+            while matches!(c.try_wait(), Ok(None)) && t.elapsed() < limit {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            if matches!(c.try_wait(), Ok(None)) {
+                left.push(name.clone());
+            }
+        }
+        left
+    }
+
+    /// The first helper that exited, with its status, if any did.
+    pub fn exited(&mut self) -> Option<(String, std::process::ExitStatus)> {
+        self.0.iter_mut().find_map(|(n, c)| c.try_wait().ok().flatten().map(|s| (n.clone(), s)))
+    }
+
+    /// Stops every helper still running.
+    pub fn stop_all(&mut self) {
+        for (_, c) in &self.0 {
+            signal(c, rustix::process::Signal::TERM);
+        }
+        self.wait_all(STOP_GRACE);
+        for (_, mut c) in self.0.drain(..) {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+impl Drop for Helpers {
+    fn drop(&mut self) {
         self.stop_all();
     }
 }

@@ -218,6 +218,9 @@ pub struct LoopSummary {
     /// What else the machine did while the loop ran (`bench`'s measure: other processes'
     /// CPU, steal time, load); `busy` says whether it was contended.
     pub conditions: Option<crate::bench::machine::Conditions>,
+    /// The loop split over zenoh (`--remote`): where each side ran and what each bridge
+    /// carried (null for a loop on one host).
+    pub network: Option<serde_json::Value>,
     /// Where the results were written.
     #[serde(skip)]
     pub out_dir: PathBuf,
@@ -453,6 +456,7 @@ pub fn summarize(c: Collected, ctx: RunContext<'_>) -> (LoopSummary, Vec<CycleRo
                 .map(|r| ProcessInfo::new(&ctx.cpus[Role::Controller], r.realtime.clone(), r.usage)),
         },
         out_dir: ctx.out.to_path_buf(),
+        network: None,
         plotted: false,
         mcap: false,
         context: None,

@@ -97,6 +97,17 @@ pub enum FaultKind {
     Died,
     /// The supervisor started it again.
     Restarted,
+    /// The network link to it went down (`--partition`).
+    #[serde(rename = "link-down")]
+    LinkDown,
+    /// The link came back up.
+    #[serde(rename = "link-up")]
+    LinkUp,
+    /// The link began to drop packets (`--loss`).
+    Loss,
+    /// The link stopped dropping packets.
+    #[serde(rename = "loss-end")]
+    LossEnd,
 }
 
 impl FaultKind {
@@ -108,6 +119,10 @@ impl FaultKind {
             FaultKind::Resumed => "resumed",
             FaultKind::Died => "died",
             FaultKind::Restarted => "restarted",
+            FaultKind::LinkDown => "link-down",
+            FaultKind::LinkUp => "link-up",
+            FaultKind::Loss => "loss",
+            FaultKind::LossEnd => "loss-end",
         }
     }
 }

@@ -19,6 +19,7 @@ pub mod children;
 pub mod collect;
 pub mod faults;
 pub mod hlog;
+pub mod network;
 pub mod options;
 pub mod placement;
 pub mod report;
@@ -36,7 +37,7 @@ use omnifuzz_common::realtime::RealtimeRequest;
 use omnifuzz_common::signals::Termination;
 use omnifuzz_plant::process::PlantOptions;
 
-pub use children::Spawner;
+pub use children::{Helpers, Spawner};
 pub use collect::{DegradedStretch, Faults, LoopSummary, ProcessInfo, degraded_stretches};
 pub use faults::{FaultEvent, FaultKind, FaultSchedule, Injection, Kill, Stall, parse_kills, parse_stalls};
 pub use options::{RealtimeOptions, RunOptions};
@@ -48,6 +49,7 @@ pub use supervise::{Exit, Supervisor, Verdict};
 use crate::child::{ChildOptions, RoleOptions};
 use crate::progress::{Progress, tail};
 use children::{Running, signal};
+use network::{LinkAction, LinkSchedule, NetnsPair};
 use rustix::process::Signal;
 
 /// The fastest loop a run may ask for, Hz (the scenario files' limit).
@@ -74,6 +76,27 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let namespace = o.namespace.clone().unwrap_or_else(|| format!("omnifuzz-{}", std::process::id()));
     omnifuzz_common::ipc::check_namespace(&namespace)?;
     let namespace_lock = NamespaceLock::take(&namespace)?;
+    let far_namespace = format!("{namespace}-far");
+    let remote_roles: Vec<Role> = o.remote.as_ref().map(|r| r.roles.clone()).unwrap_or_default();
+    let mut link = LinkSchedule::new(&o.partitions, &o.losses);
+    if !link.is_empty() && !o.remote.as_ref().is_some_and(|r| r.netns) {
+        bail!(
+            "--partition and --loss act on the link between two network namespaces: they need --remote … --netns"
+        );
+    }
+    if let Some(r) = &o.remote {
+        if !cfg!(feature = "zenoh") {
+            bail!(
+                "--remote needs omnifuzz built with zenoh: cargo run --release --features zenoh -- run … (docs/distributed.md)"
+            );
+        }
+        if r.roles.is_empty() || r.roles.contains(&Role::Plant) {
+            bail!(
+                "--remote: name the controller and/or the estimator (the plant is the loop's clock and runs with the launcher)"
+            );
+        }
+        omnifuzz_common::ipc::check_namespace(&far_namespace)?;
+    }
     let out = o.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", s.name, o.mode)));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     for w in &warnings {
@@ -86,9 +109,14 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     std::fs::write(&scenario_path, s.to_effective_toml()?)
         .with_context(|| format!("cannot write {}", scenario_path.display()))?;
 
+    // Made before anything is started in them, removed (on drop) after all has stopped.
+    let netns = match &o.remote {
+        Some(r) if r.netns => Some(NetnsPair::create(std::process::id())?),
+        _ => None,
+    };
     let options = |role: Role, restart: bool| -> ChildOptions {
         let process = ProcessOptions {
-            namespace: namespace.clone(),
+            namespace: if remote_roles.contains(&role) { far_namespace.clone() } else { namespace.clone() },
             mode: o.mode,
             realtime: RealtimeRequest { fifo_priority: o.realtime.fifo, lock_memory: !o.realtime.no_mlock },
             wait: if o.realtime.spin {
@@ -115,12 +143,39 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         };
         ChildOptions { process, report: Some(report), parent: Some(std::process::id()), role }
     };
-    let spawner = Spawner::new(&scenario_path, &out)?;
+    let mut spawner = Spawner::new(&scenario_path, &out)?;
+    if let Some(pair) = &netns {
+        for role in Role::ALL {
+            let ns = if remote_roles.contains(&role) { &pair.far } else { &pair.near };
+            spawner = spawner.with_prefix(role, NetnsPair::exec_prefix(ns));
+        }
+    }
+    let bridges = o
+        .remote
+        .as_ref()
+        .map(|r| BridgePair::new(r, &namespace, &far_namespace, netns.as_ref(), &out))
+        .unwrap_or_default();
+    let mut helpers = Helpers::default();
+    for (name, prefix, args) in &bridges.0 {
+        helpers.0.push((name.clone(), spawner.spawn_helper(name, prefix, args)?));
+    }
     let mut running = Running(PerRole::from_fn(|_| None));
     for role in [Role::Estimator, Role::Controller, Role::Plant] {
         running.0[role] = Some(spawner.spawn(&options(role, false), false)?);
     }
     let pid = |r: Role| running.0[r].as_ref().map_or(0, |c| c.id());
+    if let Some(r) = &o.remote {
+        crate::note!(
+            "  {} in namespace '{far_namespace}' behind zenoh bridges (tcp port {}, {})",
+            r.roles.iter().map(|r| r.name()).collect::<Vec<_>>().join(" and "),
+            r.port,
+            match &netns {
+                Some(p) =>
+                    format!("network namespaces {} ({}) and {} ({})", p.near, p.near_addr, p.far, p.far_addr),
+                None => "over loopback".into(),
+            }
+        );
+    }
     crate::note!(
         "running {} ({}, {} Hz, {}) in namespace '{namespace}': plant pid {}, estimator {}, controller {}",
         s.name,
@@ -132,7 +187,14 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         pid(Role::Controller)
     );
     let rogue = o.rogue.then(|| rogue::Rogue::start(&namespace));
-    let supervised = supervise_loop(o, &s, &spawner, &options, &mut running, &stop);
+    let network = Network {
+        netns: netns.as_ref(),
+        link: &mut link,
+        behind: remote_roles.first().copied().unwrap_or(Role::Controller),
+        bridges: &bridges,
+        helpers: &mut helpers,
+    };
+    let supervised = supervise_loop(o, &s, &spawner, &options, &mut running, &stop, network);
     let forged = rogue.map(rogue::Rogue::finish).transpose();
     let Supervised { plant_exit, killed, events, injected } = supervised?;
     let forged = forged?;
@@ -140,6 +202,10 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     running.wait_all(Duration::from_secs(3));
     running.stop_all();
     drop(running);
+    // The bridges exit once the end of the run has crossed.
+    helpers.wait_all(Duration::from_secs(2));
+    helpers.stop_all();
+    drop(netns);
     // Every child is reaped now, so what a killed one left in shared memory can go.
     omnifuzz_common::ipc::cleanup_dead_nodes();
     // A plant a stop request ended (128 + signal) has written what it had: that is a
@@ -164,6 +230,24 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         },
     );
     summary.context = Some(context);
+    if let Some(r) = &o.remote {
+        let read = |name: &str| -> serde_json::Value {
+            std::fs::read_to_string(out.join(format!("{name}.json")))
+                .ok()
+                .and_then(|t| serde_json::from_str(&t).ok())
+                .unwrap_or(serde_json::Value::Null)
+        };
+        summary.network = Some(serde_json::json!({
+            "remote": r.roles,
+            "namespace": far_namespace,
+            "netns": r.netns,
+            "port": r.port,
+            "partitions": o.partitions,
+            "losses": o.losses,
+            "bridge_near": read("bridge-near"),
+            "bridge_far": read("bridge-far"),
+        }));
+    }
     summary.conditions = Some(crate::bench::machine::Snapshot::take().conditions_since(&before, "run"));
     crate::output::write_summary(&summary, &out.join("summary.json"))?;
     if o.plots && !plot_rows.is_empty() {
@@ -182,6 +266,54 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     }
     drop(namespace_lock);
     Ok(summary)
+}
+
+/// The two bridges of a split loop: per bridge, its name (and log), command prefix and
+/// arguments.
+#[derive(Debug, Default)]
+struct BridgePair(Vec<(String, Vec<String>, Vec<String>)>);
+
+impl BridgePair {
+    fn new(
+        r: &network::Remote,
+        namespace: &str,
+        far_namespace: &str,
+        netns: Option<&NetnsPair>,
+        out: &std::path::Path,
+    ) -> BridgePair {
+        let roles = |rs: &[Role]| rs.iter().map(|r| r.name()).collect::<Vec<_>>().join(",");
+        let far_roles: Vec<Role> = Role::ALL.into_iter().filter(|x| !r.roles.contains(x)).collect();
+        let host = netns.map_or("127.0.0.1".to_string(), |p| p.near_addr.clone());
+        let endpoint = format!("tcp/{host}:{}", r.port);
+        let parent = std::process::id().to_string();
+        let side = |name: &str, ns: &str, remote: String, flag: &str| {
+            let prefix = netns.map_or_else(Vec::new, |p| {
+                NetnsPair::exec_prefix(if ns == namespace { &p.near } else { &p.far })
+            });
+            let report = out.join(format!("{name}.json")).display().to_string();
+            let args =
+                ["bridge", "--namespace", ns, "--link", namespace, "--remote", &remote, flag, &endpoint]
+                    .iter()
+                    .map(|s| s.to_string())
+                    .chain(["--report".into(), report, "--parent".into(), parent.clone()])
+                    .collect();
+            (name.to_string(), prefix, args)
+        };
+        BridgePair(vec![
+            side("bridge-near", namespace, roles(&r.roles), "--listen"),
+            side("bridge-far", far_namespace, roles(&far_roles), "--connect"),
+        ])
+    }
+}
+
+/// The network side of a split run, as the supervision loop acts on it.
+struct Network<'a> {
+    netns: Option<&'a NetnsPair>,
+    link: &'a mut LinkSchedule,
+    /// The role the faults are recorded against (the one behind the link).
+    behind: Role,
+    bridges: &'a BridgePair,
+    helpers: &'a mut Helpers,
 }
 
 /// What the supervision loop ends with.
@@ -210,6 +342,7 @@ fn supervise_loop(
     options: &dyn Fn(Role, bool) -> ChildOptions,
     running: &mut Running,
     stop: &Termination,
+    network: Network<'_>,
 ) -> anyhow::Result<Supervised> {
     let out = spawner.out();
     let started = Instant::now();
@@ -256,6 +389,42 @@ fn supervise_loop(
                         resumes.push((t + st.for_s, st.role, c.id()));
                     }
                 }
+            }
+        }
+        for (_, action) in network.link.due(t) {
+            if let Some(pair) = network.netns {
+                pair.apply(action).with_context(|| format!("injecting {action:?} on the link"))?;
+                let (kind, detail) = match action {
+                    LinkAction::Down => (FaultKind::LinkDown, "link down".to_string()),
+                    LinkAction::Up => (FaultKind::LinkUp, "link up".to_string()),
+                    LinkAction::Loss(p) => (FaultKind::Loss, format!("{p} % of packets dropped each way")),
+                    LinkAction::Clean => (FaultKind::LossEnd, "no packet dropped".to_string()),
+                };
+                crate::note!("  {detail} at {t:.2} s");
+                events.push(event(network.behind, kind, detail));
+            }
+        }
+        // A bridge that exits before the run is over is a fault of the link: restarted
+        // under --supervise, else the run fails.
+        if !stop.requested()
+            && let Some((name, status)) = network.helpers.exited()
+            && !status.success()
+        {
+            events.push(event(network.behind, FaultKind::Died, format!("{name}: {status}")));
+            if !o.supervise {
+                let log = out.join(format!("{name}.log"));
+                bail!("the {name} failed ({status}); its log ({}):\n{}", log.display(), tail(&log, 15));
+            }
+            if let Some((_, prefix, args)) = network.bridges.0.iter().find(|b| b.0 == name) {
+                let child = spawner.spawn_helper(&name, prefix, args)?;
+                crate::note!("  restarted the {name} (pid {}) at {t:.2} s", child.id());
+                events.push(event(
+                    network.behind,
+                    FaultKind::Restarted,
+                    format!("{name}: pid {}", child.id()),
+                ));
+                network.helpers.0.retain(|(n, _)| *n != name);
+                network.helpers.0.push((name, child));
             }
         }
         resumes.retain(|&(at, role, pid)| {

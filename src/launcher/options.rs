@@ -13,6 +13,7 @@ use omnifuzz_common::mode::Mode;
 use omnifuzz_common::scenario::ControllerKind;
 
 use super::faults::{Kill, Stall};
+use super::network::{Loss, Partition, Remote};
 use super::placement::Placement;
 
 /// Options of one loop run.
@@ -58,6 +59,12 @@ pub struct RunOptions {
     pub rogue: bool,
     /// Real-time settings of the three processes.
     pub realtime: RealtimeOptions,
+    /// Run some roles behind zenoh bridges (see [`super::network`]).
+    pub remote: Option<Remote>,
+    /// Network partitions to inject (needs `remote` with `netns`).
+    pub partitions: Vec<Partition>,
+    /// Packet-loss phases to inject (needs `remote` with `netns`).
+    pub losses: Vec<Loss>,
 }
 
 impl RunOptions {
@@ -83,6 +90,9 @@ impl RunOptions {
             chaos_stall_s: None,
             rogue: false,
             realtime: RealtimeOptions::default(),
+            remote: None,
+            partitions: Vec::new(),
+            losses: Vec::new(),
         }
     }
 }

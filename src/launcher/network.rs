@@ -1,0 +1,305 @@
+//! The loop split across a network: which roles run behind zenoh (`--remote`), the two
+//! network namespaces a run can put the sides in (joined by a veth pair, as two hosts on
+//! one cable), and the network faults injected on that cable — a partition (the link
+//! down, then up) and random packet loss (an nftables `numgen random` drop rule on both
+//! directions).
+//!
+//! The fault schedule is plain data a test drives with time; the namespaces and rules are
+//! made with `ip` and `nft` (root), each only on names this run made, and removed when the
+//! [`NetnsPair`] is dropped.
+//!
+//! ```
+//! use omnifuzz::launcher::network::{LinkAction, LinkSchedule, parse_losses, parse_partitions};
+//! let mut s = LinkSchedule::new(&parse_partitions("3:2")?, &parse_losses("8:4:5")?);
+//! assert!(s.due(2.9).is_empty());
+//! assert_eq!(s.due(5.0), vec![(3.0, LinkAction::Down), (5.0, LinkAction::Up)]);
+//! assert_eq!(s.due(20.0), vec![(8.0, LinkAction::Loss(5)), (12.0, LinkAction::Clean)]);
+//! assert!(parse_losses("1:2:150").is_err() && parse_partitions("1").is_err());
+//! # Ok::<(), anyhow::Error>(())
+//! ```
+
+use std::process::Command;
+
+use anyhow::{Context, bail};
+use omnifuzz_common::mode::Role;
+
+/// Where the remote roles run.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct Remote {
+    /// The roles behind zenoh (the controller, the estimator, or both).
+    pub roles: Vec<Role>,
+    /// Put each side in a network namespace of its own, joined by a veth pair (root);
+    /// otherwise the bridges meet over loopback.
+    pub netns: bool,
+    /// The zenoh port the plant's side listens on.
+    pub port: u16,
+}
+
+/// A partition: the link down at `at_s`, up `for_s` later.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Partition {
+    /// When, s after the processes start.
+    pub at_s: f64,
+    /// How long, s.
+    pub for_s: f64,
+}
+
+/// Packet loss: `percent` of the packets each way dropped from `at_s` for `for_s`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Loss {
+    /// When, s.
+    pub at_s: f64,
+    /// How long, s.
+    pub for_s: f64,
+    /// Share of packets dropped, %.
+    pub percent: u8,
+}
+
+fn number(flag: &str, item: &str, text: &str) -> anyhow::Result<f64> {
+    let v: f64 =
+        text.trim().parse().map_err(|_| anyhow::anyhow!("{flag} '{item}': '{text}' is not a number"))?;
+    if !(v >= 0.0 && v.is_finite()) {
+        bail!("{flag} '{item}': '{text}' must be a non-negative number");
+    }
+    Ok(v)
+}
+
+/// Parses `--partition 3:2,20:1` (START:DURATION, s).
+pub fn parse_partitions(spec: &str) -> anyhow::Result<Vec<Partition>> {
+    spec.split(',')
+        .filter(|p| !p.trim().is_empty())
+        .map(|p| {
+            let parts: Vec<&str> = p.split(':').collect();
+            let [at, dur] = parts[..] else { bail!("--partition '{p}': expected START:DURATION, e.g. 3:2") };
+            let for_s = number("--partition", p, dur)?;
+            if for_s <= 0.0 {
+                bail!("--partition '{p}': the duration must be positive");
+            }
+            Ok(Partition { at_s: number("--partition", p, at)?, for_s })
+        })
+        .collect()
+}
+
+/// Parses `--loss 8:4:5` (START:DURATION:PERCENT).
+pub fn parse_losses(spec: &str) -> anyhow::Result<Vec<Loss>> {
+    spec.split(',')
+        .filter(|p| !p.trim().is_empty())
+        .map(|p| {
+            let parts: Vec<&str> = p.split(':').collect();
+            let [at, dur, pct] = parts[..] else {
+                bail!("--loss '{p}': expected START:DURATION:PERCENT, e.g. 8:4:5")
+            };
+            let for_s = number("--loss", p, dur)?;
+            let percent = number("--loss", p, pct)?;
+            if for_s <= 0.0 || !(1.0..=100.0).contains(&percent) || percent.fract() != 0.0 {
+                bail!("--loss '{p}': the duration must be positive and the percentage a whole number from 1 to 100");
+            }
+            Ok(Loss { at_s: number("--loss", p, at)?, for_s, percent: percent as u8 })
+        })
+        .collect()
+}
+
+/// One change to the link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinkAction {
+    /// Take the link down (a partition starts).
+    Down,
+    /// Bring it back up.
+    Up,
+    /// Start dropping this percentage of the packets each way.
+    Loss(u8),
+    /// Stop dropping.
+    Clean,
+}
+
+/// The link changes still to come, in time order.
+#[derive(Debug, Clone, Default)]
+pub struct LinkSchedule {
+    pending: Vec<(f64, LinkAction)>,
+}
+
+impl LinkSchedule {
+    /// The changes of `partitions` and `losses`.
+    pub fn new(partitions: &[Partition], losses: &[Loss]) -> LinkSchedule {
+        let mut pending: Vec<(f64, LinkAction)> =
+            partitions
+                .iter()
+                .flat_map(|p| [(p.at_s, LinkAction::Down), (p.at_s + p.for_s, LinkAction::Up)])
+                .chain(losses.iter().flat_map(|l| {
+                    [(l.at_s, LinkAction::Loss(l.percent)), (l.at_s + l.for_s, LinkAction::Clean)]
+                }))
+                .collect();
+        pending.sort_by(|a, b| a.0.total_cmp(&b.0));
+        LinkSchedule { pending }
+    }
+
+    /// Whether there is anything to do at all.
+    pub fn is_empty(&self) -> bool {
+        self.pending.is_empty()
+    }
+
+    /// The changes due by `t_s`, with when each was due.
+    pub fn due(&mut self, t_s: f64) -> Vec<(f64, LinkAction)> {
+        let n = self.pending.iter().take_while(|(at, _)| *at <= t_s).count();
+        self.pending.drain(..n).collect()
+    }
+}
+
+/// Two network namespaces joined by a veth pair: the plant's side ("near") and the remote
+/// roles' side ("far"), each with its own address on a /30 of 10.231.0.0/16 picked from the
+/// launcher's pid, so concurrent runs do not collide. Removed on drop.
+#[derive(Debug)]
+pub struct NetnsPair {
+    /// The plant's side's namespace.
+    pub near: String,
+    /// The remote side's namespace.
+    pub far: String,
+    veth_near: String,
+    /// The near side's address.
+    pub near_addr: String,
+    /// The far side's address.
+    pub far_addr: String,
+}
+
+fn sh(args: &[&str]) -> anyhow::Result<()> {
+    let out = Command::new(args[0])
+        .args(&args[1..])
+        .output()
+        .with_context(|| format!("cannot run {} (is it installed?)", args[0]))?;
+    if !out.status.success() {
+        bail!("`{}` failed: {}", args.join(" "), String::from_utf8_lossy(&out.stderr).trim());
+    }
+    Ok(())
+}
+
+fn sh_input(args: &[&str], input: &str) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut child = Command::new(args[0])
+        .args(&args[1..])
+        .stdin(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .with_context(|| format!("cannot run {} (is it installed?)", args[0]))?;
+    child.stdin.take().expect("piped").write_all(input.as_bytes())?;
+    let out = child.wait_with_output()?;
+    if !out.status.success() {
+        bail!("`{}` failed: {}", args.join(" "), String::from_utf8_lossy(&out.stderr).trim());
+    }
+    Ok(())
+}
+
+/// The nftables table a loss phase adds (and deletes) in the near namespace.
+const LOSS_TABLE: &str = "omnifuzz_loss";
+
+impl NetnsPair {
+    /// Makes the pair for the launcher with this pid (root only).
+    pub fn create(pid: u32) -> anyhow::Result<NetnsPair> {
+        if !rustix::process::geteuid().is_root() {
+            bail!(
+                "--netns makes network namespaces and needs root (run without --netns to bridge over loopback)"
+            );
+        }
+        let n = pid % 16_384;
+        let (hi, lo) = (n / 64, (n % 64) * 4);
+        let pair = NetnsPair {
+            near: format!("omnifuzz-{pid}-near"),
+            far: format!("omnifuzz-{pid}-far"),
+            veth_near: format!("ofz{pid}n"),
+            near_addr: format!("10.231.{hi}.{}", lo + 1),
+            far_addr: format!("10.231.{hi}.{}", lo + 2),
+        };
+        let veth_far = format!("ofz{pid}f");
+        sh(&["ip", "netns", "add", &pair.near])?;
+        // From here on, drop removes what was made.
+        sh(&["ip", "netns", "add", &pair.far])?;
+        sh(&[
+            "ip",
+            "link",
+            "add",
+            &pair.veth_near,
+            "netns",
+            &pair.near,
+            "type",
+            "veth",
+            "peer",
+            "name",
+            &veth_far,
+            "netns",
+            &pair.far,
+        ])?;
+        for (ns, dev, addr) in
+            [(&pair.near, &pair.veth_near, &pair.near_addr), (&pair.far, &veth_far, &pair.far_addr)]
+        {
+            sh(&["ip", "-n", ns, "addr", "add", &format!("{addr}/30"), "dev", dev])?;
+            sh(&["ip", "-n", ns, "link", "set", dev, "up"])?;
+            sh(&["ip", "-n", ns, "link", "set", "lo", "up"])?;
+        }
+        Ok(pair)
+    }
+
+    /// The command prefix that runs a program in `ns`.
+    pub fn exec_prefix(ns: &str) -> Vec<String> {
+        ["ip", "netns", "exec", ns].iter().map(|s| s.to_string()).collect()
+    }
+
+    /// Applies one change to the link.
+    pub fn apply(&self, a: LinkAction) -> anyhow::Result<()> {
+        let dev = self.veth_near.as_str();
+        match a {
+            LinkAction::Down => sh(&["ip", "-n", &self.near, "link", "set", dev, "down"]),
+            LinkAction::Up => sh(&["ip", "-n", &self.near, "link", "set", dev, "up"]),
+            LinkAction::Loss(p) => sh_input(
+                &["ip", "netns", "exec", &self.near, "nft", "-f", "-"],
+                &format!(
+                    "table inet {LOSS_TABLE} {{\n\
+                     chain input {{ type filter hook input priority 0; iifname \"{dev}\" numgen random mod 100 < {p} drop; }}\n\
+                     chain output {{ type filter hook output priority 0; oifname \"{dev}\" numgen random mod 100 < {p} drop; }}\n\
+                     }}\n"
+                ),
+            ),
+            LinkAction::Clean => {
+                sh(&["ip", "netns", "exec", &self.near, "nft", "delete", "table", "inet", LOSS_TABLE])
+            }
+        }
+    }
+}
+
+impl Drop for NetnsPair {
+    fn drop(&mut self) {
+        // The veth pair goes with its namespaces.
+        let _ = sh(&["ip", "netns", "del", &self.near]);
+        let _ = sh(&["ip", "netns", "del", &self.far]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overlapping_faults_come_due_in_time_order() {
+        let mut s =
+            LinkSchedule::new(&parse_partitions("5:1,1:2").unwrap(), &parse_losses("2:10:5").unwrap());
+        let all = s.due(100.0);
+        let times: Vec<f64> = all.iter().map(|a| a.0).collect();
+        assert_eq!(times, [1.0, 2.0, 3.0, 5.0, 6.0, 12.0]);
+        assert_eq!(all[1].1, LinkAction::Loss(5));
+        assert!(s.is_empty() && s.due(200.0).is_empty());
+    }
+
+    #[test]
+    fn bad_specs_say_what_was_expected() {
+        for (spec, want) in
+            [("3", "START:DURATION"), ("a:2", "not a number"), ("3:0", "positive"), ("-1:2", "non-negative")]
+        {
+            let e = parse_partitions(spec).unwrap_err().to_string();
+            assert!(e.contains(want), "{spec}: {e}");
+        }
+        for (spec, want) in
+            [("1:2", "PERCENT"), ("1:2:0", "1 to 100"), ("1:2:2.5", "whole"), ("1:2:x", "not a number")]
+        {
+            let e = parse_losses(spec).unwrap_err().to_string();
+            assert!(e.contains(want), "{spec}: {e}");
+        }
+    }
+}
