@@ -12,7 +12,7 @@
 //! ```
 //! use omnifuzz_bridge::link::{Envelope, Hello, Kind, PeerLock};
 //! use omnifuzz_bridge::plan::RoleSet;
-//! let hello = Hello { present: RoleSet(4), echo_t_ns: 0, held_ns: 0 };
+//! let hello = Hello { present: RoleSet(4), ready: false, echo_t_ns: 0, held_ns: 0 };
 //! let mut bytes = Vec::new();
 //! Envelope { kind: Kind::Hello, sender: [7; 16], t_send_ns: 1_000 }.write(&mut bytes, &hello.body());
 //! let (env, body) = Envelope::read(&bytes)?;
@@ -126,6 +126,9 @@ impl Envelope {
 pub struct Hello {
     /// The roles whose real processes hold their claims on the sender's host now.
     pub present: RoleSet,
+    /// Whether the sender has claimed its proxies (its side's receivers will believe what
+    /// it relays): the plant's side waits for it before it lets the plant start.
+    pub ready: bool,
     /// `t_send_ns` of the last hello the sender received from us (0: none yet).
     pub echo_t_ns: u64,
     /// How long the sender held that hello before this one, ns: the round trip is
@@ -138,6 +141,7 @@ impl Hello {
     pub fn body(&self) -> [u8; 24] {
         let mut b = [0u8; 24];
         b[0] = self.present.0;
+        b[1] = self.ready as u8;
         b[8..16].copy_from_slice(&self.echo_t_ns.to_le_bytes());
         b[16..24].copy_from_slice(&self.held_ns.to_le_bytes());
         b
@@ -150,6 +154,7 @@ impl Hello {
         }
         Ok(Hello {
             present: RoleSet(body[0] & 7),
+            ready: body[1] == 1,
             echo_t_ns: u64::from_le_bytes(body[8..16].try_into().expect("8 bytes")),
             held_ns: u64::from_le_bytes(body[16..24].try_into().expect("8 bytes")),
         })
@@ -270,7 +275,7 @@ mod tests {
 
     #[test]
     fn the_round_trip_leaves_out_the_time_the_peer_held_the_hello() {
-        let h = Hello { present: RoleSet(1), echo_t_ns: 1_000, held_ns: 300 };
+        let h = Hello { present: RoleSet(1), ready: true, echo_t_ns: 1_000, held_ns: 300 };
         assert_eq!(h.round_trip_ns(1_500), Some(200));
         assert_eq!(Hello { echo_t_ns: 0, ..h }.round_trip_ns(1_500), None);
     }

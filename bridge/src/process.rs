@@ -14,7 +14,8 @@
 //!
 //! The proxied roles are claimed only once the peer's hello says their real processes run
 //! over there, so a plant does not start its clock against a controller that is not there
-//! yet. A claim, once taken, is held: a partition then looks to the plant like a silent
+//! yet — and, on the plant's side, once the other bridge has claimed its own proxies, so
+//! the first frames relayed over there are believed. A claim, once taken, is held: a partition then looks to the plant like a silent
 //! controller (misses, hold, safe stop) and the loop recovers when the link returns.
 //! The bridge exits 0 after the run's end-of-run frame has crossed, `128 + signal` on a
 //! stop request.
@@ -126,6 +127,8 @@ struct Shared {
     last_hello: Option<(u64, u64)>,
     /// What the peer says runs over there.
     present_there: RoleSet,
+    /// Whether the peer has claimed its proxies.
+    peer_ready: bool,
     proxy: Proxy,
     proxied: TopicCounts,
     invalid: u64,
@@ -233,6 +236,7 @@ fn on_sample(shared: &Mutex<Shared>, bytes: &[u8]) -> bool {
             if s.peer.hello(env.sender, now) {
                 s.last_hello = Some((env.t_send_ns, now));
                 s.present_there = h.present;
+                s.peer_ready = h.ready;
                 if let Some(rt) = h.round_trip_ns(now) {
                     let _ = s.round_trip.record(rt.max(1));
                 }
@@ -310,6 +314,7 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
         peer: PeerLock::new(PEER_TIMEOUT_NS),
         last_hello: None,
         present_there: RoleSet(0),
+        peer_ready: false,
         proxy,
         proxied: TopicCounts::default(),
         invalid: 0,
@@ -359,6 +364,9 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
         })
         .transpose()?;
     let hello_pub = express(key(&o.link, "hello"))?;
+    // Opened once: opening a service costs about a millisecond, too much for every hello.
+    let local_claims: Vec<(omnifuzz_common::mode::Role, ClaimWatch)> =
+        plan.local().roles().map(|r| Ok((r, lp.watch(r)?))).collect::<anyhow::Result<_>>()?;
 
     // The far side learns the end of the run from the frame it proxies.
     let ended_in = Arc::new(AtomicBool::new(false));
@@ -400,12 +408,14 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
         }
         if now >= next_hello {
             next_hello = now + HELLO_PERIOD_NS;
-            let s = shared.lock().unwrap_or_else(|p| p.into_inner());
             // Present here: the local roles whose real processes hold their claims.
-            let present =
-                RoleSet::of(&plan.local().roles().filter(|&r| lp.role_claimed(r)).collect::<Vec<_>>());
-            let (echo_t_ns, held_ns) = s.last_hello.map_or((0, 0), |(t, at)| (t, now - at));
-            let hello = Hello { present, echo_t_ns, held_ns };
+            let present = RoleSet::of(
+                &local_claims.iter().filter(|(_, w)| w.held()).map(|(r, _)| *r).collect::<Vec<_>>(),
+            );
+            let s = shared.lock().unwrap_or_else(|p| p.into_inner());
+            let now = monotonic_ns();
+            let (echo_t_ns, held_ns) = s.last_hello.map_or((0, 0), |(t, at)| (t, now.saturating_sub(at)));
+            let hello = Hello { present, ready: !s.proxy.claims.is_empty(), echo_t_ns, held_ns };
             Envelope { kind: Kind::Hello, sender: me, t_send_ns: now }.write(&mut buf, &hello.body());
             // Not under the lock: zenoh hands a put to this session's own subscriber on
             // this thread, and its callback takes the lock.
@@ -421,8 +431,16 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
             }
             was_connected = connected;
             // Claim the proxies once their real processes run over there; hold them after.
+            // The plant's side also waits for the other side's proxies: the plant starts
+            // its clock when it sees these claims, and frames relayed over there before
+            // that side's proxies exist would be rejected as foreign.
             let wanted = plan.claimed();
-            if s.proxy.claims.is_empty() && connected && s.present_there.includes(wanted) {
+            let clock_here = plan.local().contains(omnifuzz_common::mode::Role::Plant);
+            if s.proxy.claims.is_empty()
+                && connected
+                && s.present_there.includes(wanted)
+                && (s.peer_ready || !clock_here)
+            {
                 let claims: Result<Vec<_>, _> = wanted.roles().map(|r| s.proxy.lp.claim(r)).collect();
                 s.proxy.claims = claims.with_context(|| {
                     format!(

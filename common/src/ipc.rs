@@ -335,6 +335,11 @@ pub struct ClaimWatch<S: Flavour = Service> {
 }
 
 impl<S: Flavour> ClaimWatch<S> {
+    /// Whether some process holds the claim now.
+    pub fn held(&self) -> bool {
+        self.service.dynamic_config().number_of_publishers() > 0
+    }
+
     /// The node holding the claim now, if any.
     fn claimant(&self) -> Option<iceoryx2::identifiers::UniqueNodeId> {
         let mut node = None;

@@ -1,0 +1,150 @@
+//! The loop split across a network link, as it would be deployed: the plant and the
+//! estimator in one network namespace, the controller in another, joined by a veth pair
+//! the launcher makes (`--remote controller --netns`), the two sides bridged over zenoh.
+//! Each test has its own namespaces, iceoryx2 prefix and addresses, and leaves none behind.
+//!
+//! Network namespaces need root: without it these tests say so and do nothing (CI runs
+//! as root, so there they always run).
+#![cfg(feature = "zenoh")]
+
+use std::path::Path;
+
+mod common;
+
+use common::*;
+
+fn root() -> bool {
+    let root = rustix::process::geteuid().is_root();
+    if !root {
+        eprintln!("skipped: network namespaces need root");
+    }
+    root
+}
+
+/// The launcher's network namespaces (named `omnifuzz-<pid>-…`) still present.
+fn our_netns_left(stderr: &str) -> Vec<String> {
+    let listed = std::process::Command::new("ip").args(["netns", "list"]).output().unwrap();
+    let listed = String::from_utf8_lossy(&listed.stdout).to_string();
+    listed
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|n| stderr.contains(n))
+        .map(str::to_string)
+        .collect()
+}
+
+/// Column `name` of every row of a trajectory.
+fn column(out: &Path, name: &str) -> Vec<String> {
+    let text = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let mut lines = text.lines();
+    let i = lines.next().unwrap().split(',').position(|c| c == name).unwrap();
+    lines.map(|l| l.split(',').nth(i).unwrap().to_string()).collect()
+}
+
+fn assert_split_clean(ns: &str, stderr: &str) {
+    assert_clean(ns);
+    assert_clean(&format!("{ns}-far"));
+    assert!(our_netns_left(stderr).is_empty(), "network namespaces left: {:?}", our_netns_left(stderr));
+}
+
+#[test]
+fn the_controller_across_a_namespace_link_reaches_the_target_and_lockstep_is_still_sim() {
+    if !root() {
+        return;
+    }
+    // Realtime at 250 Hz: a zenoh hop each way costs ~0.2–0.3 ms here (two of them per
+    // cycle, with the controller's wake-ups), so a 4 ms period leaves room for the OS.
+    let ns = namespace("net-rt");
+    let out = tmp("net-rt");
+    let o =
+        run_loop("case-a", "realtime", &ns, &out, &["--rate", "250", "--remote", "controller", "--netns"]);
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{stderr}");
+    assert!(stderr.contains("behind zenoh bridges") && stderr.contains("network namespaces"), "{stderr}");
+    let sum = summary(&out);
+    assert_eq!(sum["outcome"], "reached", "{stderr}");
+    assert_eq!(sum["dropped_log_records"], 0);
+    let ticks = sum["ticks"].as_u64().unwrap();
+    let misses = sum["deadline_misses"].as_u64().unwrap();
+    assert!(misses * 100 < ticks, "{misses} misses in {ticks} ticks");
+    let net = &sum["network"];
+    assert_eq!(net["remote"], serde_json::json!(["controller"]));
+    assert_eq!(net["netns"], true);
+    let (near, far) = (&net["bridge_near"], &net["bridge_far"]);
+    // Every frame and estimate crossed, every command came back, nothing was refused.
+    assert_eq!(near["sent"]["sensor"], far["proxied"]["sensor"]);
+    assert_eq!(near["sent"]["estimate"], far["proxied"]["estimate"]);
+    assert_eq!(far["sent"]["command"], near["proxied"]["command"]);
+    assert!(near["proxied"]["command"].as_u64().unwrap() + 5 >= ticks, "{near}");
+    for b in [near, far] {
+        assert_eq!(b["peer_changes"], 1, "{b}");
+        for k in ["rejected_local", "invalid", "undecodable", "foreign_link"] {
+            assert_eq!(b[k], 0, "{k}: {b}");
+        }
+        assert!(b["round_trip"]["count"].as_u64().unwrap() > 10, "{b}");
+    }
+    assert_split_clean(&ns, &stderr);
+
+    // The same messages and rules across the link: lockstep is still the simulation, bit
+    // for bit.
+    let ns = namespace("net-ls");
+    let out = tmp("net-ls");
+    let o = run_loop("case-a", "lockstep", &ns, &out, &["--remote", "controller", "--netns"]);
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{stderr}");
+    let s = omnifuzz::catalog::load_scenario(&scenario("case-a"), None).unwrap();
+    let sim = omnifuzz::sim::run(&s, |_| {}).unwrap();
+    let sim_csv = out.join("sim-trajectory.csv");
+    omnifuzz::output::write_trajectory(&sim.rows, &sim_csv).unwrap();
+    assert!(
+        std::fs::read(out.join("trajectory.csv")).unwrap() == std::fs::read(&sim_csv).unwrap(),
+        "lockstep across the link differs from sim"
+    );
+    assert_split_clean(&ns, &stderr);
+}
+
+#[test]
+fn a_partition_and_packet_loss_are_survived_and_reported() {
+    if !root() {
+        return;
+    }
+    // The partition before the encounter (the robot stops in open floor), the loss phase
+    // after it, both while the run goes on.
+    let ns = namespace("net-faults");
+    let out = tmp("net-faults");
+    let o = run_loop(
+        "case-a",
+        "realtime",
+        &ns,
+        &out,
+        &["--rate", "250", "--remote", "controller", "--netns", "--partition", "2:2", "--loss", "12:4:5"],
+    );
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{stderr}");
+    let sum = summary(&out);
+    let faults = &sum["faults"];
+    let kinds: Vec<&str> =
+        faults["events"].as_array().unwrap().iter().map(|e| e["event"].as_str().unwrap()).collect();
+    assert_eq!(kinds, ["link-down", "link-up", "loss", "loss-end"], "{faults}");
+    // The partition: the plant held the last command, then braked to a safe stop, and the
+    // loop came back when the link did; every stretch is bounded and recovered.
+    let stretches = faults["stretches"].as_array().unwrap();
+    assert!(!stretches.is_empty(), "{faults}");
+    assert!(stretches.iter().all(|d| d["recovered"] == true), "{faults}");
+    let partition = stretches.iter().max_by_key(|d| d["cycles"].as_u64().unwrap()).unwrap();
+    assert!(
+        partition["holding"].as_u64().unwrap() > 0 && partition["safe_stop"].as_u64().unwrap() > 0,
+        "{partition}"
+    );
+    // 2 s at 250 Hz, give or take the hold and zenoh's reconnection.
+    let cycles = partition["cycles"].as_u64().unwrap();
+    assert!((400..=1500).contains(&cycles), "{partition}");
+    assert!(sum["safe_stops"].as_u64().unwrap() >= 1);
+    assert_eq!(sum["outcome"], "reached", "{stderr}");
+    // Nothing lost from the log: every cycle once, in order.
+    assert_eq!(sum["dropped_log_records"], 0);
+    let logged: Vec<u64> = column(&out, "cycle").iter().map(|c| c.parse().unwrap()).collect();
+    assert!(logged.windows(2).all(|w| w[1] == w[0] + 1), "the log skips or repeats a cycle");
+    assert_eq!(logged.len() as u64, sum["ticks"].as_u64().unwrap());
+    assert_split_clean(&ns, &stderr);
+}
