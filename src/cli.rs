@@ -83,6 +83,10 @@ pub enum Command {
     /// a whole loop. Exits 0 once the run's end has crossed (docs/distributed.md).
     #[cfg(feature = "zenoh")]
     Bridge(BridgeArgs),
+    /// One side of zenoh's own ping-pong that `bench --phases link` measures.
+    #[cfg(feature = "zenoh")]
+    #[command(hide = true)]
+    ZenohPingPong(PingPongArgs),
     /// One side of the raw iceoryx2 hop `bench` measures (started by `bench`).
     #[command(hide = true)]
     RawHop(RawHopArgs),
@@ -217,6 +221,33 @@ pub struct BridgeArgs {
     /// The launcher's pid (set by `omnifuzz run`): stop when it dies.
     #[arg(long, hide = true)]
     pub parent: Option<u32>,
+}
+
+/// `omnifuzz zenoh-ping-pong` (hidden).
+#[cfg(feature = "zenoh")]
+#[derive(Debug, clap::Args)]
+pub struct PingPongArgs {
+    /// ping (measures, writes --out) or pong (answers until stopped).
+    #[arg(long)]
+    pub side: String,
+    /// The zenoh key prefix.
+    #[arg(long)]
+    pub link: String,
+    /// Endpoints to listen on.
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// Endpoints to connect to.
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// Pings per second.
+    #[arg(long, default_value_t = 1000.0)]
+    pub rate: f64,
+    /// Seconds of pinging.
+    #[arg(long, default_value_t = 10.0)]
+    pub duration: f64,
+    /// The ping's one-way histogram (.hgrm; a .json beside it has the percentiles).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }
 
 /// `omnifuzz child` (hidden): what the launcher starts.
@@ -706,6 +737,31 @@ fn sweep(a: SweepArgs) -> anyhow::Result<()> {
     crate::sweep::run(&o).map(|_| ())
 }
 
+#[cfg(feature = "zenoh")]
+fn ping_pong(a: PingPongArgs) -> anyhow::Result<()> {
+    use omnifuzz_bridge::pingpong;
+    let stop = omnifuzz_common::signals::Termination::install()?;
+    match a.side.as_str() {
+        "pong" => pingpong::pong(&a.link, &a.listen, &a.connect, &stop).map(|_| ()),
+        "ping" => {
+            let (h, unanswered) = pingpong::ping(&a.link, &a.listen, &a.connect, a.rate, a.duration, &stop)?;
+            if let Some(out) = &a.out {
+                std::fs::write(out, omnifuzz_common::latency::to_hgrm(&h))
+                    .with_context(|| format!("cannot write {}", out.display()))?;
+                let json = serde_json::json!({
+                    "one_way": omnifuzz_common::latency::LatencyStats::of(&h),
+                    "unanswered": unanswered,
+                });
+                let j = out.with_extension("json");
+                std::fs::write(&j, serde_json::to_string_pretty(&json)?)
+                    .with_context(|| format!("cannot write {}", j.display()))?;
+            }
+            Ok(())
+        }
+        other => bail!("--side {other}: use ping or pong"),
+    }
+}
+
 fn run_loop(a: RunArgs) -> anyhow::Result<()> {
     let realtime = a.realtime.options()?;
     if a.cpu.is_some() && realtime.pin.is_some() {
@@ -819,6 +875,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Echo(a) => echo(a).map(|()| ExitCode::SUCCESS),
         #[cfg(feature = "zenoh")]
         Command::Bridge(a) => crate::child::run_bridge(a).map(ExitCode::from),
+        #[cfg(feature = "zenoh")]
+        Command::ZenohPingPong(a) => ping_pong(a).map(|()| ExitCode::SUCCESS),
         Command::View(a) => crate::view::serve(&a.namespace, &a.listen).map(|()| ExitCode::SUCCESS),
         Command::Export(ExportCommand::Mcap { dir, out, scenario }) => {
             anyhow::ensure!(dir.is_dir(), "{}: no such run directory", dir.display());

@@ -21,5 +21,6 @@
 //! ```
 
 pub mod link;
+pub mod pingpong;
 pub mod plan;
 pub mod process;

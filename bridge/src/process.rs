@@ -153,13 +153,13 @@ struct Sent<T: LoopMessage + ZeroCopySend> {
     publisher: zenoh::pubsub::Publisher<'static>,
 }
 
-fn zenoh_error(what: &str) -> impl FnOnce(zenoh::Error) -> anyhow::Error + '_ {
+pub(crate) fn zenoh_error(what: &str) -> impl FnOnce(zenoh::Error) -> anyhow::Error + '_ {
     move |e| anyhow::anyhow!("zenoh: {what}: {e}")
 }
 
 /// The zenoh configuration of a bridge: a peer on the given endpoints, no multicast
 /// scouting (the pair finds each other by address, and nothing else joins by accident).
-fn zenoh_config(o: &BridgeOptions) -> anyhow::Result<zenoh::Config> {
+pub(crate) fn zenoh_config(o: &BridgeOptions) -> anyhow::Result<zenoh::Config> {
     let mut c = zenoh::Config::default();
     let list =
         |v: &[String]| format!("[{}]", v.iter().map(|e| format!("{e:?}")).collect::<Vec<_>>().join(","));

@@ -15,6 +15,8 @@
 //! directory `<rate>hz/` with one `.hgrm` per distribution, `percentiles.png`, the raw
 //! hop's reports and the loop's run directory; `misses.png` over all rates.
 
+#[cfg(feature = "zenoh")]
+pub mod link;
 pub mod machine;
 pub mod plots;
 pub mod raw_hop;
@@ -45,6 +47,10 @@ pub enum Phase {
     RawHop,
     /// The real three-process loop.
     Loop,
+    /// The loop with the controller across a network-namespace link over zenoh, beside
+    /// zenoh's own ping-pong on that link (root; the `zenoh` feature).
+    #[cfg(feature = "zenoh")]
+    Link,
 }
 
 /// What to benchmark.
@@ -128,6 +134,8 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                 Phase::TimerFloor => "timer floor",
                 Phase::RawHop => "raw hop",
                 Phase::Loop => "loop",
+                #[cfg(feature = "zenoh")]
+                Phase::Link => "link (zenoh)",
             };
             crate::note!("[{step}/{total}] {rate} Hz: {name}, {} s…", o.duration_s);
             let before = Snapshot::take();
@@ -175,6 +183,55 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                         "rawhop_receiver".into(),
                         ProcessInfo::new(&estimator_cpus, h.receiver.realtime, h.receiver.usage),
                     );
+                }
+                #[cfg(feature = "zenoh")]
+                Phase::Link => {
+                    let l = link::measure(
+                        rate,
+                        o.duration_s,
+                        &dir,
+                        &o.scenario,
+                        o.seed,
+                        &namespace,
+                        o.placement,
+                        &o.realtime,
+                    )?;
+                    let table = format!(
+                        "  link at {rate} Hz (µs)        p50      p99    p99.9\n  \
+                         zenoh one-way (ping-pong/2) {:>8.1} {:>8.1} {:>8.1}   ({} pings unanswered)\n  \
+                         bridged return hop          {:>8.1} {:>8.1} {:>8.1}   ratio {:.2}× p50, {:.2}× p99\n  \
+                         bridged controller hop      {:>8.1} {:>8.1} {:>8.1}\n  \
+                         split loop                  {:>8.1} {:>8.1} {:>8.1}   {} misses in {} ticks, {}\n",
+                        l.zenoh_one_way.p50_ns as f64 / 1e3,
+                        l.zenoh_one_way.p99_ns as f64 / 1e3,
+                        l.zenoh_one_way.p999_ns as f64 / 1e3,
+                        l.unanswered_pings,
+                        l.bridged_return_hop.p50_ns as f64 / 1e3,
+                        l.bridged_return_hop.p99_ns as f64 / 1e3,
+                        l.bridged_return_hop.p999_ns as f64 / 1e3,
+                        l.bridged_return_hop.p50_ns as f64 / l.zenoh_one_way.p50_ns.max(1) as f64,
+                        l.bridged_return_hop.p99_ns as f64 / l.zenoh_one_way.p99_ns.max(1) as f64,
+                        l.bridged_controller_hop.p50_ns as f64 / 1e3,
+                        l.bridged_controller_hop.p99_ns as f64 / 1e3,
+                        l.bridged_controller_hop.p999_ns as f64 / 1e3,
+                        l.bridged_loop.p50_ns as f64 / 1e3,
+                        l.bridged_loop.p99_ns as f64 / 1e3,
+                        l.bridged_loop.p999_ns as f64 / 1e3,
+                        l.deadline_misses,
+                        l.ticks,
+                        l.outcome,
+                    );
+                    crate::output::print(&table)?;
+                    text.push_str(&table);
+                    r.ratios.insert(
+                        "bridged_return_hop/zenoh_one_way".into(),
+                        Ratio::of(&l.bridged_return_hop, &l.zenoh_one_way),
+                    );
+                    r.ratios.insert(
+                        "bridged_return_hop/raw_hop".into(),
+                        Ratio::of(&l.bridged_return_hop, &r.raw_hop),
+                    );
+                    r.link = Some(l);
                 }
                 Phase::Loop => {
                     let loop_dir = dir.join("loop");

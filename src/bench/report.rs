@@ -88,6 +88,10 @@ pub struct RateResult {
     pub ratios: BTreeMap<String, Ratio>,
     /// How the loop's run ended ("stopped" when the duration was up).
     pub loop_outcome: Option<String>,
+    /// The `link` phase: the loop split over zenoh beside zenoh's own ping-pong.
+    #[cfg(feature = "zenoh")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub link: Option<super::link::LinkResult>,
     /// Commands that came after their deadline.
     pub late_commands: u64,
     /// Messages the loop's processes rejected.

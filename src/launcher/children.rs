@@ -214,3 +214,20 @@ impl Drop for Helpers {
         self.stop_all();
     }
 }
+
+/// A child that is killed (by its pid) and reaped if it is still running when dropped.
+pub struct KillOnDrop(pub Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        if matches!(self.0.try_wait(), Ok(None)) {
+            signal(&self.0, rustix::process::Signal::TERM);
+            let t = Instant::now();
+            while matches!(self.0.try_wait(), Ok(None)) && t.elapsed() < STOP_GRACE {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}

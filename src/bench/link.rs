@@ -1,0 +1,122 @@
+//! The `link` phase of `omnifuzz bench`: the loop split across a network link, beside what
+//! zenoh itself costs on that link. In two network namespaces joined by a veth pair (as
+//! `omnifuzz run --remote controller --netns` makes them), first zenoh's own ping-pong at
+//! the loop's rate (one-way = half a round trip, the bridge's zenoh settings and payload
+//! size), then the real loop with the controller behind the bridges. The bridged hop to
+//! judge is the return hop: command published on the far side → taken by the plant, i.e.
+//! an iceoryx2 hop into the far bridge, zenoh, an iceoryx2 hop out of the near one.
+//!
+//! One machine, so CLOCK_MONOTONIC is shared by both namespaces and one-way times are
+//! sound here; between real hosts only round trips are (docs/distributed.md).
+
+use std::path::Path;
+use std::process::Command;
+
+use anyhow::{Context, bail};
+use omnifuzz_common::latency::LatencyStats;
+use omnifuzz_common::mode::{Mode, Role};
+use serde::Serialize;
+
+use crate::launcher::network::{NetnsPair, Remote};
+use crate::launcher::{Placement, RealtimeOptions, RunOptions};
+
+/// The TCP port the phase's zenoh sessions meet on (inside its own namespaces).
+const PORT: u16 = 7447;
+
+/// What the link phase measured at one rate.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct LinkResult {
+    /// zenoh's own one-way time (half its ping-pong round trip).
+    pub zenoh_one_way: LatencyStats,
+    /// Pings not answered within their period.
+    pub unanswered_pings: u64,
+    /// The split loop's return hop: the bridged hop.
+    pub bridged_return_hop: LatencyStats,
+    /// The split loop's controller hop (estimate over the link, the controller's step,
+    /// its command published on the far side).
+    pub bridged_controller_hop: LatencyStats,
+    /// The split loop, frame published to command taken.
+    pub bridged_loop: LatencyStats,
+    /// Its ticks and deadline misses.
+    pub ticks: u64,
+    /// Deadline misses of the split loop.
+    pub deadline_misses: u64,
+    /// Its outcome.
+    pub outcome: String,
+}
+
+/// Runs the phase; `dir` gets `zenoh_one_way.hgrm`, the ping-pong logs and the loop's run
+/// directory `link-loop/`.
+#[allow(clippy::too_many_arguments)]
+pub fn measure(
+    rate: f64,
+    duration_s: f64,
+    dir: &Path,
+    scenario: &str,
+    seed: Option<u64>,
+    namespace: &str,
+    placement: Placement,
+    realtime: &RealtimeOptions,
+) -> anyhow::Result<LinkResult> {
+    let exe = std::env::current_exe().context("cannot find the running executable")?;
+    // Left to the OS, as the bridges are.
+    let pin: Vec<String> = Vec::new();
+    let (one_way, unanswered) = {
+        let pair = NetnsPair::create(std::process::id())?;
+        let endpoint = format!("tcp/{}:{PORT}", pair.near_addr);
+        let link = format!("{namespace}-pingpong");
+        let spawn =
+            |side: &str, ns: &str, flag: &str| -> anyhow::Result<crate::launcher::children::KillOnDrop> {
+                let log = dir.join(format!("zenoh-{side}.log"));
+                let log_file = std::fs::File::create(&log)
+                    .with_context(|| format!("cannot create {}", log.display()))?;
+                let mut c = Command::new("ip");
+                c.args(["netns", "exec", ns])
+                    .args(&pin)
+                    .arg(&exe)
+                    .args(["zenoh-ping-pong", "--side", side, "--link", &link, flag, &endpoint])
+                    .args(["--rate", &rate.to_string(), "--duration", &duration_s.to_string()])
+                    .arg("--out")
+                    .arg(dir.join("zenoh_one_way.hgrm"))
+                    .stdin(std::process::Stdio::null())
+                    .stderr(log_file);
+                Ok(crate::launcher::children::KillOnDrop(c.spawn().context("cannot start zenoh-ping-pong")?))
+            };
+        let pong = spawn("pong", &pair.far, "--connect")?;
+        let mut ping = spawn("ping", &pair.near, "--listen")?;
+        let status = ping.0.wait()?;
+        drop(pong);
+        if !status.success() {
+            let log = dir.join("zenoh-ping.log");
+            bail!("the zenoh ping failed ({status}): {}", crate::progress::tail(&log, 10));
+        }
+        let text = std::fs::read_to_string(dir.join("zenoh_one_way.json")).context("the ping's report")?;
+        let v: serde_json::Value = serde_json::from_str(&text)?;
+        (serde_json::from_value::<LatencyStats>(v["one_way"].clone())?, v["unanswered"].as_u64().unwrap_or(0))
+    };
+    let loop_dir = dir.join("link-loop");
+    let summary = crate::launcher::run(&RunOptions {
+        mode: Mode::Realtime,
+        rate: Some(rate),
+        duration: Some(duration_s),
+        out: Some(loop_dir),
+        seed,
+        namespace: Some(format!("{namespace}-link-{}", super::rate_label(rate).replace('.', "_"))),
+        plots: false,
+        placement,
+        realtime: realtime.clone(),
+        remote: Some(Remote { roles: vec![Role::Controller], netns: true, port: PORT }),
+        ..RunOptions::new(scenario)
+    })?;
+    let t = &summary.timing;
+    Ok(LinkResult {
+        zenoh_one_way: one_way,
+        unanswered_pings: unanswered,
+        bridged_return_hop: t.return_hop,
+        bridged_controller_hop: t.controller_hop,
+        bridged_loop: t.whole_loop,
+        ticks: summary.ticks,
+        deadline_misses: summary.deadline_misses,
+        outcome: summary.sim.outcome.name().to_string(),
+    })
+}
