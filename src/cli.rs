@@ -791,7 +791,7 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
         resume: a.resume,
         chaos_s: a.chaos,
         realtime,
-        remote: (!a.remote.is_empty()).then(|| crate::launcher::network::Remote {
+        remote: (!a.remote.is_empty()).then_some(crate::launcher::network::Remote {
             roles: a.remote,
             netns: a.netns,
             port: a.zenoh_port,

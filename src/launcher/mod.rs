@@ -153,7 +153,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let bridges = o
         .remote
         .as_ref()
-        .map(|r| BridgePair::new(r, &namespace, &far_namespace, netns.as_ref(), &out, &cpus))
+        .map(|r| BridgePair::new(r, &namespace, &far_namespace, netns.as_ref(), &out))
         .unwrap_or_default();
     let mut helpers = Helpers::default();
     for (name, prefix, args) in &bridges.0 {
@@ -280,7 +280,6 @@ impl BridgePair {
         far_namespace: &str,
         netns: Option<&NetnsPair>,
         out: &std::path::Path,
-        cpus: &CpuAssignment,
     ) -> BridgePair {
         let roles = |rs: &[Role]| rs.iter().map(|r| r.name()).collect::<Vec<_>>().join(",");
         let far_roles: Vec<Role> = Role::ALL.into_iter().filter(|x| !r.roles.contains(x)).collect();
@@ -291,7 +290,6 @@ impl BridgePair {
             // Not pinned with the loop's processes: zenoh's runtime threads sharing their one
             // CPU cost more than a wake-up across vCPUs (measured: bridged return hop at
             // 1 kHz 172 µs pinned, 143 µs left to the OS).
-            let _ = cpus;
             let prefix = netns.map_or_else(Vec::new, |p| {
                 NetnsPair::exec_prefix(if ns == namespace { &p.near } else { &p.far })
             });
