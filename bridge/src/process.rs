@@ -41,6 +41,9 @@ use crate::plan::{Plan, RoleSet, TopicKind};
 /// A peer bridge not heard from for this long is released (another may take over).
 const PEER_TIMEOUT_NS: u64 = 1_000_000_000;
 
+/// How often a bridge without a peer says it is still waiting.
+const WAITING_NOTE_NS: u64 = 10_000_000_000;
+
 /// How long the bridge stays after the end of the run crossed, so the last samples leave.
 const LINGER_NS: u64 = 300_000_000;
 
@@ -173,6 +176,12 @@ pub(crate) fn zenoh_config(o: &BridgeOptions) -> anyhow::Result<zenoh::Config> {
     Ok(c)
 }
 
+/// Whether `e` is a zenoh TCP endpoint, `tcp/<host>:<port>`.
+pub fn is_tcp_endpoint(e: &str) -> bool {
+    let addr = e.strip_prefix("tcp/").unwrap_or("");
+    addr.rsplit_once(':').is_some_and(|(host, port)| !host.is_empty() && port.parse::<u16>().is_ok())
+}
+
 /// The zenoh key of a topic (or of the hellos) on `link`.
 pub fn key(link: &str, what: &str) -> String {
     format!("omnifuzz/{link}/{what}")
@@ -291,6 +300,12 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
     if o.listen.is_empty() && o.connect.is_empty() {
         bail!("the bridge needs an endpoint to listen on or to connect to (e.g. tcp/127.0.0.1:7447)");
     }
+    // TCP is the one transport this build has; say so before zenoh's own parse error would.
+    if let Some(e) = o.listen.iter().chain(&o.connect).find(|e| !is_tcp_endpoint(e)) {
+        bail!(
+            "endpoint '{e}': use tcp/<host>:<port>, e.g. tcp/192.168.1.10:7447 (this build speaks TCP only)"
+        );
+    }
     omnifuzz_common::ipc::check_namespace(&o.namespace)?;
     if o.link.is_empty() || o.link.contains(['/', '*', '$', '?', '#']) {
         bail!("--link '{}': use letters, digits, '-', '_'", o.link);
@@ -395,6 +410,7 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
     let mut next_hello = 0u64;
     let mut end_at: Option<u64> = None;
     let mut was_connected = false;
+    let mut last_waiting_note = monotonic_ns();
     loop {
         if stop.requested() {
             break;
@@ -428,6 +444,10 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
                 tracing::warn!("no word from the peer bridge for a second");
             } else if !was_connected && connected {
                 tracing::info!(there = %s.present_there.describe(), "peer bridge heard");
+            }
+            if !connected && now.saturating_sub(last_waiting_note) >= WAITING_NOTE_NS {
+                last_waiting_note = now;
+                tracing::info!(listen = ?o.listen, connect = ?o.connect, "still no word from the peer bridge");
             }
             was_connected = connected;
             // Claim the proxies once their real processes run over there; hold them after.
@@ -493,4 +513,19 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
         max_us: h.max() as f64 / 1e3,
     };
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_tcp_endpoints_with_a_host_and_a_port_are_taken() {
+        for ok in ["tcp/127.0.0.1:7447", "tcp/0.0.0.0:1", "tcp/[::1]:7447", "tcp/plant.local:7447"] {
+            assert!(is_tcp_endpoint(ok), "{ok}");
+        }
+        for bad in ["bogus", "tcp/1.2.3.4", "tcp/:80", "udp/1.2.3.4:5", "tcp/h:99999", "tcp/h:x", ""] {
+            assert!(!is_tcp_endpoint(bad), "{bad}");
+        }
+    }
 }
