@@ -161,6 +161,12 @@ pub fn run_bridge(a: crate::cli::BridgeArgs) -> anyhow::Result<u8> {
         remote: a.remote,
         listen: a.listen,
         connect: a.connect,
+        pin: a
+            .pin
+            .as_deref()
+            .map(omnifuzz_common::realtime::parse_cpu_list)
+            .transpose()
+            .map_err(|e| anyhow::anyhow!("--pin: {e}"))?,
     };
     let report = omnifuzz_bridge::process::run(&o, &stop)?;
     write_report(&a.report, &report)?;

@@ -218,6 +218,10 @@ pub struct BridgeArgs {
     /// JSON when it exits.
     #[arg(long)]
     pub report: Option<PathBuf>,
+    /// Pin the bridge's own thread (the one waiting on iceoryx2) to these CPUs, e.g. the
+    /// CPU of the processes on this host; zenoh's threads stay where the OS puts them.
+    #[arg(long, value_name = "CPUS")]
+    pub pin: Option<String>,
     /// The launcher's pid (set by `omnifuzz run`): stop when it dies.
     #[arg(long, hide = true)]
     pub parent: Option<u32>,

@@ -30,6 +30,7 @@ fn session(link: &str, listen: &[String], connect: &[String]) -> anyhow::Result<
         remote: Vec::new(),
         listen: listen.to_vec(),
         connect: connect.to_vec(),
+        pin: None,
     };
     zenoh::open(zenoh_config(&o)?).wait().map_err(zenoh_error("open the session"))
 }

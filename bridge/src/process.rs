@@ -61,6 +61,10 @@ pub struct BridgeOptions {
     pub listen: Vec<String>,
     /// zenoh endpoints to connect to.
     pub connect: Vec<String>,
+    /// CPUs for the bridge's own thread (the one that waits on iceoryx2), set after
+    /// zenoh's runtime threads have started, so those stay unpinned.
+    #[serde(default)]
+    pub pin: Option<Vec<usize>>,
 }
 
 /// Per topic: messages carried.
@@ -312,6 +316,11 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
     }
     let session = zenoh::open(zenoh_config(o)?).wait().map_err(zenoh_error("open the session"))?;
     let me: BridgeId = session.zid().to_le_bytes();
+    if let Some(cpus) = &o.pin
+        && let Err(e) = omnifuzz_common::realtime::pin_current_thread(cpus)
+    {
+        tracing::warn!("the bridge cannot be pinned ({e}); it runs where the OS puts it");
+    }
 
     let lp = Loop::open(&o.namespace, "bridge").context("the bridge's iceoryx2 node")?;
     let proxied = plan.proxied();

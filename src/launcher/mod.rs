@@ -153,7 +153,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let bridges = o
         .remote
         .as_ref()
-        .map(|r| BridgePair::new(r, &namespace, &far_namespace, netns.as_ref(), &out))
+        .map(|r| BridgePair::new(r, &namespace, &far_namespace, netns.as_ref(), &out, &cpus))
         .unwrap_or_default();
     let mut helpers = Helpers::default();
     for (name, prefix, args) in &bridges.0 {
@@ -280,6 +280,7 @@ impl BridgePair {
         far_namespace: &str,
         netns: Option<&NetnsPair>,
         out: &std::path::Path,
+        cpus: &CpuAssignment,
     ) -> BridgePair {
         let roles = |rs: &[Role]| rs.iter().map(|r| r.name()).collect::<Vec<_>>().join(",");
         let far_roles: Vec<Role> = Role::ALL.into_iter().filter(|x| !r.roles.contains(x)).collect();
@@ -287,9 +288,12 @@ impl BridgePair {
         let endpoint = format!("tcp/{host}:{}", r.port);
         let parent = std::process::id().to_string();
         let side = |name: &str, ns: &str, remote: String, flag: &str| {
-            // Not pinned with the loop's processes: zenoh's runtime threads sharing their one
-            // CPU cost more than a wake-up across vCPUs (measured: bridged return hop at
-            // 1 kHz 172 µs pinned, 143 µs left to the OS).
+            // The bridge's own thread goes where its side's processes run (a wake-up on the
+            // same vCPU costs ~1 µs, across vCPUs tens); zenoh's threads are left to the
+            // OS: pinned beside the loop they competed for its CPU (bridged return hop at
+            // 1 kHz: 172 µs with every thread pinned, 143 µs with none).
+            let side_role = if ns == namespace { Role::Plant } else { r.roles[0] };
+            let pin = cpus[side_role].as_ref().map(|c| omnifuzz_common::realtime::format_cpu_list(c));
             let prefix = netns.map_or_else(Vec::new, |p| {
                 NetnsPair::exec_prefix(if ns == namespace { &p.near } else { &p.far })
             });
@@ -299,6 +303,7 @@ impl BridgePair {
                     .iter()
                     .map(|s| s.to_string())
                     .chain(["--report".into(), report, "--parent".into(), parent.clone()])
+                    .chain(pin.into_iter().flat_map(|p| ["--pin".to_string(), p]))
                     .collect();
             (name.to_string(), prefix, args)
         };
