@@ -196,12 +196,8 @@ fn a_lockstep_run_is_deterministic_whatever_stalls_its_estimator() {
     let out = tmp("lockstep-stall");
     let o = run_loop("case-a", "lockstep", &ns, &out, &["--stall", "estimator@0.2:2"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s = omnifuzz::catalog::load_scenario("case-a", None).unwrap();
-    let sim = omnifuzz::sim::run(&s, |_| {}).unwrap();
-    let sim_csv = out.join("sim.csv");
-    omnifuzz::output::write_trajectory(&sim.rows, &sim_csv).unwrap();
     assert!(
-        std::fs::read(out.join("trajectory.csv")).unwrap() == std::fs::read(sim_csv).unwrap(),
+        std::fs::read(out.join("trajectory.csv")).unwrap() == sim_trajectory("case-a", &out),
         "a 2 s stall of the estimator changed the lockstep trajectory"
     );
     assert!(events(&summary(&out)).contains(&("estimator".into(), "stalled".into())));

@@ -43,12 +43,8 @@ fn lockstep_reproduces_sim_byte_for_byte_three_loops_side_by_side() {
         // Lockstep ticks have no deadline, so no lateness: "n/a", not zeros.
         let lateness = stdout.lines().find(|l| l.contains("tick lateness")).unwrap_or_default();
         assert!(lateness.contains("n/a") && !lateness.contains("0.0"), "{stdout}");
-        let s = omnifuzz::catalog::load_scenario(&scenario(case), None).unwrap();
-        let sim = omnifuzz::sim::run(&s, |_| {}).unwrap();
-        let sim_csv = out.join("sim-trajectory.csv");
-        omnifuzz::output::write_trajectory(&sim.rows, &sim_csv).unwrap();
         let a = std::fs::read(out.join("trajectory.csv")).unwrap();
-        let b = std::fs::read(&sim_csv).unwrap();
+        let b = sim_trajectory(&scenario(case), &out);
         assert!(
             a == b,
             "{case}: lockstep trajectory ({} bytes) differs from sim ({} bytes)",
@@ -236,12 +232,8 @@ fn a_rogue_publisher_forging_every_message_changes_nothing_lockstep_still_equals
     let out = tmp("rogue-loop");
     let o = run_loop("case-a", "lockstep", &ns, &out, &["--rogue"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s = omnifuzz::catalog::load_scenario("case-a", None).unwrap();
-    let sim = omnifuzz::sim::run(&s, |_| {}).unwrap();
-    let sim_csv = out.join("sim-trajectory.csv");
-    omnifuzz::output::write_trajectory(&sim.rows, &sim_csv).unwrap();
     assert!(
-        std::fs::read(out.join("trajectory.csv")).unwrap() == std::fs::read(&sim_csv).unwrap(),
+        std::fs::read(out.join("trajectory.csv")).unwrap() == sim_trajectory("case-a", &out),
         "forged messages changed the lockstep trajectory"
     );
     let sum = summary(&out);

@@ -92,12 +92,8 @@ fn the_controller_across_a_namespace_link_reaches_the_target_and_lockstep_is_sti
     let o = run_loop("case-a", "lockstep", &ns, &out, &["--remote", "controller", "--netns"]);
     let stderr = String::from_utf8_lossy(&o.stderr).to_string();
     assert!(o.status.success(), "{stderr}");
-    let s = omnifuzz::catalog::load_scenario(&scenario("case-a"), None).unwrap();
-    let sim = omnifuzz::sim::run(&s, |_| {}).unwrap();
-    let sim_csv = out.join("sim-trajectory.csv");
-    omnifuzz::output::write_trajectory(&sim.rows, &sim_csv).unwrap();
     assert!(
-        std::fs::read(out.join("trajectory.csv")).unwrap() == std::fs::read(&sim_csv).unwrap(),
+        std::fs::read(out.join("trajectory.csv")).unwrap() == sim_trajectory(&scenario("case-a"), &out),
         "lockstep across the link differs from sim"
     );
     assert_split_clean(&ns, &stderr);

@@ -28,7 +28,9 @@ use hdrhistogram::Histogram;
 use iceoryx2::prelude::ZeroCopySend;
 use omnifuzz_common::clock::monotonic_ns;
 use omnifuzz_common::intake::Origin;
-use omnifuzz_common::ipc::{ClaimWatch, Inbox, Loop, Outbox, RoleClaim, ThreadsafeService, WaitMode, wait};
+use omnifuzz_common::ipc::{
+    ClaimWatch, Inbox, Loop, Outbox, RoleClaim, ThreadsafeService, WaitMode, Wakeable, wait,
+};
 use omnifuzz_common::messages::{LoopMessage, ObstacleEstimate, SensorFrame, WheelCommand};
 use omnifuzz_common::signals::Termination;
 use omnifuzz_common::wire::Wire;
@@ -192,6 +194,15 @@ pub fn key(link: &str, what: &str) -> String {
 }
 
 impl<T: LoopMessage + Wire + ZeroCopySend> Sent<T> {
+    /// Reads `topic` here, believing `watch`'s claimant, and sends on `publisher`.
+    fn open(
+        topic: &omnifuzz_common::ipc::Topic<T>,
+        watch: ClaimWatch,
+        publisher: zenoh::pubsub::Publisher<'static>,
+    ) -> anyhow::Result<Sent<T>> {
+        Ok(Sent { inbox: topic.inbox()?, watch, believed: None, publisher })
+    }
+
     /// Carries every waiting message; returns whether an end of run went.
     fn pump(
         &mut self,
@@ -357,36 +368,16 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
     };
     let sent_topics = plan.sent();
     let has = |t: TopicKind| sent_topics.contains(&t);
-    let mut sensor = has(TopicKind::Sensor)
-        .then(|| -> anyhow::Result<_> {
-            Ok(Sent {
-                inbox: lp.sensor.inbox()?,
-                watch: lp.watch(TopicKind::Sensor.producer())?,
-                believed: None,
-                publisher: express(key(&o.link, "sensor"))?,
-            })
-        })
-        .transpose()?;
-    let mut estimate = has(TopicKind::Estimate)
-        .then(|| -> anyhow::Result<_> {
-            Ok(Sent {
-                inbox: lp.estimate.inbox()?,
-                watch: lp.watch(TopicKind::Estimate.producer())?,
-                believed: None,
-                publisher: express(key(&o.link, "estimate"))?,
-            })
-        })
-        .transpose()?;
-    let mut command = has(TopicKind::Command)
-        .then(|| -> anyhow::Result<_> {
-            Ok(Sent {
-                inbox: lp.command.inbox()?,
-                watch: lp.watch(TopicKind::Command.producer())?,
-                believed: None,
-                publisher: express(key(&o.link, "command"))?,
-            })
-        })
-        .transpose()?;
+    // Per sent topic: the claim to believe and the zenoh publisher (None: not sent).
+    let ends = |t: TopicKind| -> anyhow::Result<Option<(ClaimWatch, zenoh::pubsub::Publisher<'static>)>> {
+        if !has(t) {
+            return Ok(None);
+        }
+        Ok(Some((lp.watch(t.producer())?, express(key(&o.link, t.name()))?)))
+    };
+    let mut sensor = ends(TopicKind::Sensor)?.map(|(w, p)| Sent::open(&lp.sensor, w, p)).transpose()?;
+    let mut estimate = ends(TopicKind::Estimate)?.map(|(w, p)| Sent::open(&lp.estimate, w, p)).transpose()?;
+    let mut command = ends(TopicKind::Command)?.map(|(w, p)| Sent::open(&lp.command, w, p)).transpose()?;
     let hello_pub = express(key(&o.link, "hello"))?;
     // Opened once: opening a service costs about a millisecond, too much for every hello.
     let local_claims: Vec<(omnifuzz_common::mode::Role, ClaimWatch)> =
@@ -482,16 +473,15 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
             }
         }
         let deadline = next_hello.min(end_at.unwrap_or(u64::MAX));
-        let mut inputs: Vec<&dyn omnifuzz_common::ipc::Wakeable> = Vec::with_capacity(3);
-        if let Some(x) = &sensor {
-            inputs.push(&x.inbox);
-        }
-        if let Some(x) = &estimate {
-            inputs.push(&x.inbox);
-        }
-        if let Some(x) = &command {
-            inputs.push(&x.inbox);
-        }
+        // On the stack: this runs once per message.
+        let inputs: heapless::Vec<&dyn Wakeable, 3> = [
+            sensor.as_ref().map(|x| &x.inbox as &dyn Wakeable),
+            estimate.as_ref().map(|x| &x.inbox as &dyn Wakeable),
+            command.as_ref().map(|x| &x.inbox as &dyn Wakeable),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
         wait(WaitMode::Event, &inputs, deadline)?;
         drop(inputs);
         let mut ended = false;

@@ -456,7 +456,7 @@ impl<S: Flavour> Loop<S> {
 
     /// Whether some process holds the claim on `role` (without claiming it).
     pub fn role_claimed(&self, role: Role) -> bool {
-        self.claim_service(role).is_ok_and(|s| s.dynamic_config().number_of_publishers() > 0)
+        self.watch(role).is_ok_and(|w| w.held())
     }
 
     /// Whether a live process holds the node of `role` in this namespace (a dead one's

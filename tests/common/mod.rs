@@ -77,6 +77,16 @@ pub fn loop_command(case: &str, mode: &str, ns: &str, out: &Path, extra: &[&str]
     c
 }
 
+/// The trajectory.csv `omnifuzz sim` writes for `scenario` (a name or a path), byte for
+/// byte, to set beside a lockstep run's own (written as `<out>/sim-trajectory.csv`).
+pub fn sim_trajectory(scenario: &str, out: &Path) -> Vec<u8> {
+    let s = omnifuzz::catalog::load_scenario(scenario, None).unwrap();
+    let sim = omnifuzz::sim::run(&s, |_| {}).unwrap();
+    let sim_csv = out.join("sim-trajectory.csv");
+    omnifuzz::output::write_trajectory(&sim.rows, &sim_csv).unwrap();
+    std::fs::read(&sim_csv).unwrap()
+}
+
 /// `summary.json` of a run.
 pub fn summary(out: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
