@@ -64,7 +64,9 @@ pub struct Summary {
 #[derive(Debug, Clone)]
 pub struct SummaryBuilder {
     head: Summary,
-    last: Option<CycleRow>,
+    /// The last row's time and robot position: all a next row or the end needs of it
+    /// (a whole row copied per cycle showed in the sweep's profile).
+    last: Option<(f64, [f64; 2])>,
     squared_error: f64,
     estimated: u64,
     lost_squared_error: f64,
@@ -109,7 +111,7 @@ impl SummaryBuilder {
     pub fn finish(&self, outcome: Outcome) -> Summary {
         let mut s = self.head.clone();
         s.outcome = outcome;
-        let last_t = self.last.map_or(0.0, |r| r.t);
+        let last_t = self.last.map_or(0.0, |(t, _)| t);
         s.duration_s = last_t;
         s.time_to_goal_s = (outcome == Outcome::Reached).then_some(last_t);
         if self.estimated > 0 {
@@ -132,8 +134,8 @@ impl RowSink for SummaryBuilder {
             s.min_clearance_m = c.clearance;
             s.min_clearance_t_s = c.t;
         }
-        if let Some(p) = &self.last {
-            s.path_length_m += omnifuzz_common::bearing::length(c.robot.x - p.robot.x, c.robot.y - p.robot.y);
+        if let Some((_, [x, y])) = self.last {
+            s.path_length_m += omnifuzz_common::bearing::length(c.robot.x - x, c.robot.y - y);
         }
         if c.est_status.has_estimate() && !c.missed {
             let e2 = (c.estimate.x - c.obstacle[0]).powi(2) + (c.estimate.y - c.obstacle[1]).powi(2);
@@ -155,7 +157,7 @@ impl RowSink for SummaryBuilder {
         }
         s.cycles += 1;
         s.saturated_cycles += c.saturated as u64;
-        self.last = Some(c);
+        self.last = Some((c.t, [c.robot.x, c.robot.y]));
     }
 }
 

@@ -77,7 +77,9 @@ impl TrackEstimate {
 pub struct Ekf {
     camera: PinholeCamera,
     config: EstimatorConfig,
-    a: Matrix4<f64>,
+    /// The sample time `t` of eq. 10's `A`, which [`Ekf::predict`] applies by its
+    /// structure rather than as a matrix.
+    dt: f64,
     bqb: Matrix4<f64>,
     r: Matrix2<f64>,
     x: StateVector,
@@ -92,10 +94,6 @@ pub struct Ekf {
 impl Ekf {
     /// A filter for frames `dt` seconds apart.
     pub fn new(camera: PinholeCamera, config: EstimatorConfig, dt: f64) -> Ekf {
-        let a1 = Matrix2::new(1.0, dt, 0.0, 1.0);
-        let mut a = Matrix4::zeros();
-        a.fixed_view_mut::<2, 2>(0, 0).copy_from(&a1);
-        a.fixed_view_mut::<2, 2>(2, 2).copy_from(&a1);
         let mut b = Matrix4x2::zeros();
         b[(0, 0)] = 0.5 * dt * dt;
         b[(1, 0)] = dt;
@@ -106,7 +104,7 @@ impl Ekf {
         Ekf {
             camera,
             config,
-            a,
+            dt,
             bqb: b * q * b.transpose(),
             r: Matrix2::identity() * sigma * sigma,
             x: StateVector::zeros(),
@@ -233,9 +231,26 @@ impl Ekf {
     }
 
     /// `X⁻ = A X`, `P⁻ = A P Aᵀ + B Q Bᵀ` (symmetrized against rounding).
+    ///
+    /// `A = I + t·N`, N moving each velocity into its position (eq. 10), so `A M` adds `t`
+    /// times rows 1 and 3 to rows 0 and 2, and `M Aᵀ` does the same with columns: 16
+    /// multiply-adds where two dense 4×4 products take 128, most of them by 0 or 1.
     fn predict(&mut self) {
-        self.x = self.a * self.x;
-        let p = self.a * self.p * self.a.transpose() + self.bqb;
+        let t = self.dt;
+        self.x[0] += t * self.x[1];
+        self.x[2] += t * self.x[3];
+        let mut p = self.p;
+        for pos in [0, 2] {
+            for j in 0..4 {
+                p[(pos, j)] += t * p[(pos + 1, j)];
+            }
+        }
+        for pos in [0, 2] {
+            for i in 0..4 {
+                p[(i, pos)] += t * p[(i, pos + 1)];
+            }
+        }
+        let p = p + self.bqb;
         self.p = 0.5 * (p + p.transpose());
     }
 
@@ -252,6 +267,26 @@ impl Ekf {
 mod tests {
     use super::*;
     use omnifuzz_common::camera::CameraConfig;
+
+    #[test]
+    fn the_structured_predict_is_eq_10_s_dense_one() {
+        let cam = CameraConfig::default().model().unwrap();
+        let dt = 0.004;
+        let mut ekf = Ekf::new(cam, EstimatorConfig::default(), dt);
+        // A full, symmetric, positive-definite P and a moving state.
+        let l = Matrix4::from_fn(|i, j| if j <= i { 1.0 + (i * 4 + j) as f64 * 0.37 } else { 0.0 });
+        ekf.p = l * l.transpose();
+        ekf.x = StateVector::new(1.0, -0.4, 2.5, 0.3);
+        let a1 = Matrix2::new(1.0, dt, 0.0, 1.0);
+        let mut a = Matrix4::zeros();
+        a.fixed_view_mut::<2, 2>(0, 0).copy_from(&a1);
+        a.fixed_view_mut::<2, 2>(2, 2).copy_from(&a1);
+        let (x, p) = (a * ekf.x, a * ekf.p * a.transpose() + ekf.bqb);
+        ekf.predict();
+        assert!((ekf.x - x).abs().max() < 1e-15, "{} vs {x}", ekf.x);
+        assert!((ekf.p - p).abs().max() < 1e-12 * p.abs().max(), "{} vs {p}", ekf.p);
+        assert_eq!(ekf.p, ekf.p.transpose());
+    }
 
     #[test]
     fn skipping_frames_predicts_through_them_as_missing_frames_would() {
