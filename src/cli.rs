@@ -381,6 +381,16 @@ pub struct RunArgs {
     /// pair (root; removed after the run), instead of bridging over loopback.
     #[arg(long, requires = "remote")]
     pub netns: bool,
+    /// Run your own controller instead of ours: a command line, quoted as one argument
+    /// ("python3 my_controller.py --gain 2"). It is started (and restarted, under
+    /// --supervise) with OMNIFUZZ_NAMESPACE, OMNIFUZZ_SCENARIO and the rest of the
+    /// contract of docs/protocol.md "Writing your own process"; its output goes to
+    /// controller.log. `omnifuzz conformance` checks it first.
+    #[arg(long, value_name = "COMMAND")]
+    pub controller_cmd: Option<String>,
+    /// Run your own estimator instead of ours (as --controller-cmd).
+    #[arg(long, value_name = "COMMAND")]
+    pub estimator_cmd: Option<String>,
     /// With --remote: the TCP port the plant's side listens on for the other bridge.
     #[arg(long, default_value_t = 7447, requires = "remote")]
     pub zenoh_port: u16,
@@ -426,6 +436,16 @@ impl RealtimeArgs {
             spin: self.spin,
             no_mlock: self.no_mlock,
         })
+    }
+}
+
+/// A command line given as one argument, split as a POSIX shell would (quotes kept
+/// together, no expansion).
+pub fn split_command(flag: &str, line: &str) -> anyhow::Result<Vec<String>> {
+    match shlex::split(line) {
+        Some(words) if !words.is_empty() => Ok(words),
+        Some(_) => bail!("{flag}: the command line is empty"),
+        None => bail!("{flag} {line:?}: unbalanced quotes"),
     }
 }
 
@@ -812,6 +832,15 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
             .map(crate::launcher::network::parse_losses)
             .transpose()?
             .unwrap_or_default(),
+        external: crate::launcher::PerRole {
+            plant: None,
+            estimator: a.estimator_cmd.as_deref().map(|c| split_command("--estimator-cmd", c)).transpose()?,
+            controller: a
+                .controller_cmd
+                .as_deref()
+                .map(|c| split_command("--controller-cmd", c))
+                .transpose()?,
+        },
         ..RunOptions::new(&a.scenario)
     };
     let summary = crate::launcher::run(&o)?;

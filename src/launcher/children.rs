@@ -1,6 +1,7 @@
 //! The launcher's three child processes: how each is started (its own executable, the
-//! hidden `child` subcommand, the effective scenario, its options), signalled and stopped —
-//! only ever by the pid it was given.
+//! hidden `child` subcommand, the effective scenario, its options — or, for a role run by
+//! someone else's program, that command line with the [`ExternalEnv`] contract), signalled
+//! and stopped — only ever by the pid it was given.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -23,6 +24,31 @@ pub struct Spawner {
     out: PathBuf,
     /// Per role, what its command line starts with (e.g. `ip netns exec <ns>`).
     prefix: PerRole<Vec<String>>,
+    /// Per role, a command line of someone else's to run instead of ours.
+    external: PerRole<Option<Vec<String>>>,
+}
+
+/// The environment a role run by another program is started with: everything our own
+/// processes get as options, as variables (docs/protocol.md, "Writing your own process").
+pub struct ExternalEnv;
+
+impl ExternalEnv {
+    /// The role (`plant`, `estimator`, `controller`).
+    pub const ROLE: &'static str = "OMNIFUZZ_ROLE";
+    /// The service-name prefix.
+    pub const NAMESPACE: &'static str = "OMNIFUZZ_NAMESPACE";
+    /// The effective scenario (TOML, every override applied).
+    pub const SCENARIO: &'static str = "OMNIFUZZ_SCENARIO";
+    /// `realtime` or `lockstep`.
+    pub const MODE: &'static str = "OMNIFUZZ_MODE";
+    /// The launcher's pid: exit when it is gone.
+    pub const LAUNCHER_PID: &'static str = "OMNIFUZZ_LAUNCHER_PID";
+    /// `1` when this start is a restart (the role died and is started again), else `0`.
+    pub const RESTART: &'static str = "OMNIFUZZ_RESTART";
+    /// The run directory (its log is `<role>.log` there).
+    pub const RUN_DIR: &'static str = "OMNIFUZZ_RUN_DIR";
+    /// The CPUs it was confined to (`taskset -c` syntax), empty for anywhere.
+    pub const CPUS: &'static str = "OMNIFUZZ_CPUS";
 }
 
 impl Spawner {
@@ -35,7 +61,19 @@ impl Spawner {
             scenario: scenario.to_path_buf(),
             out: out.to_path_buf(),
             prefix: PerRole::default(),
+            external: PerRole::default(),
         })
+    }
+
+    /// Runs `role` as `command` (a program and its arguments) instead of ours.
+    pub fn with_external(mut self, role: Role, command: Option<Vec<String>>) -> Spawner {
+        self.external[role] = command;
+        self
+    }
+
+    /// Whether `role` runs someone else's program.
+    pub fn is_external(&self, role: Role) -> bool {
+        self.external[role].is_some()
     }
 
     /// Starts `role`'s command line with `prefix` (a wrapper that execs the rest).
@@ -46,14 +84,7 @@ impl Spawner {
 
     /// The command that starts this executable with `args`, under `prefix`.
     fn command(&self, prefix: &[String]) -> Command {
-        match prefix.split_first() {
-            Some((first, rest)) => {
-                let mut c = Command::new(first);
-                c.args(rest).arg(&self.exe);
-                c
-            }
-            None => Command::new(&self.exe),
-        }
+        command_under(prefix, self.exe.as_os_str())
     }
 
     /// Starts a helper process (`omnifuzz <args>`, e.g. a bridge) under `prefix`, its
@@ -84,6 +115,10 @@ impl Spawner {
     /// Starts `role` with `options`; a restart (`append`) continues its log.
     pub fn spawn(&self, options: &ChildOptions, append: bool) -> anyhow::Result<Child> {
         let role = options.role.role();
+        if let Some(cmd) = &self.external[role] {
+            return self.spawn_external(role, cmd, options, append);
+        }
+        let role = options.role.role();
         let log = self.log(role);
         let log_file = std::fs::OpenOptions::new()
             .create(true)
@@ -101,6 +136,67 @@ impl Spawner {
             .stderr(log_file)
             .spawn()
             .with_context(|| format!("cannot start the {role} ({})", self.exe.display()))
+    }
+
+    /// Starts someone else's program as `role`: its stdout and stderr to the role's log,
+    /// what our processes get as options in [`ExternalEnv`], confined to the role's CPUs.
+    fn spawn_external(
+        &self,
+        role: Role,
+        cmd: &[String],
+        options: &ChildOptions,
+        append: bool,
+    ) -> anyhow::Result<Child> {
+        let Some((program, args)) = cmd.split_first() else {
+            anyhow::bail!("the {role}'s command line is empty");
+        };
+        let log = self.log(role);
+        let log_file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(append)
+            .write(true)
+            .truncate(!append)
+            .open(&log)
+            .with_context(|| format!("cannot create {}", log.display()))?;
+        let p = &options.process;
+        let cpus = p.pin.as_deref().map(omnifuzz_common::realtime::format_cpu_list).unwrap_or_default();
+        let child = command_under(&self.prefix[role], program.as_ref())
+            .args(args)
+            .env(ExternalEnv::ROLE, role.name())
+            .env(ExternalEnv::NAMESPACE, &p.namespace)
+            .env(ExternalEnv::SCENARIO, &self.scenario)
+            .env(ExternalEnv::MODE, p.mode.name())
+            .env(ExternalEnv::LAUNCHER_PID, options.parent.unwrap_or(0).to_string())
+            .env(ExternalEnv::RESTART, if append { "1" } else { "0" })
+            .env(ExternalEnv::RUN_DIR, &self.out)
+            .env(ExternalEnv::CPUS, &cpus)
+            .stdin(Stdio::null())
+            .stdout(log_file.try_clone().with_context(|| format!("cannot share {}", log.display()))?)
+            .stderr(log_file)
+            .spawn()
+            .with_context(|| format!("cannot start the {role} as `{}`", cmd.join(" ")))?;
+        // Set from here, on its main thread just after the exec: threads it starts later
+        // inherit it. (No pre-exec hook: that would need unsafe code for little gain.)
+        if let (Some(pin), Some(pid)) = (&p.pin, rustix::process::Pid::from_raw(child.id() as i32)) {
+            let mut set = rustix::thread::CpuSet::new();
+            pin.iter().for_each(|&c| set.set(c));
+            if let Err(e) = rustix::thread::sched_setaffinity(Some(pid), &set) {
+                crate::note!("  warning: cannot confine the {role} to CPUs {cpus}: {e}");
+            }
+        }
+        Ok(child)
+    }
+}
+
+/// `program` under `prefix` (a wrapper that execs the rest, e.g. `ip netns exec <ns>`).
+fn command_under(prefix: &[String], program: &std::ffi::OsStr) -> Command {
+    match prefix.split_first() {
+        Some((first, rest)) => {
+            let mut c = Command::new(first);
+            c.args(rest).arg(program);
+            c
+        }
+        None => Command::new(program),
     }
 }
 

@@ -97,6 +97,14 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         }
         omnifuzz_common::ipc::check_namespace(&far_namespace)?;
     }
+    if o.external.plant.is_some() {
+        bail!(
+            "a plant of your own cannot run yet: a run's results are our plant's logs (run the estimator or the controller as your own)"
+        );
+    }
+    if let Some((role, _)) = o.external.iter().find(|(_, c)| c.as_ref().is_some_and(|c| c.is_empty())) {
+        bail!("--{role}-cmd: the command line is empty");
+    }
     let out = o.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", s.name, o.mode)));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     for w in &warnings {
@@ -144,6 +152,9 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         ChildOptions { process, report: Some(report), parent: Some(std::process::id()), role }
     };
     let mut spawner = Spawner::new(&scenario_path, &out)?;
+    for role in Role::ALL {
+        spawner = spawner.with_external(role, o.external[role].clone());
+    }
     if let Some(pair) = &netns {
         for role in Role::ALL {
             let ns = if remote_roles.contains(&role) { &pair.far } else { &pair.near };
@@ -215,7 +226,8 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         let log = spawner.log(Role::Plant);
         bail!("the plant failed ({plant_exit}); its log ({}):\n{}", log.display(), tail(&log, 15));
     }
-    let dead: Vec<Role> = Role::ALL.into_iter().filter(|r| killed[*r]).collect();
+    // A killed process took its report with it; someone else's program writes none.
+    let dead: Vec<Role> = Role::ALL.into_iter().filter(|&r| killed[r] || spawner.is_external(r)).collect();
     let collected = collect::collect(&out, &s, &dead)?;
     let (mut summary, plot_rows) = collect::summarize(
         collected,

@@ -15,6 +15,7 @@ use omnifuzz_common::scenario::ControllerKind;
 use super::faults::{Kill, Stall};
 use super::network::{Loss, Partition, Remote};
 use super::placement::Placement;
+use super::roles::PerRole;
 
 /// Options of one loop run.
 #[derive(Debug, Clone)]
@@ -65,6 +66,9 @@ pub struct RunOptions {
     pub partitions: Vec<Partition>,
     /// Packet-loss phases to inject (needs `remote` with `netns`).
     pub losses: Vec<Loss>,
+    /// Per role, a program of someone else's (and its arguments) to run as that role
+    /// instead of ours (see [`super::children::ExternalEnv`] for what it is told).
+    pub external: PerRole<Option<Vec<String>>>,
 }
 
 impl RunOptions {
@@ -93,6 +97,7 @@ impl RunOptions {
             remote: None,
             partitions: Vec::new(),
             losses: Vec::new(),
+            external: PerRole::default(),
         }
     }
 }

@@ -1,0 +1,291 @@
+"""The omnifuzz loop's protocol (docs/protocol.md, layout version 2) for a process of
+your own, over iceoryx2's Python binding (`pip install iceoryx2==0.10.0`).
+
+What is here is the protocol, not a control law: the three messages as ctypes structs of
+the documented layout, the loop's services opened with the settings the Rust processes
+use, the role claim, and the intake every receiver applies (believe only the role's
+claimant, validate, follow a newer epoch, drop an old or repeated cycle, stop at the end
+of run). `controller.py` builds a controller on it.
+"""
+
+import ctypes
+import math
+import os
+import signal
+import sys
+import time
+
+import iceoryx2 as iox2
+
+VERSION = 2
+FRAME_PIXEL_VALID = 1 << 0
+FRAME_END_OF_RUN = 1 << 1
+FRAME_SKIPPED = 1 << 2
+COMMAND_SATURATED = 1 << 0
+# Receivers drop magnitudes above this (common/src/messages.rs, MAX_MAGNITUDE).
+MAX_MAGNITUDE = 1e6
+TRACK_UNINITIALIZED, TRACK_TRACKING, TRACK_COASTING, TRACK_LOST = 0, 1, 2, 3
+
+
+class SensorFrame(ctypes.Structure):
+    """`omnifuzz.SensorFrame.v2`, 104 bytes: plant → estimator, controller."""
+
+    _fields_ = [
+        ("version", ctypes.c_uint32),
+        ("flags", ctypes.c_uint32),
+        ("epoch", ctypes.c_uint64),
+        ("cycle", ctypes.c_uint64),
+        ("t_sensor_ns", ctypes.c_uint64),
+        ("sim_time", ctypes.c_double),
+        ("robot", ctypes.c_double * 6),
+        ("pixel", ctypes.c_double * 2),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "omnifuzz.SensorFrame.v2"
+
+
+class ObstacleEstimate(ctypes.Structure):
+    """`omnifuzz.ObstacleEstimate.v2`, 224 bytes: estimator → controller."""
+
+    _fields_ = [
+        ("version", ctypes.c_uint32),
+        ("status", ctypes.c_uint32),
+        ("epoch", ctypes.c_uint64),
+        ("cycle", ctypes.c_uint64),
+        ("t_sensor_ns", ctypes.c_uint64),
+        ("t_estimate_ns", ctypes.c_uint64),
+        ("compute_ns", ctypes.c_uint64),
+        ("state", ctypes.c_double * 4),
+        ("covariance", ctypes.c_double * 16),
+        ("nis", ctypes.c_double),
+        ("flags", ctypes.c_uint32),
+        ("reserved", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "omnifuzz.ObstacleEstimate.v2"
+
+
+class WheelCommand(ctypes.Structure):
+    """`omnifuzz.WheelCommand.v2`, 224 bytes: controller → plant."""
+
+    _fields_ = [
+        ("version", ctypes.c_uint32),
+        ("flags", ctypes.c_uint32),
+        ("epoch", ctypes.c_uint64),
+        ("cycle", ctypes.c_uint64),
+        ("t_sensor_ns", ctypes.c_uint64),
+        ("t_estimate_ns", ctypes.c_uint64),
+        ("t_command_ns", ctypes.c_uint64),
+        ("compute_ns", ctypes.c_uint64),
+        ("torques", ctypes.c_double * 3),
+        ("force", ctypes.c_double),
+        ("alpha", ctypes.c_double),
+        ("fuzzy_inputs", ctypes.c_double * 5),
+        ("estimate", ctypes.c_double * 4),
+        ("estimate_trace", ctypes.c_double),
+        ("estimate_nis", ctypes.c_double),
+        ("estimate_status", ctypes.c_uint32),
+        ("estimate_flags", ctypes.c_uint32),
+        ("estimate_compute_ns", ctypes.c_uint64),
+        ("desired_accel", ctypes.c_double * 3),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "omnifuzz.WheelCommand.v2"
+
+
+assert ctypes.sizeof(SensorFrame) == 104
+assert ctypes.sizeof(ObstacleEstimate) == 224
+assert ctypes.sizeof(WheelCommand) == 224
+assert WheelCommand.desired_accel.offset == 200
+
+
+def finite(values) -> bool:
+    """What every receiver asks of the numbers it acts on."""
+    return all(math.isfinite(v) and abs(v) <= MAX_MAGNITUDE for v in values)
+
+
+class Stop:
+    """SIGINT, SIGTERM and SIGHUP ask for a clean stop; the exit code is then 128 + it."""
+
+    def __init__(self):
+        self.signal = None
+        for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(s, self._handle)
+
+    def _handle(self, signum, _frame):
+        self.signal = signum
+
+    @property
+    def requested(self) -> bool:
+        return self.signal is not None
+
+
+def die_with_launcher():
+    """As the Rust processes do: SIGTERM when the launcher dies, and no start without it."""
+    launcher = int(os.environ.get("OMNIFUZZ_LAUNCHER_PID", "0") or 0)
+    if launcher == 0:
+        return
+    PR_SET_PDEATHSIG = 1
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() != launcher:
+        sys.exit("the launcher (pid %d) is gone: not starting" % launcher)
+
+
+class Intake:
+    """One input stream's rule (common/src/intake.rs): a newer epoch wins (a restarted
+    plant), an older epoch or an old or repeated cycle is dropped; counts what it drops."""
+
+    def __init__(self):
+        self.epoch = None
+        self.last = None
+        self.rejected = 0
+        self.foreign = 0
+
+    def admit(self, epoch: int, cycle: int) -> str:
+        """'restart', 'next', or 'reject'."""
+        if self.epoch is not None and epoch == self.epoch:
+            if cycle <= self.last:
+                self.rejected += 1
+                return "reject"
+            self.last = cycle
+            return "next"
+        if self.epoch is not None and epoch < self.epoch:
+            self.rejected += 1
+            return "reject"
+        self.epoch, self.last = epoch, cycle
+        return "restart"
+
+
+class Loop:
+    """The loop's services in namespace `ns`, opened by a node named `<ns>.<role>`."""
+
+    def __init__(self, ns: str, role: str):
+        self.ns = ns
+        self.role = role
+        iox2.set_log_level_from_env_or(iox2.LogLevel.Warn)
+        self.node = (
+            iox2.NodeBuilder.new()
+            .name(iox2.NodeName.new("%s.%s" % (ns, role)))
+            .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+            .create(iox2.ServiceType.Ipc)
+        )
+        # What a SIGKILLed process left behind (ours, or an earlier incarnation of this
+        # one) must not keep its claim.
+        self.node.blocking_cleanup_dead_nodes(iox2.Duration.from_millis(500))
+        self.topics = {}
+        for suffix, payload in (
+            ("sensor", SensorFrame),
+            ("estimate", ObstacleEstimate),
+            ("command", WheelCommand),
+        ):
+            data = (
+                self.node.service_builder(iox2.ServiceName.new("%s/%s" % (ns, suffix)))
+                .publish_subscribe(payload)
+                .max_publishers(2)
+                .max_subscribers(4)
+                .history_size(0)
+                .subscriber_max_buffer_size(64)
+                .enable_safe_overflow(True)
+                .open_or_create()
+            )
+            event = (
+                self.node.service_builder(iox2.ServiceName.new("%s/%s.event" % (ns, suffix)))
+                .event()
+                .max_notifiers(4)
+                .max_listeners(4)
+                .open_or_create()
+            )
+            self.topics[suffix] = (data, event)
+        self.claims = {}
+
+    def claim_service(self, role: str):
+        if role not in self.claims:
+            self.claims[role] = (
+                self.node.service_builder(iox2.ServiceName.new("%s/%s.claim" % (self.ns, role)))
+                .publish_subscribe(ctypes.c_uint64)
+                .max_publishers(1)
+                .max_subscribers(1)
+                .history_size(0)
+                .open_or_create()
+            )
+        return self.claims[role]
+
+    def claim(self):
+        """Claims this process's role: the one publisher of `<ns>/<role>.claim`, held for
+        the process's life. Only after this are this node's publishers believed."""
+        try:
+            self._claim = self.claim_service(self.role).publisher_builder().create()
+        except iox2.PublisherCreateError:
+            sys.exit("another %s holds the claim in namespace '%s'" % (self.role, self.ns))
+
+    def subscriber(self, suffix):
+        return self.topics[suffix][0].subscriber_builder().create()
+
+    def publisher(self, suffix):
+        return self.topics[suffix][0].publisher_builder().create()
+
+    def listener(self, suffix):
+        return self.topics[suffix][1].listener_builder().create()
+
+    def notifier(self, suffix):
+        return self.topics[suffix][1].notifier_builder().create()
+
+    def claimant(self, role: str):
+        """The node id of the live node that holds `role`'s claim, if any.
+
+        The binding (0.10) lists a service's nodes but not its publishers, so this is the
+        live node named `<ns>.<role>` attached to the claim service: a forger must both take
+        that name and open the claim service to pass, where the Rust processes check the
+        claim's publisher itself (docs/protocol.md says so)."""
+        name = "%s.%s" % (self.ns, role)
+        found = [
+            state._0.id.value
+            for state in self.claim_service(role).nodes
+            if isinstance(state, iox2.NodeState.Alive)
+            and state._0.details is not None
+            and state._0.details.name.as_str() == name
+        ]
+        return found[0] if len(found) == 1 else None
+
+
+class Owner:
+    """Whom to believe on one stream: the claimant of `role`, looked up when a sample
+    comes from a node not believed yet (a restarted role claims anew)."""
+
+    def __init__(self, lp: Loop, role: str):
+        self.lp = lp
+        self.role = role
+        self.node = None
+
+    def believes(self, sample) -> bool:
+        node = sample.header.node_id.value
+        if node == self.node:
+            return True
+        self.node = self.lp.claimant(self.role)
+        return node == self.node
+
+
+def drain(subscriber, owner: Owner, intake: Intake):
+    """The stream's new samples that pass the origin check, as copies."""
+    out = []
+    while True:
+        sample = subscriber.receive()
+        if sample is None:
+            return out
+        if not owner.believes(sample):
+            intake.foreign += 1
+            intake.rejected += 1
+            continue
+        payload = sample.payload().contents
+        out.append(type(payload).from_buffer_copy(payload))
+
+
+def now_ns() -> int:
+    return time.monotonic_ns()
