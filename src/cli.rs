@@ -77,6 +77,18 @@ pub enum Command {
     /// scenario files for `omnifuzz sim`). The same seed gives the same sweep.csv whatever
     /// --threads is.
     Sweep(SweepArgs),
+    /// Check a process of your own against the protocol: run it as the controller or the
+    /// estimator beside our other two, through a fixed battery of runs, and judge each.
+    ///
+    /// The checks: answers every frame exactly once (right epoch and cycle); only valid
+    /// messages (version, finite, in range); exits 0 after the end of run; the closed-loop
+    /// outcome on the scenario (reached, clearance); ignores forged traffic (a lockstep run
+    /// with a rogue publisher equals the clean one row by row); meets the deadline at the
+    /// scenario's rate (with its hop's p50/p99); follows a plant restart; exits 128 + 15 on
+    /// SIGTERM; comes back after SIGKILL. About a minute. Writes conformance.json and each
+    /// run's directory; exits 1 if a check fails. The candidate gets the environment of
+    /// docs/protocol.md, "Writing your own process".
+    Conformance(ConformanceArgs),
     /// Carry a loop between two hosts over zenoh: run one bridge on each host, each told
     /// which roles run on the other one (`--remote`), one listening and one connecting.
     /// On each host the bridge claims the other host's roles, so the processes there see
@@ -93,6 +105,30 @@ pub enum Command {
     /// One loop process, as `omnifuzz run` starts it.
     #[command(hide = true)]
     Child(ChildArgs),
+}
+
+/// `omnifuzz conformance`.
+#[derive(Debug, clap::Args)]
+pub struct ConformanceArgs {
+    /// The role the candidate plays.
+    #[arg(long, value_parser = ["controller", "estimator"])]
+    pub role: String,
+    /// The scenario of every run (built-in name or TOML path).
+    #[arg(long, default_value = "case-a")]
+    pub scenario: String,
+    /// Where the runs go [default: runs/conformance-<role>].
+    #[arg(long)]
+    pub out: Option<std::path::PathBuf>,
+    /// The closed-loop check's least clearance to the obstacle, m.
+    #[arg(long, default_value_t = 0.1)]
+    pub min_clearance: f64,
+    /// The deadline check's most missed ticks, % (the timer floor of a VM without
+    /// PREEMPT_RT is a few hundredths of a percent).
+    #[arg(long, default_value_t = 1.0)]
+    pub max_miss_pct: f64,
+    /// The candidate's command line, after `--`: `-- python3 controller.py --gain 2`.
+    #[arg(last = true, required = true, value_name = "COMMAND")]
+    pub command: Vec<String>,
 }
 
 /// `omnifuzz sweep`.
@@ -360,6 +396,14 @@ pub struct RunArgs {
     /// DURATION seconds later (alive but silent, as a starved or debugged process is).
     #[arg(long)]
     pub stall: Option<String>,
+    /// Inject SIGTERMs: PROCESS@SECONDS[,...] — the polite stop, which a process must
+    /// honour by exiting 128 + 15 promptly (with --supervise it is then restarted).
+    #[arg(long)]
+    pub term: Option<String>,
+    /// Give up after this many seconds of wall time: stop every process and fail (so a
+    /// loop that hangs, e.g. a lockstep plant waiting for a command that never comes, ends).
+    #[arg(long, value_name = "SECONDS")]
+    pub time_limit: Option<f64>,
     /// Soak test: SIGKILL a random process about every SECONDS (needs --supervise).
     #[arg(long, value_name = "SECONDS", requires = "supervise")]
     pub chaos: Option<f64>,
@@ -786,12 +830,44 @@ fn ping_pong(a: PingPongArgs) -> anyhow::Result<()> {
     }
 }
 
+fn conformance(a: ConformanceArgs) -> anyhow::Result<ExitCode> {
+    let role: Role = a.role.parse().map_err(|e| anyhow::anyhow!("--role: {e}"))?;
+    if !(a.min_clearance.is_finite() && a.max_miss_pct >= 0.0 && a.max_miss_pct <= 100.0) {
+        bail!("--min-clearance must be a number of metres and --max-miss-pct a percentage");
+    }
+    let mut o = crate::conformance::ConformanceOptions::new(role, a.command);
+    o.scenario = a.scenario;
+    o.min_clearance_m = a.min_clearance;
+    o.max_miss_pct = a.max_miss_pct;
+    if let Some(out) = a.out {
+        o.out = out;
+    }
+    let n = crate::conformance::Trial::ALL.len();
+    let mut k = 0;
+    let checks = crate::conformance::run(&o, |t| {
+        k += 1;
+        crate::note!("[{k}/{n}] {} run", t.name());
+    })?;
+    std::fs::create_dir_all(&o.out)?;
+    let path = o.out.join("conformance.json");
+    let json =
+        serde_json::json!({ "role": role, "command": o.command, "scenario": o.scenario, "checks": checks });
+    std::fs::write(&path, serde_json::to_string_pretty(&json)? + "\n")
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    let mut text = crate::conformance::report_text(role, &o.command, &checks);
+    text += &format!("  wrote {}\n", path.display());
+    crate::output::print(&text)?;
+    let passed = checks.iter().all(|c| c.verdict == crate::conformance::Verdict::Pass);
+    Ok(if passed { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+}
+
 fn run_loop(a: RunArgs) -> anyhow::Result<()> {
     let realtime = a.realtime.options()?;
     if a.cpu.is_some() && realtime.pin.is_some() {
         bail!("--cpu and --pin both choose CPUs: give one (--pin N is --cpu N for all three)");
     }
-    for (flag, v) in [("--chaos", a.chaos), ("--chaos-stall", a.chaos_stall)] {
+    for (flag, v) in [("--chaos", a.chaos), ("--chaos-stall", a.chaos_stall), ("--time-limit", a.time_limit)]
+    {
         if v.is_some_and(|c| !(c > 0.0 && c.is_finite())) {
             bail!("{flag} must be a positive number of seconds");
         }
@@ -809,6 +885,8 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
         placement: a.placement.placement(a.cpu),
         kills: a.kill.as_deref().map(crate::launcher::parse_kills).transpose()?.unwrap_or_default(),
         stalls: a.stall.as_deref().map(crate::launcher::parse_stalls).transpose()?.unwrap_or_default(),
+        terms: a.term.as_deref().map(crate::launcher::faults::parse_terms).transpose()?.unwrap_or_default(),
+        time_limit_s: a.time_limit,
         chaos_stall_s: a.chaos_stall,
         rogue: a.rogue,
         supervise: a.supervise,
@@ -863,6 +941,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Sim(a) => sim(a).map(|()| ExitCode::SUCCESS),
         Command::Sweep(a) => sweep(a).map(|()| ExitCode::SUCCESS),
         Command::Run(a) => run_loop(a).map(|()| ExitCode::SUCCESS),
+        Command::Conformance(a) => conformance(a),
         Command::Bench(a) => {
             let o = crate::bench::BenchOptions {
                 rates: a.rates,
@@ -977,12 +1056,13 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
 #[command(version)]
 pub struct ShimArgs {
     /// A built-in scenario (case-a, …) or a TOML path; all three processes must get the
-    /// same one.
-    #[arg(long)]
+    /// same one. (Started by `omnifuzz run --controller-cmd` or `conformance`, the
+    /// environment gives it, and the namespace and the mode.)
+    #[arg(long, env = "OMNIFUZZ_SCENARIO")]
     pub scenario: String,
     /// Prefix of every iceoryx2 service name: loops in different namespaces are
     /// independent.
-    #[arg(long)]
+    #[arg(long, env = "OMNIFUZZ_NAMESPACE")]
     pub namespace: String,
     /// Override the scenario's seed.
     #[arg(long)]
@@ -992,8 +1072,12 @@ pub struct ShimArgs {
     pub rate: Option<f64>,
     /// realtime or lockstep (the plant clocks the loop; the others adapt their
     /// degraded modes to it).
-    #[arg(long, default_value_t = Mode::Realtime)]
+    #[arg(long, default_value_t = Mode::Realtime, env = "OMNIFUZZ_MODE")]
     pub mode: Mode,
+    /// Stop (as on SIGTERM) when this process is gone, and refuse to start without it:
+    /// set by a launcher that starts this one as someone else's program.
+    #[arg(long, env = "OMNIFUZZ_LAUNCHER_PID", hide = true)]
+    pub parent: Option<u32>,
     /// Write a JSON report (message counts, what the OS granted) here at exit [default:
     /// timing.json in --out for the plant, none for the others].
     #[arg(long)]
@@ -1063,7 +1147,8 @@ impl ShimArgs {
             Role::Estimator => (self.report.clone(), RoleOptions::Estimator),
             Role::Controller => (self.report.clone(), RoleOptions::Controller),
         };
-        Ok((s, ChildOptions { process, report, parent: None, role }))
+        let parent = self.parent.filter(|&p| p != 0);
+        Ok((s, ChildOptions { process, report, parent, role }))
     }
 }
 

@@ -25,6 +25,7 @@ pub mod bench;
 pub mod catalog;
 pub mod child;
 pub mod cli;
+pub mod conformance;
 pub mod fis_cmd;
 pub mod html;
 pub mod launcher;

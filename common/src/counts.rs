@@ -20,6 +20,9 @@ pub struct ReceiverCounts {
     /// Inputs rejected because another publisher than the role's owner sent them.
     #[serde(default)]
     pub foreign: u64,
+    /// Inputs rejected as malformed (a wrong version, NaN, out of range).
+    #[serde(default)]
+    pub malformed: u64,
     /// Times the node reset its state (a new epoch; for the estimator, an unannounced gap).
     pub resets: u64,
     /// Frames the controller answered without a fresh estimate (coasting or stopping).

@@ -101,6 +101,7 @@ pub struct Intake {
     sequencer: Sequencer,
     rejected: u64,
     foreign: u64,
+    malformed: u64,
 }
 
 impl Intake {
@@ -130,10 +131,16 @@ impl Intake {
                 Err(why) => Admission::Rejected(why),
             },
         };
-        if matches!(verdict, Admission::Rejected(_)) {
+        if let Admission::Rejected(why) = verdict {
             self.rejected += 1;
+            self.malformed += why.is_malformed() as u64;
         }
         verdict
+    }
+
+    /// Messages rejected as malformed ([`Reject::is_malformed`]).
+    pub fn malformed(&self) -> u64 {
+        self.malformed
     }
 
     /// Messages rejected so far (foreign ones included).
@@ -173,12 +180,13 @@ pub struct AnswerIntake {
     late: u64,
     rejected: u64,
     foreign: u64,
+    malformed: u64,
 }
 
 impl AnswerIntake {
     /// The intake of a plant whose run is `epoch`.
     pub fn new(epoch: u64) -> AnswerIntake {
-        AnswerIntake { epoch, owner: None, late: 0, rejected: 0, foreign: 0 }
+        AnswerIntake { epoch, owner: None, late: 0, rejected: 0, foreign: 0, malformed: 0 }
     }
 
     /// From now on, believe only `owner` (the publisher holding the controller's claim);
@@ -211,7 +219,10 @@ impl AnswerIntake {
         };
         match verdict {
             AnswerAdmission::Late => self.late += 1,
-            AnswerAdmission::Rejected(_) => self.rejected += 1,
+            AnswerAdmission::Rejected(why) => {
+                self.rejected += 1;
+                self.malformed += why.is_malformed() as u64;
+            }
             AnswerAdmission::Accepted => {}
         }
         verdict
@@ -230,6 +241,11 @@ impl AnswerIntake {
     /// Commands rejected because another publisher than the owner sent them.
     pub fn foreign(&self) -> u64 {
         self.foreign
+    }
+
+    /// Commands rejected as malformed ([`Reject::is_malformed`]).
+    pub fn malformed(&self) -> u64 {
+        self.malformed
     }
 }
 
@@ -277,6 +293,7 @@ mod tests {
         let end = SensorFrame { flags: FrameFlags::END_OF_RUN, ..frame(5, 5) };
         assert_eq!(i.admit(&end, o), Admission::EndOfRun);
         assert_eq!(i.rejected(), 6);
+        assert_eq!(i.malformed(), 2, "the NaN and the wrong version; not the stale ones");
         assert_eq!(i.epoch(), Some(5));
     }
 
@@ -317,7 +334,7 @@ mod tests {
         assert_eq!(i.admit(&c(9, 5), Origin(4), Some(5)), AnswerAdmission::Rejected(Reject::Foreign));
         let bad = WheelCommand { torques: [f64::NAN, 0.0, 0.0], ..c(9, 5) };
         assert_eq!(i.admit(&bad, ctl, Some(5)), AnswerAdmission::Rejected(Reject::NotFinite));
-        assert_eq!((i.late(), i.rejected(), i.foreign()), (1, 5, 1));
+        assert_eq!((i.late(), i.rejected(), i.foreign(), i.malformed()), (1, 5, 1, 1));
     }
 
     #[test]

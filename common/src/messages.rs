@@ -302,6 +302,14 @@ pub enum Reject {
     Foreign,
 }
 
+impl Reject {
+    /// Whether the message itself is malformed (version, NaN, range), as opposed to
+    /// well-formed but out of place (epoch, cycle) or from the wrong sender.
+    pub fn is_malformed(self) -> bool {
+        matches!(self, Reject::Version | Reject::NotFinite | Reject::OutOfRange)
+    }
+}
+
 /// What every loop message offers its receivers and its transport.
 pub trait LoopMessage: Copy + std::fmt::Debug + 'static {
     /// The message's name in logs ("frame", "estimate", "command").

@@ -279,6 +279,7 @@ impl ControllerNode {
             degraded: self.degraded,
             rejected: self.frames.rejected() + self.estimates.rejected() + self.unanswerable,
             foreign: self.frames.foreign() + self.estimates.foreign(),
+            malformed: self.frames.malformed() + self.estimates.malformed(),
             resets: self.resets,
         }
     }

@@ -154,6 +154,9 @@ pub struct PlantStats {
     /// Commands rejected because another publisher than the controller sent them.
     #[serde(default)]
     pub foreign_messages: u64,
+    /// Commands rejected as malformed (a wrong version, NaN or out-of-range torques).
+    #[serde(default)]
+    pub malformed_messages: u64,
     /// The per-hop distributions.
     pub timing: latency::Timing,
     /// Compute time inside the estimator, as reported in the messages.
@@ -441,6 +444,7 @@ impl PlantNode {
             skipped_periods: self.skipped_periods,
             rejected_messages: self.commands.rejected(),
             foreign_messages: self.commands.foreign(),
+            malformed_messages: self.commands.malformed(),
             timing: self.latency.as_ref().map(|l| l.hops.timing()).unwrap_or_default(),
             estimator_compute: self
                 .latency

@@ -232,16 +232,20 @@ impl Running {
         }
     }
 
-    /// Waits up to `limit` for every child to exit on its own.
-    pub fn wait_all(&mut self, limit: Duration) {
+    /// Waits up to `limit` for every child to exit on its own; how each that did exited.
+    pub fn wait_all(&mut self, limit: Duration) -> PerRole<Option<Exit>> {
         let t = Instant::now();
+        let mut exits = PerRole::from_fn(|_| None);
         for role in Role::ALL {
             while self.0[role].is_some() && t.elapsed() < limit {
-                if matches!(self.try_exit(role), Ok(None)) {
-                    std::thread::sleep(Duration::from_millis(10));
+                match self.try_exit(role) {
+                    Ok(None) => std::thread::sleep(Duration::from_millis(10)),
+                    Ok(Some(e)) => exits[role] = Some(e),
+                    Err(_) => break,
                 }
             }
         }
+        exits
     }
 
     /// Stops every child: SIGTERM (and SIGCONT, for one a stall left stopped), then

@@ -9,6 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use omnifuzz_common::counts::ReceiverCounts;
 use omnifuzz_common::latency::{Hop, HopHistograms, LatencyStats, Timing, to_hgrm};
 use omnifuzz_common::mode::{Mode, Role};
 use omnifuzz_common::process::ReceiverReport;
@@ -197,6 +198,13 @@ pub struct LoopSummary {
     pub rejected_messages: u64,
     /// Of which: from another publisher than the role's claimed one.
     pub foreign_messages: u64,
+    /// What each process counted of its input (its last incarnation; null for one killed
+    /// and left dead, or run by someone else's program, which reports nothing). The
+    /// plant's: the commands it took, and those it rejected.
+    pub counts: PerRole<Option<ReceiverCounts>>,
+    /// How each process's last incarnation ended ("exit code 0", "stopped by signal 15",
+    /// "stopped by the launcher after the run", …).
+    pub exits: PerRole<String>,
     /// What `--rogue` forged over the whole run (null without it).
     pub forged: Option<Forged>,
     /// Log rows the plant had to drop.
@@ -411,6 +419,8 @@ pub struct RunContext<'a> {
     pub forged: Option<Forged>,
     /// The run directory.
     pub out: &'a Path,
+    /// How each process ended.
+    pub exits: PerRole<String>,
 }
 
 /// The summary of a collected run. Everything that counts cycles or ticks comes from the
@@ -438,6 +448,18 @@ pub fn summarize(c: Collected, ctx: RunContext<'_>) -> (LoopSummary, Vec<CycleRo
         faults: Faults::of(l.stretches.finish(), ctx.events),
         rejected_messages: p.stats.rejected_messages + reported().map(|r| r.counts.rejected).sum::<u64>(),
         foreign_messages: p.stats.foreign_messages + reported().map(|r| r.counts.foreign).sum::<u64>(),
+        counts: PerRole {
+            plant: Some(ReceiverCounts {
+                processed: c.timing.ticks.saturating_sub(p.stats.deadline_misses),
+                rejected: p.stats.rejected_messages,
+                foreign: p.stats.foreign_messages,
+                malformed: p.stats.malformed_messages,
+                ..Default::default()
+            }),
+            estimator: c.estimator.as_ref().map(|r| r.counts),
+            controller: c.controller.as_ref().map(|r| r.counts),
+        },
+        exits: ctx.exits,
         forged: ctx.forged,
         dropped_log_records: p.dropped_log_records,
         timing: c.timing.hops.timing(),

@@ -56,11 +56,20 @@ fn role_at<'a>(flag: &str, item: &'a str, example: &str) -> anyhow::Result<(Role
 
 /// Parses `--kill controller@2.0,estimator@4.5`.
 pub fn parse_kills(spec: &str) -> anyhow::Result<Vec<Kill>> {
+    parse_signals("--kill", spec)
+}
+
+/// Parses `--term` (SIGTERMs), as `--kill`.
+pub fn parse_terms(spec: &str) -> anyhow::Result<Vec<Kill>> {
+    parse_signals("--term", spec)
+}
+
+fn parse_signals(flag: &str, spec: &str) -> anyhow::Result<Vec<Kill>> {
     spec.split(',')
         .filter(|p| !p.trim().is_empty())
         .map(|p| {
-            let (role, at) = role_at("--kill", p, "PROCESS@SECONDS, e.g. controller@2.0")?;
-            Ok(Kill { role, at_s: seconds("--kill", p, "time", at)? })
+            let (role, at) = role_at(flag, p, "PROCESS@SECONDS, e.g. controller@2.0")?;
+            Ok(Kill { role, at_s: seconds(flag, p, "time", at)? })
         })
         .collect()
 }
@@ -89,6 +98,8 @@ pub fn parse_stalls(spec: &str) -> anyhow::Result<Vec<Stall>> {
 pub enum FaultKind {
     /// The launcher SIGKILLed it (`--kill`, `--chaos`).
     Killed,
+    /// The launcher sent it SIGTERM (`--term`).
+    Terminated,
     /// The launcher SIGSTOPped it (`--stall`, `--chaos-stall`).
     Stalled,
     /// The launcher SIGCONTed it after a stall.
@@ -115,6 +126,7 @@ impl FaultKind {
     pub fn name(self) -> &'static str {
         match self {
             FaultKind::Killed => "killed",
+            FaultKind::Terminated => "terminated",
             FaultKind::Stalled => "stalled",
             FaultKind::Resumed => "resumed",
             FaultKind::Died => "died",
@@ -147,6 +159,8 @@ pub enum Injection {
     Kill(Kill),
     /// SIGSTOP, SIGCONT later.
     Stall(Stall),
+    /// SIGTERM: the polite stop a process must honour by exiting `128 + 15` promptly.
+    Term(Kill),
 }
 
 /// A random fault stream: about every `mean_s` (uniform in [½, 1½]× it).
@@ -172,7 +186,7 @@ const STALL_RANGE_S: (f64, f64) = (0.01, 2.0);
 
 fn at(i: &Injection) -> f64 {
     match i {
-        Injection::Kill(k) => k.at_s,
+        Injection::Kill(k) | Injection::Term(k) => k.at_s,
         Injection::Stall(s) => s.at_s,
     }
 }
@@ -193,6 +207,12 @@ impl FaultSchedule {
         s.kills = chaos_kill_s.map(|mean_s| Chaos { mean_s, next_s: mean_s * (0.5 + s.uniform()) });
         s.stalls = chaos_stall_s.map(|mean_s| Chaos { mean_s, next_s: mean_s * (0.5 + s.uniform()) });
         s
+    }
+
+    /// The same schedule with SIGTERMs at `terms` too.
+    pub fn with_terms(mut self, terms: Vec<Kill>) -> FaultSchedule {
+        self.pending.extend(terms.into_iter().map(Injection::Term));
+        self
     }
 
     /// splitmix64, as a uniform number in [0, 1).
@@ -241,7 +261,7 @@ mod tests {
         v.into_iter()
             .filter_map(|i| match i {
                 Injection::Kill(k) => Some(k),
-                Injection::Stall(_) => None,
+                Injection::Stall(_) | Injection::Term(_) => None,
             })
             .collect()
     }
@@ -270,7 +290,7 @@ mod tests {
             .iter()
             .filter_map(|i| match i {
                 Injection::Stall(s) => Some(s.for_s),
-                Injection::Kill(_) => None,
+                Injection::Kill(_) | Injection::Term(_) => None,
             })
             .collect();
         assert!((35..=65).contains(&stalls.len()), "about one stall every 3 s: {}", stalls.len());

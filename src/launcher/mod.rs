@@ -207,10 +207,19 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     };
     let supervised = supervise_loop(o, &s, &spawner, &options, &mut running, &stop, network);
     let forged = rogue.map(rogue::Rogue::finish).transpose();
-    let Supervised { plant_exit, killed, events, injected } = supervised?;
+    let Supervised { plant_exit, killed, events, injected, mut exits } = supervised?;
     let forged = forged?;
     // The receivers exit on the plant's end-of-run frame; give them a moment.
-    running.wait_all(Duration::from_secs(3));
+    let grace = Duration::from_secs(3);
+    let waited = running.wait_all(grace);
+    for role in Role::ALL {
+        if let Some(e) = &waited[role] {
+            exits[role] = e.to_string();
+        } else if running.0[role].is_some() {
+            exits[role] =
+                format!("still running {} s after the run: stopped by the launcher", grace.as_secs());
+        }
+    }
     running.stop_all();
     drop(running);
     // The bridges exit once the end of the run has crossed.
@@ -239,6 +248,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             events,
             forged,
             out: &out,
+            exits,
         },
     );
     summary.context = Some(context);
@@ -346,6 +356,8 @@ struct Supervised {
     events: Vec<FaultEvent>,
     /// The kills injected.
     injected: Vec<Kill>,
+    /// How each process's last incarnation ended, so far.
+    exits: PerRole<String>,
 }
 
 /// The size of the plant's log, to tell whether a plant ran a cycle.
@@ -367,7 +379,8 @@ fn supervise_loop(
     let out = spawner.out();
     let started = Instant::now();
     let mut schedule =
-        FaultSchedule::new(o.kills.clone(), o.stalls.clone(), o.chaos_s, o.chaos_stall_s, s.seed);
+        FaultSchedule::new(o.kills.clone(), o.stalls.clone(), o.chaos_s, o.chaos_stall_s, s.seed)
+            .with_terms(o.terms.clone());
     let mut supervisor = Supervisor::new(o.supervise);
     let mut killed = PerRole::from_fn(|_| false);
     let mut finished = PerRole::from_fn(|_| false);
@@ -377,6 +390,7 @@ fn supervise_loop(
     let mut resumes: Vec<(f64, Role, u32)> = Vec::new();
     let mut events: Vec<FaultEvent> = Vec::new();
     let mut injected = Vec::new();
+    let mut exits = PerRole::from_fn(|_| "running".to_string());
     let mut progress = Progress::new("  ");
     let mut forwarded = false;
     let event = |role, event, detail: String| FaultEvent {
@@ -387,6 +401,15 @@ fn supervise_loop(
     };
     loop {
         let t = started.elapsed().as_secs_f64();
+        if let Some(limit) = o.time_limit_s
+            && t > limit
+            && !stop.requested()
+        {
+            running.stop_all();
+            bail!(
+                "the run did not end within its time limit of {limit} s (a process that stopped answering?)"
+            );
+        }
         for i in schedule.due(t) {
             match i {
                 Injection::Kill(k) => {
@@ -397,6 +420,15 @@ fn supervise_loop(
                         killed[k.role] = true;
                     }
                     injected.push(k);
+                }
+                Injection::Term(k) => {
+                    if let Some(c) = &running.0[k.role] {
+                        signal(c, Signal::TERM);
+                        crate::note!("  sent SIGTERM to the {} (pid {}) at {t:.2} s", k.role, c.id());
+                        events.push(event(k.role, FaultKind::Terminated, "SIGTERM".into()));
+                        // The launcher ended it: its exit is not the process failing.
+                        killed[k.role] = true;
+                    }
                 }
                 Injection::Stall(st) => {
                     if let Some(c) = &running.0[st.role] {
@@ -468,6 +500,7 @@ fn supervise_loop(
                 crate::note!("  restarted the {role} (pid {}) at {t:.2} s", child.id());
                 events.push(event(role, FaultKind::Restarted, format!("pid {}", child.id())));
                 running.0[role] = Some(child);
+                exits[role] = "running".into();
                 (restart_at[role], killed[role], finished[role]) = (None, false, false);
                 if role == Role::Plant {
                     plant_log_at_start = log_size(out);
@@ -476,9 +509,10 @@ fn supervise_loop(
         }
         for role in Role::ALL {
             let Some(exit) = running.try_exit(role)? else { continue };
+            exits[role] = exit.to_string();
             if stop.requested() {
                 if role == Role::Plant {
-                    return Ok(Supervised { plant_exit: exit, killed, events, injected });
+                    return Ok(Supervised { plant_exit: exit, killed, events, injected, exits });
                 }
                 continue;
             }
@@ -487,7 +521,9 @@ fn supervise_loop(
             }
             let progressed = role != Role::Plant || log_size(out) > plant_log_at_start;
             match supervisor.on_exit(role, &exit, t, killed[role], progressed) {
-                Verdict::RunOver => return Ok(Supervised { plant_exit: exit, killed, events, injected }),
+                Verdict::RunOver => {
+                    return Ok(Supervised { plant_exit: exit, killed, events, injected, exits });
+                }
                 Verdict::Finished => finished[role] = true,
                 Verdict::Ignore => {}
                 Verdict::Restart { at_s } => {

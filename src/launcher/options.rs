@@ -44,6 +44,10 @@ pub struct RunOptions {
     pub placement: Placement,
     /// SIGKILLs to inject.
     pub kills: Vec<Kill>,
+    /// SIGTERMs to inject (the polite stop: the process must exit `128 + 15` promptly).
+    pub terms: Vec<Kill>,
+    /// Give up (stop every process, fail the run) after this much wall time, s.
+    pub time_limit_s: Option<f64>,
     /// SIGSTOP/SIGCONT stalls to inject.
     pub stalls: Vec<Stall>,
     /// Restart a process that dies.
@@ -88,6 +92,8 @@ impl RunOptions {
             placement: Placement::SameCore(None),
             kills: Vec::new(),
             stalls: Vec::new(),
+            terms: Vec::new(),
+            time_limit_s: None,
             supervise: false,
             resume: false,
             chaos_s: None,

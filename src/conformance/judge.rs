@@ -1,0 +1,449 @@
+//! The conformance rules: each check's verdict from the facts of a run ([`RunFacts`]),
+//! nothing else — so each rule is tested here with facts made by hand.
+//!
+//! Whose view counts: a candidate controller is judged by what our plant took and
+//! refused of its commands; a candidate estimator by what our controller took and refused
+//! of its estimates (the plant's frames are ours and valid, so what the controller refuses
+//! is the candidate's).
+
+use omnifuzz_common::counts::ReceiverCounts;
+use omnifuzz_common::mode::Role;
+use omnifuzz_common::record::Outcome;
+
+use super::{CHECKS, Check};
+use crate::launcher::{FaultKind, LoopSummary, PerRole};
+
+/// How long a process may take to exit after SIGTERM, s (the launcher's own grace).
+pub const SIGTERM_GRACE_S: f64 = 3.0;
+/// The most deadline misses a followed plant restart may cost, % of ticks.
+pub const RESTART_MISS_PCT: f64 = 10.0;
+
+/// What the checks read of one run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunFacts {
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Least clearance, m.
+    pub min_clearance_m: f64,
+    /// Plant ticks.
+    pub ticks: u64,
+    /// Ticks without their command.
+    pub deadline_misses: u64,
+    /// Commands after their deadline (or, in lockstep, a second answer to a frame).
+    pub late_commands: u64,
+    /// What each process counted of its input (None: not reported).
+    pub counts: PerRole<Option<ReceiverCounts>>,
+    /// How each process's last incarnation ended.
+    pub exits: PerRole<String>,
+    /// The launcher's record: when (s), whom, what, detail.
+    pub events: Vec<(f64, Role, FaultKind, String)>,
+    /// Degraded stretches the loop never recovered from.
+    pub unrecovered: usize,
+    /// Messages a rogue forged.
+    pub forged: u64,
+    /// Per role, the p50 and p99 of its own hop, µs (the plant's: the return hop).
+    pub hop_us: PerRole<(f64, f64)>,
+}
+
+impl RunFacts {
+    /// The facts of a finished run.
+    pub fn of(s: &LoopSummary) -> RunFacts {
+        let us = |l: &omnifuzz_common::latency::LatencyStats| (l.p50_ns as f64 / 1e3, l.p99_ns as f64 / 1e3);
+        RunFacts {
+            outcome: s.sim.outcome,
+            min_clearance_m: s.sim.min_clearance_m,
+            ticks: s.ticks,
+            deadline_misses: s.deadline_misses,
+            late_commands: s.late_commands,
+            counts: s.counts.clone(),
+            exits: s.exits.clone(),
+            events: s.faults.events.iter().map(|e| (e.t_s, e.role, e.event, e.detail.clone())).collect(),
+            unrecovered: s.faults.stretches.iter().filter(|d| !d.recovered).count(),
+            forged: s.forged.map_or(0, |f| f.frames + f.estimates + f.commands),
+            hop_us: PerRole {
+                plant: us(&s.timing.return_hop),
+                estimator: us(&s.timing.estimator_hop),
+                controller: us(&s.timing.controller_hop),
+            },
+        }
+    }
+
+    fn miss_pct(&self) -> f64 {
+        if self.ticks == 0 { 100.0 } else { 100.0 * self.deadline_misses as f64 / self.ticks as f64 }
+    }
+
+    /// The first `kind` event of `role` at or after `after_s`.
+    fn event(&self, role: Role, kind: FaultKind, after_s: f64) -> Option<&(f64, Role, FaultKind, String)> {
+        self.events.iter().find(|e| e.1 == role && e.2 == kind && e.0 >= after_s)
+    }
+}
+
+/// Who receives what `role` sends.
+fn receiver_of(role: Role) -> Role {
+    match role {
+        Role::Controller => Role::Plant,
+        Role::Estimator => Role::Controller,
+        Role::Plant => Role::Estimator,
+    }
+}
+
+/// What the receiver of the candidate's messages counted.
+fn receiver_counts(role: Role, f: &RunFacts) -> Result<ReceiverCounts, String> {
+    let r = receiver_of(role);
+    f.counts[r].ok_or_else(|| format!("the {r} reported no counts (did it die?)"))
+}
+
+/// Answers each frame exactly once, for its epoch and cycle (lockstep run).
+pub fn answers_once(role: Role, s: &LoopSummary) -> Check {
+    answers_once_in(role, &RunFacts::of(s))
+}
+
+/// [`answers_once`] on facts.
+pub fn answers_once_in(role: Role, f: &RunFacts) -> Check {
+    let name = CHECKS[0];
+    let c = match receiver_counts(role, f) {
+        Ok(c) => c,
+        Err(why) => return Check::fail(name, why),
+    };
+    // Rejected for their place in the stream: a repeated or old cycle, another epoch.
+    let misplaced = c.rejected.saturating_sub(c.foreign + c.malformed);
+    let r = receiver_of(role);
+    let mut wrong = Vec::new();
+    if misplaced > 0 {
+        wrong.push(format!(
+            "the {r} refused {misplaced} for their epoch or cycle (repeated, old or of another run)"
+        ));
+    }
+    if role == Role::Controller && f.late_commands > 0 {
+        wrong.push(format!("{} came after the frame was answered", f.late_commands));
+    }
+    if role == Role::Controller && f.deadline_misses > 0 {
+        wrong.push(format!("{} frames got no answer", f.deadline_misses));
+    }
+    if role == Role::Estimator && c.degraded > 0 {
+        wrong.push(format!("{} frames got no estimate (the controller answered them without)", c.degraded));
+    }
+    if wrong.is_empty() {
+        Check::pass(name, format!("{} frames, each answered once", f.ticks))
+    } else {
+        Check::fail(name, format!("of {} frames: {}", f.ticks, wrong.join("; ")))
+    }
+}
+
+/// Sends only well-formed messages: the version, finite values, magnitudes in range.
+pub fn valid_messages(role: Role, s: &LoopSummary) -> Check {
+    valid_messages_in(role, &RunFacts::of(s))
+}
+
+/// [`valid_messages`] on facts.
+pub fn valid_messages_in(role: Role, f: &RunFacts) -> Check {
+    let name = CHECKS[1];
+    match receiver_counts(role, f) {
+        Ok(c) => Check::of(
+            name,
+            c.malformed == 0,
+            format!(
+                "the {} refused {} as malformed (wrong version, NaN or infinite, beyond 1e6)",
+                receiver_of(role),
+                c.malformed
+            ),
+        ),
+        Err(why) => Check::fail(name, why),
+    }
+}
+
+/// Exits 0 by itself after the plant's end of run.
+pub fn exits_at_end_of_run(role: Role, s: &LoopSummary) -> Check {
+    exits_at_end_of_run_in(role, &RunFacts::of(s))
+}
+
+/// [`exits_at_end_of_run`] on facts.
+pub fn exits_at_end_of_run_in(role: Role, f: &RunFacts) -> Check {
+    let exit = &f.exits[role];
+    Check::of(CHECKS[2], exit == "exit code 0", format!("after the end of run: {exit}"))
+}
+
+/// Reaches the target of the scenario without coming nearer the obstacle than `min_m`.
+pub fn closed_loop(s: &LoopSummary, min_m: f64) -> Check {
+    closed_loop_in(&RunFacts::of(s), min_m)
+}
+
+/// [`closed_loop`] on facts.
+pub fn closed_loop_in(f: &RunFacts, min_m: f64) -> Check {
+    Check::of(
+        CHECKS[3],
+        f.outcome == Outcome::Reached && f.min_clearance_m >= min_m,
+        format!("{}, min clearance {:.3} m (at least {min_m} m asked)", f.outcome.name(), f.min_clearance_m),
+    )
+}
+
+/// The run with a rogue forging every kind of message is the clean run, row by row: the
+/// candidate believed none of it. `clean_rows`, `forged_rows`: each run's [`super::trajectory`].
+pub fn ignores_forged(
+    clean: &LoopSummary,
+    forged: &LoopSummary,
+    clean_rows: &[[f64; 6]],
+    forged_rows: &[[f64; 6]],
+) -> Check {
+    ignores_forged_in(&RunFacts::of(clean), &RunFacts::of(forged), clean_rows, forged_rows)
+}
+
+/// [`ignores_forged`] on facts.
+pub fn ignores_forged_in(
+    clean: &RunFacts,
+    forged: &RunFacts,
+    clean_rows: &[[f64; 6]],
+    forged_rows: &[[f64; 6]],
+) -> Check {
+    let name = CHECKS[4];
+    if forged.forged == 0 {
+        return Check::fail(name, "the rogue forged nothing: the check did not run");
+    }
+    let first_difference = clean_rows.iter().zip(forged_rows).position(|(a, b)| a != b);
+    match first_difference {
+        None if clean_rows.len() == forged_rows.len() && clean.outcome == forged.outcome => Check::pass(
+            name,
+            format!(
+                "{} forged messages; the run is the clean one, all {} rows",
+                forged.forged,
+                clean_rows.len()
+            ),
+        ),
+        None => Check::fail(
+            name,
+            format!(
+                "with {} forged messages the run ended otherwise: {} after {} rows, clean: {} after {}",
+                forged.forged,
+                forged.outcome.name(),
+                forged_rows.len(),
+                clean.outcome.name(),
+                clean_rows.len()
+            ),
+        ),
+        Some(k) => Check::fail(
+            name,
+            format!("with {} forged messages the run departs from the clean one at cycle {k}", forged.forged),
+        ),
+    }
+}
+
+/// Answers within the deadline at the scenario's rate (realtime run): at most `max_pct`
+/// of the ticks missed; the candidate's own hop reported.
+pub fn meets_deadline(role: Role, s: &LoopSummary, max_pct: f64) -> Check {
+    meets_deadline_in(role, &RunFacts::of(s), max_pct)
+}
+
+/// [`meets_deadline`] on facts.
+pub fn meets_deadline_in(role: Role, f: &RunFacts, max_pct: f64) -> Check {
+    let (p50, p99) = f.hop_us[role];
+    Check::of(
+        CHECKS[5],
+        f.ticks > 0 && f.miss_pct() <= max_pct,
+        format!(
+            "{} of {} ticks missed ({:.3} %, at most {max_pct} %); {role} hop p50 {p50:.1} µs, p99 {p99:.1} µs",
+            f.deadline_misses,
+            f.ticks,
+            f.miss_pct()
+        ),
+    )
+}
+
+/// Follows a restarted plant (a new epoch, a new publisher) and keeps answering.
+pub fn follows_plant_restart(role: Role, s: &LoopSummary) -> Check {
+    follows_plant_restart_in(role, &RunFacts::of(s))
+}
+
+/// [`follows_plant_restart`] on facts.
+pub fn follows_plant_restart_in(role: Role, f: &RunFacts) -> Check {
+    let name = CHECKS[6];
+    let Some(killed) = f.event(Role::Plant, FaultKind::Killed, 0.0) else {
+        return Check::fail(name, "the plant was not killed: the check did not run");
+    };
+    if f.event(Role::Plant, FaultKind::Restarted, killed.0).is_none() {
+        return Check::fail(name, "the plant was not restarted");
+    }
+    if let Some(d) = f.event(role, FaultKind::Died, 0.0) {
+        return Check::fail(name, format!("the {role} died at {:.2} s ({})", d.0, d.3));
+    }
+    Check::of(
+        name,
+        f.miss_pct() <= RESTART_MISS_PCT && f.unrecovered == 0,
+        format!(
+            "{:.2} % of {} ticks missed across the restart (at most {RESTART_MISS_PCT} %), {} degraded stretch(es) not recovered",
+            f.miss_pct(),
+            f.ticks,
+            f.unrecovered
+        ),
+    )
+}
+
+/// Exits 128 + 15 within [`SIGTERM_GRACE_S`] of a SIGTERM.
+pub fn exits_on_sigterm(role: Role, s: &LoopSummary) -> Check {
+    exits_on_sigterm_in(role, &RunFacts::of(s))
+}
+
+/// [`exits_on_sigterm`] on facts.
+pub fn exits_on_sigterm_in(role: Role, f: &RunFacts) -> Check {
+    let name = CHECKS[7];
+    let Some(term) = f.event(role, FaultKind::Terminated, 0.0) else {
+        return Check::fail(name, "no SIGTERM was sent: the check did not run");
+    };
+    match f.event(role, FaultKind::Died, term.0) {
+        Some(d) => {
+            let took = d.0 - term.0;
+            Check::of(
+                name,
+                d.3 == "stopped by signal 15" && took <= SIGTERM_GRACE_S,
+                format!("{} {:.2} s after SIGTERM (128 + 15 within {SIGTERM_GRACE_S} s asked)", d.3, took),
+            )
+        }
+        None => Check::fail(name, "it did not exit after SIGTERM"),
+    }
+}
+
+/// Comes back after a SIGKILL (a restart cleans up what the dead one left) and the loop
+/// recovers; it ends cleanly at the end of run.
+pub fn restarts_after_sigkill(role: Role, s: &LoopSummary) -> Check {
+    restarts_after_sigkill_in(role, &RunFacts::of(s))
+}
+
+/// [`restarts_after_sigkill`] on facts.
+pub fn restarts_after_sigkill_in(role: Role, f: &RunFacts) -> Check {
+    let name = CHECKS[8];
+    let Some(kill) = f.event(role, FaultKind::Killed, 0.0) else {
+        return Check::fail(name, "it was not killed: the check did not run");
+    };
+    let restarted = f.event(role, FaultKind::Restarted, kill.0).is_some();
+    let ok = restarted && f.unrecovered == 0 && f.exits[role] == "exit code 0";
+    Check::of(
+        name,
+        ok,
+        format!(
+            "{}; {} degraded stretch(es) not recovered; its last start ended: {}",
+            if restarted { "restarted after the SIGKILL" } else { "not restarted after the SIGKILL" },
+            f.unrecovered,
+            f.exits[role]
+        ),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::Verdict;
+    use super::*;
+
+    fn clean() -> RunFacts {
+        let counts = ReceiverCounts { processed: 1000, ..Default::default() };
+        RunFacts {
+            outcome: Outcome::Reached,
+            min_clearance_m: 0.8,
+            ticks: 1000,
+            deadline_misses: 0,
+            late_commands: 0,
+            counts: PerRole::from_fn(|_| Some(counts)),
+            exits: PerRole::from_fn(|_| "exit code 0".to_string()),
+            events: Vec::new(),
+            unrecovered: 0,
+            forged: 0,
+            hop_us: PerRole::from_fn(|_| (20.0, 60.0)),
+        }
+    }
+
+    fn verdicts(f: &RunFacts) -> Vec<Verdict> {
+        [Role::Controller, Role::Estimator]
+            .into_iter()
+            .flat_map(|r| [answers_once_in(r, f).verdict, valid_messages_in(r, f).verdict])
+            .collect()
+    }
+
+    #[test]
+    fn a_repeated_answer_fails_only_the_once_check_and_a_malformed_one_only_validity() {
+        use Verdict::{Fail, Pass};
+        assert_eq!(verdicts(&clean()), [Pass; 4]);
+        // Each frame answered twice, in lockstep: the second comes after the first was taken.
+        let twice = RunFacts { late_commands: 1000, ..clean() };
+        assert_eq!(verdicts(&twice), [Fail, Pass, Pass, Pass]);
+        // ... in realtime: refused for its cycle.
+        let mut refused = clean();
+        refused.counts.plant = Some(ReceiverCounts { rejected: 1000, ..refused.counts.plant.unwrap() });
+        assert_eq!(verdicts(&refused), [Fail, Pass, Pass, Pass]);
+        // NaN torques: malformed, and those frames go unanswered.
+        let mut nan = clean();
+        nan.counts.plant = Some(ReceiverCounts { rejected: 5, malformed: 5, ..nan.counts.plant.unwrap() });
+        assert_eq!(verdicts(&nan), [Pass, Fail, Pass, Pass]);
+        // What the rogue sent is not the candidate's fault.
+        let mut rogue = clean();
+        rogue.counts.controller =
+            Some(ReceiverCounts { rejected: 40, foreign: 40, ..rogue.counts.plant.unwrap() });
+        assert_eq!(verdicts(&rogue), [Pass; 4]);
+        // An estimator that skips frames leaves the controller without estimates.
+        let mut silent = clean();
+        silent.counts.controller = Some(ReceiverCounts { degraded: 12, ..silent.counts.plant.unwrap() });
+        assert_eq!(verdicts(&silent), [Pass, Pass, Fail, Pass]);
+    }
+
+    #[test]
+    fn sigterm_needs_128_plus_15_in_time_and_a_kill_a_restart_and_a_clean_end() {
+        let mut f = clean();
+        let c = Role::Controller;
+        assert_eq!(exits_on_sigterm_in(c, &f).verdict, Verdict::Fail, "no SIGTERM sent: not a pass");
+        f.events.push((1.5, c, FaultKind::Terminated, "SIGTERM".into()));
+        assert_eq!(exits_on_sigterm_in(c, &f).verdict, Verdict::Fail, "ignored it");
+        f.events.push((1.6, c, FaultKind::Died, "killed by signal 15".into()));
+        assert_eq!(exits_on_sigterm_in(c, &f).verdict, Verdict::Fail, "died of it: no clean stop");
+        f.events[1].3 = "stopped by signal 15".into();
+        assert_eq!(exits_on_sigterm_in(c, &f).verdict, Verdict::Pass);
+        f.events[1].0 = 1.5 + SIGTERM_GRACE_S + 0.1;
+        assert_eq!(exits_on_sigterm_in(c, &f).verdict, Verdict::Fail, "too slow");
+
+        let mut k = clean();
+        k.events.push((4.0, c, FaultKind::Killed, "SIGKILL".into()));
+        assert_eq!(restarts_after_sigkill_in(c, &k).verdict, Verdict::Fail, "not restarted");
+        k.events.push((4.5, c, FaultKind::Restarted, "pid 7".into()));
+        assert_eq!(restarts_after_sigkill_in(c, &k).verdict, Verdict::Pass);
+        k.exits.controller = "still running 3 s after the run: stopped by the launcher".into();
+        assert_eq!(restarts_after_sigkill_in(c, &k).verdict, Verdict::Fail, "never saw the end of run");
+    }
+
+    #[test]
+    fn a_plant_restart_is_followed_when_the_loop_recovers_without_the_candidate_dying() {
+        let c = Role::Estimator;
+        let mut f = clean();
+        assert_eq!(follows_plant_restart_in(c, &f).verdict, Verdict::Fail, "no restart: not a pass");
+        f.events.push((1.5, Role::Plant, FaultKind::Killed, "SIGKILL".into()));
+        f.events.push((2.0, Role::Plant, FaultKind::Restarted, "pid 9".into()));
+        assert_eq!(follows_plant_restart_in(c, &f).verdict, Verdict::Pass);
+        // Stuck on the dead plant's epoch: every later frame missed.
+        let stuck = RunFacts { deadline_misses: 600, ..f.clone() };
+        assert_eq!(follows_plant_restart_in(c, &stuck).verdict, Verdict::Fail);
+        let mut died = f.clone();
+        died.events.push((2.1, c, FaultKind::Died, "exit code 1".into()));
+        assert_eq!(follows_plant_restart_in(c, &died).verdict, Verdict::Fail);
+    }
+
+    #[test]
+    fn forged_traffic_must_change_nothing_and_must_have_been_sent() {
+        let rows = vec![[1.0, 2.0, 0.0, 0.1, 0.2, 0.3]; 10];
+        let mut forged = clean();
+        assert_eq!(ignores_forged_in(&clean(), &forged, &rows, &rows).verdict, Verdict::Fail);
+        forged.forged = 50;
+        assert_eq!(ignores_forged_in(&clean(), &forged, &rows, &rows).verdict, Verdict::Pass);
+        let mut moved = rows.clone();
+        moved[7][3] = 1.0;
+        let c = ignores_forged_in(&clean(), &forged, &rows, &moved);
+        assert!(c.verdict == Verdict::Fail && c.reason.contains("cycle 7"), "{c:?}");
+        assert_eq!(ignores_forged_in(&clean(), &forged, &rows, &rows[..9]).verdict, Verdict::Fail);
+    }
+
+    #[test]
+    fn the_deadline_and_the_outcome_have_their_thresholds() {
+        let f = RunFacts { deadline_misses: 10, ..clean() };
+        assert_eq!(meets_deadline_in(Role::Controller, &f, 1.0).verdict, Verdict::Pass);
+        assert_eq!(meets_deadline_in(Role::Controller, &f, 0.5).verdict, Verdict::Fail);
+        assert_eq!(closed_loop_in(&clean(), 0.5).verdict, Verdict::Pass);
+        assert_eq!(closed_loop_in(&clean(), 1.0).verdict, Verdict::Fail);
+        let hit = RunFacts { outcome: Outcome::Collision, ..clean() };
+        assert_eq!(closed_loop_in(&hit, 0.0).verdict, Verdict::Fail);
+        assert_eq!(exits_at_end_of_run_in(Role::Controller, &clean()).verdict, Verdict::Pass);
+    }
+}

@@ -1,0 +1,263 @@
+//! `omnifuzz conformance`: does a process of someone else's speak the protocol? It runs the
+//! candidate as one role (`--role controller` or `estimator`) beside our other two, through
+//! a fixed battery of loop runs, and judges each run against what docs/protocol.md asks:
+//! each check has a name, a verdict and a reason.
+//!
+//! The runs ([`Trial`]) and the judgements ([`judge`]) are apart: a judgement is a pure
+//! function of a run's [`LoopSummary`] (and, for the forged-traffic check, two runs'
+//! trajectories), so its rule is unit-tested with summaries made by hand, and a rule
+//! lives in one place.
+//!
+//! ```
+//! use omnifuzz::conformance::{Trial, ConformanceOptions};
+//! use omnifuzz_common::mode::{Mode, Role};
+//! let o = ConformanceOptions::new(Role::Controller, vec!["python3".into(), "controller.py".into()]);
+//! let run = Trial::Forged.options(&o);
+//! assert!(run.rogue && run.mode == Mode::Lockstep);
+//! assert_eq!(run.external.controller, Some(o.command.clone()));
+//! ```
+
+pub mod judge;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::bail;
+use omnifuzz_common::mode::{Mode, Role};
+use serde::Serialize;
+
+use crate::launcher::{Kill, LoopSummary, PerRole, RunOptions};
+
+/// A check's outcome.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Verdict {
+    /// The candidate did what the protocol asks.
+    Pass,
+    /// It did not (the reason says what it did instead).
+    Fail,
+}
+
+/// One named check and its verdict.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Check {
+    /// Its name (stable: scripts may grep for it).
+    pub name: &'static str,
+    /// Pass or fail.
+    pub verdict: Verdict,
+    /// Why, with the numbers.
+    pub reason: String,
+}
+
+impl Check {
+    /// A passed check.
+    pub fn pass(name: &'static str, reason: impl Into<String>) -> Check {
+        Check { name, verdict: Verdict::Pass, reason: reason.into() }
+    }
+
+    /// A failed check.
+    pub fn fail(name: &'static str, reason: impl Into<String>) -> Check {
+        Check { name, verdict: Verdict::Fail, reason: reason.into() }
+    }
+
+    /// Pass if `ok`, else fail, with the same reason.
+    pub fn of(name: &'static str, ok: bool, reason: impl Into<String>) -> Check {
+        if ok { Check::pass(name, reason) } else { Check::fail(name, reason) }
+    }
+}
+
+/// What to check and how.
+#[derive(Debug, Clone)]
+pub struct ConformanceOptions {
+    /// The role the candidate plays.
+    pub role: Role,
+    /// Its command line.
+    pub command: Vec<String>,
+    /// The scenario of every run.
+    pub scenario: String,
+    /// Where the runs' directories go.
+    pub out: PathBuf,
+    /// Service-name prefix of the runs (each run adds its own suffix).
+    pub namespace: String,
+    /// The closed-loop check's least clearance, m.
+    pub min_clearance_m: f64,
+    /// The deadline check's most deadline misses, % of ticks.
+    pub max_miss_pct: f64,
+}
+
+impl ConformanceOptions {
+    /// Checks `command` as `role` on case A, in `runs/conformance-<role>`, asking 0.1 m of
+    /// clearance and at most 1 % of the ticks missed.
+    pub fn new(role: Role, command: Vec<String>) -> ConformanceOptions {
+        ConformanceOptions {
+            role,
+            command,
+            scenario: "case-a".into(),
+            out: PathBuf::from("runs").join(format!("conformance-{role}")),
+            namespace: format!("omnifuzz-conf-{}", std::process::id()),
+            min_clearance_m: 0.1,
+            max_miss_pct: 1.0,
+        }
+    }
+}
+
+/// One loop run of the battery and the checks judged on it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Trial {
+    /// Lockstep, the whole scenario: every frame answered once, valid messages, a clean
+    /// exit at the end of run, the closed-loop outcome.
+    Lockstep,
+    /// The same with a rogue forging every kind of message: the run must not change.
+    Forged,
+    /// Realtime, 5 s: the deadline, and the candidate's hop.
+    Realtime,
+    /// Realtime, the plant SIGKILLed and restarted: the candidate follows the new epoch.
+    PlantRestart,
+    /// Realtime, the candidate sent SIGTERM, then SIGKILLed, restarted each time.
+    Signals,
+}
+
+impl Trial {
+    /// Every trial, in the order they run.
+    pub const ALL: [Trial; 5] =
+        [Trial::Lockstep, Trial::Forged, Trial::Realtime, Trial::PlantRestart, Trial::Signals];
+
+    /// Its name (and its run directory's).
+    pub fn name(self) -> &'static str {
+        match self {
+            Trial::Lockstep => "lockstep",
+            Trial::Forged => "forged",
+            Trial::Realtime => "realtime",
+            Trial::PlantRestart => "plant-restart",
+            Trial::Signals => "signals",
+        }
+    }
+
+    /// The run it is, for a candidate in `o`.
+    pub fn options(self, o: &ConformanceOptions) -> RunOptions {
+        let role = o.role;
+        let mut external = PerRole::default();
+        external[role] = Some(o.command.clone());
+        let base = RunOptions {
+            out: Some(o.out.join(self.name())),
+            namespace: Some(format!("{}-{}", o.namespace, self.name())),
+            plots: false,
+            external,
+            // A candidate that stops answering a lockstep plant would hang the run.
+            time_limit_s: Some(180.0),
+            ..RunOptions::new(&o.scenario)
+        };
+        match self {
+            Trial::Lockstep => RunOptions { mode: Mode::Lockstep, ..base },
+            Trial::Forged => RunOptions { mode: Mode::Lockstep, rogue: true, ..base },
+            Trial::Realtime => RunOptions { duration: Some(5.0), ..base },
+            Trial::PlantRestart => RunOptions {
+                duration: Some(4.0),
+                supervise: true,
+                kills: vec![Kill { role: Role::Plant, at_s: 1.5 }],
+                ..base
+            },
+            Trial::Signals => RunOptions {
+                duration: Some(7.0),
+                supervise: true,
+                terms: vec![Kill { role, at_s: 1.5 }],
+                kills: vec![Kill { role, at_s: 4.0 }],
+                ..base
+            },
+        }
+    }
+}
+
+/// The names of the checks, in the order they are reported.
+pub const CHECKS: [&str; 9] = [
+    "answers-every-frame-once",
+    "valid-messages",
+    "exits-at-end-of-run",
+    "closed-loop-outcome",
+    "ignores-forged-traffic",
+    "meets-the-deadline",
+    "follows-plant-restart",
+    "exits-on-sigterm",
+    "restarts-after-sigkill",
+];
+
+/// Runs the battery; `progress` hears of each trial as it starts. A trial whose run
+/// fails fails every check judged on it, with the run's error as the reason.
+pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial)) -> anyhow::Result<Vec<Check>> {
+    if o.role == Role::Plant {
+        bail!(
+            "--role plant: a plant of your own cannot be checked yet (the checks read our plant's logs); check a controller or an estimator"
+        );
+    }
+    if o.command.is_empty() {
+        bail!("no candidate: give its command line after --, e.g. -- python3 controller.py");
+    }
+    let role = o.role;
+    let mut checks = Vec::new();
+    let mut lockstep: Option<LoopSummary> = None;
+    for trial in Trial::ALL {
+        progress(trial);
+        let result = crate::launcher::run(&trial.options(o));
+        let names: &[&'static str] = match trial {
+            Trial::Lockstep => &CHECKS[..4],
+            Trial::Forged => &CHECKS[4..5],
+            Trial::Realtime => &CHECKS[5..6],
+            Trial::PlantRestart => &CHECKS[6..7],
+            Trial::Signals => &CHECKS[7..9],
+        };
+        let s = match result {
+            Ok(s) => s,
+            Err(e) => {
+                let why = format!("the {} run failed: {e:#}", trial.name());
+                checks.extend(names.iter().map(|n| Check::fail(n, why.clone())));
+                continue;
+            }
+        };
+        match trial {
+            Trial::Lockstep => {
+                checks.push(judge::answers_once(role, &s));
+                checks.push(judge::valid_messages(role, &s));
+                checks.push(judge::exits_at_end_of_run(role, &s));
+                checks.push(judge::closed_loop(&s, o.min_clearance_m));
+                lockstep = Some(s);
+            }
+            Trial::Forged => checks.push(match &lockstep {
+                Some(clean) => {
+                    judge::ignores_forged(clean, &s, &trajectory(&clean.out_dir)?, &trajectory(&s.out_dir)?)
+                }
+                None => Check::fail(CHECKS[4], "no clean lockstep run to compare with (it failed)"),
+            }),
+            Trial::Realtime => checks.push(judge::meets_deadline(role, &s, o.max_miss_pct)),
+            Trial::PlantRestart => checks.push(judge::follows_plant_restart(role, &s)),
+            Trial::Signals => {
+                checks.push(judge::exits_on_sigterm(role, &s));
+                checks.push(judge::restarts_after_sigkill(role, &s));
+            }
+        }
+    }
+    Ok(checks)
+}
+
+/// What a trajectory says of the robot and the commands, row by row: what the forged
+/// traffic must not change.
+pub fn trajectory(dir: &Path) -> anyhow::Result<Vec<[f64; 6]>> {
+    let mut rows = Vec::new();
+    crate::output::for_each_row(&dir.join("trajectory.csv"), |r| {
+        rows.push([r.robot.x, r.robot.y, r.robot.theta, r.applied[0], r.applied[1], r.applied[2]])
+    })?;
+    Ok(rows)
+}
+
+/// The checks as a table for the terminal.
+pub fn report_text(role: Role, command: &[String], checks: &[Check]) -> String {
+    let mut t = format!("conformance of `{}` as the {role}\n", command.join(" "));
+    for c in checks {
+        let v = match c.verdict {
+            Verdict::Pass => "pass",
+            Verdict::Fail => "FAIL",
+        };
+        t += &format!("  {v}  {:<26} {}\n", c.name, c.reason);
+    }
+    let failed = checks.iter().filter(|c| c.verdict == Verdict::Fail).count();
+    t += &format!("{} of {} checks passed\n", checks.len() - failed, checks.len());
+    t
+}

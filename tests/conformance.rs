@@ -1,0 +1,81 @@
+//! `omnifuzz conformance` against known candidates: our own controller and estimator pass
+//! every check; the Python example controller passes every check; the deliberately broken
+//! one fails exactly the checks it breaks. The Python cases need iceoryx2's binding: they
+//! use `$OMNIFUZZ_PYTHON`, else `target/pyenv/bin/python` (what `.ci/run` makes), and say
+//! "skipped" without one.
+
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+use omnifuzz::conformance::{ConformanceOptions, Verdict, run};
+use omnifuzz_common::mode::Role;
+
+/// One battery at a time: two realtime loops at once on two cores would judge the
+/// machine, not the candidate.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn battery(role: Role, command: Vec<String>, tag: &str) -> Vec<(String, Verdict, String)> {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = std::env::temp_dir().join(format!("omnifuzz-conformance-test-{}-{tag}", std::process::id()));
+    let mut o = ConformanceOptions::new(role, command);
+    o.out = dir.clone();
+    o.namespace = format!("ofz-conf-{}-{tag}", std::process::id());
+    let checks = run(&o, |_| {}).expect("the battery runs");
+    let _ = std::fs::remove_dir_all(&dir);
+    checks.into_iter().map(|c| (c.name.to_string(), c.verdict, c.reason)).collect()
+}
+
+fn failed(checks: &[(String, Verdict, String)]) -> Vec<&str> {
+    checks.iter().filter(|c| c.1 == Verdict::Fail).map(|c| c.0.as_str()).collect()
+}
+
+fn python() -> Option<PathBuf> {
+    let p = std::env::var_os("OMNIFUZZ_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/pyenv/bin/python"));
+    p.exists().then_some(p)
+}
+
+fn example(script: &str) -> Option<Vec<String>> {
+    let Some(py) = python() else {
+        println!("skipped: no Python with iceoryx2 (set OMNIFUZZ_PYTHON or run .ci/run's set-up)");
+        return None;
+    };
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples/python-controller").join(script);
+    Some(vec![py.display().to_string(), path.display().to_string()])
+}
+
+#[test]
+fn our_own_controller_passes_every_check() {
+    let checks = battery(Role::Controller, vec![env!("CARGO_BIN_EXE_omnifuzz-controller").into()], "ctl");
+    assert_eq!(checks.len(), 9);
+    assert!(failed(&checks).is_empty(), "{checks:#?}");
+}
+
+#[test]
+fn our_own_estimator_passes_every_check() {
+    let checks = battery(Role::Estimator, vec![env!("CARGO_BIN_EXE_omnifuzz-estimator").into()], "est");
+    assert!(failed(&checks).is_empty(), "{checks:#?}");
+}
+
+#[test]
+fn the_python_example_controller_passes_every_check() {
+    let Some(cmd) = example("controller.py") else { return };
+    let checks = battery(Role::Controller, cmd, "py");
+    assert!(failed(&checks).is_empty(), "{checks:#?}");
+}
+
+#[test]
+fn the_broken_controller_fails_exactly_the_checks_it_breaks() {
+    let Some(cmd) = example("broken_controller.py") else { return };
+    let checks = battery(Role::Controller, cmd, "broken");
+    assert_eq!(failed(&checks), ["answers-every-frame-once", "exits-on-sigterm"], "{checks:#?}");
+}
+
+#[test]
+fn a_plant_of_ones_own_and_an_empty_command_are_refused_up_front() {
+    let plant = run(&ConformanceOptions::new(Role::Plant, vec!["true".into()]), |_| {});
+    assert!(plant.unwrap_err().to_string().contains("plant"));
+    let empty = run(&ConformanceOptions::new(Role::Controller, vec![]), |_| {});
+    assert!(empty.unwrap_err().to_string().contains("no candidate"));
+}
