@@ -40,7 +40,7 @@ pub enum Command {
     /// Run the three-process loop (plant, estimator, controller over iceoryx2) and report
     /// like `sim` plus per-hop latencies, jitter (how late each tick woke, as percentiles)
     /// and deadline misses.
-    Run(RunArgs),
+    Run(Box<RunArgs>),
     /// Extended Kalman filter tools.
     #[command(subcommand)]
     Ekf(EkfCommand),
@@ -89,6 +89,14 @@ pub enum Command {
     /// run's directory; exits 1 if a check fails. The candidate gets the environment of
     /// docs/protocol.md, "Writing your own process".
     Conformance(ConformanceArgs),
+    /// Run a test plan: a list of loop runs (scenario × mode × injected faults — kills,
+    /// stalls, SIGTERMs, forged messages — × your own processes) each with pass criteria
+    /// (outcome, min clearance, recovery cycles, deadline misses), one after the other.
+    ///
+    /// Writes each case's run directory under --out and, with --junit, JUnit XML for CI.
+    /// Exits 1 if a case fails. The format: docs/testing.md; the shipped plan:
+    /// plans/paper.toml.
+    Test(TestArgs),
     /// Carry a loop between two hosts over zenoh: run one bridge on each host, each told
     /// which roles run on the other one (`--remote`), one listening and one connecting.
     /// On each host the bridge claims the other host's roles, so the processes there see
@@ -105,6 +113,19 @@ pub enum Command {
     /// One loop process, as `omnifuzz run` starts it.
     #[command(hide = true)]
     Child(ChildArgs),
+}
+
+/// `omnifuzz test`.
+#[derive(Debug, clap::Args)]
+pub struct TestArgs {
+    /// The plan (TOML).
+    pub plan: std::path::PathBuf,
+    /// Write JUnit XML here.
+    #[arg(long, value_name = "FILE")]
+    pub junit: Option<std::path::PathBuf>,
+    /// Where the cases' run directories go [default: runs/test-<plan name>].
+    #[arg(long)]
+    pub out: Option<std::path::PathBuf>,
 }
 
 /// `omnifuzz conformance`.
@@ -830,6 +851,38 @@ fn ping_pong(a: PingPongArgs) -> anyhow::Result<()> {
     }
 }
 
+fn test_plan(a: TestArgs) -> anyhow::Result<ExitCode> {
+    use crate::plan::CaseVerdict;
+    let plan = crate::plan::Plan::from_file(&a.plan)?;
+    let base = a.plan.parent().map(std::path::Path::to_path_buf).unwrap_or_default();
+    let out = a.out.unwrap_or_else(|| {
+        std::path::PathBuf::from("runs").join(format!("test-{}", crate::plan::slug(&plan.name)))
+    });
+    let n = plan.cases.len();
+    let results = crate::plan::run(&plan, &base, &out, |i, c| crate::note!("[{}/{n}] {}", i + 1, c.name));
+    let mut text = format!("plan {}: {n} cases\n", plan.name);
+    for r in &results {
+        let (v, why) = match &r.verdict {
+            CaseVerdict::Passed(d) => ("pass ", d.clone()),
+            CaseVerdict::Failed(f) => ("FAIL ", f.join("; ")),
+            CaseVerdict::Error(e) => ("ERROR", e.lines().next().unwrap_or("").to_string()),
+        };
+        text += &format!("  {v} {:<40} {:6.1} s  {why}\n", r.name, r.time_s);
+    }
+    let passed = results.iter().filter(|r| matches!(r.verdict, CaseVerdict::Passed(_))).count();
+    text += &format!("{passed} of {n} cases passed; runs in {}\n", out.display());
+    if let Some(path) = &a.junit {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        }
+        std::fs::write(path, crate::plan::junit::render(&plan.name, &results))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        text += &format!("  wrote {}\n", path.display());
+    }
+    crate::output::print(&text)?;
+    Ok(if passed == n { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+}
+
 fn conformance(a: ConformanceArgs) -> anyhow::Result<ExitCode> {
     let role: Role = a.role.parse().map_err(|e| anyhow::anyhow!("--role: {e}"))?;
     if !(a.min_clearance.is_finite() && a.max_miss_pct >= 0.0 && a.max_miss_pct <= 100.0) {
@@ -940,8 +993,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Sim(a) => sim(a).map(|()| ExitCode::SUCCESS),
         Command::Sweep(a) => sweep(a).map(|()| ExitCode::SUCCESS),
-        Command::Run(a) => run_loop(a).map(|()| ExitCode::SUCCESS),
+        Command::Run(a) => run_loop(*a).map(|()| ExitCode::SUCCESS),
         Command::Conformance(a) => conformance(a),
+        Command::Test(a) => test_plan(a),
         Command::Bench(a) => {
             let o = crate::bench::BenchOptions {
                 rates: a.rates,

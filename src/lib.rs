@@ -32,6 +32,7 @@ pub mod launcher;
 pub mod mcap;
 pub mod meta;
 pub mod output;
+pub mod plan;
 pub mod plot;
 pub mod progress;
 pub mod replay;

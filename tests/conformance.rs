@@ -5,28 +5,48 @@
 //! "skipped" without one.
 
 use std::path::PathBuf;
+use std::process::Command;
 use std::sync::Mutex;
 
-use omnifuzz::conformance::{ConformanceOptions, Verdict, run};
+use omnifuzz::conformance::{ConformanceOptions, run};
 use omnifuzz_common::mode::Role;
 
 /// One battery at a time: two realtime loops at once on two cores would judge the
 /// machine, not the candidate.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
-fn battery(role: Role, command: Vec<String>, tag: &str) -> Vec<(String, Verdict, String)> {
+/// Runs `omnifuzz conformance` (the binary: the launcher starts its children from its own
+/// executable) and reads back conformance.json: per check, its name, verdict and reason.
+fn battery(role: Role, command: Vec<String>, tag: &str) -> Vec<(String, String, String)> {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = std::env::temp_dir().join(format!("omnifuzz-conformance-test-{}-{tag}", std::process::id()));
-    let mut o = ConformanceOptions::new(role, command);
-    o.out = dir.clone();
-    o.namespace = format!("ofz-conf-{}-{tag}", std::process::id());
-    let checks = run(&o, |_| {}).expect("the battery runs");
+    let out = Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+        .args(["conformance", "--role", role.name(), "--out"])
+        .arg(&dir)
+        .arg("--")
+        .args(&command)
+        .output()
+        .expect("omnifuzz runs");
+    let json = std::fs::read_to_string(dir.join("conformance.json"))
+        .unwrap_or_else(|e| panic!("no conformance.json ({e}): {}", String::from_utf8_lossy(&out.stderr)));
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let checks: Vec<(String, String, String)> = v["checks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| {
+            let s = |k: &str| c[k].as_str().unwrap().to_string();
+            (s("name"), s("verdict"), s("reason"))
+        })
+        .collect();
+    let all_passed = checks.iter().all(|c| c.1 == "pass");
+    assert_eq!(out.status.success(), all_passed, "the exit status says whether every check passed");
     let _ = std::fs::remove_dir_all(&dir);
-    checks.into_iter().map(|c| (c.name.to_string(), c.verdict, c.reason)).collect()
+    checks
 }
 
-fn failed(checks: &[(String, Verdict, String)]) -> Vec<&str> {
-    checks.iter().filter(|c| c.1 == Verdict::Fail).map(|c| c.0.as_str()).collect()
+fn failed(checks: &[(String, String, String)]) -> Vec<&str> {
+    checks.iter().filter(|c| c.1 == "fail").map(|c| c.0.as_str()).collect()
 }
 
 fn python() -> Option<PathBuf> {

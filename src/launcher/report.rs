@@ -48,7 +48,11 @@ pub fn report_text(x: &LoopSummary) -> String {
     }
     for (role, info) in x.processes.iter() {
         let Some(info) = info else {
-            let _ = writeln!(out, "  {role:<10} no report (killed, not restarted)");
+            let _ = writeln!(
+                out,
+                "  {role:<10} no report (killed and not restarted, or not our program): {}",
+                x.exits[role]
+            );
             continue;
         };
         let rt = &info.realtime;

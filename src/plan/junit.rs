@@ -1,0 +1,86 @@
+//! JUnit XML of a plan's results: one `<testsuite>` per plan, a `<testcase>` per case, a
+//! `<failure>` for criteria that did not hold and an `<error>` for a run that failed —
+//! the subset of the format that Jenkins, GitLab, GitHub's reporters and `junitparser`
+//! all read.
+//!
+//! ```
+//! use omnifuzz::plan::{CaseResult, CaseVerdict, junit};
+//! let r = CaseResult { name: "a <b> & c".into(), time_s: 1.5, out: "runs/x".into(),
+//!     verdict: CaseVerdict::Failed(vec!["outcome collision, expected reached".into()]) };
+//! let xml = junit::render("plan", &[r]);
+//! assert!(xml.contains(r#"<testsuite name="plan" tests="1" failures="1" errors="0""#));
+//! assert!(xml.contains("a &lt;b&gt; &amp; c"));
+//! ```
+
+use super::{CaseResult, CaseVerdict};
+
+/// Escapes text for an XML attribute or element.
+fn escape(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&apos;"),
+            // XML 1.0 has no place for other control characters.
+            c if (c as u32) < 0x20 && !matches!(c, '\t' | '\n' | '\r') => out.push('?'),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// The XML document for the results of plan `suite`.
+pub fn render(suite: &str, results: &[CaseResult]) -> String {
+    let count = |f: fn(&CaseVerdict) -> bool| results.iter().filter(|r| f(&r.verdict)).count();
+    let failures = count(|v| matches!(v, CaseVerdict::Failed(_)));
+    let errors = count(|v| matches!(v, CaseVerdict::Error(_)));
+    let time: f64 = results.iter().map(|r| r.time_s).sum();
+    let mut x = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    x += &format!(
+        "<testsuites name=\"omnifuzz\" tests=\"{}\" failures=\"{failures}\" errors=\"{errors}\" time=\"{time:.3}\">\n",
+        results.len()
+    );
+    x += &format!(
+        "  <testsuite name=\"{}\" tests=\"{}\" failures=\"{failures}\" errors=\"{errors}\" skipped=\"0\" time=\"{time:.3}\">\n",
+        escape(suite),
+        results.len()
+    );
+    for r in results {
+        x += &format!(
+            "    <testcase classname=\"{}\" name=\"{}\" time=\"{:.3}\">\n",
+            escape(suite),
+            escape(&r.name),
+            r.time_s
+        );
+        match &r.verdict {
+            CaseVerdict::Passed(digest) => {
+                x += &format!(
+                    "      <system-out>{}: {}</system-out>\n",
+                    escape(&r.out.display().to_string()),
+                    escape(digest)
+                );
+            }
+            CaseVerdict::Failed(why) => {
+                x += &format!(
+                    "      <failure message=\"{}\" type=\"criteria\">{}</failure>\n",
+                    escape(&why.join("; ")),
+                    escape(&format!("{}\nrun directory: {}", why.join("\n"), r.out.display()))
+                );
+            }
+            CaseVerdict::Error(e) => {
+                let first = e.lines().next().unwrap_or("");
+                x += &format!(
+                    "      <error message=\"{}\" type=\"run\">{}</error>\n",
+                    escape(first),
+                    escape(e)
+                );
+            }
+        }
+        x += "    </testcase>\n";
+    }
+    x += "  </testsuite>\n</testsuites>\n";
+    x
+}

@@ -1,0 +1,306 @@
+//! `omnifuzz test PLAN.toml`: a list of loop runs — scenario × mode × injected faults —
+//! each with pass criteria, run one after the other, judged, and reported as JUnit XML
+//! (the format every CI system reads) beside the usual run directories.
+//!
+//! A plan file (unknown fields are refused):
+//!
+//! ```
+//! let plan = omnifuzz::plan::Plan::from_toml_str(r#"
+//!     name = "smoke"
+//!     [[case]]
+//!     name = "case A, controller killed"
+//!     scenario = "case-a"
+//!     duration_s = 4.0
+//!     supervise = true
+//!     kill = "controller@1.5"
+//!     [case.expect]
+//!     outcome = "stopped"
+//!     max_recovery_cycles = 300
+//! "#)?;
+//! assert_eq!(plan.cases[0].expect.max_recovery_cycles, Some(300));
+//! # Ok::<(), anyhow::Error>(())
+//! ```
+//!
+//! The criteria are judged by [`Expect::judge`] from a run's [`LoopSummary`] alone, and the
+//! XML is written by [`junit`]: both are tested without running a loop.
+
+pub mod junit;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use omnifuzz_common::mode::Mode;
+use omnifuzz_common::record::Outcome;
+use omnifuzz_common::scenario::ControllerKind;
+use serde::Deserialize;
+
+use crate::launcher::{LoopSummary, PerRole, RunOptions};
+
+/// A test plan.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Plan {
+    /// Its name (the JUnit test suite's).
+    pub name: String,
+    /// Its cases, run in order.
+    #[serde(rename = "case")]
+    pub cases: Vec<Case>,
+}
+
+/// One loop run and what it must show.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Case {
+    /// Its name (unique in the plan).
+    pub name: String,
+    /// A built-in scenario or a TOML path (relative to the plan's directory).
+    pub scenario: String,
+    /// realtime or lockstep.
+    #[serde(default)]
+    pub mode: Mode,
+    /// Override the scenario's rate, Hz.
+    pub rate_hz: Option<f64>,
+    /// Stop after this many simulated seconds.
+    pub duration_s: Option<f64>,
+    /// Override the scenario's seed.
+    pub seed: Option<u64>,
+    /// Override the control law.
+    pub controller: Option<ControllerKind>,
+    /// SIGKILLs, as `run --kill`.
+    pub kill: Option<String>,
+    /// SIGSTOP stalls, as `run --stall`.
+    pub stall: Option<String>,
+    /// SIGTERMs, as `run --term`.
+    pub term: Option<String>,
+    /// Forge messages, as `run --rogue`.
+    #[serde(default)]
+    pub rogue: bool,
+    /// Restart what dies, as `run --supervise`.
+    #[serde(default)]
+    pub supervise: bool,
+    /// A controller of your own, as `run --controller-cmd`.
+    pub controller_cmd: Option<String>,
+    /// An estimator of your own, as `run --estimator-cmd`.
+    pub estimator_cmd: Option<String>,
+    /// Give up after this much wall time, s [default: 300].
+    pub time_limit_s: Option<f64>,
+    /// The pass criteria.
+    #[serde(default)]
+    pub expect: Expect,
+}
+
+/// What a run must show; every criterion given must hold.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Expect {
+    /// How it ends (`reached`, `collision`, `timeout`, `stopped`: a `duration_s` ends as
+    /// stopped).
+    pub outcome: Option<Outcome>,
+    /// The least clearance to the obstacle, m.
+    pub min_clearance_m: Option<f64>,
+    /// The longest degraded stretch (the recovery from a fault), cycles; every stretch
+    /// must also have recovered.
+    pub max_recovery_cycles: Option<u64>,
+    /// The most deadline misses, % of ticks.
+    pub max_miss_pct: Option<f64>,
+}
+
+impl Expect {
+    /// The criteria a run failed, each said with its numbers (empty: it passed).
+    pub fn judge(&self, s: &LoopSummary) -> Vec<String> {
+        let mut failed = Vec::new();
+        if let Some(want) = self.outcome
+            && s.sim.outcome != want
+        {
+            failed.push(format!("outcome {}, expected {}", s.sim.outcome.name(), want.name()));
+        }
+        if let Some(m) = self.min_clearance_m
+            && s.sim.min_clearance_m.partial_cmp(&m).is_none_or(|o| o.is_lt())
+        {
+            failed.push(format!("min clearance {:.3} m, expected at least {m} m", s.sim.min_clearance_m));
+        }
+        if let Some(n) = self.max_recovery_cycles {
+            let longest = s.faults.stretches.iter().map(|d| d.cycles).max().unwrap_or(0);
+            if longest > n {
+                failed.push(format!("a degraded stretch of {longest} cycles, expected at most {n}"));
+            }
+            if let Some(d) = s.faults.stretches.iter().find(|d| !d.recovered) {
+                failed.push(format!("the degraded stretch from cycle {} never recovered", d.first_cycle));
+            }
+        }
+        if let Some(p) = self.max_miss_pct {
+            let pct = if s.ticks == 0 { 100.0 } else { 100.0 * s.deadline_misses as f64 / s.ticks as f64 };
+            if pct > p {
+                failed.push(format!(
+                    "{} of {} ticks missed ({pct:.3} %), expected at most {p} %",
+                    s.deadline_misses, s.ticks
+                ));
+            }
+        }
+        failed
+    }
+}
+
+/// How one case went.
+#[derive(Debug, Clone)]
+pub struct CaseResult {
+    /// The case's name.
+    pub name: String,
+    /// Wall time, s.
+    pub time_s: f64,
+    /// Its run directory.
+    pub out: PathBuf,
+    /// What happened.
+    pub verdict: CaseVerdict,
+}
+
+/// A case's verdict, in JUnit's terms.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CaseVerdict {
+    /// Every criterion held; the one-line digest of the run.
+    Passed(String),
+    /// Criteria that did not hold.
+    Failed(Vec<String>),
+    /// The run itself failed (a process crashed, the time limit passed, bad options).
+    Error(String),
+}
+
+impl Plan {
+    /// Parses a plan.
+    pub fn from_toml_str(text: &str) -> anyhow::Result<Plan> {
+        let plan: Plan = toml::from_str(text)?;
+        if plan.cases.is_empty() {
+            anyhow::bail!("the plan has no [[case]]");
+        }
+        let mut names: Vec<&str> = plan.cases.iter().map(|c| c.name.as_str()).collect();
+        names.sort_unstable();
+        if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
+            anyhow::bail!("two cases are called '{}'", w[0]);
+        }
+        Ok(plan)
+    }
+
+    /// Reads a plan file.
+    pub fn from_file(path: &Path) -> anyhow::Result<Plan> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+        Plan::from_toml_str(&text).with_context(|| format!("{} is not a valid plan", path.display()))
+    }
+}
+
+/// A case's directory name: its name in lowercase letters, digits and dashes.
+pub fn slug(name: &str) -> String {
+    let s: String =
+        name.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '-' }).collect();
+    s.split('-').filter(|p| !p.is_empty()).collect::<Vec<_>>().join("-")
+}
+
+impl Case {
+    /// The run it is, in `out`, with scenario paths relative to `base`.
+    pub fn options(&self, base: &Path, out: &Path, namespace: &str) -> anyhow::Result<RunOptions> {
+        let scenario = if self.scenario.ends_with(".toml") && Path::new(&self.scenario).is_relative() {
+            base.join(&self.scenario).display().to_string()
+        } else {
+            self.scenario.clone()
+        };
+        let cmd = |flag: &str, c: &Option<String>| {
+            c.as_deref().map(|c| crate::cli::split_command(flag, c)).transpose()
+        };
+        Ok(RunOptions {
+            mode: self.mode,
+            rate: self.rate_hz,
+            duration: self.duration_s,
+            seed: self.seed,
+            controller: self.controller,
+            out: Some(out.to_path_buf()),
+            namespace: Some(namespace.to_string()),
+            plots: false,
+            kills: self.kill.as_deref().map(crate::launcher::parse_kills).transpose()?.unwrap_or_default(),
+            stalls: self.stall.as_deref().map(crate::launcher::parse_stalls).transpose()?.unwrap_or_default(),
+            terms: self
+                .term
+                .as_deref()
+                .map(crate::launcher::faults::parse_terms)
+                .transpose()?
+                .unwrap_or_default(),
+            rogue: self.rogue,
+            supervise: self.supervise,
+            time_limit_s: Some(self.time_limit_s.unwrap_or(300.0)),
+            external: PerRole {
+                plant: None,
+                estimator: cmd("estimator_cmd", &self.estimator_cmd)?,
+                controller: cmd("controller_cmd", &self.controller_cmd)?,
+            },
+            ..RunOptions::new(&scenario)
+        })
+    }
+}
+
+/// Runs every case of `plan` (read from `base`) into `out/<case>`; `progress` hears of
+/// each case as it starts.
+pub fn run(plan: &Plan, base: &Path, out: &Path, mut progress: impl FnMut(usize, &Case)) -> Vec<CaseResult> {
+    plan.cases
+        .iter()
+        .enumerate()
+        .map(|(i, case)| {
+            progress(i, case);
+            let dir = out.join(slug(&case.name));
+            let namespace = format!("omnifuzz-test-{}-{i}", std::process::id());
+            let t = Instant::now();
+            let result = case.options(base, &dir, &namespace).and_then(|o| crate::launcher::run(&o));
+            let verdict = match result {
+                Ok(s) => {
+                    let failed = case.expect.judge(&s);
+                    if failed.is_empty() {
+                        CaseVerdict::Passed(digest(&s))
+                    } else {
+                        CaseVerdict::Failed(failed)
+                    }
+                }
+                Err(e) => CaseVerdict::Error(format!("{e:#}")),
+            };
+            CaseResult { name: case.name.clone(), time_s: t.elapsed().as_secs_f64(), out: dir, verdict }
+        })
+        .collect()
+}
+
+/// One line of what a run did.
+fn digest(s: &LoopSummary) -> String {
+    let longest = s.faults.stretches.iter().map(|d| d.cycles).max().unwrap_or(0);
+    format!(
+        "{}, min clearance {:.3} m, {} of {} ticks missed, longest degraded stretch {longest} cycles",
+        s.sim.outcome.name(),
+        s.sim.min_clearance_m,
+        s.deadline_misses,
+        s.ticks
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_plan_refuses_unknown_fields_duplicate_names_and_no_cases() {
+        let case =
+            |extra: &str| format!("name = \"p\"\n[[case]]\nname = \"a\"\nscenario = \"case-a\"\n{extra}");
+        assert!(Plan::from_toml_str(&case("")).is_ok());
+        assert!(Plan::from_toml_str(&case("kil = \"plant@1\"")).is_err(), "a typo is not ignored");
+        assert!(Plan::from_toml_str(&case("[case.expect]\nmin_clearence_m = 1.0")).is_err());
+        let twice = format!("{}[[case]]\nname = \"a\"\nscenario = \"case-b\"\n", case(""));
+        assert!(Plan::from_toml_str(&twice).unwrap_err().to_string().contains("two cases"));
+        assert!(Plan::from_toml_str("name = \"p\"\ncase = []").is_err());
+        assert_eq!(slug("Case A, controller killed!"), "case-a-controller-killed");
+    }
+
+    #[test]
+    fn a_bad_fault_spec_is_an_error_of_its_case_not_a_panic() {
+        let plan = Plan::from_toml_str(
+            "name = \"p\"\n[[case]]\nname = \"a\"\nscenario = \"case-a\"\nkill = \"rover@1\"\n",
+        )
+        .unwrap();
+        let e = plan.cases[0].options(Path::new("."), Path::new("/tmp/x"), "ns").unwrap_err();
+        assert!(e.to_string().contains("rover"), "{e}");
+    }
+}
