@@ -85,7 +85,7 @@ pub enum Command {
     /// outcome on the scenario (reached, clearance); ignores forged traffic (a lockstep run
     /// with a rogue publisher equals the clean one row by row); meets the deadline at the
     /// scenario's rate (with its hop's p50/p99); follows a plant restart; exits 128 + 15 on
-    /// SIGTERM; comes back after SIGKILL. About a minute. Writes conformance.json and each
+    /// SIGTERM; comes back after SIGKILL. About 25 s. Writes conformance.json and each
     /// run's directory; exits 1 if a check fails. The candidate gets the environment of
     /// docs/protocol.md, "Writing your own process".
     Conformance(ConformanceArgs),

@@ -50,9 +50,13 @@ fn failed(checks: &[(String, String, String)]) -> Vec<&str> {
 }
 
 fn python() -> Option<PathBuf> {
-    let p = std::env::var_os("OMNIFUZZ_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/pyenv/bin/python"));
+    if let Some(p) = std::env::var_os("OMNIFUZZ_PYTHON") {
+        // Asked for (CI sets it): a missing interpreter is a failure, not a skip.
+        let p = PathBuf::from(p);
+        assert!(p.exists(), "OMNIFUZZ_PYTHON={} does not exist", p.display());
+        return Some(p);
+    }
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/pyenv/bin/python");
     p.exists().then_some(p)
 }
 

@@ -244,31 +244,51 @@ class Loop:
         live node named `<ns>.<role>` attached to the claim service: a forger must both take
         that name and open the claim service to pass, where the Rust processes check the
         claim's publisher itself (docs/protocol.md says so)."""
+        live = self.claimants(role)
+        return live[0] if len(live) == 1 else None
+
+    def claimants(self, role: str):
+        """Every live node named `<ns>.<role>` attached to `role`'s claim service."""
         name = "%s.%s" % (self.ns, role)
-        found = [
+        return [
             state._0.id.value
             for state in self.claim_service(role).nodes
             if isinstance(state, iox2.NodeState.Alive)
             and state._0.details is not None
             and state._0.details.name.as_str() == name
         ]
-        return found[0] if len(found) == 1 else None
 
 
 class Owner:
     """Whom to believe on one stream: the claimant of `role`, looked up when a sample
-    comes from a node not believed yet (a restarted role claims anew)."""
+    comes from a node not believed yet (a restarted role claims anew).
+
+    The node believed stays believed while it is alive: a forger who takes its name and
+    opens the claim service makes the claimant ambiguous but does not take the stream
+    over. Look-ups are at most one per `LOOKUP_NS`, so a flood of forgeries costs a node
+    listing a few times a second, not one per sample."""
+
+    LOOKUP_NS = 20_000_000
 
     def __init__(self, lp: Loop, role: str):
         self.lp = lp
         self.role = role
         self.node = None
+        self.looked = -self.LOOKUP_NS
 
     def believes(self, sample) -> bool:
         node = sample.header.node_id.value
         if node == self.node:
             return True
-        self.node = self.lp.claimant(self.role)
+        t = time.monotonic_ns()
+        if t - self.looked < self.LOOKUP_NS:
+            return False
+        self.looked = t
+        live = self.lp.claimants(self.role)
+        if self.node in live:
+            return False  # the owner lives on: this one is a second publisher
+        if len(live) == 1:
+            self.node = live[0]  # a (re)started claimant
         return node == self.node
 
 

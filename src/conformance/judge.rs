@@ -10,8 +10,32 @@ use omnifuzz_common::counts::ReceiverCounts;
 use omnifuzz_common::mode::Role;
 use omnifuzz_common::record::Outcome;
 
-use super::{CHECKS, Check};
-use crate::launcher::{FaultKind, LoopSummary, PerRole};
+use super::Check;
+use crate::launcher::{Exit, FaultKind, LoopSummary, PerRole};
+
+/// The checks' names (stable: scripts may look for them).
+pub const ANSWERS_ONCE: &str = "answers-every-frame-once";
+/// See [`valid_messages`].
+pub const VALID_MESSAGES: &str = "valid-messages";
+/// See [`exits_at_end_of_run`].
+pub const EXITS_AT_END: &str = "exits-at-end-of-run";
+/// See [`closed_loop`].
+pub const CLOSED_LOOP: &str = "closed-loop-outcome";
+/// See [`ignores_forged`].
+pub const IGNORES_FORGED: &str = "ignores-forged-traffic";
+/// See [`meets_deadline`].
+pub const MEETS_DEADLINE: &str = "meets-the-deadline";
+/// See [`follows_plant_restart`].
+pub const FOLLOWS_RESTART: &str = "follows-plant-restart";
+/// See [`exits_on_sigterm`].
+pub const EXITS_ON_SIGTERM: &str = "exits-on-sigterm";
+/// See [`restarts_after_sigkill`].
+pub const RESTARTS_AFTER_SIGKILL: &str = "restarts-after-sigkill";
+
+/// How a clean end of run reads in `exits` (the launcher's words for exit code 0).
+fn clean_exit() -> String {
+    Exit::Code(0).to_string()
+}
 
 /// How long a process may take to exit after SIGTERM, s (the launcher's own grace).
 pub const SIGTERM_GRACE_S: f64 = 3.0;
@@ -94,13 +118,8 @@ fn receiver_counts(role: Role, f: &RunFacts) -> Result<ReceiverCounts, String> {
 }
 
 /// Answers each frame exactly once, for its epoch and cycle (lockstep run).
-pub fn answers_once(role: Role, s: &LoopSummary) -> Check {
-    answers_once_in(role, &RunFacts::of(s))
-}
-
-/// [`answers_once`] on facts.
-pub fn answers_once_in(role: Role, f: &RunFacts) -> Check {
-    let name = CHECKS[0];
+pub fn answers_once(role: Role, f: &RunFacts) -> Check {
+    let name = ANSWERS_ONCE;
     let c = match receiver_counts(role, f) {
         Ok(c) => c,
         Err(why) => return Check::fail(name, why),
@@ -131,13 +150,8 @@ pub fn answers_once_in(role: Role, f: &RunFacts) -> Check {
 }
 
 /// Sends only well-formed messages: the version, finite values, magnitudes in range.
-pub fn valid_messages(role: Role, s: &LoopSummary) -> Check {
-    valid_messages_in(role, &RunFacts::of(s))
-}
-
-/// [`valid_messages`] on facts.
-pub fn valid_messages_in(role: Role, f: &RunFacts) -> Check {
-    let name = CHECKS[1];
+pub fn valid_messages(role: Role, f: &RunFacts) -> Check {
+    let name = VALID_MESSAGES;
     match receiver_counts(role, f) {
         Ok(c) => Check::of(
             name,
@@ -153,25 +167,15 @@ pub fn valid_messages_in(role: Role, f: &RunFacts) -> Check {
 }
 
 /// Exits 0 by itself after the plant's end of run.
-pub fn exits_at_end_of_run(role: Role, s: &LoopSummary) -> Check {
-    exits_at_end_of_run_in(role, &RunFacts::of(s))
-}
-
-/// [`exits_at_end_of_run`] on facts.
-pub fn exits_at_end_of_run_in(role: Role, f: &RunFacts) -> Check {
+pub fn exits_at_end_of_run(role: Role, f: &RunFacts) -> Check {
     let exit = &f.exits[role];
-    Check::of(CHECKS[2], exit == "exit code 0", format!("after the end of run: {exit}"))
+    Check::of(EXITS_AT_END, *exit == clean_exit(), format!("after the end of run: {exit}"))
 }
 
 /// Reaches the target of the scenario without coming nearer the obstacle than `min_m`.
-pub fn closed_loop(s: &LoopSummary, min_m: f64) -> Check {
-    closed_loop_in(&RunFacts::of(s), min_m)
-}
-
-/// [`closed_loop`] on facts.
-pub fn closed_loop_in(f: &RunFacts, min_m: f64) -> Check {
+pub fn closed_loop(f: &RunFacts, min_m: f64) -> Check {
     Check::of(
-        CHECKS[3],
+        CLOSED_LOOP,
         f.outcome == Outcome::Reached && f.min_clearance_m >= min_m,
         format!("{}, min clearance {:.3} m (at least {min_m} m asked)", f.outcome.name(), f.min_clearance_m),
     )
@@ -180,22 +184,12 @@ pub fn closed_loop_in(f: &RunFacts, min_m: f64) -> Check {
 /// The run with a rogue forging every kind of message is the clean run, row by row: the
 /// candidate believed none of it. `clean_rows`, `forged_rows`: each run's [`super::trajectory`].
 pub fn ignores_forged(
-    clean: &LoopSummary,
-    forged: &LoopSummary,
-    clean_rows: &[[f64; 6]],
-    forged_rows: &[[f64; 6]],
-) -> Check {
-    ignores_forged_in(&RunFacts::of(clean), &RunFacts::of(forged), clean_rows, forged_rows)
-}
-
-/// [`ignores_forged`] on facts.
-pub fn ignores_forged_in(
     clean: &RunFacts,
     forged: &RunFacts,
     clean_rows: &[[f64; 6]],
     forged_rows: &[[f64; 6]],
 ) -> Check {
-    let name = CHECKS[4];
+    let name = IGNORES_FORGED;
     if forged.forged == 0 {
         return Check::fail(name, "the rogue forged nothing: the check did not run");
     }
@@ -229,15 +223,10 @@ pub fn ignores_forged_in(
 
 /// Answers within the deadline at the scenario's rate (realtime run): at most `max_pct`
 /// of the ticks missed; the candidate's own hop reported.
-pub fn meets_deadline(role: Role, s: &LoopSummary, max_pct: f64) -> Check {
-    meets_deadline_in(role, &RunFacts::of(s), max_pct)
-}
-
-/// [`meets_deadline`] on facts.
-pub fn meets_deadline_in(role: Role, f: &RunFacts, max_pct: f64) -> Check {
+pub fn meets_deadline(role: Role, f: &RunFacts, max_pct: f64) -> Check {
     let (p50, p99) = f.hop_us[role];
     Check::of(
-        CHECKS[5],
+        MEETS_DEADLINE,
         f.ticks > 0 && f.miss_pct() <= max_pct,
         format!(
             "{} of {} ticks missed ({:.3} %, at most {max_pct} %); {role} hop p50 {p50:.1} µs, p99 {p99:.1} µs",
@@ -249,13 +238,8 @@ pub fn meets_deadline_in(role: Role, f: &RunFacts, max_pct: f64) -> Check {
 }
 
 /// Follows a restarted plant (a new epoch, a new publisher) and keeps answering.
-pub fn follows_plant_restart(role: Role, s: &LoopSummary) -> Check {
-    follows_plant_restart_in(role, &RunFacts::of(s))
-}
-
-/// [`follows_plant_restart`] on facts.
-pub fn follows_plant_restart_in(role: Role, f: &RunFacts) -> Check {
-    let name = CHECKS[6];
+pub fn follows_plant_restart(role: Role, f: &RunFacts) -> Check {
+    let name = FOLLOWS_RESTART;
     let Some(killed) = f.event(Role::Plant, FaultKind::Killed, 0.0) else {
         return Check::fail(name, "the plant was not killed: the check did not run");
     };
@@ -264,6 +248,10 @@ pub fn follows_plant_restart_in(role: Role, f: &RunFacts) -> Check {
     }
     if let Some(d) = f.event(role, FaultKind::Died, 0.0) {
         return Check::fail(name, format!("the {role} died at {:.2} s ({})", d.0, d.3));
+    }
+    // One that exited 0 with the dead plant and was brought back did not follow it.
+    if let Some(r) = f.event(role, FaultKind::Restarted, 0.0) {
+        return Check::fail(name, format!("the {role} had to be started again at {:.2} s", r.0));
     }
     Check::of(
         name,
@@ -278,13 +266,8 @@ pub fn follows_plant_restart_in(role: Role, f: &RunFacts) -> Check {
 }
 
 /// Exits 128 + 15 within [`SIGTERM_GRACE_S`] of a SIGTERM.
-pub fn exits_on_sigterm(role: Role, s: &LoopSummary) -> Check {
-    exits_on_sigterm_in(role, &RunFacts::of(s))
-}
-
-/// [`exits_on_sigterm`] on facts.
-pub fn exits_on_sigterm_in(role: Role, f: &RunFacts) -> Check {
-    let name = CHECKS[7];
+pub fn exits_on_sigterm(role: Role, f: &RunFacts) -> Check {
+    let name = EXITS_ON_SIGTERM;
     let Some(term) = f.event(role, FaultKind::Terminated, 0.0) else {
         return Check::fail(name, "no SIGTERM was sent: the check did not run");
     };
@@ -293,7 +276,7 @@ pub fn exits_on_sigterm_in(role: Role, f: &RunFacts) -> Check {
             let took = d.0 - term.0;
             Check::of(
                 name,
-                d.3 == "stopped by signal 15" && took <= SIGTERM_GRACE_S,
+                d.3 == Exit::Code(128 + 15).to_string() && took <= SIGTERM_GRACE_S,
                 format!("{} {:.2} s after SIGTERM (128 + 15 within {SIGTERM_GRACE_S} s asked)", d.3, took),
             )
         }
@@ -303,18 +286,13 @@ pub fn exits_on_sigterm_in(role: Role, f: &RunFacts) -> Check {
 
 /// Comes back after a SIGKILL (a restart cleans up what the dead one left) and the loop
 /// recovers; it ends cleanly at the end of run.
-pub fn restarts_after_sigkill(role: Role, s: &LoopSummary) -> Check {
-    restarts_after_sigkill_in(role, &RunFacts::of(s))
-}
-
-/// [`restarts_after_sigkill`] on facts.
-pub fn restarts_after_sigkill_in(role: Role, f: &RunFacts) -> Check {
-    let name = CHECKS[8];
+pub fn restarts_after_sigkill(role: Role, f: &RunFacts) -> Check {
+    let name = RESTARTS_AFTER_SIGKILL;
     let Some(kill) = f.event(role, FaultKind::Killed, 0.0) else {
         return Check::fail(name, "it was not killed: the check did not run");
     };
     let restarted = f.event(role, FaultKind::Restarted, kill.0).is_some();
-    let ok = restarted && f.unrecovered == 0 && f.exits[role] == "exit code 0";
+    let ok = restarted && f.unrecovered == 0 && f.exits[role] == clean_exit();
     Check::of(
         name,
         ok,
@@ -352,7 +330,7 @@ mod tests {
     fn verdicts(f: &RunFacts) -> Vec<Verdict> {
         [Role::Controller, Role::Estimator]
             .into_iter()
-            .flat_map(|r| [answers_once_in(r, f).verdict, valid_messages_in(r, f).verdict])
+            .flat_map(|r| [answers_once(r, f).verdict, valid_messages(r, f).verdict])
             .collect()
     }
 
@@ -386,64 +364,68 @@ mod tests {
     fn sigterm_needs_128_plus_15_in_time_and_a_kill_a_restart_and_a_clean_end() {
         let mut f = clean();
         let c = Role::Controller;
-        assert_eq!(exits_on_sigterm_in(c, &f).verdict, Verdict::Fail, "no SIGTERM sent: not a pass");
+        assert_eq!(exits_on_sigterm(c, &f).verdict, Verdict::Fail, "no SIGTERM sent: not a pass");
         f.events.push((1.5, c, FaultKind::Terminated, "SIGTERM".into()));
-        assert_eq!(exits_on_sigterm_in(c, &f).verdict, Verdict::Fail, "ignored it");
+        assert_eq!(exits_on_sigterm(c, &f).verdict, Verdict::Fail, "ignored it");
         f.events.push((1.6, c, FaultKind::Died, "killed by signal 15".into()));
-        assert_eq!(exits_on_sigterm_in(c, &f).verdict, Verdict::Fail, "died of it: no clean stop");
+        assert_eq!(exits_on_sigterm(c, &f).verdict, Verdict::Fail, "died of it: no clean stop");
         f.events[1].3 = "stopped by signal 15".into();
-        assert_eq!(exits_on_sigterm_in(c, &f).verdict, Verdict::Pass);
+        assert_eq!(exits_on_sigterm(c, &f).verdict, Verdict::Pass);
         f.events[1].0 = 1.5 + SIGTERM_GRACE_S + 0.1;
-        assert_eq!(exits_on_sigterm_in(c, &f).verdict, Verdict::Fail, "too slow");
+        assert_eq!(exits_on_sigterm(c, &f).verdict, Verdict::Fail, "too slow");
 
         let mut k = clean();
         k.events.push((4.0, c, FaultKind::Killed, "SIGKILL".into()));
-        assert_eq!(restarts_after_sigkill_in(c, &k).verdict, Verdict::Fail, "not restarted");
+        assert_eq!(restarts_after_sigkill(c, &k).verdict, Verdict::Fail, "not restarted");
         k.events.push((4.5, c, FaultKind::Restarted, "pid 7".into()));
-        assert_eq!(restarts_after_sigkill_in(c, &k).verdict, Verdict::Pass);
+        assert_eq!(restarts_after_sigkill(c, &k).verdict, Verdict::Pass);
         k.exits.controller = "still running 3 s after the run: stopped by the launcher".into();
-        assert_eq!(restarts_after_sigkill_in(c, &k).verdict, Verdict::Fail, "never saw the end of run");
+        assert_eq!(restarts_after_sigkill(c, &k).verdict, Verdict::Fail, "never saw the end of run");
     }
 
     #[test]
     fn a_plant_restart_is_followed_when_the_loop_recovers_without_the_candidate_dying() {
         let c = Role::Estimator;
         let mut f = clean();
-        assert_eq!(follows_plant_restart_in(c, &f).verdict, Verdict::Fail, "no restart: not a pass");
+        assert_eq!(follows_plant_restart(c, &f).verdict, Verdict::Fail, "no restart: not a pass");
         f.events.push((1.5, Role::Plant, FaultKind::Killed, "SIGKILL".into()));
         f.events.push((2.0, Role::Plant, FaultKind::Restarted, "pid 9".into()));
-        assert_eq!(follows_plant_restart_in(c, &f).verdict, Verdict::Pass);
+        assert_eq!(follows_plant_restart(c, &f).verdict, Verdict::Pass);
         // Stuck on the dead plant's epoch: every later frame missed.
         let stuck = RunFacts { deadline_misses: 600, ..f.clone() };
-        assert_eq!(follows_plant_restart_in(c, &stuck).verdict, Verdict::Fail);
+        assert_eq!(follows_plant_restart(c, &stuck).verdict, Verdict::Fail);
         let mut died = f.clone();
         died.events.push((2.1, c, FaultKind::Died, "exit code 1".into()));
-        assert_eq!(follows_plant_restart_in(c, &died).verdict, Verdict::Fail);
+        assert_eq!(follows_plant_restart(c, &died).verdict, Verdict::Fail);
+        // Exited 0 with the dead plant and was started again by the launcher.
+        let mut restarted = f.clone();
+        restarted.events.push((2.0, c, FaultKind::Restarted, "pid 10".into()));
+        assert_eq!(follows_plant_restart(c, &restarted).verdict, Verdict::Fail);
     }
 
     #[test]
     fn forged_traffic_must_change_nothing_and_must_have_been_sent() {
         let rows = vec![[1.0, 2.0, 0.0, 0.1, 0.2, 0.3]; 10];
         let mut forged = clean();
-        assert_eq!(ignores_forged_in(&clean(), &forged, &rows, &rows).verdict, Verdict::Fail);
+        assert_eq!(ignores_forged(&clean(), &forged, &rows, &rows).verdict, Verdict::Fail);
         forged.forged = 50;
-        assert_eq!(ignores_forged_in(&clean(), &forged, &rows, &rows).verdict, Verdict::Pass);
+        assert_eq!(ignores_forged(&clean(), &forged, &rows, &rows).verdict, Verdict::Pass);
         let mut moved = rows.clone();
         moved[7][3] = 1.0;
-        let c = ignores_forged_in(&clean(), &forged, &rows, &moved);
+        let c = ignores_forged(&clean(), &forged, &rows, &moved);
         assert!(c.verdict == Verdict::Fail && c.reason.contains("cycle 7"), "{c:?}");
-        assert_eq!(ignores_forged_in(&clean(), &forged, &rows, &rows[..9]).verdict, Verdict::Fail);
+        assert_eq!(ignores_forged(&clean(), &forged, &rows, &rows[..9]).verdict, Verdict::Fail);
     }
 
     #[test]
     fn the_deadline_and_the_outcome_have_their_thresholds() {
         let f = RunFacts { deadline_misses: 10, ..clean() };
-        assert_eq!(meets_deadline_in(Role::Controller, &f, 1.0).verdict, Verdict::Pass);
-        assert_eq!(meets_deadline_in(Role::Controller, &f, 0.5).verdict, Verdict::Fail);
-        assert_eq!(closed_loop_in(&clean(), 0.5).verdict, Verdict::Pass);
-        assert_eq!(closed_loop_in(&clean(), 1.0).verdict, Verdict::Fail);
+        assert_eq!(meets_deadline(Role::Controller, &f, 1.0).verdict, Verdict::Pass);
+        assert_eq!(meets_deadline(Role::Controller, &f, 0.5).verdict, Verdict::Fail);
+        assert_eq!(closed_loop(&clean(), 0.5).verdict, Verdict::Pass);
+        assert_eq!(closed_loop(&clean(), 1.0).verdict, Verdict::Fail);
         let hit = RunFacts { outcome: Outcome::Collision, ..clean() };
-        assert_eq!(closed_loop_in(&hit, 0.0).verdict, Verdict::Fail);
-        assert_eq!(exits_at_end_of_run_in(Role::Controller, &clean()).verdict, Verdict::Pass);
+        assert_eq!(closed_loop(&hit, 0.0).verdict, Verdict::Fail);
+        assert_eq!(exits_at_end_of_run(Role::Controller, &clean()).verdict, Verdict::Pass);
     }
 }

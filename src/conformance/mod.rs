@@ -4,9 +4,9 @@
 //! each check has a name, a verdict and a reason.
 //!
 //! The runs ([`Trial`]) and the judgements ([`judge`]) are apart: a judgement is a pure
-//! function of a run's [`LoopSummary`] (and, for the forged-traffic check, two runs'
-//! trajectories), so its rule is unit-tested with summaries made by hand, and a rule
-//! lives in one place.
+//! function of a run's facts ([`judge::RunFacts`], from its `summary.json` data; for the
+//! forged-traffic check, also two runs' trajectories), so each rule is unit-tested with
+//! facts made by hand, and lives in one place.
 //!
 //! ```
 //! use omnifuzz::conformance::{Trial, ConformanceOptions};
@@ -25,7 +25,7 @@ use anyhow::bail;
 use omnifuzz_common::mode::{Mode, Role};
 use serde::Serialize;
 
-use crate::launcher::{Kill, LoopSummary, PerRole, RunOptions};
+use crate::launcher::{Kill, PerRole, RunOptions};
 
 /// A check's outcome.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -157,31 +157,47 @@ impl Trial {
                 ..base
             },
             Trial::Signals => RunOptions {
-                duration: Some(7.0),
+                // The SIGKILL comes after the SIGTERM's whole grace.
+                duration: Some(8.0),
                 supervise: true,
                 terms: vec![Kill { role, at_s: 1.5 }],
-                kills: vec![Kill { role, at_s: 4.0 }],
+                kills: vec![Kill { role, at_s: 1.5 + judge::SIGTERM_GRACE_S + 1.0 }],
                 ..base
             },
         }
     }
 }
 
-/// The names of the checks, in the order they are reported.
+/// The names of the checks, in the order they are reported (trial by trial).
 pub const CHECKS: [&str; 9] = [
-    "answers-every-frame-once",
-    "valid-messages",
-    "exits-at-end-of-run",
-    "closed-loop-outcome",
-    "ignores-forged-traffic",
-    "meets-the-deadline",
-    "follows-plant-restart",
-    "exits-on-sigterm",
-    "restarts-after-sigkill",
+    judge::ANSWERS_ONCE,
+    judge::EXITS_AT_END,
+    judge::CLOSED_LOOP,
+    judge::IGNORES_FORGED,
+    judge::VALID_MESSAGES,
+    judge::MEETS_DEADLINE,
+    judge::FOLLOWS_RESTART,
+    judge::EXITS_ON_SIGTERM,
+    judge::RESTARTS_AFTER_SIGKILL,
 ];
 
+impl Trial {
+    /// The checks judged on its run. (Validity is judged in real time: a lockstep plant
+    /// waits for a valid answer, so there one malformed command ends the run.)
+    pub fn checks(self) -> &'static [&'static str] {
+        match self {
+            Trial::Lockstep => &CHECKS[..3],
+            Trial::Forged => &CHECKS[3..4],
+            Trial::Realtime => &CHECKS[4..6],
+            Trial::PlantRestart => &CHECKS[6..7],
+            Trial::Signals => &CHECKS[7..],
+        }
+    }
+}
+
 /// Runs the battery; `progress` hears of each trial as it starts. A trial whose run
-/// fails fails every check judged on it, with the run's error as the reason.
+/// fails fails every check judged on it, with the run's error as the reason; a Ctrl-C
+/// ends the battery with an error.
 pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial)) -> anyhow::Result<Vec<Check>> {
     if o.role == Role::Plant {
         bail!(
@@ -191,46 +207,51 @@ pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial)) -> anyhow::R
     if o.command.is_empty() {
         bail!("no candidate: give its command line after --, e.g. -- python3 controller.py");
     }
+    // A scenario that cannot load is the caller's mistake, not nine failures of the candidate.
+    crate::catalog::load_scenario(&o.scenario, None)?;
     let role = o.role;
     let mut checks = Vec::new();
-    let mut lockstep: Option<LoopSummary> = None;
+    let mut clean: Option<(judge::RunFacts, PathBuf)> = None;
     for trial in Trial::ALL {
         progress(trial);
-        let result = crate::launcher::run(&trial.options(o));
-        let names: &[&'static str] = match trial {
-            Trial::Lockstep => &CHECKS[..4],
-            Trial::Forged => &CHECKS[4..5],
-            Trial::Realtime => &CHECKS[5..6],
-            Trial::PlantRestart => &CHECKS[6..7],
-            Trial::Signals => &CHECKS[7..9],
-        };
-        let s = match result {
+        let s = match crate::launcher::run(&trial.options(o)) {
+            Ok(s) if s.interrupted => {
+                bail!("interrupted (SIGINT or SIGTERM) during the {} run", trial.name())
+            }
             Ok(s) => s,
             Err(e) => {
                 let why = format!("the {} run failed: {e:#}", trial.name());
-                checks.extend(names.iter().map(|n| Check::fail(n, why.clone())));
+                checks.extend(trial.checks().iter().map(|n| Check::fail(n, why.clone())));
                 continue;
             }
         };
+        let f = judge::RunFacts::of(&s);
         match trial {
             Trial::Lockstep => {
-                checks.push(judge::answers_once(role, &s));
-                checks.push(judge::valid_messages(role, &s));
-                checks.push(judge::exits_at_end_of_run(role, &s));
-                checks.push(judge::closed_loop(&s, o.min_clearance_m));
-                lockstep = Some(s);
+                checks.push(judge::answers_once(role, &f));
+                checks.push(judge::exits_at_end_of_run(role, &f));
+                checks.push(judge::closed_loop(&f, o.min_clearance_m));
+                clean = Some((f, s.out_dir));
             }
-            Trial::Forged => checks.push(match &lockstep {
-                Some(clean) => {
-                    judge::ignores_forged(clean, &s, &trajectory(&clean.out_dir)?, &trajectory(&s.out_dir)?)
+            Trial::Forged => checks.push(match &clean {
+                Some((clean, dir)) => match (trajectory(dir), trajectory(&s.out_dir)) {
+                    (Ok(a), Ok(b)) => judge::ignores_forged(clean, &f, &a, &b),
+                    (Err(e), _) | (_, Err(e)) => {
+                        Check::fail(judge::IGNORES_FORGED, format!("cannot read a trajectory: {e:#}"))
+                    }
+                },
+                None => {
+                    Check::fail(judge::IGNORES_FORGED, "no clean lockstep run to compare with (it failed)")
                 }
-                None => Check::fail(CHECKS[4], "no clean lockstep run to compare with (it failed)"),
             }),
-            Trial::Realtime => checks.push(judge::meets_deadline(role, &s, o.max_miss_pct)),
-            Trial::PlantRestart => checks.push(judge::follows_plant_restart(role, &s)),
+            Trial::Realtime => {
+                checks.push(judge::valid_messages(role, &f));
+                checks.push(judge::meets_deadline(role, &f, o.max_miss_pct));
+            }
+            Trial::PlantRestart => checks.push(judge::follows_plant_restart(role, &f)),
             Trial::Signals => {
-                checks.push(judge::exits_on_sigterm(role, &s));
-                checks.push(judge::restarts_after_sigkill(role, &s));
+                checks.push(judge::exits_on_sigterm(role, &f));
+                checks.push(judge::restarts_after_sigkill(role, &f));
             }
         }
     }

@@ -49,6 +49,11 @@ impl ExternalEnv {
     pub const RUN_DIR: &'static str = "OMNIFUZZ_RUN_DIR";
     /// The CPUs it was confined to (`taskset -c` syntax), empty for anywhere.
     pub const CPUS: &'static str = "OMNIFUZZ_CPUS";
+    /// The SCHED_FIFO priority `--fifo` asked for its cycle loop, empty for none (the
+    /// program applies it itself, as ours do).
+    pub const FIFO_PRIORITY: &'static str = "OMNIFUZZ_FIFO_PRIORITY";
+    /// `event` (sleep on the wake-up events) or `spin` (`--spin`: busy-poll).
+    pub const WAIT: &'static str = "OMNIFUZZ_WAIT";
 }
 
 impl Spawner {
@@ -115,18 +120,10 @@ impl Spawner {
     /// Starts `role` with `options`; a restart (`append`) continues its log.
     pub fn spawn(&self, options: &ChildOptions, append: bool) -> anyhow::Result<Child> {
         let role = options.role.role();
+        let log_file = self.open_log(role, append)?;
         if let Some(cmd) = &self.external[role] {
-            return self.spawn_external(role, cmd, options, append);
+            return self.spawn_external(role, cmd, options, append, log_file);
         }
-        let role = options.role.role();
-        let log = self.log(role);
-        let log_file = std::fs::OpenOptions::new()
-            .create(true)
-            .append(append)
-            .write(true)
-            .truncate(!append)
-            .open(&log)
-            .with_context(|| format!("cannot create {}", log.display()))?;
         self.command(&self.prefix[role])
             .args(["child", role.name(), "--scenario"])
             .arg(&self.scenario)
@@ -138,6 +135,18 @@ impl Spawner {
             .with_context(|| format!("cannot start the {role} ({})", self.exe.display()))
     }
 
+    /// The role's log, continued by a restart (`append`), else new.
+    fn open_log(&self, role: Role, append: bool) -> anyhow::Result<std::fs::File> {
+        let log = self.log(role);
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(append)
+            .write(true)
+            .truncate(!append)
+            .open(&log)
+            .with_context(|| format!("cannot create {}", log.display()))
+    }
+
     /// Starts someone else's program as `role`: its stdout and stderr to the role's log,
     /// what our processes get as options in [`ExternalEnv`], confined to the role's CPUs.
     fn spawn_external(
@@ -146,21 +155,15 @@ impl Spawner {
         cmd: &[String],
         options: &ChildOptions,
         append: bool,
+        log_file: std::fs::File,
     ) -> anyhow::Result<Child> {
         let Some((program, args)) = cmd.split_first() else {
             anyhow::bail!("the {role}'s command line is empty");
         };
-        let log = self.log(role);
-        let log_file = std::fs::OpenOptions::new()
-            .create(true)
-            .append(append)
-            .write(true)
-            .truncate(!append)
-            .open(&log)
-            .with_context(|| format!("cannot create {}", log.display()))?;
         let p = &options.process;
         let cpus = p.pin.as_deref().map(omnifuzz_common::realtime::format_cpu_list).unwrap_or_default();
-        let child = command_under(&self.prefix[role], program.as_ref())
+        let mut command = command_under(&self.prefix[role], program.as_ref());
+        command
             .args(args)
             .env(ExternalEnv::ROLE, role.name())
             .env(ExternalEnv::NAMESPACE, &p.namespace)
@@ -170,21 +173,39 @@ impl Spawner {
             .env(ExternalEnv::RESTART, if append { "1" } else { "0" })
             .env(ExternalEnv::RUN_DIR, &self.out)
             .env(ExternalEnv::CPUS, &cpus)
+            .env(
+                ExternalEnv::FIFO_PRIORITY,
+                p.realtime.fifo_priority.map(|f| f.to_string()).unwrap_or_default(),
+            )
+            .env(
+                ExternalEnv::WAIT,
+                if p.wait == omnifuzz_common::ipc::WaitMode::Spin { "spin" } else { "event" },
+            )
             .stdin(Stdio::null())
-            .stdout(log_file.try_clone().with_context(|| format!("cannot share {}", log.display()))?)
-            .stderr(log_file)
-            .spawn()
-            .with_context(|| format!("cannot start the {role} as `{}`", cmd.join(" ")))?;
-        // Set from here, on its main thread just after the exec: threads it starts later
-        // inherit it. (No pre-exec hook: that would need unsafe code for little gain.)
-        if let (Some(pin), Some(pid)) = (&p.pin, rustix::process::Pid::from_raw(child.id() as i32)) {
-            let mut set = rustix::thread::CpuSet::new();
-            pin.iter().for_each(|&c| set.set(c));
-            if let Err(e) = rustix::thread::sched_setaffinity(Some(pid), &set) {
-                crate::note!("  warning: cannot confine the {role} to CPUs {cpus}: {e}");
-            }
+            .stdout(log_file.try_clone().context("cannot share the log")?)
+            .stderr(log_file);
+        let Some(pin) = p.pin.clone() else {
+            return command
+                .spawn()
+                .with_context(|| format!("cannot start the {role} as `{}`", cmd.join(" ")));
+        };
+        // Spawned from a thread confined to the role's CPUs: the child inherits the mask
+        // from its first instruction, so even threads a runtime starts before `main` (a
+        // JVM's, Go's) are confined — and no unsafe pre-exec hook is needed.
+        let spawned = std::thread::scope(|scope| {
+            scope
+                .spawn(|| {
+                    if let Err(e) = omnifuzz_common::realtime::pin_current_thread(&pin) {
+                        crate::note!("  warning: cannot confine the {role} to CPUs {cpus}: {e}");
+                    }
+                    command.spawn()
+                })
+                .join()
+        });
+        match spawned {
+            Ok(r) => r.with_context(|| format!("cannot start the {role} as `{}`", cmd.join(" "))),
+            Err(_) => anyhow::bail!("starting the {role} panicked"),
         }
-        Ok(child)
     }
 }
 

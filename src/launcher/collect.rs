@@ -229,6 +229,9 @@ pub struct LoopSummary {
     /// The loop split over zenoh (`--remote`): where each side ran and what each bridge
     /// carried (null for a loop on one host).
     pub network: Option<serde_json::Value>,
+    /// The run was cut short by SIGINT or SIGTERM to the launcher (what it collected up to
+    /// then is here, but it is not the run that was asked for).
+    pub interrupted: bool,
     /// Where the results were written.
     #[serde(skip)]
     pub out_dir: PathBuf,
@@ -479,6 +482,7 @@ pub fn summarize(c: Collected, ctx: RunContext<'_>) -> (LoopSummary, Vec<CycleRo
         },
         out_dir: ctx.out.to_path_buf(),
         network: None,
+        interrupted: false,
         plotted: false,
         mcap: false,
         context: None,

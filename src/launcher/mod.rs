@@ -70,6 +70,9 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     if o.duration.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
         bail!("--duration must be a positive number of seconds");
     }
+    if o.time_limit_s.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
+        bail!("--time-limit must be a positive number of seconds");
+    }
     // What a child would fail on at start, refused here with the same words.
     omnifuzz_controller::Controller::from_scenario(&s).context("the controller cannot start")?;
     let (cpus, warnings) = assign_cpus(o.placement, &o.realtime)?;
@@ -252,6 +255,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         },
     );
     summary.context = Some(context);
+    summary.interrupted = stop.requested();
     if let Some(r) = &o.remote {
         let read = |name: &str| -> serde_json::Value {
             std::fs::read_to_string(out.join(format!("{name}.json")))
@@ -383,6 +387,7 @@ fn supervise_loop(
             .with_terms(o.terms.clone());
     let mut supervisor = Supervisor::new(o.supervise);
     let mut killed = PerRole::from_fn(|_| false);
+    let mut terminated = PerRole::from_fn(|_| false);
     let mut finished = PerRole::from_fn(|_| false);
     let mut restart_at: PerRole<Option<f64>> = PerRole::from_fn(|_| None);
     let mut plant_log_at_start = log_size(out);
@@ -426,8 +431,10 @@ fn supervise_loop(
                         signal(c, Signal::TERM);
                         crate::note!("  sent SIGTERM to the {} (pid {}) at {t:.2} s", k.role, c.id());
                         events.push(event(k.role, FaultKind::Terminated, "SIGTERM".into()));
-                        // The launcher ended it: its exit is not the process failing.
+                        // The launcher ended it: its exit is not the process failing, and
+                        // how it exited is recorded whatever it was.
                         killed[k.role] = true;
+                        terminated[k.role] = true;
                     }
                 }
                 Injection::Stall(st) => {
@@ -516,7 +523,7 @@ fn supervise_loop(
                 }
                 continue;
             }
-            if !exit.success() && o.supervise {
+            if (!exit.success() && o.supervise) || std::mem::take(&mut terminated[role]) {
                 events.push(event(role, FaultKind::Died, exit.to_string()));
             }
             let progressed = role != Role::Plant || log_size(out) > plant_log_at_start;

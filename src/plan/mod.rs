@@ -173,10 +173,33 @@ impl Plan {
         if plan.cases.is_empty() {
             anyhow::bail!("the plan has no [[case]]");
         }
-        let mut names: Vec<&str> = plan.cases.iter().map(|c| c.name.as_str()).collect();
-        names.sort_unstable();
-        if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-            anyhow::bail!("two cases are called '{}'", w[0]);
+        // Each case has a directory of its own, named after it.
+        let mut slugs: Vec<(String, &str)> =
+            plan.cases.iter().map(|c| (slug(&c.name), c.name.as_str())).collect();
+        if let Some((_, name)) = slugs.iter().find(|(s, _)| s.is_empty()) {
+            anyhow::bail!("case '{name}': a name needs a letter or a digit (it names the case's directory)");
+        }
+        slugs.sort_unstable();
+        if let Some(w) = slugs.windows(2).find(|w| w[0].0 == w[1].0) {
+            anyhow::bail!(
+                "two cases are called '{}' and '{}' (one directory, {}): name them apart",
+                w[0].1,
+                w[1].1,
+                w[0].0
+            );
+        }
+        for c in &plan.cases {
+            let e = &c.expect;
+            let bad = |v: Option<f64>, ok: fn(f64) -> bool| v.is_some_and(|v| !ok(v));
+            if bad(e.min_clearance_m, f64::is_finite) || bad(e.max_miss_pct, |p| (0.0..=100.0).contains(&p)) {
+                anyhow::bail!(
+                    "case '{}': min_clearance_m must be a number and max_miss_pct a percentage",
+                    c.name
+                );
+            }
+            if bad(c.time_limit_s, |t| t > 0.0 && t.is_finite()) {
+                anyhow::bail!("case '{}': time_limit_s must be a positive number of seconds", c.name);
+            }
         }
         Ok(plan)
     }
@@ -238,31 +261,37 @@ impl Case {
 }
 
 /// Runs every case of `plan` (read from `base`) into `out/<case>`; `progress` hears of
-/// each case as it starts.
+/// each case as it starts. A Ctrl-C ends the plan: the case it cut short is an error, and
+/// the cases after it are not run.
 pub fn run(plan: &Plan, base: &Path, out: &Path, mut progress: impl FnMut(usize, &Case)) -> Vec<CaseResult> {
-    plan.cases
-        .iter()
-        .enumerate()
-        .map(|(i, case)| {
-            progress(i, case);
-            let dir = out.join(slug(&case.name));
-            let namespace = format!("omnifuzz-test-{}-{i}", std::process::id());
-            let t = Instant::now();
-            let result = case.options(base, &dir, &namespace).and_then(|o| crate::launcher::run(&o));
-            let verdict = match result {
-                Ok(s) => {
-                    let failed = case.expect.judge(&s);
-                    if failed.is_empty() {
-                        CaseVerdict::Passed(digest(&s))
-                    } else {
-                        CaseVerdict::Failed(failed)
-                    }
-                }
-                Err(e) => CaseVerdict::Error(format!("{e:#}")),
-            };
-            CaseResult { name: case.name.clone(), time_s: t.elapsed().as_secs_f64(), out: dir, verdict }
-        })
-        .collect()
+    let mut results = Vec::new();
+    for (i, case) in plan.cases.iter().enumerate() {
+        progress(i, case);
+        let dir = out.join(slug(&case.name));
+        let namespace = format!("omnifuzz-test-{}-{i}", std::process::id());
+        let t = Instant::now();
+        let result = case.options(base, &dir, &namespace).and_then(|o| crate::launcher::run(&o));
+        let interrupted = result.as_ref().is_ok_and(|s| s.interrupted);
+        let verdict = match result {
+            // Not the run that was asked for, whatever it shows.
+            Ok(_) if interrupted => CaseVerdict::Error("interrupted (SIGINT or SIGTERM)".into()),
+            Ok(s) => {
+                let failed = case.expect.judge(&s);
+                if failed.is_empty() { CaseVerdict::Passed(digest(&s)) } else { CaseVerdict::Failed(failed) }
+            }
+            Err(e) => CaseVerdict::Error(format!("{e:#}")),
+        };
+        results.push(CaseResult {
+            name: case.name.clone(),
+            time_s: t.elapsed().as_secs_f64(),
+            out: dir,
+            verdict,
+        });
+        if interrupted {
+            break;
+        }
+    }
+    results
 }
 
 /// One line of what a run did.
@@ -290,6 +319,10 @@ mod tests {
         assert!(Plan::from_toml_str(&case("[case.expect]\nmin_clearence_m = 1.0")).is_err());
         let twice = format!("{}[[case]]\nname = \"a\"\nscenario = \"case-b\"\n", case(""));
         assert!(Plan::from_toml_str(&twice).unwrap_err().to_string().contains("two cases"));
+        let same_dir = format!("{}[[case]]\nname = \"A\"\nscenario = \"case-b\"\n", case(""));
+        assert!(Plan::from_toml_str(&same_dir).unwrap_err().to_string().contains("one directory"));
+        assert!(Plan::from_toml_str(&case("[case.expect]\nmax_miss_pct = nan")).is_err());
+        assert!(Plan::from_toml_str(&case("time_limit_s = -1.0")).is_err());
         assert!(Plan::from_toml_str("name = \"p\"\ncase = []").is_err());
         assert_eq!(slug("Case A, controller killed!"), "case-a-controller-killed");
     }
