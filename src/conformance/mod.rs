@@ -142,8 +142,10 @@ impl Trial {
             namespace: Some(format!("{}-{}", o.namespace, self.name())),
             plots: false,
             external,
-            // A candidate that stops answering a lockstep plant would hang the run.
+            // A candidate that stops answering a lockstep plant would hang the run, and one
+            // that never connects is told so in 20 s, not a minute per run.
             time_limit_s: Some(180.0),
+            connect_timeout_s: Some(20.0),
             ..RunOptions::new(&o.scenario)
         };
         match self {

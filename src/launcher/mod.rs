@@ -137,7 +137,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             },
             pin: cpus[role].clone(),
             // A restarted receiver may wait for a plant that is itself being restarted.
-            connect_timeout_s: 60.0,
+            connect_timeout_s: o.connect_timeout_s.unwrap_or(60.0),
         };
         let (report, role) = match role {
             Role::Plant => (

@@ -48,6 +48,9 @@ pub struct RunOptions {
     pub terms: Vec<Kill>,
     /// Give up (stop every process, fail the run) after this much wall time, s.
     pub time_limit_s: Option<f64>,
+    /// How long the processes wait for each other at start, s [default: 60, which a
+    /// restarted receiver may need while the plant is itself being restarted].
+    pub connect_timeout_s: Option<f64>,
     /// SIGSTOP/SIGCONT stalls to inject.
     pub stalls: Vec<Stall>,
     /// Restart a process that dies.
@@ -94,6 +97,7 @@ impl RunOptions {
             stalls: Vec::new(),
             terms: Vec::new(),
             time_limit_s: None,
+            connect_timeout_s: None,
             supervise: false,
             resume: false,
             chaos_s: None,
