@@ -278,7 +278,8 @@ pub fn report_text(role: Role, command: &[String], checks: &[Check]) -> String {
             Verdict::Pass => "pass",
             Verdict::Fail => "FAIL",
         };
-        t += &format!("  {v}  {:<26} {}\n", c.name, c.reason);
+        // The first line: a failed run's reason goes on with its log, in conformance.json.
+        t += &format!("  {v}  {:<26} {}\n", c.name, c.reason.lines().next().unwrap_or(""));
     }
     let failed = checks.iter().filter(|c| c.verdict == Verdict::Fail).count();
     t += &format!("{} of {} checks passed\n", checks.len() - failed, checks.len());
