@@ -34,6 +34,9 @@ pub struct Summary {
     pub min_clearance_t_s: f64,
     /// Length of the robot's path, m.
     pub path_length_m: f64,
+    /// Closest approaches under [`ENCOUNTER_M`] of clearance (see [`Encounters`]): how
+    /// often the run tested the avoidance at all.
+    pub encounters: u64,
     /// RMS distance between the estimated and the true obstacle position over the cycles
     /// whose track is current (tracking or coasting: what the controller avoids), m.
     pub ekf_rmse_m: f64,
@@ -60,6 +63,48 @@ pub struct Summary {
     pub angle_fis: String,
 }
 
+/// The clearance under which the robot and the obstacle *meet*, m: about one robot
+/// diameter and a half of room — close enough that the controller had to dodge.
+pub const ENCOUNTER_M: f64 = 1.0;
+/// The clearance above which a meeting is over, m: the hysteresis keeps a pass whose
+/// clearance wobbles round [`ENCOUNTER_M`] one encounter.
+pub const ENCOUNTER_END_M: f64 = 1.25;
+
+/// Counts encounters, clearance by clearance: one begins when the clearance drops under
+/// [`ENCOUNTER_M`] and ends when it is back above [`ENCOUNTER_END_M`].
+///
+/// ```
+/// use omnifuzz::summary::Encounters;
+/// let mut e = Encounters::default();
+/// for c in [3.0, 0.9, 1.1, 0.95, 2.0, 0.5, 0.6, 4.0] {
+///     e.push(c);
+/// }
+/// assert_eq!(e.count(), 2, "the wobble at 0.9–1.1 is one pass");
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Encounters {
+    count: u64,
+    inside: bool,
+}
+
+impl Encounters {
+    /// Takes the next cycle's clearance; the count so far.
+    pub fn push(&mut self, clearance: f64) -> u64 {
+        if !self.inside && clearance < ENCOUNTER_M {
+            self.inside = true;
+            self.count += 1;
+        } else if self.inside && clearance > ENCOUNTER_END_M {
+            self.inside = false;
+        }
+        self.count
+    }
+
+    /// Encounters so far (one still going on included).
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+}
+
 /// Accumulates a [`Summary`] one row at a time.
 #[derive(Debug, Clone)]
 pub struct SummaryBuilder {
@@ -67,6 +112,7 @@ pub struct SummaryBuilder {
     /// The last row's time and robot position: all a next row or the end needs of it
     /// (a whole row copied per cycle showed in the sweep's profile).
     last: Option<(f64, [f64; 2])>,
+    encounters: Encounters,
     squared_error: f64,
     estimated: u64,
     lost_squared_error: f64,
@@ -86,6 +132,7 @@ impl SummaryBuilder {
                 min_clearance_m: f64::INFINITY,
                 min_clearance_t_s: 0.0,
                 path_length_m: 0.0,
+                encounters: 0,
                 ekf_rmse_m: f64::NAN,
                 ekf_rmse_lost_m: f64::NAN,
                 lost_cycles: 0,
@@ -99,6 +146,7 @@ impl SummaryBuilder {
                 angle_fis: s.resolve(&s.controller.angle_fis).to_string(),
             },
             last: None,
+            encounters: Encounters::default(),
             squared_error: 0.0,
             estimated: 0,
             lost_squared_error: 0.0,
@@ -157,6 +205,7 @@ impl RowSink for SummaryBuilder {
         }
         s.cycles += 1;
         s.saturated_cycles += c.saturated as u64;
+        s.encounters = self.encounters.push(c.clearance);
         self.last = Some((c.t, [c.robot.x, c.robot.y]));
     }
 }

@@ -240,6 +240,7 @@ fn recount(rows: &[CycleRow]) -> serde_json::Value {
             || r.controller_mode != ControllerMode::Normal
     };
     let mut stretches = Vec::new();
+    let mut closest = Vec::new();
     let mut i = 0;
     while i < rows.len() {
         if !degraded(&rows[i]) {
@@ -263,6 +264,7 @@ fn recount(rows: &[CycleRow]) -> serde_json::Value {
                 "stopping": n(&|r| r.controller_mode == ControllerMode::Stopping),
                 "recovered": recovered,
             }));
+            closest.push(part.iter().map(|r| r.clearance).fold(f64::INFINITY, f64::min));
         }
     }
     let count = |f: &dyn Fn(&CycleRow) -> bool| rows.iter().filter(|r| f(r)).count() as u64;
@@ -271,6 +273,7 @@ fn recount(rows: &[CycleRow]) -> serde_json::Value {
     };
     serde_json::json!({
         "stretches": stretches,
+        "closest": closest,
         "holding_cycles": count(&|r| r.plant_mode == PlantMode::Holding),
         "safe_stop_cycles": count(&|r| r.plant_mode == PlantMode::SafeStop),
         "coasting_cycles": count(&|r| r.controller_mode == ControllerMode::Coasting),
@@ -305,8 +308,16 @@ fn the_summary_s_fault_accounting_equals_a_recount_from_the_log_across_restarts(
     complete(&rows);
     let s = summary(&out);
     let want = recount(&rows);
+    let mut faults = s["faults"].clone();
+    // Each stretch's closest approach, to the rounding of the log's text.
+    let stretches = faults["stretches"].as_array_mut().unwrap();
+    assert_eq!(stretches.len(), want["closest"].as_array().unwrap().len());
+    for (d, c) in stretches.iter_mut().zip(want["closest"].as_array().unwrap()) {
+        let got = d.as_object_mut().unwrap().remove("min_clearance_m").unwrap().as_f64().unwrap();
+        assert!((got - c.as_f64().unwrap()).abs() < 1e-9, "a stretch's min clearance {got} vs {c}");
+    }
     for key in ["holding_cycles", "safe_stop_cycles", "coasting_cycles", "stopping_cycles", "stretches"] {
-        assert_eq!(s["faults"][key], want[key], "faults.{key}");
+        assert_eq!(faults[key], want[key], "faults.{key}");
     }
     for key in [
         "holding_cycles",

@@ -44,6 +44,9 @@ pub struct DegradedStretch {
     pub stopping: u64,
     /// False if the run ended before the loop was normal again.
     pub recovered: bool,
+    /// The least clearance to the obstacle during it, m: a safe stop that ends 5 cm from
+    /// the obstacle is worth seeing.
+    pub min_clearance_m: f64,
 }
 
 /// Finds the degraded stretches of a run's rows as they stream by.
@@ -73,8 +76,10 @@ impl Stretches {
             coasting: 0,
             stopping: 0,
             recovered: false,
+            min_clearance_m: f64::INFINITY,
         });
         c.cycles += 1;
+        c.min_clearance_m = c.min_clearance_m.min(r.clearance);
         c.holding += (r.plant_mode == PlantMode::Holding) as u64;
         c.safe_stop += (r.plant_mode == PlantMode::SafeStop) as u64;
         c.coasting += (r.controller_mode == ControllerMode::Coasting) as u64;

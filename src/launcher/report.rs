@@ -81,13 +81,14 @@ pub fn report_text(x: &LoopSummary) -> String {
     for d in &x.faults.stretches {
         let _ = writeln!(
             out,
-            "  degraded from cycle {}: {} cycles ({} holding, {} safe stop, {} coasting, {} stopping){}",
+            "  degraded from cycle {}: {} cycles ({} holding, {} safe stop, {} coasting, {} stopping; closest {:.3} m){}",
             d.first_cycle,
             d.cycles,
             d.holding,
             d.safe_stop,
             d.coasting,
             d.stopping,
+            d.min_clearance_m,
             if d.recovered { ", then normal again" } else { ", not recovered by the end" }
         );
     }
