@@ -150,20 +150,24 @@ pub fn answers_once(role: Role, f: &RunFacts) -> Check {
 }
 
 /// Sends only well-formed messages: the version, finite values, magnitudes in range.
-pub fn valid_messages(role: Role, f: &RunFacts) -> Check {
+/// Judged over `runs` (each run's receiver counts).
+pub fn valid_messages<'a>(role: Role, runs: impl IntoIterator<Item = &'a RunFacts>) -> Check {
     let name = VALID_MESSAGES;
-    match receiver_counts(role, f) {
-        Ok(c) => Check::of(
-            name,
-            c.malformed == 0,
-            format!(
-                "the {} refused {} as malformed (wrong version, NaN or infinite, beyond 1e6)",
-                receiver_of(role),
-                c.malformed
-            ),
-        ),
-        Err(why) => Check::fail(name, why),
+    let mut malformed = 0;
+    for f in runs {
+        match receiver_counts(role, f) {
+            Ok(c) => malformed += c.malformed,
+            Err(why) => return Check::fail(name, why),
+        }
     }
+    Check::of(
+        name,
+        malformed == 0,
+        format!(
+            "the {} refused {malformed} as malformed (wrong version, NaN or infinite, beyond 1e6)",
+            receiver_of(role)
+        ),
+    )
 }
 
 /// Exits 0 by itself after the plant's end of run.
@@ -330,7 +334,7 @@ mod tests {
     fn verdicts(f: &RunFacts) -> Vec<Verdict> {
         [Role::Controller, Role::Estimator]
             .into_iter()
-            .flat_map(|r| [answers_once(r, f).verdict, valid_messages(r, f).verdict])
+            .flat_map(|r| [answers_once(r, f).verdict, valid_messages(r, [f]).verdict])
             .collect()
     }
 

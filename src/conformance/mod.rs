@@ -103,12 +103,13 @@ impl ConformanceOptions {
 /// One loop run of the battery and the checks judged on it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Trial {
-    /// Lockstep, the whole scenario: every frame answered once, valid messages, a clean
-    /// exit at the end of run, the closed-loop outcome.
+    /// Lockstep, the whole scenario: every frame answered once, a clean exit at the end of
+    /// run, the closed-loop outcome.
     Lockstep,
     /// The same with a rogue forging every kind of message: the run must not change.
     Forged,
-    /// Realtime, 5 s: the deadline, and the candidate's hop.
+    /// Realtime, 5 s: valid messages (here and in the lockstep run), the deadline, and the
+    /// candidate's hop.
     Realtime,
     /// Realtime, the plant SIGKILLed and restarted: the candidate follows the new epoch.
     PlantRestart,
@@ -214,7 +215,12 @@ pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial)) -> anyhow::R
     let role = o.role;
     let mut checks = Vec::new();
     let mut clean: Option<(judge::RunFacts, PathBuf)> = None;
+    // A Ctrl-C between two runs (or one a run ended in an error) ends the battery too.
+    let stop = omnifuzz_common::signals::Termination::install()?;
     for trial in Trial::ALL {
+        if stop.requested() {
+            bail!("interrupted (SIGINT or SIGTERM) before the {} run", trial.name());
+        }
         progress(trial);
         let s = match crate::launcher::run(&trial.options(o)) {
             Ok(s) if s.interrupted => {
@@ -247,7 +253,9 @@ pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial)) -> anyhow::R
                 }
             }),
             Trial::Realtime => {
-                checks.push(judge::valid_messages(role, &f));
+                // Malformed answers in the lockstep run count too (when it completed).
+                let lockstep = clean.as_ref().map(|(c, _)| c);
+                checks.push(judge::valid_messages(role, lockstep.into_iter().chain([&f])));
                 checks.push(judge::meets_deadline(role, &f, o.max_miss_pct));
             }
             Trial::PlantRestart => checks.push(judge::follows_plant_restart(role, &f)),

@@ -184,28 +184,25 @@ impl Spawner {
             .stdin(Stdio::null())
             .stdout(log_file.try_clone().context("cannot share the log")?)
             .stderr(log_file);
-        let Some(pin) = p.pin.clone() else {
+        // Spawned while this (the supervising) thread is confined to the role's CPUs: the
+        // child inherits the mask from its first instruction, so even threads a runtime
+        // starts before `main` (a JVM's, Go's) are confined, with no unsafe pre-exec hook.
+        // Not from a helper thread: PR_SET_PDEATHSIG fires when the parent *thread* exits,
+        // so a child that asked for it would be sent SIGTERM as that thread ended.
+        let Some(pin) = &p.pin else {
             return command
                 .spawn()
                 .with_context(|| format!("cannot start the {role} as `{}`", cmd.join(" ")));
         };
-        // Spawned from a thread confined to the role's CPUs: the child inherits the mask
-        // from its first instruction, so even threads a runtime starts before `main` (a
-        // JVM's, Go's) are confined — and no unsafe pre-exec hook is needed.
-        let spawned = std::thread::scope(|scope| {
-            scope
-                .spawn(|| {
-                    if let Err(e) = omnifuzz_common::realtime::pin_current_thread(&pin) {
-                        crate::note!("  warning: cannot confine the {role} to CPUs {cpus}: {e}");
-                    }
-                    command.spawn()
-                })
-                .join()
-        });
-        match spawned {
-            Ok(r) => r.with_context(|| format!("cannot start the {role} as `{}`", cmd.join(" "))),
-            Err(_) => anyhow::bail!("starting the {role} panicked"),
+        let ours = omnifuzz_common::realtime::allowed_cpus();
+        if let Err(e) = omnifuzz_common::realtime::pin_current_thread(pin) {
+            crate::note!("  warning: cannot confine the {role} to CPUs {cpus}: {e}");
         }
+        let spawned = command.spawn();
+        if !ours.is_empty() {
+            let _ = omnifuzz_common::realtime::pin_current_thread(&ours);
+        }
+        spawned.with_context(|| format!("cannot start the {role} as `{}`", cmd.join(" ")))
     }
 }
 

@@ -552,6 +552,14 @@ fn supervise_loop(
                 }
             }
         }
+        if stop.requested() && running.0[Role::Plant].is_none() {
+            // The plant had died and awaited its restart, which a stop cancels: nobody is
+            // left to end the run.
+            running.stop_all();
+            bail!(
+                "stopped while the plant was down (dead, awaiting its restart): the run has no end to collect"
+            );
+        }
         if stop.requested() && !forwarded {
             // Children of a terminal got the same SIGINT; others need it forwarded.
             running.signal_all(Signal::INT);

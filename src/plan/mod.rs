@@ -264,8 +264,13 @@ impl Case {
 /// each case as it starts. A Ctrl-C ends the plan: the case it cut short is an error, and
 /// the cases after it are not run.
 pub fn run(plan: &Plan, base: &Path, out: &Path, mut progress: impl FnMut(usize, &Case)) -> Vec<CaseResult> {
+    // A Ctrl-C between two runs (or one a run ended in an error) ends the plan too.
+    let stop = omnifuzz_common::signals::Termination::install().ok();
     let mut results = Vec::new();
     for (i, case) in plan.cases.iter().enumerate() {
+        if stop.as_ref().is_some_and(|s| s.requested()) {
+            break;
+        }
         progress(i, case);
         let dir = out.join(slug(&case.name));
         let namespace = format!("omnifuzz-test-{}-{i}", std::process::id());
