@@ -504,6 +504,20 @@ impl RealtimeArgs {
     }
 }
 
+/// The roles run by someone else's program, from their command lines (`--estimator-cmd`,
+/// `--controller-cmd`, or a plan's `estimator_cmd`, `controller_cmd`: `flags` names them).
+pub fn external_commands(
+    estimator: Option<&str>,
+    controller: Option<&str>,
+    flags: [&str; 2],
+) -> anyhow::Result<crate::launcher::PerRole<Option<Vec<String>>>> {
+    Ok(crate::launcher::PerRole {
+        plant: None,
+        estimator: estimator.map(|c| split_command(flags[0], c)).transpose()?,
+        controller: controller.map(|c| split_command(flags[1], c)).transpose()?,
+    })
+}
+
 /// A command line given as one argument, split as a POSIX shell would (quotes kept
 /// together, no expansion).
 pub fn split_command(flag: &str, line: &str) -> anyhow::Result<Vec<String>> {
@@ -963,15 +977,11 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
             .map(crate::launcher::network::parse_losses)
             .transpose()?
             .unwrap_or_default(),
-        external: crate::launcher::PerRole {
-            plant: None,
-            estimator: a.estimator_cmd.as_deref().map(|c| split_command("--estimator-cmd", c)).transpose()?,
-            controller: a
-                .controller_cmd
-                .as_deref()
-                .map(|c| split_command("--controller-cmd", c))
-                .transpose()?,
-        },
+        external: external_commands(
+            a.estimator_cmd.as_deref(),
+            a.controller_cmd.as_deref(),
+            ["--estimator-cmd", "--controller-cmd"],
+        )?,
         ..RunOptions::new(&a.scenario)
     };
     let summary = crate::launcher::run(&o)?;

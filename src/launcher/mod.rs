@@ -416,25 +416,25 @@ fn supervise_loop(
             );
         }
         for i in schedule.due(t) {
+            let term = matches!(i, Injection::Term(_));
             match i {
-                Injection::Kill(k) => {
+                Injection::Kill(k) | Injection::Term(k) => {
+                    let (sig, kind, name, done) = if term {
+                        (Signal::TERM, FaultKind::Terminated, "SIGTERM", "sent SIGTERM to")
+                    } else {
+                        (Signal::KILL, FaultKind::Killed, "SIGKILL", "killed")
+                    };
                     if let Some(c) = &running.0[k.role] {
-                        signal(c, Signal::KILL);
-                        crate::note!("  killed the {} (pid {}) at {t:.2} s", k.role, c.id());
-                        events.push(event(k.role, FaultKind::Killed, "SIGKILL".into()));
+                        signal(c, sig);
+                        crate::note!("  {done} the {} (pid {}) at {t:.2} s", k.role, c.id());
+                        events.push(event(k.role, kind, name.into()));
+                        // The launcher ended it: its exit is not the process failing. After
+                        // a SIGTERM how it exited is recorded, whatever it was.
                         killed[k.role] = true;
+                        terminated[k.role] = term;
                     }
-                    injected.push(k);
-                }
-                Injection::Term(k) => {
-                    if let Some(c) = &running.0[k.role] {
-                        signal(c, Signal::TERM);
-                        crate::note!("  sent SIGTERM to the {} (pid {}) at {t:.2} s", k.role, c.id());
-                        events.push(event(k.role, FaultKind::Terminated, "SIGTERM".into()));
-                        // The launcher ended it: its exit is not the process failing, and
-                        // how it exited is recorded whatever it was.
-                        killed[k.role] = true;
-                        terminated[k.role] = true;
+                    if !term {
+                        injected.push(k);
                     }
                 }
                 Injection::Stall(st) => {

@@ -35,7 +35,7 @@ use omnifuzz_common::record::Outcome;
 use omnifuzz_common::scenario::ControllerKind;
 use serde::Deserialize;
 
-use crate::launcher::{LoopSummary, PerRole, RunOptions};
+use crate::launcher::{LoopSummary, RunOptions};
 
 /// A test plan.
 #[derive(Debug, Clone, Deserialize)]
@@ -227,9 +227,6 @@ impl Case {
         } else {
             self.scenario.clone()
         };
-        let cmd = |flag: &str, c: &Option<String>| {
-            c.as_deref().map(|c| crate::cli::split_command(flag, c)).transpose()
-        };
         Ok(RunOptions {
             mode: self.mode,
             rate: self.rate_hz,
@@ -250,11 +247,11 @@ impl Case {
             rogue: self.rogue,
             supervise: self.supervise,
             time_limit_s: Some(self.time_limit_s.unwrap_or(300.0)),
-            external: PerRole {
-                plant: None,
-                estimator: cmd("estimator_cmd", &self.estimator_cmd)?,
-                controller: cmd("controller_cmd", &self.controller_cmd)?,
-            },
+            external: crate::cli::external_commands(
+                self.estimator_cmd.as_deref(),
+                self.controller_cmd.as_deref(),
+                ["estimator_cmd", "controller_cmd"],
+            )?,
             ..RunOptions::new(&scenario)
         })
     }
