@@ -31,7 +31,7 @@ use std::path::Path;
 use anyhow::Context;
 use mcap::records::MessageHeader;
 use omnifuzz_common::record::{CycleRow, TickRecord};
-use omnifuzz_common::scenario::Scenario;
+use omnifuzz_common::scenario::{Scenario, TargetConfig};
 use serde_json::{Value, json};
 
 /// Topic of the robot's pose (`foxglove.PoseInFrame`).
@@ -102,7 +102,7 @@ fn export_to(dir: &Path, s: &Scenario, out: &Path, partial: &Path) -> anyhow::Re
     let geometry = Geometry {
         robot_radius: s.robot.params.radius_m,
         obstacle_radius: s.obstacle.radius_m,
-        target: s.target.position,
+        route: s.target.clone(),
     };
     // The covariance ellipse needs the full P, which trajectory.csv does not carry: the
     // measurements are replayed through the scenario's EKF alongside the rows (exactly the
@@ -308,7 +308,7 @@ impl Ellipse {
 struct Geometry {
     robot_radius: f64,
     obstacle_radius: f64,
-    target: [f64; 2],
+    route: TargetConfig,
 }
 
 impl Geometry {
@@ -377,7 +377,11 @@ impl Geometry {
             self.entity(
                 row.t,
                 "target",
-                vec![self.disc(self.target[0], self.target[1], 0.05, 0.02, [0.17, 0.63, 0.17, 1.0], 0.0)],
+                // The waypoint the row's leg steers to.
+                {
+                    let w = self.route.waypoint(row.leg);
+                    vec![self.disc(w[0], w[1], 0.05, 0.02, [0.17, 0.63, 0.17, 1.0], 0.0)]
+                },
                 vec![],
             ),
         ];

@@ -131,13 +131,27 @@ pub fn write_measurements(rows: &[CycleRow], path: &Path) -> anyhow::Result<()> 
 
 /// How a file's columns map onto those this version writes (`header`): by name, so a file
 /// with more columns (a later version's, or one a user added) or in another order still
-/// reads; only a missing column is an error.
+/// reads; a column added since ([`ADDED_COLUMNS`]) takes its default, and only another
+/// missing column is an error.
 struct ColumnMap {
-    /// For each of `header`'s columns, its index in the file; None when the file's header is
-    /// `header` itself.
-    picks: Option<Vec<usize>>,
+    /// For each of `header`'s columns, where its value comes from; None when the file's
+    /// header is `header` itself.
+    picks: Option<Vec<Pick>>,
     width: usize,
 }
+
+/// Where one column's value comes from.
+#[derive(Debug, Clone, Copy)]
+enum Pick {
+    /// The file's column of this index.
+    Column(usize),
+    /// A column the file predates: this value.
+    Default(&'static str),
+}
+
+/// Columns an older file may lack, with the value that means what the file meant:
+/// `trajectory.csv` had no `leg` before routes, and every run then had one leg, leg 0.
+const ADDED_COLUMNS: &[(&str, &str)] = &[("leg", "0")];
 
 impl ColumnMap {
     fn new(path: &Path, found: &str, header: &str) -> anyhow::Result<ColumnMap> {
@@ -148,8 +162,11 @@ impl ColumnMap {
         let (mut picks, mut missing) = (Vec::new(), Vec::new());
         for want in header.split(',') {
             match found.iter().position(|f| *f == want) {
-                Some(i) => picks.push(i),
-                None => missing.push(want),
+                Some(i) => picks.push(Pick::Column(i)),
+                None => match ADDED_COLUMNS.iter().find(|(name, _)| *name == want) {
+                    Some(&(_, default)) => picks.push(Pick::Default(default)),
+                    None => missing.push(want),
+                },
             }
         }
         if !missing.is_empty() {
@@ -165,7 +182,11 @@ impl ColumnMap {
         if fields.len() != self.width {
             return Err(format!("expected {} columns as in the header, got {}", self.width, fields.len()));
         }
-        Ok(picks.iter().map(|&i| fields[i]).collect::<Vec<_>>().join(",").into())
+        let value = |p: &Pick| match *p {
+            Pick::Column(i) => fields[i],
+            Pick::Default(v) => v,
+        };
+        Ok(picks.iter().map(value).collect::<Vec<_>>().join(",").into())
     }
 }
 
@@ -286,8 +307,12 @@ mod tests {
         let edited = dir.join("edited.csv");
         std::fs::write(&edited, moved).unwrap();
         assert_eq!(read_trajectory(&edited).unwrap(), read_trajectory(&plain).unwrap());
-        // A column that is gone is named.
+        // A log from before routes (no `leg`) reads as one leg, leg 0.
         let cut: String = text.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string() + "\n").collect();
+        std::fs::write(&edited, &cut).unwrap();
+        assert_eq!(read_trajectory(&edited).unwrap(), read_trajectory(&plain).unwrap());
+        // Any other column that is gone is named.
+        let cut: String = cut.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string() + "\n").collect();
         std::fs::write(&edited, cut).unwrap();
         let err = format!("{:#}", read_trajectory(&edited).unwrap_err());
         assert!(err.contains(":1: no column skipped"), "{err}");

@@ -1,4 +1,5 @@
-//! What a run amounted to — outcome, time to goal, closest approach, path, EKF error —
+//! What a run amounted to — outcome, time to goal, each leg of a route, closest approach,
+//! encounters, path, EKF error —
 //! computed row by row as the run is logged ([`SummaryBuilder`] is a `RowSink`), the same
 //! way for `sim` and for the three-process loop, and printed the same way.
 //!
@@ -15,7 +16,7 @@
 //! ```
 
 use omnifuzz_common::record::{CycleRow, Outcome, RowSink};
-use omnifuzz_common::scenario::Scenario;
+use omnifuzz_common::scenario::{Scenario, TargetConfig};
 
 /// The summary figures of a run (the common part of `summary.json`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -37,6 +38,10 @@ pub struct Summary {
     /// Closest approaches under [`ENCOUNTER_M`] of clearance (see [`Encounters`]): how
     /// often the run tested the avoidance at all.
     pub encounters: u64,
+    /// Collisions: 1 if the run ended in one (a collision ends the run), else 0.
+    pub collisions: u64,
+    /// Each leg of the route the run drove (one for a single target), in order.
+    pub legs: Vec<LegSummary>,
     /// RMS distance between the estimated and the true obstacle position over the cycles
     /// whose track is current (tracking or coasting: what the controller avoids), m.
     pub ekf_rmse_m: f64,
@@ -61,6 +66,29 @@ pub struct Summary {
     pub force_fis: String,
     /// The angle system used.
     pub angle_fis: String,
+}
+
+/// One leg of a route, as the rows' `leg` column tells it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct LegSummary {
+    /// The leg, from 0 (a looped route's count runs on past its waypoints).
+    pub leg: u64,
+    /// The waypoint it went to, m.
+    pub waypoint: [f64; 2],
+    /// Simulated time of its first cycle, s.
+    pub start_s: f64,
+    /// When it was reached: the first cycle of the next leg, or the run's last cycle for
+    /// the last leg of a run that reached; `None` for a leg the run ended on the way.
+    pub reached_s: Option<f64>,
+    /// Smallest clearance during the leg, m.
+    pub min_clearance_m: f64,
+}
+
+impl LegSummary {
+    /// How long the leg took, if it was reached, s.
+    pub fn duration_s(&self) -> Option<f64> {
+        self.reached_s.map(|r| r - self.start_s)
+    }
 }
 
 /// The clearance under which the robot and the obstacle *meet*, m: about one robot
@@ -109,6 +137,7 @@ impl Encounters {
 #[derive(Debug, Clone)]
 pub struct SummaryBuilder {
     head: Summary,
+    route: TargetConfig,
     /// The last row's time and robot position: all a next row or the end needs of it
     /// (a whole row copied per cycle showed in the sweep's profile).
     last: Option<(f64, [f64; 2])>,
@@ -133,6 +162,8 @@ impl SummaryBuilder {
                 min_clearance_t_s: 0.0,
                 path_length_m: 0.0,
                 encounters: 0,
+                collisions: 0,
+                legs: Vec::new(),
                 ekf_rmse_m: f64::NAN,
                 ekf_rmse_lost_m: f64::NAN,
                 lost_cycles: 0,
@@ -145,6 +176,7 @@ impl SummaryBuilder {
                 force_fis: s.resolve(&s.controller.force_fis).to_string(),
                 angle_fis: s.resolve(&s.controller.angle_fis).to_string(),
             },
+            route: s.target.clone(),
             last: None,
             encounters: Encounters::default(),
             squared_error: 0.0,
@@ -162,6 +194,12 @@ impl SummaryBuilder {
         let last_t = self.last.map_or(0.0, |(t, _)| t);
         s.duration_s = last_t;
         s.time_to_goal_s = (outcome == Outcome::Reached).then_some(last_t);
+        s.collisions = (outcome == Outcome::Collision) as u64;
+        if let Some(leg) = s.legs.last_mut()
+            && outcome == Outcome::Reached
+        {
+            leg.reached_s = Some(last_t);
+        }
         if self.estimated > 0 {
             s.ekf_rmse_m = (self.squared_error / self.estimated as f64).sqrt();
         }
@@ -203,6 +241,22 @@ impl RowSink for SummaryBuilder {
                 s.ekf_gated += 1;
             }
         }
+        match s.legs.last_mut() {
+            Some(leg) if leg.leg == c.leg => leg.min_clearance_m = leg.min_clearance_m.min(c.clearance),
+            open => {
+                // A new leg: the one before it was reached at this cycle.
+                if let Some(done) = open {
+                    done.reached_s = Some(c.t);
+                }
+                s.legs.push(LegSummary {
+                    leg: c.leg,
+                    waypoint: self.route.waypoint(c.leg),
+                    start_s: c.t,
+                    reached_s: None,
+                    min_clearance_m: c.clearance,
+                });
+            }
+        }
         s.cycles += 1;
         s.saturated_cycles += c.saturated as u64;
         s.encounters = self.encounters.push(c.clearance);
@@ -234,6 +288,17 @@ impl Summary {
             "  min clearance     {:.3} m (t = {:.2} s)",
             self.min_clearance_m, self.min_clearance_t_s
         );
+        if self.legs.len() > 1 {
+            let reached: Vec<f64> = self.legs.iter().filter_map(LegSummary::duration_s).collect();
+            let _ = write!(s, "  legs              {} reached of {}", reached.len(), self.legs.len());
+            if !reached.is_empty() {
+                let (lo, hi) = reached.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &d| (lo.min(d), hi.max(d)));
+                let mean = reached.iter().sum::<f64>() / reached.len() as f64;
+                let _ = write!(s, ", {lo:.1}–{hi:.1} s each (mean {mean:.1} s)");
+            }
+            let _ = writeln!(s);
+        }
+        let _ = writeln!(s, "  encounters        {} (clearance under {ENCOUNTER_M} m)", self.encounters);
         let _ = writeln!(s, "  path length       {:.3} m", self.path_length_m);
         let _ = writeln!(
             s,

@@ -28,7 +28,8 @@ fn the_three_cases_reach_the_target_without_collision() {
         assert_eq!(sum.outcome, Outcome::Reached, "{case}: {sum:?}");
         assert!(sum.min_clearance_m > 0.0, "{case}");
         let last = r.rows.last().unwrap();
-        let d = (last.robot.x - s.target.position[0]).hypot(last.robot.y - s.target.position[1]);
+        let [tx, ty] = s.target.first();
+        let d = (last.robot.x - tx).hypot(last.robot.y - ty);
         assert!(
             d < s.target.tolerance_m && last.robot.speed() < s.target.speed_tolerance,
             "{case}: at rest on target"

@@ -31,6 +31,7 @@ pub mod mode;
 pub mod obstacle;
 pub mod record;
 pub mod robot;
+pub mod route;
 pub mod scenario;
 pub mod wire;
 

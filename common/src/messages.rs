@@ -28,7 +28,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Layout version of every message.
-pub const VERSION: u32 = 2;
+pub const VERSION: u32 = 3;
 
 /// Largest magnitude a position, velocity or torque may have (m, m/s, N·m): anything
 /// beyond is a corrupt or hostile message, not physics.
@@ -178,7 +178,7 @@ impl TrackStatus {
 
 /// Plant → estimator and controller, once per cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("omnifuzz.SensorFrame.v2"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("omnifuzz.SensorFrame.v3"))]
 #[repr(C)]
 pub struct SensorFrame {
     /// [`VERSION`].
@@ -197,11 +197,18 @@ pub struct SensorFrame {
     pub robot: [f64; 6],
     /// Camera pixel `[u, v]` of the obstacle (meaningful only if valid), px.
     pub pixel: [f64; 2],
+    /// The leg of the route the robot is on, from 0 (a single target's run has one leg);
+    /// the plant decides it (`omnifuzz_common::route`). New in layout 3.
+    pub leg: u64,
+    /// `[x, y]` of the waypoint that leg goes to: where the controller steers, m. The
+    /// plant sends it so that a controller holds no route state and one restarted
+    /// mid-route heads for the right waypoint. New in layout 3.
+    pub target: [f64; 2],
 }
 
 /// Estimator → controller, once per frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("omnifuzz.ObstacleEstimate.v2"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("omnifuzz.ObstacleEstimate.v3"))]
 #[repr(C)]
 pub struct ObstacleEstimate {
     /// [`VERSION`].
@@ -234,7 +241,7 @@ pub struct ObstacleEstimate {
 /// used (the estimate and the fuzzy inputs and outputs), so the plant's log of the loop is
 /// the same as the single-process simulation's.
 #[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("omnifuzz.WheelCommand.v2"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("omnifuzz.WheelCommand.v3"))]
 #[repr(C)]
 pub struct WheelCommand {
     /// [`VERSION`].
@@ -355,6 +362,8 @@ impl Default for SensorFrame {
             sim_time: 0.0,
             robot: [0.0; 6],
             pixel: [0.0; 2],
+            leg: 0,
+            target: [0.0; 2],
         }
     }
 }
@@ -385,6 +394,7 @@ impl LoopMessage for SensorFrame {
         }
         check_values(&self.robot)?;
         check_values(&[self.sim_time])?;
+        check_values(&self.target)?;
         if self.measurement_valid() {
             check_values(&self.pixel)?;
         }
@@ -550,7 +560,7 @@ mod tests {
 
     #[test]
     fn sensor_frame_layout_is_pinned() {
-        assert_eq!(size_of::<SensorFrame>(), 104);
+        assert_eq!(size_of::<SensorFrame>(), 128);
         assert_eq!(offset_of!(SensorFrame, version), 0);
         assert_eq!(offset_of!(SensorFrame, flags), 4);
         assert_eq!(offset_of!(SensorFrame, epoch), 8);
@@ -559,6 +569,8 @@ mod tests {
         assert_eq!(offset_of!(SensorFrame, sim_time), 32);
         assert_eq!(offset_of!(SensorFrame, robot), 40);
         assert_eq!(offset_of!(SensorFrame, pixel), 88);
+        assert_eq!(offset_of!(SensorFrame, leg), 104);
+        assert_eq!(offset_of!(SensorFrame, target), 112);
     }
 
     #[test]
@@ -624,6 +636,8 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(f.validate(), Err(Reject::NotFinite));
+        let f = SensorFrame { target: [f64::NAN, 0.0], ..Default::default() };
+        assert_eq!(f.validate(), Err(Reject::NotFinite), "a controller would steer to it");
         let e = ObstacleEstimate { status: 1, state: [f64::NAN, 0.0, 0.0, 0.0], ..Default::default() };
         assert_eq!(e.validate(), Err(Reject::NotFinite));
         let c = WheelCommand { torques: [0.0, f64::NAN, 0.0], ..Default::default() };

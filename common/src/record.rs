@@ -19,7 +19,6 @@ use std::fmt::Write as _;
 use crate::messages::TrackStatus;
 use crate::obstacle::ObstacleState;
 use crate::robot::RobotState;
-use crate::scenario::Scenario;
 
 /// What the plant did after a cycle's verdict (`trajectory.csv`'s `plant_mode`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -114,10 +113,10 @@ impl ControllerMode {
 /// Column names of `trajectory.csv`, one row per cycle (`docs/logs.md` explains each).
 pub const TRAJECTORY_HEADER: &str = "cycle,t,x,y,theta,vx,vy,omega,obstacle_x,obstacle_y,est_x,est_y,est_vx,est_vy,\
 trace_p,est_status,r2,theta1,theta2,r12,force,alpha,ustar_x,ustar_y,ustar_theta,u1,u2,u3,nis,fused,clearance,saturated,missed,plant_mode,\
-controller_mode,skipped";
+controller_mode,skipped,leg";
 
 /// The number of columns of `trajectory.csv`.
-const TRAJECTORY_COLUMNS: usize = 36;
+const TRAJECTORY_COLUMNS: usize = 37;
 
 /// Column names of `measurements.csv` (the input of `omnifuzz ekf replay`).
 pub const MEASUREMENTS_HEADER: &str = "t,u,v,valid";
@@ -173,6 +172,9 @@ pub struct CycleRow {
     pub pixel: [f64; 2],
     /// Whether the camera frame is valid.
     pub pixel_valid: bool,
+    /// The route's leg the robot is on (the one this cycle's frame steered to: a leg
+    /// reached at this cycle's state is already the next one), from 0.
+    pub leg: u64,
 }
 
 impl CycleRow {
@@ -182,7 +184,7 @@ impl CycleRow {
         let e = &self.estimate;
         let _ = write!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             self.cycle,
             self.t,
             r.x,
@@ -219,6 +221,7 @@ impl CycleRow {
             self.plant_mode.code(),
             self.controller_mode.code(),
             self.skipped as u8,
+            self.leg,
         );
     }
 
@@ -269,6 +272,7 @@ impl CycleRow {
             skipped: b(35)?,
             pixel: [0.0; 2],
             pixel_valid: false,
+            leg: f[36].parse().map_err(|_| format!("column 37: '{}' is not a leg number", f[36]))?,
         })
     }
 }
@@ -428,12 +432,13 @@ impl Outcome {
     }
 }
 
-/// The end conditions on one cycle's state: collision (negative clearance), or reached
-/// (near the target and slow).
-pub fn judge(s: &Scenario, robot: &RobotState, clearance: f64) -> Option<Outcome> {
+/// The end conditions on one cycle: collision (negative clearance) first, then reached
+/// (the route's last leg done, as [`crate::route::RouteProgress`] judged this cycle's
+/// state).
+pub fn judge(clearance: f64, route: &crate::route::RouteProgress) -> Option<Outcome> {
     if clearance < 0.0 {
-        return Some(Outcome::Collision);
+        Some(Outcome::Collision)
+    } else {
+        route.finished().then_some(Outcome::Reached)
     }
-    let r2 = crate::bearing::length(s.target.position[0] - robot.x, s.target.position[1] - robot.y);
-    (r2 < s.target.tolerance_m && robot.speed() < s.target.speed_tolerance).then_some(Outcome::Reached)
 }

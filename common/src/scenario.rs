@@ -139,18 +139,149 @@ pub struct RobotConfig {
     pub params: RobotParams,
 }
 
-/// Where the robot must go, and what "reached" means.
+/// Where the robot must go — one target, or a patrol route of waypoints taken in turn —
+/// and what "reached" means (the same rule at every waypoint).
+///
+/// A file gives either `position = [x, y]` or `waypoints = [[x, y], …]` (with
+/// `looped = true` to start over after the last). Leg `k` is the way to waypoint
+/// `k mod n`; a looped patrol never ends by reaching, so its run ends at its timeout or
+/// duration. [`crate::route::RouteProgress`] keeps to the rule.
+///
+/// ```
+/// use omnifuzz_common::scenario::TargetConfig;
+/// let t: TargetConfig = toml::from_str("waypoints = [[1.0, 1.0], [5.0, 1.0]]\nlooped = true").unwrap();
+/// assert_eq!((t.waypoint(0), t.waypoint(3), t.legs()), ([1.0, 1.0], [5.0, 1.0], None));
+/// let one: TargetConfig = toml::from_str("position = [2.0, 3.0]").unwrap();
+/// assert_eq!((one.waypoints(), one.legs()), (&[[2.0, 3.0]][..], Some(1)));
+/// assert!(toml::from_str::<TargetConfig>("position = [2.0, 3.0]\nwaypoints = [[1.0, 1.0]]").is_err());
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "TargetFile", into = "TargetFile")]
 pub struct TargetConfig {
-    /// Target position, m.
-    pub position: [f64; 2],
+    /// Never empty.
+    waypoints: Vec<[f64; 2]>,
+    looped: bool,
     /// "Reached" means within this distance of the target… m.
-    #[serde(default = "default_tolerance")]
     pub tolerance_m: f64,
     /// …and slower than this. m/s.
-    #[serde(default = "default_speed_tolerance")]
     pub speed_tolerance: f64,
+}
+
+/// [`TargetConfig`] as a file writes it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TargetFile {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    position: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    waypoints: Option<Vec<[f64; 2]>>,
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    looped: bool,
+    #[serde(default = "default_tolerance")]
+    tolerance_m: f64,
+    #[serde(default = "default_speed_tolerance")]
+    speed_tolerance: f64,
+}
+
+impl TryFrom<TargetFile> for TargetConfig {
+    type Error = String;
+
+    fn try_from(f: TargetFile) -> Result<TargetConfig, String> {
+        let waypoints = match (f.position, f.waypoints) {
+            (Some(p), None) => vec![p],
+            (None, Some(w)) if !w.is_empty() => w,
+            (None, Some(_)) => return Err("target.waypoints must not be empty".into()),
+            (Some(_), Some(_)) => {
+                return Err("give target.position (one target) or target.waypoints (a route), not both".into());
+            }
+            (None, None) => return Err("give target.position (one target) or target.waypoints (a route)".into()),
+        };
+        if f.looped && waypoints.len() < 2 {
+            return Err("a looped route needs at least two waypoints".into());
+        }
+        Ok(TargetConfig {
+            waypoints,
+            looped: f.looped,
+            tolerance_m: f.tolerance_m,
+            speed_tolerance: f.speed_tolerance,
+        })
+    }
+}
+
+impl From<TargetConfig> for TargetFile {
+    fn from(t: TargetConfig) -> TargetFile {
+        let single = t.waypoints.len() == 1 && !t.looped;
+        TargetFile {
+            position: single.then(|| t.waypoints[0]),
+            waypoints: (!single).then_some(t.waypoints),
+            looped: t.looped,
+            tolerance_m: t.tolerance_m,
+            speed_tolerance: t.speed_tolerance,
+        }
+    }
+}
+
+impl TargetConfig {
+    /// One target at `position`, with the default tolerances.
+    pub fn at(position: [f64; 2]) -> TargetConfig {
+        TargetConfig {
+            waypoints: vec![position],
+            looped: false,
+            tolerance_m: default_tolerance(),
+            speed_tolerance: default_speed_tolerance(),
+        }
+    }
+
+    /// A route through `waypoints` (started over after the last if `looped`), with the
+    /// default tolerances; `None` if there is no waypoint, or a looped one has only one.
+    pub fn route(waypoints: Vec<[f64; 2]>, looped: bool) -> Option<TargetConfig> {
+        let t = TargetConfig { waypoints, looped, ..TargetConfig::at([0.0; 2]) };
+        (!t.waypoints.is_empty() && (!looped || t.waypoints.len() >= 2)).then_some(t)
+    }
+
+    /// Makes it one target at `position`, keeping the tolerances.
+    pub fn set_single(&mut self, position: [f64; 2]) {
+        (self.waypoints, self.looped) = (vec![position], false);
+    }
+
+    /// The waypoints, in order (one for a single target).
+    pub fn waypoints(&self) -> &[[f64; 2]] {
+        &self.waypoints
+    }
+
+    /// Whether the route starts over after its last waypoint.
+    pub fn looped(&self) -> bool {
+        self.looped
+    }
+
+    /// The first waypoint (the target, for a single one).
+    pub fn first(&self) -> [f64; 2] {
+        self.waypoints[0]
+    }
+
+    /// The waypoint leg `leg` goes to (the last one past the end of an open route).
+    pub fn waypoint(&self, leg: u64) -> [f64; 2] {
+        let n = self.waypoints.len() as u64;
+        let i = if self.looped { leg % n } else { leg.min(n - 1) };
+        self.waypoints[i as usize]
+    }
+
+    /// How many legs the route has; `None` for a looped one, which has no end.
+    pub fn legs(&self) -> Option<u64> {
+        (!self.looped).then_some(self.waypoints.len() as u64)
+    }
+
+    /// Whether leg `leg` is the route's last (reaching its waypoint ends the run).
+    pub fn is_last_leg(&self, leg: u64) -> bool {
+        self.legs().is_some_and(|n| leg + 1 >= n)
+    }
+
+    /// The rule of "reached": within `tolerance_m` of `waypoint` and slower than
+    /// `speed_tolerance`.
+    pub fn reached(&self, waypoint: [f64; 2], robot: &crate::robot::RobotState) -> bool {
+        let d = crate::bearing::length(waypoint[0] - robot.x, waypoint[1] - robot.y);
+        d < self.tolerance_m && robot.speed() < self.speed_tolerance
+    }
 }
 
 fn default_tolerance() -> f64 {
@@ -179,12 +310,16 @@ fn default_obstacle_radius() -> f64 {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Motion {
-    /// Straight line at constant velocity.
+    /// Straight line at constant velocity; with `bounds`, bouncing off the walls of that
+    /// box (mirror reflection: the speed is kept, the component across the wall flips).
     ConstantVelocity {
         /// Position at t = 0, m.
         start: [f64; 2],
         /// m/s.
         velocity: [f64; 2],
+        /// The box it bounces inside, if any.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        bounds: Option<Bounds>,
     },
     /// The paper's "moving arm": a circle about `center`.
     Circular {
@@ -207,7 +342,28 @@ pub enum Motion {
         velocity: [f64; 2],
         /// Acceleration spectral density, m²/s³.
         accel_psd: f64,
+        /// The box it is kept inside by bouncing off its walls, if any (put it inside the
+        /// camera's view and the obstacle never leaves it).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        bounds: Option<Bounds>,
     },
+}
+
+/// An axis-aligned box an obstacle moves inside: `bounds = { min = [x, y], max = [x, y] }`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bounds {
+    /// The lower-left corner, m.
+    pub min: [f64; 2],
+    /// The upper-right corner, m.
+    pub max: [f64; 2],
+}
+
+impl Bounds {
+    /// Whether `p` is inside (walls included).
+    pub fn contains(&self, p: [f64; 2]) -> bool {
+        (0..2).all(|i| p[i] >= self.min[i] && p[i] <= self.max[i])
+    }
 }
 
 /// Extended Kalman filter settings.
@@ -445,6 +601,9 @@ fn finite(v: &[f64], field: &str) -> Result<(), (String, String)> {
 /// the loop accepts — a scenario the wire would refuse is refused here, before it runs.
 pub const ARENA_M: f64 = 1.0e5;
 
+/// The most waypoints a route may have.
+pub const MAX_WAYPOINTS: usize = 10_000;
+
 /// The largest speed, acceleration, gain or rate a scenario may give, in its unit.
 const PLAUSIBLE: f64 = 1.0e6;
 
@@ -452,6 +611,19 @@ const PLAUSIBLE: f64 = 1.0e6;
 fn within(v: &[f64], limit: f64, field: &str) -> Result<(), (String, String)> {
     finite(v, field)?;
     check(v.iter().all(|x| x.abs() <= limit), field, format!("must be within ±{limit:e}"))
+}
+
+/// A box with room inside, holding the obstacle's start.
+fn check_bounds(bounds: &Option<Bounds>, start: &[f64; 2]) -> Result<(), (String, String)> {
+    let Some(b) = bounds else { return Ok(()) };
+    within(&b.min, ARENA_M, "obstacle.motion.bounds.min")?;
+    within(&b.max, ARENA_M, "obstacle.motion.bounds.max")?;
+    check(
+        (0..2).all(|i| b.max[i] - b.min[i] >= 1e-3),
+        "obstacle.motion.bounds",
+        "max must exceed min by at least 1 mm on both axes",
+    )?;
+    check(b.contains(*start), "obstacle.motion.start", "must be inside obstacle.motion.bounds")
 }
 
 impl Scenario {
@@ -541,7 +713,12 @@ impl Scenario {
         }
         within(&[p.wheel_friction], PLAUSIBLE, "robot.params.wheel_friction")?;
         check(p.wheel_friction >= 0.0, "robot.params.wheel_friction", "must not be negative")?;
-        within(&self.target.position, ARENA_M, "target.position")?;
+        let t = &self.target;
+        check(t.waypoints.len() <= MAX_WAYPOINTS, "target.waypoints", format!("at most {MAX_WAYPOINTS}"))?;
+        for (i, w) in t.waypoints.iter().enumerate() {
+            let field = if t.waypoints.len() == 1 { "target.position".into() } else { format!("target.waypoints[{i}]") };
+            within(w, ARENA_M, &field)?;
+        }
         for (v, f) in [
             (self.target.tolerance_m, "target.tolerance_m"),
             (self.target.speed_tolerance, "target.speed_tolerance"),
@@ -549,12 +726,23 @@ impl Scenario {
             within(&[v], ARENA_M, f)?;
             check(v > 0.0, f, "must be positive")?;
         }
+        // A waypoint within reach of the one before would be reached as the leg starts.
+        let closing = t.looped.then(|| (t.waypoints.len() - 1, 0));
+        for (i, j) in (1..t.waypoints.len()).map(|j| (j - 1, j)).chain(closing) {
+            let (a, b) = (t.waypoints[i], t.waypoints[j]);
+            check(
+                crate::bearing::length(b[0] - a[0], b[1] - a[1]) > 2.0 * t.tolerance_m,
+                &format!("target.waypoints[{j}]"),
+                format!("is within twice target.tolerance_m of waypoint {i}"),
+            )?;
+        }
         within(&[self.obstacle.radius_m], ARENA_M, "obstacle.radius_m")?;
         check(self.obstacle.radius_m > 0.0, "obstacle.radius_m", "must be positive")?;
         match &self.obstacle.motion {
-            Motion::ConstantVelocity { start, velocity } => {
+            Motion::ConstantVelocity { start, velocity, bounds } => {
                 within(start, ARENA_M, "obstacle.motion.start")?;
                 within(velocity, PLAUSIBLE, "obstacle.motion.velocity")?;
+                check_bounds(bounds, start)?;
             }
             Motion::Circular { center, radius_m, angular_speed, phase } => {
                 within(center, ARENA_M, "obstacle.motion.center")?;
@@ -563,11 +751,12 @@ impl Scenario {
                 within(&[*phase], std::f64::consts::TAU, "obstacle.motion.phase")?;
                 check(*radius_m > 0.0, "obstacle.motion.radius_m", "must be positive")?;
             }
-            Motion::RandomAcceleration { start, velocity, accel_psd } => {
+            Motion::RandomAcceleration { start, velocity, accel_psd, bounds } => {
                 within(start, ARENA_M, "obstacle.motion.start")?;
                 within(velocity, PLAUSIBLE, "obstacle.motion.velocity")?;
                 within(&[*accel_psd], PLAUSIBLE, "obstacle.motion.accel_psd")?;
                 check(*accel_psd >= 0.0, "obstacle.motion.accel_psd", "must not be negative")?;
+                check_bounds(bounds, start)?;
             }
         }
         let c = &self.camera;

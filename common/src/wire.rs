@@ -15,7 +15,7 @@
 //! f.encode(&mut bytes);
 //! assert_eq!(bytes[16], 42); // cycle, at offset 16
 //! assert_eq!(SensorFrame::decode(&bytes)?, f);
-//! assert_eq!(SensorFrame::decode(&bytes[..50]), Err(WireError::Size { expected: 104, got: 50 }));
+//! assert_eq!(SensorFrame::decode(&bytes[..50]), Err(WireError::Size { expected: 128, got: 50 }));
 //! # Ok::<(), WireError>(())
 //! ```
 
@@ -100,7 +100,7 @@ fn sized(bytes: &[u8], expected: usize) -> Result<Take<'_>, WireError> {
 }
 
 impl Wire for SensorFrame {
-    const WIRE_SIZE: usize = 104;
+    const WIRE_SIZE: usize = 128;
 
     fn encode(&self, out: &mut [u8]) {
         let mut p = Put(out, 0);
@@ -112,6 +112,8 @@ impl Wire for SensorFrame {
         p.f64s(&[self.sim_time]);
         p.f64s(&self.robot);
         p.f64s(&self.pixel);
+        p.u64(self.leg);
+        p.f64s(&self.target);
     }
 
     fn decode(bytes: &[u8]) -> Result<Self, WireError> {
@@ -125,6 +127,8 @@ impl Wire for SensorFrame {
             sim_time: t.f64(),
             robot: t.f64s(),
             pixel: t.f64s(),
+            leg: t.u64(),
+            target: t.f64s(),
         })
     }
 }
@@ -294,6 +298,8 @@ mod tests {
             sim_time: 0.007,
             robot: [1.0, -2.0, 3.0, -4.0, 5.0, -6.0],
             pixel: [320.5, 240.25],
+            leg: 12,
+            target: [7.5, -1.25],
             ..Default::default()
         };
         assert_eq!(round_trip(f), f);

@@ -226,7 +226,7 @@ impl Controller {
         Controller::builder(force, angle)
             .robot(s.robot.params)
             .config(s.controller.clone())
-            .target(s.target.position)
+            .target(s.target.first())
             .heading(s.robot.theta)
             .obstacle_radius(s.obstacle.radius_m)
             .build()
@@ -237,9 +237,15 @@ impl Controller {
         &self.config
     }
 
-    /// The section-4 inputs for a robot state and an obstacle position (if known).
+    /// The section-4 inputs for a robot state and an obstacle position (if known), with
+    /// the builder's target.
     pub fn fuzzy_inputs(&self, robot: &RobotState, obstacle: Option<ObstacleState>) -> FuzzyInputs {
-        let (dx, dy) = (self.target[0] - robot.x, self.target[1] - robot.y);
+        self.fuzzy_inputs_to(self.target, robot, obstacle)
+    }
+
+    /// The section-4 inputs on the way to `target`.
+    fn fuzzy_inputs_to(&self, target: [f64; 2], robot: &RobotState, obstacle: Option<ObstacleState>) -> FuzzyInputs {
+        let (dx, dy) = (target[0] - robot.x, target[1] - robot.y);
         let r2 = length(dx, dy);
         let (tx, ty) = if r2 > 1e-12 { (dx / r2, dy / r2) } else { (0.0, 0.0) };
         let vb = self.config.reference_blend_speed;
@@ -295,12 +301,25 @@ impl Controller {
         obstacle: Option<ObstacleState>,
         margin: f64,
     ) -> ControlOutput {
-        let mut inputs = self.fuzzy_inputs(robot, obstacle);
+        self.step_to(self.target, robot, obstacle, margin)
+    }
+
+    /// A step on the way to `target` instead of the builder's: the waypoint the frame
+    /// names, so that the route is the plant's alone and a restarted controller needs no
+    /// memory of it.
+    pub fn step_to(
+        &self,
+        target: [f64; 2],
+        robot: &RobotState,
+        obstacle: Option<ObstacleState>,
+        margin: f64,
+    ) -> ControlOutput {
+        let mut inputs = self.fuzzy_inputs_to(target, robot, obstacle);
         if obstacle.is_some() {
             inputs.r12 -= margin;
         }
         if self.config.kind == ControllerKind::PotentialField {
-            return self.potential_field_step(robot, obstacle, margin, inputs);
+            return self.potential_field_step(target, robot, obstacle, margin, inputs);
         }
         let mut f = [0.0];
         let mut a = [0.0];
@@ -337,6 +356,7 @@ impl Controller {
     /// command as the fuzzy law would have: the force `m·|a|` and its angle from ψ.
     fn potential_field_step(
         &self,
+        target: [f64; 2],
         robot: &RobotState,
         obstacle: Option<ObstacleState>,
         margin: f64,
@@ -344,7 +364,7 @@ impl Controller {
     ) -> ControlOutput {
         let radii = self.params.radius_m + self.obstacle_radius_m + margin;
         let field = crate::potential::PotentialField::new(self.config.potential_field, radii);
-        let (ax, ay) = field.acceleration(robot, self.target, obstacle);
+        let (ax, ay) = field.acceleration(robot, target, obstacle);
         let desired_accel = Vector3::new(ax, ay, self.heading_accel(robot));
         let raw = self.linearize(robot, &desired_accel);
         let (torques, saturated) = self.params.saturate(&raw);

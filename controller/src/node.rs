@@ -304,7 +304,7 @@ impl ControllerNode {
             }
             Answer::Normal | Answer::Coast => {
                 let margin = if how == Answer::Coast { self.controller.config().coast_margin_m } else { 0.0 };
-                let out = self.controller.step_with_margin(&robot, e.is_current().then_some(seen), margin);
+                let out = self.controller.step_to(f.target, &robot, e.is_current().then_some(seen), margin);
                 flags = flags
                     .with(CommandFlags::SATURATED, out.saturated)
                     .with(CommandFlags::FIS_DEFAULTED, out.fis_defaulted)

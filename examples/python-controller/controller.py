@@ -77,15 +77,14 @@ class Law:
     """The velocity-field law (see the module's docs); its gains are the command line's."""
 
     def __init__(self, scenario: dict, a):
-        self.target = scenario["target"]["position"]
         self.heading = scenario["robot"].get("theta", 0.0)
         self.radii = scenario["robot"]["params"]["radius_m"] + scenario["obstacle"]["radius_m"]
         self.a = a
 
-    def desired_accel(self, robot, obstacle):
+    def desired_accel(self, robot, target, obstacle):
         a = self.a
         x, y, theta, vx, vy, omega = robot
-        dx, dy = self.target[0] - x, self.target[1] - y
+        dx, dy = target[0] - x, target[1] - y
         d = math.hypot(dx, dy)
         speed = a.cruise * min(1.0, d / a.slow_radius)
         rx, ry = (speed * dx / d, speed * dy / d) if d > 1e-9 else (0.0, 0.0)
@@ -159,7 +158,8 @@ def main() -> int:
     def answer(f, e, t_in):
         t0 = now_ns()
         obstacle = tuple(e.state) if e is not None and e.status in (TRACK_TRACKING, TRACK_COASTING) else None
-        desired = law.desired_accel(tuple(f.robot), obstacle)
+        # The frame names the waypoint: the plant keeps the route, so nothing here has to.
+        desired = law.desired_accel(tuple(f.robot), tuple(f.target), obstacle)
         u, saturated = dynamics.torques(tuple(f.robot), desired)
         c = WheelCommand()
         c.version, c.epoch, c.cycle, c.t_sensor_ns = VERSION, f.epoch, f.cycle, f.t_sensor_ns
@@ -188,7 +188,7 @@ def main() -> int:
         on_estimate.try_wait()
         t = now_ns()
         for f in drain(frames, plant, frame_intake):
-            if f.version != VERSION or not finite(f.robot):
+            if f.version != VERSION or not finite(f.robot) or not finite(f.target):
                 frame_intake.rejected += 1
                 continue
             if f.flags & FRAME_END_OF_RUN:

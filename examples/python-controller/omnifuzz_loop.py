@@ -17,7 +17,7 @@ import time
 
 import iceoryx2 as iox2
 
-VERSION = 2
+VERSION = 3
 FRAME_PIXEL_VALID = 1 << 0
 FRAME_END_OF_RUN = 1 << 1
 FRAME_SKIPPED = 1 << 2
@@ -28,7 +28,7 @@ TRACK_UNINITIALIZED, TRACK_TRACKING, TRACK_COASTING, TRACK_LOST = 0, 1, 2, 3
 
 
 class SensorFrame(ctypes.Structure):
-    """`omnifuzz.SensorFrame.v2`, 104 bytes: plant → estimator, controller."""
+    """`omnifuzz.SensorFrame.v3`, 128 bytes: plant → estimator, controller."""
 
     _fields_ = [
         ("version", ctypes.c_uint32),
@@ -39,15 +39,17 @@ class SensorFrame(ctypes.Structure):
         ("sim_time", ctypes.c_double),
         ("robot", ctypes.c_double * 6),
         ("pixel", ctypes.c_double * 2),
+        ("leg", ctypes.c_uint64),
+        ("target", ctypes.c_double * 2),  # the waypoint to steer to (the plant keeps the route)
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "omnifuzz.SensorFrame.v2"
+        return "omnifuzz.SensorFrame.v3"
 
 
 class ObstacleEstimate(ctypes.Structure):
-    """`omnifuzz.ObstacleEstimate.v2`, 224 bytes: estimator → controller."""
+    """`omnifuzz.ObstacleEstimate.v3`, 224 bytes: estimator → controller."""
 
     _fields_ = [
         ("version", ctypes.c_uint32),
@@ -66,11 +68,11 @@ class ObstacleEstimate(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "omnifuzz.ObstacleEstimate.v2"
+        return "omnifuzz.ObstacleEstimate.v3"
 
 
 class WheelCommand(ctypes.Structure):
-    """`omnifuzz.WheelCommand.v2`, 224 bytes: controller → plant."""
+    """`omnifuzz.WheelCommand.v3`, 224 bytes: controller → plant."""
 
     _fields_ = [
         ("version", ctypes.c_uint32),
@@ -96,10 +98,11 @@ class WheelCommand(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "omnifuzz.WheelCommand.v2"
+        return "omnifuzz.WheelCommand.v3"
 
 
-assert ctypes.sizeof(SensorFrame) == 104
+assert ctypes.sizeof(SensorFrame) == 128
+assert SensorFrame.target.offset == 112
 assert ctypes.sizeof(ObstacleEstimate) == 224
 assert ctypes.sizeof(WheelCommand) == 224
 assert WheelCommand.desired_accel.offset == 200

@@ -60,6 +60,7 @@ use omnifuzz_common::messages::{
 use omnifuzz_common::obstacle::ObstacleState;
 use omnifuzz_common::record::{ControllerMode, CycleRow, Outcome, PlantMode, RowSink, TickRecord, judge};
 use omnifuzz_common::robot::{RobotState, WheelTorques};
+use omnifuzz_common::route::RouteProgress;
 use omnifuzz_common::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 
@@ -71,13 +72,13 @@ pub enum Start {
     /// At cycle 0, from the scenario's start.
     Fresh,
     /// At `cycle`, continuing an earlier plant's run: the obstacle and every random
-    /// stream are where an uninterrupted run would have them; the robot is at `robot`, or
-    /// at the scenario's start if `None`.
+    /// stream are where an uninterrupted run would have them; the robot is at `robot` on
+    /// leg `leg` of the route, or at the scenario's start on leg 0 if `None`.
     Continue {
         /// The first cycle to run.
         cycle: u64,
-        /// The robot's state then (a resumed run).
-        robot: Option<RobotState>,
+        /// The robot's state then and the leg it was on (a resumed run).
+        robot: Option<(RobotState, u64)>,
     },
 }
 
@@ -181,6 +182,8 @@ pub struct PlantNode {
     epoch: u64,
     /// The cycle of the next frame.
     next_cycle: u64,
+    /// Where on its route the robot is (judged at every sensed cycle).
+    route: RouteProgress,
     /// The last cycle a run may reach, and the outcome if it does.
     max_cycle: u64,
     at_max: Outcome,
@@ -214,15 +217,18 @@ impl PlantNode {
         duration_s: Option<f64>,
     ) -> Result<PlantNode, CameraError> {
         let mut world = Plant::new(s)?;
+        let mut route = RouteProgress::default();
         if let Start::Continue { cycle, robot } = start {
             world.fast_forward(cycle);
-            if let Some(r) = robot {
+            if let Some((r, leg)) = robot {
                 world.set_robot(r);
+                route = RouteProgress::on_leg(leg);
             }
         }
         let by_duration = duration_s.map(|d| (d * s.rate_hz).round() as u64).filter(|&c| c <= s.max_cycles());
         Ok(PlantNode {
             next_cycle: world.cycle(),
+            route,
             world,
             scenario: s.clone(),
             epoch,
@@ -324,6 +330,7 @@ impl PlantNode {
         }
         let obs = self.world.sense();
         let clearance = self.world.clearance(self.scenario.obstacle.radius_m);
+        self.route.observe(&self.scenario.target, &obs.robot);
         let m = obs.measurement;
         let frame = SensorFrame {
             flags: FrameFlags::NONE
@@ -334,6 +341,8 @@ impl PlantNode {
             sim_time: obs.t,
             robot: obs.robot.to_array(),
             pixel: [m.u, m.v],
+            leg: self.route.leg(),
+            target: self.route.waypoint(&self.scenario.target),
             ..Default::default()
         };
         self.awaiting = Some((obs, clearance));
@@ -365,7 +374,7 @@ impl PlantNode {
         }
         let mode = self.watchdog.period(answer.is_some());
         let mut row = row_from(obs, clearance, self.applied, answer.as_ref().map(|(c, _)| c));
-        row.plant_mode = mode;
+        (row.plant_mode, row.leg) = (mode, self.route.leg());
         rows.push_row(row);
         if let Some(end) = self.end_of(obs, clearance) {
             return Some(end);
@@ -388,8 +397,9 @@ impl PlantNode {
         }
         let obs = self.world.sense();
         let clearance = self.world.clearance(self.scenario.obstacle.radius_m);
+        self.route.observe(&self.scenario.target, &obs.robot);
         let mut row = row_from(&obs, clearance, self.applied, None);
-        (row.missed, row.skipped, row.plant_mode) = (false, true, mode);
+        (row.missed, row.skipped, row.plant_mode, row.leg) = (false, true, mode, self.route.leg());
         rows.push_row(row);
         self.skipped_periods += 1;
         if let Some(end) = self.end_of(&obs, clearance) {
@@ -400,7 +410,7 @@ impl PlantNode {
     }
 
     fn end_of(&self, obs: &Observation, clearance: f64) -> Option<Outcome> {
-        judge(&self.scenario, &obs.robot, clearance).or((obs.cycle >= self.max_cycle).then_some(self.at_max))
+        judge(clearance, &self.route).or((obs.cycle >= self.max_cycle).then_some(self.at_max))
     }
 
     fn brake(&self) -> WheelTorques {

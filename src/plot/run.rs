@@ -82,7 +82,7 @@ pub fn plot_run(
 ) -> anyhow::Result<Vec<PathBuf>> {
     let r = thin(rows, 4000);
     let name = &scenario.name;
-    let tgt = scenario.target.position;
+    let route = &scenario.target;
     let closest = rows
         .iter()
         .filter(|c| c.clearance.is_finite())
@@ -141,7 +141,6 @@ pub fn plot_run(
     }
 
     // Figs 5–13: robot, obstacle, target.
-    let (t0, t1) = (r[0].t, r.last().map(|c| c.t).unwrap_or(1.0).max(1e-3));
     let ct = closest.t;
     let xy = dir.join("path-xy.png");
     let title = format!(
@@ -163,7 +162,12 @@ pub fn plot_run(
             color: PALETTE[1],
             dots: false,
         },
-        Series { name: "target", points: vec![(tgt[0], tgt[1])], color: PALETTE[2], dots: true },
+        Series {
+            name: if route.waypoints().len() > 1 { "waypoints" } else { "target" },
+            points: route.waypoints().iter().map(|w| (w[0], w[1])).collect(),
+            color: PALETTE[2],
+            dots: true,
+        },
         Series {
             name: "closest approach",
             points: vec![(closest.robot.x, closest.robot.y), (closest.obstacle[0], closest.obstacle[1])],
@@ -215,7 +219,8 @@ pub fn plot_run(
             },
             Series {
                 name: "target",
-                points: vec![(t0, tgt[axis]), (t1, tgt[axis])],
+                // The waypoint of each row's leg: a step at every leg reached.
+                points: r.iter().map(|c| (c.t, route.waypoint(c.leg)[axis])).collect(),
                 color: PALETTE[2],
                 dots: false,
             },

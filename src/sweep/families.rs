@@ -230,7 +230,7 @@ fn base_scenario() -> Scenario {
 }
 
 fn length(s: &Scenario) -> f64 {
-    let (a, b) = (s.robot.start, s.target.position);
+    let (a, b) = (s.robot.start, s.target.first());
     (b[0] - a[0]).hypot(b[1] - a[1])
 }
 
@@ -286,7 +286,7 @@ fn draw(rng: &mut ChaCha8Rng, family: Family, base: &Scenario, camera: &PinholeC
     }
     let mut s = base.clone();
     s.robot.start = start;
-    s.target.position = target;
+    s.target.set_single(target);
     // Where and when the obstacle meets the straight-line robot: a quarter to three
     // quarters along, a little off the line and off time so that hits vary.
     let along = rng.random_range(0.25..0.75) * length;
@@ -328,9 +328,9 @@ fn draw(rng: &mut ChaCha8Rng, family: Family, base: &Scenario, camera: &PinholeC
             let velocity = [speed * direction.cos(), speed * direction.sin()];
             let o = [meet[0] - velocity[0] * when, meet[1] - velocity[1] * when];
             if kind == Family::ConstantVelocity {
-                Motion::ConstantVelocity { start: o, velocity }
+                Motion::ConstantVelocity { start: o, velocity, bounds: None }
             } else {
-                Motion::RandomAcceleration { start: o, velocity, accel_psd: rng.random_range(0.005..0.05) }
+                Motion::RandomAcceleration { start: o, velocity, accel_psd: rng.random_range(0.005..0.05), bounds: None }
             }
         }
     };
@@ -358,7 +358,7 @@ struct StraightLine {
 fn straight_line(s: &Scenario) -> anyhow::Result<StraightLine> {
     let camera = s.camera.model().context("camera")?;
     let mut plant = Plant::new(s).context("camera")?;
-    let (a, b) = (s.robot.start, s.target.position);
+    let (a, b) = (s.robot.start, s.target.first());
     let length = length(s);
     let (ux, uy) = if length > 0.0 { ((b[0] - a[0]) / length, (b[1] - a[1]) / length) } else { (0.0, 0.0) };
     let radii = s.robot.params.radius_m + s.obstacle.radius_m;
@@ -417,7 +417,7 @@ mod tests {
             let c = generate(3, index, &Family::ALL, &[0.0, 0.3]).unwrap();
             let s = &c.scenario;
             let camera = s.camera.model().unwrap();
-            assert!(visible(&camera, s.robot.start) && visible(&camera, s.target.position), "{}", s.name);
+            assert!(visible(&camera, s.robot.start) && visible(&camera, s.target.first()), "{}", s.name);
             assert!((5.0..12.0).contains(&c.label.straight_length_m), "{}", s.name);
             assert!([0.0, 0.3].contains(&c.label.drop_rate));
             let family = c.label.family.unwrap();

@@ -152,7 +152,7 @@ pub fn run(
     let start = match resumed {
         Some(r) => {
             tracing::info!(cycle = r.cycle, resume = p.resume, "continuing the log of an earlier plant");
-            Start::Continue { cycle: r.cycle, robot: p.resume.then_some(r.robot) }
+            Start::Continue { cycle: r.cycle, robot: p.resume.then_some((r.robot, r.leg)) }
         }
         None => Start::Fresh,
     };

@@ -25,6 +25,8 @@ pub struct ResumePoint {
     pub cycle: u64,
     /// The robot then, as logged (θ̇ included).
     pub robot: RobotState,
+    /// The route's leg it was on.
+    pub leg: u64,
 }
 
 /// How much of each log's end is read: far more than the independent flushes of the
@@ -127,7 +129,7 @@ pub fn resume_point(out: &Path, period_s: f64) -> anyhow::Result<Option<ResumePo
     if let Some(t) = &timing {
         t.cut(|l| TickRecord::parse_csv(l).is_ok_and(|r| r.cycle >= cycle))?;
     }
-    Ok(Some(ResumePoint { cycle, robot: row.robot }))
+    Ok(Some(ResumePoint { cycle, robot: row.robot, leg: row.leg }))
 }
 
 #[cfg(test)]
