@@ -20,10 +20,11 @@ use anyhow::bail;
 use omnifuzz_common::scenario::{FisRef, Scenario};
 
 /// The built-in scenarios: name and TOML text.
-pub const SCENARIOS: [(&str, &str); 5] = [
+pub const SCENARIOS: [(&str, &str); 6] = [
     ("case-a", include_str!("../scenarios/case-a.toml")),
     ("case-b", include_str!("../scenarios/case-b.toml")),
     ("case-c", include_str!("../scenarios/case-c.toml")),
+    ("patrol", include_str!("../scenarios/patrol.toml")),
     ("soak", include_str!("../scenarios/soak.toml")),
     ("bench", include_str!("../scenarios/bench.toml")),
 ];

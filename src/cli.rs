@@ -327,7 +327,7 @@ pub struct ChildArgs {
 /// `omnifuzz sim`.
 #[derive(Debug, clap::Args)]
 pub struct SimArgs {
-    /// A built-in scenario (case-a, case-b, case-c, soak, bench) or a TOML path.
+    /// A built-in scenario (case-a, case-b, case-c, patrol, soak, bench) or a TOML path.
     #[arg(long, default_value = "case-a")]
     pub scenario: String,
     /// Override the scenario's seed.
@@ -362,7 +362,7 @@ pub struct SimArgs {
 /// `omnifuzz run`.
 #[derive(Debug, clap::Args)]
 pub struct RunArgs {
-    /// A built-in scenario (case-a, case-b, case-c, soak, bench) or a TOML path.
+    /// A built-in scenario (case-a, case-b, case-c, patrol, soak, bench) or a TOML path.
     #[arg(long, default_value = "case-a")]
     pub scenario: String,
     /// realtime: the plant ticks on absolute deadlines and a late command is a deadline

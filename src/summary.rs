@@ -38,7 +38,8 @@ pub struct Summary {
     /// Closest approaches under [`ENCOUNTER_M`] of clearance (see [`Encounters`]): how
     /// often the run tested the avoidance at all.
     pub encounters: u64,
-    /// Collisions: 1 if the run ended in one (a collision ends the run), else 0.
+    /// Encounters in which the clearance went negative: 1 at most when a collision ends the
+    /// run (the default), any number in a run that drives on (`stop_on_collision = false`).
     pub collisions: u64,
     /// Each leg of the route the run drove (one for a single target), in order.
     pub legs: Vec<LegSummary>,
@@ -99,20 +100,24 @@ pub const ENCOUNTER_M: f64 = 1.0;
 pub const ENCOUNTER_END_M: f64 = 1.25;
 
 /// Counts encounters, clearance by clearance: one begins when the clearance drops under
-/// [`ENCOUNTER_M`] and ends when it is back above [`ENCOUNTER_END_M`].
+/// [`ENCOUNTER_M`] and ends when it is back above [`ENCOUNTER_END_M`]; a collision is an
+/// encounter in which the clearance went negative (once, however long it stayed so).
 ///
 /// ```
 /// use omnifuzz::summary::Encounters;
 /// let mut e = Encounters::default();
-/// for c in [3.0, 0.9, 1.1, 0.95, 2.0, 0.5, 0.6, 4.0] {
+/// for c in [3.0, 0.9, 1.1, 0.95, 2.0, 0.5, -0.1, 0.2, -0.05, 4.0] {
 ///     e.push(c);
 /// }
 /// assert_eq!(e.count(), 2, "the wobble at 0.9–1.1 is one pass");
+/// assert_eq!(e.collisions(), 1, "the second pass touched, twice, in one meeting");
 /// ```
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Encounters {
     count: u64,
     inside: bool,
+    collisions: u64,
+    touched: bool,
 }
 
 impl Encounters {
@@ -122,9 +127,18 @@ impl Encounters {
             self.inside = true;
             self.count += 1;
         } else if self.inside && clearance > ENCOUNTER_END_M {
-            self.inside = false;
+            (self.inside, self.touched) = (false, false);
+        }
+        if self.inside && !self.touched && clearance < 0.0 {
+            self.touched = true;
+            self.collisions += 1;
         }
         self.count
+    }
+
+    /// Encounters so far that were collisions.
+    pub fn collisions(&self) -> u64 {
+        self.collisions
     }
 
     /// Encounters so far (one still going on included).
@@ -194,7 +208,7 @@ impl SummaryBuilder {
         let last_t = self.last.map_or(0.0, |(t, _)| t);
         s.duration_s = last_t;
         s.time_to_goal_s = (outcome == Outcome::Reached).then_some(last_t);
-        s.collisions = (outcome == Outcome::Collision) as u64;
+        s.collisions = self.encounters.collisions();
         if let Some(leg) = s.legs.last_mut()
             && outcome == Outcome::Reached
         {
@@ -292,13 +306,18 @@ impl Summary {
             let reached: Vec<f64> = self.legs.iter().filter_map(LegSummary::duration_s).collect();
             let _ = write!(s, "  legs              {} reached of {}", reached.len(), self.legs.len());
             if !reached.is_empty() {
-                let (lo, hi) = reached.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &d| (lo.min(d), hi.max(d)));
+                let (lo, hi) =
+                    reached.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &d| (lo.min(d), hi.max(d)));
                 let mean = reached.iter().sum::<f64>() / reached.len() as f64;
                 let _ = write!(s, ", {lo:.1}–{hi:.1} s each (mean {mean:.1} s)");
             }
             let _ = writeln!(s);
         }
-        let _ = writeln!(s, "  encounters        {} (clearance under {ENCOUNTER_M} m)", self.encounters);
+        let _ = writeln!(
+            s,
+            "  encounters        {} (clearance under {ENCOUNTER_M} m), {} collision(s)",
+            self.encounters, self.collisions
+        );
         let _ = writeln!(s, "  path length       {:.3} m", self.path_length_m);
         let _ = writeln!(
             s,

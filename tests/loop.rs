@@ -227,6 +227,46 @@ fn ports_alone_do_not_start_the_plant_only_the_claimed_roles_do() {
 }
 
 #[test]
+fn a_three_leg_patrol_in_lockstep_reaches_each_waypoint_in_turn_and_equals_sim() {
+    let ns = namespace("patrol");
+    let out = tmp("patrol");
+    let o = run_loop("patrol", "lockstep", &ns, &out, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        std::fs::read(out.join("trajectory.csv")).unwrap() == sim_trajectory(&scenario("patrol"), &out),
+        "the patrol's lockstep trajectory differs from sim"
+    );
+    let sum = summary(&out);
+    assert_eq!(sum["outcome"], "reached", "{sum}");
+    assert_eq!(sum["collisions"], 0);
+    let legs = sum["legs"].as_array().unwrap();
+    let s = omnifuzz::catalog::load_scenario(&scenario("patrol"), None).unwrap();
+    assert_eq!(legs.len(), 3, "{legs:?}");
+    let mut start = 0.0;
+    for (k, leg) in legs.iter().enumerate() {
+        assert_eq!(leg["leg"], k as u64);
+        let w = s.target.waypoints()[k];
+        assert_eq!((leg["waypoint"][0].as_f64(), leg["waypoint"][1].as_f64()), (Some(w[0]), Some(w[1])));
+        // Each leg starts where the one before was reached, and is reached after it starts.
+        assert_eq!(leg["start_s"].as_f64().unwrap(), start, "{leg}");
+        let reached = leg["reached_s"].as_f64().unwrap();
+        assert!(reached > start, "{leg}");
+        start = reached;
+    }
+    assert_eq!(sum["time_to_goal_s"].as_f64(), Some(start), "the last leg's end is the run's");
+    // Where each leg was reached, the robot was at its waypoint and slow: the rows say so.
+    let rows = omnifuzz::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
+    for (k, w) in s.target.waypoints().iter().enumerate().take(2) {
+        let i = rows.iter().position(|r| r.leg == k as u64 + 1).unwrap();
+        let at = &rows[i].robot;
+        assert!(s.target.reached(*w, at), "leg {k} moved on at {at:?}, not at {w:?}");
+        assert!(rows[..i].iter().all(|r| r.leg <= k as u64), "legs only go forward");
+    }
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
 fn a_rogue_publisher_forging_every_message_changes_nothing_lockstep_still_equals_sim() {
     let ns = namespace("rogue-loop");
     let out = tmp("rogue-loop");

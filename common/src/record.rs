@@ -432,11 +432,15 @@ impl Outcome {
     }
 }
 
-/// The end conditions on one cycle: collision (negative clearance) first, then reached
-/// (the route's last leg done, as [`crate::route::RouteProgress`] judged this cycle's
-/// state).
-pub fn judge(clearance: f64, route: &crate::route::RouteProgress) -> Option<Outcome> {
-    if clearance < 0.0 {
+/// The end conditions on one cycle: collision (negative clearance, if the scenario stops on
+/// one) first, then reached (the route's last leg done, as
+/// [`crate::route::RouteProgress`] judged this cycle's state).
+pub fn judge(
+    clearance: f64,
+    route: &crate::route::RouteProgress,
+    stop_on_collision: bool,
+) -> Option<Outcome> {
+    if clearance < 0.0 && stop_on_collision {
         Some(Outcome::Collision)
     } else {
         route.finished().then_some(Outcome::Reached)

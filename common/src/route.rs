@@ -109,9 +109,10 @@ mod tests {
     fn a_single_target_is_a_one_leg_route_and_a_resumed_leg_carries_on() {
         let one = TargetConfig::at([2.0, 0.0]);
         let mut p = RouteProgress::default();
-        assert_eq!(p.observe(&one, &RobotState { x: 2.0 + 0.04, ..Default::default() }), LegEvent::Finished {
-            reached: 0
-        });
+        assert_eq!(
+            p.observe(&one, &RobotState { x: 2.0 + 0.04, ..Default::default() }),
+            LegEvent::Finished { reached: 0 }
+        );
         // Nothing more happens once finished.
         assert_eq!(p.observe(&one, &RobotState { x: 2.0, ..Default::default() }), LegEvent::OnLeg);
         let open = TargetConfig::route(vec![[0.0, 0.0], [3.0, 0.0], [3.0, 3.0]], false).unwrap();

@@ -45,6 +45,12 @@ pub struct Scenario {
     /// A run that has neither reached the target nor collided by then is a timeout. s.
     #[serde(default = "default_timeout")]
     pub timeout_s: f64,
+    /// Whether a collision ends the run (the default). A soak sets it false to drive on
+    /// through collisions and count them (the simulated robot passes through the obstacle:
+    /// there is no contact physics), so that a run with faults and one without compare by
+    /// how often each collided, not by when the first one did.
+    #[serde(default = "default_true")]
+    pub stop_on_collision: bool,
     /// The robot.
     pub robot: RobotConfig,
     /// Where it must go.
@@ -124,6 +130,9 @@ fn default_rate() -> f64 {
 fn default_timeout() -> f64 {
     60.0
 }
+fn default_true() -> bool {
+    true
+}
 
 /// Where the robot starts, and what it is.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -192,9 +201,13 @@ impl TryFrom<TargetFile> for TargetConfig {
             (None, Some(w)) if !w.is_empty() => w,
             (None, Some(_)) => return Err("target.waypoints must not be empty".into()),
             (Some(_), Some(_)) => {
-                return Err("give target.position (one target) or target.waypoints (a route), not both".into());
+                return Err(
+                    "give target.position (one target) or target.waypoints (a route), not both".into()
+                );
             }
-            (None, None) => return Err("give target.position (one target) or target.waypoints (a route)".into()),
+            (None, None) => {
+                return Err("give target.position (one target) or target.waypoints (a route)".into());
+            }
         };
         if f.looped && waypoints.len() < 2 {
             return Err("a looped route needs at least two waypoints".into());
@@ -716,7 +729,11 @@ impl Scenario {
         let t = &self.target;
         check(t.waypoints.len() <= MAX_WAYPOINTS, "target.waypoints", format!("at most {MAX_WAYPOINTS}"))?;
         for (i, w) in t.waypoints.iter().enumerate() {
-            let field = if t.waypoints.len() == 1 { "target.position".into() } else { format!("target.waypoints[{i}]") };
+            let field = if t.waypoints.len() == 1 {
+                "target.position".into()
+            } else {
+                format!("target.waypoints[{i}]")
+            };
             within(w, ARENA_M, &field)?;
         }
         for (v, f) in [

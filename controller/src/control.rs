@@ -244,7 +244,12 @@ impl Controller {
     }
 
     /// The section-4 inputs on the way to `target`.
-    fn fuzzy_inputs_to(&self, target: [f64; 2], robot: &RobotState, obstacle: Option<ObstacleState>) -> FuzzyInputs {
+    fn fuzzy_inputs_to(
+        &self,
+        target: [f64; 2],
+        robot: &RobotState,
+        obstacle: Option<ObstacleState>,
+    ) -> FuzzyInputs {
         let (dx, dy) = (target[0] - robot.x, target[1] - robot.y);
         let r2 = length(dx, dy);
         let (tx, ty) = if r2 > 1e-12 { (dx / r2, dy / r2) } else { (0.0, 0.0) };

@@ -372,7 +372,13 @@ mod tests {
     }
 
     fn frame(cycle: u64) -> SensorFrame {
-        SensorFrame { epoch: 1, cycle, robot: [6.0, 10.0, 0.0, 0.1, -0.3, 0.0], ..Default::default() }
+        SensorFrame {
+            epoch: 1,
+            cycle,
+            robot: [6.0, 10.0, 0.0, 0.1, -0.3, 0.0],
+            target: [7.2, 0.8],
+            ..Default::default()
+        }
     }
 
     fn estimate(cycle: u64) -> ObstacleEstimate {
@@ -405,6 +411,21 @@ mod tests {
         } else {
             "normal"
         }
+    }
+
+    #[test]
+    fn steers_to_the_waypoint_the_frame_names_from_its_first_frame() {
+        // A fresh node (a controller restarted mid-route) knows nothing of the route: the
+        // frame's leg and waypoint are all it needs, whatever it was built with.
+        let mut n = node();
+        let f = SensorFrame { leg: 2, target: [2.0, 10.0], ..frame(0) };
+        n.on_frame(&f, O, 0);
+        n.on_estimate(&estimate(0), O, 0);
+        let c = n.next_command(0).unwrap();
+        let r2 = c.fuzzy_inputs[0];
+        assert!((r2 - 4.0).abs() < 1e-12, "R2 is the distance to (2, 10): {r2}");
+        // Towards −x, where that waypoint is.
+        assert!(c.desired_accel[0] < 0.0, "{:?}", c.desired_accel);
     }
 
     #[test]

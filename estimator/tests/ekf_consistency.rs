@@ -15,7 +15,8 @@ const DT: f64 = 0.01;
 fn setup(seed: u64, psd: f64) -> (Ekf, Obstacle, omnifuzz_common::camera::PinholeCamera, ChaCha8Rng) {
     let cam = CameraConfig::default().model().unwrap();
     let cfg = EstimatorConfig { accel_psd: psd, ..Default::default() };
-    let motion = Motion::RandomAcceleration { start: [6.0, 7.0], velocity: [0.2, -0.1], accel_psd: psd, bounds: None };
+    let motion =
+        Motion::RandomAcceleration { start: [6.0, 7.0], velocity: [0.2, -0.1], accel_psd: psd, bounds: None };
     let obstacle = Obstacle::new(&motion, DT, ChaCha8Rng::seed_from_u64(seed));
     (Ekf::new(cam, cfg, DT), obstacle, cam, ChaCha8Rng::seed_from_u64(seed + 1000))
 }

@@ -410,7 +410,8 @@ impl PlantNode {
     }
 
     fn end_of(&self, obs: &Observation, clearance: f64) -> Option<Outcome> {
-        judge(clearance, &self.route).or((obs.cycle >= self.max_cycle).then_some(self.at_max))
+        judge(clearance, &self.route, self.scenario.stop_on_collision)
+            .or((obs.cycle >= self.max_cycle).then_some(self.at_max))
     }
 
     fn brake(&self) -> WheelTorques {

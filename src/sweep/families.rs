@@ -330,7 +330,12 @@ fn draw(rng: &mut ChaCha8Rng, family: Family, base: &Scenario, camera: &PinholeC
             if kind == Family::ConstantVelocity {
                 Motion::ConstantVelocity { start: o, velocity, bounds: None }
             } else {
-                Motion::RandomAcceleration { start: o, velocity, accel_psd: rng.random_range(0.005..0.05), bounds: None }
+                Motion::RandomAcceleration {
+                    start: o,
+                    velocity,
+                    accel_psd: rng.random_range(0.005..0.05),
+                    bounds: None,
+                }
             }
         }
     };
