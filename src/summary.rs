@@ -258,8 +258,12 @@ impl RowSink for SummaryBuilder {
         match s.legs.last_mut() {
             Some(leg) if leg.leg == c.leg => leg.min_clearance_m = leg.min_clearance_m.min(c.clearance),
             open => {
-                // A new leg: the one before it was reached at this cycle.
-                if let Some(done) = open {
+                // A new leg: the one before it was reached at this cycle if this is the next
+                // one; a plant restarted without --resume starts the route over, and the leg
+                // it left was not reached.
+                if let Some(done) = open
+                    && done.leg.checked_add(1) == Some(c.leg)
+                {
                     done.reached_s = Some(c.t);
                 }
                 s.legs.push(LegSummary {
@@ -332,5 +336,31 @@ impl Summary {
             );
         }
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn legs_are_read_off_the_rows_and_only_the_next_leg_marks_one_reached() {
+        let s = crate::catalog::load_scenario("patrol", None).unwrap();
+        let mut b = SummaryBuilder::new(&s);
+        // Legs 0, 1, then a plant restarted without --resume: back on leg 0 at 0.4 s.
+        for (k, leg, clearance) in
+            [(0, 0, 3.0), (1, 0, 2.0), (2, 1, 2.5), (3, 1, 0.5), (4, 0, 4.0), (5, 0, 3.5)]
+        {
+            b.push_row(CycleRow { cycle: k, t: k as f64 * 0.1, leg, clearance, ..Default::default() });
+        }
+        let sum = b.finish(Outcome::Stopped);
+        let legs: Vec<_> =
+            sum.legs.iter().map(|l| (l.leg, l.start_s, l.reached_s, l.min_clearance_m)).collect();
+        assert_eq!(legs, [(0, 0.0, Some(0.2), 2.0), (1, 0.2, None, 0.5), (0, 0.4, None, 3.5)]);
+        assert_eq!(sum.legs[1].waypoint, s.target.waypoints()[1]);
+        // A run that reached: its last leg was reached at its last cycle.
+        let mut b = SummaryBuilder::new(&s);
+        b.push_row(CycleRow { leg: 2, t: 7.0, clearance: 1.0, ..Default::default() });
+        assert_eq!(b.finish(Outcome::Reached).legs[0].duration_s(), Some(0.0));
     }
 }

@@ -47,7 +47,7 @@ impl Tapped {
                 "sensor",
                 json!({
                     "epoch": f.epoch, "cycle": f.cycle, "t_sensor_ns": f.t_sensor_ns, "sim_time": num(f.sim_time),
-                    "robot": nums(&f.robot), "pixel": nums(&f.pixel),
+                    "robot": nums(&f.robot), "pixel": nums(&f.pixel), "leg": f.leg, "target": nums(&f.target),
                     "measurement_valid": f.flags.contains(FrameFlags::MEASUREMENT_VALID),
                     "end_of_run": f.flags.contains(FrameFlags::END_OF_RUN), "flags": f.flags.bits,
                 }),

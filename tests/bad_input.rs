@@ -39,6 +39,10 @@ fn a_scenario_the_loop_would_reject_is_refused_before_anything_runs() {
         // A heading of 1e300 rad: finite, and meaningless.
         ("[robot]", "[robot]\ntheta = 1e300", "robot.theta"),
         ("position = [7.2, 0.8]", "position = [7.2, 1e9]", "target.position"),
+        // A route whose second waypoint is its first: reached as the leg starts.
+        ("position = [7.2, 0.8]", "waypoints = [[7.2, 0.8], [7.2, 0.8]]", "target.waypoints[1]"),
+        ("position = [7.2, 0.8]", "position = [7.2, 0.8]\nwaypoints = [[1.0, 1.0]]", "not both"),
+        ("position = [7.2, 0.8]", "waypoints = [[7.2, 0.8], [1.0, nan]]", "target.waypoints[1]"),
     ] {
         let p = edited_case_a(&dir, from, to);
         for cmd in

@@ -230,9 +230,13 @@ impl CycleRow {
         let _ = write!(s, "{},{},{},{}", self.t, self.pixel[0], self.pixel[1], self.pixel_valid as u8);
     }
 
-    /// Parses a `trajectory.csv` line (the measurement columns are not in it).
+    /// Parses a `trajectory.csv` line (the measurement columns are not in it). A line one
+    /// column short is from before routes, which had no `leg`: leg 0.
     pub fn parse_csv(line: &str) -> Result<CycleRow, String> {
-        let f: Vec<&str> = line.trim_end().split(',').collect();
+        let mut f: Vec<&str> = line.trim_end().split(',').collect();
+        if f.len() == TRAJECTORY_COLUMNS - 1 {
+            f.push("0");
+        }
         if f.len() != TRAJECTORY_COLUMNS {
             return Err(format!("expected {TRAJECTORY_COLUMNS} columns, got {}", f.len()));
         }

@@ -80,7 +80,7 @@ impl RouteProgress {
             self.finished = true;
             LegEvent::Finished { reached }
         } else {
-            self.leg += 1;
+            self.leg = self.leg.saturating_add(1);
             LegEvent::NextLeg { reached }
         }
     }

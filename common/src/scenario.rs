@@ -286,7 +286,7 @@ impl TargetConfig {
 
     /// Whether leg `leg` is the route's last (reaching its waypoint ends the run).
     pub fn is_last_leg(&self, leg: u64) -> bool {
-        self.legs().is_some_and(|n| leg + 1 >= n)
+        self.legs().is_some_and(|n| leg.saturating_add(1) >= n)
     }
 
     /// The rule of "reached": within `tolerance_m` of `waypoint` and slower than
@@ -846,5 +846,67 @@ impl Scenario {
             check(v > 0.0, name, "must be positive")?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn with_target(target: &str, motion: &str) -> Result<Scenario, String> {
+        let text = format!(
+            "name = 'r'\nseed = 1\n[robot]\nstart = [1.0, 1.0]\n[target]\n{target}\n[obstacle.motion]\n{motion}\n"
+        );
+        Scenario::from_toml_str(&text, "r.toml").map_err(|e| e.to_string())
+    }
+
+    const STILL: &str = "kind = 'constant-velocity'\nstart = [5.0, 5.0]\nvelocity = [0.0, 0.0]";
+
+    #[test]
+    fn a_route_is_refused_with_the_field_that_is_wrong() {
+        for (target, says) in [
+            ("waypoints = []", "must not be empty"),
+            ("waypoints = [[2.0, 2.0]]\nlooped = true", "at least two waypoints"),
+            ("looped = true", "give target.position"),
+            ("waypoints = [[2.0, 2.0], [2.0, 2.05]]", "target.waypoints[1]"),
+            // The closing leg of a loop counts too.
+            ("waypoints = [[2.0, 2.0], [5.0, 2.0], [2.0, 2.01]]\nlooped = true", "target.waypoints[0]"),
+            ("waypoints = [[2.0, 2.0], [2e6, 2.0]]", "target.waypoints[1]"),
+            ("waypoints = [[2.0, 2.0]]\nspeed = 1.0", "unknown field"),
+        ] {
+            let e = with_target(target, STILL).unwrap_err();
+            assert!(e.contains(says), "{target}: {e}");
+        }
+        let many: Vec<String> = (0..=MAX_WAYPOINTS).map(|i| format!("[{}.0, 0.0]", i % 2 * 3)).collect();
+        let e = with_target(&format!("waypoints = [{}]", many.join(", ")), STILL).unwrap_err();
+        assert!(e.contains("at most"), "{e}");
+    }
+
+    #[test]
+    fn bounds_must_hold_the_start_and_have_room() {
+        let motion = |b: &str| {
+            format!("kind = 'constant-velocity'\nstart = [5.0, 5.0]\nvelocity = [0.1, 0.0]\nbounds = {b}")
+        };
+        let target = "position = [2.0, 2.0]";
+        assert!(with_target(target, &motion("{ min = [0.0, 0.0], max = [9.0, 9.0] }")).is_ok());
+        let e = with_target(target, &motion("{ min = [6.0, 0.0], max = [9.0, 9.0] }")).unwrap_err();
+        assert!(e.contains("must be inside obstacle.motion.bounds"), "{e}");
+        let e = with_target(target, &motion("{ min = [0.0, 5.0], max = [9.0, 5.0] }")).unwrap_err();
+        assert!(e.contains("at least 1 mm"), "{e}");
+    }
+
+    #[test]
+    fn a_looped_route_and_bounds_survive_the_effective_toml_the_children_get() {
+        let s = with_target(
+            "waypoints = [[2.0, 2.0], [6.0, 2.0], [6.0, 6.0]]\nlooped = true\ntolerance_m = 0.1",
+            "kind = 'random-acceleration'\nstart = [5.0, 5.0]\nvelocity = [0.1, 0.0]\naccel_psd = 0.01\nbounds = { min = [3.0, 3.0], max = [7.0, 7.0] }",
+        )
+        .unwrap();
+        let again = Scenario::from_toml_str(&s.to_effective_toml().unwrap(), "effective").unwrap();
+        assert_eq!(again, s);
+        assert!(again.target.looped() && again.target.waypoints().len() == 3);
+        // One target is written back as `position`, as a user would write it.
+        let one = with_target("position = [2.0, 3.0]", STILL).unwrap();
+        assert!(one.to_effective_toml().unwrap().contains("position = [2.0, 3.0]"));
     }
 }

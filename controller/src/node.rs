@@ -24,11 +24,13 @@
 //! use omnifuzz_controller::fuzzy::Fis;
 //! let force = Fis::from_fis_str(systems::builtin("force").unwrap(), "force.fis")?;
 //! let angle = Fis::from_fis_str(systems::builtin("angle").unwrap(), "angle.fis")?;
-//! let controller = Controller::builder(force, angle).target([7.2, 0.8]).build()?;
+//! // The builder's target is for `Controller::step`; the node steers to each frame's.
+//! let controller = Controller::builder(force, angle).build()?;
 //! let mut node = ControllerNode::new(controller, 1000.0);
 //! node.follow_plant(Origin::default());
 //! node.follow_estimator(Origin::default());
-//! let frame = SensorFrame { epoch: 1, cycle: 0, robot: [6.0, 10.0, 0.0, 0.0, 0.0, 0.0], ..Default::default() };
+//! let robot = [6.0, 10.0, 0.0, 0.0, 0.0, 0.0];
+//! let frame = SensorFrame { epoch: 1, cycle: 0, robot, target: [7.2, 0.8], ..Default::default() };
 //! node.on_frame(&frame, Origin::default(), 0);
 //! assert!(node.next_command(0).is_none(), "waits for the estimate");
 //! node.on_estimate(&ObstacleEstimate { epoch: 1, cycle: 0, ..Default::default() }, Origin::default(), 0);

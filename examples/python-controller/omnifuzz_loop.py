@@ -1,4 +1,4 @@
-"""The omnifuzz loop's protocol (docs/protocol.md, layout version 2) for a process of
+"""The omnifuzz loop's protocol (docs/protocol.md, layout version 3) for a process of
 your own, over iceoryx2's Python binding (`pip install iceoryx2==0.10.0`).
 
 What is here is the protocol, not a control law: the three messages as ctypes structs of

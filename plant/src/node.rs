@@ -705,6 +705,90 @@ mod tests {
         assert!(d.to_string().contains("robot.params"), "{d}");
     }
 
+    fn route_scenario(extra: &str) -> Scenario {
+        Scenario::from_toml_str(
+            &format!(
+                r#"
+                name = "route"
+                seed = 3
+                {extra}
+                [robot]
+                start = [0.0, 0.0]
+                [target]
+                waypoints = [[0.0, 0.0], [4.0, 0.0], [4.0, 4.0]]
+                [obstacle.motion]
+                kind = "constant-velocity"
+                start = [0.0, 0.1]
+                velocity = [0.0, 0.0]
+                "#
+            ),
+            "route.toml",
+        )
+        .unwrap()
+    }
+
+    /// Ticks a fresh or continued node once per cycle with an answer each time, until it ends
+    /// or `cycles` ticks have passed; its frames and rows.
+    fn drive(node: &mut PlantNode, cycles: u64) -> (Vec<SensorFrame>, Vec<CycleRow>, Option<Outcome>) {
+        node.follow_controller(CTL);
+        let (mut frames, mut rows) = (Vec::new(), Vec::new());
+        for k in 0..cycles {
+            match node.tick(TickTime::at(k * T), &mut rows) {
+                Step::Publish(f) => {
+                    node.offer(
+                        &WheelCommand { epoch: f.epoch, cycle: f.cycle, ..Default::default() },
+                        CTL,
+                        k * T,
+                    );
+                    frames.push(f);
+                }
+                Step::End(o) => return (frames, rows, Some(o)),
+                Step::Diverged(d) => panic!("{d}"),
+            }
+        }
+        (frames, rows, None)
+    }
+
+    #[test]
+    fn frames_and_rows_carry_the_leg_and_a_resumed_plant_goes_on_from_its_leg() {
+        // Far from the obstacle this time: the route alone.
+        let mut s = route_scenario("");
+        s.obstacle.motion = omnifuzz_common::scenario::Motion::ConstantVelocity {
+            start: [20.0, 20.0],
+            velocity: [0.0, 0.0],
+            bounds: None,
+        };
+        // Fresh, at rest on waypoint 0: leg 0 is done at once, the first frame steers to 1.
+        let (frames, rows, _) = drive(&mut PlantNode::new(&s, 1, Start::Fresh, None).unwrap(), 3);
+        assert_eq!((frames[0].leg, frames[0].target), (1, [4.0, 0.0]));
+        assert_eq!(rows[0].leg, 1, "the row of a cycle shows the leg its frame named");
+        // Resumed on leg 1, at rest on waypoint 1: on to leg 2 at the first frame…
+        let at = |x, y| RobotState { x, y, ..Default::default() };
+        let on_1 = Start::Continue { cycle: 50, robot: Some((at(4.0, 0.0), 1)) };
+        let (frames, _, _) = drive(&mut PlantNode::new(&s, 2, on_1, None).unwrap(), 2);
+        assert_eq!((frames[0].cycle, frames[0].leg, frames[0].target), (50, 2, [4.0, 4.0]));
+        // …and resumed on the last leg at its waypoint, the run is reached.
+        let on_2 = Start::Continue { cycle: 50, robot: Some((at(4.0, 4.0), 2)) };
+        let (_, rows, end) = drive(&mut PlantNode::new(&s, 3, on_2, None).unwrap(), 3);
+        assert_eq!((end, rows.len()), (Some(Outcome::Reached), 1));
+        // Continued without the robot's state: back at the start, on leg 0 (then 1).
+        let restart = Start::Continue { cycle: 50, robot: None };
+        let (frames, _, _) = drive(&mut PlantNode::new(&s, 4, restart, None).unwrap(), 2);
+        assert_eq!(frames[0].leg, 1);
+    }
+
+    #[test]
+    fn a_collision_ends_the_run_unless_the_scenario_drives_on() {
+        // The obstacle sits on the robot's start.
+        let (_, rows, end) =
+            drive(&mut PlantNode::new(&route_scenario(""), 1, Start::Fresh, None).unwrap(), 5);
+        assert_eq!((end, rows.len()), (Some(Outcome::Collision), 1));
+        let on = route_scenario("stop_on_collision = false");
+        let (_, rows, end) = drive(&mut PlantNode::new(&on, 1, Start::Fresh, None).unwrap(), 5);
+        assert_eq!(end, None, "drove on");
+        assert!(rows.len() == 4 && rows.iter().all(|r| r.clearance < 0.0), "{rows:?}");
+    }
+
     #[test]
     fn the_run_ends_at_the_duration() {
         let mut node = PlantNode::new(&scenario(), 1, Start::Fresh, Some(0.01)).unwrap();

@@ -200,6 +200,16 @@ pub fn generate(seed: u64, index: usize, families: &[Family], drop_rates: &[f64]
 
 /// The label of a scenario that was not generated (a file): family-less, measured the same.
 pub fn label_of(s: &Scenario) -> anyhow::Result<Label> {
+    // Every label is measured against the straight line from start to target, and a sweep's
+    // path ratio divides by it: a route has no such line.
+    anyhow::ensure!(
+        s.target.legs() == Some(1),
+        "{}: a sweep judges each case against the straight line from start to target, and this \
+         scenario is a patrol route ({} waypoints{}); run it with `sim` or `run`",
+        s.name,
+        s.target.waypoints().len(),
+        if s.target.looped() { ", looped" } else { "" }
+    );
     Ok(Label {
         family: None,
         motion: motion_name(&s.obstacle.motion),

@@ -148,6 +148,8 @@ mod tests {
                 cycle: k,
                 t: k as f64 * T,
                 robot: RobotState { x: k as f64, ..Default::default() },
+                // A route whose leg changes every cycle: the resume point's leg is its row's.
+                leg: 10 + k,
                 ..Default::default()
             };
             if k < rows {
@@ -182,7 +184,7 @@ mod tests {
         // Rows 0..=3, measurements 0..=2, ticks 0..=3: continue at 2, from its state.
         logs(&dir, 4, 3, 4);
         let p = resume_point(&dir, T).unwrap().unwrap();
-        assert_eq!((p.cycle, p.robot.x), (2, 2.0));
+        assert_eq!((p.cycle, p.robot.x, p.leg), (2, 2.0, 12), "the row's state and leg");
         for f in ["trajectory.csv", "measurements.csv", "timing.csv"] {
             assert_eq!(lines(&dir, f), 3, "{f}: the header and cycles 0, 1");
         }
