@@ -18,7 +18,8 @@
 //! 3. steps the world through the periods the driver skipped (it woke a whole period late
 //!    or more: see `omnifuzz_common::clock::Ticker`) — each a period without a command for
 //!    the watchdog, logged as skipped, with no frame;
-//! 4. senses the world and returns the frame to publish.
+//! 4. senses the world, judges the route on that state (`omnifuzz_common::route`: the
+//!    frame carries the leg and its waypoint), and returns the frame to publish.
 //!
 //! ```
 //! use omnifuzz_common::intake::Origin;
