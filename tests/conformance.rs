@@ -72,7 +72,7 @@ fn example(script: &str) -> Option<Vec<String>> {
 #[test]
 fn our_own_controller_passes_every_check() {
     let checks = battery(Role::Controller, vec![env!("CARGO_BIN_EXE_omnifuzz-controller").into()], "ctl");
-    assert_eq!(checks.len(), 9);
+    assert_eq!(checks.len(), 10);
     assert!(failed(&checks).is_empty(), "{checks:#?}");
 }
 
@@ -93,7 +93,11 @@ fn the_python_example_controller_passes_every_check() {
 fn the_broken_controller_fails_exactly_the_checks_it_breaks() {
     let Some(cmd) = example("broken_controller.py") else { return };
     let checks = battery(Role::Controller, cmd, "broken");
-    assert_eq!(failed(&checks), ["answers-every-frame-once", "exits-on-sigterm"], "{checks:#?}");
+    assert_eq!(
+        failed(&checks),
+        ["answers-every-frame-once", "follows-the-route", "exits-on-sigterm"],
+        "{checks:#?}"
+    );
 }
 
 #[test]

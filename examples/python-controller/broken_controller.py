@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
-"""A deliberately broken controller: `controller.py` that answers every frame twice and
-ignores SIGTERM. `omnifuzz conformance --role controller -- python3 broken_controller.py`
-must fail exactly `answers-every-frame-once` and `exits-on-sigterm` (a test holds it to
-that); everything else it does right.
+"""A deliberately broken controller: `controller.py` that answers every frame twice,
+ignores SIGTERM, and steers to the scenario's first target instead of each frame's
+waypoint. `omnifuzz conformance --role controller -- python3 broken_controller.py` must
+fail exactly `answers-every-frame-once`, `follows-the-route` and `exits-on-sigterm` (a test
+holds it to that); everything else it does right.
 """
 
 import signal
@@ -19,5 +20,21 @@ def _deaf(self):
 
 
 controller.Stop.__init__ = _deaf
+
+_law_init = controller.Law.__init__
+_desired_accel = controller.Law.desired_accel
+
+
+def _remembering(self, scenario, a):
+    _law_init(self, scenario, a)
+    t = scenario["target"]
+    self.first_target = t["position"] if "position" in t else t["waypoints"][0]
+
+
+controller.Law.__init__ = _remembering
+# The frame's waypoint ignored: right on a single target, lost on a route.
+controller.Law.desired_accel = lambda self, robot, _target, obstacle: _desired_accel(
+    self, robot, self.first_target, obstacle
+)
 sys.argv.append("--answer-twice")
 sys.exit(controller.main())

@@ -21,6 +21,8 @@ pub const VALID_MESSAGES: &str = "valid-messages";
 pub const EXITS_AT_END: &str = "exits-at-end-of-run";
 /// See [`closed_loop`].
 pub const CLOSED_LOOP: &str = "closed-loop-outcome";
+/// See [`follows_route`].
+pub const FOLLOWS_ROUTE: &str = "follows-the-route";
 /// See [`ignores_forged`].
 pub const IGNORES_FORGED: &str = "ignores-forged-traffic";
 /// See [`meets_deadline`].
@@ -67,6 +69,8 @@ pub struct RunFacts {
     pub forged: u64,
     /// Per role, the p50 and p99 of its own hop, µs (the plant's: the return hop).
     pub hop_us: PerRole<(f64, f64)>,
+    /// Legs of the route reached.
+    pub legs_reached: u64,
 }
 
 impl RunFacts {
@@ -84,6 +88,7 @@ impl RunFacts {
             events: s.faults.events.iter().map(|e| (e.t_s, e.role, e.event, e.detail.clone())).collect(),
             unrecovered: s.faults.stretches.iter().filter(|d| !d.recovered).count(),
             forged: s.forged.map_or(0, |f| f.frames + f.estimates + f.commands),
+            legs_reached: s.sim.legs.iter().filter(|l| l.reached_s.is_some()).count() as u64,
             hop_us: PerRole {
                 plant: us(&s.timing.return_hop),
                 estimator: us(&s.timing.estimator_hop),
@@ -182,6 +187,16 @@ pub fn closed_loop(f: &RunFacts, min_m: f64) -> Check {
         CLOSED_LOOP,
         f.outcome == Outcome::Reached && f.min_clearance_m >= min_m,
         format!("{}, min clearance {:.3} m (at least {min_m} m asked)", f.outcome.name(), f.min_clearance_m),
+    )
+}
+
+/// Drives a route of `legs` legs to its end: each frame names its waypoint, and a
+/// controller that steers to the scenario's target instead never gets past the first.
+pub fn follows_route(f: &RunFacts, legs: u64) -> Check {
+    Check::of(
+        FOLLOWS_ROUTE,
+        f.outcome == Outcome::Reached && f.legs_reached == legs,
+        format!("{} of {legs} waypoints reached, {}", f.legs_reached, f.outcome.name()),
     )
 }
 
@@ -328,7 +343,19 @@ mod tests {
             unrecovered: 0,
             forged: 0,
             hop_us: PerRole::from_fn(|_| (20.0, 60.0)),
+            legs_reached: 1,
         }
+    }
+
+    #[test]
+    fn the_route_is_followed_only_when_every_waypoint_is_reached() {
+        let all = RunFacts { legs_reached: 3, ..clean() };
+        assert_eq!(follows_route(&all, 3).verdict, Verdict::Pass);
+        // Stuck at the first waypoint (steering to the scenario's target): a timeout.
+        let stuck = RunFacts { legs_reached: 1, outcome: Outcome::Timeout, ..clean() };
+        let c = follows_route(&stuck, 3);
+        assert_eq!(c.verdict, Verdict::Fail);
+        assert!(c.reason.contains("1 of 3"), "{}", c.reason);
     }
 
     fn verdicts(f: &RunFacts) -> Vec<Verdict> {

@@ -106,6 +106,9 @@ pub enum Trial {
     /// Lockstep, the whole scenario: every frame answered once, a clean exit at the end of
     /// run, the closed-loop outcome.
     Lockstep,
+    /// Lockstep, the built-in three-leg `patrol`: the candidate steers to each frame's
+    /// waypoint, not to the scenario's first.
+    Patrol,
     /// The same with a rogue forging every kind of message: the run must not change.
     Forged,
     /// Realtime, 5 s: valid messages (here and in the lockstep run), the deadline, and the
@@ -119,13 +122,14 @@ pub enum Trial {
 
 impl Trial {
     /// Every trial, in the order they run.
-    pub const ALL: [Trial; 5] =
-        [Trial::Lockstep, Trial::Forged, Trial::Realtime, Trial::PlantRestart, Trial::Signals];
+    pub const ALL: [Trial; 6] =
+        [Trial::Lockstep, Trial::Patrol, Trial::Forged, Trial::Realtime, Trial::PlantRestart, Trial::Signals];
 
     /// Its name (and its run directory's).
     pub fn name(self) -> &'static str {
         match self {
             Trial::Lockstep => "lockstep",
+            Trial::Patrol => "patrol",
             Trial::Forged => "forged",
             Trial::Realtime => "realtime",
             Trial::PlantRestart => "plant-restart",
@@ -151,6 +155,7 @@ impl Trial {
         };
         match self {
             Trial::Lockstep => RunOptions { mode: Mode::Lockstep, ..base },
+            Trial::Patrol => RunOptions { mode: Mode::Lockstep, scenario: PATROL.to_string(), ..base },
             Trial::Forged => RunOptions { mode: Mode::Lockstep, rogue: true, ..base },
             Trial::Realtime => RunOptions { duration: Some(5.0), ..base },
             Trial::PlantRestart => RunOptions {
@@ -171,11 +176,15 @@ impl Trial {
     }
 }
 
+/// The built-in route the patrol trial drives (whatever scenario the battery was given).
+const PATROL: &str = "patrol";
+
 /// The names of the checks, in the order they are reported (trial by trial).
-pub const CHECKS: [&str; 9] = [
+pub const CHECKS: [&str; 10] = [
     judge::ANSWERS_ONCE,
     judge::EXITS_AT_END,
     judge::CLOSED_LOOP,
+    judge::FOLLOWS_ROUTE,
     judge::IGNORES_FORGED,
     judge::VALID_MESSAGES,
     judge::MEETS_DEADLINE,
@@ -190,10 +199,11 @@ impl Trial {
     pub fn checks(self) -> &'static [&'static str] {
         match self {
             Trial::Lockstep => &CHECKS[..3],
-            Trial::Forged => &CHECKS[3..4],
-            Trial::Realtime => &CHECKS[4..6],
-            Trial::PlantRestart => &CHECKS[6..7],
-            Trial::Signals => &CHECKS[7..],
+            Trial::Patrol => &CHECKS[3..4],
+            Trial::Forged => &CHECKS[4..5],
+            Trial::Realtime => &CHECKS[5..7],
+            Trial::PlantRestart => &CHECKS[7..8],
+            Trial::Signals => &CHECKS[8..],
         }
     }
 }
@@ -240,6 +250,10 @@ pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial)) -> anyhow::R
                 checks.push(judge::exits_at_end_of_run(role, &f));
                 checks.push(judge::closed_loop(&f, o.min_clearance_m));
                 clean = Some((f, s.out_dir));
+            }
+            Trial::Patrol => {
+                let legs = crate::catalog::load_scenario(PATROL, None)?.target.legs().unwrap_or(0);
+                checks.push(judge::follows_route(&f, legs));
             }
             Trial::Forged => checks.push(match &clean {
                 Some((clean, dir)) => match (trajectory(dir), trajectory(&s.out_dir)) {
