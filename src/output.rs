@@ -149,9 +149,8 @@ enum Pick {
     Default(&'static str),
 }
 
-/// Columns an older file may lack, with the value that means what the file meant:
-/// `trajectory.csv` had no `leg` before routes, and every run then had one leg, leg 0.
-const ADDED_COLUMNS: &[(&str, &str)] = &[("leg", "0")];
+/// Columns an older file may lack, with their defaults (the row parser's own list).
+const ADDED_COLUMNS: &[(&str, &str)] = omnifuzz_common::record::TRAJECTORY_ADDED_COLUMNS;
 
 impl ColumnMap {
     fn new(path: &Path, found: &str, header: &str) -> anyhow::Result<ColumnMap> {

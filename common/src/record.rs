@@ -118,6 +118,10 @@ controller_mode,skipped,leg";
 /// The number of columns of `trajectory.csv`.
 const TRAJECTORY_COLUMNS: usize = 37;
 
+/// The last columns of `trajectory.csv` that an older log may lack, with the value that
+/// means what that log meant: there was no `leg` before routes, and every run had one leg.
+pub const TRAJECTORY_ADDED_COLUMNS: &[(&str, &str)] = &[("leg", "0")];
+
 /// Column names of `measurements.csv` (the input of `omnifuzz ekf replay`).
 pub const MEASUREMENTS_HEADER: &str = "t,u,v,valid";
 
@@ -230,12 +234,14 @@ impl CycleRow {
         let _ = write!(s, "{},{},{},{}", self.t, self.pixel[0], self.pixel[1], self.pixel_valid as u8);
     }
 
-    /// Parses a `trajectory.csv` line (the measurement columns are not in it). A line one
-    /// column short is from before routes, which had no `leg`: leg 0.
+    /// Parses a `trajectory.csv` line (the measurement columns are not in it). A line short
+    /// of [`TRAJECTORY_ADDED_COLUMNS`] is an older log's: they take their defaults.
     pub fn parse_csv(line: &str) -> Result<CycleRow, String> {
         let mut f: Vec<&str> = line.trim_end().split(',').collect();
-        if f.len() == TRAJECTORY_COLUMNS - 1 {
-            f.push("0");
+        let added = TRAJECTORY_ADDED_COLUMNS.len();
+        if (TRAJECTORY_COLUMNS - added..TRAJECTORY_COLUMNS).contains(&f.len()) {
+            let missing = TRAJECTORY_COLUMNS - f.len();
+            f.extend(TRAJECTORY_ADDED_COLUMNS[added - missing..].iter().map(|&(_, v)| v));
         }
         if f.len() != TRAJECTORY_COLUMNS {
             return Err(format!("expected {TRAJECTORY_COLUMNS} columns, got {}", f.len()));
