@@ -847,13 +847,15 @@ fn ping_pong(a: PingPongArgs) -> anyhow::Result<()> {
     match a.side.as_str() {
         "pong" => pingpong::pong(&a.link, &a.listen, &a.connect, &stop).map(|_| ()),
         "ping" => {
-            let (h, unanswered) = pingpong::ping(&a.link, &a.listen, &a.connect, a.rate, a.duration, &stop)?;
+            let r = pingpong::ping(&a.link, &a.listen, &a.connect, a.rate, a.duration, &stop)?;
             if let Some(out) = &a.out {
-                std::fs::write(out, omnifuzz_common::latency::to_hgrm(&h))
+                std::fs::write(out, omnifuzz_common::latency::to_hgrm(&r.one_way))
                     .with_context(|| format!("cannot write {}", out.display()))?;
+                let stats = omnifuzz_common::latency::LatencyStats::of;
                 let json = serde_json::json!({
-                    "one_way": omnifuzz_common::latency::LatencyStats::of(&h),
-                    "unanswered": unanswered,
+                    "one_way": stats(&r.one_way),
+                    "one_way_callback": stats(&r.one_way_callback),
+                    "unanswered": r.unanswered,
                 });
                 let j = out.with_extension("json");
                 std::fs::write(&j, serde_json::to_string_pretty(&json)?)

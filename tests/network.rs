@@ -83,6 +83,26 @@ fn the_controller_across_a_namespace_link_reaches_the_target_and_lockstep_is_sti
         }
         assert!(b["round_trip"]["count"].as_u64().unwrap() > 10, "{b}");
     }
+    // Every carried message is timed in each stage of its way: taken and sent on one
+    // side, in transit and published on the other.
+    let stage = |b: &serde_json::Value, s: &str, k: &str| b["stages"][s][k].as_f64().unwrap();
+    for (out, inn) in [(near, far), (far, near)] {
+        let carried = out["sent"].as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum::<u64>();
+        for s in ["take", "send"] {
+            assert_eq!(stage(out, s, "count") as u64, carried, "{s}: {out}");
+        }
+        for s in ["transit", "publish"] {
+            assert_eq!(stage(inn, s, "count") as u64, carried, "{s}: {inn}");
+        }
+    }
+    // The command's stages are parts of its return hop: their medians add up to less
+    // than the hop's 99th percentile.
+    let parts = stage(far, "take", "p50_us")
+        + stage(far, "send", "p50_us")
+        + stage(near, "transit", "p50_us")
+        + stage(near, "publish", "p50_us");
+    let hop_p99 = sum["timing"]["return_hop"]["p99_ns"].as_f64().unwrap() / 1e3;
+    assert!(parts > 0.0 && parts < hop_p99, "stages {parts} µs, return hop p99 {hop_p99} µs");
     assert_split_clean(&ns, &stderr);
 
     // The same messages and rules across the link: lockstep is still the simulation, bit

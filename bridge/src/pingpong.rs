@@ -6,6 +6,14 @@
 //! The pinger sends one ping per period (on absolute deadlines, as the plant ticks) and
 //! records half of each round trip — the one-way time, on its own clock; the ponger
 //! answers each ping from zenoh's callback.
+//!
+//! Each round trip is timed twice. **As zenoh's `z_ping` times it**: the answer taken by
+//! the pinger's application thread, which zenoh's receive thread has to wake (`z_ping`
+//! blocks in its subscriber's `recv()`; ours in a channel its callback feeds). That is
+//! zenoh's own ping-pong, and what `omnifuzz bench` holds the bridged hop against: a
+//! bridge, like any zenoh application, has its answer delivered to a thread of its own.
+//! **In the callback**: the same answer timestamped on zenoh's receive thread, before
+//! any application wake-up — the transport alone, the floor no application reaches.
 
 use std::sync::mpsc;
 use std::time::Duration;
@@ -44,6 +52,17 @@ fn express(s: &zenoh::Session, k: String) -> anyhow::Result<zenoh::pubsub::Publi
         .map_err(zenoh_error("declare a publisher"))
 }
 
+/// What a ping run measured: one-way times (half round trips), ns.
+#[derive(Debug)]
+pub struct PingReport {
+    /// As `z_ping` measures: until the pinger's application thread has the answer.
+    pub one_way: Histogram<u64>,
+    /// Until zenoh's receive thread ran the subscriber's callback with it.
+    pub one_way_callback: Histogram<u64>,
+    /// Pings not answered within their period.
+    pub unanswered: u64,
+}
+
 /// Answers pings on `link` until a stop request.
 pub fn pong(link: &str, listen: &[String], connect: &[String], stop: &Termination) -> anyhow::Result<u64> {
     let s = session(link, listen, connect)?;
@@ -65,8 +84,7 @@ pub fn pong(link: &str, listen: &[String], connect: &[String], stop: &Terminatio
     Ok(answered.load(std::sync::atomic::Ordering::Relaxed))
 }
 
-/// Pings at `rate_hz` for `duration_s` once the ponger answers; returns the one-way
-/// times (half round trips), ns, and how many pings went unanswered within a period.
+/// Pings at `rate_hz` for `duration_s` once the ponger answers.
 pub fn ping(
     link: &str,
     listen: &[String],
@@ -74,10 +92,11 @@ pub fn ping(
     rate_hz: f64,
     duration_s: f64,
     stop: &Termination,
-) -> anyhow::Result<(Histogram<u64>, u64)> {
+) -> anyhow::Result<PingReport> {
     let s = session(link, listen, connect)?;
     let publisher = express(&s, key(link, "ping"))?;
-    let (tx, rx) = mpsc::sync_channel::<u64>(1024);
+    // (when sent, when the callback ran), both on this process's clock.
+    let (tx, rx) = mpsc::sync_channel::<(u64, u64)>(1024);
     let _sub = s
         .declare_subscriber(key(link, "pong"))
         .callback(move |sample| {
@@ -85,13 +104,14 @@ pub fn ping(
             let b = sample.payload().to_bytes();
             if b.len() >= 8 {
                 let sent = u64::from_le_bytes(b[..8].try_into().expect("8 bytes"));
-                let _ = tx.try_send(now.saturating_sub(sent));
+                let _ = tx.try_send((sent, now));
             }
         })
         .wait()
         .map_err(zenoh_error("declare the subscriber"))?;
     let period = (1e9 / rate_hz) as u64;
-    let mut one_way = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds");
+    let histogram = || Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds");
+    let (mut one_way, mut one_way_callback) = (histogram(), histogram());
     let mut payload = vec![0u8; PAYLOAD];
     // Until the ponger answers (it may start after us), once per period, for up to 30 s.
     let since = monotonic_ns();
@@ -113,23 +133,60 @@ pub fn ping(
             break;
         }
         next += period;
-        payload[..8].copy_from_slice(&monotonic_ns().to_le_bytes());
+        let sent = monotonic_ns();
+        payload[..8].copy_from_slice(&sent.to_le_bytes());
         let _ = publisher.put(payload.clone()).wait();
-        // An answer comes within the period or counts as lost; a late one is drained next.
-        let deadline = Duration::from_nanos(next.saturating_sub(monotonic_ns()));
-        match rx.recv_timeout(deadline) {
-            Ok(rt) if i >= WARM_UP => {
-                let _ = one_way.record((rt / 2).max(1));
+        // This ping's own answer, within the period, or it counts as lost.
+        match own_answer(&rx, sent, next) {
+            Some((called, taken)) if i >= WARM_UP => {
+                let _ = one_way.record((taken.saturating_sub(sent) / 2).max(1));
+                let _ = one_way_callback.record((called.saturating_sub(sent) / 2).max(1));
             }
-            Ok(_) => {}
-            Err(_) => unanswered += u64::from(i >= WARM_UP),
+            Some(_) => {}
+            None => unanswered += u64::from(i >= WARM_UP),
         }
-        while rx.try_recv().is_ok() {}
         let left = next.saturating_sub(monotonic_ns());
         if left > 0 {
             // Pacing to the next period's deadline, as the plant's ticker does.
             std::thread::sleep(Duration::from_nanos(left));
         }
     }
-    Ok((one_way, unanswered))
+    Ok(PingReport { one_way, one_way_callback, unanswered })
+}
+
+/// Waits until `deadline_ns` for the answer to the ping sent at `sent` (an answer carries
+/// its ping's send time, and the time its callback ran); returns that callback time and
+/// when this thread took the answer. An earlier ping's late answer is skipped, not taken
+/// for this one's: read as this one's, it would put every later answer a period late
+/// (each ping finding its predecessor's answer waiting), and the one-way time would read
+/// half a period.
+fn own_answer(rx: &mpsc::Receiver<(u64, u64)>, sent: u64, deadline_ns: u64) -> Option<(u64, u64)> {
+    loop {
+        match rx.recv_timeout(Duration::from_nanos(deadline_ns.saturating_sub(monotonic_ns()))) {
+            Ok((s, called)) if s == sent => return Some((called, monotonic_ns())),
+            Ok(_) => continue,
+            Err(_) => return None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_late_answer_is_not_taken_for_the_next_pings() {
+        let (tx, rx) = mpsc::sync_channel(8);
+        // Ping 1's answer came late, after ping 2 went; ping 2's follows.
+        tx.send((1, 10)).unwrap();
+        tx.send((2, 20)).unwrap();
+        let before = monotonic_ns();
+        let (called, taken) = own_answer(&rx, 2, before + 60_000_000_000).unwrap();
+        assert_eq!(called, 20);
+        assert!(taken >= before);
+        // Only a stale answer waiting, and the period over: ping 3 is unanswered.
+        tx.send((2, 30)).unwrap();
+        assert_eq!(own_answer(&rx, 3, monotonic_ns()), None);
+        assert!(rx.try_recv().is_err(), "the stale answer was consumed");
+    }
 }

@@ -90,10 +90,11 @@ impl TopicCounts {
     }
 }
 
-/// Round-trip percentiles of the link, µs (from the hellos, each side on its own clock).
+/// Percentiles of a latency, µs: the link's round trip (from the hellos, each side on
+/// its own clock), or one stage of a message's way through the bridges.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct RoundTrip {
-    /// Hellos that measured one.
+    /// Samples.
     pub count: u64,
     /// Median.
     pub p50_us: f64,
@@ -126,6 +127,53 @@ pub struct BridgeReport {
     pub link_losses: u64,
     /// The link's round trip.
     pub round_trip: RoundTrip,
+    /// Where a message's time goes in the bridges, stage by stage.
+    pub stages: Stages,
+}
+
+/// A carried message's way, in the stages a bridge can time: what lets the bridged hop
+/// (producer's publish → consumer's take) be taken apart. The consumer's own wake-up, the
+/// last stage, is the hop minus these. `transit` compares the two bridges' clocks: a
+/// true one-way time on one machine (network namespaces share CLOCK_MONOTONIC), not
+/// across hosts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Stages {
+    /// Out: the producer's publish here → this bridge took the message: the producer's
+    /// send and notification, and the bridge's wake-up (which, on a CPU they share, waits
+    /// until the producer sleeps again).
+    pub take: RoundTrip,
+    /// Out: taken → about to be handed to zenoh (claim check, validation, encoding).
+    pub send: RoundTrip,
+    /// In: the peer about to `put` → zenoh's callback here (the `put` itself included).
+    pub transit: RoundTrip,
+    /// In: the callback → published here (envelope and peer checks, decoding,
+    /// validation, the iceoryx2 send and its notification).
+    pub publish: RoundTrip,
+}
+
+/// A stage's histogram, ns.
+type StageHistogram = Histogram<u64>;
+
+fn stage_histogram() -> StageHistogram {
+    Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds")
+}
+
+fn percentiles(h: &Histogram<u64>) -> RoundTrip {
+    if h.is_empty() {
+        return RoundTrip::default();
+    }
+    RoundTrip {
+        count: h.len(),
+        p50_us: h.value_at_quantile(0.5) as f64 / 1e3,
+        p99_us: h.value_at_quantile(0.99) as f64 / 1e3,
+        max_us: h.max() as f64 / 1e3,
+    }
+}
+
+/// The out path's stage histograms (this thread's).
+struct OutStages {
+    take: StageHistogram,
+    send: StageHistogram,
 }
 
 /// What zenoh's callback and this thread share.
@@ -143,6 +191,8 @@ struct Shared {
     invalid: u64,
     undecodable: u64,
     round_trip: Histogram<u64>,
+    transit: StageHistogram,
+    publish: StageHistogram,
 }
 
 /// The proxied topics' publishers and the claims of their roles.
@@ -210,10 +260,12 @@ impl<T: LoopMessage + Wire + ZeroCopySend> Sent<T> {
         me: BridgeId,
         buf: &mut Vec<u8>,
         report: &mut BridgeReport,
+        stages: &mut OutStages,
         kind: TopicKind,
     ) -> anyhow::Result<bool> {
         let mut ended = false;
         while let Some(d) = self.inbox.receive()? {
+            let taken = monotonic_ns();
             if let Some(owner) = self.watch.changed_owner(topic, self.believed, d.origin, &d.message) {
                 self.believed = Some(owner);
             }
@@ -227,11 +279,13 @@ impl<T: LoopMessage + Wire + ZeroCopySend> Sent<T> {
             }
             let mut body = [0u8; 224];
             d.message.encode(&mut body[..T::WIRE_SIZE]);
-            Envelope { kind: Kind::Message(kind), sender: me, t_send_ns: monotonic_ns() }
-                .write(buf, &body[..T::WIRE_SIZE]);
+            let t_send_ns = monotonic_ns();
+            Envelope { kind: Kind::Message(kind), sender: me, t_send_ns }.write(buf, &body[..T::WIRE_SIZE]);
             // A put fails only when the session is closed: the next hello says so.
             if self.publisher.put(buf.as_slice()).wait().is_ok() {
                 report.sent.add(kind);
+                let _ = stages.take.record(taken.saturating_sub(d.message.stamped_ns()).max(1));
+                let _ = stages.send.record(t_send_ns.saturating_sub(taken).max(1));
             }
             ended |= d.message.end_of_run();
         }
@@ -280,6 +334,8 @@ fn on_sample(shared: &Mutex<Shared>, bytes: &[u8]) -> bool {
             match carried {
                 Some(end) => {
                     s.proxied.add(t);
+                    let _ = s.transit.record(now.saturating_sub(env.t_send_ns).max(1));
+                    let _ = s.publish.record(monotonic_ns().saturating_sub(now).max(1));
                     end
                 }
                 None => false,
@@ -354,7 +410,9 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
         proxied: TopicCounts::default(),
         invalid: 0,
         undecodable: 0,
-        round_trip: Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds"),
+        round_trip: stage_histogram(),
+        transit: stage_histogram(),
+        publish: stage_histogram(),
     }));
 
     let express = |k: String| {
@@ -406,6 +464,7 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
         "bridge up; waiting for the peer"
     );
     let mut report = BridgeReport { remote: remote.describe(), ..Default::default() };
+    let mut out_stages = OutStages { take: stage_histogram(), send: stage_histogram() };
     let mut buf = Vec::with_capacity(256);
     let mut next_hello = 0u64;
     let mut end_at: Option<u64> = None;
@@ -486,13 +545,13 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
         drop(inputs);
         let mut ended = false;
         if let Some(x) = &mut sensor {
-            ended |= x.pump(&lp.sensor, me, &mut buf, &mut report, TopicKind::Sensor)?;
+            ended |= x.pump(&lp.sensor, me, &mut buf, &mut report, &mut out_stages, TopicKind::Sensor)?;
         }
         if let Some(x) = &mut estimate {
-            x.pump(&lp.estimate, me, &mut buf, &mut report, TopicKind::Estimate)?;
+            x.pump(&lp.estimate, me, &mut buf, &mut report, &mut out_stages, TopicKind::Estimate)?;
         }
         if let Some(x) = &mut command {
-            x.pump(&lp.command, me, &mut buf, &mut report, TopicKind::Command)?;
+            x.pump(&lp.command, me, &mut buf, &mut report, &mut out_stages, TopicKind::Command)?;
         }
         if ended && end_at.is_none() {
             end_at = Some(monotonic_ns() + LINGER_NS);
@@ -504,12 +563,12 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
     report.undecodable = s.undecodable;
     report.foreign_link = s.peer.foreign();
     report.peer_changes = s.peer.changes();
-    let h = &s.round_trip;
-    report.round_trip = RoundTrip {
-        count: h.len(),
-        p50_us: h.value_at_quantile(0.5) as f64 / 1e3,
-        p99_us: h.value_at_quantile(0.99) as f64 / 1e3,
-        max_us: h.max() as f64 / 1e3,
+    report.round_trip = percentiles(&s.round_trip);
+    report.stages = Stages {
+        take: percentiles(&out_stages.take),
+        send: percentiles(&out_stages.send),
+        transit: percentiles(&s.transit),
+        publish: percentiles(&s.publish),
     };
     Ok(report)
 }

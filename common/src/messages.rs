@@ -339,6 +339,9 @@ pub trait LoopMessage: Copy + std::fmt::Debug + 'static {
 
     /// Sets its publisher's CLOCK_MONOTONIC timestamp (called as it is sent).
     fn stamp(&mut self, now_ns: u64);
+
+    /// Its publisher's timestamp, as [`LoopMessage::stamp`] set it.
+    fn stamped_ns(&self) -> u64;
 }
 
 fn check_values(v: &[f64]) -> Result<(), Reject> {
@@ -415,6 +418,10 @@ impl LoopMessage for SensorFrame {
 
     fn stamp(&mut self, now_ns: u64) {
         self.t_sensor_ns = now_ns;
+    }
+
+    fn stamped_ns(&self) -> u64 {
+        self.t_sensor_ns
     }
 }
 
@@ -498,6 +505,10 @@ impl LoopMessage for ObstacleEstimate {
     fn stamp(&mut self, now_ns: u64) {
         self.t_estimate_ns = now_ns;
     }
+
+    fn stamped_ns(&self) -> u64 {
+        self.t_estimate_ns
+    }
 }
 
 impl Default for WheelCommand {
@@ -550,6 +561,10 @@ impl LoopMessage for WheelCommand {
 
     fn stamp(&mut self, now_ns: u64) {
         self.t_command_ns = now_ns;
+    }
+
+    fn stamped_ns(&self) -> u64 {
+        self.t_command_ns
     }
 }
 

@@ -17,6 +17,8 @@ use omnifuzz_common::latency::LatencyStats;
 use omnifuzz_common::mode::{Mode, Role};
 use serde::Serialize;
 
+use omnifuzz_bridge::process::{RoundTrip, Stages};
+
 use crate::launcher::network::{NetnsPair, Remote};
 use crate::launcher::{Placement, RealtimeOptions, RunOptions};
 
@@ -26,8 +28,12 @@ const PORT: u16 = 7447;
 /// What the link phase measured at one rate.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct LinkResult {
-    /// zenoh's own one-way time (half its ping-pong round trip).
+    /// zenoh's own one-way time: half its ping-pong round trip, the answer taken by the
+    /// pinger's application thread, as zenoh's `z_ping` takes it.
     pub zenoh_one_way: LatencyStats,
+    /// The same round trips timed in zenoh's callback, before the pinger's thread wakes:
+    /// the transport alone (a floor no application reaches).
+    pub zenoh_one_way_callback: LatencyStats,
     /// Pings not answered within their period.
     pub unanswered_pings: u64,
     /// The split loop's return hop: the bridged hop.
@@ -43,6 +49,41 @@ pub struct LinkResult {
     pub deadline_misses: u64,
     /// Its outcome.
     pub outcome: String,
+    /// The bridged return hop taken apart: the far bridge's take and send of each
+    /// command, its transit and the near bridge's publish (`None` if a bridge's report
+    /// could not be read).
+    pub return_stages: Option<ReturnStages>,
+}
+
+/// The stages of a command's way from the far controller to the plant, as the bridges
+/// time them; the plant's own wake-up is what the return hop leaves over.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct ReturnStages {
+    /// The controller's publish → the far bridge took the command (the controller's
+    /// send and notification, the bridge's wake-up).
+    pub far_take: RoundTrip,
+    /// Taken → handed to zenoh.
+    pub far_send: RoundTrip,
+    /// zenoh: the far bridge's put → the near bridge's callback.
+    pub transit: RoundTrip,
+    /// The callback → published to the plant.
+    pub near_publish: RoundTrip,
+}
+
+impl ReturnStages {
+    /// Read from a split run's `summary.json` `network` section.
+    fn of(network: &serde_json::Value) -> Option<ReturnStages> {
+        let stages = |bridge: &str| -> Option<Stages> {
+            serde_json::from_value(network.get(bridge)?.get("stages")?.clone()).ok()
+        };
+        let (far, near) = (stages("bridge_far")?, stages("bridge_near")?);
+        Some(ReturnStages {
+            far_take: far.take,
+            far_send: far.send,
+            transit: near.transit,
+            near_publish: near.publish,
+        })
+    }
 }
 
 /// Runs the phase; `dir` gets `zenoh_one_way.hgrm`, the ping-pong logs and the loop's run
@@ -61,7 +102,7 @@ pub fn measure(
     let exe = std::env::current_exe().context("cannot find the running executable")?;
     // Left to the OS, as the bridges are.
     let pin: Vec<String> = Vec::new();
-    let (one_way, unanswered) = {
+    let (one_way, one_way_callback, unanswered) = {
         let pair = NetnsPair::create(std::process::id())?;
         let endpoint = format!("tcp/{}:{PORT}", pair.near_addr);
         let link = format!("{namespace}-pingpong");
@@ -92,7 +133,10 @@ pub fn measure(
         }
         let text = std::fs::read_to_string(dir.join("zenoh_one_way.json")).context("the ping's report")?;
         let v: serde_json::Value = serde_json::from_str(&text)?;
-        (serde_json::from_value::<LatencyStats>(v["one_way"].clone())?, v["unanswered"].as_u64().unwrap_or(0))
+        let stats = |k: &str| {
+            serde_json::from_value::<LatencyStats>(v[k].clone()).with_context(|| format!("the ping's {k}"))
+        };
+        (stats("one_way")?, stats("one_way_callback")?, v["unanswered"].as_u64().unwrap_or(0))
     };
     let loop_dir = dir.join("link-loop");
     let summary = crate::launcher::run(&RunOptions {
@@ -111,6 +155,7 @@ pub fn measure(
     let t = &summary.timing;
     Ok(LinkResult {
         zenoh_one_way: one_way,
+        zenoh_one_way_callback: one_way_callback,
         unanswered_pings: unanswered,
         bridged_return_hop: t.return_hop,
         bridged_controller_hop: t.controller_hop,
@@ -118,5 +163,6 @@ pub fn measure(
         ticks: summary.ticks,
         deadline_misses: summary.deadline_misses,
         outcome: summary.sim.outcome.name().to_string(),
+        return_stages: summary.network.as_ref().and_then(ReturnStages::of),
     })
 }

@@ -198,19 +198,25 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                     )?;
                     let table = format!(
                         "  link at {rate} Hz (µs)        p50      p99    p99.9\n  \
-                         zenoh one-way (ping-pong/2) {:>8.1} {:>8.1} {:>8.1}   ({} pings unanswered)\n  \
-                         bridged return hop          {:>8.1} {:>8.1} {:>8.1}   ratio {:.2}× p50, {:.2}× p99\n  \
+                         zenoh one-way (ping-pong/2) {:>8.1} {:>8.1} {:>8.1}   ({} pings unanswered; as z_ping times it)\n  \
+                         ... timed in its callback   {:>8.1} {:>8.1} {:>8.1}   (before the pinger's thread wakes)\n  \
+                         bridged return hop          {:>8.1} {:>8.1} {:>8.1}   ratio {:.2}× p50, {:.2}× p99 ({:.2}×, {:.2}× to the callback's)\n  \
                          bridged controller hop      {:>8.1} {:>8.1} {:>8.1}\n  \
                          split loop                  {:>8.1} {:>8.1} {:>8.1}   {} misses in {} ticks, {}\n",
                         l.zenoh_one_way.p50_ns as f64 / 1e3,
                         l.zenoh_one_way.p99_ns as f64 / 1e3,
                         l.zenoh_one_way.p999_ns as f64 / 1e3,
                         l.unanswered_pings,
+                        l.zenoh_one_way_callback.p50_ns as f64 / 1e3,
+                        l.zenoh_one_way_callback.p99_ns as f64 / 1e3,
+                        l.zenoh_one_way_callback.p999_ns as f64 / 1e3,
                         l.bridged_return_hop.p50_ns as f64 / 1e3,
                         l.bridged_return_hop.p99_ns as f64 / 1e3,
                         l.bridged_return_hop.p999_ns as f64 / 1e3,
                         l.bridged_return_hop.p50_ns as f64 / l.zenoh_one_way.p50_ns.max(1) as f64,
                         l.bridged_return_hop.p99_ns as f64 / l.zenoh_one_way.p99_ns.max(1) as f64,
+                        l.bridged_return_hop.p50_ns as f64 / l.zenoh_one_way_callback.p50_ns.max(1) as f64,
+                        l.bridged_return_hop.p99_ns as f64 / l.zenoh_one_way_callback.p99_ns.max(1) as f64,
                         l.bridged_controller_hop.p50_ns as f64 / 1e3,
                         l.bridged_controller_hop.p99_ns as f64 / 1e3,
                         l.bridged_controller_hop.p999_ns as f64 / 1e3,
@@ -221,11 +227,38 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                         l.ticks,
                         l.outcome,
                     );
+                    let stages = match &l.return_stages {
+                        Some(s) => {
+                            let row = |name: &str, p: &omnifuzz_bridge::process::RoundTrip| {
+                                format!("    {name:<26}{:>8.1} {:>8.1}\n", p.p50_us, p.p99_us)
+                            };
+                            let sum = s.far_take.p50_us
+                                + s.far_send.p50_us
+                                + s.transit.p50_us
+                                + s.near_publish.p50_us;
+                            format!(
+                                "  the return hop taken apart (µs)  p50      p99\n{}{}{}{}    {:<26}{:>8.1}\n",
+                                row("controller → far bridge", &s.far_take),
+                                row("far bridge → zenoh put", &s.far_send),
+                                row("zenoh put → near callback", &s.transit),
+                                row("callback → published", &s.near_publish),
+                                "published → plant (rest)",
+                                l.bridged_return_hop.p50_ns as f64 / 1e3 - sum,
+                            )
+                        }
+                        None => String::new(),
+                    };
                     crate::output::print(&table)?;
+                    crate::output::print(&stages)?;
                     text.push_str(&table);
+                    text.push_str(&stages);
                     r.ratios.insert(
                         "bridged_return_hop/zenoh_one_way".into(),
                         Ratio::of(&l.bridged_return_hop, &l.zenoh_one_way),
+                    );
+                    r.ratios.insert(
+                        "bridged_return_hop/zenoh_one_way_callback".into(),
+                        Ratio::of(&l.bridged_return_hop, &l.zenoh_one_way_callback),
                     );
                     r.ratios.insert(
                         "bridged_return_hop/raw_hop".into(),
