@@ -121,6 +121,10 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         .with_context(|| format!("cannot write {}", scenario_path.display()))?;
 
     // Made before anything is started in them, removed (on drop) after all has stopped.
+    // A loss phase needs nftables: say so now, not when the phase comes due mid-run.
+    if !o.losses.is_empty() {
+        crate::launcher::network::check_nft()?;
+    }
     let netns = match &o.remote {
         Some(r) if r.netns => Some(NetnsPair::create(std::process::id())?),
         _ => None,
@@ -575,27 +579,70 @@ fn supervise_loop(
 /// The launcher's hold on its namespace: an exclusive lock on a file named after it, held
 /// for the run and released by the OS however the launcher ends. A second `omnifuzz run`
 /// in the same namespace is refused at once, instead of both losing a role claim each.
+///
+/// The file is removed when the lock is dropped (a launcher killed outright leaves it,
+/// unlocked, for the next run of that namespace to take and remove), so runs with fresh
+/// namespaces do not pile files up in the temporary directory. Removing it is safe because
+/// a lock only counts on the file the path names: one taken on a file removed meanwhile is
+/// let go and taken again on the new one.
+///
+/// ```
+/// use omnifuzz::launcher::NamespaceLock;
+/// let ns = format!("doc-lock-{}", std::process::id());
+/// let lock = NamespaceLock::take(&ns)?;
+/// assert!(NamespaceLock::take(&ns).is_err(), "a second run of the namespace is refused");
+/// let path = lock.path().to_path_buf();
+/// drop(lock);
+/// assert!(!path.exists(), "the file went with the lock");
+/// drop(NamespaceLock::take(&ns)?);
+/// # Ok::<(), anyhow::Error>(())
+/// ```
 pub struct NamespaceLock {
     _file: std::fs::File,
+    path: std::path::PathBuf,
 }
 
 impl NamespaceLock {
     /// Takes the lock of `namespace`, or says who has it.
     pub fn take(namespace: &str) -> anyhow::Result<NamespaceLock> {
         let path = std::env::temp_dir().join(format!("omnifuzz-{namespace}.lock"));
-        let file = std::fs::OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(&path)
-            .with_context(|| format!("cannot open {}", path.display()))?;
-        match rustix::fs::flock(&file, rustix::fs::FlockOperation::NonBlockingLockExclusive) {
-            Ok(()) => Ok(NamespaceLock { _file: file }),
-            Err(rustix::io::Errno::WOULDBLOCK) => bail!(
-                "another omnifuzz run is using namespace '{namespace}' (it holds {}): give this one its own --namespace",
-                path.display()
-            ),
-            Err(e) => Err(e).with_context(|| format!("cannot lock {}", path.display())),
+        loop {
+            let file = std::fs::OpenOptions::new()
+                .create(true)
+                .truncate(false)
+                .write(true)
+                .open(&path)
+                .with_context(|| format!("cannot open {}", path.display()))?;
+            match rustix::fs::flock(&file, rustix::fs::FlockOperation::NonBlockingLockExclusive) {
+                Ok(()) => {}
+                Err(rustix::io::Errno::WOULDBLOCK) => bail!(
+                    "another omnifuzz run is using namespace '{namespace}' (it holds {}): give this one its own --namespace",
+                    path.display()
+                ),
+                Err(e) => return Err(e).with_context(|| format!("cannot lock {}", path.display())),
+            }
+            // The holder before may have removed the file between our open and our lock.
+            let held = rustix::fs::fstat(&file).with_context(|| format!("cannot stat {}", path.display()))?;
+            match rustix::fs::stat(&path) {
+                Ok(named) if (named.st_dev, named.st_ino) == (held.st_dev, held.st_ino) => {
+                    return Ok(NamespaceLock { _file: file, path });
+                }
+                Ok(_) | Err(rustix::io::Errno::NOENT) => continue,
+                Err(e) => return Err(e).with_context(|| format!("cannot stat {}", path.display())),
+            }
         }
+    }
+
+    /// The lock file.
+    pub fn path(&self) -> &std::path::Path {
+        &self.path
+    }
+}
+
+impl Drop for NamespaceLock {
+    fn drop(&mut self) {
+        // Removed while still locked (the file closes after this), so no run can have
+        // taken it in between.
+        let _ = std::fs::remove_file(&self.path);
     }
 }

@@ -188,6 +188,18 @@ fn sh_input(args: &[&str], input: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Whether `nft` can be run, which a loss phase needs; an error saying what to install if
+/// not.
+pub fn check_nft() -> anyhow::Result<()> {
+    match Command::new("nft").arg("--version").stdout(std::process::Stdio::null()).status() {
+        Ok(s) if s.success() => Ok(()),
+        Ok(s) => bail!("--loss injects packet loss with nftables, but `nft --version` failed ({s})"),
+        Err(e) => bail!(
+            "--loss injects packet loss with nftables, but `nft` cannot be run ({e}): install the nftables package"
+        ),
+    }
+}
+
 /// The nftables table a loss phase adds (and deletes) in the near namespace.
 const LOSS_TABLE: &str = "omnifuzz_loss";
 
