@@ -211,7 +211,11 @@ impl ControllerNode {
     /// stamp.
     pub fn next_command(&mut self, now_ns: u64) -> Option<WheelCommand> {
         while let Some(&e) = self.waiting.front() {
-            let found = self.window.iter().find(|(f, _)| f.epoch == e.epoch && f.cycle == e.cycle).copied();
+            // From the newest: an estimate answers the latest frame but in a fault, and the
+            // window's frames are in order with no (epoch, cycle) twice (the intake admits
+            // each once; a restart clears it), so this finds what a forward scan would.
+            let found =
+                self.window.iter().rev().find(|(f, _)| f.epoch == e.epoch && f.cycle == e.cycle).copied();
             let Some((f, _)) = found else {
                 let newest = self.window.back().map(|(f, _)| (f.epoch, f.cycle));
                 if newest.is_some_and(|(ep, c)| ep != e.epoch || c > e.cycle) {
