@@ -135,6 +135,11 @@ fn the_launcher_s_death_stops_its_children_cleanly() {
     assert!(!torn && rows.len() > 500, "the plant flushed its whole log");
     assert!(out.join("timing.json").is_file() && out.join("estimator.json").is_file());
     assert_clean(&ns);
+    // A launcher killed outright cannot remove its namespace's lock file; it is left
+    // unlocked (a new run takes it at once) and this test's to clear.
+    let lock = std::env::temp_dir().join(format!("omnifuzz-{ns}.lock"));
+    assert!(omnifuzz::launcher::NamespaceLock::take(&ns).is_ok(), "the dead launcher's lock was released");
+    assert!(!lock.exists(), "and the run that took it removed it");
     std::fs::remove_dir_all(&out).unwrap();
 }
 

@@ -20,6 +20,7 @@ use std::time::Duration;
 
 use hdrhistogram::Histogram;
 use omnifuzz_common::clock::monotonic_ns;
+use omnifuzz_common::latency::{histogram, record};
 use omnifuzz_common::signals::Termination;
 use zenoh::Wait;
 
@@ -110,7 +111,6 @@ pub fn ping(
         .wait()
         .map_err(zenoh_error("declare the subscriber"))?;
     let period = (1e9 / rate_hz) as u64;
-    let histogram = || Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds");
     let (mut one_way, mut one_way_callback) = (histogram(), histogram());
     let mut payload = vec![0u8; PAYLOAD];
     // Until the ponger answers (it may start after us), once per period, for up to 30 s.
@@ -139,8 +139,8 @@ pub fn ping(
         // This ping's own answer, within the period, or it counts as lost.
         match own_answer(&rx, sent, next) {
             Some((called, taken)) if i >= WARM_UP => {
-                let _ = one_way.record((taken.saturating_sub(sent) / 2).max(1));
-                let _ = one_way_callback.record((called.saturating_sub(sent) / 2).max(1));
+                record(&mut one_way, taken.saturating_sub(sent) / 2);
+                record(&mut one_way_callback, called.saturating_sub(sent) / 2);
             }
             Some(_) => {}
             None => unanswered += u64::from(i >= WARM_UP),

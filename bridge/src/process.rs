@@ -31,6 +31,7 @@ use omnifuzz_common::intake::Origin;
 use omnifuzz_common::ipc::{
     ClaimWatch, Inbox, Loop, Outbox, RoleClaim, ThreadsafeService, WaitMode, Wakeable, wait,
 };
+use omnifuzz_common::latency::{histogram as stage_histogram, record};
 use omnifuzz_common::messages::{LoopMessage, ObstacleEstimate, SensorFrame, WheelCommand};
 use omnifuzz_common::signals::Termination;
 use omnifuzz_common::wire::Wire;
@@ -146,17 +147,14 @@ pub struct Stages {
     pub send: RoundTrip,
     /// In: the peer about to `put` → zenoh's callback here (the `put` itself included).
     pub transit: RoundTrip,
-    /// In: the callback → published here (envelope and peer checks, decoding,
-    /// validation, the iceoryx2 send and its notification).
+    /// In: the callback → published here (the wait for the lock the bridge's own thread
+    /// may hold, envelope and peer checks, decoding, validation, the iceoryx2 send and
+    /// its notification).
     pub publish: RoundTrip,
 }
 
 /// A stage's histogram, ns.
 type StageHistogram = Histogram<u64>;
-
-fn stage_histogram() -> StageHistogram {
-    Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds")
-}
 
 fn percentiles(h: &Histogram<u64>) -> RoundTrip {
     if h.is_empty() {
@@ -284,8 +282,8 @@ impl<T: LoopMessage + Wire + ZeroCopySend> Sent<T> {
             // A put fails only when the session is closed: the next hello says so.
             if self.publisher.put(buf.as_slice()).wait().is_ok() {
                 report.sent.add(kind);
-                let _ = stages.take.record(taken.saturating_sub(d.message.stamped_ns()).max(1));
-                let _ = stages.send.record(t_send_ns.saturating_sub(taken).max(1));
+                record(&mut stages.take, taken.saturating_sub(d.message.stamped_ns()));
+                record(&mut stages.send, t_send_ns.saturating_sub(taken));
             }
             ended |= d.message.end_of_run();
         }
@@ -316,7 +314,7 @@ fn on_sample(shared: &Mutex<Shared>, bytes: &[u8]) -> bool {
                 s.present_there = h.present;
                 s.peer_ready = h.ready;
                 if let Some(rt) = h.round_trip_ns(now) {
-                    let _ = s.round_trip.record(rt.max(1));
+                    record(&mut s.round_trip, rt);
                 }
             }
             false
@@ -334,8 +332,8 @@ fn on_sample(shared: &Mutex<Shared>, bytes: &[u8]) -> bool {
             match carried {
                 Some(end) => {
                     s.proxied.add(t);
-                    let _ = s.transit.record(now.saturating_sub(env.t_send_ns).max(1));
-                    let _ = s.publish.record(monotonic_ns().saturating_sub(now).max(1));
+                    record(&mut s.transit, now.saturating_sub(env.t_send_ns));
+                    record(&mut s.publish, monotonic_ns().saturating_sub(now));
                     end
                 }
                 None => false,

@@ -71,7 +71,10 @@ pub struct ReturnStages {
 }
 
 impl ReturnStages {
-    /// Read from a split run's `summary.json` `network` section.
+    /// Read from a split run's `summary.json` `network` section. A bridge's stages cover
+    /// every topic it carries: with the controller alone remote (as this phase runs it),
+    /// the far bridge sends and the near one receives commands only, so these are the
+    /// commands' stages.
     fn of(network: &serde_json::Value) -> Option<ReturnStages> {
         let stages = |bridge: &str| -> Option<Stages> {
             serde_json::from_value(network.get(bridge)?.get("stages")?.clone()).ok()

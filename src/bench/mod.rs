@@ -236,13 +236,15 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                                 + s.far_send.p50_us
                                 + s.transit.p50_us
                                 + s.near_publish.p50_us;
+                            // The rest is a difference of medians, which do not add: an
+                            // estimate of the plant's own take, not a measurement.
                             format!(
                                 "  the return hop taken apart (µs)  p50      p99\n{}{}{}{}    {:<26}{:>8.1}\n",
                                 row("controller → far bridge", &s.far_take),
                                 row("far bridge → zenoh put", &s.far_send),
                                 row("zenoh put → near callback", &s.transit),
                                 row("callback → published", &s.near_publish),
-                                "published → plant (rest)",
+                                "published → plant (≈ rest)",
                                 l.bridged_return_hop.p50_ns as f64 / 1e3 - sum,
                             )
                         }

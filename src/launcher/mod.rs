@@ -87,6 +87,10 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             "--partition and --loss act on the link between two network namespaces: they need --remote … --netns"
         );
     }
+    // A loss phase needs nftables: say so now, not when the phase comes due mid-run.
+    if !o.losses.is_empty() {
+        crate::launcher::network::check_nft()?;
+    }
     if let Some(r) = &o.remote {
         if !cfg!(feature = "zenoh") {
             bail!(
@@ -121,10 +125,6 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         .with_context(|| format!("cannot write {}", scenario_path.display()))?;
 
     // Made before anything is started in them, removed (on drop) after all has stopped.
-    // A loss phase needs nftables: say so now, not when the phase comes due mid-run.
-    if !o.losses.is_empty() {
-        crate::launcher::network::check_nft()?;
-    }
     let netns = match &o.remote {
         Some(r) if r.netns => Some(NetnsPair::create(std::process::id())?),
         _ => None,
@@ -613,23 +613,24 @@ impl NamespaceLock {
                 .write(true)
                 .open(&path)
                 .with_context(|| format!("cannot open {}", path.display()))?;
-            match rustix::fs::flock(&file, rustix::fs::FlockOperation::NonBlockingLockExclusive) {
-                Ok(()) => {}
-                Err(rustix::io::Errno::WOULDBLOCK) => bail!(
+            let locked = match rustix::fs::flock(&file, rustix::fs::FlockOperation::NonBlockingLockExclusive)
+            {
+                Ok(()) => true,
+                Err(rustix::io::Errno::WOULDBLOCK) => false,
+                Err(e) => return Err(e).with_context(|| format!("cannot lock {}", path.display())),
+            };
+            // The holder before may have removed the file between our open and our lock
+            // (then our lock, or its refusal, is about a file no one else will find).
+            if !names(&path, &file)? {
+                continue;
+            }
+            if !locked {
+                bail!(
                     "another omnifuzz run is using namespace '{namespace}' (it holds {}): give this one its own --namespace",
                     path.display()
-                ),
-                Err(e) => return Err(e).with_context(|| format!("cannot lock {}", path.display())),
+                );
             }
-            // The holder before may have removed the file between our open and our lock.
-            let held = rustix::fs::fstat(&file).with_context(|| format!("cannot stat {}", path.display()))?;
-            match rustix::fs::stat(&path) {
-                Ok(named) if (named.st_dev, named.st_ino) == (held.st_dev, held.st_ino) => {
-                    return Ok(NamespaceLock { _file: file, path });
-                }
-                Ok(_) | Err(rustix::io::Errno::NOENT) => continue,
-                Err(e) => return Err(e).with_context(|| format!("cannot stat {}", path.display())),
-            }
+            return Ok(NamespaceLock { _file: file, path });
         }
     }
 
@@ -639,10 +640,23 @@ impl NamespaceLock {
     }
 }
 
+/// Whether `path` names `file` (the same device and inode).
+fn names(path: &std::path::Path, file: &std::fs::File) -> anyhow::Result<bool> {
+    let held = rustix::fs::fstat(file).with_context(|| format!("cannot stat {}", path.display()))?;
+    match rustix::fs::stat(path) {
+        Ok(named) => Ok((named.st_dev, named.st_ino) == (held.st_dev, held.st_ino)),
+        Err(rustix::io::Errno::NOENT) => Ok(false),
+        Err(e) => Err(e).with_context(|| format!("cannot stat {}", path.display())),
+    }
+}
+
 impl Drop for NamespaceLock {
     fn drop(&mut self) {
         // Removed while still locked (the file closes after this), so no run can have
-        // taken it in between.
-        let _ = std::fs::remove_file(&self.path);
+        // taken it in between; and only if the path still names it: had someone removed
+        // it and another run made and locked a new one, that one is not ours to remove.
+        if names(&self.path, &self._file).unwrap_or(false) {
+            let _ = std::fs::remove_file(&self.path);
+        }
     }
 }
