@@ -71,10 +71,18 @@ fn the_controller_across_a_namespace_link_reaches_the_target_and_lockstep_is_sti
     assert_eq!(net["remote"], serde_json::json!(["controller"]));
     assert_eq!(net["netns"], true);
     let (near, far) = (&net["bridge_near"], &net["bridge_far"]);
-    // Every frame and estimate crossed, every command came back, nothing was refused.
-    assert_eq!(near["sent"]["sensor"], far["proxied"]["sensor"]);
-    assert_eq!(near["sent"]["estimate"], far["proxied"]["estimate"]);
-    assert_eq!(far["sent"]["command"], near["proxied"]["command"]);
+    // What crossed: the bridges put with congestion control *drop* (the loop wants the
+    // newest state, not a backlog), so a sample zenoh could not queue while its threads
+    // were starved is gone — seen once in CI with both network tests on 2 CPUs: one
+    // estimate of 5593. Each such loss leaves a frame unanswered, which the plant counts
+    // as a deadline miss: nothing may go missing without one.
+    let n = |b: &serde_json::Value, dir: &str, t: &str| b[dir][t].as_u64().unwrap();
+    let mut lost = 0;
+    for (from, to, t) in [(near, far, "sensor"), (near, far, "estimate"), (far, near, "command")] {
+        assert!(n(to, "proxied", t) <= n(from, "sent", t), "{t}: {from} {to}");
+        lost += n(from, "sent", t) - n(to, "proxied", t);
+    }
+    assert!(lost <= misses, "{lost} messages lost on the link, {misses} misses: {near} {far}");
     assert!(near["proxied"]["command"].as_u64().unwrap() + 5 >= ticks, "{near}");
     for b in [near, far] {
         assert_eq!(b["peer_changes"], 1, "{b}");
@@ -86,13 +94,15 @@ fn the_controller_across_a_namespace_link_reaches_the_target_and_lockstep_is_sti
     // Every carried message is timed in each stage of its way: taken and sent on one
     // side, in transit and published on the other.
     let stage = |b: &serde_json::Value, s: &str, k: &str| b["stages"][s][k].as_f64().unwrap();
-    for (out, inn) in [(near, far), (far, near)] {
-        let carried = out["sent"].as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum::<u64>();
+    let total = |b: &serde_json::Value, dir: &str| {
+        b[dir].as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum::<u64>()
+    };
+    for b in [near, far] {
         for s in ["take", "send"] {
-            assert_eq!(stage(out, s, "count") as u64, carried, "{s}: {out}");
+            assert_eq!(stage(b, s, "count") as u64, total(b, "sent"), "{s}: {b}");
         }
         for s in ["transit", "publish"] {
-            assert_eq!(stage(inn, s, "count") as u64, carried, "{s}: {inn}");
+            assert_eq!(stage(b, s, "count") as u64, total(b, "proxied"), "{s}: {b}");
         }
     }
     // The command's stages are parts of its return hop: their medians add up to less
