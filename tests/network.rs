@@ -171,6 +171,8 @@ fn a_partition_and_packet_loss_are_survived_and_reported() {
     assert_eq!(sum["dropped_log_records"], 0);
     let logged: Vec<u64> = column(&out, "cycle").iter().map(|c| c.parse().unwrap()).collect();
     assert!(logged.windows(2).all(|w| w[1] == w[0] + 1), "the log skips or repeats a cycle");
-    assert_eq!(logged.len() as u64, sum["ticks"].as_u64().unwrap());
+    // A row per tick, and per period a late wake-up skipped (logged, with no frame).
+    let periods = sum["ticks"].as_u64().unwrap() + sum["skipped_periods"].as_u64().unwrap();
+    assert_eq!(logged.len() as u64, periods);
     assert_split_clean(&ns, &stderr);
 }
