@@ -31,7 +31,7 @@ use omnifuzz_common::intake::Origin;
 use omnifuzz_common::ipc::{
     ClaimWatch, Inbox, Loop, Outbox, RoleClaim, ThreadsafeService, WaitMode, Wakeable, wait,
 };
-use omnifuzz_common::latency::{histogram as stage_histogram, record};
+use omnifuzz_common::latency::{histogram, record};
 use omnifuzz_common::messages::{LoopMessage, ObstacleEstimate, SensorFrame, WheelCommand};
 use omnifuzz_common::signals::Termination;
 use omnifuzz_common::wire::Wire;
@@ -153,9 +153,6 @@ pub struct Stages {
     pub publish: RoundTrip,
 }
 
-/// A stage's histogram, ns.
-type StageHistogram = Histogram<u64>;
-
 fn percentiles(h: &Histogram<u64>) -> RoundTrip {
     if h.is_empty() {
         return RoundTrip::default();
@@ -168,10 +165,10 @@ fn percentiles(h: &Histogram<u64>) -> RoundTrip {
     }
 }
 
-/// The out path's stage histograms (this thread's).
+/// The out path's stage histograms (this thread's), ns.
 struct OutStages {
-    take: StageHistogram,
-    send: StageHistogram,
+    take: Histogram<u64>,
+    send: Histogram<u64>,
 }
 
 /// What zenoh's callback and this thread share.
@@ -189,8 +186,9 @@ struct Shared {
     invalid: u64,
     undecodable: u64,
     round_trip: Histogram<u64>,
-    transit: StageHistogram,
-    publish: StageHistogram,
+    /// The in path's stage histograms, ns.
+    transit: Histogram<u64>,
+    publish: Histogram<u64>,
 }
 
 /// The proxied topics' publishers and the claims of their roles.
@@ -408,9 +406,9 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
         proxied: TopicCounts::default(),
         invalid: 0,
         undecodable: 0,
-        round_trip: stage_histogram(),
-        transit: stage_histogram(),
-        publish: stage_histogram(),
+        round_trip: histogram(),
+        transit: histogram(),
+        publish: histogram(),
     }));
 
     let express = |k: String| {
@@ -462,7 +460,7 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
         "bridge up; waiting for the peer"
     );
     let mut report = BridgeReport { remote: remote.describe(), ..Default::default() };
-    let mut out_stages = OutStages { take: stage_histogram(), send: stage_histogram() };
+    let mut out_stages = OutStages { take: histogram(), send: histogram() };
     let mut buf = Vec::with_capacity(256);
     let mut next_hello = 0u64;
     let mut end_at: Option<u64> = None;

@@ -196,6 +196,10 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                         o.placement,
                         &o.realtime,
                     )?;
+                    // The ratios printed are the ones recorded.
+                    let to_zenoh = Ratio::of(&l.bridged_return_hop, &l.zenoh_one_way);
+                    let to_callback = Ratio::of(&l.bridged_return_hop, &l.zenoh_one_way_callback);
+                    let shown = |x: Option<f64>| x.unwrap_or(f64::NAN);
                     let table = format!(
                         "  link at {rate} Hz (µs)        p50      p99    p99.9\n  \
                          zenoh one-way (ping-pong/2) {:>8.1} {:>8.1} {:>8.1}   ({} pings unanswered; as z_ping times it)\n  \
@@ -213,10 +217,10 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                         l.bridged_return_hop.p50_ns as f64 / 1e3,
                         l.bridged_return_hop.p99_ns as f64 / 1e3,
                         l.bridged_return_hop.p999_ns as f64 / 1e3,
-                        l.bridged_return_hop.p50_ns as f64 / l.zenoh_one_way.p50_ns.max(1) as f64,
-                        l.bridged_return_hop.p99_ns as f64 / l.zenoh_one_way.p99_ns.max(1) as f64,
-                        l.bridged_return_hop.p50_ns as f64 / l.zenoh_one_way_callback.p50_ns.max(1) as f64,
-                        l.bridged_return_hop.p99_ns as f64 / l.zenoh_one_way_callback.p99_ns.max(1) as f64,
+                        shown(to_zenoh.p50),
+                        shown(to_zenoh.p99),
+                        shown(to_callback.p50),
+                        shown(to_callback.p99),
                         l.bridged_controller_hop.p50_ns as f64 / 1e3,
                         l.bridged_controller_hop.p99_ns as f64 / 1e3,
                         l.bridged_controller_hop.p999_ns as f64 / 1e3,
@@ -254,14 +258,8 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                     crate::output::print(&stages)?;
                     text.push_str(&table);
                     text.push_str(&stages);
-                    r.ratios.insert(
-                        "bridged_return_hop/zenoh_one_way".into(),
-                        Ratio::of(&l.bridged_return_hop, &l.zenoh_one_way),
-                    );
-                    r.ratios.insert(
-                        "bridged_return_hop/zenoh_one_way_callback".into(),
-                        Ratio::of(&l.bridged_return_hop, &l.zenoh_one_way_callback),
-                    );
+                    r.ratios.insert("bridged_return_hop/zenoh_one_way".into(), to_zenoh);
+                    r.ratios.insert("bridged_return_hop/zenoh_one_way_callback".into(), to_callback);
                     r.ratios.insert(
                         "bridged_return_hop/raw_hop".into(),
                         Ratio::of(&l.bridged_return_hop, &r.raw_hop),

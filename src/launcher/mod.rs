@@ -598,7 +598,7 @@ fn supervise_loop(
 /// # Ok::<(), anyhow::Error>(())
 /// ```
 pub struct NamespaceLock {
-    _file: std::fs::File,
+    file: std::fs::File,
     path: std::path::PathBuf,
 }
 
@@ -630,7 +630,7 @@ impl NamespaceLock {
                     path.display()
                 );
             }
-            return Ok(NamespaceLock { _file: file, path });
+            return Ok(NamespaceLock { file, path });
         }
     }
 
@@ -655,7 +655,7 @@ impl Drop for NamespaceLock {
         // Removed while still locked (the file closes after this), so no run can have
         // taken it in between; and only if the path still names it: had someone removed
         // it and another run made and locked a new one, that one is not ours to remove.
-        if names(&self.path, &self._file).unwrap_or(false) {
+        if names(&self.path, &self.file).unwrap_or(false) {
             let _ = std::fs::remove_file(&self.path);
         }
     }
