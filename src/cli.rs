@@ -913,9 +913,12 @@ fn conformance(a: ConformanceArgs) -> anyhow::Result<ExitCode> {
     }
     let n = crate::conformance::Trial::ALL.len();
     let mut k = 0;
-    let checks = crate::conformance::run(&o, |t| {
-        k += 1;
-        crate::note!("[{k}/{n}] {} run", t.name());
+    let checks = crate::conformance::run(&o, |t, again| match again {
+        None => {
+            k += 1;
+            crate::note!("[{k}/{n}] {} run", t.name());
+        }
+        Some(why) => crate::note!("[{k}/{n}] {} run again: {why}", t.name()),
     })?;
     std::fs::create_dir_all(&o.out)?;
     let path = o.out.join("conformance.json");

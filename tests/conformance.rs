@@ -102,8 +102,8 @@ fn the_broken_controller_fails_exactly_the_checks_it_breaks() {
 
 #[test]
 fn a_plant_of_ones_own_and_an_empty_command_are_refused_up_front() {
-    let plant = run(&ConformanceOptions::new(Role::Plant, vec!["true".into()]), |_| {});
+    let plant = run(&ConformanceOptions::new(Role::Plant, vec!["true".into()]), |_, _| {});
     assert!(plant.unwrap_err().to_string().contains("plant"));
-    let empty = run(&ConformanceOptions::new(Role::Controller, vec![]), |_| {});
+    let empty = run(&ConformanceOptions::new(Role::Controller, vec![]), |_, _| {});
     assert!(empty.unwrap_err().to_string().contains("no candidate"));
 }

@@ -71,6 +71,11 @@ pub struct RunFacts {
     pub hop_us: PerRole<(f64, f64)>,
     /// Legs of the route reached.
     pub legs_reached: u64,
+    /// Whole periods our plant's clock lost to the OS (it woke a period or more late).
+    pub skipped_periods: u64,
+    /// Why the machine was busy during the run, by `bench`'s measure (empty: it was not,
+    /// or not measured).
+    pub machine_busy: Vec<String>,
 }
 
 impl RunFacts {
@@ -89,6 +94,8 @@ impl RunFacts {
             unrecovered: s.faults.stretches.iter().filter(|d| !d.recovered).count(),
             forged: s.forged.map_or(0, |f| f.frames + f.estimates + f.commands),
             legs_reached: s.sim.legs.iter().filter(|l| l.reached_s.is_some()).count() as u64,
+            skipped_periods: s.skipped_periods,
+            machine_busy: s.conditions.as_ref().map_or_else(Vec::new, |c| c.notes.clone()),
             hop_us: PerRole {
                 plant: us(&s.timing.return_hop),
                 estimator: us(&s.timing.estimator_hop),
@@ -256,6 +263,63 @@ pub fn meets_deadline(role: Role, f: &RunFacts, max_pct: f64) -> Check {
     )
 }
 
+/// How many realtime runs the deadline may take: a run the machine disturbed
+/// ([`disturbed_by_machine`]) is run again, up to this many in all.
+pub const DEADLINE_ATTEMPTS: usize = 3;
+
+/// Why a realtime run cannot judge the deadline, if it cannot: the machine was busy by
+/// `bench`'s measure (other processes' CPU, steal), or our own plant — a few hundred ns of
+/// work a tick — lost more whole periods to the OS than the candidate may miss ticks. On
+/// a shared VM either happens for seconds at a time; a deadline measured then judges the
+/// machine, not the candidate. A candidate that starves the plant itself (it shares its
+/// CPU) disturbs every attempt, and still fails on the last.
+pub fn disturbed_by_machine(f: &RunFacts, max_pct: f64) -> Option<String> {
+    let mut why = f.machine_busy.clone();
+    let lost_pct = 100.0 * f.skipped_periods as f64 / (f.ticks + f.skipped_periods).max(1) as f64;
+    if lost_pct > max_pct {
+        why.push(format!(
+            "our plant lost {} whole periods to the OS ({lost_pct:.2} %, more than the {max_pct} % a candidate may miss)",
+            f.skipped_periods
+        ));
+    }
+    (!why.is_empty()).then(|| why.join("; "))
+}
+
+/// The deadline judged on realtime attempt `attempt` (from 1), or, when it failed on a
+/// run the machine disturbed and attempts remain, why it must be run again. `earlier` are
+/// the reasons the attempts before were run again: a verdict names them.
+pub fn deadline_attempt(
+    role: Role,
+    f: &RunFacts,
+    max_pct: f64,
+    attempt: usize,
+    earlier: &[String],
+) -> Result<Check, String> {
+    let mut check = meets_deadline(role, f, max_pct);
+    if check.verdict == super::Verdict::Fail
+        && attempt < DEADLINE_ATTEMPTS
+        && let Some(why) = disturbed_by_machine(f, max_pct)
+    {
+        return Err(format!("{}; the machine disturbed the run: {why}", check.reason));
+    }
+    for (k, e) in earlier.iter().enumerate() {
+        check.reason += &format!(
+            "
+(realtime run {} of {DEADLINE_ATTEMPTS} was run again: {e})",
+            k + 1
+        );
+    }
+    if check.verdict == super::Verdict::Fail
+        && let Some(why) = disturbed_by_machine(f, max_pct)
+    {
+        check.reason += &format!(
+            "
+(this run too was disturbed: {why})"
+        );
+    }
+    Ok(check)
+}
+
 /// Follows a restarted plant (a new epoch, a new publisher) and keeps answering.
 pub fn follows_plant_restart(role: Role, f: &RunFacts) -> Check {
     let name = FOLLOWS_RESTART;
@@ -344,7 +408,37 @@ mod tests {
             forged: 0,
             hop_us: PerRole::from_fn(|_| (20.0, 60.0)),
             legs_reached: 1,
+            skipped_periods: 0,
+            machine_busy: Vec::new(),
         }
+    }
+
+    #[test]
+    fn a_deadline_missed_on_a_disturbed_run_is_run_again_and_only_then() {
+        let slow = RunFacts { deadline_misses: 30, ..clean() };
+        // Missed on a quiet machine: the candidate's own doing, judged at once.
+        let judged = deadline_attempt(Role::Controller, &slow, 1.0, 1, &[]).unwrap();
+        assert_eq!(judged.verdict, Verdict::Fail);
+        // Our plant lost 2 % of its periods: the run judges the machine, run it again.
+        let stalled = RunFacts { skipped_periods: 21, ..slow.clone() };
+        let why = deadline_attempt(Role::Controller, &stalled, 1.0, 1, &[]).unwrap_err();
+        assert!(why.contains("30 of 1000 ticks missed") && why.contains("lost 21 whole periods"), "{why}");
+        // So is one the machine's other tenants were busy in.
+        let busy =
+            RunFacts { machine_busy: vec!["the hypervisor stole 9% of the CPU time".into()], ..slow.clone() };
+        assert!(deadline_attempt(Role::Controller, &busy, 1.0, 2, &[]).unwrap_err().contains("stole 9%"));
+        // The last attempt is judged whatever the machine did, and says so.
+        let last = deadline_attempt(Role::Controller, &stalled, 1.0, DEADLINE_ATTEMPTS, &[why.clone(), why])
+            .unwrap();
+        assert_eq!(last.verdict, Verdict::Fail);
+        assert!(
+            last.reason.contains("realtime run 2 of 3 was run again") && last.reason.contains("this run too")
+        );
+        // A disturbed run that met the deadline anyway passes: nothing to run again.
+        let met = RunFacts { deadline_misses: 5, ..stalled };
+        assert_eq!(deadline_attempt(Role::Controller, &met, 1.0, 1, &[]).unwrap().verdict, Verdict::Pass);
+        // Periods lost within the allowance are no disturbance.
+        assert_eq!(disturbed_by_machine(&RunFacts { skipped_periods: 10, ..clean() }, 1.0), None);
     }
 
     #[test]

@@ -208,10 +208,14 @@ impl Trial {
     }
 }
 
-/// Runs the battery; `progress` hears of each trial as it starts. A trial whose run
-/// fails fails every check judged on it, with the run's error as the reason; a Ctrl-C
-/// ends the battery with an error.
-pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial)) -> anyhow::Result<Vec<Check>> {
+/// Runs the battery; `progress` hears of each trial as it starts, and of each run of the
+/// realtime trial again, with why ([`judge::deadline_attempt`]). A trial whose run fails
+/// fails every check judged on it, with the run's error as the reason; a Ctrl-C ends the
+/// battery with an error.
+pub fn run(
+    o: &ConformanceOptions,
+    mut progress: impl FnMut(Trial, Option<&str>),
+) -> anyhow::Result<Vec<Check>> {
     if o.role == Role::Plant {
         bail!(
             "--role plant: a plant of your own cannot be checked yet (the checks read our plant's logs); check a controller or an estimator"
@@ -227,12 +231,25 @@ pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial)) -> anyhow::R
     let mut clean: Option<(judge::RunFacts, PathBuf)> = None;
     // A Ctrl-C between two runs (or one a run ended in an error) ends the battery too.
     let stop = omnifuzz_common::signals::Termination::install()?;
-    for trial in Trial::ALL {
+    // Why each realtime run before this one was run again.
+    let mut rerun: Vec<String> = Vec::new();
+    let mut realtime: Vec<judge::RunFacts> = Vec::new();
+    let mut trials = std::collections::VecDeque::from(Trial::ALL);
+    while let Some(trial) = trials.pop_front() {
         if stop.requested() {
             bail!("interrupted (SIGINT or SIGTERM) before the {} run", trial.name());
         }
-        progress(trial);
-        let s = match crate::launcher::run(&trial.options(o)) {
+        // Only the realtime trial is ever run again.
+        let again = rerun.last().filter(|_| trial == Trial::Realtime);
+        progress(trial, again.map(String::as_str));
+        let mut options = trial.options(o);
+        if again.is_some() {
+            // Each run of the trial keeps its own directory and services.
+            let k = rerun.len() + 1;
+            options.out = options.out.map(|d| d.with_file_name(format!("{}-{k}", trial.name())));
+            options.namespace = options.namespace.map(|n| format!("{n}-{k}"));
+        }
+        let s = match crate::launcher::run(&options) {
             Ok(s) if s.interrupted => {
                 bail!("interrupted (SIGINT or SIGTERM) during the {} run", trial.name())
             }
@@ -267,10 +284,22 @@ pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial)) -> anyhow::R
                 }
             }),
             Trial::Realtime => {
-                // Malformed answers in the lockstep run count too (when it completed).
-                let lockstep = clean.as_ref().map(|(c, _)| c);
-                checks.push(judge::valid_messages(role, lockstep.into_iter().chain([&f])));
-                checks.push(judge::meets_deadline(role, &f, o.max_miss_pct));
+                let deadline = judge::deadline_attempt(role, &f, o.max_miss_pct, rerun.len() + 1, &rerun);
+                realtime.push(f);
+                match deadline {
+                    Err(why) => {
+                        rerun.push(why);
+                        trials.push_front(Trial::Realtime);
+                    }
+                    Ok(deadline) => {
+                        // Malformed answers in the lockstep run and in every realtime run
+                        // count (a run again is no second chance for them).
+                        let lockstep = clean.as_ref().map(|(c, _)| c);
+                        checks.push(judge::valid_messages(role, lockstep.into_iter().chain(&realtime)));
+                        checks.push(deadline);
+                        rerun.clear();
+                    }
+                }
             }
             Trial::PlantRestart => checks.push(judge::follows_plant_restart(role, &f)),
             Trial::Signals => {
