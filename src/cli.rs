@@ -86,7 +86,9 @@ pub enum Command {
     /// with a rogue publisher equals the clean one row by row); meets the deadline at the
     /// scenario's rate (with its hop's p50/p99); follows a plant restart; exits 128 + 15 on
     /// SIGTERM; comes back after SIGKILL. About 25 s. Writes conformance.json and each
-    /// run's directory; exits 1 if a check fails. The candidate gets the environment of
+    /// run's directory; exits 1 if a check fails, 2 if none failed but one could not be
+    /// judged (the deadline, when the machine was disturbed in each of its three
+    /// realtime runs: other tenants' steal, say). The candidate gets the environment of
     /// docs/protocol.md, "Writing your own process".
     Conformance(ConformanceArgs),
     /// Run a test plan: a list of loop runs (scenario × mode × injected faults — kills,
@@ -929,8 +931,7 @@ fn conformance(a: ConformanceArgs) -> anyhow::Result<ExitCode> {
     let mut text = crate::conformance::report_text(role, &o.command, &checks);
     text += &format!("  wrote {}\n", path.display());
     crate::output::print(&text)?;
-    let passed = checks.iter().all(|c| c.verdict == crate::conformance::Verdict::Pass);
-    Ok(if passed { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+    Ok(ExitCode::from(crate::conformance::exit_code(&checks)))
 }
 
 fn run_loop(a: RunArgs) -> anyhow::Result<()> {

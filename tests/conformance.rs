@@ -39,8 +39,21 @@ fn battery(role: Role, command: Vec<String>, tag: &str) -> Vec<(String, String, 
             (s("name"), s("verdict"), s("reason"))
         })
         .collect();
-    let all_passed = checks.iter().all(|c| c.1 == "pass");
-    assert_eq!(out.status.success(), all_passed, "the exit status says whether every check passed");
+    // 0: every check passed; 1: one failed; 2: none failed, one could not be judged (the
+    // deadline, when the machine was disturbed in each of its runs: a shared VM's other
+    // tenants can steal 10 % of the CPU for minutes).
+    let has = |v: &str| checks.iter().any(|c| c.1 == v);
+    let expected = if has("fail") {
+        1
+    } else if has("inconclusive") {
+        2
+    } else {
+        0
+    };
+    assert_eq!(out.status.code(), Some(expected), "the exit status sums up the verdicts: {checks:#?}");
+    for c in checks.iter().filter(|c| c.1 == "inconclusive") {
+        println!("not judged on this machine now: {}: {}", c.0, c.2);
+    }
     let _ = std::fs::remove_dir_all(&dir);
     checks
 }

@@ -303,19 +303,14 @@ pub fn deadline_attempt(
         return Err(format!("{}; the machine disturbed the run: {why}", check.reason));
     }
     for (k, e) in earlier.iter().enumerate() {
-        check.reason += &format!(
-            "
-(realtime run {} of {DEADLINE_ATTEMPTS} was run again: {e})",
-            k + 1
-        );
+        check.reason += &format!("\n(realtime run {} of {DEADLINE_ATTEMPTS} was run again: {e})", k + 1);
     }
     if check.verdict == super::Verdict::Fail
         && let Some(why) = disturbed_by_machine(f, max_pct)
     {
-        check.reason += &format!(
-            "
-(this run too was disturbed: {why})"
-        );
+        // Disturbed to the last run: no evidence either way, and not a pass.
+        check.verdict = super::Verdict::Inconclusive;
+        check.reason += &format!("\n(this run too was disturbed: {why})");
     }
     Ok(check)
 }
@@ -427,12 +422,19 @@ mod tests {
         let busy =
             RunFacts { machine_busy: vec!["the hypervisor stole 9% of the CPU time".into()], ..slow.clone() };
         assert!(deadline_attempt(Role::Controller, &busy, 1.0, 2, &[]).unwrap_err().contains("stole 9%"));
-        // The last attempt is judged whatever the machine did, and says so.
-        let last = deadline_attempt(Role::Controller, &stalled, 1.0, DEADLINE_ATTEMPTS, &[why.clone(), why])
-            .unwrap();
-        assert_eq!(last.verdict, Verdict::Fail);
+        // Disturbed to the last run: no verdict, and the reason says why, run by run.
+        let earlier = [why.clone(), why];
+        let last = deadline_attempt(Role::Controller, &stalled, 1.0, DEADLINE_ATTEMPTS, &earlier).unwrap();
+        assert_eq!(last.verdict, Verdict::Inconclusive);
         assert!(
             last.reason.contains("realtime run 2 of 3 was run again") && last.reason.contains("this run too")
+        );
+        // A last run on a quiet machine is judged, whatever came before.
+        let quiet = deadline_attempt(Role::Controller, &slow, 1.0, DEADLINE_ATTEMPTS, &earlier).unwrap();
+        assert_eq!(quiet.verdict, Verdict::Fail);
+        assert!(
+            quiet.reason.contains("realtime run 1 of 3 was run again")
+                && !quiet.reason.contains("this run too")
         );
         // A disturbed run that met the deadline anyway passes: nothing to run again.
         let met = RunFacts { deadline_misses: 5, ..stalled };

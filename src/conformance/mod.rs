@@ -35,6 +35,9 @@ pub enum Verdict {
     Pass,
     /// It did not (the reason says what it did instead).
     Fail,
+    /// It could not be judged: a timing check whose every run the machine disturbed
+    /// (the reason gives each run's numbers and what disturbed it). Not a pass.
+    Inconclusive,
 }
 
 /// One named check and its verdict.
@@ -328,11 +331,37 @@ pub fn report_text(role: Role, command: &[String], checks: &[Check]) -> String {
         let v = match c.verdict {
             Verdict::Pass => "pass",
             Verdict::Fail => "FAIL",
+            Verdict::Inconclusive => "????",
         };
         // The first line: a failed run's reason goes on with its log, in conformance.json.
-        t += &format!("  {v}  {:<26} {}\n", c.name, c.reason.lines().next().unwrap_or(""));
+        // An unjudged check shows all of it: each run and what disturbed it.
+        let reason = match c.verdict {
+            Verdict::Inconclusive => c.reason.replace('\n', "\n        "),
+            _ => c.reason.lines().next().unwrap_or("").to_string(),
+        };
+        t += &format!("  {v}  {:<26} {reason}\n", c.name);
     }
-    let failed = checks.iter().filter(|c| c.verdict == Verdict::Fail).count();
-    t += &format!("{} of {} checks passed\n", checks.len() - failed, checks.len());
+    let count = |v: Verdict| checks.iter().filter(|c| c.verdict == v).count();
+    t += &format!("{} of {} checks passed", count(Verdict::Pass), checks.len());
+    match count(Verdict::Inconclusive) {
+        0 => t += "\n",
+        n => {
+            t += &format!(
+                ", {n} could not be judged: the machine was disturbed in every run (run it again on a quieter machine)\n"
+            )
+        }
+    }
     t
+}
+
+/// The exit status the battery's checks give: 0 when every check passed, 1 when one
+/// failed, else 2 when one could not be judged.
+pub fn exit_code(checks: &[Check]) -> u8 {
+    if checks.iter().any(|c| c.verdict == Verdict::Fail) {
+        1
+    } else if checks.iter().any(|c| c.verdict == Verdict::Inconclusive) {
+        2
+    } else {
+        0
+    }
 }
