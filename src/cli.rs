@@ -86,7 +86,7 @@ pub enum Command {
     /// with a rogue publisher equals the clean one row by row); meets the deadline at the
     /// scenario's rate (with its hop's p50/p99); follows a plant restart; exits 128 + 15 on
     /// SIGTERM; comes back after SIGKILL. About 25 s. Writes conformance.json and each
-    /// run's directory; exits 1 if a check fails, 2 if none failed but one could not be
+    /// run's directory; exits 1 if a check fails, 3 if none failed but one could not be
     /// judged (the deadline, when the machine was disturbed in each of its three
     /// realtime runs: other tenants' steal, say). The candidate gets the environment of
     /// docs/protocol.md, "Writing your own process".

@@ -39,14 +39,14 @@ fn battery(role: Role, command: Vec<String>, tag: &str) -> Vec<(String, String, 
             (s("name"), s("verdict"), s("reason"))
         })
         .collect();
-    // 0: every check passed; 1: one failed; 2: none failed, one could not be judged (the
+    // 0: every check passed; 1: one failed; 3: none failed, one could not be judged (the
     // deadline, when the machine was disturbed in each of its runs: a shared VM's other
     // tenants can steal 10 % of the CPU for minutes).
     let has = |v: &str| checks.iter().any(|c| c.1 == v);
     let expected = if has("fail") {
         1
     } else if has("inconclusive") {
-        2
+        3
     } else {
         0
     };

@@ -355,13 +355,36 @@ pub fn report_text(role: Role, command: &[String], checks: &[Check]) -> String {
 }
 
 /// The exit status the battery's checks give: 0 when every check passed, 1 when one
-/// failed, else 2 when one could not be judged.
+/// failed, else 3 when one could not be judged (2 is a usage error, as for every command).
 pub fn exit_code(checks: &[Check]) -> u8 {
     if checks.iter().any(|c| c.verdict == Verdict::Fail) {
         1
     } else if checks.iter().any(|c| c.verdict == Verdict::Inconclusive) {
-        2
+        3
     } else {
         0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_unjudged_check_is_no_pass_and_is_shown_whole() {
+        let pass = Check::pass(judge::ANSWERS_ONCE, "ok");
+        let unjudged = Check {
+            verdict: Verdict::Inconclusive,
+            ..Check::fail(judge::MEETS_DEADLINE, "9 of 900 ticks missed\n(this run too was disturbed: steal)")
+        };
+        assert_eq!(exit_code(&[pass.clone()]), 0);
+        assert_eq!(exit_code(&[pass.clone(), unjudged.clone()]), 3);
+        assert_eq!(exit_code(&[unjudged.clone(), Check::fail(judge::CLOSED_LOOP, "hit")]), 1);
+        let text = report_text(Role::Controller, &["c".into()], &[pass, unjudged]);
+        assert!(
+            text.contains("????  meets-the-deadline") && text.contains("this run too was disturbed"),
+            "{text}"
+        );
+        assert!(text.contains("1 of 2 checks passed, 1 could not be judged"), "{text}");
     }
 }
