@@ -377,7 +377,7 @@ mod tests {
             verdict: Verdict::Inconclusive,
             ..Check::fail(judge::MEETS_DEADLINE, "9 of 900 ticks missed\n(this run too was disturbed: steal)")
         };
-        assert_eq!(exit_code(&[pass.clone()]), 0);
+        assert_eq!(exit_code(std::slice::from_ref(&pass)), 0);
         assert_eq!(exit_code(&[pass.clone(), unjudged.clone()]), 3);
         assert_eq!(exit_code(&[unjudged.clone(), Check::fail(judge::CLOSED_LOOP, "hit")]), 1);
         let text = report_text(Role::Controller, &["c".into()], &[pass, unjudged]);
