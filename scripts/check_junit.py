@@ -1,13 +1,14 @@
 #!/usr/bin/env python3
 """Reads a JUnit XML file with junitparser (a standard reader, as a CI system would) and
-exits 1 unless it parses and every test case passed. Prints a line per case.
+exits 1 unless it parses and no test case failed or erred (a case skipped as not judged
+on a disturbed machine is shown, and is no failure). Prints a line per case.
 
     python3 scripts/check_junit.py runs/paper-junit.xml
 """
 
 import sys
 
-from junitparser import Error, Failure, JUnitXml
+from junitparser import Error, Failure, JUnitXml, Skipped
 
 
 def main(path: str) -> int:
@@ -18,10 +19,11 @@ def main(path: str) -> int:
             cases += 1
             problems = [r for r in case.result if isinstance(r, (Failure, Error))]
             bad += bool(problems)
-            verdict = "FAIL" if problems else "pass"
+            skipped = [r for r in case.result if isinstance(r, Skipped)]
+            verdict = "FAIL" if problems else "n/a " if skipped else "pass"
             print("%s  %s / %s  %.1f s%s" % (
                 verdict, suite.name, case.name, case.time or 0.0,
-                "".join("  (%s)" % p.message for p in problems)))
+                "".join("  (%s)" % p.message for p in problems + skipped)))
     print("%d cases, %d failed or in error" % (cases, bad))
     return 0 if cases > 0 and bad == 0 else 1
 

@@ -883,12 +883,19 @@ fn test_plan(a: TestArgs) -> anyhow::Result<ExitCode> {
         let (v, why) = match &r.verdict {
             CaseVerdict::Passed(d) => ("pass ", d.clone()),
             CaseVerdict::Failed(f) => ("FAIL ", f.join("; ")),
+            CaseVerdict::NotJudged(w) => ("n/a  ", format!("not judged: {}", w.join("; "))),
             CaseVerdict::Error(e) => ("ERROR", e.lines().next().unwrap_or("").to_string()),
         };
         text += &format!("  {v} {:<40} {:6.1} s  {why}\n", r.name, r.time_s);
     }
     let passed = results.iter().filter(|r| matches!(r.verdict, CaseVerdict::Passed(_))).count();
+    let unjudged = results.iter().filter(|r| matches!(r.verdict, CaseVerdict::NotJudged(_))).count();
     text += &format!("{passed} of {n} cases passed; runs in {}\n", out.display());
+    if unjudged > 0 {
+        text += &format!(
+            "  {unjudged} could not be judged: the machine was disturbed (run again on a quieter machine)\n"
+        );
+    }
     if let Some(path) = &a.junit {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
@@ -898,7 +905,14 @@ fn test_plan(a: TestArgs) -> anyhow::Result<ExitCode> {
         text += &format!("  wrote {}\n", path.display());
     }
     crate::output::print(&text)?;
-    Ok(if passed == n { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+    // As `conformance`: 1 when a case failed, 3 when none did but one was not judged.
+    Ok(if passed == n {
+        ExitCode::SUCCESS
+    } else if passed + unjudged == n {
+        ExitCode::from(3)
+    } else {
+        ExitCode::FAILURE
+    })
 }
 
 fn conformance(a: ConformanceArgs) -> anyhow::Result<ExitCode> {

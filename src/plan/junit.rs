@@ -1,6 +1,6 @@
 //! JUnit XML of a plan's results: one `<testsuite>` per plan, a `<testcase>` per case, a
-//! `<failure>` for criteria that did not hold and an `<error>` for a run that failed —
-//! the subset of the format that Jenkins, GitLab, GitHub's reporters and `junitparser`
+//! `<failure>` for criteria that did not hold, an `<error>` for a run that failed and a
+//! `<skipped>` for a case whose miss rate a disturbed machine left unjudged — the subset of the format that Jenkins, GitLab, GitHub's reporters and `junitparser`
 //! all read.
 //!
 //! ```
@@ -10,6 +10,10 @@
 //! let xml = junit::render("plan", &[r]);
 //! assert!(xml.contains(r#"<testsuite name="plan" tests="1" failures="1" errors="0""#));
 //! assert!(xml.contains("a &lt;b&gt; &amp; c"));
+//! let busy = CaseResult { name: "rt".into(), time_s: 20.0, out: "runs/rt".into(),
+//!     verdict: CaseVerdict::NotJudged(vec!["2 % missed, on a disturbed machine: steal".into()]) };
+//! let xml = junit::render("plan", &[busy]);
+//! assert!(xml.contains(r#"failures="0" errors="0" skipped="1""#) && xml.contains("<skipped message="));
 //! ```
 
 use super::{CaseResult, CaseVerdict};
@@ -37,6 +41,7 @@ pub fn render(suite: &str, results: &[CaseResult]) -> String {
     let count = |f: fn(&CaseVerdict) -> bool| results.iter().filter(|r| f(&r.verdict)).count();
     let failures = count(|v| matches!(v, CaseVerdict::Failed(_)));
     let errors = count(|v| matches!(v, CaseVerdict::Error(_)));
+    let skipped = count(|v| matches!(v, CaseVerdict::NotJudged(_)));
     let time: f64 = results.iter().map(|r| r.time_s).sum();
     let mut x = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
     x += &format!(
@@ -44,7 +49,7 @@ pub fn render(suite: &str, results: &[CaseResult]) -> String {
         results.len()
     );
     x += &format!(
-        "  <testsuite name=\"{}\" tests=\"{}\" failures=\"{failures}\" errors=\"{errors}\" skipped=\"0\" time=\"{time:.3}\">\n",
+        "  <testsuite name=\"{}\" tests=\"{}\" failures=\"{failures}\" errors=\"{errors}\" skipped=\"{skipped}\" time=\"{time:.3}\">\n",
         escape(suite),
         results.len()
     );
@@ -62,6 +67,9 @@ pub fn render(suite: &str, results: &[CaseResult]) -> String {
                     escape(&r.out.display().to_string()),
                     escape(digest)
                 );
+            }
+            CaseVerdict::NotJudged(why) => {
+                x += &format!("      <skipped message=\"{}\"/>\n", escape(&why.join("; ")));
             }
             CaseVerdict::Failed(why) => {
                 x += &format!(

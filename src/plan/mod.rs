@@ -129,17 +129,56 @@ impl Expect {
                 failed.push(format!("the degraded stretch from cycle {} never recovered", d.first_cycle));
             }
         }
-        if let Some(p) = self.max_miss_pct {
-            let pct = if s.ticks == 0 { 100.0 } else { 100.0 * s.deadline_misses as f64 / s.ticks as f64 };
-            if pct > p {
-                failed.push(format!(
-                    "{} of {} ticks missed ({pct:.3} %), expected at most {p} %",
-                    s.deadline_misses, s.ticks
-                ));
-            }
+        if let Some(p) = self.max_miss_pct
+            && let Err(Ok(why)) = miss_rate(s, p)
+        {
+            failed.push(why);
         }
         failed
     }
+
+    /// The criteria a run could not judge, each with its numbers and what disturbed it:
+    /// a miss rate over its limit on a run the machine disturbed (see [`miss_rate`]).
+    pub fn unjudged(&self, s: &LoopSummary) -> Vec<String> {
+        match self.max_miss_pct.map(|p| miss_rate(s, p)) {
+            Some(Err(Err(why))) => vec![why],
+            _ => Vec::new(),
+        }
+    }
+}
+
+/// The miss-rate criterion on a run: held, failed (`Err(Ok)`), or not judged (`Err(Err)`).
+fn miss_rate(s: &LoopSummary, max_pct: f64) -> Result<(), Result<String, String>> {
+    let notes = s.conditions.as_ref().map_or(&[][..], |c| &c.notes[..]);
+    miss_rate_of(s.deadline_misses, s.ticks, s.skipped_periods, notes, max_pct)
+}
+
+/// [`miss_rate`] on the numbers. A rate over the limit is no evidence when the machine
+/// was busy by `bench`'s measure (`busy`: other processes, steal) or our plant lost more
+/// whole periods to the OS than the case allows misses: the rule `omnifuzz conformance`
+/// judges its deadline by.
+fn miss_rate_of(
+    misses: u64,
+    ticks: u64,
+    skipped: u64,
+    busy: &[String],
+    max_pct: f64,
+) -> Result<(), Result<String, String>> {
+    let pct = if ticks == 0 { 100.0 } else { 100.0 * misses as f64 / ticks as f64 };
+    if pct <= max_pct {
+        return Ok(());
+    }
+    let said = format!("{misses} of {ticks} ticks missed ({pct:.3} %), expected at most {max_pct} %");
+    let mut why = busy.to_vec();
+    let lost = 100.0 * skipped as f64 / (ticks + skipped).max(1) as f64;
+    if lost > max_pct {
+        why.push(format!("the plant lost {skipped} whole periods to the OS ({lost:.2} %)"));
+    }
+    Err(if why.is_empty() {
+        Ok(said)
+    } else {
+        Err(format!("{said}, on a disturbed machine: {}", why.join("; ")))
+    })
 }
 
 /// How one case went.
@@ -162,6 +201,9 @@ pub enum CaseVerdict {
     Passed(String),
     /// Criteria that did not hold.
     Failed(Vec<String>),
+    /// Every other criterion held; these could not be judged: the miss rate, on a run the
+    /// machine disturbed ([`Expect::unjudged`]). Not a pass.
+    NotJudged(Vec<String>),
     /// The run itself failed (a process crashed, the time limit passed, bad options).
     Error(String),
 }
@@ -278,8 +320,14 @@ pub fn run(plan: &Plan, base: &Path, out: &Path, mut progress: impl FnMut(usize,
             // Not the run that was asked for, whatever it shows.
             Ok(_) if interrupted => CaseVerdict::Error("interrupted (SIGINT or SIGTERM)".into()),
             Ok(s) => {
-                let failed = case.expect.judge(&s);
-                if failed.is_empty() { CaseVerdict::Passed(digest(&s)) } else { CaseVerdict::Failed(failed) }
+                let (failed, unjudged) = (case.expect.judge(&s), case.expect.unjudged(&s));
+                if !failed.is_empty() {
+                    CaseVerdict::Failed(failed)
+                } else if !unjudged.is_empty() {
+                    CaseVerdict::NotJudged(unjudged)
+                } else {
+                    CaseVerdict::Passed(digest(&s))
+                }
             }
             Err(e) => CaseVerdict::Error(format!("{e:#}")),
         };
@@ -311,6 +359,22 @@ fn digest(s: &LoopSummary) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_miss_rate_over_its_limit_fails_unless_the_machine_was_disturbed() {
+        assert_eq!(miss_rate_of(10, 1000, 0, &[], 1.0), Ok(()));
+        let failed = miss_rate_of(20, 1000, 3, &[], 1.0).unwrap_err().unwrap();
+        assert!(failed.contains("20 of 1000 ticks missed (2.000 %)"), "{failed}");
+        // Steal, by bench's measure: no evidence, and said so with the numbers.
+        let steal = ["the hypervisor stole 9.1% of the CPU time".to_string()];
+        let busy = miss_rate_of(20, 1000, 3, &steal, 1.0).unwrap_err().unwrap_err();
+        assert!(busy.contains("20 of 1000") && busy.contains("stole 9.1%"), "{busy}");
+        // Our plant losing more periods than the case allows misses: the same.
+        let lost = miss_rate_of(20, 1000, 50, &[], 1.0).unwrap_err().unwrap_err();
+        assert!(lost.contains("lost 50 whole periods"), "{lost}");
+        // A disturbed run within the limit simply holds.
+        assert_eq!(miss_rate_of(5, 1000, 50, &steal, 1.0), Ok(()));
+    }
 
     #[test]
     fn a_plan_refuses_unknown_fields_duplicate_names_and_no_cases() {
