@@ -130,7 +130,7 @@ impl Expect {
             }
         }
         if let Some(p) = self.max_miss_pct
-            && let Err(Ok(why)) = miss_rate(s, p)
+            && let MissRate::Failed(why) = miss_rate(s, p)
         {
             failed.push(why);
         }
@@ -141,14 +141,25 @@ impl Expect {
     /// a miss rate over its limit on a run the machine disturbed (see [`miss_rate`]).
     pub fn unjudged(&self, s: &LoopSummary) -> Vec<String> {
         match self.max_miss_pct.map(|p| miss_rate(s, p)) {
-            Some(Err(Err(why))) => vec![why],
+            Some(MissRate::NotJudged(why)) => vec![why],
             _ => Vec::new(),
         }
     }
 }
 
-/// The miss-rate criterion on a run: held, failed (`Err(Ok)`), or not judged (`Err(Err)`).
-fn miss_rate(s: &LoopSummary, max_pct: f64) -> Result<(), Result<String, String>> {
+/// The miss-rate criterion on one run.
+#[derive(Debug, Clone, PartialEq)]
+enum MissRate {
+    /// Within the limit.
+    Held,
+    /// Over it, on a quiet machine: the numbers.
+    Failed(String),
+    /// Over it, on a disturbed machine: the numbers and what disturbed it.
+    NotJudged(String),
+}
+
+/// The miss-rate criterion on a run.
+fn miss_rate(s: &LoopSummary, max_pct: f64) -> MissRate {
     let notes = s.conditions.as_ref().map_or(&[][..], |c| &c.notes[..]);
     miss_rate_of(s.deadline_misses, s.ticks, s.skipped_periods, notes, max_pct)
 }
@@ -157,16 +168,10 @@ fn miss_rate(s: &LoopSummary, max_pct: f64) -> Result<(), Result<String, String>
 /// was busy by `bench`'s measure (`busy`: other processes, steal) or our plant lost more
 /// whole periods to the OS than the case allows misses: the rule `omnifuzz conformance`
 /// judges its deadline by.
-fn miss_rate_of(
-    misses: u64,
-    ticks: u64,
-    skipped: u64,
-    busy: &[String],
-    max_pct: f64,
-) -> Result<(), Result<String, String>> {
+fn miss_rate_of(misses: u64, ticks: u64, skipped: u64, busy: &[String], max_pct: f64) -> MissRate {
     let pct = if ticks == 0 { 100.0 } else { 100.0 * misses as f64 / ticks as f64 };
     if pct <= max_pct {
-        return Ok(());
+        return MissRate::Held;
     }
     let said = format!("{misses} of {ticks} ticks missed ({pct:.3} %), expected at most {max_pct} %");
     let mut why = busy.to_vec();
@@ -174,11 +179,11 @@ fn miss_rate_of(
     if lost > max_pct {
         why.push(format!("the plant lost {skipped} whole periods to the OS ({lost:.2} %)"));
     }
-    Err(if why.is_empty() {
-        Ok(said)
+    if why.is_empty() {
+        MissRate::Failed(said)
     } else {
-        Err(format!("{said}, on a disturbed machine: {}", why.join("; ")))
-    })
+        MissRate::NotJudged(format!("{said}, on a disturbed machine: {}", why.join("; ")))
+    }
 }
 
 /// How one case went.
@@ -362,18 +367,18 @@ mod tests {
 
     #[test]
     fn a_miss_rate_over_its_limit_fails_unless_the_machine_was_disturbed() {
-        assert_eq!(miss_rate_of(10, 1000, 0, &[], 1.0), Ok(()));
-        let failed = miss_rate_of(20, 1000, 3, &[], 1.0).unwrap_err().unwrap();
+        assert_eq!(miss_rate_of(10, 1000, 0, &[], 1.0), MissRate::Held);
+        let MissRate::Failed(failed) = miss_rate_of(20, 1000, 3, &[], 1.0) else { panic!("not a failure") };
         assert!(failed.contains("20 of 1000 ticks missed (2.000 %)"), "{failed}");
         // Steal, by bench's measure: no evidence, and said so with the numbers.
         let steal = ["the hypervisor stole 9.1% of the CPU time".to_string()];
-        let busy = miss_rate_of(20, 1000, 3, &steal, 1.0).unwrap_err().unwrap_err();
+        let MissRate::NotJudged(busy) = miss_rate_of(20, 1000, 3, &steal, 1.0) else { panic!("judged") };
         assert!(busy.contains("20 of 1000") && busy.contains("stole 9.1%"), "{busy}");
         // Our plant losing more periods than the case allows misses: the same.
-        let lost = miss_rate_of(20, 1000, 50, &[], 1.0).unwrap_err().unwrap_err();
+        let MissRate::NotJudged(lost) = miss_rate_of(20, 1000, 50, &[], 1.0) else { panic!("judged") };
         assert!(lost.contains("lost 50 whole periods"), "{lost}");
         // A disturbed run within the limit simply holds.
-        assert_eq!(miss_rate_of(5, 1000, 50, &steal, 1.0), Ok(()));
+        assert_eq!(miss_rate_of(5, 1000, 50, &steal, 1.0), MissRate::Held);
     }
 
     #[test]
