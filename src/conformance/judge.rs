@@ -274,12 +274,18 @@ pub const DEADLINE_ATTEMPTS: usize = 3;
 /// machine, not the candidate. A candidate that starves the plant itself (it shares its
 /// CPU) disturbs every attempt, and still fails on the last.
 pub fn disturbed_by_machine(f: &RunFacts, max_pct: f64) -> Option<String> {
-    let mut why = f.machine_busy.clone();
-    let lost_pct = 100.0 * f.skipped_periods as f64 / (f.ticks + f.skipped_periods).max(1) as f64;
+    machine_disturbance(&f.machine_busy, f.ticks, f.skipped_periods, max_pct)
+}
+
+/// [`disturbed_by_machine`] on the numbers: `busy` is `bench`'s notes on the run, and a
+/// run of `ticks` whose plant skipped `skipped` periods allows `max_pct` % of misses. The
+/// one rule `omnifuzz conformance` and test plans judge a miss rate's evidence by.
+pub fn machine_disturbance(busy: &[String], ticks: u64, skipped: u64, max_pct: f64) -> Option<String> {
+    let mut why = busy.to_vec();
+    let lost_pct = 100.0 * skipped as f64 / (ticks + skipped).max(1) as f64;
     if lost_pct > max_pct {
         why.push(format!(
-            "our plant lost {} whole periods to the OS ({lost_pct:.2} %, more than the {max_pct} % a candidate may miss)",
-            f.skipped_periods
+            "our plant lost {skipped} whole periods to the OS ({lost_pct:.2} %, more than the {max_pct} % a candidate may miss)"
         ));
     }
     (!why.is_empty()).then(|| why.join("; "))

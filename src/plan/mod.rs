@@ -174,15 +174,9 @@ fn miss_rate_of(misses: u64, ticks: u64, skipped: u64, busy: &[String], max_pct:
         return MissRate::Held;
     }
     let said = format!("{misses} of {ticks} ticks missed ({pct:.3} %), expected at most {max_pct} %");
-    let mut why = busy.to_vec();
-    let lost = 100.0 * skipped as f64 / (ticks + skipped).max(1) as f64;
-    if lost > max_pct {
-        why.push(format!("the plant lost {skipped} whole periods to the OS ({lost:.2} %)"));
-    }
-    if why.is_empty() {
-        MissRate::Failed(said)
-    } else {
-        MissRate::NotJudged(format!("{said}, on a disturbed machine: {}", why.join("; ")))
+    match crate::conformance::judge::machine_disturbance(busy, ticks, skipped, max_pct) {
+        None => MissRate::Failed(said),
+        Some(why) => MissRate::NotJudged(format!("{said}, on a disturbed machine: {why}")),
     }
 }
 
