@@ -11,7 +11,7 @@ use omnifuzz_common::mode::Role;
 use omnifuzz_common::record::Outcome;
 
 use super::Check;
-use crate::launcher::{Exit, FaultKind, LoopSummary, PerRole};
+use crate::launcher::{DegradedStretch, Exit, FaultKind, LoopSummary, PerRole};
 
 /// The checks' names (stable: scripts may look for them).
 pub const ANSWERS_ONCE: &str = "answers-every-frame-once";
@@ -43,6 +43,10 @@ fn clean_exit() -> String {
 pub const SIGTERM_GRACE_S: f64 = 3.0;
 /// The most deadline misses a followed plant restart may cost, % of ticks.
 pub const RESTART_MISS_PCT: f64 = 10.0;
+/// How long a stretch the end of the run cuts off may have lasted and still not count as
+/// unrecovered, s ([`DegradedStretch::outlasted`]): a missed last tick is a deadline miss.
+/// Every fault the battery injects is more than this before the end of its run.
+pub const CUT_OFF_ALLOWANCE_S: f64 = 1.0;
 
 /// What the checks read of one run.
 #[derive(Debug, Clone, PartialEq)]
@@ -63,7 +67,8 @@ pub struct RunFacts {
     pub exits: PerRole<String>,
     /// The launcher's record: when (s), whom, what, detail.
     pub events: Vec<(f64, Role, FaultKind, String)>,
-    /// Degraded stretches the loop never recovered from.
+    /// Degraded stretches the loop never recovered from: still degraded when the run
+    /// ended, after more than [`CUT_OFF_ALLOWANCE_S`].
     pub unrecovered: usize,
     /// Messages a rogue forged.
     pub forged: u64,
@@ -76,6 +81,11 @@ pub struct RunFacts {
     /// Why the machine was busy during the run, by `bench`'s measure (empty: it was not,
     /// or not measured).
     pub machine_busy: Vec<String>,
+}
+
+/// A stretch the run ended in, longer than [`CUT_OFF_ALLOWANCE_S`] at `rate_hz`.
+fn unrecovered(d: &DegradedStretch, rate_hz: f64) -> bool {
+    !d.recovered && d.outlasted((CUT_OFF_ALLOWANCE_S * rate_hz).round() as u64)
 }
 
 impl RunFacts {
@@ -91,7 +101,7 @@ impl RunFacts {
             counts: s.counts.clone(),
             exits: s.exits.clone(),
             events: s.faults.events.iter().map(|e| (e.t_s, e.role, e.event, e.detail.clone())).collect(),
-            unrecovered: s.faults.stretches.iter().filter(|d| !d.recovered).count(),
+            unrecovered: s.faults.stretches.iter().filter(|d| unrecovered(d, s.sim.rate_hz)).count(),
             forged: s.forged.map_or(0, |f| f.frames + f.estimates + f.commands),
             legs_reached: s.sim.legs.iter().filter(|l| l.reached_s.is_some()).count() as u64,
             skipped_periods: s.skipped_periods,
@@ -412,6 +422,26 @@ mod tests {
             skipped_periods: 0,
             machine_busy: Vec::new(),
         }
+    }
+
+    #[test]
+    fn a_stretch_the_run_ends_in_is_unrecovered_only_past_the_cut_off_allowance() {
+        let d = |cycles, recovered| DegradedStretch {
+            first_cycle: 7000,
+            cycles,
+            holding: cycles,
+            safe_stop: 0,
+            coasting: 0,
+            stopping: 0,
+            recovered,
+            min_clearance_m: 1.0,
+        };
+        // A missed last tick at 1 kHz; the loop dead for the last 2.5 s; a slow recovery.
+        assert!(!unrecovered(&d(1, false), 1000.0));
+        assert!(unrecovered(&d(2500, false), 1000.0));
+        assert!(!unrecovered(&d(2500, true), 1000.0));
+        // The allowance is time: 300 cycles are 1.2 s at 250 Hz.
+        assert!(unrecovered(&d(300, false), 250.0));
     }
 
     #[test]

@@ -371,6 +371,20 @@ mod tests {
     use super::*;
 
     #[test]
+    fn every_fault_the_battery_injects_leaves_time_to_judge_the_recovery() {
+        // Else a stretch the end cut off would pass as a deadline miss (judge::unrecovered).
+        for role in [Role::Estimator, Role::Controller] {
+            for t in Trial::ALL {
+                let o = t.options(&ConformanceOptions::new(role, vec!["x".into()]));
+                for k in o.kills.iter().chain(&o.terms) {
+                    let end = o.duration.expect("a faulted trial has a duration");
+                    assert!(k.at_s + judge::CUT_OFF_ALLOWANCE_S < end, "{t:?}: {k:?} ends at {end} s");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn an_unjudged_check_is_no_pass_and_is_shown_whole() {
         let pass = Check::pass(judge::ANSWERS_ONCE, "ok");
         let unjudged = Check {

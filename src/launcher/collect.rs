@@ -49,6 +49,19 @@ pub struct DegradedStretch {
     pub min_clearance_m: f64,
 }
 
+impl DegradedStretch {
+    /// Whether the loop stayed degraded longer than `allowance` cycles in it. A stretch the
+    /// end of the run cut off (`recovered` false) is censored, as a survival time is: it
+    /// counts by its cycles so far, and fails only once it is past the allowance. Before
+    /// that the run left it no time to come back: a missed last tick on a loaded machine
+    /// is a deadline miss, not a loop that never recovered. The price is that a loop dying
+    /// for good less than `allowance` cycles before the end passes; so a test plan refuses
+    /// a fault scheduled that late ([`crate::plan`]).
+    pub fn outlasted(&self, allowance: u64) -> bool {
+        self.cycles > allowance
+    }
+}
+
 /// Finds the degraded stretches of a run's rows as they stream by.
 #[derive(Debug, Clone, Default)]
 pub struct Stretches {

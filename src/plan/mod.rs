@@ -35,7 +35,7 @@ use omnifuzz_common::record::Outcome;
 use omnifuzz_common::scenario::ControllerKind;
 use serde::Deserialize;
 
-use crate::launcher::{LoopSummary, RunOptions};
+use crate::launcher::{DegradedStretch, LoopSummary, RunOptions};
 
 /// A test plan.
 #[derive(Debug, Clone, Deserialize)]
@@ -99,8 +99,10 @@ pub struct Expect {
     pub outcome: Option<Outcome>,
     /// The least clearance to the obstacle, m.
     pub min_clearance_m: Option<f64>,
-    /// The longest degraded stretch (the recovery from a fault), cycles; every stretch
-    /// must also have recovered.
+    /// The longest degraded stretch (the recovery from a fault), cycles. A stretch the
+    /// end of the run cuts off counts by its cycles so far; a realtime case whose fault
+    /// leaves less than this to the end of `duration_s` is refused, as it could not show
+    /// a recovery.
     pub max_recovery_cycles: Option<u64>,
     /// The most deadline misses, % of ticks.
     pub max_miss_pct: Option<f64>,
@@ -120,14 +122,8 @@ impl Expect {
         {
             failed.push(format!("min clearance {:.3} m, expected at least {m} m", s.sim.min_clearance_m));
         }
-        if let Some(n) = self.max_recovery_cycles {
-            let longest = s.faults.stretches.iter().map(|d| d.cycles).max().unwrap_or(0);
-            if longest > n {
-                failed.push(format!("a degraded stretch of {longest} cycles, expected at most {n}"));
-            }
-            if let Some(d) = s.faults.stretches.iter().find(|d| !d.recovered) {
-                failed.push(format!("the degraded stretch from cycle {} never recovered", d.first_cycle));
-            }
+        if let Some(why) = self.max_recovery_cycles.and_then(|n| recovery_overrun(&s.faults.stretches, n)) {
+            failed.push(why);
         }
         if let Some(p) = self.max_miss_pct
             && let MissRate::Failed(why) = miss_rate(s, p)
@@ -145,6 +141,24 @@ impl Expect {
             _ => Vec::new(),
         }
     }
+}
+
+/// The recovery criterion: the longest stretch that outlasted `allowance` cycles, said
+/// (None: none did). One the end of the run cut off counts by its cycles so far
+/// ([`DegradedStretch::outlasted`]): a last tick missed is not a loop that never came back.
+fn recovery_overrun(stretches: &[DegradedStretch], allowance: u64) -> Option<String> {
+    let d = stretches.iter().filter(|d| d.outlasted(allowance)).max_by_key(|d| d.cycles)?;
+    Some(if d.recovered {
+        format!(
+            "a degraded stretch of {} cycles from cycle {}, expected at most {allowance}",
+            d.cycles, d.first_cycle
+        )
+    } else {
+        format!(
+            "the degraded stretch from cycle {} never recovered: still degraded when the run ended, {} cycles in, expected at most {allowance}",
+            d.first_cycle, d.cycles
+        )
+    })
 }
 
 /// The miss-rate criterion on one run.
@@ -298,6 +312,38 @@ impl Case {
     }
 }
 
+impl Case {
+    /// Refuses a realtime case whose fault the run ends too soon after to judge
+    /// `max_recovery_cycles`: a stretch the end cuts off counts only by its cycles so far
+    /// ([`DegradedStretch::outlasted`]), so such a case would pass a loop that never came
+    /// back. (Fault times are wall-clock; in lockstep they bear no relation to the
+    /// simulated `duration_s`.)
+    fn leaves_time_to_recover(&self, o: &RunOptions) -> anyhow::Result<()> {
+        let (Some(n), Some(end), Mode::Realtime) = (self.expect.max_recovery_cycles, o.duration, o.mode)
+        else {
+            return Ok(());
+        };
+        let rate = match o.rate {
+            Some(r) => r,
+            None => crate::catalog::load_scenario(&o.scenario, o.seed)?.rate_hz,
+        };
+        let allowance_s = n as f64 / rate;
+        let faults = (o.kills.iter().map(|k| (k.role, k.at_s, "SIGKILL")))
+            .chain(o.terms.iter().map(|k| (k.role, k.at_s, "SIGTERM")))
+            .chain(o.stalls.iter().map(|s| (s.role, s.at_s + s.for_s, "stall (its end)")));
+        for (role, at_s, what) in faults {
+            if at_s + allowance_s > end {
+                anyhow::bail!(
+                    "the {role}'s {what} at {at_s} s leaves {:.2} s of the {end} s run, less than max_recovery_cycles = {n} \
+                     ({allowance_s:.2} s at {rate} Hz): a loop that never recovered would pass; fault earlier or run longer",
+                    (end - at_s).max(0.0)
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Runs every case of `plan` (read from `base`) into `out/<case>`; `progress` hears of
 /// each case as it starts. A Ctrl-C ends the plan: the case it cut short is an error, and
 /// the cases after it are not run.
@@ -313,7 +359,10 @@ pub fn run(plan: &Plan, base: &Path, out: &Path, mut progress: impl FnMut(usize,
         let dir = out.join(slug(&case.name));
         let namespace = format!("omnifuzz-test-{}-{i}", std::process::id());
         let t = Instant::now();
-        let result = case.options(base, &dir, &namespace).and_then(|o| crate::launcher::run(&o));
+        let result = case
+            .options(base, &dir, &namespace)
+            .and_then(|o| case.leaves_time_to_recover(&o).map(|()| o))
+            .and_then(|o| crate::launcher::run(&o));
         let interrupted = result.as_ref().is_ok_and(|s| s.interrupted);
         let verdict = match result {
             // Not the run that was asked for, whatever it shows.
@@ -390,6 +439,57 @@ mod tests {
         assert!(Plan::from_toml_str(&case("time_limit_s = -1.0")).is_err());
         assert!(Plan::from_toml_str("name = \"p\"\ncase = []").is_err());
         assert_eq!(slug("Case A, controller killed!"), "case-a-controller-killed");
+    }
+
+    fn stretch(first_cycle: u64, cycles: u64, recovered: bool) -> DegradedStretch {
+        DegradedStretch {
+            first_cycle,
+            cycles,
+            holding: cycles,
+            safe_stop: 0,
+            coasting: 0,
+            stopping: 0,
+            recovered,
+            min_clearance_m: 1.0,
+        }
+    }
+
+    #[test]
+    fn a_stretch_the_run_ends_in_fails_the_recovery_only_once_past_the_allowance() {
+        // The CI flake this rule ends: the last tick of a 6000-cycle run missed.
+        assert_eq!(recovery_overrun(&[stretch(2000, 60, true), stretch(6000, 1, false)], 1500), None);
+        assert_eq!(recovery_overrun(&[stretch(5990, 1500, false)], 1500), None);
+        // A loop that never came back after its fault has outlasted the allowance.
+        let dead = recovery_overrun(&[stretch(2000, 4001, false)], 1500).unwrap();
+        assert!(
+            dead.contains("from cycle 2000 never recovered") && dead.contains("4001 cycles in"),
+            "{dead}"
+        );
+        // A recovery too slow, the longest said.
+        let slow = recovery_overrun(&[stretch(10, 1600, true), stretch(3000, 1800, true)], 1500).unwrap();
+        assert!(slow.contains("1800 cycles from cycle 3000"), "{slow}");
+    }
+
+    #[test]
+    fn a_realtime_case_faulted_too_near_its_end_to_show_a_recovery_is_refused() {
+        let case = |faults: &str, mode: &str| {
+            let text = format!(
+                "name = \"p\"\n[[case]]\nname = \"a\"\nscenario = \"case-a\"\nmode = \"{mode}\"\n\
+                 duration_s = 6.0\n{faults}\n[case.expect]\nmax_recovery_cycles = 1500\n"
+            );
+            let c = Plan::from_toml_str(&text).unwrap().cases.remove(0);
+            let o = c.options(Path::new("."), Path::new("/tmp/x"), "ns").unwrap();
+            c.leaves_time_to_recover(&o)
+        };
+        // case-a runs at 1 kHz: 1500 cycles are 1.5 s.
+        assert!(case("kill = \"controller@4.5\"", "realtime").is_ok());
+        let late = case("kill = \"controller@2.0,estimator@4.6\"", "realtime").unwrap_err().to_string();
+        assert!(late.contains("estimator's SIGKILL at 4.6 s leaves 1.40 s"), "{late}");
+        assert!(case("term = \"plant@5\"", "realtime").is_err());
+        let stall = case("stall = \"controller@4.0:0.6\"", "realtime").unwrap_err().to_string();
+        assert!(stall.contains("stall (its end) at 4.6 s"), "{stall}");
+        // In lockstep, wall-clock fault times say nothing of the simulated duration.
+        assert!(case("kill = \"controller@5.9\"", "lockstep").is_ok());
     }
 
     #[test]
