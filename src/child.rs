@@ -154,10 +154,11 @@ fn follow_parent(parent: Option<u32>, what: &str) -> anyhow::Result<()> {
 #[cfg(feature = "zenoh")]
 pub fn run_bridge(a: crate::cli::BridgeArgs) -> anyhow::Result<u8> {
     let stop = Termination::install()?;
-    follow_parent(a.parent, "bridge")?;
+    follow_parent(a.parent, if a.as_controller { "controller" } else { "bridge" })?;
     let o = omnifuzz_bridge::process::BridgeOptions {
-        link: a.link.unwrap_or_else(|| a.namespace.clone()),
-        namespace: a.namespace,
+        // clap asks for one of the two.
+        link: a.link.or_else(|| a.namespace.clone()).unwrap_or_default(),
+        namespace: a.namespace.unwrap_or_default(),
         remote: a.remote,
         listen: a.listen,
         connect: a.connect,
@@ -168,8 +169,18 @@ pub fn run_bridge(a: crate::cli::BridgeArgs) -> anyhow::Result<u8> {
             .transpose()
             .map_err(|e| anyhow::anyhow!("--pin: {e}"))?,
     };
-    let report = omnifuzz_bridge::process::run(&o, &stop)?;
-    write_report(&a.report, &report)?;
+    if a.as_controller {
+        let s = crate::catalog::load_scenario(a.scenario.as_deref().unwrap_or_default(), None)?;
+        let controller =
+            omnifuzz_controller::Controller::from_scenario(&s).context("the controller cannot start")?;
+        let node = omnifuzz_controller::ControllerNode::new(controller, s.rate_hz);
+        let lockstep = a.mode == omnifuzz_common::mode::Mode::Lockstep;
+        let report = omnifuzz_bridge::direct::run(&o, node, lockstep, &stop)?;
+        write_report(&a.report, &report)?;
+    } else {
+        let report = omnifuzz_bridge::process::run(&o, &stop)?;
+        write_report(&a.report, &report)?;
+    }
     Ok(Termination::exit_code(stop.signal()))
 }
 

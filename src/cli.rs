@@ -102,7 +102,8 @@ pub enum Command {
     /// Carry a loop between two hosts over zenoh: run one bridge on each host, each told
     /// which roles run on the other one (`--remote`), one listening and one connecting.
     /// On each host the bridge claims the other host's roles, so the processes there see
-    /// a whole loop. Exits 0 once the run's end has crossed (docs/distributed.md).
+    /// a whole loop; or, on the controller's host, `--as-controller` runs our controller
+    /// on zenoh itself. Exits 0 once the run's end has crossed (docs/distributed.md).
     #[cfg(feature = "zenoh")]
     Bridge(BridgeArgs),
     /// One side of zenoh's own ping-pong that `bench --phases link` measures.
@@ -257,12 +258,24 @@ pub struct RawHopArgs {
 #[derive(Debug, clap::Args)]
 pub struct BridgeArgs {
     /// This host's loop namespace (the `--namespace` of its processes).
-    #[arg(long)]
-    pub namespace: String,
+    #[arg(long, required_unless_present = "as_controller")]
+    pub namespace: Option<String>,
     /// The name both bridges of the pair share: their zenoh keys are `omnifuzz/<link>/…`
     /// [default: the namespace].
-    #[arg(long)]
+    #[arg(long, required_unless_present = "namespace")]
     pub link: Option<String>,
+    /// Be the controller instead of a bridge to one: run our controller in this process
+    /// on what the plant's bridge sends and answer over zenoh itself — no iceoryx2 on this
+    /// host, one hop fewer each way. With `--remote plant,estimator`, `--link` and
+    /// `--scenario` (the plant's).
+    #[arg(long, requires = "scenario", conflicts_with = "namespace")]
+    pub as_controller: bool,
+    /// With --as-controller: the scenario, a built-in name or a TOML path, as the plant runs it.
+    #[arg(long, requires = "as_controller")]
+    pub scenario: Option<String>,
+    /// With --as-controller: how the plant clocks the loop (realtime or lockstep).
+    #[arg(long, default_value_t = Mode::Realtime, requires = "as_controller")]
+    pub mode: Mode,
     /// The roles that run on the other host, comma-separated (e.g. `controller` on the
     /// plant's host, `plant,estimator` on the controller's).
     #[arg(long, value_delimiter = ',', required = true)]
@@ -458,6 +471,11 @@ pub struct RunArgs {
     /// Run your own estimator instead of ours (as --controller-cmd).
     #[arg(long, value_name = "COMMAND")]
     pub estimator_cmd: Option<String>,
+    /// With --remote controller: run our controller on zenoh itself (`omnifuzz bridge
+    /// --as-controller`), one process on its side instead of a bridge and an iceoryx2
+    /// controller — one hop fewer each way. Not with --controller-cmd.
+    #[arg(long, requires = "remote", conflicts_with = "controller_cmd")]
+    pub direct: bool,
     /// With --remote: the TCP port the plant's side listens on for the other bridge.
     #[arg(long, default_value_t = 7447, requires = "remote")]
     pub zenoh_port: u16,
@@ -984,6 +1002,7 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
             roles: a.remote,
             netns: a.netns,
             port: a.zenoh_port,
+            direct: a.direct,
         }),
         partitions: a
             .partition

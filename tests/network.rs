@@ -145,6 +145,86 @@ fn the_controller_across_a_namespace_link_reaches_the_target_and_lockstep_is_sti
 }
 
 #[test]
+fn our_controller_on_zenoh_itself_reaches_the_target_is_sim_in_lockstep_and_comes_back_from_a_kill() {
+    if !root() {
+        return;
+    }
+    // `--direct`: no far bridge and no iceoryx2 over there; the controller process is
+    // `omnifuzz bridge --as-controller`, the other half of the plant's bridge.
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let ns = namespace("net-direct");
+    let out = tmp("net-direct");
+    let flags = ["--rate", "250", "--remote", "controller", "--netns", "--direct"];
+    let o = run_loop("case-a", "realtime", &ns, &out, &flags);
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{stderr}");
+    let sum = summary(&out);
+    assert_eq!(sum["outcome"], "reached", "{stderr}");
+    assert_eq!(sum["exits"]["controller"], "exit code 0", "{}", sum["exits"]);
+    let (ticks, misses) = (sum["ticks"].as_u64().unwrap(), sum["deadline_misses"].as_u64().unwrap());
+    if sum["conditions"]["clean"] == true {
+        assert!(misses * 100 < ticks, "{misses} misses in {ticks} ticks on a quiet machine");
+    }
+    let net = &sum["network"];
+    let (near, far) = (&net["bridge_near"], &net["bridge_far"]);
+    let n = |b: &serde_json::Value, dir: &str, t: &str| b[dir][t].as_u64().unwrap();
+    // What the plant's bridge sent reached the node, and every command the node answered
+    // reached the plant, but for what zenoh dropped, each of which is a miss.
+    let mut lost = 0;
+    for (from, to, t) in [(near, far, "sensor"), (near, far, "estimate"), (far, near, "command")] {
+        assert!(n(to, "proxied", t) <= n(from, "sent", t), "{t}: {from} {to}");
+        lost += n(from, "sent", t) - n(to, "proxied", t);
+    }
+    assert!(lost <= misses, "{lost} lost, {misses} misses: {near} {far}");
+    // The node answered every frame once, from its estimate, and refused nothing but
+    // an estimate whose frame zenoh dropped (a miss, again).
+    let counts = &far["counts"];
+    assert!(counts["processed"].as_u64().unwrap() + 5 + misses >= ticks, "{far}");
+    assert!(counts["rejected"].as_u64().unwrap() <= misses, "{far}");
+    assert_eq!(far["peer_changes"], 1, "{far}");
+    assert!(far["compute"]["count"].as_u64().unwrap() >= n(far, "sent", "command"), "{far}");
+    assert!(!out.join("controller.json").exists(), "no iceoryx2 controller ran");
+    assert_split_clean(&ns, &stderr);
+
+    // Lockstep through it is still the simulation, bit for bit.
+    let ns = namespace("net-direct-ls");
+    let out = tmp("net-direct-ls");
+    let o = run_loop("case-a", "lockstep", &ns, &out, &["--remote", "controller", "--netns", "--direct"]);
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{stderr}");
+    assert!(
+        std::fs::read(out.join("trajectory.csv")).unwrap() == sim_trajectory(&scenario("case-a"), &out),
+        "lockstep with a direct controller differs from sim"
+    );
+    assert_split_clean(&ns, &stderr);
+
+    // Killed and restarted as the controller: the plant's bridge takes the new one as its
+    // peer once the old one has been silent for a second, and the loop recovers.
+    let ns = namespace("net-direct-kill");
+    let out = tmp("net-direct-kill");
+    let o = run_loop(
+        "case-a",
+        "realtime",
+        &ns,
+        &out,
+        &[&flags[..], &["--duration", "8", "--supervise", "--kill", "controller@2.5"]].concat(),
+    );
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{stderr}");
+    let sum = summary(&out);
+    let events: Vec<&str> =
+        sum["faults"]["events"].as_array().unwrap().iter().map(|e| e["event"].as_str().unwrap()).collect();
+    assert!(events.contains(&"killed") && events.contains(&"restarted"), "{events:?}");
+    assert_eq!(sum["exits"]["controller"], "exit code 0", "{}", sum["exits"]);
+    let near = &sum["network"]["bridge_near"];
+    assert_eq!(near["peer_changes"], 2, "{near}");
+    let stretches = sum["faults"]["stretches"].as_array().unwrap();
+    let kill = stretches.iter().max_by_key(|d| d["cycles"].as_u64().unwrap()).unwrap();
+    assert!(kill["recovered"] == true && kill["safe_stop"].as_u64().unwrap() > 0, "{kill}");
+    assert_split_clean(&ns, &stderr);
+}
+
+#[test]
 fn a_partition_and_packet_loss_are_survived_and_reported() {
     if !root() {
         return;

@@ -7,7 +7,8 @@
 //! local processes see a complete loop and do not know it is split.
 //!
 //! [`plan`] decides what a bridge carries, [`link`] what travels between bridges and whom
-//! to believe there, [`process`] is the driver. A bridge rather than a zenoh driver in
+//! to believe there, [`process`] is the driver. [`direct`] is the exception, for speed:
+//! our controller speaking zenoh itself, the other half of a pair to the plant's bridge. A bridge rather than a zenoh driver in
 //! each node: the three processes (and anyone's replacement for one of them) stay exactly
 //! as they are, and zenoh is in one binary, behind one cargo feature of the launcher.
 //!
@@ -20,6 +21,7 @@
 //! # Ok::<(), omnifuzz_bridge::plan::PlanError>(())
 //! ```
 
+pub mod direct;
 pub mod link;
 pub mod pingpong;
 pub mod plan;

@@ -42,13 +42,13 @@ use crate::link::{BridgeId, Envelope, HELLO_PERIOD_NS, Hello, Kind, PeerLock};
 use crate::plan::{Plan, RoleSet, TopicKind};
 
 /// A peer bridge not heard from for this long is released (another may take over).
-const PEER_TIMEOUT_NS: u64 = 1_000_000_000;
+pub(crate) const PEER_TIMEOUT_NS: u64 = 1_000_000_000;
 
 /// How often a bridge without a peer says it is still waiting.
 const WAITING_NOTE_NS: u64 = 10_000_000_000;
 
 /// How long the bridge stays after the end of the run crossed, so the last samples leave.
-const LINGER_NS: u64 = 300_000_000;
+pub(crate) const LINGER_NS: u64 = 300_000_000;
 
 /// What one bridge is told.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -82,7 +82,7 @@ pub struct TopicCounts {
 }
 
 impl TopicCounts {
-    fn add(&mut self, t: TopicKind) {
+    pub(crate) fn add(&mut self, t: TopicKind) {
         match t {
             TopicKind::Sensor => self.sensor += 1,
             TopicKind::Estimate => self.estimate += 1,
@@ -153,7 +153,7 @@ pub struct Stages {
     pub publish: RoundTrip,
 }
 
-fn percentiles(h: &Histogram<u64>) -> RoundTrip {
+pub(crate) fn percentiles(h: &Histogram<u64>) -> RoundTrip {
     if h.is_empty() {
         return RoundTrip::default();
     }
@@ -226,6 +226,39 @@ pub(crate) fn zenoh_config(o: &BridgeOptions) -> anyhow::Result<zenoh::Config> {
     set(&mut c, "listen/endpoints", &list(&o.listen))?;
     set(&mut c, "connect/endpoints", &list(&o.connect))?;
     Ok(c)
+}
+
+/// Refuses endpoints and a link name zenoh would take badly, before it says why in its
+/// own words.
+pub(crate) fn check_endpoints(o: &BridgeOptions) -> anyhow::Result<()> {
+    if o.listen.is_empty() && o.connect.is_empty() {
+        bail!("the bridge needs an endpoint to listen on or to connect to (e.g. tcp/127.0.0.1:7447)");
+    }
+    // TCP is the one transport this build has; say so before zenoh's own parse error would.
+    if let Some(e) = o.listen.iter().chain(&o.connect).find(|e| !is_tcp_endpoint(e)) {
+        bail!(
+            "endpoint '{e}': use tcp/<host>:<port>, e.g. tcp/192.168.1.10:7447 (this build speaks TCP only)"
+        );
+    }
+    if o.link.is_empty() || o.link.contains(['/', '*', '$', '?', '#']) {
+        bail!("--link '{}': use letters, digits, '-', '_'", o.link);
+    }
+    Ok(())
+}
+
+/// A publisher for the loop's samples: express (unbatched), dropped rather than queued
+/// when the link is congested, at real-time priority.
+pub(crate) fn express(
+    session: &zenoh::Session,
+    k: String,
+) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
+    session
+        .declare_publisher(k)
+        .express(true)
+        .congestion_control(zenoh::qos::CongestionControl::Drop)
+        .priority(zenoh::qos::Priority::RealTime)
+        .wait()
+        .map_err(zenoh_error("declare a publisher"))
 }
 
 /// Whether `e` is a zenoh TCP endpoint, `tcp/<host>:<port>`.
@@ -364,19 +397,8 @@ fn proxy<T: LoopMessage + Wire + ZeroCopySend>(
 pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport> {
     let remote = RoleSet::of(&o.remote);
     let plan = Plan::new(remote)?;
-    if o.listen.is_empty() && o.connect.is_empty() {
-        bail!("the bridge needs an endpoint to listen on or to connect to (e.g. tcp/127.0.0.1:7447)");
-    }
-    // TCP is the one transport this build has; say so before zenoh's own parse error would.
-    if let Some(e) = o.listen.iter().chain(&o.connect).find(|e| !is_tcp_endpoint(e)) {
-        bail!(
-            "endpoint '{e}': use tcp/<host>:<port>, e.g. tcp/192.168.1.10:7447 (this build speaks TCP only)"
-        );
-    }
+    check_endpoints(o)?;
     omnifuzz_common::ipc::check_namespace(&o.namespace)?;
-    if o.link.is_empty() || o.link.contains(['/', '*', '$', '?', '#']) {
-        bail!("--link '{}': use letters, digits, '-', '_'", o.link);
-    }
     let session = zenoh::open(zenoh_config(o)?).wait().map_err(zenoh_error("open the session"))?;
     let me: BridgeId = session.zid().to_le_bytes();
     if let Some(cpus) = &o.pin
@@ -411,15 +433,7 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
         publish: histogram(),
     }));
 
-    let express = |k: String| {
-        session
-            .declare_publisher(k)
-            .express(true)
-            .congestion_control(zenoh::qos::CongestionControl::Drop)
-            .priority(zenoh::qos::Priority::RealTime)
-            .wait()
-            .map_err(zenoh_error("declare a publisher"))
-    };
+    let express = |k: String| express(&session, k);
     let sent_topics = plan.sent();
     let has = |t: TopicKind| sent_topics.contains(&t);
     // Per sent topic: the claim to believe and the zenoh publisher (None: not sent).

@@ -2,9 +2,11 @@
 //! zenoh itself costs on that link. In two network namespaces joined by a veth pair (as
 //! `omnifuzz run --remote controller --netns` makes them), first zenoh's own ping-pong at
 //! the loop's rate (one-way = half a round trip, the bridge's zenoh settings and payload
-//! size), then the real loop with the controller behind the bridges. The bridged hop to
-//! judge is the return hop: command published on the far side → taken by the plant, i.e.
-//! an iceoryx2 hop into the far bridge, zenoh, an iceoryx2 hop out of the near one.
+//! size), then the real loop with the controller behind the bridges, then the same loop
+//! with our controller on zenoh itself (`--direct`). The bridged hop to judge is the
+//! return hop: command published on the far side → taken by the plant, i.e. an iceoryx2
+//! hop into the far bridge, zenoh, an iceoryx2 hop out of the near one; direct, the first
+//! of those is gone.
 //!
 //! One machine, so CLOCK_MONOTONIC is shared by both namespaces and one-way times are
 //! sound here; between real hosts only round trips are (docs/distributed.md).
@@ -53,6 +55,26 @@ pub struct LinkResult {
     /// command, its transit and the near bridge's publish (`None` if a bridge's report
     /// could not be read).
     pub return_stages: Option<ReturnStages>,
+    /// The same loop with our controller on zenoh itself (`run --direct`).
+    pub direct: DirectLoop,
+}
+
+/// The split loop with a direct controller: one iceoryx2 hop fewer each way.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct DirectLoop {
+    /// Command stamped as it is handed to zenoh → taken by the plant: zenoh, and the near
+    /// bridge's publish.
+    pub return_hop: LatencyStats,
+    /// Estimate published → command handed to zenoh (zenoh the other way, the step).
+    pub controller_hop: LatencyStats,
+    /// Frame published → command taken.
+    pub whole_loop: LatencyStats,
+    /// Its ticks.
+    pub ticks: u64,
+    /// Its deadline misses.
+    pub deadline_misses: u64,
+    /// Its outcome.
+    pub outcome: String,
 }
 
 /// The stages of a command's way from the far controller to the plant, as the bridges
@@ -141,20 +163,32 @@ pub fn measure(
         };
         (stats("one_way")?, stats("one_way_callback")?, v["unanswered"].as_u64().unwrap_or(0))
     };
-    let loop_dir = dir.join("link-loop");
-    let summary = crate::launcher::run(&RunOptions {
-        mode: Mode::Realtime,
-        rate: Some(rate),
-        duration: Some(duration_s),
-        out: Some(loop_dir),
-        seed,
-        namespace: Some(format!("{namespace}-link-{}", super::rate_label(rate).replace('.', "_"))),
-        plots: false,
-        placement,
-        realtime: realtime.clone(),
-        remote: Some(Remote { roles: vec![Role::Controller], netns: true, port: PORT }),
-        ..RunOptions::new(scenario)
-    })?;
+    let split = |direct: bool| {
+        let name = if direct { "direct" } else { "link" };
+        crate::launcher::run(&RunOptions {
+            mode: Mode::Realtime,
+            rate: Some(rate),
+            duration: Some(duration_s),
+            out: Some(dir.join(format!("{name}-loop"))),
+            seed,
+            namespace: Some(format!("{namespace}-{name}-{}", super::rate_label(rate).replace('.', "_"))),
+            plots: false,
+            placement,
+            realtime: realtime.clone(),
+            remote: Some(Remote { roles: vec![Role::Controller], netns: true, port: PORT, direct }),
+            ..RunOptions::new(scenario)
+        })
+    };
+    let summary = split(false)?;
+    let d = split(true)?;
+    let direct = DirectLoop {
+        return_hop: d.timing.return_hop,
+        controller_hop: d.timing.controller_hop,
+        whole_loop: d.timing.whole_loop,
+        ticks: d.ticks,
+        deadline_misses: d.deadline_misses,
+        outcome: d.sim.outcome.name().to_string(),
+    };
     let t = &summary.timing;
     Ok(LinkResult {
         zenoh_one_way: one_way,
@@ -167,5 +201,6 @@ pub fn measure(
         deadline_misses: summary.deadline_misses,
         outcome: summary.sim.outcome.name().to_string(),
         return_stages: summary.network.as_ref().and_then(ReturnStages::of),
+        direct,
     })
 }

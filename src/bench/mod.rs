@@ -199,6 +199,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                     // The ratios printed are the ones recorded.
                     let to_zenoh = Ratio::of(&l.bridged_return_hop, &l.zenoh_one_way);
                     let to_callback = Ratio::of(&l.bridged_return_hop, &l.zenoh_one_way_callback);
+                    let direct_to_zenoh = Ratio::of(&l.direct.return_hop, &l.zenoh_one_way);
                     let shown = |x: Option<f64>| x.unwrap_or(f64::NAN);
                     let table = format!(
                         "  link at {rate} Hz (µs)        p50      p99    p99.9\n  \
@@ -206,7 +207,10 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                          ... timed in its callback   {:>8.1} {:>8.1} {:>8.1}   (before the pinger's thread wakes)\n  \
                          bridged return hop          {:>8.1} {:>8.1} {:>8.1}   ratio {:.2}× p50, {:.2}× p99 ({:.2}×, {:.2}× to the callback's)\n  \
                          bridged controller hop      {:>8.1} {:>8.1} {:>8.1}\n  \
-                         split loop                  {:>8.1} {:>8.1} {:>8.1}   {} misses in {} ticks, {}\n",
+                         split loop                  {:>8.1} {:>8.1} {:>8.1}   {} misses in {} ticks, {}\n  \
+                         direct return hop           {:>8.1} {:>8.1} {:>8.1}   ratio {:.2}× p50, {:.2}× p99 (our controller on zenoh itself)\n  \
+                         direct controller hop       {:>8.1} {:>8.1} {:>8.1}\n  \
+                         direct split loop           {:>8.1} {:>8.1} {:>8.1}   {} misses in {} ticks, {}\n",
                         l.zenoh_one_way.p50_ns as f64 / 1e3,
                         l.zenoh_one_way.p99_ns as f64 / 1e3,
                         l.zenoh_one_way.p999_ns as f64 / 1e3,
@@ -230,6 +234,20 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                         l.deadline_misses,
                         l.ticks,
                         l.outcome,
+                        l.direct.return_hop.p50_ns as f64 / 1e3,
+                        l.direct.return_hop.p99_ns as f64 / 1e3,
+                        l.direct.return_hop.p999_ns as f64 / 1e3,
+                        shown(direct_to_zenoh.p50),
+                        shown(direct_to_zenoh.p99),
+                        l.direct.controller_hop.p50_ns as f64 / 1e3,
+                        l.direct.controller_hop.p99_ns as f64 / 1e3,
+                        l.direct.controller_hop.p999_ns as f64 / 1e3,
+                        l.direct.whole_loop.p50_ns as f64 / 1e3,
+                        l.direct.whole_loop.p99_ns as f64 / 1e3,
+                        l.direct.whole_loop.p999_ns as f64 / 1e3,
+                        l.direct.deadline_misses,
+                        l.direct.ticks,
+                        l.direct.outcome,
                     );
                     let stages = match &l.return_stages {
                         Some(s) => {
@@ -260,6 +278,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                     text.push_str(&stages);
                     r.ratios.insert("bridged_return_hop/zenoh_one_way".into(), to_zenoh);
                     r.ratios.insert("bridged_return_hop/zenoh_one_way_callback".into(), to_callback);
+                    r.ratios.insert("direct_return_hop/zenoh_one_way".into(), direct_to_zenoh);
                     r.ratios.insert(
                         "bridged_return_hop/raw_hop".into(),
                         Ratio::of(&l.bridged_return_hop, &r.raw_hop),

@@ -81,6 +81,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let namespace_lock = NamespaceLock::take(&namespace)?;
     let far_namespace = format!("{namespace}-far");
     let remote_roles: Vec<Role> = o.remote.as_ref().map(|r| r.roles.clone()).unwrap_or_default();
+    let direct = o.remote.as_ref().is_some_and(|r| r.direct);
     let mut link = LinkSchedule::new(&o.partitions, &o.losses);
     if !link.is_empty() && !o.remote.as_ref().is_some_and(|r| r.netns) {
         bail!(
@@ -103,6 +104,14 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             );
         }
         omnifuzz_common::ipc::check_namespace(&far_namespace)?;
+        if r.direct && r.roles != [Role::Controller] {
+            bail!("--direct runs our controller on zenoh itself: use it with --remote controller alone");
+        }
+        if r.direct && o.external.controller.is_some() {
+            bail!(
+                "--direct runs our controller on zenoh itself, not a program of your own (--controller-cmd)"
+            );
+        }
     }
     if o.external.plant.is_some() {
         bail!(
@@ -139,7 +148,9 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             } else {
                 omnifuzz_common::ipc::WaitMode::Event
             },
-            pin: cpus[role].clone(),
+            // A direct controller's work runs on zenoh's threads, which are left to the OS
+            // as a bridge's are; its own thread is pinned by its --pin.
+            pin: if direct && role == Role::Controller { None } else { cpus[role].clone() },
             // A restarted receiver may wait for a plant that is itself being restarted.
             connect_timeout_s: o.connect_timeout_s.unwrap_or(60.0),
         };
@@ -161,6 +172,10 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let mut spawner = Spawner::new(&scenario_path, &out)?;
     for role in Role::ALL {
         spawner = spawner.with_external(role, o.external[role].clone());
+    }
+    if let Some(r) = o.remote.as_ref().filter(|r| r.direct) {
+        let command = direct_controller(r, &namespace, netns.as_ref(), &scenario_path, o.mode, &out, &cpus)?;
+        spawner = spawner.with_external(Role::Controller, Some(command));
     }
     if let Some(pair) = &netns {
         for role in Role::ALL {
@@ -314,8 +329,7 @@ impl BridgePair {
     ) -> BridgePair {
         let roles = |rs: &[Role]| rs.iter().map(|r| r.name()).collect::<Vec<_>>().join(",");
         let far_roles: Vec<Role> = Role::ALL.into_iter().filter(|x| !r.roles.contains(x)).collect();
-        let host = netns.map_or("127.0.0.1".to_string(), |p| p.near_addr.clone());
-        let endpoint = format!("tcp/{host}:{}", r.port);
+        let endpoint = endpoint(r, netns);
         let parent = std::process::id().to_string();
         let side = |name: &str, ns: &str, remote: String, flag: &str| {
             // The bridge's own thread goes where its side's processes run (a wake-up on the
@@ -337,11 +351,46 @@ impl BridgePair {
                     .collect();
             (name.to_string(), prefix, args)
         };
-        BridgePair(vec![
-            side("bridge-near", namespace, roles(&r.roles), "--listen"),
-            side("bridge-far", far_namespace, roles(&far_roles), "--connect"),
-        ])
+        let mut pair = vec![side("bridge-near", namespace, roles(&r.roles), "--listen")];
+        if !r.direct {
+            pair.push(side("bridge-far", far_namespace, roles(&far_roles), "--connect"));
+        }
+        BridgePair(pair)
     }
+}
+
+/// The zenoh endpoint the plant's bridge listens on.
+fn endpoint(r: &network::Remote, netns: Option<&NetnsPair>) -> String {
+    let host = netns.map_or("127.0.0.1".to_string(), |p| p.near_addr.clone());
+    format!("tcp/{host}:{}", r.port)
+}
+
+/// The command line of a direct controller (`bridge --as-controller`): the controller
+/// role's process, supervised, killed and restarted as the controller; it reports where
+/// the far bridge would (`bridge-far.json`).
+fn direct_controller(
+    r: &network::Remote,
+    namespace: &str,
+    netns: Option<&NetnsPair>,
+    scenario: &std::path::Path,
+    mode: omnifuzz_common::mode::Mode,
+    out: &std::path::Path,
+    cpus: &CpuAssignment,
+) -> anyhow::Result<Vec<String>> {
+    let exe =
+        std::env::current_exe().context("cannot find this executable to start the direct controller")?;
+    let mut args: Vec<String> = [exe.display().to_string(), "bridge".into(), "--as-controller".into()]
+        .into_iter()
+        .chain(["--link", namespace, "--remote", "plant,estimator"].map(String::from))
+        .chain(["--connect".into(), endpoint(r, netns)])
+        .chain(["--scenario".into(), scenario.display().to_string(), "--mode".into(), mode.name().into()])
+        .chain(["--report".into(), out.join("bridge-far.json").display().to_string()])
+        .chain(["--parent".into(), std::process::id().to_string()])
+        .collect();
+    if let Some(c) = &cpus[Role::Controller] {
+        args.extend(["--pin".into(), omnifuzz_common::realtime::format_cpu_list(c)]);
+    }
+    Ok(args)
 }
 
 /// The network side of a split run, as the supervision loop acts on it.

@@ -33,6 +33,9 @@ pub struct Remote {
     pub netns: bool,
     /// The zenoh port the plant's side listens on.
     pub port: u16,
+    /// Our controller on zenoh itself (`bridge --as-controller`) instead of a far bridge
+    /// and an iceoryx2 controller.
+    pub direct: bool,
 }
 
 /// A partition: the link down at `at_s`, up `for_s` later.
