@@ -170,12 +170,19 @@ pub fn run_bridge(a: crate::cli::BridgeArgs) -> anyhow::Result<u8> {
             .map_err(|e| anyhow::anyhow!("--pin: {e}"))?,
     };
     if a.as_controller {
-        let s = crate::catalog::load_scenario(a.scenario.as_deref().unwrap_or_default(), None)?;
+        let mut s = crate::catalog::load_scenario(a.scenario.as_deref().unwrap_or_default(), None)?;
+        if let Some(r) = a.rate {
+            let max = crate::launcher::MAX_RATE_HZ;
+            if !(1.0..=max).contains(&r) {
+                bail!("--rate {r}: must be between 1 and {max} Hz");
+            }
+            s.rate_hz = r;
+        }
         let controller =
             omnifuzz_controller::Controller::from_scenario(&s).context("the controller cannot start")?;
         let node = omnifuzz_controller::ControllerNode::new(controller, s.rate_hz);
         let lockstep = a.mode == omnifuzz_common::mode::Mode::Lockstep;
-        let report = omnifuzz_bridge::direct::run(&o, node, lockstep, &stop)?;
+        let report = omnifuzz_bridge::direct::run(&o, node, lockstep, a.fifo, &stop)?;
         write_report(&a.report, &report)?;
     } else {
         let report = omnifuzz_bridge::process::run(&o, &stop)?;

@@ -201,7 +201,8 @@ pub struct BenchArgs {
     /// Loop rates to measure, Hz.
     #[arg(long, value_delimiter = ',', default_value = "1000,2000,5000,10000")]
     pub rates: Vec<f64>,
-    /// Seconds each phase runs at each rate (the whole run takes about rates × phases × this).
+    /// Seconds each phase runs at each rate (the whole run takes about rates × phases × this;
+    /// the link phase counts three: zenoh's ping-pong, the bridged and the direct loop).
     #[arg(long, default_value_t = 30.0)]
     pub duration: f64,
     /// Output directory.
@@ -276,6 +277,14 @@ pub struct BridgeArgs {
     /// With --as-controller: how the plant clocks the loop (realtime or lockstep).
     #[arg(long, default_value_t = Mode::Realtime, requires = "as_controller")]
     pub mode: Mode,
+    /// With --as-controller: the loop's rate, Hz, as the plant runs it [default: the
+    /// scenario's]. The controller's coasting and stopping count in its periods.
+    #[arg(long, requires = "as_controller")]
+    pub rate: Option<f64>,
+    /// With --as-controller: SCHED_FIFO at this priority (1–99) for the thread the
+    /// controller runs on (zenoh's receive thread).
+    #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(u8).range(1..=99), requires = "as_controller")]
+    pub fifo: Option<u8>,
     /// The roles that run on the other host, comma-separated (e.g. `controller` on the
     /// plant's host, `plant,estimator` on the controller's).
     #[arg(long, value_delimiter = ',', required = true)]
@@ -473,7 +482,8 @@ pub struct RunArgs {
     pub estimator_cmd: Option<String>,
     /// With --remote controller: run our controller on zenoh itself (`omnifuzz bridge
     /// --as-controller`), one process on its side instead of a bridge and an iceoryx2
-    /// controller — one hop fewer each way. Not with --controller-cmd.
+    /// controller — one hop fewer each way. Not with --controller-cmd; --fifo applies to it,
+    /// --spin does not (it waits on zenoh, not iceoryx2).
     #[arg(long, requires = "remote", conflicts_with = "controller_cmd")]
     pub direct: bool,
     /// With --remote: the TCP port the plant's side listens on for the other bridge.

@@ -46,10 +46,11 @@ fn a_process_stopped_by_someone_else_s_sigterm_is_a_death_and_is_restarted() {
     let died =
         s["faults"]["events"].as_array().unwrap().iter().find(|e| e["event"] == "died").unwrap().clone();
     assert!(died["detail"].as_str().unwrap().contains("signal 15"), "{died}");
-    // Every stretch recovered, but for one the end of the run cut off within a second: a
-    // missed last tick (DegradedStretch::outlasted), not the SIGTERM of cycle ~2000.
+    // Every stretch recovered, but for one the end of the run cut off within conformance's
+    // allowance: a missed last tick (DegradedStretch::outlasted), not the SIGTERM.
+    let cut_off = (omnifuzz::conformance::judge::CUT_OFF_ALLOWANCE_S * 1000.0) as u64;
     for d in s["faults"]["stretches"].as_array().unwrap() {
-        assert!(d["recovered"] == true || d["cycles"].as_u64().unwrap() <= 1000, "{d}");
+        assert!(d["recovered"] == true || d["cycles"].as_u64().unwrap() <= cut_off, "{d}");
     }
     complete(&rows(&out));
     assert_clean(&ns);

@@ -250,12 +250,13 @@ fn a_partition_and_packet_loss_are_survived_and_reported() {
     assert_eq!(kinds, ["link-down", "link-up", "loss", "loss-end"], "{faults}");
     // The partition: the plant held the last command, then braked to a safe stop, and the
     // loop came back when the link did; every stretch is bounded and recovered (but for
-    // one the end of the run cut off within a second: a missed last tick, as
-    // DegradedStretch::outlasted has it).
+    // one the end of the run cut off within conformance's allowance: a missed last tick,
+    // as DegradedStretch::outlasted has it).
+    let cut_off = (omnifuzz::conformance::judge::CUT_OFF_ALLOWANCE_S * 250.0) as u64;
     let stretches = faults["stretches"].as_array().unwrap();
     assert!(!stretches.is_empty(), "{faults}");
     assert!(
-        stretches.iter().all(|d| d["recovered"] == true || d["cycles"].as_u64().unwrap() <= 250),
+        stretches.iter().all(|d| d["recovered"] == true || d["cycles"].as_u64().unwrap() <= cut_off),
         "{faults}"
     );
     let partition = stretches.iter().max_by_key(|d| d["cycles"].as_u64().unwrap()).unwrap();

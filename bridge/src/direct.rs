@@ -84,6 +84,8 @@ pub struct HostedController {
     /// The peer's newest hello: its send time and when it arrived here.
     last_hello: Option<(u64, u64)>,
     node: ControllerNode,
+    /// Whether the peer's newest hello says the estimator runs over there.
+    estimator_there: bool,
     ended: bool,
     proxied: TopicCounts,
     invalid: u64,
@@ -106,6 +108,7 @@ impl HostedController {
             peer: PeerLock::new(PEER_TIMEOUT_NS),
             last_hello: None,
             node,
+            estimator_there: true,
             ended: false,
             proxied: TopicCounts::default(),
             invalid: 0,
@@ -136,9 +139,9 @@ impl HostedController {
                     if let Some(rt) = h.round_trip_ns(now_ns) {
                         record(&mut self.round_trip, rt);
                     }
-                    // What the driver of a controller learns from the OS: in lockstep only
-                    // a gone estimator makes an estimate overdue.
-                    self.node.estimator_gone(!h.present.contains(Role::Estimator));
+                    // What the iceoryx2 driver learns from the OS; the node says when
+                    // it counts (in lockstep only a gone estimator makes an estimate overdue).
+                    self.estimator_there = h.present.contains(Role::Estimator);
                 }
             }
             Kind::Message(t) => {
@@ -182,6 +185,9 @@ impl HostedController {
     /// an estimate is overdue), with their compute time; `out` as room allows (the rest
     /// wait for the next call).
     pub fn poll(&mut self, now_ns: u64, out: &mut Commands) {
+        if self.node.estimator_check_due(now_ns) {
+            self.node.estimator_gone(!self.estimator_there);
+        }
         while !out.is_full() {
             let t0 = monotonic_ns();
             let Some(mut c) = self.node.next_command(now_ns) else { break };
@@ -249,6 +255,23 @@ pub struct DirectReport {
 }
 
 thread_local! {
+    /// Whether this thread asked for SCHED_FIFO yet.
+    static FIFO_ASKED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// SCHED_FIFO at `priority` for the calling thread (zenoh's receive thread, where the node
+/// runs), asked once per thread; a refusal is said once.
+fn fifo_once(priority: u8) {
+    if FIFO_ASKED.replace(true) {
+        return;
+    }
+    let request =
+        omnifuzz_common::realtime::RealtimeRequest { fifo_priority: Some(priority), lock_memory: false };
+    let status = request.apply();
+    tracing::info!(fifo = %status.fifo.describe(), "the controller's thread");
+}
+
+thread_local! {
     /// The envelope being written, one per thread that sends (zenoh's callback, this one).
     static ENVELOPE: RefCell<Vec<u8>> = RefCell::new(Vec::with_capacity(256));
 }
@@ -287,6 +310,7 @@ pub fn run(
     o: &BridgeOptions,
     node: ControllerNode,
     lockstep: bool,
+    fifo: Option<u8>,
     stop: &Termination,
 ) -> anyhow::Result<DirectReport> {
     if RoleSet::of(&o.remote) != RoleSet::of(&[Role::Plant, Role::Estimator]) {
@@ -311,6 +335,9 @@ pub fn run(
     let _subscriber = session
         .declare_subscriber(format!("omnifuzz/{}/**", o.link))
         .callback(move |sample| {
+            if let Some(p) = fifo {
+                fifo_once(p);
+            }
             let mut out = Commands::new();
             {
                 let mut h = cb_hosted.lock().unwrap_or_else(|p| p.into_inner());
@@ -327,6 +354,7 @@ pub fn run(
 
     let mut buf = Vec::with_capacity(64);
     let (mut next_hello, mut end_at, mut was_connected, mut link_losses) = (0u64, None::<u64>, false, 0u64);
+    let mut last_waiting_note = monotonic_ns();
     loop {
         if stop.requested() {
             break;
@@ -356,9 +384,16 @@ pub fn run(
             } else if !was_connected && connected {
                 tracing::info!("the plant's bridge heard");
             }
+            if !connected && now.saturating_sub(last_waiting_note) >= crate::process::WAITING_NOTE_NS {
+                last_waiting_note = now;
+                tracing::info!(connect = ?o.connect, listen = ?o.listen, "still no word from the plant's bridge");
+            }
             was_connected = connected;
         }
-        let until = next_hello.min(deadline).min(end_at.unwrap_or(u64::MAX)).min(now + POLL_NS);
+        // Never less than a millisecond: a deadline already past (a lockstep frame that
+        // waits on a live estimator) must not make this thread spin against the callback.
+        let until =
+            next_hello.min(deadline).min(end_at.unwrap_or(u64::MAX)).min(now + POLL_NS).max(now + 1_000_000);
         std::thread::sleep(std::time::Duration::from_nanos(until.saturating_sub(monotonic_ns())));
     }
     drop(_subscriber);
@@ -483,12 +518,24 @@ mod tests {
         h.on_sample(&hello(&[Role::Plant, Role::Estimator]), 0, &mut out);
         h.on_sample(&frame(PEER, 0, 0), 1, &mut out);
         h.on_sample(&estimate(0), 2, &mut out);
-        h.on_sample(&frame(PEER, 1, 0), 3, &mut out);
-        h.poll(1_000_000_000_000, &mut out);
-        assert_eq!(out.len(), 1, "a live estimator is waited for in lockstep");
-        h.on_sample(&hello(&[Role::Plant]), 4, &mut out);
+        // A hello without the estimator (a claim not yet seen, a restart) changes nothing
+        // until the frame has waited ESTIMATE_WAIT_NS for its estimate.
+        h.on_sample(&hello(&[Role::Plant]), 3, &mut out);
+        h.on_sample(&frame(PEER, 1, 0), 4, &mut out);
         h.poll(5, &mut out);
+        assert_eq!(out.len(), 1, "frame 0 answered from its estimate, frame 1 waits");
+        h.on_sample(&hello(&[Role::Plant, Role::Estimator]), 6, &mut out);
+        let wait = omnifuzz_controller::node::ESTIMATE_WAIT_NS;
+        h.poll(4 + wait, &mut out);
+        assert_eq!(out.len(), 1, "a live estimator is waited for in lockstep");
+        h.on_sample(&hello(&[Role::Plant]), 5 + wait, &mut out);
+        h.poll(4 + 2 * wait, &mut out);
         assert_eq!(out.iter().map(|c| c.cycle).collect::<Vec<_>>(), [0, 1]);
+        assert!(
+            out[1].flags.contains(omnifuzz_common::messages::CommandFlags::COASTING),
+            "{:?}",
+            out[1].flags
+        );
     }
 
     #[test]

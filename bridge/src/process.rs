@@ -45,7 +45,7 @@ use crate::plan::{Plan, RoleSet, TopicKind};
 pub(crate) const PEER_TIMEOUT_NS: u64 = 1_000_000_000;
 
 /// How often a bridge without a peer says it is still waiting.
-const WAITING_NOTE_NS: u64 = 10_000_000_000;
+pub(crate) const WAITING_NOTE_NS: u64 = 10_000_000_000;
 
 /// How long the bridge stays after the end of the run crossed, so the last samples leave.
 pub(crate) const LINGER_NS: u64 = 300_000_000;

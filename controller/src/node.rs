@@ -99,6 +99,8 @@ pub struct ControllerNode {
     /// Lockstep: only a gone estimator makes an estimate overdue.
     lockstep: bool,
     estimator_gone: bool,
+    /// Lockstep: when the driver last looked whether the estimator lives.
+    looked_for_estimator: Option<u64>,
     /// The newest frame answered, `(epoch, cycle)`.
     answered: Option<(u64, u64)>,
     processed: u64,
@@ -125,6 +127,7 @@ impl ControllerNode {
             last_estimate_rx: None,
             lockstep: false,
             estimator_gone: false,
+            looked_for_estimator: None,
             answered: None,
             processed: 0,
             degraded: 0,
@@ -142,6 +145,22 @@ impl ControllerNode {
     /// says it is back.
     pub fn estimator_gone(&mut self, gone: bool) {
         self.estimator_gone = gone;
+    }
+
+    /// Lockstep: whether the driver should look now whether the estimator lives, and say
+    /// so with [`ControllerNode::estimator_gone`] — only once the newest frame has waited
+    /// [`ESTIMATE_WAIT_NS`] for its estimate, and then at most every `ESTIMATE_WAIT_NS`. A
+    /// look at any other moment (a claim not yet taken at start-up, a process being
+    /// restarted) must not change a deterministic run; every driver asks this.
+    pub fn estimator_check_due(&mut self, now_ns: u64) -> bool {
+        let waited =
+            self.unanswered_since().is_some_and(|since| now_ns.saturating_sub(since) >= ESTIMATE_WAIT_NS);
+        let rested = self.looked_for_estimator.is_none_or(|t| now_ns.saturating_sub(t) >= ESTIMATE_WAIT_NS);
+        let due = self.lockstep && waited && rested;
+        if due {
+            self.looked_for_estimator = Some(now_ns);
+        }
+        due
     }
 
     /// When the newest frame, still unanswered, arrived.

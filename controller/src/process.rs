@@ -14,15 +14,12 @@ use omnifuzz_common::rusage::Window;
 use omnifuzz_common::scenario::Scenario;
 use omnifuzz_common::signals::Termination;
 
-use crate::node::ESTIMATE_WAIT_NS;
 use crate::{Controller, ControllerNode, FrameIntake};
 
 /// Runs the controller until the end-of-run frame or a signal.
 pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Result<ReceiverReport> {
     let mut node = ControllerNode::new(Controller::from_scenario(s)?, s.rate_hz);
     node.set_lockstep(o.mode == Mode::Lockstep);
-    // Lockstep: when the estimator was last looked for, after a frame waited too long.
-    let mut looked_for_estimator = 0;
     let lp = Loop::open(&o.namespace, Role::Controller.name())?;
     let frames = lp.sensor.inbox()?;
     let estimates = lp.estimate.inbox()?;
@@ -50,15 +47,8 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
             // the send (cheaper for the plant, too). The first wait on frames drains them.
             wait(o.wait, &[&estimates], plan.deadline_ns)?;
         }
-        if o.mode == Mode::Lockstep
-            && let Some(since) = node.unanswered_since()
-        {
-            let now = monotonic_ns();
-            if now.saturating_sub(since) >= ESTIMATE_WAIT_NS && now - looked_for_estimator >= ESTIMATE_WAIT_NS
-            {
-                looked_for_estimator = now;
-                node.estimator_gone(!lp.role_alive(Role::Estimator));
-            }
+        if node.estimator_check_due(monotonic_ns()) {
+            node.estimator_gone(!lp.role_alive(Role::Estimator));
         }
         while let Some(d) = frames.receive()? {
             if let Some(owner) = plant.changed_owner(&lp.sensor, node.owners().0, d.origin, &d.message) {

@@ -111,8 +111,8 @@ impl ReturnStages {
     }
 }
 
-/// Runs the phase; `dir` gets `zenoh_one_way.hgrm`, the ping-pong logs and the loop's run
-/// directory `link-loop/`.
+/// Runs the phase; `dir` gets `zenoh_one_way.hgrm`, the ping-pong logs and the loops' run
+/// directories `link-loop/` (bridged) and `direct-loop/`.
 #[allow(clippy::too_many_arguments)]
 pub fn measure(
     rate: f64,

@@ -7,7 +7,7 @@
 //! is the candidate's).
 
 use omnifuzz_common::counts::ReceiverCounts;
-use omnifuzz_common::mode::Role;
+use omnifuzz_common::mode::{Mode, Role};
 use omnifuzz_common::record::Outcome;
 
 use super::Check;
@@ -44,9 +44,11 @@ pub const SIGTERM_GRACE_S: f64 = 3.0;
 /// The most deadline misses a followed plant restart may cost, % of ticks.
 pub const RESTART_MISS_PCT: f64 = 10.0;
 /// How long a stretch the end of the run cuts off may have lasted and still not count as
-/// unrecovered, s ([`DegradedStretch::outlasted`]): a missed last tick is a deadline miss.
-/// Every fault the battery injects is more than this before the end of its run.
-pub const CUT_OFF_ALLOWANCE_S: f64 = 1.0;
+/// unrecovered, s ([`DegradedStretch::outlasted`]): a missed last tick, or the last few
+/// lost to a stall of the machine, are deadline misses; a loop silent for longer at the
+/// end is not given the benefit. Every fault the battery injects is far more than this
+/// before the end of its run.
+pub const CUT_OFF_ALLOWANCE_S: f64 = 0.1;
 
 /// What the checks read of one run.
 #[derive(Debug, Clone, PartialEq)]
@@ -83,9 +85,10 @@ pub struct RunFacts {
     pub machine_busy: Vec<String>,
 }
 
-/// A stretch the run ended in, longer than [`CUT_OFF_ALLOWANCE_S`] at `rate_hz`.
-fn unrecovered(d: &DegradedStretch, rate_hz: f64) -> bool {
-    !d.recovered && d.outlasted((CUT_OFF_ALLOWANCE_S * rate_hz).round() as u64)
+/// A stretch the run ended in, longer than [`CUT_OFF_ALLOWANCE_S`] at `rate_hz` (in
+/// lockstep, any).
+fn unrecovered(d: &DegradedStretch, rate_hz: f64, mode: Mode) -> bool {
+    !d.recovered && d.outlasted((CUT_OFF_ALLOWANCE_S * rate_hz).round() as u64, mode)
 }
 
 impl RunFacts {
@@ -101,7 +104,7 @@ impl RunFacts {
             counts: s.counts.clone(),
             exits: s.exits.clone(),
             events: s.faults.events.iter().map(|e| (e.t_s, e.role, e.event, e.detail.clone())).collect(),
-            unrecovered: s.faults.stretches.iter().filter(|d| unrecovered(d, s.sim.rate_hz)).count(),
+            unrecovered: s.faults.stretches.iter().filter(|d| unrecovered(d, s.sim.rate_hz, s.mode)).count(),
             forged: s.forged.map_or(0, |f| f.frames + f.estimates + f.commands),
             legs_reached: s.sim.legs.iter().filter(|l| l.reached_s.is_some()).count() as u64,
             skipped_periods: s.skipped_periods,
@@ -436,12 +439,16 @@ mod tests {
             recovered,
             min_clearance_m: 1.0,
         };
+        let rt = Mode::Realtime;
         // A missed last tick at 1 kHz; the loop dead for the last 2.5 s; a slow recovery.
-        assert!(!unrecovered(&d(1, false), 1000.0));
-        assert!(unrecovered(&d(2500, false), 1000.0));
-        assert!(!unrecovered(&d(2500, true), 1000.0));
-        // The allowance is time: 300 cycles are 1.2 s at 250 Hz.
-        assert!(unrecovered(&d(300, false), 250.0));
+        assert!(!unrecovered(&d(1, false), 1000.0, rt));
+        assert!(unrecovered(&d(2500, false), 1000.0, rt));
+        assert!(!unrecovered(&d(2500, true), 1000.0, rt));
+        // The allowance is time: 30 cycles are 0.12 s at 250 Hz.
+        assert!(unrecovered(&d(30, false), 250.0, rt));
+        assert!(!unrecovered(&d(25, false), 250.0, rt));
+        // In lockstep nothing misses a deadline: no allowance.
+        assert!(unrecovered(&d(1, false), 1000.0, Mode::Lockstep));
     }
 
     #[test]

@@ -50,15 +50,17 @@ pub struct DegradedStretch {
 }
 
 impl DegradedStretch {
-    /// Whether the loop stayed degraded longer than `allowance` cycles in it. A stretch the
-    /// end of the run cut off (`recovered` false) is censored, as a survival time is: it
-    /// counts by its cycles so far, and fails only once it is past the allowance. Before
-    /// that the run left it no time to come back: a missed last tick on a loaded machine
-    /// is a deadline miss, not a loop that never recovered. The price is that a loop dying
-    /// for good less than `allowance` cycles before the end passes; so a test plan refuses
-    /// a fault scheduled that late ([`crate::plan`]).
-    pub fn outlasted(&self, allowance: u64) -> bool {
-        self.cycles > allowance
+    /// Whether the loop stayed degraded longer than `allowance` cycles in it, in a run
+    /// clocked by `mode`. In realtime a stretch the end of the run cut off (`recovered`
+    /// false) is censored, as a survival time is: it counts by its cycles so far, and fails
+    /// only once it is past the allowance. Before that the run left it no time to come
+    /// back: a missed last tick on a loaded machine is a deadline miss, not a loop that
+    /// never recovered. The price is that a loop dying for good less than `allowance`
+    /// cycles before the end passes; so a test plan refuses a fault scheduled that late
+    /// ([`crate::plan`]). In lockstep nothing misses a deadline: every degraded cycle is a
+    /// fault, and one the run ended in never recovered.
+    pub fn outlasted(&self, allowance: u64, mode: Mode) -> bool {
+        self.cycles > allowance || (!self.recovered && mode == Mode::Lockstep)
     }
 }
 

@@ -53,7 +53,7 @@ use network::{LinkAction, LinkSchedule, NetnsPair};
 use rustix::process::Signal;
 
 /// The fastest loop a run may ask for, Hz (the scenario files' limit).
-const MAX_RATE_HZ: f64 = 100_000.0;
+pub const MAX_RATE_HZ: f64 = 100_000.0;
 
 /// Runs the loop and writes the results; returns the summary.
 pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
@@ -174,7 +174,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         spawner = spawner.with_external(role, o.external[role].clone());
     }
     if let Some(r) = o.remote.as_ref().filter(|r| r.direct) {
-        let command = direct_controller(r, &namespace, netns.as_ref(), &scenario_path, o.mode, &out, &cpus)?;
+        let command = direct_controller(r, &namespace, netns.as_ref(), &scenario_path, o, &out, &cpus)?;
         spawner = spawner.with_external(Role::Controller, Some(command));
     }
     if let Some(pair) = &netns {
@@ -199,8 +199,13 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let pid = |r: Role| running.0[r].as_ref().map_or(0, |c| c.id());
     if let Some(r) = &o.remote {
         crate::note!(
-            "  {} in namespace '{far_namespace}' behind zenoh bridges (tcp port {}, {})",
+            "  {} {} (tcp port {}, {})",
             r.roles.iter().map(|r| r.name()).collect::<Vec<_>>().join(" and "),
+            if r.direct {
+                "on zenoh itself (--direct), behind the plant's bridge".to_string()
+            } else {
+                format!("in namespace '{far_namespace}' behind zenoh bridges")
+            },
             r.port,
             match &netns {
                 Some(p) =>
@@ -284,6 +289,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         };
         summary.network = Some(serde_json::json!({
             "remote": r.roles,
+            "direct": r.direct,
             "namespace": far_namespace,
             "netns": r.netns,
             "port": r.port,
@@ -373,7 +379,7 @@ fn direct_controller(
     namespace: &str,
     netns: Option<&NetnsPair>,
     scenario: &std::path::Path,
-    mode: omnifuzz_common::mode::Mode,
+    o: &RunOptions,
     out: &std::path::Path,
     cpus: &CpuAssignment,
 ) -> anyhow::Result<Vec<String>> {
@@ -383,12 +389,15 @@ fn direct_controller(
         .into_iter()
         .chain(["--link", namespace, "--remote", "plant,estimator"].map(String::from))
         .chain(["--connect".into(), endpoint(r, netns)])
-        .chain(["--scenario".into(), scenario.display().to_string(), "--mode".into(), mode.name().into()])
+        .chain(["--scenario".into(), scenario.display().to_string(), "--mode".into(), o.mode.name().into()])
         .chain(["--report".into(), out.join("bridge-far.json").display().to_string()])
         .chain(["--parent".into(), std::process::id().to_string()])
         .collect();
     if let Some(c) = &cpus[Role::Controller] {
         args.extend(["--pin".into(), omnifuzz_common::realtime::format_cpu_list(c)]);
+    }
+    if let Some(p) = o.realtime.fifo {
+        args.extend(["--fifo".into(), p.to_string()]);
     }
     Ok(args)
 }

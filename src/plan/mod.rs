@@ -122,7 +122,9 @@ impl Expect {
         {
             failed.push(format!("min clearance {:.3} m, expected at least {m} m", s.sim.min_clearance_m));
         }
-        if let Some(why) = self.max_recovery_cycles.and_then(|n| recovery_overrun(&s.faults.stretches, n)) {
+        if let Some(why) =
+            self.max_recovery_cycles.and_then(|n| recovery_overrun(&s.faults.stretches, n, s.mode))
+        {
             failed.push(why);
         }
         if let Some(p) = self.max_miss_pct
@@ -146,8 +148,8 @@ impl Expect {
 /// The recovery criterion: the longest stretch that outlasted `allowance` cycles, said
 /// (None: none did). One the end of the run cut off counts by its cycles so far
 /// ([`DegradedStretch::outlasted`]): a last tick missed is not a loop that never came back.
-fn recovery_overrun(stretches: &[DegradedStretch], allowance: u64) -> Option<String> {
-    let d = stretches.iter().filter(|d| d.outlasted(allowance)).max_by_key(|d| d.cycles)?;
+fn recovery_overrun(stretches: &[DegradedStretch], allowance: u64, mode: Mode) -> Option<String> {
+    let d = stretches.iter().filter(|d| d.outlasted(allowance, mode)).max_by_key(|d| d.cycles)?;
     Some(if d.recovered {
         format!(
             "a degraded stretch of {} cycles from cycle {}, expected at most {allowance}",
@@ -319,20 +321,22 @@ impl Case {
     /// back. (Fault times are wall-clock; in lockstep they bear no relation to the
     /// simulated `duration_s`.)
     fn leaves_time_to_recover(&self, o: &RunOptions) -> anyhow::Result<()> {
-        let (Some(n), Some(end), Mode::Realtime) = (self.expect.max_recovery_cycles, o.duration, o.mode)
-        else {
+        let (Some(n), Mode::Realtime) = (self.expect.max_recovery_cycles, o.mode) else {
             return Ok(());
         };
-        let rate = match o.rate {
-            Some(r) => r,
-            None => crate::catalog::load_scenario(&o.scenario, o.seed)?.rate_hz,
-        };
+        let s = crate::catalog::load_scenario(&o.scenario, o.seed)?;
+        // Without a duration the run ends at the scenario's timeout, if not sooner.
+        let (rate, end) = (o.rate.unwrap_or(s.rate_hz), o.duration.unwrap_or(s.timeout_s));
+        if !(rate > 0.0 && rate.is_finite() && end > 0.0 && end.is_finite()) {
+            // Not a run the launcher takes: it refuses it in its own words.
+            return Ok(());
+        }
         let allowance_s = n as f64 / rate;
         let faults = (o.kills.iter().map(|k| (k.role, k.at_s, "SIGKILL")))
             .chain(o.terms.iter().map(|k| (k.role, k.at_s, "SIGTERM")))
             .chain(o.stalls.iter().map(|s| (s.role, s.at_s + s.for_s, "stall (its end)")));
         for (role, at_s, what) in faults {
-            if at_s + allowance_s > end {
+            if at_s + allowance_s >= end {
                 anyhow::bail!(
                     "the {role}'s {what} at {at_s} s leaves {:.2} s of the {end} s run, less than max_recovery_cycles = {n} \
                      ({allowance_s:.2} s at {rate} Hz): a loop that never recovered would pass; fault earlier or run longer",
@@ -457,16 +461,20 @@ mod tests {
     #[test]
     fn a_stretch_the_run_ends_in_fails_the_recovery_only_once_past_the_allowance() {
         // The CI flake this rule ends: the last tick of a 6000-cycle run missed.
-        assert_eq!(recovery_overrun(&[stretch(2000, 60, true), stretch(6000, 1, false)], 1500), None);
-        assert_eq!(recovery_overrun(&[stretch(5990, 1500, false)], 1500), None);
+        let rt = Mode::Realtime;
+        assert_eq!(recovery_overrun(&[stretch(2000, 60, true), stretch(6000, 1, false)], 1500, rt), None);
+        assert_eq!(recovery_overrun(&[stretch(5990, 1500, false)], 1500, rt), None);
         // A loop that never came back after its fault has outlasted the allowance.
-        let dead = recovery_overrun(&[stretch(2000, 4001, false)], 1500).unwrap();
+        let dead = recovery_overrun(&[stretch(2000, 4001, false)], 1500, rt).unwrap();
         assert!(
             dead.contains("from cycle 2000 never recovered") && dead.contains("4001 cycles in"),
             "{dead}"
         );
+        // Lockstep misses no deadline: a stretch it ended in is a loop that never came back.
+        let ls = recovery_overrun(&[stretch(6000, 1, false)], 1500, Mode::Lockstep).unwrap();
+        assert!(ls.contains("never recovered"), "{ls}");
         // A recovery too slow, the longest said.
-        let slow = recovery_overrun(&[stretch(10, 1600, true), stretch(3000, 1800, true)], 1500).unwrap();
+        let slow = recovery_overrun(&[stretch(10, 1600, true), stretch(3000, 1800, true)], 1500, rt).unwrap();
         assert!(slow.contains("1800 cycles from cycle 3000"), "{slow}");
     }
 
@@ -482,7 +490,9 @@ mod tests {
             c.leaves_time_to_recover(&o)
         };
         // case-a runs at 1 kHz: 1500 cycles are 1.5 s.
-        assert!(case("kill = \"controller@4.5\"", "realtime").is_ok());
+        assert!(case("kill = \"controller@4.4\"", "realtime").is_ok());
+        // At the boundary a dead loop would have exactly the allowance: refused.
+        assert!(case("kill = \"controller@4.5\"", "realtime").is_err());
         let late = case("kill = \"controller@2.0,estimator@4.6\"", "realtime").unwrap_err().to_string();
         assert!(late.contains("estimator's SIGKILL at 4.6 s leaves 1.40 s"), "{late}");
         assert!(case("term = \"plant@5\"", "realtime").is_err());
