@@ -162,6 +162,7 @@ pub fn run_bridge(a: crate::cli::BridgeArgs) -> anyhow::Result<u8> {
         remote: a.remote,
         listen: a.listen,
         connect: a.connect,
+        lockstep: a.mode == omnifuzz_common::mode::Mode::Lockstep,
         pin: a
             .pin
             .as_deref()
@@ -181,8 +182,7 @@ pub fn run_bridge(a: crate::cli::BridgeArgs) -> anyhow::Result<u8> {
         let controller =
             omnifuzz_controller::Controller::from_scenario(&s).context("the controller cannot start")?;
         let node = omnifuzz_controller::ControllerNode::new(controller, s.rate_hz);
-        let lockstep = a.mode == omnifuzz_common::mode::Mode::Lockstep;
-        let report = omnifuzz_bridge::direct::run(&o, node, lockstep, a.fifo, &stop)?;
+        let report = omnifuzz_bridge::direct::run(&o, node, o.lockstep, a.fifo, &stop)?;
         write_report(&a.report, &report)?;
     } else {
         let report = omnifuzz_bridge::process::run(&o, &stop)?;

@@ -274,8 +274,10 @@ pub struct BridgeArgs {
     /// With --as-controller: the scenario, a built-in name or a TOML path, as the plant runs it.
     #[arg(long, requires = "as_controller")]
     pub scenario: Option<String>,
-    /// With --as-controller: how the plant clocks the loop (realtime or lockstep).
-    #[arg(long, default_value_t = Mode::Realtime, requires = "as_controller")]
+    /// How the plant clocks the loop: in lockstep every message is awaited, so a congested
+    /// link holds a message back instead of dropping it (realtime drops: the newest state
+    /// matters, not a backlog). Both bridges of a pair, and --as-controller, take the plant's.
+    #[arg(long, default_value_t = Mode::Realtime)]
     pub mode: Mode,
     /// With --as-controller: the loop's rate, Hz, as the plant runs it [default: the
     /// scenario's]. The controller's coasting and stopping count in its periods.

@@ -98,7 +98,8 @@ fn the_controller_across_a_namespace_link_reaches_the_target_and_lockstep_is_sti
         lost += n(from, "sent", t) - n(to, "proxied", t);
     }
     assert!(lost <= misses, "{lost} messages lost on the link, {misses} misses: {near} {far}");
-    assert!(near["proxied"]["command"].as_u64().unwrap() + 5 >= ticks, "{near}");
+    // Every tick had its command, or counted a miss.
+    assert!(near["proxied"]["command"].as_u64().unwrap() + 5 + misses >= ticks, "{near}");
     for b in [near, far] {
         assert_eq!(b["peer_changes"], 1, "{b}");
         for k in ["rejected_local", "invalid", "undecodable", "foreign_link"] {

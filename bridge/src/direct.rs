@@ -326,7 +326,7 @@ pub fn run(
     {
         tracing::warn!("the controller's thread cannot be pinned ({e}); it runs where the OS puts it");
     }
-    let express = |k: String| crate::process::express(&session, k);
+    let express = |k: String| crate::process::express(&session, k, lockstep);
     let commands = Arc::new(express(crate::process::key(&o.link, TopicKind::Command.name()))?);
     let hello_pub = express(crate::process::key(&o.link, "hello"))?;
     let hosted = Arc::new(Mutex::new(HostedController::new(me, node, lockstep)));

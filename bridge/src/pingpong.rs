@@ -40,17 +40,14 @@ fn session(link: &str, listen: &[String], connect: &[String]) -> anyhow::Result<
         listen: listen.to_vec(),
         connect: connect.to_vec(),
         pin: None,
+        lockstep: false,
     };
     zenoh::open(zenoh_config(&o)?).wait().map_err(zenoh_error("open the session"))
 }
 
+/// With the bridge's settings, as a realtime loop has them.
 fn express(s: &zenoh::Session, k: String) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
-    s.declare_publisher(k)
-        .express(true)
-        .congestion_control(zenoh::qos::CongestionControl::Drop)
-        .priority(zenoh::qos::Priority::RealTime)
-        .wait()
-        .map_err(zenoh_error("declare a publisher"))
+    crate::process::express(s, k, false)
 }
 
 /// What a ping run measured: one-way times (half round trips), ns.

@@ -68,6 +68,10 @@ pub struct BridgeOptions {
     /// zenoh's runtime threads have started, so those stay unpinned.
     #[serde(default)]
     pub pin: Option<Vec<usize>>,
+    /// The loop runs in lockstep: every sample is awaited, so a congested link blocks a
+    /// put instead of dropping it ([`express`]).
+    #[serde(default)]
+    pub lockstep: bool,
 }
 
 /// Per topic: messages carried.
@@ -246,16 +250,21 @@ pub(crate) fn check_endpoints(o: &BridgeOptions) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// A publisher for the loop's samples: express (unbatched), dropped rather than queued
-/// when the link is congested, at real-time priority.
+/// A publisher for the loop's samples: express (unbatched), at real-time priority, and
+/// when the link is congested, dropped rather than queued — a realtime loop wants the
+/// newest state, not a backlog — unless the loop runs in `lockstep`: there the plant waits
+/// for every answer, so a dropped sample would stop the run for good, and a put blocks
+/// instead (one cycle's messages are in flight at a time, so nothing piles up).
 pub(crate) fn express(
     session: &zenoh::Session,
     k: String,
+    lockstep: bool,
 ) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
+    use zenoh::qos::CongestionControl;
     session
         .declare_publisher(k)
         .express(true)
-        .congestion_control(zenoh::qos::CongestionControl::Drop)
+        .congestion_control(if lockstep { CongestionControl::Block } else { CongestionControl::Drop })
         .priority(zenoh::qos::Priority::RealTime)
         .wait()
         .map_err(zenoh_error("declare a publisher"))
@@ -433,7 +442,7 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
         publish: histogram(),
     }));
 
-    let express = |k: String| express(&session, k);
+    let express = |k: String| express(&session, k, o.lockstep);
     let sent_topics = plan.sent();
     let has = |t: TopicKind| sent_topics.contains(&t);
     // Per sent topic: the claim to believe and the zenoh publisher (None: not sent).

@@ -186,7 +186,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let bridges = o
         .remote
         .as_ref()
-        .map(|r| BridgePair::new(r, &namespace, &far_namespace, netns.as_ref(), &out, &cpus))
+        .map(|r| BridgePair::new(r, &namespace, &far_namespace, netns.as_ref(), &out, &cpus, o.mode))
         .unwrap_or_default();
     let mut helpers = Helpers::default();
     for (name, prefix, args) in &bridges.0 {
@@ -332,6 +332,7 @@ impl BridgePair {
         netns: Option<&NetnsPair>,
         out: &std::path::Path,
         cpus: &CpuAssignment,
+        mode: omnifuzz_common::mode::Mode,
     ) -> BridgePair {
         let roles = |rs: &[Role]| rs.iter().map(|r| r.name()).collect::<Vec<_>>().join(",");
         let far_roles: Vec<Role> = Role::ALL.into_iter().filter(|x| !r.roles.contains(x)).collect();
@@ -353,6 +354,7 @@ impl BridgePair {
                     .iter()
                     .map(|s| s.to_string())
                     .chain(["--report".into(), report, "--parent".into(), parent.clone()])
+                    .chain(["--mode".into(), mode.name().into()])
                     .chain(pin.into_iter().flat_map(|p| ["--pin".to_string(), p]))
                     .collect();
             (name.to_string(), prefix, args)
