@@ -130,6 +130,7 @@ fn the_controller_across_a_namespace_link_reaches_the_target_and_lockstep_is_sti
     let hop_p99 = sum["timing"]["return_hop"]["p99_ns"].as_f64().unwrap() / 1e3;
     assert!(parts > 0.0 && parts < hop_p99, "stages {parts} µs, return hop p99 {hop_p99} µs");
     assert_split_clean(&ns, &stderr);
+    std::fs::remove_dir_all(&out).unwrap();
 
     // The same messages and rules across the link: lockstep is still the simulation, bit
     // for bit.
@@ -143,6 +144,7 @@ fn the_controller_across_a_namespace_link_reaches_the_target_and_lockstep_is_sti
         "lockstep across the link differs from sim"
     );
     assert_split_clean(&ns, &stderr);
+    std::fs::remove_dir_all(&out).unwrap();
 }
 
 #[test]
@@ -186,6 +188,7 @@ fn our_controller_on_zenoh_itself_reaches_the_target_is_sim_in_lockstep_and_come
     assert!(far["compute"]["count"].as_u64().unwrap() >= n(far, "sent", "command"), "{far}");
     assert!(!out.join("controller.json").exists(), "no iceoryx2 controller ran");
     assert_split_clean(&ns, &stderr);
+    std::fs::remove_dir_all(&out).unwrap();
 
     // Lockstep through it is still the simulation, bit for bit.
     let ns = namespace("net-direct-ls");
@@ -198,6 +201,7 @@ fn our_controller_on_zenoh_itself_reaches_the_target_is_sim_in_lockstep_and_come
         "lockstep with a direct controller differs from sim"
     );
     assert_split_clean(&ns, &stderr);
+    std::fs::remove_dir_all(&out).unwrap();
 
     // Killed and restarted as the controller: the plant's bridge takes the new one as its
     // peer once the old one has been silent for a second, and the loop recovers.
@@ -223,6 +227,7 @@ fn our_controller_on_zenoh_itself_reaches_the_target_is_sim_in_lockstep_and_come
     let kill = stretches.iter().max_by_key(|d| d["cycles"].as_u64().unwrap()).unwrap();
     assert!(kill["recovered"] == true && kill["safe_stop"].as_u64().unwrap() > 0, "{kill}");
     assert_split_clean(&ns, &stderr);
+    std::fs::remove_dir_all(&out).unwrap();
 }
 
 #[test]
@@ -278,4 +283,5 @@ fn a_partition_and_packet_loss_are_survived_and_reported() {
     let periods = sum["ticks"].as_u64().unwrap() + sum["skipped_periods"].as_u64().unwrap();
     assert_eq!(logged.len() as u64, periods);
     assert_split_clean(&ns, &stderr);
+    std::fs::remove_dir_all(&out).unwrap();
 }
