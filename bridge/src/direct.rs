@@ -63,7 +63,7 @@ use omnifuzz_controller::{ControllerNode, FrameIntake};
 use serde::{Deserialize, Serialize};
 use zenoh::Wait;
 
-use crate::link::{BridgeId, Envelope, HELLO_PERIOD_NS, Hello, Kind, PeerLock};
+use crate::link::{BridgeId, Envelope, HELLO_PERIOD_NS, Hello, Kind, PeerLock, PeerNews, PeerWatch};
 use crate::plan::{RoleSet, TopicKind};
 use crate::process::{
     BridgeOptions, BridgeReport, LINGER_NS, PEER_TIMEOUT_NS, RoundTrip, Stages, TopicCounts,
@@ -353,8 +353,9 @@ pub fn run(
     tracing::info!(link = %o.link, "controller up on zenoh; waiting for the plant's bridge");
 
     let mut buf = Vec::with_capacity(64);
-    let (mut next_hello, mut end_at, mut was_connected, mut link_losses) = (0u64, None::<u64>, false, 0u64);
-    let mut last_waiting_note = monotonic_ns();
+    let (mut next_hello, mut end_at) = (0u64, None::<u64>);
+    let mut watch = PeerWatch::new("the plant's bridge", crate::process::WAITING_NOTE_NS, monotonic_ns());
+    let endpoints = (&o.listen, &o.connect);
     loop {
         if stop.requested() {
             break;
@@ -378,17 +379,9 @@ pub fn run(
             next_hello = now + HELLO_PERIOD_NS;
             Envelope { kind: Kind::Hello, sender: me, t_send_ns: now }.write(&mut buf, &hello.body());
             let _ = hello_pub.put(buf.as_slice()).wait();
-            if was_connected && !connected {
-                link_losses += 1;
-                tracing::warn!("no word from the plant's bridge for a second");
-            } else if !was_connected && connected {
+            if watch.observe(connected, now, &endpoints) == PeerNews::Heard {
                 tracing::info!("the plant's bridge heard");
             }
-            if !connected && now.saturating_sub(last_waiting_note) >= crate::process::WAITING_NOTE_NS {
-                last_waiting_note = now;
-                tracing::info!(connect = ?o.connect, listen = ?o.listen, "still no word from the plant's bridge");
-            }
-            was_connected = connected;
         }
         // Never less than a millisecond: a deadline already past (a lockstep frame that
         // waits on a live estimator) must not make this thread spin against the callback.
@@ -398,7 +391,7 @@ pub fn run(
     }
     drop(_subscriber);
     let sent = *sent.lock().unwrap_or_else(|p| p.into_inner());
-    let report = hosted.lock().unwrap_or_else(|p| p.into_inner()).report(sent, link_losses);
+    let report = hosted.lock().unwrap_or_else(|p| p.into_inner()).report(sent, watch.losses());
     Ok(report)
 }
 

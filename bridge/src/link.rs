@@ -235,11 +235,76 @@ impl PeerLock {
     }
 }
 
+/// What [`PeerWatch::observe`] saw change.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PeerNews {
+    /// The peer is heard again (or for the first time).
+    Heard,
+    /// The peer fell silent: one more link loss.
+    Lost,
+    /// Nothing new.
+    Nothing,
+}
+
+/// Whether the peer is heard, hello period by hello period, as both ends of a link say it:
+/// a loss counted and warned of, the peer's return noted, and while there is none, a
+/// note every `note_every_ns` that it is still awaited (`peer` names it in the log).
+#[derive(Debug, Clone)]
+pub struct PeerWatch {
+    peer: &'static str,
+    note_every_ns: u64,
+    connected: bool,
+    losses: u64,
+    last_note_ns: u64,
+}
+
+impl PeerWatch {
+    /// Watching from `now_ns`.
+    pub fn new(peer: &'static str, note_every_ns: u64, now_ns: u64) -> PeerWatch {
+        PeerWatch { peer, note_every_ns, connected: false, losses: 0, last_note_ns: now_ns }
+    }
+
+    /// The peer is `connected` (or not) at `now_ns`; `endpoints` go into the waiting note.
+    pub fn observe(&mut self, connected: bool, now_ns: u64, endpoints: &dyn std::fmt::Debug) -> PeerNews {
+        let news = match (self.connected, connected) {
+            (true, false) => {
+                self.losses += 1;
+                tracing::warn!("no word from {} for a second", self.peer);
+                PeerNews::Lost
+            }
+            (false, true) => PeerNews::Heard,
+            _ => PeerNews::Nothing,
+        };
+        if !connected && now_ns.saturating_sub(self.last_note_ns) >= self.note_every_ns {
+            self.last_note_ns = now_ns;
+            tracing::info!(endpoints = ?endpoints, "still no word from {}", self.peer);
+        }
+        self.connected = connected;
+        news
+    }
+
+    /// Times the peer fell silent.
+    pub fn losses(&self) -> u64 {
+        self.losses
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     const S: u64 = 1_000_000_000;
+
+    #[test]
+    fn a_peer_lost_and_heard_again_is_one_loss() {
+        let mut w = PeerWatch::new("the peer", 10 * S, 0);
+        assert_eq!(w.observe(false, S, &()), PeerNews::Nothing);
+        assert_eq!(w.observe(true, 2 * S, &()), PeerNews::Heard);
+        assert_eq!(w.observe(false, 3 * S, &()), PeerNews::Lost);
+        assert_eq!(w.observe(false, 4 * S, &()), PeerNews::Nothing);
+        assert_eq!(w.observe(true, 5 * S, &()), PeerNews::Heard);
+        assert_eq!(w.losses(), 1);
+    }
 
     #[test]
     fn a_silent_peer_is_released_and_a_new_one_followed() {

@@ -38,7 +38,7 @@ use omnifuzz_common::wire::Wire;
 use serde::{Deserialize, Serialize};
 use zenoh::Wait;
 
-use crate::link::{BridgeId, Envelope, HELLO_PERIOD_NS, Hello, Kind, PeerLock};
+use crate::link::{BridgeId, Envelope, HELLO_PERIOD_NS, Hello, Kind, PeerLock, PeerNews, PeerWatch};
 use crate::plan::{Plan, RoleSet, TopicKind};
 
 /// A peer bridge not heard from for this long is released (another may take over).
@@ -487,8 +487,8 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
     let mut buf = Vec::with_capacity(256);
     let mut next_hello = 0u64;
     let mut end_at: Option<u64> = None;
-    let mut was_connected = false;
-    let mut last_waiting_note = monotonic_ns();
+    let mut watch = PeerWatch::new("the peer bridge", WAITING_NOTE_NS, monotonic_ns());
+    let endpoints = (&o.listen, &o.connect);
     loop {
         if stop.requested() {
             break;
@@ -517,17 +517,9 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
             let _ = hello_pub.put(buf.as_slice()).wait();
             let mut s = shared.lock().unwrap_or_else(|p| p.into_inner());
             let connected = s.peer.connected(now);
-            if was_connected && !connected {
-                report.link_losses += 1;
-                tracing::warn!("no word from the peer bridge for a second");
-            } else if !was_connected && connected {
+            if watch.observe(connected, now, &endpoints) == PeerNews::Heard {
                 tracing::info!(there = %s.present_there.describe(), "peer bridge heard");
             }
-            if !connected && now.saturating_sub(last_waiting_note) >= WAITING_NOTE_NS {
-                last_waiting_note = now;
-                tracing::info!(listen = ?o.listen, connect = ?o.connect, "still no word from the peer bridge");
-            }
-            was_connected = connected;
             // Claim the proxies once their real processes run over there; hold them after.
             // The plant's side also waits for the other side's proxies: the plant starts
             // its clock when it sees these claims, and frames relayed over there before
@@ -578,6 +570,7 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
     }
     let s = shared.lock().unwrap_or_else(|p| p.into_inner());
     report.proxied = s.proxied;
+    report.link_losses = watch.losses();
     report.invalid += s.invalid;
     report.undecodable = s.undecodable;
     report.foreign_link = s.peer.foreign();

@@ -429,16 +429,7 @@ mod tests {
 
     #[test]
     fn a_stretch_the_run_ends_in_is_unrecovered_only_past_the_cut_off_allowance() {
-        let d = |cycles, recovered| DegradedStretch {
-            first_cycle: 7000,
-            cycles,
-            holding: cycles,
-            safe_stop: 0,
-            coasting: 0,
-            stopping: 0,
-            recovered,
-            min_clearance_m: 1.0,
-        };
+        let d = |cycles, recovered| DegradedStretch::held(7000, cycles, recovered);
         let rt = Mode::Realtime;
         // A missed last tick at 1 kHz; the loop dead for the last 2.5 s; a slow recovery.
         assert!(!unrecovered(&d(1, false), 1000.0, rt));

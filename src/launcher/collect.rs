@@ -64,6 +64,23 @@ impl DegradedStretch {
     }
 }
 
+#[cfg(test)]
+impl DegradedStretch {
+    /// A stretch of `cycles` held cycles from `first_cycle`, for the judges' tests.
+    pub(crate) fn held(first_cycle: u64, cycles: u64, recovered: bool) -> DegradedStretch {
+        DegradedStretch {
+            first_cycle,
+            cycles,
+            holding: cycles,
+            safe_stop: 0,
+            coasting: 0,
+            stopping: 0,
+            recovered,
+            min_clearance_m: 1.0,
+        }
+    }
+}
+
 /// Finds the degraded stretches of a run's rows as they stream by.
 #[derive(Debug, Clone, Default)]
 pub struct Stretches {

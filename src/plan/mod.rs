@@ -446,16 +446,7 @@ mod tests {
     }
 
     fn stretch(first_cycle: u64, cycles: u64, recovered: bool) -> DegradedStretch {
-        DegradedStretch {
-            first_cycle,
-            cycles,
-            holding: cycles,
-            safe_stop: 0,
-            coasting: 0,
-            stopping: 0,
-            recovered,
-            min_clearance_m: 1.0,
-        }
+        DegradedStretch::held(first_cycle, cycles, recovered)
     }
 
     #[test]
