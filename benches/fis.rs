@@ -1,5 +1,7 @@
 //! One evaluation of each shipped fuzzy system (exact centroid), on inputs that cycle
-//! through a fixed pseudo-random set so branch prediction sees realistic variety.
+//! through a fixed pseudo-random set so branch prediction sees realistic variety:
+//! `fis_evaluate` is what the controller runs (the closed-form kernel, for these systems),
+//! `fis_general` the general path on the same rows, side by side in one run.
 
 use std::hint::black_box;
 
@@ -15,15 +17,25 @@ fn bench_fis(c: &mut Criterion) {
         let rows: Vec<Vec<f64>> = (0..1024)
             .map(|_| fis.inputs.iter().map(|v| r.random_range(v.range.0..v.range.1)).collect())
             .collect();
-        let mut i = 0;
-        let mut y = [0.0];
-        group.bench_function(name, |b| {
-            b.iter(|| {
-                i = (i + 1) & 1023;
-                fis.evaluate(black_box(&rows[i]), &mut y).unwrap();
-                black_box(y[0])
-            })
-        });
+        type Eval =
+            fn(
+                &Fis,
+                &[f64],
+                &mut [f64],
+            )
+                -> Result<omnifuzz_controller::fuzzy::Evaluation, omnifuzz_controller::fuzzy::EvalError>;
+        let paths: [(&str, Eval); 2] = [("evaluate", Fis::evaluate), ("general", Fis::evaluate_general)];
+        for (path, eval) in paths {
+            let mut i = 0;
+            let mut y = [0.0];
+            group.bench_function(format!("{name}/{path}"), |b| {
+                b.iter(|| {
+                    i = (i + 1) & 1023;
+                    eval(&fis, black_box(&rows[i]), &mut y).unwrap();
+                    black_box(y[0])
+                })
+            });
+        }
     }
     group.finish();
 }

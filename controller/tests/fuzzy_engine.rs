@@ -382,3 +382,156 @@ fn the_indexed_evaluation_is_the_reference_one() {
     }
     assert!(compared > 50_000, "{compared}");
 }
+
+/// A random system the closed-form kernel takes: min–max–centroid, plain AND rules over
+/// random piecewise-linear input terms, and per output a random run of trapezoids and
+/// triangles each overlapping its neighbours edge on edge (vertical edges, gaps, shoulders
+/// past the range and windows that cut a tent all included), one or two outputs.
+fn random_kernel_fis_text(r: &mut rand_chacha::ChaCha8Rng) -> String {
+    let ni = r.random_range(1..=4usize);
+    let no = r.random_range(1..=2usize);
+    let terms_in: Vec<usize> = (0..ni).map(|_| r.random_range(1..=5usize)).collect();
+    let terms_out: Vec<usize> = (0..no).map(|_| r.random_range(1..=7usize)).collect();
+    let nr = r.random_range(1..=64usize);
+    let mut s = format!(
+        "[System]\nName='kernel'\nType='mamdani'\nNumInputs={ni}\nNumOutputs={no}\nNumRules={nr}\n\
+         AndMethod='min'\nOrMethod='max'\nImpMethod='min'\nAggMethod='max'\nDefuzzMethod='centroid'\n"
+    );
+    for (i, &nt) in terms_in.iter().enumerate() {
+        s += &format!("\n[Input{}]\nName='in{}'\nRange=[0 1]\nNumMFs={nt}\n", i + 1, i + 1);
+        for t in 0..nt {
+            let mut p: Vec<f64> = (0..4).map(|_| r.random_range(-0.1..1.1)).collect();
+            p.sort_by(f64::total_cmp);
+            s += &format!("MF{}='t{}':'trapmf',[{} {} {} {}]\n", t + 1, t + 1, p[0], p[1], p[2], p[3]);
+        }
+    }
+    for (o, &nt) in terms_out.iter().enumerate() {
+        let (lo, hi) = (r.random_range(-10.0..0.0), r.random_range(0.5..10.0));
+        let step = (hi - lo) / nt as f64;
+        // Usually a positive step, sometimes none: vertical edges and triangles.
+        let inc = |r: &mut rand_chacha::ChaCha8Rng| {
+            if r.random_bool(0.2) { 0.0 } else { r.random_range(0.0..step) }
+        };
+        s += &format!("\n[Output{}]\nName='out{}'\nRange=[{lo} {hi}]\nNumMFs={nt}\n", o + 1, o + 1);
+        let mut terms: Vec<[f64; 4]> = Vec::new();
+        for k in 0..nt {
+            let t = if k == 0 {
+                let a = lo - r.random_range(0.0..0.5 * step);
+                let b = a + inc(r);
+                let c = b + inc(r);
+                [a, b, c, c + inc(r).max(1e-3 * step)]
+            } else {
+                let prev = terms[k - 1];
+                let floor = if k >= 2 { prev[1].max(terms[k - 2][3]) } else { prev[1] };
+                // Start inside the previous term's falling edge, or just past it (a gap).
+                let a = r.random_range(floor..prev[3] + 0.2 * step).max(floor);
+                let b = a + inc(r);
+                let c = b.max(prev[3]) + inc(r);
+                [a, b, c, c + inc(r).max(1e-3 * step)]
+            };
+            terms.push(t);
+        }
+        for (k, t) in terms.iter().enumerate() {
+            let kind = if t[1] == t[2] {
+                format!("'trimf',[{} {} {}]", t[0], t[1], t[3])
+            } else {
+                format!("'trapmf',[{} {} {} {}]", t[0], t[1], t[2], t[3])
+            };
+            s += &format!("MF{}='o{}':{kind}\n", k + 1, k + 1);
+        }
+    }
+    s += "\n[Rules]\n";
+    for _ in 0..nr {
+        let mut ante: Vec<usize> = terms_in.iter().map(|&nt| r.random_range(0..=nt)).collect();
+        if ante.iter().all(|&a| a == 0) {
+            ante[0] = 1;
+        }
+        let mut cons: Vec<usize> = terms_out.iter().map(|&nt| r.random_range(0..=nt)).collect();
+        if cons.iter().all(|&c| c == 0) {
+            cons[0] = 1;
+        }
+        let join = |v: &[usize]| v.iter().map(|a| a.to_string()).collect::<Vec<_>>().join(" ");
+        let w = if r.random_bool(0.7) { 1.0 } else { r.random_range(0.0..1.0) };
+        s += &format!("{}, {} ({w}) : 1\n", join(&ante), join(&cons));
+    }
+    s
+}
+
+/// The closed-form kernel (what `evaluate` runs for a system that qualifies) against the
+/// general walk and the plain reference, on random systems built to qualify and on the
+/// shipped ones: the same outputs to 10⁻¹² of the range, the same defaults.
+#[test]
+fn the_kernel_is_the_general_and_the_reference_evaluation() {
+    let mut r = rng(21);
+    let mut systems: Vec<(String, Fis)> = SHIPPED.iter().map(|n| (n.to_string(), shipped(n))).collect();
+    for k in 0..400 {
+        let text = random_kernel_fis_text(&mut r);
+        let fis = Fis::from_fis_str(&text, "random").unwrap();
+        assert!(fis.has_kernel(), "random system #{k} was built to qualify:\n{text}");
+        systems.push((format!("random #{k}"), fis));
+    }
+    let (mut compared, mut defaulted) = (0, 0);
+    for (name, fis) in &systems {
+        assert!(fis.has_kernel(), "{name}");
+        let n = fis.num_outputs();
+        for _ in 0..if name.starts_with("random") { 100 } else { 20_000 } {
+            let x = random_inputs(fis, &mut r);
+            let (mut fast, mut general, mut slow) = (vec![f64::NAN; n], vec![f64::NAN; n], vec![f64::NAN; n]);
+            let a = fis.evaluate(&x, &mut fast).unwrap();
+            let b = fis.evaluate_general(&x, &mut general).unwrap();
+            let c = fis.evaluate_reference(&x, &mut slow).unwrap();
+            assert_eq!(a, b, "{name} at {x:?}: one defaulted, the other not");
+            assert_eq!(a, c, "{name} at {x:?}: one defaulted, the other not");
+            defaulted += a.any_defaulted() as usize;
+            for o in 0..n {
+                let (lo, hi) = fis.outputs[o].range;
+                let close = |u: f64, v: f64| (u - v).abs() <= 1e-12 * (hi - lo);
+                assert!(
+                    close(fast[o], general[o]) && close(fast[o], slow[o]),
+                    "{name} output {o} at {x:?}: kernel {}, general {}, reference {}\n{}",
+                    fast[o],
+                    general[o],
+                    slow[o],
+                    fis.to_fis_string()
+                );
+            }
+            compared += 1;
+        }
+    }
+    assert!(compared > 150_000 && defaulted > 100, "{compared} rows, {defaulted} defaulted");
+}
+
+/// What the kernel cannot take goes the general way: each change below breaks one of its
+/// conditions on a system that qualifies.
+#[test]
+fn the_kernel_refuses_what_it_cannot_integrate() {
+    let base = shipped_text("force.fis");
+    assert!(Fis::from_fis_str(&base, "force").unwrap().has_kernel());
+    let changed = [
+        ("AndMethod='min'", "AndMethod='prod'"),
+        ("ImpMethod='min'", "ImpMethod='prod'"),
+        ("AggMethod='max'", "AggMethod='sum'"),
+        ("DefuzzMethod='centroid'", "DefuzzMethod='bisector'"),
+        // A NOT clause, an OR rule, a NOT conclusion.
+        ("1 2, 1 (1) : 1", "-1 2, 1 (1) : 1"),
+        ("1 2, 1 (1) : 1", "1 2, 1 (1) : 2"),
+        ("1 2, 1 (1) : 1", "1 2, -1 (1) : 1"),
+        // A smooth input term; a smooth output term.
+        ("MF1='N':'trapmf',[-10 -10 0 2]", "MF1='N':'gaussmf',[2 0]"),
+        ("MF1='Z':'trimf',[-4 0 4]", "MF1='Z':'gaussmf',[2 0]"),
+        // Three output terms over one point; one output term inside another.
+        ("MF3='SL':'trimf',[4 8 12]", "MF3='SL':'trimf',[3 8 12]"),
+        ("MF2='VSL':'trimf',[0 4 8]", "MF2='VSL':'trimf',[-3 -2 -1]"),
+    ];
+    for (from, to) in changed {
+        assert_eq!(base.matches(from).count(), 1, "{from}");
+        let fis = Fis::from_fis_str(&base.replace(from, to), "changed").unwrap();
+        assert!(!fis.has_kernel(), "{from} → {to}");
+    }
+    // More rules than one 64-bit word holds.
+    let mut text = base.replace("NumRules=8", "NumRules=65");
+    for _ in 0..57 {
+        text += "1 2, 1 (1) : 1\n";
+    }
+    assert!(!Fis::from_fis_str(&text, "many").unwrap().has_kernel());
+}

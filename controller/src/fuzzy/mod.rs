@@ -4,7 +4,8 @@
 //! system of Table 3 — are data (`fis/*.fis`), not code: this module loads them into a
 //! fixed-capacity [`Fis`] whose [`Fis::evaluate`] allocates nothing, and defuzzifies
 //! piecewise-linear sets exactly (see [`defuzz`] for how, and for the sampled fallback's
-//! error bound).
+//! error bound). Systems laid out as controllers usually are (both shipped ones) take the
+//! closed-form [`kernel`], which integrates without a walk.
 //!
 //! ```
 //! use omnifuzz_controller::fuzzy::Fis;
@@ -18,6 +19,7 @@
 
 pub mod defuzz;
 pub mod fis_format;
+pub mod kernel;
 pub mod membership;
 pub mod system;
 

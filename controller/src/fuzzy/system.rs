@@ -26,6 +26,7 @@
 //! ```
 
 use super::defuzz::{self, Consequent, OutputGeometry};
+use super::kernel::Kernel;
 use super::membership::MembershipFunction;
 
 /// Most inputs a system may have.
@@ -286,6 +287,8 @@ pub struct Fis {
     compiled: heapless::Vec<CompiledRule, MAX_RULES>,
     index: RuleIndex,
     outputs: heapless::Vec<OutputGeometry, MAX_OUTPUTS>,
+    /// The closed-form kernel, for a system that qualifies (see [`super::kernel`]).
+    kernel: Option<Kernel>,
 }
 
 impl std::ops::Deref for Fis {
@@ -376,6 +379,11 @@ impl Evaluation {
     pub fn any_defaulted(&self) -> bool {
         self.defaulted != 0
     }
+
+    /// Records that output `i` fell back to its midpoint.
+    pub(crate) fn mark_defaulted(&mut self, i: usize) {
+        self.defaulted |= 1 << i;
+    }
 }
 
 impl Fis {
@@ -447,7 +455,8 @@ impl Fis {
         for v in &spec.outputs {
             let _ = outputs.push(OutputGeometry::of(v));
         }
-        Ok(Fis { spec, compiled, index, outputs })
+        let kernel = Kernel::of(&spec);
+        Ok(Fis { spec, compiled, index, outputs, kernel })
     }
 
     /// The definition this system was compiled from.
@@ -468,13 +477,34 @@ impl Fis {
     /// Evaluates the system: fuzzify (inputs clamped to their ranges), fire the rules,
     /// imply, aggregate and defuzzify each output.
     ///
-    /// Pure and allocation-free; `outputs` must have exactly one slot per output. Only the
-    /// rules whose terms are all active are fired, and the implied sets of plain
-    /// piecewise-linear terms are integrated in closed form (see [`super::defuzz`]); the
-    /// result is [`Fis::evaluate_reference`]'s up to floating-point rounding (a test holds
-    /// them to 10⁻¹² of the range; the maxima defuzzifiers may pick another point of a top
-    /// flat to within their 10⁻⁹ tolerance).
+    /// Pure and allocation-free; `outputs` must have exactly one slot per output. A system
+    /// that qualifies (both shipped ones do; see [`Fis::has_kernel`]) runs the closed-form
+    /// kernel of [`super::kernel`]; any other runs [`Fis::evaluate_general`]. Either way the
+    /// result is [`Fis::evaluate_reference`]'s up to floating-point rounding.
     pub fn evaluate(&self, inputs: &[f64], outputs: &mut [f64]) -> Result<Evaluation, EvalError> {
+        match &self.kernel {
+            Some(kernel) => {
+                self.check(inputs, outputs)?;
+                Ok(kernel.evaluate(inputs, outputs))
+            }
+            None => self.run(inputs, outputs, Path::Indexed),
+        }
+    }
+
+    /// Whether [`Fis::evaluate`] runs the closed-form kernel for this system: min–max–centroid,
+    /// plain AND rules, `trimf`/`trapmf` terms, at most 64 rules, and output terms that
+    /// overlap only pairwise and edge on edge (see [`super::kernel`]).
+    pub fn has_kernel(&self) -> bool {
+        self.kernel.is_some()
+    }
+
+    /// The general evaluation, which every system can take: only the rules whose terms are
+    /// all active are fired, and the implied sets of plain piecewise-linear terms are
+    /// integrated in closed form (see [`super::defuzz`]). The result is
+    /// [`Fis::evaluate_reference`]'s up to floating-point rounding (a test holds them to
+    /// 10⁻¹² of the range; the maxima defuzzifiers may pick another point of a top flat to
+    /// within their 10⁻⁹ tolerance), and so is the kernel's.
+    pub fn evaluate_general(&self, inputs: &[f64], outputs: &mut [f64]) -> Result<Evaluation, EvalError> {
         self.run(inputs, outputs, Path::Indexed)
     }
 
@@ -485,7 +515,9 @@ impl Fis {
         self.run(inputs, outputs, Path::Reference)
     }
 
-    fn run(&self, inputs: &[f64], outputs: &mut [f64], path: Path) -> Result<Evaluation, EvalError> {
+    /// Refuses what no evaluation takes: the wrong number of inputs or outputs, an input
+    /// that is not a finite number.
+    fn check(&self, inputs: &[f64], outputs: &[f64]) -> Result<(), EvalError> {
         let spec = &self.spec;
         if inputs.len() != spec.inputs.len() {
             return Err(EvalError::InputCount {
@@ -501,6 +533,17 @@ impl Fis {
                 got: outputs.len(),
             });
         }
+        for (i, (var, &x)) in spec.inputs.iter().zip(inputs).enumerate() {
+            if !x.is_finite() {
+                return Err(EvalError::NotFinite { index: i, name: var.name.clone(), value: x });
+            }
+        }
+        Ok(())
+    }
+
+    fn run(&self, inputs: &[f64], outputs: &mut [f64], path: Path) -> Result<Evaluation, EvalError> {
+        self.check(inputs, outputs)?;
+        let spec = &self.spec;
         let index = &self.index;
         let words = self.compiled.len().div_ceil(64);
         // Pushed, not zeroed: a table sized for the largest system would cost a memset of
@@ -509,9 +552,6 @@ impl Fis {
         let mut candidates = index.all;
         let mut slot = 0usize;
         for (i, (var, &x)) in spec.inputs.iter().zip(inputs).enumerate() {
-            if !x.is_finite() {
-                return Err(EvalError::NotFinite { index: i, name: var.name.clone(), value: x });
-            }
             let x = x.clamp(var.range.0, var.range.1);
             let mut reach = index.dont_care[i];
             for term in &var.terms {
