@@ -328,14 +328,18 @@ impl Kernel {
         Some(Kernel { inputs, rules, outputs })
     }
 
-    /// Evaluates the system on inputs already checked (as many as it has, finite) into
-    /// `outputs` (as many as it has).
+    /// Evaluates the system into `outputs`, given as many inputs and outputs as it has.
+    /// `Err(i)` if input `i` is not a finite number, before anything is written: the one
+    /// check left to the kernel, made as it fuzzifies.
     #[inline]
-    pub fn evaluate(&self, inputs: &[f64], outputs: &mut [f64]) -> Evaluation {
+    pub fn evaluate(&self, inputs: &[f64], outputs: &mut [f64]) -> Result<Evaluation, usize> {
         let mut degree = [0.0f64; MAX_KERNEL_SLOTS];
         let mut candidates = u64::MAX;
         let mut slot = 0usize;
-        for (input, &x) in self.inputs.iter().zip(inputs) {
+        for (i, (input, &x)) in self.inputs.iter().zip(inputs).enumerate() {
+            if !x.is_finite() {
+                return Err(i);
+            }
             let x = x.clamp(input.range.0, input.range.1);
             let mut reach = input.dont_care;
             for (t, fires) in &input.terms {
@@ -379,6 +383,6 @@ impl Kernel {
                 }
             }
         }
-        report
+        Ok(report)
     }
 }

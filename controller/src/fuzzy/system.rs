@@ -484,8 +484,8 @@ impl Fis {
     pub fn evaluate(&self, inputs: &[f64], outputs: &mut [f64]) -> Result<Evaluation, EvalError> {
         match &self.kernel {
             Some(kernel) => {
-                self.check(inputs, outputs)?;
-                Ok(kernel.evaluate(inputs, outputs))
+                self.check_counts(inputs, outputs)?;
+                kernel.evaluate(inputs, outputs).map_err(|i| self.not_finite(i, inputs[i]))
             }
             None => self.run(inputs, outputs, Path::Indexed),
         }
@@ -515,9 +515,8 @@ impl Fis {
         self.run(inputs, outputs, Path::Reference)
     }
 
-    /// Refuses what no evaluation takes: the wrong number of inputs or outputs, an input
-    /// that is not a finite number.
-    fn check(&self, inputs: &[f64], outputs: &[f64]) -> Result<(), EvalError> {
+    /// Refuses the wrong number of inputs or outputs.
+    fn check_counts(&self, inputs: &[f64], outputs: &[f64]) -> Result<(), EvalError> {
         let spec = &self.spec;
         if inputs.len() != spec.inputs.len() {
             return Err(EvalError::InputCount {
@@ -533,16 +532,20 @@ impl Fis {
                 got: outputs.len(),
             });
         }
-        for (i, (var, &x)) in spec.inputs.iter().zip(inputs).enumerate() {
-            if !x.is_finite() {
-                return Err(EvalError::NotFinite { index: i, name: var.name.clone(), value: x });
-            }
-        }
         Ok(())
     }
 
+    /// Input `i`, `x`, is not a finite number.
+    #[cold]
+    fn not_finite(&self, i: usize, x: f64) -> EvalError {
+        EvalError::NotFinite { index: i, name: self.spec.inputs[i].name.clone(), value: x }
+    }
+
     fn run(&self, inputs: &[f64], outputs: &mut [f64], path: Path) -> Result<Evaluation, EvalError> {
-        self.check(inputs, outputs)?;
+        self.check_counts(inputs, outputs)?;
+        if let Some(i) = inputs.iter().position(|x| !x.is_finite()) {
+            return Err(self.not_finite(i, inputs[i]));
+        }
         let spec = &self.spec;
         let index = &self.index;
         let words = self.compiled.len().div_ceil(64);
