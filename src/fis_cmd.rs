@@ -71,6 +71,10 @@ pub fn describe(fis: &Fis) -> String {
         fis.aggregation.fis_name(),
         fis.defuzzification.fis_name()
     );
+    let _ = match fis.no_kernel() {
+        None => writeln!(s, "evaluation: the closed-form kernel"),
+        Some(why) => writeln!(s, "evaluation: the general walk ({why})"),
+    };
     for (title, vars) in [("inputs", &fis.inputs[..]), ("outputs", &fis.outputs[..])] {
         let _ = writeln!(s, "{title}:");
         for v in vars {

@@ -82,6 +82,18 @@ fn show_states_the_rules_in_words() {
     assert!(text.contains("IF R2 is FA AND R12 is FA THEN F is FS"), "{text}");
     assert!(text.contains("IF R2 is Z AND R12 is N THEN F is VSL"), "{text}");
     assert!(text.contains("rules (8)"));
+    assert!(text.contains("evaluation: the closed-form kernel"), "{text}");
+    // A system the kernel does not take says which way it is evaluated, and why.
+    let dir = std::env::temp_dir().join(format!("omnifuzz-fis-show-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let sum = dir.join("sum.fis");
+    let text =
+        std::fs::read_to_string("fis/force.fis").unwrap().replace("AggMethod='max'", "AggMethod='sum'");
+    std::fs::write(&sum, text).unwrap();
+    let out = omnifuzz(&["fis", "show", sum.to_str().unwrap()], "");
+    let shown = String::from_utf8_lossy(&out.stdout).into_owned();
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert!(shown.contains("evaluation: the general walk (its methods are not AND=min"), "{shown}");
 }
 
 #[test]

@@ -507,31 +507,33 @@ fn the_kernel_is_the_general_and_the_reference_evaluation() {
 fn the_kernel_refuses_what_it_cannot_integrate() {
     let base = shipped_text("force.fis");
     assert!(Fis::from_fis_str(&base, "force").unwrap().has_kernel());
+    use omnifuzz_controller::fuzzy::NoKernel;
     let changed = [
-        ("AndMethod='min'", "AndMethod='prod'"),
-        ("ImpMethod='min'", "ImpMethod='prod'"),
-        ("AggMethod='max'", "AggMethod='sum'"),
-        ("DefuzzMethod='centroid'", "DefuzzMethod='bisector'"),
+        ("AndMethod='min'", "AndMethod='prod'", NoKernel::Methods),
+        ("ImpMethod='min'", "ImpMethod='prod'", NoKernel::Methods),
+        ("AggMethod='max'", "AggMethod='sum'", NoKernel::Methods),
+        ("DefuzzMethod='centroid'", "DefuzzMethod='bisector'", NoKernel::Methods),
         // A NOT clause, an OR rule, a NOT conclusion.
-        ("1 2, 1 (1) : 1", "-1 2, 1 (1) : 1"),
-        ("1 2, 1 (1) : 1", "1 2, 1 (1) : 2"),
-        ("1 2, 1 (1) : 1", "1 2, -1 (1) : 1"),
+        ("1 2, 1 (1) : 1", "-1 2, 1 (1) : 1", NoKernel::NotPlainAnd),
+        ("1 2, 1 (1) : 1", "1 2, 1 (1) : 2", NoKernel::NotPlainAnd),
+        ("1 2, 1 (1) : 1", "1 2, -1 (1) : 1", NoKernel::NotPlainAnd),
         // A smooth input term; a smooth output term.
-        ("MF1='N':'trapmf',[-10 -10 0 2]", "MF1='N':'gaussmf',[2 0]"),
-        ("MF1='Z':'trimf',[-4 0 4]", "MF1='Z':'gaussmf',[2 0]"),
+        ("MF1='N':'trapmf',[-10 -10 0 2]", "MF1='N':'gaussmf',[2 0]", NoKernel::SmoothTerm),
+        ("MF1='Z':'trimf',[-4 0 4]", "MF1='Z':'gaussmf',[2 0]", NoKernel::SmoothTerm),
         // Three output terms over one point; one output term inside another.
-        ("MF3='SL':'trimf',[4 8 12]", "MF3='SL':'trimf',[3 8 12]"),
-        ("MF2='VSL':'trimf',[0 4 8]", "MF2='VSL':'trimf',[-3 -2 -1]"),
+        ("MF3='SL':'trimf',[4 8 12]", "MF3='SL':'trimf',[3 8 12]", NoKernel::ThreeOverlap),
+        ("MF2='VSL':'trimf',[0 4 8]", "MF2='VSL':'trimf',[-3 -2 -1]", NoKernel::NotEdgeOnEdge),
     ];
-    for (from, to) in changed {
+    for (from, to, why) in changed {
         assert_eq!(base.matches(from).count(), 1, "{from}");
         let fis = Fis::from_fis_str(&base.replace(from, to), "changed").unwrap();
-        assert!(!fis.has_kernel(), "{from} → {to}");
+        assert_eq!(fis.no_kernel(), Some(why), "{from} → {to}");
+        assert!(!fis.has_kernel());
     }
     // More rules than one 64-bit word holds.
     let mut text = base.replace("NumRules=8", "NumRules=65");
     for _ in 0..57 {
         text += "1 2, 1 (1) : 1\n";
     }
-    assert!(!Fis::from_fis_str(&text, "many").unwrap().has_kernel());
+    assert_eq!(Fis::from_fis_str(&text, "many").unwrap().no_kernel(), Some(NoKernel::TooManyRules));
 }

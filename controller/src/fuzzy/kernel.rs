@@ -196,11 +196,12 @@ struct KernelOutput {
 impl KernelOutput {
     /// The output's kernel, if its terms are piecewise linear, no point lies inside three
     /// supports, and every overlap is edge on edge.
-    fn of(var: &Variable) -> Option<KernelOutput> {
+    fn of(var: &Variable) -> Result<KernelOutput, NoKernel> {
         let (lo, hi) = var.range;
         let mut shapes = heapless::Vec::<Trapezoid, MAX_TERMS>::new();
         for t in &var.terms {
-            shapes.push(trapezoid(&t.mf)?).ok()?;
+            // At most MAX_TERMS terms by the spec's own capacity.
+            let _ = shapes.push(trapezoid(&t.mf).ok_or(NoKernel::SmoothTerm)?);
         }
         // A term's support, within the range (empty if it lies outside).
         let support = |t: &Trapezoid| (t[0].max(lo), t[3].min(hi));
@@ -215,7 +216,7 @@ impl KernelOutput {
                 for k in j + 1..shapes.len() {
                     let (l3, r3) = meet((l, r), support(&shapes[k]));
                     if l3 < r3 {
-                        return None;
+                        return Err(NoKernel::ThreeOverlap);
                     }
                 }
                 // Edge on edge: the left term falls (or is level) all over the overlap, the
@@ -225,16 +226,16 @@ impl KernelOutput {
                 } else if l >= shapes[j][1] && r <= shapes[i][2] {
                     (j, i)
                 } else {
-                    return None;
+                    return Err(NoKernel::NotEdgeOnEdge);
                 };
                 let [a, b, _, _] = shapes[right];
                 let [_, _, c, d] = shapes[left];
                 let tent = ClippedTent::new([a, b, c, d], (l, r));
-                overlaps.push((left as u8, right as u8, tent)).ok()?;
+                overlaps.push((left as u8, right as u8, tent)).map_err(|_| NoKernel::ThreeOverlap)?;
             }
         }
         let terms = shapes.iter().map(|t| ClippedTent::new(*t, support(t))).collect();
-        Some(KernelOutput { range: var.range, midpoint: var.midpoint(), terms, overlaps })
+        Ok(KernelOutput { range: var.range, midpoint: var.midpoint(), terms, overlaps })
     }
 
     /// The centroid of the aggregate of the terms clipped at `strength` (0: not fired), or
@@ -260,6 +261,33 @@ impl KernelOutput {
     }
 }
 
+/// Why a system takes the general path instead of the kernel: the first condition of the
+/// module's documentation it breaks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum NoKernel {
+    /// Not AND `min`, implication `min`, aggregation `max` and `centroid`.
+    #[error("its methods are not AND=min, implication=min, aggregation=max, centroid")]
+    Methods,
+    /// More rules than one 64-bit word holds.
+    #[error("it has more than {MAX_KERNEL_RULES} rules")]
+    TooManyRules,
+    /// More input terms than the kernel's degree table holds.
+    #[error("its inputs have more than {MAX_KERNEL_SLOTS} terms together")]
+    TooManyInputTerms,
+    /// An OR rule, or a NOT clause or conclusion.
+    #[error("a rule is not a plain AND (an OR, or a NOT)")]
+    NotPlainAnd,
+    /// A term that is not `trimf` or `trapmf`.
+    #[error("a term is not trimf or trapmf")]
+    SmoothTerm,
+    /// Three output terms' supports share a point.
+    #[error("three output terms overlap at one point")]
+    ThreeOverlap,
+    /// Two output terms overlap where one of them is not on its edge (one inside the other).
+    #[error("two output terms overlap other than edge on edge")]
+    NotEdgeOnEdge,
+}
+
 /// A system compiled for the closed-form kernel (see the module's documentation).
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Kernel {
@@ -269,22 +297,28 @@ pub(crate) struct Kernel {
 }
 
 impl Kernel {
-    /// The kernel of a checked spec (as [`super::Fis::compile`] accepts it), or `None` when
-    /// the system does not qualify.
-    pub fn of(spec: &FisSpec) -> Option<Kernel> {
-        let qualifies = spec.and_method == AndMethod::Min
+    /// The kernel of a checked spec (as [`super::Fis::compile`] accepts it), or why the
+    /// system does not qualify.
+    pub fn of(spec: &FisSpec) -> Result<Kernel, NoKernel> {
+        if !(spec.and_method == AndMethod::Min
             && spec.implication == Implication::Min
             && spec.aggregation == Aggregation::Max
-            && spec.defuzzification == Defuzzification::Centroid
-            && spec.rules.len() <= MAX_KERNEL_RULES
-            && spec.inputs.iter().map(|v| v.terms.len()).sum::<usize>() <= MAX_KERNEL_SLOTS
-            && spec.rules.iter().all(|r| {
-                r.connective == Connective::And
-                    && r.antecedent.iter().all(|&t| t >= 0)
-                    && r.consequent.iter().all(|&t| t >= 0)
-            });
-        if !qualifies {
-            return None;
+            && spec.defuzzification == Defuzzification::Centroid)
+        {
+            return Err(NoKernel::Methods);
+        }
+        if spec.rules.len() > MAX_KERNEL_RULES {
+            return Err(NoKernel::TooManyRules);
+        }
+        if spec.inputs.iter().map(|v| v.terms.len()).sum::<usize>() > MAX_KERNEL_SLOTS {
+            return Err(NoKernel::TooManyInputTerms);
+        }
+        if !spec.rules.iter().all(|r| {
+            r.connective == Connective::And
+                && r.antecedent.iter().all(|&t| t >= 0)
+                && r.consequent.iter().all(|&t| t >= 0)
+        }) {
+            return Err(NoKernel::NotPlainAnd);
         }
         let mut inputs = heapless::Vec::new();
         let mut base = [0u8; MAX_INPUTS];
@@ -294,9 +328,10 @@ impl Kernel {
             next += v.terms.len() as u8;
             let mut terms = heapless::Vec::new();
             for t in &v.terms {
-                terms.push((trapezoid(&t.mf)?, 0)).ok()?;
+                // At most MAX_TERMS terms of MAX_INPUTS inputs, as the spec holds them.
+                let _ = terms.push((trapezoid(&t.mf).ok_or(NoKernel::SmoothTerm)?, 0));
             }
-            inputs.push(KernelInput { range: v.range, terms, dont_care: 0 }).ok()?;
+            let _ = inputs.push(KernelInput { range: v.range, terms, dont_care: 0 });
         }
         let mut rules = heapless::Vec::new();
         for (r, rule) in spec.rules.iter().enumerate() {
@@ -319,13 +354,14 @@ impl Kernel {
             for (o, &t) in rule.consequent.iter().enumerate() {
                 k.concludes[o] = t as u8;
             }
-            rules.push(k).ok()?;
+            // At most MAX_KERNEL_RULES rules: checked above.
+            let _ = rules.push(k);
         }
         let mut outputs = heapless::Vec::new();
         for v in &spec.outputs {
-            outputs.push(KernelOutput::of(v)?).ok()?;
+            let _ = outputs.push(KernelOutput::of(v)?);
         }
-        Some(Kernel { inputs, rules, outputs })
+        Ok(Kernel { inputs, rules, outputs })
     }
 
     /// Evaluates the system into `outputs`, given as many inputs and outputs as it has.

@@ -24,6 +24,7 @@ pub mod membership;
 pub mod system;
 
 pub use fis_format::{FisLoadError, FisParseError};
+pub use kernel::NoKernel;
 pub use membership::{MembershipError, MembershipFunction};
 pub use system::{
     Aggregation, AndMethod, Connective, Defuzzification, EvalError, Evaluation, Fis, FisSpec, Implication,

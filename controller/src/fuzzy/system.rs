@@ -26,7 +26,7 @@
 //! ```
 
 use super::defuzz::{self, Consequent, OutputGeometry};
-use super::kernel::Kernel;
+use super::kernel::{Kernel, NoKernel};
 use super::membership::MembershipFunction;
 
 /// Most inputs a system may have.
@@ -288,7 +288,7 @@ pub struct Fis {
     index: RuleIndex,
     outputs: heapless::Vec<OutputGeometry, MAX_OUTPUTS>,
     /// The closed-form kernel, for a system that qualifies (see [`super::kernel`]).
-    kernel: Option<Kernel>,
+    kernel: Result<Kernel, NoKernel>,
 }
 
 impl std::ops::Deref for Fis {
@@ -483,11 +483,11 @@ impl Fis {
     /// result is [`Fis::evaluate_reference`]'s up to floating-point rounding.
     pub fn evaluate(&self, inputs: &[f64], outputs: &mut [f64]) -> Result<Evaluation, EvalError> {
         match &self.kernel {
-            Some(kernel) => {
+            Ok(kernel) => {
                 self.check_counts(inputs, outputs)?;
                 kernel.evaluate(inputs, outputs).map_err(|i| self.not_finite(i, inputs[i]))
             }
-            None => self.run(inputs, outputs, Path::Indexed),
+            Err(_) => self.run(inputs, outputs, Path::Indexed),
         }
     }
 
@@ -495,7 +495,13 @@ impl Fis {
     /// plain AND rules, `trimf`/`trapmf` terms, at most 64 rules, and output terms that
     /// overlap only pairwise and edge on edge (see [`super::kernel`]).
     pub fn has_kernel(&self) -> bool {
-        self.kernel.is_some()
+        self.kernel.is_ok()
+    }
+
+    /// Why [`Fis::evaluate`] does not run the closed-form kernel for this system, if it
+    /// does not.
+    pub fn no_kernel(&self) -> Option<NoKernel> {
+        self.kernel.as_ref().err().copied()
     }
 
     /// The general evaluation, which every system can take: only the rules whose terms are
