@@ -73,7 +73,7 @@ pub fn describe(fis: &Fis) -> String {
     );
     let _ = match fis.no_kernel() {
         None => writeln!(s, "evaluation: the closed-form kernel"),
-        Some(why) => writeln!(s, "evaluation: the general walk ({why})"),
+        Some(why) => writeln!(s, "evaluation: the general path ({why})"),
     };
     for (title, vars) in [("inputs", &fis.inputs[..]), ("outputs", &fis.outputs[..])] {
         let _ = writeln!(s, "{title}:");

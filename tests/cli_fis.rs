@@ -93,7 +93,7 @@ fn show_states_the_rules_in_words() {
     let out = omnifuzz(&["fis", "show", sum.to_str().unwrap()], "");
     let shown = String::from_utf8_lossy(&out.stdout).into_owned();
     std::fs::remove_dir_all(&dir).unwrap();
-    assert!(shown.contains("evaluation: the general walk (its methods are not AND=min"), "{shown}");
+    assert!(shown.contains("evaluation: the general path (its methods are not AND=min"), "{shown}");
 }
 
 #[test]

@@ -409,6 +409,11 @@ fn random_kernel_fis_text(r: &mut rand_chacha::ChaCha8Rng) -> String {
         let (lo, hi) = (r.random_range(-10.0..0.0), r.random_range(0.5..10.0));
         let step = (hi - lo) / nt as f64;
         // Usually a positive step, sometimes none: vertical edges and triangles.
+        // A falling edge, vertical or not, but never a term of no width.
+        let end = |r: &mut rand_chacha::ChaCha8Rng, a: f64, c: f64| {
+            let d = c + if r.random_bool(0.2) { 0.0 } else { r.random_range(0.0..step) };
+            if d > a { d } else { a + 0.5 * step }
+        };
         let inc = |r: &mut rand_chacha::ChaCha8Rng| {
             if r.random_bool(0.2) { 0.0 } else { r.random_range(0.0..step) }
         };
@@ -419,7 +424,7 @@ fn random_kernel_fis_text(r: &mut rand_chacha::ChaCha8Rng) -> String {
                 let a = lo - r.random_range(0.0..0.5 * step);
                 let b = a + inc(r);
                 let c = b + inc(r);
-                [a, b, c, c + inc(r).max(1e-3 * step)]
+                [a, b, c, end(r, a, c)]
             } else {
                 let prev = terms[k - 1];
                 let floor = if k >= 2 { prev[1].max(terms[k - 2][3]) } else { prev[1] };
@@ -427,7 +432,7 @@ fn random_kernel_fis_text(r: &mut rand_chacha::ChaCha8Rng) -> String {
                 let a = r.random_range(floor..prev[3] + 0.2 * step).max(floor);
                 let b = a + inc(r);
                 let c = b.max(prev[3]) + inc(r);
-                [a, b, c, c + inc(r).max(1e-3 * step)]
+                [a, b, c, end(r, a, c)]
             };
             terms.push(t);
         }
@@ -457,8 +462,45 @@ fn random_kernel_fis_text(r: &mut rand_chacha::ChaCha8Rng) -> String {
     s
 }
 
+/// A random min–max–centroid system whose output terms are drawn independently on a coarse
+/// grid (so that equal corners, vertical edges, shared supports and nesting are common),
+/// in any order; most qualify for the kernel, many do not.
+fn random_grid_fis_text(r: &mut rand_chacha::ChaCha8Rng) -> String {
+    let mut text = random_kernel_fis_text(r);
+    let at = text.find("\n[Output1]").unwrap();
+    let rules = text.find("\n[Rules]").unwrap();
+    let outputs = text[at..rules].matches("[Output").count();
+    let mut block = String::new();
+    for o in 0..outputs {
+        let nt: usize = text[at..rules]
+            .split(&format!("[Output{}]", o + 1))
+            .nth(1)
+            .and_then(|s| s.split("NumMFs=").nth(1))
+            .and_then(|s| s.lines().next())
+            .unwrap()
+            .parse()
+            .unwrap();
+        block += &format!("\n[Output{}]\nName='out{}'\nRange=[0 4]\nNumMFs={nt}\n", o + 1, o + 1);
+        for t in 0..nt {
+            let mut p: Vec<f64> = (0..4).map(|_| f64::from(r.random_range(-2..=10i32)) * 0.5).collect();
+            p.sort_by(f64::total_cmp);
+            if p[0] == p[3] {
+                p[3] += 0.5;
+            }
+            let shape = if p[1] == p[2] {
+                format!("'trimf',[{} {} {}]", p[0], p[1], p[3])
+            } else {
+                format!("'trapmf',[{} {} {} {}]", p[0], p[1], p[2], p[3])
+            };
+            block += &format!("MF{}='g{}':{shape}\n", t + 1, t + 1);
+        }
+    }
+    text.replace_range(at..rules, &block);
+    text
+}
+
 /// The closed-form kernel (what `evaluate` runs for a system that qualifies) against the
-/// general walk and the plain reference, on random systems built to qualify and on the
+/// general path and the plain reference, on random systems built to qualify and on the
 /// shipped ones: the same outputs to 10⁻¹² of the range, the same defaults.
 #[test]
 fn the_kernel_is_the_general_and_the_reference_evaluation() {
@@ -469,6 +511,18 @@ fn the_kernel_is_the_general_and_the_reference_evaluation() {
         let fis = Fis::from_fis_str(&text, "random").unwrap();
         assert!(fis.has_kernel(), "random system #{k} was built to qualify:\n{text}");
         systems.push((format!("random #{k}"), fis));
+    }
+    // And systems drawn without regard to the conditions: output terms anywhere on a coarse
+    // grid, in any order (nested, identical, right-to-left, cut by the range), kept when
+    // the kernel takes them — so a condition too loose would show here.
+    let mut drawn = 0;
+    while drawn < 400 {
+        let text = random_grid_fis_text(&mut r);
+        let fis = Fis::from_fis_str(&text, "grid").unwrap();
+        if fis.has_kernel() {
+            systems.push((format!("random grid #{drawn}"), fis));
+            drawn += 1;
+        }
     }
     let (mut compared, mut defaulted) = (0, 0);
     for (name, fis) in &systems {
@@ -498,7 +552,7 @@ fn the_kernel_is_the_general_and_the_reference_evaluation() {
             compared += 1;
         }
     }
-    assert!(compared > 150_000 && defaulted > 100, "{compared} rows, {defaulted} defaulted");
+    assert!(compared > 180_000 && defaulted > 100, "{compared} rows, {defaulted} defaulted");
 }
 
 /// What the kernel cannot take goes the general way: each change below breaks one of its
@@ -536,4 +590,101 @@ fn the_kernel_refuses_what_it_cannot_integrate() {
         text += "1 2, 1 (1) : 1\n";
     }
     assert_eq!(Fis::from_fis_str(&text, "many").unwrap().no_kernel(), Some(NoKernel::TooManyRules));
+    // More input terms than its degree table holds: three inputs of eleven terms.
+    let mut spec = shipped("angle.fis").spec().clone();
+    for v in spec.inputs.iter_mut() {
+        let first = v.terms[0].clone();
+        while v.terms.len() < 11 {
+            v.terms.push(first.clone()).unwrap();
+        }
+    }
+    assert_eq!(Fis::compile(spec).unwrap().no_kernel(), Some(NoKernel::TooManyInputTerms));
+}
+
+/// A NaN or infinite input, in any position, is refused with its index before any output
+/// is written — by the kernel as by the general path.
+#[test]
+fn a_non_finite_input_is_refused_before_anything_is_written() {
+    use omnifuzz_controller::fuzzy::EvalError;
+    for name in SHIPPED {
+        let fis = shipped(name);
+        let mut sum = shipped(name).spec().clone();
+        sum.aggregation = omnifuzz_controller::fuzzy::Aggregation::Sum;
+        let general = Fis::compile(sum).unwrap();
+        assert!(fis.has_kernel() && !general.has_kernel(), "{name}");
+        for system in [&fis, &general] {
+            for i in 0..system.num_inputs() {
+                for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    let mut x = vec![0.5; system.num_inputs()];
+                    x[i] = bad;
+                    let mut y = [42.0];
+                    match system.evaluate(&x, &mut y) {
+                        Err(EvalError::NotFinite { index, value, .. }) => {
+                            assert!(index == i && value.to_bits() == bad.to_bits(), "{name}: {index} {value}")
+                        }
+                        other => panic!("{name} input {i} = {bad}: {other:?}"),
+                    }
+                    assert_eq!(y, [42.0], "{name}: an output was written");
+                }
+            }
+        }
+    }
+}
+
+/// A system moved far from 0 answers as it did, moved: the kernel integrates about the
+/// output range's midpoint, so its centroid is as precise at 1000 (or 10⁶) as at 0.
+#[test]
+fn a_system_far_from_zero_is_as_precise_as_near_it() {
+    let system = |shift: f64| {
+        let text = format!(
+            "[System]\nName='far'\nType='mamdani'\nNumInputs=1\nNumOutputs=1\nNumRules=2\n\
+             AndMethod='min'\nOrMethod='max'\nImpMethod='min'\nAggMethod='max'\nDefuzzMethod='centroid'\n\n\
+             [Input1]\nName='x'\nRange=[0 1]\nNumMFs=2\nMF1='lo':'trimf',[0 0 1]\nMF2='hi':'trimf',[0 1 1]\n\n\
+             [Output1]\nName='y'\nRange=[{} {}]\nNumMFs=2\nMF1='A':'trimf',[{} {} {}]\nMF2='B':'trimf',[{} {} {}]\n\n\
+             [Rules]\n1, 1 (1) : 1\n2, 2 (1) : 1\n",
+            shift,
+            shift + 1.0,
+            shift,
+            shift + 0.25,
+            shift + 0.5,
+            shift + 0.5,
+            shift + 0.75,
+            shift + 1.0
+        );
+        Fis::from_fis_str(&text, "far").unwrap()
+    };
+    let near = system(0.0);
+    assert!(near.has_kernel());
+    for shift in [1000.0, 1e6] {
+        let far = system(shift);
+        assert!(far.has_kernel());
+        for k in 0..=100 {
+            let x = [k as f64 / 100.0];
+            let (a, b) = (eval1(&near, &x), eval1(&far, &x) - shift);
+            // Within 10⁻¹² of the range, or of the output's own rounding at `shift`.
+            let tolerance = 1e-12f64.max(2.0 * f64::EPSILON * shift);
+            assert!((a - b).abs() <= tolerance, "shifted by {shift} at {x:?}: {a} vs {b}");
+        }
+    }
+}
+
+/// Narrow terms far from 0: two triangles 2·10⁻⁶ wide at either end of [1000, 1001], clipped
+/// at 0.55 and 0.45. Corners rounded at 1000's precision would put the centroid off by
+/// ~10⁻⁸ of the range; the kernel's is within 10⁻¹² of the exact one.
+#[test]
+fn narrow_terms_far_from_zero_keep_their_precision() {
+    let text = "[System]\nName='narrow'\nType='mamdani'\nNumInputs=1\nNumOutputs=1\nNumRules=2\n\
+        AndMethod='min'\nOrMethod='max'\nImpMethod='min'\nAggMethod='max'\nDefuzzMethod='centroid'\n\n\
+        [Input1]\nName='x'\nRange=[0 1]\nNumMFs=2\nMF1='lo':'trimf',[0 0 1]\nMF2='hi':'trimf',[0 1 1]\n\n\
+        [Output1]\nName='y'\nRange=[1000 1001]\nNumMFs=2\n\
+        MF1='A':'trimf',[1000 1000.000001 1000.000002]\nMF2='B':'trimf',[1000.999998 1000.999999 1001]\n\n\
+        [Rules]\n1, 1 (1) : 1\n2, 2 (1) : 1\n";
+    let fis = Fis::from_fis_str(text, "narrow").unwrap();
+    assert!(fis.has_kernel());
+    // Each clipped triangle is symmetric about its apex, with area h·w·(2 − w), h its half-width.
+    let (wa, wb) = (0.55, 0.45);
+    let (ma, mb) = (wa * (2.0 - wa), wb * (2.0 - wb));
+    let exact = 1000.0 + (ma * 1e-6 + mb * 0.999999) / (ma + mb);
+    let y = eval1(&fis, &[0.45]);
+    assert!((y - exact).abs() <= 1e-12, "{y} vs {exact}: off by {:e}", y - exact);
 }

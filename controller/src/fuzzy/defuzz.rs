@@ -543,24 +543,37 @@ impl Polyline {
 /// Area and first moment of a set, accumulated piece by piece: twice the area and six
 /// times the moment, so that a piece costs no division.
 #[derive(Debug, Clone, Copy, Default)]
-struct Moments {
-    area2: f64,
-    moment6: f64,
+pub(crate) struct Moments {
+    pub area2: f64,
+    pub moment6: f64,
 }
 
 impl Moments {
     /// Adds the linear piece from `(x0, m0)` to `(x1, m1)`.
     #[inline]
-    fn add(&mut self, x0: f64, x1: f64, m0: f64, m1: f64) {
+    pub fn add(&mut self, x0: f64, x1: f64, m0: f64, m1: f64) {
         let h = x1 - x0;
         self.area2 += h * (m0 + m1);
         self.moment6 += h * (m0 * (2.0 * x0 + x1) + m1 * (x0 + 2.0 * x1));
     }
 
+    /// Takes away what another accumulation counted.
+    #[inline]
+    pub fn subtract(&mut self, other: &Moments) {
+        self.area2 -= other.area2;
+        self.moment6 -= other.moment6;
+    }
+
     /// The centre of area, if there is any area.
     fn centroid(&self, range: (f64, f64)) -> Option<f64> {
+        self.centroid_about(0.0, range)
+    }
+
+    /// The centre of area of pieces whose positions were taken relative to `origin`.
+    #[inline]
+    pub fn centroid_about(&self, origin: f64, range: (f64, f64)) -> Option<f64> {
         (self.area2 > 2.0 * f64::MIN_POSITIVE)
-            .then(|| (self.moment6 / (3.0 * self.area2)).clamp(range.0, range.1))
+            .then(|| (origin + self.moment6 / (3.0 * self.area2)).clamp(range.0, range.1))
     }
 }
 
@@ -634,7 +647,8 @@ fn overlap_moments(lines: &[Polyline], range: (f64, f64), agg: Aggregation) -> O
             }
         }
     }
-    Some(Moments { area2: m.area2 - overlap.area2, moment6: m.moment6 - overlap.moment6 })
+    m.subtract(&overlap);
+    Some(m)
 }
 
 /// Walks the aggregate of the implied sets `lines` over the range, breaking only at their

@@ -1,30 +1,35 @@
 //! The closed-form kernel: the fast evaluation of the systems a controller usually has.
 //!
 //! A system qualifies when it is min–max–centroid Mamdani (AND `min`, implication `min`,
-//! aggregation `max`, `centroid`), every rule ANDs plain (not NOT) clauses and concludes
-//! plain terms, every term is a `trimf` or `trapmf`, it has at most [`MAX_KERNEL_RULES`]
-//! rules, and in every output variable no point lies inside three terms' supports and two
-//! overlapping terms overlap *edge on edge* (the left one only falls and the right one only
-//! rises where they meet). Both shipped systems are such: their terms form the usual
-//! partitions, each overlapping its neighbours. For those, everything that depends on the
-//! shapes alone is worked out once when the system is compiled:
+//! aggregation `max`, `centroid`), has at most [`MAX_KERNEL_RULES`] rules and at most 32
+//! input terms in all, every rule ANDs plain (not NOT) clauses and concludes plain terms,
+//! every term is a `trimf` or `trapmf`, and in every output variable no point (of the range)
+//! lies inside three terms' supports and two overlapping terms overlap *edge on edge*: the
+//! left one only falls (or is level) and the right one only rises (or is level) where they
+//! meet. [`NoKernel`] names the first of these a system breaks, in that order. Both shipped
+//! systems qualify: their terms form the usual partitions, each overlapping its neighbours.
+//! For those, everything that depends on the shapes alone is worked out once when the
+//! system is compiled:
 //!
 //! * the input terms as flat trapezoids (no per-term `match` on the shape);
 //! * per (input, term) the rules it can fire, as one 64-bit word;
 //! * per output the pairs of terms that overlap, and which is on the left.
 //!
-//! What is left per evaluation is arithmetic: fuzzify, fire the ≤ 2ⁿ rules the active terms
-//! select, take each output term's strength (the max of its rules'), and then the centroid
-//! needs no walk and no sort. Under `max`, `∫ max(f₁…fₙ) = Σ ∫ fᵢ − Σ ∫ min(fᵢ, fⱼ)` over the
-//! overlapping pairs (nothing counts three times), and every one of those integrands is a
-//! *clipped tent*, `min(level, rising line, falling line)`: a term clipped at its strength,
-//! or the overlap of two clipped terms (the right one's rising edge, the left one's falling
-//! edge, clipped at the smaller strength). A clipped tent's area and moment take three
-//! straight pieces in closed form ([`ClippedTent::add_moments`]).
+//! What is left per evaluation is arithmetic: fuzzify, fire the rules the active terms
+//! select (with terms that form partitions, at most 2ⁿ of them for n inputs), take each
+//! output term's strength (the max of its rules'), and then the centroid needs no walk and
+//! no sort. Under `max`, `∫ max(f₁…fₙ) = Σ ∫ fᵢ − Σ ∫ min(fᵢ, fⱼ)` over the overlapping pairs
+//! (nothing counts three times), and every one of those integrands is a *clipped tent*,
+//! `min(level, rising line, falling line)`: a term clipped at its strength, or the overlap of
+//! two clipped terms (the right one's rising edge, the left one's falling edge, clipped at
+//! the smaller strength). A clipped tent's area and moment are those of a trapezoid (or a
+//! triangle, when the edges cross below the level), in closed form.
 //!
-//! Results are the general walk's ([`super::Fis::evaluate_general`]) up to rounding: the
-//! degrees and rule strengths are computed by the same operations (bit for bit), only the
-//! integral is summed differently. A test holds the two to 10⁻¹² of the output range.
+//! Results are the general path's ([`super::Fis::evaluate_general`]) up to rounding: the
+//! degrees and rule strengths are computed by the same operations (bit for bit; a test
+//! checks the degrees), only the integral is summed differently, about the output range's
+//! midpoint, so that a range far from 0 costs no precision. A test holds kernel, general
+//! path and reference to 10⁻¹² of the output range.
 //!
 //! ```
 //! use omnifuzz_controller::fuzzy::Fis;
@@ -37,6 +42,7 @@
 //! assert!((fast[0] - general[0]).abs() < 1e-12);
 //! ```
 
+use super::defuzz::Moments;
 use super::membership::MembershipFunction;
 use super::system::{
     Aggregation, AndMethod, Connective, Defuzzification, Evaluation, FisSpec, Implication, MAX_INPUTS,
@@ -51,8 +57,9 @@ pub const MAX_KERNEL_RULES: usize = 64;
 /// table is this long, on the stack, zeroed per evaluation.
 const MAX_KERNEL_SLOTS: usize = 32;
 
-/// Most overlapping pairs one output may have: with no point in three supports, each term
-/// overlaps at most its two neighbours, so there are fewer pairs than terms.
+/// Most overlapping pairs one output may have. With no point in three supports, the
+/// overlaps form a forest over the terms (a cycle would put three supports over one
+/// point), so there are fewer pairs than terms.
 const MAX_PAIRS: usize = MAX_TERMS;
 
 /// A piecewise-linear term as `[a b c d]`: 0 up to `a`, rising to 1 at `b`, 1 to `c`, falling
@@ -70,6 +77,7 @@ fn trapezoid(mf: &MembershipFunction) -> Option<Trapezoid> {
 /// The degree of `x` in a trapezoid: the same operations as
 /// [`MembershipFunction::eval`] in the same order, so the same bits (a triangle `[a b c]`
 /// is `[a b b c]`, and its two tests `x < b`, `x > b` are the trapezoid's `x < b`, `x > c`).
+/// A unit test holds the two to the bit.
 #[inline(always)]
 fn membership(&[a, b, c, d]: &Trapezoid, x: f64) -> f64 {
     if x < a || x > d {
@@ -83,44 +91,63 @@ fn membership(&[a, b, c, d]: &Trapezoid, x: f64) -> f64 {
     }
 }
 
-/// `min(level, rising line, falling line)` on a window `[l, r]`: the rising line is 0 at `a`
-/// and 1 at `b`, the falling one 1 at `c` and 0 at `d`, and `a ≤ l < r ≤ d`. A term clipped
-/// at its strength is one (its own edges, its support as window); so is the overlap of two
-/// (the right term's rising edge, the left one's falling edge, their overlap as window).
+/// `min(level, rising line, falling line)` on a window: the rising line is 0 at `a` and 1
+/// `rise` later, the falling one 1 `fall` before `d` and 0 at `d`, and the window lies in
+/// `[a, d]` (or is empty). A term clipped at its strength is one (its own edges, its support
+/// within the range as window); so is the overlap of two (the right term's rising edge, the
+/// left one's falling edge, their overlap as window — there the rising line may reach 1
+/// after the falling one leaves it).
+///
+/// Positions are kept relative to the output range's midpoint and the widths are taken from
+/// the term's own numbers: the moments of a tent far from 0 are then as precise as near it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct ClippedTent {
-    edges: Trapezoid,
+    a: f64,
+    d: f64,
+    /// `d − a`, `b − a` and `d − c`, from the term's own numbers.
+    width: f64,
+    rise: f64,
+    fall: f64,
     window: (f64, f64),
     /// The window is `[a, d]` (the usual case): the tent counts whole, in closed form.
     whole: bool,
 }
 
 impl ClippedTent {
-    fn new(edges: Trapezoid, window: (f64, f64)) -> ClippedTent {
-        ClippedTent { edges, window, whole: window == (edges[0], edges[3]) }
+    /// The tent of a rising edge from `a` to `b` and a falling one from `c` to `d`, on a
+    /// window, all relative to `origin`.
+    fn new([a, b, c, d]: Trapezoid, window: (f64, f64), origin: f64) -> ClippedTent {
+        ClippedTent {
+            a: a - origin,
+            d: d - origin,
+            width: d - a,
+            rise: b - a,
+            fall: d - c,
+            window: (window.0 - origin, window.1 - origin),
+            whole: window == (a, d),
+        }
     }
 
     /// Adds the tent's area and moment on its window, clipped at `level` in `(0, 1]`.
     #[inline(always)]
     fn add_moments(&self, level: f64, m: &mut Moments) {
-        let [a, b, c, d] = self.edges;
-        // Where the rising edge reaches the level and the falling edge leaves it, written
-        // as `Polyline::implied` in the general walk writes a clipped corner.
-        let (mut up, mut down, mut top) = (a + level * (b - a), c + (1.0 - level) * (d - c), level);
-        if up > down {
-            // The edges cross below the level: a tent with its apex where they meet. Not
-            // both edges are vertical here (then `up = a < d = down`); the apex's height is
-            // read off the less steep one.
-            let (rise, fall) = (b - a, d - c);
-            let x = (d * rise + a * fall) / (rise + fall);
-            top = if rise >= fall { (x - a) / rise } else { (d - x) / fall };
-            (up, down) = (x, x);
-        }
+        let Self { a, d, width, rise, fall, .. } = *self;
+        // The length of the top: where the rising edge reaches the level to where the
+        // falling one leaves it.
+        let span = width - level * (rise + fall);
+        let (up, down, top) = if span >= 0.0 {
+            (a + level * rise, d - level * fall, level)
+        } else {
+            // The edges cross below the level: a triangle with its apex where they meet
+            // (`rise + fall > width > 0` here, so no vertical pair divides by zero).
+            let x = a + width * (rise / (rise + fall));
+            (x, x, width / (rise + fall))
+        };
         if self.whole {
-            // The trapezoid (a, 0) (up, top) (down, top) (d, 0) in closed form, written as
-            // widths times sums so that nothing cancels far from the origin.
-            m.area2 += top * ((d - a) + (down - up));
-            m.moment6 += top * ((d - a) * (d + a + up) + (down - up) * (down + up + d));
+            // The trapezoid (a, 0) (up, top) (down, top) (d, 0) in closed form.
+            let span = span.max(0.0);
+            m.area2 += top * (width + span);
+            m.moment6 += top * (width * (d + a + up) + span * (down + up + d));
         } else {
             self.add_polyline(&[(a, 0.0), (up, top), (down, top), (d, 0.0)], m);
         }
@@ -143,23 +170,6 @@ impl ClippedTent {
             };
             m.add(s0, s1, at(s0, x0, m0), at(s1, x1, m1));
         }
-    }
-}
-
-/// Twice the area and six times the first moment, accumulated piece by piece (so a piece
-/// costs no division), as the general walk accumulates them.
-#[derive(Debug, Clone, Copy, Default)]
-struct Moments {
-    area2: f64,
-    moment6: f64,
-}
-
-impl Moments {
-    #[inline(always)]
-    fn add(&mut self, x0: f64, x1: f64, m0: f64, m1: f64) {
-        let h = x1 - x0;
-        self.area2 += h * (m0 + m1);
-        self.moment6 += h * (m0 * (2.0 * x0 + x1) + m1 * (x0 + 2.0 * x1));
     }
 }
 
@@ -188,7 +198,8 @@ struct KernelRule {
 #[derive(Debug, Clone, PartialEq)]
 struct KernelOutput {
     range: (f64, f64),
-    midpoint: f64,
+    /// The range's midpoint: what the output defaults to, and the origin of its tents.
+    origin: f64,
     terms: heapless::Vec<ClippedTent, MAX_TERMS>,
     overlaps: heapless::Vec<(u8, u8, ClippedTent), MAX_PAIRS>,
 }
@@ -198,6 +209,7 @@ impl KernelOutput {
     /// supports, and every overlap is edge on edge.
     fn of(var: &Variable) -> Result<KernelOutput, NoKernel> {
         let (lo, hi) = var.range;
+        let origin = var.midpoint();
         let mut shapes = heapless::Vec::<Trapezoid, MAX_TERMS>::new();
         for t in &var.terms {
             // At most MAX_TERMS terms by the spec's own capacity.
@@ -230,12 +242,13 @@ impl KernelOutput {
                 };
                 let [a, b, _, _] = shapes[right];
                 let [_, _, c, d] = shapes[left];
-                let tent = ClippedTent::new([a, b, c, d], (l, r));
-                overlaps.push((left as u8, right as u8, tent)).map_err(|_| NoKernel::ThreeOverlap)?;
+                let tent = ClippedTent::new([a, b, c, d], (l, r), origin);
+                // Fewer pairs than terms (see MAX_PAIRS): there is room.
+                let _ = overlaps.push((left as u8, right as u8, tent));
             }
         }
-        let terms = shapes.iter().map(|t| ClippedTent::new(*t, support(t))).collect();
-        Ok(KernelOutput { range: var.range, midpoint: var.midpoint(), terms, overlaps })
+        let terms = shapes.iter().map(|t| ClippedTent::new(*t, support(t), origin)).collect();
+        Ok(KernelOutput { range: var.range, origin, terms, overlaps })
     }
 
     /// The centroid of the aggregate of the terms clipped at `strength` (0: not fired), or
@@ -255,14 +268,13 @@ impl KernelOutput {
                 tent.add_moments(if wi < wj { wi } else { wj }, &mut overlap);
             }
         }
-        let area2 = sum.area2 - overlap.area2;
-        let moment6 = sum.moment6 - overlap.moment6;
-        (area2 > 2.0 * f64::MIN_POSITIVE).then(|| (moment6 / (3.0 * area2)).clamp(self.range.0, self.range.1))
+        sum.subtract(&overlap);
+        sum.centroid_about(self.origin, self.range)
     }
 }
 
-/// Why a system takes the general path instead of the kernel: the first condition of the
-/// module's documentation it breaks.
+/// Why a system takes the general path instead of the kernel: the first condition it
+/// breaks, in the order listed here (the module's documentation states them).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum NoKernel {
     /// Not AND `min`, implication `min`, aggregation `max` and `centroid`.
@@ -283,10 +295,14 @@ pub enum NoKernel {
     /// Three output terms' supports share a point.
     #[error("three output terms overlap at one point")]
     ThreeOverlap,
-    /// Two output terms overlap where one of them is not on its edge (one inside the other).
+    /// Two output terms overlap, but neither only falls while the other only rises there.
     #[error("two output terms overlap other than edge on edge")]
     NotEdgeOnEdge,
 }
+
+/// Input `.0` (0-based) is NaN or infinite: what [`Kernel::evaluate`] refuses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct NotFiniteInput(pub usize);
 
 /// A system compiled for the closed-form kernel (see the module's documentation).
 #[derive(Debug, Clone, PartialEq)]
@@ -365,16 +381,16 @@ impl Kernel {
     }
 
     /// Evaluates the system into `outputs`, given as many inputs and outputs as it has.
-    /// `Err(i)` if input `i` is not a finite number, before anything is written: the one
+    /// An input that is not a finite number is refused before anything is written: the one
     /// check left to the kernel, made as it fuzzifies.
     #[inline]
-    pub fn evaluate(&self, inputs: &[f64], outputs: &mut [f64]) -> Result<Evaluation, usize> {
+    pub fn evaluate(&self, inputs: &[f64], outputs: &mut [f64]) -> Result<Evaluation, NotFiniteInput> {
         let mut degree = [0.0f64; MAX_KERNEL_SLOTS];
         let mut candidates = u64::MAX;
         let mut slot = 0usize;
         for (i, (input, &x)) in self.inputs.iter().zip(inputs).enumerate() {
             if !x.is_finite() {
-                return Err(i);
+                return Err(NotFiniteInput(i));
             }
             let x = x.clamp(input.range.0, input.range.1);
             let mut reach = input.dont_care;
@@ -414,11 +430,85 @@ impl Kernel {
             match out.centroid(&strength) {
                 Some(v) => *y = v,
                 None => {
-                    *y = out.midpoint;
+                    *y = out.origin;
                     report.mark_defaulted(o);
                 }
             }
         }
         Ok(report)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    /// The kernel's degrees are the membership functions' own, to the bit: at the corners,
+    /// one step either side of them, on vertical edges and anywhere between.
+    #[test]
+    fn degrees_are_the_membership_functions_to_the_bit() {
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut shapes = vec![
+            MembershipFunction::new("trimf", &[0.0, 0.0, 0.3]).unwrap(),
+            MembershipFunction::new("trimf", &[-1.0, 2.0, 2.0]).unwrap(),
+            MembershipFunction::new("trapmf", &[0.8, 1.5, 10.0, 10.0]).unwrap(),
+            MembershipFunction::new("trapmf", &[-10.0, -10.0, 0.0, 2.0]).unwrap(),
+            MembershipFunction::new("trapmf", &[1.0, 1.0, 3.0, 3.0]).unwrap(),
+        ];
+        for _ in 0..2000 {
+            // On a coarse grid, so that equal corners (vertical edges, triangles) are common.
+            let mut p: Vec<f64> = (0..4).map(|_| f64::from(r.random_range(-4..=4i32)) * 0.25).collect();
+            p.sort_by(f64::total_cmp);
+            if p[0] == p[3] {
+                p[3] += 0.5;
+            }
+            shapes.push(if r.random_bool(0.5) {
+                MembershipFunction::new("trimf", &[p[0], p[1], p[3]]).unwrap()
+            } else {
+                MembershipFunction::new("trapmf", &p).unwrap()
+            });
+        }
+        for mf in &shapes {
+            let t = trapezoid(mf).unwrap();
+            let mut xs: Vec<f64> = t.iter().flat_map(|&c| [c.next_down(), c, c.next_up()]).collect();
+            xs.extend((0..50).map(|_| r.random_range(-1.5..1.5) + t[0] + (t[3] - t[0]) * 0.5));
+            for x in xs {
+                assert_eq!(membership(&t, x).to_bits(), mf.eval(x).to_bits(), "{mf:?} at {x}");
+            }
+        }
+    }
+
+    /// A clipped tent's closed form is its pieces summed as the general path sums them, whole or cut by a
+    /// window, in the trapezoid and the triangle case, with vertical edges.
+    #[test]
+    fn a_clipped_tent_in_closed_form_is_its_pieces_summed() {
+        let edges = [[0.0, 1.0, 2.0, 3.0], [0.0, 0.0, 2.0, 3.0], [0.0, 1.0, 3.0, 3.0], [0.0, 2.5, 0.5, 3.0]];
+        for e in edges {
+            for level in [0.1, 0.5, 0.8, 1.0] {
+                for window in [(0.0, 3.0), (0.4, 2.9), (1.2, 1.7)] {
+                    let tent = ClippedTent::new(e, window, 1.5);
+                    let mut closed = Moments::default();
+                    tent.add_moments(level, &mut closed);
+                    // The same set sampled finely, by the trapezoid rule on its exact values.
+                    let mu = |x: f64| {
+                        let up = if e[1] > e[0] { (x - e[0]) / (e[1] - e[0]) } else { 1.0 };
+                        let down = if e[3] > e[2] { (e[3] - x) / (e[3] - e[2]) } else { 1.0 };
+                        level.min(up).min(down).max(0.0)
+                    };
+                    let mut sampled = Moments::default();
+                    let n = 200_000;
+                    let h = (window.1 - window.0) / n as f64;
+                    for k in 0..n {
+                        let (x0, x1) = (window.0 + h * k as f64, window.0 + h * (k + 1) as f64);
+                        sampled.add(x0 - 1.5, x1 - 1.5, mu(x0), mu(x1));
+                    }
+                    let (a, b) = (closed.area2, sampled.area2);
+                    assert!((a - b).abs() < 1e-8, "{e:?} at {level} on {window:?}: area {a} vs {b}");
+                    let (a, b) = (closed.moment6, sampled.moment6);
+                    assert!((a - b).abs() < 1e-8, "{e:?} at {level} on {window:?}: moment {a} vs {b}");
+                }
+            }
+        }
     }
 }

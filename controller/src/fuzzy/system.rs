@@ -485,15 +485,16 @@ impl Fis {
         match &self.kernel {
             Ok(kernel) => {
                 self.check_counts(inputs, outputs)?;
-                kernel.evaluate(inputs, outputs).map_err(|i| self.not_finite(i, inputs[i]))
+                kernel.evaluate(inputs, outputs).map_err(|e| self.not_finite(e.0, inputs[e.0]))
             }
             Err(_) => self.run(inputs, outputs, Path::Indexed),
         }
     }
 
     /// Whether [`Fis::evaluate`] runs the closed-form kernel for this system: min–max–centroid,
-    /// plain AND rules, `trimf`/`trapmf` terms, at most 64 rules, and output terms that
-    /// overlap only pairwise and edge on edge (see [`super::kernel`]).
+    /// plain AND rules, `trimf`/`trapmf` terms, at most 64 rules and 32 input terms, and
+    /// output terms that overlap only pairwise and edge on edge (see [`super::kernel`]).
+    /// [`Fis::no_kernel`] says why not.
     pub fn has_kernel(&self) -> bool {
         self.kernel.is_ok()
     }
@@ -515,8 +516,8 @@ impl Fis {
     }
 
     /// The same evaluation done the plain way: every rule fired, and every output set
-    /// walked over all its terms' vertices. Slower (about 2× on the shipped systems); it is
-    /// what [`Fis::evaluate`] is tested against.
+    /// walked over all its terms' vertices. The slowest of the three; it is what the kernel
+    /// and [`Fis::evaluate_general`] are tested against.
     pub fn evaluate_reference(&self, inputs: &[f64], outputs: &mut [f64]) -> Result<Evaluation, EvalError> {
         self.run(inputs, outputs, Path::Reference)
     }
@@ -678,4 +679,38 @@ impl Fis {
 enum Path {
     Indexed,
     Reference,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `evaluate` is the kernel's answer, to the bit, for a system that has one — and the
+    /// kernel's answer is not the general path's on every row, so this tells them apart.
+    #[test]
+    fn evaluate_runs_the_kernel_where_there_is_one() {
+        for name in ["force", "angle", "angle-paper"] {
+            let fis = Fis::from_file(format!("{}/../fis/{name}.fis", env!("CARGO_MANIFEST_DIR"))).unwrap();
+            let kernel = fis.kernel.as_ref().expect("the shipped systems have a kernel");
+            let mut differs = 0;
+            for k in 0..2000 {
+                let x: heapless::Vec<f64, MAX_INPUTS> = fis
+                    .inputs
+                    .iter()
+                    .enumerate()
+                    .map(|(i, v)| {
+                        let t = ((k * 7919 + i * 104_729) % 1000) as f64 / 1000.0;
+                        v.range.0 + t * (v.range.1 - v.range.0)
+                    })
+                    .collect();
+                let (mut y, mut by_kernel, mut general) = ([0.0], [0.0], [0.0]);
+                fis.evaluate(&x, &mut y).unwrap();
+                kernel.evaluate(&x, &mut by_kernel).unwrap();
+                fis.evaluate_general(&x, &mut general).unwrap();
+                assert_eq!(y[0].to_bits(), by_kernel[0].to_bits(), "{name} at {x:?}");
+                differs += usize::from(y[0].to_bits() != general[0].to_bits());
+            }
+            assert!(differs > 0, "{name}: the kernel and the general path never differed");
+        }
+    }
 }
