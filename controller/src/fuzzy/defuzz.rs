@@ -77,11 +77,7 @@ pub(crate) struct TermShape {
 
 impl TermShape {
     fn of(mf: &MembershipFunction) -> Option<TermShape> {
-        let x = match *mf {
-            MembershipFunction::Triangle { a, b, c } => [a, b, b, c],
-            MembershipFunction::Trapezoid { a, b, c, d } => [a, b, c, d],
-            _ => return None,
-        };
+        let x = mf.trapezoid()?;
         let rise = if x[1] > x[0] { 1.0 / (x[1] - x[0]) } else { 0.0 };
         let fall = if x[3] > x[2] { -1.0 / (x[3] - x[2]) } else { 0.0 };
         Some(TermShape { x, rise, fall })

@@ -26,8 +26,8 @@
 //! triangle, when the edges cross below the level), in closed form.
 //!
 //! Results are the general path's ([`super::Fis::evaluate_general`]) up to rounding: the
-//! degrees and rule strengths are computed by the same operations (bit for bit; a test
-//! checks the degrees), only the integral is summed differently, about the output range's
+//! degrees come from the one trapezoid function `MembershipFunction::eval` uses and the
+//! rule strengths from the same operations (bit for bit), only the integral is summed differently, about the output range's
 //! midpoint, so that a range far from 0 costs no precision. A test holds kernel, general
 //! path and reference to 10⁻¹² of the output range.
 //!
@@ -43,7 +43,7 @@
 //! ```
 
 use super::defuzz::Moments;
-use super::membership::MembershipFunction;
+use super::membership::trapezoid_degree;
 use super::system::{
     Aggregation, AndMethod, Connective, Defuzzification, Evaluation, FisSpec, Implication, MAX_INPUTS,
     MAX_OUTPUTS, MAX_TERMS, Variable,
@@ -65,31 +65,6 @@ const MAX_PAIRS: usize = MAX_TERMS;
 /// A piecewise-linear term as `[a b c d]`: 0 up to `a`, rising to 1 at `b`, 1 to `c`, falling
 /// to 0 at `d` (a triangle has `b == c`).
 type Trapezoid = [f64; 4];
-
-fn trapezoid(mf: &MembershipFunction) -> Option<Trapezoid> {
-    match *mf {
-        MembershipFunction::Triangle { a, b, c } => Some([a, b, b, c]),
-        MembershipFunction::Trapezoid { a, b, c, d } => Some([a, b, c, d]),
-        _ => None,
-    }
-}
-
-/// The degree of `x` in a trapezoid: the same operations as
-/// [`MembershipFunction::eval`] in the same order, so the same bits (a triangle `[a b c]`
-/// is `[a b b c]`, and its two tests `x < b`, `x > b` are the trapezoid's `x < b`, `x > c`).
-/// A unit test holds the two to the bit.
-#[inline(always)]
-fn membership(&[a, b, c, d]: &Trapezoid, x: f64) -> f64 {
-    if x < a || x > d {
-        0.0
-    } else if x < b {
-        (x - a) / (b - a)
-    } else if x > c {
-        (d - x) / (d - c)
-    } else {
-        1.0
-    }
-}
 
 /// `min(level, rising line, falling line)` on a window: the rising line is 0 at `a` and 1
 /// `rise` later, the falling one 1 `fall` before `d` and 0 at `d`, and the window lies in
@@ -213,7 +188,7 @@ impl KernelOutput {
         let mut shapes = heapless::Vec::<Trapezoid, MAX_TERMS>::new();
         for t in &var.terms {
             // At most MAX_TERMS terms by the spec's own capacity.
-            let _ = shapes.push(trapezoid(&t.mf).ok_or(NoKernel::SmoothTerm)?);
+            let _ = shapes.push(t.mf.trapezoid().ok_or(NoKernel::SmoothTerm)?);
         }
         // A term's support, within the range (empty if it lies outside).
         let support = |t: &Trapezoid| (t[0].max(lo), t[3].min(hi));
@@ -345,7 +320,7 @@ impl Kernel {
             let mut terms = heapless::Vec::new();
             for t in &v.terms {
                 // At most MAX_TERMS terms of MAX_INPUTS inputs, as the spec holds them.
-                let _ = terms.push((trapezoid(&t.mf).ok_or(NoKernel::SmoothTerm)?, 0));
+                let _ = terms.push((t.mf.trapezoid().ok_or(NoKernel::SmoothTerm)?, 0));
             }
             let _ = inputs.push(KernelInput { range: v.range, terms, dont_care: 0 });
         }
@@ -395,7 +370,7 @@ impl Kernel {
             let x = x.clamp(input.range.0, input.range.1);
             let mut reach = input.dont_care;
             for (t, fires) in &input.terms {
-                let m = membership(t, x);
+                let m = trapezoid_degree(t, x);
                 degree[slot % MAX_KERNEL_SLOTS] = m;
                 // Without a branch: which terms are active is what the rows vary most.
                 reach |= fires & (u64::from(m > 0.0) * u64::MAX);
@@ -442,6 +417,7 @@ impl Kernel {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fuzzy::MembershipFunction;
     use rand::{RngExt, SeedableRng};
 
     /// The kernel's degrees are the membership functions' own, to the bit: at the corners,
@@ -470,11 +446,11 @@ mod tests {
             });
         }
         for mf in &shapes {
-            let t = trapezoid(mf).unwrap();
+            let t = mf.trapezoid().unwrap();
             let mut xs: Vec<f64> = t.iter().flat_map(|&c| [c.next_down(), c, c.next_up()]).collect();
             xs.extend((0..50).map(|_| r.random_range(-1.5..1.5) + t[0] + (t[3] - t[0]) * 0.5));
             for x in xs {
-                assert_eq!(membership(&t, x).to_bits(), mf.eval(x).to_bits(), "{mf:?} at {x}");
+                assert_eq!(trapezoid_degree(&t, x).to_bits(), mf.eval(x).to_bits(), "{mf:?} at {x}");
             }
         }
     }

@@ -167,30 +167,8 @@ impl MembershipFunction {
     #[inline]
     pub fn eval(&self, x: f64) -> f64 {
         match *self {
-            // Branches, not a branch-free min of the two edges: that gives the same bits
-            // but measured ~5% slower in the engine's benchmark.
-            MembershipFunction::Triangle { a, b, c } => {
-                if x < a || x > c {
-                    0.0
-                } else if x < b {
-                    (x - a) / (b - a)
-                } else if x > b {
-                    (c - x) / (c - b)
-                } else {
-                    1.0
-                }
-            }
-            MembershipFunction::Trapezoid { a, b, c, d } => {
-                if x < a || x > d {
-                    0.0
-                } else if x < b {
-                    (x - a) / (b - a)
-                } else if x > c {
-                    (d - x) / (d - c)
-                } else {
-                    1.0
-                }
-            }
+            MembershipFunction::Triangle { a, b, c } => trapezoid_degree(&[a, b, b, c], x),
+            MembershipFunction::Trapezoid { a, b, c, d } => trapezoid_degree(&[a, b, c, d], x),
             MembershipFunction::Gaussian { sigma, c } => {
                 let z = (x - c) / sigma;
                 (-0.5 * z * z).exp()
@@ -214,6 +192,16 @@ impl MembershipFunction {
                 1.0 / (1.0 + ((x - c) / a).abs().powf(2.0 * b))
             }
             MembershipFunction::Sigmoid { a, c } => 1.0 / (1.0 + (-a * (x - c)).exp()),
+        }
+    }
+
+    /// A `trimf [a b c]` as the trapezoid `[a b b c]`, a `trapmf` as itself; `None` for smooth
+    /// shapes.
+    pub fn trapezoid(&self) -> Option<[f64; 4]> {
+        match *self {
+            MembershipFunction::Triangle { a, b, c } => Some([a, b, b, c]),
+            MembershipFunction::Trapezoid { a, b, c, d } => Some([a, b, c, d]),
+            _ => None,
         }
     }
 
@@ -255,6 +243,25 @@ impl fmt::Display for MembershipFunction {
             write!(f, "{p}")?;
         }
         write!(f, "]")
+    }
+}
+
+/// The degree of `x` in the trapezoid `[a b c d]` (a triangle `[a b c]` is `[a b b c]`:
+/// its tests `x < b`, `x > b` are these `x < b`, `x > c`, its falling edge the same
+/// operations). The one definition [`MembershipFunction::eval`] and the FIS kernel share.
+///
+/// Branches, not a branch-free min of the two edges: that gives the same bits but measured
+/// ~5% slower in the engine's benchmark.
+#[inline(always)]
+pub(crate) fn trapezoid_degree(&[a, b, c, d]: &[f64; 4], x: f64) -> f64 {
+    if x < a || x > d {
+        0.0
+    } else if x < b {
+        (x - a) / (b - a)
+    } else if x > c {
+        (d - x) / (d - c)
+    } else {
+        1.0
     }
 }
 
