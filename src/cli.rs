@@ -215,7 +215,7 @@ pub struct BenchArgs {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Which phases to run at each rate.
-    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [crate::bench::Phase::TimerFloor, crate::bench::Phase::RawHop, crate::bench::Phase::Loop])]
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [crate::bench::Phase::TimerFloor, crate::bench::Phase::RawHop, crate::bench::Phase::RawRing, crate::bench::Phase::Loop])]
     pub phases: Vec<crate::bench::Phase>,
     /// same-core: every process (and the timer floor) on one CPU; spread: left to the OS.
     #[arg(long, value_enum, default_value_t = PlacementArg::SameCore)]

@@ -17,8 +17,16 @@ fn bench(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_omnifuzz")).arg("bench").args(args).output().unwrap()
 }
 
-const DISTRIBUTIONS: [&str; 7] =
-    ["timer_floor", "raw_hop", "loop", "estimator_hop", "controller_hop", "return_hop", "tick_lateness"];
+const DISTRIBUTIONS: [&str; 8] = [
+    "timer_floor",
+    "raw_hop",
+    "raw_ring",
+    "loop",
+    "estimator_hop",
+    "controller_hop",
+    "return_hop",
+    "tick_lateness",
+];
 
 #[test]
 fn a_short_bench_writes_tables_json_histograms_and_plots() {
@@ -38,7 +46,7 @@ fn a_short_bench_writes_tables_json_histograms_and_plots() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}\n{}", stdout, String::from_utf8_lossy(&o.stderr));
     for want in
-        ["500 Hz", "1000 Hz", "timer floor", "raw hop", "estimator_hop/raw_hop", "tick_lateness/timer_floor"]
+        ["500 Hz", "1000 Hz", "timer floor", "raw hop", "raw ring", "estimator_hop/raw_hop", "loop/raw_ring"]
     {
         assert!(stdout.contains(want), "no '{want}' in:\n{stdout}");
     }
@@ -69,9 +77,30 @@ fn a_short_bench_writes_tables_json_histograms_and_plots() {
             let hgrm = std::fs::read_to_string(out.join(format!("{hz}hz/{d}.hgrm"))).unwrap();
             assert!(omnifuzz_common::latency::parse_hgrm(&hgrm).len() > 10, "{d}.hgrm");
         }
-        let ratio = &r["ratios"]["estimator_hop/raw_hop"]["p50"];
-        assert!(ratio.as_f64().is_some_and(|x| x > 0.0), "{ratio}");
-        for p in ["plant", "estimator", "controller", "rawhop_sender", "rawhop_receiver", "timer_floor"] {
+        for q in ["estimator_hop/raw_hop", "loop/raw_ring"] {
+            let ratio = &r["ratios"][q]["p50"];
+            assert!(ratio.as_f64().is_some_and(|x| x > 0.0), "{q}: {ratio}");
+        }
+        // The ring ticks like the loop: every period is a tick or a skipped one, and a
+        // miss is a tick (each frame is answered at most once).
+        let ring = (r["raw_ring_ticks"].as_u64().unwrap(), r["raw_ring_misses"].as_u64().unwrap());
+        assert!(ring.0 <= periods && ring.0 as f64 > 0.5 * periods as f64, "{hz} Hz ring ticks {ring:?}");
+        assert!(ring.1 < ring.0, "{hz} Hz ring misses {ring:?}");
+        assert!(
+            r["raw_ring"]["samples"].as_u64().unwrap() + ring.1 <= ring.0,
+            "an answer per tick at most: {r}"
+        );
+        for p in [
+            "plant",
+            "estimator",
+            "controller",
+            "rawhop_sender",
+            "rawhop_receiver",
+            "rawring_plant",
+            "rawring_estimator",
+            "rawring_controller",
+            "timer_floor",
+        ] {
             assert!(
                 r["processes"][p]["realtime"]["mlockall"]["requested"] == true,
                 "{p}: {}",
@@ -79,13 +108,13 @@ fn a_short_bench_writes_tables_json_histograms_and_plots() {
             );
         }
         assert!(r["processes"]["plant"]["usage"]["window"]["user_cpu_s"].is_f64());
-        assert_eq!(r["conditions"].as_array().unwrap().len(), 3);
+        assert_eq!(r["conditions"].as_array().unwrap().len(), 4);
         assert!(out.join(format!("{hz}hz/percentiles.png")).metadata().unwrap().len() > 10_000);
     }
     assert!(json["machine"]["kernel"].as_str().is_some_and(|k| !k.is_empty()));
     assert!(json["machine"]["preempt_rt"].is_boolean());
     assert!(out.join("misses.png").is_file() && out.join("bench.txt").is_file());
-    for suffix in ["rawhop-500", "rawhop-1000", "loop-500", "loop-1000"] {
+    for suffix in ["rawhop-500", "rawhop-1000", "rawring-500", "rawring-1000", "loop-500", "loop-1000"] {
         let left = leftovers(&format!("{ns}-{suffix}"));
         assert!(left.is_empty(), "left behind: {left:?}");
     }

@@ -1,10 +1,12 @@
 //! `omnifuzz bench`: the loop's timing against the two floors under it, side by side in
 //! one invocation, at each of several rates.
 //!
-//! Per rate, three phases run one after the other with the same placement, scheduling
+//! Per rate, four phases run one after the other with the same placement, scheduling
 //! and memory locking: the [`timer_floor`] (how late this OS wakes a periodic thread),
-//! the [`raw_hop`] (a bare iceoryx2 hop between two processes) and the real three-process
-//! loop (`omnifuzz run`, realtime mode, the `bench` scenario that keeps the robot moving).
+//! the [`raw_hop`] (a bare iceoryx2 hop between two processes), the [`raw_ring`] (the
+//! loop's three processes passing bare messages round, deadlines judged as the plant
+//! judges them) and the real three-process loop (`omnifuzz run`, realtime mode, the
+//! `bench` scenario that keeps the robot moving).
 //! The ratios between them are what a benchmark here can honestly claim: these VMs are
 //! not PREEMPT_RT and are shared, so absolute numbers move from run to run, ratios
 //! measured minutes apart much less. Each phase also records what else the machine was
@@ -20,6 +22,7 @@ pub mod link;
 pub mod machine;
 pub mod plots;
 pub mod raw_hop;
+pub mod raw_ring;
 pub mod report;
 pub mod timer_floor;
 
@@ -45,6 +48,8 @@ pub enum Phase {
     TimerFloor,
     /// A bare iceoryx2 hop between two processes.
     RawHop,
+    /// Three processes passing bare messages round the loop's path.
+    RawRing,
     /// The real three-process loop.
     Loop,
     /// The loop with the controller across a network-namespace link over zenoh, beside
@@ -97,6 +102,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
         crate::note!("warning: {w}");
     }
     let (estimator_cpus, plant_cpus) = (cpus[Role::Estimator].clone(), cpus[Role::Plant].clone());
+    let controller_cpus = cpus[Role::Controller].clone();
     std::fs::create_dir_all(&o.out).with_context(|| format!("cannot create {}", o.out.display()))?;
     let namespace = o.namespace.clone().unwrap_or_else(|| format!("omnifuzz-bench-{}", std::process::id()));
     omnifuzz_common::ipc::check_namespace(&format!("{namespace}-loop-100000"))?;
@@ -120,6 +126,18 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
         let dir = o.out.join(format!("{}hz", rate_label(rate)));
         std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let period_ns = (1e9 / rate).round() as u64;
+        // The raw phases' settings: the loop's, in a namespace of their own.
+        let raw_options = |what: &str, dir: &std::path::Path| raw_hop::HopOptions {
+            namespace: format!("{namespace}-{what}-{}", rate_label(rate).replace('.', "_")),
+            rate_hz: rate,
+            duration_s: o.duration_s,
+            sender_cpus: plant_cpus.clone(),
+            receiver_cpus: estimator_cpus.clone(),
+            fifo: o.realtime.fifo,
+            no_mlock: o.realtime.no_mlock,
+            spin: o.realtime.spin,
+            out: dir.to_path_buf(),
+        };
         let mut r = RateResult { rate_hz: rate, period_ns, clean: true, ..Default::default() };
         let hgrm = |name: &str, h: &str| -> anyhow::Result<()> {
             let p = dir.join(format!("{name}.hgrm"));
@@ -133,6 +151,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
             let name = match phase {
                 Phase::TimerFloor => "timer floor",
                 Phase::RawHop => "raw hop",
+                Phase::RawRing => "raw ring",
                 Phase::Loop => "loop",
                 #[cfg(feature = "zenoh")]
                 Phase::Link => "link (zenoh)",
@@ -160,20 +179,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                         .insert("timer_floor".into(), ProcessInfo::new(&plant_cpus, f.realtime, f.usage));
                 }
                 Phase::RawHop => {
-                    let h = raw_hop::measure(
-                        &raw_hop::HopOptions {
-                            namespace: format!("{namespace}-rawhop-{}", rate_label(rate).replace('.', "_")),
-                            rate_hz: rate,
-                            duration_s: o.duration_s,
-                            sender_cpus: plant_cpus.clone(),
-                            receiver_cpus: estimator_cpus.clone(),
-                            fifo: o.realtime.fifo,
-                            no_mlock: o.realtime.no_mlock,
-                            spin: o.realtime.spin,
-                            out: dir.clone(),
-                        },
-                        &stop,
-                    )?;
+                    let h = raw_hop::measure(&raw_options("rawhop", &dir), &stop)?;
                     r.raw_hop = h.receiver.latency;
                     r.processes.insert(
                         "rawhop_sender".into(),
@@ -183,6 +189,22 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                         "rawhop_receiver".into(),
                         ProcessInfo::new(&estimator_cpus, h.receiver.realtime, h.receiver.usage),
                     );
+                }
+                Phase::RawRing => {
+                    let g = raw_ring::measure(&raw_options("rawring", &dir), controller_cpus.clone(), &stop)?;
+                    r.raw_ring = g.plant.latency;
+                    r.raw_ring_ticks = g.plant.frames;
+                    r.raw_ring_misses = g.plant.misses;
+                    r.raw_ring_miss_rate = g.plant.misses as f64 / g.plant.frames.max(1) as f64;
+                    r.raw_ring_late_ticks = g.plant.late_ticks;
+                    for (name, cpus, side) in [
+                        ("rawring_plant", &plant_cpus, &g.plant),
+                        ("rawring_estimator", &estimator_cpus, &g.estimator),
+                        ("rawring_controller", &controller_cpus, &g.controller),
+                    ] {
+                        r.processes
+                            .insert(name.into(), ProcessInfo::new(cpus, side.realtime.clone(), side.usage));
+                    }
                 }
                 #[cfg(feature = "zenoh")]
                 Phase::Link => {
@@ -341,6 +363,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
             r.ratios.insert(format!("{hop}/raw_hop"), Ratio::of(&s, &r.raw_hop));
         }
         r.ratios.insert("tick_lateness/timer_floor".into(), Ratio::of(&r.tick_lateness, &r.timer_floor));
+        r.ratios.insert("loop/raw_ring".into(), Ratio::of(&r.whole_loop, &r.raw_ring));
         let table = rate_table(&r);
         crate::output::print(&table)?;
         text.push_str(&table);

@@ -12,9 +12,10 @@ use crate::plot::latency::{Curve, hgrm_points, percentile_chart};
 use crate::plot::{FONT_FAMILY, PALETTE, draw_legend, ensure_font};
 
 /// The distributions drawn, in legend order, with their `.hgrm` names.
-const CURVES: [(&str, &str); 7] = [
+const CURVES: [(&str, &str); 8] = [
     ("timer_floor", "timer floor"),
     ("raw_hop", "raw hop"),
+    ("raw_ring", "raw ring"),
     ("estimator_hop", "estimator hop"),
     ("controller_hop", "controller hop"),
     ("return_hop", "return hop"),

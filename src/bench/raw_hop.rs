@@ -10,7 +10,7 @@
 //!
 //! The two roles are the hidden `omnifuzz raw-hop` subcommand; [`measure`] starts both,
 //! pinned as the plant and the estimator would be, and collects the receiver's
-//! histogram.
+//! histogram. The same subcommand runs the three sides of the [`super::raw_ring`].
 
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
@@ -35,6 +35,25 @@ pub enum Side {
     Sender,
     /// Waits and receives, like the estimator.
     Receiver,
+    /// The raw ring's plant: ticks, sends a frame, waits for its command.
+    RingPlant,
+    /// The raw ring's estimator: answers each frame with a bare estimate.
+    RingEstimator,
+    /// The raw ring's controller: answers each estimate with a bare command.
+    RingController,
+}
+
+impl Side {
+    /// The `--side` value, and the stem of the side's log and report files.
+    pub(super) fn names(self) -> (&'static str, &'static str) {
+        match self {
+            Side::Sender => ("sender", "rawhop-sender"),
+            Side::Receiver => ("receiver", "rawhop-receiver"),
+            Side::RingPlant => ("ring-plant", "rawring-plant"),
+            Side::RingEstimator => ("ring-estimator", "rawring-estimator"),
+            Side::RingController => ("ring-controller", "rawring-controller"),
+        }
+    }
 }
 
 /// What one side reports at exit.
@@ -46,6 +65,13 @@ pub struct HopReport {
     pub latency: LatencyStats,
     /// Sender: its tick lateness (a second look at the timer floor, with publishing).
     pub tick_lateness: LatencyStats,
+    /// Ring plant: ticks whose command had not come back by then (as the plant counts
+    /// its deadline misses).
+    #[serde(default)]
+    pub misses: u64,
+    /// Ring plant: ticks woken a period or more late (the loop's "tick overruns").
+    #[serde(default)]
+    pub late_ticks: u64,
     /// What the OS granted.
     pub realtime: RealtimeStatus,
     /// What the side cost.
@@ -72,18 +98,18 @@ pub struct SideOptions {
 }
 
 /// How long the sender waits for the receiver to attach.
-const ATTACH_TIMEOUT: Duration = Duration::from_secs(20);
+pub(super) const ATTACH_TIMEOUT: Duration = Duration::from_secs(20);
 
 /// Runs one side until the run is over; writes its report.
 pub fn run_side(o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport> {
-    let name = match o.side {
-        Side::Sender => "rawhop-sender",
-        Side::Receiver => "rawhop-receiver",
-    };
+    let name = o.side.names().1;
     let lp = Loop::open(&o.namespace, name)?;
     let report = match o.side {
         Side::Sender => send(&lp, o, stop)?,
         Side::Receiver => receive(&lp, o, stop)?,
+        Side::RingPlant => super::raw_ring::plant(&lp, o, stop)?,
+        Side::RingEstimator => super::raw_ring::estimator(&lp, o, stop)?,
+        Side::RingController => super::raw_ring::controller(&lp, o, stop)?,
     };
     let p = o.out.join(format!("{name}.json"));
     std::fs::write(&p, serde_json::to_string_pretty(&report)? + "\n")
@@ -202,13 +228,28 @@ pub struct HopResult {
 
 /// Starts the receiver and the sender, waits for both, and collects their reports.
 pub fn measure(o: &HopOptions, stop: &Termination) -> anyhow::Result<HopResult> {
+    let sides = [(Side::Receiver, o.receiver_cpus.clone()), (Side::Sender, o.sender_cpus.clone())];
+    let [receiver, sender] = run_sides(o, &sides, "the raw hop", stop)?;
+    Ok(HopResult { sender, receiver })
+}
+
+/// Starts `sides` in order (the ticking one last, so the others are waiting when it
+/// starts), with `o`'s rate, duration, scheduling and output directory; waits for all of
+/// them and reads their reports, in the same order. `what` names them in errors.
+pub(super) fn run_sides<const N: usize>(
+    o: &HopOptions,
+    sides: &[(Side, Option<Vec<usize>>); N],
+    what: &str,
+    stop: &Termination,
+) -> anyhow::Result<[HopReport; N]> {
     let exe = std::env::current_exe().context("cannot find the running executable")?;
-    let spawn = |role: &str, cpus: &Option<Vec<usize>>| -> anyhow::Result<std::process::Child> {
-        let log = o.out.join(format!("rawhop-{role}.log"));
+    let log = |side: Side| o.out.join(format!("{}.log", side.names().1));
+    let spawn = |side: Side, cpus: &Option<Vec<usize>>| -> anyhow::Result<std::process::Child> {
+        let log = log(side);
         let log_file =
             std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
         let mut cmd = Command::new(&exe);
-        cmd.args(["raw-hop", "--side", role, "--namespace", &o.namespace])
+        cmd.args(["raw-hop", "--side", side.names().0, "--namespace", &o.namespace])
             .args(["--rate", &o.rate_hz.to_string(), "--duration", &o.duration_s.to_string()])
             .arg("--out")
             .arg(&o.out);
@@ -221,56 +262,68 @@ pub fn measure(o: &HopOptions, stop: &Termination) -> anyhow::Result<HopResult> 
         if o.no_mlock {
             cmd.arg("--no-mlock");
         }
-        if o.spin && role == "receiver" {
+        // Every side that waits for a message waits as the loop's process in its place
+        // would; only the raw hop's sender, which never waits for one, does not spin.
+        if o.spin && side != Side::Sender {
             cmd.arg("--spin");
         }
         cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(log_file);
-        cmd.spawn().with_context(|| format!("cannot start the raw-hop {role}"))
+        cmd.spawn().with_context(|| format!("cannot start the {what}'s {} side", side.names().0))
     };
-    let mut receiver = spawn("receiver", &o.receiver_cpus)?;
-    let mut sender = match spawn("sender", &o.sender_cpus) {
-        Ok(s) => s,
-        Err(e) => {
-            let _ = receiver.kill();
-            let _ = receiver.wait();
-            return Err(e);
+    let mut children: Vec<std::process::Child> = Vec::with_capacity(N);
+    let kill_all = |children: &mut Vec<std::process::Child>| {
+        for c in children.iter_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
         }
+    };
+    for (side, cpus) in sides {
+        match spawn(*side, cpus) {
+            Ok(c) => children.push(c),
+            Err(e) => {
+                kill_all(&mut children);
+                return Err(e);
+            }
+        }
+    }
+    let tails = || {
+        sides
+            .iter()
+            .map(|(side, _)| format!("{}: {}", side.names().0, tail(&log(*side), 1)))
+            .collect::<Vec<_>>()
+            .join("; ")
     };
     let limit = Duration::from_secs_f64(o.duration_s) + 2 * ATTACH_TIMEOUT;
     let started = Instant::now();
     let mut progress = Progress::new("    ");
-    let statuses = loop {
-        let (s, r) = (sender.try_wait()?, receiver.try_wait()?);
-        if let (Some(s), Some(r)) = (s, r) {
-            break (s, r);
-        }
-        let failed = s.is_some_and(|s| !s.success()) || r.is_some_and(|r| !r.success());
-        if failed || started.elapsed() > limit || stop.requested() {
-            for c in [&mut sender, &mut receiver] {
-                let _ = c.kill();
-                let _ = c.wait();
+    let mut statuses: [Option<std::process::ExitStatus>; N] = [None; N];
+    while statuses.iter().any(Option::is_none) {
+        for (c, s) in children.iter_mut().zip(statuses.iter_mut()) {
+            if s.is_none() {
+                *s = c.try_wait()?;
             }
+        }
+        let failed = statuses.iter().any(|s| s.is_some_and(|s| !s.success()));
+        if failed || started.elapsed() > limit || stop.requested() {
+            kill_all(&mut children);
             omnifuzz_common::ipc::cleanup_dead_nodes();
             if stop.requested() {
                 bail!("interrupted");
             }
-            bail!(
-                "the raw hop failed (sender: {}; receiver: {})",
-                tail(&o.out.join("rawhop-sender.log"), 1),
-                tail(&o.out.join("rawhop-receiver.log"), 1)
-            );
+            bail!("{what} failed ({})", tails());
         }
-        progress.tick();
-        // Off the measured path: a coarse poll of the two children is enough.
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    if !statuses.0.success() || !statuses.1.success() {
-        bail!("the raw hop failed: {}", tail(&o.out.join("rawhop-sender.log"), 1));
+        if statuses.iter().any(Option::is_none) {
+            progress.tick();
+            // Off the measured path: a coarse poll of the children is enough.
+            std::thread::sleep(Duration::from_millis(20));
+        }
     }
-    let read = |name: &str| -> anyhow::Result<HopReport> {
-        let p = o.out.join(format!("rawhop-{name}.json"));
+    let mut reports: [HopReport; N] = std::array::from_fn(|_| HopReport::default());
+    for ((side, _), r) in sides.iter().zip(reports.iter_mut()) {
+        let p = o.out.join(format!("{}.json", side.names().1));
         let text = std::fs::read_to_string(&p).with_context(|| format!("cannot read {}", p.display()))?;
-        serde_json::from_str(&text).with_context(|| format!("{} is not a raw-hop report", p.display()))
-    };
-    Ok(HopResult { sender: read("sender")?, receiver: read("receiver")? })
+        *r =
+            serde_json::from_str(&text).with_context(|| format!("{} is not a {what} report", p.display()))?;
+    }
+    Ok(reports)
 }

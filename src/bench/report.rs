@@ -73,6 +73,16 @@ pub struct RateResult {
     pub timer_floor: LatencyStats,
     /// A bare iceoryx2 hop.
     pub raw_hop: LatencyStats,
+    /// The raw ring: frame published → command back, three processes doing nothing else.
+    pub raw_ring: LatencyStats,
+    /// Ticks the raw ring ran.
+    pub raw_ring_ticks: u64,
+    /// Its ticks whose command had not come back (counted as the loop's misses are).
+    pub raw_ring_misses: u64,
+    /// `raw_ring_misses / raw_ring_ticks`: the miss rate of a loop that does no work.
+    pub raw_ring_miss_rate: f64,
+    /// Its ticks woken a period or more late.
+    pub raw_ring_late_ticks: u64,
     /// The loop, frame published to command taken.
     #[serde(rename = "loop")]
     pub whole_loop: LatencyStats,
@@ -198,6 +208,7 @@ pub fn rate_table(r: &RateResult) -> String {
     for (name, v) in [
         ("timer floor", r.timer_floor),
         ("raw hop", r.raw_hop),
+        ("raw ring", r.raw_ring),
         ("estimator hop", r.estimator_hop),
         ("controller hop", r.controller_hop),
         ("return hop", r.return_hop),
@@ -249,6 +260,16 @@ pub fn rate_table(r: &RateResult) -> String {
             r.tick_overruns,
             100.0 * r.tick_overruns as f64 / r.loop_ticks.max(1) as f64,
             r.skipped_periods
+        );
+    }
+    if r.raw_ring_ticks > 0 {
+        let _ = writeln!(
+            s,
+            "  raw ring deadline misses: {} of {} ticks ({:.4}%); ticks woken ≥ 1 period late: {}",
+            r.raw_ring_misses,
+            r.raw_ring_ticks,
+            100.0 * r.raw_ring_miss_rate,
+            r.raw_ring_late_ticks
         );
     }
     if r.timer_floor_ticks > 0 {
@@ -313,13 +334,20 @@ pub(super) fn summary_text(b: &BenchReport) -> String {
         }
         for r in measured.iter().filter(|r| r.timer_floor_ticks > 0) {
             let verdict = if r.miss_rate <= r.timer_floor_late_rate { "within" } else { "above" };
-            let _ = writeln!(
+            let _ = write!(
                 s,
                 "  {} Hz: loop misses {:.4}% vs timer floor ≥1-period-late {:.4}% ({verdict} the floor)",
                 r.rate_hz,
                 100.0 * r.miss_rate,
                 100.0 * r.timer_floor_late_rate
             );
+            if r.raw_ring_ticks > 0 {
+                let _ = write!(s, "; raw ring {:.4}%", 100.0 * r.raw_ring_miss_rate);
+                if r.raw_ring_miss_rate > r.timer_floor_late_rate && r.miss_rate <= r.raw_ring_miss_rate {
+                    let _ = write!(s, " (three bare processes miss as often: the platform's limit)");
+                }
+            }
+            let _ = writeln!(s);
         }
     }
     if !b.clean {
