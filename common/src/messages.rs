@@ -345,6 +345,12 @@ pub trait LoopMessage: Copy + std::fmt::Debug + 'static {
 }
 
 fn check_values(v: &[f64]) -> Result<(), Reject> {
+    // Every message is checked on every hop, and nearly every one passes: one compare per
+    // value, with no early exit, decides that (NaN and ±inf fail `<=` too); only a
+    // failure looks again to say which rule it broke.
+    if v.iter().fold(true, |ok, x| ok & (x.abs() <= MAX_MAGNITUDE)) {
+        return Ok(());
+    }
     if v.iter().any(|x| !x.is_finite()) {
         return Err(Reject::NotFinite);
     }
@@ -484,7 +490,8 @@ impl LoopMessage for ObstacleEstimate {
         }
         if self.has_estimate() {
             check_values(&self.state)?;
-            if self.covariance.iter().any(|x| !x.is_finite()) {
+            // As `check_values`: one compare per entry and no early exit.
+            if !self.covariance.iter().fold(true, |ok, x| ok & (x.abs() < f64::INFINITY)) {
                 return Err(Reject::NotFinite);
             }
         }
@@ -658,5 +665,56 @@ mod tests {
         let c = WheelCommand { torques: [0.0, f64::NAN, 0.0], ..Default::default() };
         assert_eq!(c.validate(), Err(Reject::NotFinite));
         assert!(WheelCommand::default().validate().is_ok());
+    }
+
+    /// The one-pass check against the rules as written: not finite first, then beyond
+    /// [`MAX_MAGNITUDE`], for each kind of value in each position of a slice.
+    #[test]
+    fn the_one_pass_check_decides_as_the_two_rules() {
+        let rules = |v: &[f64]| {
+            if v.iter().any(|x| !x.is_finite()) {
+                Err(Reject::NotFinite)
+            } else if v.iter().any(|x| x.abs() > MAX_MAGNITUDE) {
+                Err(Reject::OutOfRange)
+            } else {
+                Ok(())
+            }
+        };
+        let over = f64::from_bits(MAX_MAGNITUDE.to_bits() + 1);
+        let kinds = [
+            0.0,
+            -0.0,
+            f64::MIN_POSITIVE / 2.0,
+            1.5,
+            MAX_MAGNITUDE,
+            -MAX_MAGNITUDE,
+            over,
+            -over,
+            1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            -f64::NAN,
+        ];
+        for len in 1..=6 {
+            for pos in 0..len {
+                for &a in &kinds {
+                    for &b in &kinds {
+                        // `a` at `pos`, `b` everywhere else: one bad value alone, and two
+                        // bad ones of different kinds (NaN beside 1e300 is NotFinite).
+                        let v: Vec<f64> = (0..len).map(|i| if i == pos { a } else { b }).collect();
+                        assert_eq!(check_values(&v), rules(&v), "{v:?}");
+                    }
+                }
+            }
+        }
+        // The covariance only needs to be finite: huge is fine, inf and NaN are not.
+        let mut e = ObstacleEstimate { status: 1, ..Default::default() };
+        e.covariance[15] = 1e300;
+        assert_eq!(e.validate(), Ok(()));
+        for bad in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
+            e.covariance[7] = bad;
+            assert_eq!(e.validate(), Err(Reject::NotFinite), "{bad}");
+        }
     }
 }

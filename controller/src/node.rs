@@ -229,12 +229,13 @@ impl ControllerNode {
     /// overdue. Call until `None`. Its `compute_ns` and `t_command_ns` are the driver's to
     /// stamp.
     pub fn next_command(&mut self, now_ns: u64) -> Option<WheelCommand> {
-        while let Some(&e) = self.waiting.front() {
+        // The frame and estimate are read where they lie (a frame is 128 bytes, an
+        // estimate 240): this runs every cycle, in every sweep.
+        while let Some(e) = self.waiting.front() {
             // From the newest: an estimate answers the latest frame but in a fault, and the
             // window's frames are in order with no (epoch, cycle) twice (the intake admits
             // each once; a restart clears it), so this finds what a forward scan would.
-            let found =
-                self.window.iter().rev().find(|(f, _)| f.epoch == e.epoch && f.cycle == e.cycle).copied();
+            let found = self.window.iter().rev().find(|(f, _)| f.epoch == e.epoch && f.cycle == e.cycle);
             let Some((f, _)) = found else {
                 let newest = self.window.back().map(|(f, _)| (f.epoch, f.cycle));
                 if newest.is_some_and(|(ep, c)| ep != e.epoch || c > e.cycle) {
@@ -245,15 +246,17 @@ impl ControllerNode {
                 }
                 break;
             };
-            self.waiting.pop_front();
-            self.last_estimate = Some(e);
-            if self.is_answered(f.epoch, f.cycle) {
-                // Already answered while coasting; the estimate still refreshes the track.
-                continue;
+            // Already answered while coasting, it has no command; the estimate still
+            // refreshes the track.
+            let answer = (f.epoch, f.cycle);
+            let command = (!self.is_answered(answer.0, answer.1))
+                .then(|| self.compose(f, e, 0, Answer::Normal, now_ns));
+            self.last_estimate = self.waiting.pop_front();
+            if command.is_some() {
+                self.answered = Some(answer);
+                self.processed += 1;
+                return command;
             }
-            self.answered = Some((f.epoch, f.cycle));
-            self.processed += 1;
-            return Some(self.compose(&f, &e, 0, Answer::Normal, now_ns));
         }
         let &(f, rx) = self.window.back()?;
         if self.is_answered(f.epoch, f.cycle) {

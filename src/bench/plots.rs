@@ -57,10 +57,11 @@ pub fn misses(out: &Path, rates: &[RateResult]) -> anyhow::Result<()> {
     };
     let loop_pts = pct(|r| (r.loop_ticks > 0).then_some(r.miss_rate));
     let floor_pts = pct(|r| (r.timer_floor_ticks > 0).then_some(r.timer_floor_late_rate));
+    let ring_pts = pct(|r| (r.raw_ring_ticks > 0).then_some(r.raw_ring_miss_rate));
     let x_lo = rates.iter().map(|r| r.rate_hz).fold(f64::INFINITY, f64::min);
     let x_hi = rates.iter().map(|r| r.rate_hz).fold(0.0, f64::max);
     let (x_lo, x_hi) = if x_hi > x_lo { (x_lo / 1.3, x_hi * 1.3) } else { (x_lo / 2.0, x_lo * 2.0) };
-    let y_hi = loop_pts.iter().chain(&floor_pts).map(|p| p.1).fold(0.15, f64::max) * 1.15;
+    let y_hi = loop_pts.iter().chain(&floor_pts).chain(&ring_pts).map(|p| p.1).fold(0.15, f64::max) * 1.15;
     let path = out.join("misses.png");
     let root = BitMapBackend::new(&path, (800, 560)).into_drawing_area();
     root.fill(&WHITE)?;
@@ -85,6 +86,7 @@ pub fn misses(out: &Path, rates: &[RateResult]) -> anyhow::Result<()> {
     for (label, pts, color) in [
         ("loop: deadline misses", loop_pts, PALETTE[1]),
         ("timer floor: wake-ups ≥ 1 period late", floor_pts, PALETTE[0]),
+        ("raw ring: deadline misses", ring_pts, PALETTE[2]),
     ] {
         chart.draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?;
         chart
