@@ -56,13 +56,15 @@ pub enum Command {
     /// in Foxglove, "Open connection" → "Foxglove WebSocket" → ws://HOST:PORT. A passive
     /// subscriber like `echo`; the loop never waits for it.
     View(ViewArgs),
-    /// Timing benchmark: at each rate, the OS timer floor, a raw iceoryx2 hop and the real
-    /// loop, side by side; tables, ratios, .hgrm files, bench.json and plots.
+    /// Timing benchmark: at each rate, the OS timer floor, a raw iceoryx2 hop, a raw ring
+    /// of three processes and the real loop, side by side; tables, ratios, .hgrm files,
+    /// bench.json and plots.
     ///
-    /// Per rate the three phases run one after the other, each for --duration seconds, with
-    /// the same placement, scheduling and memory locking. Deadline misses are judged against
-    /// the timer floor's own late wake-ups: on a kernel without PREEMPT_RT even an idle
-    /// periodic thread sometimes wakes a whole period late.
+    /// Per rate the phases run one after the other, each for --duration seconds, with the
+    /// same placement, scheduling and memory locking. Deadline misses are judged against
+    /// the timer floor's own late wake-ups (on a kernel without PREEMPT_RT even an idle
+    /// periodic thread sometimes wakes a whole period late) and beside the raw ring's (three
+    /// processes passing bare messages round the loop's path, doing nothing else).
     Bench(BenchArgs),
     /// Navigation quality: many scenarios × several controllers, simulated in one process
     /// on every core, with success rates, clearances and times compared.
