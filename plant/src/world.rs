@@ -94,6 +94,14 @@ fn stream(seed: u64, stream: u64) -> ChaCha8Rng {
 }
 
 impl Plant {
+    /// The scenario's obstacle at cycle 0, on the plant's own random stream: stepped
+    /// alone, it moves exactly as the obstacle of a [`Plant`] of `s` does (nothing the
+    /// robot does moves it). For those who need the obstacle without the world, such as
+    /// a sweep judging the straight line.
+    pub fn obstacle_of(s: &Scenario) -> Obstacle {
+        Obstacle::new(&s.obstacle.motion, s.period_s(), stream(s.seed, STREAM_OBSTACLE))
+    }
+
     /// The world at cycle 0 of a scenario.
     pub fn new(s: &Scenario) -> Result<Plant, CameraError> {
         Ok(Plant {
@@ -105,7 +113,7 @@ impl Plant {
                 theta: s.robot.theta,
                 ..Default::default()
             },
-            obstacle: Obstacle::new(&s.obstacle.motion, s.period_s(), stream(s.seed, STREAM_OBSTACLE)),
+            obstacle: Plant::obstacle_of(s),
             camera: s.camera.model()?,
             period: s.period_s(),
             cycle: 0,

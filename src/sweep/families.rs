@@ -372,7 +372,9 @@ struct StraightLine {
 
 fn straight_line(s: &Scenario) -> anyhow::Result<StraightLine> {
     let camera = s.camera.model().context("camera")?;
-    let mut plant = Plant::new(s).context("camera")?;
+    // The obstacle alone: the straight line has no robot, and the camera's noise is not
+    // drawn (only whether the obstacle is in view counts).
+    let mut obstacle = Plant::obstacle_of(s);
     let (a, b) = (s.robot.start, s.target.first());
     let length = length(s);
     let (ux, uy) = if length > 0.0 { ((b[0] - a[0]) / length, (b[1] - a[1]) / length) } else { (0.0, 0.0) };
@@ -386,7 +388,7 @@ fn straight_line(s: &Scenario) -> anyhow::Result<StraightLine> {
     loop {
         let t = k as f64 * period;
         let d = nominal_distance(t, tau, length);
-        let o = plant.obstacle();
+        let o = obstacle.state();
         if !camera.project(o.x, o.y).is_some_and(|(u, v)| camera.in_image(u, v)) {
             seen_since = t + period;
         }
@@ -400,7 +402,7 @@ fn straight_line(s: &Scenario) -> anyhow::Result<StraightLine> {
         if t > arrival || t > s.timeout_s {
             return Ok(line);
         }
-        plant.fast_forward(1);
+        obstacle.advance();
         k += 1;
     }
 }
