@@ -46,7 +46,7 @@ fn a_short_bench_writes_tables_json_histograms_and_plots() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}\n{}", stdout, String::from_utf8_lossy(&o.stderr));
     for want in
-        ["500 Hz", "1000 Hz", "timer floor", "raw hop", "raw ring", "estimator_hop/raw_hop", "loop/raw_ring"]
+        ["500 Hz", "1000 Hz", "timer floor", "raw hop", "raw ring deadline misses:", "estimator_hop/raw_hop"]
     {
         assert!(stdout.contains(want), "no '{want}' in:\n{stdout}");
     }
@@ -81,14 +81,15 @@ fn a_short_bench_writes_tables_json_histograms_and_plots() {
             let ratio = &r["ratios"][q]["p50"];
             assert!(ratio.as_f64().is_some_and(|x| x > 0.0), "{q}: {ratio}");
         }
-        // The ring ticks like the loop: every period is a tick or a skipped one, and a
-        // miss is a tick (each frame is answered at most once).
-        let ring = (r["raw_ring_ticks"].as_u64().unwrap(), r["raw_ring_misses"].as_u64().unwrap());
-        assert!(ring.0 <= periods && ring.0 as f64 > 0.5 * periods as f64, "{hz} Hz ring ticks {ring:?}");
-        assert!(ring.1 < ring.0, "{hz} Hz ring misses {ring:?}");
-        assert!(
-            r["raw_ring"]["samples"].as_u64().unwrap() + ring.1 <= ring.0,
-            "an answer per tick at most: {r}"
+        // The ring ticks like the loop: every period is a tick or a skipped one, and each
+        // frame but the last is judged at the next tick: answered in time (a sample) or
+        // missed, never both.
+        let ring = |k: &str| r[k].as_u64().unwrap();
+        assert_eq!(ring("raw_ring_ticks") + ring("raw_ring_skipped_periods"), periods, "{hz} Hz: {r}");
+        assert_eq!(
+            r["raw_ring"]["samples"].as_u64().unwrap() + ring("raw_ring_misses"),
+            ring("raw_ring_ticks") - 1,
+            "{hz} Hz: {r}"
         );
         for p in [
             "plant",

@@ -230,7 +230,7 @@ impl ControllerNode {
     /// stamp.
     pub fn next_command(&mut self, now_ns: u64) -> Option<WheelCommand> {
         // The frame and estimate are read where they lie (a frame is 128 bytes, an
-        // estimate 240): this runs every cycle, in every sweep.
+        // estimate 224): this runs every cycle, in every sweep.
         while let Some(e) = self.waiting.front() {
             // From the newest: an estimate answers the latest frame but in a fault, and the
             // window's frames are in order with no (epoch, cycle) twice (the intake admits

@@ -105,7 +105,15 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
     let controller_cpus = cpus[Role::Controller].clone();
     std::fs::create_dir_all(&o.out).with_context(|| format!("cannot create {}", o.out.display()))?;
     let namespace = o.namespace.clone().unwrap_or_else(|| format!("omnifuzz-bench-{}", std::process::id()));
-    omnifuzz_common::ipc::check_namespace(&format!("{namespace}-loop-100000"))?;
+    // Every namespace a phase will use, checked before the first phase runs.
+    for rate in &o.rates {
+        for what in ["rawhop", "rawring", "loop"] {
+            omnifuzz_common::ipc::check_namespace(&format!(
+                "{namespace}-{what}-{}",
+                rate_label(*rate).replace('.', "_")
+            ))?;
+        }
+    }
     let stop = Termination::install()?;
     let context = crate::meta::RunMeta::now();
     let machine = context.machine.clone();
@@ -197,6 +205,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                     r.raw_ring_misses = g.plant.misses;
                     r.raw_ring_miss_rate = g.plant.misses as f64 / g.plant.frames.max(1) as f64;
                     r.raw_ring_late_ticks = g.plant.late_ticks;
+                    r.raw_ring_skipped_periods = g.plant.skipped_periods;
                     for (name, cpus, side) in [
                         ("rawring_plant", &plant_cpus, &g.plant),
                         ("rawring_estimator", &estimator_cpus, &g.estimator),
@@ -399,7 +408,9 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
     let footer = summary_text(&report);
     crate::output::print(&footer)?;
     text.push_str(&footer);
-    if o.plots && report.rates.iter().any(|r| r.loop_ticks > 0 || r.timer_floor_ticks > 0) {
+    if o.plots
+        && report.rates.iter().any(|r| r.loop_ticks > 0 || r.timer_floor_ticks > 0 || r.raw_ring_ticks > 0)
+    {
         plots::misses(&o.out, &report.rates)?;
     }
     let p = o.out.join("bench.json");

@@ -48,8 +48,9 @@ fn round_label(x: f64) -> String {
     if [1.0, 2.0, 5.0].iter().any(|d| (lead - d).abs() < 1e-6) { format!("{x:.0}") } else { String::new() }
 }
 
-/// Draws `<out>/misses.png`: the loop's deadline-miss rate and the timer floor's rate of
-/// wake-ups a period or more late, against the loop rate, with the 0.1% line.
+/// Draws `<out>/misses.png`: the loop's and the raw ring's deadline-miss rates and the
+/// timer floor's rate of wake-ups a period or more late, against the loop rate, with the
+/// 0.1% line.
 pub fn misses(out: &Path, rates: &[RateResult]) -> anyhow::Result<()> {
     ensure_font();
     let pct = |f: fn(&RateResult) -> Option<f64>| -> Vec<(f64, f64)> {

@@ -59,7 +59,8 @@ impl Side {
 /// What one side reports at exit.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct HopReport {
-    /// Frames sent (sender) or received (receiver).
+    /// Frames sent (sender, ring plant: its ticks), received (receiver) or answered (the
+    /// ring's relays).
     pub frames: u64,
     /// Receiver: stamp-to-receipt latency.
     pub latency: LatencyStats,
@@ -72,6 +73,9 @@ pub struct HopReport {
     /// Ring plant: ticks woken a period or more late (the loop's "tick overruns").
     #[serde(default)]
     pub late_ticks: u64,
+    /// Ring plant: the deadlines skipped after them (with `frames`, every period).
+    #[serde(default)]
+    pub skipped_periods: u64,
     /// What the OS granted.
     pub realtime: RealtimeStatus,
     /// What the side cost.
@@ -93,11 +97,13 @@ pub struct SideOptions {
     pub realtime: RealtimeRequest,
     /// How the receiver waits.
     pub wait: WaitMode,
-    /// Where the report (`<role>.json`) and, for the receiver, `raw_hop.hgrm` go.
+    /// Where the report (`<role>.json`) and, for the receiver and the ring plant,
+    /// `raw_hop.hgrm` and `raw_ring.hgrm` go.
     pub out: PathBuf,
 }
 
-/// How long the sender waits for the receiver to attach.
+/// How long the ticking side waits for the others to attach (and, past the run's
+/// length, how long a waiting side waits in silence before it gives up).
 pub(super) const ATTACH_TIMEOUT: Duration = Duration::from_secs(20);
 
 /// Runs one side until the run is over; writes its report.
@@ -211,7 +217,8 @@ pub struct HopOptions {
     pub fifo: Option<u8>,
     /// Do not mlockall.
     pub no_mlock: bool,
-    /// The receiver busy-polls.
+    /// The sides that wait for messages busy-poll (the raw hop's receiver, the ring's
+    /// three sides).
     pub spin: bool,
     /// Where the reports go.
     pub out: PathBuf,
@@ -268,7 +275,7 @@ pub(super) fn run_sides<const N: usize>(
             cmd.arg("--spin");
         }
         cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(log_file);
-        cmd.spawn().with_context(|| format!("cannot start the {what}'s {} side", side.names().0))
+        cmd.spawn().with_context(|| format!("cannot start the {} side of {what}", side.names().0))
     };
     let mut children: Vec<std::process::Child> = Vec::with_capacity(N);
     let kill_all = |children: &mut Vec<std::process::Child>| {
@@ -276,6 +283,7 @@ pub(super) fn run_sides<const N: usize>(
             let _ = c.kill();
             let _ = c.wait();
         }
+        omnifuzz_common::ipc::cleanup_dead_nodes();
     };
     for (side, cpus) in sides {
         match spawn(*side, cpus) {
@@ -298,17 +306,27 @@ pub(super) fn run_sides<const N: usize>(
     let mut progress = Progress::new("    ");
     let mut statuses: [Option<std::process::ExitStatus>; N] = [None; N];
     while statuses.iter().any(Option::is_none) {
+        let mut lost = None;
         for (c, s) in children.iter_mut().zip(statuses.iter_mut()) {
             if s.is_none() {
-                *s = c.try_wait()?;
+                match c.try_wait() {
+                    Ok(status) => *s = status,
+                    Err(e) => lost = Some(e),
+                }
             }
         }
         let failed = statuses.iter().any(|s| s.is_some_and(|s| !s.success()));
-        if failed || started.elapsed() > limit || stop.requested() {
+        let late = started.elapsed() > limit;
+        if failed || late || lost.is_some() || stop.requested() {
             kill_all(&mut children);
-            omnifuzz_common::ipc::cleanup_dead_nodes();
             if stop.requested() {
                 bail!("interrupted");
+            }
+            if let Some(e) = lost {
+                bail!("{what}: cannot watch its processes: {e}");
+            }
+            if late {
+                bail!("{what} did not finish within {} s ({})", limit.as_secs(), tails());
             }
             bail!("{what} failed ({})", tails());
         }
@@ -322,8 +340,8 @@ pub(super) fn run_sides<const N: usize>(
     for ((side, _), r) in sides.iter().zip(reports.iter_mut()) {
         let p = o.out.join(format!("{}.json", side.names().1));
         let text = std::fs::read_to_string(&p).with_context(|| format!("cannot read {}", p.display()))?;
-        *r =
-            serde_json::from_str(&text).with_context(|| format!("{} is not a {what} report", p.display()))?;
+        *r = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not a report of {what}", p.display()))?;
     }
     Ok(reports)
 }

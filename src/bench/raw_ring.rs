@@ -57,7 +57,18 @@ pub(super) fn plant(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::R
     let frames = lp.sensor.outbox()?;
     let commands = lp.command.inbox()?;
     let waited = std::time::Instant::now();
-    while lp.sensor.listeners() < 1 || lp.estimate.listeners() < 1 || lp.command.publishers() < 1 {
+    // Both other sides attached in full: each subscribes to frames (the controller's side
+    // to watch for the end), and each creates its outbox after its inboxes. Frames are
+    // not kept for late subscribers, so one sent earlier would be a miss of the ring's
+    // making.
+    let attached = || {
+        lp.sensor.subscribers() >= 2
+            && lp.sensor.listeners() >= 2
+            && lp.estimate.publishers() >= 1
+            && lp.estimate.listeners() >= 1
+            && lp.command.publishers() >= 1
+    };
+    while !attached() {
         if stop.requested() || waited.elapsed() > ATTACH_TIMEOUT {
             bail!("the raw ring's other sides did not attach to namespace '{}'", o.namespace);
         }
@@ -71,14 +82,16 @@ pub(super) fn plant(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::R
     let (mut ring, mut lateness) = (latency::histogram(), latency::histogram());
     let epoch = monotonic_ns();
     let mut ticker = Ticker::new(monotonic_ns() + 2 * period.max(1_000_000), period);
-    let (mut ticks, mut misses, mut late_ticks) = (0u64, 0u64, 0u64);
+    let (mut ticks, mut misses, mut late_ticks, mut skipped) = (0u64, 0u64, 0u64, 0u64);
     let mut awaited: Option<u64> = None;
     // Commands in hand now: the awaited one ends the wait, any other is late and dropped.
-    let mut take = |awaited: &mut Option<u64>| -> anyhow::Result<()> {
+    // The usage window opens at the first answer taken, as the plant's does.
+    let mut take = |awaited: &mut Option<u64>, window: &mut Option<Window>| -> anyhow::Result<()> {
         while let Some(d) = commands.receive()? {
             if *awaited == Some(d.message.cycle) {
                 latency::record(&mut ring, monotonic_ns().saturating_sub(d.message.t_sensor_ns));
                 *awaited = None;
+                window.get_or_insert_with(Window::open);
             }
         }
         Ok(())
@@ -89,14 +102,16 @@ pub(super) fn plant(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::R
         let deadline = ticker.deadline();
         while awaited.is_some() && monotonic_ns() < deadline && !stop.requested() {
             if wait(o.wait, &[&commands], deadline)? {
-                take(&mut awaited)?;
+                take(&mut awaited, &mut window)?;
             }
         }
         sleep_until(deadline);
         let tick = ticker.complete(monotonic_ns());
-        take(&mut awaited)?;
+        take(&mut awaited, &mut window)?;
         latency::record(&mut lateness, tick.late_ns);
         late_ticks += u64::from(tick.skipped > 0);
+        // Deadlines past the run's last are not the run's.
+        skipped += tick.skipped.min(n - 1 - tick.index);
         if awaited.is_some() {
             misses += 1;
         }
@@ -109,7 +124,6 @@ pub(super) fn plant(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::R
         };
         frames.send(frame)?;
         awaited = Some(tick.index);
-        window.get_or_insert_with(Window::open);
     }
     let usage = window.map(|w| w.close()).unwrap_or_default();
     frames.send(SensorFrame { flags: FrameFlags::END_OF_RUN, epoch, ..Default::default() })?;
@@ -122,6 +136,7 @@ pub(super) fn plant(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::R
         tick_lateness: LatencyStats::of(&lateness),
         misses,
         late_ticks,
+        skipped_periods: skipped,
         realtime,
         usage,
     })
@@ -148,9 +163,9 @@ pub(super) fn estimator(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyho
 }
 
 /// The controller's side: each estimate answered with a bare command of its cycle. The
-/// frames are drained at each wake-up, as the controller drains them, without waking on
-/// them (while estimates flow, frames wake nobody): the end of the run is the plant's
-/// end-of-run frame, seen at the next estimate or the next idle look.
+/// frames are drained at each wake-up before the estimates, as the controller drains
+/// them, without waking on them (while estimates flow, frames wake nobody): the end of
+/// the run is the plant's end-of-run frame, seen at the next estimate or idle look.
 pub(super) fn controller(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport> {
     let estimates = lp.estimate.inbox()?;
     let frames = lp.sensor.inbox()?;
@@ -176,9 +191,9 @@ pub(super) fn controller(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyh
     relay(o, stop, &estimates, answer, ended)
 }
 
-/// Waits on `inbox` and hands each message to `answer`, then asks `ended`, until either
-/// says the run is over (`answer` false, `ended` true), a signal, or silence past the
-/// run's length.
+/// Waits on `inbox`, asks `ended` at each wake-up, then hands each message to `answer`,
+/// until either says the run is over (`ended` true, `answer` false), a signal, or the
+/// run's length and then some without the end.
 fn relay<T: LoopMessage + iceoryx2::prelude::ZeroCopySend + std::fmt::Debug>(
     o: &SideOptions,
     stop: &Termination,
@@ -190,18 +205,18 @@ fn relay<T: LoopMessage + iceoryx2::prelude::ZeroCopySend + std::fmt::Debug>(
     let mut window: Option<Window> = None;
     let mut answered = 0;
     let started = std::time::Instant::now();
-    let silence = std::time::Duration::from_secs_f64(o.duration_s + ATTACH_TIMEOUT.as_secs_f64());
-    'run: while !stop.requested() && started.elapsed() < silence {
+    let limit = std::time::Duration::from_secs_f64(o.duration_s + ATTACH_TIMEOUT.as_secs_f64());
+    'run: while !stop.requested() && started.elapsed() < limit {
         wait(o.wait, &[inbox], monotonic_ns() + 100_000_000)?;
+        if ended()? {
+            break;
+        }
         while let Some(d) = inbox.receive()? {
             if !answer(&d.message)? {
                 break 'run;
             }
             answered += 1;
             window.get_or_insert_with(Window::open);
-        }
-        if ended()? {
-            break;
         }
     }
     Ok(HopReport {

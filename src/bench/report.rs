@@ -83,6 +83,8 @@ pub struct RateResult {
     pub raw_ring_miss_rate: f64,
     /// Its ticks woken a period or more late.
     pub raw_ring_late_ticks: u64,
+    /// The deadlines it skipped after them.
+    pub raw_ring_skipped_periods: u64,
     /// The loop, frame published to command taken.
     #[serde(rename = "loop")]
     pub whole_loop: LatencyStats,
@@ -132,7 +134,7 @@ pub struct Settings {
     pub fifo_priority: Option<u8>,
     /// mlockall asked for.
     pub mlockall: bool,
-    /// The receivers busy-polled.
+    /// The processes that wait for messages busy-polled.
     pub spin: bool,
     /// The phases run at each rate.
     pub phases: Vec<Phase>,
@@ -177,7 +179,7 @@ pub(super) fn machine_header(m: &Machine, placement: &str, rt: &RealtimeOptions)
             None => "SCHED_OTHER".into(),
         },
         if rt.no_mlock { "off" } else { "requested" },
-        if rt.spin { "receivers busy-poll" } else { "receivers sleep on events" },
+        if rt.spin { "waiting processes busy-poll" } else { "waiting processes sleep on events" },
     );
     s
 }
@@ -265,11 +267,12 @@ pub fn rate_table(r: &RateResult) -> String {
     if r.raw_ring_ticks > 0 {
         let _ = writeln!(
             s,
-            "  raw ring deadline misses: {} of {} ticks ({:.4}%); ticks woken ≥ 1 period late: {}",
+            "  raw ring deadline misses: {} of {} ticks ({:.4}%); ticks woken ≥ 1 period late: {} ({} periods skipped)",
             r.raw_ring_misses,
             r.raw_ring_ticks,
             100.0 * r.raw_ring_miss_rate,
-            r.raw_ring_late_ticks
+            r.raw_ring_late_ticks,
+            r.raw_ring_skipped_periods
         );
     }
     if r.timer_floor_ticks > 0 {
@@ -285,14 +288,14 @@ pub fn rate_table(r: &RateResult) -> String {
     if !r.processes.is_empty() {
         let _ = writeln!(
             s,
-            "  {:<16} {:>6} {:>8} {:>9} {:>8} {:>8} {:>10}  SCHED_FIFO / mlockall",
+            "  {:<18} {:>6} {:>8} {:>9} {:>8} {:>8} {:>10}  SCHED_FIFO / mlockall",
             "process", "CPUs", "CPU s", "RSS MiB", "minflt", "majflt", "invol.csw"
         );
         for (name, p) in &r.processes {
             let w = &p.usage.window;
             let _ = writeln!(
                 s,
-                "  {name:<16} {:>6} {:>8.3} {:>9.1} {:>8} {:>8} {:>10}  {} / {}",
+                "  {name:<18} {:>6} {:>8.3} {:>9.1} {:>8} {:>8} {:>10}  {} / {}",
                 p.cpus_ran(),
                 w.cpu_s(),
                 w.max_rss_kib as f64 / 1024.0,

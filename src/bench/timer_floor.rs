@@ -75,7 +75,8 @@ pub fn measure(o: &FloorOptions, stop: &(dyn Fn() -> bool + Sync)) -> FloorResul
                     let tick = ticker.wait();
                     latency::record(&mut lateness, tick.late_ns);
                     late_periods += (tick.skipped > 0) as u64;
-                    skipped_periods += tick.skipped;
+                    // Deadlines past the run's last are not the run's.
+                    skipped_periods += tick.skipped.min(n - 1 - tick.index);
                     ticks += 1;
                     if ticks % 1024 == 0 && stop() {
                         break;
