@@ -36,7 +36,7 @@
 //! # Ok::<(), omnifuzz_common::camera::CameraError>(())
 //! ```
 
-use nalgebra::{Matrix2, Matrix2x4, Matrix4, Matrix4x2, SMatrix, Vector2, Vector4};
+use nalgebra::{Matrix2, Matrix2x4, Matrix4, Matrix4x2, Vector2, Vector4};
 use omnifuzz_common::camera::PinholeCamera;
 use omnifuzz_common::obstacle::ObstacleState;
 use omnifuzz_common::scenario::EstimatorConfig;
@@ -203,11 +203,14 @@ impl Ekf {
                 (self.camera.jacobian(self.x[0], self.x[2]), self.camera.project(self.x[0], self.x[2]))
         {
             let y = Vector2::new(u - pu, v - pv);
-            let s = h * self.p * h.transpose() + self.r;
+            // H's velocity columns are zero (the camera sees positions only), so with J
+            // its position columns, H P Hᵀ = J P[pos, pos] Jᵀ.
+            let j = Matrix2::new(h[(0, 0)], h[(0, 2)], h[(1, 0)], h[(1, 2)]);
+            let s = j * self.position_block() * j.transpose() + self.r;
             if let Some(si) = s.try_inverse() {
                 nis = (y.transpose() * si * y)[(0, 0)];
                 if nis <= self.config.gate_chi2 {
-                    self.update(&h, &si, &y);
+                    self.update(&j, &si, &y);
                     fused = true;
                 } else {
                     gated = true;
@@ -254,11 +257,27 @@ impl Ekf {
         self.p = 0.5 * (p + p.transpose());
     }
 
-    fn update(&mut self, h: &Matrix2x4<f64>, s_inv: &Matrix2<f64>, y: &Vector2<f64>) {
-        let k: SMatrix<f64, 4, 2> = self.p * h.transpose() * s_inv;
+    /// `P[pos, pos]`: the covariance of the position (x, y), rows and columns 0 and 2.
+    fn position_block(&self) -> Matrix2<f64> {
+        Matrix2::new(self.p[(0, 0)], self.p[(0, 2)], self.p[(2, 0)], self.p[(2, 2)])
+    }
+
+    /// Table 1's update in the Joseph form, with `H = [J 0]` in the state's order (its
+    /// velocity columns zero) worked into the products rather than multiplied by: `P Hᵀ =
+    /// P[:, pos] Jᵀ`, and with `M = K H` (zero but in the position columns, where it is
+    /// `K J`), `(I − M) P (I − M)ᵀ = A − A[:, pos] (K J)ᵀ` for `A = P − (K J) P[pos, :]`.
+    /// The same matrices as the dense form to rounding (a test holds them to 1e-12), at
+    /// about a third of its multiplications: the EKF runs every cycle of every sweep.
+    fn update(&mut self, j: &Matrix2<f64>, s_inv: &Matrix2<f64>, y: &Vector2<f64>) {
+        let columns = |m: &Matrix4<f64>| -> Matrix4x2<f64> {
+            Matrix4x2::from_columns(&[m.column(0).into_owned(), m.column(2).into_owned()])
+        };
+        let k: Matrix4x2<f64> = columns(&self.p) * j.transpose() * s_inv;
         self.x += k * y;
-        let ikh = Matrix4::identity() - k * h;
-        let p = ikh * self.p * ikh.transpose() + k * self.r * k.transpose();
+        let kj: Matrix4x2<f64> = k * j;
+        let rows = Matrix2x4::from_rows(&[self.p.row(0).into_owned(), self.p.row(2).into_owned()]);
+        let a = self.p - kj * rows;
+        let p = a - columns(&a) * kj.transpose() + k * self.r * k.transpose();
         self.p = 0.5 * (p + p.transpose());
     }
 }
@@ -286,6 +305,49 @@ mod tests {
         assert!((ekf.x - x).abs().max() < 1e-15, "{} vs {x}", ekf.x);
         assert!((ekf.p - p).abs().max() < 1e-12 * p.abs().max(), "{} vs {p}", ekf.p);
         assert_eq!(ekf.p, ekf.p.transpose());
+    }
+
+    /// The structured update against Table 1's dense one, `S = H P Hᵀ + R`, `K = P Hᵀ
+    /// S⁻¹`, `P = (I − KH) P (I − KH)ᵀ + K R Kᵀ`, on covariances from nearly diagonal
+    /// to strongly correlated and obstacles across the view.
+    #[test]
+    fn the_structured_update_is_the_dense_joseph_form() {
+        let cam = CameraConfig::default().model().unwrap();
+        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut checked = 0;
+        for _ in 0..2000 {
+            let mut ekf = Ekf::new(cam, EstimatorConfig::default(), 0.001);
+            let scale = [1e-6, 1e-2, 1.0][(next() * 3.0) as usize];
+            let l =
+                Matrix4::from_fn(
+                    |i, j| if j <= i { scale * (next() - 0.5 + (i == j) as u8 as f64) } else { 0.0 },
+                );
+            ekf.p = l * l.transpose() + Matrix4::identity() * 1e-9;
+            let (ox, oy) = (2.0 + 8.0 * next(), 2.0 + 8.0 * next());
+            ekf.x = StateVector::new(ox, next() - 0.5, oy, next() - 0.5);
+            let (Some(h), Some(_)) = (cam.jacobian(ox, oy), cam.project(ox, oy)) else { continue };
+            let y = Vector2::new(3.0 * (next() - 0.5), 3.0 * (next() - 0.5));
+            let (p0, x0) = (ekf.p, ekf.x);
+            let s = h * p0 * h.transpose() + ekf.r;
+            let j = Matrix2::new(h[(0, 0)], h[(0, 2)], h[(1, 0)], h[(1, 2)]);
+            let s_structured = j * ekf.position_block() * j.transpose() + ekf.r;
+            assert!((s - s_structured).abs().max() <= 1e-12 * s.abs().max(), "{s} vs {s_structured}");
+            let si = s.try_inverse().unwrap();
+            let k = p0 * h.transpose() * si;
+            let ikh = Matrix4::identity() - k * h;
+            let p = ikh * p0 * ikh.transpose() + k * ekf.r * k.transpose();
+            let (x, p) = (x0 + k * y, 0.5 * (p + p.transpose()));
+            ekf.update(&j, &si, &y);
+            assert!((ekf.x - x).abs().max() <= 1e-12 * x.abs().max(), "{} vs {x}", ekf.x);
+            assert!((ekf.p - p).abs().max() <= 1e-12 * p.abs().max(), "{} vs {p}", ekf.p);
+            assert_eq!(ekf.p, ekf.p.transpose());
+            checked += 1;
+        }
+        assert!(checked > 1500, "only {checked} obstacles in view");
     }
 
     #[test]
