@@ -145,14 +145,8 @@ fn send(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopRep
     while ticker.index() < n && !stop.requested() {
         let tick = ticker.wait();
         latency::record(&mut lateness, tick.late_ns);
-        let frame = SensorFrame {
-            flags: FrameFlags::MEASUREMENT_VALID,
-            epoch,
-            cycle: tick.index,
-            ..Default::default()
-        };
         // Stamped, published and notified as the plant does it.
-        frames.send(frame)?;
+        frames.send(bare_frame(epoch, tick.index))?;
         sent += 1;
         window.get_or_insert_with(Window::open);
     }
@@ -165,6 +159,11 @@ fn send(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopRep
         usage,
         ..Default::default()
     })
+}
+
+/// The frame the raw phases send: valid, of `epoch` and `cycle`, and nothing else.
+pub(super) fn bare_frame(epoch: u64, cycle: u64) -> SensorFrame {
+    SensorFrame { flags: FrameFlags::MEASUREMENT_VALID, epoch, cycle, ..Default::default() }
 }
 
 fn receive(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport> {

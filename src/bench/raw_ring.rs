@@ -22,7 +22,7 @@ use omnifuzz_common::messages::{FrameFlags, LoopMessage, ObstacleEstimate, Senso
 use omnifuzz_common::rusage::Window;
 use omnifuzz_common::signals::Termination;
 
-use super::raw_hop::{ATTACH_TIMEOUT, HopOptions, HopReport, Side, SideOptions, run_sides};
+use super::raw_hop::{ATTACH_TIMEOUT, HopOptions, HopReport, Side, SideOptions, bare_frame, run_sides};
 
 /// The ring measured: the three sides' reports, the plant's first.
 #[derive(Debug, Clone)]
@@ -116,13 +116,7 @@ pub(super) fn plant(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::R
             misses += 1;
         }
         ticks += 1;
-        let frame = SensorFrame {
-            flags: FrameFlags::MEASUREMENT_VALID,
-            epoch,
-            cycle: tick.index,
-            ..Default::default()
-        };
-        frames.send(frame)?;
+        frames.send(bare_frame(epoch, tick.index))?;
         awaited = Some(tick.index);
     }
     let usage = window.map(|w| w.close()).unwrap_or_default();
