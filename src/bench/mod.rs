@@ -106,12 +106,9 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
     std::fs::create_dir_all(&o.out).with_context(|| format!("cannot create {}", o.out.display()))?;
     let namespace = o.namespace.clone().unwrap_or_else(|| format!("omnifuzz-bench-{}", std::process::id()));
     // Every namespace a phase will use, checked before the first phase runs.
-    for rate in &o.rates {
+    for &rate in &o.rates {
         for what in ["rawhop", "rawring", "loop"] {
-            omnifuzz_common::ipc::check_namespace(&format!(
-                "{namespace}-{what}-{}",
-                rate_label(*rate).replace('.', "_")
-            ))?;
+            omnifuzz_common::ipc::check_namespace(&phase_namespace(&namespace, what, rate))?;
         }
     }
     let stop = Termination::install()?;
@@ -136,7 +133,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
         let period_ns = (1e9 / rate).round() as u64;
         // The raw phases' settings: the loop's, in a namespace of their own.
         let raw_options = |what: &str, dir: &std::path::Path| raw_hop::HopOptions {
-            namespace: format!("{namespace}-{what}-{}", rate_label(rate).replace('.', "_")),
+            namespace: phase_namespace(&namespace, what, rate),
             rate_hz: rate,
             duration_s: o.duration_s,
             sender_cpus: plant_cpus.clone(),
@@ -324,7 +321,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                         duration: Some(o.duration_s),
                         out: Some(loop_dir.clone()),
                         seed: o.seed,
-                        namespace: Some(format!("{namespace}-loop-{}", rate_label(rate).replace('.', "_"))),
+                        namespace: Some(phase_namespace(&namespace, "loop", rate)),
                         plots: false,
                         placement: o.placement,
                         realtime: o.realtime.clone(),
@@ -427,6 +424,12 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
         if o.plots { ", plots" } else { "" }
     ))?;
     Ok(report)
+}
+
+/// The services' namespace of one phase at one rate: `<prefix>-<what>-<rate>`, the
+/// rate's `.` as `_` (a namespace allows no dot).
+fn phase_namespace(prefix: &str, what: &str, rate: f64) -> String {
+    format!("{prefix}-{what}-{}", rate_label(rate).replace('.', "_"))
 }
 
 /// `1000` for 1000 Hz, `2500.5` for 2500.5 Hz: the per-rate directory names.

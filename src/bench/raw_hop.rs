@@ -125,14 +125,9 @@ pub fn run_side(o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport
 
 fn send(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport> {
     let frames = lp.sensor.outbox()?;
-    let waited = Instant::now();
-    while lp.sensor.subscribers() < 1 || lp.sensor.listeners() < 1 {
-        if stop.requested() || waited.elapsed() > ATTACH_TIMEOUT {
-            bail!("the raw-hop receiver did not attach to namespace '{}'", o.namespace);
-        }
-        // Start-up only: the services have no "peer attached" event to wait on.
-        std::thread::sleep(Duration::from_millis(1));
-    }
+    wait_attached(o, stop, "the raw-hop receiver", || {
+        lp.sensor.subscribers() >= 1 && lp.sensor.listeners() >= 1
+    })?;
     let realtime = o.realtime.apply();
     // Opened after the first frame: iceoryx2 maps a connection's memory on first use.
     let mut window: Option<Window> = None;
@@ -159,6 +154,25 @@ fn send(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopRep
         usage,
         ..Default::default()
     })
+}
+
+/// Waits until `attached` holds, at most [`ATTACH_TIMEOUT`]; `who` names the sides
+/// waited for in the error.
+pub(super) fn wait_attached(
+    o: &SideOptions,
+    stop: &Termination,
+    who: &str,
+    attached: impl Fn() -> bool,
+) -> anyhow::Result<()> {
+    let waited = Instant::now();
+    while !attached() {
+        if stop.requested() || waited.elapsed() > ATTACH_TIMEOUT {
+            bail!("{who} did not attach to namespace '{}'", o.namespace);
+        }
+        // Start-up only: the services have no "peer attached" event to wait on.
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    Ok(())
 }
 
 /// The frame the raw phases send: valid, of `epoch` and `cycle`, and nothing else.

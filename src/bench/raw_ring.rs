@@ -14,7 +14,7 @@
 //! command's time from its frame's stamp to the command in its hands (the loop's
 //! `loop` distribution).
 
-use anyhow::bail;
+use anyhow::Context;
 use omnifuzz_common::clock::{Ticker, monotonic_ns, sleep_until};
 use omnifuzz_common::ipc::{Loop, wait};
 use omnifuzz_common::latency::{self, LatencyStats};
@@ -22,7 +22,9 @@ use omnifuzz_common::messages::{FrameFlags, LoopMessage, ObstacleEstimate, Senso
 use omnifuzz_common::rusage::Window;
 use omnifuzz_common::signals::Termination;
 
-use super::raw_hop::{ATTACH_TIMEOUT, HopOptions, HopReport, Side, SideOptions, bare_frame, run_sides};
+use super::raw_hop::{
+    ATTACH_TIMEOUT, HopOptions, HopReport, Side, SideOptions, bare_frame, run_sides, wait_attached,
+};
 
 /// The ring measured: the three sides' reports, the plant's first.
 #[derive(Debug, Clone)]
@@ -56,25 +58,17 @@ pub fn measure(
 pub(super) fn plant(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport> {
     let frames = lp.sensor.outbox()?;
     let commands = lp.command.inbox()?;
-    let waited = std::time::Instant::now();
     // Both other sides attached in full: each subscribes to frames (the controller's side
     // to watch for the end), and each creates its outbox after its inboxes. Frames are
     // not kept for late subscribers, so one sent earlier would be a miss of the ring's
     // making.
-    let attached = || {
+    wait_attached(o, stop, "the raw ring's other sides", || {
         lp.sensor.subscribers() >= 2
             && lp.sensor.listeners() >= 2
             && lp.estimate.publishers() >= 1
             && lp.estimate.listeners() >= 1
             && lp.command.publishers() >= 1
-    };
-    while !attached() {
-        if stop.requested() || waited.elapsed() > ATTACH_TIMEOUT {
-            bail!("the raw ring's other sides did not attach to namespace '{}'", o.namespace);
-        }
-        // Start-up only: the services have no "peer attached" event to wait on.
-        std::thread::sleep(std::time::Duration::from_millis(1));
-    }
+    })?;
     let realtime = o.realtime.apply();
     let mut window: Option<Window> = None;
     let period = (1e9 / o.rate_hz).round().max(1.0) as u64;
@@ -122,8 +116,7 @@ pub(super) fn plant(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::R
     let usage = window.map(|w| w.close()).unwrap_or_default();
     frames.send(SensorFrame { flags: FrameFlags::END_OF_RUN, epoch, ..Default::default() })?;
     let p = o.out.join("raw_ring.hgrm");
-    std::fs::write(&p, latency::to_hgrm(&ring))
-        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", p.display()))?;
+    std::fs::write(&p, latency::to_hgrm(&ring)).with_context(|| format!("cannot write {}", p.display()))?;
     Ok(HopReport {
         frames: ticks,
         latency: LatencyStats::of(&ring),
@@ -188,7 +181,7 @@ pub(super) fn controller(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyh
 /// Waits on `inbox`, asks `ended` at each wake-up, then hands each message to `answer`,
 /// until either says the run is over (`ended` true, `answer` false), a signal, or the
 /// run's length and then some without the end.
-fn relay<T: LoopMessage + iceoryx2::prelude::ZeroCopySend + std::fmt::Debug>(
+fn relay<T: LoopMessage + iceoryx2::prelude::ZeroCopySend>(
     o: &SideOptions,
     stop: &Termination,
     inbox: &omnifuzz_common::ipc::Inbox<T>,
