@@ -93,7 +93,18 @@ pub fn run_role(s: &Scenario, o: &ChildOptions) -> anyhow::Result<u8> {
     let stop = Termination::install()?;
     // The launcher's death is this process's SIGTERM: it stops cleanly and writes what it has.
     follow_parent(o.parent, o.role.role().name())?;
-    run_body(s, o, &stop)?;
+    ended(run_body(s, o, &stop), &stop)
+}
+
+/// The exit code of a process whose run returned `run`: the one rule for every loop
+/// process. A stop that came while iceoryx2 waited (opening a port another process is
+/// creating: its sleeps end on a signal) makes that wait fail; the process was asked to
+/// stop, so it exits as stopped, not as failed.
+fn ended(run: anyhow::Result<()>, stop: &Termination) -> anyhow::Result<u8> {
+    match run {
+        Err(e) if stop.explains(e.chain()) => tracing::info!("stopped by a signal: {e:#}"),
+        r => r?,
+    }
     Ok(Termination::exit_code(stop.signal()))
 }
 
@@ -155,6 +166,11 @@ fn follow_parent(parent: Option<u32>, what: &str) -> anyhow::Result<()> {
 pub fn run_bridge(a: crate::cli::BridgeArgs) -> anyhow::Result<u8> {
     let stop = Termination::install()?;
     follow_parent(a.parent, if a.as_controller { "controller" } else { "bridge" })?;
+    ended(bridge_body(a, &stop), &stop)
+}
+
+#[cfg(feature = "zenoh")]
+fn bridge_body(a: crate::cli::BridgeArgs, stop: &Termination) -> anyhow::Result<()> {
     let o = omnifuzz_bridge::process::BridgeOptions {
         // clap asks for one of the two.
         link: a.link.or_else(|| a.namespace.clone()).unwrap_or_default(),
@@ -182,13 +198,11 @@ pub fn run_bridge(a: crate::cli::BridgeArgs) -> anyhow::Result<u8> {
         let controller =
             omnifuzz_controller::Controller::from_scenario(&s).context("the controller cannot start")?;
         let node = omnifuzz_controller::ControllerNode::new(controller, s.rate_hz);
-        let report = omnifuzz_bridge::direct::run(&o, node, o.lockstep, a.fifo, &stop)?;
-        write_report(&a.report, &report)?;
+        let report = omnifuzz_bridge::direct::run(&o, node, o.lockstep, a.fifo, stop)?;
+        write_report(&a.report, &report)
     } else {
-        let report = omnifuzz_bridge::process::run(&o, &stop)?;
-        write_report(&a.report, &report)?;
+        write_report(&a.report, &omnifuzz_bridge::process::run(&o, stop)?)
     }
-    Ok(Termination::exit_code(stop.signal()))
 }
 
 /// The hidden `omnifuzz child <role>`: the effective scenario file and the options, as

@@ -502,6 +502,54 @@ fn a_second_plant_in_the_same_namespace_is_refused() {
 }
 
 #[test]
+fn a_sigterm_at_any_moment_of_start_up_stops_a_process_as_stopped_not_failed() {
+    // iceoryx2's own retry sleeps (a port another process is creating) end on a signal:
+    // a SIGTERM landing there once made a process exit 1, "failed", instead of 128 + 15.
+    // The window is a few milliseconds of start-up, so the signal is swept over the
+    // first 60 ms, for each role in turn, with all three starting together.
+    let bin =
+        |role: &str| Path::new(env!("CARGO_BIN_EXE_omnifuzz")).with_file_name(format!("omnifuzz-{role}"));
+    let out = tmp("term-start");
+    for (i, target) in ["estimator", "controller", "plant"].iter().cycle().take(45).enumerate() {
+        let ns = namespace(&format!("term-start-{i}"));
+        let mut procs: Vec<(&str, KillOnDrop)> = ["plant", "estimator", "controller"]
+            .iter()
+            .map(|&r| {
+                let mut c = Command::new(bin(r));
+                c.args(["--scenario", &scenario("case-a"), "--namespace", &ns]);
+                if r == "plant" {
+                    c.arg("--out").arg(out.join(i.to_string()));
+                }
+                (r, KillOnDrop(c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap()))
+            })
+            .collect();
+        // The moment of the fault, not a wait for anything.
+        std::thread::sleep(std::time::Duration::from_millis(4 * (i as u64 / 3)));
+        let term = |p: &KillOnDrop| {
+            let pid = rustix::process::Pid::from_raw(p.0.id() as i32).unwrap();
+            let _ = rustix::process::kill_process(pid, rustix::process::Signal::TERM);
+        };
+        let signalled = procs.iter().position(|(r, _)| r == target).unwrap();
+        term(&procs[signalled].1);
+        let (_, mut p) = procs.remove(signalled);
+        let status = p.0.wait().unwrap();
+        let mut err = String::new();
+        std::io::Read::read_to_string(p.0.stderr.as_mut().unwrap(), &mut err).unwrap();
+        // Before its handler is in place (the first moments) the signal's default action
+        // ends it, which is a stop too: it had opened nothing yet.
+        let stopped =
+            status.code() == Some(143) || std::os::unix::process::ExitStatusExt::signal(&status) == Some(15);
+        assert!(stopped, "the {target} SIGTERMed {} ms into start-up: {status}, {err}", 4 * (i / 3));
+        for (_, p) in &mut procs {
+            term(p);
+            p.0.wait().unwrap();
+        }
+        assert_clean(&ns);
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
 fn after_sigkilling_every_process_a_fresh_loop_in_the_same_namespace_runs() {
     let ns = namespace("killall");
     let out = tmp("killall");

@@ -112,14 +112,43 @@ pub enum IpcError {
         /// iceoryx2's error.
         detail: String,
     },
+    /// A signal ended a wait on the loop's ports: one of iceoryx2's own (its retry sleeps,
+    /// on a service another process is creating, say, are not restarted after a signal
+    /// handler), or a driver's wait for its peers. A SIGTERM during start-up surfaces
+    /// here: a driver that was asked to stop reads it as the stop
+    /// ([`IpcError::is_interrupted`]), not as a failure.
+    #[error("{what}: interrupted by a signal ({detail})")]
+    Interrupted {
+        /// What was being done.
+        what: String,
+        /// iceoryx2's error.
+        detail: String,
+    },
     /// Waiting on the listeners failed.
     #[error("poll: {0}")]
     Poll(rustix::io::Errno),
 }
 
+impl IpcError {
+    /// Whether a signal ended the operation (see [`IpcError::Interrupted`]).
+    pub fn is_interrupted(&self) -> bool {
+        matches!(self, IpcError::Interrupted { .. })
+    }
+}
+
 fn ice<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> IpcError {
     let what = what.into();
-    move |e| IpcError::Iceoryx { what, detail: format!("{e:?}") }
+    move |e| {
+        let detail = format!("{e:?}");
+        // iceoryx2 has one error enum per operation, each with its own variant for this
+        // (`Interrupt`, `InterruptSignal`, `InterruptedBySignal`), nested in the enum of
+        // the operation around it: the name is what they share.
+        if detail.contains("Interrupt") {
+            IpcError::Interrupted { what, detail }
+        } else {
+            IpcError::Iceoryx { what, detail }
+        }
+    }
 }
 
 fn pubsub_error(service: &str, e: PublishSubscribeOpenOrCreateError) -> IpcError {
@@ -598,4 +627,25 @@ pub fn leftovers(namespace: &str) -> Vec<String> {
         CallbackProgression::Continue
     });
     found
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use iceoryx2::service::builder::event::EventCreateError;
+
+    #[test]
+    fn a_wait_a_signal_ended_is_told_from_a_refusal() {
+        let interrupted = event_error(
+            "x/command.event",
+            EventOpenOrCreateError::EventCreateError(EventCreateError::Interrupt),
+        );
+        assert!(interrupted.is_interrupted(), "{interrupted}");
+        assert!(interrupted.to_string().contains("x/command.event"), "{interrupted}");
+        let refused = event_error(
+            "x/command.event",
+            EventOpenOrCreateError::EventCreateError(EventCreateError::InsufficientPermissions),
+        );
+        assert!(!refused.is_interrupted(), "{refused}");
+    }
 }

@@ -19,6 +19,8 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use crate::ipc::IpcError;
+
 /// The signals that ask a process to stop.
 const STOP_SIGNALS: [i32; 3] =
     [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM, signal_hook::consts::SIGHUP];
@@ -50,6 +52,29 @@ impl Termination {
         }
     }
 
+    /// Whether the error whose causes `chain` lists is this stop, not a failure: a stop was
+    /// asked for, and its signal ended one of iceoryx2's waits on the way
+    /// ([`IpcError::Interrupted`]) — a SIGTERM while the ports are being opened, say. A
+    /// driver then exits as stopped (`128 + signal`), as it would have a moment later.
+    ///
+    /// ```
+    /// # use omnifuzz_common::signals::Termination;
+    /// let e = anyhow::anyhow!("a refusal");
+    /// assert!(!Termination::asked(15).explains(e.chain()), "not an interrupted wait");
+    /// ```
+    pub fn explains<'a>(
+        &self,
+        mut chain: impl Iterator<Item = &'a (dyn std::error::Error + 'static)>,
+    ) -> bool {
+        self.requested() && chain.any(|e| e.downcast_ref::<IpcError>().is_some_and(IpcError::is_interrupted))
+    }
+
+    /// A flag already set by `signal`, with no handler behind it: a stop asked for by other
+    /// means than a signal (and a test's).
+    pub fn asked(signal: i32) -> Termination {
+        Termination(Arc::new(AtomicUsize::new(signal.max(1) as usize)))
+    }
+
     /// Lets writes past a file-size limit (`ulimit -f`) fail with an error instead of
     /// killing the process with SIGXFSZ: a log that cannot grow is reported, naming the
     /// file, like a full disk.
@@ -62,5 +87,25 @@ impl Termination {
     /// (`128 + signal`).
     pub fn exit_code(signal: Option<i32>) -> u8 {
         signal.map_or(0, |s| (128 + s).clamp(0, 255) as u8)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn interrupted() -> anyhow::Error {
+        let e = IpcError::Interrupted { what: "service x/plant.claim".into(), detail: "Interrupt".into() };
+        anyhow::Error::new(e).context("the estimator cannot open its ports")
+    }
+
+    #[test]
+    fn an_interrupted_wait_is_the_stop_only_when_a_stop_was_asked_for() {
+        assert!(Termination::asked(15).explains(interrupted().chain()), "found beneath the context");
+        let not_asked = Termination(Arc::new(AtomicUsize::new(0)));
+        assert!(!not_asked.explains(interrupted().chain()), "a signal we do not stop on: a failure");
+        let refused = IpcError::Iceoryx { what: "node".into(), detail: "InsufficientPermissions".into() };
+        assert!(!Termination::asked(15).explains(anyhow::Error::new(refused).chain()), "a failure");
+        assert_eq!(Termination::exit_code(Termination::asked(15).signal()), 143);
     }
 }

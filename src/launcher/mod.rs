@@ -262,6 +262,10 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         let log = spawner.log(Role::Plant);
         bail!("the plant failed ({plant_exit}); its log ({}):\n{}", log.display(), tail(&log, 15));
     }
+    // Stopped while the processes were still attaching: the plant had no log to write.
+    if stopped_cleanly && !out.join("trajectory.csv").exists() {
+        bail!("interrupted (SIGINT or SIGTERM) before the loop started: nothing was run");
+    }
     // A killed process took its report with it; someone else's program writes none.
     let dead: Vec<Role> = Role::ALL.into_iter().filter(|&r| killed[r] || spawner.is_external(r)).collect();
     let collected = collect::collect(&out, &s, &dead)?;

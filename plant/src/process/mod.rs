@@ -21,7 +21,7 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 use omnifuzz_common::clock::{Ticker, monotonic_ns, sleep_until};
 use omnifuzz_common::intake::AnswerAdmission;
-use omnifuzz_common::ipc::{ClaimWatch, Inbox, Loop, Outbox, wait};
+use omnifuzz_common::ipc::{ClaimWatch, Inbox, IpcError, Loop, Outbox, wait};
 use omnifuzz_common::latency::HopHistograms;
 use omnifuzz_common::messages::{SensorFrame, WheelCommand};
 use omnifuzz_common::mode::{Mode, Role};
@@ -135,7 +135,9 @@ pub fn run(
     let connect_timeout = Duration::from_secs_f64(o.connect_timeout_s.max(0.0));
     while !lp.peers_connected() {
         if stop.requested() {
-            bail!("interrupted while waiting for the estimator and controller");
+            // The stop asked for, not a failure: the driver exits as stopped.
+            let what = "waiting for the estimator and controller to attach".to_string();
+            return Err(IpcError::Interrupted { what, detail: "the stop was asked for".into() }.into());
         }
         if o.connect_timeout_s > 0.0 && monotonic_ns() - waited > connect_timeout.as_nanos() as u64 {
             bail!(
