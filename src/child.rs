@@ -17,6 +17,7 @@
 //!     report: Some("runs/x/estimator.json".into()),
 //!     parent: Some(4242),
 //!     role: RoleOptions::Estimator,
+//!     link: None,
 //! };
 //! assert_eq!(ChildOptions::from_arg(&o.to_arg())?, o);
 //! # Ok::<(), anyhow::Error>(())
@@ -47,6 +48,25 @@ pub struct ChildOptions {
     pub parent: Option<u32>,
     /// The role, with what only that role needs.
     pub role: RoleOptions,
+    /// The plant only: its controller runs on another host and speaks zenoh itself
+    /// (`run --remote controller --direct`), so the plant does too, with no bridge.
+    #[serde(default)]
+    pub link: Option<PlantLink>,
+}
+
+/// The zenoh link of a plant whose controller is on another host.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantLink {
+    /// The zenoh key prefix of the loop (`omnifuzz/<link>/…`).
+    pub link: String,
+    /// zenoh endpoints to listen on (`tcp/<host>:<port>`).
+    pub listen: Vec<String>,
+    /// zenoh endpoints to connect to.
+    pub connect: Vec<String>,
+    /// Where the link's account goes (`bridge-near.json`: it does the plant's bridge's
+    /// work).
+    pub report: PathBuf,
 }
 
 /// The role of a process, with its own options.
@@ -123,7 +143,10 @@ fn run_body(s: &Scenario, o: &ChildOptions, stop: &Termination) -> anyhow::Resul
         RoleOptions::Plant(p) => {
             std::fs::create_dir_all(&p.out_dir)
                 .with_context(|| format!("cannot create {}", p.out_dir.display()))?;
-            let run = omnifuzz_plant::process::run(s, &o.process, p, stop)?;
+            let run = match &o.link {
+                None => omnifuzz_plant::process::run(s, &o.process, p, stop)?,
+                Some(link) => plant_on_zenoh(s, o, p, link, stop)?,
+            };
             for hop in Hop::ALL {
                 let path = p.out_dir.join(format!("latency-{}.hgrm", hop.name()));
                 std::fs::write(&path, to_hgrm(run.hops.get(hop)))
@@ -138,6 +161,40 @@ fn run_body(s: &Scenario, o: &ChildOptions, stop: &Termination) -> anyhow::Resul
             write_report(&o.report, &omnifuzz_controller::process::run(s, &o.process, stop)?)
         }
     }
+}
+
+/// The plant with its controller on zenoh itself: the link's report beside its own.
+#[cfg(feature = "zenoh")]
+fn plant_on_zenoh(
+    s: &Scenario,
+    o: &ChildOptions,
+    p: &PlantOptions,
+    link: &PlantLink,
+    stop: &Termination,
+) -> anyhow::Result<omnifuzz_plant::process::PlantRun> {
+    let b = omnifuzz_bridge::process::BridgeOptions {
+        namespace: o.process.namespace.clone(),
+        link: link.link.clone(),
+        remote: vec![Role::Controller],
+        listen: link.listen.clone(),
+        connect: link.connect.clone(),
+        pin: None,
+        lockstep: o.process.mode == omnifuzz_common::mode::Mode::Lockstep,
+    };
+    let (run, report) = omnifuzz_bridge::direct_plant::run(s, &o.process, p, &b, stop)?;
+    write_report(&Some(link.report.clone()), &report)?;
+    Ok(run)
+}
+
+#[cfg(not(feature = "zenoh"))]
+fn plant_on_zenoh(
+    _: &Scenario,
+    _: &ChildOptions,
+    _: &PlantOptions,
+    _: &PlantLink,
+    _: &Termination,
+) -> anyhow::Result<omnifuzz_plant::process::PlantRun> {
+    bail!("a plant on zenoh needs omnifuzz built with zenoh (cargo build --release --features zenoh)")
 }
 
 /// Writes a process's report, if it was asked for one: the one place reports are written.
@@ -241,6 +298,7 @@ mod tests {
                 report: Some("r.json".into()),
                 parent: Some(1),
                 role,
+                link: None,
             };
             assert_eq!(ChildOptions::from_arg(&o.to_arg()).unwrap(), o);
         }

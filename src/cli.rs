@@ -486,8 +486,10 @@ pub struct RunArgs {
     pub estimator_cmd: Option<String>,
     /// With --remote controller: run our controller on zenoh itself (`omnifuzz bridge
     /// --as-controller`), one process on its side instead of a bridge and an iceoryx2
-    /// controller — one hop fewer each way. Not with --controller-cmd; --fifo applies to it,
-    /// --spin does not (it waits on zenoh, not iceoryx2).
+    /// controller, and the plant on zenoh itself too (its frames and commands cross
+    /// without a bridge; a relay thread in it carries the estimates) — two hops fewer
+    /// each way. Not with --controller-cmd; --fifo applies to the controller, --spin to
+    /// the plant's wait for commands.
     #[arg(long, requires = "remote", conflicts_with = "controller_cmd")]
     pub direct: bool,
     /// With --remote: the TCP port the plant's side listens on for the other bridge.
@@ -1265,7 +1267,7 @@ impl ShimArgs {
             Role::Controller => (self.report.clone(), RoleOptions::Controller),
         };
         let parent = self.parent.filter(|&p| p != 0);
-        Ok((s, ChildOptions { process, report, parent, role }))
+        Ok((s, ChildOptions { process, report, parent, role, link: None }))
     }
 }
 

@@ -22,6 +22,7 @@
 //! ```
 
 pub mod direct;
+pub mod direct_plant;
 pub mod link;
 pub mod pingpong;
 pub mod plan;

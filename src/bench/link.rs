@@ -3,10 +3,10 @@
 //! `omnifuzz run --remote controller --netns` makes them), first zenoh's own ping-pong at
 //! the loop's rate (one-way = half a round trip, the bridge's zenoh settings and payload
 //! size), then the real loop with the controller behind the bridges, then the same loop
-//! with our controller on zenoh itself (`--direct`). The bridged hop to judge is the
-//! return hop: command published on the far side → taken by the plant, i.e. an iceoryx2
-//! hop into the far bridge, zenoh, an iceoryx2 hop out of the near one; direct, the first
-//! of those is gone.
+//! with our controller and our plant on zenoh themselves (`--direct`). The bridged hop to
+//! judge is the return hop: command published on the far side → taken by the plant, i.e.
+//! an iceoryx2 hop into the far bridge, zenoh, an iceoryx2 hop out of the near one;
+//! direct, zenoh alone and the plant's thread woken by zenoh's.
 //!
 //! One machine, so CLOCK_MONOTONIC is shared by both namespaces and one-way times are
 //! sound here; between real hosts only round trips are (docs/distributed.md).
@@ -59,11 +59,12 @@ pub struct LinkResult {
     pub direct: DirectLoop,
 }
 
-/// The split loop with a direct controller: one iceoryx2 hop fewer each way.
+/// The split loop with a direct controller and plant: no bridge, no iceoryx2 hop on the
+/// link's way.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct DirectLoop {
-    /// Command stamped as it is handed to zenoh → taken by the plant: zenoh, and the near
-    /// bridge's publish.
+    /// Command stamped as it is handed to zenoh → taken by the plant: zenoh, and the
+    /// wake-up of the plant's thread by zenoh's.
     pub return_hop: LatencyStats,
     /// Estimate published → command handed to zenoh (zenoh the other way, the step).
     pub controller_hop: LatencyStats,

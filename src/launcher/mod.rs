@@ -167,7 +167,16 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             Role::Estimator => (out.join("estimator.json"), RoleOptions::Estimator),
             Role::Controller => (out.join("controller.json"), RoleOptions::Controller),
         };
-        ChildOptions { process, report: Some(report), parent: Some(std::process::id()), role }
+        // With a direct controller the plant speaks zenoh itself: no bridge on either side.
+        let link = o.remote.as_ref().filter(|r| r.direct && role.role() == Role::Plant).map(|r| {
+            crate::child::PlantLink {
+                link: namespace.clone(),
+                listen: vec![endpoint(r, netns.as_ref())],
+                connect: Vec::new(),
+                report: out.join("bridge-near.json"),
+            }
+        });
+        ChildOptions { process, report: Some(report), parent: Some(std::process::id()), role, link }
     };
     let mut spawner = Spawner::new(&scenario_path, &out)?;
     for role in Role::ALL {
@@ -202,7 +211,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             "  {} {} (tcp port {}, {})",
             r.roles.iter().map(|r| r.name()).collect::<Vec<_>>().join(" and "),
             if r.direct {
-                "on zenoh itself (--direct), behind the plant's bridge".to_string()
+                "on zenoh itself (--direct), as the plant is: no bridge".to_string()
             } else {
                 format!("in namespace '{far_namespace}' behind zenoh bridges")
             },
@@ -363,11 +372,14 @@ impl BridgePair {
                     .collect();
             (name.to_string(), prefix, args)
         };
-        let mut pair = vec![side("bridge-near", namespace, roles(&r.roles), "--listen")];
-        if !r.direct {
-            pair.push(side("bridge-far", far_namespace, roles(&far_roles), "--connect"));
+        // --direct: the plant and the controller speak zenoh themselves.
+        if r.direct {
+            return BridgePair(Vec::new());
         }
-        BridgePair(pair)
+        BridgePair(vec![
+            side("bridge-near", namespace, roles(&r.roles), "--listen"),
+            side("bridge-far", far_namespace, roles(&far_roles), "--connect"),
+        ])
     }
 }
 

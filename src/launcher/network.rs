@@ -34,7 +34,7 @@ pub struct Remote {
     /// The zenoh port the plant's side listens on.
     pub port: u16,
     /// Our controller on zenoh itself (`bridge --as-controller`) instead of a far bridge
-    /// and an iceoryx2 controller.
+    /// and an iceoryx2 controller, and the plant on zenoh itself instead of its bridge.
     pub direct: bool,
 }
 

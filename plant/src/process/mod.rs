@@ -11,6 +11,10 @@
 //! the driver waits, receives, ticks and publishes. Rows go through a bounded channel to
 //! the [`writer`] thread, so nothing on the per-cycle path allocates, locks or writes.
 //! However the run ends (done, signal, error), the receivers get the end-of-run frame.
+//!
+//! The transport is a [`PlantPorts`]: [`run`] has it over iceoryx2; [`run_with`] takes
+//! another, such as a plant that answers a controller on another host over zenoh itself
+//! (`omnifuzz-bridge`), with the clock, the watchdog and the logs unchanged.
 
 pub mod resume;
 pub mod writer;
@@ -21,7 +25,7 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 use omnifuzz_common::clock::{Ticker, monotonic_ns, sleep_until};
 use omnifuzz_common::intake::AnswerAdmission;
-use omnifuzz_common::ipc::{ClaimWatch, Inbox, IpcError, Loop, Outbox, wait};
+use omnifuzz_common::ipc::{ClaimWatch, Inbox, IpcError, Loop, Outbox, WaitMode, wait};
 use omnifuzz_common::latency::HopHistograms;
 use omnifuzz_common::messages::{SensorFrame, WheelCommand};
 use omnifuzz_common::mode::{Mode, Role};
@@ -93,7 +97,22 @@ pub struct PlantRun {
     pub hops: HopHistograms,
 }
 
-/// The plant's ports.
+/// Where the plant's frames go and its commands come from: what its driver needs of a
+/// transport. Every decision about a command stays the node's ([`PlantNode::offer`]).
+pub trait PlantPorts {
+    /// Whether the estimator and the controller are there to answer: the clock starts
+    /// when they are.
+    fn peers_ready(&mut self) -> bool;
+    /// Sleeps until a command may be waiting or `deadline_ns` (monotonic); whether one may.
+    fn wait_command(&mut self, mode: WaitMode, deadline_ns: u64) -> anyhow::Result<bool>;
+    /// Hands every command waiting to the node, taken now; whether one was the awaited
+    /// answer.
+    fn drain(&mut self, node: &mut PlantNode) -> anyhow::Result<bool>;
+    /// Publishes a frame to the estimator and the controller.
+    fn publish(&mut self, frame: SensorFrame) -> anyhow::Result<()>;
+}
+
+/// The plant's ports over iceoryx2.
 struct Ports<'a> {
     frames: Outbox<SensorFrame>,
     commands: Inbox<WheelCommand>,
@@ -101,10 +120,16 @@ struct Ports<'a> {
     lp: &'a Loop,
 }
 
-impl Ports<'_> {
-    /// Hands every command waiting to the node, taken now; returns whether one was the
-    /// awaited answer.
-    fn drain(&self, node: &mut PlantNode) -> anyhow::Result<bool> {
+impl PlantPorts for Ports<'_> {
+    fn peers_ready(&mut self) -> bool {
+        self.lp.peers_connected()
+    }
+
+    fn wait_command(&mut self, mode: WaitMode, deadline_ns: u64) -> anyhow::Result<bool> {
+        Ok(wait(mode, &[&self.commands], deadline_ns)?)
+    }
+
+    fn drain(&mut self, node: &mut PlantNode) -> anyhow::Result<bool> {
         let mut answered = false;
         while let Some(d) = self.commands.receive()? {
             if let Some(owner) =
@@ -115,6 +140,10 @@ impl Ports<'_> {
             answered |= node.offer(&d.message, d.origin, monotonic_ns()) == AnswerAdmission::Accepted;
         }
         Ok(answered)
+    }
+
+    fn publish(&mut self, frame: SensorFrame) -> anyhow::Result<()> {
+        Ok(self.frames.send(frame)?)
     }
 }
 
@@ -128,12 +157,22 @@ pub fn run(
     let lp = Loop::open(&o.namespace, Role::Plant.name())?;
     let frames = lp.sensor.outbox()?;
     let _claim = lp.claim(Role::Plant)?;
-    let ports =
+    let mut ports =
         Ports { frames, commands: lp.command.inbox()?, controller: lp.watch(Role::Controller)?, lp: &lp };
+    run_with(s, o, p, stop, &mut ports)
+}
 
+/// [`run`] over other ports: waits for the peers, then runs the loop on `ports`.
+pub fn run_with(
+    s: &Scenario,
+    o: &ProcessOptions,
+    p: &PlantOptions,
+    stop: &Termination,
+    ports: &mut impl PlantPorts,
+) -> anyhow::Result<PlantRun> {
     let waited = monotonic_ns();
     let connect_timeout = Duration::from_secs_f64(o.connect_timeout_s.max(0.0));
-    while !lp.peers_connected() {
+    while !ports.peers_ready() {
         if stop.requested() {
             // The stop asked for, not a failure: the driver exits as stopped.
             let what = "waiting for the estimator and controller to attach".to_string();
@@ -163,10 +202,10 @@ pub fn run(
     let mut node = PlantNode::new(s, epoch, start, p.duration_s).context("camera")?.measuring_latency();
     let (writer, mut sink) = LogWriter::start(&p.out_dir, resumed.is_some())?;
 
-    let result = cycle_loop(s, o, p, stop, &ports, &mut node, &mut sink);
+    let result = cycle_loop(s, o, p, stop, ports, &mut node, &mut sink);
     // However the loop ended, the receivers are told; a failed send is no worse than the
     // silence they would notice anyway.
-    let _ = ports.frames.send(node.end_of_run_frame());
+    let _ = ports.publish(node.end_of_run_frame());
     // A writer that failed ended the loop: its error (which names the file) comes first.
     let (_, dropped) = writer.finish(sink)?;
     let (outcome, realtime, usage) = result?;
@@ -188,7 +227,7 @@ fn cycle_loop(
     o: &ProcessOptions,
     p: &PlantOptions,
     stop: &Termination,
-    ports: &Ports<'_>,
+    ports: &mut impl PlantPorts,
     node: &mut PlantNode,
     sink: &mut writer::ChannelSink,
 ) -> anyhow::Result<(Outcome, RealtimeStatus, ProcessUsage)> {
@@ -208,7 +247,7 @@ fn cycle_loop(
             Mode::Realtime => {
                 let deadline = ticker.deadline();
                 while !node.answered() && monotonic_ns() < deadline && !stop.requested() {
-                    if wait(o.wait, &[&ports.commands], deadline)? {
+                    if ports.wait_command(o.wait, deadline)? {
                         answered |= ports.drain(node)?;
                     }
                 }
@@ -217,7 +256,7 @@ fn cycle_loop(
             Mode::Lockstep => {
                 let since = monotonic_ns();
                 while !node.answered() && !stop.requested() {
-                    wait(o.wait, &[&ports.commands], monotonic_ns() + 100_000_000)?;
+                    ports.wait_command(o.wait, monotonic_ns() + 100_000_000)?;
                     answered |= ports.drain(node)?;
                     if !node.answered() && monotonic_ns() - since > answer_timeout {
                         bail!(
@@ -245,7 +284,7 @@ fn cycle_loop(
             break Outcome::Stopped;
         }
         match node.tick(tick, sink) {
-            Step::Publish(frame) => ports.frames.send(frame)?,
+            Step::Publish(frame) => ports.publish(frame)?,
             Step::End(outcome) => break outcome,
             Step::Diverged(d) => return Err(d.into()),
         }
