@@ -1217,6 +1217,16 @@ pub struct ShimArgs {
     /// controller to attach; the others for the plant's first frame); 0 waits for ever.
     #[arg(long, default_value_t = 20.0)]
     pub connect_timeout: f64,
+    /// Plant: answer a controller on another host that speaks zenoh itself (`omnifuzz
+    /// bridge --as-controller --connect` to this endpoint), with no bridge here: listen on
+    /// this zenoh endpoint, `tcp/<address>:<port>` (needs the `zenoh` build). The link's
+    /// report goes to bridge-near.json in --out.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub zenoh_listen: Option<String>,
+    /// Plant, with --zenoh-listen: the link's name, which the controller's --link must
+    /// match [default: the namespace].
+    #[arg(long, requires = "zenoh_listen")]
+    pub link: Option<String>,
     /// Real-time settings.
     #[command(flatten)]
     pub realtime: ProcessRealtimeArgs,
@@ -1239,9 +1249,10 @@ impl ShimArgs {
         if !(self.connect_timeout >= 0.0 && self.connect_timeout.is_finite()) {
             bail!("--connect-timeout must be a non-negative number of seconds");
         }
-        let plant_only = self.out.is_some() || self.duration.is_some() || self.continue_log;
+        let plant_only =
+            self.out.is_some() || self.duration.is_some() || self.continue_log || self.zenoh_listen.is_some();
         if role != Role::Plant && plant_only {
-            bail!("--out, --duration and --continue are the plant's");
+            bail!("--out, --duration, --continue and --zenoh-listen are the plant's");
         }
         let (realtime, wait, pin) = self.realtime.parts()?;
         let process = ProcessOptions {
@@ -1267,7 +1278,16 @@ impl ShimArgs {
             Role::Controller => (self.report.clone(), RoleOptions::Controller),
         };
         let parent = self.parent.filter(|&p| p != 0);
-        Ok((s, ChildOptions { process, report, parent, role, link: None }))
+        let link = match (&self.zenoh_listen, &role) {
+            (Some(e), RoleOptions::Plant(p)) => Some(crate::child::PlantLink {
+                link: self.link.clone().unwrap_or_else(|| self.namespace.clone()),
+                listen: vec![e.clone()],
+                connect: Vec::new(),
+                report: p.out_dir.join("bridge-near.json"),
+            }),
+            _ => None,
+        };
+        Ok((s, ChildOptions { process, report, parent, role, link }))
     }
 }
 

@@ -236,17 +236,23 @@ fn a_partition_and_packet_loss_are_survived_and_reported() {
         return;
     }
     // The partition before the encounter (the robot stops in open floor), the loss phase
-    // after it, both while the run goes on.
+    // after it, both while the run goes on; through the bridges, then with the plant and
+    // the controller on zenoh themselves.
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let ns = namespace("net-faults");
-    let out = tmp("net-faults");
-    let o = run_loop(
-        "case-a",
-        "realtime",
-        &ns,
-        &out,
-        &["--rate", "250", "--remote", "controller", "--netns", "--partition", "2:2", "--loss", "12:4:5"],
-    );
+    for placement in ["bridged", "direct"] {
+        faults_survived(placement);
+    }
+}
+
+fn faults_survived(placement: &str) {
+    let ns = namespace(&format!("net-faults-{placement}"));
+    let out = tmp(&format!("net-faults-{placement}"));
+    let mut flags =
+        vec!["--rate", "250", "--remote", "controller", "--netns", "--partition", "2:2", "--loss", "12:4:5"];
+    if placement == "direct" {
+        flags.push("--direct");
+    }
+    let o = run_loop("case-a", "realtime", &ns, &out, &flags);
     let stderr = String::from_utf8_lossy(&o.stderr).to_string();
     assert!(o.status.success(), "{stderr}");
     let sum = summary(&out);

@@ -163,8 +163,11 @@ impl HostedPlant {
     /// (its claim is held); nothing is left to claim on either side.
     pub fn hello(&self, now_ns: u64, estimator_here: bool) -> Hello {
         let (echo_t_ns, held_ns) = self.last_hello.map_or((0, 0), |(t, at)| (t, now_ns.saturating_sub(at)));
-        let present =
-            if estimator_here { RoleSet::of(&[Role::Plant, Role::Estimator]) } else { RoleSet::of(&[Role::Plant]) };
+        let present = if estimator_here {
+            RoleSet::of(&[Role::Plant, Role::Estimator])
+        } else {
+            RoleSet::of(&[Role::Plant])
+        };
         Hello { present, ready: true, echo_t_ns, held_ns }
     }
 }
@@ -231,7 +234,8 @@ impl<'a> ZenohPlantPorts<'a> {
         let pinned = omnifuzz_common::realtime::allowed_cpus();
         let all: Vec<usize> = (0..rustix::thread::CpuSet::MAX_CPU).collect();
         let _ = omnifuzz_common::realtime::pin_current_thread(&all);
-        let session = zenoh::open(crate::process::zenoh_config(o)?).wait().map_err(zenoh_error("open the session"));
+        let session =
+            zenoh::open(crate::process::zenoh_config(o)?).wait().map_err(zenoh_error("open the session"));
         if !pinned.is_empty() {
             let _ = omnifuzz_common::realtime::pin_current_thread(&pinned);
         }
@@ -271,14 +275,12 @@ impl<'a> ZenohPlantPorts<'a> {
         let relay = {
             let (session, shared, done) = (session.clone(), Arc::clone(&shared), Arc::clone(&done));
             let (namespace, o) = (lp.namespace.clone(), o.clone());
-            std::thread::Builder::new()
-                .name("estimate-relay".into())
-                .spawn(move || {
-                    if let Err(e) = relay(&namespace, &o, &session, me, &shared, &done) {
-                        tracing::error!("the estimate relay stopped: {e:#}");
-                        lock(&shared).relay_failed = Some(format!("{e:#}"));
-                    }
-                })?
+            std::thread::Builder::new().name("estimate-relay".into()).spawn(move || {
+                if let Err(e) = relay(&namespace, &o, &session, me, &shared, &done) {
+                    tracing::error!("the estimate relay stopped: {e:#}");
+                    lock(&shared).relay_failed = Some(format!("{e:#}"));
+                }
+            })?
         };
         tracing::info!(link = %o.link, "plant on zenoh; waiting for the direct controller");
         Ok(ZenohPlantPorts {
@@ -335,7 +337,9 @@ impl PlantPorts for ZenohPlantPorts<'_> {
     fn peers_ready(&mut self) -> bool {
         // The estimator subscribed here, so it sees frame 0; the controller subscribed
         // over there before it said hello.
-        self.estimator.held() && self.lp.sensor.subscribers() >= 1 && lock(&self.shared).hosted.ready(monotonic_ns())
+        self.estimator.held()
+            && self.lp.sensor.subscribers() >= 1
+            && lock(&self.shared).hosted.ready(monotonic_ns())
     }
 
     fn wait_command(&mut self, mode: WaitMode, deadline_ns: u64) -> anyhow::Result<bool> {
@@ -460,7 +464,8 @@ fn relay(
             let mut body = [0u8; ObstacleEstimate::WIRE_SIZE];
             d.message.encode(&mut body);
             let t_send_ns = monotonic_ns();
-            Envelope { kind: Kind::Message(TopicKind::Estimate), sender: me, t_send_ns }.write(&mut buf, &body);
+            Envelope { kind: Kind::Message(TopicKind::Estimate), sender: me, t_send_ns }
+                .write(&mut buf, &body);
             if estimate_pub.put(buf.as_slice()).wait().is_ok() {
                 let mut s = lock(shared);
                 s.sent.add(TopicKind::Estimate);
