@@ -63,7 +63,7 @@ use omnifuzz_controller::{ControllerNode, FrameIntake};
 use serde::{Deserialize, Serialize};
 use zenoh::Wait;
 
-use crate::link::{BridgeId, Envelope, HELLO_PERIOD_NS, Hello, Kind, PeerLock, PeerNews, PeerWatch};
+use crate::link::{BridgeId, Envelope, HELLO_PERIOD_NS, Hello, Kind, LinkEnd, PeerNews, PeerWatch, Received};
 use crate::plan::{RoleSet, TopicKind};
 use crate::process::{
     BridgeOptions, BridgeReport, LINGER_NS, PEER_TIMEOUT_NS, RoundTrip, Stages, TopicCounts,
@@ -79,18 +79,13 @@ const POLL_NS: u64 = 10_000_000;
 /// The controller's side of the link, without a transport: what a sample from the
 /// plant's bridge does to the node, and which commands it answers.
 pub struct HostedController {
-    me: BridgeId,
-    peer: PeerLock,
-    /// The peer's newest hello: its send time and when it arrived here.
-    last_hello: Option<(u64, u64)>,
+    end: LinkEnd,
     node: ControllerNode,
     /// Whether the peer's newest hello says the estimator runs over there.
     estimator_there: bool,
     ended: bool,
     proxied: TopicCounts,
     invalid: u64,
-    undecodable: u64,
-    round_trip: Histogram<u64>,
     transit: Histogram<u64>,
     compute: Histogram<u64>,
 }
@@ -104,16 +99,12 @@ impl HostedController {
         node.follow_plant(Origin::default());
         node.follow_estimator(Origin::default());
         HostedController {
-            me,
-            peer: PeerLock::new(PEER_TIMEOUT_NS),
-            last_hello: None,
+            end: LinkEnd::new(me, PEER_TIMEOUT_NS),
             node,
             estimator_there: true,
             ended: false,
             proxied: TopicCounts::default(),
             invalid: 0,
-            undecodable: 0,
-            round_trip: histogram(),
             transit: histogram(),
             compute: histogram(),
         }
@@ -121,33 +112,14 @@ impl HostedController {
 
     /// One sample from the link at `now_ns`; the commands it releases go to `out`.
     pub fn on_sample(&mut self, bytes: &[u8], now_ns: u64, out: &mut Commands) {
-        let Ok((env, body)) = Envelope::read(bytes) else {
-            self.undecodable += 1;
-            return;
-        };
-        if env.sender == self.me {
-            return;
-        }
-        match env.kind {
-            Kind::Hello => {
-                let Ok(h) = Hello::parse(body) else {
-                    self.undecodable += 1;
-                    return;
-                };
-                if self.peer.hello(env.sender, now_ns) {
-                    self.last_hello = Some((env.t_send_ns, now_ns));
-                    if let Some(rt) = h.round_trip_ns(now_ns) {
-                        record(&mut self.round_trip, rt);
-                    }
-                    // What the iceoryx2 driver learns from the OS; the node says when
-                    // it counts (in lockstep only a gone estimator makes an estimate overdue).
-                    self.estimator_there = h.present.contains(Role::Estimator);
-                }
+        let Some(received) = self.end.receive(bytes, now_ns) else { return };
+        match received {
+            Received::Hello(h) => {
+                // What the iceoryx2 driver learns from the OS; the node says when it
+                // counts (in lockstep only a gone estimator makes an estimate overdue).
+                self.estimator_there = h.present.contains(Role::Estimator);
             }
-            Kind::Message(t) => {
-                if !self.peer.admit(env.sender, now_ns) {
-                    return;
-                }
+            Received::Message { topic: t, body, t_send_ns, .. } => {
                 let taken = match t {
                     TopicKind::Sensor => self.decoded::<SensorFrame>(body).map(|f| {
                         if self.node.on_frame(&f, Origin::default(), now_ns) == FrameIntake::EndOfRun {
@@ -162,7 +134,7 @@ impl HostedController {
                 };
                 if taken.is_some() {
                     self.proxied.add(t);
-                    record(&mut self.transit, now_ns.saturating_sub(env.t_send_ns));
+                    record(&mut self.transit, now_ns.saturating_sub(t_send_ns));
                 }
                 self.poll(now_ns, out);
             }
@@ -171,7 +143,7 @@ impl HostedController {
 
     fn decoded<T: LoopMessage + Wire>(&mut self, body: &[u8]) -> Option<T> {
         let Ok(m) = T::decode(body) else {
-            self.undecodable += 1;
+            self.end.undecodable += 1;
             return None;
         };
         if m.validate().is_err() {
@@ -199,7 +171,7 @@ impl HostedController {
 
     /// The hello this side says: the controller runs here, and nothing is left to claim.
     pub fn hello(&self, now_ns: u64) -> Hello {
-        let (echo_t_ns, held_ns) = self.last_hello.map_or((0, 0), |(t, at)| (t, now_ns.saturating_sub(at)));
+        let (echo_t_ns, held_ns) = self.end.echo(now_ns);
         Hello { present: RoleSet::of(&[Role::Controller]), ready: true, echo_t_ns, held_ns }
     }
 
@@ -215,7 +187,7 @@ impl HostedController {
 
     /// Whether the peer is heard.
     pub fn connected(&self, now_ns: u64) -> bool {
-        self.peer.connected(now_ns)
+        self.end.connected(now_ns)
     }
 
     /// What it did: the link's side as a bridge reports it, and the node's counts.
@@ -227,11 +199,11 @@ impl HostedController {
                 sent,
                 proxied: self.proxied,
                 invalid: self.invalid,
-                undecodable: self.undecodable,
-                foreign_link: self.peer.foreign(),
-                peer_changes: self.peer.changes(),
+                undecodable: self.end.undecodable,
+                foreign_link: self.end.peer().foreign(),
+                peer_changes: self.end.peer().changes(),
                 link_losses,
-                round_trip: p(&self.round_trip),
+                round_trip: p(self.end.round_trip()),
                 stages: Stages { transit: p(&self.transit), ..Default::default() },
                 rejected_local: 0,
             },

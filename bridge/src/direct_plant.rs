@@ -56,7 +56,7 @@ use omnifuzz_plant::PlantNode;
 use omnifuzz_plant::process::{PlantOptions, PlantPorts, PlantRun};
 use zenoh::Wait;
 
-use crate::link::{BridgeId, Envelope, HELLO_PERIOD_NS, Hello, Kind, PeerLock, PeerNews, PeerWatch};
+use crate::link::{BridgeId, Envelope, HELLO_PERIOD_NS, Hello, Kind, LinkEnd, PeerNews, PeerWatch, Received};
 use crate::plan::{RoleSet, TopicKind};
 use crate::process::{
     BridgeOptions, BridgeReport, LINGER_NS, PEER_TIMEOUT_NS, Stages, TopicCounts, WAITING_NOTE_NS, express,
@@ -70,16 +70,11 @@ const QUEUE: usize = 64;
 /// The plant's side of the link, without a transport: whom to believe, what a sample from
 /// the direct controller is, and what to say in a hello.
 pub struct HostedPlant {
-    me: BridgeId,
-    peer: PeerLock,
-    /// The peer's newest hello: its send time and when it arrived here.
-    last_hello: Option<(u64, u64)>,
+    end: LinkEnd,
     /// Whether the peer's newest hello says the controller runs there.
     controller_there: bool,
     proxied: TopicCounts,
     invalid: u64,
-    undecodable: u64,
-    round_trip: Histogram<u64>,
     transit: Histogram<u64>,
 }
 
@@ -87,14 +82,10 @@ impl HostedPlant {
     /// This side, `me` (its zenoh id).
     pub fn new(me: BridgeId) -> HostedPlant {
         HostedPlant {
-            me,
-            peer: PeerLock::new(PEER_TIMEOUT_NS),
-            last_hello: None,
+            end: LinkEnd::new(me, PEER_TIMEOUT_NS),
             controller_there: false,
             proxied: TopicCounts::default(),
             invalid: 0,
-            undecodable: 0,
-            round_trip: histogram(),
             transit: histogram(),
         }
     }
@@ -103,66 +94,44 @@ impl HostedPlant {
     /// peer's id: a restarted controller is a new one), if it is a valid command from
     /// the peer.
     pub fn on_sample(&mut self, bytes: &[u8], now_ns: u64) -> Option<(WheelCommand, Origin)> {
-        let Ok((env, body)) = Envelope::read(bytes) else {
-            self.undecodable += 1;
-            return None;
-        };
-        if env.sender == self.me {
-            return None;
-        }
-        match env.kind {
-            Kind::Hello => {
-                let Ok(h) = Hello::parse(body) else {
-                    self.undecodable += 1;
-                    return None;
-                };
-                if self.peer.hello(env.sender, now_ns) {
-                    self.last_hello = Some((env.t_send_ns, now_ns));
-                    self.controller_there = h.present.contains(Role::Controller);
-                    if let Some(rt) = h.round_trip_ns(now_ns) {
-                        record(&mut self.round_trip, rt);
-                    }
-                }
+        match self.end.receive(bytes, now_ns)? {
+            Received::Hello(h) => {
+                self.controller_there = h.present.contains(Role::Controller);
                 None
             }
-            Kind::Message(t) => {
-                if !self.peer.admit(env.sender, now_ns) {
-                    return None;
-                }
-                // Frames and estimates go the other way: the controller sends neither.
-                if t != TopicKind::Command {
-                    return None;
-                }
+            // Frames and estimates go the other way: the controller sends neither.
+            Received::Message { topic, body, t_send_ns, sender } if topic == TopicKind::Command => {
                 let Ok(c) = WheelCommand::decode(body) else {
-                    self.undecodable += 1;
+                    self.end.undecodable += 1;
                     return None;
                 };
                 if c.validate().is_err() {
                     self.invalid += 1;
                     return None;
                 }
-                self.proxied.add(t);
-                record(&mut self.transit, now_ns.saturating_sub(env.t_send_ns));
-                Some((c, Origin(u128::from_le_bytes(env.sender))))
+                self.proxied.add(topic);
+                record(&mut self.transit, now_ns.saturating_sub(t_send_ns));
+                Some((c, Origin(u128::from_le_bytes(sender))))
             }
+            Received::Message { .. } => None,
         }
     }
 
     /// Whether the controller is there to answer: its side heard within the timeout,
     /// saying it runs.
     pub fn ready(&self, now_ns: u64) -> bool {
-        self.peer.connected(now_ns) && self.controller_there
+        self.end.connected(now_ns) && self.controller_there
     }
 
     /// Whether the peer is heard.
     pub fn connected(&self, now_ns: u64) -> bool {
-        self.peer.connected(now_ns)
+        self.end.connected(now_ns)
     }
 
     /// The hello this side says: the plant runs here, and the estimator if `estimator_here`
     /// (its claim is held); nothing is left to claim on either side.
     pub fn hello(&self, now_ns: u64, estimator_here: bool) -> Hello {
-        let (echo_t_ns, held_ns) = self.last_hello.map_or((0, 0), |(t, at)| (t, now_ns.saturating_sub(at)));
+        let (echo_t_ns, held_ns) = self.end.echo(now_ns);
         let present = if estimator_here {
             RoleSet::of(&[Role::Plant, Role::Estimator])
         } else {
@@ -311,11 +280,11 @@ impl<'a> ZenohPlantPorts<'a> {
             proxied: h.proxied,
             rejected_local: s.rejected_local,
             invalid: h.invalid + s.invalid_local,
-            undecodable: h.undecodable,
-            foreign_link: h.peer.foreign(),
-            peer_changes: h.peer.changes(),
+            undecodable: h.end.undecodable,
+            foreign_link: h.end.peer().foreign(),
+            peer_changes: h.end.peer().changes(),
             link_losses: s.link_losses,
-            round_trip: percentiles(&h.round_trip),
+            round_trip: percentiles(h.end.round_trip()),
             stages: Stages {
                 take: percentiles(&s.take),
                 send: percentiles(&s.send),
@@ -539,7 +508,7 @@ mod tests {
         nan[at..at + 8].copy_from_slice(&f64::NAN.to_le_bytes());
         assert!(p.on_sample(&nan, 7).is_none());
         // Foreign: the command before the hello, and the other controller's.
-        assert_eq!((p.peer.foreign(), p.undecodable, p.invalid, p.proxied.command), (2, 1, 1, 1));
+        assert_eq!((p.end.peer().foreign(), p.end.undecodable, p.invalid, p.proxied.command), (2, 1, 1, 1));
     }
 
     #[test]

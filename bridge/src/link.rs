@@ -26,6 +26,9 @@
 //! # Ok::<(), omnifuzz_bridge::link::LinkError>(())
 //! ```
 
+use hdrhistogram::Histogram;
+use omnifuzz_common::latency::{histogram, record};
+
 use crate::plan::{RoleSet, TopicKind};
 
 /// How often each bridge says hello, ns.
@@ -235,6 +238,113 @@ impl PeerLock {
     }
 }
 
+/// One end of a link as every side keeps it (a bridge, the direct controller, the plant on
+/// zenoh): who it is, whom it believes, the peer's last hello (echoed in its own) and the
+/// round trip those echoes measure. [`LinkEnd::receive`] is the one reading of a sample.
+#[derive(Debug)]
+pub struct LinkEnd {
+    me: BridgeId,
+    peer: PeerLock,
+    /// The peer's newest hello: its send time and when it arrived here.
+    last_hello: Option<(u64, u64)>,
+    round_trip: Histogram<u64>,
+    /// Samples that were not envelopes, or whose body did not decode (the side that
+    /// decodes a body counts that here too).
+    pub undecodable: u64,
+}
+
+/// A sample from the peer, read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Received<'a> {
+    /// Its hello.
+    Hello(Hello),
+    /// A loop message: its topic, its body, and when the peer sent it (the peer's clock).
+    Message {
+        /// The topic.
+        topic: TopicKind,
+        /// The message's wire form.
+        body: &'a [u8],
+        /// The envelope's send time.
+        t_send_ns: u64,
+        /// The peer that sent it.
+        sender: BridgeId,
+    },
+}
+
+impl LinkEnd {
+    /// The end `me` (its zenoh id), releasing a peer silent for `peer_timeout_ns`.
+    pub fn new(me: BridgeId, peer_timeout_ns: u64) -> LinkEnd {
+        LinkEnd {
+            me,
+            peer: PeerLock::new(peer_timeout_ns),
+            last_hello: None,
+            round_trip: histogram(),
+            undecodable: 0,
+        }
+    }
+
+    /// Reads one sample at `now_ns`: the peer's hello (which makes the peer, see
+    /// [`PeerLock`]) or message; `None` for this end's own samples (zenoh hands them back),
+    /// what is not an envelope (counted), and whatever is not the peer's (counted by the lock).
+    pub fn receive<'a>(&mut self, bytes: &'a [u8], now_ns: u64) -> Option<Received<'a>> {
+        let Ok((env, body)) = Envelope::read(bytes) else {
+            self.undecodable += 1;
+            return None;
+        };
+        if env.sender == self.me {
+            return None;
+        }
+        match env.kind {
+            Kind::Hello => {
+                let Ok(h) = Hello::parse(body) else {
+                    self.undecodable += 1;
+                    return None;
+                };
+                if !self.peer.hello(env.sender, now_ns) {
+                    return None;
+                }
+                self.last_hello = Some((env.t_send_ns, now_ns));
+                if let Some(rt) = h.round_trip_ns(now_ns) {
+                    record(&mut self.round_trip, rt);
+                }
+                Some(Received::Hello(h))
+            }
+            Kind::Message(topic) => self.peer.admit(env.sender, now_ns).then_some(Received::Message {
+                topic,
+                body,
+                t_send_ns: env.t_send_ns,
+                sender: env.sender,
+            }),
+        }
+    }
+
+    /// This end's id.
+    pub fn me(&self) -> BridgeId {
+        self.me
+    }
+
+    /// The echo of the peer's last hello for the next hello sent at `now_ns`:
+    /// `(echo_t_ns, held_ns)` ([`Hello`]).
+    pub fn echo(&self, now_ns: u64) -> (u64, u64) {
+        self.last_hello.map_or((0, 0), |(t, at)| (t, now_ns.saturating_sub(at)))
+    }
+
+    /// The peer lock (its counts).
+    pub fn peer(&self) -> &PeerLock {
+        &self.peer
+    }
+
+    /// Whether the peer was heard within the timeout.
+    pub fn connected(&self, now_ns: u64) -> bool {
+        self.peer.connected(now_ns)
+    }
+
+    /// The link's round trips measured so far, ns.
+    pub fn round_trip(&self) -> &Histogram<u64> {
+        &self.round_trip
+    }
+}
+
 /// What [`PeerWatch::observe`] saw change.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PeerNews {
@@ -336,6 +446,40 @@ mod tests {
         bad[4] = 200;
         assert_eq!(Envelope::read(&bad), Err(LinkError::Kind(200)));
         assert_eq!(Hello::parse(&[0; 5]), Err(LinkError::Short(5)));
+    }
+
+    #[test]
+    fn a_link_end_reads_only_the_peers_samples_and_echoes_its_hello() {
+        let mut end = LinkEnd::new([1; 16], S);
+        let sample = |sender: BridgeId, kind, t_send_ns, body: &[u8]| {
+            let mut b = Vec::new();
+            Envelope { kind, sender, t_send_ns }.write(&mut b, body);
+            b
+        };
+        let hello = Hello { present: RoleSet(4), ready: true, echo_t_ns: 0, held_ns: 0 };
+        let msg = Kind::Message(TopicKind::Command);
+        assert_eq!(end.receive(&sample([2; 16], msg, 5, &[7]), 10), None, "a message makes no peer");
+        assert_eq!(end.receive(&sample([1; 16], Kind::Hello, 5, &hello.body()), 10), None, "our own");
+        assert_eq!(end.receive(b"junk", 10), None);
+        assert_eq!(
+            end.receive(&sample([2; 16], Kind::Hello, 500, &hello.body()), 1_000),
+            Some(Received::Hello(hello))
+        );
+        assert_eq!(end.echo(1_300), (500, 300));
+        let bytes = sample([2; 16], msg, 900, &[7]);
+        let got = end.receive(&bytes, 1_400);
+        assert_eq!(
+            got,
+            Some(Received::Message {
+                topic: TopicKind::Command,
+                body: &[7],
+                t_send_ns: 900,
+                sender: [2; 16]
+            })
+        );
+        assert_eq!(end.receive(&sample([3; 16], msg, 900, &[7]), 1_500), None, "not the peer");
+        assert_eq!((end.undecodable, end.peer().foreign(), end.peer().changes()), (1, 2, 1));
+        assert!(end.connected(1_500) && !end.connected(1_400 + S));
     }
 
     #[test]

@@ -38,7 +38,7 @@ use omnifuzz_common::wire::Wire;
 use serde::{Deserialize, Serialize};
 use zenoh::Wait;
 
-use crate::link::{BridgeId, Envelope, HELLO_PERIOD_NS, Hello, Kind, PeerLock, PeerNews, PeerWatch};
+use crate::link::{BridgeId, Envelope, HELLO_PERIOD_NS, Hello, Kind, LinkEnd, PeerNews, PeerWatch, Received};
 use crate::plan::{Plan, RoleSet, TopicKind};
 
 /// A peer bridge not heard from for this long is released (another may take over).
@@ -177,10 +177,7 @@ struct OutStages {
 
 /// What zenoh's callback and this thread share.
 struct Shared {
-    me: BridgeId,
-    peer: PeerLock,
-    /// The peer's newest hello: its send time and when it arrived here.
-    last_hello: Option<(u64, u64)>,
+    end: LinkEnd,
     /// What the peer says runs over there.
     present_there: RoleSet,
     /// Whether the peer has claimed its proxies.
@@ -188,8 +185,6 @@ struct Shared {
     proxy: Proxy,
     proxied: TopicCounts,
     invalid: u64,
-    undecodable: u64,
-    round_trip: Histogram<u64>,
     /// The in path's stage histograms, ns.
     transit: Histogram<u64>,
     publish: Histogram<u64>,
@@ -336,43 +331,25 @@ impl<T: LoopMessage + Wire + ZeroCopySend> Sent<T> {
 fn on_sample(shared: &Mutex<Shared>, bytes: &[u8]) -> bool {
     let now = monotonic_ns();
     let mut s = shared.lock().unwrap_or_else(|p| p.into_inner());
-    let Ok((env, body)) = Envelope::read(bytes) else {
-        s.undecodable += 1;
-        return false;
-    };
-    if env.sender == s.me {
-        return false;
-    }
-    match env.kind {
-        Kind::Hello => {
-            let Ok(h) = Hello::parse(body) else {
-                s.undecodable += 1;
-                return false;
-            };
-            if s.peer.hello(env.sender, now) {
-                s.last_hello = Some((env.t_send_ns, now));
-                s.present_there = h.present;
-                s.peer_ready = h.ready;
-                if let Some(rt) = h.round_trip_ns(now) {
-                    record(&mut s.round_trip, rt);
-                }
-            }
+    let Some(received) = s.end.receive(bytes, now) else { return false };
+    match received {
+        Received::Hello(h) => {
+            s.present_there = h.present;
+            s.peer_ready = h.ready;
             false
         }
-        Kind::Message(t) => {
-            if !s.peer.admit(env.sender, now) {
-                return false;
-            }
+        Received::Message { topic: t, body, t_send_ns, .. } => {
             let s = &mut *s;
+            let undecodable = &mut s.end.undecodable;
             let carried = match t {
-                TopicKind::Sensor => proxy(&s.proxy.sensor, body, &mut s.invalid, &mut s.undecodable),
-                TopicKind::Estimate => proxy(&s.proxy.estimate, body, &mut s.invalid, &mut s.undecodable),
-                TopicKind::Command => proxy(&s.proxy.command, body, &mut s.invalid, &mut s.undecodable),
+                TopicKind::Sensor => proxy(&s.proxy.sensor, body, &mut s.invalid, undecodable),
+                TopicKind::Estimate => proxy(&s.proxy.estimate, body, &mut s.invalid, undecodable),
+                TopicKind::Command => proxy(&s.proxy.command, body, &mut s.invalid, undecodable),
             };
             match carried {
                 Some(end) => {
                     s.proxied.add(t);
-                    record(&mut s.transit, now.saturating_sub(env.t_send_ns));
+                    record(&mut s.transit, now.saturating_sub(t_send_ns));
                     record(&mut s.publish, monotonic_ns().saturating_sub(now));
                     end
                 }
@@ -428,16 +405,12 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
         lp: plp,
     };
     let shared = Arc::new(Mutex::new(Shared {
-        me,
-        peer: PeerLock::new(PEER_TIMEOUT_NS),
-        last_hello: None,
+        end: LinkEnd::new(me, PEER_TIMEOUT_NS),
         present_there: RoleSet(0),
         peer_ready: false,
         proxy,
         proxied: TopicCounts::default(),
         invalid: 0,
-        undecodable: 0,
-        round_trip: histogram(),
         transit: histogram(),
         publish: histogram(),
     }));
@@ -508,7 +481,7 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
             );
             let s = shared.lock().unwrap_or_else(|p| p.into_inner());
             let now = monotonic_ns();
-            let (echo_t_ns, held_ns) = s.last_hello.map_or((0, 0), |(t, at)| (t, now.saturating_sub(at)));
+            let (echo_t_ns, held_ns) = s.end.echo(now);
             let hello = Hello { present, ready: !s.proxy.claims.is_empty(), echo_t_ns, held_ns };
             Envelope { kind: Kind::Hello, sender: me, t_send_ns: now }.write(&mut buf, &hello.body());
             // Not under the lock: zenoh hands a put to this session's own subscriber on
@@ -516,7 +489,7 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
             drop(s);
             let _ = hello_pub.put(buf.as_slice()).wait();
             let mut s = shared.lock().unwrap_or_else(|p| p.into_inner());
-            let connected = s.peer.connected(now);
+            let connected = s.end.connected(now);
             if watch.observe(connected, now, &endpoints) == PeerNews::Heard {
                 tracing::info!(there = %s.present_there.describe(), "peer bridge heard");
             }
@@ -572,10 +545,10 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
     report.proxied = s.proxied;
     report.link_losses = watch.losses();
     report.invalid += s.invalid;
-    report.undecodable = s.undecodable;
-    report.foreign_link = s.peer.foreign();
-    report.peer_changes = s.peer.changes();
-    report.round_trip = percentiles(&s.round_trip);
+    report.undecodable = s.end.undecodable;
+    report.foreign_link = s.end.peer().foreign();
+    report.peer_changes = s.end.peer().changes();
+    report.round_trip = percentiles(s.end.round_trip());
     report.stages = Stages {
         take: percentiles(&out_stages.take),
         send: percentiles(&out_stages.send),
