@@ -129,6 +129,8 @@ fn ended(run: anyhow::Result<()>, stop: &Termination) -> anyhow::Result<u8> {
 }
 
 fn run_body(s: &Scenario, o: &ChildOptions, stop: &Termination) -> anyhow::Result<()> {
+    // What the process was given, for the threads that are not the loop's (zenoh's).
+    let inherited = omnifuzz_common::realtime::allowed_cpus();
     // First thing, so every thread the process starts inherits the set.
     if let Some(cpus) = &o.process.pin
         && let Err(e) = omnifuzz_common::realtime::pin_current_thread(cpus)
@@ -145,7 +147,7 @@ fn run_body(s: &Scenario, o: &ChildOptions, stop: &Termination) -> anyhow::Resul
                 .with_context(|| format!("cannot create {}", p.out_dir.display()))?;
             let run = match &o.link {
                 None => omnifuzz_plant::process::run(s, &o.process, p, stop)?,
-                Some(link) => plant_on_zenoh(s, o, p, link, stop)?,
+                Some(link) => plant_on_zenoh(s, o, p, link, &inherited, stop)?,
             };
             for hop in Hop::ALL {
                 let path = p.out_dir.join(format!("latency-{}.hgrm", hop.name()));
@@ -170,6 +172,7 @@ fn plant_on_zenoh(
     o: &ChildOptions,
     p: &PlantOptions,
     link: &PlantLink,
+    free_cpus: &[usize],
     stop: &Termination,
 ) -> anyhow::Result<omnifuzz_plant::process::PlantRun> {
     let b = omnifuzz_bridge::process::BridgeOptions {
@@ -181,7 +184,7 @@ fn plant_on_zenoh(
         pin: None,
         lockstep: o.process.mode == omnifuzz_common::mode::Mode::Lockstep,
     };
-    let (run, report) = omnifuzz_bridge::direct_plant::run(s, &o.process, p, &b, stop)?;
+    let (run, report) = omnifuzz_bridge::direct_plant::run(s, &o.process, p, &b, free_cpus, stop)?;
     write_report(&Some(link.report.clone()), &report)?;
     Ok(run)
 }
@@ -192,6 +195,7 @@ fn plant_on_zenoh(
     _: &ChildOptions,
     _: &PlantOptions,
     _: &PlantLink,
+    _: &[usize],
     _: &Termination,
 ) -> anyhow::Result<omnifuzz_plant::process::PlantRun> {
     bail!("a plant on zenoh needs omnifuzz built with zenoh (cargo build --release --features zenoh)")

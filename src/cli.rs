@@ -486,10 +486,10 @@ pub struct RunArgs {
     pub estimator_cmd: Option<String>,
     /// With --remote controller: run our controller on zenoh itself (`omnifuzz bridge
     /// --as-controller`), one process on its side instead of a bridge and an iceoryx2
-    /// controller, and the plant on zenoh itself too (its frames and commands cross
-    /// without a bridge; a relay thread in it carries the estimates) — two hops fewer
-    /// each way. Not with --controller-cmd; --fifo applies to the controller, --spin to
-    /// the plant's wait for commands.
+    /// controller, and the plant on zenoh itself too: frames and commands cross with no
+    /// iceoryx2 hop, estimates with one (the estimator → a relay thread in the plant).
+    /// Not with --controller-cmd; --fifo applies to the controller (and the plant's own
+    /// thread), --spin to the plant's wait for commands.
     #[arg(long, requires = "remote", conflicts_with = "controller_cmd")]
     pub direct: bool,
     /// With --remote: the TCP port the plant's side listens on for the other bridge.

@@ -1,5 +1,6 @@
 //! A controller that speaks zenoh itself: on the controller's host, one process runs our
-//! [`ControllerNode`] on the frames and estimates the plant's bridge sends, and answers
+//! [`ControllerNode`] on the frames and estimates the plant's side sends (its bridge, or
+//! the plant on zenoh itself: [`crate::direct_plant`]), and answers
 //! over zenoh — no iceoryx2 and no bridge there. It is the other half of a bridge pair to
 //! the plant's bridge (the same envelopes, hellos and [`PeerLock`]), and it takes one
 //! iceoryx2 hop out of each direction: a bridged command went controller → iceoryx2 →
@@ -205,7 +206,7 @@ impl HostedController {
                 link_losses,
                 round_trip: p(self.end.round_trip()),
                 stages: Stages { transit: p(&self.transit), ..Default::default() },
-                rejected_local: 0,
+                ..Default::default()
             },
             counts: self.node.counts(),
             compute: p(&self.compute),
@@ -322,11 +323,11 @@ pub fn run(
         })
         .wait()
         .map_err(crate::process::zenoh_error("declare the subscriber"))?;
-    tracing::info!(link = %o.link, "controller up on zenoh; waiting for the plant's bridge");
+    tracing::info!(link = %o.link, "controller up on zenoh; waiting for the plant's side");
 
     let mut buf = Vec::with_capacity(64);
     let (mut next_hello, mut end_at) = (0u64, None::<u64>);
-    let mut watch = PeerWatch::new("the plant's bridge", crate::process::WAITING_NOTE_NS, monotonic_ns());
+    let mut watch = PeerWatch::new("the plant's side", crate::process::WAITING_NOTE_NS, monotonic_ns());
     let endpoints = (&o.listen, &o.connect);
     loop {
         if stop.requested() {
@@ -352,7 +353,7 @@ pub fn run(
             Envelope { kind: Kind::Hello, sender: me, t_send_ns: now }.write(&mut buf, &hello.body());
             let _ = hello_pub.put(buf.as_slice()).wait();
             if watch.observe(connected, now, &endpoints) == PeerNews::Heard {
-                tracing::info!("the plant's bridge heard");
+                tracing::info!("the plant's side heard");
             }
         }
         // Never less than a millisecond: a deadline already past (a lockstep frame that

@@ -24,17 +24,22 @@
 //! use omnifuzz_common::mode::Role;
 //! use omnifuzz_common::wire::Wire;
 //! let mut plant = HostedPlant::new([1; 16]);
-//! let sample = |kind, body: &[u8]| {
+//! let sample = |kind, t_send_ns, body: &[u8]| {
 //!     let mut b = Vec::new();
-//!     Envelope { kind, sender: [2; 16], t_send_ns: 0 }.write(&mut b, body);
+//!     Envelope { kind, sender: [2; 16], t_send_ns }.write(&mut b, body);
 //!     b
 //! };
-//! let hello = Hello { present: RoleSet::of(&[Role::Controller]), ready: true, echo_t_ns: 0, held_ns: 0 };
-//! assert!(plant.on_sample(&sample(Kind::Hello, &hello.body()), 10).is_none());
-//! assert!(plant.ready(20), "the controller is there");
+//! // Our first hello goes out at t = 100; the controller's side answers.
+//! let _mine = plant.hello(100, true);
+//! let theirs = Hello { present: RoleSet::of(&[Role::Controller]), ready: true, echo_t_ns: 0, held_ns: 0 };
+//! plant.on_sample(&sample(Kind::Hello, 0, &theirs.body()), 110);
+//! assert!(!plant.ready(120), "it has not heard us yet: our frames would be foreign to it");
+//! let theirs = Hello { echo_t_ns: 100, ..theirs };
+//! plant.on_sample(&sample(Kind::Hello, 0, &theirs.body()), 210);
+//! assert!(plant.ready(220), "it echoes our hello: it believes us");
 //! let mut body = [0u8; WheelCommand::WIRE_SIZE];
 //! WheelCommand { epoch: 1, cycle: 0, ..Default::default() }.encode(&mut body);
-//! let (command, _origin) = plant.on_sample(&sample(Kind::Message(TopicKind::Command), &body), 30).unwrap();
+//! let (command, _origin) = plant.on_sample(&sample(Kind::Message(TopicKind::Command), 0, &body), 230).unwrap();
 //! assert_eq!((command.epoch, command.cycle), (1, 0));
 //! ```
 
@@ -47,7 +52,7 @@ use omnifuzz_common::clock::monotonic_ns;
 use omnifuzz_common::intake::{AnswerAdmission, Origin};
 use omnifuzz_common::ipc::{ClaimWatch, Loop, Outbox, WaitMode, wait};
 use omnifuzz_common::latency::{histogram, record};
-use omnifuzz_common::messages::{LoopMessage, ObstacleEstimate, SensorFrame, WheelCommand};
+use omnifuzz_common::messages::{LoopMessage, SensorFrame, WheelCommand};
 use omnifuzz_common::mode::Role;
 use omnifuzz_common::process::ProcessOptions;
 use omnifuzz_common::signals::Termination;
@@ -59,8 +64,8 @@ use zenoh::Wait;
 use crate::link::{BridgeId, Envelope, HELLO_PERIOD_NS, Hello, Kind, LinkEnd, PeerNews, PeerWatch, Received};
 use crate::plan::{RoleSet, TopicKind};
 use crate::process::{
-    BridgeOptions, BridgeReport, LINGER_NS, PEER_TIMEOUT_NS, Stages, TopicCounts, WAITING_NOTE_NS, express,
-    key, percentiles, zenoh_error,
+    BridgeOptions, BridgeReport, LINGER_NS, OutStages, PEER_TIMEOUT_NS, Sent, Stages, WAITING_NOTE_NS,
+    express, key, percentiles, zenoh_error,
 };
 
 /// Commands waiting for the plant's thread: one period's answer, and room for a burst
@@ -68,12 +73,16 @@ use crate::process::{
 const QUEUE: usize = 64;
 
 /// The plant's side of the link, without a transport: whom to believe, what a sample from
-/// the direct controller is, and what to say in a hello.
+/// the direct controller is, and when the controller is there to answer.
 pub struct HostedPlant {
     end: LinkEnd,
+    /// When this side said its first hello (its own clock), if it has.
+    first_hello_ns: Option<u64>,
     /// Whether the peer's newest hello says the controller runs there.
     controller_there: bool,
-    proxied: TopicCounts,
+    /// Whether the peer's newest hello echoes one of ours: it has taken this side as its
+    /// peer, so it believes our frames.
+    echoes_us: bool,
     invalid: u64,
     transit: Histogram<u64>,
 }
@@ -83,8 +92,9 @@ impl HostedPlant {
     pub fn new(me: BridgeId) -> HostedPlant {
         HostedPlant {
             end: LinkEnd::new(me, PEER_TIMEOUT_NS),
+            first_hello_ns: None,
             controller_there: false,
-            proxied: TopicCounts::default(),
+            echoes_us: false,
             invalid: 0,
             transit: histogram(),
         }
@@ -97,10 +107,13 @@ impl HostedPlant {
         match self.end.receive(bytes, now_ns)? {
             Received::Hello(h) => {
                 self.controller_there = h.present.contains(Role::Controller);
+                // Our clock's times: an echo of a hello from before our first (a plant this
+                // one replaced) is not us.
+                self.echoes_us = self.first_hello_ns.is_some_and(|first| h.echo_t_ns >= first);
                 None
             }
             // Frames and estimates go the other way: the controller sends neither.
-            Received::Message { topic, body, t_send_ns, sender } if topic == TopicKind::Command => {
+            Received::Message { topic: TopicKind::Command, body, t_send_ns, sender } => {
                 let Ok(c) = WheelCommand::decode(body) else {
                     self.end.undecodable += 1;
                     return None;
@@ -109,7 +122,6 @@ impl HostedPlant {
                     self.invalid += 1;
                     return None;
                 }
-                self.proxied.add(topic);
                 record(&mut self.transit, now_ns.saturating_sub(t_send_ns));
                 Some((c, Origin(u128::from_le_bytes(sender))))
             }
@@ -118,9 +130,11 @@ impl HostedPlant {
     }
 
     /// Whether the controller is there to answer: its side heard within the timeout,
-    /// saying it runs.
+    /// saying the controller runs there, and echoing one of our hellos — so the first frame
+    /// is not dropped as a stranger's (its lock takes a peer by its hello; it may still
+    /// hold a plant this one replaced).
     pub fn ready(&self, now_ns: u64) -> bool {
-        self.end.connected(now_ns) && self.controller_there
+        self.end.connected(now_ns) && self.controller_there && self.echoes_us
     }
 
     /// Whether the peer is heard.
@@ -128,9 +142,11 @@ impl HostedPlant {
         self.end.connected(now_ns)
     }
 
-    /// The hello this side says: the plant runs here, and the estimator if `estimator_here`
-    /// (its claim is held); nothing is left to claim on either side.
-    pub fn hello(&self, now_ns: u64, estimator_here: bool) -> Hello {
+    /// The hello this side says at `now_ns` (the time its envelope carries): the plant
+    /// runs here, and the estimator if `estimator_here` (its claim is held); nothing is
+    /// left to claim on either side.
+    pub fn hello(&mut self, now_ns: u64, estimator_here: bool) -> Hello {
+        self.first_hello_ns.get_or_insert(now_ns);
         let (echo_t_ns, held_ns) = self.end.echo(now_ns);
         let present = if estimator_here {
             RoleSet::of(&[Role::Plant, Role::Estimator])
@@ -144,28 +160,47 @@ impl HostedPlant {
 /// What zenoh's callback, the relay thread and the plant's thread share.
 struct Shared {
     hosted: HostedPlant,
-    /// Whether the estimator's claim is held here (the relay looks at each hello).
-    estimator_here: bool,
-    /// Sent over zenoh: frames (the plant's thread), estimates (the relay).
-    sent: TopicCounts,
-    /// Estimates here from another publisher than the estimator's claimed one.
-    rejected_local: u64,
-    /// Invalid estimates (not relayed).
-    invalid_local: u64,
+    /// Commands handed to the plant's thread.
+    delivered: u64,
     /// Commands the plant's queue had no room for.
     overflowed: u64,
-    link_losses: u64,
-    /// Estimates: the estimator's publish → the relay took it; taken → handed to zenoh.
-    take: Histogram<u64>,
-    send: Histogram<u64>,
     /// Commands: zenoh's callback → handed to the plant's thread.
     publish: Histogram<u64>,
-    /// Why the relay stopped, if it failed.
-    relay_failed: Option<String>,
 }
 
 fn lock(shared: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
     shared.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// What the relay thread did: the estimates' side of a bridge's report.
+struct Relayed {
+    report: BridgeReport,
+    stages: OutStages,
+}
+
+/// The relay thread, stopped and joined however the ports end (on an error of `open`
+/// after it started too), so it never outlives them or leaves its iceoryx2 node behind.
+struct RelayThread {
+    done: Arc<AtomicBool>,
+    /// Its ports are open: the plant may start.
+    ready: Arc<AtomicBool>,
+    /// It stopped on an error (the error is what `join` returns).
+    failed: Arc<AtomicBool>,
+    handle: Option<std::thread::JoinHandle<anyhow::Result<Relayed>>>,
+}
+
+impl RelayThread {
+    fn stop(&mut self) -> Option<anyhow::Result<Relayed>> {
+        self.done.store(true, Ordering::Release);
+        let h = self.handle.take()?;
+        Some(h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("the estimate relay panicked"))))
+    }
+}
+
+impl Drop for RelayThread {
+    fn drop(&mut self) {
+        let _ = self.stop();
+    }
 }
 
 /// The plant's ports when its controller speaks zenoh itself: frames to the local
@@ -176,14 +211,14 @@ pub struct ZenohPlantPorts<'a> {
     estimator: ClaimWatch,
     me: BridgeId,
     sensor: zenoh::pubsub::Publisher<'static>,
+    sent_frames: u64,
     shared: Arc<Mutex<Shared>>,
     commands: crossbeam_channel::Receiver<(WheelCommand, Origin)>,
     /// A command taken by the last wait, not yet handed to the node.
     pending: Option<(WheelCommand, Origin)>,
     buf: Vec<u8>,
-    done: Arc<AtomicBool>,
-    relay: Option<std::thread::JoinHandle<()>>,
     ended: bool,
+    relay: RelayThread,
     _subscriber: zenoh::pubsub::Subscriber<()>,
     // Last: the session outlives its publishers and subscriber.
     _session: zenoh::Session,
@@ -191,127 +226,168 @@ pub struct ZenohPlantPorts<'a> {
 
 impl<'a> ZenohPlantPorts<'a> {
     /// Opens the link `o` (its endpoints, `o.link`) beside the plant's iceoryx2 loop `lp`,
-    /// whose frames go out on `frames`.
-    pub fn open(lp: &'a Loop, frames: Outbox<SensorFrame>, o: &BridgeOptions) -> anyhow::Result<Self> {
+    /// whose frames go out on `frames`. zenoh's threads and the relay thread run on
+    /// `free_cpus` (the CPUs the process had before the plant's thread was pinned; empty:
+    /// the thread's own).
+    pub fn open(
+        lp: &'a Loop,
+        frames: Outbox<SensorFrame>,
+        o: &BridgeOptions,
+        free_cpus: &[usize],
+    ) -> anyhow::Result<Self> {
         if RoleSet::of(&o.remote) != RoleSet::of(&[Role::Controller]) {
             bail!("a plant on zenoh itself answers a controller on the other host (remote: controller)");
         }
         crate::process::check_endpoints(o)?;
-        // zenoh's runtime threads start with the session and inherit this thread's CPUs:
-        // they are left to the OS, as a bridge's are (pinned beside the loop they competed
-        // for its CPU), and the plant's thread is pinned again after.
+        let estimator = lp.watch(Role::Estimator)?;
+        // zenoh's runtime threads start with the session and inherit this thread's CPUs,
+        // as the relay does: they get the process's own, as a bridge's threads do (pinned
+        // beside the loop they competed for its CPU, and a relay beside a spinning or
+        // SCHED_FIFO plant would starve), and the plant's thread is pinned again after.
         let pinned = omnifuzz_common::realtime::allowed_cpus();
-        let all: Vec<usize> = (0..rustix::thread::CpuSet::MAX_CPU).collect();
-        let _ = omnifuzz_common::realtime::pin_current_thread(&all);
-        let session =
-            zenoh::open(crate::process::zenoh_config(o)?).wait().map_err(zenoh_error("open the session"));
-        if !pinned.is_empty() {
+        let unpin = !free_cpus.is_empty() && free_cpus != pinned.as_slice();
+        if unpin {
+            let _ = omnifuzz_common::realtime::pin_current_thread(free_cpus);
+        }
+        let opened = Self::open_unpinned(lp, o);
+        if unpin {
             let _ = omnifuzz_common::realtime::pin_current_thread(&pinned);
         }
-        let session = session?;
-        let me: BridgeId = session.zid().to_le_bytes();
-        let sensor = express(&session, key(&o.link, TopicKind::Sensor.name()), o.lockstep)?;
-        let shared = Arc::new(Mutex::new(Shared {
-            hosted: HostedPlant::new(me),
-            estimator_here: false,
-            sent: TopicCounts::default(),
-            rejected_local: 0,
-            invalid_local: 0,
-            overflowed: 0,
-            link_losses: 0,
-            take: histogram(),
-            send: histogram(),
-            publish: histogram(),
-            relay_failed: None,
-        }));
-        let (tx, commands) = crossbeam_channel::bounded(QUEUE);
-        let cb_shared = Arc::clone(&shared);
-        let subscriber = session
-            .declare_subscriber(format!("omnifuzz/{}/**", o.link))
-            .callback(move |sample| {
-                let now = monotonic_ns();
-                let mut s = lock(&cb_shared);
-                if let Some(c) = s.hosted.on_sample(&sample.payload().to_bytes(), now) {
-                    if tx.try_send(c).is_err() {
-                        s.overflowed += 1;
-                    }
-                    record(&mut s.publish, monotonic_ns().saturating_sub(now));
-                }
-            })
-            .wait()
-            .map_err(zenoh_error("declare the subscriber"))?;
-        let done = Arc::new(AtomicBool::new(false));
-        let relay = {
-            let (session, shared, done) = (session.clone(), Arc::clone(&shared), Arc::clone(&done));
-            let (namespace, o) = (lp.namespace.clone(), o.clone());
-            std::thread::Builder::new().name("estimate-relay".into()).spawn(move || {
-                if let Err(e) = relay(&namespace, &o, &session, me, &shared, &done) {
-                    tracing::error!("the estimate relay stopped: {e:#}");
-                    lock(&shared).relay_failed = Some(format!("{e:#}"));
-                }
-            })?
-        };
+        let (session, me, sensor, shared, commands, subscriber, relay) = opened?;
         tracing::info!(link = %o.link, "plant on zenoh; waiting for the direct controller");
         Ok(ZenohPlantPorts {
             lp,
             frames,
-            estimator: lp.watch(Role::Estimator)?,
+            estimator,
             me,
             sensor,
+            sent_frames: 0,
             shared,
             commands,
             pending: None,
             buf: Vec::with_capacity(256),
-            done,
-            relay: Some(relay),
             ended: false,
+            relay,
             _subscriber: subscriber,
             _session: session,
         })
     }
 
-    /// What the link did, as the plant's bridge would report it (`bridge-near.json`).
-    pub fn report(&self) -> BridgeReport {
-        let s = lock(&self.shared);
-        let h = &s.hosted;
-        BridgeReport {
-            remote: RoleSet::of(&[Role::Controller]).describe(),
-            sent: s.sent,
-            proxied: h.proxied,
-            rejected_local: s.rejected_local,
-            invalid: h.invalid + s.invalid_local,
-            undecodable: h.end.undecodable,
-            foreign_link: h.end.peer().foreign(),
-            peer_changes: h.end.peer().changes(),
-            link_losses: s.link_losses,
-            round_trip: percentiles(h.end.round_trip()),
-            stages: Stages {
-                take: percentiles(&s.take),
-                send: percentiles(&s.send),
-                transit: percentiles(&h.transit),
-                publish: percentiles(&s.publish),
-            },
-        }
+    #[allow(clippy::type_complexity)]
+    fn open_unpinned(
+        lp: &Loop,
+        o: &BridgeOptions,
+    ) -> anyhow::Result<(
+        zenoh::Session,
+        BridgeId,
+        zenoh::pubsub::Publisher<'static>,
+        Arc<Mutex<Shared>>,
+        crossbeam_channel::Receiver<(WheelCommand, Origin)>,
+        zenoh::pubsub::Subscriber<()>,
+        RelayThread,
+    )> {
+        let session =
+            zenoh::open(crate::process::zenoh_config(o)?).wait().map_err(zenoh_error("open the session"))?;
+        let me: BridgeId = session.zid().to_le_bytes();
+        let sensor = express(&session, key(&o.link, TopicKind::Sensor.name()), o.lockstep)?;
+        let shared = Arc::new(Mutex::new(Shared {
+            hosted: HostedPlant::new(me),
+            delivered: 0,
+            overflowed: 0,
+            publish: histogram(),
+        }));
+        let (tx, commands) = crossbeam_channel::bounded(QUEUE);
+        let cb_shared = Arc::clone(&shared);
+        // Remote samples only: this session's own puts (the plant's frames, on the plant's
+        // thread) do not come back through this callback and its lock.
+        let subscriber = session
+            .declare_subscriber(format!("omnifuzz/{}/**", o.link))
+            .allowed_origin(zenoh::sample::Locality::Remote)
+            .callback(move |sample| {
+                let now = monotonic_ns();
+                let mut s = lock(&cb_shared);
+                if let Some(c) = s.hosted.on_sample(&sample.payload().to_bytes(), now) {
+                    if tx.try_send(c).is_ok() {
+                        s.delivered += 1;
+                        record(&mut s.publish, monotonic_ns().saturating_sub(now));
+                    } else {
+                        s.overflowed += 1;
+                    }
+                }
+            })
+            .wait()
+            .map_err(zenoh_error("declare the subscriber"))?;
+        let mut relay = RelayThread {
+            done: Arc::new(AtomicBool::new(false)),
+            ready: Arc::new(AtomicBool::new(false)),
+            failed: Arc::new(AtomicBool::new(false)),
+            handle: None,
+        };
+        let (r_session, r_shared, r_o) = (session.clone(), Arc::clone(&shared), o.clone());
+        let (done, ready, failed) =
+            (Arc::clone(&relay.done), Arc::clone(&relay.ready), Arc::clone(&relay.failed));
+        let namespace = lp.namespace.clone();
+        relay.handle = Some(std::thread::Builder::new().name("estimate-relay".into()).spawn(move || {
+            let r = self::relay(&namespace, &r_o, &r_session, me, &r_shared, &done, &ready);
+            if let Err(e) = &r {
+                tracing::error!("the estimate relay stopped: {e:#}");
+                failed.store(true, Ordering::Release);
+            }
+            r
+        })?);
+        Ok((session, me, sensor, shared, commands, subscriber, relay))
     }
 
-    fn relay_failure(&self) -> anyhow::Result<()> {
-        match &lock(&self.shared).relay_failed {
-            Some(e) => bail!("the estimate relay failed: {e}"),
-            None => Ok(()),
+    /// Stops the relay and gives what the link did, as the plant's bridge would report it
+    /// (`bridge-near.json`); the relay's error, if it failed.
+    pub fn finish(mut self) -> anyhow::Result<BridgeReport> {
+        let relayed =
+            self.relay.stop().unwrap_or_else(|| Err(anyhow::anyhow!("the estimate relay is gone")))?;
+        let s = lock(&self.shared);
+        let h = &s.hosted;
+        let mut r = relayed.report;
+        r.remote = RoleSet::of(&[Role::Controller]).describe();
+        r.sent.sensor = self.sent_frames;
+        r.proxied.command = s.delivered;
+        r.queue_full = s.overflowed;
+        r.invalid += h.invalid;
+        r.undecodable = h.end.undecodable;
+        r.foreign_link = h.end.peer().foreign();
+        r.peer_changes = h.end.peer().changes();
+        r.round_trip = percentiles(h.end.round_trip());
+        r.stages = Stages {
+            take: percentiles(&relayed.stages.take),
+            send: percentiles(&relayed.stages.send),
+            transit: percentiles(&h.transit),
+            publish: percentiles(&s.publish),
+        };
+        Ok(r)
+    }
+
+    fn relay_failure(&mut self) -> anyhow::Result<()> {
+        if !self.relay.failed.load(Ordering::Acquire) {
+            return Ok(());
+        }
+        match self.relay.stop() {
+            Some(Err(e)) => Err(e.context("the estimate relay failed")),
+            _ => bail!("the estimate relay failed"),
         }
     }
 }
 
 impl PlantPorts for ZenohPlantPorts<'_> {
-    fn peers_ready(&mut self) -> bool {
-        // The estimator subscribed here, so it sees frame 0; the controller subscribed
-        // over there before it said hello.
-        self.estimator.held()
+    fn peers_ready(&mut self) -> anyhow::Result<bool> {
+        self.relay_failure()?;
+        // The relay and the estimator subscribed here, so neither misses frame 0 or its
+        // estimate; the controller subscribed over there before it said hello.
+        Ok(self.relay.ready.load(Ordering::Acquire)
+            && self.estimator.held()
             && self.lp.sensor.subscribers() >= 1
-            && lock(&self.shared).hosted.ready(monotonic_ns())
+            && lock(&self.shared).hosted.ready(monotonic_ns()))
     }
 
     fn wait_command(&mut self, mode: WaitMode, deadline_ns: u64) -> anyhow::Result<bool> {
+        self.relay_failure()?;
         if self.pending.is_some() || !self.commands.is_empty() {
             return Ok(true);
         }
@@ -345,21 +421,21 @@ impl PlantPorts for ZenohPlantPorts<'_> {
     }
 
     fn publish(&mut self, mut frame: SensorFrame) -> anyhow::Result<()> {
-        self.relay_failure()?;
-        let now = monotonic_ns();
-        frame.stamp(now);
-        // The controller's copy first: it is the one a remote answer waits on.
+        frame.stamp(monotonic_ns());
+        // The estimator's copy first: the controller answers once the estimate, which
+        // has the longer way (estimator, relay, zenoh), has come too.
+        self.frames.send_as_is(frame)?;
         let mut body = [0u8; SensorFrame::WIRE_SIZE];
         frame.encode(&mut body);
         Envelope { kind: Kind::Message(TopicKind::Sensor), sender: self.me, t_send_ns: monotonic_ns() }
             .write(&mut self.buf, &body);
         // A put fails only when the session is closed: the watchdog then sees the silence.
         if self.sensor.put(self.buf.as_slice()).wait().is_ok() {
-            lock(&self.shared).sent.add(TopicKind::Sensor);
+            self.sent_frames += 1;
         }
-        self.frames.send_as_is(frame)?;
         self.ended |= frame.end_of_run();
-        Ok(())
+        // After the sends: a failed relay must not keep the end of the run from going.
+        self.relay_failure()
     }
 }
 
@@ -369,15 +445,12 @@ impl Drop for ZenohPlantPorts<'_> {
             // The end of the run is the last sample: give it time to leave.
             std::thread::sleep(std::time::Duration::from_nanos(LINGER_NS));
         }
-        self.done.store(true, Ordering::Release);
-        if let Some(r) = self.relay.take() {
-            let _ = r.join();
-        }
     }
 }
 
-/// The relay thread: the estimator's estimates onto the link, and the hellos. Its own
-/// iceoryx2 node, as iceoryx2's ports stay on the thread that made them.
+/// The relay thread: the estimator's estimates onto the link (believed only from the
+/// estimator holding its claim, validated: the bridge's own out path), and the hellos.
+/// Its own iceoryx2 node, as iceoryx2's ports stay on the thread that made them.
 fn relay(
     namespace: &str,
     o: &BridgeOptions,
@@ -385,13 +458,15 @@ fn relay(
     me: BridgeId,
     shared: &Mutex<Shared>,
     done: &AtomicBool,
-) -> anyhow::Result<()> {
+    ready: &AtomicBool,
+) -> anyhow::Result<Relayed> {
     let lp = Loop::open(namespace, "plant-relay")?;
-    let estimates = lp.estimate.inbox()?;
     let watch = lp.watch(Role::Estimator)?;
-    let estimate_pub = express(session, key(&o.link, TopicKind::Estimate.name()), o.lockstep)?;
+    let publisher = express(session, key(&o.link, TopicKind::Estimate.name()), o.lockstep)?;
+    let mut estimates = Sent::open(&lp.estimate, lp.watch(Role::Estimator)?, publisher)?;
     let hello_pub = express(session, key(&o.link, "hello"), o.lockstep)?;
-    let mut believed: Option<Origin> = None;
+    ready.store(true, Ordering::Release);
+    let mut out = Relayed { report: BridgeReport::default(), stages: OutStages::new() };
     let mut buf = Vec::with_capacity(256);
     let mut next_hello = 0u64;
     let mut peer = PeerWatch::new("the direct controller", WAITING_NOTE_NS, monotonic_ns());
@@ -400,69 +475,43 @@ fn relay(
         let now = monotonic_ns();
         if now >= next_hello {
             next_hello = now + HELLO_PERIOD_NS;
-            let here = watch.held();
             let (hello, connected) = {
                 let mut s = lock(shared);
-                s.estimator_here = here;
-                (s.hosted.hello(now, here), s.hosted.connected(now))
+                (s.hosted.hello(now, watch.held()), s.hosted.connected(now))
             };
             Envelope { kind: Kind::Hello, sender: me, t_send_ns: now }.write(&mut buf, &hello.body());
-            // Not under the lock: zenoh hands a put to this session's own subscriber on
-            // this thread, and its callback takes the lock.
             let _ = hello_pub.put(buf.as_slice()).wait();
-            let news = peer.observe(connected, now, &endpoints);
-            if news == PeerNews::Heard {
+            if peer.observe(connected, now, &endpoints) == PeerNews::Heard {
                 tracing::info!("the direct controller heard");
             }
-            lock(shared).link_losses = peer.losses();
         }
-        wait(WaitMode::Event, &[&estimates], next_hello.min(now + 50_000_000))?;
-        while let Some(d) = estimates.receive()? {
-            let taken = monotonic_ns();
-            if let Some(owner) = watch.changed_owner(&lp.estimate, believed, d.origin, &d.message) {
-                believed = Some(owner);
-            }
-            if believed != Some(d.origin) {
-                lock(shared).rejected_local += 1;
-                continue;
-            }
-            if d.message.validate().is_err() {
-                lock(shared).invalid_local += 1;
-                continue;
-            }
-            let mut body = [0u8; ObstacleEstimate::WIRE_SIZE];
-            d.message.encode(&mut body);
-            let t_send_ns = monotonic_ns();
-            Envelope { kind: Kind::Message(TopicKind::Estimate), sender: me, t_send_ns }
-                .write(&mut buf, &body);
-            if estimate_pub.put(buf.as_slice()).wait().is_ok() {
-                let mut s = lock(shared);
-                s.sent.add(TopicKind::Estimate);
-                record(&mut s.take, taken.saturating_sub(d.message.stamped_ns()));
-                record(&mut s.send, t_send_ns.saturating_sub(taken));
-            }
-        }
+        wait(WaitMode::Event, &[&estimates.inbox], next_hello.min(now + 50_000_000))?;
+        estimates.pump(&lp.estimate, me, &mut buf, &mut out.report, &mut out.stages, TopicKind::Estimate)?;
     }
-    Ok(())
+    out.report.link_losses = peer.losses();
+    Ok(out)
 }
 
-/// Runs the plant with its controller on zenoh itself (`o.process` as for any plant, the
-/// link in `link`) until the run ends; returns the plant's run and the link's report.
+/// Runs the plant with its controller on zenoh itself (`o` as for any plant, the link in
+/// `link`, zenoh's threads on `free_cpus`) until the run ends; returns the plant's run and
+/// the link's report.
 pub fn run(
     s: &omnifuzz_common::scenario::Scenario,
     o: &ProcessOptions,
     p: &PlantOptions,
     link: &BridgeOptions,
+    free_cpus: &[usize],
     stop: &Termination,
 ) -> anyhow::Result<(PlantRun, BridgeReport)> {
     let lp = Loop::open(&o.namespace, Role::Plant.name())?;
     let frames = lp.sensor.outbox()?;
     let _claim = lp.claim(Role::Plant)?;
-    let mut ports = ZenohPlantPorts::open(&lp, frames, link)?;
+    let mut ports = ZenohPlantPorts::open(&lp, frames, link, free_cpus)?;
     let run = omnifuzz_plant::process::run_with(s, o, p, stop, &mut ports);
-    let report = ports.report();
-    drop(ports);
-    Ok((run?, report))
+    let report = ports.finish();
+    // The plant's own error first: it is why the relay was stopped early, if it was.
+    let run = run?;
+    Ok((run, report?))
 }
 
 #[cfg(test)]
@@ -478,7 +527,12 @@ mod tests {
     }
 
     fn hello(sender: BridgeId, present: &[Role]) -> Vec<u8> {
-        let h = Hello { present: RoleSet::of(present), ready: true, echo_t_ns: 0, held_ns: 0 };
+        echoing(sender, present, 0)
+    }
+
+    /// A hello that echoes ours of `echo_t_ns`.
+    fn echoing(sender: BridgeId, present: &[Role], echo_t_ns: u64) -> Vec<u8> {
+        let h = Hello { present: RoleSet::of(present), ready: true, echo_t_ns, held_ns: 0 };
         sample(sender, Kind::Hello, &h.body())
     }
 
@@ -493,7 +547,8 @@ mod tests {
         let mut p = HostedPlant::new([1; 16]);
         assert!(p.on_sample(&command(PEER, 0), 0).is_none(), "a command does not make a peer");
         assert!(!p.ready(0));
-        p.on_sample(&hello(PEER, &[Role::Controller]), 1);
+        p.hello(1, true);
+        p.on_sample(&echoing(PEER, &[Role::Controller], 1), 2);
         assert!(p.ready(2));
         let (c, origin) = p.on_sample(&command(PEER, 0), 3).unwrap();
         assert_eq!((c.cycle, origin), (0, Origin(u128::from_le_bytes(PEER))));
@@ -508,7 +563,7 @@ mod tests {
         nan[at..at + 8].copy_from_slice(&f64::NAN.to_le_bytes());
         assert!(p.on_sample(&nan, 7).is_none());
         // Foreign: the command before the hello, and the other controller's.
-        assert_eq!((p.end.peer().foreign(), p.end.undecodable, p.invalid, p.proxied.command), (2, 1, 1, 1));
+        assert_eq!((p.end.peer().foreign(), p.end.undecodable, p.invalid), (2, 1, 1));
     }
 
     #[test]
@@ -522,6 +577,23 @@ mod tests {
         let (_, origin) = p.on_sample(&command(fresh, 1), PEER_TIMEOUT_NS + 2).unwrap();
         assert_eq!(origin, Origin(u128::from_le_bytes(fresh)));
         assert!(!p.ready(3 * PEER_TIMEOUT_NS), "silent: the controller is not there");
+    }
+
+    #[test]
+    fn the_clock_waits_until_the_controller_echoes_this_plants_hello() {
+        let mut p = HostedPlant::new([1; 16]);
+        // A controller still locked on a plant this one replaced echoes that one's hello,
+        // from before this plant's first: its frames would be dropped as a stranger's.
+        p.hello(1_000, true);
+        p.on_sample(&echoing(PEER, &[Role::Controller], 400), 1_100);
+        assert!(!p.ready(1_100));
+        p.on_sample(&echoing(PEER, &[Role::Controller], 0), 1_200);
+        assert!(!p.ready(1_200), "no echo yet");
+        p.hello(1_300, true);
+        p.on_sample(&echoing(PEER, &[Role::Controller], 1_000), 1_400);
+        assert!(p.ready(1_400), "our first hello, echoed");
+        p.on_sample(&echoing(PEER, &[], 1_300), 1_500);
+        assert!(!p.ready(1_500), "the controller is gone from over there");
     }
 
     #[test]

@@ -7,10 +7,13 @@
 //! local processes see a complete loop and do not know it is split.
 //!
 //! [`plan`] decides what a bridge carries, [`link`] what travels between bridges and whom
-//! to believe there, [`process`] is the driver. [`direct`] is the exception, for speed:
-//! our controller speaking zenoh itself, the other half of a pair to the plant's bridge. A bridge rather than a zenoh driver in
-//! each node: the three processes (and anyone's replacement for one of them) stay exactly
-//! as they are, and zenoh is in one binary, behind one cargo feature of the launcher.
+//! to believe there, [`process`] is the driver. A bridge rather than a zenoh driver in each
+//! node: the three processes (and anyone's replacement for one of them) stay exactly as
+//! they are, and zenoh is in one binary, behind one cargo feature of the launcher.
+//!
+//! [`direct`] and [`direct_plant`] are the exception, for speed: our controller and our
+//! plant speaking zenoh themselves, each the other half of a pair to the other side (a
+//! bridge or each other), with no iceoryx2 hop on the link's way.
 //!
 //! ```
 //! use omnifuzz_bridge::plan::{Plan, RoleSet};

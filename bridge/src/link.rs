@@ -318,11 +318,6 @@ impl LinkEnd {
         }
     }
 
-    /// This end's id.
-    pub fn me(&self) -> BridgeId {
-        self.me
-    }
-
     /// The echo of the peer's last hello for the next hello sent at `now_ns`:
     /// `(echo_t_ns, held_ns)` ([`Hello`]).
     pub fn echo(&self, now_ns: u64) -> (u64, u64) {

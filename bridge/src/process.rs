@@ -126,6 +126,9 @@ pub struct BridgeReport {
     pub undecodable: u64,
     /// Samples from another bridge than the peer.
     pub foreign_link: u64,
+    /// Commands the plant's queue had no room for (a plant on zenoh itself only).
+    #[serde(default)]
+    pub queue_full: u64,
     /// How many times a peer bridge was taken (1 without a bridge restart).
     pub peer_changes: u64,
     /// Stretches with no word from the peer for a second or more.
@@ -170,9 +173,15 @@ pub(crate) fn percentiles(h: &Histogram<u64>) -> RoundTrip {
 }
 
 /// The out path's stage histograms (this thread's), ns.
-struct OutStages {
-    take: Histogram<u64>,
-    send: Histogram<u64>,
+pub(crate) struct OutStages {
+    pub(crate) take: Histogram<u64>,
+    pub(crate) send: Histogram<u64>,
+}
+
+impl OutStages {
+    pub(crate) fn new() -> OutStages {
+        OutStages { take: histogram(), send: histogram() }
+    }
 }
 
 /// What zenoh's callback and this thread share.
@@ -200,8 +209,8 @@ struct Proxy {
 }
 
 /// One sent topic: where it is read, whose claim to believe, and where it goes.
-struct Sent<T: LoopMessage + ZeroCopySend> {
-    inbox: Inbox<T>,
+pub(crate) struct Sent<T: LoopMessage + ZeroCopySend> {
+    pub(crate) inbox: Inbox<T>,
     watch: ClaimWatch,
     believed: Option<Origin>,
     publisher: zenoh::pubsub::Publisher<'static>,
@@ -278,7 +287,7 @@ pub fn key(link: &str, what: &str) -> String {
 
 impl<T: LoopMessage + Wire + ZeroCopySend> Sent<T> {
     /// Reads `topic` here, believing `watch`'s claimant, and sends on `publisher`.
-    fn open(
+    pub(crate) fn open(
         topic: &omnifuzz_common::ipc::Topic<T>,
         watch: ClaimWatch,
         publisher: zenoh::pubsub::Publisher<'static>,
@@ -287,7 +296,7 @@ impl<T: LoopMessage + Wire + ZeroCopySend> Sent<T> {
     }
 
     /// Carries every waiting message; returns whether an end of run went.
-    fn pump(
+    pub(crate) fn pump(
         &mut self,
         topic: &omnifuzz_common::ipc::Topic<T>,
         me: BridgeId,
@@ -456,7 +465,7 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
         "bridge up; waiting for the peer"
     );
     let mut report = BridgeReport { remote: remote.describe(), ..Default::default() };
-    let mut out_stages = OutStages { take: histogram(), send: histogram() };
+    let mut out_stages = OutStages::new();
     let mut buf = Vec::with_capacity(256);
     let mut next_hello = 0u64;
     let mut end_at: Option<u64> = None;

@@ -69,8 +69,8 @@ impl Termination {
         self.requested() && chain.any(|e| e.downcast_ref::<IpcError>().is_some_and(IpcError::is_interrupted))
     }
 
-    /// A flag already set by `signal`, with no handler behind it: a stop asked for by other
-    /// means than a signal (and a test's).
+    /// A flag already set by `signal` (a signal number, > 0), with no handler behind it: a
+    /// stop asked for by other means than a signal (and a test's).
     pub fn asked(signal: i32) -> Termination {
         Termination(Arc::new(AtomicUsize::new(signal.max(1) as usize)))
     }

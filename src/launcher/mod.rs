@@ -127,6 +127,9 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         crate::note!("warning: {w}");
     }
     let stop = Termination::install()?;
+    // What a run before this one left in --out: whether this one's plant wrote a log is
+    // told by its changing.
+    let stale_log = log_stamp(&out);
     let context = crate::meta::RunMeta::now();
     let before = crate::bench::machine::Snapshot::take();
     let scenario_path = out.join("scenario.toml");
@@ -265,14 +268,17 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     // Every child is reaped now, so what a killed one left in shared memory can go.
     omnifuzz_common::ipc::cleanup_dead_nodes();
     // A plant a stop request ended (128 + signal) has written what it had: that is a
-    // clean end too.
-    let stopped_cleanly = stop.requested() && matches!(plant_exit, Exit::Code(c) if c > 128);
+    // clean end too. So is one the stop signal itself ended before its handler was in
+    // place (it had opened nothing), which the next check reports.
+    let stopped_cleanly = stop.requested()
+        && (matches!(plant_exit, Exit::Code(c) if c > 128)
+            || matches!(plant_exit, Exit::Signal(s) if [1, 2, 15].contains(&s)));
     if !(plant_exit.success() || stopped_cleanly) {
         let log = spawner.log(Role::Plant);
         bail!("the plant failed ({plant_exit}); its log ({}):\n{}", log.display(), tail(&log, 15));
     }
     // Stopped while the processes were still attaching: the plant had no log to write.
-    if stopped_cleanly && !out.join("trajectory.csv").exists() {
+    if stopped_cleanly && log_stamp(&out) == stale_log {
         bail!("interrupted (SIGINT or SIGTERM) before the loop started: nothing was run");
     }
     // A killed process took its report with it; someone else's program writes none.
@@ -442,6 +448,13 @@ struct Supervised {
     injected: Vec<Kill>,
     /// How each process's last incarnation ended, so far.
     exits: PerRole<String>,
+}
+
+/// The plant's log as it stands (size and modification time; `None`: there is none), to
+/// tell whether a plant wrote it since.
+fn log_stamp(out: &std::path::Path) -> Option<(u64, std::time::SystemTime)> {
+    let m = std::fs::metadata(out.join("trajectory.csv")).ok()?;
+    Some((m.len(), m.modified().ok()?))
 }
 
 /// The size of the plant's log, to tell whether a plant ran a cycle.

@@ -9,7 +9,8 @@
 //!
 //! Every decision — which command counts, the watchdog, what is logged — is the node's;
 //! the driver waits, receives, ticks and publishes. Rows go through a bounded channel to
-//! the [`writer`] thread, so nothing on the per-cycle path allocates, locks or writes.
+//! the [`writer`] thread, so nothing on the per-cycle path allocates, locks or writes (over
+//! iceoryx2; zenoh's `put` allocates, see [`PlantPorts`]).
 //! However the run ends (done, signal, error), the receivers get the end-of-run frame.
 //!
 //! The transport is a [`PlantPorts`]: [`run`] has it over iceoryx2; [`run_with`] takes
@@ -102,7 +103,7 @@ pub struct PlantRun {
 pub trait PlantPorts {
     /// Whether the estimator and the controller are there to answer: the clock starts
     /// when they are.
-    fn peers_ready(&mut self) -> bool;
+    fn peers_ready(&mut self) -> anyhow::Result<bool>;
     /// Sleeps until a command may be waiting or `deadline_ns` (monotonic); whether one may.
     fn wait_command(&mut self, mode: WaitMode, deadline_ns: u64) -> anyhow::Result<bool>;
     /// Hands every command waiting to the node, taken now; whether one was the awaited
@@ -121,8 +122,8 @@ struct Ports<'a> {
 }
 
 impl PlantPorts for Ports<'_> {
-    fn peers_ready(&mut self) -> bool {
-        self.lp.peers_connected()
+    fn peers_ready(&mut self) -> anyhow::Result<bool> {
+        Ok(self.lp.peers_connected())
     }
 
     fn wait_command(&mut self, mode: WaitMode, deadline_ns: u64) -> anyhow::Result<bool> {
@@ -172,7 +173,7 @@ pub fn run_with(
 ) -> anyhow::Result<PlantRun> {
     let waited = monotonic_ns();
     let connect_timeout = Duration::from_secs_f64(o.connect_timeout_s.max(0.0));
-    while !ports.peers_ready() {
+    while !ports.peers_ready()? {
         if stop.requested() {
             // The stop asked for, not a failure: the driver exits as stopped.
             let what = "waiting for the estimator and controller to attach".to_string();
