@@ -422,9 +422,10 @@ impl PlantPorts for ZenohPlantPorts<'_> {
 
     fn publish(&mut self, mut frame: SensorFrame) -> anyhow::Result<()> {
         frame.stamp(monotonic_ns());
-        // The estimator's copy first: the controller answers once the estimate, which
-        // has the longer way (estimator, relay, zenoh), has come too.
-        self.frames.send_as_is(frame)?;
+        // The controller's copy first: the estimator, woken by its copy, may preempt this
+        // thread, and its estimate must not reach the link before its frame (a controller
+        // that meets a new run's frame starts afresh and drops what came before it: a
+        // lockstep run's frame 0 would then wait for ever).
         let mut body = [0u8; SensorFrame::WIRE_SIZE];
         frame.encode(&mut body);
         Envelope { kind: Kind::Message(TopicKind::Sensor), sender: self.me, t_send_ns: monotonic_ns() }
@@ -433,6 +434,7 @@ impl PlantPorts for ZenohPlantPorts<'_> {
         if self.sensor.put(self.buf.as_slice()).wait().is_ok() {
             self.sent_frames += 1;
         }
+        self.frames.send_as_is(frame)?;
         self.ended |= frame.end_of_run();
         // After the sends: a failed relay must not keep the end of the run from going.
         self.relay_failure()
