@@ -143,15 +143,7 @@ impl HostedController {
     }
 
     fn decoded<T: LoopMessage + Wire>(&mut self, body: &[u8]) -> Option<T> {
-        let Ok(m) = T::decode(body) else {
-            self.end.undecodable += 1;
-            return None;
-        };
-        if m.validate().is_err() {
-            self.invalid += 1;
-            return None;
-        }
-        Some(m)
+        crate::link::decode_valid(body, &mut self.end.undecodable, &mut self.invalid)
     }
 
     /// The commands the node answers at `now_ns` (fresh ones, or a degraded answer once

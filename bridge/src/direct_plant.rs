@@ -114,14 +114,8 @@ impl HostedPlant {
             }
             // Frames and estimates go the other way: the controller sends neither.
             Received::Message { topic: TopicKind::Command, body, t_send_ns, sender } => {
-                let Ok(c) = WheelCommand::decode(body) else {
-                    self.end.undecodable += 1;
-                    return None;
-                };
-                if c.validate().is_err() {
-                    self.invalid += 1;
-                    return None;
-                }
+                let c: WheelCommand =
+                    crate::link::decode_valid(body, &mut self.end.undecodable, &mut self.invalid)?;
                 record(&mut self.transit, now_ns.saturating_sub(t_send_ns));
                 Some((c, Origin(u128::from_le_bytes(sender))))
             }

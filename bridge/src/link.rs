@@ -340,6 +340,24 @@ impl LinkEnd {
     }
 }
 
+/// A message's wire form `body` read back and validated, as every side takes what crosses:
+/// `None` (and one more `undecodable` or `invalid`) for what does not decode or is not valid.
+pub fn decode_valid<T: omnifuzz_common::messages::LoopMessage + omnifuzz_common::wire::Wire>(
+    body: &[u8],
+    undecodable: &mut u64,
+    invalid: &mut u64,
+) -> Option<T> {
+    let Ok(m) = T::decode(body) else {
+        *undecodable += 1;
+        return None;
+    };
+    if m.validate().is_err() {
+        *invalid += 1;
+        return None;
+    }
+    Some(m)
+}
+
 /// What [`PeerWatch::observe`] saw change.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PeerNews {

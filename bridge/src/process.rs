@@ -377,14 +377,7 @@ fn proxy<T: LoopMessage + Wire + ZeroCopySend>(
 ) -> Option<bool> {
     // A topic this bridge does not proxy (the peer's plan disagrees): not ours to carry.
     let out = out.as_ref()?;
-    let Ok(m) = T::decode(body) else {
-        *undecodable += 1;
-        return None;
-    };
-    if m.validate().is_err() {
-        *invalid += 1;
-        return None;
-    }
+    let m: T = crate::link::decode_valid(body, undecodable, invalid)?;
     out.send_as_is(m).ok().map(|()| m.end_of_run())
 }
 
