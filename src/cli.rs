@@ -385,6 +385,17 @@ pub struct SimArgs {
     /// Also write run.mcap (robot pose, 3D scene, every cycle) for Foxglove.
     #[arg(long)]
     pub mcap: bool,
+    /// Replay `run --chaos SECONDS` in this one process: kill a random role about every
+    /// SECONDS of simulated time (a killed controller or estimator is silent 70 ms, then
+    /// starts over; a killed plant resumes, and its new run resets the other two). Seeded
+    /// by the scenario's seed: the same faults on every run. What the faults do to the
+    /// robot, in seconds; how the processes survive them is `run --chaos`'s to show.
+    #[arg(long, value_name = "SECONDS")]
+    pub chaos: Option<f64>,
+    /// Replay `run --chaos-stall SECONDS` likewise: a random role silent for 10 ms – 2 s
+    /// about every SECONDS (a stalled plant skips those periods).
+    #[arg(long, value_name = "SECONDS")]
+    pub chaos_stall: Option<f64>,
 }
 
 /// `omnifuzz run`.
@@ -718,6 +729,16 @@ pub enum FisCommand {
     },
 }
 
+/// Refuses a given flag that is not a positive, finite number of seconds.
+fn positive_seconds(flags: &[(&str, Option<f64>)]) -> anyhow::Result<()> {
+    for &(flag, v) in flags {
+        if v.is_some_and(|c| !(c > 0.0 && c.is_finite())) {
+            bail!("{flag} must be a positive number of seconds");
+        }
+    }
+    Ok(())
+}
+
 fn sim(a: SimArgs) -> anyhow::Result<()> {
     let mut s = crate::catalog::load_scenario(&a.scenario, a.seed)?;
     if let Some(f) = &a.angle_fis {
@@ -729,6 +750,9 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     if a.duration.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
         bail!("--duration must be a positive number of seconds");
     }
+    positive_seconds(&[("--chaos", a.chaos), ("--chaos-stall", a.chaos_stall)])?;
+    let faults = (a.chaos.is_some() || a.chaos_stall.is_some())
+        .then_some(crate::sim_faults::FaultMix { kill_every_s: a.chaos, stall_every_s: a.chaos_stall });
     let out = a.out.unwrap_or_else(|| PathBuf::from("runs").join(&s.name));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let limit = a.duration.map_or(s.timeout_s, |d| d.min(s.timeout_s));
@@ -750,6 +774,7 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
         } else {
             crate::sim::ObstacleSource::Estimate
         },
+        faults,
     };
     let outcome = crate::sim::run_into(&s, o, &mut (&mut logs, (&mut summary, &mut plot)), |t| {
         if (t.round() as u64).is_multiple_of(10) {
@@ -769,6 +794,15 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     };
     let mcap = if a.mcap { Some(crate::mcap::export(&out, &s, &out.join("run.mcap"))?) } else { None };
     let mut text = summary.text();
+    if let Some(f) = faults {
+        let every = |v: Option<f64>| v.map_or("none".to_string(), |s| format!("every ~{s} s"));
+        text += &format!(
+            "  faults            replayed in this process (seed {}): kills {}, stalls {}\n",
+            s.seed,
+            every(f.kill_every_s),
+            every(f.stall_every_s)
+        );
+    }
     text += &format!(
         "  cycles            {} ({:.0} cycles/s of wall time)\n",
         summary.cycles,
@@ -987,12 +1021,11 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
     if a.cpu.is_some() && realtime.pin.is_some() {
         bail!("--cpu and --pin both choose CPUs: give one (--pin N is --cpu N for all three)");
     }
-    for (flag, v) in [("--chaos", a.chaos), ("--chaos-stall", a.chaos_stall), ("--time-limit", a.time_limit)]
-    {
-        if v.is_some_and(|c| !(c > 0.0 && c.is_finite())) {
-            bail!("{flag} must be a positive number of seconds");
-        }
-    }
+    positive_seconds(&[
+        ("--chaos", a.chaos),
+        ("--chaos-stall", a.chaos_stall),
+        ("--time-limit", a.time_limit),
+    ])?;
     let o = RunOptions {
         mode: a.mode,
         rate: a.rate,

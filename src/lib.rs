@@ -37,6 +37,7 @@ pub mod plot;
 pub mod progress;
 pub mod replay;
 pub mod sim;
+pub mod sim_faults;
 pub mod summary;
 pub mod sweep;
 pub mod tap;

@@ -22,6 +22,7 @@ use omnifuzz_controller::{Controller, ControllerNode};
 use omnifuzz_estimator::{EstimatorNode, EstimatorStep};
 use omnifuzz_plant::{PlantNode, Start, Step, TickTime};
 
+use crate::sim_faults::{FaultMix, Injector};
 use crate::summary::Summary;
 
 /// The epoch of a simulated run (any constant: there is one run).
@@ -64,6 +65,8 @@ pub struct SimOptions {
     pub duration_s: Option<f64>,
     /// What the controller sees.
     pub obstacle: ObstacleSource,
+    /// The launcher's random faults, replayed on the nodes ([`crate::sim_faults`]).
+    pub faults: Option<FaultMix>,
 }
 
 /// Runs a scenario to its end (or `o.duration_s` of simulated time), rows into `rows`;
@@ -84,28 +87,49 @@ pub fn run_into(
     estimator.follow_plant(me);
     controller.follow_plant(me);
     controller.follow_estimator(me);
+    // What a restarted process starts as: the nodes before their first message.
+    let mut faults =
+        o.faults.map(|m| (Injector::new(m, s.seed, s.rate_hz), estimator.clone(), controller.clone()));
     // The nodes' clock is simulated time: nothing here depends on the machine.
     let period_ns = (1e9 / s.rate_hz).round() as u64;
     let per_second = s.rate_hz.round().max(1.0) as u64;
     let mut k = 0u64;
     loop {
-        let now = k * period_ns;
-        let frame = match plant.tick(TickTime::at(now), rows) {
+        let mut tick = TickTime::at(k * period_ns);
+        let (mut controller_up, mut estimator_up) = (true, true);
+        if let Some((injector, fresh_estimator, fresh_controller)) = faults.as_mut() {
+            let f = injector.at(k);
+            if f.plant_restarted || f.fresh_estimator {
+                estimator = fresh_estimator.clone();
+            }
+            if f.plant_restarted || f.fresh_controller {
+                controller = fresh_controller.clone();
+            }
+            (controller_up, estimator_up) = (f.controller_up, f.estimator_up);
+            k += f.plant_skips;
+            tick = TickTime { now_ns: k * period_ns, late_ns: None, skipped: f.plant_skips };
+        }
+        let now = tick.now_ns;
+        let frame = match plant.tick(tick, rows) {
             Step::Publish(f) => f,
             Step::End(outcome) => return Ok(outcome),
             Step::Diverged(d) => return Err(d.into()),
         };
         // As in the loop: the frame reaches the controller, the estimator answers it.
-        controller.on_frame(&frame, me, now);
-        if let EstimatorStep::Estimate(mut e) = estimator.on_frame(&frame, me) {
+        if controller_up {
+            controller.on_frame(&frame, me, now);
+        }
+        if estimator_up && let EstimatorStep::Estimate(mut e) = estimator.on_frame(&frame, me) {
             if o.obstacle == ObstacleSource::Truth {
                 e.state = plant.true_obstacle().to_eq8();
                 e.covariance = [0.0; 16];
                 e.status = TrackStatus::Tracking as u32;
             }
-            controller.on_estimate(&e, me, now);
+            if controller_up {
+                controller.on_estimate(&e, me, now);
+            }
         }
-        while let Some(command) = controller.next_command(now) {
+        while let Some(command) = controller_up.then(|| controller.next_command(now)).flatten() {
             plant.offer(&command, me, now);
         }
         k += 1;

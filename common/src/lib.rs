@@ -24,6 +24,7 @@
 pub mod bearing;
 pub mod camera;
 pub mod counts;
+pub mod guard;
 pub mod intake;
 pub mod latency;
 pub mod messages;

@@ -527,6 +527,50 @@ pub struct ControllerConfig {
     pub stop_after_s: f64,
     /// Deceleration of that stop, m/s².
     pub stop_decel: f64,
+    /// The avoidance guard over the fuzzy law (`[controller.guard]`; absent = off, the
+    /// paper's law alone). See [`GuardConfig`].
+    pub guard: Option<GuardConfig>,
+}
+
+/// The avoidance guard: our addition, not the paper's. The fuzzy law reads the obstacle's
+/// closest approach on a straight line, and an obstacle behind the robot counts as
+/// harmless (Table 3 steers straight on); an obstacle that turns (the moving arm) or
+/// overtakes the robot from behind defeats both. The guard predicts the next `horizon_s`
+/// — the obstacle on its estimated turning path and on a straight one, the robot under
+/// the force law — and when the fuzzy command's predicted clearance falls below
+/// `margin_m`, steers at full force in the direction nearest the fuzzy one that keeps it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GuardConfig {
+    /// How far ahead the guard looks, s. The robot (τ = m/b = 0.5 s, 0.7 m/s cruise) needs
+    /// about 2 s to step a robot's width aside; beyond 3 s the turning prediction drifts
+    /// with the turn-rate error and the guard holds the robot back for nothing.
+    pub horizon_s: f64,
+    /// Predicted clearance below which the fuzzy command is overridden, m (the guard adds
+    /// half the horizon times the estimate's velocity uncertainty, ~0.13 m on a converged
+    /// track).
+    pub margin_m: f64,
+    /// A direction the guard steers to must clear by this much more than the margin, m:
+    /// steering to the least that will do rides the margin's edge, where a prediction's
+    /// error (an obstacle bouncing off a wall, a restarted estimator) ends in contact.
+    pub steer_extra_m: f64,
+    /// Directions tried, evenly spaced round the circle.
+    pub directions: u32,
+    /// The obstacle's turn rate is read from its estimated velocity over this long, s
+    /// (the EKF's velocity is noisy from one cycle to the next).
+    pub turn_window_s: f64,
+}
+
+impl Default for GuardConfig {
+    fn default() -> Self {
+        // Chosen on 600 s runs of the moving arm across a patrol route (a star through its
+        // circle) and of `soak`, under the launcher's fault mix replayed in one process
+        // (`sim --chaos 4 --chaos-stall 7`), 10–20 seeds each: horizon 2 / 2.5 s, margin
+        // 0.2–0.45 m, steer extra 0–0.4 m. At 2 s every setting collided on some seed; at
+        // 2.5 s, 0.2 + 0.2 m was the one with none in 20 that kept the most encounters
+        // (wider margins keep the robot waiting for the obstacle to go by).
+        GuardConfig { horizon_s: 2.5, margin_m: 0.2, steer_extra_m: 0.2, directions: 16, turn_window_s: 0.25 }
+    }
 }
 
 impl Default for ControllerConfig {
@@ -549,6 +593,7 @@ impl Default for ControllerConfig {
             coast_margin_m: 0.5,
             stop_after_s: 1.0,
             stop_decel: 1.0,
+            guard: None,
         }
     }
 }
@@ -562,11 +607,22 @@ pub struct WatchdogConfig {
     pub hold_cycles: u32,
     /// Deceleration of the safe stop, m/s² (limited further by the actuators).
     pub brake_decel: f64,
+    /// A safe stop that gets out of the way (off by default: the plain brake). A robot
+    /// braked to rest in the path of a moving obstacle is hit; with this the safe stop
+    /// runs the [guard](crate::guard) over braking, as a robot's own short-range sensing
+    /// would: the obstacle's true position and velocity (and, for the moving arm, its true
+    /// turn rate), with `[controller.guard]`'s settings (or their defaults) and the
+    /// controller's damping. When braking would come within the guard's margin, it steers
+    /// aside at `evade_force_n` instead. A controller's own stop (it has had no estimate
+    /// for `stop_after_s`, so it is as blind as a silent one) is carried out the same way.
+    pub evade: bool,
+    /// The evading safe stop's force, N (the built-in force system's full force).
+    pub evade_force_n: f64,
 }
 
 impl Default for WatchdogConfig {
     fn default() -> Self {
-        WatchdogConfig { hold_cycles: 5, brake_decel: 1.0 }
+        WatchdogConfig { hold_cycles: 5, brake_decel: 1.0, evade: false, evade_force_n: 14.0 }
     }
 }
 
@@ -807,6 +863,8 @@ impl Scenario {
         check(w.hold_cycles <= 1_000_000, "watchdog.hold_cycles", "must be at most 1000000")?;
         within(&[w.brake_decel], PLAUSIBLE, "watchdog.brake_decel")?;
         check(w.brake_decel > 0.0, "watchdog.brake_decel", "must be positive")?;
+        within(&[w.evade_force_n], PLAUSIBLE, "watchdog.evade_force_n")?;
+        check(w.evade_force_n > 0.0, "watchdog.evade_force_n", "must be positive")?;
         let k = &self.controller;
         within(&[k.damping, k.heading_kp, k.heading_kd, k.reference_blend_speed], PLAUSIBLE, "controller")?;
         finite(&[k.lookahead_s], "controller.lookahead_s")?;
@@ -826,6 +884,26 @@ impl Scenario {
         check(k.coast_margin_m >= 0.0, "controller.coast_margin_m", "must not be negative")?;
         check(k.stop_after_s > 0.0, "controller.stop_after_s", "must be positive")?;
         check(k.stop_decel > 0.0, "controller.stop_decel", "must be positive")?;
+        if let Some(g) = &k.guard {
+            finite(&[g.horizon_s, g.margin_m, g.steer_extra_m, g.turn_window_s], "controller.guard")?;
+            check(
+                (0.0..=5.0).contains(&g.steer_extra_m),
+                "controller.guard.steer_extra_m",
+                "must be in [0, 5] m",
+            )?;
+            check(
+                (0.1..=10.0).contains(&g.horizon_s),
+                "controller.guard.horizon_s",
+                "must be in [0.1, 10] s",
+            )?;
+            check((0.0..=5.0).contains(&g.margin_m), "controller.guard.margin_m", "must be in [0, 5] m")?;
+            check((4..=256).contains(&g.directions), "controller.guard.directions", "must be in [4, 256]")?;
+            check(
+                (0.01..=5.0).contains(&g.turn_window_s),
+                "controller.guard.turn_window_s",
+                "must be in [0.01, 5] s",
+            )?;
+        }
         check(k.damping >= 0.0, "controller.damping", "must not be negative")?;
         check(
             k.heading_kp >= 0.0 && k.heading_kd >= 0.0,
@@ -893,6 +971,35 @@ mod tests {
         assert!(e.contains("must be inside obstacle.motion.bounds"), "{e}");
         let e = with_target(target, &motion("{ min = [0.0, 5.0], max = [9.0, 5.0] }")).unwrap_err();
         assert!(e.contains("at least 1 mm"), "{e}");
+    }
+
+    #[test]
+    fn the_guard_and_the_evading_stop_are_off_unless_asked_checked_and_passed_on_to_the_children() {
+        let plain = with_target("position = [2.0, 2.0]", STILL).unwrap();
+        assert_eq!((plain.controller.guard, plain.watchdog.evade), (None, false), "the paper's law alone");
+        let on = |extra: &str| {
+            let text = format!(
+                "name = 'g'\nseed = 1\n[robot]\nstart = [1.0, 1.0]\n[target]\nposition = [2.0, 2.0]\n[obstacle.motion]\n{STILL}\n{extra}"
+            );
+            Scenario::from_toml_str(&text, "g.toml").map_err(|e| e.to_string())
+        };
+        let s = on("[controller.guard]\nmargin_m = 0.3\n[watchdog]\nevade = true").unwrap();
+        assert_eq!(s.controller.guard, Some(GuardConfig { margin_m: 0.3, ..GuardConfig::default() }));
+        assert!(s.watchdog.evade);
+        let again = Scenario::from_toml_str(&s.to_effective_toml().unwrap(), "effective").unwrap();
+        assert_eq!(again, s);
+        for (extra, says) in [
+            ("[controller.guard]\nhorizon_s = 0.0", "controller.guard.horizon_s"),
+            ("[controller.guard]\nmargin_m = -0.1", "controller.guard.margin_m"),
+            ("[controller.guard]\nsteer_extra_m = nan", "controller.guard"),
+            ("[controller.guard]\ndirections = 2", "controller.guard.directions"),
+            ("[controller.guard]\nturn_window_s = 0.0", "controller.guard.turn_window_s"),
+            ("[controller.guard]\nlook = 1.0", "unknown field"),
+            ("[watchdog]\nevade_force_n = 0.0", "watchdog.evade_force_n"),
+        ] {
+            let e = on(extra).unwrap_err();
+            assert!(e.contains(says), "{extra}: {e}");
+        }
     }
 
     #[test]

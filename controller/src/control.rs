@@ -32,6 +32,7 @@ use omnifuzz_common::robot::{Dynamics, RobotParams, RobotState, WheelTorques};
 use omnifuzz_common::scenario::{ControllerConfig, ControllerKind, FisRef, Scenario};
 
 use crate::fuzzy::{Fis, FisLoadError, FisParseError};
+use omnifuzz_common::guard::{Guard, TrackMotion, Verdict};
 
 /// The fuzzy systems' inputs of one step (logged with every cycle).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -66,6 +67,9 @@ pub struct ControlOutput {
     pub saturated: bool,
     /// A fuzzy system fired no rule and answered its range midpoint.
     pub fis_defaulted: bool,
+    /// The [guard](crate::guard) overrode the fuzzy command (`force` and `alpha` are then
+    /// the guard's).
+    pub guarded: bool,
 }
 
 /// Why a controller could not be built.
@@ -129,6 +133,8 @@ pub struct Controller {
     target: [f64; 2],
     heading: f64,
     obstacle_radius_m: f64,
+    /// Built from `config.guard` with the robot and the force system's range.
+    guard: Option<Guard>,
 }
 
 fn check_shape(fis: &Fis, role: &'static str, inputs: &[usize]) -> Result<(), ControllerError> {
@@ -188,6 +194,17 @@ impl ControllerBuilder {
         check_shape(&self.0.angle_fis, "angle", &[3])?;
         let mut c = self.0;
         c.dynamics = c.params.dynamics();
+        // The guard's full force is the most the force system can answer.
+        let full_force = c.force_fis.spec().outputs[0].range.1;
+        c.guard = c.config.guard.map(|g| {
+            Guard::new(
+                g,
+                c.params.radius_m + c.obstacle_radius_m,
+                c.params.mass_kg,
+                c.config.damping,
+                full_force,
+            )
+        });
         Ok(c)
     }
 }
@@ -204,6 +221,7 @@ impl Controller {
             target: [0.0, 0.0],
             heading: 0.0,
             obstacle_radius_m: 0.3,
+            guard: None,
         })
     }
 
@@ -306,17 +324,18 @@ impl Controller {
         obstacle: Option<ObstacleState>,
         margin: f64,
     ) -> ControlOutput {
-        self.step_to(self.target, robot, obstacle, margin)
+        self.step_to(self.target, robot, obstacle, TrackMotion::default(), margin)
     }
 
     /// A step on the way to `target` instead of the builder's: the waypoint the frame
     /// names, so that the route is the plant's alone and a restarted controller needs no
-    /// memory of it.
+    /// memory of it. `motion` is what the guard knows of the obstacle's turning.
     pub fn step_to(
         &self,
         target: [f64; 2],
         robot: &RobotState,
         obstacle: Option<ObstacleState>,
+        motion: TrackMotion,
         margin: f64,
     ) -> ControlOutput {
         let mut inputs = self.fuzzy_inputs_to(target, robot, obstacle);
@@ -342,18 +361,36 @@ impl Controller {
             .evaluate(&[inputs.theta1, inputs.theta2, r12], &mut a)
             .map(|e| e.any_defaulted())
             .unwrap_or(true);
-        let (force, alpha) = (f[0], a[0]);
+        let (mut force, mut alpha) = (f[0], a[0]);
         let dir = wrap_angle(inputs.reference + alpha);
+        let (mut ux, mut uy) = (dir.cos(), dir.sin());
+        let mut guarded = false;
+        if let (Some(guard), Some(o)) = (&self.guard, obstacle)
+            && let Verdict::Steer { direction, force: f, .. } =
+                guard.check(robot, &o, motion, margin, (ux, uy), force)
+        {
+            ((ux, uy), force, guarded) = (direction, f, true);
+            alpha = if f > 0.0 { wrap_angle(uy.atan2(ux) - inputs.reference) } else { 0.0 };
+        }
         let m = self.params.mass_kg;
         let b = self.config.damping;
         let desired_accel = Vector3::new(
-            (force * dir.cos() - b * robot.vx) / m,
-            (force * dir.sin() - b * robot.vy) / m,
+            (force * ux - b * robot.vx) / m,
+            (force * uy - b * robot.vy) / m,
             self.heading_accel(robot),
         );
         let raw = self.linearize(robot, &desired_accel);
         let (torques, saturated) = self.params.saturate(&raw);
-        ControlOutput { inputs, force, alpha, desired_accel, torques, saturated, fis_defaulted: fd || ad }
+        ControlOutput {
+            inputs,
+            force,
+            alpha,
+            desired_accel,
+            torques,
+            saturated,
+            fis_defaulted: fd || ad,
+            guarded,
+        }
     }
 
     /// The potential field's step: its acceleration, then the same heading hold, feedback
@@ -382,6 +419,7 @@ impl Controller {
             torques,
             saturated,
             fis_defaulted: false,
+            guarded: false,
         }
     }
 

@@ -36,6 +36,7 @@ pub mod potential;
 #[cfg(feature = "process")]
 pub mod process;
 pub mod systems;
+pub mod turn_rate;
 
 pub use control::{ControlOutput, Controller, ControllerBuilder, ControllerError, FuzzyInputs};
 pub use node::{ControllerNode, FrameIntake, WakePlan};

@@ -46,6 +46,8 @@ use omnifuzz_common::messages::{CommandFlags, EstimateFlags, ObstacleEstimate, S
 use omnifuzz_common::obstacle::ObstacleState;
 
 use crate::Controller;
+use crate::turn_rate::TurnRate;
+use omnifuzz_common::guard::TrackMotion;
 
 /// Frames kept while waiting for their estimates, and estimates kept while waiting for
 /// their frames.
@@ -107,12 +109,15 @@ pub struct ControllerNode {
     degraded: u64,
     unanswerable: u64,
     resets: u64,
+    /// The obstacle's turn rate, for the guard (kept only when there is one).
+    turn: Option<TurnRate>,
 }
 
 impl ControllerNode {
     /// A node for a loop at `rate_hz`.
     pub fn new(controller: Controller, rate_hz: f64) -> ControllerNode {
         let cfg = controller.config();
+        let turn = cfg.guard.map(|g| TurnRate::new(g.turn_window_s));
         let period_ns = (1e9 / rate_hz).round() as u64;
         ControllerNode {
             period_s: 1.0 / rate_hz,
@@ -133,6 +138,7 @@ impl ControllerNode {
             degraded: 0,
             unanswerable: 0,
             resets: 0,
+            turn,
         }
     }
 
@@ -246,6 +252,10 @@ impl ControllerNode {
                 }
                 break;
             };
+            if let Some(turn) = &mut self.turn {
+                let o = e.obstacle();
+                turn.observe(e.epoch, e.cycle, self.period_s, (o.vx, o.vy), velocity_sigma(e));
+            }
             // Already answered while coasting, it has no command; the estimate still
             // refreshes the track.
             let answer = (f.epoch, f.cycle);
@@ -332,7 +342,12 @@ impl ControllerNode {
             }
             Answer::Normal | Answer::Coast => {
                 let margin = if how == Answer::Coast { self.controller.config().coast_margin_m } else { 0.0 };
-                let out = self.controller.step_to(f.target, &robot, e.is_current().then_some(seen), margin);
+                let motion = self.turn.map_or(TrackMotion::default(), |t| TrackMotion {
+                    turn_rate: t.rate(),
+                    velocity_sigma: velocity_sigma(e),
+                });
+                let out =
+                    self.controller.step_to(f.target, &robot, e.is_current().then_some(seen), motion, margin);
                 flags = flags
                     .with(CommandFlags::SATURATED, out.saturated)
                     .with(CommandFlags::FIS_DEFAULTED, out.fis_defaulted)
@@ -369,6 +384,12 @@ impl ControllerNode {
             ..Default::default()
         }
     }
+}
+
+/// The standard deviation of an estimate's velocity, m/s: √(P[ẋẋ] + P[ẏẏ]) of eq. 8's
+/// state order (x, ẋ, y, ẏ).
+fn velocity_sigma(e: &ObstacleEstimate) -> f64 {
+    (e.covariance[5] + e.covariance[15]).max(0.0).sqrt()
 }
 
 /// How a frame is answered.

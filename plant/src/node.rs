@@ -52,7 +52,9 @@
 //! ```
 
 use hdrhistogram::Histogram;
+use nalgebra::Vector3;
 use omnifuzz_common::camera::CameraError;
+use omnifuzz_common::guard::{Guard, TrackMotion, Verdict};
 use omnifuzz_common::intake::{AnswerAdmission, AnswerIntake, Origin};
 use omnifuzz_common::latency::{self, Hop, HopHistograms, LatencyStats};
 use omnifuzz_common::messages::{
@@ -62,7 +64,7 @@ use omnifuzz_common::obstacle::ObstacleState;
 use omnifuzz_common::record::{ControllerMode, CycleRow, Outcome, PlantMode, RowSink, TickRecord, judge};
 use omnifuzz_common::robot::{RobotState, WheelTorques};
 use omnifuzz_common::route::RouteProgress;
-use omnifuzz_common::scenario::Scenario;
+use omnifuzz_common::scenario::{Motion, Scenario};
 use serde::{Deserialize, Serialize};
 
 use crate::{Observation, Plant, Watchdog, WatchdogCounts, zero_torque};
@@ -190,6 +192,8 @@ pub struct PlantNode {
     at_max: Outcome,
     commands: AnswerIntake,
     watchdog: Watchdog,
+    /// The safe stop's evasion (`watchdog.evade`): the guard over braking.
+    evade: Option<Guard>,
     /// The torques of the step being decided.
     applied: WheelTorques,
     /// The frame published at the last tick, awaiting its answer.
@@ -237,6 +241,16 @@ impl PlantNode {
             at_max: if by_duration.is_some() { Outcome::Stopped } else { Outcome::Timeout },
             commands: AnswerIntake::new(epoch),
             watchdog: Watchdog::new(s.watchdog.hold_cycles),
+            evade: s.watchdog.evade.then(|| {
+                let p = &s.robot.params;
+                Guard::new(
+                    s.controller.guard.unwrap_or_default(),
+                    p.radius_m + s.obstacle.radius_m,
+                    p.mass_kg,
+                    s.controller.damping,
+                    s.watchdog.evade_force_n,
+                )
+            }),
             applied: zero_torque(),
             awaiting: None,
             answer: None,
@@ -382,6 +396,12 @@ impl PlantNode {
         }
         self.world.advance(&self.applied);
         match answer {
+            // A controller that has gone blind (no estimate for `stop_after_s`) asks for a
+            // stop; with `watchdog.evade` the plant carries it out as its own safe stop, the
+            // one that knows where the obstacle is.
+            Some((c, _)) if self.evade.is_some() && c.flags.contains(CommandFlags::STOPPING) => {
+                self.applied = self.brake()
+            }
             Some((c, _)) => self.applied = WheelTorques::from(c.torques),
             None if mode == PlantMode::SafeStop => self.applied = self.brake(),
             None => {}
@@ -415,12 +435,32 @@ impl PlantNode {
             .or((obs.cycle >= self.max_cycle).then_some(self.at_max))
     }
 
+    /// The safe stop's torques: the brake, or with `watchdog.evade` a step aside when
+    /// braking would stop the robot in the obstacle's path (the guard's prediction of
+    /// braking is the damping alone, close to the brake's `brake_decel`).
     fn brake(&self) -> WheelTorques {
-        self.world.params().brake(
-            self.world.robot(),
-            self.scenario.watchdog.brake_decel,
-            self.scenario.period_s(),
-        )
+        let (params, robot) = (self.world.params(), self.world.robot());
+        let (decel, period) = (self.scenario.watchdog.brake_decel, self.scenario.period_s());
+        if let Some(guard) = &self.evade {
+            let turn_rate = match self.scenario.obstacle.motion {
+                Motion::Circular { angular_speed, .. } => angular_speed,
+                _ => 0.0,
+            };
+            let truth = TrackMotion { turn_rate, velocity_sigma: 0.0 };
+            if let Verdict::Steer { direction: (ux, uy), force, .. } =
+                guard.check(robot, &self.world.obstacle(), truth, 0.0, (0.0, 0.0), 0.0)
+            {
+                let (m, b) = (params.mass_kg, self.scenario.controller.damping);
+                let desired = Vector3::new(
+                    (force * ux - b * robot.vx) / m,
+                    (force * uy - b * robot.vy) / m,
+                    -(robot.omega / period).clamp(-decel, decel),
+                );
+                let u = params.feedback_linearize(robot, &desired).unwrap_or_else(Vector3::zeros);
+                return params.saturate(&u).0;
+            }
+        }
+        params.brake(robot, decel, period)
     }
 
     /// The obstacle's true state now (at the last tick's frame): for a simulation that
@@ -554,6 +594,58 @@ mod tests {
             "t.toml",
         )
         .unwrap()
+    }
+
+    /// The robot at rest, an obstacle coming head-on down its line at 1 m/s from 4 m; the
+    /// controller silent (`answer` = None) or answering every frame with `answer`'s flags
+    /// and no torque. Returns the closest the two came, m.
+    fn head_on(evade: bool, answer: Option<CommandFlags>) -> f64 {
+        let mut s = Scenario::from_toml_str(
+            r#"
+            name = "t"
+            seed = 3
+            stop_on_collision = false
+            [robot]
+            start = [2.0, 5.0]
+            [target]
+            position = [50.0, 5.0]
+            [obstacle.motion]
+            kind = "constant-velocity"
+            start = [6.0, 5.0]
+            velocity = [-1.0, 0.0]
+            "#,
+            "t.toml",
+        )
+        .unwrap();
+        s.watchdog.evade = evade;
+        let mut node = PlantNode::new(&s, 7, Start::Fresh, None).unwrap();
+        node.follow_controller(CTL);
+        let mut rows = Vec::new();
+        for k in 0..8_000 {
+            let Step::Publish(f) =
+                node.tick(TickTime { now_ns: k * T, late_ns: Some(0), skipped: 0 }, &mut rows)
+            else {
+                panic!("ended")
+            };
+            if let Some(flags) = answer {
+                let c = WheelCommand { epoch: 7, cycle: f.cycle, flags, ..Default::default() };
+                assert_eq!(node.offer(&c, CTL, k * T + 10), AnswerAdmission::Accepted);
+            }
+        }
+        rows.iter().map(|r| r.clearance).fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn an_evading_safe_stop_steps_out_of_a_moving_obstacles_path_where_braking_is_hit() {
+        assert!(head_on(false, None) < 0.0, "at rest in its path");
+        // Clear by about the guard's margin (0.2 m): it steps aside once braking would not be.
+        let clear = head_on(true, None);
+        assert!(clear > 0.15, "{clear}");
+        // A controller's own stop (it is blind) is carried out the same way, with evade only.
+        assert!(head_on(false, Some(CommandFlags::STOPPING)) < 0.0);
+        assert!(head_on(true, Some(CommandFlags::STOPPING)) > 0.0);
+        // Ordinary commands are the controller's: zero torque is zero torque.
+        assert!(head_on(true, Some(CommandFlags::NONE)) < 0.0);
     }
 
     /// A command that pushes the robot along +x.

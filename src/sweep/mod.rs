@@ -173,7 +173,7 @@ pub fn run_cases(
 fn run_one(index: usize, case: &Case, spec: &ControllerSpec) -> anyhow::Result<Record> {
     let s = spec.apply(&case.scenario);
     let mut b = SummaryBuilder::new(&s);
-    let o = SimOptions { duration_s: None, obstacle: spec.obstacle };
+    let o = SimOptions { duration_s: None, obstacle: spec.obstacle, faults: None };
     let outcome = match crate::sim::run_into(&s, o, &mut b, |_| ControlFlow::Continue(())) {
         Ok(outcome) => Ok(outcome),
         // A diverged plant is a result (the controller drove the model out of its
