@@ -739,6 +739,22 @@ fn positive_seconds(flags: &[(&str, Option<f64>)]) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The shortest mean time between random faults, s: a restart takes ~70 ms, and a
+/// schedule denser than this would be faults piling on faults (and, near 0, a schedule
+/// that never ends drawing them).
+const CHAOS_MIN_S: f64 = 0.1;
+
+/// Refuses a `--chaos` or `--chaos-stall` that is no number of seconds, or under
+/// [`CHAOS_MIN_S`].
+fn chaos_seconds(chaos: Option<f64>, stall: Option<f64>) -> anyhow::Result<()> {
+    for (flag, v) in [("--chaos", chaos), ("--chaos-stall", stall)] {
+        if v.is_some_and(|c| !(c >= CHAOS_MIN_S && c.is_finite())) {
+            bail!("{flag} must be a number of seconds, at least {CHAOS_MIN_S}");
+        }
+    }
+    Ok(())
+}
+
 fn sim(a: SimArgs) -> anyhow::Result<()> {
     let mut s = crate::catalog::load_scenario(&a.scenario, a.seed)?;
     if let Some(f) = &a.angle_fis {
@@ -750,7 +766,7 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     if a.duration.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
         bail!("--duration must be a positive number of seconds");
     }
-    positive_seconds(&[("--chaos", a.chaos), ("--chaos-stall", a.chaos_stall)])?;
+    chaos_seconds(a.chaos, a.chaos_stall)?;
     let faults = (a.chaos.is_some() || a.chaos_stall.is_some())
         .then_some(crate::sim_faults::FaultMix { kill_every_s: a.chaos, stall_every_s: a.chaos_stall });
     let out = a.out.unwrap_or_else(|| PathBuf::from("runs").join(&s.name));
@@ -1021,11 +1037,8 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
     if a.cpu.is_some() && realtime.pin.is_some() {
         bail!("--cpu and --pin both choose CPUs: give one (--pin N is --cpu N for all three)");
     }
-    positive_seconds(&[
-        ("--chaos", a.chaos),
-        ("--chaos-stall", a.chaos_stall),
-        ("--time-limit", a.time_limit),
-    ])?;
+    positive_seconds(&[("--time-limit", a.time_limit)])?;
+    chaos_seconds(a.chaos, a.chaos_stall)?;
     let o = RunOptions {
         mode: a.mode,
         rate: a.rate,

@@ -111,6 +111,28 @@ fn sim_stops_at_its_duration_and_streams_a_day_long_scenario() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+#[test]
+fn a_fault_mix_too_dense_to_mean_anything_is_refused_by_sim_and_run_alike() {
+    // A mean of 1 ns would draw faults forever before the first cycle.
+    for cmd in ["sim", "run"] {
+        for (flag, v) in
+            [("--chaos", "1e-9"), ("--chaos-stall", "0"), ("--chaos", "nan"), ("--chaos-stall", "inf")]
+        {
+            let mut args = vec![cmd, "--scenario", "case-a", flag, v];
+            if cmd == "run" && flag == "--chaos" {
+                args.push("--supervise");
+            }
+            let o = omnifuzz(&args);
+            no_panic(&o);
+            assert!(
+                !o.status.success() && stderr(&o).contains(&format!("{flag} must be")),
+                "{args:?}: {}",
+                stderr(&o)
+            );
+        }
+    }
+}
+
 /// `omnifuzz ARGS` with writes limited to about 100 KiB (a full disk, without root).
 fn with_small_disk(args: &str) -> std::process::Output {
     let exe = env!("CARGO_BIN_EXE_omnifuzz");
