@@ -93,6 +93,7 @@ pub fn run_into(
     // The nodes' clock is simulated time: nothing here depends on the machine.
     let period_ns = (1e9 / s.rate_hz).round() as u64;
     let per_second = s.rate_hz.round().max(1.0) as u64;
+    let mut next_check = per_second;
     let mut k = 0u64;
     loop {
         let mut tick = TickTime::at(k * period_ns);
@@ -133,8 +134,12 @@ pub fn run_into(
             plant.offer(&command, me, now);
         }
         k += 1;
-        if k.is_multiple_of(per_second) && (rows.failed() || progress(frame.sim_time).is_break()) {
-            return Ok(Outcome::Stopped);
+        // A plant stall jumps k: the check is due at the first cycle past each second.
+        if k >= next_check {
+            next_check = (k / per_second + 1) * per_second;
+            if rows.failed() || progress(frame.sim_time).is_break() {
+                return Ok(Outcome::Stopped);
+            }
         }
     }
 }

@@ -3,8 +3,10 @@
 //! seconds instead of a soak's minutes, and the same on every run of a seed. What the
 //! *processes* do under them (restarts, shared memory, logs) only `run --chaos` shows.
 //!
-//! The schedule is the launcher's own ([`FaultSchedule`], seeded by the scenario's seed),
-//! and each fault does to the nodes what it does to the processes in a loop:
+//! The schedule is drawn as the launcher's is ([`FaultSchedule`], seeded by the scenario's
+//! seed), on simulated time instead of wall time, so it is the same fault mix, not the
+//! same faults at the same instants. Each fault does to the nodes what it does to the
+//! processes in a loop:
 //!
 //! * a **kill** (or SIGTERM) of the controller or the estimator silences it for
 //!   [`RESTART_S`], the time a supervised restart takes, then a fresh node takes over (a
@@ -14,6 +16,9 @@
 //! * a **stall** of the controller or the estimator silences it for the stall, and the
 //!   same node goes on after it; a stall of the plant is periods it skips (the world moves
 //!   on, the watchdog counts them).
+//!
+//! Not modelled: what queues during a real stall (a resumed node here sees only what comes
+//! after it), and a restarted plant's fresh watchdog.
 //!
 //! ```
 //! use omnifuzz::sim_faults::{FaultMix, Injector};

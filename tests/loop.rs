@@ -267,6 +267,34 @@ fn a_three_leg_patrol_in_lockstep_reaches_each_waypoint_in_turn_and_equals_sim()
 }
 
 #[test]
+fn the_guard_and_its_turn_rate_state_keep_lockstep_equal_to_sim_on_the_soak() {
+    // The soak's controller carries state from estimate to estimate (the turn rate) and its
+    // guard steps in when the sentry comes near: neither may make the processes differ.
+    let ns = namespace("soak-lockstep");
+    let out = tmp("soak-lockstep");
+    let o = run_loop("soak", "lockstep", &ns, &out, &["--duration", "40"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = omnifuzz::catalog::load_scenario(&scenario("soak"), None).unwrap();
+    assert!(s.controller.guard.is_some() && s.watchdog.evade);
+    let mut rows = Vec::new();
+    let so = omnifuzz::sim::SimOptions { duration_s: Some(40.0), ..Default::default() };
+    omnifuzz::sim::run_into(&s, so, &mut rows, |_| std::ops::ControlFlow::Continue(())).unwrap();
+    let sim_csv = out.join("sim-trajectory.csv");
+    omnifuzz::output::write_trajectory(&rows, &sim_csv).unwrap();
+    assert!(
+        std::fs::read(out.join("trajectory.csv")).unwrap() == std::fs::read(&sim_csv).unwrap(),
+        "the soak's lockstep trajectory differs from sim"
+    );
+    // The sentry was met, and the guard had to act: some cycle's force is the guard's
+    // full force (the force system's top, which the fuzzy law never reaches).
+    let sum = summary(&out);
+    assert!(sum["encounters"].as_u64().unwrap() >= 3 && sum["collisions"] == 0, "{sum}");
+    assert!(rows.iter().any(|r| r.force == 20.0), "the guard never stepped in");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
 fn a_rogue_publisher_forging_every_message_changes_nothing_lockstep_still_equals_sim() {
     let ns = namespace("rogue-loop");
     let out = tmp("rogue-loop");

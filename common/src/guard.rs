@@ -38,8 +38,9 @@ use crate::obstacle::ObstacleState;
 use crate::robot::RobotState;
 use crate::scenario::GuardConfig;
 
-/// Instants of the horizon the prediction is checked at: at 2 s, one per 0.1 s, in which
-/// the arm moves 0.12 m, well under the 0.55 m of the two radii.
+/// Instants of the horizon the prediction is checked at: at the default 2.5 s, one per
+/// 0.125 s, in which bodies closing at 2 m/s come 0.25 m nearer, well under the 0.55 m of
+/// the two radii (`horizon_s` is at most 4 s: 0.4 m).
 pub const SAMPLES: usize = 20;
 
 /// What the guard knows of the obstacle's motion beyond its position and velocity.
@@ -99,10 +100,13 @@ impl Guard {
             let tk = dt * (k + 1) as f64;
             t[k] = tk;
             // ẍ = (F û − b ẋ)/m from ẋ = v₀: x = v₀·τ(1 − e^{−t/τ}) + û·F·(t − τ(1 − e^{−t/τ}))/b,
-            // and b → 0 (the paper's law, no damping) is x = v₀·t + û·F·t²/2m.
+            // and b → 0 (the paper's law, no damping) is x = v₀·t + û·F·t²/2m. With
+            // x = t/τ, 1 − e^{−x} and x − (1 − e^{−x}) through exp_m1, so that a small b
+            // keeps its digits.
             if damping > 1e-9 {
-                let g = tau * (1.0 - (-tk / tau).exp());
-                (h[k], w[k]) = (g, (tk - g) / damping);
+                let x = tk / tau;
+                let one_minus = -(-x).exp_m1();
+                (h[k], w[k]) = (tau * one_minus, tau * (x - one_minus) / damping);
             } else {
                 (h[k], w[k]) = (tk, tk * tk / (2.0 * mass));
             }
@@ -185,14 +189,21 @@ impl Guard {
         }
         let steer_need = need + self.config.steer_extra_m;
         let brake = ((0.0, 0.0), 0.0);
-        let mut best = (f64::NEG_INFINITY, brake, f64::NEG_INFINITY);
+        let mut best = ((false, f64::NEG_INFINITY), brake, f64::NEG_INFINITY);
         for (u, f) in self.directions.iter().map(|&u| (u, self.full_force)).chain([brake]) {
             let c = self.clearance(robot, paths, u, f);
-            // Safe ones rank above every unsafe one, by closeness to the fuzzy direction;
-            // unsafe ones by their clearance.
-            let score = if c >= steer_need { 10.0 + u.0 * fuzzy.0 + u.1 * fuzzy.1 } else { c };
-            if score > best.0 {
-                best = (score, (u, f), c);
+            // Safe ones rank above every unsafe one, by closeness to the fuzzy direction
+            // (with none, as for a safe stop, by clearance); unsafe ones by clearance.
+            let safe = c >= steer_need;
+            let key =
+                if safe && (fuzzy.0 != 0.0 || fuzzy.1 != 0.0) { u.0 * fuzzy.0 + u.1 * fuzzy.1 } else { c };
+            let better = match (safe, best.0.0) {
+                (true, false) => true,
+                (false, true) => false,
+                _ => key > best.0.1,
+            };
+            if better {
+                best = ((safe, key), (u, f), c);
             }
         }
         let (_, (direction, force), clearance) = best;

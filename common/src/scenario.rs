@@ -539,6 +539,8 @@ pub struct ControllerConfig {
 /// — the obstacle on its estimated turning path and on a straight one, the robot under
 /// the force law — and when the fuzzy command's predicted clearance falls below
 /// `margin_m`, steers at full force in the direction nearest the fuzzy one that keeps it.
+/// It guards the fuzzy law only: the potential field (`kind = "potential-field"`) has its
+/// own repulsion and runs without it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GuardConfig {
@@ -891,11 +893,8 @@ impl Scenario {
                 "controller.guard.steer_extra_m",
                 "must be in [0, 5] m",
             )?;
-            check(
-                (0.1..=10.0).contains(&g.horizon_s),
-                "controller.guard.horizon_s",
-                "must be in [0.1, 10] s",
-            )?;
+            // Its 20 instants must stay close enough that no contact slips between them.
+            check((0.5..=4.0).contains(&g.horizon_s), "controller.guard.horizon_s", "must be in [0.5, 4] s")?;
             check((0.0..=5.0).contains(&g.margin_m), "controller.guard.margin_m", "must be in [0, 5] m")?;
             check((4..=256).contains(&g.directions), "controller.guard.directions", "must be in [4, 256]")?;
             check(

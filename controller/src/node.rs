@@ -389,7 +389,9 @@ impl ControllerNode {
 /// The standard deviation of an estimate's velocity, m/s: √(P[ẋẋ] + P[ẏẏ]) of eq. 8's
 /// state order (x, ẋ, y, ẏ).
 fn velocity_sigma(e: &ObstacleEstimate) -> f64 {
-    (e.covariance[5] + e.covariance[15]).max(0.0).sqrt()
+    let v = e.covariance[5] + e.covariance[15];
+    // A covariance that is no number trusts nothing (the link refuses one; a bug would not).
+    if v.is_finite() { v.max(0.0).sqrt() } else { f64::INFINITY }
 }
 
 /// How a frame is answered.

@@ -643,7 +643,7 @@ mod tests {
         assert!(clear > 0.15, "{clear}");
         // A controller's own stop (it is blind) is carried out the same way, with evade only.
         assert!(head_on(false, Some(CommandFlags::STOPPING)) < 0.0);
-        assert!(head_on(true, Some(CommandFlags::STOPPING)) > 0.0);
+        assert!(head_on(true, Some(CommandFlags::STOPPING)) > 0.15);
         // Ordinary commands are the controller's: zero torque is zero torque.
         assert!(head_on(true, Some(CommandFlags::NONE)) < 0.0);
     }
