@@ -276,13 +276,9 @@ fn the_guard_and_its_turn_rate_state_keep_lockstep_equal_to_sim_on_the_soak() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s = omnifuzz::catalog::load_scenario(&scenario("soak"), None).unwrap();
     assert!(s.controller.guard.is_some() && s.watchdog.evade);
-    let mut rows = Vec::new();
-    let so = omnifuzz::sim::SimOptions { duration_s: Some(40.0), ..Default::default() };
-    omnifuzz::sim::run_into(&s, so, &mut rows, |_| std::ops::ControlFlow::Continue(())).unwrap();
-    let sim_csv = out.join("sim-trajectory.csv");
-    omnifuzz::output::write_trajectory(&rows, &sim_csv).unwrap();
+    let (rows, sim_csv) = sim_trajectory_for(&scenario("soak"), Some(40.0), &out);
     assert!(
-        std::fs::read(out.join("trajectory.csv")).unwrap() == std::fs::read(&sim_csv).unwrap(),
+        std::fs::read(out.join("trajectory.csv")).unwrap() == sim_csv,
         "the soak's lockstep trajectory differs from sim"
     );
     // The sentry was met, and the guard had to act: some cycle's force is the guard's

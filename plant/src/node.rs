@@ -192,8 +192,9 @@ pub struct PlantNode {
     at_max: Outcome,
     commands: AnswerIntake,
     watchdog: Watchdog,
-    /// The safe stop's evasion (`watchdog.evade`): the guard over braking.
-    evade: Option<Guard>,
+    /// The safe stop's evasion (`watchdog.evade`): the guard over braking, and what it
+    /// knows of the obstacle's motion (the truth: for the moving arm, its turn rate).
+    evade: Option<(Guard, TrackMotion)>,
     /// The torques of the step being decided.
     applied: WheelTorques,
     /// The frame published at the last tick, awaiting its answer.
@@ -243,13 +244,18 @@ impl PlantNode {
             watchdog: Watchdog::new(s.watchdog.hold_cycles),
             evade: s.watchdog.evade.then(|| {
                 let p = &s.robot.params;
-                Guard::new(
+                let guard = Guard::new(
                     s.controller.guard.unwrap_or_default(),
                     p.radius_m + s.obstacle.radius_m,
                     p.mass_kg,
                     s.controller.damping,
                     s.watchdog.evade_force_n,
-                )
+                );
+                let turn_rate = match s.obstacle.motion {
+                    Motion::Circular { angular_speed, .. } => angular_speed,
+                    _ => 0.0,
+                };
+                (guard, TrackMotion { turn_rate, velocity_sigma: 0.0 })
             }),
             applied: zero_torque(),
             awaiting: None,
@@ -441,24 +447,18 @@ impl PlantNode {
     fn brake(&self) -> WheelTorques {
         let (params, robot) = (self.world.params(), self.world.robot());
         let (decel, period) = (self.scenario.watchdog.brake_decel, self.scenario.period_s());
-        if let Some(guard) = &self.evade {
-            let turn_rate = match self.scenario.obstacle.motion {
-                Motion::Circular { angular_speed, .. } => angular_speed,
-                _ => 0.0,
-            };
-            let truth = TrackMotion { turn_rate, velocity_sigma: 0.0 };
-            if let Verdict::Steer { direction: (ux, uy), force, .. } =
-                guard.check(robot, &self.world.obstacle(), truth, 0.0, (0.0, 0.0), 0.0)
-            {
-                let (m, b) = (params.mass_kg, self.scenario.controller.damping);
-                let desired = Vector3::new(
-                    (force * ux - b * robot.vx) / m,
-                    (force * uy - b * robot.vy) / m,
-                    -(robot.omega / period).clamp(-decel, decel),
-                );
-                let u = params.feedback_linearize(robot, &desired).unwrap_or_else(Vector3::zeros);
-                return params.saturate(&u).0;
-            }
+        if let Some((guard, truth)) = &self.evade
+            && let Verdict::Steer { direction: (ux, uy), force, .. } =
+                guard.check(robot, &self.world.obstacle(), *truth, 0.0, (0.0, 0.0), 0.0)
+        {
+            let (m, b) = (params.mass_kg, self.scenario.controller.damping);
+            let desired = Vector3::new(
+                (force * ux - b * robot.vx) / m,
+                (force * uy - b * robot.vy) / m,
+                -(robot.omega / period).clamp(-decel, decel),
+            );
+            let u = params.feedback_linearize(robot, &desired).unwrap_or_else(Vector3::zeros);
+            return params.saturate(&u).0;
         }
         params.brake(robot, decel, period)
     }

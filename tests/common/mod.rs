@@ -80,11 +80,24 @@ pub fn loop_command(case: &str, mode: &str, ns: &str, out: &Path, extra: &[&str]
 /// The trajectory.csv `omnifuzz sim` writes for `scenario` (a name or a path), byte for
 /// byte, to set beside a lockstep run's own (written as `<out>/sim-trajectory.csv`).
 pub fn sim_trajectory(scenario: &str, out: &Path) -> Vec<u8> {
+    sim_trajectory_for(scenario, None, out).1
+}
+
+/// The same for `duration_s` of simulated time (the scenario's own end if `None`), with
+/// the rows.
+pub fn sim_trajectory_for(
+    scenario: &str,
+    duration_s: Option<f64>,
+    out: &Path,
+) -> (Vec<omnifuzz_common::record::CycleRow>, Vec<u8>) {
     let s = omnifuzz::catalog::load_scenario(scenario, None).unwrap();
-    let sim = omnifuzz::sim::run(&s, |_| {}).unwrap();
+    let mut rows = Vec::new();
+    let o = omnifuzz::sim::SimOptions { duration_s, ..Default::default() };
+    omnifuzz::sim::run_into(&s, o, &mut rows, |_| std::ops::ControlFlow::Continue(())).unwrap();
     let sim_csv = out.join("sim-trajectory.csv");
-    omnifuzz::output::write_trajectory(&sim.rows, &sim_csv).unwrap();
-    std::fs::read(&sim_csv).unwrap()
+    omnifuzz::output::write_trajectory(&rows, &sim_csv).unwrap();
+    let csv = std::fs::read(&sim_csv).unwrap();
+    (rows, csv)
 }
 
 /// `summary.json` of a run.
