@@ -111,26 +111,29 @@ pub fn run_into(
             tick = TickTime { now_ns: k * period_ns, late_ns: None, skipped: f.plant_skips };
         }
         let now = tick.now_ns;
-        let frame = match plant.tick(tick, rows) {
+        // The frame and the estimate are read where the nodes returned them, not moved out
+        // (128 and 224 bytes, every simulated cycle).
+        let step = plant.tick(tick, rows);
+        let frame = match &step {
             Step::Publish(f) => f,
-            Step::End(outcome) => return Ok(outcome),
-            Step::Diverged(d) => return Err(d.into()),
+            Step::End(outcome) => return Ok(*outcome),
+            Step::Diverged(d) => return Err((*d).into()),
         };
         // As in the loop: the frame reaches the controller, the estimator answers it.
         if controller_up {
-            controller.on_frame(&frame, me, now);
+            controller.on_frame(frame, me, now);
         }
-        if estimator_up && let EstimatorStep::Estimate(mut e) = estimator.on_frame(&frame, me) {
+        if estimator_up && let EstimatorStep::Estimate(e) = &mut estimator.on_frame(frame, me) {
             if o.obstacle == ObstacleSource::Truth {
                 e.state = plant.true_obstacle().to_eq8();
                 e.covariance = [0.0; 16];
                 e.status = TrackStatus::Tracking as u32;
             }
             if controller_up {
-                controller.on_estimate(&e, me, now);
+                controller.on_estimate(e, me, now);
             }
         }
-        while let Some(command) = controller_up.then(|| controller.next_command(now)).flatten() {
+        while controller_up && let Some(command) = controller.next_command(now) {
             plant.offer(&command, me, now);
         }
         k += 1;

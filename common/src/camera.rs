@@ -19,7 +19,7 @@
 //! assert!((u2 - u - 10.0).abs() < 1e-9 && (v2 - v + 5.0).abs() < 1e-9);
 //! ```
 
-use nalgebra::{Matrix2x4, Matrix3, Vector3};
+use nalgebra::{Matrix2, Matrix2x4, Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Camera intrinsics, pose and noise, as a scenario states them.
@@ -111,11 +111,13 @@ impl CameraConfig {
 }
 
 impl PinholeCamera {
+    #[inline]
     fn camera_frame(&self, x: f64, y: f64) -> Vector3<f64> {
         self.rotation * (Vector3::new(x, y, self.config.point_height_m) - self.centre)
     }
 
     /// h(X): pixel coordinates of the point at `(x, y)`; `None` if it is behind the camera.
+    #[inline]
     pub fn project(&self, x: f64, y: f64) -> Option<(f64, f64)> {
         let p = self.camera_frame(x, y);
         if p.z <= 1e-6 {
@@ -125,14 +127,36 @@ impl PinholeCamera {
     }
 
     /// Whether a pixel lies on the image.
+    #[inline]
     pub fn in_image(&self, u: f64, v: f64) -> bool {
         (0.0..self.config.width).contains(&u) && (0.0..self.config.height).contains(&v)
     }
 
     /// H = ∂h/∂X at `(x, y)`, for the state order of eq. 8 `(x, ẋ, y, ẏ)` (the velocity
     /// columns are zero). `None` behind the camera.
+    #[inline]
     pub fn jacobian(&self, x: f64, y: f64) -> Option<Matrix2x4<f64>> {
+        let j = self.position_jacobian(&self.camera_frame(x, y))?;
+        let mut h = Matrix2x4::zeros();
+        h[(0, 0)] = j[(0, 0)];
+        h[(0, 2)] = j[(0, 1)];
+        h[(1, 0)] = j[(1, 0)];
+        h[(1, 2)] = j[(1, 1)];
+        Some(h)
+    }
+
+    /// h(X) and `J = ∂(u, v)/∂(x, y)` (H's position columns) from one transform into the
+    /// camera frame: what an EKF update needs, each exactly as [`PinholeCamera::project`]
+    /// and [`PinholeCamera::jacobian`] give it. `None` behind the camera.
+    #[inline]
+    pub fn project_with_jacobian(&self, x: f64, y: f64) -> Option<((f64, f64), Matrix2<f64>)> {
         let p = self.camera_frame(x, y);
+        let j = self.position_jacobian(&p)?;
+        Some(((self.config.fx * p.x / p.z + self.config.cx, self.config.fy * p.y / p.z + self.config.cy), j))
+    }
+
+    #[inline]
+    fn position_jacobian(&self, p: &Vector3<f64>) -> Option<Matrix2<f64>> {
         if p.z <= 1e-6 {
             return None;
         }
@@ -142,12 +166,7 @@ impl PinholeCamera {
         let du = Vector3::new(fx * iz, 0.0, -fx * p.x * iz * iz);
         let dv = Vector3::new(0.0, fy * iz, -fy * p.y * iz * iz);
         let (cx, cy) = (self.rotation.column(0), self.rotation.column(1));
-        let mut h = Matrix2x4::zeros();
-        h[(0, 0)] = du.dot(&cx);
-        h[(0, 2)] = du.dot(&cy);
-        h[(1, 0)] = dv.dot(&cx);
-        h[(1, 2)] = dv.dot(&cy);
-        Some(h)
+        Some(Matrix2::new(du.dot(&cx), du.dot(&cy), dv.dot(&cx), dv.dot(&cy)))
     }
 
     /// The point of the tracking plane seen at pixel `(u, v)` (ray–plane intersection);
@@ -192,6 +211,23 @@ mod tests {
             assert_eq!(h[(0, 1)], 0.0);
             assert_eq!(h[(1, 3)], 0.0);
         }
+    }
+
+    #[test]
+    fn the_fused_projection_and_jacobian_are_each_exactly_the_separate_ones() {
+        let cam = CameraConfig::default().model().unwrap();
+        for &(x, y) in &[(6.0, 6.0), (1.0, 12.0), (11.0, 0.5), (3.3, 7.7), (6.0, -5.9), (6.0, -12.0)] {
+            match cam.project_with_jacobian(x, y) {
+                Some((uv, j)) => {
+                    let h = cam.jacobian(x, y).unwrap();
+                    assert_eq!(Some(uv), cam.project(x, y));
+                    assert_eq!(j, Matrix2::new(h[(0, 0)], h[(0, 2)], h[(1, 0)], h[(1, 2)]));
+                }
+                None => assert!(cam.project(x, y).is_none() && cam.jacobian(x, y).is_none()),
+            }
+        }
+        // Behind the camera (at y = −6, looking down 34° towards +y): neither.
+        assert!(cam.project_with_jacobian(6.0, -12.0).is_none());
     }
 
     #[test]

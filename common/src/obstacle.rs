@@ -40,11 +40,13 @@ impl ObstacleState {
     }
 
     /// In eq. 8's order `(x, ẋ, y, ẏ)`.
+    #[inline]
     pub fn to_eq8(&self) -> [f64; 4] {
         [self.x, self.vx, self.y, self.vy]
     }
 
     /// From the filter's state vector (eq. 8's order).
+    #[inline]
     pub fn from_vector(v: &Vector4<f64>) -> ObstacleState {
         ObstacleState::from_eq8([v[0], v[1], v[2], v[3]])
     }

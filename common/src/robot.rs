@@ -116,11 +116,13 @@ impl RobotState {
     }
 
     /// From `[x, y, θ, ẋ, ẏ, θ̇]` (the wire's order, `SensorFrame::robot`).
+    #[inline]
     pub fn from_array(a: [f64; 6]) -> RobotState {
         RobotState { x: a[0], y: a[1], theta: a[2], vx: a[3], vy: a[4], omega: a[5] }
     }
 
     /// As `[x, y, θ, ẋ, ẏ, θ̇]`.
+    #[inline]
     pub fn to_array(&self) -> [f64; 6] {
         [self.x, self.y, self.theta, self.vx, self.vy, self.omega]
     }
@@ -209,6 +211,7 @@ impl RobotParams {
 
     /// Applies the actuator limit by scaling the whole vector, so the commanded
     /// acceleration keeps its direction (clamping each wheel alone would bend it).
+    #[inline]
     pub fn saturate(&self, u: &WheelTorques) -> (WheelTorques, bool) {
         let peak = u.amax();
         if peak > self.torque_limit { (u * (self.torque_limit / peak), true) } else { (*u, false) }
@@ -254,14 +257,36 @@ impl Dynamics {
     /// directions scaled by `k_t` over the constant row `k_r`.
     #[inline]
     pub fn acceleration(&self, s: &RobotState, u: &WheelTorques) -> Vector3<f64> {
+        self.acceleration_with(s, &self.body_drive(u))
+    }
+
+    /// `B(x)u` in the body frame, where it does not depend on the state: the wheels' push
+    /// `k_t Σ u_i (−sin φ_i, cos φ_i)` and turn `k_r Σ u_i`. The plant holds `u` over a
+    /// step, so its RK4 stages work this out once and each only turns the push by its θ.
+    #[inline]
+    pub fn body_drive(&self, u: &WheelTorques) -> BodyDrive {
+        let [(s0, c0), (s1, c1), (s2, c2)] = WHEEL_SIN_COS;
+        BodyDrive {
+            push: (
+                -self.kt * (s0 * u[0] + s1 * u[1] + s2 * u[2]),
+                self.kt * (c0 * u[0] + c1 * u[1] + c2 * u[2]),
+            ),
+            turn: self.kr * (u[0] + u[1] + u[2]),
+        }
+    }
+
+    /// `ẋ = A(x)x + B(x)u` with `B(x)u` given by its body-frame [`BodyDrive`]: the drive
+    /// directions at heading θ are those at 0 turned by θ, so `B(x)u` is the push turned
+    /// by θ over the turn.
+    #[inline]
+    pub fn acceleration_with(&self, s: &RobotState, drive: &BodyDrive) -> Vector3<f64> {
         let g = self.gyro * s.omega;
-        let d = drive_directions(s.theta);
-        let fx = d[0].0 * u[0] + d[1].0 * u[1] + d[2].0 * u[2];
-        let fy = d[0].1 * u[0] + d[1].1 * u[1] + d[2].1 * u[2];
+        let (st, ct) = s.theta.sin_cos();
+        let (px, py) = drive.push;
         Vector3::new(
-            self.friction * s.vx - g * s.vy + self.kt * fx,
-            g * s.vx + self.friction * s.vy + self.kt * fy,
-            self.rotation * s.omega + self.kr * (u[0] + u[1] + u[2]),
+            self.friction * s.vx - g * s.vy + (ct * px - st * py),
+            g * s.vx + self.friction * s.vy + (st * px + ct * py),
+            self.rotation * s.omega + drive.turn,
         )
     }
 
@@ -282,6 +307,15 @@ impl Dynamics {
         let u = WheelTorques::from_fn(|i, _| self.inv_kt * (d[i].0 * f.x + d[i].1 * f.y) + cr);
         u.iter().all(|v| v.is_finite()).then_some(u)
     }
+}
+
+/// What held wheel torques do to the body, in its own frame ([`Dynamics::body_drive`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyDrive {
+    /// `k_t Σ u_i (−sin φ_i, cos φ_i)`: the translational push at heading 0.
+    push: (f64, f64),
+    /// `k_r Σ u_i`.
+    turn: f64,
 }
 
 /// The wheels' drive directions `d_i = (−sin(θ+φ_i), cos(θ+φ_i))` in the world frame.
@@ -380,6 +414,10 @@ mod tests {
             let a = p.acceleration(&s, &u);
             let b = newton_euler(&p, &s, &u);
             assert!((a - b).norm() < 1e-10, "{a} vs {b}");
+            // The plant's form, the body-frame push turned by θ, is the same model.
+            let d = p.dynamics();
+            let c = d.acceleration_with(&s, &d.body_drive(&u));
+            assert!((c - a).norm() < 1e-12 * a.norm().max(1.0), "{c} vs {a}");
         }
     }
 

@@ -56,11 +56,13 @@ impl RouteProgress {
     }
 
     /// The leg the robot is on.
+    #[inline]
     pub fn leg(&self) -> u64 {
         self.leg
     }
 
     /// The waypoint it is heading for.
+    #[inline]
     pub fn waypoint(&self, route: &TargetConfig) -> [f64; 2] {
         route.waypoint(self.leg)
     }

@@ -259,21 +259,24 @@ impl ControllerNode {
             // Already answered while coasting, it has no command; the estimate still
             // refreshes the track.
             let answer = (f.epoch, f.cycle);
-            let command = (!self.is_answered(answer.0, answer.1))
-                .then(|| self.compose(f, e, 0, Answer::Normal, now_ns));
-            self.last_estimate = self.waiting.pop_front();
-            if command.is_some() {
-                self.answered = Some(answer);
-                self.processed += 1;
-                return command;
+            if self.is_answered(answer.0, answer.1) {
+                self.last_estimate = self.waiting.pop_front();
+                continue;
             }
+            let command = self.compose(f, e, 0, Answer::Normal, now_ns);
+            self.last_estimate = self.waiting.pop_front();
+            self.answered = Some(answer);
+            self.processed += 1;
+            return Some(command);
         }
-        let &(f, rx) = self.window.back()?;
-        if self.is_answered(f.epoch, f.cycle) {
+        // By reference: this runs again, to find nothing to do, after every answer.
+        let (f, rx) = self.window.back()?;
+        let (epoch, cycle, rx) = (f.epoch, f.cycle, *rx);
+        if self.is_answered(epoch, cycle) {
             return None;
         }
-        let last = self.last_estimate.filter(|e| e.epoch == f.epoch);
-        let age = last.map(|e| f.cycle.saturating_sub(e.cycle));
+        let last = self.last_estimate.as_ref().filter(|e| e.epoch == epoch);
+        let age = last.map(|e| cycle.saturating_sub(e.cycle));
         // Without any estimate yet (start-up, a new run) only waiting counts: the first
         // estimate legitimately takes a moment.
         let waited = now_ns.saturating_sub(rx) >= ESTIMATE_WAIT_NS;
@@ -284,12 +287,12 @@ impl ControllerNode {
             return None;
         }
         let cmd = match (last, age) {
-            (Some(e), Some(a)) if a <= self.stop_after_cycles => {
-                self.compose(&f, &e, a, Answer::Coast, now_ns)
+            (Some(e), Some(a)) if a <= self.stop_after_cycles => self.compose(f, e, a, Answer::Coast, now_ns),
+            (e, _) => {
+                self.compose(f, &e.copied().unwrap_or_default(), age.unwrap_or(0), Answer::Stop, now_ns)
             }
-            (e, _) => self.compose(&f, &e.unwrap_or_default(), age.unwrap_or(0), Answer::Stop, now_ns),
         };
-        self.answered = Some((f.epoch, f.cycle));
+        self.answered = Some((epoch, cycle));
         self.degraded += 1;
         Some(cmd)
     }

@@ -36,7 +36,7 @@
 //! # Ok::<(), omnifuzz_common::camera::CameraError>(())
 //! ```
 
-use nalgebra::{Matrix2, Matrix2x4, Matrix4, Matrix4x2, Vector2, Vector4};
+use nalgebra::{Matrix2, Matrix4, Matrix4x2, Vector2, Vector4};
 use omnifuzz_common::camera::PinholeCamera;
 use omnifuzz_common::obstacle::ObstacleState;
 use omnifuzz_common::scenario::EstimatorConfig;
@@ -199,13 +199,11 @@ impl Ekf {
         let mut fused = false;
         let mut gated = false;
         if let Some((u, v)) = z
-            && let (Some(h), Some((pu, pv))) =
-                (self.camera.jacobian(self.x[0], self.x[2]), self.camera.project(self.x[0], self.x[2]))
+            && let Some(((pu, pv), j)) = self.camera.project_with_jacobian(self.x[0], self.x[2])
         {
             let y = Vector2::new(u - pu, v - pv);
             // H's velocity columns are zero (the camera sees positions only), so with J
             // its position columns, H P Hᵀ = J P[pos, pos] Jᵀ.
-            let j = Matrix2::new(h[(0, 0)], h[(0, 2)], h[(1, 0)], h[(1, 2)]);
             let s = j * self.position_block() * j.transpose() + self.r;
             if let Some(si) = s.try_inverse() {
                 nis = (y.transpose() * si * y)[(0, 0)];
@@ -233,28 +231,33 @@ impl Ekf {
         self.output(nis, fused, gated)
     }
 
-    /// `X⁻ = A X`, `P⁻ = A P Aᵀ + B Q Bᵀ` (symmetrized against rounding).
+    /// `X⁻ = A X`, `P⁻ = A P Aᵀ + B Q Bᵀ`.
     ///
     /// `A = I + t·N`, N moving each velocity into its position (eq. 10), so `A M` adds `t`
-    /// times rows 1 and 3 to rows 0 and 2, and `M Aᵀ` does the same with columns: 16
-    /// multiply-adds where two dense 4×4 products take 128, most of them by 0 or 1.
+    /// times rows 1 and 3 to rows 0 and 2, and `M Aᵀ` does the same with columns: a few
+    /// multiply-adds where two dense 4×4 products take 128, most of them by 0 or 1. Only
+    /// the upper triangle is computed and mirrored, so P stays exactly symmetric without
+    /// being averaged with its transpose.
     fn predict(&mut self) {
         let t = self.dt;
         self.x[0] += t * self.x[1];
         self.x[2] += t * self.x[3];
-        let mut p = self.p;
-        for pos in [0, 2] {
-            for j in 0..4 {
-                p[(pos, j)] += t * p[(pos + 1, j)];
+        // Row i of A P: rows 0 and 2 take t times rows 1 and 3 (`ap`); then (A P Aᵀ)ᵢⱼ is
+        // column j of that, with columns 0 and 2 taking t times columns 1 and 3.
+        let p = &self.p;
+        // Positions are rows and columns 0 and 2, each followed by its velocity.
+        let position = |i: usize| i == 0 || i == 2;
+        let ap = |i: usize, j: usize| if position(i) { p[(i, j)] + t * p[(i + 1, j)] } else { p[(i, j)] };
+        let apa = |i: usize, j: usize| if position(j) { ap(i, j) + t * ap(i, j + 1) } else { ap(i, j) };
+        let mut next = Covariance::zeros();
+        for i in 0..4 {
+            for j in i..4 {
+                let v = apa(i, j) + self.bqb[(i, j)];
+                next[(i, j)] = v;
+                next[(j, i)] = v;
             }
         }
-        for pos in [0, 2] {
-            for i in 0..4 {
-                p[(i, pos)] += t * p[(i, pos + 1)];
-            }
-        }
-        let p = p + self.bqb;
-        self.p = 0.5 * (p + p.transpose());
+        self.p = next;
     }
 
     /// `P[pos, pos]`: the covariance of the position (x, y), rows and columns 0 and 2.
@@ -268,17 +271,30 @@ impl Ekf {
     /// `K J`), `(I − M) P (I − M)ᵀ = A − A[:, pos] (K J)ᵀ` for `A = P − (K J) P[pos, :]`.
     /// The same matrices as the dense form to rounding (a test holds them to 1e-12), at
     /// about a third of its multiplications: the EKF runs every cycle of every sweep.
+    ///
+    /// The result is symmetric, so only its upper triangle is computed (and mirrored), and
+    /// `R = σ² I` makes `K R Kᵀ = σ² K Kᵀ`.
     fn update(&mut self, j: &Matrix2<f64>, s_inv: &Matrix2<f64>, y: &Vector2<f64>) {
-        let columns = |m: &Matrix4<f64>| -> Matrix4x2<f64> {
-            Matrix4x2::from_columns(&[m.column(0).into_owned(), m.column(2).into_owned()])
-        };
-        let k: Matrix4x2<f64> = columns(&self.p) * j.transpose() * s_inv;
-        self.x += k * y;
+        let p = &self.p;
+        let pos_columns = Matrix4x2::from_columns(&[p.column(0).into_owned(), p.column(2).into_owned()]);
+        let k: Matrix4x2<f64> = pos_columns * j.transpose() * s_inv;
         let kj: Matrix4x2<f64> = k * j;
-        let rows = Matrix2x4::from_rows(&[self.p.row(0).into_owned(), self.p.row(2).into_owned()]);
-        let a = self.p - kj * rows;
-        let p = a - columns(&a) * kj.transpose() + k * self.r * k.transpose();
-        self.p = 0.5 * (p + p.transpose());
+        // A = P − (K J) P[pos, :], of which the upper triangle and the position columns
+        // are needed.
+        let a = |r: usize, c: usize| p[(r, c)] - kj[(r, 0)] * p[(0, c)] - kj[(r, 1)] * p[(2, c)];
+        let a_pos: [[f64; 2]; 4] = std::array::from_fn(|r| [a(r, 0), a(r, 2)]);
+        let r = self.r[(0, 0)];
+        let mut next = Covariance::zeros();
+        for row in 0..4 {
+            for col in row..4 {
+                let v = a(row, col) - a_pos[row][0] * kj[(col, 0)] - a_pos[row][1] * kj[(col, 1)]
+                    + r * (k[(row, 0)] * k[(col, 0)] + k[(row, 1)] * k[(col, 1)]);
+                next[(row, col)] = v;
+                next[(col, row)] = v;
+            }
+        }
+        self.x += k * y;
+        self.p = next;
     }
 }
 

@@ -329,14 +329,17 @@ impl PlantNode {
             l.hops.record(Hop::TickLateness, late);
         }
         if let Some((obs, clearance)) = self.awaiting.take() {
-            let answer = self.answer.take();
             rows.push_tick(TickRecord {
                 cycle: obs.cycle,
                 tick_ns: t.now_ns,
                 late_ns: t.late_ns,
-                hops_ns: answer.as_ref().map(|(c, taken)| hops_of(c, *taken)),
+                hops_ns: self.answer.as_ref().map(|(c, taken)| hops_of(c, *taken)),
             });
-            if let Some(outcome) = self.judged_period(&obs, clearance, answer, rows) {
+            // The answer is judged where `offer` put it, then cleared (not moved out: a
+            // command is 224 bytes, and this runs every cycle).
+            let end = self.judged_period(&obs, clearance, rows);
+            self.answer = None;
+            if let Some(outcome) = end {
                 return Step::End(outcome);
             }
         }
@@ -371,15 +374,16 @@ impl PlantNode {
         Step::Publish(frame)
     }
 
-    /// Cycle `obs.cycle`, whose frame was published: judge its answer, log it, step on.
+    /// Cycle `obs.cycle`, whose frame was published: judge its answer (`self.answer`),
+    /// log it, step on.
     fn judged_period(
         &mut self,
         obs: &Observation,
         clearance: f64,
-        answer: Option<(WheelCommand, u64)>,
         rows: &mut impl RowSink,
     ) -> Option<Outcome> {
-        match &answer {
+        let answer = self.answer.as_ref();
+        match answer {
             Some((c, taken)) => {
                 if let Some(m) = self.latency.as_mut() {
                     let [e, k, r, l] = hops_of(c, *taken);
@@ -394,21 +398,21 @@ impl PlantNode {
             None => self.misses += 1,
         }
         let mode = self.watchdog.period(answer.is_some());
-        let mut row = row_from(obs, clearance, self.applied, answer.as_ref().map(|(c, _)| c));
+        let mut row = row_from(obs, clearance, self.applied, answer.map(|(c, _)| c));
         (row.plant_mode, row.leg) = (mode, self.route.leg());
         rows.push_row(row);
         if let Some(end) = self.end_of(obs, clearance) {
             return Some(end);
         }
         self.world.advance(&self.applied);
-        match answer {
+        match self.answer.as_ref().map(|(c, _)| (c.flags, c.torques)) {
             // A controller that has gone blind (no estimate for `stop_after_s`) asks for a
             // stop; with `watchdog.evade` the plant carries it out as its own safe stop, the
             // one that knows where the obstacle is.
-            Some((c, _)) if self.evade.is_some() && c.flags.contains(CommandFlags::STOPPING) => {
+            Some((flags, _)) if self.evade.is_some() && flags.contains(CommandFlags::STOPPING) => {
                 self.applied = self.brake()
             }
-            Some((c, _)) => self.applied = WheelTorques::from(c.torques),
+            Some((_, torques)) => self.applied = WheelTorques::from(torques),
             None if mode == PlantMode::SafeStop => self.applied = self.brake(),
             None => {}
         }

@@ -1,12 +1,12 @@
 //! Fixed-step classical Runge–Kutta for the robot, with the wheel torques held constant
 //! over the step (zero-order hold, as a digital controller applies them).
 
-use omnifuzz_common::robot::{Dynamics, RobotState, WheelTorques};
+use omnifuzz_common::robot::{BodyDrive, Dynamics, RobotState, WheelTorques};
 
 type S = [f64; 6];
 
-fn deriv(p: &Dynamics, s: &S, u: &WheelTorques) -> S {
-    let a = p.acceleration(&RobotState::from_array(*s), u);
+fn deriv(p: &Dynamics, s: &S, drive: &BodyDrive) -> S {
+    let a = p.acceleration_with(&RobotState::from_array(*s), drive);
     [s[3], s[4], s[5], a[0], a[1], a[2]]
 }
 
@@ -17,10 +17,12 @@ fn axpy(s: &S, h: f64, k: &S) -> S {
 /// One RK4 step of length `h`.
 pub fn step(p: &Dynamics, st: &RobotState, u: &WheelTorques, h: f64) -> RobotState {
     let s = st.to_array();
-    let k1 = deriv(p, &s, u);
-    let k2 = deriv(p, &axpy(&s, h / 2.0, &k1), u);
-    let k3 = deriv(p, &axpy(&s, h / 2.0, &k2), u);
-    let k4 = deriv(p, &axpy(&s, h, &k3), u);
+    // `u` is held over the step: its body-frame push is the same at every stage.
+    let drive = p.body_drive(u);
+    let k1 = deriv(p, &s, &drive);
+    let k2 = deriv(p, &axpy(&s, h / 2.0, &k1), &drive);
+    let k3 = deriv(p, &axpy(&s, h / 2.0, &k2), &drive);
+    let k4 = deriv(p, &axpy(&s, h, &k3), &drive);
     let n: S = std::array::from_fn(|i| s[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
     RobotState::from_array(n)
 }
