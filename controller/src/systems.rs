@@ -12,6 +12,8 @@
 //! # Ok::<(), omnifuzz_controller::ControllerError>(())
 //! ```
 
+use std::sync::OnceLock;
+
 use omnifuzz_common::scenario::FisRef;
 
 use crate::ControllerError;
@@ -42,11 +44,18 @@ pub fn builtin_names() -> String {
 pub fn load(r: &FisRef) -> Result<Fis, ControllerError> {
     match r {
         FisRef::Builtin(name) => {
-            let text = builtin(name).ok_or_else(|| ControllerError::UnknownBuiltin {
-                name: name.clone(),
-                known: builtin_names(),
-            })?;
-            Ok(Fis::from_fis_str(text, &r.to_string())?)
+            // Each built-in system is parsed once per process and cloned after: a sweep
+            // builds a controller per run, and parsing one system cost as much as about
+            // 200 control steps (400 000 instructions).
+            static PARSED: [OnceLock<Fis>; BUILTIN.len()] = [const { OnceLock::new() }; BUILTIN.len()];
+            let Some(i) = BUILTIN.iter().position(|(n, _)| n == name) else {
+                return Err(ControllerError::UnknownBuiltin { name: name.clone(), known: builtin_names() });
+            };
+            if let Some(fis) = PARSED[i].get() {
+                return Ok(fis.clone());
+            }
+            let fis = Fis::from_fis_str(BUILTIN[i].1, &r.to_string())?;
+            Ok(PARSED[i].get_or_init(|| fis).clone())
         }
         FisRef::File(path) => Ok(Fis::from_file(path)?),
     }
