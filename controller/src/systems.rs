@@ -31,7 +31,11 @@ pub const BUILTIN: [(&str, &str); 6] = [
 
 /// The `.fis` text of a built-in system.
 pub fn builtin(name: &str) -> Option<&'static str> {
-    BUILTIN.iter().find(|(n, _)| *n == name).map(|(_, text)| *text)
+    builtin_index(name).map(|i| BUILTIN[i].1)
+}
+
+fn builtin_index(name: &str) -> Option<usize> {
+    BUILTIN.iter().position(|(n, _)| *n == name)
 }
 
 /// The names of the built-in systems, for messages.
@@ -48,7 +52,7 @@ pub fn load(r: &FisRef) -> Result<Fis, ControllerError> {
             // builds a controller per run, and parsing one system cost as much as about
             // 200 control steps (400 000 instructions).
             static PARSED: [OnceLock<Fis>; BUILTIN.len()] = [const { OnceLock::new() }; BUILTIN.len()];
-            let Some(i) = BUILTIN.iter().position(|(n, _)| n == name) else {
+            let Some(i) = builtin_index(name) else {
                 return Err(ControllerError::UnknownBuiltin { name: name.clone(), known: builtin_names() });
             };
             if let Some(fis) = PARSED[i].get() {
@@ -72,6 +76,18 @@ mod tests {
             let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../fis/{name}.fis"));
             let on_disk = load(&FisRef::File(path)).unwrap();
             assert_eq!(built_in.to_fis_string(), on_disk.to_fis_string(), "{name}");
+        }
+    }
+
+    #[test]
+    fn a_built_in_system_loaded_again_is_the_one_parsed_from_its_text() {
+        for (name, text) in BUILTIN {
+            let r = FisRef::Builtin(name.into());
+            let fresh = Fis::from_fis_str(text, &r.to_string()).unwrap();
+            // The first load may come from another test's; every load is the same system.
+            for _ in 0..2 {
+                assert_eq!(load(&r).unwrap(), fresh, "{name}");
+            }
         }
     }
 }

@@ -81,7 +81,9 @@ pub struct Ekf {
     /// structure rather than as a matrix.
     dt: f64,
     bqb: Matrix4<f64>,
+    /// `R = σ_px² I₂`; [`Ekf::update`] uses its one variance, `pixel_variance`.
     r: Matrix2<f64>,
+    pixel_variance: f64,
     x: StateVector,
     p: Covariance,
     status: TrackStatus,
@@ -106,7 +108,8 @@ impl Ekf {
             config,
             dt,
             bqb: b * q * b.transpose(),
-            r: Matrix2::identity() * sigma * sigma,
+            r: Matrix2::identity() * (sigma * sigma),
+            pixel_variance: sigma * sigma,
             x: StateVector::zeros(),
             p: Covariance::identity(),
             status: TrackStatus::Uninitialized,
@@ -234,16 +237,14 @@ impl Ekf {
     /// `X⁻ = A X`, `P⁻ = A P Aᵀ + B Q Bᵀ`.
     ///
     /// `A = I + t·N`, N moving each velocity into its position (eq. 10), so `A M` adds `t`
-    /// times rows 1 and 3 to rows 0 and 2, and `M Aᵀ` does the same with columns: a few
+    /// times rows 1 and 3 to rows 0 and 2, and `M Aᵀ` does the same with columns: 13
     /// multiply-adds where two dense 4×4 products take 128, most of them by 0 or 1. Only
     /// the upper triangle is computed and mirrored, so P stays exactly symmetric without
-    /// being averaged with its transpose.
+    /// being averaged with its transpose (which cost as much as the products).
     fn predict(&mut self) {
         let t = self.dt;
         self.x[0] += t * self.x[1];
         self.x[2] += t * self.x[3];
-        // Row i of A P: rows 0 and 2 take t times rows 1 and 3 (`ap`); then (A P Aᵀ)ᵢⱼ is
-        // column j of that, with columns 0 and 2 taking t times columns 1 and 3.
         let p = &self.p;
         // Positions are rows and columns 0 and 2, each followed by its velocity.
         let position = |i: usize| i == 0 || i == 2;
@@ -283,7 +284,7 @@ impl Ekf {
         // are needed.
         let a = |r: usize, c: usize| p[(r, c)] - kj[(r, 0)] * p[(0, c)] - kj[(r, 1)] * p[(2, c)];
         let a_pos: [[f64; 2]; 4] = std::array::from_fn(|r| [a(r, 0), a(r, 2)]);
-        let r = self.r[(0, 0)];
+        let r = self.pixel_variance;
         let mut next = Covariance::zeros();
         for row in 0..4 {
             for col in row..4 {

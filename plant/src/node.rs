@@ -375,7 +375,8 @@ impl PlantNode {
     }
 
     /// Cycle `obs.cycle`, whose frame was published: judge its answer (`self.answer`),
-    /// log it, step on.
+    /// log it, step on. The caller clears `self.answer` afterwards, whatever this returns:
+    /// left set, the next frame's answer would be refused and this one judged again.
     fn judged_period(
         &mut self,
         obs: &Observation,
