@@ -123,7 +123,13 @@ impl PinholeCamera {
         if p.z <= 1e-6 {
             return None;
         }
-        Some((self.config.fx * p.x / p.z + self.config.cx, self.config.fy * p.y / p.z + self.config.cy))
+        Some(self.pixel(&p))
+    }
+
+    /// The pixel of a point in the camera frame, in front of the camera.
+    #[inline]
+    fn pixel(&self, p: &Vector3<f64>) -> (f64, f64) {
+        (self.config.fx * p.x / p.z + self.config.cx, self.config.fy * p.y / p.z + self.config.cy)
     }
 
     /// Whether a pixel lies on the image.
@@ -152,7 +158,7 @@ impl PinholeCamera {
     pub fn project_with_jacobian(&self, x: f64, y: f64) -> Option<((f64, f64), Matrix2<f64>)> {
         let p = self.camera_frame(x, y);
         let j = self.position_jacobian(&p)?;
-        Some(((self.config.fx * p.x / p.z + self.config.cx, self.config.fy * p.y / p.z + self.config.cy), j))
+        Some((self.pixel(&p), j))
     }
 
     #[inline]

@@ -250,15 +250,7 @@ impl Ekf {
         let position = |i: usize| i == 0 || i == 2;
         let ap = |i: usize, j: usize| if position(i) { p[(i, j)] + t * p[(i + 1, j)] } else { p[(i, j)] };
         let apa = |i: usize, j: usize| if position(j) { ap(i, j) + t * ap(i, j + 1) } else { ap(i, j) };
-        let mut next = Covariance::zeros();
-        for i in 0..4 {
-            for j in i..4 {
-                let v = apa(i, j) + self.bqb[(i, j)];
-                next[(i, j)] = v;
-                next[(j, i)] = v;
-            }
-        }
-        self.p = next;
+        self.p = symmetric_from_upper(|i, j| apa(i, j) + self.bqb[(i, j)]);
     }
 
     /// `P[pos, pos]`: the covariance of the position (x, y), rows and columns 0 and 2.
@@ -285,18 +277,27 @@ impl Ekf {
         let a = |r: usize, c: usize| p[(r, c)] - kj[(r, 0)] * p[(0, c)] - kj[(r, 1)] * p[(2, c)];
         let a_pos: [[f64; 2]; 4] = std::array::from_fn(|r| [a(r, 0), a(r, 2)]);
         let r = self.pixel_variance;
-        let mut next = Covariance::zeros();
-        for row in 0..4 {
-            for col in row..4 {
-                let v = a(row, col) - a_pos[row][0] * kj[(col, 0)] - a_pos[row][1] * kj[(col, 1)]
-                    + r * (k[(row, 0)] * k[(col, 0)] + k[(row, 1)] * k[(col, 1)]);
-                next[(row, col)] = v;
-                next[(col, row)] = v;
-            }
-        }
+        let next = symmetric_from_upper(|row, col| {
+            a(row, col) - a_pos[row][0] * kj[(col, 0)] - a_pos[row][1] * kj[(col, 1)]
+                + r * (k[(row, 0)] * k[(col, 0)] + k[(row, 1)] * k[(col, 1)])
+        });
         self.x += k * y;
         self.p = next;
     }
+}
+
+/// The symmetric matrix whose upper triangle (`i ≤ j`) is `f(i, j)`, mirrored below: a
+/// covariance computed this way is exactly symmetric, with no averaging against rounding.
+fn symmetric_from_upper(f: impl Fn(usize, usize) -> f64) -> Covariance {
+    let mut m = Covariance::zeros();
+    for i in 0..4 {
+        for j in i..4 {
+            let v = f(i, j);
+            m[(i, j)] = v;
+            m[(j, i)] = v;
+        }
+    }
+    m
 }
 
 #[cfg(test)]
