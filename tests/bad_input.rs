@@ -1,11 +1,9 @@
 //! Bad input and a hostile environment get a clear error naming what is wrong — never a
 //! panic, never a silent run of something the loop would reject.
 
-mod common;
-
 use std::process::{Command, Stdio};
 
-use common::*;
+use crate::common::*;
 
 fn omnifuzz(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_omnifuzz")).args(args).output().unwrap()

@@ -30,6 +30,7 @@ const DISTRIBUTIONS: [&str; 8] = [
 
 #[test]
 fn a_short_bench_writes_tables_json_histograms_and_plots() {
+    // Beside other tests: it checks what a bench writes, not how fast the machine is.
     omnifuzz::init_process();
     let out = tmp("short");
     let ns = format!("t{}-bench", std::process::id());

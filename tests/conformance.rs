@@ -2,23 +2,20 @@
 //! every check; the Python example controller passes every check; the deliberately broken
 //! one fails exactly the checks it breaks. The Python cases need iceoryx2's binding: they
 //! use `$OMNIFUZZ_PYTHON`, else `target/pyenv/bin/python` (what `.ci/run` makes), and say
-//! "skipped" without one.
+//! "skipped" without one (`common::need`).
 
 use std::path::PathBuf;
 use std::process::Command;
-use std::sync::Mutex;
 
 use omnifuzz::conformance::{ConformanceOptions, run};
 use omnifuzz_common::mode::Role;
 
-/// One battery at a time: two realtime loops at once on two cores would judge the
-/// machine, not the candidate.
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-
 /// Runs `omnifuzz conformance` (the binary: the launcher starts its children from its own
 /// executable) and reads back conformance.json: per check, its name, verdict and reason.
 fn battery(role: Role, command: Vec<String>, tag: &str) -> Vec<(String, String, String)> {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    // Beside other tests (never beside another battery), the deadline check counts their
+    // CPU time as the machine's disturbance and runs again or says inconclusive, never
+    // passes on it (`common::serial`).
     let dir = std::env::temp_dir().join(format!("omnifuzz-conformance-test-{}-{tag}", std::process::id()));
     let out = Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
         .args(["conformance", "--role", role.name(), "--out"])
@@ -62,54 +59,52 @@ fn failed(checks: &[(String, String, String)]) -> Vec<&str> {
     checks.iter().filter(|c| c.1 == "fail").map(|c| c.0.as_str()).collect()
 }
 
-fn python() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os("OMNIFUZZ_PYTHON") {
-        // Asked for (CI sets it): a missing interpreter is a failure, not a skip.
-        let p = PathBuf::from(p);
-        assert!(p.exists(), "OMNIFUZZ_PYTHON={} does not exist", p.display());
-        return Some(p);
-    }
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/pyenv/bin/python");
-    p.exists().then_some(p)
-}
-
 fn example(script: &str) -> Option<Vec<String>> {
-    let Some(py) = python() else {
-        println!("skipped: no Python with iceoryx2 (set OMNIFUZZ_PYTHON or run .ci/run's set-up)");
+    use crate::common::{Need, has_for, need::python_with_iceoryx2};
+    if !has_for(&format!("conformance::the_batteries…: the battery of {script}"), &[Need::Python]) {
         return None;
-    };
+    }
+    let py = python_with_iceoryx2().expect("checked just now");
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples/python-controller").join(script);
     Some(vec![py.display().to_string(), path.display().to_string()])
 }
 
+/// The four batteries, one after another in one test: batteries must not overlap (each
+/// would judge the other's load), and as separate tests they would hold the harness's
+/// threads idle while they wait their turn.
 #[test]
+fn the_batteries_pass_our_candidates_and_fail_the_broken_one_on_exactly_what_it_breaks() {
+    let _turn = crate::common::BATTERIES.one_at_a_time();
+    our_own_controller_passes_every_check();
+    our_own_estimator_passes_every_check();
+    the_python_example_controller_passes_every_check();
+    the_broken_controller_fails_exactly_the_checks_it_breaks();
+}
+
 fn our_own_controller_passes_every_check() {
     let checks = battery(Role::Controller, vec![env!("CARGO_BIN_EXE_omnifuzz-controller").into()], "ctl");
     assert_eq!(checks.len(), 10);
-    assert!(failed(&checks).is_empty(), "{checks:#?}");
+    assert!(failed(&checks).is_empty(), "our controller: {checks:#?}");
 }
 
-#[test]
 fn our_own_estimator_passes_every_check() {
     let checks = battery(Role::Estimator, vec![env!("CARGO_BIN_EXE_omnifuzz-estimator").into()], "est");
-    assert!(failed(&checks).is_empty(), "{checks:#?}");
+    assert!(failed(&checks).is_empty(), "our estimator: {checks:#?}");
 }
 
-#[test]
 fn the_python_example_controller_passes_every_check() {
     let Some(cmd) = example("controller.py") else { return };
     let checks = battery(Role::Controller, cmd, "py");
-    assert!(failed(&checks).is_empty(), "{checks:#?}");
+    assert!(failed(&checks).is_empty(), "the Python example: {checks:#?}");
 }
 
-#[test]
 fn the_broken_controller_fails_exactly_the_checks_it_breaks() {
     let Some(cmd) = example("broken_controller.py") else { return };
     let checks = battery(Role::Controller, cmd, "broken");
     assert_eq!(
         failed(&checks),
         ["answers-every-frame-once", "follows-the-route", "exits-on-sigterm"],
-        "{checks:#?}"
+        "the broken controller: {checks:#?}"
     );
 }
 

@@ -2,11 +2,9 @@
 //! processes where the fault is about processes (exits, stalls, signals, the launcher's
 //! death), and what the reports must say about it.
 
-mod common;
-
 use std::process::Command;
 
-use common::*;
+use crate::common::*;
 use omnifuzz_common::record::{ControllerMode, CycleRow, PlantMode};
 use rustix::process::Signal;
 

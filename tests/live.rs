@@ -1,12 +1,10 @@
 //! Looking at a loop while it runs: `echo` prints its messages, `view` serves them to a
 //! Foxglove WebSocket client; neither disturbs the loop, which still reaches its target.
 
-mod common;
-
 use std::io::BufRead;
 use std::process::{Command, Stdio};
 
-use common::*;
+use crate::common::*;
 
 #[test]
 fn echo_and_a_websocket_client_see_a_running_loop_which_runs_on_undisturbed() {

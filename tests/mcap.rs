@@ -1,12 +1,10 @@
 //! A run's MCAP, read back with the Rust `mcap` reader: the channels and schemas
 //! docs/mcap.md promises, one message per cycle (and per tick) on each, in time order.
 
-mod common;
-
 use std::collections::BTreeMap;
 use std::process::Command;
 
-use common::*;
+use crate::common::*;
 
 /// Per topic: schema name, message count, whether log times never decrease.
 fn read(path: &std::path::Path) -> BTreeMap<String, (String, u64, bool)> {

@@ -1,11 +1,9 @@
 //! What the terminal says is true: no plots claimed that were not drawn, defaults shown in
 //! the form the option takes, counts in the right number.
 
-mod common;
-
 use std::process::Command;
 
-use common::*;
+use crate::common::*;
 
 fn omnifuzz(args: &[&str]) -> (String, String) {
     let o = Command::new(env!("CARGO_BIN_EXE_omnifuzz")).args(args).output().unwrap();

@@ -1,7 +1,5 @@
 //! `omnifuzz sweep` as a user runs it: the real binary, its files, its errors.
 
-mod common;
-
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -23,7 +21,7 @@ fn ok(out: &Output) -> String {
 
 #[test]
 fn the_same_seed_gives_the_same_csv_whatever_the_threads() {
-    let dir = common::tmp("sweep-threads");
+    let dir = crate::common::tmp("sweep-threads");
     let args = ["--count", "15", "--seed", "9", "--controllers", "fuzzy,potential-field:truth", "--no-plots"];
     let one = dir.join("one");
     let two = dir.join("two");
@@ -60,7 +58,7 @@ fn the_same_seed_gives_the_same_csv_whatever_the_threads() {
 
 #[test]
 fn scenario_files_run_beside_generated_cases_and_failures_replay() {
-    let dir = common::tmp("sweep-files");
+    let dir = crate::common::tmp("sweep-files");
     let out = dir.join("out");
     // The literal Table 3 collides in case B: its failure must be written as a scenario
     // that `sim` replays to the same end.
@@ -92,7 +90,7 @@ fn scenario_files_run_beside_generated_cases_and_failures_replay() {
 
 #[test]
 fn bad_arguments_are_refused_with_reasons() {
-    let dir = common::tmp("sweep-bad");
+    let dir = crate::common::tmp("sweep-bad");
     let cases: [(&[&str], &str); 7] = [
         (&["--count", "0"], "nothing to run"),
         (&["--count", "2", "--controllers", "pid"], "no controller 'pid'"),

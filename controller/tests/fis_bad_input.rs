@@ -1,9 +1,7 @@
 //! Every malformed `.fis` gives an error naming the source, the line and the reason — and
 //! no input, however mangled, makes the reader or the engine panic.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use omnifuzz_controller::fuzzy::{Fis, FisParseError};
 use rand::RngExt;
 

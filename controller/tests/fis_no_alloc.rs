@@ -1,8 +1,6 @@
 //! `Fis::evaluate` must not touch the heap: it runs inside the control loop's cycle.
 //! This test binary counts every allocation made while the shipped systems are evaluated.
 
-mod common;
-
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -44,10 +42,10 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn evaluating_the_shipped_systems_allocates_nothing() {
-    let mut r = common::rng(8);
-    for name in common::SHIPPED {
-        let fis = common::shipped(name);
-        let rows: Vec<Vec<f64>> = (0..2000).map(|_| common::random_inputs(&fis, &mut r)).collect();
+    let mut r = crate::common::rng(8);
+    for name in crate::common::SHIPPED {
+        let fis = crate::common::shipped(name);
+        let rows: Vec<Vec<f64>> = (0..2000).map(|_| crate::common::random_inputs(&fis, &mut r)).collect();
         let mut y = [0.0];
         let before = count();
         for x in &rows {

@@ -1,9 +1,7 @@
 //! Behaviour of the Mamdani engine: exactness of the closed-form centroid, every
 //! defuzzifier on hand-computed sets, the `.fis` round trip, and the shipped systems.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use omnifuzz_controller::fuzzy::Fis;
 use rand::RngExt;
 
@@ -31,32 +29,52 @@ fn exact_centroid_matches_a_million_point_integral_on_the_shipped_systems() {
     }
 }
 
-#[test]
-fn exact_centroid_matches_sampling_on_random_piecewise_linear_systems() {
-    let mut r = rng(2);
-    for (imp, agg) in [("min", "max"), ("prod", "max"), ("min", "sum"), ("prod", "sum")] {
-        for _ in 0..15 {
-            let fis = Fis::from_fis_str(&random_fis_text(&mut r, imp, agg, false), "random").unwrap();
-            let (lo, hi) = fis.outputs[0].range;
-            for _ in 0..5 {
-                let x = random_inputs(&fis, &mut r);
-                let mut y = [0.0];
-                let rep = fis.evaluate(&x, &mut y).unwrap();
-                match sampled_centroid(&fis, &x, 0, 1_000_000) {
-                    Some(s) => {
-                        assert!(!rep.defaulted(0));
-                        assert!(
-                            (y[0] - s).abs() <= 1e-6 * (hi - lo),
-                            "{imp}/{agg} {x:?}: {} vs {s}\n{}",
-                            y[0],
-                            fis.to_fis_string()
-                        );
-                    }
-                    None => assert!(rep.defaulted(0) && y[0] == 0.5 * (lo + hi)),
+/// The closed-form centroid against a million-point integral on 15 random
+/// piecewise-linear systems of one implication/aggregation pair, 5 inputs each. One test per
+/// pair (each with its own seed) so the harness runs them side by side.
+fn exact_centroid_matches_sampling_on_random_systems(imp: &str, agg: &str, seed: u64) {
+    let mut r = rng(seed);
+    for _ in 0..15 {
+        let fis = Fis::from_fis_str(&random_fis_text(&mut r, imp, agg, false), "random").unwrap();
+        let (lo, hi) = fis.outputs[0].range;
+        for _ in 0..5 {
+            let x = random_inputs(&fis, &mut r);
+            let mut y = [0.0];
+            let rep = fis.evaluate(&x, &mut y).unwrap();
+            match sampled_centroid(&fis, &x, 0, 1_000_000) {
+                Some(s) => {
+                    assert!(!rep.defaulted(0));
+                    assert!(
+                        (y[0] - s).abs() <= 1e-6 * (hi - lo),
+                        "{imp}/{agg} {x:?}: {} vs {s}\n{}",
+                        y[0],
+                        fis.to_fis_string()
+                    );
                 }
+                None => assert!(rep.defaulted(0) && y[0] == 0.5 * (lo + hi)),
             }
         }
     }
+}
+
+#[test]
+fn exact_centroid_matches_sampling_on_random_min_max_systems() {
+    exact_centroid_matches_sampling_on_random_systems("min", "max", 2);
+}
+
+#[test]
+fn exact_centroid_matches_sampling_on_random_prod_max_systems() {
+    exact_centroid_matches_sampling_on_random_systems("prod", "max", 21);
+}
+
+#[test]
+fn exact_centroid_matches_sampling_on_random_min_sum_systems() {
+    exact_centroid_matches_sampling_on_random_systems("min", "sum", 22);
+}
+
+#[test]
+fn exact_centroid_matches_sampling_on_random_prod_sum_systems() {
+    exact_centroid_matches_sampling_on_random_systems("prod", "sum", 23);
 }
 
 #[test]
@@ -323,10 +341,12 @@ fn shipped_angle_system_always_fires() {
 /// breakpoints; `evaluate_reference` fires every rule over every vertex. They must agree
 /// (to rounding) on every operator combination, every defuzzifier, NOT and OR rules, and
 /// on the same systems with every clause made plain so that the index does all the work.
-#[test]
-fn the_indexed_evaluation_is_the_reference_one() {
+/// The indexed evaluation (`Fis::evaluate`) against the plain one (`evaluate_reference`)
+/// under every defuzzifier, 100 random inputs each, on `systems`; returns how many were
+/// compared.
+fn indexed_is_reference(systems: Vec<(String, omnifuzz_controller::fuzzy::FisSpec)>, seed: u64) -> usize {
     use omnifuzz_controller::fuzzy::{Defuzzification, FisSpec};
-    let mut r = rng(9);
+    let mut r = rng(seed);
     let methods = [
         Defuzzification::Centroid,
         Defuzzification::Bisector,
@@ -334,21 +354,6 @@ fn the_indexed_evaluation_is_the_reference_one() {
         Defuzzification::SmallestOfMaximum,
         Defuzzification::LargestOfMaximum,
     ];
-    let mut systems: Vec<(String, FisSpec)> =
-        SHIPPED.iter().map(|n| (n.to_string(), shipped(n).spec().clone())).collect();
-    for (imp, agg) in [("min", "max"), ("prod", "max"), ("min", "sum"), ("prod", "sum"), ("min", "probor")] {
-        for k in 0..12 {
-            let fis = Fis::from_fis_str(&random_fis_text(&mut r, imp, agg, k % 4 == 3), "random").unwrap();
-            let mut plain = fis.spec().clone();
-            for rule in plain.rules.iter_mut() {
-                rule.antecedent.iter_mut().for_each(|i| *i = i.abs());
-                rule.consequent.iter_mut().for_each(|i| *i = i.abs());
-                rule.connective = omnifuzz_controller::fuzzy::Connective::And;
-            }
-            systems.push((format!("{imp}/{agg} #{k}"), fis.spec().clone()));
-            systems.push((format!("{imp}/{agg} #{k} plain"), plain));
-        }
-    }
     let mut compared = 0;
     for (name, spec) in systems {
         for method in methods {
@@ -380,7 +385,58 @@ fn the_indexed_evaluation_is_the_reference_one() {
             }
         }
     }
-    assert!(compared > 50_000, "{compared}");
+    compared
+}
+
+/// 12 random systems of one implication/aggregation pair (every fourth with smooth output
+/// sets), each also as a "plain" copy (AND rules, no NOT), against the reference. One test
+/// per pair, each with its own seed, so the harness runs them side by side.
+fn indexed_is_reference_on_random_systems(imp: &str, agg: &str, seed: u64) {
+    let mut r = rng(seed);
+    let mut systems = Vec::new();
+    for k in 0..12 {
+        let fis = Fis::from_fis_str(&random_fis_text(&mut r, imp, agg, k % 4 == 3), "random").unwrap();
+        let mut plain = fis.spec().clone();
+        for rule in plain.rules.iter_mut() {
+            rule.antecedent.iter_mut().for_each(|i| *i = i.abs());
+            rule.consequent.iter_mut().for_each(|i| *i = i.abs());
+            rule.connective = omnifuzz_controller::fuzzy::Connective::And;
+        }
+        systems.push((format!("{imp}/{agg} #{k}"), fis.spec().clone()));
+        systems.push((format!("{imp}/{agg} #{k} plain"), plain));
+    }
+    assert_eq!(indexed_is_reference(systems, seed + 100), 24 * 5 * 100);
+}
+
+#[test]
+fn the_indexed_evaluation_is_the_reference_one_on_the_shipped_systems() {
+    let systems = SHIPPED.iter().map(|n| (n.to_string(), shipped(n).spec().clone())).collect();
+    assert_eq!(indexed_is_reference(systems, 9), SHIPPED.len() * 5 * 100);
+}
+
+#[test]
+fn the_indexed_evaluation_is_the_reference_one_on_random_min_max_systems() {
+    indexed_is_reference_on_random_systems("min", "max", 9);
+}
+
+#[test]
+fn the_indexed_evaluation_is_the_reference_one_on_random_prod_max_systems() {
+    indexed_is_reference_on_random_systems("prod", "max", 91);
+}
+
+#[test]
+fn the_indexed_evaluation_is_the_reference_one_on_random_min_sum_systems() {
+    indexed_is_reference_on_random_systems("min", "sum", 92);
+}
+
+#[test]
+fn the_indexed_evaluation_is_the_reference_one_on_random_prod_sum_systems() {
+    indexed_is_reference_on_random_systems("prod", "sum", 93);
+}
+
+#[test]
+fn the_indexed_evaluation_is_the_reference_one_on_random_min_probor_systems() {
+    indexed_is_reference_on_random_systems("min", "probor", 94);
 }
 
 /// A random system the closed-form kernel takes: min–max–centroid, plain AND rules over

@@ -2,6 +2,12 @@
 //! the real `omnifuzz` binary, bounded waits, and the check that a namespace is left clean.
 #![allow(dead_code)]
 
+pub mod need;
+pub mod serial;
+
+pub use need::{Need, has, has_for};
+pub use serial::{BATTERIES, SPLIT_LOOPS};
+
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

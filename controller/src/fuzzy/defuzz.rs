@@ -259,7 +259,12 @@ fn from_pieces(pieces: &Pieces<'_>, range: (f64, f64), method: Defuzzification) 
             if top <= 0.0 {
                 return None;
             }
-            let tol = 1e-12 + 1e-9 * top;
+            // Relative only: an absolute floor (it was 1e-12) made every point of a walk a
+            // maximum when the top itself is below it (a rule fired at 3·10⁻³³ through the
+            // tail of a bell), and then two walks over different breakpoints — the indexed
+            // path walks the fired terms' support, the reference the whole range — found
+            // different "plateaus". Relative to the top, both find the same peak.
+            let tol = 1e-9 * top;
             let at_top = |m: f64| m >= top - tol;
             let (mut smallest, mut largest) = (f64::INFINITY, f64::NEG_INFINITY);
             let (mut plateau_len, mut plateau_moment) = (0.0, 0.0);

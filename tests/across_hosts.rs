@@ -3,28 +3,16 @@
 //! the launcher makes (`--remote controller --netns`), the two sides bridged over zenoh.
 //! Each test has its own namespaces, iceoryx2 prefix and addresses, and leaves none behind.
 //!
-//! Network namespaces need root: without it these tests say so and do nothing (CI runs
-//! as root, so there they always run).
-#![cfg(feature = "zenoh")]
+//! They need root and `ip` (iproute2), the loss test `nft` (nftables) too: without them a
+//! test says `skipped: …` and does nothing, unless `OMNIFUZZ_REQUIRE` asks for them (as
+//! `.ci/run` does, which installs them), then it fails.
 
 use std::path::Path;
-use std::sync::Mutex;
 
-mod common;
+use crate::common::*;
 
-use common::*;
-
-/// One realtime loop at a time: two split loops (six processes, four bridges and their
-/// zenoh threads) on two cores would judge each other's load, not the link.
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-
-fn root() -> bool {
-    let root = rustix::process::geteuid().is_root();
-    if !root {
-        eprintln!("skipped: network namespaces need root");
-    }
-    root
-}
+/// What a split loop needs: namespaces and a veth pair.
+const SPLIT: [Need; 2] = [Need::Root, Need::Ip];
 
 /// The launcher's network namespaces (named `omnifuzz-<pid>-…`) still present.
 fn our_netns_left(stderr: &str) -> Vec<String> {
@@ -52,14 +40,23 @@ fn assert_split_clean(ns: &str, stderr: &str) {
     assert!(our_netns_left(stderr).is_empty(), "network namespaces left: {:?}", our_netns_left(stderr));
 }
 
+/// The three split loops, one after another in one test: two would judge each other's
+/// load, and as separate tests they would hold the harness's threads idle while they wait
+/// their turn. Each says `skipped: …` on its own when the machine lacks what it needs.
 #[test]
+fn the_loop_split_across_a_network_link() {
+    let _turn = SPLIT_LOOPS.one_at_a_time();
+    the_controller_across_a_namespace_link_reaches_the_target_and_lockstep_is_still_sim();
+    our_controller_on_zenoh_itself_reaches_the_target_is_sim_in_lockstep_and_comes_back_from_a_kill();
+    a_partition_and_packet_loss_are_survived_and_reported();
+}
+
 fn the_controller_across_a_namespace_link_reaches_the_target_and_lockstep_is_still_sim() {
-    if !root() {
+    if !has_for("across_hosts::the_controller_across_a_namespace_link_reaches_the_target…", &SPLIT) {
         return;
     }
     // Realtime at 250 Hz: a zenoh hop each way costs ~0.2–0.3 ms here (two of them per
     // cycle, with the controller's wake-ups), so a 4 ms period leaves room for the OS.
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let ns = namespace("net-rt");
     let out = tmp("net-rt");
     let o =
@@ -147,14 +144,12 @@ fn the_controller_across_a_namespace_link_reaches_the_target_and_lockstep_is_sti
     std::fs::remove_dir_all(&out).unwrap();
 }
 
-#[test]
 fn our_controller_on_zenoh_itself_reaches_the_target_is_sim_in_lockstep_and_comes_back_from_a_kill() {
-    if !root() {
+    if !has_for("across_hosts::our_controller_on_zenoh_itself…", &SPLIT) {
         return;
     }
     // `--direct`: no far bridge and no iceoryx2 over there; the controller process is
     // `omnifuzz bridge --as-controller`, the other half of the plant's bridge.
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let ns = namespace("net-direct");
     let out = tmp("net-direct");
     let flags = ["--rate", "250", "--remote", "controller", "--netns", "--direct"];
@@ -230,15 +225,16 @@ fn our_controller_on_zenoh_itself_reaches_the_target_is_sim_in_lockstep_and_come
     std::fs::remove_dir_all(&out).unwrap();
 }
 
-#[test]
 fn a_partition_and_packet_loss_are_survived_and_reported() {
-    if !root() {
+    if !has_for(
+        "across_hosts::a_partition_and_packet_loss_are_survived_and_reported",
+        &[Need::Root, Need::Ip, Need::Nft],
+    ) {
         return;
     }
     // The partition before the encounter (the robot stops in open floor), the loss phase
     // after it, both while the run goes on; through the bridges, then with the plant and
     // the controller on zenoh themselves.
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     for placement in ["bridged", "direct"] {
         faults_survived(placement);
     }

@@ -10,9 +10,7 @@ use omnifuzz_common::messages::{FrameFlags, SensorFrame};
 use omnifuzz_common::mode::Role;
 use omnifuzz_common::record::{ControllerMode, PlantMode};
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 #[test]
 fn lockstep_reproduces_sim_byte_for_byte_three_loops_side_by_side() {

@@ -1,0 +1,121 @@
+//! What a test needs of the machine beyond a Rust toolchain, and the one rule for a missing
+//! piece: the test says `skipped: <what is missing and how to get it>` on a line of its own
+//! and passes — unless `OMNIFUZZ_REQUIRE` asks for that piece (`.ci/run` sets it to `all`),
+//! then the missing piece fails the test.
+//!
+//! The line is written to the process's stderr directly, not through `eprintln!`, which
+//! the test harness captures and shows only for a failing test: a skip must be visible in
+//! the plain output of `cargo test`.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Something a test needs that a fresh machine with only a Rust toolchain may lack.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Need {
+    /// Root: network namespaces, veth pairs and nftables rules need it.
+    Root,
+    /// `ip` (iproute2) on `PATH`: the launcher makes namespaces and links with it.
+    Ip,
+    /// `nft` (nftables) on `PATH`: `--loss` injects packet loss with it.
+    Nft,
+    /// A Python with iceoryx2's binding (the example controller's venv).
+    Python,
+}
+
+impl Need {
+    /// The name `OMNIFUZZ_REQUIRE` lists it by.
+    pub fn name(self) -> &'static str {
+        match self {
+            Need::Root => "root",
+            Need::Ip => "ip",
+            Need::Nft => "nft",
+            Need::Python => "python",
+        }
+    }
+
+    /// What is missing and how to get it, or `None` if the machine has it.
+    fn missing(self) -> Option<String> {
+        match self {
+            Need::Root => (!rustix::process::geteuid().is_root())
+                .then(|| "network namespaces need root (run the tests as root, as CI does)".to_string()),
+            Need::Ip => on_path("ip")
+                .is_none()
+                .then(|| "`ip` is not on PATH (install the iproute2 package)".to_string()),
+            Need::Nft => on_path("nft")
+                .is_none()
+                .then(|| "`nft` is not on PATH (install the nftables package)".to_string()),
+            Need::Python => python_with_iceoryx2().err(),
+        }
+    }
+}
+
+/// Whether `OMNIFUZZ_REQUIRE` (`all`, or names separated by commas) asks for `need`.
+pub fn required(need: Need) -> bool {
+    std::env::var("OMNIFUZZ_REQUIRE").is_ok_and(|list| asks(&list, need))
+}
+
+/// Whether a requirement list (`all`, or names separated by commas) names `need`.
+fn asks(list: &str, need: Need) -> bool {
+    list.split(',').map(str::trim).any(|w| w == "all" || w == need.name())
+}
+
+/// Whether the machine has every one of `needs`: if not, says `skipped: <test>: <why>` and
+/// returns false, or fails the test if `OMNIFUZZ_REQUIRE` asks for the missing one.
+pub fn has(needs: &[Need]) -> bool {
+    // The harness names each test's thread after the test.
+    let thread = std::thread::current();
+    has_for(thread.name().unwrap_or("a test"), needs)
+}
+
+/// [`has`] for a part of a test, named `test` in the `skipped:` line.
+pub fn has_for(test: &str, needs: &[Need]) -> bool {
+    for &need in needs {
+        if let Some(why) = need.missing() {
+            assert!(!required(need), "{test}: OMNIFUZZ_REQUIRE asks for {}, but {why}", need.name());
+            let _ = writeln!(std::io::stderr(), "skipped: {test}: {why}");
+            return false;
+        }
+    }
+    true
+}
+
+/// The first executable named `name` on `PATH`.
+pub fn on_path(name: &str) -> Option<PathBuf> {
+    use std::os::unix::fs::PermissionsExt;
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path)
+        .map(|d| d.join(name))
+        .find(|p| std::fs::metadata(p).is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0))
+}
+
+/// The Python to run the example controller with: `OMNIFUZZ_PYTHON`, or the project's venv
+/// in `target/pyenv`, checked to import iceoryx2.
+pub fn python_with_iceoryx2() -> Result<PathBuf, String> {
+    const HOW: &str = "python3 -m venv target/pyenv && target/pyenv/bin/pip install -r \
+                       examples/python-controller/requirements.txt, or set OMNIFUZZ_PYTHON";
+    let py = match std::env::var_os("OMNIFUZZ_PYTHON") {
+        Some(p) => PathBuf::from(p),
+        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("target/pyenv/bin/python"),
+    };
+    if !py.exists() {
+        return Err(format!("no Python with iceoryx2 at {} ({HOW})", py.display()));
+    }
+    let import = std::process::Command::new(&py).args(["-c", "import iceoryx2"]).output();
+    match import {
+        Ok(o) if o.status.success() => Ok(py),
+        Ok(o) => Err(format!(
+            "{} cannot import iceoryx2: {} ({HOW})",
+            py.display(),
+            String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("")
+        )),
+        Err(e) => Err(format!("cannot run {}: {e} ({HOW})", py.display())),
+    }
+}
+
+#[test]
+fn a_requirement_is_read_from_a_list_or_all() {
+    // The parsing alone; the variable of this process is left as the harness got it.
+    assert!(asks("all", Need::Nft) && asks("root, nft", Need::Nft) && !asks("root,ip", Need::Nft));
+    assert!(on_path("sh").is_some() && on_path("no-such-program-anywhere").is_none());
+}
