@@ -45,7 +45,7 @@ fn assert_split_clean(ns: &str, stderr: &str) {
 /// their turn. Each says `skipped: …` on its own when the machine lacks what it needs.
 #[test]
 fn the_loop_split_across_a_network_link() {
-    let _turn = SPLIT_LOOPS.one_at_a_time();
+    let _turn = crate::common::serial::SPLIT_LOOPS.one_at_a_time();
     the_controller_across_a_namespace_link_reaches_the_target_and_lockstep_is_still_sim();
     our_controller_on_zenoh_itself_reaches_the_target_is_sim_in_lockstep_and_comes_back_from_a_kill();
     a_partition_and_packet_loss_are_survived_and_reported();

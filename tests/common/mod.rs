@@ -5,8 +5,8 @@
 pub mod need;
 pub mod serial;
 
-pub use need::{Need, has, has_for};
-pub use serial::{BATTERIES, SPLIT_LOOPS};
+pub use need::{Need, has_for};
+pub use serial::BATTERIES;
 
 use std::io::BufRead;
 use std::path::{Path, PathBuf};

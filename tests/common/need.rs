@@ -60,15 +60,9 @@ fn asks(list: &str, need: Need) -> bool {
     list.split(',').map(str::trim).any(|w| w == "all" || w == need.name())
 }
 
-/// Whether the machine has every one of `needs`: if not, says `skipped: <test>: <why>` and
-/// returns false, or fails the test if `OMNIFUZZ_REQUIRE` asks for the missing one.
-pub fn has(needs: &[Need]) -> bool {
-    // The harness names each test's thread after the test.
-    let thread = std::thread::current();
-    has_for(thread.name().unwrap_or("a test"), needs)
-}
-
-/// [`has`] for a part of a test, named `test` in the `skipped:` line.
+/// Whether the machine has every one of `needs` for `test` (a test, or the part of one,
+/// named in the line): if not, says `skipped: <test>: <why>` and returns false, or fails
+/// the test if `OMNIFUZZ_REQUIRE` asks for the missing one.
 pub fn has_for(test: &str, needs: &[Need]) -> bool {
     for &need in needs {
         if let Some(why) = need.missing() {
