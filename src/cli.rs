@@ -1095,7 +1095,15 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
         images: &images,
     };
     text += &format!("  wrote {}\n", page.write(&summary.out_dir)?.display());
-    crate::output::print(&text)
+    crate::output::print(&text)?;
+    if !summary.contested_by.is_empty() {
+        bail!(
+            "the run's roles were contested by {}: nothing they sent was believed, but the namespace was not the run's alone, so this run is no evidence (faults.events in {} lists them)",
+            summary.contested_by.join("; "),
+            summary.out_dir.join("summary.json").display()
+        );
+    }
+    Ok(())
 }
 
 /// Runs a parsed command line; the exit code is success unless a loop process was
@@ -1308,7 +1316,13 @@ impl ShimArgs {
             wait,
             pin,
             connect_timeout_s: self.connect_timeout,
+            // No launcher vouches for anyone: the weaker rule, said on the first line.
+            trust: omnifuzz_common::roster::Trust::FirstClaim,
         };
+        crate::note!(
+            "started by hand: the first process to claim each role in namespace '{}' is believed (a launched run trusts only the processes its launcher started; docs/protocol.md, \"Who may fill a role\")",
+            self.namespace
+        );
         let (report, role) = match role {
             Role::Plant => {
                 let Some(out) = self.out.clone() else { bail!("the plant needs --out DIR for its logs") };

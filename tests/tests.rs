@@ -22,3 +22,4 @@ mod mcap;
 mod reports;
 mod sim;
 mod sweep;
+mod trust;

@@ -398,7 +398,8 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
     let lp = Loop::open(&o.namespace, "bridge").context("the bridge's iceoryx2 node")?;
     let proxied = plan.proxied();
     let plp: Loop<ThreadsafeService> =
-        Loop::open_as(&o.namespace, "bridge-proxy").context("the bridge's proxy node")?;
+        Loop::open_as(&o.namespace, "bridge-proxy", omnifuzz_common::roster::Trust::FirstClaim)
+            .context("the bridge's proxy node")?;
     let proxy = Proxy {
         sensor: proxied.contains(&TopicKind::Sensor).then(|| plp.sensor.outbox()).transpose()?,
         estimate: proxied.contains(&TopicKind::Estimate).then(|| plp.estimate.outbox()).transpose()?,

@@ -32,6 +32,7 @@ pub mod mode;
 pub mod obstacle;
 pub mod record;
 pub mod robot;
+pub mod roster;
 pub mod route;
 pub mod scenario;
 pub mod wire;

@@ -67,6 +67,7 @@ use crate::counts::ReceiverCounts;
 use crate::ipc::WaitMode;
 use crate::mode::Mode;
 use crate::realtime::{RealtimeRequest, RealtimeStatus};
+use crate::roster::Trust;
 use crate::rusage::ProcessUsage;
 
 /// How one loop process runs: where, clocked how, with what real-time set-up.
@@ -87,6 +88,10 @@ pub struct ProcessOptions {
     /// estimator and controller to attach, a receiver for the plant's first frame. 0 waits
     /// for ever.
     pub connect_timeout_s: f64,
+    /// Who to believe in each role: a launcher's roster, or (started by hand) the first
+    /// claimant.
+    #[serde(default)]
+    pub trust: Trust,
 }
 
 impl ProcessOptions {
@@ -99,6 +104,7 @@ impl ProcessOptions {
             wait: WaitMode::Event,
             pin: None,
             connect_timeout_s: 20.0,
+            trust: Trust::FirstClaim,
         }
     }
 }
@@ -115,4 +121,8 @@ pub struct ReceiverReport {
     /// What the process cost from its first message to its exit.
     #[serde(default)]
     pub usage: ProcessUsage,
+    /// Outsiders that sent on the topics it receives, in a launched run
+    /// ([`crate::ipc::Contesters`]).
+    #[serde(default)]
+    pub contested_by: Vec<String>,
 }

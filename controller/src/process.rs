@@ -7,7 +7,7 @@
 //! is followed and anyone else is rejected by the node.
 
 use omnifuzz_common::clock::monotonic_ns;
-use omnifuzz_common::ipc::{Loop, wait};
+use omnifuzz_common::ipc::{Contesters, Loop, wait};
 use omnifuzz_common::mode::{Mode, Role};
 use omnifuzz_common::process::{ConnectWait, ProcessOptions, ReceiverReport};
 use omnifuzz_common::rusage::Window;
@@ -20,12 +20,13 @@ use crate::{Controller, ControllerNode, FrameIntake};
 pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Result<ReceiverReport> {
     let mut node = ControllerNode::new(Controller::from_scenario(s)?, s.rate_hz);
     node.set_lockstep(o.mode == Mode::Lockstep);
-    let lp = Loop::open(&o.namespace, Role::Controller.name())?;
+    let lp = Loop::open_as(&o.namespace, Role::Controller.name(), o.trust)?;
     let frames = lp.sensor.inbox()?;
     let estimates = lp.estimate.inbox()?;
     let commands = lp.command.outbox()?;
     let _claim = lp.claim(Role::Controller)?;
     let (plant, estimator) = (lp.watch(Role::Plant)?, lp.watch(Role::Estimator)?);
+    let mut contesters = Contesters::default();
     let realtime = o.realtime.apply();
     // Opened at the first command sent: iceoryx2 maps a connection's memory on first
     // use, and that belongs to start-up.
@@ -48,11 +49,14 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
             wait(o.wait, &[&estimates], plan.deadline_ns)?;
         }
         if node.estimator_check_due(monotonic_ns()) {
-            node.estimator_gone(!lp.role_alive(Role::Estimator));
+            node.estimator_gone(!estimator.alive());
         }
         while let Some(d) = frames.receive()? {
             if let Some(owner) = plant.changed_owner(&lp.sensor, node.owners().0, d.origin, &d.message) {
                 node.follow_plant(owner);
+            }
+            if node.owners().0 != Some(d.origin) {
+                contesters.note(&plant, &lp.sensor, d.origin);
             }
             match node.on_frame(&d.message, d.origin, monotonic_ns()) {
                 FrameIntake::EndOfRun => break 'run,
@@ -64,6 +68,9 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
             if let Some(owner) = estimator.changed_owner(&lp.estimate, node.owners().1, d.origin, &d.message)
             {
                 node.follow_estimator(owner);
+            }
+            if node.owners().1 != Some(d.origin) {
+                contesters.note(&estimator, &lp.estimate, d.origin);
             }
             node.on_estimate(&d.message, d.origin, monotonic_ns());
         }
@@ -79,5 +86,6 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
         counts: node.counts(),
         realtime,
         usage: window.map(|w| w.close()).unwrap_or_default(),
+        contested_by: contesters.named().to_vec(),
     })
 }

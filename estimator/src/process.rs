@@ -7,7 +7,7 @@
 
 use anyhow::Context;
 use omnifuzz_common::clock::monotonic_ns;
-use omnifuzz_common::ipc::{Loop, wait};
+use omnifuzz_common::ipc::{Contesters, Loop, wait};
 use omnifuzz_common::mode::Role;
 use omnifuzz_common::process::{ConnectWait, ProcessOptions, ReceiverReport};
 use omnifuzz_common::rusage::Window;
@@ -22,11 +22,12 @@ const IDLE_WAIT_NS: u64 = 100_000_000;
 /// Runs the estimator until the end-of-run frame or a signal.
 pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Result<ReceiverReport> {
     let mut node = EstimatorNode::from_scenario(s).context("camera")?;
-    let lp = Loop::open(&o.namespace, Role::Estimator.name())?;
+    let lp = Loop::open_as(&o.namespace, Role::Estimator.name(), o.trust)?;
     let frames = lp.sensor.inbox()?;
     let estimates = lp.estimate.outbox()?;
     let _claim = lp.claim(Role::Estimator)?;
     let plant = lp.watch(Role::Plant)?;
+    let mut contesters = Contesters::default();
     let realtime = o.realtime.apply();
     // Opened at the first estimate sent: iceoryx2 maps a connection's memory on first
     // use, and that belongs to start-up.
@@ -43,6 +44,9 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
         while let Some(d) = frames.receive()? {
             if let Some(owner) = plant.changed_owner(&lp.sensor, node.plant(), d.origin, &d.message) {
                 node.follow_plant(owner);
+            }
+            if node.plant() != Some(d.origin) {
+                contesters.note(&plant, &lp.sensor, d.origin);
             }
             let t0 = monotonic_ns();
             match node.on_frame(&d.message, d.origin) {
@@ -61,5 +65,6 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
         counts: node.counts(),
         realtime,
         usage: window.map(|w| w.close()).unwrap_or_default(),
+        contested_by: contesters.named().to_vec(),
     })
 }

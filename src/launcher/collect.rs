@@ -21,7 +21,7 @@ use omnifuzz_plant::process::PlantReport;
 use serde::Serialize;
 
 use super::PerRole;
-use super::faults::{FaultEvent, Kill};
+use super::faults::{FaultEvent, FaultKind, Kill};
 use super::placement::{CpuAssignment, Placement};
 use super::rogue::Forged;
 use crate::plot::run::PlotRows;
@@ -269,6 +269,11 @@ pub struct LoopSummary {
     /// The run was cut short by SIGINT or SIGTERM to the launcher (what it collected up to
     /// then is here, but it is not the run that was asked for).
     pub interrupted: bool,
+    /// Outsiders that sent as one of the roles (each "pid P (node N) on NS/topic", as the
+    /// process that received it named it): nothing they sent was believed, but the
+    /// namespace was not the run's alone, and the run fails.
+    #[serde(default)]
+    pub contested_by: Vec<String>,
     /// Where the results were written.
     #[serde(skip)]
     pub out_dir: PathBuf,
@@ -465,11 +470,29 @@ pub struct RunContext<'a> {
 
 /// The summary of a collected run. Everything that counts cycles or ticks comes from the
 /// logs, which span every plant incarnation, so one denominator serves all.
-pub fn summarize(c: Collected, ctx: RunContext<'_>) -> (LoopSummary, Vec<CycleRow>) {
+pub fn summarize(c: Collected, mut ctx: RunContext<'_>) -> (LoopSummary, Vec<CycleRow>) {
     let p = &c.plant;
     let l = c.log;
     let receivers = [&c.estimator, &c.controller];
     let reported = || receivers.iter().filter_map(|r| r.as_ref());
+    // Each outsider once, whoever of ours saw it; an event for each, on the role it posed as.
+    let mut contested_by: Vec<String> = Vec::new();
+    for who in p.contested_by.iter().chain(reported().flat_map(|r| r.contested_by.iter())) {
+        if !contested_by.contains(who) {
+            contested_by.push(who.clone());
+            let role = ["/sensor", "/estimate", "/command"]
+                .iter()
+                .zip([Role::Plant, Role::Estimator, Role::Controller])
+                .find_map(|(t, r)| who.ends_with(t).then_some(r))
+                .unwrap_or(Role::Controller);
+            ctx.events.push(FaultEvent {
+                t_s: c.timing.elapsed_s(),
+                role,
+                event: FaultKind::Contested,
+                detail: format!("{who}: nothing it sent was believed"),
+            });
+        }
+    }
     let summary = LoopSummary {
         sim: l.summary.finish(p.outcome),
         mode: p.mode,
@@ -520,6 +543,7 @@ pub fn summarize(c: Collected, ctx: RunContext<'_>) -> (LoopSummary, Vec<CycleRo
         out_dir: ctx.out.to_path_buf(),
         network: None,
         interrupted: false,
+        contested_by,
         plotted: false,
         mcap: false,
         context: None,

@@ -119,6 +119,8 @@ pub enum FaultKind {
     /// The link stopped dropping packets.
     #[serde(rename = "loss-end")]
     LossEnd,
+    /// An outsider sent on its topic (a launched run: nobody the launcher started).
+    Contested,
 }
 
 impl FaultKind {
@@ -135,6 +137,7 @@ impl FaultKind {
             FaultKind::LinkUp => "link-up",
             FaultKind::Loss => "loss",
             FaultKind::LossEnd => "loss-end",
+            FaultKind::Contested => "contested",
         }
     }
 }

@@ -141,6 +141,21 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         Some(r) if r.netns => Some(NetnsPair::create(std::process::id())?),
         _ => None,
     };
+    // The root of trust of a run on one host: every service of the namespace made here,
+    // before any child starts (a namespace in use is refused, naming who holds it), and
+    // the roster of who fills each role. A run across hosts still follows the claims
+    // (its bridges fill roles for the far side).
+    let mut board = match &o.remote {
+        None => Some(
+            omnifuzz_common::ipc::RosterBoard::establish(&namespace)
+                .with_context(|| format!("cannot take namespace '{namespace}' for the run"))?,
+        ),
+        Some(_) => None,
+    };
+    let trust = match &board {
+        Some(_) => omnifuzz_common::roster::Trust::Roster { launcher: std::process::id() },
+        None => omnifuzz_common::roster::Trust::FirstClaim,
+    };
     let options = |role: Role, restart: bool| -> ChildOptions {
         let process = ProcessOptions {
             namespace: if remote_roles.contains(&role) { far_namespace.clone() } else { namespace.clone() },
@@ -156,6 +171,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             pin: if direct && role == Role::Controller { None } else { cpus[role].clone() },
             // A restarted receiver may wait for a plant that is itself being restarted.
             connect_timeout_s: o.connect_timeout_s.unwrap_or(60.0),
+            trust,
         };
         let (report, role) = match role {
             Role::Plant => (
@@ -206,7 +222,11 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     }
     let mut running = Running(PerRole::from_fn(|_| None));
     for role in [Role::Estimator, Role::Controller, Role::Plant] {
-        running.0[role] = Some(spawner.spawn(&options(role, false), false)?);
+        let child = spawner.spawn(&options(role, false), false)?;
+        if let Some(b) = &mut board {
+            b.assign(role, child.id()).context("cannot publish the roster")?;
+        }
+        running.0[role] = Some(child);
     }
     let pid = |r: Role| running.0[r].as_ref().map_or(0, |c| c.id());
     if let Some(r) = &o.remote {
@@ -244,7 +264,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         bridges: &bridges,
         helpers: &mut helpers,
     };
-    let supervised = supervise_loop(o, &s, &spawner, &options, &mut running, &stop, network);
+    let supervised = supervise_loop(o, &s, &spawner, &options, &mut running, &stop, network, board.as_mut());
     let forged = rogue.map(rogue::Rogue::finish).transpose();
     let Supervised { plant_exit, killed, events, injected, mut exits } = supervised?;
     let forged = forged?;
@@ -464,6 +484,8 @@ fn log_size(out: &std::path::Path) -> u64 {
 
 /// Watches the children until the run is over: injects the faults, applies the
 /// supervision rule to every exit, forwards a stop.
+// The run's parts as the launcher holds them; a struct of them would be read once, here.
+#[allow(clippy::too_many_arguments)]
 fn supervise_loop(
     o: &RunOptions,
     s: &omnifuzz_common::scenario::Scenario,
@@ -472,6 +494,7 @@ fn supervise_loop(
     running: &mut Running,
     stop: &Termination,
     network: Network<'_>,
+    mut board: Option<&mut omnifuzz_common::ipc::RosterBoard>,
 ) -> anyhow::Result<Supervised> {
     let out = spawner.out();
     let started = Instant::now();
@@ -498,6 +521,9 @@ fn supervise_loop(
         detail,
     };
     loop {
+        if let Some(b) = board.as_deref() {
+            b.refresh();
+        }
         let t = started.elapsed().as_secs_f64();
         if let Some(limit) = o.time_limit_s
             && t > limit
@@ -597,6 +623,9 @@ fn supervise_loop(
                 let child = spawner
                     .spawn(&options(role, true), true)
                     .with_context(|| format!("restarting the {role}"))?;
+                if let Some(b) = board.as_deref_mut() {
+                    b.assign(role, child.id()).context("cannot publish the roster")?;
+                }
                 crate::note!("  restarted the {role} (pid {}) at {t:.2} s", child.id());
                 events.push(event(role, FaultKind::Restarted, format!("pid {}", child.id())));
                 running.0[role] = Some(child);
@@ -609,6 +638,10 @@ fn supervise_loop(
         }
         for role in Role::ALL {
             let Some(exit) = running.try_exit(role)? else { continue };
+            // Vacant until a restart fills it: nobody who joins meanwhile is believed.
+            if let Some(b) = board.as_deref_mut() {
+                b.assign(role, 0).context("cannot publish the roster")?;
+            }
             exits[role] = exit.to_string();
             if stop.requested() {
                 if role == Role::Plant {

@@ -112,6 +112,10 @@ impl Expect {
     /// The criteria a run failed, each said with its numbers (empty: it passed).
     pub fn judge(&self, s: &LoopSummary) -> Vec<String> {
         let mut failed = Vec::new();
+        // Whatever else is expected: a run someone else sent in is no evidence.
+        if !s.contested_by.is_empty() {
+            failed.push(format!("the roles were contested by {}", s.contested_by.join("; ")));
+        }
         if let Some(want) = self.outcome
             && s.sim.outcome != want
         {

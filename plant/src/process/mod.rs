@@ -26,7 +26,7 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 use omnifuzz_common::clock::{Ticker, monotonic_ns, sleep_until};
 use omnifuzz_common::intake::AnswerAdmission;
-use omnifuzz_common::ipc::{ClaimWatch, Inbox, IpcError, Loop, Outbox, WaitMode, wait};
+use omnifuzz_common::ipc::{ClaimWatch, Contesters, Inbox, IpcError, Loop, Outbox, WaitMode, wait};
 use omnifuzz_common::latency::HopHistograms;
 use omnifuzz_common::messages::{SensorFrame, WheelCommand};
 use omnifuzz_common::mode::{Mode, Role};
@@ -88,6 +88,9 @@ pub struct PlantReport {
     /// What the process cost over the cycle loop.
     #[serde(default)]
     pub usage: ProcessUsage,
+    /// Outsiders that sent commands in a launched run ([`Contesters`]).
+    #[serde(default)]
+    pub contested_by: Vec<String>,
 }
 
 /// A finished plant run: the report, and the histograms behind its percentiles.
@@ -111,6 +114,10 @@ pub trait PlantPorts {
     fn drain(&mut self, node: &mut PlantNode) -> anyhow::Result<bool>;
     /// Publishes a frame to the estimator and the controller.
     fn publish(&mut self, frame: SensorFrame) -> anyhow::Result<()>;
+    /// Outsiders that sent commands ([`Contesters`]), if the transport can tell.
+    fn contested(&self) -> Vec<String> {
+        Vec::new()
+    }
 }
 
 /// The plant's ports over iceoryx2.
@@ -118,6 +125,7 @@ struct Ports<'a> {
     frames: Outbox<SensorFrame>,
     commands: Inbox<WheelCommand>,
     controller: ClaimWatch,
+    contesters: Contesters,
     lp: &'a Loop,
 }
 
@@ -138,9 +146,16 @@ impl PlantPorts for Ports<'_> {
             {
                 node.follow_controller(owner);
             }
+            if node.controller() != Some(d.origin) {
+                self.contesters.note(&self.controller, &self.lp.command, d.origin);
+            }
             answered |= node.offer(&d.message, d.origin, monotonic_ns()) == AnswerAdmission::Accepted;
         }
         Ok(answered)
+    }
+
+    fn contested(&self) -> Vec<String> {
+        self.contesters.named().to_vec()
     }
 
     fn publish(&mut self, frame: SensorFrame) -> anyhow::Result<()> {
@@ -155,11 +170,16 @@ pub fn run(
     p: &PlantOptions,
     stop: &Termination,
 ) -> anyhow::Result<PlantRun> {
-    let lp = Loop::open(&o.namespace, Role::Plant.name())?;
+    let lp = Loop::open_as(&o.namespace, Role::Plant.name(), o.trust)?;
     let frames = lp.sensor.outbox()?;
     let _claim = lp.claim(Role::Plant)?;
-    let mut ports =
-        Ports { frames, commands: lp.command.inbox()?, controller: lp.watch(Role::Controller)?, lp: &lp };
+    let mut ports = Ports {
+        frames,
+        commands: lp.command.inbox()?,
+        controller: lp.watch(Role::Controller)?,
+        contesters: Contesters::default(),
+        lp: &lp,
+    };
     run_with(s, o, p, stop, &mut ports)
 }
 
@@ -219,6 +239,7 @@ pub fn run_with(
         dropped_log_records: dropped,
         realtime,
         usage,
+        contested_by: ports.contested(),
     };
     Ok(PlantRun { report, hops: node.hop_histograms().cloned().unwrap_or_default() })
 }

@@ -41,16 +41,21 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use iceoryx2::service::builder::event::EventOpenError;
-use iceoryx2::service::builder::event::EventOpenOrCreateError;
+use iceoryx2::service::builder::event::{EventCreateError, EventOpenError, EventOpenOrCreateError};
 use iceoryx2::service::builder::publish_subscribe::{
-    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+    PublishSubscribeCreateError, PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
 };
 use iceoryx2::service::port_factory::{event as ev, publish_subscribe as ps};
 
 use crate::intake::Origin;
 use crate::messages::{LoopMessage, ObstacleEstimate, SensorFrame, VERSION, WheelCommand};
 use crate::mode::Role;
+use crate::roster::Trust;
+
+mod trust;
+
+use trust::RosterView;
+pub use trust::{Contesters, RosterBoard, parent_of};
 
 /// The iceoryx2 service flavour of the loop (inter-process, shared memory).
 pub type Service = ipc::Service;
@@ -77,6 +82,35 @@ pub const SUBSCRIBER_BUFFER: usize = 64;
 /// ignored rather than silently locked out.
 pub const MAX_PUBLISHERS: usize = 2;
 
+/// Subscribers a data service admits (the loop's own and a few taps).
+pub const MAX_SUBSCRIBERS: usize = 4;
+
+/// Notifiers a wake-up event admits.
+pub const MAX_NOTIFIERS: usize = 4;
+
+/// Listeners a wake-up event admits.
+pub const MAX_LISTENERS: usize = 4;
+
+/// How a process reaches a service: the launcher creates the services of its namespace
+/// (and refuses one that exists), the processes it starts open them (and fail if they do
+/// not exist), a process started by hand opens or creates them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Access {
+    Create,
+    Open,
+    OpenOrCreate,
+}
+
+/// iceoryx2 opens a service whose limits are at least the ones asked for: a service made
+/// with other limits (say, eight publishers where the loop admits two) is not ours to join.
+fn exact(service: &str, same: bool, found: impl FnOnce() -> String) -> Result<(), IpcError> {
+    if same {
+        Ok(())
+    } else {
+        Err(IpcError::Mismatch { service: service.to_string(), detail: found(), version: VERSION })
+    }
+}
+
 /// Why the loop's services could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum IpcError {
@@ -95,6 +129,27 @@ pub enum IpcError {
         detail: String,
         /// This build's layout version.
         version: u32,
+    },
+    /// The launcher found the namespace in use before it started anything: a service of it
+    /// exists, or a live node is named in it.
+    #[error(
+        "namespace '{namespace}' is already in use ({what}); held by {holders}: \
+         a launched run creates every service of its namespace itself — stop that process or choose another --namespace"
+    )]
+    Occupied {
+        /// The namespace.
+        namespace: String,
+        /// What was found ("service x/command exists").
+        what: String,
+        /// Who holds it: pid and node name of each live node found.
+        holders: String,
+    },
+    /// A launched process found a service of its namespace missing: the launcher makes them
+    /// all before it starts anyone.
+    #[error("service '{service}' does not exist: the launcher that started this process creates it first")]
+    Missing {
+        /// The service.
+        service: String,
     },
     /// Another process holds the role.
     #[error("another {role} is already running in namespace '{namespace}': one loop has one {role}")]
@@ -170,6 +225,39 @@ fn pubsub_error(service: &str, e: PublishSubscribeOpenOrCreateError) -> IpcError
     }
 }
 
+fn pubsub_open_error(service: &str, e: PublishSubscribeOpenError) -> IpcError {
+    match e {
+        PublishSubscribeOpenError::DoesNotExist => IpcError::Missing { service: service.to_string() },
+        o => pubsub_error(service, PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(o)),
+    }
+}
+
+fn pubsub_create_error(namespace: &str, service: &str, e: PublishSubscribeCreateError) -> IpcError {
+    match e {
+        PublishSubscribeCreateError::AlreadyExists
+        | PublishSubscribeCreateError::IsBeingCreatedByAnotherInstance => {
+            trust::occupied(namespace, format!("service {service} exists"))
+        }
+        other => ice(format!("service {service}"))(other),
+    }
+}
+
+fn event_open_error(service: &str, e: EventOpenError) -> IpcError {
+    match e {
+        EventOpenError::DoesNotExist => IpcError::Missing { service: service.to_string() },
+        o => event_error(service, EventOpenOrCreateError::EventOpenError(o)),
+    }
+}
+
+fn event_create_error(namespace: &str, service: &str, e: EventCreateError) -> IpcError {
+    match e {
+        EventCreateError::AlreadyExists | EventCreateError::IsBeingCreatedByAnotherInstance => {
+            trust::occupied(namespace, format!("service {service} exists"))
+        }
+        other => ice(format!("service {service}"))(other),
+    }
+}
+
 fn event_error(service: &str, e: EventOpenOrCreateError) -> IpcError {
     use EventOpenError as O;
     match e {
@@ -203,26 +291,53 @@ pub struct Topic<T: LoopMessage + ZeroCopySend, S: Flavour = Service> {
 }
 
 impl<T: LoopMessage + ZeroCopySend, S: Flavour> Topic<T, S> {
-    fn open(node: &Node<S>, namespace: &str, suffix: &str) -> Result<Topic<T, S>, IpcError> {
+    fn open(node: &Node<S>, namespace: &str, suffix: &str, access: Access) -> Result<Topic<T, S>, IpcError> {
         let name = format!("{namespace}/{suffix}");
         let data = node
             .service_builder(&service_name(&name)?)
             .publish_subscribe::<T>()
             .max_publishers(MAX_PUBLISHERS)
-            .max_subscribers(4)
+            .max_subscribers(MAX_SUBSCRIBERS)
             .history_size(0)
             .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
-            .enable_safe_overflow(true)
-            .open_or_create()
-            .map_err(|e| pubsub_error(&name, e))?;
+            .enable_safe_overflow(true);
+        let data = match access {
+            Access::OpenOrCreate => data.open_or_create().map_err(|e| pubsub_error(&name, e))?,
+            Access::Open => data.open().map_err(|e| pubsub_open_error(&name, e))?,
+            Access::Create => data.create().map_err(|e| pubsub_create_error(namespace, &name, e))?,
+        };
+        let c = data.static_config();
+        exact(
+            &name,
+            c.max_publishers() == MAX_PUBLISHERS
+                && c.max_subscribers() == MAX_SUBSCRIBERS
+                && c.history_size() == 0
+                && c.subscriber_max_buffer_size() == SUBSCRIBER_BUFFER,
+            || {
+                format!(
+                    "{} publishers, {} subscribers, history {}, buffer {}",
+                    c.max_publishers(),
+                    c.max_subscribers(),
+                    c.history_size(),
+                    c.subscriber_max_buffer_size()
+                )
+            },
+        )?;
         let event_name = format!("{name}.event");
         let event = node
             .service_builder(&service_name(&event_name)?)
             .event()
-            .max_notifiers(4)
-            .max_listeners(4)
-            .open_or_create()
-            .map_err(|e| event_error(&event_name, e))?;
+            .max_notifiers(MAX_NOTIFIERS)
+            .max_listeners(MAX_LISTENERS);
+        let event = match access {
+            Access::OpenOrCreate => event.open_or_create().map_err(|e| event_error(&event_name, e))?,
+            Access::Open => event.open().map_err(|e| event_open_error(&event_name, e))?,
+            Access::Create => event.create().map_err(|e| event_create_error(namespace, &event_name, e))?,
+        };
+        let c = event.static_config();
+        exact(&event_name, c.max_notifiers() == MAX_NOTIFIERS && c.max_listeners() == MAX_LISTENERS, || {
+            format!("{} notifiers, {} listeners", c.max_notifiers(), c.max_listeners())
+        })?;
         Ok(Topic { name, data, event })
     }
 
@@ -352,45 +467,117 @@ type ClaimRecord = u64;
 
 /// Proof that this process is the only one of its role in the namespace; held for the
 /// process's life (the OS releases it if the process dies, and the next start cleans it).
+/// In a launched run the launcher's roster is that proof, and the claim may hold nothing.
 pub struct RoleClaim<S: Flavour = Service> {
-    _publisher: Publisher<S, ClaimRecord, ()>,
-    _service: ps::PortFactory<S, ClaimRecord, ()>,
+    _held: Option<HeldClaim<S>>,
 }
 
-/// Follows who holds a role's claim, and so which publisher of the role's topic to
-/// believe: the one created by the claimant's node.
+/// The claim publisher and its service, held together.
+type HeldClaim<S> = (Publisher<S, ClaimRecord, ()>, ps::PortFactory<S, ClaimRecord, ()>);
+
+/// Follows who fills a role, and so which publisher of the role's topic to believe: in a
+/// launched run, a publisher whose node the process the launcher started for the role
+/// created ([`crate::roster`]); in a run started by hand, the one created by the node that
+/// holds the role's claim.
 pub struct ClaimWatch<S: Flavour = Service> {
-    service: ps::PortFactory<S, ClaimRecord, ()>,
+    role: Role,
+    namespace: String,
+    rule: Rule<S>,
+}
+
+enum Rule<S: Flavour> {
+    Roster(std::sync::Arc<RosterView<S>>),
+    FirstClaim(ps::PortFactory<S, ClaimRecord, ()>),
 }
 
 impl<S: Flavour> ClaimWatch<S> {
-    /// Whether some process holds the claim now.
+    /// Whether some process fills the role now: it holds the claim, or (launched) the
+    /// roster names a process for it.
     pub fn held(&self) -> bool {
-        self.service.dynamic_config().number_of_publishers() > 0
+        match &self.rule {
+            Rule::Roster(view) => view.current().is_some_and(|r| r.pid(self.role).is_some()),
+            Rule::FirstClaim(service) => service.dynamic_config().number_of_publishers() > 0,
+        }
     }
 
-    /// The node holding the claim now, if any.
+    /// Whether a live process fills the role (a dead one's node lingers until someone
+    /// cleans up; a stalled one is alive): launched, a live node the roster admits; by
+    /// hand, a live node named `<ns>.<role>`.
+    pub fn alive(&self) -> bool {
+        use iceoryx2::node::NodeView;
+        let name = format!("{}.{}", self.namespace, self.role);
+        let mut alive = false;
+        let _ = Node::<S>::list(iceoryx2::config::Config::global_config(), |state| {
+            if let NodeState::Alive(v) = &state {
+                let fills = match &self.rule {
+                    Rule::Roster(view) => view.admits(self.role, v.id()),
+                    Rule::FirstClaim(_) => v.details().as_ref().is_some_and(|d| d.name().to_string() == name),
+                };
+                if fills {
+                    alive = true;
+                    return CallbackProgression::Stop;
+                }
+            }
+            CallbackProgression::Continue
+        });
+        alive
+    }
+
+    /// Whether a node (its id) may speak for the role now.
+    fn admits(
+        &self,
+        node: &iceoryx2::identifiers::UniqueNodeId,
+        claimant: Option<&iceoryx2::identifiers::UniqueNodeId>,
+    ) -> bool {
+        match &self.rule {
+            Rule::Roster(view) => view.admits(self.role, node),
+            Rule::FirstClaim(_) => claimant == Some(node),
+        }
+    }
+
+    /// The node holding the claim now, if any (the rule of a run started by hand).
     fn claimant(&self) -> Option<iceoryx2::identifiers::UniqueNodeId> {
+        let Rule::FirstClaim(service) = &self.rule else { return None };
         let mut node = None;
-        self.service.dynamic_config().list_publishers(|p| {
+        service.dynamic_config().list_publishers(|p| {
             node = Some(p.node_id);
             CallbackProgression::Stop
         });
         node
     }
 
-    /// The claimant's publisher on `topic`: the role's owner, to believe.
+    /// The role's publisher on `topic`: the owner, to believe.
     pub fn owner<T: LoopMessage + ZeroCopySend>(&self, topic: &Topic<T, S>) -> Option<Origin> {
-        let claimant = self.claimant()?;
+        let claimant = self.claimant();
+        if matches!(self.rule, Rule::FirstClaim(_)) && claimant.is_none() {
+            return None;
+        }
         let mut owner = None;
         topic.data.dynamic_config().list_publishers(|p| {
-            if p.node_id == claimant {
+            if self.admits(&p.node_id, claimant.as_ref()) {
                 owner = Some(Origin(p.publisher_id.value()));
                 return CallbackProgression::Stop;
             }
             CallbackProgression::Continue
         });
         owner
+    }
+
+    /// Whether the role's process has attached a subscriber to `topic` and a listener to
+    /// its wake-up event (what a plant waits for before its first frame).
+    pub fn listens<T: LoopMessage + ZeroCopySend>(&self, topic: &Topic<T, S>) -> bool {
+        let claimant = self.claimant();
+        let mut subscribed = false;
+        topic.data.dynamic_config().list_subscribers(|p| {
+            subscribed = self.admits(&p.node_id, claimant.as_ref());
+            if subscribed { CallbackProgression::Stop } else { CallbackProgression::Continue }
+        });
+        let mut listening = false;
+        topic.event.dynamic_config().list_listeners(|p| {
+            listening = self.admits(&p.node_id, claimant.as_ref());
+            if listening { CallbackProgression::Stop } else { CallbackProgression::Continue }
+        });
+        subscribed && listening
     }
 
     /// The owner to believe before judging `message` from `origin`: the claim is looked at
@@ -416,6 +603,10 @@ pub struct Loop<S: Flavour = Service> {
     /// The namespace every service name starts with.
     pub namespace: String,
     node: Node<S>,
+    trust: Trust,
+    // One reading of the roster per process (launched), shared by every watch: a new
+    // subscriber gets the roster only once the launcher next looks at its connections.
+    roster: Option<std::sync::Arc<RosterView<S>>>,
     /// Plant → estimator and controller.
     pub sensor: Topic<SensorFrame, S>,
     /// Estimator → controller.
@@ -426,16 +617,18 @@ pub struct Loop<S: Flavour = Service> {
 
 impl Loop {
     /// Creates this process's node (named `<ns>.<name>`) and opens (or creates) the
-    /// services. Stale resources of dead nodes are cleaned first, so a restart after a
-    /// crash needs no manual cleanup.
+    /// services, for a process started by hand ([`Trust::FirstClaim`]). Stale resources of
+    /// dead nodes are cleaned first, so a restart after a crash needs no manual cleanup.
     pub fn open(namespace: &str, name: &str) -> Result<Loop, IpcError> {
-        Loop::open_as(namespace, name)
+        Loop::open_as(namespace, name, Trust::FirstClaim)
     }
 }
 
 impl<S: Flavour> Loop<S> {
-    /// [`Loop::open`] in another service flavour (e.g. [`ThreadsafeService`]).
-    pub fn open_as(namespace: &str, name: &str) -> Result<Loop<S>, IpcError> {
+    /// [`Loop::open`] in any service flavour (e.g. [`ThreadsafeService`]) under `trust`: a
+    /// process a launcher started opens the services the launcher made (a missing one is
+    /// an error) and believes the launcher's roster.
+    pub fn open_as(namespace: &str, name: &str, trust: Trust) -> Result<Loop<S>, IpcError> {
         check_namespace(namespace)?;
         cleanup_dead_nodes();
         let node_name: NodeName =
@@ -445,81 +638,128 @@ impl<S: Flavour> Loop<S> {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<S>()
             .map_err(ice("node"))?;
+        let access = match trust {
+            Trust::Roster { .. } => Access::Open,
+            Trust::FirstClaim => Access::OpenOrCreate,
+        };
+        Loop::on_node(node, namespace, trust, access)
+    }
+
+    fn on_node(node: Node<S>, namespace: &str, trust: Trust, access: Access) -> Result<Loop<S>, IpcError> {
+        let roster = match (trust, access) {
+            (Trust::Roster { launcher }, Access::Open) => {
+                Some(std::sync::Arc::new(RosterView::open(&node, namespace, launcher)?))
+            }
+            _ => None,
+        };
         Ok(Loop {
+            roster,
             namespace: namespace.to_string(),
-            sensor: Topic::open(&node, namespace, "sensor")?,
-            estimate: Topic::open(&node, namespace, "estimate")?,
-            command: Topic::open(&node, namespace, "command")?,
+            sensor: Topic::open(&node, namespace, "sensor", access)?,
+            estimate: Topic::open(&node, namespace, "estimate", access)?,
+            command: Topic::open(&node, namespace, "command", access)?,
+            trust,
             node,
         })
     }
 
+    /// The rule this process tells owners by.
+    pub fn trust(&self) -> Trust {
+        self.trust
+    }
+
     fn claim_service(&self, role: Role) -> Result<ps::PortFactory<S, ClaimRecord, ()>, IpcError> {
         let name = format!("{}/{role}.claim", self.namespace);
-        self.node
+        let service = self
+            .node
             .service_builder(&service_name(&name)?)
             .publish_subscribe::<ClaimRecord>()
             .max_publishers(1)
             .max_subscribers(1)
             .history_size(0)
             .open_or_create()
-            .map_err(|e| pubsub_error(&name, e))
+            .map_err(|e| pubsub_error(&name, e))?;
+        // A claim service made to admit more than one publisher would admit a second
+        // claimant: iceoryx2 opens it all the same (its limits are minimums).
+        let c = service.static_config();
+        exact(&name, c.max_publishers() == 1 && c.max_subscribers() == 1, || {
+            format!("{} publishers, {} subscribers", c.max_publishers(), c.max_subscribers())
+        })?;
+        Ok(service)
     }
 
     /// Claims `role` in this namespace for this process's node: a second plant (or
     /// estimator, or controller) is refused with [`IpcError::RoleTaken`], and receivers
-    /// that [`watch`](Loop::watch) the role believe the publishers this node creates.
+    /// that [`watch`](Loop::watch) the role by the claims believe the publishers this node
+    /// creates. In a launched run the launcher's roster, not the claim, says who fills the
+    /// role: the claim is still taken for programs that read claims (the Python example),
+    /// and one an outsider took first changes nothing here.
     pub fn claim(&self, role: Role) -> Result<RoleClaim<S>, IpcError> {
-        let service = self.claim_service(role)?;
-        let claimant = service
-            .publisher_builder()
-            .create()
-            .map_err(|_| IpcError::RoleTaken { role, namespace: self.namespace.clone() })?;
-        Ok(RoleClaim { _publisher: claimant, _service: service })
+        let taken = self.claim_service(role).and_then(|service| {
+            let claimant = service
+                .publisher_builder()
+                .create()
+                .map_err(|_| IpcError::RoleTaken { role, namespace: self.namespace.clone() })?;
+            Ok((claimant, service))
+        });
+        match (taken, self.trust) {
+            (Ok(held), _) => Ok(RoleClaim { _held: Some(held) }),
+            (Err(_), Trust::Roster { .. }) => Ok(RoleClaim { _held: None }),
+            (Err(e), Trust::FirstClaim) => Err(e),
+        }
     }
 
-    /// Follows the claims on `role`.
+    /// Follows who fills `role`.
     pub fn watch(&self, role: Role) -> Result<ClaimWatch<S>, IpcError> {
-        Ok(ClaimWatch { service: self.claim_service(role)? })
+        let rule = match &self.roster {
+            Some(view) => Rule::Roster(std::sync::Arc::clone(view)),
+            None => Rule::FirstClaim(self.claim_service(role)?),
+        };
+        Ok(ClaimWatch { role, namespace: self.namespace.clone(), rule })
     }
 
-    /// Whether some process holds the claim on `role` (without claiming it).
+    /// Whether some process fills `role` (without claiming it).
     pub fn role_claimed(&self, role: Role) -> bool {
         self.watch(role).is_ok_and(|w| w.held())
     }
 
-    /// Whether a live process holds the node of `role` in this namespace (a dead one's
-    /// node lingers until someone cleans up; a stalled one is alive).
+    /// Whether a live process fills `role` in this namespace ([`ClaimWatch::alive`]).
     pub fn role_alive(&self, role: Role) -> bool {
-        use iceoryx2::node::NodeView;
-        let name = format!("{}.{role}", self.namespace);
-        let mut alive = false;
-        let _ = Node::<S>::list(iceoryx2::config::Config::global_config(), |state| {
-            if let NodeState::Alive(v) = &state
-                && v.details().as_ref().is_some_and(|d| d.name().to_string() == name)
-            {
-                alive = true;
-                return CallbackProgression::Stop;
-            }
-            CallbackProgression::Continue
-        });
-        alive
+        self.watch(role).is_ok_and(|w| w.alive())
     }
 
     /// Whether the other two processes are attached: the estimator and the controller
-    /// hold their claims (each claims only once its ports exist), the sensor stream has
-    /// its two subscribers, and estimate and command have their publishers. The claims
-    /// come first because port counts alone can be met by anyone: a `--rogue` publisher's
-    /// ports made the plant start before the estimator subscribed, and frame 0 was lost.
+    /// fill their roles and have subscribed to what they receive and publish what they
+    /// send. Port counts alone can be met by anyone — a `--rogue` publisher's ports made
+    /// the plant start before the estimator subscribed, and frame 0 was lost — so the roles
+    /// come first: by hand, the claims (each process claims once its ports exist); launched,
+    /// the ports themselves must belong to the processes the roster names.
     pub fn peers_connected(&self) -> bool {
-        self.role_claimed(Role::Estimator)
-            && self.role_claimed(Role::Controller)
-            && self.sensor.subscribers() >= 2
-            && self.estimate.publishers() >= 1
-            && self.estimate.subscribers() >= 1
-            && self.command.publishers() >= 1
-            && self.sensor.listeners() >= 1
-            && self.estimate.listeners() >= 1
+        let (Ok(estimator), Ok(controller)) = (self.watch(Role::Estimator), self.watch(Role::Controller))
+        else {
+            return false;
+        };
+        if !(estimator.held() && controller.held()) {
+            return false;
+        }
+        match self.trust {
+            Trust::Roster { .. } => {
+                estimator.listens(&self.sensor)
+                    && controller.listens(&self.sensor)
+                    && controller.listens(&self.estimate)
+                    && estimator.owner(&self.estimate).is_some()
+                    && controller.owner(&self.command).is_some()
+            }
+            // A bridge subscribes with one node and claims with another: counts, then.
+            Trust::FirstClaim => {
+                self.sensor.subscribers() >= 2
+                    && self.estimate.publishers() >= 1
+                    && self.estimate.subscribers() >= 1
+                    && self.command.publishers() >= 1
+                    && self.sensor.listeners() >= 1
+                    && self.estimate.listeners() >= 1
+            }
+        }
     }
 }
 
