@@ -631,13 +631,7 @@ impl<S: Flavour> Loop<S> {
     pub fn open_as(namespace: &str, name: &str, trust: Trust) -> Result<Loop<S>, IpcError> {
         check_namespace(namespace)?;
         cleanup_dead_nodes();
-        let node_name: NodeName =
-            format!("{namespace}.{name}").as_str().try_into().map_err(ice("node name"))?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<S>()
-            .map_err(ice("node"))?;
+        let node = node_of(namespace, name)?;
         let access = match trust {
             Trust::Roster { .. } => Access::Open,
             Trust::FirstClaim => Access::OpenOrCreate,
@@ -761,6 +755,17 @@ impl<S: Flavour> Loop<S> {
             }
         }
     }
+}
+
+/// This process's node in `namespace`, named `<ns>.<name>` (iceoryx2's own signal
+/// handling off: the processes handle their signals themselves).
+fn node_of<S: Flavour>(namespace: &str, name: &str) -> Result<Node<S>, IpcError> {
+    let node_name: NodeName = format!("{namespace}.{name}").as_str().try_into().map_err(ice("node name"))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<S>()
+        .map_err(ice("node"))
 }
 
 /// Removes what dead nodes (a SIGKILLed process) left behind in shared memory.

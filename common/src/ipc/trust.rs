@@ -133,13 +133,7 @@ impl RosterBoard {
                 holders: here.join(", "),
             });
         }
-        let node_name: NodeName =
-            format!("{namespace}.launcher").as_str().try_into().map_err(ice("node name"))?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<Service>()
-            .map_err(ice("node"))?;
+        let node = super::node_of::<Service>(namespace, "launcher")?;
         let service = roster_service(&node, namespace, Access::Create)?;
         let lp = Loop::on_node(node, namespace, Trust::Roster { launcher }, Access::Create)?;
         let publisher =
