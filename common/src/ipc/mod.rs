@@ -657,11 +657,6 @@ impl<S: Flavour> Loop<S> {
         })
     }
 
-    /// The rule this process tells owners by.
-    pub fn trust(&self) -> Trust {
-        self.trust
-    }
-
     fn claim_service(&self, role: Role) -> Result<ps::PortFactory<S, ClaimRecord, ()>, IpcError> {
         let name = format!("{}/{role}.claim", self.namespace);
         let service = self

@@ -149,11 +149,6 @@ impl RosterBoard {
         self.publish()
     }
 
-    /// The roster as last published.
-    pub fn roster(&self) -> Roster {
-        self.roster
-    }
-
     /// Hands the roster to processes that subscribed since the last call: iceoryx2's
     /// publisher delivers its history to a new subscriber only when it looks at its
     /// connections, so the launcher looks on every turn of its supervising loop.
