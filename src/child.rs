@@ -60,10 +60,12 @@ pub struct ChildOptions {
 pub struct PlantLink {
     /// The zenoh key prefix of the loop (`omnifuzz/<link>/…`).
     pub link: String,
-    /// zenoh endpoints to listen on (`tcp/<host>:<port>`).
+    /// zenoh endpoints to listen on (`quic/<host>:<port>`).
     pub listen: Vec<String>,
     /// zenoh endpoints to connect to.
     pub connect: Vec<String>,
+    /// How the link authenticates its peer.
+    pub security: omnifuzz_common::link_security::LinkSecurity,
     /// Where the link's account goes (`bridge-near.json`: it does the plant's bridge's
     /// work).
     pub report: PathBuf,
@@ -183,6 +185,7 @@ fn plant_on_zenoh(
         connect: link.connect.clone(),
         pin: None,
         lockstep: o.process.mode == omnifuzz_common::mode::Mode::Lockstep,
+        security: link.security.clone(),
     };
     let (run, report) = omnifuzz_bridge::direct_plant::run(s, &o.process, p, &b, free_cpus, stop)?;
     write_report(&Some(link.report.clone()), &report)?;
@@ -210,7 +213,7 @@ pub fn write_report<T: Serialize>(path: &Option<PathBuf>, report: &T) -> anyhow:
 
 /// Stops a process started by the launcher `parent` when the launcher dies (SIGTERM, the
 /// parent-death signal); refuses to start if it is already gone.
-fn follow_parent(parent: Option<u32>, what: &str) -> anyhow::Result<()> {
+pub(crate) fn follow_parent(parent: Option<u32>, what: &str) -> anyhow::Result<()> {
     let Some(parent) = parent else { return Ok(()) };
     // Set before looking, so a launcher that dies in between is still noticed.
     rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::TERM))
@@ -232,11 +235,13 @@ pub fn run_bridge(a: crate::cli::BridgeArgs) -> anyhow::Result<u8> {
 
 #[cfg(feature = "zenoh")]
 fn bridge_body(a: crate::cli::BridgeArgs, stop: &Termination) -> anyhow::Result<()> {
+    let security = a.security.resolve(!a.as_controller && !a.remote.contains(&Role::Plant))?;
     let o = omnifuzz_bridge::process::BridgeOptions {
         // clap asks for one of the two.
         link: a.link.or_else(|| a.namespace.clone()).unwrap_or_default(),
         namespace: a.namespace.unwrap_or_default(),
         remote: a.remote,
+        security,
         listen: a.listen,
         connect: a.connect,
         lockstep: a.mode == omnifuzz_common::mode::Mode::Lockstep,

@@ -108,10 +108,21 @@ pub enum Command {
     /// on zenoh itself. Exits 0 once the run's end has crossed (docs/distributed.md).
     #[cfg(feature = "zenoh")]
     Bridge(BridgeArgs),
+    /// Make the certificates of a zenoh link: an authority (ca.pem, and ca.key to sign more
+    /// names later) and, for each end, NAME.pem and NAME.key. Copy ca.pem and one end's
+    /// pair to each host, keep ca.key off them; `bridge --tls DIR` then lets in only the
+    /// peer whose certificate this authority signed with the expected name
+    /// (docs/distributed.md, "Who is on the link").
+    #[cfg(feature = "zenoh")]
+    Certs(CertsArgs),
     /// One side of zenoh's own ping-pong that `bench --phases link` measures.
     #[cfg(feature = "zenoh")]
     #[command(hide = true)]
     ZenohPingPong(PingPongArgs),
+    /// A third peer on a split run's link (started by `run --intruder`).
+    #[cfg(feature = "zenoh")]
+    #[command(hide = true)]
+    ZenohIntruder(IntruderArgs),
     /// One side of the raw iceoryx2 hop `bench` measures (started by `bench`).
     #[command(hide = true)]
     RawHop(RawHopArgs),
@@ -293,12 +304,15 @@ pub struct BridgeArgs {
     /// plant's host, `plant,estimator` on the controller's).
     #[arg(long, value_delimiter = ',', required = true)]
     pub remote: Vec<Role>,
-    /// A zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).
+    /// A zenoh endpoint to listen on, e.g. quic/0.0.0.0:7447 (repeatable).
     #[arg(long)]
     pub listen: Vec<String>,
-    /// A zenoh endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable).
+    /// A zenoh endpoint to connect to, e.g. quic/192.168.1.10:7447 (repeatable).
     #[arg(long)]
     pub connect: Vec<String>,
+    /// How the link authenticates its peer.
+    #[command(flatten, next_help_heading = "Link security")]
+    pub security: LinkSecurityArgs,
     /// Write what the bridge carried (counts, rejections, the link's round trip) here as
     /// JSON when it exits.
     #[arg(long)]
@@ -309,6 +323,93 @@ pub struct BridgeArgs {
     pub pin: Option<String>,
     /// The launcher's pid (set by `omnifuzz run`): stop when it dies.
     #[arg(long, hide = true)]
+    pub parent: Option<u32>,
+}
+
+/// How a zenoh link authenticates its peer: the argument group of every command that opens
+/// one (`bridge`, the plant's `--zenoh-listen`, `zenoh-ping-pong`).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct LinkSecurityArgs {
+    /// Mutual TLS with the certificates in DIR, as `omnifuzz certs` writes them: DIR/ca.pem
+    /// (the authority), this end's DIR/<name>.pem and DIR/<name>.key. Endpoints are
+    /// quic/<host>:<port> (TLS 1.3 is QUIC's handshake); only a peer whose certificate the authority signed, with the
+    /// name --tls-peer, is let in.
+    #[arg(long, value_name = "DIR", conflicts_with = "insecure_tcp")]
+    pub tls: Option<PathBuf>,
+    /// This end's name on the link, its certificate's common name [default: near on the
+    /// plant's host, far on the other].
+    #[arg(long, value_name = "NAME", requires = "tls")]
+    pub tls_name: Option<String>,
+    /// The name the peer's certificate must carry [default: far on the plant's host, near
+    /// on the other].
+    #[arg(long, value_name = "NAME", requires = "tls")]
+    pub tls_peer: Option<String>,
+    /// Plain TCP (tcp/<host>:<port>), nobody authenticated: anyone who reaches the port can
+    /// join the link and drive the robot. For a network you trust, or to measure what TLS
+    /// costs; prints a warning.
+    #[arg(long)]
+    pub insecure_tcp: bool,
+}
+
+impl LinkSecurityArgs {
+    /// The security of this end of a link (`plant_here`: the plant's host's end).
+    pub fn resolve(&self, plant_here: bool) -> anyhow::Result<omnifuzz_common::link_security::LinkSecurity> {
+        use omnifuzz_common::link_security::{FAR, LinkSecurity, NEAR, TlsIdentity};
+        if self.insecure_tcp {
+            return Ok(LinkSecurity::InsecureTcp);
+        }
+        let Some(dir) = &self.tls else {
+            bail!(
+                "the link needs --tls DIR (mutual TLS; `omnifuzz certs --out DIR` makes the certificates) or --insecure-tcp"
+            )
+        };
+        let (me, peer) = if plant_here { (NEAR, FAR) } else { (FAR, NEAR) };
+        let me = self.tls_name.as_deref().unwrap_or(me);
+        let peer = self.tls_peer.as_deref().unwrap_or(if me == NEAR { FAR } else if me == FAR { NEAR } else { peer });
+        Ok(LinkSecurity::Tls(TlsIdentity::in_dir(dir, me, peer)?))
+    }
+}
+
+/// `omnifuzz certs`.
+#[cfg(feature = "zenoh")]
+#[derive(Debug, clap::Args)]
+pub struct CertsArgs {
+    /// The directory to write to (made, owner-only, if absent). If it already holds an
+    /// authority (ca.pem and ca.key), that one signs the new names.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// The names of the link's ends, one certificate each (letters, digits, '-', '_', '.').
+    #[arg(value_name = "NAME", default_values_t = [omnifuzz_common::link_security::NEAR.to_string(), omnifuzz_common::link_security::FAR.to_string()])]
+    pub names: Vec<String>,
+    /// How long the certificates are valid, days.
+    #[arg(long, default_value_t = 365)]
+    pub days: u32,
+}
+
+/// `omnifuzz zenoh-intruder` (hidden).
+#[cfg(feature = "zenoh")]
+#[derive(Debug, clap::Args)]
+pub struct IntruderArgs {
+    /// The link's name (its zenoh keys).
+    #[arg(long)]
+    pub link: String,
+    /// The plant's end, host:port.
+    #[arg(long)]
+    pub target: String,
+    /// What it tries to get in with.
+    #[arg(long)]
+    pub credentials: omnifuzz_bridge::intruder::Credentials,
+    /// The link's authority certificate (public), for no-certificate.
+    #[arg(long)]
+    pub ca: Option<PathBuf>,
+    /// Where it makes an authority of its own (other-authority).
+    #[arg(long)]
+    pub work: PathBuf,
+    /// Its report (JSON), written when it stops.
+    #[arg(long)]
+    pub report: PathBuf,
+    /// The launcher's pid: stop when it dies.
+    #[arg(long)]
     pub parent: Option<u32>,
 }
 
@@ -328,6 +429,9 @@ pub struct PingPongArgs {
     /// Endpoints to connect to.
     #[arg(long)]
     pub connect: Vec<String>,
+    /// How the link authenticates its peer.
+    #[command(flatten)]
+    pub security: LinkSecurityArgs,
     /// Pings per second.
     #[arg(long, default_value_t = 1000.0)]
     pub rate: f64,
@@ -506,6 +610,18 @@ pub struct RunArgs {
     /// With --remote: the TCP port the plant's side listens on for the other bridge.
     #[arg(long, default_value_t = 7447, requires = "remote")]
     pub zenoh_port: u16,
+    /// With --remote: plain TCP instead of mutual TLS. The launcher otherwise makes an
+    /// authority for the run alone (its key never written) and a certificate for each
+    /// end, so only the processes it starts can join the link; over plain TCP anyone who
+    /// reaches the port can, and drive the robot. To measure what TLS costs; warns.
+    #[arg(long, requires = "remote")]
+    pub insecure_tcp: bool,
+    /// With --remote: start a third peer on the far side of the link for each of these
+    /// credentials (no-certificate, other-authority, insecure-tcp), forging hellos,
+    /// commands and ends of run from every session id it overhears. Its report is
+    /// intruder-<credentials>.json; a run it got into is contested.
+    #[arg(long, requires = "remote", value_delimiter = ',', hide = true)]
+    pub intruder: Vec<String>,
     /// With --netns: take the link down at START for DURATION seconds: START:DURATION[,...].
     #[arg(long, requires = "netns")]
     pub partition: Option<String>,
@@ -927,13 +1043,53 @@ fn sweep(a: SweepArgs) -> anyhow::Result<()> {
 }
 
 #[cfg(feature = "zenoh")]
+fn certs(a: CertsArgs) -> anyhow::Result<()> {
+    let w = omnifuzz_bridge::certs::write_set(&a.out, &a.names, a.days, true)?;
+    crate::note!(
+        "{} {} in {} (valid {} days), signed by {}:",
+        if w.files.len() > 2 { "wrote" } else { "wrote" },
+        a.names.join(", "),
+        a.out.display(),
+        a.days,
+        if w.new_authority { "a new authority" } else { "the directory's authority" }
+    );
+    for f in &w.files {
+        crate::note!("  {}", f.display());
+    }
+    crate::note!(
+        "each host needs ca.pem and its own NAME.pem and NAME.key; ca.key signs new names (omnifuzz certs --out {} NAME): keep it off the hosts",
+        a.out.display()
+    );
+    Ok(())
+}
+
+#[cfg(feature = "zenoh")]
+fn intruder(a: IntruderArgs) -> anyhow::Result<()> {
+    let stop = omnifuzz_common::signals::Termination::install()?;
+    crate::child::follow_parent(a.parent, "intruder")?;
+    let r = omnifuzz_bridge::intruder::run(&a.link, &a.target, a.credentials, a.ca.as_deref(), &a.work, f64::INFINITY, &stop)?;
+    crate::child::write_report(&Some(a.report), &r)
+}
+
+#[cfg(feature = "zenoh")]
 fn ping_pong(a: PingPongArgs) -> anyhow::Result<()> {
     use omnifuzz_bridge::pingpong;
     let stop = omnifuzz_common::signals::Termination::install()?;
+    let o = omnifuzz_bridge::process::BridgeOptions {
+        namespace: String::new(),
+        link: a.link.clone(),
+        remote: Vec::new(),
+        listen: a.listen.clone(),
+        connect: a.connect.clone(),
+        pin: None,
+        lockstep: false,
+        // The ping is the listening end, `near`, as the bench starts it.
+        security: a.security.resolve(a.side == "ping")?,
+    };
     match a.side.as_str() {
-        "pong" => pingpong::pong(&a.link, &a.listen, &a.connect, &stop).map(|_| ()),
+        "pong" => pingpong::pong(&o, &stop).map(|_| ()),
         "ping" => {
-            let r = pingpong::ping(&a.link, &a.listen, &a.connect, a.rate, a.duration, &stop)?;
+            let r = pingpong::ping(&o, a.rate, a.duration, &stop)?;
             if let Some(out) = &a.out {
                 std::fs::write(out, omnifuzz_common::latency::to_hgrm(&r.one_way))
                     .with_context(|| format!("cannot write {}", out.display()))?;
@@ -1065,7 +1221,9 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
             netns: a.netns,
             port: a.zenoh_port,
             direct: a.direct,
+            insecure_tcp: a.insecure_tcp,
         }),
+        intruders: a.intruder,
         partitions: a
             .partition
             .as_deref()
@@ -1098,7 +1256,7 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
     crate::output::print(&text)?;
     if !summary.contested_by.is_empty() {
         bail!(
-            "the run's roles were contested by {}: nothing they sent was believed, but the namespace was not the run's alone, so this run is no evidence (faults.events in {} lists them)",
+            "the run's roles were contested by {}: the namespace or the link was not the run's alone, so this run is no evidence (faults.events in {} says what each did)",
             summary.contested_by.join("; "),
             summary.out_dir.join("summary.json").display()
         );
@@ -1161,7 +1319,11 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         #[cfg(feature = "zenoh")]
         Command::Bridge(a) => crate::child::run_bridge(a).map(ExitCode::from),
         #[cfg(feature = "zenoh")]
+        Command::Certs(a) => certs(a).map(|()| ExitCode::SUCCESS),
+        #[cfg(feature = "zenoh")]
         Command::ZenohPingPong(a) => ping_pong(a).map(|()| ExitCode::SUCCESS),
+        #[cfg(feature = "zenoh")]
+        Command::ZenohIntruder(a) => intruder(a).map(|()| ExitCode::SUCCESS),
         Command::View(a) => crate::view::serve(&a.namespace, &a.listen).map(|()| ExitCode::SUCCESS),
         Command::Export(ExportCommand::Mcap { dir, out, scenario }) => {
             anyhow::ensure!(dir.is_dir(), "{}: no such run directory", dir.display());
@@ -1273,7 +1435,7 @@ pub struct ShimArgs {
     pub connect_timeout: f64,
     /// Plant: answer a controller on another host that speaks zenoh itself (`omnifuzz
     /// bridge --as-controller --connect` to this endpoint), with no bridge here: listen on
-    /// this zenoh endpoint, `tcp/<address>:<port>` (needs the `zenoh` build). The link's
+    /// this zenoh endpoint, `quic/<address>:<port>` (needs the `zenoh` build). The link's
     /// report goes to bridge-near.json in --out.
     #[arg(long, value_name = "ENDPOINT")]
     pub zenoh_listen: Option<String>,
@@ -1281,6 +1443,9 @@ pub struct ShimArgs {
     /// match [default: the namespace].
     #[arg(long, requires = "zenoh_listen")]
     pub link: Option<String>,
+    /// Plant, with --zenoh-listen: how the link authenticates the controller.
+    #[command(flatten, next_help_heading = "Link security (the plant's --zenoh-listen)")]
+    pub security: LinkSecurityArgs,
     /// Real-time settings.
     #[command(flatten)]
     pub realtime: ProcessRealtimeArgs,
@@ -1307,6 +1472,10 @@ impl ShimArgs {
             self.out.is_some() || self.duration.is_some() || self.continue_log || self.zenoh_listen.is_some();
         if role != Role::Plant && plant_only {
             bail!("--out, --duration, --continue and --zenoh-listen are the plant's");
+        }
+        let secured = self.security.tls.is_some() || self.security.insecure_tcp;
+        if secured && self.zenoh_listen.is_none() {
+            bail!("--tls and --insecure-tcp secure the plant's --zenoh-listen link: give that too, or neither");
         }
         let (realtime, wait, pin) = self.realtime.parts()?;
         let process = ProcessOptions {
@@ -1343,6 +1512,7 @@ impl ShimArgs {
                 link: self.link.clone().unwrap_or_else(|| self.namespace.clone()),
                 listen: vec![e.clone()],
                 connect: Vec::new(),
+                security: self.security.resolve(true)?,
                 report: p.out_dir.join("bridge-near.json"),
             }),
             _ => None,

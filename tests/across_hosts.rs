@@ -49,6 +49,7 @@ fn the_loop_split_across_a_network_link() {
     the_controller_across_a_namespace_link_reaches_the_target_and_lockstep_is_still_sim();
     our_controller_on_zenoh_itself_reaches_the_target_is_sim_in_lockstep_and_comes_back_from_a_kill();
     a_partition_and_packet_loss_are_survived_and_reported();
+    third_peers_on_the_link_change_nothing_and_over_plain_tcp_one_is_caught();
 }
 
 fn the_controller_across_a_namespace_link_reaches_the_target_and_lockstep_is_still_sim() {
@@ -198,8 +199,11 @@ fn our_controller_on_zenoh_itself_reaches_the_target_is_sim_in_lockstep_and_come
     assert_split_clean(&ns, &stderr);
     std::fs::remove_dir_all(&out).unwrap();
 
-    // Killed and restarted as the controller: the plant's bridge takes the new one as its
-    // peer once the old one has been silent for a second, and the loop recovers.
+    // Killed and restarted as the controller: the plant's end takes the new one as its
+    // peer once the old one has been silent for a second, and the loop recovers. Two
+    // third peers hammer the plant's end all along, hello first in the restart window:
+    // without the run's certificate neither gets in, so the new peer is the restarted
+    // controller, and nothing is foreign.
     let ns = namespace("net-direct-kill");
     let out = tmp("net-direct-kill");
     let o = run_loop(
@@ -207,7 +211,12 @@ fn our_controller_on_zenoh_itself_reaches_the_target_is_sim_in_lockstep_and_come
         "realtime",
         &ns,
         &out,
-        &[&flags[..], &["--duration", "8", "--supervise", "--kill", "controller@2.5"]].concat(),
+        &[
+            &flags[..],
+            &["--duration", "8", "--supervise", "--kill", "controller@2.5"],
+            &["--intruder", "no-certificate,other-authority"],
+        ]
+        .concat(),
     );
     let stderr = String::from_utf8_lossy(&o.stderr).to_string();
     assert!(o.status.success(), "{stderr}");
@@ -217,7 +226,11 @@ fn our_controller_on_zenoh_itself_reaches_the_target_is_sim_in_lockstep_and_come
     assert!(events.contains(&"killed") && events.contains(&"restarted"), "{events:?}");
     assert_eq!(sum["exits"]["controller"], "exit code 0", "{}", sum["exits"]);
     let near = &sum["network"]["bridge_near"];
-    assert_eq!(near["peer_changes"], 2, "{near}");
+    assert_eq!((near["peer_changes"].as_u64(), near["foreign_link"].as_u64()), (Some(2), Some(0)), "{near}");
+    for i in sum["network"]["intruders"].as_array().unwrap() {
+        assert_eq!((i["connected_peers"].as_u64(), i["heard"].as_u64()), (Some(0), Some(0)), "{i}");
+    }
+    assert_eq!(sum["contested_by"], serde_json::json!([]));
     let stretches = sum["faults"]["stretches"].as_array().unwrap();
     let kill = stretches.iter().max_by_key(|d| d["cycles"].as_u64().unwrap()).unwrap();
     assert!(kill["recovered"] == true && kill["safe_stop"].as_u64().unwrap() > 0, "{kill}");
@@ -284,6 +297,81 @@ fn faults_survived(placement: &str) {
     // A row per tick, and per period a late wake-up skipped (logged, with no frame).
     let periods = sum["ticks"].as_u64().unwrap() + sum["skipped_periods"].as_u64().unwrap();
     assert_eq!(logged.len() as u64, periods);
+    assert_split_clean(&ns, &stderr);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+/// A hostile host on the controller's network: a third zenoh peer that overhears what it
+/// can, then forges hellos, full-torque commands and ends of run from every session id it
+/// learned. Over the run's mutual TLS, one with no certificate and one with a certificate
+/// of another authority (with the far end's very name) never connect: lockstep equals
+/// `sim` byte for byte. Over `--insecure-tcp` the same intruder gets in, hears the hellos,
+/// and the run is contested: non-zero, naming the end that saw it — so the intruder is real
+/// and the TLS run's cleanliness is TLS's doing. (Realtime for 4 s there: in lockstep its
+/// forged end of run stops the far side, and the plant waits for its commands for ever.)
+fn third_peers_on_the_link_change_nothing_and_over_plain_tcp_one_is_caught() {
+    if !has_for("across_hosts::third_peers_on_the_link_change_nothing…", &SPLIT) {
+        return;
+    }
+    let ns = namespace("net-tls");
+    let out = tmp("net-tls");
+    let o = run_loop(
+        "case-a",
+        "lockstep",
+        &ns,
+        &out,
+        &["--remote", "controller", "--netns", "--intruder", "no-certificate,other-authority", "--time-limit", "120"],
+    );
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{stderr}");
+    assert!(
+        std::fs::read(out.join("trajectory.csv")).unwrap() == sim_trajectory(&scenario("case-a"), &out),
+        "intruders changed the lockstep trajectory"
+    );
+    let sum = summary(&out);
+    let net = &sum["network"];
+    assert_eq!(net["security"], "mutual-tls");
+    let intruders = net["intruders"].as_array().unwrap();
+    assert_eq!(intruders.len(), 2, "{net}");
+    for i in intruders {
+        assert_eq!((i["connected_peers"].as_u64(), i["heard"].as_u64()), (Some(0), Some(0)), "{i}");
+        assert!(i["forged"].as_u64().unwrap() > 0, "it did try: {i}");
+    }
+    for b in [&net["bridge_near"], &net["bridge_far"]] {
+        assert_eq!((b["foreign_link"].as_u64(), b["peer_changes"].as_u64()), (Some(0), Some(1)), "{b}");
+    }
+    assert_eq!(sum["contested_by"], serde_json::json!([]));
+    // The run's one-run keys are gone with it.
+    assert!(!out.join("link-certs").exists());
+    assert_split_clean(&ns, &stderr);
+    std::fs::remove_dir_all(&out).unwrap();
+
+    let ns = namespace("net-tcp");
+    let out = tmp("net-tcp");
+    let o = run_loop(
+        "case-a",
+        "realtime",
+        &ns,
+        &out,
+        &[
+            &["--rate", "250", "--duration", "4", "--remote", "controller", "--netns", "--insecure-tcp"][..],
+            &["--intruder", "insecure-tcp", "--time-limit", "120"],
+        ]
+        .concat(),
+    );
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(stderr.contains("warning: --insecure-tcp: the link authenticates nobody"), "no warning: {stderr}");
+    assert!(!o.status.success(), "an intruder on a plain TCP link went unnoticed: {stderr}");
+    let sum = summary(&out);
+    let i = &sum["network"]["intruders"][0];
+    assert!(i["connected_peers"].as_u64() >= Some(1) && i["learned_ids"].as_u64() >= Some(1), "{i}");
+    let contested = sum["contested_by"].to_string();
+    assert!(contested.contains("a second peer on the link"), "{contested}");
+    assert!(
+        sum["faults"]["events"].as_array().unwrap().iter().any(|e| e["event"] == "contested"),
+        "{}",
+        sum["faults"]
+    );
     assert_split_clean(&ns, &stderr);
     std::fs::remove_dir_all(&out).unwrap();
 }

@@ -103,7 +103,7 @@ fn the_broken_controller_fails_exactly_the_checks_it_breaks() {
     let checks = battery(Role::Controller, cmd, "broken");
     assert_eq!(
         failed(&checks),
-        ["answers-every-frame-once", "follows-the-route", "exits-on-sigterm"],
+        ["answers-every-frame-once", "follows-the-route", "ignores-forged-traffic", "exits-on-sigterm"],
         "the broken controller: {checks:#?}"
     );
 }

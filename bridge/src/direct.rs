@@ -281,10 +281,7 @@ pub fn run(
     if RoleSet::of(&o.remote) != RoleSet::of(&[Role::Plant, Role::Estimator]) {
         bail!("--as-controller: the other host runs the plant and the estimator (--remote plant,estimator)");
     }
-    crate::process::check_endpoints(o)?;
-    let session = zenoh::open(crate::process::zenoh_config(o)?)
-        .wait()
-        .map_err(crate::process::zenoh_error("open the session"))?;
+    let session = crate::process::LinkSession::open(o)?;
     let me: BridgeId = session.zid().to_le_bytes();
     if let Some(cpus) = &o.pin
         && let Err(e) = omnifuzz_common::realtime::pin_current_thread(cpus)

@@ -215,7 +215,7 @@ pub struct ZenohPlantPorts<'a> {
     relay: RelayThread,
     _subscriber: zenoh::pubsub::Subscriber<()>,
     // Last: the session outlives its publishers and subscriber.
-    _session: zenoh::Session,
+    _session: crate::process::LinkSession,
 }
 
 impl<'a> ZenohPlantPorts<'a> {
@@ -232,7 +232,6 @@ impl<'a> ZenohPlantPorts<'a> {
         if RoleSet::of(&o.remote) != RoleSet::of(&[Role::Controller]) {
             bail!("a plant on zenoh itself answers a controller on the other host (remote: controller)");
         }
-        crate::process::check_endpoints(o)?;
         let estimator = lp.watch(Role::Estimator)?;
         // zenoh's runtime threads start with the session and inherit this thread's CPUs,
         // as the relay does: they get the process's own, as a bridge's threads do (pinned
@@ -272,7 +271,7 @@ impl<'a> ZenohPlantPorts<'a> {
         lp: &Loop,
         o: &BridgeOptions,
     ) -> anyhow::Result<(
-        zenoh::Session,
+        crate::process::LinkSession,
         BridgeId,
         zenoh::pubsub::Publisher<'static>,
         Arc<Mutex<Shared>>,
@@ -280,8 +279,7 @@ impl<'a> ZenohPlantPorts<'a> {
         zenoh::pubsub::Subscriber<()>,
         RelayThread,
     )> {
-        let session =
-            zenoh::open(crate::process::zenoh_config(o)?).wait().map_err(zenoh_error("open the session"))?;
+        let session = crate::process::LinkSession::open(o)?;
         let me: BridgeId = session.zid().to_le_bytes();
         let sensor = express(&session, key(&o.link, TopicKind::Sensor.name()), o.lockstep)?;
         let shared = Arc::new(Mutex::new(Shared {

@@ -24,8 +24,10 @@
 //! # Ok::<(), omnifuzz_bridge::plan::PlanError>(())
 //! ```
 
+pub mod certs;
 pub mod direct;
 pub mod direct_plant;
+pub mod intruder;
 pub mod link;
 pub mod pingpong;
 pub mod plan;

@@ -1,4 +1,4 @@
-//! zenoh's own round trip, measured as the bridge uses zenoh (a peer over TCP, express
+//! zenoh's own round trip, measured as the bridge uses zenoh (a peer over mutual TLS or plain TCP, express
 //! publishers at real-time priority, callback subscribers, a 224-byte payload — a
 //! command's size), so `omnifuzz bench` can set the bridged hop beside what zenoh itself
 //! costs between the same two network namespaces.
@@ -24,7 +24,7 @@ use omnifuzz_common::latency::{histogram, record};
 use omnifuzz_common::signals::Termination;
 use zenoh::Wait;
 
-use crate::process::{BridgeOptions, key, zenoh_config, zenoh_error};
+use crate::process::{BridgeOptions, key, zenoh_error};
 
 /// A payload the size of a command.
 const PAYLOAD: usize = 224;
@@ -32,17 +32,8 @@ const PAYLOAD: usize = 224;
 /// Pings sent before recording starts (connection set-up, first-use costs).
 const WARM_UP: u64 = 100;
 
-fn session(link: &str, listen: &[String], connect: &[String]) -> anyhow::Result<zenoh::Session> {
-    let o = BridgeOptions {
-        namespace: String::new(),
-        link: link.to_string(),
-        remote: Vec::new(),
-        listen: listen.to_vec(),
-        connect: connect.to_vec(),
-        pin: None,
-        lockstep: false,
-    };
-    zenoh::open(zenoh_config(&o)?).wait().map_err(zenoh_error("open the session"))
+fn session(o: &BridgeOptions) -> anyhow::Result<crate::process::LinkSession> {
+    crate::process::LinkSession::open(o)
 }
 
 /// With the bridge's settings, as a realtime loop has them.
@@ -62,8 +53,9 @@ pub struct PingReport {
 }
 
 /// Answers pings on `link` until a stop request.
-pub fn pong(link: &str, listen: &[String], connect: &[String], stop: &Termination) -> anyhow::Result<u64> {
-    let s = session(link, listen, connect)?;
+pub fn pong(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<u64> {
+    let s = session(o)?;
+    let link = o.link.as_str();
     let publisher = std::sync::Arc::new(express(&s, key(link, "pong"))?);
     let answered = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let (p, n) = (publisher.clone(), answered.clone());
@@ -83,15 +75,9 @@ pub fn pong(link: &str, listen: &[String], connect: &[String], stop: &Terminatio
 }
 
 /// Pings at `rate_hz` for `duration_s` once the ponger answers.
-pub fn ping(
-    link: &str,
-    listen: &[String],
-    connect: &[String],
-    rate_hz: f64,
-    duration_s: f64,
-    stop: &Termination,
-) -> anyhow::Result<PingReport> {
-    let s = session(link, listen, connect)?;
+pub fn ping(o: &BridgeOptions, rate_hz: f64, duration_s: f64, stop: &Termination) -> anyhow::Result<PingReport> {
+    let s = session(o)?;
+    let link = o.link.as_str();
     let publisher = express(&s, key(link, "ping"))?;
     // (when sent, when the callback ran), both on this process's clock.
     let (tx, rx) = mpsc::sync_channel::<(u64, u64)>(1024);

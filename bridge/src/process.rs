@@ -32,6 +32,7 @@ use omnifuzz_common::ipc::{
     ClaimWatch, Inbox, Loop, Outbox, RoleClaim, ThreadsafeService, WaitMode, Wakeable, wait,
 };
 use omnifuzz_common::latency::{histogram, record};
+use omnifuzz_common::link_security::{LinkSecurity, TlsIdentity};
 use omnifuzz_common::messages::{LoopMessage, ObstacleEstimate, SensorFrame, WheelCommand};
 use omnifuzz_common::signals::Termination;
 use omnifuzz_common::wire::Wire;
@@ -72,6 +73,8 @@ pub struct BridgeOptions {
     /// put instead of dropping it ([`express`]).
     #[serde(default)]
     pub lockstep: bool,
+    /// How the link authenticates its peer.
+    pub security: LinkSecurity,
 }
 
 /// Per topic: messages carried.
@@ -216,40 +219,159 @@ pub(crate) struct Sent<T: LoopMessage + ZeroCopySend> {
     publisher: zenoh::pubsub::Publisher<'static>,
 }
 
+/// How long dropping a [`LinkSession`] waits for zenoh to close it.
+const CLOSE_WITHIN: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// A link's zenoh session, closed within [`CLOSE_WITHIN`] when dropped. zenoh's close waits
+/// for a connection attempt in progress: an end whose peer has just gone is reconnecting
+/// (over QUIC, to a port nobody answers), and its close would wait out the handshake's
+/// timeout, long after the run — and past the launcher's patience, which kills it before
+/// it writes its report. The end's work is done by then; what is left of the close is
+/// left to the process's exit.
+pub(crate) struct LinkSession(zenoh::Session);
+
+impl LinkSession {
+    /// Opens the session of `o` (its endpoints checked, its security applied).
+    pub(crate) fn open(o: &BridgeOptions) -> anyhow::Result<LinkSession> {
+        check_endpoints(o)?;
+        Ok(LinkSession(zenoh::open(zenoh_config(o)?).wait().map_err(zenoh_error("open the session"))?))
+    }
+}
+
+impl std::ops::Deref for LinkSession {
+    type Target = zenoh::Session;
+
+    fn deref(&self) -> &zenoh::Session {
+        &self.0
+    }
+}
+
+impl Drop for LinkSession {
+    fn drop(&mut self) {
+        let (session, (done, closed)) = (self.0.clone(), std::sync::mpsc::channel());
+        std::thread::spawn(move || {
+            let _ = session.close().wait();
+            let _ = done.send(());
+        });
+        if closed.recv_timeout(CLOSE_WITHIN).is_err() {
+            tracing::info!("zenoh is still closing the session after {CLOSE_WITHIN:?} (reconnecting to a peer that has gone): left to the process's exit");
+        }
+    }
+}
+
 pub(crate) fn zenoh_error(what: &str) -> impl FnOnce(zenoh::Error) -> anyhow::Error + '_ {
     move |e| anyhow::anyhow!("zenoh: {what}: {e}")
 }
 
 /// The zenoh configuration of a bridge: a peer on the given endpoints, no multicast
-/// scouting (the pair finds each other by address, and nothing else joins by accident).
+/// scouting (the pair finds each other by address, and nothing else joins by accident),
+/// and the link's security ([`secure`]).
 pub(crate) fn zenoh_config(o: &BridgeOptions) -> anyhow::Result<zenoh::Config> {
     let mut c = zenoh::Config::default();
     let list =
         |v: &[String]| format!("[{}]", v.iter().map(|e| format!("{e:?}")).collect::<Vec<_>>().join(","));
-    let set = |c: &mut zenoh::Config, k: &str, v: &str| {
-        c.insert_json5(k, v).map_err(|e| anyhow::anyhow!("zenoh configuration {k} = {v}: {e}"))
-    };
     set(&mut c, "mode", "\"peer\"")?;
     set(&mut c, "scouting/multicast/enabled", "false")?;
+    // Nor does either end learn of, and connect to, a third peer through the other.
+    set(&mut c, "scouting/gossip/enabled", "false")?;
     set(&mut c, "listen/endpoints", &list(&o.listen))?;
     set(&mut c, "connect/endpoints", &list(&o.connect))?;
+    secure(&mut c, &o.security, &o.link)?;
     Ok(c)
 }
 
+fn set(c: &mut zenoh::Config, k: &str, v: &str) -> anyhow::Result<()> {
+    c.insert_json5(k, v).map_err(|e| anyhow::anyhow!("zenoh configuration {k} = {v}: {e}"))
+}
+
+/// What zenoh lets through between the two ends of `link`: every kind of message, either
+/// way, on the link's keys and no other.
+const LINK_MESSAGES: &str = r#"["put", "delete", "declare_subscriber", "query", "declare_queryable", "reply",
+    "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"]"#;
+
+/// The link's security in zenoh's terms. Mutual TLS: both ends present a certificate of
+/// the authority (`enable_mtls`), so a peer without one, or with one of another authority,
+/// fails the handshake; and access control denies by default and allows the link's keys
+/// only to the transport whose peer certificate's common name is the expected peer's — so
+/// another holder of the same authority gets a connection that carries nothing. The
+/// server's name is not checked against the address it is reached at: the peer's name in
+/// its certificate is what is checked, at both ends, and the authority is the rig's own.
+/// Plain TCP: nothing (the caller has warned).
+pub(crate) fn secure(c: &mut zenoh::Config, security: &LinkSecurity, link: &str) -> anyhow::Result<()> {
+    let LinkSecurity::Tls(t) = security else { return Ok(()) };
+    check_identity(t)?;
+    let path = |p: &std::path::Path| format!("{:?}", p.display().to_string());
+    set(c, "transport/link/tls/root_ca_certificate", &path(&t.ca))?;
+    for side in ["listen", "connect"] {
+        set(c, &format!("transport/link/tls/{side}_private_key"), &path(&t.key))?;
+        set(c, &format!("transport/link/tls/{side}_certificate"), &path(&t.cert))?;
+    }
+    set(c, "transport/link/tls/enable_mtls", "true")?;
+    set(c, "transport/link/tls/verify_name_on_connect", "false")?;
+    let acl = format!(
+        r#"{{
+            enabled: true,
+            default_permission: "deny",
+            rules: [{{ id: "link", key_exprs: [{keys:?}], messages: {LINK_MESSAGES},
+                       flows: ["ingress", "egress"], permission: "allow" }}],
+            subjects: [{{ id: "peer", cert_common_names: [{peer:?}] }}],
+            policies: [{{ rules: ["link"], subjects: ["peer"] }}],
+        }}"#,
+        keys = key(link, "**"),
+        peer = t.peer,
+    );
+    set(c, "access_control", &acl)
+}
+
+/// Refuses credentials zenoh would fail on later and less clearly: files that cannot be
+/// read, a certificate that does not parse, or one that carries the peer's name (the
+/// two ends' files swapped).
+fn check_identity(t: &TlsIdentity) -> anyhow::Result<()> {
+    for (what, p) in [("the authority's certificate", &t.ca), ("this end's key", &t.key)] {
+        std::fs::metadata(p)
+            .with_context(|| format!("cannot read {what} {} (omnifuzz certs makes one)", p.display()))?;
+    }
+    let me = common_name(&t.cert)?;
+    if me == t.peer {
+        bail!(
+            "{} is the certificate of '{me}', the peer's name: this end needs its own (omnifuzz certs makes one per end)",
+            t.cert.display()
+        );
+    }
+    Ok(())
+}
+
+/// The common name of the PEM certificate at `path`.
+pub fn common_name(path: &std::path::Path) -> anyhow::Result<String> {
+    let bytes = std::fs::read(path)
+        .with_context(|| format!("cannot read this end's certificate {} (omnifuzz certs makes one)", path.display()))?;
+    let (_, pem) = x509_parser::pem::parse_x509_pem(&bytes)
+        .map_err(|e| anyhow::anyhow!("{}: not a PEM certificate ({e})", path.display()))?;
+    let cert = pem.parse_x509().map_err(|e| anyhow::anyhow!("{}: not an X.509 certificate ({e})", path.display()))?;
+    let cn = cert.subject().iter_common_name().next().and_then(|n| n.as_str().ok());
+    cn.map(str::to_string).with_context(|| format!("{}: the certificate has no common name", path.display()))
+}
+
 /// Refuses endpoints and a link name zenoh would take badly, before it says why in its
-/// own words.
+/// own words, and warns of a link that authenticates nobody.
 pub(crate) fn check_endpoints(o: &BridgeOptions) -> anyhow::Result<()> {
     if o.listen.is_empty() && o.connect.is_empty() {
-        bail!("the bridge needs an endpoint to listen on or to connect to (e.g. tcp/127.0.0.1:7447)");
-    }
-    // TCP is the one transport this build has; say so before zenoh's own parse error would.
-    if let Some(e) = o.listen.iter().chain(&o.connect).find(|e| !is_tcp_endpoint(e)) {
         bail!(
-            "endpoint '{e}': use tcp/<host>:<port>, e.g. tcp/192.168.1.10:7447 (this build speaks TCP only)"
+            "the bridge needs an endpoint to listen on or to connect to (e.g. {})",
+            o.security.endpoint("127.0.0.1", 7447)
         );
+    }
+    for e in o.listen.iter().chain(&o.connect) {
+        o.security.check_endpoint(e)?;
     }
     if o.link.is_empty() || o.link.contains(['/', '*', '$', '?', '#']) {
         bail!("--link '{}': use letters, digits, '-', '_'", o.link);
+    }
+    if o.security == LinkSecurity::InsecureTcp {
+        tracing::warn!(
+            "--insecure-tcp: the link authenticates nobody; anyone who reaches {:?} can join it and be believed",
+            o.listen.iter().chain(&o.connect).collect::<Vec<_>>()
+        );
     }
     Ok(())
 }
@@ -272,12 +394,6 @@ pub(crate) fn express(
         .priority(zenoh::qos::Priority::RealTime)
         .wait()
         .map_err(zenoh_error("declare a publisher"))
-}
-
-/// Whether `e` is a zenoh TCP endpoint, `tcp/<host>:<port>`.
-pub fn is_tcp_endpoint(e: &str) -> bool {
-    let addr = e.strip_prefix("tcp/").unwrap_or("");
-    addr.rsplit_once(':').is_some_and(|(host, port)| !host.is_empty() && port.parse::<u16>().is_ok())
 }
 
 /// The zenoh key of a topic (or of the hellos) on `link`.
@@ -385,9 +501,8 @@ fn proxy<T: LoopMessage + Wire + ZeroCopySend>(
 pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport> {
     let remote = RoleSet::of(&o.remote);
     let plan = Plan::new(remote)?;
-    check_endpoints(o)?;
     omnifuzz_common::ipc::check_namespace(&o.namespace)?;
-    let session = zenoh::open(zenoh_config(o)?).wait().map_err(zenoh_error("open the session"))?;
+    let session = LinkSession::open(o)?;
     let me: BridgeId = session.zid().to_le_bytes();
     if let Some(cpus) = &o.pin
         && let Err(e) = omnifuzz_common::realtime::pin_current_thread(cpus)
@@ -563,15 +678,138 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
 
 #[cfg(test)]
 mod tests {
+    use std::path::{Path, PathBuf};
+    use std::sync::mpsc;
+    use std::time::{Duration, Instant};
+
     use super::*;
 
+    fn free_port() -> u16 {
+        std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    }
+
+    fn options(security: LinkSecurity, listen: Vec<String>, connect: Vec<String>) -> BridgeOptions {
+        BridgeOptions {
+            namespace: String::new(),
+            link: "t".into(),
+            remote: Vec::new(),
+            listen,
+            connect,
+            pin: None,
+            lockstep: false,
+            security,
+        }
+    }
+
+    fn tls(dir: &Path, me: &str, peer: &str) -> LinkSecurity {
+        LinkSecurity::Tls(TlsIdentity::in_dir(dir, me, peer).unwrap())
+    }
+
+    /// A session that puts `tag` on the link's command key until `stop`.
+    fn putter(o: BridgeOptions, tag: &'static str, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<zenoh::Session> {
+        let session = zenoh::open(zenoh_config(&o).unwrap()).wait().unwrap();
+        std::thread::spawn(move || {
+            let p = session.declare_publisher(key("t", "command")).wait().unwrap();
+            while !stop.load(Ordering::Relaxed) {
+                p.put(tag).wait().unwrap();
+                std::thread::sleep(Duration::from_millis(2)); // a pace, not a synchronization
+            }
+            drop(p);
+            session
+        })
+    }
+
+    /// The listening end `near` expects `far`. Three others try the port at once: a holder
+    /// of the same authority's certificate named `other`, one named `far` by another
+    /// authority, one with no certificate. The legitimate `far` starts putting only once
+    /// the outsiders have been at it; the listener hears `far`, and nothing else, ever.
     #[test]
-    fn only_tcp_endpoints_with_a_host_and_a_port_are_taken() {
-        for ok in ["tcp/127.0.0.1:7447", "tcp/0.0.0.0:1", "tcp/[::1]:7447", "tcp/plant.local:7447"] {
-            assert!(is_tcp_endpoint(ok), "{ok}");
+    fn mutual_tls_lets_through_the_expected_peer_and_nobody_else() {
+        let root = std::env::temp_dir().join(format!("omnifuzz-tls-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let (ours, theirs): (PathBuf, PathBuf) = (root.join("ours"), root.join("theirs"));
+        crate::certs::write_set(&ours, &["near".into(), "far".into(), "other".into()], 1, false).unwrap();
+        crate::certs::write_set(&theirs, &["far".into()], 1, false).unwrap();
+        let port = free_port();
+        let endpoint = format!("quic/127.0.0.1:{port}");
+        let near = zenoh::open(zenoh_config(&options(tls(&ours, "near", "far"), vec![endpoint.clone()], vec![])).unwrap())
+            .wait()
+            .unwrap();
+        let (tx, heard) = mpsc::channel::<String>();
+        let _sub = near
+            .declare_subscriber(key("t", "**"))
+            .callback(move |s| {
+                let _ = tx.send(String::from_utf8_lossy(&s.payload().to_bytes()).to_string());
+            })
+            .wait()
+            .unwrap();
+        let stop = Arc::new(AtomicBool::new(false));
+        let at = |s: LinkSecurity| options(s, vec![], vec![endpoint.clone()]);
+        // No certificate: the authority only, no key of its own.
+        let mut no_cert = zenoh::Config::default();
+        for (k, v) in [
+            ("mode", "\"peer\"".to_string()),
+            ("scouting/multicast/enabled", "false".into()),
+            ("connect/endpoints", format!("[{endpoint:?}]")),
+            ("transport/link/tls/root_ca_certificate", format!("{:?}", ours.join("ca.pem").display().to_string())),
+            ("transport/link/tls/verify_name_on_connect", "false".into()),
+        ] {
+            set(&mut no_cert, k, &v).unwrap();
         }
-        for bad in ["bogus", "tcp/1.2.3.4", "tcp/:80", "udp/1.2.3.4:5", "tcp/h:99999", "tcp/h:x", ""] {
-            assert!(!is_tcp_endpoint(bad), "{bad}");
+        let no_cert = zenoh::open(no_cert).wait().unwrap();
+        let outsiders = [
+            putter(at(tls(&ours, "other", "near")), "same authority, other name", stop.clone()),
+            putter(at(tls(&theirs, "far", "near")), "other authority", stop.clone()),
+        ];
+        let p = no_cert.declare_publisher(key("t", "command")).wait().unwrap();
+        for _ in 0..50 {
+            p.put("no certificate").wait().unwrap();
         }
+        // The one outsider that can connect (the same authority's) is connected: the
+        // handshake let it in, and only access control keeps it out.
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while near.info().peers_zid().wait().count() == 0 {
+            assert!(Instant::now() < deadline, "the same authority's holder never connected");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let far = putter(at(tls(&ours, "far", "near")), "far", stop.clone());
+        let mut legit = 0;
+        while legit < 100 {
+            let m = heard.recv_timeout(Duration::from_secs(20)).expect("the legitimate peer is heard");
+            assert_eq!(m, "far", "an outsider got through");
+            legit += 1;
+        }
+        let peers = near.info().peers_zid().wait().count();
+        stop.store(true, Ordering::Relaxed);
+        for t in outsiders.into_iter().chain([far]) {
+            t.join().unwrap().close().wait().unwrap();
+        }
+        // Two transports: the legitimate peer's and the same authority's other holder; the
+        // other authority's and the certificate-less one never completed a handshake.
+        assert_eq!(peers, 2);
+        assert!(heard.try_iter().all(|m| m == "far"));
+        drop(p);
+        no_cert.close().wait().unwrap();
+        near.close().wait().unwrap();
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn credentials_are_checked_before_zenoh_sees_them() {
+        let root = std::env::temp_dir().join(format!("omnifuzz-tls-bad-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        crate::certs::write_set(&root, &["near".into(), "far".into()], 1, false).unwrap();
+        let e = |s: LinkSecurity| {
+            format!("{:#}", zenoh_config(&options(s, vec!["quic/127.0.0.1:1".into()], vec![])).unwrap_err())
+        };
+        assert!(e(tls(&root.join("nowhere"), "near", "far")).contains("omnifuzz certs makes one"));
+        // The peer's own files given as ours.
+        let swapped = LinkSecurity::Tls(TlsIdentity { peer: "near".into(), ..TlsIdentity::in_dir(&root, "near", "far").unwrap() });
+        assert!(e(swapped).contains("the peer's name"));
+        std::fs::write(root.join("near.pem"), "not a certificate").unwrap();
+        assert!(e(tls(&root, "near", "far")).contains("not a PEM certificate"));
+        let o = options(LinkSecurity::InsecureTcp, vec!["quic/127.0.0.1:1".into()], vec![]);
+        assert!(check_endpoints(&o).unwrap_err().to_string().contains("drop --insecure-tcp"));
+        std::fs::remove_dir_all(&root).unwrap();
     }
 }

@@ -27,6 +27,7 @@ pub mod counts;
 pub mod guard;
 pub mod intake;
 pub mod latency;
+pub mod link_security;
 pub mod messages;
 pub mod mode;
 pub mod obstacle;

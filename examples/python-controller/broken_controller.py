@@ -1,9 +1,12 @@
 #!/usr/bin/env python3
 """A deliberately broken controller: `controller.py` that answers every frame twice,
-ignores SIGTERM, and steers to the scenario's first target instead of each frame's
-waypoint. `omnifuzz conformance --role controller -- python3 broken_controller.py` must
-fail exactly `answers-every-frame-once`, `follows-the-route` and `exits-on-sigterm` (a test
-holds it to that); everything else it does right.
+ignores SIGTERM, steers to the scenario's first target instead of each frame's waypoint,
+and believes every frame and estimate whoever sent it (no ownership check: what a
+receiver that only skips an odd-looking node name amounts to, against a forger named as
+the real processes). `omnifuzz conformance --role controller -- python3
+broken_controller.py` must fail exactly `answers-every-frame-once`, `ignores-forged-traffic`,
+`follows-the-route` and `exits-on-sigterm` (a test holds it to that); everything else it
+does right.
 """
 
 import signal
@@ -36,5 +39,15 @@ controller.Law.__init__ = _remembering
 controller.Law.desired_accel = lambda self, robot, _target, obstacle: _desired_accel(
     self, robot, self.first_target, obstacle
 )
+
+
+class _Anyone:
+    """Believes every sample."""
+
+    def believes(self, _sample) -> bool:
+        return True
+
+
+controller.owner_of = lambda _lp, _role, _roster=None: _Anyone()
 sys.argv.append("--answer-twice")
 sys.exit(controller.main())

@@ -31,13 +31,15 @@ from omnifuzz_loop import (
     VERSION,
     Intake,
     Loop,
-    Owner,
+    RosterView,
     Stop,
     WheelCommand,
     die_with_launcher,
     drain,
     finite,
+    launcher_pid,
     now_ns,
+    owner_of,
 )
 
 # Drive directions of the wheels at φ = 150°, 30°, 270° (common/src/robot.rs): (sin φ, cos φ).
@@ -147,7 +149,13 @@ def main() -> int:
     lp.claim()
     waitset = iox2.WaitSetBuilder.new().signal_handling_mode(iox2.SignalHandlingMode.Disabled).create(iox2.ServiceType.Ipc)
     guards = [waitset.attach_notification(on_frame), waitset.attach_notification(on_estimate)]
-    plant, estimator = Owner(lp, "plant"), Owner(lp, "estimator")
+    # A launched run: the launcher's roster says who fills each role. By hand: the first
+    # claimant is believed (the weaker rule), as the first line says.
+    roster = RosterView(lp, launcher_pid()) if launcher_pid() else None
+    if roster is None:
+        print("started by hand: the first process to claim each role in namespace '%s' is believed" % a.namespace,
+              file=sys.stderr, flush=True)
+    plant, estimator = owner_of(lp, "plant", roster), owner_of(lp, "estimator", roster)
     frame_intake, estimate_intake = Intake(), Intake()
     pending = None  # the newest unanswered frame and when it came
     by_cycle = {}  # this run's estimates not yet used, by cycle

@@ -3,9 +3,10 @@ your own, over iceoryx2's Python binding (`pip install iceoryx2==0.10.0`).
 
 What is here is the protocol, not a control law: the three messages as ctypes structs of
 the documented layout, the loop's services opened with the settings the Rust processes
-use, the role claim, and the intake every receiver applies (believe only the role's
-claimant, validate, follow a newer epoch, drop an old or repeated cycle, stop at the end
-of run). `controller.py` builds a controller on it.
+use, whom to believe (the launcher's roster in a launched run, the role's claimant when
+started by hand: docs/protocol.md, "Who may fill a role"), and the intake every receiver
+applies (validate, follow a newer epoch, drop an old or repeated cycle, stop at the end of
+run). `controller.py` builds a controller on it.
 """
 
 import ctypes
@@ -106,6 +107,49 @@ assert SensorFrame.target.offset == 112
 assert ctypes.sizeof(ObstacleEstimate) == 224
 assert ctypes.sizeof(WheelCommand) == 224
 assert WheelCommand.desired_accel.offset == 200
+
+
+ROLES = ("plant", "estimator", "controller")  # the roster's order (Role::ALL)
+ROSTER_VERSION = 1
+
+
+class Roster(ctypes.Structure):
+    """`omnifuzz.Roster.v1`, 24 bytes: the launcher's word on which process fills each role."""
+
+    _fields_ = [
+        ("version", ctypes.c_uint32),
+        ("launcher", ctypes.c_uint32),
+        ("generation", ctypes.c_uint64),
+        ("pids", ctypes.c_uint32 * 3),  # ROLES order; 0: vacant
+        ("reserved", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "omnifuzz.Roster.v1"
+
+
+def parent_of(pid: int):
+    """A process's parent, from /proc/<pid>/stat (None if it is gone)."""
+    try:
+        with open("/proc/%d/stat" % pid) as f:
+            stat = f.read()
+    except OSError:
+        return None
+    # "pid (comm) state ppid ...": the name may hold spaces and parentheses.
+    return int(stat.rsplit(")", 1)[1].split()[1])
+
+
+def descends_from(pid: int, root: int) -> bool:
+    """Whether `pid` is `root` or below it (a wrapper script's program), at most 16 deep."""
+    for _ in range(16):
+        if pid == root:
+            return True
+        parent = parent_of(pid)
+        if parent is None or parent <= 1 or parent == pid:
+            return False
+        pid = parent
+    return False
 
 
 def finite(values) -> bool:
@@ -222,11 +266,17 @@ class Loop:
 
     def claim(self):
         """Claims this process's role: the one publisher of `<ns>/<role>.claim`, held for
-        the process's life. Only after this are this node's publishers believed."""
+        the process's life. Started by hand, this is what makes this node's publishers
+        believed, and a claim someone else holds means another process fills the role.
+        In a launched run the roster decides; the claim is still taken, but one an
+        outsider took first does not stop the process the launcher started."""
         try:
             self._claim = self.claim_service(self.role).publisher_builder().create()
         except iox2.PublisherCreateError:
-            sys.exit("another %s holds the claim in namespace '%s'" % (self.role, self.ns))
+            if launcher_pid() == 0:
+                sys.exit("another %s holds the claim in namespace '%s'" % (self.role, self.ns))
+            print("the %s claim is held by someone the launcher did not start: ignored" % self.role,
+                  file=sys.stderr)
 
     def subscriber(self, suffix):
         return self.topics[suffix][0].subscriber_builder().create()
@@ -262,9 +312,92 @@ class Loop:
         ]
 
 
+def launcher_pid() -> int:
+    """The launcher's pid if a launcher started this process (0: started by hand)."""
+    return int(os.environ.get("OMNIFUZZ_LAUNCHER_PID", "0") or 0)
+
+
+class RosterView:
+    """The launcher's roster on `<ns>/roster`, the newest one whose sample was published by
+    a node of the launcher's own process (iceoryx2 records the creating pid in every node
+    id, and the binding hands it over as `header.node_id.pid()`). The Rust processes check
+    the roster service's one publisher instead (the binding lists no publishers); checking
+    each roster sample's node is the same rule, sample by sample."""
+
+    def __init__(self, lp, launcher: int):
+        self.launcher = launcher
+        service = (
+            lp.node.service_builder(iox2.ServiceName.new("%s/roster" % lp.ns))
+            .publish_subscribe(Roster)
+            .max_publishers(1)
+            .max_subscribers(16)
+            .history_size(1)
+            .subscriber_max_buffer_size(2)
+            .open()
+        )
+        self.subscriber = service.subscriber_builder().create()
+        self.roster = None
+
+    def current(self):
+        while True:
+            sample = self.subscriber.receive()
+            if sample is None:
+                return self.roster
+            r = sample.payload().contents
+            if (
+                sample.header.node_id.pid() == self.launcher
+                and r.version == ROSTER_VERSION
+                and r.launcher == self.launcher
+                and (self.roster is None or r.generation > self.roster.generation)
+            ):
+                self.roster = Roster.from_buffer_copy(r)
+
+    def admits(self, role: str, pid: int) -> bool:
+        r = self.current()
+        if r is None:
+            return False
+        owner = r.pids[ROLES.index(role)]
+        return owner != 0 and descends_from(pid, owner)
+
+
+class RosterOwner:
+    """Whom to believe on one stream in a launched run: a sample's node must have been
+    created by the process the launcher's roster names for `role` (or a descendant). A
+    restart is followed as the roster names the new process; a node that joined while the
+    role was vacant — that took the dead one's name, cleaned it up, or took its claim — is
+    nobody the launcher started, and never believed. Believed nodes are cached per
+    roster generation, so a sample costs a dict look-up."""
+
+    def __init__(self, view: RosterView, role: str):
+        self.view = view
+        self.role = role
+        self.cache = {}
+        self.generation = None
+
+    def believes(self, sample) -> bool:
+        r = self.view.current()
+        if r is None:
+            return False
+        if r.generation != self.generation:
+            self.cache, self.generation = {}, r.generation
+        node = sample.header.node_id
+        key = node.value
+        if key not in self.cache:
+            self.cache[key] = self.view.admits(self.role, node.pid())
+        return self.cache[key]
+
+
+def owner_of(lp, role: str, roster=None):
+    """The rule for `role`'s stream: the launcher's roster if a launcher started us,
+    the role's claimant if started by hand (the weaker rule, said on the first line)."""
+    if roster is not None:
+        return RosterOwner(roster, role)
+    return Owner(lp, role)
+
+
 class Owner:
-    """Whom to believe on one stream: the claimant of `role`, looked up when a sample
-    comes from a node not believed yet (a restarted role claims anew).
+    """Whom to believe on one stream when started by hand: the claimant of `role`, looked
+    up when a sample comes from a node not believed yet (a restarted role claims anew).
 
     The node believed stays believed while it is alive: a forger who takes its name and
     opens the claim service makes the claimant ambiguous but does not take the stream

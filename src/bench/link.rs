@@ -8,6 +8,10 @@
 //! an iceoryx2 hop into the far bridge, zenoh, an iceoryx2 hop out of the near one;
 //! direct, zenoh alone and the plant's thread woken by zenoh's.
 //!
+//! Both over mutual TLS, as a split run's link is by default; the ping-pong and the
+//! bridged loop then run again over plain TCP (`--insecure-tcp`), so what authenticating
+//! the peer costs is measured side by side.
+//!
 //! One machine, so CLOCK_MONOTONIC is shared by both namespaces and one-way times are
 //! sound here; between real hosts only round trips are (docs/distributed.md).
 
@@ -57,6 +61,23 @@ pub struct LinkResult {
     pub return_stages: Option<ReturnStages>,
     /// The same loop with our controller on zenoh itself (`run --direct`).
     pub direct: DirectLoop,
+    /// The ping-pong and the bridged loop again over plain TCP (`--insecure-tcp`): beside
+    /// the fields above (mutual TLS, a split run's default), what authenticating the peer
+    /// costs.
+    pub insecure_tcp: InsecureTcp,
+}
+
+/// The link phase's measures over plain TCP.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct InsecureTcp {
+    /// zenoh's own one-way time, as [`LinkResult::zenoh_one_way`].
+    pub zenoh_one_way: LatencyStats,
+    /// Pings not answered within their period.
+    pub unanswered_pings: u64,
+    /// The bridged loop's return hop.
+    pub bridged_return_hop: LatencyStats,
+    /// Its deadline misses.
+    pub deadline_misses: u64,
 }
 
 /// The split loop with a direct controller and plant: no bridge, no iceoryx2 hop on the
@@ -128,23 +149,31 @@ pub fn measure(
     let exe = std::env::current_exe().context("cannot find the running executable")?;
     // Left to the OS, as the bridges are.
     let pin: Vec<String> = Vec::new();
-    let (one_way, one_way_callback, unanswered) = {
+    // zenoh's own ping-pong over mutual TLS (as a split run's link is by default), then
+    // over plain TCP: what authenticating the peer costs, side by side.
+    let ping_pong = |tls: bool| -> anyhow::Result<(LatencyStats, LatencyStats, u64)> {
         let pair = NetnsPair::create(std::process::id())?;
-        let endpoint = format!("tcp/{}:{PORT}", pair.near_addr);
+        let certs = if tls { Some(crate::launcher::network::LinkCerts::make(dir)?) } else { None };
+        let scheme = if tls { "quic" } else { "tcp" };
+        let endpoint = format!("{scheme}/{}:{PORT}", pair.near_addr);
         let link = format!("{namespace}-pingpong");
+        let tag = if tls { "" } else { "-tcp" };
         let spawn =
             |side: &str, ns: &str, flag: &str| -> anyhow::Result<crate::launcher::children::KillOnDrop> {
-                let log = dir.join(format!("zenoh-{side}.log"));
+                let log = dir.join(format!("zenoh-{side}{tag}.log"));
                 let log_file = std::fs::File::create(&log)
                     .with_context(|| format!("cannot create {}", log.display()))?;
+                let (me, peer) = if side == "ping" { ("near", "far") } else { ("far", "near") };
+                let security = certs.as_ref().map_or_else(|| vec!["--insecure-tcp".to_string()], |c| c.args(me, peer));
                 let mut c = Command::new("ip");
                 c.args(["netns", "exec", ns])
                     .args(&pin)
                     .arg(&exe)
                     .args(["zenoh-ping-pong", "--side", side, "--link", &link, flag, &endpoint])
+                    .args(&security)
                     .args(["--rate", &rate.to_string(), "--duration", &duration_s.to_string()])
                     .arg("--out")
-                    .arg(dir.join("zenoh_one_way.hgrm"))
+                    .arg(dir.join(format!("zenoh_one_way{tag}.hgrm")))
                     .stdin(std::process::Stdio::null())
                     .stderr(log_file);
                 Ok(crate::launcher::children::KillOnDrop(c.spawn().context("cannot start zenoh-ping-pong")?))
@@ -154,18 +183,25 @@ pub fn measure(
         let status = ping.0.wait()?;
         drop(pong);
         if !status.success() {
-            let log = dir.join("zenoh-ping.log");
+            let log = dir.join(format!("zenoh-ping{tag}.log"));
             bail!("the zenoh ping failed ({status}): {}", crate::progress::tail(&log, 10));
         }
-        let text = std::fs::read_to_string(dir.join("zenoh_one_way.json")).context("the ping's report")?;
+        let report = dir.join(format!("zenoh_one_way{tag}.json"));
+        let text = std::fs::read_to_string(&report).context("the ping's report")?;
         let v: serde_json::Value = serde_json::from_str(&text)?;
         let stats = |k: &str| {
             serde_json::from_value::<LatencyStats>(v[k].clone()).with_context(|| format!("the ping's {k}"))
         };
-        (stats("one_way")?, stats("one_way_callback")?, v["unanswered"].as_u64().unwrap_or(0))
+        Ok((stats("one_way")?, stats("one_way_callback")?, v["unanswered"].as_u64().unwrap_or(0)))
     };
-    let split = |direct: bool| {
-        let name = if direct { "direct" } else { "link" };
+    let (one_way, one_way_callback, unanswered) = ping_pong(true)?;
+    let (one_way_tcp, _, unanswered_tcp) = ping_pong(false)?;
+    let split = |direct: bool, insecure_tcp: bool| {
+        let name = match (direct, insecure_tcp) {
+            (true, _) => "direct",
+            (false, false) => "link",
+            (false, true) => "link-tcp",
+        };
         crate::launcher::run(&RunOptions {
             mode: Mode::Realtime,
             rate: Some(rate),
@@ -176,12 +212,13 @@ pub fn measure(
             plots: false,
             placement,
             realtime: realtime.clone(),
-            remote: Some(Remote { roles: vec![Role::Controller], netns: true, port: PORT, direct }),
+            remote: Some(Remote { roles: vec![Role::Controller], netns: true, port: PORT, direct, insecure_tcp }),
             ..RunOptions::new(scenario)
         })
     };
-    let summary = split(false)?;
-    let d = split(true)?;
+    let summary = split(false, false)?;
+    let tcp = split(false, true)?;
+    let d = split(true, false)?;
     let direct = DirectLoop {
         return_hop: d.timing.return_hop,
         controller_hop: d.timing.controller_hop,
@@ -195,6 +232,12 @@ pub fn measure(
         zenoh_one_way: one_way,
         zenoh_one_way_callback: one_way_callback,
         unanswered_pings: unanswered,
+        insecure_tcp: InsecureTcp {
+            zenoh_one_way: one_way_tcp,
+            unanswered_pings: unanswered_tcp,
+            bridged_return_hop: tcp.timing.return_hop,
+            deadline_misses: tcp.deadline_misses,
+        },
         bridged_return_hop: t.return_hop,
         bridged_controller_hop: t.controller_hop,
         bridged_loop: t.whole_loop,

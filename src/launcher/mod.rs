@@ -31,6 +31,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
+use omnifuzz_common::link_security::{FAR, LinkSecurity, NEAR, TlsIdentity};
 use omnifuzz_common::mode::Role;
 use omnifuzz_common::process::ProcessOptions;
 use omnifuzz_common::realtime::RealtimeRequest;
@@ -104,6 +105,10 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             );
         }
         omnifuzz_common::ipc::check_namespace(&far_namespace)?;
+        #[cfg(feature = "zenoh")]
+        for c in &o.intruders {
+            c.parse::<omnifuzz_bridge::intruder::Credentials>().map_err(|e| anyhow::anyhow!("--intruder {e}"))?;
+        }
         if r.direct && r.roles != [Role::Controller] {
             bail!("--direct runs our controller on zenoh itself: use it with --remote controller alone");
         }
@@ -140,6 +145,19 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let netns = match &o.remote {
         Some(r) if r.netns => Some(NetnsPair::create(std::process::id())?),
         _ => None,
+    };
+    // A split run's link admits only the ends this launcher starts (removed on drop, after
+    // every process has stopped: declared before them).
+    let link_certs = match &o.remote {
+        Some(r) if !r.insecure_tcp => Some(network::LinkCerts::make(&out)?),
+        Some(r) => {
+            crate::note!(
+                "warning: --insecure-tcp: the link authenticates nobody; anyone who reaches port {} can join it and drive the robot",
+                r.port
+            );
+            None
+        }
+        None => None,
     };
     // The root of trust of a run on one host: every service of the namespace made here,
     // before any child starts (a namespace in use is refused, naming who holds it), and
@@ -192,6 +210,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
                 link: namespace.clone(),
                 listen: vec![endpoint(r, netns.as_ref())],
                 connect: Vec::new(),
+                security: link_security(link_certs.as_ref(), NEAR, FAR),
                 report: out.join("bridge-near.json"),
             }
         });
@@ -202,7 +221,8 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         spawner = spawner.with_external(role, o.external[role].clone());
     }
     if let Some(r) = o.remote.as_ref().filter(|r| r.direct) {
-        let command = direct_controller(r, &namespace, netns.as_ref(), &scenario_path, o, &out, &cpus)?;
+        let command =
+            direct_controller(r, &namespace, netns.as_ref(), &scenario_path, o, &out, &cpus, link_certs.as_ref())?;
         spawner = spawner.with_external(Role::Controller, Some(command));
     }
     if let Some(pair) = &netns {
@@ -214,12 +234,34 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let bridges = o
         .remote
         .as_ref()
-        .map(|r| BridgePair::new(r, &namespace, &far_namespace, netns.as_ref(), &out, &cpus, o.mode))
+        .map(|r| BridgePair::new(r, &namespace, &far_namespace, netns.as_ref(), &out, &cpus, o.mode, link_certs.as_ref()))
         .unwrap_or_default();
     let mut helpers = Helpers::default();
     for (name, prefix, args) in &bridges.0 {
         helpers.0.push((name.clone(), spawner.spawn_helper(name, prefix, args)?));
     }
+    // Third peers on the controller's side of the link, with what credentials they have
+    // (the link's authority certificate is public; nothing else of the run's is theirs).
+    let mut intruders = Helpers::default();
+    if let Some(r) = &o.remote {
+        let host = netns.as_ref().map_or("127.0.0.1".to_string(), |p| p.near_addr.clone());
+        let prefix = netns.as_ref().map_or_else(Vec::new, |p| NetnsPair::exec_prefix(&p.far));
+        for credentials in &o.intruders {
+            let name = format!("intruder-{credentials}");
+            let mut args: Vec<String> = ["zenoh-intruder", "--link", &namespace, "--target"]
+                .map(String::from)
+                .into_iter()
+                .chain([format!("{host}:{}", r.port), "--credentials".into(), credentials.clone()])
+                .chain(["--report".into(), out.join(format!("{name}.json")).display().to_string()])
+                .chain(["--work".into(), out.display().to_string(), "--parent".into(), std::process::id().to_string()])
+                .collect();
+            if let Some(c) = &link_certs {
+                args.extend(["--ca".into(), c.dir().join(omnifuzz_common::link_security::CA_FILE).display().to_string()]);
+            }
+            intruders.0.push((name.clone(), spawner.spawn_helper(&name, &prefix, &args)?));
+        }
+    }
+    let rogue = (o.rogue && board.is_some()).then(|| rogue::Rogue::start(&namespace, true));
     let mut running = Running(PerRole::from_fn(|_| None));
     for role in [Role::Estimator, Role::Controller, Role::Plant] {
         let child = spawner.spawn(&options(role, false), false)?;
@@ -256,7 +298,9 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         pid(Role::Estimator),
         pid(Role::Controller)
     );
-    let rogue = o.rogue.then(|| rogue::Rogue::start(&namespace));
+    // A rogue of a run on one host is there before the processes are, squatting their
+    // claims; beside a run that follows the claims (across hosts) it only forges.
+    let mut rogue = rogue.or_else(|| o.rogue.then(|| rogue::Rogue::start(&namespace, false)));
     let network = Network {
         netns: netns.as_ref(),
         link: &mut link,
@@ -265,7 +309,9 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         helpers: &mut helpers,
     };
     let supervised = supervise_loop(o, &s, &spawner, &options, &mut running, &stop, network, board.as_mut());
-    let forged = rogue.map(rogue::Rogue::finish).transpose();
+    let forged = rogue.take().map(rogue::Rogue::finish).transpose();
+    // The intruders write what they managed when stopped.
+    intruders.stop_all();
     let Supervised { plant_exit, killed, events, injected, mut exits } = supervised?;
     let forged = forged?;
     // The receivers exit on the plant's end-of-run frame; give them a moment.
@@ -336,7 +382,26 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             "losses": o.losses,
             "bridge_near": read("bridge-near"),
             "bridge_far": read("bridge-far"),
+            "security": if r.insecure_tcp { "insecure-tcp" } else { "mutual-tls" },
+            "intruders": o.intruders.iter().map(|c| read(&format!("intruder-{c}"))).collect::<Vec<_>>(),
         }));
+        // A second bridge heard on the link contested the far roles, as an outsider on
+        // iceoryx2 does a role: the run is no evidence, and says so.
+        if let Some(net) = &summary.network {
+            for who in network::link_contesters(net) {
+                summary.faults.events.push(FaultEvent {
+                    t_s: summary.elapsed_s,
+                    role: remote_roles.first().copied().unwrap_or(Role::Controller),
+                    event: FaultKind::Contested,
+                    detail: if r.insecure_tcp {
+                        format!("{who}: refused under its own session id; over --insecure-tcp a copy of the peer's id is not told apart")
+                    } else {
+                        format!("{who}: nothing it sent was believed")
+                    },
+                });
+                summary.contested_by.push(who);
+            }
+        }
     }
     summary.conditions = Some(crate::bench::machine::Snapshot::take().conditions_since(&before, "run"));
     crate::output::write_summary(&summary, &out.join("summary.json"))?;
@@ -372,6 +437,7 @@ impl BridgePair {
         out: &std::path::Path,
         cpus: &CpuAssignment,
         mode: omnifuzz_common::mode::Mode,
+        certs: Option<&network::LinkCerts>,
     ) -> BridgePair {
         let roles = |rs: &[Role]| rs.iter().map(|r| r.name()).collect::<Vec<_>>().join(",");
         let far_roles: Vec<Role> = Role::ALL.into_iter().filter(|x| !r.roles.contains(x)).collect();
@@ -395,6 +461,7 @@ impl BridgePair {
                     .chain(["--report".into(), report, "--parent".into(), parent.clone()])
                     .chain(["--mode".into(), mode.name().into()])
                     .chain(pin.into_iter().flat_map(|p| ["--pin".to_string(), p]))
+                    .chain(security_args(certs, if ns == namespace { (NEAR, FAR) } else { (FAR, NEAR) }))
                     .collect();
             (name.to_string(), prefix, args)
         };
@@ -412,7 +479,21 @@ impl BridgePair {
 /// The zenoh endpoint the plant's bridge listens on.
 fn endpoint(r: &network::Remote, netns: Option<&NetnsPair>) -> String {
     let host = netns.map_or("127.0.0.1".to_string(), |p| p.near_addr.clone());
-    format!("tcp/{host}:{}", r.port)
+    format!("{}/{host}:{}", r.scheme(), r.port)
+}
+
+/// How the end `me` of the run's link is told to authenticate `peer`: the run's
+/// certificates, or (`--insecure-tcp`) not at all.
+fn security_args(certs: Option<&network::LinkCerts>, (me, peer): (&str, &str)) -> Vec<String> {
+    certs.map_or_else(|| vec!["--insecure-tcp".to_string()], |c| c.args(me, peer))
+}
+
+/// The same for an end the launcher runs in-process options for (the plant on zenoh).
+fn link_security(certs: Option<&network::LinkCerts>, me: &str, peer: &str) -> LinkSecurity {
+    match certs {
+        Some(c) => LinkSecurity::Tls(TlsIdentity::in_dir(c.dir(), me, peer).expect("the launcher's own names")),
+        None => LinkSecurity::InsecureTcp,
+    }
 }
 
 /// The command line of a direct controller (`bridge --as-controller`): the controller
@@ -426,6 +507,7 @@ fn direct_controller(
     o: &RunOptions,
     out: &std::path::Path,
     cpus: &CpuAssignment,
+    certs: Option<&network::LinkCerts>,
 ) -> anyhow::Result<Vec<String>> {
     let exe =
         std::env::current_exe().context("cannot find this executable to start the direct controller")?;
@@ -436,6 +518,7 @@ fn direct_controller(
         .chain(["--scenario".into(), scenario.display().to_string(), "--mode".into(), o.mode.name().into()])
         .chain(["--report".into(), out.join("bridge-far.json").display().to_string()])
         .chain(["--parent".into(), std::process::id().to_string()])
+        .chain(security_args(certs, (FAR, NEAR)))
         .collect();
     if let Some(c) = &cpus[Role::Controller] {
         args.extend(["--pin".into(), omnifuzz_common::realtime::format_cpu_list(c)]);

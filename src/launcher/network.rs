@@ -36,6 +36,78 @@ pub struct Remote {
     /// Our controller on zenoh itself (`bridge --as-controller`) instead of a far bridge
     /// and an iceoryx2 controller, and the plant on zenoh itself instead of its bridge.
     pub direct: bool,
+    /// Plain TCP instead of mutual TLS with the run's own certificates ([`LinkCerts`]).
+    pub insecure_tcp: bool,
+}
+
+impl Remote {
+    /// The endpoint scheme of the link.
+    pub fn scheme(&self) -> &'static str {
+        if self.insecure_tcp { "tcp" } else { "quic" }
+    }
+}
+
+/// Who contested a split run's link, from its `network` summary: each end that counted
+/// samples from another bridge than its peer names them (the verdict's rule for the link,
+/// as an outsider's publish is for a role on iceoryx2).
+pub fn link_contesters(network: &serde_json::Value) -> Vec<String> {
+    ["bridge_near", "bridge_far"]
+        .into_iter()
+        .filter_map(|end| {
+            let n = network.get(end)?.get("foreign_link")?.as_u64().filter(|&n| n > 0)?;
+            Some(format!("a second peer on the link ({n} samples from another bridge than the peer, seen by {})", end.replace('_', "-")))
+        })
+        .collect()
+}
+
+/// The certificates of one split run's link: an authority made for the run, whose key is
+/// never written (nothing outside the run can be signed by it), and a certificate and key
+/// for each end (`near`, the plant's host's, and `far`), in `<out>/link-certs`, readable
+/// by their owner only. Removed when dropped, after every process of the run has stopped.
+#[derive(Debug)]
+pub struct LinkCerts {
+    dir: std::path::PathBuf,
+}
+
+impl LinkCerts {
+    /// Makes them in `out` (a set a killed run left there is replaced: its authority died
+    /// with that run).
+    #[cfg(feature = "zenoh")]
+    pub fn make(out: &std::path::Path) -> anyhow::Result<LinkCerts> {
+        use omnifuzz_common::link_security::{FAR, NEAR};
+        let dir = out.join("link-certs");
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).with_context(|| format!("cannot remove {}", dir.display()))?;
+        }
+        omnifuzz_bridge::certs::write_set(&dir, &[NEAR.into(), FAR.into()], 1, false)
+            .context("cannot make the link's certificates")?;
+        Ok(LinkCerts { dir })
+    }
+
+    /// Without zenoh there is no link to secure.
+    #[cfg(not(feature = "zenoh"))]
+    pub fn make(_: &std::path::Path) -> anyhow::Result<LinkCerts> {
+        bail!("a link needs omnifuzz built with zenoh")
+    }
+
+    /// Where they are.
+    pub fn dir(&self) -> &std::path::Path {
+        &self.dir
+    }
+
+    /// The command-line arguments of the end `me` (expecting `peer`).
+    pub fn args(&self, me: &str, peer: &str) -> Vec<String> {
+        ["--tls".to_string(), self.dir.display().to_string(), "--tls-name".into(), me.into(), "--tls-peer".into(), peer.into()]
+            .into()
+    }
+}
+
+impl Drop for LinkCerts {
+    fn drop(&mut self) {
+        if let Err(e) = std::fs::remove_dir_all(&self.dir) {
+            tracing::warn!("cannot remove the link's certificates {}: {e}", self.dir.display());
+        }
+    }
 }
 
 /// A partition: the link down at `at_s`, up `for_s` later.
@@ -290,6 +362,16 @@ impl Drop for NetnsPair {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_link_is_contested_by_what_either_end_counted_as_foreign() {
+        let clean = serde_json::json!({"bridge_near": {"foreign_link": 0}, "bridge_far": {"foreign_link": 0}});
+        assert!(link_contesters(&clean).is_empty());
+        let one = serde_json::json!({"bridge_near": {"foreign_link": 0}, "bridge_far": {"foreign_link": 7}});
+        assert_eq!(link_contesters(&one), ["a second peer on the link (7 samples from another bridge than the peer, seen by bridge-far)"]);
+        // An end whose report is missing contests nothing (its absence fails the run elsewhere).
+        assert!(link_contesters(&serde_json::json!({"bridge_near": null})).is_empty());
+    }
 
     #[test]
     fn overlapping_faults_come_due_in_time_order() {

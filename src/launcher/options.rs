@@ -69,6 +69,9 @@ pub struct RunOptions {
     pub realtime: RealtimeOptions,
     /// Run some roles behind zenoh bridges (see [`super::network`]).
     pub remote: Option<Remote>,
+    /// Third peers to start on the far side of the link, each with these credentials (see
+    /// `omnifuzz_bridge::intruder`): their forgeries must change nothing.
+    pub intruders: Vec<String>,
     /// Network partitions to inject (needs `remote` with `netns`).
     pub partitions: Vec<Partition>,
     /// Packet-loss phases to inject (needs `remote` with `netns`).
@@ -105,6 +108,7 @@ impl RunOptions {
             rogue: false,
             realtime: RealtimeOptions::default(),
             remote: None,
+            intruders: Vec::new(),
             partitions: Vec::new(),
             losses: Vec::new(),
             external: PerRole::default(),

@@ -1,5 +1,12 @@
 //! `--rogue`: a hostile publisher inside the launcher, forging the loop's messages while it
-//! runs — the test that only a role's claimed owner is believed.
+//! runs — the test that only a role's owner is believed.
+//!
+//! It imitates the real processes as far as an outsider can: a node per role, named as
+//! the real one is (`<ns>.plant`, `<ns>.estimator`, `<ns>.controller`), each forging its
+//! role's topic. In a launched run it starts before the processes do and takes every
+//! role's claim first (a squatter), and takes a claim again whenever one falls free (a
+//! thief in a restart window): so a receiver that goes by node names or by claims believes
+//! it, and only one that asks the launcher's roster does not.
 //!
 //! It listens to the real frames to learn the run's epoch and cycle, then sends, one at a
 //! time and round and round, the forgeries that would do the most harm if believed: an end
@@ -12,8 +19,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::Context;
+
+use super::roles::PerRole;
 use omnifuzz_common::clock::monotonic_ns;
-use omnifuzz_common::ipc::{Loop, WaitMode, wait};
+use omnifuzz_common::ipc::{Loop, RoleClaim, WaitMode, wait};
+use omnifuzz_common::mode::Role;
 use omnifuzz_common::messages::{FrameFlags, ObstacleEstimate, SensorFrame, TrackStatus, WheelCommand};
 
 /// How often a forgery goes out.
@@ -37,11 +47,17 @@ pub struct Rogue {
 }
 
 impl Rogue {
-    /// Starts forging in `namespace`.
-    pub fn start(namespace: &str) -> Rogue {
+    /// Starts forging in `namespace`; `squat`: take every role's claim it can, now and
+    /// whenever one falls free (only in a run whose processes go by the roster: a process
+    /// started by the claims would rightly refuse to start beside a squatter).
+    pub fn start(namespace: &str, squat: bool) -> Rogue {
         let stop = Arc::new(AtomicBool::new(false));
         let (ns, flag) = (namespace.to_string(), stop.clone());
-        let thread = std::thread::spawn(move || forge(&ns, &flag));
+        let (squatting, squatted) = std::sync::mpsc::channel();
+        let thread = std::thread::spawn(move || forge(&ns, squat, &flag, squatting));
+        // A squatter is there before anyone starts: wait for its first claims (or its end,
+        // if it failed: `finish` says why).
+        let _ = squatted.recv();
         Rogue { stop, thread }
     }
 
@@ -52,17 +68,35 @@ impl Rogue {
     }
 }
 
-fn forge(namespace: &str, stop: &AtomicBool) -> anyhow::Result<Forged> {
-    let lp = Loop::open(namespace, "rogue").context("the rogue publisher cannot open the loop")?;
-    let real = lp.sensor.inbox()?;
-    let frames = lp.sensor.outbox()?;
-    let estimates = lp.estimate.outbox()?;
-    let commands = lp.command.outbox()?;
+fn forge(
+    namespace: &str,
+    squat: bool,
+    stop: &AtomicBool,
+    squatting: std::sync::mpsc::Sender<()>,
+) -> anyhow::Result<Forged> {
+    // One node per role, named as the real process's node is.
+    let open = |role: Role| {
+        Loop::open(namespace, role.name()).with_context(|| format!("the rogue {role} cannot open the loop"))
+    };
+    let lps = PerRole { plant: open(Role::Plant)?, estimator: open(Role::Estimator)?, controller: open(Role::Controller)? };
+    let real = lps.plant.sensor.inbox()?;
+    let frames = lps.plant.sensor.outbox()?;
+    let estimates = lps.estimator.estimate.outbox()?;
+    let commands = lps.controller.command.outbox()?;
+    let mut claims: PerRole<Option<RoleClaim>> = PerRole::default();
     let mut sent = Forged::default();
     let mut latest: Option<SensorFrame> = None;
     let mut next = monotonic_ns();
     let mut k = 0u64;
     while !stop.load(Ordering::Relaxed) {
+        if squat {
+            for role in Role::ALL {
+                if claims[role].is_none() {
+                    claims[role] = lps[role].claim(role).ok();
+                }
+            }
+        }
+        let _ = squatting.send(());
         wait(WaitMode::Event, &[&real], next)?;
         while let Some(d) = real.receive()? {
             if d.origin != frames.id() && !d.message.flags.contains(FrameFlags::END_OF_RUN) {
