@@ -365,7 +365,13 @@ impl LinkSecurityArgs {
         };
         let (me, peer) = if plant_here { (NEAR, FAR) } else { (FAR, NEAR) };
         let me = self.tls_name.as_deref().unwrap_or(me);
-        let peer = self.tls_peer.as_deref().unwrap_or(if me == NEAR { FAR } else if me == FAR { NEAR } else { peer });
+        let peer = self.tls_peer.as_deref().unwrap_or(if me == NEAR {
+            FAR
+        } else if me == FAR {
+            NEAR
+        } else {
+            peer
+        });
         Ok(LinkSecurity::Tls(TlsIdentity::in_dir(dir, me, peer)?))
     }
 }
@@ -607,7 +613,7 @@ pub struct RunArgs {
     /// thread), --spin to the plant's wait for commands.
     #[arg(long, requires = "remote", conflicts_with = "controller_cmd")]
     pub direct: bool,
-    /// With --remote: the TCP port the plant's side listens on for the other bridge.
+    /// With --remote: the port the plant's side listens on for the other end (UDP for QUIC, TCP with --insecure-tcp).
     #[arg(long, default_value_t = 7447, requires = "remote")]
     pub zenoh_port: u16,
     /// With --remote: plain TCP instead of mutual TLS. The launcher otherwise makes an
@@ -1067,7 +1073,15 @@ fn certs(a: CertsArgs) -> anyhow::Result<()> {
 fn intruder(a: IntruderArgs) -> anyhow::Result<()> {
     let stop = omnifuzz_common::signals::Termination::install()?;
     crate::child::follow_parent(a.parent, "intruder")?;
-    let r = omnifuzz_bridge::intruder::run(&a.link, &a.target, a.credentials, a.ca.as_deref(), &a.work, f64::INFINITY, &stop)?;
+    let r = omnifuzz_bridge::intruder::run(
+        &a.link,
+        &a.target,
+        a.credentials,
+        a.ca.as_deref(),
+        &a.work,
+        f64::INFINITY,
+        &stop,
+    )?;
     crate::child::write_report(&Some(a.report), &r)
 }
 
@@ -1475,7 +1489,9 @@ impl ShimArgs {
         }
         let secured = self.security.tls.is_some() || self.security.insecure_tcp;
         if secured && self.zenoh_listen.is_none() {
-            bail!("--tls and --insecure-tcp secure the plant's --zenoh-listen link: give that too, or neither");
+            bail!(
+                "--tls and --insecure-tcp secure the plant's --zenoh-listen link: give that too, or neither"
+            );
         }
         let (realtime, wait, pin) = self.realtime.parts()?;
         let process = ProcessOptions {

@@ -320,7 +320,15 @@ fn third_peers_on_the_link_change_nothing_and_over_plain_tcp_one_is_caught() {
         "lockstep",
         &ns,
         &out,
-        &["--remote", "controller", "--netns", "--intruder", "no-certificate,other-authority", "--time-limit", "120"],
+        &[
+            "--remote",
+            "controller",
+            "--netns",
+            "--intruder",
+            "no-certificate,other-authority",
+            "--time-limit",
+            "120",
+        ],
     );
     let stderr = String::from_utf8_lossy(&o.stderr).to_string();
     assert!(o.status.success(), "{stderr}");
@@ -360,7 +368,10 @@ fn third_peers_on_the_link_change_nothing_and_over_plain_tcp_one_is_caught() {
         .concat(),
     );
     let stderr = String::from_utf8_lossy(&o.stderr).to_string();
-    assert!(stderr.contains("warning: --insecure-tcp: the link authenticates nobody"), "no warning: {stderr}");
+    assert!(
+        stderr.contains("warning: --insecure-tcp: the link authenticates nobody"),
+        "no warning: {stderr}"
+    );
     assert!(!o.status.success(), "an intruder on a plain TCP link went unnoticed: {stderr}");
     let sum = summary(&out);
     let i = &sum["network"]["intruders"][0];

@@ -36,7 +36,9 @@ pub enum CertError {
     #[error("cannot make the certificate: {0}")]
     Rcgen(#[from] rcgen::Error),
     /// A file that would be overwritten.
-    #[error("{0} exists: certs never overwrites a key or a certificate (remove it, or pick another directory or name)")]
+    #[error(
+        "{0} exists: certs never overwrites a key or a certificate (remove it, or pick another directory or name)"
+    )]
     Exists(PathBuf),
     /// A file that could not be read or written.
     #[error("{path}: {source}")]
@@ -47,7 +49,9 @@ pub enum CertError {
         source: std::io::Error,
     },
     /// A directory with an authority's certificate but not its key.
-    #[error("{0} holds an authority's certificate but not its key ({CA_KEY_FILE}): new names cannot be signed by it")]
+    #[error(
+        "{0} holds an authority's certificate but not its key ({CA_KEY_FILE}): new names cannot be signed by it"
+    )]
     NoAuthorityKey(PathBuf),
     /// A name the authority's own files take.
     #[error("'{0}' names the authority's own files (ca.pem, ca.key): pick another name")]
@@ -122,7 +126,8 @@ impl Authority {
         let mut params = CertificateParams::new(vec![name.to_string()])?;
         params.distinguished_name = named(name);
         params.key_usages = vec![KeyUsagePurpose::DigitalSignature];
-        params.extended_key_usages = vec![ExtendedKeyUsagePurpose::ServerAuth, ExtendedKeyUsagePurpose::ClientAuth];
+        params.extended_key_usages =
+            vec![ExtendedKeyUsagePurpose::ServerAuth, ExtendedKeyUsagePurpose::ClientAuth];
         validity(&mut params, days)?;
         let cert = params.signed_by(&key, &self.issuer)?;
         Ok(Issued { cert_pem: cert.pem(), key_pem: key.serialize_pem() })
@@ -142,7 +147,9 @@ fn write_new(path: &Path, text: &str, secret: bool) -> Result<(), CertError> {
         .create_new(true)
         .mode(if secret { 0o600 } else { 0o644 })
         .open(path)
-        .map_err(|e| if e.kind() == std::io::ErrorKind::AlreadyExists { CertError::Exists(path.into()) } else { io(e) })?;
+        .map_err(|e| {
+            if e.kind() == std::io::ErrorKind::AlreadyExists { CertError::Exists(path.into()) } else { io(e) }
+        })?;
     f.write_all(text.as_bytes()).and_then(|()| f.sync_all()).map_err(io)
 }
 
@@ -160,7 +167,12 @@ pub struct Written {
 /// (`ca.pem` and `ca.key`), by a new one otherwise — written as `ca.pem`, and as `ca.key`
 /// if `keep_authority_key` (to sign more names later; the one-run authority keeps none).
 /// Refuses to overwrite anything, and checks every name before it writes a file.
-pub fn write_set(dir: &Path, names: &[String], days: u32, keep_authority_key: bool) -> Result<Written, CertError> {
+pub fn write_set(
+    dir: &Path,
+    names: &[String],
+    days: u32,
+    keep_authority_key: bool,
+) -> Result<Written, CertError> {
     for n in names {
         check_name(n)?;
         if n == "ca" {
@@ -232,7 +244,10 @@ mod tests {
         assert_eq!(std::fs::metadata(&d).unwrap().permissions().mode() & 0o777, 0o700);
         // Again: refused before anything is written.
         let before = std::fs::read(d.join("near.key")).unwrap();
-        assert!(matches!(write_set(&d, &["third".into(), "near".into()], 30, true), Err(CertError::Exists(_))));
+        assert!(matches!(
+            write_set(&d, &["third".into(), "near".into()], 30, true),
+            Err(CertError::Exists(_))
+        ));
         assert!(!d.join("third.pem").exists());
         assert_eq!(std::fs::read(d.join("near.key")).unwrap(), before);
         // A new name, signed by the directory's authority.

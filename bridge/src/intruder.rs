@@ -44,9 +44,10 @@ impl std::str::FromStr for Credentials {
     type Err = String;
 
     fn from_str(s: &str) -> Result<Credentials, String> {
-        Credentials::ALL.into_iter().find(|c| c.name() == s).ok_or_else(|| {
-            format!("'{s}': use {}", Credentials::ALL.map(Credentials::name).join(", "))
-        })
+        Credentials::ALL
+            .into_iter()
+            .find(|c| c.name() == s)
+            .ok_or_else(|| format!("'{s}': use {}", Credentials::ALL.map(Credentials::name).join(", ")))
     }
 }
 
@@ -123,7 +124,8 @@ pub fn run(
             zenoh_config(&o)?
         }
         Credentials::NoCertificate => {
-            let ca = ca.ok_or_else(|| anyhow::anyhow!("no-certificate needs the link's authority certificate"))?;
+            let ca =
+                ca.ok_or_else(|| anyhow::anyhow!("no-certificate needs the link's authority certificate"))?;
             // The plain TCP configuration, then TLS with the authority alone: a client that
             // can check the server but has nothing to show it.
             let mut c = zenoh_config(&o)?;
@@ -161,8 +163,11 @@ pub fn run(
         })
         .wait()
         .map_err(zenoh_error("declare the subscriber"))?;
-    let put = |what: &str| session.declare_publisher(key(link, what)).wait().map_err(zenoh_error("declare a publisher"));
-    let (hello, command, sensor) = (put("hello")?, put(TopicKind::Command.name())?, put(TopicKind::Sensor.name())?);
+    let put = |what: &str| {
+        session.declare_publisher(key(link, what)).wait().map_err(zenoh_error("declare a publisher"))
+    };
+    let (hello, command, sensor) =
+        (put("hello")?, put(TopicKind::Command.name())?, put(TopicKind::Sensor.name())?);
     let own: BridgeId = *b"intruder\0\0\0\0\0\0\0\0";
     let mut report = IntruderReport { credentials: credentials.name().into(), ..Default::default() };
     let mut buf = Vec::new();
@@ -181,15 +186,22 @@ pub fn run(
             Envelope { kind: Kind::Hello, sender: *id, t_send_ns: now }.write(&mut buf, &forged_hello.body());
             report.forged += hello.put(buf.clone()).wait().is_ok() as u64;
             let Some(f) = frame else { continue };
-            let c = WheelCommand { epoch: f.epoch, cycle: f.cycle, torques: [1.0, -1.0, 1.0], ..Default::default() };
+            let c = WheelCommand {
+                epoch: f.epoch,
+                cycle: f.cycle,
+                torques: [1.0, -1.0, 1.0],
+                ..Default::default()
+            };
             let mut body = vec![0u8; WheelCommand::WIRE_SIZE];
             c.encode(&mut body);
-            Envelope { kind: Kind::Message(TopicKind::Command), sender: *id, t_send_ns: now }.write(&mut buf, &body);
+            Envelope { kind: Kind::Message(TopicKind::Command), sender: *id, t_send_ns: now }
+                .write(&mut buf, &body);
             report.forged += command.put(buf.clone()).wait().is_ok() as u64;
             let end_of_run = SensorFrame { flags: FrameFlags::END_OF_RUN, cycle: f.cycle + 1, ..f };
             let mut body = vec![0u8; SensorFrame::WIRE_SIZE];
             end_of_run.encode(&mut body);
-            Envelope { kind: Kind::Message(TopicKind::Sensor), sender: *id, t_send_ns: now }.write(&mut buf, &body);
+            Envelope { kind: Kind::Message(TopicKind::Sensor), sender: *id, t_send_ns: now }
+                .write(&mut buf, &body);
             report.forged += sensor.put(buf.clone()).wait().is_ok() as u64;
         }
     }

@@ -75,7 +75,12 @@ pub fn pong(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<u64> {
 }
 
 /// Pings at `rate_hz` for `duration_s` once the ponger answers.
-pub fn ping(o: &BridgeOptions, rate_hz: f64, duration_s: f64, stop: &Termination) -> anyhow::Result<PingReport> {
+pub fn ping(
+    o: &BridgeOptions,
+    rate_hz: f64,
+    duration_s: f64,
+    stop: &Termination,
+) -> anyhow::Result<PingReport> {
     let s = session(o)?;
     let link = o.link.as_str();
     let publisher = express(&s, key(link, "ping"))?;

@@ -254,7 +254,9 @@ impl Drop for LinkSession {
             let _ = done.send(());
         });
         if closed.recv_timeout(CLOSE_WITHIN).is_err() {
-            tracing::info!("zenoh is still closing the session after {CLOSE_WITHIN:?} (reconnecting to a peer that has gone): left to the process's exit");
+            tracing::info!(
+                "zenoh is still closing the session after {CLOSE_WITHIN:?} (reconnecting to a peer that has gone): left to the process's exit"
+            );
         }
     }
 }
@@ -343,11 +345,14 @@ fn check_identity(t: &TlsIdentity) -> anyhow::Result<()> {
 
 /// The common name of the PEM certificate at `path`.
 pub fn common_name(path: &std::path::Path) -> anyhow::Result<String> {
-    let bytes = std::fs::read(path)
-        .with_context(|| format!("cannot read this end's certificate {} (omnifuzz certs makes one)", path.display()))?;
+    let bytes = std::fs::read(path).with_context(|| {
+        format!("cannot read this end's certificate {} (omnifuzz certs makes one)", path.display())
+    })?;
     let (_, pem) = x509_parser::pem::parse_x509_pem(&bytes)
         .map_err(|e| anyhow::anyhow!("{}: not a PEM certificate ({e})", path.display()))?;
-    let cert = pem.parse_x509().map_err(|e| anyhow::anyhow!("{}: not an X.509 certificate ({e})", path.display()))?;
+    let cert = pem
+        .parse_x509()
+        .map_err(|e| anyhow::anyhow!("{}: not an X.509 certificate ({e})", path.display()))?;
     let cn = cert.subject().iter_common_name().next().and_then(|n| n.as_str().ok());
     cn.map(str::to_string).with_context(|| format!("{}: the certificate has no common name", path.display()))
 }
@@ -706,7 +711,11 @@ mod tests {
     }
 
     /// A session that puts `tag` on the link's command key until `stop`.
-    fn putter(o: BridgeOptions, tag: &'static str, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<zenoh::Session> {
+    fn putter(
+        o: BridgeOptions,
+        tag: &'static str,
+        stop: Arc<AtomicBool>,
+    ) -> std::thread::JoinHandle<zenoh::Session> {
         let session = zenoh::open(zenoh_config(&o).unwrap()).wait().unwrap();
         std::thread::spawn(move || {
             let p = session.declare_publisher(key("t", "command")).wait().unwrap();
@@ -732,9 +741,11 @@ mod tests {
         crate::certs::write_set(&theirs, &["far".into()], 1, false).unwrap();
         let port = free_port();
         let endpoint = format!("quic/127.0.0.1:{port}");
-        let near = zenoh::open(zenoh_config(&options(tls(&ours, "near", "far"), vec![endpoint.clone()], vec![])).unwrap())
-            .wait()
-            .unwrap();
+        let near = zenoh::open(
+            zenoh_config(&options(tls(&ours, "near", "far"), vec![endpoint.clone()], vec![])).unwrap(),
+        )
+        .wait()
+        .unwrap();
         let (tx, heard) = mpsc::channel::<String>();
         let _sub = near
             .declare_subscriber(key("t", "**"))
@@ -751,7 +762,10 @@ mod tests {
             ("mode", "\"peer\"".to_string()),
             ("scouting/multicast/enabled", "false".into()),
             ("connect/endpoints", format!("[{endpoint:?}]")),
-            ("transport/link/tls/root_ca_certificate", format!("{:?}", ours.join("ca.pem").display().to_string())),
+            (
+                "transport/link/tls/root_ca_certificate",
+                format!("{:?}", ours.join("ca.pem").display().to_string()),
+            ),
             ("transport/link/tls/verify_name_on_connect", "false".into()),
         ] {
             set(&mut no_cert, k, &v).unwrap();
@@ -804,7 +818,10 @@ mod tests {
         };
         assert!(e(tls(&root.join("nowhere"), "near", "far")).contains("omnifuzz certs makes one"));
         // The peer's own files given as ours.
-        let swapped = LinkSecurity::Tls(TlsIdentity { peer: "near".into(), ..TlsIdentity::in_dir(&root, "near", "far").unwrap() });
+        let swapped = LinkSecurity::Tls(TlsIdentity {
+            peer: "near".into(),
+            ..TlsIdentity::in_dir(&root, "near", "far").unwrap()
+        });
         assert!(e(swapped).contains("the peer's name"));
         std::fs::write(root.join("near.pem"), "not a certificate").unwrap();
         assert!(e(tls(&root, "near", "far")).contains("not a PEM certificate"));

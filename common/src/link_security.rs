@@ -129,7 +129,11 @@ impl LinkSecurity {
     pub fn check_endpoint(&self, e: &str) -> Result<(), SecurityError> {
         let bad = |why: String| Err(SecurityError::Endpoint { endpoint: e.to_string(), why });
         let Some((scheme, addr)) = e.split_once('/') else {
-            return bad(format!("use {}/<host>:<port>, e.g. {}", self.scheme(), self.endpoint("192.168.1.10", 7447)));
+            return bad(format!(
+                "use {}/<host>:<port>, e.g. {}",
+                self.scheme(),
+                self.endpoint("192.168.1.10", 7447)
+            ));
         };
         let well_formed =
             addr.rsplit_once(':').is_some_and(|(host, port)| !host.is_empty() && port.parse::<u16>().is_ok());
@@ -174,7 +178,9 @@ mod tests {
         for ok in ["quic/127.0.0.1:7447", "quic/[::1]:1", "quic/plant.local:7447"] {
             assert!(tls.check_endpoint(ok).is_ok(), "{ok}");
         }
-        for bad in ["tcp/127.0.0.1:7447", "quic/1.2.3.4", "quic/:80", "udp/1.2.3.4:5", "quic/h:99999", "bogus", ""] {
+        for bad in
+            ["tcp/127.0.0.1:7447", "quic/1.2.3.4", "quic/:80", "udp/1.2.3.4:5", "quic/h:99999", "bogus", ""]
+        {
             assert!(tls.check_endpoint(bad).is_err(), "{bad}");
         }
         // zenoh's tls/ is refused with the reason, on either security.
@@ -189,7 +195,10 @@ mod tests {
     #[test]
     fn a_directory_names_the_files_certs_writes() {
         let t = TlsIdentity::in_dir("/c".as_ref(), "near", "far").unwrap();
-        assert_eq!((t.ca.to_str(), t.cert.to_str(), t.key.to_str()), (Some("/c/ca.pem"), Some("/c/near.pem"), Some("/c/near.key")));
+        assert_eq!(
+            (t.ca.to_str(), t.cert.to_str(), t.key.to_str()),
+            (Some("/c/ca.pem"), Some("/c/near.pem"), Some("/c/near.key"))
+        );
         assert_eq!(t.peer, "far");
     }
 }

@@ -164,7 +164,8 @@ pub fn measure(
                 let log_file = std::fs::File::create(&log)
                     .with_context(|| format!("cannot create {}", log.display()))?;
                 let (me, peer) = if side == "ping" { ("near", "far") } else { ("far", "near") };
-                let security = certs.as_ref().map_or_else(|| vec!["--insecure-tcp".to_string()], |c| c.args(me, peer));
+                let security =
+                    certs.as_ref().map_or_else(|| vec!["--insecure-tcp".to_string()], |c| c.args(me, peer));
                 let mut c = Command::new("ip");
                 c.args(["netns", "exec", ns])
                     .args(&pin)
@@ -212,7 +213,13 @@ pub fn measure(
             plots: false,
             placement,
             realtime: realtime.clone(),
-            remote: Some(Remote { roles: vec![Role::Controller], netns: true, port: PORT, direct, insecure_tcp }),
+            remote: Some(Remote {
+                roles: vec![Role::Controller],
+                netns: true,
+                port: PORT,
+                direct,
+                insecure_tcp,
+            }),
             ..RunOptions::new(scenario)
         })
     };

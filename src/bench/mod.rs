@@ -300,10 +300,40 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                         }
                         None => String::new(),
                     };
+                    // What authenticating the peer costs: the same measures over plain TCP.
+                    let t = &l.insecure_tcp;
+                    let tls_over_tcp = Ratio::of(&l.zenoh_one_way, &t.zenoh_one_way);
+                    let bridged_tls_over_tcp = Ratio::of(&l.bridged_return_hop, &t.bridged_return_hop);
+                    let us = |ns: u64| ns as f64 / 1e3;
+                    let security = format!(
+                        "  mutual TLS (QUIC) against plain TCP (µs)  p50      p99   TLS/TCP p50  p99\n\
+                         \x20   zenoh one-way      TLS {:>8.1} {:>8.1}   {:>6.2}× {:>6.2}×\n\
+                         \x20                      TCP {:>8.1} {:>8.1}\n\
+                         \x20   bridged return hop TLS {:>8.1} {:>8.1}   {:>6.2}× {:>6.2}×\n\
+                         \x20                      TCP {:>8.1} {:>8.1}   (TCP loop: {} misses)\n",
+                        us(l.zenoh_one_way.p50_ns),
+                        us(l.zenoh_one_way.p99_ns),
+                        shown(tls_over_tcp.p50),
+                        shown(tls_over_tcp.p99),
+                        us(t.zenoh_one_way.p50_ns),
+                        us(t.zenoh_one_way.p99_ns),
+                        us(l.bridged_return_hop.p50_ns),
+                        us(l.bridged_return_hop.p99_ns),
+                        shown(bridged_tls_over_tcp.p50),
+                        shown(bridged_tls_over_tcp.p99),
+                        us(t.bridged_return_hop.p50_ns),
+                        us(t.bridged_return_hop.p99_ns),
+                        t.deadline_misses,
+                    );
                     crate::output::print(&table)?;
                     crate::output::print(&stages)?;
+                    crate::output::print(&security)?;
                     text.push_str(&table);
                     text.push_str(&stages);
+                    text.push_str(&security);
+                    r.ratios.insert("zenoh_one_way_tls/zenoh_one_way_tcp".into(), tls_over_tcp);
+                    r.ratios
+                        .insert("bridged_return_hop_tls/bridged_return_hop_tcp".into(), bridged_tls_over_tcp);
                     r.ratios.insert("bridged_return_hop/zenoh_one_way".into(), to_zenoh);
                     r.ratios.insert("bridged_return_hop/zenoh_one_way_callback".into(), to_callback);
                     r.ratios.insert("direct_return_hop/zenoh_one_way".into(), direct_to_zenoh);

@@ -107,7 +107,8 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         omnifuzz_common::ipc::check_namespace(&far_namespace)?;
         #[cfg(feature = "zenoh")]
         for c in &o.intruders {
-            c.parse::<omnifuzz_bridge::intruder::Credentials>().map_err(|e| anyhow::anyhow!("--intruder {e}"))?;
+            c.parse::<omnifuzz_bridge::intruder::Credentials>()
+                .map_err(|e| anyhow::anyhow!("--intruder {e}"))?;
         }
         if r.direct && r.roles != [Role::Controller] {
             bail!("--direct runs our controller on zenoh itself: use it with --remote controller alone");
@@ -221,8 +222,16 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         spawner = spawner.with_external(role, o.external[role].clone());
     }
     if let Some(r) = o.remote.as_ref().filter(|r| r.direct) {
-        let command =
-            direct_controller(r, &namespace, netns.as_ref(), &scenario_path, o, &out, &cpus, link_certs.as_ref())?;
+        let command = direct_controller(
+            r,
+            &namespace,
+            netns.as_ref(),
+            &scenario_path,
+            o,
+            &out,
+            &cpus,
+            link_certs.as_ref(),
+        )?;
         spawner = spawner.with_external(Role::Controller, Some(command));
     }
     if let Some(pair) = &netns {
@@ -234,7 +243,18 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let bridges = o
         .remote
         .as_ref()
-        .map(|r| BridgePair::new(r, &namespace, &far_namespace, netns.as_ref(), &out, &cpus, o.mode, link_certs.as_ref()))
+        .map(|r| {
+            BridgePair::new(
+                r,
+                &namespace,
+                &far_namespace,
+                netns.as_ref(),
+                &out,
+                &cpus,
+                o.mode,
+                link_certs.as_ref(),
+            )
+        })
         .unwrap_or_default();
     let mut helpers = Helpers::default();
     for (name, prefix, args) in &bridges.0 {
@@ -253,10 +273,18 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
                 .into_iter()
                 .chain([format!("{host}:{}", r.port), "--credentials".into(), credentials.clone()])
                 .chain(["--report".into(), out.join(format!("{name}.json")).display().to_string()])
-                .chain(["--work".into(), out.display().to_string(), "--parent".into(), std::process::id().to_string()])
+                .chain([
+                    "--work".into(),
+                    out.display().to_string(),
+                    "--parent".into(),
+                    std::process::id().to_string(),
+                ])
                 .collect();
             if let Some(c) = &link_certs {
-                args.extend(["--ca".into(), c.dir().join(omnifuzz_common::link_security::CA_FILE).display().to_string()]);
+                args.extend([
+                    "--ca".into(),
+                    c.dir().join(omnifuzz_common::link_security::CA_FILE).display().to_string(),
+                ]);
             }
             intruders.0.push((name.clone(), spawner.spawn_helper(&name, &prefix, &args)?));
         }
@@ -273,13 +301,14 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let pid = |r: Role| running.0[r].as_ref().map_or(0, |c| c.id());
     if let Some(r) = &o.remote {
         crate::note!(
-            "  {} {} (tcp port {}, {})",
+            "  {} {} ({} port {}, {})",
             r.roles.iter().map(|r| r.name()).collect::<Vec<_>>().join(" and "),
             if r.direct {
                 "on zenoh itself (--direct), as the plant is: no bridge".to_string()
             } else {
                 format!("in namespace '{far_namespace}' behind zenoh bridges")
             },
+            if r.insecure_tcp { "plain tcp" } else { "mutual-TLS quic" },
             r.port,
             match &netns {
                 Some(p) =>
@@ -491,7 +520,9 @@ fn security_args(certs: Option<&network::LinkCerts>, (me, peer): (&str, &str)) -
 /// The same for an end the launcher runs in-process options for (the plant on zenoh).
 fn link_security(certs: Option<&network::LinkCerts>, me: &str, peer: &str) -> LinkSecurity {
     match certs {
-        Some(c) => LinkSecurity::Tls(TlsIdentity::in_dir(c.dir(), me, peer).expect("the launcher's own names")),
+        Some(c) => {
+            LinkSecurity::Tls(TlsIdentity::in_dir(c.dir(), me, peer).expect("the launcher's own names"))
+        }
         None => LinkSecurity::InsecureTcp,
     }
 }

@@ -55,7 +55,10 @@ pub fn link_contesters(network: &serde_json::Value) -> Vec<String> {
         .into_iter()
         .filter_map(|end| {
             let n = network.get(end)?.get("foreign_link")?.as_u64().filter(|&n| n > 0)?;
-            Some(format!("a second peer on the link ({n} samples from another bridge than the peer, seen by {})", end.replace('_', "-")))
+            Some(format!(
+                "a second peer on the link ({n} samples from another bridge than the peer, seen by {})",
+                end.replace('_', "-")
+            ))
         })
         .collect()
 }
@@ -97,8 +100,15 @@ impl LinkCerts {
 
     /// The command-line arguments of the end `me` (expecting `peer`).
     pub fn args(&self, me: &str, peer: &str) -> Vec<String> {
-        ["--tls".to_string(), self.dir.display().to_string(), "--tls-name".into(), me.into(), "--tls-peer".into(), peer.into()]
-            .into()
+        [
+            "--tls".to_string(),
+            self.dir.display().to_string(),
+            "--tls-name".into(),
+            me.into(),
+            "--tls-peer".into(),
+            peer.into(),
+        ]
+        .into()
     }
 }
 
@@ -365,10 +375,14 @@ mod tests {
 
     #[test]
     fn a_link_is_contested_by_what_either_end_counted_as_foreign() {
-        let clean = serde_json::json!({"bridge_near": {"foreign_link": 0}, "bridge_far": {"foreign_link": 0}});
+        let clean =
+            serde_json::json!({"bridge_near": {"foreign_link": 0}, "bridge_far": {"foreign_link": 0}});
         assert!(link_contesters(&clean).is_empty());
         let one = serde_json::json!({"bridge_near": {"foreign_link": 0}, "bridge_far": {"foreign_link": 7}});
-        assert_eq!(link_contesters(&one), ["a second peer on the link (7 samples from another bridge than the peer, seen by bridge-far)"]);
+        assert_eq!(
+            link_contesters(&one),
+            ["a second peer on the link (7 samples from another bridge than the peer, seen by bridge-far)"]
+        );
         // An end whose report is missing contests nothing (its absence fails the run elsewhere).
         assert!(link_contesters(&serde_json::json!({"bridge_near": null})).is_empty());
     }

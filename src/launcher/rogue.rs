@@ -23,8 +23,8 @@ use anyhow::Context;
 use super::roles::PerRole;
 use omnifuzz_common::clock::monotonic_ns;
 use omnifuzz_common::ipc::{Loop, RoleClaim, WaitMode, wait};
-use omnifuzz_common::mode::Role;
 use omnifuzz_common::messages::{FrameFlags, ObstacleEstimate, SensorFrame, TrackStatus, WheelCommand};
+use omnifuzz_common::mode::Role;
 
 /// How often a forgery goes out.
 const EVERY: Duration = Duration::from_millis(20);
@@ -78,7 +78,11 @@ fn forge(
     let open = |role: Role| {
         Loop::open(namespace, role.name()).with_context(|| format!("the rogue {role} cannot open the loop"))
     };
-    let lps = PerRole { plant: open(Role::Plant)?, estimator: open(Role::Estimator)?, controller: open(Role::Controller)? };
+    let lps = PerRole {
+        plant: open(Role::Plant)?,
+        estimator: open(Role::Estimator)?,
+        controller: open(Role::Controller)?,
+    };
     let real = lps.plant.sensor.inbox()?;
     let frames = lps.plant.sensor.outbox()?;
     let estimates = lps.estimator.estimate.outbox()?;
