@@ -1427,6 +1427,10 @@ pub struct ShimArgs {
     /// set by a launcher that starts this one as someone else's program.
     #[arg(long, env = "OMNIFUZZ_LAUNCHER_PID", hide = true)]
     pub parent: Option<u32>,
+    /// Whom to believe, as the launcher that started this one says: `roster` (its roster)
+    /// or `first-claim` (each role's first claimant; also without a launcher).
+    #[arg(long, env = "OMNIFUZZ_TRUST", hide = true, value_parser = ["roster", "first-claim"])]
+    pub trust: Option<String>,
     /// Write a JSON report (message counts, what the OS granted) here at exit [default:
     /// timing.json in --out for the plant, none for the others].
     #[arg(long)]
@@ -1466,6 +1470,33 @@ pub struct ShimArgs {
 }
 
 impl ShimArgs {
+    /// Whom this process believes: the roster of the launcher that started it and says so,
+    /// else each role's first claimant — the weaker rule, said on the first line.
+    fn trust_rule(&self) -> anyhow::Result<omnifuzz_common::roster::Trust> {
+        use omnifuzz_common::roster::Trust;
+        let launcher = self.parent.filter(|&p| p != 0);
+        match (self.trust.as_deref(), launcher) {
+            (Some("roster"), Some(launcher)) => Ok(Trust::Roster { launcher }),
+            (Some("roster"), None) => {
+                bail!("OMNIFUZZ_TRUST=roster needs the launcher's pid (OMNIFUZZ_LAUNCHER_PID)")
+            }
+            (_, Some(_)) => {
+                crate::note!(
+                    "started by a launcher that runs the loop across hosts: the first process to claim each role in namespace '{}' is believed",
+                    self.namespace
+                );
+                Ok(Trust::FirstClaim)
+            }
+            (_, None) => {
+                crate::note!(
+                    "started by hand: the first process to claim each role in namespace '{}' is believed (a launched run trusts only the processes its launcher started; docs/protocol.md, \"Who may fill a role\")",
+                    self.namespace
+                );
+                Ok(Trust::FirstClaim)
+            }
+        }
+    }
+
     /// The scenario (overrides applied) and the options of `role`.
     pub fn resolve(&self, role: Role) -> anyhow::Result<(omnifuzz_common::scenario::Scenario, ChildOptions)> {
         let mut s = crate::catalog::load_scenario(&self.scenario, self.seed)?;
@@ -1501,13 +1532,8 @@ impl ShimArgs {
             wait,
             pin,
             connect_timeout_s: self.connect_timeout,
-            // No launcher vouches for anyone: the weaker rule, said on the first line.
-            trust: omnifuzz_common::roster::Trust::FirstClaim,
+            trust: self.trust_rule()?,
         };
-        crate::note!(
-            "started by hand: the first process to claim each role in namespace '{}' is believed (a launched run trusts only the processes its launcher started; docs/protocol.md, \"Who may fill a role\")",
-            self.namespace
-        );
         let (report, role) = match role {
             Role::Plant => {
                 let Some(out) = self.out.clone() else { bail!("the plant needs --out DIR for its logs") };

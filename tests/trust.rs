@@ -95,3 +95,41 @@ fn a_thief_in_the_restart_window_drives_nothing() {
     assert_clean(&ns);
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+#[test]
+fn the_python_example_follows_the_restarted_plant_not_a_forger_named_like_it() {
+    // What the Python example did on main: it believed "the live node named <ns>.plant on
+    // the plant's claim" and kept believing it, so after a plant restart a forger of that
+    // name was followed and the real plant ignored. Here the forger (`--rogue`) has a node
+    // per role named as ours, holds the plant's claim before anyone starts and takes it
+    // again when the plant dies; in lockstep, a controller that followed it would leave
+    // the restarted plant without commands and the run would fail.
+    use crate::common::need::python_with_iceoryx2;
+    if !has_for("trust::the_python_example_follows_the_restarted_plant…", &[Need::Python]) {
+        return;
+    }
+    let py = python_with_iceoryx2().expect("checked just now");
+    let script =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples/python-controller/controller.py");
+    let cmd = format!("{} {}", py.display(), script.display());
+    let ns = namespace("py-restart");
+    let out = tmp("py-restart");
+    let o = run_loop(
+        "case-a",
+        "lockstep",
+        &ns,
+        &out,
+        &["--controller-cmd", &cmd, "--rogue", "--supervise", "--kill", "plant@1.5", "--time-limit", "120"],
+    );
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{stderr}");
+    let s = summary(&out);
+    assert_eq!(s["outcome"], "reached", "{stderr}");
+    let events: Vec<&str> =
+        s["faults"]["events"].as_array().unwrap().iter().map(|e| e["event"].as_str().unwrap()).collect();
+    assert!(events.contains(&"killed") && events.contains(&"restarted"), "{events:?}");
+    let forged = &s["forged"];
+    assert!(forged["frames"].as_u64().unwrap() > 10, "the forger was at it: {forged}");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}

@@ -40,6 +40,7 @@ from omnifuzz_loop import (
     launcher_pid,
     now_ns,
     owner_of,
+    roster_launcher,
 )
 
 # Drive directions of the wheels at φ = 150°, 30°, 270° (common/src/robot.rs): (sin φ, cos φ).
@@ -151,10 +152,10 @@ def main() -> int:
     guards = [waitset.attach_notification(on_frame), waitset.attach_notification(on_estimate)]
     # A launched run: the launcher's roster says who fills each role. By hand: the first
     # claimant is believed (the weaker rule), as the first line says.
-    roster = RosterView(lp, launcher_pid()) if launcher_pid() else None
+    roster = RosterView(lp, roster_launcher()) if roster_launcher() else None
     if roster is None:
-        print("started by hand: the first process to claim each role in namespace '%s' is believed" % a.namespace,
-              file=sys.stderr, flush=True)
+        print("the first process to claim each role in namespace '%s' is believed (%s)"
+              % (a.namespace, "a run across hosts" if launcher_pid() else "started by hand"), file=sys.stderr, flush=True)
     plant, estimator = owner_of(lp, "plant", roster), owner_of(lp, "estimator", roster)
     frame_intake, estimate_intake = Intake(), Intake()
     pending = None  # the newest unanswered frame and when it came

@@ -273,7 +273,7 @@ class Loop:
         try:
             self._claim = self.claim_service(self.role).publisher_builder().create()
         except iox2.PublisherCreateError:
-            if launcher_pid() == 0:
+            if roster_launcher() == 0:
                 sys.exit("another %s holds the claim in namespace '%s'" % (self.role, self.ns))
             print("the %s claim is held by someone the launcher did not start: ignored" % self.role,
                   file=sys.stderr)
@@ -317,10 +317,16 @@ def launcher_pid() -> int:
     return int(os.environ.get("OMNIFUZZ_LAUNCHER_PID", "0") or 0)
 
 
+def roster_launcher() -> int:
+    """The launcher whose roster decides who fills each role (OMNIFUZZ_TRUST=roster), or 0:
+    each role's first claimant is believed (by hand, or a run across hosts)."""
+    return launcher_pid() if os.environ.get("OMNIFUZZ_TRUST") == "roster" else 0
+
+
 class RosterView:
     """The launcher's roster on `<ns>/roster`, the newest one whose sample was published by
     a node of the launcher's own process (iceoryx2 records the creating pid in every node
-    id, and the binding hands it over as `header.node_id.pid()`). The Rust processes check
+    id, and the binding hands it over as `header.node_id.pid(ServiceType.Ipc)`). The Rust processes check
     the roster service's one publisher instead (the binding lists no publishers); checking
     each roster sample's node is the same rule, sample by sample."""
 
@@ -345,7 +351,7 @@ class RosterView:
                 return self.roster
             r = sample.payload().contents
             if (
-                sample.header.node_id.pid() == self.launcher
+                sample.header.node_id.pid(iox2.ServiceType.Ipc) == self.launcher
                 and r.version == ROSTER_VERSION
                 and r.launcher == self.launcher
                 and (self.roster is None or r.generation > self.roster.generation)
@@ -383,7 +389,7 @@ class RosterOwner:
         node = sample.header.node_id
         key = node.value
         if key not in self.cache:
-            self.cache[key] = self.view.admits(self.role, node.pid())
+            self.cache[key] = self.view.admits(self.role, node.pid(iox2.ServiceType.Ipc))
         return self.cache[key]
 
 

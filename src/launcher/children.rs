@@ -54,6 +54,10 @@ impl ExternalEnv {
     pub const FIFO_PRIORITY: &'static str = "OMNIFUZZ_FIFO_PRIORITY";
     /// `event` (sleep on the wake-up events) or `spin` (`--spin`: busy-poll).
     pub const WAIT: &'static str = "OMNIFUZZ_WAIT";
+    /// Whom to believe: `roster` (the launcher's roster on `<ns>/roster`: a run on one
+    /// host) or `first-claim` (the role's first claimant: a run across hosts, whose
+    /// bridges fill the far roles).
+    pub const TRUST: &'static str = "OMNIFUZZ_TRUST";
 }
 
 impl Spawner {
@@ -170,6 +174,13 @@ impl Spawner {
             .env(ExternalEnv::SCENARIO, &self.scenario)
             .env(ExternalEnv::MODE, p.mode.name())
             .env(ExternalEnv::LAUNCHER_PID, options.parent.unwrap_or(0).to_string())
+            .env(
+                ExternalEnv::TRUST,
+                match p.trust {
+                    omnifuzz_common::roster::Trust::Roster { .. } => "roster",
+                    omnifuzz_common::roster::Trust::FirstClaim => "first-claim",
+                },
+            )
             .env(ExternalEnv::RESTART, if append { "1" } else { "0" })
             .env(ExternalEnv::RUN_DIR, &self.out)
             .env(ExternalEnv::CPUS, &cpus)

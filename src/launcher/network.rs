@@ -47,10 +47,17 @@ impl Remote {
     }
 }
 
-/// Who contested a split run's link, from its `network` summary: each end that counted
-/// samples from another bridge than its peer names them (the verdict's rule for the link,
-/// as an outsider's publish is for a role on iceoryx2).
+/// Who contested a split run's link, from its `network` summary: over `--insecure-tcp`,
+/// each end that counted samples from another bridge than its peer names them. Over
+/// mutual TLS nobody can: every sample that reaches an end came on a transport
+/// authenticated as its peer, so a second sender is one of the run's own ends — a
+/// restarted one, heard while the lock still held the old (`foreign_link` counts it all
+/// the same). Over plain TCP the two cannot be told apart, so a restart there contests
+/// the run too: the link cannot vouch for it.
 pub fn link_contesters(network: &serde_json::Value) -> Vec<String> {
+    if network.get("security").and_then(|s| s.as_str()) != Some("insecure-tcp") {
+        return Vec::new();
+    }
     ["bridge_near", "bridge_far"]
         .into_iter()
         .filter_map(|end| {
@@ -374,17 +381,25 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_link_is_contested_by_what_either_end_counted_as_foreign() {
-        let clean =
-            serde_json::json!({"bridge_near": {"foreign_link": 0}, "bridge_far": {"foreign_link": 0}});
-        assert!(link_contesters(&clean).is_empty());
-        let one = serde_json::json!({"bridge_near": {"foreign_link": 0}, "bridge_far": {"foreign_link": 7}});
+    fn a_plain_tcp_link_is_contested_by_what_either_end_counted_as_foreign() {
+        let link = |security: &str, near: u64, far: u64| {
+            serde_json::json!({
+                "security": security,
+                "bridge_near": {"foreign_link": near},
+                "bridge_far": {"foreign_link": far},
+            })
+        };
+        assert!(link_contesters(&link("insecure-tcp", 0, 0)).is_empty());
         assert_eq!(
-            link_contesters(&one),
+            link_contesters(&link("insecure-tcp", 0, 7)),
             ["a second peer on the link (7 samples from another bridge than the peer, seen by bridge-far)"]
         );
+        // Over mutual TLS a second sender is a restarted end of the run's own.
+        assert!(link_contesters(&link("mutual-tls", 5, 7)).is_empty());
         // An end whose report is missing contests nothing (its absence fails the run elsewhere).
-        assert!(link_contesters(&serde_json::json!({"bridge_near": null})).is_empty());
+        assert!(
+            link_contesters(&serde_json::json!({"security": "insecure-tcp", "bridge_near": null})).is_empty()
+        );
     }
 
     #[test]
