@@ -186,6 +186,7 @@ fn plant_on_zenoh(
         pin: None,
         lockstep: o.process.mode == omnifuzz_common::mode::Mode::Lockstep,
         security: link.security.clone(),
+        trust: o.process.trust,
     };
     let (run, report) = omnifuzz_bridge::direct_plant::run(s, &o.process, p, &b, free_cpus, stop)?;
     write_report(&Some(link.report.clone()), &report)?;
@@ -245,6 +246,11 @@ fn bridge_body(a: crate::cli::BridgeArgs, stop: &Termination) -> anyhow::Result<
         listen: a.listen,
         connect: a.connect,
         lockstep: a.mode == omnifuzz_common::mode::Mode::Lockstep,
+        trust: match (a.trust_roster, a.parent) {
+            (true, Some(launcher)) => omnifuzz_common::roster::Trust::Roster { launcher },
+            (true, None) => bail!("--trust-roster needs --parent (the launcher's pid)"),
+            (false, _) => omnifuzz_common::roster::Trust::FirstClaim,
+        },
         pin: a
             .pin
             .as_deref()

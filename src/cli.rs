@@ -324,6 +324,10 @@ pub struct BridgeArgs {
     /// The launcher's pid (set by `omnifuzz run`): stop when it dies.
     #[arg(long, hide = true)]
     pub parent: Option<u32>,
+    /// Believe the roster of the launcher (--parent), which names this bridge for the other
+    /// host's roles, instead of each role's first claimant (set by `omnifuzz run`).
+    #[arg(long, hide = true)]
+    pub trust_roster: bool,
 }
 
 /// How a zenoh link authenticates its peer: the argument group of every command that opens
@@ -1097,6 +1101,7 @@ fn ping_pong(a: PingPongArgs) -> anyhow::Result<()> {
         connect: a.connect.clone(),
         pin: None,
         lockstep: false,
+        trust: omnifuzz_common::roster::Trust::FirstClaim,
         // The ping is the listening end, `near`, as the bench starts it.
         security: a.security.resolve(a.side == "ping")?,
     };

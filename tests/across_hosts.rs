@@ -203,7 +203,7 @@ fn our_controller_on_zenoh_itself_reaches_the_target_is_sim_in_lockstep_and_come
     // peer once the old one has been silent for a second, and the loop recovers. Two
     // third peers hammer the plant's end all along, hello first in the restart window:
     // without the run's certificate neither gets in, so the new peer is the restarted
-    // controller, and nothing is foreign.
+    // controller.
     let ns = namespace("net-direct-kill");
     let out = tmp("net-direct-kill");
     let o = run_loop(
@@ -226,7 +226,10 @@ fn our_controller_on_zenoh_itself_reaches_the_target_is_sim_in_lockstep_and_come
     assert!(events.contains(&"killed") && events.contains(&"restarted"), "{events:?}");
     assert_eq!(sum["exits"]["controller"], "exit code 0", "{}", sum["exits"]);
     let near = &sum["network"]["bridge_near"];
-    assert_eq!((near["peer_changes"].as_u64(), near["foreign_link"].as_u64()), (Some(2), Some(0)), "{near}");
+    // Two peers in turn: the controller and its restarted self (whose hellos, while the
+    // lock still held the dead one, count as foreign_link — the same certificate, so no
+    // contest); an intruder that had taken the lock would be a third.
+    assert_eq!(near["peer_changes"], 2, "{near}");
     for i in sum["network"]["intruders"].as_array().unwrap() {
         assert_eq!((i["connected_peers"].as_u64(), i["heard"].as_u64()), (Some(0), Some(0)), "{i}");
     }

@@ -454,7 +454,7 @@ fn relay(
     done: &AtomicBool,
     ready: &AtomicBool,
 ) -> anyhow::Result<Relayed> {
-    let lp = Loop::open(namespace, "plant-relay")?;
+    let lp: Loop = Loop::open_as(namespace, "plant-relay", o.trust)?;
     let watch = lp.watch(Role::Estimator)?;
     let publisher = express(session, key(&o.link, TopicKind::Estimate.name()), o.lockstep)?;
     let mut estimates = Sent::open(&lp.estimate, lp.watch(Role::Estimator)?, publisher)?;
@@ -497,7 +497,7 @@ pub fn run(
     free_cpus: &[usize],
     stop: &Termination,
 ) -> anyhow::Result<(PlantRun, BridgeReport)> {
-    let lp = Loop::open(&o.namespace, Role::Plant.name())?;
+    let lp: Loop = Loop::open_as(&o.namespace, Role::Plant.name(), o.trust)?;
     let frames = lp.sensor.outbox()?;
     let _claim = lp.claim(Role::Plant)?;
     let mut ports = ZenohPlantPorts::open(&lp, frames, link, free_cpus)?;

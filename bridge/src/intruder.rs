@@ -113,6 +113,7 @@ pub fn run(
         pin: None,
         lockstep: false,
         security: LinkSecurity::InsecureTcp,
+        trust: omnifuzz_common::roster::Trust::FirstClaim,
     };
     let config = match credentials {
         Credentials::InsecureTcp => zenoh_config(&o)?,

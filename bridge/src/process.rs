@@ -34,6 +34,7 @@ use omnifuzz_common::ipc::{
 use omnifuzz_common::latency::{histogram, record};
 use omnifuzz_common::link_security::{LinkSecurity, TlsIdentity};
 use omnifuzz_common::messages::{LoopMessage, ObstacleEstimate, SensorFrame, WheelCommand};
+use omnifuzz_common::roster::Trust;
 use omnifuzz_common::signals::Termination;
 use omnifuzz_common::wire::Wire;
 use serde::{Deserialize, Serialize};
@@ -75,6 +76,10 @@ pub struct BridgeOptions {
     pub lockstep: bool,
     /// How the link authenticates its peer.
     pub security: LinkSecurity,
+    /// Whom to believe on iceoryx2: the launcher's roster, which names this bridge for the
+    /// other host's roles (a launched run), or each role's first claimant (by hand).
+    #[serde(default)]
+    pub trust: Trust,
 }
 
 /// Per topic: messages carried.
@@ -515,18 +520,15 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
         tracing::warn!("the bridge cannot be pinned ({e}); it runs where the OS puts it");
     }
 
-    let lp = Loop::open(&o.namespace, "bridge").context("the bridge's iceoryx2 node")?;
+    let lp: Loop = Loop::open_as(&o.namespace, "bridge", o.trust).context("the bridge's iceoryx2 node")?;
     let proxied = plan.proxied();
     let plp: Loop<ThreadsafeService> =
-        Loop::open_as(&o.namespace, "bridge-proxy", omnifuzz_common::roster::Trust::FirstClaim)
-            .context("the bridge's proxy node")?;
-    let proxy = Proxy {
-        sensor: proxied.contains(&TopicKind::Sensor).then(|| plp.sensor.outbox()).transpose()?,
-        estimate: proxied.contains(&TopicKind::Estimate).then(|| plp.estimate.outbox()).transpose()?,
-        command: proxied.contains(&TopicKind::Command).then(|| plp.command.outbox()).transpose()?,
-        claims: Vec::new(),
-        lp: plp,
-    };
+        Loop::open_as(&o.namespace, "bridge-proxy", o.trust).context("the bridge's proxy node")?;
+    // The proxies' publishers are made when their roles are claimed, not before: a
+    // launched plant starts its clock when the roles it waits for publish (the roster
+    // names this bridge for them from the start), and that must wait until the other
+    // side is ready, as the claims do.
+    let proxy = Proxy { sensor: None, estimate: None, command: None, claims: Vec::new(), lp: plp };
     let shared = Arc::new(Mutex::new(Shared {
         end: LinkEnd::new(me, PEER_TIMEOUT_NS),
         present_there: RoleSet(0),
@@ -635,6 +637,16 @@ pub fn run(o: &BridgeOptions, stop: &Termination) -> anyhow::Result<BridgeReport
                         o.namespace
                     )
                 })?;
+                let p = &mut s.proxy;
+                if proxied.contains(&TopicKind::Sensor) {
+                    p.sensor = Some(p.lp.sensor.outbox()?);
+                }
+                if proxied.contains(&TopicKind::Estimate) {
+                    p.estimate = Some(p.lp.estimate.outbox()?);
+                }
+                if proxied.contains(&TopicKind::Command) {
+                    p.command = Some(p.lp.command.outbox()?);
+                }
                 tracing::info!(claimed = %wanted.describe(), "proxies claimed");
             }
         }
@@ -703,6 +715,7 @@ mod tests {
             pin: None,
             lockstep: false,
             security,
+            trust: Trust::FirstClaim,
         }
     }
 

@@ -15,6 +15,7 @@
 //! `summary.json`), [`report`] (the terminal). One launcher per namespace: a second one is
 //! refused at once ([`NamespaceLock`]).
 
+pub mod boards;
 pub mod children;
 pub mod collect;
 pub mod faults;
@@ -160,21 +161,16 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         }
         None => None,
     };
-    // The root of trust of a run on one host: every service of the namespace made here,
-    // before any child starts (a namespace in use is refused, naming who holds it), and
-    // the roster of who fills each role. A run across hosts still follows the claims
-    // (its bridges fill roles for the far side).
-    let mut board = match &o.remote {
-        None => Some(
-            omnifuzz_common::ipc::RosterBoard::establish(&namespace)
-                .with_context(|| format!("cannot take namespace '{namespace}' for the run"))?,
-        ),
-        Some(_) => None,
-    };
-    let trust = match &board {
-        Some(_) => omnifuzz_common::roster::Trust::Roster { launcher: std::process::id() },
-        None => omnifuzz_common::roster::Trust::FirstClaim,
-    };
+    // The root of trust: every service of each namespace made here, before any child
+    // starts (a namespace in use is refused, naming who holds it), and the roster of who
+    // fills each role there — across hosts, the bridges stand in for the other side's.
+    let mut boards = boards::Boards::establish(
+        &namespace,
+        (o.remote.is_some() && !direct).then_some(far_namespace.as_str()),
+        &remote_roles,
+        direct,
+    )?;
+    let trust = omnifuzz_common::roster::Trust::Roster { launcher: std::process::id() };
     let options = |role: Role, restart: bool| -> ChildOptions {
         let process = ProcessOptions {
             namespace: if remote_roles.contains(&role) { far_namespace.clone() } else { namespace.clone() },
@@ -258,7 +254,9 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         .unwrap_or_default();
     let mut helpers = Helpers::default();
     for (name, prefix, args) in &bridges.0 {
-        helpers.0.push((name.clone(), spawner.spawn_helper(name, prefix, args)?));
+        let child = spawner.spawn_helper(name, prefix, args)?;
+        boards.bridge(BridgePair::seat(name), child.id())?;
+        helpers.0.push((name.clone(), child));
     }
     // Third peers on the controller's side of the link, with what credentials they have
     // (the link's authority certificate is public; nothing else of the run's is theirs).
@@ -289,13 +287,11 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
             intruders.0.push((name.clone(), spawner.spawn_helper(&name, &prefix, &args)?));
         }
     }
-    let rogue = (o.rogue && board.is_some()).then(|| rogue::Rogue::start(&namespace, true));
+    let rogue = o.rogue.then(|| rogue::Rogue::start(&namespace, true));
     let mut running = Running(PerRole::from_fn(|_| None));
     for role in [Role::Estimator, Role::Controller, Role::Plant] {
         let child = spawner.spawn(&options(role, false), false)?;
-        if let Some(b) = &mut board {
-            b.assign(role, child.id()).context("cannot publish the roster")?;
-        }
+        boards.role(role, child.id())?;
         running.0[role] = Some(child);
     }
     let pid = |r: Role| running.0[r].as_ref().map_or(0, |c| c.id());
@@ -327,9 +323,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         pid(Role::Estimator),
         pid(Role::Controller)
     );
-    // A rogue of a run on one host is there before the processes are, squatting their
-    // claims; beside a run that follows the claims (across hosts) it only forges.
-    let mut rogue = rogue.or_else(|| o.rogue.then(|| rogue::Rogue::start(&namespace, false)));
+    let mut rogue = rogue;
     let network = Network {
         netns: netns.as_ref(),
         link: &mut link,
@@ -337,7 +331,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         bridges: &bridges,
         helpers: &mut helpers,
     };
-    let supervised = supervise_loop(o, &s, &spawner, &options, &mut running, &stop, network, board.as_mut());
+    let supervised = supervise_loop(o, &s, &spawner, &options, &mut running, &stop, network, &mut boards);
     let forged = rogue.take().map(rogue::Rogue::finish).transpose();
     // The intruders write what they managed when stopped.
     intruders.stop_all();
@@ -458,6 +452,11 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
 struct BridgePair(Vec<(String, Vec<String>, Vec<String>)>);
 
 impl BridgePair {
+    /// The side a bridge (by its name) serves.
+    fn seat(name: &str) -> boards::Seat {
+        if name == "bridge-near" { boards::Seat::Near } else { boards::Seat::Far }
+    }
+
     fn new(
         r: &network::Remote,
         namespace: &str,
@@ -487,7 +486,13 @@ impl BridgePair {
                 ["bridge", "--namespace", ns, "--link", namespace, "--remote", &remote, flag, &endpoint]
                     .iter()
                     .map(|s| s.to_string())
-                    .chain(["--report".into(), report, "--parent".into(), parent.clone()])
+                    .chain([
+                        "--report".into(),
+                        report,
+                        "--parent".into(),
+                        parent.clone(),
+                        "--trust-roster".into(),
+                    ])
                     .chain(["--mode".into(), mode.name().into()])
                     .chain(pin.into_iter().flat_map(|p| ["--pin".to_string(), p]))
                     .chain(security_args(certs, if ns == namespace { (NEAR, FAR) } else { (FAR, NEAR) }))
@@ -608,7 +613,7 @@ fn supervise_loop(
     running: &mut Running,
     stop: &Termination,
     network: Network<'_>,
-    mut board: Option<&mut omnifuzz_common::ipc::RosterBoard>,
+    boards: &mut boards::Boards,
 ) -> anyhow::Result<Supervised> {
     let out = spawner.out();
     let started = Instant::now();
@@ -635,9 +640,7 @@ fn supervise_loop(
         detail,
     };
     loop {
-        if let Some(b) = board.as_deref() {
-            b.refresh();
-        }
+        boards.refresh();
         let t = started.elapsed().as_secs_f64();
         if let Some(limit) = o.time_limit_s
             && t > limit
@@ -702,6 +705,7 @@ fn supervise_loop(
             && let Some((name, status)) = network.helpers.exited()
             && !status.success()
         {
+            boards.bridge(BridgePair::seat(&name), 0)?;
             events.push(event(network.behind, FaultKind::Died, format!("{name}: {status}")));
             if !o.supervise {
                 let log = out.join(format!("{name}.log"));
@@ -709,6 +713,7 @@ fn supervise_loop(
             }
             if let Some((_, prefix, args)) = network.bridges.0.iter().find(|b| b.0 == name) {
                 let child = spawner.spawn_helper(&name, prefix, args)?;
+                boards.bridge(BridgePair::seat(&name), child.id())?;
                 crate::note!("  restarted the {name} (pid {}) at {t:.2} s", child.id());
                 events.push(event(
                     network.behind,
@@ -737,9 +742,7 @@ fn supervise_loop(
                 let child = spawner
                     .spawn(&options(role, true), true)
                     .with_context(|| format!("restarting the {role}"))?;
-                if let Some(b) = board.as_deref_mut() {
-                    b.assign(role, child.id()).context("cannot publish the roster")?;
-                }
+                boards.role(role, child.id())?;
                 crate::note!("  restarted the {role} (pid {}) at {t:.2} s", child.id());
                 events.push(event(role, FaultKind::Restarted, format!("pid {}", child.id())));
                 running.0[role] = Some(child);
@@ -753,9 +756,7 @@ fn supervise_loop(
         for role in Role::ALL {
             let Some(exit) = running.try_exit(role)? else { continue };
             // Vacant until a restart fills it: nobody who joins meanwhile is believed.
-            if let Some(b) = board.as_deref_mut() {
-                b.assign(role, 0).context("cannot publish the roster")?;
-            }
+            boards.role(role, 0)?;
             exits[role] = exit.to_string();
             if stop.requested() {
                 if role == Role::Plant {
