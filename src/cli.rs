@@ -1056,8 +1056,7 @@ fn sweep(a: SweepArgs) -> anyhow::Result<()> {
 fn certs(a: CertsArgs) -> anyhow::Result<()> {
     let w = omnifuzz_bridge::certs::write_set(&a.out, &a.names, a.days, true)?;
     crate::note!(
-        "{} {} in {} (valid {} days), signed by {}:",
-        if w.files.len() > 2 { "wrote" } else { "wrote" },
+        "wrote {} in {} (valid {} days), signed by {}:",
         a.names.join(", "),
         a.out.display(),
         a.days,

@@ -154,12 +154,11 @@ pub fn run(
             if !l.ids.contains(&env.sender) {
                 l.ids.push(env.sender);
             }
-            if env.kind == Kind::Message(TopicKind::Sensor) {
-                if let Ok(f) = SensorFrame::decode(body) {
-                    if !f.flags.contains(FrameFlags::END_OF_RUN) {
-                        l.frame = Some(f);
-                    }
-                }
+            if env.kind == Kind::Message(TopicKind::Sensor)
+                && let Ok(f) = SensorFrame::decode(body)
+                && !f.flags.contains(FrameFlags::END_OF_RUN)
+            {
+                l.frame = Some(f);
             }
         })
         .wait()

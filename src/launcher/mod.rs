@@ -218,16 +218,8 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         spawner = spawner.with_external(role, o.external[role].clone());
     }
     if let Some(r) = o.remote.as_ref().filter(|r| r.direct) {
-        let command = direct_controller(
-            r,
-            &namespace,
-            netns.as_ref(),
-            &scenario_path,
-            o,
-            &out,
-            &cpus,
-            link_certs.as_ref(),
-        )?;
+        let split = SplitLink { remote: r, netns: netns.as_ref(), certs: link_certs.as_ref() };
+        let command = direct_controller(&split, &namespace, &scenario_path, o, &out, &cpus)?;
         spawner = spawner.with_external(Role::Controller, Some(command));
     }
     if let Some(pair) = &netns {
@@ -240,16 +232,8 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         .remote
         .as_ref()
         .map(|r| {
-            BridgePair::new(
-                r,
-                &namespace,
-                &far_namespace,
-                netns.as_ref(),
-                &out,
-                &cpus,
-                o.mode,
-                link_certs.as_ref(),
-            )
+            let split = SplitLink { remote: r, netns: netns.as_ref(), certs: link_certs.as_ref() };
+            BridgePair::new(&split, &namespace, &far_namespace, &out, &cpus, o.mode)
         })
         .unwrap_or_default();
     let mut helpers = Helpers::default();
@@ -446,6 +430,15 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     Ok(summary)
 }
 
+/// What every end of a split run's link is started with: where the far roles run, the
+/// network namespaces (if any) and the run's certificates (none over `--insecure-tcp`).
+#[derive(Clone, Copy)]
+struct SplitLink<'a> {
+    remote: &'a network::Remote,
+    netns: Option<&'a NetnsPair>,
+    certs: Option<&'a network::LinkCerts>,
+}
+
 /// The two bridges of a split loop: per bridge, its name (and log), command prefix and
 /// arguments.
 #[derive(Debug, Default)]
@@ -458,15 +451,14 @@ impl BridgePair {
     }
 
     fn new(
-        r: &network::Remote,
+        link: &SplitLink<'_>,
         namespace: &str,
         far_namespace: &str,
-        netns: Option<&NetnsPair>,
         out: &std::path::Path,
         cpus: &CpuAssignment,
         mode: omnifuzz_common::mode::Mode,
-        certs: Option<&network::LinkCerts>,
     ) -> BridgePair {
+        let SplitLink { remote: r, netns, certs } = *link;
         let roles = |rs: &[Role]| rs.iter().map(|r| r.name()).collect::<Vec<_>>().join(",");
         let far_roles: Vec<Role> = Role::ALL.into_iter().filter(|x| !r.roles.contains(x)).collect();
         let endpoint = endpoint(r, netns);
@@ -536,15 +528,14 @@ fn link_security(certs: Option<&network::LinkCerts>, me: &str, peer: &str) -> Li
 /// role's process, supervised, killed and restarted as the controller; it reports where
 /// the far bridge would (`bridge-far.json`).
 fn direct_controller(
-    r: &network::Remote,
+    link: &SplitLink<'_>,
     namespace: &str,
-    netns: Option<&NetnsPair>,
     scenario: &std::path::Path,
     o: &RunOptions,
     out: &std::path::Path,
     cpus: &CpuAssignment,
-    certs: Option<&network::LinkCerts>,
 ) -> anyhow::Result<Vec<String>> {
+    let SplitLink { remote: r, netns, certs } = *link;
     let exe =
         std::env::current_exe().context("cannot find this executable to start the direct controller")?;
     let mut args: Vec<String> = [exe.display().to_string(), "bridge".into(), "--as-controller".into()]
