@@ -342,11 +342,11 @@ pub struct LinkSecurityArgs {
     pub tls: Option<PathBuf>,
     /// This end's name on the link, its certificate's common name [default: near on the
     /// plant's host, far on the other].
-    #[arg(long, value_name = "NAME", requires = "tls")]
+    #[arg(long, value_name = "NAME", requires = "tls", conflicts_with = "insecure_tcp")]
     pub tls_name: Option<String>,
     /// The name the peer's certificate must carry [default: far on the plant's host, near
     /// on the other].
-    #[arg(long, value_name = "NAME", requires = "tls")]
+    #[arg(long, value_name = "NAME", requires = "tls", conflicts_with = "insecure_tcp")]
     pub tls_peer: Option<String>,
     /// Plain TCP (tcp/<host>:<port>), nobody authenticated: anyone who reaches the port can
     /// join the link and drive the robot. For a network you trust, or to measure what TLS
@@ -391,7 +391,7 @@ pub struct CertsArgs {
     /// The names of the link's ends, one certificate each (letters, digits, '-', '_', '.').
     #[arg(value_name = "NAME", default_values_t = [omnifuzz_common::link_security::NEAR.to_string(), omnifuzz_common::link_security::FAR.to_string()])]
     pub names: Vec<String>,
-    /// How long the certificates are valid, days.
+    /// How long the certificates are valid, days (1–36500).
     #[arg(long, default_value_t = 365)]
     pub days: u32,
 }
@@ -618,7 +618,7 @@ pub struct RunArgs {
     #[arg(long, requires = "remote", conflicts_with = "controller_cmd")]
     pub direct: bool,
     /// With --remote: the port the plant's side listens on for the other end (UDP for QUIC, TCP with --insecure-tcp).
-    #[arg(long, default_value_t = 7447, requires = "remote")]
+    #[arg(long, default_value_t = 7447, requires = "remote", value_parser = clap::value_parser!(u16).range(1..))]
     pub zenoh_port: u16,
     /// With --remote: plain TCP instead of mutual TLS. The launcher otherwise makes an
     /// authority for the run alone (its key never written) and a certificate for each
@@ -1517,12 +1517,17 @@ impl ShimArgs {
         if !(self.connect_timeout >= 0.0 && self.connect_timeout.is_finite()) {
             bail!("--connect-timeout must be a non-negative number of seconds");
         }
-        let plant_only =
-            self.out.is_some() || self.duration.is_some() || self.continue_log || self.zenoh_listen.is_some();
-        if role != Role::Plant && plant_only {
-            bail!("--out, --duration, --continue and --zenoh-listen are the plant's");
-        }
         let secured = self.security.tls.is_some() || self.security.insecure_tcp;
+        let plant_only = self.out.is_some()
+            || self.duration.is_some()
+            || self.continue_log
+            || self.zenoh_listen.is_some()
+            || secured;
+        if role != Role::Plant && plant_only {
+            bail!(
+                "--out, --duration, --continue, --zenoh-listen and its --tls or --insecure-tcp are the plant's"
+            );
+        }
         if secured && self.zenoh_listen.is_none() {
             bail!(
                 "--tls and --insecure-tcp secure the plant's --zenoh-listen link: give that too, or neither"

@@ -33,7 +33,7 @@ pub enum CertError {
     #[error(transparent)]
     Name(#[from] SecurityError),
     /// The signing library refused.
-    #[error("cannot make the certificate: {0}")]
+    #[error("cannot make the certificate")]
     Rcgen(#[from] rcgen::Error),
     /// A file that would be overwritten.
     #[error(
@@ -41,21 +41,30 @@ pub enum CertError {
     )]
     Exists(PathBuf),
     /// A file that could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
         /// What the OS said.
-        source: std::io::Error,
+        error: std::io::Error,
     },
+    /// A file that is not what it must be: an authority that cannot sign, a certificate
+    /// and a key that do not belong together, one the authority did not sign.
+    #[error("{path}: {why}")]
+    Bad {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it, and what to do.
+        why: String,
+    },
+    /// The same name twice in one call.
+    #[error("'{0}' is named twice")]
+    Twice(String),
     /// A directory with an authority's certificate but not its key.
     #[error(
         "{0} holds an authority's certificate but not its key ({CA_KEY_FILE}): new names cannot be signed by it"
     )]
     NoAuthorityKey(PathBuf),
-    /// A name the authority's own files take.
-    #[error("'{0}' names the authority's own files (ca.pem, ca.key): pick another name")]
-    Reserved(String),
     /// A validity of zero days, or one past what a certificate can say.
     #[error("a validity of {0} days: use 1–36500")]
     Validity(u32),
@@ -135,13 +144,13 @@ impl Authority {
 }
 
 fn read(path: &Path) -> Result<String, CertError> {
-    std::fs::read_to_string(path).map_err(|source| CertError::Io { path: path.to_path_buf(), source })
+    std::fs::read_to_string(path).map_err(|error| CertError::Io { path: path.to_path_buf(), error })
 }
 
 /// Writes `text` to a new file `path` (refusing one that exists), readable by its owner
 /// only when it is `secret`.
 fn write_new(path: &Path, text: &str, secret: bool) -> Result<(), CertError> {
-    let io = |source| CertError::Io { path: path.to_path_buf(), source };
+    let io = |error| CertError::Io { path: path.to_path_buf(), error };
     let mut f = std::fs::OpenOptions::new()
         .write(true)
         .create_new(true)
@@ -162,63 +171,167 @@ pub struct Written {
     pub files: Vec<PathBuf>,
 }
 
+/// Whether anything is at `path`, a dangling symbolic link included.
+fn present(path: &Path) -> bool {
+    std::fs::symlink_metadata(path).is_ok()
+}
+
+fn bad(path: &Path, why: impl Into<String>) -> CertError {
+    CertError::Bad { path: path.to_path_buf(), why: why.into() }
+}
+
+/// The first certificate of the PEM file at `path`, parsed.
+fn parse_cert(path: &Path) -> Result<Vec<u8>, CertError> {
+    let bytes = std::fs::read(path).map_err(|error| CertError::Io { path: path.into(), error })?;
+    let (_, pem) =
+        x509_parser::pem::parse_x509_pem(&bytes).map_err(|_| bad(path, "not a PEM certificate"))?;
+    Ok(pem.contents)
+}
+
+fn x509<'a>(path: &Path, der: &'a [u8]) -> Result<x509_parser::certificate::X509Certificate<'a>, CertError> {
+    x509_parser::parse_x509_certificate(der)
+        .map(|(_, c)| c)
+        .map_err(|_| bad(path, "not an X.509 certificate"))
+}
+
+fn validity_of(path: &Path, c: &x509_parser::certificate::X509Certificate<'_>) -> Result<(), CertError> {
+    if c.validity().is_valid() {
+        Ok(())
+    } else {
+        Err(bad(
+            path,
+            format!("valid from {} to {}, not now", c.validity().not_before, c.validity().not_after),
+        ))
+    }
+}
+
+/// Whether `key` (PEM at `key_path`) is the private key of `c`.
+fn key_of(
+    key_path: &Path,
+    key_pem: &str,
+    c: &x509_parser::certificate::X509Certificate<'_>,
+) -> Result<KeyPair, CertError> {
+    let key = KeyPair::from_pem(key_pem)
+        .map_err(|_| bad(key_path, "not a PEM private key rcgen can read (unencrypted PKCS#8, EC or RSA)"))?;
+    if key.public_key_raw() != c.public_key().subject_public_key.data.as_ref() {
+        return Err(bad(key_path, "is not the key of the certificate beside it"));
+    }
+    Ok(key)
+}
+
+/// The authority of a directory (its `ca.pem` and `ca.key`), checked: an authority's
+/// certificate (CA:TRUE), valid now, and its key.
+fn load_authority(ca_pem: &Path, ca_key: &Path) -> Result<Authority, CertError> {
+    let der = parse_cert(ca_pem)?;
+    let c = x509(ca_pem, &der)?;
+    if !c.is_ca() {
+        return Err(bad(ca_pem, "is not an authority's certificate (no CA:TRUE): it cannot sign"));
+    }
+    validity_of(ca_pem, &c)?;
+    let key_pem = read(ca_key)?;
+    key_of(ca_key, &key_pem, &c)?;
+    Authority::load(&read(ca_pem)?, &key_pem)
+}
+
+/// Checks one end's credentials before a link uses them, with what is wrong in words:
+/// `ca` is an authority's certificate; `cert` carries the name `me` (not the peer's),
+/// was signed by `ca` and is valid now; `key` is its key.
+pub fn check_end(ca: &Path, cert: &Path, key: &Path, me: &str, peer: &str) -> Result<(), CertError> {
+    let ca_der = parse_cert(ca)?;
+    let authority = x509(ca, &ca_der)?;
+    if !authority.is_ca() {
+        return Err(bad(ca, "is not an authority's certificate (no CA:TRUE)"));
+    }
+    let der = parse_cert(cert)?;
+    let c = x509(cert, &der)?;
+    let cn = c.subject().iter_common_name().next().and_then(|n| n.as_str().ok()).unwrap_or("");
+    if cn == peer {
+        return Err(bad(cert, format!("is the certificate of '{peer}', the peer: this end needs its own")));
+    }
+    if cn != me {
+        return Err(bad(cert, format!("is the certificate of '{cn}', not of '{me}' (--tls-name)")));
+    }
+    if c.verify_signature(Some(authority.public_key())).is_err() {
+        return Err(bad(cert, format!("was not signed by the authority in {}", ca.display())));
+    }
+    validity_of(cert, &c)?;
+    key_of(key, &read(key)?, &c)?;
+    Ok(())
+}
+
 /// Writes the certificates of `names` into `dir` (made, owner-only, if absent): each
 /// `<name>.pem` and `<name>.key`, signed by the directory's authority if it has one
-/// (`ca.pem` and `ca.key`), by a new one otherwise — written as `ca.pem`, and as `ca.key`
-/// if `keep_authority_key` (to sign more names later; the one-run authority keeps none).
-/// Refuses to overwrite anything, and checks every name before it writes a file.
+/// (`ca.pem` and `ca.key`, checked), by a new one otherwise — written as `ca.pem`, and as
+/// `ca.key` if `keep_authority_key` (to sign more names later; the one-run authority keeps
+/// none). Refuses to overwrite anything and checks everything before it writes a file;
+/// if a write fails, what this call wrote is removed.
 pub fn write_set(
     dir: &Path,
     names: &[String],
     days: u32,
     keep_authority_key: bool,
 ) -> Result<Written, CertError> {
-    for n in names {
+    for (i, n) in names.iter().enumerate() {
         check_name(n)?;
-        if n == "ca" {
-            return Err(CertError::Reserved(n.clone()));
+        if names[..i].contains(n) {
+            return Err(CertError::Twice(n.clone()));
         }
     }
     if !(1..=36_500).contains(&days) {
         return Err(CertError::Validity(days));
     }
-    std::fs::DirBuilder::new()
-        .recursive(true)
-        .mode(0o700)
-        .create(dir)
-        .map_err(|source| CertError::Io { path: dir.into(), source })?;
+    if present(dir) && !dir.is_dir() {
+        return Err(bad(dir, "is not a directory"));
+    }
     let (ca_pem, ca_key) = (dir.join(CA_FILE), dir.join(CA_KEY_FILE));
     for n in names {
         for f in [dir.join(format!("{n}.pem")), dir.join(format!("{n}.key"))] {
-            if f.exists() {
+            if present(&f) {
                 return Err(CertError::Exists(f));
             }
         }
     }
-    let mut files = Vec::new();
-    let (authority, new_authority) = if ca_pem.exists() {
-        if !ca_key.exists() {
+    // Everything made in memory first.
+    let (authority, new_key) = if present(&ca_pem) {
+        if !present(&ca_key) {
             return Err(CertError::NoAuthorityKey(dir.into()));
         }
-        (Authority::load(&read(&ca_pem)?, &read(&ca_key)?)?, false)
+        (load_authority(&ca_pem, &ca_key)?, None)
     } else {
-        let (a, key) = Authority::new(days)?;
-        write_new(&ca_pem, a.cert_pem(), false)?;
-        files.push(ca_pem);
-        if keep_authority_key {
-            write_new(&ca_key, &key, true)?;
-            files.push(ca_key);
+        if present(&ca_key) {
+            return Err(CertError::Exists(ca_key));
         }
-        (a, true)
+        let (a, key) = Authority::new(days)?;
+        (a, Some(key))
     };
+    let mut writes: Vec<(PathBuf, String, bool)> = Vec::new();
+    if let Some(key) = &new_key {
+        writes.push((ca_pem, authority.cert_pem().to_string(), false));
+        if keep_authority_key {
+            writes.push((ca_key, key.clone(), true));
+        }
+    }
     for n in names {
         let issued = authority.issue(n, days)?;
-        let (pem, key) = (dir.join(format!("{n}.pem")), dir.join(format!("{n}.key")));
-        write_new(&pem, &issued.cert_pem, false)?;
-        write_new(&key, &issued.key_pem, true)?;
-        files.extend([pem, key]);
+        writes.push((dir.join(format!("{n}.pem")), issued.cert_pem, false));
+        writes.push((dir.join(format!("{n}.key")), issued.key_pem, true));
     }
-    Ok(Written { new_authority, files })
+    std::fs::DirBuilder::new()
+        .recursive(true)
+        .mode(0o700)
+        .create(dir)
+        .map_err(|error| CertError::Io { path: dir.into(), error })?;
+    let mut files = Vec::new();
+    for (path, text, secret) in writes {
+        if let Err(e) = write_new(&path, &text, secret) {
+            for f in &files {
+                let _ = std::fs::remove_file(f);
+            }
+            return Err(e);
+        }
+        files.push(path);
+    }
+    Ok(Written { new_authority: new_key.is_some(), files })
 }
 
 #[cfg(test)]
@@ -253,6 +366,22 @@ mod tests {
         // A new name, signed by the directory's authority.
         let w = write_set(&d, &["third".into()], 30, true).unwrap();
         assert!(!w.new_authority && w.files.len() == 2);
+        // An authority whose key is not its own, or that is no authority, signs nothing.
+        let key = std::fs::read(d.join("ca.key")).unwrap();
+        std::fs::copy(d.join("near.key"), d.join("ca.key")).unwrap();
+        let e = write_set(&d, &["fifth".into()], 30, true).unwrap_err().to_string();
+        assert!(e.contains("is not the key of the certificate"), "{e}");
+        std::fs::write(d.join("ca.key"), &key).unwrap();
+        let ca = std::fs::read(d.join("ca.pem")).unwrap();
+        std::fs::copy(d.join("near.pem"), d.join("ca.pem")).unwrap();
+        let e = write_set(&d, &["fifth".into()], 30, true).unwrap_err().to_string();
+        assert!(e.contains("not an authority's certificate"), "{e}");
+        std::fs::write(d.join("ca.pem"), &ca).unwrap();
+        assert!(!d.join("fifth.pem").exists());
+        // A dangling link where a key would go is something there: refused, nothing written.
+        std::os::unix::fs::symlink(d.join("nowhere"), d.join("sixth.key")).unwrap();
+        assert!(matches!(write_set(&d, &["sixth".into()], 30, true), Err(CertError::Exists(_))));
+        assert!(!d.join("sixth.pem").exists());
         // Without the authority's key, no new name.
         std::fs::remove_file(d.join("ca.key")).unwrap();
         assert!(matches!(write_set(&d, &["fourth".into()], 30, true), Err(CertError::NoAuthorityKey(_))));
@@ -262,10 +391,10 @@ mod tests {
     #[test]
     fn bad_names_and_validities_are_refused_before_anything_is_written() {
         let d = tmp("bad");
-        for names in [vec!["../x".to_string()], vec!["ok".into(), "a b".into()]] {
+        for names in [vec!["../x".to_string()], vec!["ok".into(), "a b".into()], vec!["ca".into()]] {
             assert!(matches!(write_set(&d, &names, 30, true), Err(CertError::Name(_))), "{names:?}");
         }
-        assert!(matches!(write_set(&d, &["ca".into()], 30, true), Err(CertError::Reserved(_))));
+        assert!(matches!(write_set(&d, &["a".into(), "a".into()], 30, true), Err(CertError::Twice(_))));
         assert!(matches!(write_set(&d, &["ok".into()], 0, true), Err(CertError::Validity(0))));
         assert!(!d.exists());
     }

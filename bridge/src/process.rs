@@ -260,7 +260,7 @@ impl Drop for LinkSession {
         });
         if closed.recv_timeout(CLOSE_WITHIN).is_err() {
             tracing::info!(
-                "zenoh is still closing the session after {CLOSE_WITHIN:?} (reconnecting to a peer that has gone): left to the process's exit"
+                "zenoh is still closing the session after {CLOSE_WITHIN:?} (a connection attempt in progress): left to the process's exit"
             );
         }
     }
@@ -330,36 +330,11 @@ pub(crate) fn secure(c: &mut zenoh::Config, security: &LinkSecurity, link: &str)
     set(c, "access_control", &acl)
 }
 
-/// Refuses credentials zenoh would fail on later and less clearly: files that cannot be
-/// read, a certificate that does not parse, or one that carries the peer's name (the
-/// two ends' files swapped).
+/// Refuses credentials zenoh would fail on later, or on which an end would wait for ever
+/// (a connecting end meets a bad key only at the handshake): [`crate::certs::check_end`].
 fn check_identity(t: &TlsIdentity) -> anyhow::Result<()> {
-    for (what, p) in [("the authority's certificate", &t.ca), ("this end's key", &t.key)] {
-        std::fs::metadata(p)
-            .with_context(|| format!("cannot read {what} {} (omnifuzz certs makes one)", p.display()))?;
-    }
-    let me = common_name(&t.cert)?;
-    if me == t.peer {
-        bail!(
-            "{} is the certificate of '{me}', the peer's name: this end needs its own (omnifuzz certs makes one per end)",
-            t.cert.display()
-        );
-    }
-    Ok(())
-}
-
-/// The common name of the PEM certificate at `path`.
-pub fn common_name(path: &std::path::Path) -> anyhow::Result<String> {
-    let bytes = std::fs::read(path).with_context(|| {
-        format!("cannot read this end's certificate {} (omnifuzz certs makes one)", path.display())
-    })?;
-    let (_, pem) = x509_parser::pem::parse_x509_pem(&bytes)
-        .map_err(|e| anyhow::anyhow!("{}: not a PEM certificate ({e})", path.display()))?;
-    let cert = pem
-        .parse_x509()
-        .map_err(|e| anyhow::anyhow!("{}: not an X.509 certificate ({e})", path.display()))?;
-    let cn = cert.subject().iter_common_name().next().and_then(|n| n.as_str().ok());
-    cn.map(str::to_string).with_context(|| format!("{}: the certificate has no common name", path.display()))
+    crate::certs::check_end(&t.ca, &t.cert, &t.key, &t.name, &t.peer)
+        .context("this end's TLS credentials (omnifuzz certs makes them)")
 }
 
 /// Refuses endpoints and a link name zenoh would take badly, before it says why in its
@@ -829,13 +804,27 @@ mod tests {
         let e = |s: LinkSecurity| {
             format!("{:#}", zenoh_config(&options(s, vec!["quic/127.0.0.1:1".into()], vec![])).unwrap_err())
         };
-        assert!(e(tls(&root.join("nowhere"), "near", "far")).contains("omnifuzz certs makes one"));
-        // The peer's own files given as ours.
-        let swapped = LinkSecurity::Tls(TlsIdentity {
-            peer: "near".into(),
-            ..TlsIdentity::in_dir(&root, "near", "far").unwrap()
+        assert!(e(tls(&root.join("nowhere"), "near", "far")).contains("omnifuzz certs makes them"));
+        let end = || TlsIdentity::in_dir(&root, "near", "far").unwrap();
+        // Our own certificate, but the peer's name expected of it.
+        let as_peer = LinkSecurity::Tls(TlsIdentity { peer: "near".into(), ..end() });
+        assert!(e(as_peer).contains("the peer"));
+        // Our certificate under another name; another end's key; another authority's
+        // certificate; an end's certificate as the authority.
+        let renamed = LinkSecurity::Tls(TlsIdentity { name: "third".into(), ..end() });
+        assert!(e(renamed).contains("not of 'third'"));
+        let foreign_key = LinkSecurity::Tls(TlsIdentity { key: root.join("far.key"), ..end() });
+        assert!(e(foreign_key).contains("is not the key of the certificate"));
+        let other = root.join("other");
+        crate::certs::write_set(&other, &["near".into()], 1, false).unwrap();
+        let foreign_cert = LinkSecurity::Tls(TlsIdentity {
+            cert: other.join("near.pem"),
+            key: other.join("near.key"),
+            ..end()
         });
-        assert!(e(swapped).contains("the peer's name"));
+        assert!(e(foreign_cert).contains("was not signed by the authority"));
+        let not_ca = LinkSecurity::Tls(TlsIdentity { ca: root.join("far.pem"), ..end() });
+        assert!(e(not_ca).contains("not an authority's certificate"));
         std::fs::write(root.join("near.pem"), "not a certificate").unwrap();
         assert!(e(tls(&root, "near", "far")).contains("not a PEM certificate"));
         let o = options(LinkSecurity::InsecureTcp, vec!["quic/127.0.0.1:1".into()], vec![]);

@@ -54,6 +54,8 @@ pub enum LinkSecurity {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TlsIdentity {
+    /// This end's name on the link: its certificate's common name.
+    pub name: String,
     /// The authority both ends' certificates are signed by (PEM).
     pub ca: PathBuf,
     /// This end's certificate (PEM), its common name this end's name on the link.
@@ -68,7 +70,9 @@ pub struct TlsIdentity {
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum SecurityError {
     /// A name that is not a certificate name of ours.
-    #[error("'{0}' is not a name for a link's end: use 1–64 letters, digits, '-', '_' or '.'")]
+    #[error(
+        "'{0}' is not a name for a link's end: use 1–64 letters, digits, '-', '_' or '.', not first '.' or '-', and not 'ca' (the authority's files)"
+    )]
     Name(String),
     /// The two ends would carry the same name.
     #[error("this end and its peer are both named '{0}': each end of a link needs its own name")]
@@ -88,7 +92,10 @@ pub enum SecurityError {
 pub fn check_name(name: &str) -> Result<(), SecurityError> {
     let ok = (1..=64).contains(&name.len())
         && name.bytes().all(|b| b.is_ascii_alphanumeric() || b"-_.".contains(&b))
-        && !name.starts_with('.');
+        && !name.starts_with(['.', '-'])
+        // Not the authority's own files, whatever the file system's case.
+        && !name.eq_ignore_ascii_case("ca")
+        && !name.to_ascii_lowercase().starts_with("ca.");
     if ok { Ok(()) } else { Err(SecurityError::Name(name.to_string())) }
 }
 
@@ -102,6 +109,7 @@ impl TlsIdentity {
             return Err(SecurityError::SameName(me.to_string()));
         }
         Ok(TlsIdentity {
+            name: me.to_string(),
             ca: dir.join(CA_FILE),
             cert: dir.join(format!("{me}.pem")),
             key: dir.join(format!("{me}.key")),
@@ -128,6 +136,8 @@ impl LinkSecurity {
     /// `<scheme>/<host>:<port>`, saying what to write instead.
     pub fn check_endpoint(&self, e: &str) -> Result<(), SecurityError> {
         let bad = |why: String| Err(SecurityError::Endpoint { endpoint: e.to_string(), why });
+        // Port 0 would listen anywhere the peer cannot know, or connect nowhere.
+        let port_ok = |p: &str| p.parse::<u16>().is_ok_and(|p| p != 0);
         let Some((scheme, addr)) = e.split_once('/') else {
             return bad(format!(
                 "use {}/<host>:<port>, e.g. {}",
@@ -135,12 +145,15 @@ impl LinkSecurity {
                 self.endpoint("192.168.1.10", 7447)
             ));
         };
-        let well_formed =
-            addr.rsplit_once(':').is_some_and(|(host, port)| !host.is_empty() && port.parse::<u16>().is_ok());
+        let well_formed = addr
+            .rsplit_once(':')
+            .is_some_and(|(host, port)| !host.is_empty() && !host.contains('/') && port_ok(port));
         let example = self.endpoint("192.168.1.10", 7447);
         match (self, scheme) {
             (_, s) if s == self.scheme() && well_formed => Ok(()),
-            (_, s) if s == self.scheme() => bad(format!("use {s}/<host>:<port>, e.g. {example}")),
+            (_, s) if s == self.scheme() => {
+                bad(format!("use {s}/<host>:<port> with a port from 1 to 65535, e.g. {example}"))
+            }
             (LinkSecurity::Tls(_), "tcp") => bad(format!(
                 "the link is mutual TLS over QUIC: use quic/{addr}, or pass --insecure-tcp to accept anyone who reaches the port"
             )),
@@ -166,7 +179,7 @@ mod tests {
         for ok in ["near", "far", "lab-7.bench_2", "a"] {
             assert!(check_name(ok).is_ok(), "{ok}");
         }
-        for bad in ["", ".hidden", "a/b", "../ca", "x y", "é", &"n".repeat(65)] {
+        for bad in ["", ".hidden", "-x", "a/b", "../ca", "x y", "é", "ca", "CA", "ca.key", &"n".repeat(65)] {
             assert_eq!(check_name(bad), Err(SecurityError::Name(bad.to_string())), "{bad}");
         }
         assert_eq!(TlsIdentity::in_dir("d".as_ref(), "x", "x"), Err(SecurityError::SameName("x".into())));
@@ -178,9 +191,17 @@ mod tests {
         for ok in ["quic/127.0.0.1:7447", "quic/[::1]:1", "quic/plant.local:7447"] {
             assert!(tls.check_endpoint(ok).is_ok(), "{ok}");
         }
-        for bad in
-            ["tcp/127.0.0.1:7447", "quic/1.2.3.4", "quic/:80", "udp/1.2.3.4:5", "quic/h:99999", "bogus", ""]
-        {
+        for bad in [
+            "tcp/127.0.0.1:7447",
+            "quic/1.2.3.4",
+            "quic/:80",
+            "udp/1.2.3.4:5",
+            "quic/h:99999",
+            "quic/h:0",
+            "quic//h:1",
+            "bogus",
+            "",
+        ] {
             assert!(tls.check_endpoint(bad).is_err(), "{bad}");
         }
         // zenoh's tls/ is refused with the reason, on either security.
