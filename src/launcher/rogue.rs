@@ -102,10 +102,20 @@ fn forge(
         }
         let _ = squatting.send(());
         wait(WaitMode::Event, &[&real], next)?;
+        let mut ended = false;
         while let Some(d) = real.receive()? {
-            if d.origin != frames.id() && !d.message.flags.contains(FrameFlags::END_OF_RUN) {
-                latest = Some(d.message);
+            if d.origin != frames.id() {
+                if d.message.flags.contains(FrameFlags::END_OF_RUN) {
+                    ended = true;
+                } else {
+                    latest = Some(d.message);
+                }
             }
+        }
+        // The real end of run: the receivers stop at it, so what the rogue sent after would
+        // reach nobody, and nobody could count it as refused.
+        if ended {
+            break;
         }
         if monotonic_ns() < next {
             continue;
