@@ -35,7 +35,9 @@ use omnifuzz_common::record::Outcome;
 use omnifuzz_common::scenario::ControllerKind;
 use serde::Deserialize;
 
-use crate::launcher::{DegradedStretch, LoopSummary, RunOptions};
+use omnifuzz_common::mode::Role;
+
+use crate::launcher::{DegradedStretch, FaultEvent, LoopSummary, RunOptions};
 
 /// A test plan.
 #[derive(Debug, Clone, Deserialize)]
@@ -352,6 +354,35 @@ impl Case {
     }
 }
 
+/// The faults a case asked for that its run never injected — the run ended first, or the
+/// process was down at the time — each said with when it was due: a run without its fault
+/// shows nothing about it, so each is a failure of the case. Faults of one kind on one
+/// role fire in time order, so the latest ones are those that did not.
+pub fn unfired(o: &RunOptions, events: &[FaultEvent], elapsed_s: f64) -> Vec<String> {
+    use crate::launcher::FaultKind;
+    let asked = (o.kills.iter().map(|k| (k.role, k.at_s, FaultKind::Killed, "SIGKILL")))
+        .chain(o.terms.iter().map(|k| (k.role, k.at_s, FaultKind::Terminated, "SIGTERM")))
+        .chain(o.stalls.iter().map(|k| (k.role, k.at_s, FaultKind::Stalled, "stall")));
+    let mut by_kind: Vec<(Role, FaultKind, &str, Vec<f64>)> = Vec::new();
+    for (role, at_s, kind, what) in asked {
+        match by_kind.iter_mut().find(|(r, k, _, _)| *r == role && *k == kind) {
+            Some(entry) => entry.3.push(at_s),
+            None => by_kind.push((role, kind, what, vec![at_s])),
+        }
+    }
+    let mut failed = Vec::new();
+    for (role, kind, what, mut times) in by_kind {
+        times.sort_by(f64::total_cmp);
+        let fired = events.iter().filter(|e| e.role == role && e.event == kind).count();
+        for at_s in times.iter().skip(fired) {
+            failed.push(format!(
+                "the {what} of the {role} due at {at_s} s never happened (the run ended {elapsed_s:.2} s after its first tick): a run without its fault shows nothing about it"
+            ));
+        }
+    }
+    failed
+}
+
 /// Runs every case of `plan` (read from `base`) into `out/<case>`; `progress` hears of
 /// each case as it starts. A Ctrl-C ends the plan: the case it cut short is an error, and
 /// the cases after it are not run.
@@ -367,16 +398,17 @@ pub fn run(plan: &Plan, base: &Path, out: &Path, mut progress: impl FnMut(usize,
         let dir = out.join(slug(&case.name));
         let namespace = format!("omnifuzz-test-{}-{i}", std::process::id());
         let t = Instant::now();
-        let result = case
-            .options(base, &dir, &namespace)
-            .and_then(|o| case.leaves_time_to_recover(&o).map(|()| o))
-            .and_then(|o| crate::launcher::run(&o));
-        let interrupted = result.as_ref().is_ok_and(|s| s.interrupted);
+        let options =
+            case.options(base, &dir, &namespace).and_then(|o| case.leaves_time_to_recover(&o).map(|()| o));
+        let result = options.and_then(|o| crate::launcher::run(&o).map(|s| (o, s)));
+        let interrupted = result.as_ref().is_ok_and(|(_, s)| s.interrupted);
         let verdict = match result {
             // Not the run that was asked for, whatever it shows.
             Ok(_) if interrupted => CaseVerdict::Error("interrupted (SIGINT or SIGTERM)".into()),
-            Ok(s) => {
-                let (failed, unjudged) = (case.expect.judge(&s), case.expect.unjudged(&s));
+            Ok((o, s)) => {
+                let mut failed = unfired(&o, &s.faults.events, s.elapsed_s);
+                failed.extend(case.expect.judge(&s));
+                let unjudged = case.expect.unjudged(&s);
                 if !failed.is_empty() {
                     CaseVerdict::Failed(failed)
                 } else if !unjudged.is_empty() {
@@ -415,6 +447,29 @@ fn digest(s: &LoopSummary) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_fault_the_run_ended_before_is_a_failure_of_its_case() {
+        use crate::launcher::{FaultKind, Kill};
+        let o = RunOptions {
+            kills: vec![
+                Kill { role: Role::Controller, at_s: 2.0 },
+                Kill { role: Role::Controller, at_s: 100.0 },
+                Kill { role: Role::Plant, at_s: 1.0 },
+            ],
+            ..RunOptions::new("case-a")
+        };
+        let event = |role, event| FaultEvent { t_s: 2.0, role, event, detail: String::new() };
+        // The plant's kill and the controller's first fired; its second did not.
+        let events = [event(Role::Plant, FaultKind::Killed), event(Role::Controller, FaultKind::Killed)];
+        let failed = unfired(&o, &events, 3.0);
+        assert_eq!(failed.len(), 1, "{failed:?}");
+        assert!(failed[0].contains("SIGKILL of the controller due at 100 s never happened"), "{failed:?}");
+        // Another kind of event of the same role does not stand in for it.
+        let events = [event(Role::Plant, FaultKind::Killed), event(Role::Controller, FaultKind::Died)];
+        assert_eq!(unfired(&o, &events, 3.0).len(), 2);
+        assert!(unfired(&RunOptions::new("case-a"), &[], 3.0).is_empty());
+    }
 
     #[test]
     fn a_miss_rate_over_its_limit_fails_unless_the_machine_was_disturbed() {
