@@ -1304,8 +1304,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 namespace: a.namespace,
                 plots: !a.no_plots,
             };
-            crate::bench::run(&o)?;
-            Ok(ExitCode::SUCCESS)
+            let report = crate::bench::run(&o)?;
+            Ok(ExitCode::from(omnifuzz_common::signals::Termination::exit_code(report.interrupted_by)))
         }
         Command::RawHop(a) => {
             let (realtime, wait, pin) = a.realtime.parts()?;

@@ -141,3 +141,35 @@ fn bad_arguments_are_refused_before_anything_runs() {
     );
     assert!(!out.join("bench.json").exists(), "nothing measured, nothing written");
 }
+
+#[test]
+fn an_interrupted_bench_says_so_and_exits_as_stopped() {
+    // A phase of "10¹² s", stopped by SIGTERM once it runs: what it measured is kept, but
+    // the report says it is not the benchmark that was asked for, and so does the exit code.
+    use std::io::BufRead;
+    let out = tmp("interrupted");
+    let mut child = crate::common::KillOnDrop(
+        Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+            .args(["bench", "--phases", "timer-floor", "--rates", "1000", "--duration", "1e12", "--no-plots"])
+            .arg("--out")
+            .arg(&out)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let stderr = std::io::BufReader::new(child.0.stderr.take().unwrap());
+    let mut lines = stderr.lines().map_while(Result::ok);
+    assert!(lines.any(|l| l.contains("timer floor")), "the phase never started");
+    let pid = rustix::process::Pid::from_raw(child.0.id() as i32).unwrap();
+    rustix::process::kill_process(pid, rustix::process::Signal::TERM).unwrap();
+    let said: Vec<String> = lines.collect();
+    let status = child.0.wait().unwrap();
+    assert_eq!(status.code(), Some(128 + 15), "{said:?}");
+    assert!(said.iter().any(|l| l.contains("interrupted by signal 15")), "{said:?}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    assert_eq!((report["interrupted"].as_bool(), report["interrupted_by"].as_i64()), (Some(true), Some(15)));
+    assert!(std::fs::read_to_string(out.join("bench.txt")).unwrap().contains("INTERRUPTED"));
+    std::fs::remove_dir_all(&out).unwrap();
+}

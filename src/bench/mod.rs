@@ -127,7 +127,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
     let total = o.rates.len() * phases.len();
     let mut step = 0;
     let mut results = Vec::new();
-    for &rate in &o.rates {
+    'rates: for &rate in &o.rates {
         let dir = o.out.join(format!("{}hz", rate_label(rate)));
         std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let period_ns = (1e9 / rate).round() as u64;
@@ -151,7 +151,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
         for &phase in &phases {
             step += 1;
             if stop.requested() {
-                bail!("interrupted");
+                break;
             }
             let name = match phase {
                 Phase::TimerFloor => "timer floor",
@@ -407,7 +407,21 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
             plots::percentiles(&dir, rate)?;
         }
         results.push(r);
+        if stop.requested() {
+            break 'rates;
+        }
     }
+    // A phase a stop request cut short ended early, and the phases after it never ran:
+    // what was measured is kept, marked, and the command exits as stopped.
+    let interrupted = stop.signal().map(|s| {
+        let why = format!(
+            "interrupted by signal {s} after {:.1} s: the benchmark stopped before it was done, and what is here is what had run",
+            started.elapsed().as_secs_f64()
+        );
+        crate::note!("{why}");
+        text.push_str(&format!("INTERRUPTED: {why}\n"));
+        (s, why)
+    });
     let highest = results
         .iter()
         .filter(|r| r.loop_ticks > 0 && r.miss_rate < MISS_RATE_LIMIT)
@@ -431,6 +445,9 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
         clean,
         elapsed_s: started.elapsed().as_secs_f64(),
         rates: results,
+        interrupted: interrupted.is_some(),
+        interrupted_by: interrupted.as_ref().map(|(s, _)| *s),
+        interrupted_why: interrupted.map(|(_, why)| why),
     };
     let footer = summary_text(&report);
     crate::output::print(&footer)?;

@@ -157,6 +157,13 @@ pub struct BenchReport {
     pub clean: bool,
     /// Wall time of the whole benchmark, s.
     pub elapsed_s: f64,
+    /// A stop request (SIGINT, SIGTERM) ended it before every phase of every rate had run
+    /// its duration: the numbers are those of what ran.
+    pub interrupted: bool,
+    /// The signal that did.
+    pub interrupted_by: Option<i32>,
+    /// What that means, in words.
+    pub interrupted_why: Option<String>,
 }
 
 pub(super) fn machine_header(m: &Machine, placement: &str, rt: &RealtimeOptions) -> String {
