@@ -56,6 +56,40 @@ fn a_process_stopped_by_someone_else_s_sigterm_is_a_death_and_is_restarted() {
 }
 
 #[test]
+fn a_launcher_s_sigterm_is_one_exit_not_a_death_of_the_restarted_process_too() {
+    // `--term controller@1 --supervise`: the controller exits 143 and is restarted; the
+    // restarted one exits 0 at the end of the run, as every receiver does. On main the
+    // SIGTERM was still held against the role then: a second, false "died exit code 0" —
+    // seen when the launcher notices the controller's exit before the plant's (in 1 of 2
+    // runs here; lockstep, where the receivers end before the plant has written its logs).
+    let ns = namespace("term-once");
+    let out = tmp("term-once");
+    let o = run_loop(
+        "case-a",
+        "realtime",
+        &ns,
+        &out,
+        &["--supervise", "--term", "controller@1", "--duration", "3"],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&out);
+    let controller: Vec<(String, String)> = s["faults"]["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["role"] == "controller")
+        .map(|e| (e["event"].as_str().unwrap().to_string(), e["detail"].as_str().unwrap().to_string()))
+        .collect();
+    let died: Vec<_> = controller.iter().filter(|(e, _)| e == "died").collect();
+    assert_eq!(died.len(), 1, "one exit after the SIGTERM, nothing more: {controller:?}");
+    assert!(!died[0].1.contains("exit code 0"), "{controller:?}");
+    assert!(controller.iter().any(|(e, _)| e == "restarted"), "{controller:?}");
+    assert_eq!(s["exits"]["controller"], "exit code 0");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
 fn a_supervised_lockstep_run_with_a_long_stalled_controller_ends_instead_of_hanging() {
     // The plant gives up on the silent controller after 10 s and fails; the estimator sees
     // its end of run and finishes. The supervisor must restart the plant *and* the

@@ -755,7 +755,10 @@ fn supervise_loop(
                 }
                 continue;
             }
-            if (!exit.success() && o.supervise) || std::mem::take(&mut terminated[role]) {
+            // Taken on every exit, not only when the first test fails: a SIGTERM answers for
+            // the exit of the process it was sent to, never for a later incarnation's.
+            let after_term = std::mem::take(&mut terminated[role]);
+            if (!exit.success() && o.supervise) || after_term {
                 events.push(event(role, FaultKind::Died, exit.to_string()));
             }
             let progressed = role != Role::Plant || log_size(out) > plant_log_at_start;
