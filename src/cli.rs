@@ -629,7 +629,8 @@ pub struct RunArgs {
     /// With --remote: start a third peer on the far side of the link for each of these
     /// credentials (no-certificate, other-authority, insecure-tcp), forging hellos,
     /// commands and ends of run from every session id it overhears. Its report is
-    /// intruder-<credentials>.json; a run it got into is contested.
+    /// intruder-<credentials>.json; a run it got into (or that has no report of it) is
+    /// contested, over any security.
     #[arg(long, requires = "remote", value_delimiter = ',', hide = true)]
     pub intruder: Vec<String>,
     /// With --netns: take the link down at START for DURATION seconds: START:DURATION[,...].
@@ -1486,7 +1487,7 @@ impl ShimArgs {
             }
             (_, Some(_)) => {
                 crate::note!(
-                    "started by a launcher that runs the loop across hosts: the first process to claim each role in namespace '{}' is believed",
+                    "started by a launcher that publishes no roster: the first process to claim each role in namespace '{}' is believed",
                     self.namespace
                 );
                 Ok(Trust::FirstClaim)

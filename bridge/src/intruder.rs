@@ -115,13 +115,16 @@ pub fn run(
         security: LinkSecurity::InsecureTcp,
         trust: omnifuzz_common::roster::Trust::FirstClaim,
     };
+    // Its own authority's files, removed when it stops (zenoh reads them at every attempt).
+    let mut cert_dir = None;
     let config = match credentials {
         Credentials::InsecureTcp => zenoh_config(&o)?,
         Credentials::OtherAuthority => {
-            let dir = work.join("intruder-certs");
+            let dir = work.join(format!("intruder-certs-{}", std::process::id()));
             let _ = std::fs::remove_dir_all(&dir);
             crate::certs::write_set(&dir, &[FAR.into()], 1, false)?;
             o.security = LinkSecurity::Tls(TlsIdentity::in_dir(&dir, FAR, NEAR)?);
+            cert_dir = Some(dir);
             zenoh_config(&o)?
         }
         Credentials::NoCertificate => {
@@ -139,7 +142,9 @@ pub fn run(
             c
         }
     };
-    let session = zenoh::open(config).wait().map_err(zenoh_error("open the session"))?;
+    // Closed within a bound: a refused intruder is reconnecting when it is stopped, and an
+    // unbounded close would outlast the launcher's patience before the report is written.
+    let session = crate::process::LinkSession::from_config(config)?;
     let learned = std::sync::Arc::new(std::sync::Mutex::new(Learned::default()));
     let l = learned.clone();
     let _sub = session
@@ -204,6 +209,9 @@ pub fn run(
                 .write(&mut buf, &body);
             report.forged += sensor.put(buf.clone()).wait().is_ok() as u64;
         }
+    }
+    if let Some(dir) = cert_dir {
+        let _ = std::fs::remove_dir_all(dir);
     }
     let l = learned.lock().unwrap_or_else(|p| p.into_inner());
     report.heard = l.heard;

@@ -239,7 +239,12 @@ impl LinkSession {
     /// Opens the session of `o` (its endpoints checked, its security applied).
     pub(crate) fn open(o: &BridgeOptions) -> anyhow::Result<LinkSession> {
         check_endpoints(o)?;
-        Ok(LinkSession(zenoh::open(zenoh_config(o)?).wait().map_err(zenoh_error("open the session"))?))
+        LinkSession::from_config(zenoh_config(o)?)
+    }
+
+    /// Opens a session of `config` as it is.
+    pub(crate) fn from_config(config: zenoh::Config) -> anyhow::Result<LinkSession> {
+        Ok(LinkSession(zenoh::open(config).wait().map_err(zenoh_error("open the session"))?))
     }
 }
 

@@ -54,9 +54,9 @@ impl ExternalEnv {
     pub const FIFO_PRIORITY: &'static str = "OMNIFUZZ_FIFO_PRIORITY";
     /// `event` (sleep on the wake-up events) or `spin` (`--spin`: busy-poll).
     pub const WAIT: &'static str = "OMNIFUZZ_WAIT";
-    /// Whom to believe: `roster` (the launcher's roster on `<ns>/roster`: a run on one
-    /// host) or `first-claim` (the role's first claimant: a run across hosts, whose
-    /// bridges fill the far roles).
+    /// Whom to believe: `roster` (the launcher's roster on `<ns>/roster`, which `omnifuzz
+    /// run` always publishes) or `first-claim` (each role's first claimant, the rule of a
+    /// process started by hand).
     pub const TRUST: &'static str = "OMNIFUZZ_TRUST";
 }
 

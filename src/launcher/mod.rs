@@ -107,9 +107,12 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         }
         omnifuzz_common::ipc::check_namespace(&far_namespace)?;
         #[cfg(feature = "zenoh")]
-        for c in &o.intruders {
+        for (i, c) in o.intruders.iter().enumerate() {
             c.parse::<omnifuzz_bridge::intruder::Credentials>()
                 .map_err(|e| anyhow::anyhow!("--intruder {e}"))?;
+            if o.intruders[..i].contains(c) {
+                bail!("--intruder {c} is given twice (each kind of intruder runs once)");
+            }
         }
         if r.direct && r.roles != [Role::Controller] {
             bail!("--direct runs our controller on zenoh itself: use it with --remote controller alone");
@@ -395,15 +398,15 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         // A second bridge heard on the link contested the far roles, as an outsider on
         // iceoryx2 does a role: the run is no evidence, and says so.
         if let Some(net) = &summary.network {
-            for who in network::link_contesters(net) {
+            for who in network::link_contesters(net).into_iter().chain(network::intruders_in(net)) {
                 summary.faults.events.push(FaultEvent {
                     t_s: summary.elapsed_s,
                     role: remote_roles.first().copied().unwrap_or(Role::Controller),
                     event: FaultKind::Contested,
                     detail: if r.insecure_tcp {
-                        format!("{who}: refused under its own session id; over --insecure-tcp a copy of the peer's id is not told apart")
+                        format!("{who}: over --insecure-tcp the link cannot tell it from the peer")
                     } else {
-                        format!("{who}: nothing it sent was believed")
+                        format!("{who}: the link was not the run's alone")
                     },
                 });
                 summary.contested_by.push(who);

@@ -70,6 +70,28 @@ pub fn link_contesters(network: &serde_json::Value) -> Vec<String> {
         .collect()
 }
 
+/// Who contested the link among the run's own intruders (`--intruder`): one that got a
+/// transport or heard a sample got onto the link, whatever the link's security; one that
+/// wrote no report cannot show it was kept out. Either way the run is no evidence.
+pub fn intruders_in(network: &serde_json::Value) -> Vec<String> {
+    let Some(intruders) = network.get("intruders").and_then(|v| v.as_array()) else { return Vec::new() };
+    intruders
+        .iter()
+        .filter_map(|i| {
+            if i.is_null() {
+                return Some("an intruder that wrote no report (it cannot show it was kept out)".to_string());
+            }
+            let (peers, heard) = (i["connected_peers"].as_u64().unwrap_or(0), i["heard"].as_u64().unwrap_or(0));
+            (peers > 0 || heard > 0).then(|| {
+                format!(
+                    "a third peer on the link ({} credentials: connected to {peers} peers, heard {heard} samples)",
+                    i["credentials"].as_str().unwrap_or("?")
+                )
+            })
+        })
+        .collect()
+}
+
 /// The certificates of one split run's link: an authority made for the run, whose key is
 /// never written (nothing outside the run can be signed by it), and a certificate and key
 /// for each end (`near`, the plant's host's, and `far`), in `<out>/link-certs`, readable
@@ -89,7 +111,9 @@ impl LinkCerts {
         if dir.exists() {
             std::fs::remove_dir_all(&dir).with_context(|| format!("cannot remove {}", dir.display()))?;
         }
-        omnifuzz_bridge::certs::write_set(&dir, &[NEAR.into(), FAR.into()], 1, false)
+        // Valid for a month: a soak outlasts a day, and a restarted end must still pass its
+        // own check; the authority's key dies with the run, so the length gives nobody more.
+        omnifuzz_bridge::certs::write_set(&dir, &[NEAR.into(), FAR.into()], 30, false)
             .context("cannot make the link's certificates")?;
         Ok(LinkCerts { dir })
     }
@@ -396,6 +420,15 @@ mod tests {
         );
         // Over mutual TLS a second sender is a restarted end of the run's own.
         assert!(link_contesters(&link("mutual-tls", 5, 7)).is_empty());
+        // An intruder that got in, or left no report, contests the run over any security.
+        let net = serde_json::json!({"intruders": [
+            {"credentials": "no-certificate", "connected_peers": 0, "heard": 0},
+            {"credentials": "insecure-tcp", "connected_peers": 1, "heard": 0},
+            null,
+        ]});
+        let found = intruders_in(&net);
+        assert_eq!(found.len(), 2, "{found:?}");
+        assert!(found[0].contains("insecure-tcp credentials") && found[1].contains("no report"), "{found:?}");
         // An end whose report is missing contests nothing (its absence fails the run elsewhere).
         assert!(
             link_contesters(&serde_json::json!({"security": "insecure-tcp", "bridge_near": null})).is_empty()

@@ -102,20 +102,13 @@ fn forge(
         }
         let _ = squatting.send(());
         wait(WaitMode::Event, &[&real], next)?;
-        let mut ended = false;
         while let Some(d) = real.receive()? {
             if d.origin != frames.id() {
-                if d.message.flags.contains(FrameFlags::END_OF_RUN) {
-                    ended = true;
-                } else {
-                    latest = Some(d.message);
-                }
+                // A real end of run: the receivers stop at it, so what the rogue sent after
+                // would reach nobody, and nobody could count it refused. It waits for the
+                // next plant's frames (a restarted plant's), still holding its claims.
+                latest = (!d.message.flags.contains(FrameFlags::END_OF_RUN)).then_some(d.message);
             }
-        }
-        // The real end of run: the receivers stop at it, so what the rogue sent after would
-        // reach nobody, and nobody could count it as refused.
-        if ended {
-            break;
         }
         if monotonic_ns() < next {
             continue;
