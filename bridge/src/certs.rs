@@ -242,6 +242,7 @@ pub fn check_end(ca: &Path, cert: &Path, key: &Path, me: &str, peer: &str) -> Re
     if !authority.is_ca() {
         return Err(bad(ca, "is not an authority's certificate (no CA:TRUE)"));
     }
+    validity_of(ca, &authority)?;
     let der = parse_cert(cert)?;
     let c = x509(cert, &der)?;
     let cn = c.subject().iter_common_name().next().and_then(|n| n.as_str().ok()).unwrap_or("");
@@ -255,6 +256,18 @@ pub fn check_end(ca: &Path, cert: &Path, key: &Path, me: &str, peer: &str) -> Re
         return Err(bad(cert, format!("was not signed by the authority in {}", ca.display())));
     }
     validity_of(cert, &c)?;
+    // Each end may listen or connect: its certificate must serve both (no extended key
+    // usage at all allows both).
+    match c.extended_key_usage() {
+        Ok(None) => {}
+        Ok(Some(eku)) if eku.value.any || (eku.value.server_auth && eku.value.client_auth) => {}
+        _ => {
+            return Err(bad(
+                cert,
+                "allows only one of TLS server and client authentication: an end needs both (extendedKeyUsage=serverAuth,clientAuth)",
+            ));
+        }
+    }
     key_of(key, &read(key)?, &c)?;
     Ok(())
 }
@@ -385,6 +398,36 @@ mod tests {
         // Without the authority's key, no new name.
         std::fs::remove_file(d.join("ca.key")).unwrap();
         assert!(matches!(write_set(&d, &["fourth".into()], 30, true), Err(CertError::NoAuthorityKey(_))));
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn an_end_whose_certificate_serves_only_one_side_of_a_handshake_is_refused() {
+        let d = tmp("eku");
+        write_set(&d, &["near".into(), "far".into()], 30, true).unwrap();
+        assert!(
+            check_end(&d.join("ca.pem"), &d.join("near.pem"), &d.join("near.key"), "near", "far").is_ok()
+        );
+        // Signed by the same authority, the right name, but for servers only.
+        let authority = load_authority(&d.join("ca.pem"), &d.join("ca.key")).unwrap();
+        let key = KeyPair::generate().unwrap();
+        let mut params = CertificateParams::new(vec!["near".to_string()]).unwrap();
+        params.distinguished_name = named("near");
+        params.extended_key_usages = vec![ExtendedKeyUsagePurpose::ServerAuth];
+        validity(&mut params, 30).unwrap();
+        let cert = params.signed_by(&key, &authority.issuer).unwrap();
+        std::fs::write(d.join("server-only.pem"), cert.pem()).unwrap();
+        std::fs::write(d.join("server-only.key"), key.serialize_pem()).unwrap();
+        let e = check_end(
+            &d.join("ca.pem"),
+            &d.join("server-only.pem"),
+            &d.join("server-only.key"),
+            "near",
+            "far",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("serverAuth,clientAuth"), "{e}");
         std::fs::remove_dir_all(&d).unwrap();
     }
 
