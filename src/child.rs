@@ -219,11 +219,16 @@ pub(crate) fn follow_parent(parent: Option<u32>, what: &str) -> anyhow::Result<(
     // Set before looking, so a launcher that dies in between is still noticed.
     rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::TERM))
         .context("cannot ask for the parent-death signal")?;
+    // The launcher, or an ancestor of ours: a wrapper script (or `timeout`, `taskset`…)
+    // between it and this process is no reason to refuse.
     let ppid = rustix::process::getppid().map_or(0, |p| p.as_raw_nonzero().get() as u32);
-    if ppid != parent {
-        bail!("the launcher (pid {parent}) is gone: not starting the {what}");
+    if ppid == parent || omnifuzz_common::roster::descends_from(ppid, parent, omnifuzz_common::ipc::parent_of)
+    {
+        return Ok(());
     }
-    Ok(())
+    bail!(
+        "the launcher (pid {parent}) is not among this process's ancestors (it is gone, or this was not started by it): not starting the {what}"
+    )
 }
 
 /// `omnifuzz bridge`: one host's side of a loop split over zenoh.

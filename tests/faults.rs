@@ -399,3 +399,38 @@ fn a_lone_receiver_says_it_waits_for_a_plant_and_gives_up() {
     assert!(err.contains("no frame from a plant") && err.contains(&ns), "{err}");
     assert_clean(&ns);
 }
+
+#[test]
+fn a_program_of_ones_own_that_exits_cleanly_mid_run_died() {
+    // A wrapper that runs our controller for 2 s, then exits 0: on main it was taken as
+    // finished — no restart, no event, the plant braking for the rest of the run, exit 0.
+    let wrapper = format!("sh -c 'timeout -s TERM 2 {}; exit 0'", env!("CARGO_BIN_EXE_omnifuzz-controller"));
+    let ns = namespace("clean-exit");
+    let out = tmp("clean-exit");
+    let o = run_loop("case-a", "realtime", &ns, &out, &["--controller-cmd", &wrapper, "--duration", "5"]);
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(!o.status.success(), "a controller that quit mid-run passed: {stderr}");
+    assert!(stderr.contains("the controller exited before the end of the run (exit code 0)"), "{stderr}");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+    // Supervised, the same exit is a death, restarted like any other.
+    let ns = namespace("clean-exit-sv");
+    let out = tmp("clean-exit-sv");
+    let o = run_loop(
+        "case-a",
+        "realtime",
+        &ns,
+        &out,
+        &["--controller-cmd", &wrapper, "--duration", "5", "--supervise"],
+    );
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{stderr}");
+    let s = summary(&out);
+    let ev = events(&s);
+    for want in ["died", "restarted"] {
+        assert!(ev.contains(&("controller".into(), want.into())), "controller {want} missing: {ev:?}");
+    }
+    assert!(!out.join(omnifuzz_plant::process::END_OF_RUN_FILE).exists(), "the plant's word is not a result");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}

@@ -181,8 +181,9 @@ def die_with_launcher():
     PR_SET_PDEATHSIG = 1
     libc = ctypes.CDLL(None, use_errno=True)
     libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-    if os.getppid() != launcher:
-        sys.exit("the launcher (pid %d) is gone: not starting" % launcher)
+    # The launcher, or an ancestor: a wrapper between it and us is no reason to refuse.
+    if not descends_from(os.getppid(), launcher):
+        sys.exit("the launcher (pid %d) is not among this process's ancestors: not starting" % launcher)
 
 
 class Intake:

@@ -276,6 +276,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     }
     let rogue = o.rogue.then(|| rogue::Rogue::start(&namespace, true));
     let mut running = Running(PerRole::from_fn(|_| None));
+    forget_end_of_run(&out)?;
     for role in [Role::Estimator, Role::Controller, Role::Plant] {
         let child = spawner.spawn(&options(role, false), false)?;
         boards.role(role, child.id())?;
@@ -415,6 +416,8 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     }
     summary.conditions = Some(crate::bench::machine::Snapshot::take().conditions_since(&before, "run"));
     crate::output::write_summary(&summary, &out.join("summary.json"))?;
+    // Read; not a result of the run.
+    forget_end_of_run(&out)?;
     if o.plots && !plot_rows.is_empty() {
         crate::plot::run::plot_run(&s, &plot_rows, summary.sim.outcome, &out)?;
         crate::plot::latency::plot_latency(
@@ -502,6 +505,18 @@ impl BridgePair {
             side("bridge-near", namespace, roles(&r.roles), "--listen"),
             side("bridge-far", far_namespace, roles(&far_roles), "--connect"),
         ])
+    }
+}
+
+/// Removes the plant's word that the run has ended ([`omnifuzz_plant::process::END_OF_RUN_FILE`]):
+/// before a plant starts (a new one has told nothing yet) and once the run is collected.
+fn forget_end_of_run(out: &std::path::Path) -> anyhow::Result<()> {
+    let f = out.join(omnifuzz_plant::process::END_OF_RUN_FILE);
+    match std::fs::remove_file(&f) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            Err(e).with_context(|| format!("cannot remove {}", f.display()))
+        }
+        _ => Ok(()),
     }
 }
 
@@ -733,6 +748,9 @@ fn supervise_loop(
                 && at <= t
                 && !stop.requested()
             {
+                if role == Role::Plant {
+                    forget_end_of_run(out)?;
+                }
                 let child = spawner
                     .spawn(&options(role, true), true)
                     .with_context(|| format!("restarting the {role}"))?;
@@ -761,11 +779,14 @@ fn supervise_loop(
             // Taken on every exit, not only when the first test fails: a SIGTERM answers for
             // the exit of the process it was sent to, never for a later incarnation's.
             let after_term = std::mem::take(&mut terminated[role]);
-            if (!exit.success() && o.supervise) || after_term {
+            // A receiver's clean exit before the plant told the end is a death too.
+            let ended = out.join(omnifuzz_plant::process::END_OF_RUN_FILE).exists();
+            let quit_early = exit.success() && !ended && role != Role::Plant;
+            if (!exit.success() && o.supervise) || after_term || quit_early {
                 events.push(event(role, FaultKind::Died, exit.to_string()));
             }
             let progressed = role != Role::Plant || log_size(out) > plant_log_at_start;
-            match supervisor.on_exit(role, &exit, t, killed[role], progressed) {
+            match supervisor.on_exit(role, &exit, t, killed[role], progressed, ended) {
                 Verdict::RunOver => {
                     return Ok(Supervised { plant_exit: exit, killed, events, injected, exits });
                 }

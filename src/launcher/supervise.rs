@@ -23,10 +23,10 @@
 //! use omnifuzz::launcher::{Exit, Supervisor, Verdict};
 //! use omnifuzz_common::mode::Role;
 //! let mut s = Supervisor::new(true);
-//! assert_eq!(s.on_exit(Role::Controller, &Exit::Signal(9), 2.0, true, true), Verdict::Restart { at_s: 2.0 });
-//! assert_eq!(s.on_exit(Role::Controller, &Exit::Code(143), 2.1, false, true), Verdict::Restart { at_s: 2.5 });
-//! assert_eq!(s.on_exit(Role::Estimator, &Exit::Code(0), 9.0, false, true), Verdict::Finished);
-//! assert_eq!(s.on_exit(Role::Plant, &Exit::Code(0), 9.0, false, true), Verdict::RunOver);
+//! assert_eq!(s.on_exit(Role::Controller, &Exit::Signal(9), 2.0, true, true, true), Verdict::Restart { at_s: 2.0 });
+//! assert_eq!(s.on_exit(Role::Controller, &Exit::Code(143), 2.1, false, true, true), Verdict::Restart { at_s: 2.5 });
+//! assert_eq!(s.on_exit(Role::Estimator, &Exit::Code(0), 9.0, false, true, true), Verdict::Finished);
+//! assert_eq!(s.on_exit(Role::Plant, &Exit::Code(0), 9.0, false, true, true), Verdict::RunOver);
 //! ```
 
 use omnifuzz_common::mode::Role;
@@ -130,10 +130,26 @@ impl Supervisor {
     }
 
     /// `role` exited with `exit` at `t_s`; `killed` if the launcher had SIGKILLed it;
-    /// `progressed` if (for the plant) it logged a cycle since it was started.
-    pub fn on_exit(&mut self, role: Role, exit: &Exit, t_s: f64, killed: bool, progressed: bool) -> Verdict {
-        if exit.success() {
-            return if role == Role::Plant { Verdict::RunOver } else { Verdict::Finished };
+    /// `progressed` if (for the plant) it logged a cycle since it was started; `ended` if
+    /// the plant had told the end of the run by then. A receiver's clean exit is its
+    /// finish only after that end: before it — a program of someone else's that simply
+    /// stops, a wrapper that exits 0 — it is a death like any other, by the same rule.
+    pub fn on_exit(
+        &mut self,
+        role: Role,
+        exit: &Exit,
+        t_s: f64,
+        killed: bool,
+        progressed: bool,
+        ended: bool,
+    ) -> Verdict {
+        match (exit.success(), role) {
+            (true, Role::Plant) => return Verdict::RunOver,
+            (true, _) if ended => return Verdict::Finished,
+            (true, _) if !self.supervise => {
+                return Verdict::Fail(format!("the {role} exited before the end of the run ({exit})"));
+            }
+            _ => {}
         }
         if !self.supervise {
             return match (role, killed) {
@@ -166,29 +182,63 @@ mod tests {
     const KILL: Exit = Exit::Signal(9);
 
     #[test]
+    fn a_clean_exit_before_the_end_of_the_run_is_a_death() {
+        let ok = Exit::Code(0);
+        // After the plant told the end: finished, supervised or not.
+        assert_eq!(
+            Supervisor::new(true).on_exit(Role::Controller, &ok, 3.0, false, true, true),
+            Verdict::Finished
+        );
+        assert_eq!(
+            Supervisor::new(false).on_exit(Role::Controller, &ok, 3.0, false, true, true),
+            Verdict::Finished
+        );
+        // Before it: restarted under supervision, a failure of the run without.
+        assert_eq!(
+            Supervisor::new(true).on_exit(Role::Controller, &ok, 3.0, false, true, false),
+            Verdict::Restart { at_s: 3.0 }
+        );
+        assert!(matches!(
+            Supervisor::new(false).on_exit(Role::Estimator, &ok, 3.0, false, true, false),
+            Verdict::Fail(m) if m.contains("exited before the end of the run")
+        ));
+        // The plant's own clean exit is the end, whatever was told.
+        assert_eq!(
+            Supervisor::new(true).on_exit(Role::Plant, &ok, 3.0, false, true, false),
+            Verdict::RunOver
+        );
+    }
+
+    #[test]
     fn a_supervised_process_is_restarted_within_the_rate_limit() {
         let mut s = Supervisor::new(true);
         for i in 0..MAX_RESTARTS {
             let t = i as f64;
             assert_eq!(
-                s.on_exit(Role::Estimator, &KILL, t, true, true),
+                s.on_exit(Role::Estimator, &KILL, t, true, true, true),
                 Verdict::Restart { at_s: t },
                 "restart {i}"
             );
         }
         assert!(
-            matches!(s.on_exit(Role::Estimator, &KILL, 20.0, true, true), Verdict::Fail(m) if m.contains("restart limit"))
+            matches!(s.on_exit(Role::Estimator, &KILL, 20.0, true, true, true), Verdict::Fail(m) if m.contains("restart limit"))
         );
         // Another process has its own budget; the window slides.
-        assert_eq!(s.on_exit(Role::Controller, &KILL, 20.0, true, true), Verdict::Restart { at_s: 20.0 });
-        assert_eq!(s.on_exit(Role::Estimator, &KILL, 70.5, true, true), Verdict::Restart { at_s: 70.5 });
+        assert_eq!(
+            s.on_exit(Role::Controller, &KILL, 20.0, true, true, true),
+            Verdict::Restart { at_s: 20.0 }
+        );
+        assert_eq!(
+            s.on_exit(Role::Estimator, &KILL, 70.5, true, true, true),
+            Verdict::Restart { at_s: 70.5 }
+        );
     }
 
     #[test]
     fn two_deaths_within_the_interval_delay_the_second_restart_instead_of_giving_up() {
         let mut s = Supervisor::new(true);
-        assert_eq!(s.on_exit(Role::Plant, &KILL, 2.0, true, true), Verdict::Restart { at_s: 2.0 });
-        assert_eq!(s.on_exit(Role::Plant, &KILL, 2.3, true, true), Verdict::Restart { at_s: 2.5 });
+        assert_eq!(s.on_exit(Role::Plant, &KILL, 2.0, true, true, true), Verdict::Restart { at_s: 2.0 });
+        assert_eq!(s.on_exit(Role::Plant, &KILL, 2.3, true, true, true), Verdict::Restart { at_s: 2.5 });
     }
 
     #[test]
@@ -196,38 +246,38 @@ mod tests {
         let mut s = Supervisor::new(true);
         // SIGTERM from someone else: the process stops cleanly (143) — still a death.
         assert!(matches!(
-            s.on_exit(Role::Controller, &Exit::Code(143), 2.0, false, true),
+            s.on_exit(Role::Controller, &Exit::Code(143), 2.0, false, true, true),
             Verdict::Restart { .. }
         ));
         assert!(matches!(
-            s.on_exit(Role::Plant, &Exit::Code(143), 2.0, false, true),
+            s.on_exit(Role::Plant, &Exit::Code(143), 2.0, false, true, true),
             Verdict::Restart { .. }
         ));
         assert!(matches!(
-            s.on_exit(Role::Estimator, &Exit::Code(1), 2.0, false, true),
+            s.on_exit(Role::Estimator, &Exit::Code(1), 2.0, false, true, true),
             Verdict::Restart { .. }
         ));
-        assert_eq!(s.on_exit(Role::Estimator, &Exit::Code(0), 3.0, false, true), Verdict::Finished);
+        assert_eq!(s.on_exit(Role::Estimator, &Exit::Code(0), 3.0, false, true, true), Verdict::Finished);
     }
 
     #[test]
     fn a_plant_that_never_runs_a_cycle_is_given_up_on() {
         let mut s = Supervisor::new(true);
         let fail = Exit::Code(1);
-        assert!(matches!(s.on_exit(Role::Plant, &fail, 1.0, false, false), Verdict::Restart { .. }));
-        assert!(matches!(s.on_exit(Role::Plant, &fail, 21.0, false, false), Verdict::Restart { .. }));
+        assert!(matches!(s.on_exit(Role::Plant, &fail, 1.0, false, false, true), Verdict::Restart { .. }));
+        assert!(matches!(s.on_exit(Role::Plant, &fail, 21.0, false, false, true), Verdict::Restart { .. }));
         assert!(
-            matches!(s.on_exit(Role::Plant, &fail, 41.0, false, false), Verdict::Fail(m) if m.contains("without running a cycle"))
+            matches!(s.on_exit(Role::Plant, &fail, 41.0, false, false, true), Verdict::Fail(m) if m.contains("without running a cycle"))
         );
     }
 
     #[test]
     fn unsupervised_deaths_end_the_run_unless_they_were_the_experiment() {
         let mut s = Supervisor::new(false);
-        assert_eq!(s.on_exit(Role::Controller, &KILL, 1.0, true, true), Verdict::Ignore);
+        assert_eq!(s.on_exit(Role::Controller, &KILL, 1.0, true, true, true), Verdict::Ignore);
         assert!(
-            matches!(s.on_exit(Role::Controller, &Exit::Code(143), 1.0, false, true), Verdict::Fail(m) if m.contains("controller"))
+            matches!(s.on_exit(Role::Controller, &Exit::Code(143), 1.0, false, true, true), Verdict::Fail(m) if m.contains("controller"))
         );
-        assert_eq!(s.on_exit(Role::Plant, &Exit::Code(1), 1.0, false, true), Verdict::RunOver);
+        assert_eq!(s.on_exit(Role::Plant, &Exit::Code(1), 1.0, false, true, true), Verdict::RunOver);
     }
 }

@@ -41,6 +41,11 @@ use serde::{Deserialize, Serialize};
 use crate::{PlantNode, PlantStats, Start, Step, TickTime};
 use writer::LogWriter;
 
+/// The file in the plant's `out_dir` that says it has told the end of the run (its
+/// epoch), written just before the end-of-run frame goes out: what a launcher reads to
+/// tell a receiver's finish from its death.
+pub const END_OF_RUN_FILE: &str = "end-of-run";
+
 /// What the plant process is asked to do, besides what every process is
 /// ([`ProcessOptions`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -225,7 +230,15 @@ pub fn run_with(
 
     let result = cycle_loop(s, o, p, stop, ports, &mut node, &mut sink);
     // However the loop ended, the receivers are told; a failed send is no worse than the
-    // silence they would notice anyway.
+    // silence they would notice anyway. The launcher is told first, on disk: a receiver
+    // that exits cleanly after this is finished, one that does before it died.
+    let marker = p.out_dir.join(END_OF_RUN_FILE);
+    if let Err(e) = std::fs::write(&marker, format!("{epoch}\n")) {
+        tracing::warn!(
+            "cannot write {}: {e} (a launcher would take the receivers' exits for deaths)",
+            marker.display()
+        );
+    }
     let _ = ports.publish(node.end_of_run_frame());
     // A writer that failed ended the loop: its error (which names the file) comes first.
     let (_, dropped) = writer.finish(sink)?;
