@@ -164,8 +164,7 @@ pub fn measure(
                 let log_file = std::fs::File::create(&log)
                     .with_context(|| format!("cannot create {}", log.display()))?;
                 let (me, peer) = if side == "ping" { ("near", "far") } else { ("far", "near") };
-                let security =
-                    certs.as_ref().map_or_else(|| vec!["--insecure-tcp".to_string()], |c| c.args(me, peer));
+                let security = crate::launcher::network::end_args(certs.as_ref(), me, peer);
                 let mut c = Command::new("ip");
                 c.args(["netns", "exec", ns])
                     .args(&pin)

@@ -302,28 +302,27 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                     };
                     // What authenticating the peer costs: the same measures over plain TCP.
                     let t = &l.insecure_tcp;
-                    let tls_over_tcp = Ratio::of(&l.zenoh_one_way, &t.zenoh_one_way);
-                    let bridged_tls_over_tcp = Ratio::of(&l.bridged_return_hop, &t.bridged_return_hop);
                     let us = |ns: u64| ns as f64 / 1e3;
+                    let pair = |name: &str, tls: &LatencyStats, tcp: &LatencyStats| {
+                        let r = Ratio::of(tls, tcp);
+                        let rows = format!(
+                            "    {name:<18} TLS {:>8.1} {:>8.1}   {:>6.2}× {:>6.2}×\n    {:<18} TCP {:>8.1} {:>8.1}\n",
+                            us(tls.p50_ns),
+                            us(tls.p99_ns),
+                            shown(r.p50),
+                            shown(r.p99),
+                            "",
+                            us(tcp.p50_ns),
+                            us(tcp.p99_ns),
+                        );
+                        (rows, r)
+                    };
+                    let (one_way, tls_over_tcp) = pair("zenoh one-way", &l.zenoh_one_way, &t.zenoh_one_way);
+                    let (hop, bridged_tls_over_tcp) =
+                        pair("bridged return hop", &l.bridged_return_hop, &t.bridged_return_hop);
                     let security = format!(
-                        "  mutual TLS (QUIC) against plain TCP (µs)  p50      p99   TLS/TCP p50  p99\n\
-                         \x20   zenoh one-way      TLS {:>8.1} {:>8.1}   {:>6.2}× {:>6.2}×\n\
-                         \x20                      TCP {:>8.1} {:>8.1}\n\
-                         \x20   bridged return hop TLS {:>8.1} {:>8.1}   {:>6.2}× {:>6.2}×\n\
-                         \x20                      TCP {:>8.1} {:>8.1}   (TCP loop: {} misses)\n",
-                        us(l.zenoh_one_way.p50_ns),
-                        us(l.zenoh_one_way.p99_ns),
-                        shown(tls_over_tcp.p50),
-                        shown(tls_over_tcp.p99),
-                        us(t.zenoh_one_way.p50_ns),
-                        us(t.zenoh_one_way.p99_ns),
-                        us(l.bridged_return_hop.p50_ns),
-                        us(l.bridged_return_hop.p99_ns),
-                        shown(bridged_tls_over_tcp.p50),
-                        shown(bridged_tls_over_tcp.p99),
-                        us(t.bridged_return_hop.p50_ns),
-                        us(t.bridged_return_hop.p99_ns),
-                        t.deadline_misses,
+                        "  mutual TLS (QUIC) against plain TCP (µs)  p50      p99   TLS/TCP p50  p99\n{one_way}{hop}    (the TCP loop: {} misses)\n",
+                        t.deadline_misses
                     );
                     crate::output::print(&table)?;
                     crate::output::print(&stages)?;

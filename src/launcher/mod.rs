@@ -32,7 +32,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use omnifuzz_common::link_security::{FAR, LinkSecurity, NEAR, TlsIdentity};
+use omnifuzz_common::link_security::{FAR, NEAR};
 use omnifuzz_common::mode::Role;
 use omnifuzz_common::process::ProcessOptions;
 use omnifuzz_common::realtime::RealtimeRequest;
@@ -210,7 +210,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
                 link: namespace.clone(),
                 listen: vec![endpoint(r, netns.as_ref())],
                 connect: Vec::new(),
-                security: link_security(link_certs.as_ref(), NEAR, FAR),
+                security: network::end_security(link_certs.as_ref(), NEAR, FAR),
                 report: out.join("bridge-near.json"),
             }
         });
@@ -493,7 +493,11 @@ impl BridgePair {
                     ])
                     .chain(["--mode".into(), mode.name().into()])
                     .chain(pin.into_iter().flat_map(|p| ["--pin".to_string(), p]))
-                    .chain(security_args(certs, if ns == namespace { (NEAR, FAR) } else { (FAR, NEAR) }))
+                    .chain(if ns == namespace {
+                        network::end_args(certs, NEAR, FAR)
+                    } else {
+                        network::end_args(certs, FAR, NEAR)
+                    })
                     .collect();
             (name.to_string(), prefix, args)
         };
@@ -526,22 +530,6 @@ fn endpoint(r: &network::Remote, netns: Option<&NetnsPair>) -> String {
     format!("{}/{host}:{}", r.scheme(), r.port)
 }
 
-/// How the end `me` of the run's link is told to authenticate `peer`: the run's
-/// certificates, or (`--insecure-tcp`) not at all.
-fn security_args(certs: Option<&network::LinkCerts>, (me, peer): (&str, &str)) -> Vec<String> {
-    certs.map_or_else(|| vec!["--insecure-tcp".to_string()], |c| c.args(me, peer))
-}
-
-/// The same for an end the launcher runs in-process options for (the plant on zenoh).
-fn link_security(certs: Option<&network::LinkCerts>, me: &str, peer: &str) -> LinkSecurity {
-    match certs {
-        Some(c) => {
-            LinkSecurity::Tls(TlsIdentity::in_dir(c.dir(), me, peer).expect("the launcher's own names"))
-        }
-        None => LinkSecurity::InsecureTcp,
-    }
-}
-
 /// The command line of a direct controller (`bridge --as-controller`): the controller
 /// role's process, supervised, killed and restarted as the controller; it reports where
 /// the far bridge would (`bridge-far.json`).
@@ -563,7 +551,7 @@ fn direct_controller(
         .chain(["--scenario".into(), scenario.display().to_string(), "--mode".into(), o.mode.name().into()])
         .chain(["--report".into(), out.join("bridge-far.json").display().to_string()])
         .chain(["--parent".into(), std::process::id().to_string()])
-        .chain(security_args(certs, (FAR, NEAR)))
+        .chain(network::end_args(certs, FAR, NEAR))
         .collect();
     if let Some(c) = &cpus[Role::Controller] {
         args.extend(["--pin".into(), omnifuzz_common::realtime::format_cpu_list(c)]);

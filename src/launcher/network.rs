@@ -128,18 +128,31 @@ impl LinkCerts {
     pub fn dir(&self) -> &std::path::Path {
         &self.dir
     }
+}
 
-    /// The command-line arguments of the end `me` (expecting `peer`).
-    pub fn args(&self, me: &str, peer: &str) -> Vec<String> {
-        [
-            "--tls".to_string(),
-            self.dir.display().to_string(),
-            "--tls-name".into(),
-            me.into(),
-            "--tls-peer".into(),
-            peer.into(),
-        ]
-        .into()
+/// How the end `me` of a link is told, on its command line, to authenticate `peer`: with
+/// the run's `certs`, or (none: `--insecure-tcp`) not at all.
+pub fn end_args(certs: Option<&LinkCerts>, me: &str, peer: &str) -> Vec<String> {
+    match certs {
+        Some(c) => ["--tls", &c.dir.display().to_string(), "--tls-name", me, "--tls-peer", peer]
+            .map(String::from)
+            .into(),
+        None => vec!["--insecure-tcp".to_string()],
+    }
+}
+
+/// The same for an end given its options in-process (the plant on zenoh).
+pub fn end_security(
+    certs: Option<&LinkCerts>,
+    me: &str,
+    peer: &str,
+) -> omnifuzz_common::link_security::LinkSecurity {
+    use omnifuzz_common::link_security::{LinkSecurity, TlsIdentity};
+    match certs {
+        Some(c) => {
+            LinkSecurity::Tls(TlsIdentity::in_dir(&c.dir, me, peer).expect("the launcher's own names"))
+        }
+        None => LinkSecurity::InsecureTcp,
     }
 }
 
