@@ -262,6 +262,9 @@ pub struct RawHopArgs {
     /// Where the report goes.
     #[arg(long)]
     pub out: PathBuf,
+    /// The bench that started this side: it stops when the bench dies.
+    #[arg(long)]
+    pub parent: Option<u32>,
     /// Real-time settings.
     #[command(flatten)]
     pub realtime: ProcessRealtimeArgs,
@@ -451,6 +454,9 @@ pub struct PingPongArgs {
     /// The ping's one-way histogram (.hgrm; a .json beside it has the percentiles).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// The bench that started this end: it stops when the bench dies.
+    #[arg(long)]
+    pub parent: Option<u32>,
 }
 
 /// `omnifuzz child` (hidden): what the launcher starts.
@@ -1093,6 +1099,7 @@ fn intruder(a: IntruderArgs) -> anyhow::Result<()> {
 fn ping_pong(a: PingPongArgs) -> anyhow::Result<()> {
     use omnifuzz_bridge::pingpong;
     let stop = omnifuzz_common::signals::Termination::install()?;
+    crate::child::follow_parent(a.parent, "zenoh ping-pong")?;
     let o = omnifuzz_bridge::process::BridgeOptions {
         namespace: String::new(),
         link: a.link.clone(),
@@ -1317,6 +1324,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             }
             omnifuzz_common::ipc::check_namespace(&a.namespace)?;
             let stop = omnifuzz_common::signals::Termination::install()?;
+            crate::child::follow_parent(a.parent, "raw-hop side")?;
             crate::bench::raw_hop::run_side(
                 &crate::bench::raw_hop::SideOptions {
                     side: a.side,

@@ -26,6 +26,7 @@ pub mod catalog;
 pub mod child;
 pub mod cli;
 pub mod conformance;
+pub mod contain;
 pub mod fis_cmd;
 pub mod html;
 pub mod launcher;

@@ -46,8 +46,11 @@ fn a_scenario_the_loop_would_reject_is_refused_before_anything_runs() {
         for cmd in
             [vec!["sim", "--scenario", &p, "--no-plots"], vec!["run", "--scenario", &p, "--namespace", &ns]]
         {
-            let o =
-                Command::new(env!("CARGO_BIN_EXE_omnifuzz")).args(&cmd).current_dir(&dir).output().unwrap();
+            let o = crate::common::tagged(Command::new(env!("CARGO_BIN_EXE_omnifuzz")), &ns)
+                .args(&cmd)
+                .current_dir(&dir)
+                .output()
+                .unwrap();
             assert!(!o.status.success(), "{cmd:?} accepted {to}");
             let e = stderr(&o);
             assert!(e.contains(field) && e.contains("edited.toml"), "{cmd:?}: {e}");

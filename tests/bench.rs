@@ -142,34 +142,85 @@ fn bad_arguments_are_refused_before_anything_runs() {
     assert!(!out.join("bench.json").exists(), "nothing measured, nothing written");
 }
 
-#[test]
-fn an_interrupted_bench_says_so_and_exits_as_stopped() {
-    // A phase of "10¹² s", stopped by SIGTERM once it runs: what it measured is kept, but
-    // the report says it is not the benchmark that was asked for, and so does the exit code.
+/// The namespace (and test tag) of `phase` of a bench at 1 000 Hz in namespace `ns`.
+fn phase_namespace(ns: &str, phase: &str) -> String {
+    format!("{ns}-{}-1000", phase.replace('-', ""))
+}
+
+/// A bench of one phase at 1 000 Hz lasting "10¹² s", started in namespace `ns` (tagged
+/// with the phase's), read until the phase says it started.
+fn bench_of_one_endless_phase(
+    phase: &str,
+    ns: &str,
+    out: &std::path::Path,
+) -> (crate::common::KillOnDrop, std::io::Lines<std::io::BufReader<std::process::ChildStderr>>) {
     use std::io::BufRead;
-    let out = tmp("interrupted");
     let mut child = crate::common::KillOnDrop(
-        Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
-            .args(["bench", "--phases", "timer-floor", "--rates", "1000", "--duration", "1e12", "--no-plots"])
-            .arg("--out")
-            .arg(&out)
+        crate::common::omnifuzz(&phase_namespace(ns, phase))
+            .args(["bench", "--phases", phase, "--rates", "1000", "--duration", "1e12", "--no-plots"])
+            .args(["--namespace", ns, "--out"])
+            .arg(out)
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::piped())
             .spawn()
             .unwrap(),
     );
-    let stderr = std::io::BufReader::new(child.0.stderr.take().unwrap());
-    let mut lines = stderr.lines().map_while(Result::ok);
-    assert!(lines.any(|l| l.contains("timer floor")), "the phase never started");
-    let pid = rustix::process::Pid::from_raw(child.0.id() as i32).unwrap();
-    rustix::process::kill_process(pid, rustix::process::Signal::TERM).unwrap();
-    let said: Vec<String> = lines.collect();
-    let status = child.0.wait().unwrap();
-    assert_eq!(status.code(), Some(128 + 15), "{said:?}");
-    assert!(said.iter().any(|l| l.contains("interrupted by signal 15")), "{said:?}");
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
-    assert_eq!((report["interrupted"].as_bool(), report["interrupted_by"].as_i64()), (Some(true), Some(15)));
-    assert!(std::fs::read_to_string(out.join("bench.txt")).unwrap().contains("INTERRUPTED"));
-    std::fs::remove_dir_all(&out).unwrap();
+    let mut lines = std::io::BufReader::new(child.0.stderr.take().unwrap()).lines();
+    let label = phase.replace('-', " ");
+    assert!(
+        lines.by_ref().map_while(Result::ok).any(|l| l.contains(&label)),
+        "the {phase} phase never started"
+    );
+    (child, lines)
+}
+
+#[test]
+fn an_interrupted_bench_says_so_and_exits_as_stopped() {
+    // A phase of "10¹² s", stopped by SIGTERM once it runs: what it measured is kept, but
+    // the report says it is not the benchmark that was asked for, and so does the exit code
+    // — also for a phase that runs in processes of its own (on main the raw hop's ended
+    // the bench with an error and no report).
+    for phase in ["timer-floor", "raw-hop"] {
+        let out = tmp(&format!("interrupted-{phase}"));
+        let ns = format!("t{}-bench-int", std::process::id());
+        let (mut child, lines) = bench_of_one_endless_phase(phase, &ns, &out);
+        let pid = rustix::process::Pid::from_raw(child.0.id() as i32).unwrap();
+        rustix::process::kill_process(pid, rustix::process::Signal::TERM).unwrap();
+        let said: Vec<String> = lines.map_while(Result::ok).collect();
+        let status = child.0.wait().unwrap();
+        assert_eq!(status.code(), Some(128 + 15), "{phase}: {said:?}");
+        assert!(said.iter().any(|l| l.contains("interrupted by signal 15")), "{phase}: {said:?}");
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+        assert_eq!(
+            (report["interrupted"].as_bool(), report["interrupted_by"].as_i64()),
+            (Some(true), Some(15)),
+            "{phase}"
+        );
+        assert!(std::fs::read_to_string(out.join("bench.txt")).unwrap().contains("INTERRUPTED"));
+        crate::common::assert_clean(&phase_namespace(&ns, phase));
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+}
+
+#[test]
+fn a_sigkilled_bench_leaves_no_helper_process_and_no_shared_memory() {
+    // On main, a bench SIGKILLed in its raw-hop or raw-ring phase left its 2–3 helpers
+    // running (and holding shared memory) until the phase's duration ended: here, 10¹² s.
+    for phase in ["raw-hop", "raw-ring"] {
+        let out = tmp(&format!("killed-{phase}"));
+        let ns = format!("t{}-bench-kill", std::process::id());
+        let (mut child, _lines) = bench_of_one_endless_phase(phase, &ns, &out);
+        // The helpers have started once they log; wait (bounded) for every side's log.
+        let sides = if phase == "raw-hop" { 2 } else { 3 };
+        let since = std::time::Instant::now();
+        while crate::common::processes_of(&phase_namespace(&ns, phase)).len() < sides + 1 {
+            assert!(since.elapsed().as_secs() < 30, "the {phase} helpers never started");
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        child.0.kill().unwrap();
+        child.0.wait().unwrap();
+        crate::common::assert_clean(&phase_namespace(&ns, phase));
+        std::fs::remove_dir_all(&out).unwrap();
+    }
 }

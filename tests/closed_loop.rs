@@ -115,12 +115,15 @@ fn the_estimator_believes_only_the_claimed_plant_and_counts_what_it_ignores() {
     let out = tmp("rogue");
     let report = out.join("estimator.json");
     let mut est = KillOnDrop(
-        Command::new(Path::new(env!("CARGO_BIN_EXE_omnifuzz")).with_file_name("omnifuzz-estimator"))
-            .args(["--scenario", &scenario("case-a"), "--namespace", &ns, "--report"])
-            .arg(&report)
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
+        crate::common::tagged(
+            Command::new(Path::new(env!("CARGO_BIN_EXE_omnifuzz")).with_file_name("omnifuzz-estimator")),
+            &ns,
+        )
+        .args(["--scenario", &scenario("case-a"), "--namespace", &ns, "--report"])
+        .arg(&report)
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap(),
     );
     {
         // This test is the plant: it holds the plant's claim, so its node's publisher is
@@ -331,7 +334,7 @@ fn a_child_that_fails_is_named_with_its_error() {
         );
     let bad = out.join("bad.toml");
     std::fs::write(&bad, text).unwrap();
-    let o = Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+    let o = crate::common::tagged(Command::new(env!("CARGO_BIN_EXE_omnifuzz")), &ns)
         .args(["run", "--scenario", bad.to_str().unwrap(), "--namespace", &ns, "--no-plots", "--out"])
         .arg(&out)
         .output()
@@ -348,7 +351,7 @@ fn sigint_stops_the_loop_cleanly_and_keeps_what_was_collected() {
     let ns = namespace("sigint");
     let out = tmp("sigint");
     let mut launcher = KillOnDrop(
-        Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+        crate::common::tagged(Command::new(env!("CARGO_BIN_EXE_omnifuzz")), &ns)
             .args(["run", "--scenario", &scenario("case-a"), "--namespace", &ns, "--no-plots", "--out"])
             .arg(&out)
             .stdout(Stdio::null())
@@ -495,7 +498,7 @@ fn a_second_plant_in_the_same_namespace_is_refused() {
     let out = tmp("dup");
     let plant_bin = Path::new(env!("CARGO_BIN_EXE_omnifuzz")).with_file_name("omnifuzz-plant");
     let plant = |dir: &str| {
-        Command::new(&plant_bin)
+        crate::common::tagged(Command::new(&plant_bin), &ns)
             .args(["--scenario", &scenario("case-a"), "--namespace", &ns, "--connect-timeout", "60", "--out"])
             .arg(out.join(dir))
             .stderr(Stdio::piped())
@@ -537,7 +540,7 @@ fn a_sigterm_at_any_moment_of_start_up_stops_a_process_as_stopped_not_failed() {
         let mut procs: Vec<(&str, KillOnDrop)> = ["plant", "estimator", "controller"]
             .iter()
             .map(|&r| {
-                let mut c = Command::new(bin(r));
+                let mut c = crate::common::tagged(Command::new(bin(r)), &ns);
                 c.args(["--scenario", &scenario("case-a"), "--namespace", &ns]);
                 if r == "plant" {
                     c.arg("--out").arg(out.join(i.to_string()));
@@ -580,10 +583,18 @@ fn after_sigkilling_every_process_a_fresh_loop_in_the_same_namespace_runs() {
     let common = ["--scenario".to_string(), scenario("case-a"), "--namespace".to_string(), ns.clone()];
     let mut procs: Vec<KillOnDrop> = ["estimator", "controller"]
         .iter()
-        .map(|r| KillOnDrop(Command::new(bin(r)).args(&common).stderr(Stdio::null()).spawn().unwrap()))
+        .map(|r| {
+            KillOnDrop(
+                crate::common::tagged(Command::new(bin(r)), &ns)
+                    .args(&common)
+                    .stderr(Stdio::null())
+                    .spawn()
+                    .unwrap(),
+            )
+        })
         .collect();
     procs.push(KillOnDrop(
-        Command::new(bin("plant"))
+        crate::common::tagged(Command::new(bin("plant")), &ns)
             .args(&common)
             .arg("--out")
             .arg(out.join("first"))
@@ -643,10 +654,13 @@ fn a_process_of_another_layout_version_fails_at_connect_time_with_a_clear_error(
     let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
     let name: ServiceName = format!("{ns}/sensor").as_str().try_into().unwrap();
     let foreign = node.service_builder(&name).publish_subscribe::<[u64; 3]>().open_or_create().unwrap();
-    let o = Command::new(Path::new(env!("CARGO_BIN_EXE_omnifuzz")).with_file_name("omnifuzz-estimator"))
-        .args(["--scenario", &scenario("case-a"), "--namespace", &ns])
-        .output()
-        .unwrap();
+    let o = crate::common::tagged(
+        Command::new(Path::new(env!("CARGO_BIN_EXE_omnifuzz")).with_file_name("omnifuzz-estimator")),
+        &ns,
+    )
+    .args(["--scenario", &scenario("case-a"), "--namespace", &ns])
+    .output()
+    .unwrap();
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("another message layout") && err.contains(&format!("{ns}/sensor")), "{err}");
@@ -667,7 +681,7 @@ fn the_launcher_needs_nothing_but_its_own_executable_and_finds_builtin_scenarios
     std::fs::copy(env!("CARGO_BIN_EXE_omnifuzz"), &exe).unwrap();
     let cwd = dir.join("elsewhere");
     std::fs::create_dir_all(&cwd).unwrap();
-    let o = Command::new(&exe)
+    let o = crate::common::tagged(Command::new(&exe), &ns)
         .current_dir(&cwd)
         .args([
             "run",

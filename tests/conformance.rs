@@ -5,7 +5,6 @@
 //! "skipped" without one (`common::need`).
 
 use std::path::PathBuf;
-use std::process::Command;
 
 use omnifuzz::conformance::{ConformanceOptions, run};
 use omnifuzz_common::mode::Role;
@@ -17,7 +16,7 @@ fn battery(role: Role, command: Vec<String>, tag: &str) -> Vec<(String, String, 
     // CPU time as the machine's disturbance and runs again or says inconclusive, never
     // passes on it (`common::serial`).
     let dir = std::env::temp_dir().join(format!("omnifuzz-conformance-test-{}-{tag}", std::process::id()));
-    let out = Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+    let out = crate::common::omnifuzz(&format!("conformance-{tag}"))
         .args(["conformance", "--role", role.name(), "--out"])
         .arg(&dir)
         .arg("--")
@@ -51,6 +50,9 @@ fn battery(role: Role, command: Vec<String>, tag: &str) -> Vec<(String, String, 
     for c in checks.iter().filter(|c| c.1 == "inconclusive") {
         println!("not judged on this machine now: {}: {}", c.0, c.2);
     }
+    // What the battery started (a candidate's own children too) ended with it.
+    let left = crate::common::processes_of(&format!("conformance-{tag}"));
+    assert!(left.is_empty(), "the battery of {command:?} left {left:?} running");
     let _ = std::fs::remove_dir_all(&dir);
     checks
 }

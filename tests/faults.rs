@@ -387,8 +387,11 @@ fn the_summary_s_fault_accounting_equals_a_recount_from_the_log_across_restarts(
 #[test]
 fn a_lone_receiver_says_it_waits_for_a_plant_and_gives_up() {
     let ns = namespace("lone");
-    let o = Command::new(
-        std::path::Path::new(env!("CARGO_BIN_EXE_omnifuzz")).with_file_name("omnifuzz-controller"),
+    let o = crate::common::tagged(
+        Command::new(
+            std::path::Path::new(env!("CARGO_BIN_EXE_omnifuzz")).with_file_name("omnifuzz-controller"),
+        ),
+        &ns,
     )
     .args(["--scenario", "case-a", "--namespace", &ns, "--connect-timeout", "1"])
     .output()
@@ -433,4 +436,50 @@ fn a_program_of_ones_own_that_exits_cleanly_mid_run_died() {
     assert!(!out.join(omnifuzz_plant::process::END_OF_RUN_FILE).exists(), "the plant's word is not a result");
     assert_clean(&ns);
     std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn a_program_s_grandchildren_end_with_it_even_one_that_ignores_sigterm_or_left_its_group() {
+    // The hostile tester's fork.sh: it forks a child that ignores SIGTERM, and one that
+    // also leaves the process group (setsid), then execs our controller. On main the
+    // launcher stopped only the pid it spawned, and both children ran on after the run.
+    let dir = tmp("fork");
+    let script = dir.join("fork.sh");
+    std::fs::write(
+        &script,
+        format!(
+            "#!/bin/sh\n( trap '' TERM; exec sleep 600 ) &\nsetsid sh -c \"trap '' TERM; exec sleep 600\" &\nexec {}\n",
+            env!("CARGO_BIN_EXE_omnifuzz-controller")
+        ),
+    )
+    .unwrap();
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&script, std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
+    // Killed once mid-run and restarted: the first instance's tree must go with it, the
+    // second's at the end.
+    let ns = namespace("fork");
+    let out = dir.join("run");
+    let o = run_loop(
+        "case-a",
+        "realtime",
+        &ns,
+        &out,
+        &[
+            "--controller-cmd",
+            &script.display().to_string(),
+            "--duration",
+            "4",
+            "--supervise",
+            "--kill",
+            "controller@1.5",
+        ],
+    );
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{stderr}");
+    let ev = events(&summary(&out));
+    assert!(ev.contains(&("controller".into(), "restarted".into())), "{ev:?}");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&dir).unwrap();
 }

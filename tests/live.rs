@@ -13,7 +13,7 @@ fn echo_and_a_websocket_client_see_a_running_loop_which_runs_on_undisturbed() {
     let mut run = Launched::start(loop_command("case-a", "realtime", &ns, &out, &[]));
 
     // echo: the next 30 frames and commands, as JSON lines, in cycle order per topic.
-    let echo = Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+    let echo = crate::common::tagged(Command::new(env!("CARGO_BIN_EXE_omnifuzz")), &ns)
         .args(["echo", "--namespace", &ns, "--count", "30", "--topics", "sensor,command"])
         .output()
         .unwrap();
@@ -29,7 +29,7 @@ fn echo_and_a_websocket_client_see_a_running_loop_which_runs_on_undisturbed() {
 
     // view: a client speaking foxglove.websocket.v1 subscribes and receives message data.
     let mut view = KillOnDrop(
-        Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+        crate::common::tagged(Command::new(env!("CARGO_BIN_EXE_omnifuzz")), &ns)
             .args(["view", "--namespace", &ns, "--listen", "127.0.0.1:0"])
             .stderr(Stdio::piped())
             .spawn()

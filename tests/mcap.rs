@@ -50,7 +50,7 @@ fn a_case_a_run_exports_every_cycle_and_tick_as_documented() {
 
     // `export mcap` of the same directory writes the same messages.
     let again = out.join("again.mcap");
-    let e = Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+    let e = crate::common::tagged(Command::new(env!("CARGO_BIN_EXE_omnifuzz")), &ns)
         .args(["export", "mcap", out.to_str().unwrap(), "--out", again.to_str().unwrap()])
         .output()
         .unwrap();

@@ -21,6 +21,7 @@ use std::process::Command;
 use anyhow::{Context, bail};
 use omnifuzz_common::latency::LatencyStats;
 use omnifuzz_common::mode::{Mode, Role};
+use omnifuzz_common::signals::Termination;
 use serde::Serialize;
 
 use omnifuzz_bridge::process::{RoundTrip, Stages};
@@ -145,7 +146,10 @@ pub fn measure(
     namespace: &str,
     placement: Placement,
     realtime: &RealtimeOptions,
+    stop: &Termination,
 ) -> anyhow::Result<LinkResult> {
+    // Each part of the phase is waited for whole: a stop between (or during) them ends it.
+    let go_on = || if stop.requested() { bail!("interrupted") } else { Ok(()) };
     let exe = std::env::current_exe().context("cannot find the running executable")?;
     // Left to the OS, as the bridges are.
     let pin: Vec<String> = Vec::new();
@@ -174,13 +178,23 @@ pub fn measure(
                     .args(["--rate", &rate.to_string(), "--duration", &duration_s.to_string()])
                     .arg("--out")
                     .arg(dir.join(format!("zenoh_one_way{tag}.hgrm")))
+                    .args(["--parent", &std::process::id().to_string()])
                     .stdin(std::process::Stdio::null())
                     .stderr(log_file);
-                Ok(crate::launcher::children::KillOnDrop(c.spawn().context("cannot start zenoh-ping-pong")?))
+                Ok(crate::launcher::children::KillOnDrop(
+                    crate::contain::spawn(&mut c).context("cannot start zenoh-ping-pong")?,
+                ))
             };
         let pong = spawn("pong", &pair.far, "--connect")?;
         let mut ping = spawn("ping", &pair.near, "--listen")?;
-        let status = ping.0.wait()?;
+        let status = loop {
+            if let Some(status) = ping.0.try_wait()? {
+                break status;
+            }
+            go_on()?;
+            // Off the measured path (the ping times itself): a coarse poll is enough.
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        };
         drop(pong);
         if !status.success() {
             let log = dir.join(format!("zenoh-ping{tag}.log"));
@@ -195,7 +209,9 @@ pub fn measure(
         Ok((stats("one_way")?, stats("one_way_callback")?, v["unanswered"].as_u64().unwrap_or(0)))
     };
     let (one_way, one_way_callback, unanswered) = ping_pong(true)?;
+    go_on()?;
     let (one_way_tcp, _, unanswered_tcp) = ping_pong(false)?;
+    go_on()?;
     let split = |direct: bool, insecure_tcp: bool| {
         let name = match (direct, insecure_tcp) {
             (true, _) => "direct",
@@ -223,8 +239,11 @@ pub fn measure(
         })
     };
     let summary = split(false, false)?;
+    go_on()?;
     let tcp = split(false, true)?;
+    go_on()?;
     let d = split(true, false)?;
+    go_on()?;
     let direct = DirectLoop {
         return_hop: d.timing.return_hop,
         controller_hop: d.timing.controller_hop,

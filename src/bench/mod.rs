@@ -184,7 +184,9 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                         .insert("timer_floor".into(), ProcessInfo::new(&plant_cpus, f.realtime, f.usage));
                 }
                 Phase::RawHop => {
-                    let h = raw_hop::measure(&raw_options("rawhop", &dir), &stop)?;
+                    let h = raw_hop::measure(&raw_options("rawhop", &dir), &stop);
+                    // Cut short by a stop: nothing of this phase is kept, and it says so below.
+                    let Some(h) = cut_short(h, &stop)? else { break };
                     r.raw_hop = h.receiver.latency;
                     r.processes.insert(
                         "rawhop_sender".into(),
@@ -196,7 +198,8 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                     );
                 }
                 Phase::RawRing => {
-                    let g = raw_ring::measure(&raw_options("rawring", &dir), controller_cpus.clone(), &stop)?;
+                    let g = raw_ring::measure(&raw_options("rawring", &dir), controller_cpus.clone(), &stop);
+                    let Some(g) = cut_short(g, &stop)? else { break };
                     r.raw_ring = g.plant.latency;
                     r.raw_ring_ticks = g.plant.frames;
                     r.raw_ring_misses = g.plant.misses;
@@ -223,7 +226,9 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                         &namespace,
                         o.placement,
                         &o.realtime,
-                    )?;
+                        &stop,
+                    );
+                    let Some(l) = cut_short(l, &stop)? else { break };
                     // The ratios printed are the ones recorded.
                     let to_zenoh = Ratio::of(&l.bridged_return_hop, &l.zenoh_one_way);
                     let to_callback = Ratio::of(&l.bridged_return_hop, &l.zenoh_one_way_callback);
@@ -470,6 +475,15 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
         if o.plots { ", plots" } else { "" }
     ))?;
     Ok(report)
+}
+
+/// A phase's result, `None` if a stop request cut it short (its error is that stop, not a
+/// failure: the report says the bench was interrupted).
+fn cut_short<T>(result: anyhow::Result<T>, stop: &Termination) -> anyhow::Result<Option<T>> {
+    match result {
+        Err(_) if stop.requested() => Ok(None),
+        r => r.map(Some),
+    }
 }
 
 /// The services' namespace of one phase at one rate: `<prefix>-<what>-<rate>`, the

@@ -272,7 +272,9 @@ pub(super) fn run_sides<const N: usize>(
         cmd.args(["raw-hop", "--side", side.names().0, "--namespace", &o.namespace])
             .args(["--rate", &o.rate_hz.to_string(), "--duration", &o.duration_s.to_string()])
             .arg("--out")
-            .arg(&o.out);
+            .arg(&o.out)
+            // A SIGKILLed bench must not leave its sides holding shared memory.
+            .args(["--parent", &std::process::id().to_string()]);
         if let Some(c) = cpus {
             cmd.args(["--pin", &omnifuzz_common::realtime::format_cpu_list(c)]);
         }
@@ -288,13 +290,15 @@ pub(super) fn run_sides<const N: usize>(
             cmd.arg("--spin");
         }
         cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(log_file);
-        cmd.spawn().with_context(|| format!("cannot start the {} side of {what}", side.names().0))
+        crate::contain::spawn(&mut cmd)
+            .with_context(|| format!("cannot start the {} side of {what}", side.names().0))
     };
     let mut children: Vec<std::process::Child> = Vec::with_capacity(N);
     let kill_all = |children: &mut Vec<std::process::Child>| {
         for c in children.iter_mut() {
             let _ = c.kill();
             let _ = c.wait();
+            crate::contain::end_tree(c.id());
         }
         omnifuzz_common::ipc::cleanup_dead_nodes();
     };
@@ -348,6 +352,9 @@ pub(super) fn run_sides<const N: usize>(
             // Off the measured path: a coarse poll of the children is enough.
             std::thread::sleep(Duration::from_millis(20));
         }
+    }
+    for c in &children {
+        crate::contain::end_tree(c.id());
     }
     let mut reports: [HopReport; N] = std::array::from_fn(|_| HopReport::default());
     for ((side, _), r) in sides.iter().zip(reports.iter_mut()) {

@@ -102,13 +102,10 @@ impl Spawner {
         let log = self.out.join(format!("{name}.log"));
         let log_file =
             std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
-        self.command(prefix)
-            .args(args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(log_file)
-            .spawn()
-            .with_context(|| format!("cannot start the {name} ({})", self.exe.display()))
+        crate::contain::spawn(
+            self.command(prefix).args(args).stdin(Stdio::null()).stdout(Stdio::null()).stderr(log_file),
+        )
+        .with_context(|| format!("cannot start the {name} ({})", self.exe.display()))
     }
 
     /// The run directory.
@@ -128,15 +125,16 @@ impl Spawner {
         if let Some(cmd) = &self.external[role] {
             return self.spawn_external(role, cmd, options, append, log_file);
         }
-        self.command(&self.prefix[role])
-            .args(["child", role.name(), "--scenario"])
-            .arg(&self.scenario)
-            .args(["--options", &options.to_arg()])
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(log_file)
-            .spawn()
-            .with_context(|| format!("cannot start the {role} ({})", self.exe.display()))
+        crate::contain::spawn(
+            self.command(&self.prefix[role])
+                .args(["child", role.name(), "--scenario"])
+                .arg(&self.scenario)
+                .args(["--options", &options.to_arg()])
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(log_file),
+        )
+        .with_context(|| format!("cannot start the {role} ({})", self.exe.display()))
     }
 
     /// The role's log, continued by a restart (`append`), else new.
@@ -201,15 +199,14 @@ impl Spawner {
         // Not from a helper thread: PR_SET_PDEATHSIG fires when the parent *thread* exits,
         // so a child that asked for it would be sent SIGTERM as that thread ended.
         let Some(pin) = &p.pin else {
-            return command
-                .spawn()
+            return crate::contain::spawn(&mut command)
                 .with_context(|| format!("cannot start the {role} as `{}`", cmd.join(" ")));
         };
         let ours = omnifuzz_common::realtime::allowed_cpus();
         if let Err(e) = omnifuzz_common::realtime::pin_current_thread(pin) {
             crate::note!("  warning: cannot confine the {role} to CPUs {cpus}: {e}");
         }
-        let spawned = command.spawn();
+        let spawned = crate::contain::spawn(&mut command);
         if !ours.is_empty() {
             let _ = omnifuzz_common::realtime::pin_current_thread(&ours);
         }
@@ -229,11 +226,17 @@ fn command_under(prefix: &[String], program: &std::ffi::OsStr) -> Command {
     }
 }
 
-/// Sends `sig` to `child` (by its pid).
+/// Sends `sig` to `child`'s whole tree (its process group: a wrapper script and what it
+/// forked are signalled with it, so a stall stalls the program it wraps).
 pub fn signal(child: &Child, sig: rustix::process::Signal) {
-    if let Some(pid) = rustix::process::Pid::from_raw(child.id() as i32) {
-        let _ = rustix::process::kill_process(pid, sig);
-    }
+    crate::contain::signal_tree(child.id(), sig);
+}
+
+/// Kills and reaps `child` (by its pid), then ends whatever of its tree is left.
+fn end(mut child: Child) {
+    let _ = child.kill();
+    let _ = child.wait();
+    crate::contain::end_tree(child.id());
 }
 
 /// The children still running, by role.
@@ -245,6 +248,8 @@ impl Running {
         let Some(c) = &mut self.0[role] else { return Ok(None) };
         Ok(match c.try_wait().with_context(|| format!("cannot wait for the {role}"))? {
             Some(st) => {
+                // Whatever it forked goes with it: a restart must not meet its leftovers.
+                crate::contain::end_tree(c.id());
                 self.0[role] = None;
                 Some(Exit::of(&st))
             }
@@ -284,9 +289,8 @@ impl Running {
         self.signal_all(rustix::process::Signal::CONT);
         self.wait_all(STOP_GRACE);
         for role in Role::ALL {
-            if let Some(mut c) = self.0[role].take() {
-                let _ = c.kill();
-                let _ = c.wait();
+            if let Some(c) = self.0[role].take() {
+                end(c);
             }
         }
     }
@@ -322,7 +326,12 @@ impl Helpers {
 
     /// The first helper that exited, with its status, if any did.
     pub fn exited(&mut self) -> Option<(String, std::process::ExitStatus)> {
-        self.0.iter_mut().find_map(|(n, c)| c.try_wait().ok().flatten().map(|s| (n.clone(), s)))
+        let (name, c, status) = self
+            .0
+            .iter_mut()
+            .find_map(|(n, c)| c.try_wait().ok().flatten().map(|s| (n.clone(), c.id(), s)))?;
+        crate::contain::end_tree(c);
+        Some((name, status))
     }
 
     /// Stops every helper still running.
@@ -331,9 +340,8 @@ impl Helpers {
             signal(c, rustix::process::Signal::TERM);
         }
         self.wait_all(STOP_GRACE);
-        for (_, mut c) in self.0.drain(..) {
-            let _ = c.kill();
-            let _ = c.wait();
+        for (_, c) in self.0.drain(..) {
+            end(c);
         }
     }
 }
@@ -344,7 +352,8 @@ impl Drop for Helpers {
     }
 }
 
-/// A child that is killed (by its pid) and reaped if it is still running when dropped.
+/// A child whose tree is ended when it is dropped: SIGTERM to the tree if the child still
+/// runs, SIGKILL after the grace period, reaped, then whatever of its tree is left.
 pub struct KillOnDrop(pub Child);
 
 impl Drop for KillOnDrop {
@@ -358,5 +367,6 @@ impl Drop for KillOnDrop {
             let _ = self.0.kill();
             let _ = self.0.wait();
         }
+        crate::contain::end_tree(self.0.id());
     }
 }

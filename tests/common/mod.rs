@@ -63,8 +63,52 @@ pub fn scenario(name: &str) -> String {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(format!("{name}.toml")).display().to_string()
 }
 
-/// Nothing of `ns` is left in shared memory.
+/// The variable every process a test starts carries (its value: the test's namespace),
+/// inherited by whatever those processes start in turn, so what a test leaves running is
+/// found by [`assert_clean`] — a grandchild that double-forked away included.
+pub const TEST_TAG: &str = "OMNIFUZZ_TEST_TAG";
+
+/// The `omnifuzz` binary as a command, tagged as test `ns`'s ([`TEST_TAG`]).
+pub fn omnifuzz(ns: &str) -> Command {
+    tagged(Command::new(env!("CARGO_BIN_EXE_omnifuzz")), ns)
+}
+
+/// `cmd`, tagged as test `ns`'s ([`TEST_TAG`]).
+pub fn tagged(mut cmd: Command, ns: &str) -> Command {
+    cmd.env(TEST_TAG, ns);
+    cmd
+}
+
+/// The processes still running that test `ns` started (those carrying its tag), with
+/// their command lines.
+pub fn processes_of(ns: &str) -> Vec<(u32, String)> {
+    let want = format!("{TEST_TAG}={ns}");
+    let Ok(dir) = std::fs::read_dir("/proc") else { return Vec::new() };
+    dir.filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|&pid| alive(pid))
+        .filter(|pid| {
+            std::fs::read(format!("/proc/{pid}/environ"))
+                .is_ok_and(|env| env.split(|&b| b == 0).any(|kv| kv == want.as_bytes()))
+        })
+        .map(|pid| {
+            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            (pid, String::from_utf8_lossy(&cmd).replace('\0', " ").trim().to_string())
+        })
+        .collect()
+}
+
+/// Nothing of test `ns` is left: no process it started (by [`TEST_TAG`]; one that is
+/// exiting gets a bounded moment) and nothing of namespace `ns` in shared memory.
 pub fn assert_clean(ns: &str) {
+    let since = monotonic_ns();
+    loop {
+        let running = processes_of(ns);
+        if running.is_empty() {
+            break;
+        }
+        assert!(monotonic_ns() - since < 10_000_000_000, "left running by test {ns}: {running:?}");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
     let left = leftovers(ns);
     assert!(left.is_empty(), "left behind in namespace {ns}: {left:?}");
 }
@@ -76,7 +120,7 @@ pub fn run_loop(case: &str, mode: &str, ns: &str, out: &Path, extra: &[&str]) ->
 
 /// The command line of `omnifuzz run` of a case.
 pub fn loop_command(case: &str, mode: &str, ns: &str, out: &Path, extra: &[&str]) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_omnifuzz"));
+    let mut c = omnifuzz(ns);
     c.args(["run", "--scenario", &scenario(case), "--mode", mode, "--namespace", ns, "--no-plots", "--out"])
         .arg(out)
         .args(extra);
