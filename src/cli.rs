@@ -904,6 +904,8 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
         .then_some(crate::sim_faults::FaultMix { kill_every_s: a.chaos, stall_every_s: a.chaos_stall });
     let out = a.out.unwrap_or_else(|| PathBuf::from("runs").join(&s.name));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    // An earlier run's plots or run.mcap must not sit beside this run's summary.
+    crate::output::clear_products(&out, &[])?;
     let limit = a.duration.map_or(s.timeout_s, |d| d.min(s.timeout_s));
     let started = std::time::Instant::now();
     // Rows stream to the files, the summary and the plots' sample: a day-long scenario
@@ -1142,6 +1144,14 @@ fn test_plan(a: TestArgs) -> anyhow::Result<ExitCode> {
     let out = a.out.unwrap_or_else(|| {
         std::path::PathBuf::from("runs").join(format!("test-{}", crate::plan::slug(&plan.name)))
     });
+    // Found before the first case runs, not after the last.
+    if let Some(path) = &a.junit {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("--junit: cannot create {}", dir.display()))?;
+        }
+        crate::output::check_file_target(path, "--junit")?;
+    }
     let n = plan.cases.len();
     let results = crate::plan::run(&plan, &base, &out, |i, c| crate::note!("[{}/{n}] {}", i + 1, c.name));
     let mut text = format!("plan {}: {n} cases\n", plan.name);
@@ -1162,15 +1172,20 @@ fn test_plan(a: TestArgs) -> anyhow::Result<ExitCode> {
             "  {unjudged} could not be judged: the machine was disturbed (run again on a quieter machine)\n"
         );
     }
-    if let Some(path) = &a.junit {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        }
-        std::fs::write(path, crate::plan::junit::render(&plan.name, &results))
-            .with_context(|| format!("cannot write {}", path.display()))?;
-        text += &format!("  wrote {}\n", path.display());
+    // The table first: a JUnit file that cannot be written after all loses nothing else.
+    let junit = a.junit.as_ref().map(|path| {
+        crate::output::write_whole(path, crate::plan::junit::render(&plan.name, &results).as_bytes())
+            .map(|()| path)
+    });
+    match &junit {
+        Some(Ok(path)) => text += &format!("  wrote {}\n", path.display()),
+        Some(Err(e)) => text += &format!("  JUNIT NOT WRITTEN: {e:#}\n"),
+        None => {}
     }
     crate::output::print(&text)?;
+    if let Some(Err(e)) = junit {
+        return Err(e);
+    }
     // As `conformance`: 1 when a case failed, 3 when none did but one was not judged.
     Ok(if passed == n {
         ExitCode::SUCCESS

@@ -67,11 +67,7 @@ pub fn export(dir: &Path, s: &Scenario, out: &Path) -> anyhow::Result<Written> {
     anyhow::ensure!(dir.is_dir(), "{}: no such run directory", dir.display());
     // Written aside and renamed into place only when whole: a failed export never leaves
     // (or replaces a good file with) a short MCAP that reads as complete.
-    let partial = out.with_file_name(format!(
-        ".{}.partial-{}",
-        out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
-        std::process::id()
-    ));
+    let partial = crate::output::aside(out, "partial");
     match export_to(dir, s, out, &partial) {
         Ok(w) => {
             std::fs::rename(&partial, out).with_context(|| format!("cannot write {}", out.display()))?;
@@ -90,10 +86,16 @@ fn export_to(dir: &Path, s: &Scenario, out: &Path, partial: &Path) -> anyhow::Re
     // Creating `out` truncates it: never one of the logs it is made from.
     for input in ["trajectory.csv", "timing.csv", "measurements.csv", "scenario.toml", "summary.json"] {
         let p = dir.join(input);
-        if out.exists() && p.exists() && std::fs::canonicalize(out)? == std::fs::canonicalize(&p)? {
+        // (`/dev/stdout` resolves to no path at all: it is no input, and refused below.)
+        let same = |a: &Path, b: &Path| {
+            std::fs::canonicalize(a).ok().is_some_and(|a| Some(a) == std::fs::canonicalize(b).ok())
+        };
+        if out.exists() && p.exists() && same(out, &p) {
             anyhow::bail!("--out {} is the run's own {input}: choose another file", out.display());
         }
     }
+    // Renamed into place when whole: over a regular file, never over a device or a link.
+    crate::output::check_file_target(out, "--out")?;
     let file = std::fs::File::create(partial).with_context(|| format!("cannot create {}", out.display()))?;
     let mut w = McapFile::new(BufWriter::new(file), partial)?;
     let pose = w.channel(POSE_TOPIC, "foxglove.PoseInFrame", &pose_schema())?;

@@ -29,6 +29,105 @@ use omnifuzz_common::record::{
     CycleRow, MEASUREMENTS_HEADER, RowSink, TIMING_HEADER, TRAJECTORY_HEADER, TickRecord,
 };
 
+/// Checks, before any work, that `path` can take a file the command writes whole (`what`
+/// names the option in the error): nothing there yet, or a regular file — never a device,
+/// a directory, or a symbolic link (writing aside and renaming into place would replace
+/// `/dev/full` or `/dev/stdout` with a regular file, or the link with the file) — in an
+/// existing directory where a file can be made.
+pub fn check_file_target(path: &Path, what: &str) -> anyhow::Result<()> {
+    let shown = path.display();
+    match std::fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_symlink() => {
+            bail!("{what} {shown} is a symbolic link: give the path of the file itself")
+        }
+        Ok(m) if m.is_dir() => bail!("{what} {shown} is a directory: give a file's path"),
+        Ok(m) if !m.is_file() => {
+            bail!("{what} {shown} is not a regular file (a device, a pipe or a socket): give a file's path")
+        }
+        Ok(_) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(e).with_context(|| format!("{what} {shown}: cannot look at it")),
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    anyhow::ensure!(dir.is_dir(), "{what} {shown}: its directory {} does not exist", dir.display());
+    // The file is written beside its target and renamed: what needs to work is making a
+    // file in that directory.
+    let probe = aside(path, "probe");
+    std::fs::File::create(&probe)
+        .with_context(|| format!("{what} {shown}: cannot write in {}", dir.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// Where a file `path` is written before it is renamed into place: beside it, hidden,
+/// named by this process.
+pub fn aside(path: &Path, why: &str) -> PathBuf {
+    path.with_file_name(format!(
+        ".{}.{why}-{}",
+        path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+        std::process::id()
+    ))
+}
+
+/// Writes `bytes` to `path` whole or not at all: aside, then renamed into place.
+pub fn write_whole(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let partial = aside(path, "partial");
+    let written = std::fs::write(&partial, bytes).and_then(|()| std::fs::rename(&partial, path));
+    if written.is_err() {
+        let _ = std::fs::remove_file(&partial);
+    }
+    written.with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Removes from a run directory `dir` what an earlier `run` or `sim` there wrote that this
+/// one may not write again (its plots, `run.mcap`, its processes' reports and logs), so a
+/// reused `--out` never shows an earlier run's file beside this run's summary. Only
+/// regular files of omnifuzz's own names, in `dir` itself; `keep` is spared (the effective
+/// scenario, already written). Returns how many went.
+pub fn clear_products(dir: &Path, keep: &[&str]) -> anyhow::Result<usize> {
+    const NAMES: [&str; 14] = [
+        "summary.json",
+        "report.html",
+        "run.mcap",
+        "trajectory.csv",
+        "measurements.csv",
+        "timing.csv",
+        "timing.json",
+        "estimator.json",
+        "controller.json",
+        "latency.hlog",
+        "scenario.toml",
+        "end-of-run",
+        "sim-trajectory.csv",
+        "interrupted",
+    ];
+    const SUFFIXES: [&str; 2] = [".png", ".hgrm"];
+    // The processes' own files: `<process>.log`, and the link's ends' reports.
+    const LOGS: [&str; 6] = ["plant", "estimator", "controller", "bridge-", "intruder-", "zenoh-"];
+    let ours = |name: &str| {
+        NAMES.contains(&name)
+            || SUFFIXES.iter().any(|x| name.ends_with(x))
+            || (LOGS.iter().any(|p| name.starts_with(p)) && name.ends_with(".log"))
+            || (LOGS[3..5].iter().any(|p| name.starts_with(p)) && name.ends_with(".json"))
+    };
+    let Ok(entries) = std::fs::read_dir(dir) else { return Ok(0) };
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(name) = name.to_str() else { continue };
+        if !ours(name) || keep.contains(&name) || !e.file_type().is_ok_and(|t| t.is_file()) {
+            continue;
+        }
+        std::fs::remove_file(e.path())
+            .with_context(|| format!("cannot remove {} (an earlier run's)", e.path().display()))?;
+        removed += 1;
+    }
+    Ok(removed)
+}
+
 fn create(path: &Path) -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
     Ok(std::io::BufWriter::new(
         std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?,
@@ -276,6 +375,61 @@ pub fn print(text: &str) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_reused_run_directory_loses_only_the_earlier_run_s_own_files() {
+        let d = std::env::temp_dir().join(format!("omnifuzz-products-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(d.join("sub")).unwrap();
+        for f in [
+            "path-xy.png",
+            "run.mcap",
+            "summary.json",
+            "plant.log",
+            "bridge-near.json",
+            "latency-loop.hgrm",
+            "scenario.toml",
+            "notes.txt",
+            "mine.json",
+            "sub/x.png",
+        ] {
+            std::fs::write(d.join(f), "x").unwrap();
+        }
+        std::os::unix::fs::symlink(d.join("notes.txt"), d.join("link.png")).unwrap();
+        assert_eq!(clear_products(&d, &["scenario.toml"]).unwrap(), 6);
+        let mut left: Vec<String> =
+            std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+        left.sort();
+        assert_eq!(left, ["link.png", "mine.json", "notes.txt", "scenario.toml", "sub"]);
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn an_output_file_is_a_regular_file_or_nothing_yet_never_a_device_a_directory_or_a_link() {
+        let d = std::env::temp_dir().join(format!("omnifuzz-target-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(d.join("old.mcap"), "x").unwrap();
+        std::os::unix::fs::symlink("/dev/full", d.join("full")).unwrap();
+        std::os::unix::fs::symlink(d.join("old.mcap"), d.join("link.mcap")).unwrap();
+        assert!(check_file_target(&d.join("new.mcap"), "--out").is_ok());
+        assert!(check_file_target(&d.join("old.mcap"), "--out").is_ok());
+        for (p, says) in [
+            (PathBuf::from("/dev/full"), "not a regular file"),
+            (PathBuf::from("/dev/stdout"), "symbolic link"),
+            (d.join("full"), "symbolic link"),
+            (d.join("link.mcap"), "symbolic link"),
+            (d.clone(), "directory"),
+            (d.join("nowhere/x.mcap"), "does not exist"),
+        ] {
+            let e = check_file_target(&p, "--out").unwrap_err().to_string();
+            assert!(e.contains(says), "{}: {e}", p.display());
+        }
+        assert_eq!(std::fs::read_dir(&d).unwrap().count(), 3, "the probe left nothing");
+        write_whole(&d.join("new.mcap"), b"whole").unwrap();
+        assert_eq!(std::fs::read(d.join("new.mcap")).unwrap(), b"whole");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
 
     #[test]
     fn a_log_is_read_by_column_name_not_position() {

@@ -50,6 +50,7 @@ fn the_loop_split_across_a_network_link() {
     our_controller_on_zenoh_itself_reaches_the_target_is_sim_in_lockstep_and_comes_back_from_a_kill();
     a_partition_and_packet_loss_are_survived_and_reported();
     third_peers_on_the_link_change_nothing_and_over_plain_tcp_one_is_caught();
+    a_sigkilled_launcher_s_namespaces_go_with_the_next_launcher_and_a_stranger_s_never();
 }
 
 fn the_controller_across_a_namespace_link_reaches_the_target_and_lockstep_is_still_sim() {
@@ -387,5 +388,48 @@ fn third_peers_on_the_link_change_nothing_and_over_plain_tcp_one_is_caught() {
         sum["faults"]
     );
     assert_split_clean(&ns, &stderr);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+fn a_sigkilled_launcher_s_namespaces_go_with_the_next_launcher_and_a_stranger_s_never() {
+    if !has_for("across_hosts::a_sigkilled_launcher_s_namespaces_go_with_the_next…", &SPLIT) {
+        return;
+    }
+    use omnifuzz::launcher::network::NetnsPair;
+    let netns_exists = |n: &str| Path::new("/run/netns").join(n).exists();
+    // A namespace named as a launcher's, made by someone else: refused, and kept. On main,
+    // the launcher whose pid it carried failed on it, then deleted it.
+    let stranger = u32::MAX - 7;
+    let theirs = format!("omnifuzz-{stranger}-far");
+    assert!(std::process::Command::new("ip").args(["netns", "add", &theirs]).status().unwrap().success());
+    let e = NetnsPair::create(stranger).err().expect("a namespace of the same name exists");
+    assert!(e.to_string().contains("did not make it"), "{e}");
+    assert!(netns_exists(&theirs), "a stranger's namespace was deleted");
+    assert!(!netns_exists(&format!("omnifuzz-{stranger}-near")), "what it made is removed");
+    assert!(std::process::Command::new("ip").args(["netns", "del", &theirs]).status().unwrap().success());
+    // A launcher SIGKILLed mid-run leaves its pair (nothing can run after SIGKILL)…
+    let ns = namespace("net-sigkill");
+    let out = tmp("net-sigkill");
+    let mut l = Launched::start(loop_command(
+        "case-a",
+        "realtime",
+        &ns,
+        &out,
+        &["--remote", "controller", "--netns", "--duration", "60"],
+    ));
+    let pid = l.launcher.0.id();
+    let pair = [format!("omnifuzz-{pid}-near"), format!("omnifuzz-{pid}-far")];
+    assert!(pair.iter().all(|n| netns_exists(n)), "the run made its pair");
+    l.launcher.0.kill().unwrap();
+    l.launcher.0.wait().unwrap();
+    wait_gone(&l.pids, 20);
+    assert!(pair.iter().all(|n| netns_exists(n)), "debris, as expected of a SIGKILL");
+    // …and the next launcher that makes a pair removes it, by the dead one's record.
+    let next = NetnsPair::create(u32::MAX - 8).unwrap();
+    assert!(pair.iter().all(|n| !netns_exists(n)), "the dead launcher's pair is gone");
+    drop(next);
+    assert!(!netns_exists(&format!("omnifuzz-{}-near", u32::MAX - 8)));
+    assert_clean(&ns);
+    assert_clean(&format!("{ns}-far"));
     std::fs::remove_dir_all(&out).unwrap();
 }

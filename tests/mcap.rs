@@ -106,6 +106,21 @@ fn an_export_never_destroys_its_input_nor_leaves_a_short_file() {
         );
     }
     assert_eq!(std::fs::read(&traj).unwrap(), before);
+    // A device, a directory, a link to one: refused before anything is written. On main,
+    // as root, `--out /dev/full` replaced the machine's /dev/full with a regular file.
+    std::os::unix::fs::symlink("/dev/null", dir.join("null.mcap")).unwrap();
+    for (out, says) in [
+        ("/dev/full".to_string(), "not a regular file"),
+        ("/dev/stdout".to_string(), "symbolic link"),
+        (format!("{d}/null.mcap"), "symbolic link"),
+        (d.to_string(), "directory"),
+    ] {
+        let e = run(&["export", "mcap", d, "--out", &out]);
+        let stderr = String::from_utf8_lossy(&e.stderr);
+        assert!(!e.status.success() && stderr.contains(says), "{out}: {stderr}");
+    }
+    let full = std::fs::symlink_metadata("/dev/full").unwrap();
+    assert!(std::os::unix::fs::FileTypeExt::is_char_device(&full.file_type()), "/dev/full is still a device");
     // A log broken half-way: an error, and the good run.mcap stays as it was.
     let good = std::fs::read(dir.join("run.mcap")).unwrap();
     let text = String::from_utf8(before).unwrap();

@@ -93,3 +93,29 @@ fn bad_arguments_are_refused_before_anything_is_written_or_waited_for() {
     }
     std::fs::remove_dir_all(out).unwrap();
 }
+
+#[test]
+fn a_reused_out_holds_only_the_new_run_s_files() {
+    // On main, a sim with --mcap and plots, then one without both into the same --out,
+    // left the first one's PNGs and run.mcap beside the second's summary.
+    let dir = tmp("reused-out");
+    let d = dir.to_str().unwrap();
+    std::fs::write(dir.join("notes.txt"), "mine").unwrap();
+    omnifuzz(&["sim", "--scenario", "case-a", "--duration", "1", "--mcap", "--out", d]);
+    let pngs = |dir: &std::path::Path| {
+        std::fs::read_dir(dir)
+            .unwrap()
+            .filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "png"))
+            .count()
+    };
+    assert!(pngs(&dir) > 0 && dir.join("run.mcap").exists(), "the first sim drew and exported");
+    omnifuzz(&["sim", "--scenario", "case-a", "--duration", "1", "--no-plots", "--out", d]);
+    assert_eq!(pngs(&dir), 0, "an earlier run's plots");
+    assert!(!dir.join("run.mcap").exists(), "an earlier run's run.mcap");
+    assert_eq!(
+        std::fs::read_to_string(dir.join("notes.txt")).unwrap(),
+        "mine",
+        "a file of the user's is kept"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -137,9 +137,6 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         crate::note!("warning: {w}");
     }
     let stop = Termination::install()?;
-    // What a run before this one left in --out: whether this one's plant wrote a log is
-    // told by its changing.
-    let stale_log = log_stamp(&out);
     let context = crate::meta::RunMeta::now();
     let before = crate::bench::machine::Snapshot::take();
     let scenario_path = out.join("scenario.toml");
@@ -173,6 +170,11 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         &remote_roles,
         direct,
     )?;
+    // Nothing is refused from here on: an earlier run's files in --out go (its plots, its
+    // run.mcap would otherwise sit beside this run's summary as if they were this run's).
+    crate::output::clear_products(&out, &["scenario.toml"])?;
+    // Whether this run's plant wrote a log is told by the log's changing.
+    let stale_log = log_stamp(&out);
     let trust = omnifuzz_common::roster::Trust::Roster { launcher: std::process::id() };
     let options = |role: Role, restart: bool| -> ChildOptions {
         let process = ProcessOptions {

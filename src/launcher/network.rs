@@ -288,6 +288,8 @@ pub struct NetnsPair {
     pub near_addr: String,
     /// The far side's address.
     pub far_addr: String,
+    /// The namespaces this launcher made, on disk for a later one if it dies.
+    record: NetnsRecord,
 }
 
 fn sh(args: &[&str]) -> anyhow::Result<()> {
@@ -333,26 +335,51 @@ pub fn check_nft() -> anyhow::Result<()> {
 const LOSS_TABLE: &str = "omnifuzz_loss";
 
 impl NetnsPair {
-    /// Makes the pair for the launcher with this pid (root only).
+    /// Makes the pair for the launcher with this pid (root only). Debris of launchers that
+    /// died without removing theirs (SIGKILLed) is removed first, by their records; a
+    /// namespace of the same name that this launcher did not make is refused, never reused
+    /// nor deleted.
     pub fn create(pid: u32) -> anyhow::Result<NetnsPair> {
         if !rustix::process::geteuid().is_root() {
             bail!(
                 "--netns makes network namespaces and needs root (run without --netns to bridge over loopback)"
             );
         }
+        for (record, names) in NetnsRecord::stale(&NetnsRecord::dir()) {
+            for name in &names {
+                if netns_exists(name) {
+                    crate::note!("  removing network namespace {name}, left by a launcher that died");
+                    let _ = sh(&["ip", "netns", "del", name]);
+                }
+            }
+            let _ = std::fs::remove_file(record);
+        }
         let n = pid % 16_384;
         let (hi, lo) = (n / 64, (n % 64) * 4);
-        let pair = NetnsPair {
+        let mut pair = NetnsPair {
             near: format!("omnifuzz-{pid}-near"),
             far: format!("omnifuzz-{pid}-far"),
             veth_near: format!("ofz{pid}n"),
             near_addr: format!("10.231.{hi}.{}", lo + 1),
             far_addr: format!("10.231.{hi}.{}", lo + 2),
+            record: NetnsRecord::new(&NetnsRecord::dir())?,
         };
         let veth_far = format!("ofz{pid}f");
-        sh(&["ip", "netns", "add", &pair.near])?;
-        // From here on, drop removes what was made.
-        sh(&["ip", "netns", "add", &pair.far])?;
+        // Each namespace is recorded before it is made (a SIGKILL in between leaves a
+        // record a later launcher cleans up by), and dropped from the record if making it
+        // failed: from here on, drop removes what was made, and only that.
+        for ns in [pair.near.clone(), pair.far.clone()] {
+            if netns_exists(&ns) {
+                bail!(
+                    "a network namespace named {ns} exists and this launcher did not make it: remove it (`ip netns del {ns}`) if nothing uses it"
+                );
+            }
+            pair.record.add(&ns)?;
+            if let Err(e) = sh(&["ip", "netns", "add", &ns]) {
+                pair.record.remove(&ns);
+                return Err(e);
+            }
+        }
         sh(&[
             "ip",
             "link",
@@ -407,15 +434,127 @@ impl NetnsPair {
 
 impl Drop for NetnsPair {
     fn drop(&mut self) {
-        // The veth pair goes with its namespaces.
-        let _ = sh(&["ip", "netns", "del", &self.near]);
-        let _ = sh(&["ip", "netns", "del", &self.far]);
+        // The veth pair goes with its namespaces; only those this launcher made.
+        for ns in self.record.names.clone() {
+            let _ = sh(&["ip", "netns", "del", &ns]);
+            self.record.remove(&ns);
+        }
+        let _ = std::fs::remove_file(&self.record.path);
     }
+}
+
+/// Whether network namespace `name` exists (`ip netns` keeps one as a file of that name).
+fn netns_exists(name: &str) -> bool {
+    std::path::Path::new("/run/netns").join(name).exists()
+}
+
+/// Which network namespaces a launcher made: a file per launcher, named by its pid and
+/// start time (so a later process with the same pid is not taken for it), listing them.
+/// A record whose launcher is gone is debris: its namespaces are removed by the next
+/// launcher that makes a pair.
+#[derive(Debug)]
+pub struct NetnsRecord {
+    path: std::path::PathBuf,
+    names: Vec<String>,
+}
+
+impl NetnsRecord {
+    /// Where the records are: beside the namespaces' own files, root's.
+    pub fn dir() -> std::path::PathBuf {
+        std::path::PathBuf::from("/run/omnifuzz/netns")
+    }
+
+    /// This process's record, in `dir`.
+    fn new(dir: &std::path::Path) -> anyhow::Result<NetnsRecord> {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let me = std::process::id();
+        let start = start_time(me).context("cannot read this process's start time")?;
+        Ok(NetnsRecord { path: dir.join(format!("{me}-{start}")), names: Vec::new() })
+    }
+
+    fn add(&mut self, name: &str) -> anyhow::Result<()> {
+        self.names.push(name.to_string());
+        self.write()
+            .with_context(|| format!("cannot record network namespace {name} in {}", self.path.display()))
+    }
+
+    fn remove(&mut self, name: &str) {
+        self.names.retain(|n| n != name);
+        let _ = self.write();
+    }
+
+    fn write(&self) -> std::io::Result<()> {
+        let tmp = self.path.with_extension("tmp");
+        std::fs::write(&tmp, self.names.join("\n") + "\n")?;
+        std::fs::rename(&tmp, &self.path)
+    }
+
+    /// The records in `dir` whose launcher is gone, with the namespaces each lists.
+    pub fn stale(dir: &std::path::Path) -> Vec<(std::path::PathBuf, Vec<String>)> {
+        let Ok(entries) = std::fs::read_dir(dir) else { return Vec::new() };
+        entries
+            .filter_map(|e| {
+                let path = e.ok()?.path();
+                let (pid, start) = path.file_name()?.to_str()?.split_once('-')?;
+                let (pid, start): (u32, u64) = (pid.parse().ok()?, start.parse().ok()?);
+                if start_time(pid) == Some(start) {
+                    return None;
+                }
+                let text = std::fs::read_to_string(&path).ok()?;
+                let names = text.lines().filter(|l| is_ours(l)).map(str::to_string).collect();
+                Some((path, names))
+            })
+            .collect()
+    }
+}
+
+/// Whether `name` is a namespace name a launcher makes (`omnifuzz-<pid>-near|far`): a
+/// record is never taken to name anything else.
+fn is_ours(name: &str) -> bool {
+    name.strip_prefix("omnifuzz-")
+        .and_then(|r| r.strip_suffix("-near").or_else(|| r.strip_suffix("-far")))
+        .is_some_and(|pid| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// A process's start time (clock ticks since boot, `/proc/<pid>/stat` field 22), `None`
+/// if it is gone.
+fn start_time(pid: u32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    stat.rsplit_once(')')?.1.split_whitespace().nth(19)?.parse().ok()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_record_is_stale_only_when_its_launcher_is_gone_and_names_only_launchers_namespaces() {
+        let dir = std::env::temp_dir().join(format!("omnifuzz-netns-records-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut mine = NetnsRecord::new(&dir).unwrap();
+        mine.add("omnifuzz-7-near").unwrap();
+        let me = std::process::id();
+        let start = start_time(me).unwrap();
+        // The same pid with another start time: a launcher that died, its pid reused.
+        std::fs::write(
+            dir.join(format!("{me}-{}", start + 1)),
+            "omnifuzz-9-near\nomnifuzz-9-far\nprod\nomnifuzz--far\n",
+        )
+        .unwrap();
+        // A pid no process has.
+        std::fs::write(dir.join(format!("{}-5", u32::MAX - 1)), "omnifuzz-11-far\n").unwrap();
+        std::fs::write(dir.join("not-a-record"), "omnifuzz-12-far\n").unwrap();
+        let mut names: Vec<Vec<String>> = NetnsRecord::stale(&dir).into_iter().map(|(_, n)| n).collect();
+        names.sort();
+        assert_eq!(
+            names,
+            vec![
+                vec!["omnifuzz-11-far".to_string()],
+                vec!["omnifuzz-9-near".into(), "omnifuzz-9-far".into()]
+            ]
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn a_plain_tcp_link_is_contested_by_what_either_end_counted_as_foreign() {

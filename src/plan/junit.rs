@@ -28,8 +28,10 @@ fn escape(s: &str) -> String {
             '>' => out.push_str("&gt;"),
             '"' => out.push_str("&quot;"),
             '\'' => out.push_str("&apos;"),
-            // XML 1.0 has no place for other control characters.
+            // XML 1.0 has no place for other control characters, the surrogates' range
+            // (no `char` is one) nor U+FFFE and U+FFFF: a reader refuses the whole file.
             c if (c as u32) < 0x20 && !matches!(c, '\t' | '\n' | '\r') => out.push('?'),
+            '\u{FFFE}' | '\u{FFFF}' => out.push('\u{FFFD}'),
             c => out.push(c),
         }
     }
@@ -91,4 +93,20 @@ pub fn render(suite: &str, results: &[CaseResult]) -> String {
     }
     x += "  </testsuite>\n</testsuites>\n";
     x
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_name_with_characters_xml_has_no_place_for_still_gives_a_readable_document() {
+        // U+FFFE in a case name made the whole file unreadable to an XML parser.
+        let e = escape("a\u{FFFE}b\u{FFFF}c\u{1}d<\u{10FFFF}");
+        assert_eq!(e, "a\u{FFFD}b\u{FFFD}c?d&lt;\u{10FFFF}");
+        assert!(
+            e.chars()
+                .all(|c| matches!(c as u32, 0x9 | 0xA | 0xD | 0x20..=0xD7FF | 0xE000..=0xFFFD | 0x10000..))
+        );
+    }
 }
