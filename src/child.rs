@@ -209,7 +209,8 @@ fn plant_on_zenoh(
 pub fn write_report<T: Serialize>(path: &Option<PathBuf>, report: &T) -> anyhow::Result<()> {
     let Some(path) = path else { return Ok(()) };
     let text = serde_json::to_string_pretty(report)? + "\n";
-    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+    // Whole or not at all: a full disk must not leave a 0-byte report that reads as one.
+    crate::output::write_whole(path, text.as_bytes())
 }
 
 /// Stops a process started by the launcher `parent` when the launcher dies (SIGTERM, the

@@ -483,3 +483,25 @@ fn a_program_s_grandchildren_end_with_it_even_one_that_ignores_sigterm_or_left_i
     assert_clean(&ns);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_candidate_printing_without_end_fills_its_capped_log_not_the_disk() {
+    // On main a candidate printing in a loop filled a 64 MB output directory in under a
+    // second, and the error then blamed the estimator ("cannot write estimator.json").
+    let ns = namespace("chatty");
+    let out = tmp("chatty");
+    let cmd =
+        format!("sh -c 'yes omnifuzz-test-chatter & exec {}'", env!("CARGO_BIN_EXE_omnifuzz-controller"));
+    let o = run_loop("case-a", "realtime", &ns, &out, &["--controller-cmd", &cmd, "--duration", "3"]);
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{stderr}");
+    use omnifuzz::launcher::capped_log::{HEAD_BYTES, TAIL_BYTES};
+    let log = std::fs::read(out.join("controller.log")).unwrap();
+    assert!(log.len() as u64 <= HEAD_BYTES + TAIL_BYTES as u64 + 1024, "{} bytes of log", log.len());
+    assert!(String::from_utf8_lossy(&log).contains("bytes of this log cut here"), "the cut is said");
+    for report in ["estimator.json", "timing.json", "summary.json"] {
+        assert!(std::fs::metadata(out.join(report)).unwrap().len() > 0, "{report} is whole");
+    }
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}

@@ -11,6 +11,7 @@ use anyhow::Context;
 use omnifuzz_common::mode::Role;
 
 use super::PerRole;
+use super::capped_log::CappedLog;
 use super::supervise::Exit;
 use crate::child::ChildOptions;
 
@@ -26,6 +27,8 @@ pub struct Spawner {
     prefix: PerRole<Vec<String>>,
     /// Per role, a command line of someone else's to run instead of ours.
     external: PerRole<Option<Vec<String>>>,
+    /// Per role run by someone else's program, its current start's capped log.
+    logs: std::sync::Mutex<PerRole<Option<CappedLog>>>,
 }
 
 /// The environment a role run by another program is started with: everything our own
@@ -71,6 +74,7 @@ impl Spawner {
             out: out.to_path_buf(),
             prefix: PerRole::default(),
             external: PerRole::default(),
+            logs: std::sync::Mutex::new(PerRole::from_fn(|_| None)),
         })
     }
 
@@ -116,6 +120,16 @@ impl Spawner {
     /// A child's log file.
     pub fn log(&self, role: Role) -> PathBuf {
         self.out.join(format!("{role}.log"))
+    }
+
+    /// Waits (bounded) until the log of `role`'s last start is whole: for a program of
+    /// someone else's, its pipe drained and the capped log's tail written. Call it once
+    /// the role's tree has ended, before reading the log.
+    pub fn finish_log(&self, role: Role) {
+        let log = self.logs.lock().unwrap_or_else(|p| p.into_inner())[role].take();
+        if let Some(log) = log {
+            log.finish(Duration::from_secs(2));
+        }
     }
 
     /// Starts `role` with `options`; a restart (`append`) continues its log.
@@ -190,16 +204,27 @@ impl Spawner {
                 ExternalEnv::WAIT,
                 if p.wait == omnifuzz_common::ipc::WaitMode::Spin { "spin" } else { "event" },
             )
-            .stdin(Stdio::null())
-            .stdout(log_file.try_clone().context("cannot share the log")?)
-            .stderr(log_file);
+            .stdin(Stdio::null());
+        // Through a pipe, capped (`capped_log`): a candidate printing in a loop must not
+        // fill the disk. The command holds the pipe's writing end until it is dropped.
+        let (reader, writer) = std::io::pipe().context("cannot make a pipe for the log")?;
+        command.stdout(writer.try_clone().context("cannot share the log's pipe")?).stderr(writer);
+        let log = self.log(role);
+        let capped = |child: std::io::Result<Child>, command: Command| {
+            drop(command);
+            let child = child?;
+            let mut logs = self.logs.lock().unwrap_or_else(|p| p.into_inner());
+            logs[role] = Some(CappedLog::start(reader, log_file, &log));
+            Ok::<Child, std::io::Error>(child)
+        };
         // Spawned while this (the supervising) thread is confined to the role's CPUs: the
         // child inherits the mask from its first instruction, so even threads a runtime
         // starts before `main` (a JVM's, Go's) are confined, with no unsafe pre-exec hook.
         // Not from a helper thread: PR_SET_PDEATHSIG fires when the parent *thread* exits,
         // so a child that asked for it would be sent SIGTERM as that thread ended.
         let Some(pin) = &p.pin else {
-            return crate::contain::spawn(&mut command)
+            let child = crate::contain::spawn(&mut command);
+            return capped(child, command)
                 .with_context(|| format!("cannot start the {role} as `{}`", cmd.join(" ")));
         };
         let ours = omnifuzz_common::realtime::allowed_cpus();
@@ -210,7 +235,7 @@ impl Spawner {
         if !ours.is_empty() {
             let _ = omnifuzz_common::realtime::pin_current_thread(&ours);
         }
-        spawned.with_context(|| format!("cannot start the {role} as `{}`", cmd.join(" ")))
+        capped(spawned, command).with_context(|| format!("cannot start the {role} as `{}`", cmd.join(" ")))
     }
 }
 

@@ -16,6 +16,7 @@
 //! refused at once ([`NamespaceLock`]).
 
 pub mod boards;
+pub mod capped_log;
 pub mod children;
 pub mod collect;
 pub mod faults;
@@ -340,6 +341,9 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     }
     running.stop_all();
     drop(running);
+    for role in Role::ALL {
+        spawner.finish_log(role);
+    }
     // The bridges exit once the end of the run has crossed.
     helpers.wait_all(Duration::from_secs(2));
     helpers.stop_all();
@@ -796,6 +800,7 @@ fn supervise_loop(
                 }
                 Verdict::Fail(why) => {
                     running.stop_all();
+                    spawner.finish_log(role);
                     let log = spawner.log(role);
                     bail!("{why}; its log ({}):\n{}", log.display(), tail(&log, 15));
                 }
