@@ -516,6 +516,18 @@ pub struct SimArgs {
     /// about every SECONDS (a stalled plant skips those periods).
     #[arg(long, value_name = "SECONDS")]
     pub chaos_stall: Option<f64>,
+    /// The cap on the logs.
+    #[command(flatten)]
+    pub budget: LogBudgetArgs,
+}
+
+/// The cap on what a run's or a sim's logs may take (`run`, `sim`).
+#[derive(Debug, Clone, Copy, Default, clap::Args)]
+pub struct LogBudgetArgs {
+    /// Refuse to start when the logs would take more than this, MB (estimated from rate ×
+    /// duration, ~700 bytes a cycle; the disk's free space is checked too) [default: 4000].
+    #[arg(long, value_name = "MB", value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_log_mb: Option<u64>,
 }
 
 /// `omnifuzz run`.
@@ -649,6 +661,9 @@ pub struct RunArgs {
     /// Real-time settings.
     #[command(flatten)]
     pub realtime: RealtimeArgs,
+    /// The cap on the logs.
+    #[command(flatten)]
+    pub budget: LogBudgetArgs,
 }
 
 /// Real-time settings of the three loop processes.
@@ -896,13 +911,13 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     if let Some(k) = a.controller {
         s.controller.kind = k;
     }
-    if a.duration.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
-        bail!("--duration must be a positive number of seconds");
-    }
+    crate::budget::check_duration(a.duration, s.rate_hz)?;
     chaos_seconds(a.chaos, a.chaos_stall)?;
     let faults = (a.chaos.is_some() || a.chaos_stall.is_some())
         .then_some(crate::sim_faults::FaultMix { kill_every_s: a.chaos, stall_every_s: a.chaos_stall });
     let out = a.out.unwrap_or_else(|| PathBuf::from("runs").join(&s.name));
+    let seconds = a.duration.map_or(s.timeout_s, |d| d.min(s.timeout_s));
+    crate::budget::Budget { rate_hz: s.rate_hz, seconds, max_log_mb: a.budget.max_log_mb }.check(&out)?;
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     // An earlier run's plots or run.mcap must not sit beside this run's summary.
     crate::output::clear_products(&out, &[])?;
@@ -1241,6 +1256,7 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
         rate: a.rate,
         controller: a.controller,
         duration: a.duration,
+        max_log_mb: a.budget.max_log_mb,
         out: a.out,
         seed: a.seed,
         namespace: a.namespace,

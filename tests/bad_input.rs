@@ -224,3 +224,58 @@ fn ekf_replay_refuses_an_empty_file_and_times_out_of_step() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_run_or_sim_whose_logs_would_not_fit_is_refused_before_it_writes_a_byte() {
+    // On main `sim --scenario bench` wrote 28 GB in 90 s (about 60 GB in all), and `run` a
+    // day's 62 GB, with no warning; `--duration 1e-9` reported a billion cycles a second.
+    let dir = tmp("budget");
+    let out = dir.join("out");
+    let ns = namespace("budget");
+    for cmd in [
+        vec!["sim", "--scenario", "bench", "--no-plots", "--out", out.to_str().unwrap()],
+        vec!["run", "--scenario", "bench", "--no-plots", "--namespace", &ns, "--out", out.to_str().unwrap()],
+        vec![
+            "sim",
+            "--scenario",
+            "case-a",
+            "--duration",
+            "30",
+            "--max-log-mb",
+            "5",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    ] {
+        let o = omnifuzz(&cmd);
+        let e = stderr(&o);
+        assert!(!o.status.success(), "{cmd:?} ran");
+        assert!(e.contains("refused before it starts") && e.contains("--duration"), "{cmd:?}: {e}");
+        no_panic(&o);
+        assert!(!out.exists(), "{cmd:?} wrote {}", out.display());
+    }
+    // The cap it names lets it through.
+    let o = omnifuzz(&[
+        "sim",
+        "--scenario",
+        "case-a",
+        "--duration",
+        "1",
+        "--max-log-mb",
+        "1",
+        "--no-plots",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for cmd in [["sim", "--duration", "1e-9"], ["run", "--duration", "1e-9"]] {
+        let o = omnifuzz(&cmd);
+        assert!(
+            !o.status.success() && stderr(&o).contains("shorter than one cycle"),
+            "{cmd:?}: {}",
+            stderr(&o)
+        );
+    }
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -181,6 +181,35 @@ pub struct CycleRow {
     pub leg: u64,
 }
 
+/// A float as the logs write it: Rust's shortest digits that read back to the same value,
+/// in plain notation for the usual magnitudes and in exponent notation for tiny and huge
+/// ones (`1e-300`, not 300 zeros: a covariance that decays would otherwise make rows of
+/// over a kilobyte). Either form parses back with `str::parse::<f64>`.
+///
+/// ```
+/// use omnifuzz_common::record::Short;
+/// assert_eq!(Short(0.25).to_string(), "0.25");
+/// assert_eq!(Short(3.0).to_string(), "3");
+/// assert_eq!(Short(1e-300).to_string(), "1e-300");
+/// assert_eq!(Short(-2.5e20).to_string(), "-2.5e20");
+/// assert_eq!(Short(f64::MIN_POSITIVE).to_string().parse::<f64>(), Ok(f64::MIN_POSITIVE));
+/// ```
+#[derive(Debug, Clone, Copy)]
+pub struct Short(pub f64);
+
+impl std::fmt::Display for Short {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let a = self.0.abs();
+        // Where plain notation stops being the shorter: below 1e-4 it needs 4+ zeros, at
+        // 1e16 and beyond 16+ digits.
+        if a != 0.0 && a.is_finite() && !(1e-4..1e16).contains(&a) {
+            write!(f, "{:e}", self.0)
+        } else {
+            write!(f, "{}", self.0)
+        }
+    }
+}
+
 impl CycleRow {
     /// Appends the row's `trajectory.csv` line (no newline).
     pub fn write_csv(&self, s: &mut String) {
@@ -190,36 +219,36 @@ impl CycleRow {
             s,
             "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             self.cycle,
-            self.t,
-            r.x,
-            r.y,
-            r.theta,
-            r.vx,
-            r.vy,
-            r.omega,
-            self.obstacle[0],
-            self.obstacle[1],
-            e.x,
-            e.y,
-            e.vx,
-            e.vy,
-            self.trace_p,
+            Short(self.t),
+            Short(r.x),
+            Short(r.y),
+            Short(r.theta),
+            Short(r.vx),
+            Short(r.vy),
+            Short(r.omega),
+            Short(self.obstacle[0]),
+            Short(self.obstacle[1]),
+            Short(e.x),
+            Short(e.y),
+            Short(e.vx),
+            Short(e.vy),
+            Short(self.trace_p),
             self.est_status.name(),
-            self.fuzzy[0],
-            self.fuzzy[1],
-            self.fuzzy[2],
-            self.fuzzy[3].min(1e300),
-            self.force,
-            self.alpha,
-            self.desired_accel[0],
-            self.desired_accel[1],
-            self.desired_accel[2],
-            self.applied[0],
-            self.applied[1],
-            self.applied[2],
-            self.nis,
+            Short(self.fuzzy[0]),
+            Short(self.fuzzy[1]),
+            Short(self.fuzzy[2]),
+            Short(self.fuzzy[3].min(1e300)),
+            Short(self.force),
+            Short(self.alpha),
+            Short(self.desired_accel[0]),
+            Short(self.desired_accel[1]),
+            Short(self.desired_accel[2]),
+            Short(self.applied[0]),
+            Short(self.applied[1]),
+            Short(self.applied[2]),
+            Short(self.nis),
             self.fused as u8,
-            self.clearance,
+            Short(self.clearance),
             self.saturated as u8,
             self.missed as u8,
             self.plant_mode.code(),
@@ -231,7 +260,14 @@ impl CycleRow {
 
     /// Appends the row's `measurements.csv` line (no newline).
     pub fn write_measurement_csv(&self, s: &mut String) {
-        let _ = write!(s, "{},{},{},{}", self.t, self.pixel[0], self.pixel[1], self.pixel_valid as u8);
+        let _ = write!(
+            s,
+            "{},{},{},{}",
+            Short(self.t),
+            Short(self.pixel[0]),
+            Short(self.pixel[1]),
+            self.pixel_valid as u8
+        );
     }
 
     /// Parses a `trajectory.csv` line (the measurement columns are not in it). A line short
@@ -454,5 +490,32 @@ pub fn judge(
         Some(Outcome::Collision)
     } else {
         route.finished().then_some(Outcome::Reached)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_row_of_tiny_and_huge_floats_is_short_and_reads_back_the_same() {
+        // On main, a decaying covariance written in plain notation made fields of 170
+        // characters and rows of up to 1 707.
+        let mut row = CycleRow {
+            cycle: u64::MAX,
+            t: 1e-300,
+            trace_p: -2.2250738585072014e-308,
+            nis: 1.7976931348623157e308,
+            ..Default::default()
+        };
+        row.robot.x = 1.2345678901234567e-200;
+        row.estimate.vx = -9.87654321e-45;
+        row.fuzzy = [1e-310, 5e-324, 123456.789, 1e300];
+        row.applied = [0.1, -0.2, 3.0];
+        let mut line = String::new();
+        row.write_csv(&mut line);
+        assert!(line.len() < 500, "{} characters: {line}", line.len());
+        assert!(line.split(',').all(|f| f.len() <= 24), "{line}");
+        assert_eq!(CycleRow::parse_csv(&line).unwrap(), row);
     }
 }

@@ -70,9 +70,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     if let Some(k) = o.controller {
         s.controller.kind = k;
     }
-    if o.duration.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
-        bail!("--duration must be a positive number of seconds");
-    }
+    crate::budget::check_duration(o.duration, s.rate_hz)?;
     if o.time_limit_s.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
         bail!("--time-limit must be a positive number of seconds");
     }
@@ -133,6 +131,12 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
         bail!("--{role}-cmd: the command line is empty");
     }
     let out = o.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", s.name, o.mode)));
+    crate::budget::Budget {
+        rate_hz: s.rate_hz,
+        seconds: o.duration.map_or(s.timeout_s, |d| d.min(s.timeout_s)),
+        max_log_mb: o.max_log_mb,
+    }
+    .check(&out)?;
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     for w in &warnings {
         crate::note!("warning: {w}");

@@ -30,6 +30,8 @@ pub struct RunOptions {
     pub controller: Option<ControllerKind>,
     /// Stop after this much simulated time, s.
     pub duration: Option<f64>,
+    /// The cap on the run's logs, MB [default: [`crate::budget::DEFAULT_MAX_LOG_MB`]].
+    pub max_log_mb: Option<u64>,
     /// Output directory [default: `runs/<scenario>-<mode>`].
     pub out: Option<PathBuf>,
     /// Override the scenario's seed.
@@ -90,6 +92,7 @@ impl RunOptions {
             rate: None,
             controller: None,
             duration: None,
+            max_log_mb: None,
             out: None,
             seed: None,
             namespace: None,
