@@ -173,9 +173,9 @@ pub struct ConformanceArgs {
 pub struct SweepArgs {
     /// Scenario files or directories of them (their *.toml), run besides the generated cases.
     pub scenarios: Vec<PathBuf>,
-    /// Generated cases [default: 200 without scenario files, else 0].
-    #[arg(long)]
-    pub count: Option<usize>,
+    /// Generated cases, at most 1 000 000 [default: 200 without scenario files, else 0].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(0..=1_000_000))]
+    pub count: Option<u32>,
     /// Seed of the generated cases (case i is a function of the seed and i alone).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -197,9 +197,10 @@ pub struct SweepArgs {
     /// append :truth to feed one the true obstacle state instead of the EKF's estimate.
     #[arg(long, value_delimiter = ',', default_value = "fuzzy,fuzzy-paper,potential-field")]
     pub controllers: Vec<String>,
-    /// Worker threads [default: one per CPU].
-    #[arg(long)]
-    pub threads: Option<usize>,
+    /// Worker threads, 1 to 1024 (no more are used than there are runs) [default: one per
+    /// CPU].
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1024))]
+    pub threads: Option<u16>,
     /// Output directory.
     #[arg(long, default_value = "runs/sweep")]
     pub out: PathBuf,
@@ -1058,22 +1059,20 @@ fn mcap_line(path: &std::path::Path, w: &crate::mcap::Written) -> String {
     format!("wrote {} ({:.1} MB: {})\n", path.display(), w.bytes as f64 / 1e6, topics.join(", "))
 }
 
-fn sweep(a: SweepArgs) -> anyhow::Result<()> {
-    if a.threads == Some(0) {
-        bail!("--threads must be at least 1");
-    }
+fn sweep(a: SweepArgs) -> anyhow::Result<ExitCode> {
     let mut o = crate::sweep::SweepOptions::new(a.out);
-    o.count = a.count.unwrap_or(if a.scenarios.is_empty() { 200 } else { 0 });
+    o.count = a.count.map_or(if a.scenarios.is_empty() { 200 } else { 0 }, |c| c as usize);
     o.files = a.scenarios;
     o.seed = a.seed;
     o.families = a.families;
     o.drop_rates = a.drop_rates;
     o.controllers = crate::sweep::controllers::parse_list(&a.controllers)?;
     if let Some(t) = a.threads {
-        o.threads = t;
+        o.threads = t as usize;
     }
     o.plots = !a.no_plots;
-    crate::sweep::run(&o).map(|_| ())
+    let r = crate::sweep::run(&o)?;
+    Ok(ExitCode::from(omnifuzz_common::signals::Termination::exit_code(r.interrupted_by)))
 }
 
 #[cfg(feature = "zenoh")]
@@ -1326,7 +1325,7 @@ fn run_loop(a: RunArgs) -> anyhow::Result<()> {
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Sim(a) => sim(a).map(|()| ExitCode::SUCCESS),
-        Command::Sweep(a) => sweep(a).map(|()| ExitCode::SUCCESS),
+        Command::Sweep(a) => sweep(a),
         Command::Run(a) => run_loop(*a).map(|()| ExitCode::SUCCESS),
         Command::Conformance(a) => conformance(a),
         Command::Test(a) => test_plan(a),

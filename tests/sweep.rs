@@ -91,8 +91,13 @@ fn scenario_files_run_beside_generated_cases_and_failures_replay() {
 #[test]
 fn bad_arguments_are_refused_with_reasons() {
     let dir = crate::common::tmp("sweep-bad");
-    let cases: [(&[&str], &str); 7] = [
+    let cases: [(&[&str], &str); 10] = [
         (&["--count", "0"], "nothing to run"),
+        // On main: a failed 80 GB allocation and a backtrace.
+        (&["--count", "100000000"], "1000000"),
+        // On main: reported as used.
+        (&["--count", "2", "--threads", "100000"], "1..=1024"),
+        (&["--count", "2", "--threads", "0"], "1..=1024"),
         (&["--count", "2", "--controllers", "pid"], "no controller 'pid'"),
         (&["--count", "2", "--controllers", "fuzzy,fuzzy"], "listed twice"),
         (&["--count", "2", "--controllers", "fuzzy:lies"], "unknown suffix"),
@@ -106,5 +111,47 @@ fn bad_arguments_are_refused_with_reasons() {
         assert!(!out.status.success() && err.contains(expect), "{args:?}: {err}");
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_stopped_sweep_into_a_used_out_marks_its_partial_results_and_keeps_none_of_the_old() {
+    // On main, a SIGTERM mid-sweep into a used --out left the previous sweep's results
+    // there, unmarked, and exited as if it had finished.
+    use std::io::BufRead;
+    let dir = crate::common::tmp("sweep-stopped");
+    let out = dir.join("o");
+    ok(&sweep(&out, &["--count", "2", "--controllers", "potential-field", "--no-plots"]));
+    let mut child = crate::common::KillOnDrop(
+        Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+            .args(["sweep", "--count", "2000", "--threads", "1", "--no-plots", "--out"])
+            .arg(&out)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let mut lines = std::io::BufReader::new(child.0.stderr.take().unwrap()).lines().map_while(Result::ok);
+    assert!(lines.any(|l| l.contains("runs on 1 thread")), "the runs never started");
+    let pid = rustix::process::Pid::from_raw(child.0.id() as i32).unwrap();
+    rustix::process::kill_process(pid, rustix::process::Signal::TERM).unwrap();
+    let said: Vec<String> = lines.collect();
+    assert_eq!(child.0.wait().unwrap().code(), Some(128 + 15), "{said:?}");
+    let marker = std::fs::read_to_string(out.join("INTERRUPTED")).unwrap();
+    assert!(marker.contains("interrupted by signal 15"), "{marker}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(json["interrupted"], true);
+    let runs = json["runs"].as_u64().unwrap();
+    assert!(runs < 6_000, "{runs} runs: not the whole sweep");
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+    assert_eq!(
+        csv.lines().count() as u64,
+        runs + 1,
+        "sweep.csv holds this sweep's runs, not the earlier one's"
+    );
+    // The next complete sweep there removes the marker.
+    ok(&sweep(&out, &["--count", "2", "--controllers", "potential-field", "--no-plots"]));
+    assert!(!out.join("INTERRUPTED").exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }

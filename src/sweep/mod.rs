@@ -95,6 +95,22 @@ pub struct SweepResult {
     pub threads: usize,
     /// What else the machine did meanwhile.
     pub conditions: crate::bench::machine::Conditions,
+    /// The signal that stopped the sweep before every run was done, if one did: then
+    /// `records` holds the runs that finished.
+    pub interrupted_by: Option<i32>,
+}
+
+impl SweepResult {
+    /// Why the sweep is not complete, if it is not.
+    pub fn interrupted_why(&self, total: usize) -> Option<String> {
+        self.interrupted_by.map(|s| {
+            format!(
+                "interrupted by signal {s} after {:.1} s: {} of {total} runs were done, and what is here is only those",
+                self.wall_s,
+                self.records.len()
+            )
+        })
+    }
 }
 
 /// The sweep's cases: the files' scenarios, then `count` generated ones.
@@ -152,6 +168,18 @@ pub fn run_cases(
     threads: usize,
     progress: impl FnMut(usize, usize),
 ) -> anyhow::Result<Vec<Record>> {
+    let records = run_cases_until(cases, controllers, threads, progress, &|| false)?;
+    Ok(records.into_iter().map(|r| r.unwrap_or_else(|| unreachable!("never stopped"))).collect())
+}
+
+/// [`run_cases`], until `stopped()` says to stop: a run not started by then is `None`.
+pub fn run_cases_until(
+    cases: &[Case],
+    controllers: &[ControllerSpec],
+    threads: usize,
+    progress: impl FnMut(usize, usize),
+    stopped: &(dyn Fn() -> bool + Sync),
+) -> anyhow::Result<Vec<Option<Record>>> {
     // A controller that cannot be built fails the sweep before it starts, not per run.
     if let Some(c) = cases.first() {
         for spec in controllers {
@@ -160,13 +188,14 @@ pub fn run_cases(
         }
     }
     let n = controllers.len();
-    let records = parallel_map(
+    let records = parallel_map_until(
         cases.len() * n,
         threads,
         |j| run_one(j / n, &cases[j / n], &controllers[j % n]),
         progress,
+        stopped,
     );
-    records.into_iter().collect()
+    records.into_iter().map(Option::transpose).collect()
 }
 
 /// One run, reduced to its record.
@@ -190,8 +219,22 @@ fn parallel_map<T: Send>(
     n: usize,
     threads: usize,
     f: impl Fn(usize) -> T + Sync,
-    mut progress: impl FnMut(usize, usize),
+    progress: impl FnMut(usize, usize),
 ) -> Vec<T> {
+    let out = parallel_map_until(n, threads, f, progress, &|| false);
+    // Never stopped: every index below n was computed.
+    out.into_iter().map(|v| v.unwrap_or_else(|| unreachable!("every index is computed"))).collect()
+}
+
+/// [`parallel_map`] until `stopped()`: an index no thread had started by then is `None`
+/// (one started is finished).
+fn parallel_map_until<T: Send>(
+    n: usize,
+    threads: usize,
+    f: impl Fn(usize) -> T + Sync,
+    mut progress: impl FnMut(usize, usize),
+    stopped: &(dyn Fn() -> bool + Sync),
+) -> Vec<Option<T>> {
     let next = AtomicUsize::new(0);
     let stop = AtomicBool::new(false);
     let (tx, rx) = crossbeam_channel::unbounded::<(usize, T)>();
@@ -201,7 +244,7 @@ fn parallel_map<T: Send>(
             let tx = tx.clone();
             let (next, stop, f) = (&next, &stop, &f);
             scope.spawn(move || {
-                while !stop.load(Ordering::Relaxed) {
+                while !stop.load(Ordering::Relaxed) && !stopped() {
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     if i >= n || tx.send((i, f(i))).is_err() {
                         break;
@@ -228,9 +271,16 @@ fn parallel_map<T: Send>(
         }
         stop.store(true, Ordering::Relaxed);
     });
-    // Every index below n was sent exactly once before the channel closed.
-    out.into_iter().map(|v| v.unwrap_or_else(|| unreachable!("every index is computed"))).collect()
+    out
 }
+
+/// What a sweep writes into its `--out`: removed when a sweep starts there, so an earlier
+/// sweep's results never look like this one's (a stopped sweep's are marked as such).
+const OUTPUTS: [&str; 6] =
+    ["sweep.csv", "sweep.json", "speed.json", "sweep.png", "report.html", INTERRUPTED_FILE];
+
+/// The marker beside an interrupted sweep's partial results: what stopped it.
+pub const INTERRUPTED_FILE: &str = "INTERRUPTED";
 
 /// Runs a whole sweep: cases, runs, `sweep.csv`, `sweep.json`, `speed.json`, the failing
 /// cases' scenario files and the plot; prints the table.
@@ -239,45 +289,69 @@ pub fn run(o: &SweepOptions) -> anyhow::Result<SweepResult> {
         bail!("nothing to run: give scenario files or directories, or --count N generated cases");
     }
     std::fs::create_dir_all(&o.out).with_context(|| format!("cannot create {}", o.out.display()))?;
+    for name in OUTPUTS {
+        let p = o.out.join(name);
+        if p.is_file() {
+            std::fs::remove_file(&p)
+                .with_context(|| format!("cannot remove {} (an earlier sweep's)", p.display()))?;
+        }
+    }
+    let stop = omnifuzz_common::signals::Termination::install()?;
     let generation = Instant::now();
     crate::note!("sweep: generating {} cases (seed {}) …", o.count, o.seed);
     let cases = cases(o)?;
     let total = cases.len() * o.controllers.len();
+    // No more threads than runs: the count reported is the count that ran.
+    let threads = o.threads.clamp(1, total.max(1));
     crate::note!(
-        "sweep: {} cases × {} controllers = {total} runs on {} thread{} ({:.1} s to generate)",
+        "sweep: {} cases × {} controllers = {total} runs on {threads} thread{} ({:.1} s to generate)",
         cases.len(),
         o.controllers.len(),
-        o.threads,
-        if o.threads == 1 { "" } else { "s" },
+        if threads == 1 { "" } else { "s" },
         generation.elapsed().as_secs_f64()
     );
     let started = Instant::now();
     let before = crate::bench::machine::Snapshot::take();
     let mut shown = 0;
-    let records = run_cases(&cases, &o.controllers, o.threads, |done, n| {
-        // A line every 5 % (and at the end): a log, not a terminal animation.
-        if done * 20 / n.max(1) > shown || done == n {
-            shown = done * 20 / n.max(1);
-            let t = started.elapsed().as_secs_f64();
-            let left = if done > 0 { t * (n - done) as f64 / done as f64 } else { f64::NAN };
-            crate::note!(
-                "  {done}/{n} runs ({:.0} %), {t:.0} s, ~{left:.0} s left",
-                100.0 * done as f64 / n as f64
-            );
-        }
-    })?;
+    let records = run_cases_until(
+        &cases,
+        &o.controllers,
+        threads,
+        |done, n| {
+            // A line every 5 % (and at the end): a log, not a terminal animation.
+            if done * 20 / n.max(1) > shown || done == n {
+                shown = done * 20 / n.max(1);
+                let t = started.elapsed().as_secs_f64();
+                let left = if done > 0 { t * (n - done) as f64 / done as f64 } else { f64::NAN };
+                crate::note!(
+                    "  {done}/{n} runs ({:.0} %), {t:.0} s, ~{left:.0} s left",
+                    100.0 * done as f64 / n as f64
+                );
+            }
+        },
+        &|| stop.requested(),
+    )?;
+    // A stop keeps the runs that finished, and says so in every file it writes.
+    let interrupted_by = stop.signal();
+    let records: Vec<Record> = records.into_iter().flatten().collect();
     let wall_s = started.elapsed().as_secs_f64();
     let conditions = crate::bench::machine::Snapshot::take().conditions_since(&before, "sweep");
     for n in &conditions.notes {
         crate::note!("warning: while the sweep ran, {n}: its speed is not a clean measurement");
     }
     let cycles = records.iter().map(|r| r.cycles).sum();
-    let result = SweepResult { records, wall_s, cycles, threads: o.threads, conditions };
+    let result = SweepResult { records, wall_s, cycles, threads, conditions, interrupted_by };
     write_outputs(o, &cases, &result)?;
     Ok(result)
 }
 
 fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::Result<()> {
+    let why = r.interrupted_why(cases.len() * o.controllers.len());
+    if let Some(why) = &why {
+        // Before anything else is written: a stopped sweep's files are never unmarked.
+        crate::note!("{why}");
+        crate::output::write_whole(&o.out.join(INTERRUPTED_FILE), format!("{why}\n").as_bytes())?;
+    }
     let names: Vec<String> = o.controllers.iter().map(|c| c.name.clone()).collect();
     let csv = o.out.join("sweep.csv");
     std::fs::write(&csv, report::csv(&r.records))
@@ -285,6 +359,9 @@ fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::R
     let aggregates = report::aggregate(&r.records, &names);
     let json = o.out.join("sweep.json");
     let doc = serde_json::json!({
+        "interrupted": why.is_some(),
+        "interrupted_by": r.interrupted_by,
+        "interrupted_why": why,
         "seed": o.seed,
         "count": o.count,
         "files": o.files,
@@ -309,7 +386,11 @@ fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::R
     write_json(&o.out.join("speed.json"), &speed)?;
     let failures = write_failures(&o.out, cases, &r.records, &o.controllers)?;
     let plot = if o.plots { Some(plots::plot_sweep(&o.out, &aggregates, &r.records, &names)?) } else { None };
-    let mut text = report::text(&aggregates, &names);
+    let mut text = String::new();
+    if let Some(why) = &why {
+        text += &format!("INTERRUPTED: {why}\n\n");
+    }
+    text += &report::text(&aggregates, &names);
     text += &format!(
         "\n{} runs, {} simulated cycles in {:.1} s on {} thread{}: {:.0} cycles/s ({:.0} per thread)\n",
         r.records.len(),
