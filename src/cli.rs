@@ -1167,9 +1167,23 @@ fn test_plan(a: TestArgs) -> anyhow::Result<ExitCode> {
         crate::output::check_file_target(path, "--junit")?;
     }
     let n = plan.cases.len();
-    let results = crate::plan::run(&plan, &base, &out, |i, c| crate::note!("[{}/{n}] {}", i + 1, c.name));
+    // An earlier run's account must not outlive this one's start.
+    let account = out.join("test.json");
+    if account.is_file() {
+        std::fs::remove_file(&account)
+            .with_context(|| format!("cannot remove {} (an earlier run's)", account.display()))?;
+    }
+    let ran = crate::plan::run(&plan, &base, &out, |i, c| crate::note!("[{}/{n}] {}", i + 1, c.name));
+    let results = &ran.results;
+    let interrupted_why = ran.interrupted_by.map(|sig| {
+        let done = results.iter().filter(|r| !matches!(&r.verdict, CaseVerdict::Error(e) if e.starts_with("not run"))).count();
+        format!("interrupted by signal {sig}: {done} of {n} cases ran (the last of them cut short), the rest never did")
+    });
     let mut text = format!("plan {}: {n} cases\n", plan.name);
-    for r in &results {
+    if let Some(why) = &interrupted_why {
+        text += &format!("INTERRUPTED: {why}\n");
+    }
+    for r in results {
         let (v, why) = match &r.verdict {
             CaseVerdict::Passed(d) => ("pass ", d.clone()),
             CaseVerdict::Failed(f) => ("FAIL ", f.join("; ")),
@@ -1181,6 +1195,29 @@ fn test_plan(a: TestArgs) -> anyhow::Result<ExitCode> {
     let passed = results.iter().filter(|r| matches!(r.verdict, CaseVerdict::Passed(_))).count();
     let unjudged = results.iter().filter(|r| matches!(r.verdict, CaseVerdict::NotJudged(_))).count();
     text += &format!("{passed} of {n} cases passed; runs in {}\n", out.display());
+    let cases: Vec<serde_json::Value> = results
+        .iter()
+        .map(|r| {
+            let (verdict, why) = match &r.verdict {
+                CaseVerdict::Passed(d) => ("pass", vec![d.clone()]),
+                CaseVerdict::Failed(f) => ("fail", f.clone()),
+                CaseVerdict::NotJudged(w) => ("not-judged", w.clone()),
+                CaseVerdict::Error(e) => ("error", vec![e.clone()]),
+            };
+            serde_json::json!({"name": r.name, "verdict": verdict, "why": why, "time_s": r.time_s, "out": r.out})
+        })
+        .collect();
+    let doc = serde_json::json!({
+        "interrupted": ran.interrupted_by.is_some(),
+        "interrupted_by": ran.interrupted_by,
+        "interrupted_why": interrupted_why,
+        "plan": plan.name,
+        "cases": cases,
+        "passed": passed,
+    });
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    crate::output::write_whole(&account, (serde_json::to_string_pretty(&doc)? + "\n").as_bytes())?;
+    text += &format!("  wrote {}\n", account.display());
     if unjudged > 0 {
         text += &format!(
             "  {unjudged} could not be judged: the machine was disturbed (run again on a quieter machine)\n"
@@ -1188,7 +1225,7 @@ fn test_plan(a: TestArgs) -> anyhow::Result<ExitCode> {
     }
     // The table first: a JUnit file that cannot be written after all loses nothing else.
     let junit = a.junit.as_ref().map(|path| {
-        crate::output::write_whole(path, crate::plan::junit::render(&plan.name, &results).as_bytes())
+        crate::output::write_whole(path, crate::plan::junit::render(&plan.name, results).as_bytes())
             .map(|()| path)
     });
     match &junit {
@@ -1199,6 +1236,9 @@ fn test_plan(a: TestArgs) -> anyhow::Result<ExitCode> {
     crate::output::print(&text)?;
     if let Some(Err(e)) = junit {
         return Err(e);
+    }
+    if ran.interrupted_by.is_some() {
+        return Ok(ExitCode::from(omnifuzz_common::signals::Termination::exit_code(ran.interrupted_by)));
     }
     // As `conformance`: 1 when a case failed, 3 when none did but one was not judged.
     Ok(if passed == n {
@@ -1224,23 +1264,42 @@ fn conformance(a: ConformanceArgs) -> anyhow::Result<ExitCode> {
     }
     let n = crate::conformance::Trial::ALL.len();
     let mut k = 0;
-    let checks = crate::conformance::run(&o, |t, again| match again {
+    // An earlier battery's verdicts must not outlive this one's start.
+    let path = o.out.join("conformance.json");
+    if path.is_file() {
+        std::fs::remove_file(&path)
+            .with_context(|| format!("cannot remove {} (an earlier battery's)", path.display()))?;
+    }
+    let battery = crate::conformance::run(&o, |t, again| match again {
         None => {
             k += 1;
             crate::note!("[{k}/{n}] {} run", t.name());
         }
         Some(why) => crate::note!("[{k}/{n}] {} run again: {why}", t.name()),
     })?;
+    let checks = &battery.checks;
     std::fs::create_dir_all(&o.out)?;
-    let path = o.out.join("conformance.json");
-    let json =
-        serde_json::json!({ "role": role, "command": o.command, "scenario": o.scenario, "checks": checks });
-    std::fs::write(&path, serde_json::to_string_pretty(&json)? + "\n")
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    let mut text = crate::conformance::report_text(role, &o.command, &checks);
+    let json = serde_json::json!({
+        "interrupted": battery.interrupted_by.is_some(),
+        "interrupted_by": battery.interrupted_by,
+        "interrupted_why": battery.interrupted_why,
+        "role": role,
+        "command": o.command,
+        "scenario": o.scenario,
+        "checks": checks,
+    });
+    crate::output::write_whole(&path, (serde_json::to_string_pretty(&json)? + "\n").as_bytes())?;
+    let mut text = String::new();
+    if let Some(why) = &battery.interrupted_why {
+        text += &format!("INTERRUPTED: {why}\n");
+    }
+    text += &crate::conformance::report_text(role, &o.command, checks);
     text += &format!("  wrote {}\n", path.display());
     crate::output::print(&text)?;
-    Ok(ExitCode::from(crate::conformance::exit_code(&checks)))
+    if battery.interrupted_by.is_some() {
+        return Ok(ExitCode::from(omnifuzz_common::signals::Termination::exit_code(battery.interrupted_by)));
+    }
+    Ok(ExitCode::from(crate::conformance::exit_code(checks)))
 }
 
 fn run_loop(a: RunArgs) -> anyhow::Result<()> {

@@ -402,7 +402,7 @@ fn a_sigkilled_launcher_s_namespaces_go_with_the_next_launcher_and_a_stranger_s_
     let stranger = u32::MAX - 7;
     let theirs = format!("omnifuzz-{stranger}-far");
     assert!(std::process::Command::new("ip").args(["netns", "add", &theirs]).status().unwrap().success());
-    let e = NetnsPair::create(stranger).err().expect("a namespace of the same name exists");
+    let e = NetnsPair::create(stranger).expect_err("a namespace of the same name exists");
     assert!(e.to_string().contains("did not make it"), "{e}");
     assert!(netns_exists(&theirs), "a stranger's namespace was deleted");
     assert!(!netns_exists(&format!("omnifuzz-{stranger}-near")), "what it made is removed");

@@ -505,3 +505,96 @@ fn a_candidate_printing_without_end_fills_its_capped_log_not_the_disk() {
     assert_clean(&ns);
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// Starts `args` (an `omnifuzz` command) tagged as test `ns`'s, reads its stderr until a
+/// line contains `started`, then SIGTERMs it: its exit status and what it said after.
+fn interrupt_once(
+    ns: &str,
+    args: &[&str],
+    started: &str,
+    ready: impl FnOnce(),
+) -> (std::process::ExitStatus, Vec<String>) {
+    use std::io::BufRead;
+    let mut child = KillOnDrop(
+        omnifuzz(ns)
+            .args(args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let stdout = child.0.stdout.take().unwrap();
+    let printed = std::thread::spawn(move || std::io::read_to_string(stdout).unwrap_or_default());
+    let mut lines = std::io::BufReader::new(child.0.stderr.take().unwrap()).lines().map_while(Result::ok);
+    assert!(lines.any(|l| l.contains(started)), "{args:?} never said {started:?}");
+    ready();
+    let pid = rustix::process::Pid::from_raw(child.0.id() as i32).unwrap();
+    rustix::process::kill_process(pid, Signal::TERM).unwrap();
+    let mut said: Vec<String> = lines.collect();
+    let status = child.0.wait().unwrap();
+    said.extend(printed.join().unwrap().lines().map(str::to_string));
+    (status, said)
+}
+
+#[test]
+fn an_interrupted_plan_or_battery_says_so_everywhere_and_exits_as_stopped() {
+    // On main, a stopped plan exited 1 like a failed one, its JUnit file listing only the
+    // cases that ran (a complete-looking, smaller plan); a stopped battery wrote nothing,
+    // leaving an earlier conformance.json in place.
+    let ns = namespace("plan-stop");
+    let dir = tmp("plan-stop");
+    let plan = dir.join("plan.toml");
+    let mut text = String::from("name = \"three\"\n");
+    for name in ["first", "second", "third"] {
+        text += &format!(
+            "[[case]]\nname = \"{name}\"\nscenario = \"case-a\"\nmode = \"realtime\"\nduration_s = 20\n[case.expect]\noutcome = \"stopped\"\n"
+        );
+    }
+    std::fs::write(&plan, text).unwrap();
+    let junit = dir.join("junit.xml");
+    let out = dir.join("out");
+    let trajectory = out.join("first").join("trajectory.csv");
+    let (status, said) = interrupt_once(
+        &ns,
+        &["test", plan.to_str().unwrap(), "--out", out.to_str().unwrap(), "--junit", junit.to_str().unwrap()],
+        "[1/3] first",
+        || wait_for_logged_rows(&trajectory, 200),
+    );
+    assert_eq!(status.code(), Some(128 + 15), "{said:?}");
+    assert!(said.iter().any(|l| l.starts_with("INTERRUPTED")), "{said:?}");
+    let account: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("test.json")).unwrap()).unwrap();
+    assert_eq!(
+        (account["interrupted"].as_bool(), account["interrupted_by"].as_i64()),
+        (Some(true), Some(15))
+    );
+    let xml = std::fs::read_to_string(&junit).unwrap();
+    assert!(xml.contains("tests=\"3\"") && xml.matches("<error message=\"not run").count() == 2, "{xml}");
+    assert_clean(&ns);
+    // A battery: an earlier conformance.json is gone, the new one says it is no verdict.
+    let ns = namespace("battery-stop");
+    let cout = dir.join("conformance");
+    std::fs::create_dir_all(&cout).unwrap();
+    std::fs::write(cout.join("conformance.json"), "{\"checks\": \"an earlier battery's\"}").unwrap();
+    let (status, said) = interrupt_once(
+        &ns,
+        &[
+            "conformance",
+            "--role",
+            "controller",
+            "--out",
+            cout.to_str().unwrap(),
+            "--",
+            env!("CARGO_BIN_EXE_omnifuzz-controller"),
+        ],
+        "[1/",
+        || {},
+    );
+    assert_eq!(status.code(), Some(128 + 15), "{said:?}");
+    let account: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cout.join("conformance.json")).unwrap()).unwrap();
+    assert_eq!(account["interrupted"], true, "{account}");
+    assert!(said.iter().any(|l| l.starts_with("INTERRUPTED")), "{said:?}");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -215,10 +215,7 @@ impl Trial {
 /// realtime trial again, with why ([`judge::deadline_attempt`]). A trial whose run fails
 /// fails every check judged on it, with the run's error as the reason; a Ctrl-C ends the
 /// battery with an error.
-pub fn run(
-    o: &ConformanceOptions,
-    mut progress: impl FnMut(Trial, Option<&str>),
-) -> anyhow::Result<Vec<Check>> {
+pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial, Option<&str>)) -> anyhow::Result<Battery> {
     if o.role == Role::Plant {
         bail!(
             "--role plant: a plant of your own cannot be checked yet (the checks read our plant's logs); check a controller or an estimator"
@@ -240,7 +237,7 @@ pub fn run(
     let mut trials = std::collections::VecDeque::from(Trial::ALL);
     while let Some(trial) = trials.pop_front() {
         if stop.requested() {
-            bail!("interrupted (SIGINT or SIGTERM) before the {} run", trial.name());
+            return Ok(Battery::interrupted(checks, &stop, format!("before the {} run", trial.name())));
         }
         // Only the realtime trial is ever run again.
         let again = rerun.last().filter(|_| trial == Trial::Realtime);
@@ -254,7 +251,12 @@ pub fn run(
         }
         let s = match crate::launcher::run(&options) {
             Ok(s) if s.interrupted => {
-                bail!("interrupted (SIGINT or SIGTERM) during the {} run", trial.name())
+                return Ok(Battery::interrupted(checks, &stop, format!("during the {} run", trial.name())));
+            }
+            // A run that a stop request ended in an error is the stop, not the candidate's
+            // failure.
+            Err(_) if stop.requested() => {
+                return Ok(Battery::interrupted(checks, &stop, format!("during the {} run", trial.name())));
             }
             Ok(s) => s,
             Err(e) => {
@@ -311,7 +313,34 @@ pub fn run(
             }
         }
     }
-    Ok(checks)
+    Ok(Battery { checks, interrupted_by: None, interrupted_why: None })
+}
+
+/// What a battery judged: every check, or — when a stop request cut it short — the checks
+/// of the runs that finished, and why it is not complete.
+#[derive(Debug, Clone)]
+pub struct Battery {
+    /// The checks, in the order of the runs.
+    pub checks: Vec<Check>,
+    /// The signal that stopped the battery before its last run, if one did.
+    pub interrupted_by: Option<i32>,
+    /// What it stopped in, if it did.
+    pub interrupted_why: Option<String>,
+}
+
+impl Battery {
+    fn interrupted(
+        checks: Vec<Check>,
+        stop: &omnifuzz_common::signals::Termination,
+        when: String,
+    ) -> Battery {
+        let signal = stop.signal().unwrap_or(15);
+        let why = format!(
+            "interrupted by signal {signal} {when}: {} checks were judged, the rest never were (this is no verdict on the candidate)",
+            checks.len()
+        );
+        Battery { checks, interrupted_by: Some(signal), interrupted_why: Some(why) }
+    }
 }
 
 /// What a trajectory says of the robot and the commands, row by row: what the forged

@@ -386,13 +386,25 @@ pub fn unfired(o: &RunOptions, events: &[FaultEvent], elapsed_s: f64) -> Vec<Str
 /// Runs every case of `plan` (read from `base`) into `out/<case>`; `progress` hears of
 /// each case as it starts. A Ctrl-C ends the plan: the case it cut short is an error, and
 /// the cases after it are not run.
-pub fn run(plan: &Plan, base: &Path, out: &Path, mut progress: impl FnMut(usize, &Case)) -> Vec<CaseResult> {
+pub fn run(plan: &Plan, base: &Path, out: &Path, mut progress: impl FnMut(usize, &Case)) -> PlanRun {
     // A Ctrl-C between two runs (or one a run ended in an error) ends the plan too.
     let stop = omnifuzz_common::signals::Termination::install().ok();
     let mut results = Vec::new();
     for (i, case) in plan.cases.iter().enumerate() {
-        if stop.as_ref().is_some_and(|s| s.requested()) {
-            break;
+        if let Some(signal) = stop.as_ref().and_then(|s| s.signal()) {
+            // Every case is in the results: one never run is an error, not a missing line
+            // (a JUnit file of fewer cases would read as a complete, smaller plan).
+            for case in &plan.cases[i..] {
+                results.push(CaseResult {
+                    name: case.name.clone(),
+                    time_s: 0.0,
+                    out: out.join(slug(&case.name)),
+                    verdict: CaseVerdict::Error(format!(
+                        "not run: the plan was interrupted by signal {signal}"
+                    )),
+                });
+            }
+            return PlanRun { results, interrupted_by: Some(signal) };
         }
         progress(i, case);
         let dir = out.join(slug(&case.name));
@@ -425,11 +437,22 @@ pub fn run(plan: &Plan, base: &Path, out: &Path, mut progress: impl FnMut(usize,
             out: dir,
             verdict,
         });
-        if interrupted {
-            break;
+        if interrupted && stop.is_none() {
+            // No handler of its own to ask again: the run's word is the stop.
+            return PlanRun { results, interrupted_by: Some(15) };
         }
     }
-    results
+    PlanRun { results, interrupted_by: None }
+}
+
+/// What a plan's run gave: a result per case, and the signal that stopped it, if one did
+/// (the case it cut short is an error, the cases after it errors that say they never ran).
+#[derive(Debug, Clone)]
+pub struct PlanRun {
+    /// Every case of the plan, in order.
+    pub results: Vec<CaseResult>,
+    /// The signal that stopped the plan before its last case was done.
+    pub interrupted_by: Option<i32>,
 }
 
 /// One line of what a run did.
