@@ -401,6 +401,11 @@ impl PlantNode {
         let mode = self.watchdog.period(answer.is_some());
         let mut row = row_from(obs, clearance, self.applied, answer.map(|(c, _)| c));
         (row.plant_mode, row.leg) = (mode, self.route.leg());
+        // The limit is the plant's to enforce, whatever the command's flag says: a
+        // command beyond it is scaled (and logged as scaled) before it is applied.
+        if let Some((c, _)) = answer {
+            row.saturated |= self.world.params().saturate(&WheelTorques::from(c.torques)).1;
+        }
         rows.push_row(row);
         if let Some(end) = self.end_of(obs, clearance) {
             return Some(end);
@@ -413,7 +418,7 @@ impl PlantNode {
             Some((flags, _)) if self.evade.is_some() && flags.contains(CommandFlags::STOPPING) => {
                 self.applied = self.brake()
             }
-            Some((_, torques)) => self.applied = WheelTorques::from(torques),
+            Some((_, torques)) => self.applied = self.world.params().saturate(&WheelTorques::from(torques)).0,
             None if mode == PlantMode::SafeStop => self.applied = self.brake(),
             None => {}
         }
@@ -703,6 +708,26 @@ mod tests {
         assert_eq!(r.rows[0].applied, [0.0; 3], "zero torque before the first answer");
         assert_eq!(r.rows[1].applied, push(7, 0).torques, "frame 0's answer drives step 1 → 2");
         assert!(!r.rows[0].missed && !r.rows[1].missed);
+    }
+
+    #[test]
+    fn a_command_beyond_the_limit_is_logged_as_the_plant_applied_it_and_as_saturated() {
+        // On main the log showed u = 1000 and saturated = 0 for a controller that sent 1000
+        // without its flag, while the plant applied the scaled torque.
+        let mut r = Run::new();
+        let limit = scenario().robot.params.torque_limit;
+        let wild = WheelCommand { epoch: 7, cycle: r.frame.cycle, torques: [0.0, -1000.0, 500.0], ..Default::default() };
+        assert_eq!(r.node.offer(&wild, CTL, 10), AnswerAdmission::Accepted);
+        r.k += 1;
+        match r.node.tick(TickTime { now_ns: r.k * T, late_ns: Some(0), skipped: 0 }, &mut r.rows) {
+            Step::Publish(f) => r.frame = f,
+            other => panic!("ended: {other:?}"),
+        }
+        r.cycle(true, 0);
+        assert!(r.rows[0].saturated, "the answer was beyond the limit, flag or no flag");
+        let applied = r.rows[1].applied;
+        assert!((applied[1] + limit).abs() < 1e-12 && (applied[2] - limit / 2.0).abs() < 1e-12, "{applied:?}");
+        assert!(!r.rows[1].saturated, "a command within the limit is not");
     }
 
     #[test]
