@@ -28,4 +28,10 @@ pub struct ReceiverCounts {
     /// Frames the controller answered without a fresh estimate (coasting or stopping).
     #[serde(default)]
     pub degraded: u64,
+    /// The plant only: commands whose timestamps are out of order (`t_sensor ≤
+    /// t_estimate ≤ t_command ≤` taken fails: a stamp left 0, or another clock's), whose
+    /// hops are therefore not measured. Meaningful on one host, where every process reads
+    /// the same CLOCK_MONOTONIC.
+    #[serde(default)]
+    pub misstamped: u64,
 }

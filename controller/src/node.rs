@@ -322,6 +322,7 @@ impl ControllerNode {
             foreign: self.frames.foreign() + self.estimates.foreign(),
             malformed: self.frames.malformed() + self.estimates.malformed(),
             resets: self.resets,
+            misstamped: 0,
         }
     }
 

@@ -130,6 +130,7 @@ impl EstimatorNode {
             malformed: self.frames.malformed(),
             resets: self.resets,
             degraded: 0,
+            misstamped: 0,
         }
     }
 
@@ -226,7 +227,15 @@ mod tests {
         assert_eq!(n.on_frame(&frame(1, 50, FrameFlags::NONE), Origin::default()), EstimatorStep::Ignored);
         assert_eq!(
             n.counts(),
-            ReceiverCounts { processed: 51, rejected: 3, foreign: 0, malformed: 0, resets: 2, degraded: 0 }
+            ReceiverCounts {
+                processed: 51,
+                rejected: 3,
+                foreign: 0,
+                malformed: 0,
+                resets: 2,
+                degraded: 0,
+                misstamped: 0
+            }
         );
         let end = SensorFrame { flags: FrameFlags::END_OF_RUN, ..frame(2, 1, FrameFlags::NONE) };
         assert_eq!(n.on_frame(&end, Origin::default()), EstimatorStep::EndOfRun);

@@ -184,6 +184,8 @@ def main() -> int:
             c.estimate_trace = sum(e.covariance[i * 5] for i in range(4))
             c.estimate_nis, c.estimate_compute_ns = e.nis, e.compute_ns
         else:
+            # Answered without one: the stamp says when (0 would read as a hop since boot).
+            c.t_estimate_ns = now_ns()
             c.estimate[:] = [nan] * 4
         c.compute_ns = now_ns() - t0
         for _ in range(2 if a.answer_twice else 1):

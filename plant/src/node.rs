@@ -161,6 +161,10 @@ pub struct PlantStats {
     /// Commands rejected as malformed (a wrong version, NaN or out-of-range torques).
     #[serde(default)]
     pub malformed_messages: u64,
+    /// Commands whose timestamps were out of order, their hops not measured
+    /// ([`omnifuzz_common::counts::ReceiverCounts::misstamped`]).
+    #[serde(default)]
+    pub misstamped_commands: u64,
     /// The per-hop distributions.
     pub timing: latency::Timing,
     /// Compute time inside the estimator, as reported in the messages.
@@ -209,6 +213,8 @@ pub struct PlantNode {
     first_tick_ns: Option<u64>,
     last_tick_ns: u64,
     misses: u64,
+    /// Commands whose stamps were out of order (their hops not measured).
+    misstamped: u64,
     tick_overruns: u64,
     skipped_periods: u64,
 }
@@ -265,6 +271,7 @@ impl PlantNode {
             first_tick_ns: None,
             last_tick_ns: 0,
             misses: 0,
+            misstamped: 0,
             tick_overruns: 0,
             skipped_periods: 0,
         })
@@ -386,7 +393,11 @@ impl PlantNode {
         let answer = self.answer.as_ref();
         match answer {
             Some((c, taken)) => {
-                if let Some(m) = self.latency.as_mut() {
+                if !stamped_in_order(c, *taken) {
+                    // A stamp left 0 (or from another clock) would read as a hop of the
+                    // time since boot: counted, not measured.
+                    self.misstamped += 1;
+                } else if let Some(m) = self.latency.as_mut() {
                     let [e, k, r, l] = hops_of(c, *taken);
                     m.hops.record(Hop::EstimatorHop, e);
                     m.hops.record(Hop::ControllerHop, k);
@@ -507,6 +518,7 @@ impl PlantNode {
             rejected_messages: self.commands.rejected(),
             foreign_messages: self.commands.foreign(),
             malformed_messages: self.commands.malformed(),
+            misstamped_commands: self.misstamped,
             timing: self.latency.as_ref().map(|l| l.hops.timing()).unwrap_or_default(),
             estimator_compute: self
                 .latency
@@ -520,6 +532,12 @@ impl PlantNode {
                 .unwrap_or_default(),
         }
     }
+}
+
+/// Whether a command taken at `taken` carries its stamps in the order they were made:
+/// frame, estimate, command, then taken.
+fn stamped_in_order(c: &WheelCommand, taken: u64) -> bool {
+    c.t_sensor_ns <= c.t_estimate_ns && c.t_estimate_ns <= c.t_command_ns && c.t_command_ns <= taken
 }
 
 /// The estimator, controller, return hop and whole loop of a command taken at `taken`, ns,
@@ -711,12 +729,38 @@ mod tests {
     }
 
     #[test]
+    fn a_command_whose_stamps_are_out_of_order_is_counted_and_not_timed() {
+        // On main a candidate leaving t_estimate_ns = 0 gave the loop a hop of the time since
+        // boot instead of a validity failure.
+        let mut r = Run::new();
+        let mut c = push(7, r.frame.cycle);
+        (c.t_sensor_ns, c.t_estimate_ns, c.t_command_ns) = (1_000, 0, 2_000);
+        assert_eq!(r.node.offer(&c, CTL, 3_000), AnswerAdmission::Accepted);
+        r.k += 1;
+        let Step::Publish(f) =
+            r.node.tick(TickTime { now_ns: r.k * T, late_ns: Some(0), skipped: 0 }, &mut r.rows)
+        else {
+            panic!()
+        };
+        r.frame = f;
+        r.cycle(true, 0);
+        let s = r.node.stats();
+        assert_eq!(s.misstamped_commands, 1, "the misstamped one, not the next");
+        assert_eq!(s.deadline_misses, 0, "it was still acted on");
+    }
+
+    #[test]
     fn a_command_beyond_the_limit_is_logged_as_the_plant_applied_it_and_as_saturated() {
         // On main the log showed u = 1000 and saturated = 0 for a controller that sent 1000
         // without its flag, while the plant applied the scaled torque.
         let mut r = Run::new();
         let limit = scenario().robot.params.torque_limit;
-        let wild = WheelCommand { epoch: 7, cycle: r.frame.cycle, torques: [0.0, -1000.0, 500.0], ..Default::default() };
+        let wild = WheelCommand {
+            epoch: 7,
+            cycle: r.frame.cycle,
+            torques: [0.0, -1000.0, 500.0],
+            ..Default::default()
+        };
         assert_eq!(r.node.offer(&wild, CTL, 10), AnswerAdmission::Accepted);
         r.k += 1;
         match r.node.tick(TickTime { now_ns: r.k * T, late_ns: Some(0), skipped: 0 }, &mut r.rows) {
@@ -726,7 +770,10 @@ mod tests {
         r.cycle(true, 0);
         assert!(r.rows[0].saturated, "the answer was beyond the limit, flag or no flag");
         let applied = r.rows[1].applied;
-        assert!((applied[1] + limit).abs() < 1e-12 && (applied[2] - limit / 2.0).abs() < 1e-12, "{applied:?}");
+        assert!(
+            (applied[1] + limit).abs() < 1e-12 && (applied[2] - limit / 2.0).abs() < 1e-12,
+            "{applied:?}"
+        );
         assert!(!r.rows[1].saturated, "a command within the limit is not");
     }
 

@@ -178,18 +178,21 @@ pub fn answers_once(role: Role, f: &RunFacts) -> Check {
 /// Judged over `runs` (each run's receiver counts).
 pub fn valid_messages<'a>(role: Role, runs: impl IntoIterator<Item = &'a RunFacts>) -> Check {
     let name = VALID_MESSAGES;
-    let mut malformed = 0;
+    let (mut malformed, mut misstamped) = (0, 0);
     for f in runs {
         match receiver_counts(role, f) {
             Ok(c) => malformed += c.malformed,
             Err(why) => return Check::fail(name, why),
         }
+        // The battery runs on one host: every stamp is of one clock, and the other roles
+        // are ours, so a command whose stamps are out of order carries the candidate's.
+        misstamped += f.counts.plant.map_or(0, |c| c.misstamped);
     }
     Check::of(
         name,
-        malformed == 0,
+        malformed == 0 && misstamped == 0,
         format!(
-            "the {} refused {malformed} as malformed (wrong version, NaN or infinite, beyond 1e6)",
+            "the {} refused {malformed} as malformed (wrong version, NaN or infinite, beyond 1e6); {misstamped} commands reached the plant with their timestamps out of order (t_sensor ≤ t_estimate ≤ t_command ≤ taken: a stamp left 0?)",
             receiver_of(role)
         ),
     )
@@ -201,13 +204,82 @@ pub fn exits_at_end_of_run(role: Role, f: &RunFacts) -> Check {
     Check::of(EXITS_AT_END, *exit == clean_exit(), format!("after the end of run: {exit}"))
 }
 
-/// Reaches the target of the scenario without coming nearer the obstacle than `min_m`.
-pub fn closed_loop(f: &RunFacts, min_m: f64) -> Check {
-    Check::of(
-        CLOSED_LOOP,
-        f.outcome == Outcome::Reached && f.min_clearance_m >= min_m,
-        format!("{}, min clearance {:.3} m (at least {min_m} m asked)", f.outcome.name(), f.min_clearance_m),
-    )
+/// Reaches the target of the scenario without coming nearer the obstacle than `min_m` —
+/// and, for a candidate estimator, by its estimates (`tracking`): our controller dodges
+/// even an estimator that never tracks, by its own caution, so the outcome alone would
+/// pass one that says "uninitialized" for ever.
+pub fn closed_loop(f: &RunFacts, min_m: f64, tracking: Option<&Tracking>) -> Check {
+    let reached = f.outcome == Outcome::Reached && f.min_clearance_m >= min_m;
+    let mut why =
+        format!("{}, min clearance {:.3} m (at least {min_m} m asked)", f.outcome.name(), f.min_clearance_m);
+    let tracked = tracking.is_none_or(|t| {
+        why += &format!("; {}", t.describe());
+        t.passes()
+    });
+    Check::of(CLOSED_LOOP, reached && tracked, why)
+}
+
+/// How an estimator tracked the obstacle over a run, from its log: the share of cycles it
+/// had a track (tracking or coasting), and how far its estimate was from the true obstacle
+/// while it was tracking.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tracking {
+    /// Cycles logged.
+    pub cycles: u64,
+    /// Cycles with a track (tracking or coasting).
+    pub tracked: u64,
+    /// The 95th percentile of the position error while tracking, m (NaN without any).
+    pub p95_error_m: f64,
+}
+
+impl Tracking {
+    /// The least share of cycles with a track (ours: all but the first few on case A).
+    pub const MIN_TRACKED: f64 = 0.5;
+    /// The largest 95th-percentile position error while tracking, m (ours: about 0.01 m
+    /// on case A).
+    pub const MAX_P95_ERROR_M: f64 = 0.3;
+
+    /// From the rows of a run's `trajectory.csv`.
+    pub fn of(rows: impl IntoIterator<Item = omnifuzz_common::record::CycleRow>) -> Tracking {
+        use omnifuzz_common::messages::TrackStatus;
+        let (mut cycles, mut tracked, mut errors) = (0, 0, Vec::new());
+        for r in rows {
+            cycles += 1;
+            if matches!(r.est_status, TrackStatus::Tracking | TrackStatus::Coasting) {
+                tracked += 1;
+            }
+            if r.est_status == TrackStatus::Tracking {
+                let e = (r.estimate.x - r.obstacle[0]).hypot(r.estimate.y - r.obstacle[1]);
+                // A NaN estimate while "tracking" is as far off as can be.
+                errors.push(if e.is_nan() { f64::INFINITY } else { e });
+            }
+        }
+        errors.sort_by(f64::total_cmp);
+        let p95_error_m = match errors.len() {
+            0 => f64::NAN,
+            n => errors[(n * 95 / 100).min(n - 1)],
+        };
+        Tracking { cycles, tracked, p95_error_m }
+    }
+
+    fn share(&self) -> f64 {
+        self.tracked as f64 / self.cycles.max(1) as f64
+    }
+
+    /// Whether the estimator tracked well enough for its closed loop to count as its own.
+    pub fn passes(&self) -> bool {
+        self.share() >= Self::MIN_TRACKED && self.p95_error_m <= Self::MAX_P95_ERROR_M
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "a track in {:.0} % of the cycles (at least {:.0} % asked), 95 % of the tracked estimates within {:.3} m of the obstacle (at most {} m asked)",
+            100.0 * self.share(),
+            100.0 * Self::MIN_TRACKED,
+            self.p95_error_m,
+            Self::MAX_P95_ERROR_M
+        )
+    }
 }
 
 /// Drives a route of `legs` legs to its end: each frame names its waypoint, and a
@@ -407,6 +479,45 @@ mod tests {
     use super::super::Verdict;
     use super::*;
 
+    #[test]
+    fn an_estimator_that_never_tracks_fails_the_closed_loop_though_the_robot_got_through() {
+        use omnifuzz_common::messages::TrackStatus;
+        use omnifuzz_common::record::CycleRow;
+        let row = |status, err: f64| {
+            let mut r = CycleRow { est_status: status, obstacle: [5.0, 5.0], ..Default::default() };
+            (r.estimate.x, r.estimate.y) = (5.0 + err, 5.0);
+            r
+        };
+        let f = clean();
+        let ours = Tracking::of(
+            (0..1000)
+                .map(|i| row(if i < 5 { TrackStatus::Uninitialized } else { TrackStatus::Tracking }, 0.01)),
+        );
+        assert_eq!(closed_loop(&f, 0.5, Some(&ours)).verdict, Verdict::Pass);
+        // On main: passed, 0.76 m clearance on case A, never a track.
+        let never = Tracking::of((0..1000).map(|_| row(TrackStatus::Uninitialized, f64::NAN)));
+        let c = closed_loop(&f, 0.5, Some(&never));
+        assert_eq!(c.verdict, Verdict::Fail, "{}", c.reason);
+        let wrong = Tracking::of((0..1000).map(|_| row(TrackStatus::Tracking, 2.0)));
+        assert_eq!(closed_loop(&f, 0.5, Some(&wrong)).verdict, Verdict::Fail);
+        assert_eq!(
+            closed_loop(&f, 0.5, None).verdict,
+            Verdict::Pass,
+            "a controller is judged by the outcome"
+        );
+    }
+
+    #[test]
+    fn a_command_whose_stamps_are_out_of_order_is_not_a_valid_message() {
+        let mut f = clean();
+        assert_eq!(valid_messages(Role::Controller, [&f]).verdict, Verdict::Pass);
+        f.counts.plant = Some(ReceiverCounts { misstamped: 3, ..f.counts.plant.unwrap() });
+        for role in [Role::Controller, Role::Estimator] {
+            let c = valid_messages(role, [&f]);
+            assert_eq!(c.verdict, Verdict::Fail, "{role}: {}", c.reason);
+        }
+    }
+
     fn clean() -> RunFacts {
         let counts = ReceiverCounts { processed: 1000, ..Default::default() };
         RunFacts {
@@ -583,10 +694,10 @@ mod tests {
         let f = RunFacts { deadline_misses: 10, ..clean() };
         assert_eq!(meets_deadline(Role::Controller, &f, 1.0).verdict, Verdict::Pass);
         assert_eq!(meets_deadline(Role::Controller, &f, 0.5).verdict, Verdict::Fail);
-        assert_eq!(closed_loop(&clean(), 0.5).verdict, Verdict::Pass);
-        assert_eq!(closed_loop(&clean(), 1.0).verdict, Verdict::Fail);
+        assert_eq!(closed_loop(&clean(), 0.5, None).verdict, Verdict::Pass);
+        assert_eq!(closed_loop(&clean(), 1.0, None).verdict, Verdict::Fail);
         let hit = RunFacts { outcome: Outcome::Collision, ..clean() };
-        assert_eq!(closed_loop(&hit, 0.0).verdict, Verdict::Fail);
+        assert_eq!(closed_loop(&hit, 0.0, None).verdict, Verdict::Fail);
         assert_eq!(exits_at_end_of_run(Role::Controller, &clean()).verdict, Verdict::Pass);
     }
 }

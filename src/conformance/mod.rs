@@ -270,7 +270,26 @@ pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial, Option<&str>)
             Trial::Lockstep => {
                 checks.push(judge::answers_once(role, &f));
                 checks.push(judge::exits_at_end_of_run(role, &f));
-                checks.push(judge::closed_loop(&f, o.min_clearance_m));
+                let tracking = match role {
+                    Role::Estimator => {
+                        let mut rows = Vec::new();
+                        match crate::output::for_each_row(&s.out_dir.join("trajectory.csv"), |r| rows.push(r))
+                        {
+                            Ok(()) => Some(judge::Tracking::of(rows)),
+                            Err(e) => {
+                                checks.push(Check::fail(
+                                    judge::CLOSED_LOOP,
+                                    format!("cannot read the trajectory: {e:#}"),
+                                ));
+                                None
+                            }
+                        }
+                    }
+                    _ => None,
+                };
+                if role != Role::Estimator || tracking.is_some() {
+                    checks.push(judge::closed_loop(&f, o.min_clearance_m, tracking.as_ref()));
+                }
                 clean = Some((f, s.out_dir));
             }
             Trial::Patrol => {

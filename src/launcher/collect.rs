@@ -517,6 +517,7 @@ pub fn summarize(c: Collected, mut ctx: RunContext<'_>) -> (LoopSummary, Vec<Cyc
                 rejected: p.stats.rejected_messages,
                 foreign: p.stats.foreign_messages,
                 malformed: p.stats.malformed_messages,
+                misstamped: p.stats.misstamped_commands,
                 ..Default::default()
             }),
             estimator: c.estimator.as_ref().map(|r| r.counts),
