@@ -1011,7 +1011,9 @@ fn echo(a: EchoArgs) -> anyhow::Result<()> {
     }
     omnifuzz_common::ipc::check_namespace(&a.namespace)?;
     let stop = omnifuzz_common::signals::Termination::install()?;
-    let tap = crate::tap::Tap::open(&a.namespace)?;
+    let tap = crate::tap::Tap::open(&a.namespace, std::time::Duration::from_secs_f64(a.timeout), &|| {
+        stop.requested()
+    })?;
     crate::note!("echo: listening on namespace '{}' ({})", a.namespace, a.topics.join(", "));
     let (mut printed, mut quiet_since) = (0u64, std::time::Instant::now());
     let mut out = std::io::stdout().lock();

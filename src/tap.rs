@@ -87,13 +87,37 @@ pub struct Tap {
 }
 
 impl Tap {
-    /// Attaches to the loop in `namespace` (it need not be running yet).
-    pub fn open(namespace: &str) -> anyhow::Result<Tap> {
-        let lp = Loop::open(namespace, &format!("tap-{}", std::process::id()))?;
+    /// Attaches to the loop in `namespace`, waiting for it to start if it has not yet
+    /// (until `stopped()` or `wait` has passed): passive, it takes none of the loop's
+    /// ports (its own are in [`omnifuzz_common::ipc::MAX_TAPS`] slots kept for taps) and
+    /// makes no service, so a run started after it finds its namespace free.
+    pub fn open(
+        namespace: &str,
+        wait: std::time::Duration,
+        stopped: &dyn Fn() -> bool,
+    ) -> anyhow::Result<Tap> {
+        let since = std::time::Instant::now();
+        let lp = loop {
+            match Loop::open_tap(namespace) {
+                Ok(lp) => break lp,
+                Err(omnifuzz_common::ipc::IpcError::Missing { .. })
+                    if since.elapsed() < wait && !stopped() =>
+                {
+                    // No loop yet: nothing to be woken by but its services appearing.
+                    std::thread::sleep(std::time::Duration::from_millis(100));
+                }
+                Err(omnifuzz_common::ipc::IpcError::Missing { .. }) => anyhow::bail!(
+                    "no loop in namespace '{namespace}' within {:.0} s: is one running there? (omnifuzz run --namespace {namespace})",
+                    wait.as_secs_f64()
+                ),
+                Err(e) => return Err(e.into()),
+            }
+        };
+        let _turn = omnifuzz_common::ipc::TapLock::take(namespace)?;
         Ok(Tap {
-            frames: lp.sensor.inbox()?,
-            estimates: lp.estimate.inbox()?,
-            commands: lp.command.inbox()?,
+            frames: lp.sensor.tap_inbox()?,
+            estimates: lp.estimate.tap_inbox()?,
+            commands: lp.command.tap_inbox()?,
             _lp: lp,
         })
     }

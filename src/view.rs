@@ -37,6 +37,13 @@ pub const CHANNELS: [(u32, &str, &str); 4] = [
 /// Messages a client may queue before it starts losing them (~1 s at 1 kHz, 4 channels).
 const CLIENT_QUEUE: usize = 4096;
 
+/// Clients served at once: one more is turned away (each costs a thread and its queue).
+pub const MAX_CLIENTS: usize = 16;
+
+/// How long a connection may take to finish its WebSocket handshake, and to write or read
+/// any one frame after: an idle socket must not hold a thread for ever.
+pub const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(5);
+
 /// One message for the clients: channel, timestamp (ns), JSON bytes.
 type Outgoing = (u32, u64, Arc<Vec<u8>>);
 
@@ -46,6 +53,13 @@ pub fn serve(namespace: &str, listen: &str) -> anyhow::Result<()> {
     let stop = omnifuzz_common::signals::Termination::install()?;
     let listener = TcpListener::bind(listen).with_context(|| format!("cannot listen on {listen}"))?;
     let addr = listener.local_addr()?;
+    if !addr.ip().is_loopback() {
+        crate::note!(
+            "warning: view listens on {addr}, beyond this host's loopback: anyone who reaches it can read the loop's data (the server has no authentication); --listen 127.0.0.1:{} keeps it local",
+            addr.port()
+        );
+    }
+    let active = Arc::new(std::sync::atomic::AtomicUsize::new(0));
     listener.set_nonblocking(true)?;
     let clients: Arc<Mutex<Vec<Sender<Outgoing>>>> = Arc::default();
     let tap_clients = Arc::clone(&clients);
@@ -55,30 +69,38 @@ pub fn serve(namespace: &str, listen: &str) -> anyhow::Result<()> {
     // whether it could be.
     let (opened_tx, opened) = bounded::<anyhow::Result<()>>(1);
     let reader = std::thread::spawn(move || -> anyhow::Result<()> {
-        let tap = match Tap::open(&ns) {
-            Ok(t) => {
-                let _ = opened_tx.send(Ok(()));
-                t
-            }
-            Err(e) => {
-                let _ = opened_tx.send(Err(e));
-                return Ok(());
-            }
-        };
         let mut lost = 0u64;
-        while !tap_stop.requested() {
-            for m in tap.next(100_000_000)? {
-                for (channel, ts, bytes) in outgoing(&m) {
-                    let bytes = Arc::new(bytes);
-                    let mut list = tap_clients.lock().expect("no panics hold this lock");
-                    list.retain(|c| match c.try_send((channel, ts, Arc::clone(&bytes))) {
-                        Ok(()) => true,
-                        Err(TrySendError::Full(_)) => {
-                            lost += 1;
-                            true
-                        }
-                        Err(TrySendError::Disconnected(_)) => false,
-                    });
+        // Serving starts at once; the tap waits for a loop below (an error there ends the
+        // view with it).
+        let _ = opened_tx.send(Ok(()));
+        // One loop after another: a tap is let go at each end of run (holding the
+        // services would make the next run find its namespace in use), then waits for the
+        // next loop.
+        'loops: while !tap_stop.requested() {
+            let tap = match Tap::open(&ns, Duration::MAX, &|| tap_stop.requested()) {
+                Ok(t) => t,
+                Err(_) if tap_stop.requested() => break,
+                Err(e) => return Err(e),
+            };
+            while !tap_stop.requested() {
+                let got = tap.next(100_000_000)?;
+                let ended = got.iter().any(|m| m.is_end_of_run());
+                for m in got {
+                    for (channel, ts, bytes) in outgoing(&m) {
+                        let bytes = Arc::new(bytes);
+                        let mut list = tap_clients.lock().expect("no panics hold this lock");
+                        list.retain(|c| match c.try_send((channel, ts, Arc::clone(&bytes))) {
+                            Ok(()) => true,
+                            Err(TrySendError::Full(_)) => {
+                                lost += 1;
+                                true
+                            }
+                            Err(TrySendError::Disconnected(_)) => false,
+                        });
+                    }
+                }
+                if ended {
+                    continue 'loops;
                 }
             }
         }
@@ -94,13 +116,22 @@ pub fn serve(namespace: &str, listen: &str) -> anyhow::Result<()> {
     while !stop.requested() && !reader.is_finished() {
         match listener.accept() {
             Ok((stream, peer)) => {
+                use std::sync::atomic::Ordering;
+                if active.fetch_add(1, Ordering::AcqRel) >= MAX_CLIENTS {
+                    active.fetch_sub(1, Ordering::AcqRel);
+                    tracing::warn!("view: {peer} turned away: {MAX_CLIENTS} clients are served already");
+                    drop(stream);
+                    continue;
+                }
                 let (tx, rx) = bounded(CLIENT_QUEUE);
                 clients.lock().expect("no panics hold this lock").push(tx);
                 let stop = stop.clone();
+                let active = Arc::clone(&active);
                 std::thread::spawn(move || {
                     if let Err(e) = client(stream, rx, &stop) {
                         tracing::info!("view: client {peer} left: {e:#}");
                     }
+                    active.fetch_sub(1, Ordering::AcqRel);
                 });
             }
             // Start-up and idle only: the listener has no readiness event to wait on here.
@@ -159,6 +190,10 @@ fn client(
     stop: &omnifuzz_common::signals::Termination,
 ) -> anyhow::Result<()> {
     stream.set_nonblocking(false)?;
+    // A connection that never finishes its handshake (or a client that stops reading) is
+    // let go after this, not held for ever.
+    stream.set_read_timeout(Some(HANDSHAKE_TIMEOUT))?;
+    stream.set_write_timeout(Some(HANDSHAKE_TIMEOUT))?;
     let mut ws = tungstenite::accept_hdr(stream, |req: &Request, mut resp: Response| {
         let offered = req.headers().get("Sec-WebSocket-Protocol").and_then(|v| v.to_str().ok()).unwrap_or("");
         if offered.split(',').any(|p| p.trim() == SUBPROTOCOL) {

@@ -172,7 +172,7 @@ fn the_launcher_s_death_stops_its_children_cleanly() {
     assert_clean(&ns);
     // A launcher killed outright cannot remove its namespace's lock file; it is left
     // unlocked (a new run takes it at once) and this test's to clear.
-    let lock = std::env::temp_dir().join(format!("omnifuzz-{ns}.lock"));
+    let lock = omnifuzz::launcher::NamespaceLock::path_of(&ns);
     assert!(omnifuzz::launcher::NamespaceLock::take(&ns).is_ok(), "the dead launcher's lock was released");
     assert!(!lock.exists(), "and the run that took it removed it");
     std::fs::remove_dir_all(&out).unwrap();
@@ -200,10 +200,23 @@ fn a_second_run_in_the_same_namespace_is_refused_and_the_first_goes_on() {
     let ns = namespace("twice");
     let (a, b) = (tmp("twice-a"), tmp("twice-b"));
     let mut first = Launched::start(loop_command("case-a", "realtime", &ns, &a, &["--duration", "3"]));
-    let second = run_loop("case-a", "realtime", &ns, &b, &["--duration", "3"]);
-    assert!(!second.status.success());
-    let err = String::from_utf8_lossy(&second.stderr);
-    assert!(err.contains("another omnifuzz run is using namespace"), "{err}");
+    // Also with another TMPDIR: on main its lock was another file, both launchers went on,
+    // and both failed on each other's services.
+    let other_tmp = tmp("twice-tmpdir");
+    for tmpdir in [std::env::temp_dir(), other_tmp.clone()] {
+        let second = loop_command("case-a", "realtime", &ns, &b, &["--duration", "3"])
+            .env("TMPDIR", &tmpdir)
+            .output()
+            .unwrap();
+        assert!(!second.status.success());
+        let err = String::from_utf8_lossy(&second.stderr);
+        assert!(
+            err.contains("another omnifuzz run is using namespace"),
+            "TMPDIR={}: {err}",
+            tmpdir.display()
+        );
+    }
+    std::fs::remove_dir_all(&other_tmp).unwrap();
     assert!(first.wait(60).success());
     assert_eq!(summary(&a)["outcome"], "stopped");
     assert_clean(&ns);

@@ -2,7 +2,7 @@
 //! Foxglove WebSocket client; neither disturbs the loop, which still reaches its target.
 
 use std::io::BufRead;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 
 use crate::common::*;
 
@@ -13,7 +13,7 @@ fn echo_and_a_websocket_client_see_a_running_loop_which_runs_on_undisturbed() {
     let mut run = Launched::start(loop_command("case-a", "realtime", &ns, &out, &[]));
 
     // echo: the next 30 frames and commands, as JSON lines, in cycle order per topic.
-    let echo = crate::common::tagged(Command::new(env!("CARGO_BIN_EXE_omnifuzz")), &ns)
+    let echo = omnifuzz(&ns)
         .args(["echo", "--namespace", &ns, "--count", "30", "--topics", "sensor,command"])
         .output()
         .unwrap();
@@ -29,7 +29,7 @@ fn echo_and_a_websocket_client_see_a_running_loop_which_runs_on_undisturbed() {
 
     // view: a client speaking foxglove.websocket.v1 subscribes and receives message data.
     let mut view = KillOnDrop(
-        crate::common::tagged(Command::new(env!("CARGO_BIN_EXE_omnifuzz")), &ns)
+        omnifuzz(&ns)
             .args(["view", "--namespace", &ns, "--listen", "127.0.0.1:0"])
             .stderr(Stdio::piped())
             .spawn()
@@ -83,4 +83,92 @@ fn echo_and_a_websocket_client_see_a_running_loop_which_runs_on_undisturbed() {
     assert_eq!(summary(&out)["outcome"], "reached", "the loop ran on undisturbed");
     assert_clean(&ns);
     std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn taps_started_before_a_run_cost_it_nothing_and_one_too_many_is_refused_by_name() {
+    // On main three `echo`s started first made the run fail (ExceedsMaxSupportedSubscribers,
+    // then, with the launcher's namespace check, "namespace in use").
+    use omnifuzz_common::ipc::MAX_TAPS;
+    let ns = namespace("taps");
+    let out = tmp("taps");
+    let echo = || {
+        KillOnDrop(
+            omnifuzz(&ns)
+                .args(["echo", "--namespace", &ns, "--topics", "sensor", "--timeout", "60"])
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap(),
+        )
+    };
+    let mut taps: Vec<KillOnDrop> = (0..MAX_TAPS).map(|_| echo()).collect();
+    let mut run = Launched::start(loop_command("case-a", "realtime", &ns, &out, &["--duration", "4"]));
+    for t in &mut taps {
+        let mut err = std::io::BufReader::new(t.0.stderr.take().unwrap());
+        let mut l = String::new();
+        while !l.contains("listening") {
+            l.clear();
+            assert!(err.read_line(&mut l).unwrap() > 0, "a tap ended before it listened");
+        }
+    }
+    let extra = omnifuzz(&ns).args(["echo", "--namespace", &ns, "--count", "1"]).output().unwrap();
+    let said = String::from_utf8_lossy(&extra.stderr);
+    assert!(!extra.status.success() && said.contains(&format!("already has {MAX_TAPS} taps")), "{said}");
+    assert!(run.wait(60).success(), "the run with every tap slot taken");
+    assert_eq!(summary(&out)["outcome"], "stopped");
+    for mut t in taps {
+        assert!(t.0.wait().unwrap().success(), "a tap ends with the run");
+    }
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn view_turns_away_idle_and_surplus_connections_and_warns_beyond_loopback() {
+    // On main 1 000 idle connections gave 1 002 threads held for ever, and --listen
+    // 0.0.0.0 said nothing of who could now read the loop.
+    use omnifuzz::view::{HANDSHAKE_TIMEOUT, MAX_CLIENTS};
+    use std::io::Read;
+    let ns = namespace("view-limits");
+    let mut view = KillOnDrop(
+        omnifuzz(&ns)
+            .args(["view", "--namespace", &ns, "--listen", "0.0.0.0:0"])
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let mut err = std::io::BufReader::new(view.0.stderr.take().unwrap());
+    let (mut warned, mut addr) = (false, String::new());
+    while addr.is_empty() {
+        let mut l = String::new();
+        assert!(err.read_line(&mut l).unwrap() > 0, "view ended before serving");
+        warned |= l.contains("beyond this host's loopback");
+        if let Some(i) = l.find("ws://") {
+            addr = l[i + 5..].split_whitespace().next().unwrap().replace("0.0.0.0", "127.0.0.1");
+        }
+    }
+    assert!(warned, "no warning for a listener beyond loopback");
+    let idle: Vec<std::net::TcpStream> =
+        (0..MAX_CLIENTS).map(|_| std::net::TcpStream::connect(&addr).unwrap()).collect();
+    // The one too many is closed at once (or reset).
+    let mut surplus = std::net::TcpStream::connect(&addr).unwrap();
+    surplus.set_read_timeout(Some(HANDSHAKE_TIMEOUT)).unwrap();
+    assert!(matches!(surplus.read(&mut [0u8; 16]), Ok(0) | Err(_)), "a connection beyond the cap was served");
+    // The idle ones are let go after the handshake timeout.
+    for mut s in idle {
+        s.set_read_timeout(Some(HANDSHAKE_TIMEOUT * 3)).unwrap();
+        let r = s.read(&mut [0u8; 16]);
+        assert!(
+            matches!(r, Ok(0)) || r.as_ref().is_err_and(|e| e.kind() == std::io::ErrorKind::ConnectionReset),
+            "{r:?}"
+        );
+    }
+    rustix::process::kill_process(
+        rustix::process::Pid::from_raw(view.0.id() as i32).unwrap(),
+        rustix::process::Signal::TERM,
+    )
+    .unwrap();
+    assert!(view.0.wait().unwrap().success());
+    assert_clean(&ns);
 }

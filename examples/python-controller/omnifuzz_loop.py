@@ -237,7 +237,8 @@ class Loop:
                 self.node.service_builder(iox2.ServiceName.new("%s/%s" % (ns, suffix)))
                 .publish_subscribe(payload)
                 .max_publishers(2)
-                .max_subscribers(4)
+                # The loop's own four and four taps' (omnifuzz::ipc::MAX_SUBSCRIBERS).
+                .max_subscribers(8)
                 .history_size(0)
                 .subscriber_max_buffer_size(64)
                 .enable_safe_overflow(True)
@@ -247,7 +248,7 @@ class Loop:
                 self.node.service_builder(iox2.ServiceName.new("%s/%s.event" % (ns, suffix)))
                 .event()
                 .max_notifiers(4)
-                .max_listeners(4)
+                .max_listeners(8)
                 .open_or_create()
             )
             self.topics[suffix] = (data, event)

@@ -836,7 +836,7 @@ fn supervise_loop(
 ///
 /// The file is removed when the lock is dropped (a launcher killed outright leaves it,
 /// unlocked, for the next run of that namespace to take and remove), so runs with fresh
-/// namespaces do not pile files up in the temporary directory. Removing it is safe because
+/// namespaces do not pile files up in `/tmp`. Removing it is safe because
 /// a lock only counts on the file the path names: one taken on a file removed meanwhile is
 /// let go and taken again on the new one.
 ///
@@ -857,9 +857,17 @@ pub struct NamespaceLock {
 }
 
 impl NamespaceLock {
+    /// The lock file of `namespace`: in `/tmp` itself, never `$TMPDIR`. A namespace's
+    /// services are global to the machine (iceoryx2's shared memory), so its lock must be
+    /// too: two launchers with different `TMPDIR`s in one namespace would each take a lock
+    /// of their own, then both fail on the other's services.
+    pub fn path_of(namespace: &str) -> std::path::PathBuf {
+        std::path::Path::new("/tmp").join(format!("omnifuzz-{namespace}.lock"))
+    }
+
     /// Takes the lock of `namespace`, or says who has it.
     pub fn take(namespace: &str) -> anyhow::Result<NamespaceLock> {
-        let path = std::env::temp_dir().join(format!("omnifuzz-{namespace}.lock"));
+        let path = Self::path_of(namespace);
         loop {
             let file = std::fs::OpenOptions::new()
                 .create(true)

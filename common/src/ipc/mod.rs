@@ -82,14 +82,26 @@ pub const SUBSCRIBER_BUFFER: usize = 64;
 /// ignored rather than silently locked out.
 pub const MAX_PUBLISHERS: usize = 2;
 
-/// Subscribers a data service admits (the loop's own and a few taps).
-pub const MAX_SUBSCRIBERS: usize = 4;
+/// Subscribers a data service keeps for the loop's own processes (its receivers, a
+/// bridge, a rogue's reader).
+pub const LOOP_SUBSCRIBERS: usize = 4;
+
+/// Taps (`omnifuzz echo`, `omnifuzz view`) a loop admits at once, in slots of their own:
+/// a tap never takes one of the loop's, and one beyond these is refused
+/// ([`IpcError::TapsFull`]).
+pub const MAX_TAPS: usize = 4;
+
+/// Subscribers a data service admits: the loop's own and the taps'.
+pub const MAX_SUBSCRIBERS: usize = LOOP_SUBSCRIBERS + MAX_TAPS;
 
 /// Notifiers a wake-up event admits.
 pub const MAX_NOTIFIERS: usize = 4;
 
-/// Listeners a wake-up event admits.
-pub const MAX_LISTENERS: usize = 4;
+/// Listeners a wake-up event admits: the loop's own four and the taps'.
+pub const MAX_LISTENERS: usize = 4 + MAX_TAPS;
+
+/// The port name a tap's subscribers and listeners carry: how taps are counted.
+const TAP_PORT: &str = "tap";
 
 /// How a process reaches a service: the launcher creates the services of its namespace
 /// (and refuses one that exists), the processes it starts open them (and fail if they do
@@ -120,7 +132,8 @@ pub enum IpcError {
     /// A service exists with another payload type or settings.
     #[error(
         "service '{service}' exists with another message layout or settings ({detail}): \
-         the processes of one loop must be built from the same omnifuzz version (layout v{version})"
+         it was made by another omnifuzz version (the processes of one loop must be built from the same one, layout v{version}), \
+         or by some other process with settings of its own"
     )]
     Mismatch {
         /// The service.
@@ -158,6 +171,26 @@ pub enum IpcError {
         role: Role,
         /// The namespace.
         namespace: String,
+    },
+    /// Every tap slot of a service is taken.
+    #[error(
+        "service '{service}' already has {limit} taps (omnifuzz echo, omnifuzz view): a loop admits {limit} at once, beside its own ports; stop one"
+    )]
+    TapsFull {
+        /// The service.
+        service: String,
+        /// Taps admitted.
+        limit: usize,
+    },
+    /// A port limit of a service is reached: something else holds the slots.
+    #[error(
+        "{what}: no room left ({detail}): a loop's services admit a fixed number of ports, and other processes hold them — a leftover or hand-started process of this namespace, or a squatter; stop it or choose another --namespace"
+    )]
+    Full {
+        /// What was being done.
+        what: String,
+        /// iceoryx2's error.
+        detail: String,
     },
     /// iceoryx2 refused an operation.
     #[error("iceoryx2: {what}: {detail}")]
@@ -200,6 +233,9 @@ fn ice<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> IpcErro
         // the operation around it: the name is what they share.
         if detail.contains("Interrupt") {
             IpcError::Interrupted { what, detail }
+        } else if detail.contains("ExceedsMax") {
+            // `ExceedsMaxSupportedSubscribers`, `ExceedsMaxNumberOfNodes`, … likewise.
+            IpcError::Full { what, detail }
         } else {
             IpcError::Iceoryx { what, detail }
         }
@@ -370,6 +406,36 @@ impl<T: LoopMessage + ZeroCopySend, S: Flavour> Topic<T, S> {
                 .listener_builder()
                 .create()
                 .map_err(ice(format!("{} listener", self.name)))?,
+        })
+    }
+
+    /// A tap's receiving port, in one of the [`MAX_TAPS`] slots kept for taps (its
+    /// subscriber and listener named [`TAP_PORT`], which is how taps are counted): refused
+    /// when they are all taken, so a tap never takes a slot of the loop's own. Taps that
+    /// may start at once count under one lock ([`TapLock`]).
+    pub fn tap_inbox(&self) -> Result<Inbox<T, S>, IpcError> {
+        let port = PortName::new(TAP_PORT).map_err(ice("port name"))?;
+        let mut taps = 0;
+        self.data.dynamic_config().list_subscribers(|d| {
+            taps += (d.subscriber_name == port) as usize;
+            CallbackProgression::Continue
+        });
+        if taps >= MAX_TAPS {
+            return Err(IpcError::TapsFull { service: self.name.clone(), limit: MAX_TAPS });
+        }
+        Ok(Inbox {
+            subscriber: self
+                .data
+                .subscriber_builder()
+                .name(&port)
+                .create()
+                .map_err(ice(format!("{} tap subscriber", self.name)))?,
+            listener: self
+                .event
+                .listener_builder()
+                .name(&port)
+                .create()
+                .map_err(ice(format!("{} tap listener", self.name)))?,
         })
     }
 
@@ -749,6 +815,62 @@ impl<S: Flavour> Loop<S> {
                     && self.estimate.listeners() >= 1
             }
         }
+    }
+}
+
+impl Loop {
+    /// A tap's view of the loop in `namespace`: the services the loop made, opened, never
+    /// created ([`IpcError::Missing`] while there is no loop yet), on a node named outside
+    /// the namespace (`tap-<pid>.<ns>`) — so a tap started before a run neither makes the
+    /// launcher find the namespace in use nor holds services it would have to create.
+    pub fn open_tap(namespace: &str) -> Result<Loop, IpcError> {
+        check_namespace(namespace)?;
+        cleanup_dead_nodes();
+        let node_name: NodeName = format!("tap-{}.{namespace}", std::process::id())
+            .as_str()
+            .try_into()
+            .map_err(ice("node name"))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Service>()
+            .map_err(ice("node"))?;
+        Loop::on_node(node, namespace, Trust::FirstClaim, Access::Open)
+    }
+}
+
+/// Taps of one namespace counting their slots one at a time ([`Topic::tap_inbox`]): an
+/// exclusive lock on `/tmp/omnifuzz-<ns>.taps.lock`, held while a tap takes its ports,
+/// and the file removed with it. A lock only counts on the file the path names: one
+/// taken on a file removed meanwhile is let go and taken again on the new one.
+pub struct TapLock {
+    file: std::fs::File,
+    path: std::path::PathBuf,
+}
+
+impl TapLock {
+    /// Takes it (waiting for another tap that holds it).
+    pub fn take(namespace: &str) -> std::io::Result<TapLock> {
+        let path = std::path::PathBuf::from(format!("/tmp/omnifuzz-{namespace}.taps.lock"));
+        loop {
+            let file = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&path)?;
+            rustix::fs::flock(&file, rustix::fs::FlockOperation::LockExclusive)?;
+            let held = rustix::fs::fstat(&file)?;
+            if let Ok(named) = rustix::fs::stat(&path)
+                && (named.st_dev, named.st_ino) == (held.st_dev, held.st_ino)
+            {
+                return Ok(TapLock { file, path });
+            }
+        }
+    }
+}
+
+impl Drop for TapLock {
+    fn drop(&mut self) {
+        // Removed while held: a tap waiting on this file finds it is no longer the one
+        // the path names, and takes the lock again on a new file.
+        let _ = std::fs::remove_file(&self.path);
+        let _ = rustix::fs::flock(&self.file, rustix::fs::FlockOperation::Unlock);
     }
 }
 
