@@ -134,10 +134,12 @@ fn a_fault_mix_too_dense_to_mean_anything_is_refused_by_sim_and_run_alike() {
     }
 }
 
-/// `omnifuzz ARGS` with writes limited to about 100 KiB (a full disk, without root).
+/// `omnifuzz ARGS` with writes limited to 500 KiB (a full disk, without root): room for
+/// the loop's shared-memory segments (files too, under the same limit), not for a log of
+/// more than a second or two.
 fn with_small_disk(args: &str) -> std::process::Output {
     let exe = env!("CARGO_BIN_EXE_omnifuzz");
-    Command::new("sh").arg("-c").arg(format!("ulimit -f 200; exec {exe} {args}")).output().unwrap()
+    Command::new("sh").arg("-c").arg(format!("ulimit -f 1000; exec {exe} {args}")).output().unwrap()
 }
 
 #[test]

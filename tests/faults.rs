@@ -160,7 +160,7 @@ fn a_stalled_plant_brakes_through_the_periods_it_skipped() {
 fn the_launcher_s_death_stops_its_children_cleanly() {
     let ns = namespace("orphans");
     let out = tmp("orphans");
-    let mut l = Launched::start(loop_command("bench", "realtime", &ns, &out, &[]));
+    let mut l = Launched::start(loop_command("bench", "realtime", &ns, &out, &["--duration", "600"]));
     wait_for_logged_rows(&out.join("trajectory.csv"), 500);
     l.launcher.0.kill().unwrap(); // SIGKILL, by pid
     l.launcher.0.wait().unwrap();
@@ -182,7 +182,7 @@ fn the_launcher_s_death_stops_its_children_cleanly() {
 fn a_hangup_stops_everything_cleanly_and_keeps_what_was_collected() {
     let ns = namespace("hup");
     let out = tmp("hup");
-    let mut l = Launched::start(loop_command("bench", "realtime", &ns, &out, &[]));
+    let mut l = Launched::start(loop_command("bench", "realtime", &ns, &out, &["--duration", "600"]));
     wait_for_logged_rows(&out.join("trajectory.csv"), 500);
     // Closing the terminal: SIGHUP to the whole (foreground) process group.
     let group = rustix::process::Pid::from_raw(l.launcher.0.id() as i32).unwrap();
