@@ -1167,6 +1167,11 @@ fn test_plan(a: TestArgs) -> anyhow::Result<ExitCode> {
                 .with_context(|| format!("--junit: cannot create {}", dir.display()))?;
         }
         crate::output::check_file_target(path, "--junit")?;
+        // An earlier run's file must not read as this run's if this one is killed.
+        if path.is_file() {
+            std::fs::remove_file(path)
+                .with_context(|| format!("cannot remove {} (an earlier run's)", path.display()))?;
+        }
     }
     let n = plan.cases.len();
     // An earlier run's account must not outlive this one's start.

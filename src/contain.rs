@@ -60,6 +60,8 @@ pub struct Proc {
     pub pgid: u32,
     /// Exited, not yet reaped.
     pub zombie: bool,
+    /// When it started (clock ticks since boot): with the pid, who it is.
+    pub start: u64,
     /// The marks in its environment ([`MARK`]).
     pub marks: Vec<String>,
 }
@@ -72,11 +74,10 @@ pub fn members(procs: &[Proc], mark: &str, leader: Option<u32>) -> Vec<u32> {
         !mark.is_empty()
             && p.marks.iter().any(|m| if mark.ends_with('/') { m.starts_with(mark) } else { m == mark })
     };
-    let mut found: HashSet<u32> = procs
-        .iter()
-        .filter(|p| Some(p.pgid) == leader || Some(p.pid) == leader || carries(p))
-        .map(|p| p.pid)
-        .collect();
+    // By group, not by the leader's pid: once the leader is reaped its pid may be another
+    // process's, but a group id is not reused while a member is left.
+    let mut found: HashSet<u32> =
+        procs.iter().filter(|p| Some(p.pgid) == leader || carries(p)).map(|p| p.pid).collect();
     // Descendants, to a fixed point: a process table is small and this runs only to stop.
     loop {
         let before = found.len();
@@ -100,6 +101,12 @@ pub fn snapshot() -> Vec<Proc> {
     dir.filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok()).filter_map(read_proc).collect()
 }
 
+/// A process's start time (clock ticks since boot): with its pid, who it is — a later
+/// process given the same pid starts later. `None` if it is gone.
+pub fn start_time(pid: u32) -> Option<u64> {
+    read_proc(pid).map(|p| p.start)
+}
+
 /// One process's entry, from `/proc/<pid>/stat` and `/proc/<pid>/environ`.
 fn read_proc(pid: u32) -> Option<Proc> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
@@ -108,13 +115,15 @@ fn read_proc(pid: u32) -> Option<Proc> {
     let zombie = f.next()? == "Z";
     let ppid = f.next()?.parse().ok()?;
     let pgid = f.next()?.parse().ok()?;
+    // Field 22, `starttime`: the 19th after the group.
+    let start = f.nth(16)?.parse().ok()?;
     let environ = std::fs::read(format!("/proc/{pid}/environ")).unwrap_or_default();
     let marks = environ
         .split(|&b| b == 0)
         .find_map(|kv| kv.strip_prefix(MARK.as_bytes())?.strip_prefix(b"="))
         .map(|v| String::from_utf8_lossy(v).split(':').filter(|m| !m.is_empty()).map(str::to_owned).collect())
         .unwrap_or_default();
-    Some(Proc { pid, ppid, pgid, zombie, marks })
+    Some(Proc { pid, ppid, pgid, zombie, start, marks })
 }
 
 /// Spawned process (group leader) → its tree's mark, for every tree of this process.
@@ -147,12 +156,13 @@ pub fn spawn(cmd: &mut Command) -> std::io::Result<Child> {
     Ok(child)
 }
 
-/// Sends `sig` to the tree `leader` leads: its process group (which outlives the leader
-/// while a member is left), else the process itself.
+/// Sends `sig` to the tree `leader` leads: its process group, which outlives the leader
+/// while a member is left — and whose id the kernel gives no new process meanwhile, so a
+/// reaped leader's reused pid is never signalled by it. (Nothing is sent once the group is
+/// empty: never `kill(leader)`, which after the reaping could be anyone's.)
 pub fn signal_tree(leader: u32, sig: Signal) {
-    let Some(pid) = Pid::from_raw(leader as i32) else { return };
-    if rustix::process::kill_process_group(pid, sig).is_err() {
-        let _ = rustix::process::kill_process(pid, sig);
+    if let Some(pid) = Pid::from_raw(leader as i32) {
+        let _ = rustix::process::kill_process_group(pid, sig);
     }
 }
 
@@ -182,7 +192,9 @@ fn end(mark: &str, leader: u32) -> usize {
         // A zombie's environment is gone: one killed in an earlier round is still ours.
         let ours: Vec<&Proc> = procs
             .iter()
-            .filter(|p| p.pid != me && (of_tree.binary_search(&p.pid).is_ok() || killed.contains(&p.pid)))
+            .filter(|p| {
+                p.pid != me && (of_tree.binary_search(&p.pid).is_ok() || killed.contains(&(p.pid, p.start)))
+            })
             .collect();
         for p in ours {
             if p.zombie {
@@ -194,7 +206,7 @@ fn end(mark: &str, leader: u32) -> usize {
                 }
             } else {
                 alive += 1;
-                killed.insert(p.pid);
+                killed.insert((p.pid, p.start));
                 if let Some(pid) = Pid::from_raw(p.pid as i32) {
                     let _ = rustix::process::kill_process(pid, Signal::KILL);
                 }
@@ -213,7 +225,14 @@ mod tests {
     use super::*;
 
     fn p(pid: u32, ppid: u32, pgid: u32, marks: &[&str]) -> Proc {
-        Proc { pid, ppid, pgid, zombie: false, marks: marks.iter().map(|m| m.to_string()).collect() }
+        Proc {
+            pid,
+            ppid,
+            pgid,
+            zombie: false,
+            start: 0,
+            marks: marks.iter().map(|m| m.to_string()).collect(),
+        }
     }
 
     #[test]

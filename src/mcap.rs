@@ -96,7 +96,8 @@ fn export_to(dir: &Path, s: &Scenario, out: &Path, partial: &Path) -> anyhow::Re
     }
     // Renamed into place when whole: over a regular file, never over a device or a link.
     crate::output::check_file_target(out, "--out")?;
-    let file = std::fs::File::create(partial).with_context(|| format!("cannot create {}", out.display()))?;
+    let file =
+        crate::output::create_aside(partial).with_context(|| format!("cannot create {}", out.display()))?;
     let mut w = McapFile::new(BufWriter::new(file), partial)?;
     let pose = w.channel(POSE_TOPIC, "foxglove.PoseInFrame", &pose_schema())?;
     let scene = w.channel(SCENE_TOPIC, "foxglove.SceneUpdate", &scene_schema())?;

@@ -56,10 +56,23 @@ pub fn check_file_target(path: &Path, what: &str) -> anyhow::Result<()> {
     // The file is written beside its target and renamed: what needs to work is making a
     // file in that directory.
     let probe = aside(path, "probe");
-    std::fs::File::create(&probe)
-        .with_context(|| format!("{what} {shown}: cannot write in {}", dir.display()))?;
+    create_aside(&probe).with_context(|| format!("{what} {shown}: cannot write in {}", dir.display()))?;
     let _ = std::fs::remove_file(&probe);
     Ok(())
+}
+
+/// Creates the file `aside` names, new: never through a link or over a file someone put
+/// there (a name in a shared directory is guessable). One left by an earlier process of
+/// this pid is unlinked first — the name itself, not what a link points to.
+pub fn create_aside(aside: &Path) -> std::io::Result<std::fs::File> {
+    let new = || std::fs::OpenOptions::new().write(true).create_new(true).open(aside);
+    match new() {
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+            std::fs::remove_file(aside)?;
+            new()
+        }
+        r => r,
+    }
 }
 
 /// Where a file `path` is written before it is renamed into place: beside it, hidden,
@@ -75,7 +88,9 @@ pub fn aside(path: &Path, why: &str) -> PathBuf {
 /// Writes `bytes` to `path` whole or not at all: aside, then renamed into place.
 pub fn write_whole(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     let partial = aside(path, "partial");
-    let written = std::fs::write(&partial, bytes).and_then(|()| std::fs::rename(&partial, path));
+    let written = create_aside(&partial)
+        .and_then(|mut f| std::io::Write::write_all(&mut f, bytes))
+        .and_then(|()| std::fs::rename(&partial, path));
     if written.is_err() {
         let _ = std::fs::remove_file(&partial);
     }

@@ -100,6 +100,13 @@ pub fn serve(namespace: &str, listen: &str) -> anyhow::Result<()> {
                     }
                 }
                 if ended {
+                    drop(tap);
+                    // Let go until the loop's services are gone, then wait for the next:
+                    // to open them again now would keep them alive, and the next run
+                    // would find its namespace in use.
+                    while omnifuzz_common::ipc::loop_exists(&ns) && !tap_stop.requested() {
+                        std::thread::sleep(Duration::from_millis(100));
+                    }
                     continue 'loops;
                 }
             }
@@ -147,6 +154,36 @@ pub fn serve(namespace: &str, listen: &str) -> anyhow::Result<()> {
     }
 }
 
+/// A client's socket with a deadline on its reads (the handshake's): each read waits at
+/// most until then, and one after it fails as timed out.
+struct Deadline {
+    stream: TcpStream,
+    until: Option<std::time::Instant>,
+}
+
+impl std::io::Read for Deadline {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        if let Some(until) = self.until {
+            let left = until.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return Err(std::io::Error::new(std::io::ErrorKind::TimedOut, "the handshake took too long"));
+            }
+            self.stream.set_read_timeout(Some(left))?;
+        }
+        self.stream.read(buf)
+    }
+}
+
+impl std::io::Write for Deadline {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.stream.write(buf)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.stream.flush()
+    }
+}
+
 /// The frames a tapped message becomes (the robot's pose besides a frame).
 fn outgoing(m: &Tapped) -> Vec<(u32, u64, Vec<u8>)> {
     let (topic, v) = m.to_json();
@@ -190,10 +227,10 @@ fn client(
     stop: &omnifuzz_common::signals::Termination,
 ) -> anyhow::Result<()> {
     stream.set_nonblocking(false)?;
-    // A connection that never finishes its handshake (or a client that stops reading) is
-    // let go after this, not held for ever.
-    stream.set_read_timeout(Some(HANDSHAKE_TIMEOUT))?;
+    // A connection that does not finish its handshake within the deadline — however it
+    // trickles its bytes — is let go; so is a client that stops reading what it is sent.
     stream.set_write_timeout(Some(HANDSHAKE_TIMEOUT))?;
+    let stream = Deadline { stream, until: Some(std::time::Instant::now() + HANDSHAKE_TIMEOUT) };
     let mut ws = tungstenite::accept_hdr(stream, |req: &Request, mut resp: Response| {
         let offered = req.headers().get("Sec-WebSocket-Protocol").and_then(|v| v.to_str().ok()).unwrap_or("");
         if offered.split(',').any(|p| p.trim() == SUBPROTOCOL) {
@@ -209,7 +246,8 @@ fn client(
     });
     ws.send(Message::text(info.to_string()))?;
     ws.send(Message::text(advertise().to_string()))?;
-    ws.get_ref().set_read_timeout(Some(Duration::from_millis(10)))?;
+    ws.get_mut().until = None;
+    ws.get_ref().stream.set_read_timeout(Some(Duration::from_millis(10)))?;
     // channel → subscription id
     let mut subscribed: HashMap<u32, u32> = HashMap::new();
     while !stop.requested() {

@@ -584,6 +584,23 @@ fn an_interrupted_plan_or_battery_says_so_everywhere_and_exits_as_stopped() {
     let xml = std::fs::read_to_string(&junit).unwrap();
     assert!(xml.contains("tests=\"3\"") && xml.matches("<error message=\"not run").count() == 2, "{xml}");
     assert_clean(&ns);
+    // Stopped in its last (here, only) case, by SIGTERM: interrupted all the same.
+    let ns = namespace("plan-stop-last");
+    let one = dir.join("one.toml");
+    std::fs::write(&one, "name = \"one\"\n[[case]]\nname = \"only\"\nscenario = \"case-a\"\nmode = \"realtime\"\nduration_s = 20\n").unwrap();
+    let out = dir.join("out-one");
+    let trajectory = out.join("only").join("trajectory.csv");
+    let (status, said) = interrupt_once(
+        &ns,
+        &["test", one.to_str().unwrap(), "--out", out.to_str().unwrap()],
+        "[1/1] only",
+        || wait_for_logged_rows(&trajectory, 200),
+    );
+    assert_eq!(status.code(), Some(128 + 15), "{said:?}");
+    let account: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("test.json")).unwrap()).unwrap();
+    assert_eq!(account["interrupted"], true, "{account}");
+    assert_clean(&ns);
     // A battery: an earlier conformance.json is gone, the new one says it is no verdict.
     let ns = namespace("battery-stop");
     let cout = dir.join("conformance");

@@ -154,8 +154,13 @@ fn view_turns_away_idle_and_surplus_connections_and_warns_beyond_loopback() {
     // The one too many is closed at once (or reset).
     let mut surplus = std::net::TcpStream::connect(&addr).unwrap();
     surplus.set_read_timeout(Some(HANDSHAKE_TIMEOUT)).unwrap();
-    assert!(matches!(surplus.read(&mut [0u8; 16]), Ok(0) | Err(_)), "a connection beyond the cap was served");
-    // The idle ones are let go after the handshake timeout.
+    let r = surplus.read(&mut [0u8; 16]);
+    assert!(
+        matches!(r, Ok(0)) || r.as_ref().is_err_and(|e| e.kind() == std::io::ErrorKind::ConnectionReset),
+        "a connection beyond the cap was served: {r:?}"
+    );
+    // The idle ones are let go after the handshake's deadline, and so is one that trickles
+    // a byte now and then (each read alone would be within a per-read timeout).
     for mut s in idle {
         s.set_read_timeout(Some(HANDSHAKE_TIMEOUT * 3)).unwrap();
         let r = s.read(&mut [0u8; 16]);
@@ -163,6 +168,49 @@ fn view_turns_away_idle_and_surplus_connections_and_warns_beyond_loopback() {
             matches!(r, Ok(0)) || r.as_ref().is_err_and(|e| e.kind() == std::io::ErrorKind::ConnectionReset),
             "{r:?}"
         );
+    }
+    let mut trickle = std::net::TcpStream::connect(&addr).unwrap();
+    trickle.set_read_timeout(Some(std::time::Duration::from_secs(1))).unwrap();
+    let request = b"GET / HTTP/1.1\r\nHost: x\r\nUser-Agent: a-very-slow-client\r\n";
+    let closed = request.iter().any(|b| {
+        use std::io::Write;
+        if trickle.write_all(&[*b]).is_err() {
+            return true;
+        }
+        // A byte, then up to a second's look whether the server has hung up.
+        match trickle.read(&mut [0u8; 16]) {
+            Ok(0) => true,
+            Err(e) => e.kind() == std::io::ErrorKind::ConnectionReset,
+            Ok(_) => false,
+        }
+    });
+    assert!(closed, "a handshake trickled over {} s was held open", request.len());
+    rustix::process::kill_process(
+        rustix::process::Pid::from_raw(view.0.id() as i32).unwrap(),
+        rustix::process::Signal::TERM,
+    )
+    .unwrap();
+    assert!(view.0.wait().unwrap().success());
+    assert_clean(&ns);
+}
+
+#[test]
+fn a_view_left_running_lets_the_next_run_have_its_namespace() {
+    // A view that re-attached to a loop as it ended kept its services alive: the next run
+    // in that namespace found it "in use".
+    let ns = namespace("view-two-runs");
+    let mut view = KillOnDrop(
+        omnifuzz(&ns)
+            .args(["view", "--namespace", &ns, "--listen", "127.0.0.1:0"])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    for i in 0..2 {
+        let out = tmp(&format!("view-two-runs-{i}"));
+        let o = run_loop("case-a", "realtime", &ns, &out, &["--duration", "2"]);
+        assert!(o.status.success(), "run {i} beside a view: {}", String::from_utf8_lossy(&o.stderr));
+        std::fs::remove_dir_all(&out).unwrap();
     }
     rustix::process::kill_process(
         rustix::process::Pid::from_raw(view.0.id() as i32).unwrap(),

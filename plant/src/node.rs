@@ -393,18 +393,20 @@ impl PlantNode {
         let answer = self.answer.as_ref();
         match answer {
             Some((c, taken)) => {
-                if !stamped_in_order(c, *taken) {
-                    // A stamp left 0 (or from another clock) would read as a hop of the
-                    // time since boot: counted, not measured.
-                    self.misstamped += 1;
-                } else if let Some(m) = self.latency.as_mut() {
-                    let [e, k, r, l] = hops_of(c, *taken);
-                    m.hops.record(Hop::EstimatorHop, e);
-                    m.hops.record(Hop::ControllerHop, k);
-                    m.hops.record(Hop::ReturnHop, r);
-                    m.hops.record(Hop::Loop, l);
-                    latency::record(&mut m.controller_compute, c.compute_ns);
-                    latency::record(&mut m.estimator_compute, c.estimate_compute_ns);
+                if let Some(m) = self.latency.as_mut() {
+                    if !stamped_in_order(c, *taken) {
+                        // A stamp left 0 (or from another clock) would read as a hop of
+                        // the time since boot: counted, not measured.
+                        self.misstamped += 1;
+                    } else {
+                        let [e, k, r, l] = hops_of(c, *taken);
+                        m.hops.record(Hop::EstimatorHop, e);
+                        m.hops.record(Hop::ControllerHop, k);
+                        m.hops.record(Hop::ReturnHop, r);
+                        m.hops.record(Hop::Loop, l);
+                        latency::record(&mut m.controller_compute, c.compute_ns);
+                        latency::record(&mut m.estimator_compute, c.estimate_compute_ns);
+                    }
                 }
             }
             None => self.misses += 1,
@@ -534,10 +536,13 @@ impl PlantNode {
     }
 }
 
-/// Whether a command taken at `taken` carries its stamps in the order they were made:
-/// frame, estimate, command, then taken.
+/// Whether a command taken at `taken` carries real stamps in the order they were made:
+/// none 0, the frame's and the estimate's before the command's, the command's before it
+/// was taken. (An estimate older than the frame is allowed: a controller may answer from
+/// the last one it has, copying its stamp.)
 fn stamped_in_order(c: &WheelCommand, taken: u64) -> bool {
-    c.t_sensor_ns <= c.t_estimate_ns && c.t_estimate_ns <= c.t_command_ns && c.t_command_ns <= taken
+    let (s, e, k) = (c.t_sensor_ns, c.t_estimate_ns, c.t_command_ns);
+    s != 0 && e != 0 && s <= k && e <= k && k <= taken
 }
 
 /// The estimator, controller, return hop and whole loop of a command taken at `taken`, ns,
@@ -732,21 +737,29 @@ mod tests {
     fn a_command_whose_stamps_are_out_of_order_is_counted_and_not_timed() {
         // On main a candidate leaving t_estimate_ns = 0 gave the loop a hop of the time since
         // boot instead of a validity failure.
-        let mut r = Run::new();
-        let mut c = push(7, r.frame.cycle);
-        (c.t_sensor_ns, c.t_estimate_ns, c.t_command_ns) = (1_000, 0, 2_000);
-        assert_eq!(r.node.offer(&c, CTL, 3_000), AnswerAdmission::Accepted);
-        r.k += 1;
-        let Step::Publish(f) =
-            r.node.tick(TickTime { now_ns: r.k * T, late_ns: Some(0), skipped: 0 }, &mut r.rows)
-        else {
-            panic!()
-        };
-        r.frame = f;
-        r.cycle(true, 0);
-        let s = r.node.stats();
-        assert_eq!(s.misstamped_commands, 1, "the misstamped one, not the next");
-        assert_eq!(s.deadline_misses, 0, "it was still acted on");
+        let mut node = PlantNode::new(&scenario(), 7, Start::Fresh, None).unwrap().measuring_latency();
+        node.follow_controller(CTL);
+        let mut rows = Vec::new();
+        let Step::Publish(mut frame) = node.tick(TickTime::at(0), &mut rows) else { panic!() };
+        // (sensor, estimate, command): an estimate stamp left 0, then all three 0, then an
+        // answer from an estimate older than the frame (allowed), then a good one.
+        let stamps = [(1_000, 0, 2_000), (0, 0, 0), (1_000, 500, 2_000), (1_000, 1_500, 2_000)];
+        for (k, (ts, te, tc)) in stamps.into_iter().enumerate() {
+            let mut c = push(7, frame.cycle);
+            (c.t_sensor_ns, c.t_estimate_ns, c.t_command_ns) = (ts, te, tc);
+            assert_eq!(node.offer(&c, CTL, 3_000), AnswerAdmission::Accepted);
+            let now = (k as u64 + 1) * T;
+            let Step::Publish(f) =
+                node.tick(TickTime { now_ns: now, late_ns: Some(0), skipped: 0 }, &mut rows)
+            else {
+                panic!()
+            };
+            frame = f;
+        }
+        let s = node.stats();
+        assert_eq!(s.misstamped_commands, 2, "the two with a stamp left 0");
+        assert_eq!(s.deadline_misses, 0, "each was still acted on");
+        assert_eq!(s.timing.whole_loop.samples, 2, "the two stamped in order were timed");
     }
 
     #[test]

@@ -192,7 +192,7 @@ pub fn valid_messages<'a>(role: Role, runs: impl IntoIterator<Item = &'a RunFact
         name,
         malformed == 0 && misstamped == 0,
         format!(
-            "the {} refused {malformed} as malformed (wrong version, NaN or infinite, beyond 1e6); {misstamped} commands reached the plant with their timestamps out of order (t_sensor ≤ t_estimate ≤ t_command ≤ taken: a stamp left 0?)",
+            "the {} refused {malformed} as malformed (wrong version, NaN or infinite, beyond 1e6); {misstamped} commands reached the plant with a timestamp 0 or out of order (docs/protocol.md, WheelCommand)",
             receiver_of(role)
         ),
     )
@@ -228,13 +228,17 @@ pub struct Tracking {
     pub cycles: u64,
     /// Cycles with a track (tracking or coasting).
     pub tracked: u64,
-    /// The 95th percentile of the position error while tracking, m (NaN without any).
+    /// Cycles tracking (the measurement fused).
+    pub fused: u64,
+    /// The 95th percentile of the position error while it had a track, m (NaN without).
     pub p95_error_m: f64,
 }
 
 impl Tracking {
     /// The least share of cycles with a track (ours: all but the first few on case A).
     pub const MIN_TRACKED: f64 = 0.5;
+    /// The least share of cycles tracking, the measurement fused (ours: 99.9 % on case A).
+    pub const MIN_FUSED: f64 = 0.25;
     /// The largest 95th-percentile position error while tracking, m (ours: about 0.01 m
     /// on case A).
     pub const MAX_P95_ERROR_M: f64 = 0.3;
@@ -242,13 +246,16 @@ impl Tracking {
     /// From the rows of a run's `trajectory.csv`.
     pub fn of(rows: impl IntoIterator<Item = omnifuzz_common::record::CycleRow>) -> Tracking {
         use omnifuzz_common::messages::TrackStatus;
-        let (mut cycles, mut tracked, mut errors) = (0, 0, Vec::new());
+        let (mut cycles, mut tracked, mut fused, mut errors) = (0, 0, 0, Vec::new());
         for r in rows {
             cycles += 1;
+            if r.est_status == TrackStatus::Tracking {
+                fused += 1;
+            }
+            // Coasting is judged as tracking is: an estimator saying "coasting" with any
+            // numbers must not pass where one saying "tracking" would not.
             if matches!(r.est_status, TrackStatus::Tracking | TrackStatus::Coasting) {
                 tracked += 1;
-            }
-            if r.est_status == TrackStatus::Tracking {
                 let e = (r.estimate.x - r.obstacle[0]).hypot(r.estimate.y - r.obstacle[1]);
                 // A NaN estimate while "tracking" is as far off as can be.
                 errors.push(if e.is_nan() { f64::INFINITY } else { e });
@@ -259,7 +266,7 @@ impl Tracking {
             0 => f64::NAN,
             n => errors[(n * 95 / 100).min(n - 1)],
         };
-        Tracking { cycles, tracked, p95_error_m }
+        Tracking { cycles, tracked, fused, p95_error_m }
     }
 
     fn share(&self) -> f64 {
@@ -268,14 +275,18 @@ impl Tracking {
 
     /// Whether the estimator tracked well enough for its closed loop to count as its own.
     pub fn passes(&self) -> bool {
-        self.share() >= Self::MIN_TRACKED && self.p95_error_m <= Self::MAX_P95_ERROR_M
+        self.share() >= Self::MIN_TRACKED
+            && self.fused as f64 >= Self::MIN_FUSED * self.cycles as f64
+            && self.p95_error_m <= Self::MAX_P95_ERROR_M
     }
 
     fn describe(&self) -> String {
         format!(
-            "a track in {:.0} % of the cycles (at least {:.0} % asked), 95 % of the tracked estimates within {:.3} m of the obstacle (at most {} m asked)",
+            "a track in {:.0} % of the cycles, fused in {:.0} % (at least {:.0} % and {:.0} % asked), 95 % of its estimates within {:.3} m of the obstacle (at most {} m asked)",
             100.0 * self.share(),
+            100.0 * self.fused as f64 / self.cycles.max(1) as f64,
             100.0 * Self::MIN_TRACKED,
+            100.0 * Self::MIN_FUSED,
             self.p95_error_m,
             Self::MAX_P95_ERROR_M
         )
@@ -500,6 +511,22 @@ mod tests {
         assert_eq!(c.verdict, Verdict::Fail, "{}", c.reason);
         let wrong = Tracking::of((0..1000).map(|_| row(TrackStatus::Tracking, 2.0)));
         assert_eq!(closed_loop(&f, 0.5, Some(&wrong)).verdict, Verdict::Fail);
+        // "Coasting" with any numbers, "tracking" now and then where it is easy.
+        let coasting = Tracking::of((0..1000).map(|i| {
+            if i % 10 == 0 {
+                row(TrackStatus::Tracking, 0.01)
+            } else {
+                row(TrackStatus::Coasting, 0.01 * (i % 7) as f64)
+            }
+        }));
+        assert_eq!(closed_loop(&f, 0.5, Some(&coasting)).verdict, Verdict::Fail, "fused in 10 % only");
+        let far = Tracking::of((0..1000).map(|i| {
+            row(
+                if i % 2 == 0 { TrackStatus::Tracking } else { TrackStatus::Coasting },
+                if i % 2 == 0 { 0.01 } else { 3.0 },
+            )
+        }));
+        assert_eq!(closed_loop(&f, 0.5, Some(&far)).verdict, Verdict::Fail, "coasting far off");
         assert_eq!(
             closed_loop(&f, 0.5, None).verdict,
             Verdict::Pass,

@@ -210,6 +210,9 @@ impl Spawner {
         let (reader, writer) = std::io::pipe().context("cannot make a pipe for the log")?;
         command.stdout(writer.try_clone().context("cannot share the log's pipe")?).stderr(writer);
         let log = self.log(role);
+        // The last start's log is whole before this one's is written to (its tree has
+        // ended, so its pipe is at its end).
+        self.finish_log(role);
         let capped = |child: std::io::Result<Child>, command: Command| {
             drop(command);
             let child = child?;
@@ -236,6 +239,16 @@ impl Spawner {
             let _ = omnifuzz_common::realtime::pin_current_thread(&ours);
         }
         capped(spawned, command).with_context(|| format!("cannot start the {role} as `{}`", cmd.join(" ")))
+    }
+}
+
+impl Drop for Spawner {
+    fn drop(&mut self) {
+        // On every path out of a run, error ones included: a candidate's last words are
+        // written before the run directory is left to its reader.
+        for role in Role::ALL {
+            self.finish_log(role);
+        }
     }
 }
 
@@ -351,11 +364,11 @@ impl Helpers {
 
     /// The first helper that exited, with its status, if any did.
     pub fn exited(&mut self) -> Option<(String, std::process::ExitStatus)> {
-        let (name, c, status) = self
-            .0
-            .iter_mut()
-            .find_map(|(n, c)| c.try_wait().ok().flatten().map(|s| (n.clone(), c.id(), s)))?;
-        crate::contain::end_tree(c);
+        // Taken off the list once reaped (its tree ended), so each exit is told once.
+        let i = self.0.iter_mut().position(|(_, c)| matches!(c.try_wait(), Ok(Some(_))))?;
+        let (name, mut c) = self.0.remove(i);
+        let status = c.wait().ok()?;
+        crate::contain::end_tree(c.id());
         Some((name, status))
     }
 

@@ -145,8 +145,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     let context = crate::meta::RunMeta::now();
     let before = crate::bench::machine::Snapshot::take();
     let scenario_path = out.join("scenario.toml");
-    std::fs::write(&scenario_path, s.to_effective_toml()?)
-        .with_context(|| format!("cannot write {}", scenario_path.display()))?;
+    let effective = s.to_effective_toml()?;
 
     // Made before anything is started in them, removed (on drop) after all has stopped.
     let netns = match &o.remote {
@@ -177,7 +176,9 @@ pub fn run(o: &RunOptions) -> anyhow::Result<LoopSummary> {
     )?;
     // Nothing is refused from here on: an earlier run's files in --out go (its plots, its
     // run.mcap would otherwise sit beside this run's summary as if they were this run's).
-    crate::output::clear_products(&out, &["scenario.toml"])?;
+    crate::output::clear_products(&out, &[])?;
+    std::fs::write(&scenario_path, effective)
+        .with_context(|| format!("cannot write {}", scenario_path.display()))?;
     // Whether this run's plant wrote a log is told by the log's changing.
     let stale_log = log_stamp(&out);
     let trust = omnifuzz_common::roster::Trust::Roster { launcher: std::process::id() };
@@ -708,9 +709,11 @@ fn supervise_loop(
         }
         // A bridge that exits before the run is over is a fault of the link: restarted
         // under --supervise, else the run fails.
+        // A clean exit before the plant told the end of the run is one too: no bridge has
+        // reason to leave a running loop.
         if !stop.requested()
             && let Some((name, status)) = network.helpers.exited()
-            && !status.success()
+            && (!status.success() || !out.join(omnifuzz_plant::process::END_OF_RUN_FILE).exists())
         {
             boards.bridge(BridgePair::seat(&name), 0)?;
             events.push(event(network.behind, FaultKind::Died, format!("{name}: {status}")));
@@ -819,7 +822,8 @@ fn supervise_loop(
             );
         }
         if stop.requested() && !forwarded {
-            // Children of a terminal got the same SIGINT; others need it forwarded.
+            // Each child leads a group of its own, out of the terminal's: a stop reaches
+            // them (and what they forked) only forwarded.
             running.signal_all(Signal::INT);
             running.signal_all(Signal::CONT);
             forwarded = true;

@@ -345,7 +345,15 @@ impl NetnsPair {
                 "--netns makes network namespaces and needs root (run without --netns to bridge over loopback)"
             );
         }
-        for (record, names) in NetnsRecord::stale(&NetnsRecord::dir()) {
+        // One launcher at a time cleans and makes: another's fresh pair (of a pid a dead
+        // launcher had) is never taken for the dead one's.
+        let dir = NetnsRecord::dir();
+        std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let turn =
+            std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(dir.join(".lock"))?;
+        rustix::fs::flock(&turn, rustix::fs::FlockOperation::LockExclusive)
+            .context("cannot lock the netns records")?;
+        for (record, names) in NetnsRecord::stale(&dir) {
             for name in &names {
                 if netns_exists(name) {
                     crate::note!("  removing network namespace {name}, left by a launcher that died");
@@ -468,7 +476,7 @@ impl NetnsRecord {
     fn new(dir: &std::path::Path) -> anyhow::Result<NetnsRecord> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let me = std::process::id();
-        let start = start_time(me).context("cannot read this process's start time")?;
+        let start = crate::contain::start_time(me).context("cannot read this process's start time")?;
         Ok(NetnsRecord { path: dir.join(format!("{me}-{start}")), names: Vec::new() })
     }
 
@@ -495,9 +503,11 @@ impl NetnsRecord {
         entries
             .filter_map(|e| {
                 let path = e.ok()?.path();
-                let (pid, start) = path.file_name()?.to_str()?.split_once('-')?;
+                // A record being written when its launcher was killed is one too.
+                let name = path.file_name()?.to_str()?;
+                let (pid, start) = name.strip_suffix(".tmp").unwrap_or(name).split_once('-')?;
                 let (pid, start): (u32, u64) = (pid.parse().ok()?, start.parse().ok()?);
-                if start_time(pid) == Some(start) {
+                if crate::contain::start_time(pid) == Some(start) {
                     return None;
                 }
                 let text = std::fs::read_to_string(&path).ok()?;
@@ -516,13 +526,6 @@ fn is_ours(name: &str) -> bool {
         .is_some_and(|pid| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
 }
 
-/// A process's start time (clock ticks since boot, `/proc/<pid>/stat` field 22), `None`
-/// if it is gone.
-fn start_time(pid: u32) -> Option<u64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    stat.rsplit_once(')')?.1.split_whitespace().nth(19)?.parse().ok()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -534,7 +537,7 @@ mod tests {
         let mut mine = NetnsRecord::new(&dir).unwrap();
         mine.add("omnifuzz-7-near").unwrap();
         let me = std::process::id();
-        let start = start_time(me).unwrap();
+        let start = crate::contain::start_time(me).unwrap();
         // The same pid with another start time: a launcher that died, its pid reused.
         std::fs::write(
             dir.join(format!("{me}-{}", start + 1)),

@@ -438,11 +438,12 @@ pub fn run(plan: &Plan, base: &Path, out: &Path, mut progress: impl FnMut(usize,
             verdict,
         });
         if interrupted && stop.is_none() {
-            // No handler of its own to ask again: the run's word is the stop.
+            // No handler of its own to ask: the run's word is the stop.
             return PlanRun { results, interrupted_by: Some(15) };
         }
     }
-    PlanRun { results, interrupted_by: None }
+    // A stop during the last case is a stop of the plan too.
+    PlanRun { results, interrupted_by: stop.as_ref().and_then(|s| s.signal()) }
 }
 
 /// What a plan's run gave: a result per case, and the signal that stopped it, if one did

@@ -839,6 +839,20 @@ impl Loop {
     }
 }
 
+/// Whether a loop's services exist in `namespace` now (its sensor stream), looked up
+/// without opening anything: a tap that has let go of a loop waits on this for the
+/// services to be gone before it waits for the next loop — reopening them meanwhile would
+/// keep them alive and make the next run find its namespace in use.
+pub fn loop_exists(namespace: &str) -> bool {
+    let Ok(name) = service_name(&format!("{namespace}/sensor")) else { return false };
+    <Service as iceoryx2::service::Service>::does_exist(
+        &name,
+        iceoryx2::config::Config::global_config(),
+        iceoryx2::service::messaging_pattern::MessagingPattern::PublishSubscribe,
+    )
+    .unwrap_or(false)
+}
+
 /// Taps of one namespace counting their slots one at a time ([`Topic::tap_inbox`]): an
 /// exclusive lock on `/tmp/omnifuzz-<ns>.taps.lock`, held while a tap takes its ports,
 /// and the file removed with it. A lock only counts on the file the path names: one
