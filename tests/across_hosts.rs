@@ -429,6 +429,9 @@ fn a_sigkilled_launcher_s_namespaces_go_with_the_next_launcher_and_a_stranger_s_
     assert!(pair.iter().all(|n| !netns_exists(n)), "the dead launcher's pair is gone");
     drop(next);
     assert!(!netns_exists(&format!("omnifuzz-{}-near", u32::MAX - 8)));
+    // What the killed launcher's own node held in shared memory is cleaned, as the next
+    // process of the loop would (every one cleans dead nodes as it starts).
+    omnifuzz_common::ipc::cleanup_dead_nodes();
     assert_clean(&ns);
     assert_clean(&format!("{ns}-far"));
     std::fs::remove_dir_all(&out).unwrap();

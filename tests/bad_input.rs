@@ -281,3 +281,26 @@ fn a_run_or_sim_whose_logs_would_not_fit_is_refused_before_it_writes_a_byte() {
     assert_clean(&ns);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_junit_file_that_cannot_be_written_is_refused_before_the_first_case() {
+    // On main an unwritable --junit was found only after every case had run, and the
+    // results table was lost with it.
+    let plan = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("plans/paper.toml");
+    let dir = tmp("junit-early");
+    for junit in ["/dev/full".to_string(), dir.display().to_string()] {
+        let o = omnifuzz(&[
+            "test",
+            plan.to_str().unwrap(),
+            "--junit",
+            &junit,
+            "--out",
+            dir.join("out").to_str().unwrap(),
+        ]);
+        let e = stderr(&o);
+        assert!(!o.status.success() && e.contains("--junit"), "{junit}: {e}");
+        assert!(!e.contains("[1/"), "{junit}: a case ran before the refusal: {e}");
+        no_panic(&o);
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
