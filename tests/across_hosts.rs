@@ -432,6 +432,8 @@ fn a_sigkilled_launcher_s_namespaces_go_with_the_next_launcher_and_a_stranger_s_
     // What the killed launcher's own node held in shared memory is cleaned, as the next
     // process of the loop would (every one cleans dead nodes as it starts).
     omnifuzz_common::ipc::cleanup_dead_nodes();
+    // Its namespace's lock file too, unlocked, as the next run there would.
+    drop(omnifuzz::launcher::NamespaceLock::take(&ns).unwrap());
     assert_clean(&ns);
     assert_clean(&format!("{ns}-far"));
     std::fs::remove_dir_all(&out).unwrap();
