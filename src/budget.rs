@@ -48,28 +48,39 @@ impl Budget {
     pub fn verdict(&self, free: Option<u64>) -> Result<(), String> {
         let estimate = self.estimate();
         let cap = self.max_log_mb.unwrap_or(DEFAULT_MAX_LOG_MB).saturating_mul(1_000_000);
+        // A tenth of the free space is left to everything else on the disk.
+        let room = free.map(|f| f / 10 * 9);
         let what = format!(
             "its logs would take about {} ({} Hz × {} s × ~{BYTES_PER_CYCLE} bytes a cycle)",
             size(estimate),
             self.rate_hz,
             self.seconds
         );
-        if let Some(free) = free.filter(|&f| estimate > f) {
-            return Err(format!(
-                "{what}, and the disk has {} free: give --duration (about {:.0} s would fill it)",
-                size(free),
-                free as f64 / BYTES_PER_CYCLE as f64 / self.rate_hz
-            ));
-        }
-        if estimate > cap {
-            return Err(format!(
-                "{what}, over the cap of {}: give --duration (at most about {:.0} s), or --max-log-mb {} to allow it",
+        let fits = |bytes: u64| bytes as f64 / BYTES_PER_CYCLE as f64 / self.rate_hz;
+        // Whichever limit is the tighter is the one to name: a suggestion must be one that
+        // the other limit lets through too.
+        match room {
+            Some(room) if estimate > room && room <= cap => Err(format!(
+                "{what}, and the disk has {} free: give --duration (at most about {:.0} s fits, leaving a tenth of it free)",
+                size(free.unwrap_or(room)),
+                fits(room)
+            )),
+            _ if estimate > cap => Err(format!(
+                "{what}, over the cap of {}: give --duration (at most about {:.0} s), or --max-log-mb {} to allow it{}",
                 size(cap),
-                cap as f64 / BYTES_PER_CYCLE as f64 / self.rate_hz,
-                estimate.div_ceil(1_000_000)
-            ));
+                fits(cap),
+                estimate.div_ceil(1_000_000),
+                match room {
+                    Some(room) if estimate > room => format!(
+                        " — though the disk has room for about {:.0} s only ({} free)",
+                        fits(room),
+                        size(free.unwrap_or(room))
+                    ),
+                    _ => String::new(),
+                }
+            )),
+            _ => Ok(()),
         }
-        Ok(())
     }
 
     /// Checks the budget against the disk that holds (or will hold) `dir`: before it is
@@ -115,7 +126,14 @@ mod tests {
         let day = Budget { rate_hz: 1000.0, seconds: 86_400.0, max_log_mb: None };
         assert_eq!(day.estimate(), 86_400_000 * BYTES_PER_CYCLE);
         let e = day.verdict(Some(10 << 30)).unwrap_err();
+        assert!(e.contains("over the cap of 4.0 GB"), "the tighter limit is named: {e}");
+        let e = Budget { max_log_mb: Some(100_000), ..day }.verdict(Some(10 << 30)).unwrap_err();
         assert!(e.contains("the disk has 10.7 GB free") && e.contains("--duration"), "{e}");
+        // A tenth of the disk stays free.
+        let hour = Budget { seconds: 3600.0, ..day };
+        assert!(
+            hour.verdict(Some(hour.estimate())).is_err() && hour.verdict(Some(hour.estimate() * 2)).is_ok()
+        );
         let e = day.verdict(None).unwrap_err();
         assert!(e.contains("over the cap of 4.0 GB") && e.contains("--max-log-mb 60480"), "{e}");
         // The cap it names lets it through (the disk permitting), and not a byte less.

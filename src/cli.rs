@@ -917,12 +917,12 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     let faults = (a.chaos.is_some() || a.chaos_stall.is_some())
         .then_some(crate::sim_faults::FaultMix { kill_every_s: a.chaos, stall_every_s: a.chaos_stall });
     let out = a.out.unwrap_or_else(|| PathBuf::from("runs").join(&s.name));
-    let seconds = a.duration.map_or(s.timeout_s, |d| d.min(s.timeout_s));
-    crate::budget::Budget { rate_hz: s.rate_hz, seconds, max_log_mb: a.budget.max_log_mb }.check(&out)?;
+    let limit = a.duration.map_or(s.timeout_s, |d| d.min(s.timeout_s));
+    crate::budget::Budget { rate_hz: s.rate_hz, seconds: limit, max_log_mb: a.budget.max_log_mb }
+        .check(&out)?;
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     // An earlier run's plots or run.mcap must not sit beside this run's summary.
     crate::output::clear_products(&out, &[])?;
-    let limit = a.duration.map_or(s.timeout_s, |d| d.min(s.timeout_s));
     let started = std::time::Instant::now();
     // Rows stream to the files, the summary and the plots' sample: a day-long scenario
     // runs in bounded memory, and a log that cannot be written stops the run at once.
@@ -1286,10 +1286,18 @@ fn conformance(a: ConformanceArgs) -> anyhow::Result<ExitCode> {
     })?;
     let checks = &battery.checks;
     std::fs::create_dir_all(&o.out)?;
+    // A stopped battery names what it never judged: a short list that all passed is not a
+    // pass.
+    let never: Vec<&str> = crate::conformance::CHECKS
+        .iter()
+        .copied()
+        .filter(|n| battery.interrupted_by.is_some() && !checks.iter().any(|c| c.name == *n))
+        .collect();
     let json = serde_json::json!({
         "interrupted": battery.interrupted_by.is_some(),
         "interrupted_by": battery.interrupted_by,
         "interrupted_why": battery.interrupted_why,
+        "never_judged": never,
         "role": role,
         "command": o.command,
         "scenario": o.scenario,
@@ -1301,6 +1309,13 @@ fn conformance(a: ConformanceArgs) -> anyhow::Result<ExitCode> {
         text += &format!("INTERRUPTED: {why}\n");
     }
     text += &crate::conformance::report_text(role, &o.command, checks);
+    if !never.is_empty() {
+        text += &format!(
+            "  INTERRUPTED: {} checks never judged ({}): no verdict\n",
+            never.len(),
+            never.join(", ")
+        );
+    }
     text += &format!("  wrote {}\n", path.display());
     crate::output::print(&text)?;
     if battery.interrupted_by.is_some() {

@@ -99,9 +99,9 @@ pub fn write_whole(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
 
 /// Removes from a run directory `dir` what an earlier `run` or `sim` there wrote that this
 /// one may not write again (its plots, `run.mcap`, its processes' reports and logs), so a
-/// reused `--out` never shows an earlier run's file beside this run's summary. Only
-/// regular files of omnifuzz's own names, in `dir` itself; `keep` is spared (the effective
-/// scenario, already written). Returns how many went.
+/// reused `--out` never shows an earlier run's file beside this run's summary — and
+/// symbolic links of those names, which the run would write through. Only files of
+/// omnifuzz's own names, in `dir` itself; `keep` is spared. Returns how many went.
 pub fn clear_products(dir: &Path, keep: &[&str]) -> anyhow::Result<usize> {
     const NAMES: [&str; 14] = [
         "summary.json",
@@ -133,7 +133,10 @@ pub fn clear_products(dir: &Path, keep: &[&str]) -> anyhow::Result<usize> {
     for e in entries.flatten() {
         let name = e.file_name();
         let Some(name) = name.to_str() else { continue };
-        if !ours(name) || keep.contains(&name) || !e.file_type().is_ok_and(|t| t.is_file()) {
+        // A link of one of these names goes too (the link, not what it points to): the
+        // run would otherwise write through it, outside --out or into a device.
+        if !ours(name) || keep.contains(&name) || !e.file_type().is_ok_and(|t| t.is_file() || t.is_symlink())
+        {
             continue;
         }
         std::fs::remove_file(e.path())
@@ -410,12 +413,14 @@ mod tests {
         ] {
             std::fs::write(d.join(f), "x").unwrap();
         }
-        std::os::unix::fs::symlink(d.join("notes.txt"), d.join("link.png")).unwrap();
-        assert_eq!(clear_products(&d, &["scenario.toml"]).unwrap(), 6);
+        // A link named as a product, to a file of the user's: the link goes, the file stays.
+        std::os::unix::fs::symlink(d.join("notes.txt"), d.join("trajectory.csv")).unwrap();
+        assert_eq!(clear_products(&d, &["scenario.toml"]).unwrap(), 7);
         let mut left: Vec<String> =
             std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
         left.sort();
-        assert_eq!(left, ["link.png", "mine.json", "notes.txt", "scenario.toml", "sub"]);
+        assert_eq!(left, ["mine.json", "notes.txt", "scenario.toml", "sub"]);
+        assert_eq!(std::fs::read_to_string(d.join("notes.txt")).unwrap(), "x");
         std::fs::remove_dir_all(&d).unwrap();
     }
 

@@ -144,7 +144,8 @@ fn bad_arguments_are_refused_before_anything_runs() {
 
 /// The namespace (and test tag) of `phase` of a bench at 1 000 Hz in namespace `ns`.
 fn phase_namespace(ns: &str, phase: &str) -> String {
-    format!("{ns}-{}-1000", phase.replace('-', ""))
+    // The bench's own rule, so the check looks where the phase ran.
+    omnifuzz::bench::phase_namespace(ns, &phase.replace('-', ""), 1000.0)
 }
 
 /// A bench of one phase at 1 000 Hz lasting "10¹² s", started in namespace `ns` (tagged

@@ -117,5 +117,15 @@ fn a_reused_out_holds_only_the_new_run_s_files() {
         "mine",
         "a file of the user's is kept"
     );
+    // A link named as a product is not written through (on main, the summary overwrote
+    // the file it pointed to, outside --out).
+    let outside = tmp("reused-out-outside").join("afile");
+    std::fs::write(&outside, "hello").unwrap();
+    std::fs::remove_file(dir.join("summary.json")).unwrap();
+    std::os::unix::fs::symlink(&outside, dir.join("summary.json")).unwrap();
+    omnifuzz(&["sim", "--scenario", "case-a", "--duration", "1", "--no-plots", "--out", d]);
+    assert_eq!(std::fs::read_to_string(&outside).unwrap(), "hello", "written through a link");
+    assert!(!std::fs::symlink_metadata(dir.join("summary.json")).unwrap().file_type().is_symlink());
+    std::fs::remove_dir_all(outside.parent().unwrap()).unwrap();
     std::fs::remove_dir_all(&dir).unwrap();
 }

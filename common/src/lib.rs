@@ -43,6 +43,8 @@ pub mod clock;
 #[cfg(feature = "ipc")]
 pub mod ipc;
 #[cfg(feature = "ipc")]
+pub mod lockfile;
+#[cfg(feature = "ipc")]
 pub mod process;
 #[cfg(feature = "ipc")]
 pub mod realtime;

@@ -488,7 +488,7 @@ fn cut_short<T>(result: anyhow::Result<T>, stop: &Termination) -> anyhow::Result
 
 /// The services' namespace of one phase at one rate: `<prefix>-<what>-<rate>`, the
 /// rate's `.` as `_` (a namespace allows no dot).
-fn phase_namespace(prefix: &str, what: &str, rate: f64) -> String {
+pub fn phase_namespace(prefix: &str, what: &str, rate: f64) -> String {
     format!("{prefix}-{what}-{}", rate_label(rate).replace('.', "_"))
 }
 

@@ -27,8 +27,9 @@ pub struct Spawner {
     prefix: PerRole<Vec<String>>,
     /// Per role, a command line of someone else's to run instead of ours.
     external: PerRole<Option<Vec<String>>>,
-    /// Per role run by someone else's program, its current start's capped log.
-    logs: std::sync::Mutex<PerRole<Option<CappedLog>>>,
+    /// Per role run by someone else's program, the capped logs of its starts not yet
+    /// finished.
+    logs: std::sync::Mutex<PerRole<Vec<CappedLog>>>,
 }
 
 /// The environment a role run by another program is started with: everything our own
@@ -74,7 +75,7 @@ impl Spawner {
             out: out.to_path_buf(),
             prefix: PerRole::default(),
             external: PerRole::default(),
-            logs: std::sync::Mutex::new(PerRole::from_fn(|_| None)),
+            logs: std::sync::Mutex::new(PerRole::from_fn(|_| Vec::new())),
         })
     }
 
@@ -126,9 +127,10 @@ impl Spawner {
     /// someone else's, its pipe drained and the capped log's tail written. Call it once
     /// the role's tree has ended, before reading the log.
     pub fn finish_log(&self, role: Role) {
-        let log = self.logs.lock().unwrap_or_else(|p| p.into_inner())[role].take();
-        if let Some(log) = log {
-            log.finish(Duration::from_secs(2));
+        let logs = std::mem::take(&mut self.logs.lock().unwrap_or_else(|p| p.into_inner())[role]);
+        let until = Instant::now() + Duration::from_secs(2);
+        for log in logs {
+            log.finish(until.saturating_duration_since(Instant::now()));
         }
     }
 
@@ -154,11 +156,14 @@ impl Spawner {
     /// The role's log, continued by a restart (`append`), else new.
     fn open_log(&self, role: Role, append: bool) -> anyhow::Result<std::fs::File> {
         let log = self.log(role);
+        if !append {
+            std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
+        }
+        // Always appending: a restart's writers and the capped log of the start before it,
+        // still draining, each add to the end and never write over the other.
         std::fs::OpenOptions::new()
             .create(true)
-            .append(append)
-            .write(true)
-            .truncate(!append)
+            .append(true)
             .open(&log)
             .with_context(|| format!("cannot create {}", log.display()))
     }
@@ -210,14 +215,13 @@ impl Spawner {
         let (reader, writer) = std::io::pipe().context("cannot make a pipe for the log")?;
         command.stdout(writer.try_clone().context("cannot share the log's pipe")?).stderr(writer);
         let log = self.log(role);
-        // The last start's log is whole before this one's is written to (its tree has
-        // ended, so its pipe is at its end).
-        self.finish_log(role);
+        // The last start's log drains on its own (a process that escaped its tree may hold
+        // its pipe open): a restart never waits for it, both append.
         let capped = |child: std::io::Result<Child>, command: Command| {
             drop(command);
             let child = child?;
             let mut logs = self.logs.lock().unwrap_or_else(|p| p.into_inner());
-            logs[role] = Some(CappedLog::start(reader, log_file, &log));
+            logs[role].push(CappedLog::start(reader, log_file, &log));
             Ok::<Child, std::io::Error>(child)
         };
         // Spawned while this (the supervising) thread is confined to the role's CPUs: the

@@ -855,10 +855,7 @@ fn supervise_loop(
 /// drop(NamespaceLock::take(&ns)?);
 /// # Ok::<(), anyhow::Error>(())
 /// ```
-pub struct NamespaceLock {
-    file: std::fs::File,
-    path: std::path::PathBuf,
-}
+pub struct NamespaceLock(omnifuzz_common::lockfile::LockFile);
 
 impl NamespaceLock {
     /// The lock file of `namespace`: in `/tmp` itself, never `$TMPDIR`. A namespace's
@@ -872,57 +869,19 @@ impl NamespaceLock {
     /// Takes the lock of `namespace`, or says who has it.
     pub fn take(namespace: &str) -> anyhow::Result<NamespaceLock> {
         let path = Self::path_of(namespace);
-        loop {
-            let file = std::fs::OpenOptions::new()
-                .create(true)
-                .truncate(false)
-                .write(true)
-                .open(&path)
-                .with_context(|| format!("cannot open {}", path.display()))?;
-            let locked = match rustix::fs::flock(&file, rustix::fs::FlockOperation::NonBlockingLockExclusive)
-            {
-                Ok(()) => true,
-                Err(rustix::io::Errno::WOULDBLOCK) => false,
-                Err(e) => return Err(e).with_context(|| format!("cannot lock {}", path.display())),
-            };
-            // The holder before may have removed the file between our open and our lock
-            // (then our lock, or its refusal, is about a file no one else will find).
-            if !names(&path, &file)? {
-                continue;
-            }
-            if !locked {
-                bail!(
-                    "another omnifuzz run is using namespace '{namespace}' (it holds {}): give this one its own --namespace",
-                    path.display()
-                );
-            }
-            return Ok(NamespaceLock { file, path });
+        match omnifuzz_common::lockfile::LockFile::take(&path, false)
+            .with_context(|| format!("cannot lock {}", path.display()))?
+        {
+            Some(lock) => Ok(NamespaceLock(lock)),
+            None => bail!(
+                "another omnifuzz run is using namespace '{namespace}' (it holds {}): give this one its own --namespace",
+                path.display()
+            ),
         }
     }
 
     /// The lock file.
     pub fn path(&self) -> &std::path::Path {
-        &self.path
-    }
-}
-
-/// Whether `path` names `file` (the same device and inode).
-fn names(path: &std::path::Path, file: &std::fs::File) -> anyhow::Result<bool> {
-    let held = rustix::fs::fstat(file).with_context(|| format!("cannot stat {}", path.display()))?;
-    match rustix::fs::stat(path) {
-        Ok(named) => Ok((named.st_dev, named.st_ino) == (held.st_dev, held.st_ino)),
-        Err(rustix::io::Errno::NOENT) => Ok(false),
-        Err(e) => Err(e).with_context(|| format!("cannot stat {}", path.display())),
-    }
-}
-
-impl Drop for NamespaceLock {
-    fn drop(&mut self) {
-        // Removed while still locked (the file closes after this), so no run can have
-        // taken it in between; and only if the path still names it: had someone removed
-        // it and another run made and locked a new one, that one is not ours to remove.
-        if names(&self.path, &self.file).unwrap_or(false) {
-            let _ = std::fs::remove_file(&self.path);
-        }
+        self.0.path()
     }
 }

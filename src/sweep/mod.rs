@@ -375,6 +375,8 @@ fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::R
     });
     write_json(&json, &doc)?;
     let speed = serde_json::json!({
+        "interrupted": why.is_some(),
+        "interrupted_why": why,
         "threads": r.threads,
         "wall_s": r.wall_s,
         "simulated_cycles": r.cycles,

@@ -853,38 +853,16 @@ pub fn loop_exists(namespace: &str) -> bool {
     .unwrap_or(false)
 }
 
-/// Taps of one namespace counting their slots one at a time ([`Topic::tap_inbox`]): an
-/// exclusive lock on `/tmp/omnifuzz-<ns>.taps.lock`, held while a tap takes its ports,
-/// and the file removed with it. A lock only counts on the file the path names: one
-/// taken on a file removed meanwhile is let go and taken again on the new one.
-pub struct TapLock {
-    file: std::fs::File,
-    path: std::path::PathBuf,
-}
+/// Taps of one namespace counting their slots one at a time ([`Topic::tap_inbox`]): the
+/// lock of `/tmp/omnifuzz-<ns>.taps.lock`, held while a tap takes its ports.
+pub struct TapLock(#[allow(dead_code)] crate::lockfile::LockFile);
 
 impl TapLock {
     /// Takes it (waiting for another tap that holds it).
     pub fn take(namespace: &str) -> std::io::Result<TapLock> {
         let path = std::path::PathBuf::from(format!("/tmp/omnifuzz-{namespace}.taps.lock"));
-        loop {
-            let file = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&path)?;
-            rustix::fs::flock(&file, rustix::fs::FlockOperation::LockExclusive)?;
-            let held = rustix::fs::fstat(&file)?;
-            if let Ok(named) = rustix::fs::stat(&path)
-                && (named.st_dev, named.st_ino) == (held.st_dev, held.st_ino)
-            {
-                return Ok(TapLock { file, path });
-            }
-        }
-    }
-}
-
-impl Drop for TapLock {
-    fn drop(&mut self) {
-        // Removed while held: a tap waiting on this file finds it is no longer the one
-        // the path names, and takes the lock again on a new file.
-        let _ = std::fs::remove_file(&self.path);
-        let _ = rustix::fs::flock(&self.file, rustix::fs::FlockOperation::Unlock);
+        let held = crate::lockfile::LockFile::take(&path, true)?;
+        Ok(TapLock(held.expect("a blocking take returns the lock")))
     }
 }
 
