@@ -12,7 +12,7 @@
 //! use omnifuzz::launcher::capped_log::HeadTail;
 //! let mut k = HeadTail::new(4, 3);
 //! assert_eq!(k.push(b"abcdefgh"), b"abcd"); // the head goes to the file at once
-//! assert_eq!(k.finish(), (4, b"fgh".to_vec()));  // 1 byte cut, the tail kept
+//! assert_eq!(k.finish(), (1, b"fgh".to_vec())); // 1 byte cut, the tail kept
 //! ```
 
 use std::collections::VecDeque;
