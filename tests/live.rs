@@ -72,12 +72,7 @@ fn echo_and_a_websocket_client_see_a_running_loop_which_runs_on_undisturbed() {
     assert_eq!(msg["frame_id"], "world");
     assert!(msg["pose"]["position"]["x"].is_number());
     drop(ws);
-    rustix::process::kill_process(
-        rustix::process::Pid::from_raw(view.0.id() as i32).unwrap(),
-        rustix::process::Signal::TERM,
-    )
-    .unwrap();
-    assert!(view.0.wait().unwrap().success(), "view stops cleanly on SIGTERM");
+    stop_view(&mut view);
 
     assert!(run.wait(120).success());
     assert_eq!(summary(&out)["outcome"], "reached", "the loop ran on undisturbed");
@@ -185,12 +180,7 @@ fn view_turns_away_idle_and_surplus_connections_and_warns_beyond_loopback() {
         }
     });
     assert!(closed, "a handshake trickled over {} s was held open", request.len());
-    rustix::process::kill_process(
-        rustix::process::Pid::from_raw(view.0.id() as i32).unwrap(),
-        rustix::process::Signal::TERM,
-    )
-    .unwrap();
-    assert!(view.0.wait().unwrap().success());
+    stop_view(&mut view);
     assert_clean(&ns);
 }
 
@@ -212,11 +202,16 @@ fn a_view_left_running_lets_the_next_run_have_its_namespace() {
         assert!(o.status.success(), "run {i} beside a view: {}", String::from_utf8_lossy(&o.stderr));
         std::fs::remove_dir_all(&out).unwrap();
     }
+    stop_view(&mut view);
+    assert_clean(&ns);
+}
+
+/// Stops a view (by its pid, SIGTERM) and checks it stopped cleanly.
+fn stop_view(view: &mut KillOnDrop) {
     rustix::process::kill_process(
         rustix::process::Pid::from_raw(view.0.id() as i32).unwrap(),
         rustix::process::Signal::TERM,
     )
     .unwrap();
-    assert!(view.0.wait().unwrap().success());
-    assert_clean(&ns);
+    assert!(view.0.wait().unwrap().success(), "view stops cleanly on SIGTERM");
 }
