@@ -19,6 +19,7 @@ import argparse
 import math
 import os
 import sys
+import time
 import tomllib
 
 import iceoryx2 as iox2
@@ -147,12 +148,20 @@ def main() -> int:
     frames, estimates = lp.subscriber("sensor"), lp.subscriber("estimate")
     commands, wake_plant = lp.publisher("command"), lp.notifier("command")
     on_frame, on_estimate = lp.listener("sensor"), lp.listener("estimate")
-    lp.claim()
-    waitset = iox2.WaitSetBuilder.new().signal_handling_mode(iox2.SignalHandlingMode.Disabled).create(iox2.ServiceType.Ipc)
-    guards = [waitset.attach_notification(on_frame), waitset.attach_notification(on_estimate)]
     # A launched run: the launcher's roster says who fills each role. By hand: the first
     # claimant is believed (the weaker rule), as the first line says.
     roster = RosterView(lp, roster_launcher()) if roster_launcher() else None
+    if roster is not None:
+        # Read before claiming: the plant starts once we have claimed, and a frame that came
+        # before the roster would be nobody's, dropped — a lockstep plant would then wait
+        # for its answer in vain. The launcher hands the roster to a new subscriber on its
+        # next turn; nothing signals that, so this looks every 5 ms, for at most 10 s.
+        deadline = time.monotonic() + 10.0
+        while roster.current() is None and time.monotonic() < deadline and not stop.requested:
+            time.sleep(0.005)
+    lp.claim()
+    waitset = iox2.WaitSetBuilder.new().signal_handling_mode(iox2.SignalHandlingMode.Disabled).create(iox2.ServiceType.Ipc)
+    guards = [waitset.attach_notification(on_frame), waitset.attach_notification(on_estimate)]
     if roster is None:
         print("the first process to claim each role in namespace '%s' is believed (%s)"
               % (a.namespace, "a run across hosts" if launcher_pid() else "started by hand"), file=sys.stderr, flush=True)
