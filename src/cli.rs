@@ -1168,18 +1168,12 @@ fn test_plan(a: TestArgs) -> anyhow::Result<ExitCode> {
         }
         crate::output::check_file_target(path, "--junit")?;
         // An earlier run's file must not read as this run's if this one is killed.
-        if path.is_file() {
-            std::fs::remove_file(path)
-                .with_context(|| format!("cannot remove {} (an earlier run's)", path.display()))?;
-        }
+        crate::output::remove_earlier(path, "run")?;
     }
     let n = plan.cases.len();
     // An earlier run's account must not outlive this one's start.
     let account = out.join("test.json");
-    if account.is_file() {
-        std::fs::remove_file(&account)
-            .with_context(|| format!("cannot remove {} (an earlier run's)", account.display()))?;
-    }
+    crate::output::remove_earlier(&account, "run")?;
     let ran = crate::plan::run(&plan, &base, &out, |i, c| crate::note!("[{}/{n}] {}", i + 1, c.name));
     let results = &ran.results;
     let interrupted_why = ran.interrupted_by.map(|sig| {
@@ -1273,10 +1267,7 @@ fn conformance(a: ConformanceArgs) -> anyhow::Result<ExitCode> {
     let mut k = 0;
     // An earlier battery's verdicts must not outlive this one's start.
     let path = o.out.join("conformance.json");
-    if path.is_file() {
-        std::fs::remove_file(&path)
-            .with_context(|| format!("cannot remove {} (an earlier battery's)", path.display()))?;
-    }
+    crate::output::remove_earlier(&path, "battery")?;
     let battery = crate::conformance::run(&o, |t, again| match again {
         None => {
             k += 1;

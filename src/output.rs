@@ -97,6 +97,18 @@ pub fn write_whole(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     written.with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// Removes `path`, a file an earlier command (`whose`: "run", "sweep", "battery") wrote
+/// that this one is about to write again, so it never reads as this one's if this one is
+/// stopped before it writes its own. Nothing there is no error.
+pub fn remove_earlier(path: &Path, whose: &str) -> anyhow::Result<()> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            Err(e).with_context(|| format!("cannot remove {} (an earlier {whose}'s)", path.display()))
+        }
+        _ => Ok(()),
+    }
+}
+
 /// Removes from a run directory `dir` what an earlier `run` or `sim` there wrote that this
 /// one may not write again (its plots, `run.mcap`, its processes' reports and logs), so a
 /// reused `--out` never shows an earlier run's file beside this run's summary — and
@@ -139,8 +151,7 @@ pub fn clear_products(dir: &Path, keep: &[&str]) -> anyhow::Result<usize> {
         {
             continue;
         }
-        std::fs::remove_file(e.path())
-            .with_context(|| format!("cannot remove {} (an earlier run's)", e.path().display()))?;
+        remove_earlier(&e.path(), "run")?;
         removed += 1;
     }
     Ok(removed)

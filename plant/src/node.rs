@@ -412,26 +412,26 @@ impl PlantNode {
             None => self.misses += 1,
         }
         let mode = self.watchdog.period(answer.is_some());
-        let mut row = row_from(obs, clearance, self.applied, answer.map(|(c, _)| c));
-        (row.plant_mode, row.leg) = (mode, self.route.leg());
         // The limit is the plant's to enforce, whatever the command's flag says: a
         // command beyond it is scaled (and logged as scaled) before it is applied.
-        if let Some((c, _)) = answer {
-            row.saturated |= self.world.params().saturate(&WheelTorques::from(c.torques)).1;
-        }
+        let scaled =
+            answer.map(|(c, _)| (c.flags, self.world.params().saturate(&WheelTorques::from(c.torques))));
+        let mut row = row_from(obs, clearance, self.applied, answer.map(|(c, _)| c));
+        (row.plant_mode, row.leg) = (mode, self.route.leg());
+        row.saturated |= scaled.is_some_and(|(_, (_, clipped))| clipped);
         rows.push_row(row);
         if let Some(end) = self.end_of(obs, clearance) {
             return Some(end);
         }
         self.world.advance(&self.applied);
-        match self.answer.as_ref().map(|(c, _)| (c.flags, c.torques)) {
+        match scaled {
             // A controller that has gone blind (no estimate for `stop_after_s`) asks for a
             // stop; with `watchdog.evade` the plant carries it out as its own safe stop, the
             // one that knows where the obstacle is.
             Some((flags, _)) if self.evade.is_some() && flags.contains(CommandFlags::STOPPING) => {
                 self.applied = self.brake()
             }
-            Some((_, torques)) => self.applied = self.world.params().saturate(&WheelTorques::from(torques)).0,
+            Some((_, (torques, _))) => self.applied = torques,
             None if mode == PlantMode::SafeStop => self.applied = self.brake(),
             None => {}
         }

@@ -290,11 +290,7 @@ pub fn run(o: &SweepOptions) -> anyhow::Result<SweepResult> {
     }
     std::fs::create_dir_all(&o.out).with_context(|| format!("cannot create {}", o.out.display()))?;
     for name in OUTPUTS {
-        let p = o.out.join(name);
-        if p.is_file() {
-            std::fs::remove_file(&p)
-                .with_context(|| format!("cannot remove {} (an earlier sweep's)", p.display()))?;
-        }
+        crate::output::remove_earlier(&o.out.join(name), "sweep")?;
     }
     let stop = omnifuzz_common::signals::Termination::install()?;
     let generation = Instant::now();
