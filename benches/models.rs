@@ -12,7 +12,7 @@ use omnifuzz_estimator::Ekf;
 use omnifuzz_plant::Plant;
 
 fn case_a() -> Scenario {
-    omnifuzz::catalog::load_scenario("case-a", None).unwrap()
+    omnifuzz_launcher::catalog::load_scenario("case-a", None).unwrap()
 }
 
 fn bench_models(c: &mut Criterion) {
@@ -80,7 +80,7 @@ fn bench_sim(c: &mut Criterion) {
         group.sample_size(20);
         group.bench_function(name, |b| {
             b.iter(|| {
-                let mut sink = omnifuzz::summary::SummaryBuilder::new(&s);
+                let mut sink = omnifuzz_launcher::summary::SummaryBuilder::new(&s);
                 let outcome = run_into(&s, o, &mut sink, |_| ControlFlow::Continue(())).unwrap();
                 black_box(sink.finish(outcome).min_clearance_m)
             })

@@ -1,19 +1,24 @@
-//! The `omnifuzz` command: the launcher and tools over the workspace's libraries.
+//! The `omnifuzz` command and the tools over the workspace's libraries; the launcher of a
+//! loop run is its own crate, `omnifuzz_launcher`, which this one hands its drawing to
+//! ([`products`]).
 //!
-//! Each subcommand lives in a module of its own and `main` only parses arguments and
-//! reports errors, so everything here is callable (and tested) in-process:
+//! `main` only parses arguments and reports errors, so everything here is callable (and
+//! tested) in-process:
 //!
-//! * [`sim`] — the loop in one process (the three nodes, on simulated time);
-//! * [`launcher`] — `omnifuzz run`: the three processes over iceoryx2, supervised, and
-//!   [`child`], what each of them runs;
-//! * [`bench`] — the timing benchmark;
-//! * [`catalog`] — the built-in scenarios; [`summary`] and [`output`] — what a run
-//!   writes; [`plot`] — its figures; [`replay`], [`fis_cmd`] — the EKF and FIS tools;
-//! * [`cli`] — every argument definition, and the dispatch.
+//! * [`cli`] — the list of commands and the dispatch; [`commands`] — one module per
+//!   command, owning its arguments and its `run`; [`args`] — the argument groups they
+//!   share (a rig's fields as flags among them);
+//! * [`sim`] — the loop in one process (the three nodes, on simulated time), and
+//!   [`sim_faults`] — the launcher's random faults replayed there;
+//! * [`bench`] — the timing benchmark; [`sweep`] — many scenarios × controllers;
+//!   [`plan`] — test plans; [`conformance`] — a candidate process's battery;
+//! * [`plot`], [`html`], [`mcap`], [`products`] — a run's figures, page and MCAP file;
+//!   [`tap`], [`view`] — a running loop, passively; [`replay`], [`fis_cmd`] — the EKF
+//!   and FIS tools.
 //!
 //! ```
 //! // The paper's case A, in one process, from the built-in scenario:
-//! let s = omnifuzz::catalog::load_scenario("case-a", None)?;
+//! let s = omnifuzz_launcher::catalog::load_scenario("case-a", None)?;
 //! let summary = omnifuzz::sim::run(&s, |_| {})?.summary();
 //! assert!(summary.min_clearance_m > 0.0);
 //! # Ok::<(), anyhow::Error>(())
@@ -21,26 +26,20 @@
 
 #![forbid(unsafe_code)]
 
+pub mod args;
 pub mod bench;
-pub mod budget;
-pub mod catalog;
-pub mod child;
 pub mod cli;
+pub mod commands;
 pub mod conformance;
-pub mod contain;
 pub mod fis_cmd;
 pub mod html;
-pub mod launcher;
 pub mod mcap;
-pub mod meta;
-pub mod output;
 pub mod plan;
 pub mod plot;
-pub mod progress;
+pub mod products;
 pub mod replay;
 pub mod sim;
 pub mod sim_faults;
-pub mod summary;
 pub mod sweep;
 pub mod tap;
 pub mod view;
@@ -50,7 +49,9 @@ pub mod view;
 /// writes past a file-size limit reported as errors rather than killing the process.
 pub fn init_process() {
     if let Err(e) = omnifuzz_common::signals::Termination::survive_file_size_limit() {
-        note!("warning: cannot catch SIGXFSZ ({e}): a file-size limit will kill this process");
+        omnifuzz_launcher::note!(
+            "warning: cannot catch SIGXFSZ ({e}): a file-size limit will kill this process"
+        );
     }
     // iceoryx2's own logger would warn about the absent config file on every start.
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);

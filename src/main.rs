@@ -8,7 +8,7 @@ fn main() -> std::process::ExitCode {
     match omnifuzz::cli::run(cli) {
         Ok(code) => code,
         Err(e) => {
-            omnifuzz::note!("error: {e:#}");
+            omnifuzz_launcher::note!("error: {e:#}");
             std::process::ExitCode::FAILURE
         }
     }

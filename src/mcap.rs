@@ -15,9 +15,9 @@
 //! ```
 //! # let dir = std::env::temp_dir().join(format!("omnifuzz-mcap-doc-{}", std::process::id()));
 //! # std::fs::create_dir_all(&dir)?;
-//! let s = omnifuzz::catalog::load_scenario("case-a", None)?;
+//! let s = omnifuzz_launcher::catalog::load_scenario("case-a", None)?;
 //! let rows = omnifuzz::sim::run(&s, |_| {})?.rows;
-//! omnifuzz::output::write_trajectory(&rows[..100], &dir.join("trajectory.csv"))?;
+//! omnifuzz_launcher::output::write_trajectory(&rows[..100], &dir.join("trajectory.csv"))?;
 //! let written = omnifuzz::mcap::export(&dir, &s, &dir.join("run.mcap"))?;
 //! assert_eq!(written.count("/robot/pose"), 100);
 //! # std::fs::remove_dir_all(&dir)?;
@@ -59,6 +59,12 @@ impl Written {
     pub fn count(&self, topic: &str) -> u64 {
         self.messages.get(topic).copied().unwrap_or(0)
     }
+
+    /// "wrote run.mcap (…)" with the file's size and its messages per topic.
+    pub fn line(&self, path: &std::path::Path) -> String {
+        let topics: Vec<String> = self.messages.iter().map(|(t, n)| format!("{t} {n}")).collect();
+        format!("wrote {} ({:.1} MB: {})\n", path.display(), self.bytes as f64 / 1e6, topics.join(", "))
+    }
 }
 
 /// Writes `out` from the logs in `dir` (`trajectory.csv`, and `timing.csv` if there is one)
@@ -67,7 +73,7 @@ pub fn export(dir: &Path, s: &Scenario, out: &Path) -> anyhow::Result<Written> {
     anyhow::ensure!(dir.is_dir(), "{}: no such run directory", dir.display());
     // Written aside and renamed into place only when whole: a failed export never leaves
     // (or replaces a good file with) a short MCAP that reads as complete.
-    let partial = crate::output::aside(out, "partial");
+    let partial = omnifuzz_launcher::output::aside(out, "partial");
     match export_to(dir, s, out, &partial) {
         Ok(w) => {
             std::fs::rename(&partial, out).with_context(|| format!("cannot write {}", out.display()))?;
@@ -95,9 +101,9 @@ fn export_to(dir: &Path, s: &Scenario, out: &Path, partial: &Path) -> anyhow::Re
         }
     }
     // Renamed into place when whole: over a regular file, never over a device or a link.
-    crate::output::check_file_target(out, "--out")?;
-    let file =
-        crate::output::create_aside(partial).with_context(|| format!("cannot create {}", out.display()))?;
+    omnifuzz_launcher::output::check_file_target(out, "--out")?;
+    let file = omnifuzz_launcher::output::create_aside(partial)
+        .with_context(|| format!("cannot create {}", out.display()))?;
     let mut w = McapFile::new(BufWriter::new(file), partial)?;
     let pose = w.channel(POSE_TOPIC, "foxglove.PoseInFrame", &pose_schema())?;
     let scene = w.channel(SCENE_TOPIC, "foxglove.SceneUpdate", &scene_schema())?;
@@ -114,7 +120,7 @@ fn export_to(dir: &Path, s: &Scenario, out: &Path, partial: &Path) -> anyhow::Re
     let meas = dir.join("measurements.csv");
     let mut replay = if meas.is_file() { Some(crate::replay::Replayer::open(s, &meas)?) } else { None };
     let mut failed = None;
-    crate::output::for_each_row(&trajectory, |row| {
+    omnifuzz_launcher::output::for_each_row(&trajectory, |row| {
         if failed.is_some() {
             return;
         }
@@ -153,7 +159,7 @@ fn export_to(dir: &Path, s: &Scenario, out: &Path, partial: &Path) -> anyhow::Re
         let tick = w.channel(TICK_TOPIC, "omnifuzz.Tick", &tick_schema())?;
         let period = s.period_s();
         let mut failed = None;
-        crate::output::for_each_tick(&timing, |k| {
+        omnifuzz_launcher::output::for_each_tick(&timing, |k| {
             if failed.is_none()
                 && let Err(e) =
                     w.write(tick, k.cycle, log_time(k.cycle as f64 * period), k.tick_ns, &tick_message(&k))

@@ -5,7 +5,7 @@
 //! against.
 //!
 //! ```
-//! let s = omnifuzz::catalog::load_scenario("case-a", None)?;
+//! let s = omnifuzz_launcher::catalog::load_scenario("case-a", None)?;
 //! let run = omnifuzz::sim::run(&s, |_| {})?;
 //! assert_eq!(run.summary().outcome, omnifuzz_common::record::Outcome::Reached);
 //! # Ok::<(), anyhow::Error>(())
@@ -23,7 +23,7 @@ use omnifuzz_estimator::{EstimatorNode, EstimatorStep};
 use omnifuzz_plant::{PlantNode, Start, Step, TickTime};
 
 use crate::sim_faults::{FaultMix, Injector};
-use crate::summary::Summary;
+use omnifuzz_launcher::summary::Summary;
 
 /// The epoch of a simulated run (any constant: there is one run).
 const SIM_EPOCH: u64 = 1;

@@ -30,7 +30,7 @@
 
 use omnifuzz_common::mode::Role;
 
-use crate::launcher::{FaultSchedule, Injection, Kill, Stall};
+use omnifuzz_launcher::{FaultSchedule, Injection, Kill, Stall};
 
 /// How long a killed process is silent before its supervised restart answers again, s:
 /// the degraded stretches a kill leaves in the paper plan's realtime runs (68–72 cycles at
@@ -214,12 +214,12 @@ mod soak_tests {
 
     use super::*;
     use crate::sim::{SimOptions, run_into};
-    use crate::summary::{Summary, SummaryBuilder};
+    use omnifuzz_launcher::summary::{Summary, SummaryBuilder};
 
     /// The README soak's faults (`--chaos 4 --chaos-stall 7`) on the built-in `soak` for
     /// its 10 minutes, in this process.
     fn soak(guarded: bool, seed: u64) -> Summary {
-        let mut s = crate::catalog::load_scenario("soak", Some(seed)).unwrap();
+        let mut s = omnifuzz_launcher::catalog::load_scenario("soak", Some(seed)).unwrap();
         if !guarded {
             (s.controller.guard, s.watchdog.evade) = (None, false);
         }

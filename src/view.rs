@@ -54,7 +54,7 @@ pub fn serve(namespace: &str, listen: &str) -> anyhow::Result<()> {
     let listener = TcpListener::bind(listen).with_context(|| format!("cannot listen on {listen}"))?;
     let addr = listener.local_addr()?;
     if !addr.ip().is_loopback() {
-        crate::note!(
+        omnifuzz_launcher::note!(
             "warning: view listens on {addr}, beyond this host's loopback: anyone who reaches it can read the loop's data (the server has no authentication); --listen 127.0.0.1:{} keeps it local",
             addr.port()
         );
@@ -117,7 +117,7 @@ pub fn serve(namespace: &str, listen: &str) -> anyhow::Result<()> {
         Ok(())
     });
     opened.recv().context("the tap thread ended before opening")??;
-    crate::note!(
+    omnifuzz_launcher::note!(
         "view: serving namespace '{namespace}' on ws://{addr} (Foxglove: Open connection → Foxglove WebSocket)"
     );
     while !stop.requested() && !reader.is_finished() {

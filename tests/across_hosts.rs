@@ -257,17 +257,56 @@ fn a_partition_and_packet_loss_are_survived_and_reported() {
     }
 }
 
+/// The split run with a partition and a loss phase: bridged, as a test plan's case that
+/// names a rig file and sets fields of it (what a CI job would run); direct, from flags.
 fn faults_survived(placement: &str) {
-    let ns = namespace(&format!("net-faults-{placement}"));
-    let out = tmp(&format!("net-faults-{placement}"));
-    let mut flags =
-        vec!["--rate", "250", "--remote", "controller", "--netns", "--partition", "2:2", "--loss", "12:4:5"];
-    if placement == "direct" {
-        flags.push("--direct");
-    }
-    let o = run_loop("case-a", "realtime", &ns, &out, &flags);
+    let base = tmp(&format!("net-faults-{placement}"));
+    let (ns, out, o) = if placement == "bridged" {
+        let ns = namespace("net-faults-plan");
+        std::fs::create_dir_all(base.join("rigs")).unwrap();
+        std::fs::write(
+            base.join("rigs/split.toml"),
+            "scenario = \"case-a\"\nrate_hz = 250.0\n[roles]\ncontroller = { remote = { host = \"netns\" } }\n\
+             [network]\npartition = \"2:2\"\n",
+        )
+        .unwrap();
+        std::fs::write(
+            base.join("plan.toml"),
+            format!(
+                "name = \"split\"\n[[case]]\nname = \"partition and loss\"\nrig = \"rigs/split.toml\"\n\
+                 namespace = \"{ns}\"\nnetwork = {{ loss = \"12:4:5\" }}\n[case.expect]\noutcome = \"reached\"\n"
+            ),
+        )
+        .unwrap();
+        let o = omnifuzz(&ns)
+            .arg("test")
+            .arg(base.join("plan.toml"))
+            .arg("--out")
+            .arg(base.join("runs"))
+            .output()
+            .unwrap();
+        // A case's namespace is its rig's, told apart by the case's number.
+        (format!("{ns}-0"), base.join("runs/partition-and-loss"), o)
+    } else {
+        let ns = namespace(&format!("net-faults-{placement}"));
+        let flags = [
+            "--rate",
+            "250",
+            "--remote",
+            "controller",
+            "--netns",
+            "--partition",
+            "2:2",
+            "--loss",
+            "12:4:5",
+            "--direct",
+        ];
+        let o = run_loop("case-a", "realtime", &ns, &base, &flags);
+        (ns, base.clone(), o)
+    };
     let stderr = String::from_utf8_lossy(&o.stderr).to_string();
-    assert!(o.status.success(), "{stderr}");
+    let stdout = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(o.status.success(), "{stdout}{stderr}");
     let sum = summary(&out);
     let faults = &sum["faults"];
     let kinds: Vec<&str> =
@@ -302,7 +341,7 @@ fn faults_survived(placement: &str) {
     let periods = sum["ticks"].as_u64().unwrap() + sum["skipped_periods"].as_u64().unwrap();
     assert_eq!(logged.len() as u64, periods);
     assert_split_clean(&ns, &stderr);
-    std::fs::remove_dir_all(&out).unwrap();
+    std::fs::remove_dir_all(&base).unwrap();
 }
 
 /// A hostile host on the controller's network: a third zenoh peer that overhears what it
@@ -395,7 +434,7 @@ fn a_sigkilled_launcher_s_namespaces_go_with_the_next_launcher_and_a_stranger_s_
     if !has_for("across_hosts::a_sigkilled_launcher_s_namespaces_go_with_the_next…", &SPLIT) {
         return;
     }
-    use omnifuzz::launcher::network::NetnsPair;
+    use omnifuzz_launcher::network::NetnsPair;
     let netns_exists = |n: &str| Path::new("/run/netns").join(n).exists();
     // A namespace named as a launcher's, made by someone else: refused, and kept. On main,
     // the launcher whose pid it carried failed on it, then deleted it.
@@ -433,7 +472,7 @@ fn a_sigkilled_launcher_s_namespaces_go_with_the_next_launcher_and_a_stranger_s_
     // process of the loop would (every one cleans dead nodes as it starts).
     omnifuzz_common::ipc::cleanup_dead_nodes();
     // Its namespace's lock file too, unlocked, as the next run there would.
-    drop(omnifuzz::launcher::NamespaceLock::take(&ns).unwrap());
+    drop(omnifuzz_launcher::NamespaceLock::take(&ns).unwrap());
     assert_clean(&ns);
     assert_clean(&format!("{ns}-far"));
     std::fs::remove_dir_all(&out).unwrap();

@@ -241,7 +241,7 @@ fn a_three_leg_patrol_in_lockstep_reaches_each_waypoint_in_turn_and_equals_sim()
     assert_eq!(sum["outcome"], "reached", "{sum}");
     assert_eq!(sum["collisions"], 0);
     let legs = sum["legs"].as_array().unwrap();
-    let s = omnifuzz::catalog::load_scenario(&scenario("patrol"), None).unwrap();
+    let s = omnifuzz_launcher::catalog::load_scenario(&scenario("patrol"), None).unwrap();
     assert_eq!(legs.len(), 3, "{legs:?}");
     let mut start = 0.0;
     for (k, leg) in legs.iter().enumerate() {
@@ -256,7 +256,7 @@ fn a_three_leg_patrol_in_lockstep_reaches_each_waypoint_in_turn_and_equals_sim()
     }
     assert_eq!(sum["time_to_goal_s"].as_f64(), Some(start), "the last leg's end is the run's");
     // Where each leg was reached, the robot was at its waypoint and slow: the rows say so.
-    let rows = omnifuzz::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
+    let rows = omnifuzz_launcher::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
     for (k, w) in s.target.waypoints().iter().enumerate().take(2) {
         let i = rows.iter().position(|r| r.leg == k as u64 + 1).unwrap();
         let at = &rows[i].robot;
@@ -275,7 +275,7 @@ fn the_guard_and_its_turn_rate_state_keep_lockstep_equal_to_sim_on_the_soak() {
     let out = tmp("soak-lockstep");
     let o = run_loop("soak", "lockstep", &ns, &out, &["--duration", "40"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s = omnifuzz::catalog::load_scenario(&scenario("soak"), None).unwrap();
+    let s = omnifuzz_launcher::catalog::load_scenario(&scenario("soak"), None).unwrap();
     assert!(s.controller.guard.is_some() && s.watchdog.evade);
     let (rows, sim_csv) = sim_trajectory_for(&scenario("soak"), Some(40.0), &out);
     assert!(
@@ -377,7 +377,7 @@ fn a_killed_controller_makes_the_plant_hold_then_brake_to_rest() {
     let out = tmp("kill-ctl");
     let o = run_loop("case-a", "realtime", &ns, &out, &["--duration", "5", "--kill", "controller@2.5"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rows = omnifuzz::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
+    let rows = omnifuzz_launcher::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
     // The log is complete: every cycle the plant ran, once, in order.
     assert!(rows.iter().enumerate().all(|(i, r)| r.cycle == i as u64));
     let hold = 5;
@@ -411,7 +411,7 @@ fn a_killed_estimator_makes_the_controller_coast_then_stop() {
     let out = tmp("kill-est");
     let o = run_loop("case-a", "realtime", &ns, &out, &["--duration", "6", "--kill", "estimator@2.5"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rows = omnifuzz::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
+    let rows = omnifuzz_launcher::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
     assert!(rows.iter().enumerate().all(|(i, r)| r.cycle == i as u64), "the log is complete");
     // After the kill: coasting for stop_after_s = 1 s, then stopping to the end. (Under
     // load a stalled estimator can cause a short coast earlier; that one ends in normal.)
@@ -466,7 +466,7 @@ fn supervised_loop_survives_killing_controller_and_estimator_and_reaches_the_tar
     // one exception is a stretch the run ends in, long after the last restart: a late
     // wake-up on a loaded machine in the final cycles, which nothing can recover from
     // before the robot arrives.
-    let rows = omnifuzz::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
+    let rows = omnifuzz_launcher::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
     let last_restart_cycle = s["faults"]["events"]
         .as_array()
         .unwrap()
@@ -632,7 +632,7 @@ fn a_killed_plant_is_restarted_with_a_new_epoch_and_the_log_stays_whole() {
         .collect();
     assert!(events.contains(&"plant restarted".to_string()), "{events:?}");
     // One timeline: every cycle once, in order, and the two logs line for line.
-    let rows = omnifuzz::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
+    let rows = omnifuzz_launcher::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
     assert!(rows.iter().enumerate().all(|(i, r)| r.cycle == i as u64), "gap or duplicate in the log");
     let meas_lines = std::fs::read_to_string(out.join("measurements.csv")).unwrap().lines().count();
     assert_eq!(meas_lines, rows.len() + 1);

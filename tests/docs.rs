@@ -55,3 +55,93 @@ fn every_timing_column_is_documented_in_order() {
 fn every_sweep_column_is_documented_in_order() {
     assert_eq!(documented_columns("`omnifuzz sweep`"), columns(omnifuzz::sweep::report::CSV_HEADER));
 }
+
+/// The `omnifuzz …` command lines of the fenced blocks of README.md, docs/*.md and the
+/// examples' READMEs (after `cargo run --release [--features …] --` too; `\` continued,
+/// comments, pipes, redirections and `&&` cut), each with the file and line it is on.
+fn documented_command_lines() -> Vec<(String, Vec<String>)> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut files = vec![root.join("README.md")];
+    for dir in ["docs", "examples/python-controller"] {
+        for e in std::fs::read_dir(root.join(dir)).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "md") {
+                files.push(p);
+            }
+        }
+    }
+    let mut lines = Vec::new();
+    for f in files {
+        let text = std::fs::read_to_string(&f).unwrap();
+        let (mut fenced, mut in_block, mut joined, mut at) = (false, false, String::new(), 0);
+        for (i, line) in text.lines().enumerate() {
+            if let Some(info) = line.trim_start().strip_prefix("```") {
+                // Shell blocks (untagged ones too); a `text` or `toml` block is no command.
+                in_block = !in_block;
+                fenced = in_block && ["", "sh", "bash", "console", "shell"].contains(&info.trim());
+                continue;
+            }
+            if !fenced {
+                continue;
+            }
+            if joined.is_empty() {
+                at = i + 1;
+            }
+            if let Some(head) = line.strip_suffix('\\') {
+                joined += head;
+                continue;
+            }
+            joined += line;
+            let full = std::mem::take(&mut joined);
+            // Up to a comment, a pipe, a redirection or the next command.
+            let full = full.trim_end().strip_suffix(" &").unwrap_or(full.trim_end()).to_string();
+            let cut = ["  #", " | ", " > ", " < ", " 2>", " && ", " & "]
+                .iter()
+                .filter_map(|c| full.find(c))
+                .min()
+                .unwrap_or(full.len());
+            let Some(words) = shlex::split(&full[..cut]) else { continue };
+            let words: Vec<String> =
+                words.into_iter().skip_while(|w| w.contains('=') || w == "sudo").collect();
+            let args: Vec<String> = match words.first().map(String::as_str) {
+                Some("omnifuzz" | "omnifuzz-plant" | "omnifuzz-estimator" | "omnifuzz-controller") => words,
+                Some("cargo") if words.get(1).map(String::as_str) == Some("run") => {
+                    match words.iter().position(|w| w == "--") {
+                        Some(dash) if !words[..dash].iter().any(|w| w == "--bin" || w == "--example") => {
+                            std::iter::once("omnifuzz".to_string())
+                                .chain(words[dash + 1..].iter().cloned())
+                                .collect()
+                        }
+                        _ => continue,
+                    }
+                }
+                _ => continue,
+            };
+            lines.push((format!("{}:{at}", f.strip_prefix(root).unwrap().display()), args));
+        }
+    }
+    lines
+}
+
+#[test]
+fn every_command_line_the_docs_show_parses() {
+    use clap::Parser;
+    let lines = documented_command_lines();
+    assert!(lines.len() > 40, "only {} command lines found", lines.len());
+    let failed: Vec<String> = lines
+        .iter()
+        .filter_map(|(at, args)| {
+            let e = match args[0].as_str() {
+                "omnifuzz" => omnifuzz::cli::Cli::try_parse_from(args).err()?,
+                _ => omnifuzz::commands::shim::ShimArgs::try_parse_from(args).err()?,
+            };
+            use clap::error::ErrorKind::{DisplayHelp, DisplayVersion};
+            if matches!(e.kind(), DisplayHelp | DisplayVersion) {
+                return None;
+            }
+            let first = e.to_string().lines().next().unwrap_or_default().to_string();
+            Some(format!("{at}: `{}`: {first}", args.join(" ")))
+        })
+        .collect();
+    assert!(failed.is_empty(), "command lines in the docs that do not parse:\n{}", failed.join("\n"));
+}

@@ -9,7 +9,7 @@ use omnifuzz_common::record::{ControllerMode, CycleRow, PlantMode};
 use rustix::process::Signal;
 
 fn rows(out: &std::path::Path) -> Vec<CycleRow> {
-    omnifuzz::output::read_trajectory(&out.join("trajectory.csv")).unwrap()
+    omnifuzz_launcher::output::read_trajectory(&out.join("trajectory.csv")).unwrap()
 }
 
 fn events(s: &serde_json::Value) -> Vec<(String, String)> {
@@ -166,14 +166,15 @@ fn the_launcher_s_death_stops_its_children_cleanly() {
     l.launcher.0.wait().unwrap();
     // Each child gets SIGTERM from the kernel, stops and writes what it has.
     wait_gone(&l.pids, 20);
-    let (rows, torn) = omnifuzz::output::read_trajectory_tolerant(&out.join("trajectory.csv")).unwrap();
+    let (rows, torn) =
+        omnifuzz_launcher::output::read_trajectory_tolerant(&out.join("trajectory.csv")).unwrap();
     assert!(!torn && rows.len() > 500, "the plant flushed its whole log");
     assert!(out.join("timing.json").is_file() && out.join("estimator.json").is_file());
     assert_clean(&ns);
     // A launcher killed outright cannot remove its namespace's lock file; it is left
     // unlocked (a new run takes it at once) and this test's to clear.
-    let lock = omnifuzz::launcher::NamespaceLock::path_of(&ns);
-    assert!(omnifuzz::launcher::NamespaceLock::take(&ns).is_ok(), "the dead launcher's lock was released");
+    let lock = omnifuzz_launcher::NamespaceLock::path_of(&ns);
+    assert!(omnifuzz_launcher::NamespaceLock::take(&ns).is_ok(), "the dead launcher's lock was released");
     assert!(!lock.exists(), "and the run that took it removed it");
     std::fs::remove_dir_all(&out).unwrap();
 }
@@ -508,7 +509,7 @@ fn a_candidate_printing_without_end_fills_its_capped_log_not_the_disk() {
     let o = run_loop("case-a", "realtime", &ns, &out, &["--controller-cmd", &cmd, "--duration", "3"]);
     let stderr = String::from_utf8_lossy(&o.stderr).to_string();
     assert!(o.status.success(), "{stderr}");
-    use omnifuzz::launcher::capped_log::{HEAD_BYTES, TAIL_BYTES};
+    use omnifuzz_launcher::capped_log::{HEAD_BYTES, TAIL_BYTES};
     let log = std::fs::read(out.join("controller.log")).unwrap();
     assert!(log.len() as u64 <= HEAD_BYTES + TAIL_BYTES as u64 + 1024, "{} bytes of log", log.len());
     assert!(String::from_utf8_lossy(&log).contains("bytes of this log cut here"), "the cut is said");

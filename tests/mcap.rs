@@ -32,9 +32,9 @@ fn a_case_a_run_exports_every_cycle_and_tick_as_documented() {
     let o = run_loop("case-a", "lockstep", &ns, &out, &["--mcap"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("run.mcap"));
-    let rows = omnifuzz::output::read_trajectory(&out.join("trajectory.csv")).unwrap().len() as u64;
+    let rows = omnifuzz_launcher::output::read_trajectory(&out.join("trajectory.csv")).unwrap().len() as u64;
     let mut ticks = 0;
-    omnifuzz::output::for_each_tick(&out.join("timing.csv"), |_| ticks += 1).unwrap();
+    omnifuzz_launcher::output::for_each_tick(&out.join("timing.csv"), |_| ticks += 1).unwrap();
     let got = read(&out.join("run.mcap"));
     let want = [
         ("/omnifuzz/cycle", "omnifuzz.Cycle", rows),

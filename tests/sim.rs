@@ -4,9 +4,9 @@
 
 use std::path::{Path, PathBuf};
 
-use omnifuzz::catalog::load_scenario;
 use omnifuzz::sim::run;
 use omnifuzz_common::record::Outcome;
+use omnifuzz_launcher::catalog::load_scenario;
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("omnifuzz-sim-{}-{name}", std::process::id()));
@@ -59,7 +59,7 @@ fn the_same_seed_gives_the_same_trajectory_bytes_and_another_seed_does_not() {
         s.seed = seed;
         let r = run(&s, |_| {}).unwrap();
         let p = dir.join(file);
-        omnifuzz::output::write_trajectory(&r.rows, &p).unwrap();
+        omnifuzz_launcher::output::write_trajectory(&r.rows, &p).unwrap();
         std::fs::read(p).unwrap()
     };
     let (a, b, c) = (write(5, "a.csv"), write(5, "b.csv"), write(6, "c.csv"));
@@ -74,7 +74,7 @@ fn replaying_the_written_measurements_reproduces_the_estimates() {
     let r = run(&s, |_| {}).unwrap();
     let dir = tmp("replay");
     let meas = dir.join("measurements.csv");
-    omnifuzz::output::write_measurements(&r.rows, &meas).unwrap();
+    omnifuzz_launcher::output::write_measurements(&r.rows, &meas).unwrap();
     let mut out = Vec::new();
     let rows = omnifuzz::replay::replay(&s, &meas, &mut out).unwrap();
     assert_eq!(rows as usize, r.rows.len());
@@ -116,13 +116,13 @@ fn a_torn_final_record_is_dropped_never_misread() {
     let r = run(&s, |_| {}).unwrap();
     let dir = tmp("torn");
     let p = dir.join("trajectory.csv");
-    omnifuzz::output::write_trajectory(&r.rows[..500], &p).unwrap();
+    omnifuzz_launcher::output::write_trajectory(&r.rows[..500], &p).unwrap();
     let full = std::fs::read(&p).unwrap();
     // Cut the file at every point inside the last record: the first 499 rows survive.
     let last_start = full[..full.len() - 1].iter().rposition(|&b| b == b'\n').unwrap() + 1;
     for cut in (last_start + 1..full.len()).step_by(7) {
         std::fs::write(&p, &full[..cut]).unwrap();
-        let (rows, torn) = omnifuzz::output::read_trajectory_tolerant(&p).unwrap();
+        let (rows, torn) = omnifuzz_launcher::output::read_trajectory_tolerant(&p).unwrap();
         assert!(torn, "cut at {cut}");
         assert_eq!(rows.len(), 499);
         assert_eq!(rows[498], {
@@ -134,7 +134,7 @@ fn a_torn_final_record_is_dropped_never_misread() {
     }
     // A whole file reads back whole.
     std::fs::write(&p, &full).unwrap();
-    let (rows, torn) = omnifuzz::output::read_trajectory_tolerant(&p).unwrap();
+    let (rows, torn) = omnifuzz_launcher::output::read_trajectory_tolerant(&p).unwrap();
     assert!(!torn);
     assert_eq!(rows.len(), 500);
     // Damage in the middle is an error, not silently skipped.
@@ -143,6 +143,6 @@ fn a_torn_final_record_is_dropped_never_misread() {
     bad[mid] = b'x';
     bad[mid + 1] = b',';
     std::fs::write(&p, &bad).unwrap();
-    assert!(omnifuzz::output::read_trajectory_tolerant(&p).is_err());
+    assert!(omnifuzz_launcher::output::read_trajectory_tolerant(&p).is_err());
     std::fs::remove_dir_all(dir).unwrap();
 }

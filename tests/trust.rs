@@ -85,7 +85,7 @@ fn a_thief_in_the_restart_window_drives_nothing() {
     assert!(s["foreign_messages"].as_u64().unwrap() >= forged / 2, "its commands counted as foreign: {s}");
     // Not one of its torques was applied: its command, saturated, is the same positive
     // torque on all three wheels (a spin on the spot), which our controller never asks.
-    let rows = omnifuzz::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
+    let rows = omnifuzz_launcher::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
     let spins =
         rows.iter().filter(|r| r.applied[0] > 0.0 && r.applied.iter().all(|u| *u == r.applied[0])).count();
     assert_eq!(spins, 0, "the thief's torque was applied in {spins} cycles");

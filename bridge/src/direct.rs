@@ -1,6 +1,6 @@
 //! A controller that speaks zenoh itself: on the controller's host, one process runs our
 //! [`ControllerNode`] on the frames and estimates the plant's side sends (its bridge, or
-//! the plant on zenoh itself: [`crate::direct_plant`]), and answers
+//! the plant on zenoh itself: `direct_plant`), and answers
 //! over zenoh — no iceoryx2 and no bridge there. It is the other half of a bridge pair to
 //! the plant's bridge (the same envelopes, hellos and [`PeerLock`]), and it takes one
 //! iceoryx2 hop out of each direction: a bridged command went controller → iceoryx2 →

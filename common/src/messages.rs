@@ -13,7 +13,7 @@
 //! reason and is read through [`ObstacleEstimate::track_status`].
 //!
 //! Every message implements [`LoopMessage`]: its content check, epoch, cycle and the
-//! timestamp its publisher stamps — what `crate::intake` and the transport need, written
+//! timestamp its publisher stamps — what the intake and the transport need, written
 //! once. Receivers drop (and count) anything whose `validate()` fails.
 //!
 //! ```

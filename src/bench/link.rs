@@ -20,14 +20,13 @@ use std::process::Command;
 
 use anyhow::{Context, bail};
 use omnifuzz_common::latency::LatencyStats;
-use omnifuzz_common::mode::{Mode, Role};
 use omnifuzz_common::signals::Termination;
 use serde::Serialize;
 
 use omnifuzz_bridge::process::{RoundTrip, Stages};
 
-use crate::launcher::network::{NetnsPair, Remote};
-use crate::launcher::{Placement, RealtimeOptions, RunOptions};
+use omnifuzz_launcher::network::NetnsPair;
+use omnifuzz_launcher::{Placement, RealtimeOptions};
 
 /// The TCP port the phase's zenoh sessions meet on (inside its own namespaces).
 const PORT: u16 = 7447;
@@ -157,18 +156,18 @@ pub fn measure(
     // over plain TCP: what authenticating the peer costs, side by side.
     let ping_pong = |tls: bool| -> anyhow::Result<(LatencyStats, LatencyStats, u64)> {
         let pair = NetnsPair::create(std::process::id())?;
-        let certs = if tls { Some(crate::launcher::network::LinkCerts::make(dir)?) } else { None };
+        let certs = if tls { Some(omnifuzz_launcher::network::LinkCerts::make(dir)?) } else { None };
         let scheme = if tls { "quic" } else { "tcp" };
         let endpoint = format!("{scheme}/{}:{PORT}", pair.near_addr);
         let link = format!("{namespace}-pingpong");
         let tag = if tls { "" } else { "-tcp" };
         let spawn =
-            |side: &str, ns: &str, flag: &str| -> anyhow::Result<crate::launcher::children::KillOnDrop> {
+            |side: &str, ns: &str, flag: &str| -> anyhow::Result<omnifuzz_launcher::children::KillOnDrop> {
                 let log = dir.join(format!("zenoh-{side}{tag}.log"));
                 let log_file = std::fs::File::create(&log)
                     .with_context(|| format!("cannot create {}", log.display()))?;
                 let (me, peer) = if side == "ping" { ("near", "far") } else { ("far", "near") };
-                let security = crate::launcher::network::end_args(certs.as_ref(), me, peer);
+                let security = omnifuzz_launcher::network::end_args(certs.as_ref(), me, peer);
                 let mut c = Command::new("ip");
                 c.args(["netns", "exec", ns])
                     .args(&pin)
@@ -181,8 +180,8 @@ pub fn measure(
                     .args(["--parent", &std::process::id().to_string()])
                     .stdin(std::process::Stdio::null())
                     .stderr(log_file);
-                Ok(crate::launcher::children::KillOnDrop(
-                    crate::contain::spawn(&mut c).context("cannot start zenoh-ping-pong")?,
+                Ok(omnifuzz_launcher::children::KillOnDrop(
+                    omnifuzz_launcher::contain::spawn(&mut c).context("cannot start zenoh-ping-pong")?,
                 ))
             };
         let pong = spawn("pong", &pair.far, "--connect")?;
@@ -198,7 +197,7 @@ pub fn measure(
         drop(pong);
         if !status.success() {
             let log = dir.join(format!("zenoh-ping{tag}.log"));
-            bail!("the zenoh ping failed ({status}): {}", crate::progress::tail(&log, 10));
+            bail!("the zenoh ping failed ({status}): {}", omnifuzz_launcher::progress::tail(&log, 10));
         }
         let report = dir.join(format!("zenoh_one_way{tag}.json"));
         let text = std::fs::read_to_string(&report).context("the ping's report")?;
@@ -218,25 +217,11 @@ pub fn measure(
             (false, false) => "link",
             (false, true) => "link-tcp",
         };
-        crate::launcher::run(&RunOptions {
-            mode: Mode::Realtime,
-            rate: Some(rate),
-            duration: Some(duration_s),
-            out: Some(dir.join(format!("{name}-loop"))),
-            seed,
-            namespace: Some(format!("{namespace}-{name}-{}", super::rate_label(rate).replace('.', "_"))),
-            plots: false,
-            placement,
-            realtime: realtime.clone(),
-            remote: Some(Remote {
-                roles: vec![Role::Controller],
-                netns: true,
-                port: PORT,
-                direct,
-                insecure_tcp,
-            }),
-            ..RunOptions::new(scenario)
-        })
+        let phase = super::rig::LoopPhase { scenario, seed, placement, realtime, rate_hz: rate, duration_s };
+        let namespace = format!("{namespace}-{name}-{}", super::rate_label(rate).replace('.', "_"));
+        let rig = super::rig::loop_rig(&phase, dir.join(format!("{name}-loop")), namespace);
+        let rig = super::rig::split_rig(rig, PORT, direct, insecure_tcp);
+        omnifuzz_launcher::run(&rig.options()?, &omnifuzz_launcher::NoProducts)
     };
     let summary = split(false, false)?;
     go_on()?;

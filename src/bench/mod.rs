@@ -19,25 +19,27 @@
 
 #[cfg(feature = "zenoh")]
 pub mod link;
-pub mod machine;
+use omnifuzz_launcher::machine;
 pub mod plots;
 pub mod raw_hop;
 pub mod raw_ring;
 pub mod report;
+pub mod rig;
+pub mod side;
 pub mod timer_floor;
 
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use omnifuzz_common::latency::{self, Hop, LatencyStats};
-use omnifuzz_common::mode::{Mode, Role};
+use omnifuzz_common::mode::Role;
 use omnifuzz_common::realtime::RealtimeRequest;
 use omnifuzz_common::signals::Termination;
 use serde::Serialize;
 
-use crate::launcher::ProcessInfo;
-use crate::launcher::{Placement, RealtimeOptions, RunOptions, assign_cpus, describe_cpus};
 use machine::Snapshot;
+use omnifuzz_launcher::ProcessInfo;
+use omnifuzz_launcher::{Placement, RealtimeOptions, assign_cpus, describe_cpus};
 use report::{BenchReport, RateResult, Ratio, Settings, machine_header, rate_table, summary_text};
 
 /// The phases a benchmark can run at each rate.
@@ -99,7 +101,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
     }
     let (cpus, warnings) = assign_cpus(o.placement, &o.realtime)?;
     for w in &warnings {
-        crate::note!("warning: {w}");
+        omnifuzz_launcher::note!("warning: {w}");
     }
     let (estimator_cpus, plant_cpus) = (cpus[Role::Estimator].clone(), cpus[Role::Plant].clone());
     let controller_cpus = cpus[Role::Controller].clone();
@@ -112,7 +114,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
         }
     }
     let stop = Termination::install()?;
-    let context = crate::meta::RunMeta::now();
+    let context = omnifuzz_launcher::meta::RunMeta::now();
     let machine = context.machine.clone();
     let started = std::time::Instant::now();
     let mut phases = o.phases.clone();
@@ -121,7 +123,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
     let request = RealtimeRequest { fifo_priority: o.realtime.fifo, lock_memory: !o.realtime.no_mlock };
     let mut text = String::new();
     let header = machine_header(&machine, &describe_cpus(&cpus), &o.realtime);
-    crate::output::print(&header)?;
+    omnifuzz_launcher::output::print(&header)?;
     text.push_str(&header);
 
     let total = o.rates.len() * phases.len();
@@ -161,7 +163,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                 #[cfg(feature = "zenoh")]
                 Phase::Link => "link (zenoh)",
             };
-            crate::note!("[{step}/{total}] {rate} Hz: {name}, {} s…", o.duration_s);
+            omnifuzz_launcher::note!("[{step}/{total}] {rate} Hz: {name}, {} s…", o.duration_s);
             let before = Snapshot::take();
             match phase {
                 Phase::TimerFloor => {
@@ -329,9 +331,9 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                         "  mutual TLS (QUIC) against plain TCP (µs)  p50      p99   TLS/TCP p50  p99\n{one_way}{hop}    (the TCP loop: {} misses)\n",
                         t.deadline_misses
                     );
-                    crate::output::print(&table)?;
-                    crate::output::print(&stages)?;
-                    crate::output::print(&security)?;
+                    omnifuzz_launcher::output::print(&table)?;
+                    omnifuzz_launcher::output::print(&stages)?;
+                    omnifuzz_launcher::output::print(&security)?;
                     text.push_str(&table);
                     text.push_str(&stages);
                     text.push_str(&security);
@@ -349,18 +351,17 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
                 }
                 Phase::Loop => {
                     let loop_dir = dir.join("loop");
-                    let summary = crate::launcher::run(&RunOptions {
-                        mode: Mode::Realtime,
-                        rate: Some(rate),
-                        duration: Some(o.duration_s),
-                        out: Some(loop_dir.clone()),
+                    let phase = rig::LoopPhase {
+                        scenario: &o.scenario,
                         seed: o.seed,
-                        namespace: Some(phase_namespace(&namespace, "loop", rate)),
-                        plots: false,
                         placement: o.placement,
-                        realtime: o.realtime.clone(),
-                        ..RunOptions::new(&o.scenario)
-                    })?;
+                        realtime: &o.realtime,
+                        rate_hz: rate,
+                        duration_s: o.duration_s,
+                    };
+                    let rig =
+                        rig::loop_rig(&phase, loop_dir.clone(), phase_namespace(&namespace, "loop", rate));
+                    let summary = omnifuzz_launcher::run(&rig.options()?, &omnifuzz_launcher::NoProducts)?;
                     let t = &summary.timing;
                     r.whole_loop = t.whole_loop;
                     r.estimator_hop = t.estimator_hop;
@@ -390,7 +391,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
             }
             let c = Snapshot::take().conditions_since(&before, &name.replace(' ', "_"));
             for n in &c.notes {
-                crate::note!("  warning: {name} at {rate} Hz ran on a busy machine: {n}");
+                omnifuzz_launcher::note!("  warning: {name} at {rate} Hz ran on a busy machine: {n}");
             }
             r.clean &= c.clean;
             r.conditions.push(c);
@@ -405,7 +406,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
         r.ratios.insert("tick_lateness/timer_floor".into(), Ratio::of(&r.tick_lateness, &r.timer_floor));
         r.ratios.insert("loop/raw_ring".into(), Ratio::of(&r.whole_loop, &r.raw_ring));
         let table = rate_table(&r);
-        crate::output::print(&table)?;
+        omnifuzz_launcher::output::print(&table)?;
         text.push_str(&table);
         if o.plots {
             plots::percentiles(&dir, rate)?;
@@ -422,7 +423,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
             "interrupted by signal {s} after {:.1} s: the benchmark stopped before it was done, and what is here is what had run",
             started.elapsed().as_secs_f64()
         );
-        crate::note!("{why}");
+        omnifuzz_launcher::note!("{why}");
         text.push_str(&format!("INTERRUPTED: {why}\n"));
         (s, why)
     });
@@ -454,7 +455,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
         interrupted_why: interrupted.map(|(_, why)| why),
     };
     let footer = summary_text(&report);
-    crate::output::print(&footer)?;
+    omnifuzz_launcher::output::print(&footer)?;
     text.push_str(&footer);
     if o.plots
         && report.rates.iter().any(|r| r.loop_ticks > 0 || r.timer_floor_ticks > 0 || r.raw_ring_ticks > 0)
@@ -469,7 +470,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<BenchReport> {
     let images = if o.plots { crate::html::pngs_in(&o.out) } else { Vec::new() };
     let summary = serde_json::to_value(&report)?;
     crate::html::Page { title: "bench", text: &text, summary: &summary, images: &images }.write(&o.out)?;
-    crate::output::print(&format!(
+    omnifuzz_launcher::output::print(&format!(
         "wrote {} (bench.json, bench.txt, <rate>hz/*.hgrm{}, report.html)\n",
         o.out.display(),
         if o.plots { ", plots" } else { "" }

@@ -10,7 +10,7 @@
 //!
 //! The two roles are the hidden `omnifuzz raw-hop` subcommand; [`measure`] starts both,
 //! pinned as the plant and the estimator would be, and collects the receiver's
-//! histogram. The same subcommand runs the three sides of the [`super::raw_ring`].
+//! histogram. The same subcommand runs the three sides of the raw ring (`bench::side`).
 
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
@@ -26,7 +26,7 @@ use omnifuzz_common::rusage::{ProcessUsage, Window};
 use omnifuzz_common::signals::Termination;
 use serde::{Deserialize, Serialize};
 
-use crate::progress::{Progress, tail};
+use omnifuzz_launcher::progress::{Progress, tail};
 
 /// One side of the raw hop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -106,24 +106,8 @@ pub struct SideOptions {
 /// length, how long a waiting side waits in silence before it gives up).
 pub(super) const ATTACH_TIMEOUT: Duration = Duration::from_secs(20);
 
-/// Runs one side until the run is over; writes its report.
-pub fn run_side(o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport> {
-    let name = o.side.names().1;
-    let lp = Loop::open(&o.namespace, name)?;
-    let report = match o.side {
-        Side::Sender => send(&lp, o, stop)?,
-        Side::Receiver => receive(&lp, o, stop)?,
-        Side::RingPlant => super::raw_ring::plant(&lp, o, stop)?,
-        Side::RingEstimator => super::raw_ring::estimator(&lp, o, stop)?,
-        Side::RingController => super::raw_ring::controller(&lp, o, stop)?,
-    };
-    let p = o.out.join(format!("{name}.json"));
-    std::fs::write(&p, serde_json::to_string_pretty(&report)? + "\n")
-        .with_context(|| format!("cannot write {}", p.display()))?;
-    Ok(report)
-}
-
-fn send(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport> {
+/// The sending side of the hop.
+pub(crate) fn send(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport> {
     let frames = lp.sensor.outbox()?;
     wait_attached(o, stop, "the raw-hop receiver", || {
         lp.sensor.subscribers() >= 1 && lp.sensor.listeners() >= 1
@@ -180,7 +164,8 @@ pub(super) fn bare_frame(epoch: u64, cycle: u64) -> SensorFrame {
     SensorFrame { flags: FrameFlags::MEASUREMENT_VALID, epoch, cycle, ..Default::default() }
 }
 
-fn receive(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport> {
+/// The receiving side of the hop.
+pub(crate) fn receive(lp: &Loop, o: &SideOptions, stop: &Termination) -> anyhow::Result<HopReport> {
     let frames = lp.sensor.inbox()?;
     let mut hist = latency::histogram();
     let realtime = o.realtime.apply();
@@ -290,7 +275,7 @@ pub(super) fn run_sides<const N: usize>(
             cmd.arg("--spin");
         }
         cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(log_file);
-        crate::contain::spawn(&mut cmd)
+        omnifuzz_launcher::contain::spawn(&mut cmd)
             .with_context(|| format!("cannot start the {} side of {what}", side.names().0))
     };
     let mut children: Vec<std::process::Child> = Vec::with_capacity(N);
@@ -298,7 +283,7 @@ pub(super) fn run_sides<const N: usize>(
         for c in children.iter_mut() {
             let _ = c.kill();
             let _ = c.wait();
-            crate::contain::end_tree(c.id());
+            omnifuzz_launcher::contain::end_tree(c.id());
         }
         omnifuzz_common::ipc::cleanup_dead_nodes();
     };
@@ -354,7 +339,7 @@ pub(super) fn run_sides<const N: usize>(
         }
     }
     for c in &children {
-        crate::contain::end_tree(c.id());
+        omnifuzz_launcher::contain::end_tree(c.id());
     }
     let mut reports: [HopReport; N] = std::array::from_fn(|_| HopReport::default());
     for ((side, _), r) in sides.iter().zip(reports.iter_mut()) {

@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use super::Phase;
 use super::machine::{Conditions, Machine};
-use crate::launcher::{ProcessInfo, RealtimeOptions};
+use omnifuzz_launcher::{ProcessInfo, RealtimeOptions};
 
 /// `p / q` at each percentile (None where the floor is zero or absent).
 #[derive(Debug, Clone, Copy, Default, Serialize)]
@@ -144,7 +144,7 @@ pub struct Settings {
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
     /// The command line, version, commit and start time (and the machine again).
-    pub context: crate::meta::RunMeta,
+    pub context: omnifuzz_launcher::meta::RunMeta,
     /// The machine.
     pub machine: Machine,
     /// The settings.

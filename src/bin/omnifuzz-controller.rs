@@ -1,5 +1,5 @@
 //! `omnifuzz-controller`: the controller of an omnifuzz loop, run by hand (`--help` for its flags).
 
 fn main() -> std::process::ExitCode {
-    omnifuzz::cli::shim_main(omnifuzz_common::mode::Role::Controller)
+    omnifuzz::commands::shim::shim_main(omnifuzz_common::mode::Role::Controller)
 }

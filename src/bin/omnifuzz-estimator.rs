@@ -1,5 +1,5 @@
 //! `omnifuzz-estimator`: the estimator of an omnifuzz loop, run by hand (`--help` for its flags).
 
 fn main() -> std::process::ExitCode {
-    omnifuzz::cli::shim_main(omnifuzz_common::mode::Role::Estimator)
+    omnifuzz::commands::shim::shim_main(omnifuzz_common::mode::Role::Estimator)
 }

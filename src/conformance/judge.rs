@@ -11,7 +11,7 @@ use omnifuzz_common::mode::{Mode, Role};
 use omnifuzz_common::record::Outcome;
 
 use super::Check;
-use crate::launcher::{DegradedStretch, Exit, FaultKind, LoopSummary, PerRole};
+use omnifuzz_launcher::{DegradedStretch, Exit, FaultKind, LoopSummary, PerRole};
 
 /// The checks' names (stable: scripts may look for them).
 pub const ANSWERS_ONCE: &str = "answers-every-frame-once";

@@ -12,9 +12,10 @@
 //! use omnifuzz::conformance::{Trial, ConformanceOptions};
 //! use omnifuzz_common::mode::{Mode, Role};
 //! let o = ConformanceOptions::new(Role::Controller, vec!["python3".into(), "controller.py".into()]);
-//! let run = Trial::Forged.options(&o);
+//! let run = Trial::Forged.options(&o)?;
 //! assert!(run.rogue && run.mode == Mode::Lockstep);
 //! assert_eq!(run.external.controller, Some(o.command.clone()));
+//! # Ok::<(), anyhow::Error>(())
 //! ```
 
 pub mod judge;
@@ -25,7 +26,8 @@ use anyhow::bail;
 use omnifuzz_common::mode::{Mode, Role};
 use serde::Serialize;
 
-use crate::launcher::{Kill, PerRole, RunOptions};
+use omnifuzz_launcher::rig::{FaultSpec, OutputSpec, Rig, RoleSpec};
+use omnifuzz_launcher::{Kill, RunOptions};
 
 /// A check's outcome.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -140,42 +142,57 @@ impl Trial {
         }
     }
 
-    /// The run it is, for a candidate in `o`.
-    pub fn options(self, o: &ConformanceOptions) -> RunOptions {
+    /// The run it is, for a candidate in `o`, as a rig (what `omnifuzz rig show` would print
+    /// of it).
+    pub fn rig(self, o: &ConformanceOptions) -> Rig {
         let role = o.role;
-        let mut external = PerRole::default();
-        external[role] = Some(o.command.clone());
-        let base = RunOptions {
-            out: Some(o.out.join(self.name())),
+        let mut base = Rig {
+            scenario: (&o.scenario).into(),
             namespace: Some(format!("{}-{}", o.namespace, self.name())),
-            plots: false,
-            external,
             // A candidate that stops answering a lockstep plant would hang the run, and one
             // that never connects is told so in 20 s, not a minute per run.
             time_limit_s: Some(180.0),
             connect_timeout_s: Some(20.0),
-            ..RunOptions::new(&o.scenario)
+            output: OutputSpec {
+                dir: Some(o.out.join(self.name())),
+                plots: Some(false),
+                ..OutputSpec::default()
+            },
+            ..Rig::default()
         };
+        *base.roles.get_mut(role) = RoleSpec::Command(o.command.clone());
+        let faults = |kill: Vec<Kill>, term: Vec<Kill>| FaultSpec { kill, term, ..FaultSpec::default() };
         match self {
-            Trial::Lockstep => RunOptions { mode: Mode::Lockstep, ..base },
-            Trial::Patrol => RunOptions { mode: Mode::Lockstep, scenario: PATROL.to_string(), ..base },
-            Trial::Forged => RunOptions { mode: Mode::Lockstep, rogue: true, ..base },
-            Trial::Realtime => RunOptions { duration: Some(5.0), ..base },
-            Trial::PlantRestart => RunOptions {
-                duration: Some(4.0),
-                supervise: true,
-                kills: vec![Kill { role: Role::Plant, at_s: 1.5 }],
+            Trial::Lockstep => Rig { mode: Mode::Lockstep, ..base },
+            Trial::Patrol => Rig { mode: Mode::Lockstep, scenario: PATROL.into(), ..base },
+            Trial::Forged => Rig {
+                mode: Mode::Lockstep,
+                faults: FaultSpec { rogue: true, ..FaultSpec::default() },
                 ..base
             },
-            Trial::Signals => RunOptions {
-                // The SIGKILL comes after the SIGTERM's whole grace.
-                duration: Some(8.0),
+            Trial::Realtime => Rig { duration_s: Some(5.0), ..base },
+            Trial::PlantRestart => Rig {
+                duration_s: Some(4.0),
                 supervise: true,
-                terms: vec![Kill { role, at_s: 1.5 }],
-                kills: vec![Kill { role, at_s: 1.5 + judge::SIGTERM_GRACE_S + 1.0 }],
+                faults: faults(vec![Kill { role: Role::Plant, at_s: 1.5 }], Vec::new()),
+                ..base
+            },
+            Trial::Signals => Rig {
+                // The SIGKILL comes after the SIGTERM's whole grace.
+                duration_s: Some(8.0),
+                supervise: true,
+                faults: faults(
+                    vec![Kill { role, at_s: 1.5 + judge::SIGTERM_GRACE_S + 1.0 }],
+                    vec![Kill { role, at_s: 1.5 }],
+                ),
                 ..base
             },
         }
+    }
+
+    /// The launcher's options of [`Trial::rig`].
+    pub fn options(self, o: &ConformanceOptions) -> anyhow::Result<RunOptions> {
+        self.rig(o).options()
     }
 }
 
@@ -225,7 +242,7 @@ pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial, Option<&str>)
         bail!("no candidate: give its command line after --, e.g. -- python3 controller.py");
     }
     // A scenario that cannot load is the caller's mistake, not nine failures of the candidate.
-    crate::catalog::load_scenario(&o.scenario, None)?;
+    omnifuzz_launcher::catalog::load_scenario(&o.scenario, None)?;
     let role = o.role;
     let mut checks = Vec::new();
     let mut clean: Option<(judge::RunFacts, PathBuf)> = None;
@@ -242,14 +259,14 @@ pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial, Option<&str>)
         // Only the realtime trial is ever run again.
         let again = rerun.last().filter(|_| trial == Trial::Realtime);
         progress(trial, again.map(String::as_str));
-        let mut options = trial.options(o);
+        let mut options = trial.options(o)?;
         if again.is_some() {
             // Each run of the trial keeps its own directory and services.
             let k = rerun.len() + 1;
             options.out = options.out.map(|d| d.with_file_name(format!("{}-{k}", trial.name())));
             options.namespace = options.namespace.map(|n| format!("{n}-{k}"));
         }
-        let s = match crate::launcher::run(&options) {
+        let s = match omnifuzz_launcher::run(&options, &omnifuzz_launcher::NoProducts) {
             Ok(s) if s.interrupted => {
                 return Ok(Battery::interrupted(checks, &stop, format!("during the {} run", trial.name())));
             }
@@ -273,8 +290,10 @@ pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial, Option<&str>)
                 let tracking = match role {
                     Role::Estimator => {
                         let mut rows = Vec::new();
-                        match crate::output::for_each_row(&s.out_dir.join("trajectory.csv"), |r| rows.push(r))
-                        {
+                        match omnifuzz_launcher::output::for_each_row(
+                            &s.out_dir.join("trajectory.csv"),
+                            |r| rows.push(r),
+                        ) {
                             Ok(()) => Some(judge::Tracking::of(rows)),
                             Err(e) => {
                                 checks.push(Check::fail(
@@ -293,7 +312,8 @@ pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial, Option<&str>)
                 clean = Some((f, s.out_dir));
             }
             Trial::Patrol => {
-                let legs = crate::catalog::load_scenario(PATROL, None)?.target.legs().unwrap_or(0);
+                let legs =
+                    omnifuzz_launcher::catalog::load_scenario(PATROL, None)?.target.legs().unwrap_or(0);
                 checks.push(judge::follows_route(&f, legs));
             }
             Trial::Forged => checks.push(match &clean {
@@ -366,7 +386,7 @@ impl Battery {
 /// traffic must not change.
 pub fn trajectory(dir: &Path) -> anyhow::Result<Vec<[f64; 6]>> {
     let mut rows = Vec::new();
-    crate::output::for_each_row(&dir.join("trajectory.csv"), |r| {
+    omnifuzz_launcher::output::for_each_row(&dir.join("trajectory.csv"), |r| {
         rows.push([r.robot.x, r.robot.y, r.robot.theta, r.applied[0], r.applied[1], r.applied[2]])
     })?;
     Ok(rows)
@@ -423,7 +443,7 @@ mod tests {
         // Else a stretch the end cut off would pass as a deadline miss (judge::unrecovered).
         for role in [Role::Estimator, Role::Controller] {
             for t in Trial::ALL {
-                let o = t.options(&ConformanceOptions::new(role, vec!["x".into()]));
+                let o = t.options(&ConformanceOptions::new(role, vec!["x".into()])).unwrap();
                 for k in o.kills.iter().chain(&o.terms) {
                     let end = o.duration.expect("a faulted trial has a duration");
                     assert!(k.at_s + judge::CUT_OFF_ALLOWANCE_S < end, "{t:?}: {k:?} ends at {end} s");

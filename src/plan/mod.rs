@@ -1,8 +1,9 @@
-//! `omnifuzz test PLAN.toml`: a list of loop runs — scenario × mode × injected faults —
-//! each with pass criteria, run one after the other, judged, and reported as JUnit XML
-//! (the format every CI system reads) beside the usual run directories.
+//! `omnifuzz test PLAN.toml`: a list of loop runs — rigs (docs/rig.md) × pass criteria —
+//! run one after the other, judged, and reported as JUnit XML (the format every CI system
+//! reads) beside the usual run directories.
 //!
-//! A plan file (unknown fields are refused):
+//! A plan file (unknown fields are refused): each case names a rig file (`rig = "…"`) or
+//! takes the default rig, and sets fields of it in the rig's own shape.
 //!
 //! ```
 //! let plan = omnifuzz::plan::Plan::from_toml_str(r#"
@@ -12,12 +13,14 @@
 //!     scenario = "case-a"
 //!     duration_s = 4.0
 //!     supervise = true
-//!     kill = "controller@1.5"
+//!     faults = { kill = "controller@1.5" }
 //!     [case.expect]
 //!     outcome = "stopped"
 //!     max_recovery_cycles = 300
 //! "#)?;
-//! assert_eq!(plan.cases[0].expect.max_recovery_cycles, Some(300));
+//! let case = &plan.cases[0];
+//! assert_eq!(case.expect.max_recovery_cycles, Some(300));
+//! assert_eq!(case.rig.faults.kill.len(), 1);
 //! # Ok::<(), anyhow::Error>(())
 //! ```
 //!
@@ -32,65 +35,55 @@ use std::time::Instant;
 use anyhow::Context;
 use omnifuzz_common::mode::Mode;
 use omnifuzz_common::record::Outcome;
-use omnifuzz_common::scenario::ControllerKind;
 use serde::Deserialize;
 
-use omnifuzz_common::mode::Role;
-
-use crate::launcher::{DegradedStretch, FaultEvent, LoopSummary, RunOptions};
+use omnifuzz_launcher::rig::Rig;
+use omnifuzz_launcher::{DegradedStretch, LoopSummary, RunOptions};
 
 /// A test plan.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone)]
 pub struct Plan {
     /// Its name (the JUnit test suite's).
     pub name: String,
     /// Its cases, run in order.
-    #[serde(rename = "case")]
     pub cases: Vec<Case>,
 }
 
-/// One loop run and what it must show.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// One loop run and what it must show: a rig × criteria.
+#[derive(Debug, Clone)]
 pub struct Case {
     /// Its name (unique in the plan).
     pub name: String,
-    /// A built-in scenario or a TOML path (relative to the plan's directory).
-    pub scenario: String,
-    /// realtime or lockstep.
-    #[serde(default)]
-    pub mode: Mode,
-    /// Override the scenario's rate, Hz.
-    pub rate_hz: Option<f64>,
-    /// Stop after this many simulated seconds.
-    pub duration_s: Option<f64>,
-    /// Override the scenario's seed.
-    pub seed: Option<u64>,
-    /// Override the control law.
-    pub controller: Option<ControllerKind>,
-    /// SIGKILLs, as `run --kill`.
-    pub kill: Option<String>,
-    /// SIGSTOP stalls, as `run --stall`.
-    pub stall: Option<String>,
-    /// SIGTERMs, as `run --term`.
-    pub term: Option<String>,
-    /// Forge messages, as `run --rogue`.
-    #[serde(default)]
-    pub rogue: bool,
-    /// Restart what dies, as `run --supervise`.
-    #[serde(default)]
-    pub supervise: bool,
-    /// A controller of your own, as `run --controller-cmd`.
-    pub controller_cmd: Option<String>,
-    /// An estimator of your own, as `run --estimator-cmd`.
-    pub estimator_cmd: Option<String>,
-    /// Give up after this much wall time, s [default: 300].
-    pub time_limit_s: Option<f64>,
+    /// The run: the case's `rig` file (relative to the plan's directory), or the default
+    /// rig, with the case's other fields laid over it in the rig's own shape
+    /// (docs/rig.md). A case's run directory is the plan's to give, and its namespace is
+    /// suffixed with the case's number.
+    pub rig: Rig,
     /// The pass criteria.
-    #[serde(default)]
     pub expect: Expect,
 }
+
+/// A plan file as written: the cases as tables, to lay over their rigs.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PlanFile {
+    name: String,
+    #[serde(rename = "case", default)]
+    cases: Vec<toml::Table>,
+}
+
+/// A case's own fields (the rest of its table are the rig's).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CaseFields {
+    name: String,
+    rig: Option<PathBuf>,
+    #[serde(default)]
+    expect: Expect,
+}
+
+/// The most wall time a case takes unless its rig says, s: a case that hangs ends.
+pub const DEFAULT_TIME_LIMIT_S: f64 = 300.0;
 
 /// What a run must show; every criterion given must hold.
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
@@ -230,12 +223,35 @@ pub enum CaseVerdict {
 }
 
 impl Plan {
-    /// Parses a plan.
+    /// Parses a plan whose rig files and scenario paths are relative to the current
+    /// directory.
     pub fn from_toml_str(text: &str) -> anyhow::Result<Plan> {
-        let plan: Plan = toml::from_str(text)?;
-        if plan.cases.is_empty() {
+        Plan::parse(text, Path::new(""))
+    }
+
+    /// Parses a plan whose rig files and scenario paths are relative to `base`; every
+    /// case's rig is read and checked here, before any case runs.
+    pub fn parse(text: &str, base: &Path) -> anyhow::Result<Plan> {
+        let file: PlanFile = toml::from_str(text)?;
+        if file.cases.is_empty() {
             anyhow::bail!("the plan has no [[case]]");
         }
+        let mut cases = Vec::new();
+        for mut table in file.cases {
+            let own: toml::Table = ["name", "rig", "expect"]
+                .iter()
+                .filter_map(|k| table.remove(*k).map(|v| (k.to_string(), v)))
+                .collect();
+            let named = own.get("name").and_then(|n| n.as_str()).map(str::to_string);
+            let own: CaseFields = own.try_into().map_err(|e: toml::de::Error| match &named {
+                Some(n) => anyhow::anyhow!("case '{n}': {}", e.message()),
+                None => anyhow::anyhow!("a [[case]] without a name: {}", e.message()),
+            })?;
+            let rig = Case::rig_of(own.rig.as_deref(), table, base)
+                .with_context(|| format!("case '{}'", own.name))?;
+            cases.push(Case { name: own.name, rig, expect: own.expect });
+        }
+        let plan = Plan { name: file.name, cases };
         // Each case has a directory of its own, named after it.
         let mut slugs: Vec<(String, &str)> =
             plan.cases.iter().map(|c| (slug(&c.name), c.name.as_str())).collect();
@@ -260,9 +276,14 @@ impl Plan {
                     c.name
                 );
             }
-            if bad(c.time_limit_s, |t| t > 0.0 && t.is_finite()) {
-                anyhow::bail!("case '{}': time_limit_s must be a positive number of seconds", c.name);
-            }
+        }
+        for (i, c) in plan.cases.iter().enumerate() {
+            // Everything the launcher would refuse, refused now rather than when the case
+            // comes up (in the namespace it will run in).
+            c.options(Path::new("runs"), &c.namespace(i))
+                .and_then(|o| omnifuzz_launcher::check::check(&o).map(|_| o))
+                .and_then(|o| c.leaves_time_to_recover(&o))
+                .with_context(|| format!("case '{}'", c.name))?;
         }
         Ok(plan)
     }
@@ -271,7 +292,8 @@ impl Plan {
     pub fn from_file(path: &Path) -> anyhow::Result<Plan> {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-        Plan::from_toml_str(&text).with_context(|| format!("{} is not a valid plan", path.display()))
+        let base = path.parent().unwrap_or(Path::new(""));
+        Plan::parse(&text, base).with_context(|| format!("{} is not a valid plan", path.display()))
     }
 }
 
@@ -283,40 +305,49 @@ pub fn slug(name: &str) -> String {
 }
 
 impl Case {
-    /// The run it is, in `out`, with scenario paths relative to `base`.
-    pub fn options(&self, base: &Path, out: &Path, namespace: &str) -> anyhow::Result<RunOptions> {
-        let scenario = if self.scenario.ends_with(".toml") && Path::new(&self.scenario).is_relative() {
-            base.join(&self.scenario).display().to_string()
-        } else {
-            self.scenario.clone()
+    /// The rig of a case: its rig file's (or the default), `set` laid over it; a scenario
+    /// path is relative to the file that names it.
+    fn rig_of(file: Option<&Path>, set: toml::Table, base: &Path) -> anyhow::Result<Rig> {
+        let (table, dir) = match file {
+            Some(f) => {
+                let path = base.join(f);
+                let text = std::fs::read_to_string(&path)
+                    .with_context(|| format!("cannot read its rig {}", path.display()))?;
+                // The file alone first, so that its own mistakes are named with its lines.
+                omnifuzz_launcher::rig::Rig::from_toml_str(&text, &path.display().to_string())?;
+                let table: toml::Table =
+                    toml::from_str(&text).with_context(|| format!("its rig {}", path.display()))?;
+                (table, path.parent().map(Path::to_path_buf).unwrap_or_default())
+            }
+            None => (toml::Table::new(), base.to_path_buf()),
         };
-        Ok(RunOptions {
-            mode: self.mode,
-            rate: self.rate_hz,
-            duration: self.duration_s,
-            seed: self.seed,
-            controller: self.controller,
-            out: Some(out.to_path_buf()),
-            namespace: Some(namespace.to_string()),
-            plots: false,
-            kills: self.kill.as_deref().map(crate::launcher::parse_kills).transpose()?.unwrap_or_default(),
-            stalls: self.stall.as_deref().map(crate::launcher::parse_stalls).transpose()?.unwrap_or_default(),
-            terms: self
-                .term
-                .as_deref()
-                .map(crate::launcher::faults::parse_terms)
-                .transpose()?
-                .unwrap_or_default(),
-            rogue: self.rogue,
-            supervise: self.supervise,
-            time_limit_s: Some(self.time_limit_s.unwrap_or(300.0)),
-            external: crate::cli::external_commands(
-                self.estimator_cmd.as_deref(),
-                self.controller_cmd.as_deref(),
-                ["estimator_cmd", "controller_cmd"],
-            )?,
-            ..RunOptions::new(&scenario)
-        })
+        let scenario_dir = if set.contains_key("scenario") { base.to_path_buf() } else { dir };
+        let mut rig = omnifuzz_launcher::rig::merge::rig(table, set, "its fields over its rig")?;
+        rig.scenario = rig.scenario.relative_to(&scenario_dir);
+        if rig.time_limit_s.is_none() {
+            rig.time_limit_s = Some(DEFAULT_TIME_LIMIT_S);
+        }
+        if rig.output.plots.is_none() {
+            rig.output.plots = Some(false);
+        }
+        Ok(rig)
+    }
+
+    /// The namespace of the plan's `i`-th case: its rig's, told apart by the case's number,
+    /// or the plan's own.
+    pub fn namespace(&self, i: usize) -> String {
+        match &self.rig.namespace {
+            Some(ns) => format!("{ns}-{i}"),
+            None => format!("omnifuzz-test-{}-{i}", std::process::id()),
+        }
+    }
+
+    /// The run it is, in `out` and `namespace` (whatever its rig says of them).
+    pub fn options(&self, out: &Path, namespace: &str) -> anyhow::Result<RunOptions> {
+        let mut rig = self.rig.clone();
+        rig.output.dir = Some(out.to_path_buf());
+        rig.namespace = Some(namespace.to_string());
+        rig.options()
     }
 }
 
@@ -330,7 +361,7 @@ impl Case {
         let (Some(n), Mode::Realtime) = (self.expect.max_recovery_cycles, o.mode) else {
             return Ok(());
         };
-        let s = crate::catalog::load_scenario(&o.scenario, o.seed)?;
+        let s = o.scenario.load(o.seed)?;
         // Without a duration the run ends at the scenario's timeout, if not sooner.
         let (rate, end) = (o.rate.unwrap_or(s.rate_hz), o.duration.unwrap_or(s.timeout_s));
         if !(rate > 0.0 && rate.is_finite() && end > 0.0 && end.is_finite()) {
@@ -354,39 +385,10 @@ impl Case {
     }
 }
 
-/// The faults a case asked for that its run never injected — the run ended first, or the
-/// process was down at the time — each said with when it was due: a run without its fault
-/// shows nothing about it, so each is a failure of the case. Faults of one kind on one
-/// role fire in time order, so the latest ones are those that did not.
-pub fn unfired(o: &RunOptions, events: &[FaultEvent], elapsed_s: f64) -> Vec<String> {
-    use crate::launcher::FaultKind;
-    let asked = (o.kills.iter().map(|k| (k.role, k.at_s, FaultKind::Killed, "SIGKILL")))
-        .chain(o.terms.iter().map(|k| (k.role, k.at_s, FaultKind::Terminated, "SIGTERM")))
-        .chain(o.stalls.iter().map(|k| (k.role, k.at_s, FaultKind::Stalled, "stall")));
-    let mut by_kind: Vec<(Role, FaultKind, &str, Vec<f64>)> = Vec::new();
-    for (role, at_s, kind, what) in asked {
-        match by_kind.iter_mut().find(|(r, k, _, _)| *r == role && *k == kind) {
-            Some(entry) => entry.3.push(at_s),
-            None => by_kind.push((role, kind, what, vec![at_s])),
-        }
-    }
-    let mut failed = Vec::new();
-    for (role, kind, what, mut times) in by_kind {
-        times.sort_by(f64::total_cmp);
-        let fired = events.iter().filter(|e| e.role == role && e.event == kind).count();
-        for at_s in times.iter().skip(fired) {
-            failed.push(format!(
-                "the {what} of the {role} due at {at_s} s never happened (the run ended {elapsed_s:.2} s after its first tick): a run without its fault shows nothing about it"
-            ));
-        }
-    }
-    failed
-}
-
 /// Runs every case of `plan` (read from `base`) into `out/<case>`; `progress` hears of
 /// each case as it starts. A Ctrl-C ends the plan: the case it cut short is an error, and
 /// the cases after it are not run.
-pub fn run(plan: &Plan, base: &Path, out: &Path, mut progress: impl FnMut(usize, &Case)) -> PlanRun {
+pub fn run(plan: &Plan, out: &Path, mut progress: impl FnMut(usize, &Case)) -> PlanRun {
     // A Ctrl-C between two runs (or one a run ended in an error) ends the plan too.
     let stop = omnifuzz_common::signals::Termination::install().ok();
     let mut results = Vec::new();
@@ -408,17 +410,18 @@ pub fn run(plan: &Plan, base: &Path, out: &Path, mut progress: impl FnMut(usize,
         }
         progress(i, case);
         let dir = out.join(slug(&case.name));
-        let namespace = format!("omnifuzz-test-{}-{i}", std::process::id());
+        let namespace = case.namespace(i);
         let t = Instant::now();
         let options =
-            case.options(base, &dir, &namespace).and_then(|o| case.leaves_time_to_recover(&o).map(|()| o));
-        let result = options.and_then(|o| crate::launcher::run(&o).map(|s| (o, s)));
+            case.options(&dir, &namespace).and_then(|o| case.leaves_time_to_recover(&o).map(|()| o));
+        let result =
+            options.and_then(|o| omnifuzz_launcher::run(&o, &crate::products::Standard).map(|s| (o, s)));
         let interrupted = result.as_ref().is_ok_and(|(_, s)| s.interrupted);
         let verdict = match result {
             // Not the run that was asked for, whatever it shows.
             Ok(_) if interrupted => CaseVerdict::Error("interrupted (SIGINT or SIGTERM)".into()),
-            Ok((o, s)) => {
-                let mut failed = unfired(&o, &s.faults.events, s.elapsed_s);
+            Ok((_, s)) => {
+                let mut failed = s.faults.never_injected.clone();
                 failed.extend(case.expect.judge(&s));
                 let unjudged = case.expect.unjudged(&s);
                 if !failed.is_empty() {
@@ -471,29 +474,6 @@ fn digest(s: &LoopSummary) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn a_fault_the_run_ended_before_is_a_failure_of_its_case() {
-        use crate::launcher::{FaultKind, Kill};
-        let o = RunOptions {
-            kills: vec![
-                Kill { role: Role::Controller, at_s: 2.0 },
-                Kill { role: Role::Controller, at_s: 100.0 },
-                Kill { role: Role::Plant, at_s: 1.0 },
-            ],
-            ..RunOptions::new("case-a")
-        };
-        let event = |role, event| FaultEvent { t_s: 2.0, role, event, detail: String::new() };
-        // The plant's kill and the controller's first fired; its second did not.
-        let events = [event(Role::Plant, FaultKind::Killed), event(Role::Controller, FaultKind::Killed)];
-        let failed = unfired(&o, &events, 3.0);
-        assert_eq!(failed.len(), 1, "{failed:?}");
-        assert!(failed[0].contains("SIGKILL of the controller due at 100 s never happened"), "{failed:?}");
-        // Another kind of event of the same role does not stand in for it.
-        let events = [event(Role::Plant, FaultKind::Killed), event(Role::Controller, FaultKind::Died)];
-        assert_eq!(unfired(&o, &events, 3.0).len(), 2);
-        assert!(unfired(&RunOptions::new("case-a"), &[], 3.0).is_empty());
-    }
 
     #[test]
     fn a_miss_rate_over_its_limit_fails_unless_the_machine_was_disturbed() {
@@ -557,11 +537,9 @@ mod tests {
         let case = |faults: &str, mode: &str| {
             let text = format!(
                 "name = \"p\"\n[[case]]\nname = \"a\"\nscenario = \"case-a\"\nmode = \"{mode}\"\n\
-                 duration_s = 6.0\n{faults}\n[case.expect]\nmax_recovery_cycles = 1500\n"
+                 duration_s = 6.0\nfaults = {{ {faults} }}\n[case.expect]\nmax_recovery_cycles = 1500\n"
             );
-            let c = Plan::from_toml_str(&text).unwrap().cases.remove(0);
-            let o = c.options(Path::new("."), Path::new("/tmp/x"), "ns").unwrap();
-            c.leaves_time_to_recover(&o)
+            Plan::from_toml_str(&text).map(|_| ()).map_err(|e| anyhow::anyhow!("{e:#}"))
         };
         // case-a runs at 1 kHz: 1500 cycles are 1.5 s.
         assert!(case("kill = \"controller@4.4\"", "realtime").is_ok());
@@ -577,12 +555,11 @@ mod tests {
     }
 
     #[test]
-    fn a_bad_fault_spec_is_an_error_of_its_case_not_a_panic() {
-        let plan = Plan::from_toml_str(
-            "name = \"p\"\n[[case]]\nname = \"a\"\nscenario = \"case-a\"\nkill = \"rover@1\"\n",
+    fn a_bad_fault_spec_is_refused_with_its_case_before_any_runs() {
+        let e = Plan::from_toml_str(
+            "name = \"p\"\n[[case]]\nname = \"a\"\nscenario = \"case-a\"\nfaults = { kill = \"rover@1\" }\n",
         )
-        .unwrap();
-        let e = plan.cases[0].options(Path::new("."), Path::new("/tmp/x"), "ns").unwrap_err();
-        assert!(e.to_string().contains("rover"), "{e}");
+        .unwrap_err();
+        assert!(format!("{e:#}").contains("rover") && format!("{e:#}").contains("case 'a'"), "{e:#}");
     }
 }

@@ -6,62 +6,8 @@ use std::path::{Path, PathBuf};
 use plotters::style::RGBColor;
 
 use super::{Band, Labels, Level, PALETTE, Series, band_chart, line_chart};
-use omnifuzz_common::record::{CycleRow, Outcome, RowSink};
+use omnifuzz_common::record::{CycleRow, Outcome};
 use omnifuzz_common::scenario::Scenario;
-
-/// The rows a run's figures are drawn from, kept as the rows stream by: every n-th (n
-/// doubling whenever more than [`PlotRows::CAPACITY`] are kept), plus the closest approach,
-/// so a day-long run plots in bounded memory and the marked closest approach is the true
-/// one.
-#[derive(Debug, Clone)]
-pub struct PlotRows {
-    rows: Vec<CycleRow>,
-    stride: u64,
-    seen: u64,
-    closest: Option<CycleRow>,
-}
-
-impl Default for PlotRows {
-    fn default() -> Self {
-        PlotRows { rows: Vec::new(), stride: 1, seen: 0, closest: None }
-    }
-}
-
-impl PlotRows {
-    /// The most rows kept.
-    pub const CAPACITY: usize = 20_000;
-
-    /// The rows kept, in order, the closest approach among them.
-    pub fn into_rows(self) -> Vec<CycleRow> {
-        let mut rows = self.rows;
-        if let Some(c) = self.closest
-            && let Err(at) = rows.binary_search_by_key(&c.cycle, |r| r.cycle)
-        {
-            rows.insert(at, c);
-        }
-        rows
-    }
-}
-
-impl RowSink for PlotRows {
-    fn push_row(&mut self, row: CycleRow) {
-        if row.clearance.is_finite() && self.closest.is_none_or(|c| row.clearance < c.clearance) {
-            self.closest = Some(row);
-        }
-        if self.seen.is_multiple_of(self.stride) {
-            self.rows.push(row);
-            if self.rows.len() > Self::CAPACITY {
-                let mut i = 0;
-                self.rows.retain(|_| {
-                    i += 1;
-                    i % 2 == 1
-                });
-                self.stride *= 2;
-            }
-        }
-        self.seen += 1;
-    }
-}
 
 /// A figure: file stem, axis labels, and how to read the truth and the estimate off a cycle.
 type Figure = (&'static str, &'static str, &'static str, Box<Accessor>, Box<Accessor>);

@@ -9,7 +9,7 @@
 //! use omnifuzz_common::scenario::ControllerKind;
 //! let pf = ControllerSpec::parse("potential-field:truth")?;
 //! assert_eq!((pf.name.as_str(), pf.obstacle), ("potential-field:truth", ObstacleSource::Truth));
-//! let s = omnifuzz::catalog::load_scenario("case-a", None)?;
+//! let s = omnifuzz_launcher::catalog::load_scenario("case-a", None)?;
 //! assert_eq!(pf.apply(&s).controller.kind, ControllerKind::PotentialField);
 //! assert!(ControllerSpec::parse("fuzzy:lies").is_err());
 //! # Ok::<(), anyhow::Error>(())
@@ -106,7 +106,7 @@ fn load(path: &Path) -> anyhow::Result<ControllerConfig> {
         }
     }
     // Every range check and FIS load a scenario file would get.
-    let mut s = crate::catalog::load_scenario("case-a", None)?;
+    let mut s = omnifuzz_launcher::catalog::load_scenario("case-a", None)?;
     s.controller = c.clone();
     let s = omnifuzz_common::scenario::Scenario::from_toml_str(
         &s.to_effective_toml()?,
@@ -145,7 +145,7 @@ mod tests {
         let file = dir.join("swapped.toml");
         std::fs::write(&file, "angle_fis = \"a.fis\"\ndamping = 15.0\n").unwrap();
         let spec = ControllerSpec::parse(file.to_str().unwrap()).unwrap();
-        let s = spec.apply(&crate::catalog::load_scenario("case-a", None).unwrap());
+        let s = spec.apply(&omnifuzz_launcher::catalog::load_scenario("case-a", None).unwrap());
         assert_eq!(s.controller.angle_fis, FisRef::File(dir.join("a.fis")));
         assert_eq!(s.controller.damping, 15.0);
         std::fs::write(&file, "dampng = 15.0\n").unwrap();
@@ -168,7 +168,7 @@ mod tests {
             .collect();
         steps.sort();
         assert_eq!(steps.len(), 7);
-        let case_a = crate::catalog::load_scenario("case-a", None).unwrap();
+        let case_a = omnifuzz_launcher::catalog::load_scenario("case-a", None).unwrap();
         let configs: Vec<_> = steps
             .iter()
             .map(|p| ControllerSpec::parse(p.to_str().unwrap()).unwrap().apply(&case_a).controller)

@@ -460,7 +460,7 @@ mod tests {
 
     #[test]
     fn a_scenario_file_gets_the_same_measured_label() {
-        let s = crate::catalog::load_scenario("case-b", None).unwrap();
+        let s = omnifuzz_launcher::catalog::load_scenario("case-b", None).unwrap();
         let l = label_of(&s).unwrap();
         assert_eq!((l.family, l.motion), (None, "constant-velocity"));
         assert!(l.straight_miss_m < 0.5, "case B is a crossing: {}", l.straight_miss_m);

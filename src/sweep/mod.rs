@@ -33,9 +33,9 @@ use omnifuzz_common::record::Outcome;
 use omnifuzz_common::scenario::Scenario;
 
 use crate::sim::{ObstacleSource, SimOptions};
-use crate::summary::SummaryBuilder;
 use controllers::ControllerSpec;
 use families::{Case, Family};
+use omnifuzz_launcher::summary::SummaryBuilder;
 use report::Record;
 
 /// What a sweep runs and where it writes.
@@ -94,7 +94,7 @@ pub struct SweepResult {
     /// Threads used.
     pub threads: usize,
     /// What else the machine did meanwhile.
-    pub conditions: crate::bench::machine::Conditions,
+    pub conditions: omnifuzz_launcher::machine::Conditions,
     /// The signal that stopped the sweep before every run was done, if one did: then
     /// `records` holds the runs that finished.
     pub interrupted_by: Option<i32>,
@@ -290,16 +290,16 @@ pub fn run(o: &SweepOptions) -> anyhow::Result<SweepResult> {
     }
     std::fs::create_dir_all(&o.out).with_context(|| format!("cannot create {}", o.out.display()))?;
     for name in OUTPUTS {
-        crate::output::remove_earlier(&o.out.join(name), "sweep")?;
+        omnifuzz_launcher::output::remove_earlier(&o.out.join(name), "sweep")?;
     }
     let stop = omnifuzz_common::signals::Termination::install()?;
     let generation = Instant::now();
-    crate::note!("sweep: generating {} cases (seed {}) …", o.count, o.seed);
+    omnifuzz_launcher::note!("sweep: generating {} cases (seed {}) …", o.count, o.seed);
     let cases = cases(o)?;
     let total = cases.len() * o.controllers.len();
     // No more threads than runs: the count reported is the count that ran.
     let threads = o.threads.clamp(1, total.max(1));
-    crate::note!(
+    omnifuzz_launcher::note!(
         "sweep: {} cases × {} controllers = {total} runs on {threads} thread{} ({:.1} s to generate)",
         cases.len(),
         o.controllers.len(),
@@ -307,7 +307,7 @@ pub fn run(o: &SweepOptions) -> anyhow::Result<SweepResult> {
         generation.elapsed().as_secs_f64()
     );
     let started = Instant::now();
-    let before = crate::bench::machine::Snapshot::take();
+    let before = omnifuzz_launcher::machine::Snapshot::take();
     let mut shown = 0;
     let records = run_cases_until(
         &cases,
@@ -319,7 +319,7 @@ pub fn run(o: &SweepOptions) -> anyhow::Result<SweepResult> {
                 shown = done * 20 / n.max(1);
                 let t = started.elapsed().as_secs_f64();
                 let left = if done > 0 { t * (n - done) as f64 / done as f64 } else { f64::NAN };
-                crate::note!(
+                omnifuzz_launcher::note!(
                     "  {done}/{n} runs ({:.0} %), {t:.0} s, ~{left:.0} s left",
                     100.0 * done as f64 / n as f64
                 );
@@ -331,9 +331,9 @@ pub fn run(o: &SweepOptions) -> anyhow::Result<SweepResult> {
     let interrupted_by = stop.signal();
     let records: Vec<Record> = records.into_iter().flatten().collect();
     let wall_s = started.elapsed().as_secs_f64();
-    let conditions = crate::bench::machine::Snapshot::take().conditions_since(&before, "sweep");
+    let conditions = omnifuzz_launcher::machine::Snapshot::take().conditions_since(&before, "sweep");
     for n in &conditions.notes {
-        crate::note!("warning: while the sweep ran, {n}: its speed is not a clean measurement");
+        omnifuzz_launcher::note!("warning: while the sweep ran, {n}: its speed is not a clean measurement");
     }
     let cycles = records.iter().map(|r| r.cycles).sum();
     let result = SweepResult { records, wall_s, cycles, threads, conditions, interrupted_by };
@@ -345,8 +345,8 @@ fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::R
     let why = r.interrupted_why(cases.len() * o.controllers.len());
     if let Some(why) = &why {
         // Before anything else is written: a stopped sweep's files are never unmarked.
-        crate::note!("{why}");
-        crate::output::write_whole(&o.out.join(INTERRUPTED_FILE), format!("{why}\n").as_bytes())?;
+        omnifuzz_launcher::note!("{why}");
+        omnifuzz_launcher::output::write_whole(&o.out.join(INTERRUPTED_FILE), format!("{why}\n").as_bytes())?;
     }
     let names: Vec<String> = o.controllers.iter().map(|c| c.name.clone()).collect();
     let csv = o.out.join("sweep.csv");
@@ -378,7 +378,7 @@ fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::R
         "simulated_cycles": r.cycles,
         "cycles_per_s": r.cycles as f64 / r.wall_s.max(1e-9),
         "cycles_per_s_per_thread": r.cycles as f64 / r.wall_s.max(1e-9) / r.threads.max(1) as f64,
-        "machine": crate::bench::machine::Machine::probe(),
+        "machine": omnifuzz_launcher::machine::Machine::probe(),
         "conditions": r.conditions,
     });
     write_json(&o.out.join("speed.json"), &speed)?;
@@ -412,7 +412,7 @@ fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::R
     page_doc["speed"] = speed;
     let images: Vec<_> = plot.into_iter().collect();
     crate::html::Page { title: "sweep", text: &text, summary: &page_doc, images: &images }.write(&o.out)?;
-    crate::output::print(&text)
+    omnifuzz_launcher::output::print(&text)
 }
 
 fn write_json(path: &Path, v: &serde_json::Value) -> anyhow::Result<()> {

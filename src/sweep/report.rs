@@ -19,7 +19,7 @@ use serde::Serialize;
 
 use super::controllers::ControllerSpec;
 use super::families::Case;
-use crate::summary::Summary;
+use omnifuzz_launcher::summary::Summary;
 
 /// One run: a case with a controller.
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -140,12 +140,12 @@ pub fn sim_trajectory_for(
     duration_s: Option<f64>,
     out: &Path,
 ) -> (Vec<omnifuzz_common::record::CycleRow>, Vec<u8>) {
-    let s = omnifuzz::catalog::load_scenario(scenario, None).unwrap();
+    let s = omnifuzz_launcher::catalog::load_scenario(scenario, None).unwrap();
     let mut rows = Vec::new();
     let o = omnifuzz::sim::SimOptions { duration_s, ..Default::default() };
     omnifuzz::sim::run_into(&s, o, &mut rows, |_| std::ops::ControlFlow::Continue(())).unwrap();
     let sim_csv = out.join("sim-trajectory.csv");
-    omnifuzz::output::write_trajectory(&rows, &sim_csv).unwrap();
+    omnifuzz_launcher::output::write_trajectory(&rows, &sim_csv).unwrap();
     let csv = std::fs::read(&sim_csv).unwrap();
     (rows, csv)
 }

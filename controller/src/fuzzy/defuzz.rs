@@ -11,7 +11,7 @@
 //!   each trapezoid's moments are closed-form, `sum` adds them, and `max` subtracts the
 //!   pairwise overlaps `∫min(fᵢ, fⱼ)` (`overlap_moments`).
 //! * **Exact** — every consequent set is piecewise linear (`trimf`, `trapmf`, or their NOT),
-//!   the general walk (and [`super::Fis::evaluate_reference`]'s, for all of them),
+//!   the general walk (and `Fis::evaluate_reference`'s, for all of them),
 //!   implication is `min` or `prod` and aggregation `max` or `sum`. Then the aggregated set
 //!   is itself piecewise linear: between the sets' vertices and the points where a set
 //!   crosses its clipping level, every implied set is one straight line, and the upper
@@ -28,7 +28,7 @@
 //! Only the output range is integrated: parts of a set outside the range do not count.
 
 use super::membership::MembershipFunction;
-use super::system::{Aggregation, Defuzzification, Implication, MAX_RULES, MAX_TERMS, Variable};
+use super::spec::{Aggregation, Defuzzification, Implication, MAX_RULES, MAX_TERMS, Variable};
 
 /// Panels of the uniform grid used when a set cannot be integrated exactly.
 pub const SAMPLED_PANELS: usize = 8192;

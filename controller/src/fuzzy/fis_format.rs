@@ -24,10 +24,11 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use super::membership::MembershipFunction;
-use super::system::{
-    Aggregation, AndMethod, Connective, Defuzzification, Fis, FisSpec, Implication, MAX_INPUTS, MAX_NAME,
+use super::spec::{
+    Aggregation, AndMethod, Connective, Defuzzification, FisSpec, Implication, MAX_INPUTS, MAX_NAME,
     MAX_OUTPUTS, MAX_RULES, MAX_TERMS, Name, OrMethod, Rule, Term, Variable,
 };
+use super::system::Fis;
 
 /// A `.fis` file that could not be read: where and why.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

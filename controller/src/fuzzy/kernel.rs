@@ -25,7 +25,7 @@
 //! the smaller strength). A clipped tent's area and moment are those of a trapezoid (or a
 //! triangle, when the edges cross below the level), in closed form.
 //!
-//! Results are the general path's ([`super::Fis::evaluate_general`]) up to rounding: the
+//! Results are the general path's (`Fis::evaluate_general`) up to rounding: the
 //! degrees come from the one trapezoid function `MembershipFunction::eval` uses and the
 //! rule strengths from the same operations (bit for bit), only the integral is summed differently, about the output range's
 //! midpoint, so that a range far from 0 costs no precision. A test holds kernel, general
@@ -44,7 +44,7 @@
 
 use super::defuzz::Moments;
 use super::membership::trapezoid_degree;
-use super::system::{
+use super::spec::{
     Aggregation, AndMethod, Connective, Defuzzification, Evaluation, FisSpec, Implication, MAX_INPUTS,
     MAX_OUTPUTS, MAX_TERMS, Variable,
 };
@@ -288,7 +288,7 @@ pub(crate) struct Kernel {
 }
 
 impl Kernel {
-    /// The kernel of a checked spec (as [`super::Fis::compile`] accepts it), or why the
+    /// The kernel of a checked spec (as `Fis::compile` accepts it), or why the
     /// system does not qualify.
     pub fn of(spec: &FisSpec) -> Result<Kernel, NoKernel> {
         if !(spec.and_method == AndMethod::Min

@@ -21,12 +21,14 @@ pub mod defuzz;
 pub mod fis_format;
 pub mod kernel;
 pub mod membership;
+pub mod spec;
 pub mod system;
 
 pub use fis_format::{FisLoadError, FisParseError};
 pub use kernel::NoKernel;
 pub use membership::{MembershipError, MembershipFunction};
-pub use system::{
-    Aggregation, AndMethod, Connective, Defuzzification, EvalError, Evaluation, Fis, FisSpec, Implication,
+pub use spec::{
+    Aggregation, AndMethod, Connective, Defuzzification, EvalError, Evaluation, FisSpec, Implication,
     OrMethod, Rule, SpecError, Term, Variable,
 };
+pub use system::Fis;

@@ -197,7 +197,8 @@ pub fn run_with(
     ports: &mut impl PlantPorts,
 ) -> anyhow::Result<PlantRun> {
     let waited = monotonic_ns();
-    let connect_timeout = Duration::from_secs_f64(o.connect_timeout_s.max(0.0));
+    // Past what a Duration holds (or NaN) is "wait for ever", as 0 is: never a panic.
+    let connect_timeout = Duration::try_from_secs_f64(o.connect_timeout_s.max(0.0)).unwrap_or(Duration::MAX);
     while !ports.peers_ready()? {
         if stop.requested() {
             // The stop asked for, not a failure: the driver exits as stopped.

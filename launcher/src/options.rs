@@ -1,0 +1,125 @@
+//! What one `omnifuzz run` is asked to do.
+//!
+//! ```
+//! use omnifuzz_launcher::RunOptions;
+//! use omnifuzz_common::mode::Mode;
+//! let o = RunOptions { mode: Mode::Lockstep, duration: Some(1.0), ..RunOptions::new("case-a") };
+//! assert!(o.plots && !o.supervise);
+//! ```
+
+use std::path::PathBuf;
+
+use omnifuzz_common::mode::Mode;
+use omnifuzz_common::scenario::ControllerKind;
+
+use crate::catalog::ScenarioSource;
+
+use crate::faults::{Kill, Stall};
+use crate::network::{Loss, Partition, Remote};
+use crate::placement::{Placement, RealtimeOptions};
+use crate::roles::PerRole;
+
+/// Options of one loop run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// The scenario: a built-in name, a TOML path, or inline.
+    pub scenario: ScenarioSource,
+    /// How the plant clocks the loop.
+    pub mode: Mode,
+    /// Override the scenario's rate, Hz.
+    pub rate: Option<f64>,
+    /// Override the scenario's control law.
+    pub controller: Option<ControllerKind>,
+    /// Stop after this much simulated time, s.
+    pub duration: Option<f64>,
+    /// The cap on the run's logs, MB [default: [`crate::budget::DEFAULT_MAX_LOG_MB`]].
+    pub max_log_mb: Option<u64>,
+    /// Output directory [default: `runs/<scenario>-<mode>`].
+    pub out: Option<PathBuf>,
+    /// Override the scenario's seed.
+    pub seed: Option<u64>,
+    /// Prefix of the service names [default: `omnifuzz-<pid>`].
+    pub namespace: Option<String>,
+    /// Draw the PNG plots.
+    pub plots: bool,
+    /// Export the run as `run.mcap` (see [`crate::mcap`]).
+    pub mcap: bool,
+    /// Where the processes run.
+    pub placement: Placement,
+    /// SIGKILLs to inject.
+    pub kills: Vec<Kill>,
+    /// SIGTERMs to inject (the polite stop: the process must exit `128 + 15` promptly).
+    pub terms: Vec<Kill>,
+    /// Give up (stop every process, fail the run) after this much wall time, s.
+    pub time_limit_s: Option<f64>,
+    /// How long the processes wait for each other at start, s [default: 60, which a
+    /// restarted receiver may need while the plant is itself being restarted].
+    pub connect_timeout_s: Option<f64>,
+    /// SIGSTOP/SIGCONT stalls to inject.
+    pub stalls: Vec<Stall>,
+    /// Restart a process that dies.
+    pub supervise: bool,
+    /// A restarted plant starts from the last logged robot state (else from the start).
+    pub resume: bool,
+    /// Soak testing: SIGKILL a random process about every this many seconds (uniform in
+    /// [½, 1½]× it), seeded by the scenario seed.
+    pub chaos_s: Option<f64>,
+    /// Soak testing: SIGSTOP a random process about every this many seconds, for 10 ms to
+    /// 2 s (log-uniform), then SIGCONT it.
+    pub chaos_stall_s: Option<f64>,
+    /// Forge messages from a rogue publisher while the loop runs (see [`crate::rogue`]).
+    pub rogue: bool,
+    /// Real-time settings of the three processes.
+    pub realtime: RealtimeOptions,
+    /// Run some roles behind zenoh bridges (see [`crate::network`]).
+    pub remote: Option<Remote>,
+    /// Third peers to start on the far side of the link, each with these credentials (see
+    /// `omnifuzz_bridge::intruder`): their forgeries must change nothing.
+    pub intruders: Vec<String>,
+    /// Network partitions to inject (needs `remote` with `netns`).
+    pub partitions: Vec<Partition>,
+    /// Packet-loss phases to inject (needs `remote` with `netns`).
+    pub losses: Vec<Loss>,
+    /// Per role, a program of someone else's (and its arguments) to run as that role
+    /// instead of ours (see [`crate::children::ExternalEnv`] for what it is told).
+    pub external: PerRole<Option<Vec<String>>>,
+}
+
+impl RunOptions {
+    /// A realtime run of `scenario` with every default.
+    pub fn new(scenario: impl Into<ScenarioSource>) -> RunOptions {
+        RunOptions {
+            scenario: scenario.into(),
+            mode: Mode::Realtime,
+            rate: None,
+            controller: None,
+            duration: None,
+            max_log_mb: None,
+            out: None,
+            seed: None,
+            namespace: None,
+            plots: true,
+            mcap: false,
+            placement: Placement::SameCore(None),
+            kills: Vec::new(),
+            stalls: Vec::new(),
+            terms: Vec::new(),
+            time_limit_s: None,
+            connect_timeout_s: None,
+            supervise: false,
+            resume: false,
+            chaos_s: None,
+            chaos_stall_s: None,
+            rogue: false,
+            realtime: RealtimeOptions::default(),
+            remote: None,
+            intruders: Vec::new(),
+            partitions: Vec::new(),
+            losses: Vec::new(),
+            external: PerRole::default(),
+        }
+    }
+}
+
+/// The fastest loop a run may ask for, Hz (the scenario files' limit).
+pub const MAX_RATE_HZ: f64 = 100_000.0;

@@ -1,0 +1,156 @@
+//! The argument groups several commands flatten (real-time settings, placement, the log
+//! budget, link security, and [`rig`]: the fields of a rig as flags).
+
+pub mod rig;
+
+use std::path::PathBuf;
+
+use anyhow::bail;
+use omnifuzz_common::ipc::WaitMode;
+use omnifuzz_common::realtime::{RealtimeRequest, parse_cpu_list};
+use omnifuzz_launcher::{Placement, RealtimeOptions};
+
+/// How a zenoh link authenticates its peer: the argument group of every command that opens
+/// one (`bridge`, the plant's `--zenoh-listen`, `zenoh-ping-pong`).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct LinkSecurityArgs {
+    /// Mutual TLS with the certificates in DIR, as `omnifuzz certs` writes them: DIR/ca.pem
+    /// (the authority), this end's DIR/<name>.pem and DIR/<name>.key. Endpoints are
+    /// quic/<host>:<port> (TLS 1.3 is QUIC's handshake); only a peer whose certificate the authority signed, with the
+    /// name --tls-peer, is let in.
+    #[arg(long, value_name = "DIR", conflicts_with = "insecure_tcp")]
+    pub tls: Option<PathBuf>,
+    /// This end's name on the link, its certificate's common name [default: near on the
+    /// plant's host, far on the other].
+    #[arg(long, value_name = "NAME", requires = "tls", conflicts_with = "insecure_tcp")]
+    pub tls_name: Option<String>,
+    /// The name the peer's certificate must carry [default: far on the plant's host, near
+    /// on the other].
+    #[arg(long, value_name = "NAME", requires = "tls", conflicts_with = "insecure_tcp")]
+    pub tls_peer: Option<String>,
+    /// Plain TCP (tcp/<host>:<port>), nobody authenticated: anyone who reaches the port can
+    /// join the link and drive the robot. For a network you trust, or to measure what TLS
+    /// costs; prints a warning.
+    #[arg(long)]
+    pub insecure_tcp: bool,
+}
+
+impl LinkSecurityArgs {
+    /// The security of this end of a link (`plant_here`: the plant's host's end).
+    pub fn resolve(&self, plant_here: bool) -> anyhow::Result<omnifuzz_common::link_security::LinkSecurity> {
+        use omnifuzz_common::link_security::{FAR, LinkSecurity, NEAR, TlsIdentity};
+        if self.insecure_tcp {
+            return Ok(LinkSecurity::InsecureTcp);
+        }
+        let Some(dir) = &self.tls else {
+            bail!(
+                "the link needs --tls DIR (mutual TLS; `omnifuzz certs --out DIR` makes the certificates) or --insecure-tcp"
+            )
+        };
+        let (me, peer) = if plant_here { (NEAR, FAR) } else { (FAR, NEAR) };
+        let me = self.tls_name.as_deref().unwrap_or(me);
+        let peer = self.tls_peer.as_deref().unwrap_or(if me == NEAR {
+            FAR
+        } else if me == FAR {
+            NEAR
+        } else {
+            peer
+        });
+        Ok(LinkSecurity::Tls(TlsIdentity::in_dir(dir, me, peer)?))
+    }
+}
+
+/// The cap on what a run's or a sim's logs may take (`run`, `sim`).
+#[derive(Debug, Clone, Copy, Default, clap::Args)]
+pub struct LogBudgetArgs {
+    /// Refuse to start when the logs would take more than this, MB (estimated from rate ×
+    /// duration, ~700 bytes a cycle; the disk's free space is checked too) [default: 4000].
+    #[arg(long, value_name = "MB", value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_log_mb: Option<u64>,
+}
+
+/// Real-time settings of the three loop processes.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RealtimeArgs {
+    /// Run each process's cycle loop under SCHED_FIFO at this priority (1–99). Needs root
+    /// or CAP_SYS_NICE; if the OS refuses, each process says so and carries on time-shared.
+    #[arg(long, value_name = "PRIO", value_parser = clap::value_parser!(u8).range(1..=99))]
+    pub fifo: Option<u8>,
+    /// Confine the three processes to these CPUs (as `taskset -c` takes them: 1, 0-1, 0,2);
+    /// overrides --placement. With --spin and three or more CPUs, each process gets one.
+    #[arg(long, value_name = "CPUS")]
+    pub pin: Option<String>,
+    /// Busy-poll the message queues instead of sleeping on events. Only worth it with a
+    /// CPU per process; refused with --fifo when CPUs would be shared.
+    #[arg(long)]
+    pub spin: bool,
+    /// Do not mlockall (by default each process locks and pre-faults its memory before
+    /// its loop, so the loop takes no page faults).
+    #[arg(long)]
+    pub no_mlock: bool,
+}
+
+impl RealtimeArgs {
+    /// The launcher's real-time options.
+    pub fn options(&self) -> anyhow::Result<RealtimeOptions> {
+        Ok(RealtimeOptions {
+            fifo: self.fifo,
+            pin: self.pin.as_deref().map(cpu_list).transpose()?,
+            spin: self.spin,
+            no_mlock: self.no_mlock,
+        })
+    }
+}
+
+pub(crate) fn cpu_list(spec: &str) -> anyhow::Result<Vec<usize>> {
+    parse_cpu_list(spec).map_err(|e| anyhow::anyhow!("--pin {spec}: {e}"))
+}
+
+/// The real-time arguments of one measured process (a loop process run by hand, a
+/// raw-hop side).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ProcessRealtimeArgs {
+    /// Run the cycle loop under SCHED_FIFO at this priority (1–99). If the OS refuses,
+    /// the process says so in its log and report and carries on time-shared.
+    #[arg(long, value_name = "PRIO", value_parser = clap::value_parser!(u8).range(1..=99))]
+    pub fifo: Option<u8>,
+    /// Do not mlockall (by default all memory is locked and pre-faulted before the loop).
+    #[arg(long)]
+    pub no_mlock: bool,
+    /// Confine the process to these CPUs (a list as `taskset -c` takes it: 1, 0-1, 0,2).
+    #[arg(long, value_name = "CPUS")]
+    pub pin: Option<String>,
+    /// Busy-poll the input queues instead of sleeping on events (needs a CPU of its own).
+    #[arg(long)]
+    pub spin: bool,
+}
+
+impl ProcessRealtimeArgs {
+    /// The request, wait mode and CPUs these arguments ask for.
+    pub fn parts(&self) -> anyhow::Result<(RealtimeRequest, WaitMode, Option<Vec<usize>>)> {
+        Ok((
+            RealtimeRequest { fifo_priority: self.fifo, lock_memory: !self.no_mlock },
+            if self.spin { WaitMode::Spin } else { WaitMode::Event },
+            self.pin.as_deref().map(cpu_list).transpose()?,
+        ))
+    }
+}
+
+/// Where the three processes run.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum PlacementArg {
+    /// All on one CPU.
+    SameCore,
+    /// Left to the OS.
+    Spread,
+}
+
+impl PlacementArg {
+    /// The launcher's placement.
+    pub fn placement(self, cpu: Option<usize>) -> Placement {
+        match self {
+            PlacementArg::SameCore => Placement::SameCore(cpu),
+            PlacementArg::Spread => Placement::Spread,
+        }
+    }
+}
