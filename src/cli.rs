@@ -52,6 +52,12 @@ pub enum Command {
     /// in Foxglove, "Open connection" → "Foxglove WebSocket" → ws://HOST:PORT. A passive
     /// subscriber like `echo`; the loop never waits for it.
     View(commands::view::Args),
+    /// The rate and jitter of a running loop's topics, like `ros2 topic hz`, from the
+    /// stamps the messages carry (when each was published). A passive subscriber.
+    Hz(commands::hz::Args),
+    /// The loops running on this host: each namespace, its services and the processes on
+    /// them (what echo, view and hz take as --namespace).
+    List(commands::list::Args),
     /// Timing benchmark: at each rate, the OS timer floor, a raw iceoryx2 hop, a raw ring
     /// of three processes and the real loop, side by side; tables, ratios, .hgrm files,
     /// bench.json and plots.
@@ -139,6 +145,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Export(c) => commands::export::run(c),
         Command::Echo(a) => commands::echo::run(a),
         Command::View(a) => commands::view::run(a),
+        Command::Hz(a) => commands::hz::run(a),
+        Command::List(a) => commands::list::run(a),
         Command::Bench(a) => commands::bench::run(a),
         Command::Sweep(a) => commands::sweep::run(a),
         Command::Conformance(a) => commands::conformance::run(a),

@@ -32,6 +32,7 @@ pub mod cli;
 pub mod commands;
 pub mod conformance;
 pub mod fis_cmd;
+pub mod foxglove;
 pub mod html;
 pub mod mcap;
 pub mod plan;

@@ -20,12 +20,9 @@ impl Products for Standard {
         let (o, s, out) = (run.options, run.scenario, run.out);
         if o.plots && !run.rows.is_empty() {
             crate::plot::run::plot_run(s, &run.rows, summary.sim.outcome, out)?;
-            crate::plot::latency::plot_latency(
-                out,
-                &s.name,
-                o.mode.name(),
-                (o.mode == omnifuzz_common::mode::Mode::Realtime).then_some(s.rate_hz),
-            )?;
+            let clocked = (o.mode == omnifuzz_common::mode::Mode::Realtime).then_some(s.rate_hz);
+            crate::plot::latency::plot_latency(out, &s.name, o.mode.name(), clocked)?;
+            crate::plot::latency::plot_latency_over_time(out, &s.name, o.mode.name(), clocked)?;
             summary.plotted = true;
         }
         if o.mcap {

@@ -19,8 +19,6 @@ use omnifuzz_common::ipc::{Inbox, Loop, WaitMode, wait};
 use omnifuzz_common::messages::{FrameFlags, ObstacleEstimate, SensorFrame, WheelCommand};
 use serde_json::{Value, json};
 
-use crate::mcap::num;
-
 /// One message seen on the loop.
 #[derive(Debug, Clone, Copy)]
 pub enum Tapped {
@@ -34,6 +32,11 @@ pub enum Tapped {
 
 /// The topics, as `echo --topics` names them.
 pub const TOPICS: [&str; 3] = ["sensor", "estimate", "command"];
+
+/// JSON has no NaN: `echo` prints an absent value (a missed cycle's fields) as null.
+fn num(x: f64) -> Value {
+    if x.is_finite() { json!(x) } else { Value::Null }
+}
 
 fn nums(v: &[f64]) -> Value {
     Value::Array(v.iter().map(|x| num(*x)).collect())

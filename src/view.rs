@@ -2,13 +2,15 @@
 //! (`foxglove.websocket.v1`), from a [`crate::tap::Tap`] — a passive subscriber the loop
 //! never waits for.
 //!
-//! One thread reads the tap and hands every message to each client's bounded queue; a
-//! client that falls behind loses messages (counted in the log) rather than slowing the
-//! tap, and the tap could not slow the loop anyway. Each client gets the server's info and
-//! the channel list, then what it subscribes to: the three loop topics as JSON and the
-//! robot's pose as `foxglove.PoseInFrame`, stamped with the frame's simulated time (as in
-//! `run.mcap`). The protocol subset is the one Foxglove's own servers start with:
-//! `serverInfo`, `advertise`, `subscribe`/`unsubscribe`, binary message data (opcode 1).
+//! One thread reads the tap, turns its messages into the recording's channels by the rule
+//! of [`crate::foxglove::live`] (so one Foxglove layout serves a file and a live loop), and
+//! hands each to every client's bounded queue; a client that falls behind loses messages
+//! (counted in the log) rather than slowing the tap, and the tap could not slow the loop
+//! anyway. Each client gets the server's info (with the `time` capability: the stream's
+//! clock is the frames' wall-clock stamp) and the channel list with their full schemas, then
+//! what it subscribes to. The protocol subset is the one Foxglove's own servers start with:
+//! `serverInfo`, `advertise`, `subscribe`/`unsubscribe`, message data (opcode 1) and time
+//! (opcode 2). A client that does not offer the subprotocol is refused at the handshake.
 
 use std::collections::HashMap;
 use std::net::{TcpListener, TcpStream};
@@ -19,20 +21,14 @@ use anyhow::Context;
 use crossbeam_channel::{Receiver, Sender, TrySendError, bounded};
 use serde_json::{Value, json};
 use tungstenite::Message;
-use tungstenite::handshake::server::{Request, Response};
+use tungstenite::handshake::server::{ErrorResponse, Request, Response};
 
-use crate::tap::{Tap, Tapped};
+use crate::foxglove::Geometry;
+use crate::foxglove::live::{CHANNELS, Live, Out};
+use crate::tap::Tap;
 
 /// The WebSocket subprotocol Foxglove speaks.
 pub const SUBPROTOCOL: &str = "foxglove.websocket.v1";
-
-/// The channels served: id, topic, schema name.
-pub const CHANNELS: [(u32, &str, &str); 4] = [
-    (1, "/omnifuzz/sensor", "omnifuzz.SensorFrame"),
-    (2, "/omnifuzz/estimate", "omnifuzz.ObstacleEstimate"),
-    (3, "/omnifuzz/command", "omnifuzz.WheelCommand"),
-    (4, "/robot/pose", "foxglove.PoseInFrame"),
-];
 
 /// Messages a client may queue before it starts losing them (~1 s at 1 kHz, 4 channels).
 const CLIENT_QUEUE: usize = 4096;
@@ -44,11 +40,16 @@ pub const MAX_CLIENTS: usize = 16;
 /// any one frame after: an idle socket must not hold a thread for ever.
 pub const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(5);
 
-/// One message for the clients: channel, timestamp (ns), JSON bytes.
+/// One frame for the clients: a channel's message (channel id, timestamp ns, JSON bytes),
+/// or the stream's time (channel [`TIME`]).
 type Outgoing = (u32, u64, Arc<Vec<u8>>);
 
-/// Serves the loop in `namespace` on `listen` until SIGINT/SIGTERM.
-pub fn serve(namespace: &str, listen: &str) -> anyhow::Result<()> {
+/// The channel id that stands for a `time` message in a client's queue (no channel has it).
+const TIME: u32 = 0;
+
+/// Serves the loop in `namespace` on `listen` until SIGINT/SIGTERM, drawing the scene at
+/// `geometry`'s sizes.
+pub fn serve(namespace: &str, listen: &str, geometry: Geometry) -> anyhow::Result<()> {
     omnifuzz_common::ipc::check_namespace(namespace)?;
     let stop = omnifuzz_common::signals::Termination::install()?;
     let listener = TcpListener::bind(listen).with_context(|| format!("cannot listen on {listen}"))?;
@@ -82,11 +83,12 @@ pub fn serve(namespace: &str, listen: &str) -> anyhow::Result<()> {
                 Err(_) if tap_stop.requested() => break,
                 Err(e) => return Err(e),
             };
+            let mut live = Live::new(geometry);
             while !tap_stop.requested() {
                 let got = tap.next(100_000_000)?;
                 let ended = got.iter().any(|m| m.is_end_of_run());
                 for m in got {
-                    for (channel, ts, bytes) in outgoing(&m) {
+                    for (channel, ts, bytes) in live.on(&m, wall_ns()).into_iter().map(outgoing) {
                         let bytes = Arc::new(bytes);
                         let mut list = tap_clients.lock().expect("no panics hold this lock");
                         list.retain(|c| match c.try_send((channel, ts, Arc::clone(&bytes))) {
@@ -184,36 +186,30 @@ impl std::io::Write for Deadline {
     }
 }
 
-/// The frames a tapped message becomes (the robot's pose besides a frame).
-fn outgoing(m: &Tapped) -> Vec<(u32, u64, Vec<u8>)> {
-    let (topic, v) = m.to_json();
-    let channel = match topic {
-        "sensor" => 1,
-        "estimate" => 2,
-        _ => 3,
-    };
-    let mut out = Vec::with_capacity(2);
-    let ts = match m {
-        Tapped::Frame(f) => crate::mcap::log_time(f.sim_time),
-        _ => 0,
-    };
-    out.push((channel, ts, serde_json::to_vec(&v).unwrap_or_default()));
-    if let Tapped::Frame(f) = m {
-        let [x, y, theta, ..] = f.robot;
-        let pose = crate::mcap::pose_in_frame(f.sim_time.max(0.0), x, y, theta);
-        out.push((4, ts, serde_json::to_vec(&pose).unwrap_or_default()));
-    }
-    out
+fn wall_ns() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
 }
 
-/// The `advertise` message: every channel, JSON with a permissive JSON schema.
+/// A client queue's entry for what the stream sends.
+fn outgoing(o: Out) -> (u32, u64, Vec<u8>) {
+    match o {
+        Out::Message { channel, ns, json } => {
+            (channel as u32 + 1, ns, serde_json::to_vec(&json).unwrap_or_default())
+        }
+        Out::Time(ns) => (TIME, ns, Vec::new()),
+    }
+}
+
+/// The `advertise` message: every channel of [`CHANNELS`] (id = index + 1), JSON with the
+/// recording's full JSON schema.
 fn advertise() -> Value {
     let channels: Vec<Value> = CHANNELS
         .iter()
-        .map(|(id, topic, schema)| {
+        .enumerate()
+        .map(|(i, c)| {
             json!({
-                "id": id, "topic": topic, "encoding": "json", "schemaName": schema,
-                "schema": json!({ "type": "object", "title": schema }).to_string(), "schemaEncoding": "jsonschema",
+                "id": i + 1, "topic": c.topic, "encoding": "json", "schemaName": c.schema_name,
+                "schema": c.schema(), "schemaEncoding": "jsonschema",
             })
         })
         .collect();
@@ -233,15 +229,19 @@ fn client(
     let stream = Deadline { stream, until: Some(std::time::Instant::now() + HANDSHAKE_TIMEOUT) };
     let mut ws = tungstenite::accept_hdr(stream, |req: &Request, mut resp: Response| {
         let offered = req.headers().get("Sec-WebSocket-Protocol").and_then(|v| v.to_str().ok()).unwrap_or("");
-        if offered.split(',').any(|p| p.trim() == SUBPROTOCOL) {
-            resp.headers_mut()
-                .insert("Sec-WebSocket-Protocol", SUBPROTOCOL.parse().expect("a valid header value"));
+        if !offered.split(',').any(|p| p.trim() == SUBPROTOCOL) {
+            // A client that speaks something else would read our frames as garbage.
+            let mut refused = ErrorResponse::new(Some(format!("this server speaks only {SUBPROTOCOL}\n")));
+            *refused.status_mut() = tungstenite::http::StatusCode::BAD_REQUEST;
+            return Err(refused);
         }
+        resp.headers_mut()
+            .insert("Sec-WebSocket-Protocol", SUBPROTOCOL.parse().expect("a valid header value"));
         Ok(resp)
     })
     .map_err(|e| anyhow::anyhow!("handshake: {e}"))?;
     let info = json!({
-        "op": "serverInfo", "name": "omnifuzz view", "capabilities": [], "supportedEncodings": [],
+        "op": "serverInfo", "name": "omnifuzz view", "capabilities": ["time"], "supportedEncodings": [],
         "metadata": {}, "sessionId": format!("{}", std::process::id()),
     });
     ws.send(Message::text(info.to_string()))?;
@@ -261,7 +261,10 @@ fn client(
         }
         let mut sent = false;
         for (channel, ts, bytes) in rx.try_iter().take(1024) {
-            if let Some(sub) = subscribed.get(&channel) {
+            if channel == TIME {
+                ws.write(Message::binary(time_frame(ts)))?;
+                sent = true;
+            } else if let Some(sub) = subscribed.get(&channel) {
                 ws.write(Message::binary(frame(*sub, ts, &bytes)))?;
                 sent = true;
             }
@@ -306,6 +309,14 @@ pub fn frame(subscription: u32, timestamp_ns: u64, payload: &[u8]) -> Vec<u8> {
     f
 }
 
+/// A binary time frame: opcode 2, timestamp (u64 LE).
+pub fn time_frame(timestamp_ns: u64) -> Vec<u8> {
+    let mut f = Vec::with_capacity(9);
+    f.push(2);
+    f.extend_from_slice(&timestamp_ns.to_le_bytes());
+    f
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -323,5 +334,12 @@ mod tests {
         on_request("not json", &mut s);
         let f = frame(8, 0x0102, b"{}");
         assert_eq!(&f[..], &[1, 8, 0, 0, 0, 2, 1, 0, 0, 0, 0, 0, 0, b'{', b'}']);
+        assert_eq!(time_frame(0x0102), [2, 2, 1, 0, 0, 0, 0, 0, 0]);
+        let channels = advertise()["channels"].as_array().unwrap().clone();
+        assert_eq!(channels.len(), CHANNELS.len());
+        for c in channels {
+            let schema: Value = serde_json::from_str(c["schema"].as_str().unwrap()).unwrap();
+            assert!(schema["properties"].is_object(), "{} advertises its full schema", c["topic"]);
+        }
     }
 }

@@ -230,18 +230,17 @@ pub fn to_hgrm(h: &Histogram<u64>) -> String {
     let _ =
         writeln!(s, "{:>12} {:>14} {:>10} {:>14}\n", "Value", "Percentile", "TotalCount", "1/(1-Percentile)");
     if !h.is_empty() {
+        // TotalCount is cumulative: the values at or below the row's, ending at the total
+        // (as HdrHistogram's Java `outputPercentileDistribution` writes it).
+        let mut total = 0u64;
         for v in h.iter_quantiles(5) {
             let q = v.quantile_iterated_to();
             let value = v.value_iterated_to() as f64 / 1000.0;
+            total += v.count_since_last_iteration();
             if q < 1.0 {
-                let _ = writeln!(
-                    s,
-                    "{value:>12.3} {q:>14.12} {:>10} {:>14.2}",
-                    v.count_since_last_iteration(),
-                    1.0 / (1.0 - q)
-                );
+                let _ = writeln!(s, "{value:>12.3} {q:>14.12} {total:>10} {:>14.2}", 1.0 / (1.0 - q));
             } else {
-                let _ = writeln!(s, "{value:>12.3} {q:>14.12} {:>10}", v.count_since_last_iteration());
+                let _ = writeln!(s, "{value:>12.3} {q:>14.12} {total:>10}");
             }
         }
     }
@@ -292,5 +291,9 @@ mod tests {
         // The footer reads as HdrHistogram's: 2048 sub-buckets at 3 significant digits,
         // whatever was recorded.
         assert!(to_hgrm(&h).ends_with(&format!("SubBuckets     = {:>12}]\n", 2048)), "{}", to_hgrm(&h));
+        // TotalCount counts every value up to the row's: it never falls and ends at the total.
+        let totals: Vec<u64> =
+            to_hgrm(&h).lines().filter_map(|l| l.split_whitespace().nth(2)?.parse().ok()).collect();
+        assert!(totals.windows(2).all(|w| w[0] <= w[1]) && totals.last() == Some(&10_000), "{totals:?}");
     }
 }

@@ -211,6 +211,37 @@ impl std::fmt::Display for Short {
 }
 
 impl CycleRow {
+    /// Records what the cycle's command (or its absence: a miss) said — the estimate the
+    /// controller used, the fuzzy inputs and outputs, u*, saturation, its mode. The plant's
+    /// log and the live view (`omnifuzz view`) fill a row from a command by this one rule.
+    pub fn echo_command(&mut self, cmd: Option<&crate::messages::WheelCommand>) {
+        use crate::messages::{CommandFlags, EstimateFlags};
+        match cmd {
+            Some(c) => {
+                self.estimate = ObstacleState::from_eq8(c.estimate);
+                self.trace_p = c.estimate_trace;
+                self.est_status = TrackStatus::from_wire(c.estimate_status).unwrap_or_default();
+                self.nis = c.estimate_nis;
+                self.fused = c.estimate_flags.contains(EstimateFlags::FUSED);
+                self.fuzzy = [c.fuzzy_inputs[0], c.fuzzy_inputs[1], c.fuzzy_inputs[2], c.fuzzy_inputs[3]];
+                self.force = c.force;
+                self.alpha = c.alpha;
+                self.desired_accel = c.desired_accel;
+                self.saturated = c.flags.contains(CommandFlags::SATURATED);
+                self.controller_mode = ControllerMode::of_command(c.flags);
+                self.missed = false;
+            }
+            None => {
+                let nan = f64::NAN;
+                self.estimate = ObstacleState::NAN;
+                (self.trace_p, self.nis, self.force, self.alpha) = (nan, nan, nan, nan);
+                self.fuzzy = [nan; 4];
+                self.desired_accel = [nan; 3];
+                self.missed = true;
+            }
+        }
+    }
+
     /// Appends the row's `trajectory.csv` line (no newline).
     pub fn write_csv(&self, s: &mut String) {
         let r = &self.robot;

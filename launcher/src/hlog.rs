@@ -113,12 +113,73 @@ impl<W: Write> IntervalLog<W> {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
+/// One interval of a log, read back: its hop, when it started and its percentiles.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Interval {
+    /// The hop's tag (`loop`, `tick_lateness`…).
+    pub hop: String,
+    /// Its start, s since the run's first tick.
+    pub start_s: f64,
+    /// Samples in it.
+    pub count: u64,
+    /// Median, p99 and maximum, ns.
+    pub p50_ns: u64,
+    /// 99th percentile, ns.
+    pub p99_ns: u64,
+    /// Maximum, ns.
+    pub max_ns: u64,
+}
+
+/// Reads every interval of a `latency.hlog` (what `latency-over-time.png` is drawn from).
+pub fn read_intervals(path: &Path) -> anyhow::Result<Vec<Interval>> {
     use hdrhistogram::Histogram;
     use hdrhistogram::serialization::Deserializer;
     use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut d = Deserializer::new();
+    let mut out = Vec::new();
+    for e in IntervalLogIterator::new(&bytes) {
+        let e = e.map_err(|e| anyhow::anyhow!("{}: not an interval log: {e:?}", path.display()))?;
+        let LogEntry::Interval(i) = e else { continue };
+        let raw = base64_decode(i.encoded_histogram())
+            .ok_or_else(|| anyhow::anyhow!("{}: an interval is not base64", path.display()))?;
+        let h: Histogram<u64> = d
+            .deserialize(&mut &raw[..])
+            .map_err(|e| anyhow::anyhow!("{}: an interval does not decode: {e:?}", path.display()))?;
+        out.push(Interval {
+            hop: i.tag().map(|t| t.as_str().to_string()).unwrap_or_default(),
+            start_s: i.start_timestamp().as_secs_f64(),
+            count: h.len(),
+            p50_ns: h.value_at_quantile(0.5),
+            p99_ns: h.value_at_quantile(0.99),
+            max_ns: h.max(),
+        });
+    }
+    Ok(out)
+}
+
+/// Standard base64 (RFC 4648, padding optional); None for a character outside it.
+fn base64_decode(s: &str) -> Option<Vec<u8>> {
+    let val = |c: u8| match c {
+        b'A'..=b'Z' => Some(c - b'A'),
+        b'a'..=b'z' => Some(c - b'a' + 26),
+        b'0'..=b'9' => Some(c - b'0' + 52),
+        b'+' => Some(62),
+        b'/' => Some(63),
+        _ => None,
+    };
+    let b: Vec<u8> = s.trim_end_matches('=').bytes().map(val).collect::<Option<_>>()?;
+    let mut out = Vec::with_capacity(b.len() * 3 / 4);
+    for c in b.chunks(4) {
+        let n = c.iter().enumerate().fold(0u32, |n, (i, &x)| n | (u32::from(x) << (18 - 6 * i)));
+        out.extend_from_slice(&n.to_be_bytes()[1..c.len()]);
+    }
+    Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
 
     #[test]
     fn a_stall_lands_in_its_second_and_the_log_reads_back() {
@@ -138,36 +199,22 @@ mod tests {
             l.close().unwrap();
             l.out
         };
-        let mut worst = Vec::new();
-        let mut d = Deserializer::new();
-        for e in IntervalLogIterator::new(&bytes) {
-            if let Ok(LogEntry::Interval(i)) = e
-                && i.tag().map(|t| t.as_str()) == Some("tick_lateness")
-            {
-                let raw = base64_decode(i.encoded_histogram());
-                let h: Histogram<u64> = d.deserialize(&mut &raw[..]).unwrap();
-                worst.push((i.start_timestamp().as_secs(), h.max()));
-            }
-        }
+        let path = std::env::temp_dir().join(format!("omnifuzz-hlog-test-{}.hlog", std::process::id()));
+        std::fs::write(&path, &bytes).unwrap();
+        let intervals = read_intervals(&path).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        let worst: Vec<(f64, u64)> =
+            intervals.iter().filter(|i| i.hop == "tick_lateness").map(|i| (i.start_s, i.max_ns)).collect();
         assert_eq!(worst.len(), 4, "{worst:?}");
         let stall = worst.iter().max_by_key(|w| w.1).unwrap();
-        assert_eq!(stall.0, 2, "the 40 ms wake-up is in second 2: {worst:?}");
-    }
-
-    fn base64_decode(s: &str) -> Vec<u8> {
-        let val = |c: u8| match c {
-            b'A'..=b'Z' => c - b'A',
-            b'a'..=b'z' => c - b'a' + 26,
-            b'0'..=b'9' => c - b'0' + 52,
-            b'+' => 62,
-            _ => 63,
-        };
-        let b: Vec<u8> = s.bytes().filter(|c| *c != b'=').collect();
-        let mut out = Vec::new();
-        for c in b.chunks(4) {
-            let n = c.iter().enumerate().fold(0u32, |n, (i, &x)| n | (u32::from(val(x)) << (18 - 6 * i)));
-            out.extend_from_slice(&n.to_be_bytes()[1..c.len()]);
-        }
-        out
+        assert_eq!(stall.0, 2.0, "the 40 ms wake-up is in second 2: {worst:?}");
+        assert!(
+            intervals
+                .iter()
+                .filter(|i| i.hop == "loop")
+                .all(|i| i.p50_ns.abs_diff(40_000) < 100 && i.count > 0)
+        );
+        assert_eq!(base64_decode("Zm9vYmE="), Some(b"fooba".to_vec()));
+        assert_eq!(base64_decode("Zm9v!"), None);
     }
 }

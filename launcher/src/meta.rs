@@ -23,6 +23,8 @@ pub struct RunMeta {
     pub commit: Option<String>,
     /// When it started, UTC, RFC 3339.
     pub started_utc: String,
+    /// When it started, ns since the Unix epoch (the origin of `run.mcap`'s log time).
+    pub started_unix_ns: u64,
     /// The machine.
     pub machine: Machine,
 }
@@ -30,13 +32,14 @@ pub struct RunMeta {
 impl RunMeta {
     /// The context of this process, now.
     pub fn now() -> RunMeta {
-        let secs =
-            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+        let since = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
+        let secs = since.as_secs();
         RunMeta {
             command: std::env::args().collect(),
             version: env!("CARGO_PKG_VERSION").to_string(),
             commit: option_env!("OMNIFUZZ_COMMIT").map(str::to_string),
             started_utc: utc(secs),
+            started_unix_ns: u64::try_from(since.as_nanos()).unwrap_or(u64::MAX),
             machine: Machine::probe(),
         }
     }

@@ -78,20 +78,7 @@ pub fn report_text(x: &LoopSummary) -> String {
             e.detail
         );
     }
-    for d in &x.faults.stretches {
-        let _ = writeln!(
-            out,
-            "  degraded from cycle {}: {} cycles ({} holding, {} safe stop, {} coasting, {} stopping; closest {:.3} m){}",
-            d.first_cycle,
-            d.cycles,
-            d.holding,
-            d.safe_stop,
-            d.coasting,
-            d.stopping,
-            d.min_clearance_m,
-            if d.recovered { ", then normal again" } else { ", not recovered by the end" }
-        );
-    }
+    degraded_stretches(&mut out, &x.faults.stretches);
     // "faults" only for what was injected; holding and safe stops also follow a late
     // wake-up or a slow process, which is degradation, not a fault.
     if !x.kills.is_empty() {
@@ -160,4 +147,40 @@ pub fn report_text(x: &LoopSummary) -> String {
         if x.mcap { ", run.mcap" } else { "" }
     );
     out
+}
+
+/// The stretches of cycles the loop ran degraded: each on its line when there are few (a
+/// fault's own), one line of totals when there are many — on a busy machine each OS hiccup
+/// makes one, and a hundred such lines bury the result (`report.html` lists them all).
+fn degraded_stretches(out: &mut String, stretches: &[crate::collect::DegradedStretch]) {
+    const LISTED: usize = 5;
+    let line = |d: &crate::collect::DegradedStretch| {
+        format!(
+            "from cycle {}: {} cycles ({} holding, {} safe stop, {} coasting, {} stopping; closest {:.3} m){}",
+            d.first_cycle,
+            d.cycles,
+            d.holding,
+            d.safe_stop,
+            d.coasting,
+            d.stopping,
+            d.min_clearance_m,
+            if d.recovered { ", then normal again" } else { ", not recovered by the end" }
+        )
+    };
+    if stretches.len() <= LISTED {
+        for d in stretches {
+            let _ = writeln!(out, "  degraded {}", line(d));
+        }
+        return;
+    }
+    let cycles: u64 = stretches.iter().map(|d| d.cycles).sum();
+    let closest = stretches.iter().map(|d| d.min_clearance_m).fold(f64::INFINITY, f64::min);
+    let longest = stretches.iter().max_by_key(|d| d.cycles).expect("more than LISTED stretches");
+    let _ = writeln!(
+        out,
+        "  degraded {} times, {cycles} cycles in all (closest approach while degraded {closest:.3} m); longest {}",
+        stretches.len(),
+        line(longest)
+    );
+    let _ = writeln!(out, "    (every stretch: report.html, summary.json faults.stretches)");
 }

@@ -57,11 +57,9 @@ use omnifuzz_common::camera::CameraError;
 use omnifuzz_common::guard::{Guard, TrackMotion, Verdict};
 use omnifuzz_common::intake::{AnswerAdmission, AnswerIntake, Origin};
 use omnifuzz_common::latency::{self, Hop, HopHistograms, LatencyStats};
-use omnifuzz_common::messages::{
-    CommandFlags, EstimateFlags, FrameFlags, SensorFrame, TrackStatus, WheelCommand,
-};
+use omnifuzz_common::messages::{CommandFlags, FrameFlags, SensorFrame, WheelCommand};
 use omnifuzz_common::obstacle::ObstacleState;
-use omnifuzz_common::record::{ControllerMode, CycleRow, Outcome, PlantMode, RowSink, TickRecord, judge};
+use omnifuzz_common::record::{CycleRow, Outcome, PlantMode, RowSink, TickRecord, judge};
 use omnifuzz_common::robot::{RobotState, WheelTorques};
 use omnifuzz_common::route::RouteProgress;
 use omnifuzz_common::scenario::{Motion, Scenario};
@@ -575,29 +573,7 @@ fn row_from(
         pixel_valid: obs.measurement.valid,
         ..Default::default()
     };
-    match cmd {
-        Some(c) => {
-            row.estimate = ObstacleState::from_eq8(c.estimate);
-            row.trace_p = c.estimate_trace;
-            row.est_status = TrackStatus::from_wire(c.estimate_status).unwrap_or_default();
-            row.nis = c.estimate_nis;
-            row.fused = c.estimate_flags.contains(EstimateFlags::FUSED);
-            row.fuzzy = [c.fuzzy_inputs[0], c.fuzzy_inputs[1], c.fuzzy_inputs[2], c.fuzzy_inputs[3]];
-            row.force = c.force;
-            row.alpha = c.alpha;
-            row.desired_accel = c.desired_accel;
-            row.saturated = c.flags.contains(CommandFlags::SATURATED);
-            row.controller_mode = ControllerMode::of_command(c.flags);
-        }
-        None => {
-            let nan = f64::NAN;
-            row.estimate = ObstacleState::NAN;
-            (row.trace_p, row.nis, row.force, row.alpha) = (nan, nan, nan, nan);
-            row.fuzzy = [nan; 4];
-            row.desired_accel = [nan; 3];
-            row.missed = true;
-        }
-    }
+    row.echo_command(cmd);
     row
 }
 

@@ -10,6 +10,29 @@ use omnifuzz_common::ipc::WaitMode;
 use omnifuzz_common::realtime::{RealtimeRequest, parse_cpu_list};
 use omnifuzz_launcher::{Placement, RealtimeOptions};
 
+/// Where a looking tool runs (`view`, `echo`, `hz`): on these 2-vCPU machines an unpinned
+/// viewer lands on the loop's CPU half the time, and every wake-up of it delays the loop.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct CpuArgs {
+    /// Run on these CPUs only (`taskset -c` syntax: `1`, `0,2`, `0-3`): pick ones the
+    /// loop does not use (`run` prints its placement).
+    #[arg(long, value_name = "LIST")]
+    pub cpu: Option<String>,
+}
+
+impl CpuArgs {
+    /// Confines this process (and the threads it starts after) to `--cpu`, if given.
+    pub fn apply(&self) -> anyhow::Result<()> {
+        let Some(spec) = &self.cpu else { return Ok(()) };
+        let cpus = parse_cpu_list(spec).map_err(|e| anyhow::anyhow!("--cpu {spec}: {e}"))?;
+        let allowed = omnifuzz_common::realtime::allowed_cpus();
+        if let Some(c) = cpus.iter().find(|c| !allowed.contains(c)) {
+            bail!("--cpu {spec}: CPU {c} is not one this process may run on ({allowed:?})");
+        }
+        omnifuzz_common::realtime::pin_current_thread(&cpus).map_err(|e| anyhow::anyhow!("--cpu {spec}: {e}"))
+    }
+}
+
 /// How a zenoh link authenticates its peer: the argument group of every command that opens
 /// one (`bridge`, the plant's `--zenoh-listen`, `zenoh-ping-pong`).
 #[derive(Debug, Clone, Default, clap::Args)]

@@ -19,6 +19,9 @@ pub struct Args {
     /// Give up when nothing arrives for this long, s.
     #[arg(long, default_value_t = 10.0)]
     pub timeout: f64,
+    /// Where this tool runs (--cpu).
+    #[command(flatten)]
+    pub cpu: crate::args::CpuArgs,
 }
 
 /// Runs the command.
@@ -40,6 +43,7 @@ fn body(a: Args) -> anyhow::Result<()> {
         bail!("--count must be at least 1 (leave it out to print until the end of the run)");
     }
     omnifuzz_common::ipc::check_namespace(&a.namespace)?;
+    a.cpu.apply()?;
     let stop = omnifuzz_common::signals::Termination::install()?;
     let tap = crate::tap::Tap::open(&a.namespace, std::time::Duration::from_secs_f64(a.timeout), &|| {
         stop.requested()

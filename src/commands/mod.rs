@@ -13,8 +13,10 @@ pub mod echo;
 pub mod ekf;
 pub mod export;
 pub mod fis;
+pub mod hz;
 #[cfg(feature = "zenoh")]
 pub mod intruder;
+pub mod list;
 #[cfg(feature = "zenoh")]
 pub mod ping_pong;
 pub mod raw_hop;

@@ -144,12 +144,11 @@ fn body(a: Args) -> anyhow::Result<()> {
     if let Some(w) = &mcap {
         text += &format!("  {}", w.line(&out.join("run.mcap")));
     }
-    let page = crate::html::Page {
-        title: &s.name,
-        text: &text,
-        summary: &serde_json::to_value(&summary)?,
-        images: &plots,
-    };
+    // The page says what ran it (summary.json of a sim stays a pure function of the
+    // scenario, so two sims compare byte for byte).
+    let mut doc = serde_json::to_value(&summary)?;
+    doc["context"] = serde_json::to_value(omnifuzz_launcher::meta::RunMeta::now())?;
+    let page = crate::html::Page { title: &s.name, text: &text, summary: &doc, images: &plots };
     text += &format!("  wrote {}\n", page.write(&out)?.display());
     omnifuzz_launcher::output::print(&text)
 }

@@ -115,6 +115,95 @@ pub fn plot_latency(dir: &Path, name: &str, mode: &str, rate_hz: Option<f64>) ->
     percentile_chart(&dir.join("latency.png"), &title, &curves, rate_hz.map(|r| 1e6 / r))
 }
 
+/// Draws `latency-over-time.png` from the run's `latency.hlog`: a panel per hop, its
+/// per-second median, p99 and maximum against the run's time, so a stall shows when it
+/// happened (the percentile curves say only that it did). Nothing without a log.
+pub fn plot_latency_over_time(
+    dir: &Path,
+    name: &str,
+    mode: &str,
+    rate_hz: Option<f64>,
+) -> anyhow::Result<()> {
+    let log = dir.join("latency.hlog");
+    if !log.is_file() {
+        return Ok(());
+    }
+    let intervals = omnifuzz_launcher::hlog::read_intervals(&log)?;
+    let hops: Vec<(&str, Vec<&omnifuzz_launcher::hlog::Interval>)> = omnifuzz_common::latency::Hop::ALL
+        .iter()
+        .map(|h| {
+            (h.label(), intervals.iter().filter(|i| i.hop == h.name() && i.count > 0).collect::<Vec<_>>())
+        })
+        .filter(|(_, v)| !v.is_empty())
+        .collect();
+    if hops.is_empty() {
+        return Ok(());
+    }
+    ensure_font();
+    let path = dir.join("latency-over-time.png");
+    let t_end = intervals.iter().map(|i| i.start_s + 1.0).fold(1.0, f64::max);
+    let period_us = rate_hz.map(|r| 1e6 / r);
+    let root = BitMapBackend::new(&path, (900, 60 + 190 * hops.len() as u32)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let title = match rate_hz {
+        Some(r) => format!("{name} ({mode}, {r} Hz): latency per second — median, p99, max"),
+        None => format!("{name} ({mode}): latency per second — median, p99, max"),
+    };
+    let (top, rest) = root.split_vertically(44);
+    top.titled(&title, (FONT_FAMILY, 20))?;
+    let panels = rest.split_evenly((hops.len(), 1));
+    let us = |ns: u64| (ns as f64 / 1e3).max(0.01);
+    for (panel, (label, iv)) in panels.iter().zip(&hops) {
+        let hi = iv.iter().map(|i| us(i.max_ns)).fold(period_us.unwrap_or(1.0), f64::max) * 1.5;
+        let lo = iv
+            .iter()
+            .map(|i| us(i.p50_ns))
+            .fold(f64::INFINITY, f64::min)
+            .min(period_us.unwrap_or(f64::INFINITY))
+            / 1.5;
+        let mut chart = ChartBuilder::on(panel)
+            .margin(8)
+            .margin_right(40)
+            .x_label_area_size(30)
+            .y_label_area_size(64)
+            .caption(*label, (FONT_FAMILY, 15))
+            .build_cartesian_2d(0.0..t_end, (lo.max(0.01)..hi).log_scale())?;
+        chart
+            .configure_mesh()
+            .x_desc("t (s since the first tick)")
+            .y_desc("µs (log)")
+            .y_label_formatter(&|y| format!("{y}"))
+            .label_style((FONT_FAMILY, 12))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()?;
+        let series = |f: fn(&omnifuzz_launcher::hlog::Interval) -> u64| -> Vec<(f64, f64)> {
+            iv.iter().map(|i| (i.start_s + 0.5, us(f(i)))).collect()
+        };
+        for (k, (what, pts)) in
+            [("median", series(|i| i.p50_ns)), ("p99", series(|i| i.p99_ns)), ("max", series(|i| i.max_ns))]
+                .into_iter()
+                .enumerate()
+        {
+            let color = PALETTE[k % PALETTE.len()];
+            chart
+                .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))?
+                .label(what)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 2, color.filled())))?;
+        }
+        if let Some(p) = period_us {
+            let grey = RGBColor(90, 90, 90);
+            chart
+                .draw_series(DashedLineSeries::new(vec![(0.0, p), (t_end, p)], 8, 5, grey.stroke_width(1)))?
+                .label("period")
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(1)));
+        }
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
+    }
+    root.present().with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     #[test]

@@ -7,6 +7,7 @@
 pub mod fis;
 pub mod latency;
 pub mod run;
+pub mod timeline;
 
 use std::path::Path;
 use std::sync::Once;

@@ -313,23 +313,30 @@ fn control_plots(scenario: &Scenario, rows: &[CycleRow], dir: &Path) -> anyhow::
     band_chart(&p, &Labels { title: &title, x: "t (s)", y: "torque (N·m)" }, &series, &[], &levels)?;
     let q = dir.join("modes.png");
     let degraded = rows.iter().filter(|r| r.plant_mode.is_degraded() || r.controller_mode.code() > 0).count();
-    let title = format!(
-        "{name}: modes (0 normal; plant 1 holding, 2 safe stop; controller 1 coasting, 2 stopping): {degraded} degraded cycles"
-    );
-    let modes = [
-        Series {
-            name: "plant",
-            points: rows.iter().map(|r| (r.t, r.plant_mode.code() as f64)).collect(),
-            color: PALETTE[0],
-            dots: false,
-        },
-        Series {
-            name: "controller",
-            points: rows.iter().map(|r| (r.t, r.controller_mode.code() as f64 + 0.05)).collect(),
-            color: PALETTE[1],
-            dots: false,
-        },
+    let title = if degraded == 0 {
+        format!("{name}: modes — every cycle normal")
+    } else {
+        format!("{name}: modes — {degraded} of {} cycles degraded", rows.len())
+    };
+    let dt = scenario.period_s();
+    let lane = |name, color, on: &dyn Fn(&CycleRow) -> bool| super::timeline::Lane {
+        name,
+        color,
+        spans: super::timeline::spans(&rows.iter().map(|r| (r.t, on(r))).collect::<Vec<_>>(), dt),
+    };
+    use omnifuzz_common::record::{ControllerMode, PlantMode};
+    let lanes = [
+        lane("plant: holding", RGBColor(230, 159, 0), &|r| r.plant_mode == PlantMode::Holding),
+        lane("plant: safe stop", RGBColor(213, 94, 0), &|r| r.plant_mode == PlantMode::SafeStop),
+        lane("plant: skipped", RGBColor(120, 120, 120), &|r| r.skipped),
+        lane("controller: coasting", RGBColor(86, 180, 233), &|r| {
+            r.controller_mode == ControllerMode::Coasting
+        }),
+        lane("controller: stopping", RGBColor(0, 114, 178), &|r| {
+            r.controller_mode == ControllerMode::Stopping
+        }),
     ];
-    band_chart(&q, &Labels { title: &title, x: "t (s)", y: "mode" }, &modes, &[], &[])?;
+    let t_end = rows.last().map_or(0.0, |r| r.t + dt);
+    super::timeline::timeline_chart(&q, &title, &lanes, t_end)?;
     Ok(vec![p, q])
 }

@@ -410,6 +410,9 @@ fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::R
     // The page shows the aggregates and the speed, not a row per run (sweep.csv has those).
     let mut page_doc = doc.clone();
     page_doc["speed"] = speed;
+    if page_doc.get("context").is_none() {
+        page_doc["context"] = serde_json::to_value(omnifuzz_launcher::meta::RunMeta::now())?;
+    }
     let images: Vec<_> = plot.into_iter().collect();
     crate::html::Page { title: "sweep", text: &text, summary: &page_doc, images: &images }.write(&o.out)?;
     omnifuzz_launcher::output::print(&text)

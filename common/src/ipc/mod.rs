@@ -37,6 +37,7 @@
 //! ```
 
 mod board;
+mod census;
 mod claim;
 mod contest;
 mod error;
@@ -48,6 +49,7 @@ mod trust;
 mod wait;
 
 pub use board::RosterBoard;
+pub use census::{NamespaceCensus, census};
 pub use claim::*;
 pub use contest::Contesters;
 pub use error::*;
