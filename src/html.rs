@@ -36,15 +36,8 @@ pub struct Page<'a> {
 }
 
 /// The plots a reader looks at first, in this order, before the others.
-pub const KEY_PLOTS: [&str; 7] = [
-    "path-xy.png",
-    "latency-over-time.png",
-    "latency.png",
-    "percentiles.png",
-    "misses.png",
-    "sweep.png",
-    "clearance.png",
-];
+pub const KEY_PLOTS: [&str; 6] =
+    ["path-xy.png", "latency-over-time.png", "latency.png", "percentiles.png", "misses.png", "sweep.png"];
 
 /// Arrays of records longer than this are left to their own table or to the raw JSON: a
 /// flattened list of hundreds of rows buries everything after it.

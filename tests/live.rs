@@ -28,21 +28,7 @@ fn echo_and_a_websocket_client_see_a_running_loop_which_runs_on_undisturbed() {
     }
 
     // view: a client speaking foxglove.websocket.v1 subscribes and receives message data.
-    let mut view = KillOnDrop(
-        omnifuzz(&ns)
-            .args(["view", "--namespace", &ns, "--listen", "127.0.0.1:0"])
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap(),
-    );
-    let mut err = std::io::BufReader::new(view.0.stderr.take().unwrap());
-    let addr = loop {
-        let mut l = String::new();
-        assert!(err.read_line(&mut l).unwrap() > 0, "view ended before serving");
-        if let Some(i) = l.find("ws://") {
-            break l[i..].split_whitespace().next().unwrap().to_string();
-        }
-    };
+    let (mut view, addr) = start_view(&ns);
     let mut req = tungstenite::client::IntoClientRequest::into_client_request(addr.as_str()).unwrap();
     req.headers_mut().insert("Sec-WebSocket-Protocol", "foxglove.websocket.v1".parse().unwrap());
     let (mut ws, resp) = tungstenite::connect(req).unwrap();
@@ -61,8 +47,11 @@ fn echo_and_a_websocket_client_see_a_running_loop_which_runs_on_undisturbed() {
     let sub =
         serde_json::json!({ "op": "subscribe", "subscriptions": [{ "id": 42, "channelId": pose["id"] }] });
     ws.send(tungstenite::Message::text(sub.to_string())).unwrap();
+    // (Time frames, opcode 2, come to every client, subscribed or not.)
     let data = loop {
-        if let tungstenite::Message::Binary(b) = ws.read().unwrap() {
+        if let tungstenite::Message::Binary(b) = ws.read().unwrap()
+            && b[0] == 1
+        {
             break b;
         }
     };
@@ -204,14 +193,4 @@ fn a_view_left_running_lets_the_next_run_have_its_namespace() {
     }
     stop_view(&mut view);
     assert_clean(&ns);
-}
-
-/// Stops a view (by its pid, SIGTERM) and checks it stopped cleanly.
-fn stop_view(view: &mut KillOnDrop) {
-    rustix::process::kill_process(
-        rustix::process::Pid::from_raw(view.0.id() as i32).unwrap(),
-        rustix::process::Signal::TERM,
-    )
-    .unwrap();
-    assert!(view.0.wait().unwrap().success(), "view stops cleanly on SIGTERM");
 }

@@ -17,6 +17,7 @@ mod closed_loop;
 mod conformance;
 mod docs;
 mod faults;
+mod foreign_tools;
 mod house;
 mod live;
 mod mcap;

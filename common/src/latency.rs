@@ -229,19 +229,12 @@ pub fn to_hgrm(h: &Histogram<u64>) -> String {
     let mut s = String::new();
     let _ =
         writeln!(s, "{:>12} {:>14} {:>10} {:>14}\n", "Value", "Percentile", "TotalCount", "1/(1-Percentile)");
-    if !h.is_empty() {
-        // TotalCount is cumulative: the values at or below the row's, ending at the total
-        // (as HdrHistogram's Java `outputPercentileDistribution` writes it).
-        let mut total = 0u64;
-        for v in h.iter_quantiles(5) {
-            let q = v.quantile_iterated_to();
-            let value = v.value_iterated_to() as f64 / 1000.0;
-            total += v.count_since_last_iteration();
-            if q < 1.0 {
-                let _ = writeln!(s, "{value:>12.3} {q:>14.12} {total:>10} {:>14.2}", 1.0 / (1.0 - q));
-            } else {
-                let _ = writeln!(s, "{value:>12.3} {q:>14.12} {total:>10}");
-            }
+    for (value_ns, percentile, total) in java_percentiles(h) {
+        let (value, q) = (value_ns as f64 / 1000.0, percentile / 100.0);
+        if percentile < 100.0 {
+            let _ = writeln!(s, "{value:>12.3} {q:>14.12} {total:>10} {:>14.2}", 1.0 / (1.0 - q));
+        } else {
+            let _ = writeln!(s, "{value:>12.3} {q:>14.12} {total:>10}");
         }
     }
     let _ = writeln!(
@@ -256,6 +249,38 @@ pub fn to_hgrm(h: &Histogram<u64>) -> String {
     let sub_buckets = (2 * 10u64.pow(u32::from(h.sigfig()))).next_power_of_two();
     let _ = writeln!(s, "#[Buckets = {:>12}, SubBuckets     = {:>12}]", h.buckets(), sub_buckets);
     s
+}
+
+/// The rows of HdrHistogram's Java `outputPercentileDistribution` at 5 ticks per half
+/// distance: `(value, percentile level in %, cumulative count)`, walked over the recorded
+/// values exactly as Java's `PercentileIterator` walks them — a level is reached when the
+/// count so far is at least that share of the total, compared in doubles as Java does (the
+/// Rust crate's quantile iterator steps one bucket further when a level falls exactly on a
+/// count), and the last row is the maximum at 100 %.
+fn java_percentiles(h: &Histogram<u64>) -> Vec<(u64, f64, u64)> {
+    let total = h.len();
+    let mut rows = Vec::new();
+    if total == 0 {
+        return rows;
+    }
+    let mut level = 0.0f64;
+    let mut so_far = 0u64;
+    let mut last_value = 0;
+    for v in h.iter_recorded() {
+        so_far += v.count_at_value();
+        last_value = v.value_iterated_to();
+        // At the last recorded value Java emits one level, then the 100 % row.
+        while (100.0 * so_far as f64) / total as f64 >= level {
+            rows.push((last_value, level, so_far));
+            let ticks = 5 * 2f64.powi(((100.0 / (100.0 - level)).ln() / 2f64.ln()) as i32 + 1) as u64;
+            level += 100.0 / ticks as f64;
+            if so_far >= total {
+                break;
+            }
+        }
+    }
+    rows.push((last_value, 100.0, so_far));
+    rows
 }
 
 /// Reads `(value µs, percentile)` points back from `.hgrm` text (for plotting).
@@ -295,5 +320,13 @@ mod tests {
         let totals: Vec<u64> =
             to_hgrm(&h).lines().filter_map(|l| l.split_whitespace().nth(2)?.parse().ok()).collect();
         assert!(totals.windows(2).all(|w| w[0] <= w[1]) && totals.last() == Some(&10_000), "{totals:?}");
+        // A level that falls exactly on a count (75 % of 8 = 6) is reached at that count, as
+        // Java's iterator reaches it: the 6th value, not the 7th.
+        let mut h = histogram();
+        for i in 1..=8u64 {
+            record(&mut h, i * 1_000_000);
+        }
+        let p75 = java_percentiles(&h).into_iter().find(|r| r.1 == 75.0).unwrap();
+        assert_eq!((h.highest_equivalent(p75.0), p75.2), (h.highest_equivalent(6_000_000), 6));
     }
 }

@@ -14,6 +14,11 @@ use crate::tap::Tapped;
 /// recording's, with the same schemas.
 pub const CHANNELS: [Channel; 4] = [Channel::POSE, Channel::SCENE, Channel::CYCLE, Channel::TICK];
 
+/// The live scene's period, s: a viewer draws a few tens of frames a second, and a
+/// `SceneUpdate` for each of a kilohertz loop's cycles kept Foxglove too busy to draw any
+/// (recorded, every cycle has its scene: a player reads a file at its own pace).
+pub const SCENE_PERIOD_S: f64 = 0.02;
+
 /// What the stream sends next.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Out {
@@ -37,12 +42,14 @@ pub struct Live {
     clock: Option<(u64, Clock)>,
     pending: Option<SensorFrame>,
     estimate: Option<ObstacleEstimate>,
+    /// When the last scene went out, s of simulated time.
+    last_scene: Option<f64>,
 }
 
 impl Live {
     /// A stream drawing things at `geometry`'s sizes.
     pub fn new(geometry: Geometry) -> Live {
-        Live { geometry, clock: None, pending: None, estimate: None }
+        Live { geometry, clock: None, pending: None, estimate: None, last_scene: None }
     }
 
     /// What `m`, seen at wall-clock `now_ns`, sends.
@@ -85,7 +92,14 @@ impl Live {
                     target: f.target.iter().all(|x| x.is_finite()).then_some(f.target),
                 };
                 out.push(Out::Message { channel: 0, ns, json: pose(ns, robot) });
-                out.push(Out::Message { channel: 1, ns, json: self.geometry.update(&scene) });
+                // A new epoch may start time over: a scene then, whatever the last one's time.
+                let due = self
+                    .last_scene
+                    .is_none_or(|last| f.sim_time - last >= SCENE_PERIOD_S - 1e-9 || f.sim_time < last);
+                if due {
+                    self.last_scene = Some(f.sim_time);
+                    out.push(Out::Message { channel: 1, ns, json: self.geometry.update(&scene) });
+                }
                 out.push(Out::Time(ns));
                 self.pending = Some(*f);
             }
@@ -181,7 +195,17 @@ mod tests {
         // Frame 1 gets no command: frame 2 shows it as missed, a millisecond on.
         live.on(&Tapped::Frame(frame(1)), NOW + 1_000_000);
         let next = live.on(&Tapped::Frame(frame(2)), NOW + 2_000_000);
-        assert_eq!(channels(&next), [(2, NOW + 1_000_000), (0, NOW + 2_000_000), (1, NOW + 2_000_000)]);
+        assert_eq!(
+            channels(&next),
+            [(2, NOW + 1_000_000), (0, NOW + 2_000_000)],
+            "no scene 2 ms after the last"
+        );
+        let later = live.on(&Tapped::Frame(frame(20)), NOW + 20_000_000);
+        assert_eq!(
+            channels(&later)[1..],
+            [(0, NOW + 20_000_000), (1, NOW + 20_000_000)],
+            "a scene every 20 ms"
+        );
         let Out::Message { json: missed, .. } = &next[0] else { panic!() };
         assert_eq!(missed["missed"], true);
         // A late command for a cycle already judged sends nothing.

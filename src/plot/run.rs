@@ -313,10 +313,11 @@ fn control_plots(scenario: &Scenario, rows: &[CycleRow], dir: &Path) -> anyhow::
     band_chart(&p, &Labels { title: &title, x: "t (s)", y: "torque (N·m)" }, &series, &[], &levels)?;
     let q = dir.join("modes.png");
     let degraded = rows.iter().filter(|r| r.plant_mode.is_degraded() || r.controller_mode.code() > 0).count();
+    // The rows are the plotted sample (a long run's are thinned): the count is of them.
     let title = if degraded == 0 {
-        format!("{name}: modes — every cycle normal")
+        format!("{name}: modes — every plotted cycle normal")
     } else {
-        format!("{name}: modes — {degraded} of {} cycles degraded", rows.len())
+        format!("{name}: modes — {degraded} of the {} plotted cycles degraded", rows.len())
     };
     let dt = scenario.period_s();
     let lane = |name, color, on: &dyn Fn(&CycleRow) -> bool| super::timeline::Lane {

@@ -79,6 +79,7 @@ pub fn timeline_chart(path: &Path, title: &str, lanes: &[Lane], t_end: f64) -> a
                 }
             })
             .disable_y_mesh()
+            .light_line_style(WHITE)
             .label_style((FONT_FAMILY, 13))
             .draw()?;
         // A stretch of one cycle is a thousandth of a 1 kHz run: at least a pixel and a half

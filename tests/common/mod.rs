@@ -242,3 +242,35 @@ pub fn wait_gone(pids: &[u32], secs: u64) {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
 }
+
+/// Starts `omnifuzz view` on `ns` at any free loopback port; returns it and its ws:// URL.
+pub fn start_view(ns: &str) -> (KillOnDrop, String) {
+    let mut view = KillOnDrop(
+        omnifuzz(ns)
+            .args(["view", "--namespace", ns, "--listen", "127.0.0.1:0"])
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let mut err = std::io::BufReader::new(view.0.stderr.take().unwrap());
+    let addr = loop {
+        let mut l = String::new();
+        assert!(err.read_line(&mut l).unwrap() > 0, "view ended before serving");
+        if let Some(i) = l.find("ws://") {
+            break l[i..].split_whitespace().next().unwrap().to_string();
+        }
+    };
+    // Its later lines go on being read, so a full pipe never blocks it.
+    std::thread::spawn(move || for _ in err.lines() {});
+    (view, addr)
+}
+
+/// Stops a view (by its pid, SIGTERM) and checks it stopped cleanly.
+pub fn stop_view(view: &mut KillOnDrop) {
+    rustix::process::kill_process(
+        rustix::process::Pid::from_raw(view.0.id() as i32).unwrap(),
+        rustix::process::Signal::TERM,
+    )
+    .unwrap();
+    assert!(view.0.wait().unwrap().success(), "view stops cleanly on SIGTERM");
+}

@@ -21,6 +21,12 @@ pub enum Need {
     Nft,
     /// A Python with iceoryx2's binding (the example controller's venv).
     Python,
+    /// Node.js with the Foxglove checks' packages (`npm ci --prefix tests/foxglove`).
+    Node,
+    /// Chromium, for the pages rendered headless (Debian's `chromium`).
+    Chromium,
+    /// Java with HdrHistogram's jar (Debian's `libhdrhistogram-java`).
+    Java,
 }
 
 impl Need {
@@ -31,6 +37,9 @@ impl Need {
             Need::Ip => "ip",
             Need::Nft => "nft",
             Need::Python => "python",
+            Need::Node => "node",
+            Need::Chromium => "chromium",
+            Need::Java => "java",
         }
     }
 
@@ -46,6 +55,31 @@ impl Need {
                 .is_none()
                 .then(|| "`nft` is not on PATH (install the nftables package)".to_string()),
             Need::Python => python_with_iceoryx2().err(),
+            Need::Node => {
+                let installed = foxglove_checks().join("node_modules/@foxglove/studio-base/package.json");
+                if on_path("node").is_none() {
+                    Some("`node` is not on PATH (install Node.js 20)".to_string())
+                } else if !installed.is_file() {
+                    Some(
+                        "the Foxglove checks' packages are not installed (npm ci --prefix tests/foxglove)"
+                            .to_string(),
+                    )
+                } else {
+                    None
+                }
+            }
+            Need::Chromium => (!Path::new(&chromium()).is_file()).then(|| {
+                format!("no Chromium at {} (install Debian's chromium, or set CHROMIUM)", chromium())
+            }),
+            Need::Java => {
+                if on_path("java").is_none() {
+                    Some("`java` is not on PATH (install a JRE)".to_string())
+                } else if !Path::new(HDRHISTOGRAM_JAR).is_file() {
+                    Some(format!("no {HDRHISTOGRAM_JAR} (install Debian's libhdrhistogram-java)"))
+                } else {
+                    None
+                }
+            }
         }
     }
 }
@@ -72,6 +106,19 @@ pub fn has_for(test: &str, needs: &[Need]) -> bool {
         }
     }
     true
+}
+
+/// HdrHistogram's own Java library, as Debian installs it.
+pub const HDRHISTOGRAM_JAR: &str = "/usr/share/java/hdrhistogram.jar";
+
+/// The Chromium the page checks drive: `CHROMIUM`, or Debian's.
+pub fn chromium() -> String {
+    std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".to_string())
+}
+
+/// The node package of the Foxglove checks (`tests/foxglove`).
+pub fn foxglove_checks() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/foxglove")
 }
 
 /// The first executable named `name` on `PATH`.

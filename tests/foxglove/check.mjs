@@ -171,6 +171,7 @@ async function checkLive(url, seconds) {
   let serverInfo;
   let times = 0;
   let lastTime = 0n;
+  let maxSkew = 0n; // the largest gap between a message's stamp and the stream's time, ns
   const subs = new Map(); // subscription id → channel id
   const jumps = []; // timestamps of poses a metre or more from the last
   let lastPose;
@@ -195,6 +196,10 @@ async function checkLive(url, seconds) {
       const sub = buf.readUInt32LE(1);
       const ts = buf.readBigUInt64LE(5);
       const ch = subs.get(sub);
+      if (lastTime > 0n) {
+        const d = ts > lastTime ? ts - lastTime : lastTime - ts;
+        if (d > maxSkew) maxSkew = d;
+      }
       const value = r.message(ch, ts, buf.subarray(13));
       const c = r.channels.get(ch);
       if (c && ts === 0n) {
@@ -225,7 +230,10 @@ async function checkLive(url, seconds) {
     if (c.zeroStamps) r.fail(`${c.topic}: ${c.zeroStamps} messages with timestamp 0`);
   }
   if (jumps.length) r.fail(`the robot's pose jumps a metre or more ${jumps.length} times`);
-  r.finish({ source: url, serverInfo, times, lastTime });
+  // A message stamped far from the stream's time lands off Foxglove's timeline (it warns
+  // "receiveTime very different from player.currentTime" and the 3D panel shows nothing).
+  if (maxSkew > 1_000_000_000n) r.fail(`a message is stamped ${Number(maxSkew) / 1e9} s from the stream's time`);
+  r.finish({ source: url, serverInfo, times, lastTime, maxSkewNs: maxSkew });
 }
 
 const [mode, arg, secs] = process.argv.slice(2);
