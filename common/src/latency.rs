@@ -230,11 +230,12 @@ pub fn to_hgrm(h: &Histogram<u64>) -> String {
     let _ =
         writeln!(s, "{:>12} {:>14} {:>10} {:>14}\n", "Value", "Percentile", "TotalCount", "1/(1-Percentile)");
     for (value_ns, percentile, total) in java_percentiles(h) {
-        let (value, q) = (value_ns as f64 / 1000.0, percentile / 100.0);
+        let (value, q) = (java_fixed(value_ns as f64 / 1000.0, 3), percentile / 100.0);
         if percentile < 100.0 {
-            let _ = writeln!(s, "{value:>12.3} {q:>14.12} {total:>10} {:>14.2}", 1.0 / (1.0 - q));
+            let tail = java_fixed(1.0 / (1.0 - q), 2);
+            let _ = writeln!(s, "{value:>12} {:>14} {total:>10} {tail:>14}", java_fixed(q, 12));
         } else {
-            let _ = writeln!(s, "{value:>12.3} {q:>14.12} {total:>10}");
+            let _ = writeln!(s, "{value:>12} {:>14} {total:>10}", java_fixed(q, 12));
         }
     }
     let _ = writeln!(
@@ -283,6 +284,42 @@ fn java_percentiles(h: &Histogram<u64>) -> Vec<(u64, f64, u64)> {
     rows
 }
 
+/// `x` with `decimals` digits as Java's `%.Nf` writes it: the shortest decimal that reads
+/// back as the double (what `Double.toString` gives), rounded half up. Rust rounds the
+/// double's exact binary value instead, and the two differ when the shortest form ends in
+/// a 5 just past the last digit — a percentile level such as 0.9997802734375 at 12.
+fn java_fixed(x: f64, decimals: usize) -> String {
+    if !x.is_finite() {
+        return format!("{x}");
+    }
+    // Display never uses an exponent, and writes the shortest round-trip digits.
+    let shortest = format!("{}", x.abs());
+    let (int, frac) = shortest.split_once('.').unwrap_or((&shortest, ""));
+    let padded = format!("{frac:0<decimals$}");
+    let mut digits: Vec<u8> = int.bytes().chain(padded.bytes().take(decimals)).map(|b| b - b'0').collect();
+    if frac.as_bytes().get(decimals).is_some_and(|d| *d >= b'5') {
+        let mut i = digits.len();
+        loop {
+            if i == 0 {
+                digits.insert(0, 1);
+                break;
+            }
+            i -= 1;
+            if digits[i] == 9 {
+                digits[i] = 0;
+            } else {
+                digits[i] += 1;
+                break;
+            }
+        }
+    }
+    let split = digits.len() - decimals;
+    let text: String = digits.iter().map(|d| char::from(b'0' + d)).collect();
+    let (i, f) = text.split_at(split);
+    let sign = if x.is_sign_negative() && digits.iter().any(|d| *d != 0) { "-" } else { "" };
+    if decimals == 0 { format!("{sign}{i}") } else { format!("{sign}{i}.{f}") }
+}
+
 /// Reads `(value µs, percentile)` points back from `.hgrm` text (for plotting).
 pub fn parse_hgrm(text: &str) -> Vec<(f64, f64)> {
     text.lines()
@@ -326,6 +363,12 @@ mod tests {
         for i in 1..=8u64 {
             record(&mut h, i * 1_000_000);
         }
+        // Ties round half up, as Java's Formatter rounds them.
+        assert_eq!(java_fixed(0.9997802734375, 12), "0.999780273438");
+        assert_eq!(java_fixed(2.5, 0), "3");
+        assert_eq!(java_fixed(9.9996, 3), "10.000");
+        assert_eq!(java_fixed(51.359, 3), "51.359");
+        assert_eq!(java_fixed(0.0, 12), "0.000000000000");
         let p75 = java_percentiles(&h).into_iter().find(|r| r.1 == 75.0).unwrap();
         assert_eq!((h.highest_equivalent(p75.0), p75.2), (h.highest_equivalent(6_000_000), 6));
     }
