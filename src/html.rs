@@ -167,7 +167,7 @@ fn ordered(images: &[PathBuf]) -> Vec<&PathBuf> {
 
 /// One top-level section of the summary as a small table of its leaves.
 fn section(h: &mut String, name: &str, v: &Value) {
-    let _ = write!(h, "<div><h3>{}</h3><table>\n", escape(name));
+    let _ = writeln!(h, "<div><h3>{}</h3><table>", escape(name));
     leaves(h, "", "", v);
     h.push_str("</table></div>\n");
 }

@@ -84,16 +84,19 @@ pub fn misses(out: &Path, rates: &[RateResult]) -> anyhow::Result<()> {
         .draw_series(LineSeries::new([(x_lo, 0.1), (x_hi, 0.1)], RGBColor(90, 90, 90).stroke_width(2)))?
         .label("0.1% of periods")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(90, 90, 90).stroke_width(2)));
-    for (label, pts, color) in [
-        ("loop: deadline misses", loop_pts, PALETTE[1]),
-        ("timer floor: wake-ups ≥ 1 period late", floor_pts, PALETTE[0]),
-        ("raw ring: deadline misses", ring_pts, PALETTE[2]),
+    // The loop drawn last, as a filled dot inside the others' rings: at one rate the three
+    // often coincide, and a dot drawn over the loop's hid it.
+    for (label, pts, color, size, filled) in [
+        ("raw ring: deadline misses", ring_pts, PALETTE[2], 11, false),
+        ("timer floor: wake-ups ≥ 1 period late", floor_pts, PALETTE[0], 8, false),
+        ("loop: deadline misses", loop_pts, PALETTE[1], 5, true),
     ] {
+        let style = if filled { color.filled() } else { color.stroke_width(2) };
         chart.draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?;
         chart
-            .draw_series(pts.into_iter().map(|p| Circle::new(p, 5, color.filled())))?
+            .draw_series(pts.into_iter().map(|p| Circle::new(p, size, style)))?
             .label(label)
-            .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+            .legend(move |(x, y)| Circle::new((x + 10, y), size.min(6), style));
     }
     draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
     root.present().with_context(|| format!("cannot write {}", path.display()))?;
