@@ -207,14 +207,17 @@ fn leaves(h: &mut String, path: &str, key: &str, v: &Value) {
 /// A leaf named with its unit suffix dropped and shown in that unit: `p50_ns` 41000 →
 /// `p50` "41.0 µs"; `elapsed_s` → s; `_m` → m; other numbers to 6 significant digits.
 fn with_unit(path: &str, key: &str, v: &Value) -> (String, String) {
+    let strip = |suffix: &str| path.strip_suffix(suffix).unwrap_or(path).to_string();
     let Some(x) = v.as_f64() else {
         let text = match v {
             Value::String(s) => s.clone(),
+            Value::Null => "—".to_string(),
             other => other.to_string(),
         };
-        return (path.to_string(), text);
+        let name =
+            ["_ns", "_s", "_m"].iter().find(|u| key.ends_with(*u)).map_or(path.to_string(), |u| strip(u));
+        return (name, text);
     };
-    let strip = |suffix: &str| path.strip_suffix(suffix).unwrap_or(path).to_string();
     if key.ends_with("_ns") {
         (
             strip("_ns"),

@@ -76,7 +76,23 @@ pub fn run_start(dir: &Path) -> u64 {
     let from_summary = std::fs::read_to_string(dir.join("summary.json"))
         .ok()
         .and_then(|t| serde_json::from_str::<Value>(&t).ok())
-        .and_then(|v| v["context"]["started_unix_ns"].as_u64());
+        .and_then(|v| v["context"]["started_unix_ns"].as_u64())
+        .filter(|&ns| {
+            // A start before 2000 or after a day from now is no start this run had (an edited
+            // or foreign summary): the files' times are better than a 1970 or 2554 timeline.
+            let now = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos());
+            let plausible =
+                (946_684_800_000_000_000..now.saturating_add(86_400_000_000_000)).contains(&u128::from(ns));
+            if !plausible {
+                tracing::warn!(
+                    "{}: context.started_unix_ns {ns} is no time this run started; using the files' times",
+                    dir.display()
+                );
+            }
+            plausible
+        });
     let modified = |name: &str| {
         std::fs::metadata(dir.join(name))
             .and_then(|m| m.modified())
@@ -310,7 +326,7 @@ impl<'a> McapFile<'a> {
         m.insert("omnifuzz_version".to_string(), env!("CARGO_PKG_VERSION").to_string());
         for (key, at) in [
             ("mode", "/mode"),
-            ("outcome", "/sim/outcome"),
+            ("outcome", "/outcome"),
             ("commit", "/context/commit"),
             ("started_utc", "/context/started_utc"),
             ("command", "/context/command"),

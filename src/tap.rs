@@ -81,6 +81,14 @@ impl Tapped {
     }
 }
 
+/// A tap stopped (a signal) while it waited for a loop to appear.
+#[derive(Debug, thiserror::Error)]
+#[error("stopped while waiting for a loop in namespace '{namespace}'")]
+pub struct Stopped {
+    /// The namespace it waited on.
+    pub namespace: String,
+}
+
 /// Subscribed to a loop's three services.
 pub struct Tap {
     _lp: Loop,
@@ -108,6 +116,9 @@ impl Tap {
                 {
                     // No loop yet: nothing to be woken by but its services appearing.
                     std::thread::sleep(std::time::Duration::from_millis(100));
+                }
+                Err(omnifuzz_common::ipc::IpcError::Missing { .. }) if stopped() => {
+                    return Err(Stopped { namespace: namespace.to_string() }.into());
                 }
                 Err(omnifuzz_common::ipc::IpcError::Missing { .. }) => anyhow::bail!(
                     "no loop in namespace '{namespace}' within {:.0} s: is one running there? (omnifuzz run --namespace {namespace})",

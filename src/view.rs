@@ -87,19 +87,17 @@ pub fn serve(namespace: &str, listen: &str, geometry: Geometry) -> anyhow::Resul
             while !tap_stop.requested() {
                 let got = tap.next(100_000_000)?;
                 let ended = got.iter().any(|m| m.is_end_of_run());
-                for m in got {
-                    for (channel, ts, bytes) in live.on(&m, wall_ns()).into_iter().map(outgoing) {
-                        let bytes = Arc::new(bytes);
-                        let mut list = tap_clients.lock().expect("no panics hold this lock");
-                        list.retain(|c| match c.try_send((channel, ts, Arc::clone(&bytes))) {
-                            Ok(()) => true,
-                            Err(TrySendError::Full(_)) => {
-                                lost += 1;
-                                true
-                            }
-                            Err(TrySendError::Disconnected(_)) => false,
-                        });
-                    }
+                for (channel, ts, bytes) in live.on_batch(got, wall_ns()).into_iter().map(outgoing) {
+                    let bytes = Arc::new(bytes);
+                    let mut list = tap_clients.lock().expect("no panics hold this lock");
+                    list.retain(|c| match c.try_send((channel, ts, Arc::clone(&bytes))) {
+                        Ok(()) => true,
+                        Err(TrySendError::Full(_)) => {
+                            lost += 1;
+                            true
+                        }
+                        Err(TrySendError::Disconnected(_)) => false,
+                    });
                 }
                 if ended {
                     drop(tap);
@@ -284,8 +282,11 @@ fn on_request(text: &str, subscribed: &mut HashMap<u32, u32>) {
     match v["op"].as_str() {
         Some("subscribe") => {
             for s in v["subscriptions"].as_array().into_iter().flatten() {
-                if let (Some(id), Some(ch)) = (s["id"].as_u64(), s["channelId"].as_u64()) {
-                    subscribed.insert(ch as u32, id as u32);
+                // Ids are u32 on the wire: a larger one is no id (not one cut to 32 bits).
+                let id = s["id"].as_u64().and_then(|v| u32::try_from(v).ok());
+                let ch = s["channelId"].as_u64().and_then(|v| u32::try_from(v).ok());
+                if let (Some(id), Some(ch)) = (id, ch) {
+                    subscribed.insert(ch, id);
                 }
             }
         }
@@ -332,6 +333,11 @@ mod tests {
         on_request(r#"{"op":"unsubscribe","subscriptionIds":[7]}"#, &mut s);
         assert_eq!(s.len(), 1);
         on_request("not json", &mut s);
+        on_request(
+            r#"{"op":"subscribe","subscriptions":[{"id":4294967296,"channelId":4294967298}]}"#,
+            &mut s,
+        );
+        assert_eq!(s.len(), 1, "ids beyond u32 are refused, not truncated");
         let f = frame(8, 0x0102, b"{}");
         assert_eq!(&f[..], &[1, 8, 0, 0, 0, 2, 1, 0, 0, 0, 0, 0, 0, b'{', b'}']);
         assert_eq!(time_frame(0x0102), [2, 2, 1, 0, 0, 0, 0, 0, 0]);

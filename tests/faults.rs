@@ -551,6 +551,29 @@ fn interrupt_once(
 }
 
 #[test]
+fn an_interrupted_run_exits_as_stopped_and_its_report_says_so_first() {
+    // A hostile tester's find: a run stopped by a signal exited 0, like one that finished.
+    let ns = namespace("run-stop");
+    let out = tmp("run-stop");
+    let o = out.to_str().unwrap();
+    let trajectory = out.join("trajectory.csv");
+    let (status, _) = interrupt_once(
+        &ns,
+        &["run", "--scenario", &scenario("case-a"), "--namespace", &ns, "--no-plots", "--out", o],
+        "running case-a",
+        || wait_for_logged_rows(&trajectory, 200),
+    );
+    assert_eq!(status.code(), Some(128 + 15), "a run stopped by SIGTERM exits 128 + 15");
+    let s = summary(&out);
+    assert_eq!((s["interrupted"].as_bool(), s["interrupted_by"].as_i64()), (Some(true), Some(15)), "{s}");
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    let banner = html.find("interrupted: this report covers only").expect("report.html says interrupted");
+    assert!(banner < html.find("Report").unwrap(), "the banner leads the page");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
 fn an_interrupted_plan_or_battery_says_so_everywhere_and_exits_as_stopped() {
     // On main, a stopped plan exited 1 like a failed one, its JUnit file listing only the
     // cases that ran (a complete-looking, smaller plan); a stopped battery wrote nothing,

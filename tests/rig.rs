@@ -72,8 +72,19 @@ fn rig_check_and_show_read_rigs_as_run_does() {
         ["rigs/case-a.toml", "rigs/split-netns.toml"].iter().map(|p| repo(p)).collect();
     let o = omnifuzz(&ns).args(["rig", "check"]).args(&shipped).output().unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(stdout.matches(": ok (").count(), 2, "{stdout}");
+    if crate::common::need::on_path("nft").is_some() {
+        assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(stdout.matches(": ok (").count(), 2, "{stdout}");
+    } else {
+        // A machine without nftables cannot inject the split rig's loss: check says so, and
+        // how to get it, before anything would start.
+        assert_eq!(o.status.code(), Some(1), "{stdout}");
+        assert!(
+            stdout.contains("split-netns.toml: --loss") && stdout.contains("install the nftables package"),
+            "{stdout}"
+        );
+        assert_eq!(stdout.matches(": ok (").count(), 1, "{stdout}");
+    }
     // A mistake is named with its line; the good file beside it still passes; exit 1.
     let dir = tmp("rig-cli");
     std::fs::create_dir_all(&dir).unwrap();

@@ -275,6 +275,9 @@ pub struct LoopSummary {
     /// The run was cut short by SIGINT or SIGTERM to the launcher (what it collected up to
     /// then is here, but it is not the run that was asked for).
     pub interrupted: bool,
+    /// The signal that cut it short (SIGINT 2, SIGTERM 15, SIGHUP 1), if one did: `run`
+    /// exits 128 + it, as a stopped command does.
+    pub interrupted_by: Option<i32>,
     /// Outsiders that sent as one of the roles (each "pid P (node N) on NS/topic", as the
     /// process that received it named it): nothing they sent was believed, but the
     /// namespace was not the run's alone, and the run fails.
@@ -550,6 +553,7 @@ pub fn summarize(c: Collected, mut ctx: RunContext<'_>) -> (LoopSummary, Vec<Cyc
         out_dir: ctx.out.to_path_buf(),
         network: None,
         interrupted: false,
+        interrupted_by: None,
         contested_by,
         plotted: false,
         mcap: false,

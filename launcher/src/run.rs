@@ -330,6 +330,7 @@ pub fn run(o: &RunOptions, products: &dyn Products) -> anyhow::Result<LoopSummar
     );
     summary.context = Some(context);
     summary.interrupted = stop.requested();
+    summary.interrupted_by = stop.signal();
     summary.faults.never_injected = collect::unfired(o, &summary.faults.events, summary.elapsed_s);
     if let Some(r) = &o.remote {
         let read = |name: &str| -> serde_json::Value {

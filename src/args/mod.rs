@@ -10,6 +10,65 @@ use omnifuzz_common::ipc::WaitMode;
 use omnifuzz_common::realtime::{RealtimeRequest, parse_cpu_list};
 use omnifuzz_launcher::{Placement, RealtimeOptions};
 
+/// What a looking tool (`echo`, `hz`) reads: a running loop's namespace, some of its
+/// topics, and how long to wait for messages.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TapArgs {
+    /// The loop's namespace (`run --namespace`, or the `omnifuzz-<pid>` it printed;
+    /// `omnifuzz list` shows the running ones).
+    #[arg(long)]
+    pub namespace: String,
+    /// Topics: sensor, estimate, command.
+    #[arg(long, value_delimiter = ',', default_value = "sensor,estimate,command")]
+    pub topics: Vec<String>,
+    /// Give up when nothing arrives for this long, s (at most a day).
+    #[arg(long, default_value_t = 10.0)]
+    pub timeout: f64,
+}
+
+impl TapArgs {
+    /// Checks the arguments; returns the timeout.
+    pub fn check(&self) -> anyhow::Result<std::time::Duration> {
+        for t in &self.topics {
+            if !crate::tap::TOPICS.contains(&t.as_str()) {
+                bail!("--topics: no topic '{t}' (topics: {})", crate::tap::TOPICS.join(", "));
+            }
+        }
+        omnifuzz_common::ipc::check_namespace(&self.namespace)?;
+        match std::time::Duration::try_from_secs_f64(self.timeout) {
+            Ok(d) if !d.is_zero() && d.as_secs() <= 86_400 => Ok(d),
+            _ => bail!("--timeout must be a number of seconds above 0, at most a day (86400)"),
+        }
+    }
+
+    /// Whether `topic` was asked for.
+    pub fn wants(&self, topic: &str) -> bool {
+        self.topics.iter().any(|t| t == topic)
+    }
+
+    /// Attaches to the loop, waiting up to the timeout for it to start. Stopped by a
+    /// signal meanwhile: the exit code a stopped command has (128 + the signal).
+    pub fn open(
+        &self,
+        stop: &omnifuzz_common::signals::Termination,
+    ) -> anyhow::Result<Result<crate::tap::Tap, std::process::ExitCode>> {
+        let wait = self.check()?;
+        match crate::tap::Tap::open(&self.namespace, wait, &|| stop.requested()) {
+            Ok(t) => Ok(Ok(t)),
+            Err(e) if e.is::<crate::tap::Stopped>() => {
+                omnifuzz_launcher::note!("{e}");
+                Ok(Err(stopped_code(stop)))
+            }
+            Err(e) => Err(e),
+        }
+    }
+}
+
+/// 128 + the signal that stopped this process (130 if none is known).
+pub fn stopped_code(stop: &omnifuzz_common::signals::Termination) -> std::process::ExitCode {
+    std::process::ExitCode::from(u8::try_from(128 + stop.signal().unwrap_or(2)).unwrap_or(130))
+}
+
 /// Where a looking tool runs (`view`, `echo`, `hz`): on these 2-vCPU machines an unpinned
 /// viewer lands on the loop's CPU half the time, and every wake-up of it delays the loop.
 #[derive(Debug, Clone, Default, clap::Args)]

@@ -16,22 +16,15 @@ use crate::tap::{TOPICS, Tapped};
 /// of run, after --duration seconds, or when nothing arrives for --timeout seconds.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The loop's namespace (`run --namespace`, or the `omnifuzz-<pid>` it printed; `omnifuzz
-    /// list` shows the running ones).
-    #[arg(long)]
-    pub namespace: String,
-    /// Topics to measure: sensor, estimate, command.
-    #[arg(long, value_delimiter = ',', default_value = "sensor,estimate,command")]
-    pub topics: Vec<String>,
+    /// The loop and which of its topics to measure.
+    #[command(flatten)]
+    pub tap: crate::args::TapArgs,
     /// Messages each line's statistics cover (the most recent).
     #[arg(long, default_value_t = 1000)]
     pub window: usize,
     /// Stop after this many seconds.
     #[arg(long)]
     pub duration: Option<f64>,
-    /// Give up when nothing arrives for this long, s.
-    #[arg(long, default_value_t = 10.0)]
-    pub timeout: f64,
     /// Where this tool runs (--cpu).
     #[command(flatten)]
     pub cpu: crate::args::CpuArgs,
@@ -131,32 +124,25 @@ fn published_ns(m: &Tapped) -> (&'static str, u64) {
 
 /// Runs the command.
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
-    for t in &a.topics {
-        if !TOPICS.contains(&t.as_str()) {
-            bail!("--topics: no topic '{t}' (topics: {})", TOPICS.join(", "));
-        }
-    }
-    if !(a.timeout > 0.0 && a.timeout.is_finite()) {
-        bail!("--timeout must be a positive number of seconds");
-    }
-    if a.duration.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
-        bail!("--duration must be a positive number of seconds");
-    }
+    let timeout = a.tap.check()?;
+    let duration = match a.duration.map(std::time::Duration::try_from_secs_f64) {
+        None => None,
+        Some(Ok(d)) if !d.is_zero() => Some(d),
+        Some(_) => bail!("--duration must be a number of seconds above 0"),
+    };
     if a.window < 2 {
         bail!("--window must be at least 2 messages");
     }
-    omnifuzz_common::ipc::check_namespace(&a.namespace)?;
     a.cpu.apply()?;
     let stop = omnifuzz_common::signals::Termination::install()?;
-    let tap = crate::tap::Tap::open(&a.namespace, std::time::Duration::from_secs_f64(a.timeout), &|| {
-        stop.requested()
-    })?;
-    omnifuzz_launcher::note!("hz: measuring namespace '{}' ({})", a.namespace, a.topics.join(", "));
-    let mut meters: Vec<(&str, RateMeter)> = TOPICS
-        .iter()
-        .filter(|t| a.topics.iter().any(|x| x == *t))
-        .map(|t| (*t, RateMeter::new(a.window)))
-        .collect();
+    let tap = match a.tap.open(&stop)? {
+        Ok(t) => t,
+        Err(stopped) => return Ok(stopped),
+    };
+    let ns = &a.tap.namespace;
+    omnifuzz_launcher::note!("hz: measuring namespace '{ns}' ({})", a.tap.topics.join(", "));
+    let mut meters: Vec<(&str, RateMeter)> =
+        TOPICS.iter().filter(|t| a.tap.wants(t)).map(|t| (*t, RateMeter::new(a.window))).collect();
     let started = std::time::Instant::now();
     let (mut quiet_since, mut shown) = (std::time::Instant::now(), std::time::Instant::now());
     let report = |meters: &[(&str, RateMeter)]| {
@@ -169,15 +155,11 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         }
         omnifuzz_launcher::output::print(&text)
     };
-    while !stop.requested() && a.duration.is_none_or(|d| started.elapsed().as_secs_f64() < d) {
+    while !stop.requested() && duration.is_none_or(|d| started.elapsed() < d) {
         let got = tap.next(100_000_000)?;
         if got.is_empty() {
-            if quiet_since.elapsed().as_secs_f64() > a.timeout {
-                bail!(
-                    "no message on namespace '{}' for {} s: is a loop running there?",
-                    a.namespace,
-                    a.timeout
-                );
+            if quiet_since.elapsed() > timeout {
+                bail!("no message on namespace '{ns}' for {} s: is a loop running there?", a.tap.timeout);
             }
             continue;
         }

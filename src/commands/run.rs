@@ -82,6 +82,12 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             summary.out_dir.join("summary.json").display()
         );
     }
+    // Stopped by a signal, the run is not the one asked for: 128 + the signal, as the
+    // shell convention says, never 0 (summary.json and report.html say interrupted too).
+    if summary.interrupted {
+        let code = 128 + summary.interrupted_by.unwrap_or(2); // (2: SIGINT)
+        return Ok(ExitCode::from(u8::try_from(code).unwrap_or(130)));
+    }
     Ok(ExitCode::SUCCESS)
 }
 

@@ -52,6 +52,20 @@ impl Live {
         Live { geometry, clock: None, pending: None, estimate: None, last_scene: None }
     }
 
+    /// What a batch a tap read at once, seen at wall-clock `now_ns`, sends. A tap returns a
+    /// batch by topic — every frame, then every estimate, then every command — so frame k+1
+    /// can come before command k; taken in cycle order, frame → estimate → command, the batch
+    /// is what the loop did (out of order, an answered cycle read as missed).
+    pub fn on_batch(&mut self, mut batch: Vec<Tapped>, now_ns: u64) -> Vec<Out> {
+        let key = |m: &Tapped| match m {
+            Tapped::Frame(f) => (f.epoch, f.cycle, 0),
+            Tapped::Estimate(e) => (e.epoch, e.cycle, 1),
+            Tapped::Command(c) => (c.epoch, c.cycle, 2),
+        };
+        batch.sort_by_key(key);
+        batch.iter().flat_map(|m| self.on(m, now_ns)).collect()
+    }
+
     /// What `m`, seen at wall-clock `now_ns`, sends.
     pub fn on(&mut self, m: &Tapped, now_ns: u64) -> Vec<Out> {
         let mut out = Vec::new();
@@ -210,6 +224,31 @@ mod tests {
         assert_eq!(missed["missed"], true);
         // A late command for a cycle already judged sends nothing.
         assert!(live.on(&Tapped::Command(WheelCommand { epoch: 1, cycle: 1, ..c }), NOW).is_empty());
+    }
+
+    #[test]
+    fn a_batch_read_topic_by_topic_is_taken_in_the_loops_order() {
+        // Frames 0 and 1, then command 0: as a tap returns them. Cycle 0 was answered.
+        let mut live = Live::new(GEOMETRY);
+        let c = WheelCommand {
+            epoch: 1,
+            cycle: 0,
+            t_sensor_ns: 100,
+            t_estimate_ns: 150,
+            t_command_ns: 175,
+            ..Default::default()
+        };
+        let out =
+            live.on_batch(vec![Tapped::Frame(frame(0)), Tapped::Frame(frame(1)), Tapped::Command(c)], NOW);
+        let cycles: Vec<&Value> = out
+            .iter()
+            .filter_map(|o| match o {
+                Out::Message { channel: 2, json, .. } => Some(json),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(cycles.len(), 1, "{out:?}");
+        assert_eq!((cycles[0]["cycle"].as_u64(), &cycles[0]["missed"]), (Some(0), &Value::Bool(false)));
     }
 
     #[test]
