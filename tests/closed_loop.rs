@@ -363,7 +363,8 @@ fn sigint_stops_the_loop_cleanly_and_keeps_what_was_collected() {
     let pid = rustix::process::Pid::from_raw(launcher.0.id() as i32).unwrap();
     rustix::process::kill_process(pid, rustix::process::Signal::INT).unwrap();
     let status = launcher.0.wait().unwrap();
-    assert!(status.success());
+    // Stopped, not finished: 128 + SIGINT, with what was collected kept.
+    assert_eq!(status.code(), Some(128 + 2));
     let s = summary(&out);
     assert_eq!(s["outcome"], "stopped");
     assert!(s["cycles"].as_u64().unwrap() > 200);
