@@ -46,18 +46,30 @@ impl TapArgs {
         self.topics.iter().any(|t| t == topic)
     }
 
-    /// Attaches to the loop, waiting up to the timeout for it to start. Stopped by a
-    /// signal meanwhile: the exit code a stopped command has (128 + the signal).
+    /// Attaches to the loop (saying `says` and the namespace once attached: "echo:
+    /// listening on namespace 'NS' (topics)"), waiting up to the timeout for it to
+    /// start, with the stop flag it then watches. Stopped by a signal meanwhile: the exit
+    /// code a stopped command has (128 + the signal).
     pub fn open(
         &self,
-        stop: &omnifuzz_common::signals::Termination,
-    ) -> anyhow::Result<Result<crate::tap::Tap, std::process::ExitCode>> {
+        says: &str,
+    ) -> anyhow::Result<
+        Result<(crate::tap::Tap, omnifuzz_common::signals::Termination), std::process::ExitCode>,
+    > {
         let wait = self.check()?;
+        let stop = omnifuzz_common::signals::Termination::install()?;
         match crate::tap::Tap::open(&self.namespace, wait, &|| stop.requested()) {
-            Ok(t) => Ok(Ok(t)),
+            Ok(t) => {
+                omnifuzz_launcher::note!(
+                    "{says} namespace '{}' ({})",
+                    self.namespace,
+                    self.topics.join(", ")
+                );
+                Ok(Ok((t, stop)))
+            }
             Err(e) if e.is::<crate::tap::Stopped>() => {
                 omnifuzz_launcher::note!("{e}");
-                Ok(Err(stopped_code(stop)))
+                Ok(Err(stopped_code(&stop)))
             }
             Err(e) => Err(e),
         }

@@ -26,13 +26,11 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         bail!("--count must be at least 1 (leave it out to print until the end of the run)");
     }
     a.cpu.apply()?;
-    let stop = omnifuzz_common::signals::Termination::install()?;
-    let tap = match a.tap.open(&stop)? {
+    let (tap, stop) = match a.tap.open("echo: listening on")? {
         Ok(t) => t,
         Err(stopped) => return Ok(stopped),
     };
     let ns = &a.tap.namespace;
-    omnifuzz_launcher::note!("echo: listening on namespace '{ns}' ({})", a.tap.topics.join(", "));
     let (mut printed, mut quiet_since) = (0u64, std::time::Instant::now());
     let mut out = std::io::stdout().lock();
     while !stop.requested() {

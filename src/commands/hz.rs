@@ -134,13 +134,11 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         bail!("--window must be at least 2 messages");
     }
     a.cpu.apply()?;
-    let stop = omnifuzz_common::signals::Termination::install()?;
-    let tap = match a.tap.open(&stop)? {
+    let (tap, stop) = match a.tap.open("hz: measuring")? {
         Ok(t) => t,
         Err(stopped) => return Ok(stopped),
     };
     let ns = &a.tap.namespace;
-    omnifuzz_launcher::note!("hz: measuring namespace '{ns}' ({})", a.tap.topics.join(", "));
     let mut meters: Vec<(&str, RateMeter)> =
         TOPICS.iter().filter(|t| a.tap.wants(t)).map(|t| (*t, RateMeter::new(a.window))).collect();
     let started = std::time::Instant::now();

@@ -176,6 +176,18 @@ mod tests {
         }
     }
 
+    /// The command that answers `frame(cycle)`, stamped 50 µs and 25 µs after it.
+    fn command(cycle: u64) -> WheelCommand {
+        WheelCommand {
+            epoch: 1,
+            cycle,
+            t_sensor_ns: 100,
+            t_estimate_ns: 150,
+            t_command_ns: 175,
+            ..Default::default()
+        }
+    }
+
     fn channels(out: &[Out]) -> Vec<(usize, u64)> {
         out.iter()
             .filter_map(|o| match o {
@@ -191,14 +203,7 @@ mod tests {
         let first = live.on(&Tapped::Frame(frame(0)), NOW);
         assert_eq!(channels(&first), [(0, NOW), (1, NOW)], "pose and scene, stamped now");
         assert_eq!(first[2], Out::Time(NOW));
-        let c = WheelCommand {
-            epoch: 1,
-            cycle: 0,
-            t_sensor_ns: 100,
-            t_estimate_ns: 150,
-            t_command_ns: 175,
-            ..Default::default()
-        };
+        let c = command(0);
         let answered = live.on(&Tapped::Command(c), NOW + 5);
         assert_eq!(channels(&answered), [(2, NOW), (3, NOW)]);
         let Out::Message { json: tick, .. } = &answered[1] else { panic!() };
@@ -223,21 +228,14 @@ mod tests {
         let Out::Message { json: missed, .. } = &next[0] else { panic!() };
         assert_eq!(missed["missed"], true);
         // A late command for a cycle already judged sends nothing.
-        assert!(live.on(&Tapped::Command(WheelCommand { epoch: 1, cycle: 1, ..c }), NOW).is_empty());
+        assert!(live.on(&Tapped::Command(command(1)), NOW).is_empty());
     }
 
     #[test]
     fn a_batch_read_topic_by_topic_is_taken_in_the_loops_order() {
         // Frames 0 and 1, then command 0: as a tap returns them. Cycle 0 was answered.
         let mut live = Live::new(GEOMETRY);
-        let c = WheelCommand {
-            epoch: 1,
-            cycle: 0,
-            t_sensor_ns: 100,
-            t_estimate_ns: 150,
-            t_command_ns: 175,
-            ..Default::default()
-        };
+        let c = command(0);
         let out =
             live.on_batch(vec![Tapped::Frame(frame(0)), Tapped::Frame(frame(1)), Tapped::Command(c)], NOW);
         let cycles: Vec<&Value> = out
