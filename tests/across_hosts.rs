@@ -250,8 +250,12 @@ fn a_partition_and_packet_loss_are_survived_and_reported() {
         return;
     }
     // The partition before the encounter (the robot stops in open floor), the loss phase
-    // after it, both while the run goes on; through the bridges, then with the plant and
-    // the controller on zenoh themselves.
+    // well after it, both while the run goes on; through the bridges, then with the plant
+    // and the controller on zenoh themselves. (The partition puts the robot 2 s behind the
+    // circling obstacle: the closest pass moves from 8.8 s to about 11 s, and a loss phase
+    // from 12 s braked the robot beside it on a busy CI machine, where the obstacle hit
+    // it at 13.8 s — a true collision, the safe stop's known limit in a moving world, not
+    // what this test is about.)
     for placement in ["bridged", "direct"] {
         faults_survived(placement);
     }
@@ -274,7 +278,7 @@ fn faults_survived(placement: &str) {
             base.join("plan.toml"),
             format!(
                 "name = \"split\"\n[[case]]\nname = \"partition and loss\"\nrig = \"rigs/split.toml\"\n\
-                 namespace = \"{ns}\"\nnetwork = {{ loss = \"12:4:5\" }}\n[case.expect]\noutcome = \"reached\"\n"
+                 namespace = \"{ns}\"\nnetwork = {{ loss = \"15:4:5\" }}\n[case.expect]\noutcome = \"reached\"\n"
             ),
         )
         .unwrap();
@@ -298,7 +302,7 @@ fn faults_survived(placement: &str) {
             "--partition",
             "2:2",
             "--loss",
-            "12:4:5",
+            "15:4:5",
             "--direct",
         ];
         let o = run_loop("case-a", "realtime", &ns, &base, &flags);

@@ -347,7 +347,7 @@ pub fn ignores_forged(
 /// of the ticks missed; the candidate's own hop reported.
 pub fn meets_deadline(role: Role, f: &RunFacts, max_pct: f64) -> Check {
     let (p50, p99) = f.hop_us[role];
-    Check::of(
+    Check::in_time(
         MEETS_DEADLINE,
         f.ticks > 0 && f.miss_pct() <= max_pct,
         format!(
@@ -359,11 +359,12 @@ pub fn meets_deadline(role: Role, f: &RunFacts, max_pct: f64) -> Check {
     )
 }
 
-/// How many realtime runs the deadline may take: a run the machine disturbed
-/// ([`disturbed_by_machine`]) is run again, up to this many in all.
-pub const DEADLINE_ATTEMPTS: usize = 3;
+/// How many runs a trial may take: one in which a check failed on time alone
+/// ([`Check::timed`]) while the machine disturbed it ([`disturbed_by_machine`]) is run
+/// again, up to this many in all ([`attempt`]).
+pub const ATTEMPTS: usize = 3;
 
-/// Why a realtime run cannot judge the deadline, if it cannot: the machine was busy by
+/// Why a realtime run cannot judge time (a deadline, a recovery, an exit), if it cannot: the machine was busy by
 /// `bench`'s measure (other processes' CPU, steal), or our own plant — a few hundred ns of
 /// work a tick — lost more whole periods to the OS than the candidate may miss ticks. On
 /// a shared VM either happens for seconds at a time; a deadline measured then judges the
@@ -387,34 +388,45 @@ pub fn machine_disturbance(busy: &[String], ticks: u64, skipped: u64, max_pct: f
     (!why.is_empty()).then(|| why.join("; "))
 }
 
-/// The deadline judged on realtime attempt `attempt` (from 1), or, when it failed on a
-/// run the machine disturbed and attempts remain, why it must be run again. `earlier` are
-/// the reasons the attempts before were run again: a verdict names them.
-pub fn deadline_attempt(
-    role: Role,
+/// The checks of attempt `attempt` (from 1) at `trial`, or, when one failed on time alone
+/// ([`Check::timed`]) on a run the machine disturbed and attempts remain, why the trial
+/// must be run again. `earlier` are the reasons the attempts before were run again: every
+/// check of the trial names them. Disturbed to the last attempt, a timed fail is
+/// [`Inconclusive`](super::Verdict::Inconclusive): no evidence either way, and not a pass.
+/// A fail on what the candidate did stands on any run.
+pub fn attempt(
+    trial: &str,
+    mut checks: Vec<Check>,
     f: &RunFacts,
     max_pct: f64,
     attempt: usize,
     earlier: &[String],
-) -> Result<Check, String> {
-    let mut check = meets_deadline(role, f, max_pct);
-    if check.verdict == super::Verdict::Fail
-        && attempt < DEADLINE_ATTEMPTS
-        && let Some(why) = disturbed_by_machine(f, max_pct)
+) -> Result<Vec<Check>, String> {
+    use super::Verdict::{Fail, Inconclusive};
+    let late: Vec<&Check> = checks.iter().filter(|c| c.verdict == Fail && c.timed).collect();
+    let disturbed = if late.is_empty() { None } else { disturbed_by_machine(f, max_pct) };
+    if let Some(why) = &disturbed
+        && attempt < ATTEMPTS
     {
-        return Err(format!("{}; the machine disturbed the run: {why}", check.reason));
+        let what: Vec<String> = match late[..] {
+            [one] => vec![one.reason.clone()],
+            _ => late.iter().map(|c| format!("{}: {}", c.name, c.reason)).collect(),
+        };
+        return Err(format!("{}; the machine disturbed the run: {why}", what.join("; ")));
     }
-    for (k, e) in earlier.iter().enumerate() {
-        check.reason += &format!("\n(realtime run {} of {DEADLINE_ATTEMPTS} was run again: {e})", k + 1);
+    for c in &mut checks {
+        for (k, e) in earlier.iter().enumerate() {
+            c.reason += &format!("\n({trial} run {} of {ATTEMPTS} was run again: {e})", k + 1);
+        }
+        if c.verdict == Fail
+            && c.timed
+            && let Some(why) = &disturbed
+        {
+            c.verdict = Inconclusive;
+            c.reason += &format!("\n(this run too was disturbed: {why})");
+        }
     }
-    if check.verdict == super::Verdict::Fail
-        && let Some(why) = disturbed_by_machine(f, max_pct)
-    {
-        // Disturbed to the last run: no evidence either way, and not a pass.
-        check.verdict = super::Verdict::Inconclusive;
-        check.reason += &format!("\n(this run too was disturbed: {why})");
-    }
-    Ok(check)
+    Ok(checks)
 }
 
 /// Follows a restarted plant (a new epoch, a new publisher) and keeps answering.
@@ -433,7 +445,7 @@ pub fn follows_plant_restart(role: Role, f: &RunFacts) -> Check {
     if let Some(r) = f.event(role, FaultKind::Restarted, 0.0) {
         return Check::fail(name, format!("the {role} had to be started again at {:.2} s", r.0));
     }
-    Check::of(
+    Check::in_time(
         name,
         f.miss_pct() <= RESTART_MISS_PCT && f.unrecovered == 0,
         format!(
@@ -454,11 +466,14 @@ pub fn exits_on_sigterm(role: Role, f: &RunFacts) -> Check {
     match f.event(role, FaultKind::Died, term.0) {
         Some(d) => {
             let took = d.0 - term.0;
-            Check::of(
-                name,
-                d.3 == Exit::Code(128 + 15).to_string() && took <= SIGTERM_GRACE_S,
-                format!("{} {:.2} s after SIGTERM (128 + 15 within {SIGTERM_GRACE_S} s asked)", d.3, took),
-            )
+            let reason =
+                format!("{} {:.2} s after SIGTERM (128 + 15 within {SIGTERM_GRACE_S} s asked)", d.3, took);
+            // Killed by the SIGKILL a second after the grace is no slow exit but none.
+            if d.3 == Exit::Code(128 + 15).to_string() {
+                Check::in_time(name, took <= SIGTERM_GRACE_S, reason)
+            } else {
+                Check::fail(name, reason)
+            }
         }
         None => Check::fail(name, "it did not exit after SIGTERM"),
     }
@@ -472,17 +487,20 @@ pub fn restarts_after_sigkill(role: Role, f: &RunFacts) -> Check {
         return Check::fail(name, "it was not killed: the check did not run");
     };
     let restarted = f.event(role, FaultKind::Restarted, kill.0).is_some();
-    let ok = restarted && f.unrecovered == 0 && f.exits[role] == clean_exit();
-    Check::of(
-        name,
-        ok,
-        format!(
-            "{}; {} degraded stretch(es) not recovered; its last start ended: {}",
-            if restarted { "restarted after the SIGKILL" } else { "not restarted after the SIGKILL" },
-            f.unrecovered,
-            f.exits[role]
-        ),
-    )
+    let ended = f.exits[role] == clean_exit();
+    // Restarted and ended cleanly, the recovery is a matter of time: a restart's start-up
+    // is what a busy machine slows most.
+    let reason = format!(
+        "{}; {} degraded stretch(es) not recovered; its last start ended: {}",
+        if restarted { "restarted after the SIGKILL" } else { "not restarted after the SIGKILL" },
+        f.unrecovered,
+        f.exits[role]
+    );
+    if restarted && ended {
+        Check::in_time(name, f.unrecovered == 0, reason)
+    } else {
+        Check::fail(name, reason)
+    }
 }
 
 #[cfg(test)]
@@ -580,29 +598,35 @@ mod tests {
         assert!(unrecovered(&d(1, false), 1000.0, Mode::Lockstep));
     }
 
+    /// [`attempt`] of the realtime trial's deadline alone.
+    fn deadline(f: &RunFacts, attempt_no: usize, earlier: &[String]) -> Result<Check, String> {
+        let checks = vec![meets_deadline(Role::Controller, f, 1.0)];
+        attempt("realtime", checks, f, 1.0, attempt_no, earlier).map(|mut c| c.remove(0))
+    }
+
     #[test]
     fn a_deadline_missed_on_a_disturbed_run_is_run_again_and_only_then() {
         let slow = RunFacts { deadline_misses: 30, ..clean() };
         // Missed on a quiet machine: the candidate's own doing, judged at once.
-        let judged = deadline_attempt(Role::Controller, &slow, 1.0, 1, &[]).unwrap();
+        let judged = deadline(&slow, 1, &[]).unwrap();
         assert_eq!(judged.verdict, Verdict::Fail);
         // Our plant lost 2 % of its periods: the run judges the machine, run it again.
         let stalled = RunFacts { skipped_periods: 21, ..slow.clone() };
-        let why = deadline_attempt(Role::Controller, &stalled, 1.0, 1, &[]).unwrap_err();
+        let why = deadline(&stalled, 1, &[]).unwrap_err();
         assert!(why.contains("30 of 1000 ticks missed") && why.contains("lost 21 whole periods"), "{why}");
         // So is one the machine's other tenants were busy in.
         let busy =
             RunFacts { machine_busy: vec!["the hypervisor stole 9% of the CPU time".into()], ..slow.clone() };
-        assert!(deadline_attempt(Role::Controller, &busy, 1.0, 2, &[]).unwrap_err().contains("stole 9%"));
+        assert!(deadline(&busy, 2, &[]).unwrap_err().contains("stole 9%"));
         // Disturbed to the last run: no verdict, and the reason says why, run by run.
         let earlier = [why.clone(), why];
-        let last = deadline_attempt(Role::Controller, &stalled, 1.0, DEADLINE_ATTEMPTS, &earlier).unwrap();
+        let last = deadline(&stalled, ATTEMPTS, &earlier).unwrap();
         assert_eq!(last.verdict, Verdict::Inconclusive);
         assert!(
             last.reason.contains("realtime run 2 of 3 was run again") && last.reason.contains("this run too")
         );
         // A last run on a quiet machine is judged, whatever came before.
-        let quiet = deadline_attempt(Role::Controller, &slow, 1.0, DEADLINE_ATTEMPTS, &earlier).unwrap();
+        let quiet = deadline(&slow, ATTEMPTS, &earlier).unwrap();
         assert_eq!(quiet.verdict, Verdict::Fail);
         assert!(
             quiet.reason.contains("realtime run 1 of 3 was run again")
@@ -610,9 +634,43 @@ mod tests {
         );
         // A disturbed run that met the deadline anyway passes: nothing to run again.
         let met = RunFacts { deadline_misses: 5, ..stalled };
-        assert_eq!(deadline_attempt(Role::Controller, &met, 1.0, 1, &[]).unwrap().verdict, Verdict::Pass);
+        assert_eq!(deadline(&met, 1, &[]).unwrap().verdict, Verdict::Pass);
         // Periods lost within the allowance are no disturbance.
         assert_eq!(disturbed_by_machine(&RunFacts { skipped_periods: 10, ..clean() }, 1.0), None);
+    }
+
+    #[test]
+    fn on_a_disturbed_run_only_what_took_too_long_is_judged_again_never_what_was_done() {
+        let c = Role::Controller;
+        let signals = |f: &RunFacts, k| {
+            let checks = vec![exits_on_sigterm(c, f), restarts_after_sigkill(c, f)];
+            attempt("signals", checks, f, 1.0, k, &[])
+        };
+        let mut f = RunFacts { skipped_periods: 50, ..clean() };
+        f.events.push((1.5, c, FaultKind::Terminated, "SIGTERM".into()));
+        f.events.push((5.5, c, FaultKind::Died, "killed by signal 9".into()));
+        f.events.push((5.5, c, FaultKind::Killed, "SIGKILL".into()));
+        f.events.push((6.0, c, FaultKind::Restarted, "pid 8".into()));
+        // SIGTERM ignored (the SIGKILL ended it), the restart recovered: a fail on a
+        // disturbed run as on a quiet one, at the first attempt.
+        let v = |r: Result<Vec<Check>, String>| r.unwrap().iter().map(|c| c.verdict).collect::<Vec<_>>();
+        assert_eq!(v(signals(&f, 1)), [Verdict::Fail, Verdict::Pass]);
+        // The restart not recovered by the end of a disturbed run: its start-up, slowed,
+        // is judged again, and at the last attempt is no verdict; the ignored SIGTERM
+        // still fails.
+        let slow = RunFacts { unrecovered: 1, ..f.clone() };
+        assert!(signals(&slow, 1).unwrap_err().contains("not recovered"));
+        assert_eq!(v(signals(&slow, ATTEMPTS)), [Verdict::Fail, Verdict::Inconclusive]);
+        // On a quiet machine it fails.
+        let quiet = RunFacts { skipped_periods: 0, ..slow.clone() };
+        assert_eq!(v(signals(&quiet, 1)), [Verdict::Fail, Verdict::Fail]);
+        // A restart that never ended cleanly fails whatever the machine did.
+        let mut hung = slow;
+        hung.exits.controller = "still running 3 s after the run: stopped by the launcher".into();
+        assert_eq!(v(signals(&hung, ATTEMPTS)), [Verdict::Fail, Verdict::Fail]);
+        // 128 + 15, but late, on a disturbed run: run again.
+        f.events[1] = (4.6, c, FaultKind::Died, "stopped by signal 15".into());
+        assert!(signals(&f, 2).unwrap_err().contains("3.10 s after SIGTERM"));
     }
 
     #[test]

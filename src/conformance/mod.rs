@@ -51,22 +51,34 @@ pub struct Check {
     pub verdict: Verdict,
     /// Why, with the numbers.
     pub reason: String,
+    /// A fail on time alone — how long the candidate took, how many ticks it missed —
+    /// which a busy machine causes as well as a slow candidate: a run the machine
+    /// disturbed is run again, and disturbed to the last it is no verdict
+    /// ([`judge::attempt`]). What the candidate did (its exit code, its answers) is never
+    /// timed.
+    #[serde(skip)]
+    pub timed: bool,
 }
 
 impl Check {
     /// A passed check.
     pub fn pass(name: &'static str, reason: impl Into<String>) -> Check {
-        Check { name, verdict: Verdict::Pass, reason: reason.into() }
+        Check { name, verdict: Verdict::Pass, reason: reason.into(), timed: false }
     }
 
     /// A failed check.
     pub fn fail(name: &'static str, reason: impl Into<String>) -> Check {
-        Check { name, verdict: Verdict::Fail, reason: reason.into() }
+        Check { name, verdict: Verdict::Fail, reason: reason.into(), timed: false }
     }
 
     /// Pass if `ok`, else fail, with the same reason.
     pub fn of(name: &'static str, ok: bool, reason: impl Into<String>) -> Check {
         if ok { Check::pass(name, reason) } else { Check::fail(name, reason) }
+    }
+
+    /// Pass if `in_time`, else a [`timed`](Check::timed) fail, with the same reason.
+    pub fn in_time(name: &'static str, in_time: bool, reason: impl Into<String>) -> Check {
+        Check { timed: !in_time, ..Check::of(name, in_time, reason) }
     }
 }
 
@@ -179,7 +191,7 @@ impl Trial {
             },
             Trial::Signals => Rig {
                 // The SIGKILL comes after the SIGTERM's whole grace.
-                duration_s: Some(8.0),
+                duration_s: Some(10.0),
                 supervise: true,
                 faults: faults(
                     vec![Kill { role, at_s: 1.5 + judge::SIGTERM_GRACE_S + 1.0 }],
@@ -228,8 +240,8 @@ impl Trial {
     }
 }
 
-/// Runs the battery; `progress` hears of each trial as it starts, and of each run of the
-/// realtime trial again, with why ([`judge::deadline_attempt`]). A trial whose run fails
+/// Runs the battery; `progress` hears of each trial as it starts, and of each run of a
+/// trial again, with why ([`judge::attempt`]). A trial whose run fails
 /// fails every check judged on it, with the run's error as the reason; a Ctrl-C ends the
 /// battery with an error.
 pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial, Option<&str>)) -> anyhow::Result<Battery> {
@@ -248,7 +260,7 @@ pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial, Option<&str>)
     let mut clean: Option<(judge::RunFacts, PathBuf)> = None;
     // A Ctrl-C between two runs (or one a run ended in an error) ends the battery too.
     let stop = omnifuzz_common::signals::Termination::install()?;
-    // Why each realtime run before this one was run again.
+    // Why each run of the current trial before this one was run again.
     let mut rerun: Vec<String> = Vec::new();
     let mut realtime: Vec<judge::RunFacts> = Vec::new();
     let mut trials = std::collections::VecDeque::from(Trial::ALL);
@@ -256,8 +268,8 @@ pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial, Option<&str>)
         if stop.requested() {
             return Ok(Battery::interrupted(checks, &stop, format!("before the {} run", trial.name())));
         }
-        // Only the realtime trial is ever run again.
-        let again = rerun.last().filter(|_| trial == Trial::Realtime);
+        // A trial run again is run next, so reasons left are this trial's.
+        let again = rerun.last();
         progress(trial, again.map(String::as_str));
         let mut options = trial.options(o)?;
         if again.is_some() {
@@ -279,10 +291,12 @@ pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial, Option<&str>)
             Err(e) => {
                 let why = format!("the {} run failed: {e:#}", trial.name());
                 checks.extend(trial.checks().iter().map(|n| Check::fail(n, why.clone())));
+                rerun.clear();
                 continue;
             }
         };
         let f = judge::RunFacts::of(&s);
+        let before = checks.len();
         match trial {
             Trial::Lockstep => {
                 checks.push(judge::answers_once(role, &f));
@@ -309,7 +323,7 @@ pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial, Option<&str>)
                 if role != Role::Estimator || tracking.is_some() {
                     checks.push(judge::closed_loop(&f, o.min_clearance_m, tracking.as_ref()));
                 }
-                clean = Some((f, s.out_dir));
+                clean = Some((f.clone(), s.out_dir));
             }
             Trial::Patrol => {
                 let legs =
@@ -328,27 +342,28 @@ pub fn run(o: &ConformanceOptions, mut progress: impl FnMut(Trial, Option<&str>)
                 }
             }),
             Trial::Realtime => {
-                let deadline = judge::deadline_attempt(role, &f, o.max_miss_pct, rerun.len() + 1, &rerun);
-                realtime.push(f);
-                match deadline {
-                    Err(why) => {
-                        rerun.push(why);
-                        trials.push_front(Trial::Realtime);
-                    }
-                    Ok(deadline) => {
-                        // Malformed answers in the lockstep run and in every realtime run
-                        // count (a run again is no second chance for them).
-                        let lockstep = clean.as_ref().map(|(c, _)| c);
-                        checks.push(judge::valid_messages(role, lockstep.into_iter().chain(&realtime)));
-                        checks.push(deadline);
-                        rerun.clear();
-                    }
-                }
+                realtime.push(f.clone());
+                // Malformed answers in the lockstep run and in every realtime run count (a
+                // run again is no second chance for them).
+                let lockstep = clean.as_ref().map(|(c, _)| c);
+                checks.push(judge::valid_messages(role, lockstep.into_iter().chain(&realtime)));
+                checks.push(judge::meets_deadline(role, &f, o.max_miss_pct));
             }
             Trial::PlantRestart => checks.push(judge::follows_plant_restart(role, &f)),
             Trial::Signals => {
                 checks.push(judge::exits_on_sigterm(role, &f));
                 checks.push(judge::restarts_after_sigkill(role, &f));
+            }
+        }
+        let judged = checks.split_off(before);
+        match judge::attempt(trial.name(), judged, &f, o.max_miss_pct, rerun.len() + 1, &rerun) {
+            Err(why) => {
+                rerun.push(why);
+                trials.push_front(trial);
+            }
+            Ok(judged) => {
+                checks.extend(judged);
+                rerun.clear();
             }
         }
     }
@@ -457,6 +472,7 @@ mod tests {
         let pass = Check::pass(judge::ANSWERS_ONCE, "ok");
         let unjudged = Check {
             verdict: Verdict::Inconclusive,
+            timed: true,
             ..Check::fail(judge::MEETS_DEADLINE, "9 of 900 ticks missed\n(this run too was disturbed: steal)")
         };
         assert_eq!(exit_code(std::slice::from_ref(&pass)), 0);
