@@ -48,6 +48,22 @@ pub struct CameraConfig {
     pub pixel_noise_px: f64,
     /// Fraction of frames dropped at random (marked invalid), in [0, 1).
     pub drop_rate: f64,
+    /// Stretches of dropped frames besides `drop_rate`'s single ones: the camera blind
+    /// for a while (someone walking past, glare, a driver that stalls). None: no bursts.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bursts: Option<Bursts>,
+}
+
+/// The camera's blind stretches: one begins at a frame with probability `period / every_s`
+/// (so on average every `every_s` of seeing), and lasts a time drawn uniformly from
+/// `length_s`, every frame of it dropped.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bursts {
+    /// Mean time between the starts of two bursts, s.
+    pub every_s: f64,
+    /// Shortest and longest burst, s.
+    pub length_s: [f64; 2],
 }
 
 impl Default for CameraConfig {
@@ -66,6 +82,7 @@ impl Default for CameraConfig {
             point_height_m: 0.0,
             pixel_noise_px: 1.0,
             drop_rate: 0.0,
+            bursts: None,
         }
     }
 }

@@ -3,7 +3,8 @@
 //! Three layers, as every omnifuzz process has them:
 //!
 //! * the world ([`world`]): the robot of paper eq. 12–15 integrated with RK4 ([`rk4`]),
-//!   the obstacle on its true motion ([`obstacle`]), the noisy pin-hole camera;
+//!   the obstacle on its true motion ([`obstacle`]), the noisy pin-hole camera and its
+//!   blind stretches ([`blind`]);
 //! * the node ([`node`]): the process's behaviour without a transport or a clock — the
 //!   one command-timing rule, the [`watchdog`], the skipped periods, the log rows, the hop
 //!   measurements. `omnifuzz sim`, lockstep and realtime all run it;
@@ -20,6 +21,7 @@
 
 #![forbid(unsafe_code)]
 
+pub mod blind;
 pub mod node;
 pub mod obstacle;
 #[cfg(feature = "process")]

@@ -35,6 +35,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
+use crate::blind::Blind;
 use crate::obstacle::Obstacle;
 use crate::rk4;
 
@@ -69,6 +70,7 @@ pub struct Measurement {
 const STREAM_NOISE: u64 = 1;
 const STREAM_DROP: u64 = 2;
 const STREAM_OBSTACLE: u64 = 3;
+const STREAM_BLIND: u64 = 4;
 
 /// The simulated world.
 #[derive(Debug, Clone)]
@@ -85,6 +87,8 @@ pub struct Plant {
     drops: ChaCha8Rng,
     pixel_noise: f64,
     drop_rate: f64,
+    /// The camera's blind stretches.
+    blind: Blind,
 }
 
 fn stream(seed: u64, stream: u64) -> ChaCha8Rng {
@@ -121,6 +125,7 @@ impl Plant {
             drops: stream(s.seed, STREAM_DROP),
             pixel_noise: s.camera.pixel_noise_px,
             drop_rate: s.camera.drop_rate,
+            blind: Blind::new(s.camera.bursts, s.period_s(), stream(s.seed, STREAM_BLIND)),
         })
     }
 
@@ -132,6 +137,7 @@ impl Plant {
             let _: f64 = self.noise.sample(StandardNormal);
             let _: f64 = self.noise.sample(StandardNormal);
             let _ = self.drops.random::<f64>();
+            let _ = self.blind.frame();
             self.obstacle.advance();
             self.cycle += 1;
         }
@@ -181,6 +187,7 @@ impl Plant {
         let nu: f64 = self.noise.sample(StandardNormal);
         let nv: f64 = self.noise.sample(StandardNormal);
         let dropped = self.drops.random::<f64>() < self.drop_rate;
+        let dropped = self.blind.frame() | dropped;
         let measurement = match self.camera.project(o.x, o.y) {
             Some((u, v)) => {
                 let (u, v) = (u + self.pixel_noise * nu, v + self.pixel_noise * nv);
@@ -213,4 +220,64 @@ impl Plant {
 /// Zero torque: what the wheels get before the first command.
 pub fn zero_torque() -> WheelTorques {
     Vector3::zeros()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn watched(bursts: &str) -> Scenario {
+        let text = format!(
+            "name = 'b'\nseed = 3\n[robot]\nstart = [6.0, 10.0]\n[target]\nposition = [7.0, 1.0]\n\
+             [obstacle.motion]\nkind = 'constant-velocity'\nstart = [6.0, 6.0]\nvelocity = [0.0, 0.0]\n\
+             [camera]\n{bursts}\n"
+        );
+        Scenario::from_toml_str(&text, "b.toml").unwrap()
+    }
+
+    #[test]
+    fn a_burst_blinds_the_camera_for_whole_stretches_and_a_fast_forward_sees_the_same_ones() {
+        let s = watched("bursts = { every_s = 2.0, length_s = [0.2, 1.0] }");
+        let mut ran = Plant::new(&s).unwrap();
+        let frames: Vec<bool> = (0..20_000)
+            .map(|_| {
+                let valid = ran.sense().measurement.valid;
+                ran.advance(&zero_torque());
+                valid
+            })
+            .collect();
+        // The obstacle stands in the middle of the view: every dropped frame is a burst's,
+        // and bursts are at least 0.2 s (200 frames at the default 1 kHz).
+        let mut run = 0;
+        let mut stretches = vec![];
+        for &valid in &frames {
+            if valid && run > 0 {
+                stretches.push(run);
+            }
+            run = if valid { 0 } else { run + 1 };
+        }
+        assert!(stretches.len() >= 3 && stretches.iter().all(|&n| n >= 200), "{stretches:?}");
+        // A plant restarted at cycle 7 000 fast-forwards and drops exactly what the one
+        // that ran on dropped.
+        let mut resumed = Plant::new(&s).unwrap();
+        resumed.fast_forward(7_000);
+        let after: Vec<bool> = (7_000..20_000)
+            .map(|_| {
+                let valid = resumed.sense().measurement.valid;
+                resumed.advance(&zero_torque());
+                valid
+            })
+            .collect();
+        assert_eq!(after, frames[7_000..]);
+        // Without bursts nothing here is dropped, and the pixel noise is the same: the
+        // bursts draw from a stream of their own.
+        let mut clear = Plant::new(&watched("")).unwrap();
+        let mut blinded = Plant::new(&s).unwrap();
+        for _ in 0..2_000 {
+            let (a, b) = (clear.sense().measurement, blinded.sense().measurement);
+            assert!(a.valid && (a.u, a.v) == (b.u, b.v));
+            clear.advance(&zero_torque());
+            blinded.advance(&zero_torque());
+        }
+    }
 }

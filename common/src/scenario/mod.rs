@@ -171,22 +171,22 @@ impl Scenario {
             source_name: source_name.to_string(),
             message: e.to_string().trim_end().to_string(),
         })?;
-        s.validate().map_err(|(field, reason)| ScenarioError::Field {
-            source_name: source_name.to_string(),
-            field,
-            reason,
-        })?;
-        Ok(s)
+        s.checked(source_name)
     }
 
     /// Checks a scenario deserialized some other way (a rig's inline `[scenario]`) as a
     /// file's is checked; `source_name` is what errors call it.
-    pub fn checked(self, source_name: &str) -> Result<Scenario, ScenarioError> {
+    pub fn checked(mut self, source_name: &str) -> Result<Scenario, ScenarioError> {
         self.validate().map_err(|(field, reason)| ScenarioError::Field {
             source_name: source_name.to_string(),
             field,
             reason,
         })?;
+        // A phase is an angle: any finite one is taken modulo 2π, into (−π, π], and the
+        // effective scenario (a run's rig.toml) shows it so.
+        if let Motion::Circular { phase, .. } = &mut self.obstacle.motion {
+            *phase = crate::bearing::wrap_angle(*phase);
+        }
         Ok(self)
     }
 
@@ -301,7 +301,7 @@ impl Scenario {
                 within(center, ARENA_M, "obstacle.motion.center")?;
                 within(&[*radius_m], ARENA_M, "obstacle.motion.radius_m")?;
                 within(&[*angular_speed], PLAUSIBLE, "obstacle.motion.angular_speed")?;
-                within(&[*phase], std::f64::consts::TAU, "obstacle.motion.phase")?;
+                within(&[*phase], PLAUSIBLE, "obstacle.motion.phase")?;
                 check(*radius_m > 0.0, "obstacle.motion.radius_m", "must be positive")?;
             }
             Motion::RandomAcceleration { start, velocity, accel_psd, bounds } => {
@@ -326,6 +326,16 @@ impl Scenario {
         within(&[c.pixel_noise_px], PLAUSIBLE, "camera.pixel_noise_px")?;
         check(c.pixel_noise_px > 0.0, "camera.pixel_noise_px", "must be positive (the filter needs R > 0)")?;
         check((0.0..1.0).contains(&c.drop_rate), "camera.drop_rate", "must be in [0, 1)")?;
+        if let Some(b) = &c.bursts {
+            within(&[b.every_s], PLAUSIBLE, "camera.bursts.every_s")?;
+            check(b.every_s > 0.0, "camera.bursts.every_s", "must be positive")?;
+            within(&b.length_s, ARENA_M, "camera.bursts.length_s")?;
+            check(
+                0.0 < b.length_s[0] && b.length_s[0] <= b.length_s[1],
+                "camera.bursts.length_s",
+                format!("must be [shortest, longest] with 0 < shortest <= longest, got {:?}", b.length_s),
+            )?;
+        }
         check(
             c.position[2] > c.point_height_m,
             "camera.position",
@@ -416,6 +426,33 @@ mod tests {
     }
 
     const STILL: &str = "kind = 'constant-velocity'\nstart = [5.0, 5.0]\nvelocity = [0.0, 0.0]";
+
+    #[test]
+    fn a_circling_obstacles_phase_is_an_angle_taken_modulo_two_pi() {
+        let circle = |phase: &str| {
+            let motion = format!(
+                "kind = 'circular'\ncenter = [5.0, 5.0]\nradius_m = 2.0\nangular_speed = 0.3\n{phase}"
+            );
+            with_target("position = [9.0, 9.0]", &motion)
+        };
+        let phase_of = |s: Scenario| match s.obstacle.motion {
+            Motion::Circular { phase, .. } => phase,
+            m => panic!("{m:?}"),
+        };
+        let seven = phase_of(circle("phase = 7.0").unwrap());
+        assert!((seven - (7.0 - std::f64::consts::TAU)).abs() < 1e-12, "{seven}");
+        assert!(
+            (phase_of(circle("phase = -40.0").unwrap()) - crate::bearing::wrap_angle(-40.0)).abs() < 1e-15
+        );
+        assert_eq!(phase_of(circle("phase = 1.0").unwrap()), 1.0, "one in range is as given");
+        // Its effective form is the wrapped angle, and reads back as it.
+        let s = circle("phase = 7.0").unwrap();
+        let again = Scenario::from_toml_str(&s.to_effective_toml().unwrap(), "again").unwrap();
+        assert_eq!(phase_of(again), seven);
+        // Still a number, and a plausible one.
+        assert!(circle("phase = nan").unwrap_err().contains("obstacle.motion.phase"));
+        assert!(circle("phase = 1e300").unwrap_err().contains("obstacle.motion.phase"));
+    }
 
     #[test]
     fn a_route_is_refused_with_the_field_that_is_wrong() {

@@ -213,7 +213,8 @@ pub enum Motion {
         radius_m: f64,
         /// rad/s, positive counter-clockwise.
         angular_speed: f64,
-        /// Start angle, rad.
+        /// Start angle, rad: any finite angle, taken modulo 2π into (−π, π] when the
+        /// scenario is read.
         #[serde(default)]
         phase: f64,
     },
