@@ -14,13 +14,17 @@ pub struct Args {
     /// Seed of the generated cases (case i is a function of the seed and i alone).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// The families the generated cases take turns in: constant-velocity, circular,
-    /// random-acceleration (obstacles timed to meet the robot; 80%) and control (a straight
-    /// line misses by 1.5 m or more; 20%).
+    /// The families the generated cases take turns in (80 %; README, "Navigation quality"):
+    /// constant-velocity, circular, random-acceleration (timed to meet the robot),
+    /// parked-near-target,
+    /// late-seen (a crosser in view < 2 s before the meeting), fast-crosser, escort,
+    /// from-behind, burst-drops (the camera blind 0.2–1 s at a time), long-trip (15–25 m);
+    /// and control (a straight line misses by 1.5 m or more; 20 %). The first sweeps had
+    /// constant-velocity,circular,random-acceleration,control.
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "constant-velocity,circular,random-acceleration,control"
+        default_value = "constant-velocity,circular,random-acceleration,parked-near-target,late-seen,fast-crosser,escort,from-behind,burst-drops,long-trip,control"
     )]
     pub families: Vec<crate::sweep::families::Family>,
     /// Camera drop rates each generated case draws one of.

@@ -12,23 +12,30 @@
 //! obstacle's *true* motion (the very trajectory the plant will draw, random acceleration
 //! included): below 0, driving straight would collide.
 //!
-//! **What a family guarantees.** A conflict's straight line collides (`straight_miss_m <
-//! 0`), and the obstacle has been in the camera's view for [`MIN_SEEN_S`] when it would;
-//! a control's straight line misses by at least [`CONTROL_MISS_M`]. Start and target lie in the
-//! camera's image (with a margin) no more than 18 m out, 5–12 m apart; the obstacle starts at least 1 m from the
-//! robot (edge to edge) and a circling one never passes within 1 m of the start or the
-//! target, so no case is lost before it begins or unwinnable by construction. Each case
-//! draws one camera drop rate from the sweep's list.
+//! **What a family guarantees.** A crossing family's straight line collides
+//! (`straight_miss_m < 0`), and the obstacle has been in the camera's view for
+//! [`MIN_SEEN_S`] when it would — but a late-seen crosser's, in view for only
+//! [`LATE_SEEN_S`]; an escort or a parked obstacle is the situation itself, whatever the
+//! straight line does; a control's straight line misses by at least [`CONTROL_MISS_M`].
+//! Start and target lie in the camera's image (with a margin) no more than 18 m out, 5–12 m
+//! apart (a long trip: 15–25 m); the obstacle starts at least 1 m from the robot (edge to
+//! edge) and a circling one never passes within 1 m of the start or the target, so no case
+//! is lost before it begins. A parked obstacle may leave no room for the robot at the
+//! target: such a case is labelled infeasible ([`feasible`]), and a sweep reports it apart
+//! (the robot should not touch the obstacle, and cannot reach). Each case draws one camera
+//! drop rate from the sweep's list. The three first families and the controls draw exactly
+//! as they did before the others were added, so `--families` with those alone repeats an
+//! earlier sweep.
 //!
 //! ```
 //! use omnifuzz::sweep::families::{Family, generate};
 //! let a = generate(1, 7, &Family::ALL, &[0.0, 0.2])?;
 //! let b = generate(1, 7, &Family::ALL, &[0.0, 0.2])?;
 //! assert_eq!(a.scenario, b.scenario, "a case is a function of (seed, index)");
-//! if a.label.family == Some(Family::Control) {
-//!     assert!(a.label.straight_miss_m >= 1.0);
-//! } else {
-//!     assert!(a.label.straight_miss_m < 0.0);
+//! match a.label.family {
+//!     Some(Family::Control) => assert!(a.label.straight_miss_m >= 1.0),
+//!     Some(Family::Escort | Family::ParkedNearTarget) => {}
+//!     _ => assert!(a.label.straight_miss_m < 0.0),
 //! }
 //! # Ok::<(), anyhow::Error>(())
 //! ```
@@ -37,7 +44,7 @@ use std::f64::consts::PI;
 
 use anyhow::{Context, bail};
 use omnifuzz_common::bearing::wrap_angle;
-use omnifuzz_common::camera::PinholeCamera;
+use omnifuzz_common::camera::{Bursts, PinholeCamera};
 use omnifuzz_common::scenario::{Motion, Scenario};
 use omnifuzz_plant::Plant;
 use rand::{Rng, RngExt, SeedableRng};
@@ -64,6 +71,14 @@ const FAR_Y_M: f64 = 18.0;
 /// Pixels of margin a start or target keeps from the image's edges.
 const VIEW_MARGIN_PX: f64 = 20.0;
 
+/// A late-seen crosser enters the camera's image this long before it would meet the
+/// straight-line robot, s (shortest, longest): less than the EKF needs for a velocity.
+pub const LATE_SEEN_S: (f64, f64) = (0.75, 2.0);
+
+/// How far a parked obstacle's centre is from the target, m (nearest, farthest): where the
+/// "turn away" and "go to the target" rules meet.
+pub const PARKED_FROM_TARGET_M: (f64, f64) = (0.3, 1.5);
+
 /// A family of generated scenarios.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Family {
@@ -75,13 +90,50 @@ pub enum Family {
     /// The EKF's own model (white acceleration, 0.005–0.05 m²/s³) from a crossing
     /// velocity of 0.3–0.8 m/s.
     RandomAcceleration,
+    /// An obstacle standing still, its centre 0.3–1.5 m from the target
+    /// ([`PARKED_FROM_TARGET_M`]); where the robot's body cannot be within the target's
+    /// tolerance without touching it, the case is labelled infeasible.
+    ParkedNearTarget,
+    /// A constant-velocity crosser (0.3–1.6 m/s) that enters the camera's image only
+    /// 0.75–2 s before the meeting ([`LATE_SEEN_S`]): the track is young, its velocity
+    /// barely known.
+    LateSeen,
+    /// A constant-velocity crosser faster than the robot, 1.0–1.6 m/s.
+    FastCrosser,
+    /// An obstacle running beside the robot's path at about its cruise speed
+    /// (0.55–0.85 m/s, within 12° of the path), 1–2 m to one side, starting 0.5–2 m
+    /// behind it: no crossing, a companion the straight line may or may not touch.
+    Escort,
+    /// A faster obstacle (1.0–1.5 m/s) from behind, within 15° of the path, timed to run
+    /// the straight-line robot down.
+    FromBehind,
+    /// A constant-velocity crosser with the camera blind in bursts of 0.2–1 s, one every
+    /// 2–5 s of seeing on average (`camera.bursts`), besides the drop rate.
+    BurstDrops,
+    /// A constant-velocity crosser on a trip of 15–25 m (the others: 5–12 m), timeout 90 s.
+    LongTrip,
     /// Any of the three motions, timed 4–10 s away from the robot: a straight line misses.
     Control,
 }
 
 impl Family {
     /// Every family, in the order the sweep interleaves them.
-    pub const ALL: [Family; 4] =
+    pub const ALL: [Family; 11] = [
+        Family::ConstantVelocity,
+        Family::Circular,
+        Family::RandomAcceleration,
+        Family::ParkedNearTarget,
+        Family::LateSeen,
+        Family::FastCrosser,
+        Family::Escort,
+        Family::FromBehind,
+        Family::BurstDrops,
+        Family::LongTrip,
+        Family::Control,
+    ];
+
+    /// The families of the first sweeps (README's first tables; `--families` names them).
+    pub const FIRST: [Family; 4] =
         [Family::ConstantVelocity, Family::Circular, Family::RandomAcceleration, Family::Control];
 
     /// Its name on the command line and in reports.
@@ -90,6 +142,13 @@ impl Family {
             Family::ConstantVelocity => "constant-velocity",
             Family::Circular => "circular",
             Family::RandomAcceleration => "random-acceleration",
+            Family::ParkedNearTarget => "parked-near-target",
+            Family::LateSeen => "late-seen",
+            Family::FastCrosser => "fast-crosser",
+            Family::Escort => "escort",
+            Family::FromBehind => "from-behind",
+            Family::BurstDrops => "burst-drops",
+            Family::LongTrip => "long-trip",
             Family::Control => "control",
         }
     }
@@ -124,6 +183,9 @@ pub struct Label {
     pub straight_length_m: f64,
     /// The camera's drop rate.
     pub drop_rate: f64,
+    /// Whether any robot can reach the target: false when the obstacle, parked, leaves no
+    /// place within the target's tolerance for the robot's body ([`feasible`]).
+    pub feasible: bool,
 }
 
 /// A generated scenario and its label.
@@ -174,12 +236,7 @@ pub fn generate(seed: u64, index: usize, families: &[Family], drop_rates: &[f64]
         s.name = format!("s{seed}-{index:05}-{}", family.name());
         let line = straight_line(&s)?;
         let miss = line.miss_m;
-        let ok = if family.is_conflict() {
-            miss < 0.0 && line.seen_s >= MIN_SEEN_S
-        } else {
-            miss >= CONTROL_MISS_M
-        };
-        if !ok {
+        if !keeps_promise(family, &line) {
             continue;
         }
         // Through the file format, so a generated case is checked like any scenario and
@@ -192,6 +249,7 @@ pub fn generate(seed: u64, index: usize, families: &[Family], drop_rates: &[f64]
             straight_miss_m: miss,
             straight_length_m: length(&scenario),
             drop_rate: scenario.camera.drop_rate,
+            feasible: feasible(&scenario),
         };
         return Ok(Case { scenario, label });
     }
@@ -216,6 +274,39 @@ pub fn label_of(s: &Scenario) -> anyhow::Result<Label> {
         straight_miss_m: straight_miss(s)?,
         straight_length_m: length(s),
         drop_rate: s.camera.drop_rate,
+        feasible: feasible(s),
+    })
+}
+
+/// Whether a case drawn for `family` is what the family promises (module docs).
+fn keeps_promise(family: Family, line: &StraightLine) -> bool {
+    let (miss, seen) = (line.miss_m, line.seen_s);
+    if line.start_edge_m < 1.0 {
+        return false;
+    }
+    match family {
+        Family::Control => miss >= CONTROL_MISS_M,
+        Family::LateSeen => miss < 0.0 && (LATE_SEEN_S.0..LATE_SEEN_S.1).contains(&seen),
+        // A companion or a parked obstacle is the situation itself, hit or not.
+        Family::Escort | Family::ParkedNearTarget => true,
+        _ => miss < 0.0 && seen >= MIN_SEEN_S,
+    }
+}
+
+/// Whether the robot's body fits within the target's tolerance beside an obstacle that
+/// stands still (a moving one leaves the target free at some time: always feasible).
+/// The nearest free place to the target is on the line from the obstacle's centre
+/// through the target, `radii` from the centre: it is within the tolerance when the
+/// target is no deeper than that inside the obstacle's reach.
+pub fn feasible(s: &Scenario) -> bool {
+    let still = match &s.obstacle.motion {
+        Motion::ConstantVelocity { start, velocity, .. } if velocity == &[0.0, 0.0] => Some(*start),
+        _ => None,
+    };
+    let Some(o) = still else { return true };
+    s.target.waypoints().iter().all(|t| {
+        let d = (t[0] - o[0]).hypot(t[1] - o[1]);
+        d + s.target.tolerance_m >= s.robot.params.radius_m + s.obstacle.radius_m
     })
 }
 
@@ -289,7 +380,8 @@ fn tau(s: &Scenario) -> f64 {
 fn draw(rng: &mut ChaCha8Rng, family: Family, base: &Scenario, camera: &PinholeCamera) -> Option<Scenario> {
     let start = point_in_view(rng, camera)?;
     let heading = rng.random_range(-PI..PI);
-    let length = rng.random_range(5.0..12.0);
+    let length =
+        if family == Family::LongTrip { rng.random_range(15.0..25.0) } else { rng.random_range(5.0..12.0) };
     let target = [start[0] + length * heading.cos(), start[1] + length * heading.sin()];
     if !visible(camera, target) || target[1] > FAR_Y_M {
         return None;
@@ -297,6 +389,9 @@ fn draw(rng: &mut ChaCha8Rng, family: Family, base: &Scenario, camera: &PinholeC
     let mut s = base.clone();
     s.robot.start = start;
     s.target.set_single(target);
+    if family == Family::LongTrip {
+        s.timeout_s = 90.0;
+    }
     // Where and when the obstacle meets the straight-line robot: a quarter to three
     // quarters along, a little off the line and off time so that hits vary.
     let along = rng.random_range(0.25..0.75) * length;
@@ -329,7 +424,8 @@ fn draw(rng: &mut ChaCha8Rng, family: Family, base: &Scenario, camera: &PinholeC
             }
             Motion::Circular { center, radius_m, angular_speed, phase: wrap_angle(at - angular_speed * when) }
         }
-        kind => {
+        Family::ConstantVelocity | Family::RandomAcceleration => {
+            let kind = motion;
             let speed = if kind == Family::ConstantVelocity {
                 rng.random_range(0.3..1.0)
             } else {
@@ -348,8 +444,102 @@ fn draw(rng: &mut ChaCha8Rng, family: Family, base: &Scenario, camera: &PinholeC
                 }
             }
         }
+        _ => {
+            let path = Path { start, target, heading, meet, when, direction };
+            situation(rng, motion, &path, &mut s, camera)?
+        }
     };
     Some(s)
+}
+
+/// The straight path a case is drawn on, and where and when its obstacle is timed to
+/// meet the straight-line robot.
+struct Path {
+    start: [f64; 2],
+    target: [f64; 2],
+    /// Direction from start to target, rad.
+    heading: f64,
+    /// Where the meeting is, m.
+    meet: [f64; 2],
+    /// When, s.
+    when: f64,
+    /// A crossing direction, 30–150° off the path, rad.
+    direction: f64,
+}
+
+/// Constant velocity `speed` along `direction`, through `p.meet` at `p.when`.
+fn timed(p: &Path, direction: f64, speed: f64) -> Motion {
+    let velocity = [speed * direction.cos(), speed * direction.sin()];
+    let start = [p.meet[0] - velocity[0] * p.when, p.meet[1] - velocity[1] * p.when];
+    Motion::ConstantVelocity { start, velocity, bounds: None }
+}
+
+/// The obstacle of one of the situation families (all but the first three and the
+/// controls); may set the camera's bursts. None: a draw that cannot be that situation.
+fn situation(
+    rng: &mut ChaCha8Rng,
+    family: Family,
+    p: &Path,
+    s: &mut Scenario,
+    camera: &PinholeCamera,
+) -> Option<Motion> {
+    let degrees = |d: f64| d * PI / 180.0;
+    Some(match family {
+        Family::ParkedNearTarget => {
+            let d = rng.random_range(PARKED_FROM_TARGET_M.0..PARKED_FROM_TARGET_M.1);
+            let at = rng.random_range(-PI..PI);
+            let start = [p.target[0] + d * at.cos(), p.target[1] + d * at.sin()];
+            Motion::ConstantVelocity { start, velocity: [0.0, 0.0], bounds: None }
+        }
+        Family::LateSeen => {
+            // How far back along its line the crosser is out of the image, then the speed
+            // that brings it from there to the meeting in the time drawn.
+            // Of crossing directions 10° apart (30–150° off the path, either side), one
+            // whose crosser would come from outside the image at a speed of 0.3–1.6 m/s.
+            let seen = rng.random_range(LATE_SEEN_S.0..LATE_SEEN_S.1);
+            let out_of_image = |direction: f64| {
+                let (dx, dy) = (direction.cos(), direction.sin());
+                (1..800).map(|k| k as f64 * 0.05).find(|&d| {
+                    !camera
+                        .project(p.meet[0] - d * dx, p.meet[1] - d * dy)
+                        .is_some_and(|(u, v)| camera.in_image(u, v))
+                })
+            };
+            let candidates: Vec<(f64, f64)> = (0..13)
+                .flat_map(|k| [1.0, -1.0].map(|side| p.heading + side * degrees(30.0 + 10.0 * k as f64)))
+                .filter_map(|direction| Some((direction, out_of_image(direction)? / seen)))
+                .filter(|(_, speed)| (0.3..=1.6).contains(speed))
+                .collect();
+            if candidates.is_empty() {
+                return None;
+            }
+            let (direction, speed) = candidates[rng.random_range(0..candidates.len())];
+            timed(p, direction, speed)
+        }
+        Family::FastCrosser => timed(p, p.direction, rng.random_range(1.0..1.6)),
+        Family::Escort => {
+            let direction = p.heading + rng.random_range(-degrees(12.0)..degrees(12.0));
+            let speed = rng.random_range(0.55..0.85);
+            let aside = rng.random_range(1.0..2.0) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+            let behind = rng.random_range(0.5..2.0);
+            let (ux, uy) = (p.heading.cos(), p.heading.sin());
+            let start = [p.start[0] - behind * ux - aside * uy, p.start[1] - behind * uy + aside * ux];
+            let velocity = [speed * direction.cos(), speed * direction.sin()];
+            Motion::ConstantVelocity { start, velocity, bounds: None }
+        }
+        Family::FromBehind => {
+            let direction = p.heading + rng.random_range(-degrees(15.0)..degrees(15.0));
+            timed(p, direction, rng.random_range(1.0..1.5))
+        }
+        Family::BurstDrops => {
+            s.camera.bursts = Some(Bursts { every_s: rng.random_range(2.0..5.0), length_s: [0.2, 1.0] });
+            timed(p, p.direction, rng.random_range(0.3..1.0))
+        }
+        Family::LongTrip => timed(p, p.direction, rng.random_range(0.3..1.0)),
+        Family::ConstantVelocity | Family::Circular | Family::RandomAcceleration | Family::Control => {
+            return None;
+        }
+    })
 }
 
 /// The label's miss distance: the straight-line robot against the obstacle's true motion,
@@ -368,6 +558,8 @@ struct StraightLine {
     /// How long the obstacle had been in the camera's image, without a break, when that
     /// closest approach came (since t = 0 if it was in view all along), s.
     seen_s: f64,
+    /// The edge distance between the robot and the obstacle at t = 0, m.
+    start_edge_m: f64,
 }
 
 fn straight_line(s: &Scenario) -> anyhow::Result<StraightLine> {
@@ -382,7 +574,7 @@ fn straight_line(s: &Scenario) -> anyhow::Result<StraightLine> {
     let tau = tau(s);
     let period = s.period_s();
     let arrival = nominal_time(length, tau) + 1.0;
-    let mut line = StraightLine { miss_m: f64::INFINITY, seen_s: 0.0 };
+    let mut line = StraightLine { miss_m: f64::INFINITY, seen_s: 0.0, start_edge_m: f64::INFINITY };
     let mut seen_since = 0.0;
     let mut k = 0u64;
     loop {
@@ -394,10 +586,17 @@ fn straight_line(s: &Scenario) -> anyhow::Result<StraightLine> {
         }
         let edge = (o.x - a[0] - d * ux).hypot(o.y - a[1] - d * uy) - radii;
         if k == 0 && edge < 1.0 {
-            return Ok(StraightLine { miss_m: edge.min(0.0) - f64::EPSILON, seen_s: 0.0 });
+            return Ok(StraightLine {
+                miss_m: edge.min(0.0) - f64::EPSILON,
+                seen_s: 0.0,
+                start_edge_m: edge,
+            });
+        }
+        if k == 0 {
+            line.start_edge_m = edge;
         }
         if edge < line.miss_m {
-            line = StraightLine { miss_m: edge, seen_s: (t - seen_since).max(0.0) };
+            line = StraightLine { miss_m: edge, seen_s: (t - seen_since).max(0.0), ..line };
         }
         if t > arrival || t > s.timeout_s {
             return Ok(line);
@@ -418,11 +617,16 @@ mod tests {
 
     #[test]
     fn families_interleave_four_conflicts_to_one_control() {
-        let f: Vec<Family> = (0..100).map(|i| family_of(i, &Family::ALL)).collect();
+        let f: Vec<Family> = (0..100).map(|i| family_of(i, &Family::FIRST)).collect();
         assert_eq!(f.iter().filter(|f| **f == Family::Control).count(), 20);
         for kind in [Family::ConstantVelocity, Family::Circular, Family::RandomAcceleration] {
             let n = f.iter().filter(|f| **f == kind).count();
             assert!((26..=27).contains(&n), "{kind:?}: {n}");
+        }
+        let all: Vec<Family> = (0..1000).map(|i| family_of(i, &Family::ALL)).collect();
+        assert_eq!(all.iter().filter(|f| **f == Family::Control).count(), 200);
+        for kind in Family::ALL.into_iter().filter(|f| f.is_conflict()) {
+            assert_eq!(all.iter().filter(|f| **f == kind).count(), 80, "{kind:?}");
         }
         assert!((0..10).all(|i| family_of(i, &[Family::Circular]) == Family::Circular));
         assert!((0..10).all(|i| family_of(i, &[Family::Control]) == Family::Control));
@@ -430,23 +634,91 @@ mod tests {
 
     #[test]
     fn every_case_keeps_its_familys_promise() {
-        for index in 0..40 {
+        let mut infeasible = 0;
+        for index in 0..220 {
             let c = generate(3, index, &Family::ALL, &[0.0, 0.3]).unwrap();
             let s = &c.scenario;
+            let family = c.label.family.unwrap();
             let camera = s.camera.model().unwrap();
             assert!(visible(&camera, s.robot.start) && visible(&camera, s.target.first()), "{}", s.name);
-            assert!((5.0..12.0).contains(&c.label.straight_length_m), "{}", s.name);
+            let trip = if family == Family::LongTrip { 15.0..25.0 } else { 5.0..12.0 };
+            assert!(trip.contains(&c.label.straight_length_m), "{}", s.name);
             assert!([0.0, 0.3].contains(&c.label.drop_rate));
-            let family = c.label.family.unwrap();
-            if family.is_conflict() {
-                assert!(c.label.straight_miss_m < 0.0, "{}: {}", s.name, c.label.straight_miss_m);
-            } else {
-                assert!(c.label.straight_miss_m >= CONTROL_MISS_M, "{}", s.name);
+            let line = straight_line(s).unwrap();
+            assert!(line.start_edge_m >= 1.0, "{}: starts {} m away", s.name, line.start_edge_m);
+            assert_eq!(c.label.feasible, feasible(s));
+            let miss = c.label.straight_miss_m;
+            let (o, v) = match s.obstacle.motion {
+                Motion::ConstantVelocity { start, velocity, .. } => (start, velocity),
+                _ => ([f64::NAN; 2], [f64::NAN; 2]),
+            };
+            let speed = v[0].hypot(v[1]);
+            match family {
+                Family::Control => assert!(miss >= CONTROL_MISS_M, "{}", s.name),
+                Family::ParkedNearTarget => {
+                    let t = s.target.first();
+                    let d = (t[0] - o[0]).hypot(t[1] - o[1]);
+                    assert!(speed == 0.0 && (0.3..1.5).contains(&d), "{}: {d}", s.name);
+                    infeasible += usize::from(!c.label.feasible);
+                    assert_eq!(c.label.feasible, d + s.target.tolerance_m >= 0.55, "{}: {d}", s.name);
+                }
+                Family::Escort => {
+                    let heading = (t_of(s)[1] - s.robot.start[1]).atan2(t_of(s)[0] - s.robot.start[0]);
+                    let off = wrap_angle(v[1].atan2(v[0]) - heading).abs();
+                    assert!((0.55..0.85).contains(&speed) && off < 12f64.to_radians(), "{}", s.name);
+                }
+                _ => {
+                    assert!(miss < 0.0, "{}: {miss}", s.name);
+                    let seen = if family == Family::LateSeen {
+                        LATE_SEEN_S.0..LATE_SEEN_S.1
+                    } else {
+                        MIN_SEEN_S..1e9
+                    };
+                    assert!(seen.contains(&line.seen_s), "{}: seen {} s", s.name, line.seen_s);
+                }
+            }
+            match family {
+                Family::FastCrosser => assert!((1.0..1.6).contains(&speed), "{}", s.name),
+                Family::FromBehind => assert!((1.0..1.5).contains(&speed), "{}", s.name),
+                Family::BurstDrops => assert!(s.camera.bursts.is_some()),
+                _ => assert!(s.camera.bursts.is_none()),
             }
             assert_eq!(c.label.motion, motion_name(&s.obstacle.motion));
-            if family.is_conflict() {
+            if Family::FIRST.contains(&family) && family.is_conflict() {
                 assert_eq!(c.label.motion, family.name());
             }
+        }
+        assert!(infeasible > 0, "some parked obstacles leave no room at the target");
+    }
+
+    fn t_of(s: &Scenario) -> [f64; 2] {
+        s.target.first()
+    }
+
+    #[test]
+    fn the_first_families_draw_what_they_drew_before_the_others_came() {
+        // Labels of seed 1's first ten cases as `sweep --count 10 --seed 1` wrote them
+        // (sweep.csv, f7b9c3c) before the situation families were added.
+        let before = [
+            (-0.547199, 6.535272),
+            (-0.447737, 6.739960),
+            (-0.209916, 9.439688),
+            (-0.187838, 7.743183),
+            (1.925791, 10.679515),
+            (-0.475344, 8.757965),
+            (-0.109433, 9.216848),
+            (-0.255176, 8.106303),
+            (-0.452980, 11.658604),
+            (2.123224, 11.948395),
+        ];
+        for (i, (miss, length)) in before.into_iter().enumerate() {
+            let c = generate(1, i, &Family::FIRST, &[0.0, 0.2, 0.5]).unwrap();
+            let l = &c.label;
+            assert!(
+                (l.straight_miss_m - miss).abs() < 1e-6 && (l.straight_length_m - length).abs() < 1e-6,
+                "{i}"
+            );
+            assert!(l.feasible);
         }
     }
 

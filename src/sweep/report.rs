@@ -38,6 +38,8 @@ pub struct Record {
     pub straight_miss_m: f64,
     /// Length of the straight line, m.
     pub straight_length_m: f64,
+    /// Whether any robot can reach the target ([`super::families::feasible`]).
+    pub feasible: bool,
     /// The controller's name.
     pub controller: String,
     /// `estimate` or `truth`.
@@ -80,6 +82,7 @@ impl Record {
             drop_rate: l.drop_rate,
             straight_miss_m: l.straight_miss_m,
             straight_length_m: l.straight_length_m,
+            feasible: l.feasible,
             controller: spec.name.clone(),
             obstacle_source: super::source_name(spec.obstacle).to_string(),
             outcome: if diverged { "diverged" } else { summary.outcome.name() }.to_string(),
@@ -103,7 +106,7 @@ impl Record {
 /// The header of `sweep.csv`.
 pub const CSV_HEADER: &str = "case,scenario,family,motion,drop_rate,straight_miss_m,straight_length_m,\
 controller,obstacle_source,outcome,time_to_goal_s,duration_s,min_clearance_m,path_length_m,path_ratio,\
-ekf_rmse_m,lost_cycles,saturated_cycles,cycles";
+ekf_rmse_m,lost_cycles,saturated_cycles,cycles,feasible";
 
 /// A text cell, quoted if it holds a comma, a quote or a line break (RFC 4180).
 fn cell(s: &str) -> String {
@@ -123,7 +126,7 @@ pub fn csv(records: &[Record]) -> String {
     for r in records {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.case,
             cell(&r.scenario),
             r.family,
@@ -142,7 +145,8 @@ pub fn csv(records: &[Record]) -> String {
             number(r.ekf_rmse_m),
             r.lost_cycles,
             r.saturated_cycles,
-            r.cycles
+            r.cycles,
+            r.feasible
         );
     }
     s
@@ -190,8 +194,10 @@ fn sorted(v: impl Iterator<Item = f64>) -> Vec<f64> {
 pub struct GroupStats {
     /// The controller.
     pub controller: String,
-    /// The group: `all`, `conflicts`, `controls`, `family:<name>`, `motion:<name>`,
-    /// `drop_rate:<rate>`.
+    /// The group: `all`, `conflicts`, `controls`, `files`, `family:<name>`,
+    /// `motion:<name>`, `drop_rate:<rate>` — of the cases a robot can reach — and
+    /// `unreachable`, the cases it cannot (a parked obstacle on the target: there the
+    /// collisions count, not the rate).
     pub group: String,
     /// Runs in the group.
     pub runs: usize,
@@ -251,8 +257,12 @@ pub struct Aggregates {
     pub comparisons: Vec<Comparison>,
 }
 
-/// The groups a record belongs to, in report order.
+/// The groups a record belongs to, in report order: a case no robot can reach is in
+/// `unreachable` alone, so that every rate is of cases that can be won.
 fn groups_of(r: &Record) -> Vec<String> {
+    if !r.feasible {
+        return vec!["unreachable".into()];
+    }
     let kind = match r.family.as_str() {
         "control" => "controls",
         "file" => "files",
@@ -302,7 +312,9 @@ pub fn aggregate(records: &[Record], controllers: &[String]) -> Aggregates {
         }
     }
     // Fixed order: the summary groups first, then each kind of group sorted.
-    let rank = |g: &str| ["all", "conflicts", "controls", "files"].iter().position(|x| *x == g).unwrap_or(4);
+    let rank = |g: &str| {
+        ["all", "conflicts", "controls", "files", "unreachable"].iter().position(|x| *x == g).unwrap_or(5)
+    };
     names.sort_by(|a, b| rank(a).cmp(&rank(b)).then_with(|| a.cmp(b)));
     let mut groups = Vec::new();
     for c in controllers {
@@ -451,6 +463,7 @@ mod tests {
             drop_rate: 0.2,
             straight_miss_m: -0.1,
             straight_length_m: 10.0,
+            feasible: true,
             controller: controller.into(),
             obstacle_source: "estimate".into(),
             outcome: outcome.into(),
@@ -494,6 +507,15 @@ mod tests {
         // The first groups are the summary ones.
         assert_eq!(agg.groups[0].group, "all");
         assert_eq!(agg.groups[1].group, "conflicts");
+        // A case no robot can reach is counted apart, never against a rate.
+        let mut walled = record(3, "a", "parked-near-target", "timeout", None, 0.02);
+        walled.feasible = false;
+        let with = aggregate(&[r.clone(), vec![walled]].concat(), &["a".into(), "b".into()]);
+        let g = |g: &str| with.groups.iter().find(|x| x.controller == "a" && x.group == g).cloned();
+        assert_eq!(g("all").unwrap().runs, 3);
+        assert_eq!(g("conflicts").unwrap().runs, 2);
+        assert!(g("family:parked-near-target").is_none());
+        assert_eq!(g("unreachable").map(|u| (u.runs, u.timeouts, u.collisions)), Some((1, 1, 0)));
     }
 
     #[test]
