@@ -34,6 +34,12 @@ use omnifuzz_common::scenario::{ControllerConfig, ControllerKind, FisRef, Scenar
 use crate::fuzzy::{Fis, FisLoadError, FisParseError};
 use omnifuzz_common::guard::{Guard, TrackMotion, Verdict};
 
+/// Fastest an obstacle may move (its velocity less its uncertainty) for a clear route to
+/// count, m/s: the rule is for obstacles standing near the route, which the law orbits; a
+/// moving one is the law's and the guard's (let through, the robot cut in front of
+/// crossers: seed 31's constant-velocity family 0 → 8 collisions).
+const STANDING_MPS: f64 = 0.1;
+
 /// The fuzzy systems' inputs of one step (logged with every cycle).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct FuzzyInputs {
@@ -135,6 +141,9 @@ pub struct Controller {
     obstacle_radius_m: f64,
     /// Built from `config.guard` with the robot and the force system's range.
     guard: Option<Guard>,
+    /// The speed the law drives at far from the target and any obstacle, m/s: the force
+    /// system's far answer over the damping (set when built).
+    cruise: f64,
 }
 
 fn check_shape(fis: &Fis, role: &'static str, inputs: &[usize]) -> Result<(), ControllerError> {
@@ -194,6 +203,9 @@ impl ControllerBuilder {
         check_shape(&self.0.angle_fis, "angle", &[3])?;
         let mut c = self.0;
         c.dynamics = c.params.dynamics();
+        let mut far = [0.0];
+        let _ = c.force_fis.evaluate(&[10.0, 1e6][..c.force_fis.num_inputs()], &mut far);
+        c.cruise = if c.config.damping > 0.0 { (far[0] / c.config.damping).max(0.1) } else { 1.0 };
         // The guard's full force is the most the force system can answer.
         let full_force = c.force_fis.spec().outputs[0].range.1;
         c.guard = c.config.guard.map(|g| {
@@ -222,6 +234,7 @@ impl Controller {
             heading: 0.0,
             obstacle_radius_m: 0.3,
             guard: None,
+            cruise: 0.7,
         })
     }
 
@@ -345,6 +358,14 @@ impl Controller {
         if self.config.kind == ControllerKind::PotentialField {
             return self.potential_field_step(target, robot, obstacle, margin, inputs);
         }
+        // A clear route is seen as no obstacle, and needs no guard: the guard's prediction
+        // holds the command for its horizon and so drives through the target, where this
+        // one stops.
+        let clear =
+            obstacle.is_some_and(|o| self.route_is_clear(target, robot, &o, motion.velocity_sigma, margin));
+        if clear {
+            inputs.r12 = 1e6;
+        }
         let mut f = [0.0];
         let mut a = [0.0];
         // Inputs are finite by construction and the shapes were checked at load, so the
@@ -365,7 +386,7 @@ impl Controller {
         let dir = wrap_angle(inputs.reference + alpha);
         let (mut ux, mut uy) = (dir.cos(), dir.sin());
         let mut guarded = false;
-        if let (Some(guard), Some(o)) = (&self.guard, obstacle)
+        if let (Some(guard), Some(o), false) = (&self.guard, obstacle, clear)
             && let Verdict::Steer { direction, force: f, .. } =
                 guard.check(robot, &o, motion, margin, (ux, uy), force)
         {
@@ -391,6 +412,56 @@ impl Controller {
             fis_defaulted: fd || ad,
             guarded,
         }
+    }
+
+    /// Whether the straight route to `target` clears the obstacle `o`, standing (its
+    /// velocity less its uncertainty `velocity_sigma` at most [`STANDING_MPS`]), by
+    /// `clear_route_m` + `margin`, edge to edge, over the next `lookahead_s` (see
+    /// `ControllerConfig::clear_route_m`): the robot at its cruise speed along the route
+    /// and at rest once there, the obstacle on that velocity. Both
+    /// pieces of that motion are straight lines relative to each other, so the closest
+    /// approach of each is in closed form.
+    fn route_is_clear(
+        &self,
+        target: [f64; 2],
+        robot: &RobotState,
+        o: &ObstacleState,
+        velocity_sigma: f64,
+        margin: f64,
+    ) -> bool {
+        let horizon = self.config.lookahead_s;
+        let needed = self.params.radius_m + self.obstacle_radius_m + self.config.clear_route_m + margin;
+        if !needed.is_finite() || !velocity_sigma.is_finite() {
+            return false;
+        }
+        // A velocity within its uncertainty of zero is taken as zero: a parked obstacle's
+        // estimate wanders by a few cm/s (the EKF's random-acceleration model never lets
+        // σ_v settle at 0), and 3 s of that would bring it onto a target beside it; that
+        // wander is the uncertainty itself, so it asks for no more room.
+        let speed = length(o.vx, o.vy);
+        let keep = if speed > velocity_sigma { 1.0 - velocity_sigma / speed } else { 0.0 };
+        let o = ObstacleState { vx: o.vx * keep, vy: o.vy * keep, ..*o };
+        if speed * keep > STANDING_MPS {
+            return false;
+        }
+        let (dx, dy) = (target[0] - robot.x, target[1] - robot.y);
+        let r2 = length(dx, dy);
+        let arrive = r2 / self.cruise;
+        let (ux, uy) = if r2 > 1e-9 { (dx / r2 * self.cruise, dy / r2 * self.cruise) } else { (0.0, 0.0) };
+        // Closest distance of `a + b·t` over [t0, t1].
+        let closest = |a: (f64, f64), b: (f64, f64), t0: f64, t1: f64| {
+            let bb = b.0 * b.0 + b.1 * b.1;
+            let t = if bb > 1e-12 { (-(a.0 * b.0 + a.1 * b.1) / bb).clamp(t0, t1) } else { t0 };
+            length(a.0 + b.0 * t, a.1 + b.1 * t)
+        };
+        let driving =
+            closest((o.x - robot.x, o.y - robot.y), (o.vx - ux, o.vy - uy), 0.0, arrive.min(horizon));
+        let there = if arrive < horizon {
+            closest((o.x - target[0], o.y - target[1]), (o.vx, o.vy), arrive, horizon)
+        } else {
+            f64::INFINITY
+        };
+        driving.min(there) >= needed
     }
 
     /// The potential field's step: its acceleration, then the same heading hold, feedback
@@ -530,6 +601,44 @@ mod tests {
         let err =
             Controller::builder(angle_as_force.clone(), angle_as_force).build().unwrap_err().to_string();
         assert!(err.contains("1 or 2 input(s)"), "{err}");
+    }
+
+    #[test]
+    fn a_route_that_clears_the_obstacle_sees_no_obstacle_and_one_it_meets_does() {
+        let k = controller(ControllerConfig { clear_route_m: 0.2, ..Default::default() });
+        let robot = moving();
+        let at_rest = |x, y| ObstacleState { x, y, vx: 0.0, vy: 0.0 };
+        let clear = |o: ObstacleState, sigma| k.route_is_clear([10.0, 0.0], &robot, &o, sigma, 0.0);
+        // Parked 0.9 m beyond a target 2 m ahead: the robot stops before it (0.35 m of
+        // edge clearance, 0.2 asked) — but not with the target 0.7 m from it.
+        let near = RobotState { x: 8.0, ..robot };
+        assert!(k.route_is_clear([10.0, 0.0], &near, &at_rest(10.9, 0.0), 0.0, 0.0));
+        assert!(!k.route_is_clear([10.0, 0.0], &near, &at_rest(10.7, 0.0), 0.0, 0.0));
+        // On the route, or beside it within the radii and the clearance: in the way.
+        assert!(!clear(at_rest(1.5, 0.0), 0.0));
+        assert!(!clear(at_rest(1.5, 0.7), 0.0));
+        assert!(clear(at_rest(1.5, 0.8), 0.0));
+        // A moving obstacle is the law's and the guard's, whatever its path: a crosser
+        // on its way through the route, or gone past it.
+        let crosser = ObstacleState { x: 1.4, y: 1.4, vx: 0.0, vy: -0.7 };
+        assert!(!clear(crosser, 0.0));
+        assert!(!clear(ObstacleState { y: -1.4, vy: -0.7, ..crosser }, 0.0));
+        // A velocity within its uncertainty of zero is zero: an estimate creeping at
+        // 0.15 m/s is a mover when it is sure, a standing obstacle when σ_v is 0.1 m/s.
+        let creeping = ObstacleState { vx: 0.0, vy: -0.15, ..at_rest(2.0, 1.5) };
+        assert!(!clear(creeping, 0.0));
+        assert!(clear(creeping, 0.1));
+        assert!(!clear(creeping, f64::INFINITY), "no number is no trust");
+        // Off (the default), nothing is ever clear, and the law is what it was.
+        let off = controller(ControllerConfig::default());
+        assert!(!off.route_is_clear([10.0, 0.0], &robot, &at_rest(5.0, 9.0), 0.0, 0.0));
+        let o = Some(at_rest(10.9, 0.0));
+        assert_eq!(
+            off.step(&near, o),
+            controller(ControllerConfig { clear_route_m: f64::INFINITY, ..Default::default() })
+                .step(&near, o)
+        );
+        assert_eq!(k.step(&near, o).inputs.r12, 1e6, "a clear route reads as no obstacle");
     }
 
     #[test]

@@ -149,6 +149,17 @@ pub struct ControllerConfig {
     pub receding_discount_s: f64,
     /// How much nearer a coasted obstacle is taken to be (R12 lowered), m.
     pub coast_margin_m: f64,
+    /// The obstacle counts as far (R12 in FA: the angle system seeks the target) while the
+    /// straight route to the target clears it by at least this, edge to edge, over the
+    /// next `lookahead_s`: the robot driving to the target at its cruise speed and
+    /// stopping there, the obstacle on its estimated velocity, and the clearance asked
+    /// growing by the velocity's uncertainty (σ_v · `lookahead_s` / 2). An obstacle
+    /// parked beside the target otherwise holds the robot in orbit, the "turn away" and
+    /// "go to the target" rules in balance. `inf` (the default): never, the law as it was.
+    /// Not yet the default: at 0.2 m it breaks the orbit (a parked obstacle's target
+    /// reached 0 → 78 % on seed 21's sweep) but crossers' collisions rose (fis/README.md,
+    /// "Work in progress"). m.
+    pub clear_route_m: f64,
     /// Estimate older than this: the controller commands a stop. s.
     pub stop_after_s: f64,
     /// Deceleration of that stop, m/s².
@@ -219,6 +230,7 @@ impl Default for ControllerConfig {
             receding_discount_s: 2.0,
             coast_after_cycles: 3,
             coast_margin_m: 0.5,
+            clear_route_m: f64::INFINITY,
             stop_after_s: 1.0,
             stop_decel: 1.0,
             guard: None,

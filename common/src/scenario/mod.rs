@@ -374,6 +374,11 @@ impl Scenario {
         check(k.coast_margin_m >= 0.0, "controller.coast_margin_m", "must not be negative")?;
         check(k.stop_after_s > 0.0, "controller.stop_after_s", "must be positive")?;
         check(k.stop_decel > 0.0, "controller.stop_decel", "must be positive")?;
+        check(
+            k.clear_route_m >= 0.0 && !k.clear_route_m.is_nan(),
+            "controller.clear_route_m",
+            "must be 0 or more (inf: never)",
+        )?;
         if let Some(g) = &k.guard {
             finite(&[g.horizon_s, g.margin_m, g.steer_extra_m, g.turn_window_s], "controller.guard")?;
             check(
