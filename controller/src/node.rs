@@ -42,7 +42,9 @@
 use heapless::Deque;
 use omnifuzz_common::counts::ReceiverCounts;
 use omnifuzz_common::intake::{Admission, Intake, Origin, Sequence};
-use omnifuzz_common::messages::{CommandFlags, EstimateFlags, ObstacleEstimate, SensorFrame, WheelCommand};
+use omnifuzz_common::messages::{
+    CommandFlags, EstimateFlags, ObstacleEstimate, SensorFrame, TrackStatus, WheelCommand,
+};
 use omnifuzz_common::obstacle::ObstacleState;
 
 use crate::Controller;
@@ -111,6 +113,9 @@ pub struct ControllerNode {
     resets: u64,
     /// The obstacle's turn rate, for the guard (kept only when there is one).
     turn: Option<TurnRate>,
+    /// `(epoch, cycle)` of the first lost estimate since the track was last current: a
+    /// lost track is remembered from there for `remember_lost_s` ([`Self::remembered`]).
+    lost_since: Option<(u64, u64)>,
 }
 
 impl ControllerNode {
@@ -139,6 +144,7 @@ impl ControllerNode {
             unanswerable: 0,
             resets: 0,
             turn,
+            lost_since: None,
         }
     }
 
@@ -227,6 +233,13 @@ impl ControllerNode {
         }
         self.estimator_gone = false;
         self.last_estimate_rx = Some(now_ns);
+        if e.track_status() == Some(TrackStatus::Lost) {
+            if self.lost_since.is_none_or(|(epoch, _)| epoch != e.epoch) {
+                self.lost_since = Some((e.epoch, e.cycle));
+            }
+        } else {
+            self.lost_since = None;
+        }
         let _ = self.waiting.push_back(*e);
     }
 
@@ -345,13 +358,14 @@ impl ControllerNode {
                 (self.controller.stop(&robot, self.period_s), 0.0, 0.0, [f64::NAN; 5], [f64::NAN; 3])
             }
             Answer::Normal | Answer::Coast => {
-                let margin = if how == Answer::Coast { self.controller.config().coast_margin_m } else { 0.0 };
+                let coast = if how == Answer::Coast { self.controller.config().coast_margin_m } else { 0.0 };
                 let motion = self.turn.map_or(TrackMotion::default(), |t| TrackMotion {
                     turn_rate: t.rate(),
                     velocity_sigma: velocity_sigma(e),
                 });
-                let out =
-                    self.controller.step_to(f.target, &robot, e.is_current().then_some(seen), motion, margin);
+                let (obstacle, margin) =
+                    if e.is_current() { (Some(seen), coast) } else { self.remembered(e, f.cycle, coast) };
+                let out = self.controller.step_to(f.target, &robot, obstacle, motion, margin);
                 flags = flags
                     .with(CommandFlags::SATURATED, out.saturated)
                     .with(CommandFlags::FIS_DEFAULTED, out.fis_defaulted)
@@ -390,6 +404,30 @@ impl ControllerNode {
     }
 }
 
+impl ControllerNode {
+    /// A lost track at frame `cycle`, while `remember_lost_s` has not passed since it was
+    /// lost: the estimate as it was then (the filter holds it), extrapolated on its
+    /// velocity to the frame, taken nearer by the coasting margin plus σ_v × the time
+    /// since. The estimator loses a track after `lost_after_s` without a measurement: a
+    /// camera blind for a second, or an obstacle out of its view beside the robot, and a
+    /// controller that forgot it at once turned back into it (sweep families burst-drops
+    /// and escort). `(None, 0)`: forgotten, or never lost.
+    fn remembered(&self, e: &ObstacleEstimate, cycle: u64, coast: f64) -> (Option<ObstacleState>, f64) {
+        let keep = self.controller.config().remember_lost_s;
+        match self.lost_since {
+            Some((epoch, since)) if epoch == e.epoch && e.track_status() == Some(TrackStatus::Lost) => {
+                let dt = cycle.saturating_sub(since) as f64 * self.period_s;
+                if dt >= keep {
+                    return (None, 0.0);
+                }
+                let margin = self.controller.config().coast_margin_m.max(coast) + velocity_sigma(e) * dt;
+                (Some(e.obstacle().extrapolate(dt)), margin)
+            }
+            _ => (None, 0.0),
+        }
+    }
+}
+
 /// The standard deviation of an estimate's velocity, m/s: √(P[ẋẋ] + P[ẏẏ]) of eq. 8's
 /// state order (x, ẋ, y, ẏ).
 fn velocity_sigma(e: &ObstacleEstimate) -> f64 {
@@ -411,7 +449,7 @@ mod tests {
     use super::*;
     use crate::fuzzy::Fis;
     use crate::systems;
-    use omnifuzz_common::messages::TrackStatus;
+    use omnifuzz_common::scenario::ControllerConfig;
 
     const RATE: f64 = 1000.0;
     const PERIOD_NS: u64 = 1_000_000;
@@ -621,6 +659,51 @@ mod tests {
         n.on_estimate(&e, O, 0);
         let c = n.next_command(0).unwrap();
         assert_eq!((c.epoch, c.cycle, mode(&c)), (2, 0, "normal"));
+    }
+
+    #[test]
+    fn a_lost_track_is_remembered_for_remember_lost_s_moving_on_then_forgotten() {
+        let remembering = |keep: f64| {
+            let fis = |n| Fis::from_fis_str(systems::builtin(n).unwrap(), n).unwrap();
+            let config = ControllerConfig { remember_lost_s: keep, ..Default::default() };
+            let c = Controller::builder(fis("force"), fis("angle")).config(config).build().unwrap();
+            let mut n = ControllerNode::new(c, RATE);
+            n.follow_plant(O);
+            n.follow_estimator(O);
+            n
+        };
+        // Lost at cycle 0 just ahead of the robot, drifting across its path at 0.5 m/s.
+        let lost = |k| ObstacleEstimate {
+            status: TrackStatus::Lost.to_wire(),
+            state: [6.4, 0.5, 9.4, 0.0],
+            covariance: [0.0; 16],
+            ..estimate(k)
+        };
+        let answer = |n: &mut ControllerNode, k: u64| {
+            n.on_frame(&frame(k), O, k * PERIOD_NS);
+            n.on_estimate(&lost(k), O, k * PERIOD_NS);
+            n.next_command(k * PERIOD_NS).unwrap()
+        };
+        let mut forgetful = remembering(0.0);
+        let mut keeping = remembering(3.0);
+        let first = (answer(&mut forgetful, 0), answer(&mut keeping, 0));
+        assert_eq!(first.0.fuzzy_inputs[3], 1e6, "forgotten at once: no obstacle");
+        assert!(
+            first.1.fuzzy_inputs[3] < 1e6 && first.1.alpha != first.0.alpha,
+            "{:?}",
+            first.1.fuzzy_inputs
+        );
+        // 1 s on it is where the lost estimate's velocity took it, and still avoided …
+        let later = answer(&mut keeping, 1000);
+        assert!(later.fuzzy_inputs[3] < 1e6);
+        assert_ne!(later.fuzzy_inputs[1], first.1.fuzzy_inputs[1], "its bearing moved on with it");
+        // … until remember_lost_s has passed.
+        assert_eq!(answer(&mut keeping, 3001).fuzzy_inputs[3], 1e6);
+        // A track found again is current, and its next loss starts the clock again.
+        keeping.on_frame(&frame(3002), O, 3002 * PERIOD_NS);
+        keeping.on_estimate(&estimate(3002), O, 3002 * PERIOD_NS);
+        let _ = keeping.next_command(3002 * PERIOD_NS);
+        assert!(answer(&mut keeping, 3003).fuzzy_inputs[3] < 1e6);
     }
 
     #[test]

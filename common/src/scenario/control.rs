@@ -160,6 +160,12 @@ pub struct ControllerConfig {
     /// reached 0 → 78 % on seed 21's sweep) but crossers' collisions rose (fis/README.md,
     /// "Work in progress"). m.
     pub clear_route_m: f64,
+    /// A lost track (the estimator had no measurement for `estimator.lost_after_s`) is
+    /// still avoided for this long after it was lost: where it was, moved on at its
+    /// velocity, taken nearer by `coast_margin_m` plus its velocity's σ times the time
+    /// since. 0 (the default): forgotten at once, the law as it was. Not yet the default
+    /// (fis/README.md, "Work in progress"). s.
+    pub remember_lost_s: f64,
     /// Estimate older than this: the controller commands a stop. s.
     pub stop_after_s: f64,
     /// Deceleration of that stop, m/s².
@@ -231,6 +237,7 @@ impl Default for ControllerConfig {
             coast_after_cycles: 3,
             coast_margin_m: 0.5,
             clear_route_m: f64::INFINITY,
+            remember_lost_s: 0.0,
             stop_after_s: 1.0,
             stop_decel: 1.0,
             guard: None,

@@ -374,6 +374,12 @@ impl Scenario {
         check(k.coast_margin_m >= 0.0, "controller.coast_margin_m", "must not be negative")?;
         check(k.stop_after_s > 0.0, "controller.stop_after_s", "must be positive")?;
         check(k.stop_decel > 0.0, "controller.stop_decel", "must be positive")?;
+        finite(&[k.remember_lost_s], "controller.remember_lost_s")?;
+        check(
+            (0.0..=60.0).contains(&k.remember_lost_s),
+            "controller.remember_lost_s",
+            "must be in [0, 60] s",
+        )?;
         check(
             k.clear_route_m >= 0.0 && !k.clear_route_m.is_nan(),
             "controller.clear_route_m",
