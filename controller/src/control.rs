@@ -34,11 +34,26 @@ use omnifuzz_common::scenario::{ControllerConfig, ControllerKind, FisRef, Scenar
 use crate::fuzzy::{Fis, FisLoadError, FisParseError};
 use omnifuzz_common::guard::{Guard, TrackMotion, Verdict};
 
-/// Fastest an obstacle may move (its velocity less its uncertainty) for a clear route to
-/// count, m/s: the rule is for obstacles standing near the route, which the law orbits; a
-/// moving one is the law's and the guard's (let through, the robot cut in front of
+/// Fastest an obstacle may move (its velocity less its uncertainty) and still count as
+/// standing, m/s: a standing obstacle's clear route needs `clear_route_m` and no guard; a
+/// moving one's needs [`MOVING_EXTRA_M`] and σ_v·`lookahead_s`/2 more, and the guard
+/// still checks the command (with a standing one's room alone the robot cut in front of
 /// crossers: seed 31's constant-velocity family 0 → 8 collisions).
 const STANDING_MPS: f64 = 0.1;
+
+/// How much more room a moving obstacle's clear route asks, m.
+const MOVING_EXTRA_M: f64 = 0.5;
+
+/// What the straight route to the target meets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Route {
+    /// The obstacle, or the room it asks.
+    Blocked,
+    /// Nothing: the obstacle stands clear of it (the guard is not asked).
+    ClearOfStanding,
+    /// Nothing: the obstacle moves clear of it (the guard still checks the command).
+    ClearOfMover,
+}
 
 /// The fuzzy systems' inputs of one step (logged with every cycle).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -361,9 +376,9 @@ impl Controller {
         // A clear route is seen as no obstacle, and needs no guard: the guard's prediction
         // holds the command for its horizon and so drives through the target, where this
         // one stops.
-        let clear =
-            obstacle.is_some_and(|o| self.route_is_clear(target, robot, &o, motion.velocity_sigma, margin));
-        if clear {
+        let route = obstacle
+            .map_or(Route::Blocked, |o| self.route_past(target, robot, &o, motion.velocity_sigma, margin));
+        if route != Route::Blocked {
             inputs.r12 = 1e6;
         }
         let mut f = [0.0];
@@ -386,7 +401,7 @@ impl Controller {
         let dir = wrap_angle(inputs.reference + alpha);
         let (mut ux, mut uy) = (dir.cos(), dir.sin());
         let mut guarded = false;
-        if let (Some(guard), Some(o), false) = (&self.guard, obstacle, clear)
+        if let (Some(guard), Some(o), false) = (&self.guard, obstacle, route == Route::ClearOfStanding)
             && let Verdict::Steer { direction, force: f, .. } =
                 guard.check(robot, &o, motion, margin, (ux, uy), force)
         {
@@ -414,13 +429,16 @@ impl Controller {
         }
     }
 
-    /// Whether the straight route to `target` clears the obstacle `o`, standing (its
-    /// velocity less its uncertainty `velocity_sigma` at most [`STANDING_MPS`]), by
-    /// `clear_route_m` + `margin`, edge to edge, over the next `lookahead_s` (see
-    /// `ControllerConfig::clear_route_m`): the robot at its cruise speed along the route
-    /// and at rest once there, the obstacle on that velocity. Both
-    /// pieces of that motion are straight lines relative to each other, so the closest
-    /// approach of each is in closed form.
+    /// What the straight route to `target` meets of the obstacle `o` (see
+    /// `ControllerConfig::clear_route_m`): over the next `lookahead_s`, the robot at its
+    /// cruise speed along the route and at rest once there, the obstacle on its velocity
+    /// (a standing one's, within its uncertainty `velocity_sigma` of zero, taken as zero);
+    /// clear when the closest approach leaves `clear_route_m` + `margin` edge to edge, and
+    /// for a moving one [`MOVING_EXTRA_M`] + σ_v·`lookahead_s`/2 more. Both pieces of
+    /// that motion are straight lines relative to each other, so the closest approach of
+    /// each is in closed form.
+    /// Whether [`Self::route_past`] finds the route clear.
+    #[cfg(test)]
     fn route_is_clear(
         &self,
         target: [f64; 2],
@@ -429,10 +447,21 @@ impl Controller {
         velocity_sigma: f64,
         margin: f64,
     ) -> bool {
+        self.route_past(target, robot, o, velocity_sigma, margin) != Route::Blocked
+    }
+
+    fn route_past(
+        &self,
+        target: [f64; 2],
+        robot: &RobotState,
+        o: &ObstacleState,
+        velocity_sigma: f64,
+        margin: f64,
+    ) -> Route {
         let horizon = self.config.lookahead_s;
         let needed = self.params.radius_m + self.obstacle_radius_m + self.config.clear_route_m + margin;
         if !needed.is_finite() || !velocity_sigma.is_finite() {
-            return false;
+            return Route::Blocked;
         }
         // A velocity within its uncertainty of zero is taken as zero: a parked obstacle's
         // estimate wanders by a few cm/s (the EKF's random-acceleration model never lets
@@ -440,10 +469,12 @@ impl Controller {
         // wander is the uncertainty itself, so it asks for no more room.
         let speed = length(o.vx, o.vy);
         let keep = if speed > velocity_sigma { 1.0 - velocity_sigma / speed } else { 0.0 };
-        let o = ObstacleState { vx: o.vx * keep, vy: o.vy * keep, ..*o };
-        if speed * keep > STANDING_MPS {
-            return false;
-        }
+        let standing = speed * keep <= STANDING_MPS;
+        let (o, needed) = if standing {
+            (ObstacleState { vx: o.vx * keep, vy: o.vy * keep, ..*o }, needed)
+        } else {
+            (*o, needed + MOVING_EXTRA_M + velocity_sigma * horizon / 2.0)
+        };
         let (dx, dy) = (target[0] - robot.x, target[1] - robot.y);
         let r2 = length(dx, dy);
         let arrive = r2 / self.cruise;
@@ -461,7 +492,11 @@ impl Controller {
         } else {
             f64::INFINITY
         };
-        driving.min(there) >= needed
+        match (driving.min(there) >= needed, standing) {
+            (false, _) => Route::Blocked,
+            (true, true) => Route::ClearOfStanding,
+            (true, false) => Route::ClearOfMover,
+        }
     }
 
     /// The potential field's step: its acceleration, then the same heading hold, feedback
@@ -618,11 +653,19 @@ mod tests {
         assert!(!clear(at_rest(1.5, 0.0), 0.0));
         assert!(!clear(at_rest(1.5, 0.7), 0.0));
         assert!(clear(at_rest(1.5, 0.8), 0.0));
-        // A moving obstacle is the law's and the guard's, whatever its path: a crosser
-        // on its way through the route, or gone past it.
+        // A crosser on its way through the route blocks it; gone past, it does not, but
+        // asks for more room than a standing one (and the guard still checks the law).
         let crosser = ObstacleState { x: 1.4, y: 1.4, vx: 0.0, vy: -0.7 };
         assert!(!clear(crosser, 0.0));
-        assert!(!clear(ObstacleState { y: -1.4, vy: -0.7, ..crosser }, 0.0));
+        assert_eq!(
+            k.route_past([10.0, 0.0], &robot, &ObstacleState { y: -1.4, ..crosser }, 0.0, 0.0),
+            Route::ClearOfMover
+        );
+        assert_eq!(k.route_past([10.0, 0.0], &robot, &at_rest(1.5, 0.8), 0.0, 0.0), Route::ClearOfStanding);
+        assert!(
+            !clear(ObstacleState { x: 1.5, y: 1.2, vx: 0.3, vy: 0.0 }, 0.0),
+            "beside, moving: 1.25 m asked"
+        );
         // A velocity within its uncertainty of zero is zero: an estimate creeping at
         // 0.15 m/s is a mover when it is sure, a standing obstacle when σ_v is 0.1 m/s.
         let creeping = ObstacleState { vx: 0.0, vy: -0.15, ..at_rest(2.0, 1.5) };

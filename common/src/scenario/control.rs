@@ -152,13 +152,13 @@ pub struct ControllerConfig {
     /// The obstacle counts as far (R12 in FA: the angle system seeks the target) while the
     /// straight route to the target clears it by at least this, edge to edge, over the
     /// next `lookahead_s`: the robot driving to the target at its cruise speed and
-    /// stopping there, the obstacle on its estimated velocity, and the clearance asked
-    /// growing by the velocity's uncertainty (σ_v · `lookahead_s` / 2). An obstacle
-    /// parked beside the target otherwise holds the robot in orbit, the "turn away" and
-    /// "go to the target" rules in balance. `inf` (the default): never, the law as it was.
-    /// Not yet the default: at 0.2 m it breaks the orbit (a parked obstacle's target
-    /// reached 0 → 78 % on seed 21's sweep) but crossers' collisions rose (fis/README.md,
-    /// "Work in progress"). m.
+    /// stopping there, the obstacle on its estimated velocity. A moving obstacle asks for
+    /// 0.5 m more plus σ_v · `lookahead_s` / 2, and the guard still checks the command; a
+    /// standing one (its speed within σ_v + 0.1 m/s of zero) is taken as still and is not
+    /// guarded. Without this an obstacle parked beside the target holds the robot in
+    /// orbit, and one running beside it in an escort, the "turn away" and "go to the
+    /// target" rules in balance. `inf` (the default): never, the law as it was. Not yet
+    /// the default (fis/README.md, "Work in progress"). m.
     pub clear_route_m: f64,
     /// A lost track (the estimator had no measurement for `estimator.lost_after_s`) is
     /// still avoided for this long after it was lost: where it was, moved on at its
