@@ -85,6 +85,8 @@ impl ControllerSpec {
                 c.target_horizon_m = f64::INFINITY;
                 c.receding_discount_s = 0.0;
                 c.lookahead_s = 0.0;
+                // None of our additions, whatever the defaults become.
+                (c.guard, c.clear_route_m, c.remember_lost_s) = (None, f64::INFINITY, 0.0);
             }
             Law::PotentialField => s.controller.kind = ControllerKind::PotentialField,
             Law::File(c) => s.controller = (**c).clone(),

@@ -186,7 +186,15 @@ pub struct Label {
     /// Whether any robot can reach the target: false when the obstacle, parked, leaves no
     /// place within the target's tolerance for the robot's body ([`feasible`]).
     pub feasible: bool,
+    /// The most edge clearance a robot at the target (within its tolerance) can keep
+    /// from a parked obstacle, m ([`target_room_m`]; infinite when the obstacle moves).
+    pub target_room_m: f64,
 }
+
+/// A target that leaves a robot less room than this beside a parked obstacle is *tight*,
+/// m: reachable only by coming closer than the 5th-percentile clearance a controller is
+/// asked to keep (0.25 m), so a sweep reports those apart, as it does the unreachable.
+pub const TIGHT_ROOM_M: f64 = 0.25;
 
 /// A generated scenario and its label.
 #[derive(Debug, Clone)]
@@ -250,6 +258,7 @@ pub fn generate(seed: u64, index: usize, families: &[Family], drop_rates: &[f64]
             straight_length_m: length(&scenario),
             drop_rate: scenario.camera.drop_rate,
             feasible: feasible(&scenario),
+            target_room_m: target_room_m(&scenario),
         };
         return Ok(Case { scenario, label });
     }
@@ -275,6 +284,7 @@ pub fn label_of(s: &Scenario) -> anyhow::Result<Label> {
         straight_length_m: length(s),
         drop_rate: s.camera.drop_rate,
         feasible: feasible(s),
+        target_room_m: target_room_m(s),
     })
 }
 
@@ -299,15 +309,24 @@ fn keeps_promise(family: Family, line: &StraightLine) -> bool {
 /// through the target, `radii` from the centre: it is within the tolerance when the
 /// target is no deeper than that inside the obstacle's reach.
 pub fn feasible(s: &Scenario) -> bool {
+    target_room_m(s) >= 0.0
+}
+
+/// The most edge clearance a robot standing within the target's tolerance can keep from
+/// an obstacle that stands still, m — over a route, the least of its waypoints'; infinite
+/// when the obstacle moves. Below 0 the robot's body does not fit ([`feasible`]).
+pub fn target_room_m(s: &Scenario) -> f64 {
     let still = match &s.obstacle.motion {
         Motion::ConstantVelocity { start, velocity, .. } if velocity == &[0.0, 0.0] => Some(*start),
         _ => None,
     };
-    let Some(o) = still else { return true };
-    s.target.waypoints().iter().all(|t| {
-        let d = (t[0] - o[0]).hypot(t[1] - o[1]);
-        d + s.target.tolerance_m >= s.robot.params.radius_m + s.obstacle.radius_m
-    })
+    let Some(o) = still else { return f64::INFINITY };
+    let radii = s.robot.params.radius_m + s.obstacle.radius_m;
+    s.target
+        .waypoints()
+        .iter()
+        .map(|t| (t[0] - o[0]).hypot(t[1] - o[1]) + s.target.tolerance_m - radii)
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// The project defaults every generated case starts from (robot, camera, filter and
@@ -661,6 +680,7 @@ mod tests {
                     assert!(speed == 0.0 && (0.3..1.5).contains(&d), "{}: {d}", s.name);
                     infeasible += usize::from(!c.label.feasible);
                     assert_eq!(c.label.feasible, d + s.target.tolerance_m >= 0.55, "{}: {d}", s.name);
+                    assert!((c.label.target_room_m - (d + 0.05 - 0.55)).abs() < 1e-12);
                 }
                 Family::Escort => {
                     let heading = (t_of(s)[1] - s.robot.start[1]).atan2(t_of(s)[0] - s.robot.start[0]);

@@ -18,7 +18,7 @@ use std::fmt::Write as _;
 use serde::Serialize;
 
 use super::controllers::ControllerSpec;
-use super::families::Case;
+use super::families::{Case, TIGHT_ROOM_M};
 use omnifuzz_launcher::summary::Summary;
 
 /// One run: a case with a controller.
@@ -40,6 +40,9 @@ pub struct Record {
     pub straight_length_m: f64,
     /// Whether any robot can reach the target ([`super::families::feasible`]).
     pub feasible: bool,
+    /// The room a robot at the target keeps from a parked obstacle, m (infinite: the
+    /// obstacle moves; [`super::families::target_room_m`]).
+    pub target_room_m: f64,
     /// The controller's name.
     pub controller: String,
     /// `estimate` or `truth`.
@@ -83,6 +86,7 @@ impl Record {
             straight_miss_m: l.straight_miss_m,
             straight_length_m: l.straight_length_m,
             feasible: l.feasible,
+            target_room_m: l.target_room_m,
             controller: spec.name.clone(),
             obstacle_source: super::source_name(spec.obstacle).to_string(),
             outcome: if diverged { "diverged" } else { summary.outcome.name() }.to_string(),
@@ -106,7 +110,7 @@ impl Record {
 /// The header of `sweep.csv`.
 pub const CSV_HEADER: &str = "case,scenario,family,motion,drop_rate,straight_miss_m,straight_length_m,\
 controller,obstacle_source,outcome,time_to_goal_s,duration_s,min_clearance_m,path_length_m,path_ratio,\
-ekf_rmse_m,lost_cycles,saturated_cycles,cycles,feasible";
+ekf_rmse_m,lost_cycles,saturated_cycles,cycles,feasible,target_room_m";
 
 /// A text cell, quoted if it holds a comma, a quote or a line break (RFC 4180).
 fn cell(s: &str) -> String {
@@ -126,7 +130,7 @@ pub fn csv(records: &[Record]) -> String {
     for r in records {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.case,
             cell(&r.scenario),
             r.family,
@@ -146,7 +150,8 @@ pub fn csv(records: &[Record]) -> String {
             r.lost_cycles,
             r.saturated_cycles,
             r.cycles,
-            r.feasible
+            r.feasible,
+            number(r.target_room_m)
         );
     }
     s
@@ -195,8 +200,9 @@ pub struct GroupStats {
     /// The controller.
     pub controller: String,
     /// The group: `all`, `conflicts`, `controls`, `files`, `family:<name>`,
-    /// `motion:<name>`, `drop_rate:<rate>` — of the cases a robot can reach — and
-    /// `unreachable`, the cases it cannot (a parked obstacle on the target: there the
+    /// `motion:<name>`, `drop_rate:<rate>` — of the cases a robot can reach keeping
+    /// [`TIGHT_ROOM_M`] — then `tight`, the cases it reaches only by coming closer, and
+    /// `unreachable`, those it cannot (a parked obstacle on the target: there the
     /// collisions count, not the rate).
     pub group: String,
     /// Runs in the group.
@@ -258,10 +264,14 @@ pub struct Aggregates {
 }
 
 /// The groups a record belongs to, in report order: a case no robot can reach is in
-/// `unreachable` alone, so that every rate is of cases that can be won.
+/// `unreachable` alone, one it reaches only closer than [`TIGHT_ROOM_M`] in `tight`
+/// alone, so that every other rate is of cases that can be won with room.
 fn groups_of(r: &Record) -> Vec<String> {
     if !r.feasible {
         return vec!["unreachable".into()];
+    }
+    if r.target_room_m < TIGHT_ROOM_M {
+        return vec!["tight".into()];
     }
     let kind = match r.family.as_str() {
         "control" => "controls",
@@ -313,7 +323,10 @@ pub fn aggregate(records: &[Record], controllers: &[String]) -> Aggregates {
     }
     // Fixed order: the summary groups first, then each kind of group sorted.
     let rank = |g: &str| {
-        ["all", "conflicts", "controls", "files", "unreachable"].iter().position(|x| *x == g).unwrap_or(5)
+        ["all", "conflicts", "controls", "files", "tight", "unreachable"]
+            .iter()
+            .position(|x| *x == g)
+            .unwrap_or(6)
     };
     names.sort_by(|a, b| rank(a).cmp(&rank(b)).then_with(|| a.cmp(b)));
     let mut groups = Vec::new();
@@ -464,6 +477,7 @@ mod tests {
             straight_miss_m: -0.1,
             straight_length_m: 10.0,
             feasible: true,
+            target_room_m: f64::INFINITY,
             controller: controller.into(),
             obstacle_source: "estimate".into(),
             outcome: outcome.into(),
@@ -516,6 +530,13 @@ mod tests {
         assert_eq!(g("conflicts").unwrap().runs, 2);
         assert!(g("family:parked-near-target").is_none());
         assert_eq!(g("unreachable").map(|u| (u.runs, u.timeouts, u.collisions)), Some((1, 1, 0)));
+        // So is one with room for the body but less than TIGHT_ROOM_M.
+        let mut tight = record(4, "a", "parked-near-target", "reached", Some(20.0), 0.1);
+        tight.target_room_m = 0.1;
+        let with = aggregate(&[r.clone(), vec![tight]].concat(), &["a".into()]);
+        let g = |g: &str| with.groups.iter().find(|x| x.group == g).cloned();
+        assert_eq!(g("tight").map(|t| (t.runs, t.reached)), Some((1, 1)));
+        assert_eq!(g("all").unwrap().runs, 3);
     }
 
     #[test]
