@@ -73,9 +73,12 @@ pub enum Command {
     ///
     /// Cases come from scenario files (or directories of them) and from randomized
     /// families (--count): an obstacle timed to meet the robot on its straight path
-    /// (constant velocity, a circle, random acceleration) and controls the straight line
-    /// clearly misses, starts and targets anywhere in the camera's view, each with a camera
-    /// drop rate. Writes sweep.csv (a row per run), sweep.json (per controller and group:
+    /// (constant velocity, a circle, random acceleration), the hard situations (parked near
+    /// the target, seen late, faster than the robot, escorting it, from behind, the camera
+    /// blind in bursts, long trips) and controls the straight line clearly misses, starts
+    /// and targets anywhere in the camera's view, each with a camera drop rate; a target a
+    /// parked obstacle leaves no room at is reported apart (tight, unreachable). Writes
+    /// sweep.csv (a row per run), sweep.json (per controller and group:
     /// success rate with a 95% interval, collisions, clearance p5/median, time to goal),
     /// speed.json, sweep.png, and failures/ (the cases some controller did not reach, as
     /// scenario files for `omnifuzz sim`). The same seed gives the same sweep.csv whatever

@@ -91,7 +91,7 @@ fn scenario_files_run_beside_generated_cases_and_failures_replay() {
 #[test]
 fn bad_arguments_are_refused_with_reasons() {
     let dir = crate::common::tmp("sweep-bad");
-    let cases: [(&[&str], &str); 10] = [
+    let cases: [(&[&str], &str); 11] = [
         (&["--count", "0"], "nothing to run"),
         // On main: a failed 80 GB allocation and a backtrace.
         (&["--count", "100000000"], "1000000"),
@@ -102,6 +102,8 @@ fn bad_arguments_are_refused_with_reasons() {
         (&["--count", "2", "--controllers", "fuzzy,fuzzy"], "listed twice"),
         (&["--count", "2", "--controllers", "fuzzy:lies"], "unknown suffix"),
         (&["--count", "2", "--families", "spiral"], "no family 'spiral'"),
+        // Accepted, and it took two turns in three.
+        (&["--count", "2", "--families", "circular,circular,late-seen"], "'circular' is listed twice"),
         (&["--count", "2", "--drop-rates", "1.5"], "[0, 1)"),
         (&["/nowhere/x.toml"], "no scenario file or directory"),
     ];

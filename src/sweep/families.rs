@@ -288,6 +288,22 @@ pub fn label_of(s: &Scenario) -> anyhow::Result<Label> {
     })
 }
 
+/// Where an obstacle stands, if its motion never moves it — however a scenario file
+/// writes that: no velocity, random acceleration of no velocity and no spectral density,
+/// or a circle at no angular speed.
+fn standing(m: &Motion) -> Option<[f64; 2]> {
+    match *m {
+        Motion::ConstantVelocity { start, velocity: [0.0, 0.0], .. } => Some(start),
+        Motion::RandomAcceleration { start, velocity: [0.0, 0.0], accel_psd, .. } if accel_psd == 0.0 => {
+            Some(start)
+        }
+        Motion::Circular { center, radius_m, angular_speed, phase } if angular_speed == 0.0 => {
+            Some([center[0] + radius_m * phase.cos(), center[1] + radius_m * phase.sin()])
+        }
+        _ => None,
+    }
+}
+
 /// Whether a case drawn for `family` is what the family promises (module docs).
 fn keeps_promise(family: Family, line: &StraightLine) -> bool {
     let (miss, seen) = (line.miss_m, line.seen_s);
@@ -316,11 +332,7 @@ pub fn feasible(s: &Scenario) -> bool {
 /// an obstacle that stands still, m — over a route, the least of its waypoints'; infinite
 /// when the obstacle moves. Below 0 the robot's body does not fit ([`feasible`]).
 pub fn target_room_m(s: &Scenario) -> f64 {
-    let still = match &s.obstacle.motion {
-        Motion::ConstantVelocity { start, velocity, .. } if velocity == &[0.0, 0.0] => Some(*start),
-        _ => None,
-    };
-    let Some(o) = still else { return f64::INFINITY };
+    let Some(o) = standing(&s.obstacle.motion) else { return f64::INFINITY };
     let radii = s.robot.params.radius_m + s.obstacle.radius_m;
     s.target
         .waypoints()
@@ -739,6 +751,32 @@ mod tests {
                 "{i}"
             );
             assert!(l.feasible);
+        }
+    }
+
+    #[test]
+    fn an_obstacle_standing_by_the_target_leaves_no_room_however_it_is_written() {
+        let at = |motion: &str| {
+            let text = format!(
+                "name = 'p'\nseed = 1\n[robot]\nstart = [1.0, 1.0]\n[target]\nposition = [5.0, 5.0]\n[obstacle.motion]\n{motion}\n"
+            );
+            target_room_m(&Scenario::from_toml_str(&text, "p.toml").unwrap())
+        };
+        // 0.2 m from the target: 0.2 + 0.05 − 0.55 of room.
+        let room = 0.2 + 0.05 - 0.55;
+        for still in [
+            "kind = 'constant-velocity'\nstart = [5.2, 5.0]\nvelocity = [0.0, 0.0]",
+            "kind = 'random-acceleration'\nstart = [5.2, 5.0]\nvelocity = [0.0, 0.0]\naccel_psd = 0.0",
+            "kind = 'circular'\ncenter = [4.9, 5.0]\nradius_m = 0.3\nangular_speed = 0.0\nphase = 0.0",
+        ] {
+            assert!((at(still) - room).abs() < 1e-12, "{still}: {}", at(still));
+        }
+        for moving in [
+            "kind = 'constant-velocity'\nstart = [5.2, 5.0]\nvelocity = [1e-3, 0.0]",
+            "kind = 'random-acceleration'\nstart = [5.2, 5.0]\nvelocity = [0.0, 0.0]\naccel_psd = 0.01",
+            "kind = 'circular'\ncenter = [4.9, 5.0]\nradius_m = 0.3\nangular_speed = 0.1",
+        ] {
+            assert_eq!(at(moving), f64::INFINITY, "{moving}");
         }
     }
 

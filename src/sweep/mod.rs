@@ -115,6 +115,12 @@ impl SweepResult {
 
 /// The sweep's cases: the files' scenarios, then `count` generated ones.
 pub fn cases(o: &SweepOptions) -> anyhow::Result<Vec<Case>> {
+    // Each family once: a repeated one would silently take more of the turns.
+    for (k, f) in o.families.iter().enumerate() {
+        if o.families[..k].contains(f) {
+            bail!("--families: '{}' is listed twice", f.name());
+        }
+    }
     let mut out = Vec::new();
     for path in scenario_files(&o.files)? {
         let scenario = Scenario::from_file(&path)?;

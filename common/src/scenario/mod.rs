@@ -335,6 +335,18 @@ impl Scenario {
                 "camera.bursts.length_s",
                 format!("must be [shortest, longest] with 0 < shortest <= longest, got {:?}", b.length_s),
             )?;
+            // A stretch is whole frames, and one may begin at most once a frame.
+            let frame = 1.0 / self.rate_hz;
+            check(
+                b.every_s >= frame,
+                "camera.bursts.every_s",
+                format!("must be at least one frame ({frame} s at rate_hz {})", self.rate_hz),
+            )?;
+            check(
+                b.length_s[0] >= frame,
+                "camera.bursts.length_s",
+                format!("the shortest must be at least one frame ({frame} s at rate_hz {})", self.rate_hz),
+            )?;
         }
         check(
             c.position[2] > c.point_height_m,
@@ -437,6 +449,33 @@ mod tests {
     }
 
     const STILL: &str = "kind = 'constant-velocity'\nstart = [5.0, 5.0]\nvelocity = [0.0, 0.0]";
+
+    #[test]
+    fn camera_bursts_are_checked_field_by_field() {
+        let with = |bursts: &str| {
+            let text = format!(
+                "name = 'b'\nseed = 1\nrate_hz = 100.0\n[robot]\nstart = [1.0, 1.0]\n[target]\nposition = [5.0, 5.0]\n\
+                 [obstacle.motion]\n{STILL}\n[camera]\nbursts = {bursts}\n"
+            );
+            Scenario::from_toml_str(&text, "b.toml").map_err(|e| e.to_string())
+        };
+        assert!(with("{ every_s = 2.0, length_s = [0.2, 1.0] }").is_ok());
+        for (bursts, field) in [
+            ("{ every_s = 0.0, length_s = [0.2, 1.0] }", "camera.bursts.every_s"),
+            ("{ every_s = nan, length_s = [0.2, 1.0] }", "camera.bursts.every_s"),
+            // Below one frame (0.01 s at 100 Hz) a stretch would begin every frame.
+            ("{ every_s = 0.005, length_s = [0.2, 1.0] }", "camera.bursts.every_s"),
+            ("{ every_s = 2.0, length_s = [1.0, 0.2] }", "camera.bursts.length_s"),
+            ("{ every_s = 2.0, length_s = [0.001, 0.2] }", "camera.bursts.length_s"),
+            ("{ every_s = 2.0, length_s = [-1.0, 0.2] }", "camera.bursts.length_s"),
+            ("{ every_s = 2.0, length_s = [0.2, inf] }", "camera.bursts.length_s"),
+        ] {
+            let e = with(bursts).unwrap_err();
+            assert!(e.contains(field), "{bursts}: {e}");
+        }
+        assert!(with("{ every_s = 2.0 }").unwrap_err().contains("length_s"));
+        assert!(with("{ every_s = 2.0, length_s = [0.2, 1.0], often = 1 }").unwrap_err().contains("often"));
+    }
 
     #[test]
     fn a_circling_obstacles_phase_is_an_angle_taken_modulo_two_pi() {
