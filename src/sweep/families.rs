@@ -294,10 +294,8 @@ pub fn label_of(s: &Scenario) -> anyhow::Result<Label> {
 fn standing(m: &Motion) -> Option<[f64; 2]> {
     match *m {
         Motion::ConstantVelocity { start, velocity: [0.0, 0.0], .. } => Some(start),
-        Motion::RandomAcceleration { start, velocity: [0.0, 0.0], accel_psd, .. } if accel_psd == 0.0 => {
-            Some(start)
-        }
-        Motion::Circular { center, radius_m, angular_speed, phase } if angular_speed == 0.0 => {
+        Motion::RandomAcceleration { start, velocity: [0.0, 0.0], accel_psd: 0.0, .. } => Some(start),
+        Motion::Circular { center, radius_m, angular_speed: 0.0, phase } => {
             Some([center[0] + radius_m * phase.cos(), center[1] + radius_m * phase.sin()])
         }
         _ => None,
