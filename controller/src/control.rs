@@ -437,19 +437,6 @@ impl Controller {
     /// for a moving one [`MOVING_EXTRA_M`] + σ_v·`lookahead_s`/2 more. Both pieces of
     /// that motion are straight lines relative to each other, so the closest approach of
     /// each is in closed form.
-    /// Whether [`Self::route_past`] finds the route clear.
-    #[cfg(test)]
-    fn route_is_clear(
-        &self,
-        target: [f64; 2],
-        robot: &RobotState,
-        o: &ObstacleState,
-        velocity_sigma: f64,
-        margin: f64,
-    ) -> bool {
-        self.route_past(target, robot, o, velocity_sigma, margin) != Route::Blocked
-    }
-
     fn route_past(
         &self,
         target: [f64; 2],
@@ -643,12 +630,13 @@ mod tests {
         let k = controller(ControllerConfig { clear_route_m: 0.2, ..Default::default() });
         let robot = moving();
         let at_rest = |x, y| ObstacleState { x, y, vx: 0.0, vy: 0.0 };
-        let clear = |o: ObstacleState, sigma| k.route_is_clear([10.0, 0.0], &robot, &o, sigma, 0.0);
+        let clear =
+            |o: ObstacleState, sigma| k.route_past([10.0, 0.0], &robot, &o, sigma, 0.0) != Route::Blocked;
         // Parked 0.9 m beyond a target 2 m ahead: the robot stops before it (0.35 m of
         // edge clearance, 0.2 asked) — but not with the target 0.7 m from it.
         let near = RobotState { x: 8.0, ..robot };
-        assert!(k.route_is_clear([10.0, 0.0], &near, &at_rest(10.9, 0.0), 0.0, 0.0));
-        assert!(!k.route_is_clear([10.0, 0.0], &near, &at_rest(10.7, 0.0), 0.0, 0.0));
+        assert!(k.route_past([10.0, 0.0], &near, &at_rest(10.9, 0.0), 0.0, 0.0) != Route::Blocked);
+        assert_eq!(k.route_past([10.0, 0.0], &near, &at_rest(10.7, 0.0), 0.0, 0.0), Route::Blocked);
         // On the route, or beside it within the radii and the clearance: in the way.
         assert!(!clear(at_rest(1.5, 0.0), 0.0));
         assert!(!clear(at_rest(1.5, 0.7), 0.0));
@@ -674,7 +662,7 @@ mod tests {
         assert!(!clear(creeping, f64::INFINITY), "no number is no trust");
         // Off (the default), nothing is ever clear, and the law is what it was.
         let off = controller(ControllerConfig::default());
-        assert!(!off.route_is_clear([10.0, 0.0], &robot, &at_rest(5.0, 9.0), 0.0, 0.0));
+        assert_eq!(off.route_past([10.0, 0.0], &robot, &at_rest(5.0, 9.0), 0.0, 0.0), Route::Blocked);
         let o = Some(at_rest(10.9, 0.0));
         assert_eq!(
             off.step(&near, o),
