@@ -41,6 +41,13 @@ use omnifuzz_common::guard::{Guard, TrackMotion, Verdict};
 /// crossers: seed 31's constant-velocity family 0 → 8 collisions).
 const STANDING_MPS: f64 = 0.1;
 
+/// When within [t0, t1] the relative position `a + b·t` is nearest the origin (t0 when the
+/// two do not move apart or together).
+fn closest_time(a: (f64, f64), b: (f64, f64), t0: f64, t1: f64) -> f64 {
+    let bb = b.0 * b.0 + b.1 * b.1;
+    if bb > 1e-12 { (-(a.0 * b.0 + a.1 * b.1) / bb).clamp(t0, t1) } else { t0 }
+}
+
 /// How much more room a moving obstacle's clear route asks, m.
 const MOVING_EXTRA_M: f64 = 0.5;
 
@@ -318,12 +325,7 @@ impl Controller {
             Some(ObstacleState { x: ox, y: oy, vx: ovx, vy: ovy }) => {
                 let (px, py) = (ox - robot.x, oy - robot.y);
                 let (wx, wy) = (ovx - robot.vx, ovy - robot.vy);
-                let w2 = wx * wx + wy * wy;
-                let t = if w2 > 1e-12 {
-                    (-(px * wx + py * wy) / w2).clamp(0.0, self.config.lookahead_s)
-                } else {
-                    0.0
-                };
+                let t = closest_time((px, py), (wx, wy), 0.0, self.config.lookahead_s);
                 let (qx, qy) = (px + wx * t, py + wy * t);
                 // An obstacle moving away is at its closest now (t = 0); it counts as
                 // farther by how fast it leaves, so that one keeping pace beside the robot
@@ -468,8 +470,7 @@ impl Controller {
         let (ux, uy) = if r2 > 1e-9 { (dx / r2 * self.cruise, dy / r2 * self.cruise) } else { (0.0, 0.0) };
         // Closest distance of `a + b·t` over [t0, t1].
         let closest = |a: (f64, f64), b: (f64, f64), t0: f64, t1: f64| {
-            let bb = b.0 * b.0 + b.1 * b.1;
-            let t = if bb > 1e-12 { (-(a.0 * b.0 + a.1 * b.1) / bb).clamp(t0, t1) } else { t0 };
+            let t = closest_time(a, b, t0, t1);
             length(a.0 + b.0 * t, a.1 + b.1 * t)
         };
         let driving =

@@ -238,14 +238,17 @@ mod tests {
     #[test]
     fn a_burst_blinds_the_camera_for_whole_stretches_and_a_fast_forward_sees_the_same_ones() {
         let s = watched("bursts = { every_s = 2.0, length_s = [0.2, 1.0] }");
-        let mut ran = Plant::new(&s).unwrap();
-        let frames: Vec<bool> = (0..20_000)
-            .map(|_| {
-                let valid = ran.sense().measurement.valid;
-                ran.advance(&zero_torque());
-                valid
-            })
-            .collect();
+        // Whether each of `n` frames was valid, the robot left at rest.
+        let valid = |plant: &mut Plant, n: usize| -> Vec<bool> {
+            (0..n)
+                .map(|_| {
+                    let valid = plant.sense().measurement.valid;
+                    plant.advance(&zero_torque());
+                    valid
+                })
+                .collect()
+        };
+        let frames = valid(&mut Plant::new(&s).unwrap(), 20_000);
         // The obstacle stands in the middle of the view: every dropped frame is a burst's,
         // and bursts are at least 0.2 s (200 frames at the default 1 kHz).
         let mut run = 0;
@@ -261,14 +264,7 @@ mod tests {
         // that ran on dropped.
         let mut resumed = Plant::new(&s).unwrap();
         resumed.fast_forward(7_000);
-        let after: Vec<bool> = (7_000..20_000)
-            .map(|_| {
-                let valid = resumed.sense().measurement.valid;
-                resumed.advance(&zero_torque());
-                valid
-            })
-            .collect();
-        assert_eq!(after, frames[7_000..]);
+        assert_eq!(valid(&mut resumed, 13_000), frames[7_000..]);
         // Without bursts nothing here is dropped, and the pixel noise is the same: the
         // bursts draw from a stream of their own.
         let mut clear = Plant::new(&watched("")).unwrap();
