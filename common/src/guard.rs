@@ -122,6 +122,11 @@ impl Guard {
         Guard { config, radii, full_force, h, w, t, directions }
     }
 
+    /// Its settings.
+    pub fn config(&self) -> &GuardConfig {
+        &self.config
+    }
+
     /// The obstacle's path at constant velocity, or turning at `turn_rate` rad/s
     /// (counter-clockwise positive) at constant speed.
     fn path(&self, o: &ObstacleState, turn_rate: f64) -> Path {
@@ -170,20 +175,12 @@ impl Guard {
         fuzzy: (f64, f64),
         force: f64,
     ) -> Verdict {
-        let turn_rate = motion.turn_rate;
-        let need = self.config.margin_m + margin + motion.velocity_sigma * self.config.horizon_s / 2.0;
-        // Nothing the horizon can bring within reach: neither body moves farther than its
-        // speed (the robot's growing to the force law's) allows.
-        let t_end = self.config.horizon_s;
-        let reach = (o.vx.hypot(o.vy) + robot.vx.hypot(robot.vy)) * t_end
-            + self.full_force.max(force) * self.w[SAMPLES - 1];
-        if (o.x - robot.x).hypot(o.y - robot.y) - self.radii - need > reach {
+        let need = self.need(motion, margin);
+        if self.out_of_reach(robot, o, need, force) {
             return Verdict::Keep;
         }
-        let turning = self.path(o, turn_rate);
-        let straight = self.path(o, 0.0);
-        let paths = [turning, straight];
-        let paths: &[Path] = if turn_rate.abs() < 1e-6 { &paths[..1] } else { &paths };
+        let paths = self.paths(o, motion.turn_rate);
+        let paths = &paths.0[..paths.1];
         if self.clearance(robot, paths, fuzzy, force) >= need {
             return Verdict::Keep;
         }
@@ -208,6 +205,61 @@ impl Guard {
         }
         let (_, (direction, force), clearance) = best;
         Verdict::Steer { direction, force, clearance }
+    }
+
+    /// The detour (`GuardConfig::detour_deg`): of the directions the guard tries, the one
+    /// nearest the unit vector `toward` whose predicted clearance under `force` N leaves
+    /// `steer_extra_m` more than the margin, as `Verdict::Steer`; `Keep` when none does or
+    /// the obstacle is out of reach (then `toward` itself is safe and the caller's to take).
+    pub fn detour(
+        &self,
+        robot: &RobotState,
+        o: &ObstacleState,
+        motion: TrackMotion,
+        margin: f64,
+        toward: (f64, f64),
+        force: f64,
+    ) -> Verdict {
+        let need = self.need(motion, margin);
+        if self.out_of_reach(robot, o, need, force) {
+            return Verdict::Keep;
+        }
+        let paths = self.paths(o, motion.turn_rate);
+        let paths = &paths.0[..paths.1];
+        let steer_need = need + self.config.steer_extra_m;
+        let mut best: Option<((f64, f64), f64, f64)> = None;
+        for &u in &self.directions {
+            let near = u.0 * toward.0 + u.1 * toward.1;
+            if best.is_some_and(|(_, b, _)| b >= near) {
+                continue;
+            }
+            let c = self.clearance(robot, paths, u, force);
+            if c >= steer_need {
+                best = Some((u, near, c));
+            }
+        }
+        best.map_or(Verdict::Keep, |(direction, _, clearance)| Verdict::Steer { direction, force, clearance })
+    }
+
+    /// The predicted clearance a command must keep, m: the margin, the caller's, and half
+    /// the horizon times the velocity's uncertainty.
+    fn need(&self, motion: TrackMotion, margin: f64) -> f64 {
+        self.config.margin_m + margin + motion.velocity_sigma * self.config.horizon_s / 2.0
+    }
+
+    /// Nothing the horizon can bring within reach: neither body moves farther than its
+    /// speed (the robot's growing to the force law's) allows.
+    fn out_of_reach(&self, robot: &RobotState, o: &ObstacleState, need: f64, force: f64) -> bool {
+        let reach = (o.vx.hypot(o.vy) + robot.vx.hypot(robot.vy)) * self.config.horizon_s
+            + self.full_force.max(force) * self.w[SAMPLES - 1];
+        (o.x - robot.x).hypot(o.y - robot.y) - self.radii - need > reach
+    }
+
+    /// The obstacle's paths to check (the first `.1` of `.0`): the turning one, and the
+    /// straight one unless it turns not at all.
+    fn paths(&self, o: &ObstacleState, turn_rate: f64) -> ([Path; 2], usize) {
+        let straight = self.path(o, 0.0);
+        if turn_rate.abs() < 1e-6 { ([straight, straight], 1) } else { ([self.path(o, turn_rate), straight], 2) }
     }
 }
 

@@ -29,7 +29,7 @@ use nalgebra::Vector3;
 use omnifuzz_common::bearing::{length, wrap_angle};
 use omnifuzz_common::obstacle::ObstacleState;
 use omnifuzz_common::robot::{Dynamics, RobotParams, RobotState, WheelTorques};
-use omnifuzz_common::scenario::{ControllerConfig, ControllerKind, FisRef, Scenario};
+use omnifuzz_common::scenario::{ControllerConfig, ControllerKind, FisRef, GuardConfig, Scenario};
 
 use crate::fuzzy::{Fis, FisLoadError, FisParseError};
 use omnifuzz_common::guard::{Guard, TrackMotion, Verdict};
@@ -409,6 +409,13 @@ impl Controller {
         {
             ((ux, uy), force, guarded) = (direction, f, true);
             alpha = if f > 0.0 { wrap_angle(uy.atan2(ux) - inputs.reference) } else { 0.0 };
+        } else if let (Some(guard), Some(o), Route::Blocked) = (&self.guard, obstacle, route)
+            && let Some(toward) = self.detour_wanted(guard.config(), target, robot, (ux, uy), force)
+            && let Verdict::Steer { direction, .. } = guard.detour(robot, &o, motion, margin, toward, force)
+            && direction.0 * toward.0 + direction.1 * toward.1 > ux * toward.0 + uy * toward.1
+        {
+            ((ux, uy), guarded) = (direction, true);
+            alpha = wrap_angle(uy.atan2(ux) - inputs.reference);
         }
         let m = self.params.mass_kg;
         let b = self.config.damping;
@@ -429,6 +436,25 @@ impl Controller {
             fis_defaulted: fd || ad,
             guarded,
         }
+    }
+
+    /// The target's direction (a unit vector) when the command (force `force` along the
+    /// unit vector `u`) heads more than `detour_deg` away from it, for the guard's detour.
+    fn detour_wanted(
+        &self,
+        g: &GuardConfig,
+        target: [f64; 2],
+        robot: &RobotState,
+        u: (f64, f64),
+        force: f64,
+    ) -> Option<(f64, f64)> {
+        let (dx, dy) = (target[0] - robot.x, target[1] - robot.y);
+        let r2 = length(dx, dy);
+        if g.detour_deg >= 180.0 || force <= 0.0 || r2 < 1e-9 {
+            return None;
+        }
+        let toward = (dx / r2, dy / r2);
+        (u.0 * toward.0 + u.1 * toward.1 < g.detour_deg.to_radians().cos()).then_some(toward)
     }
 
     /// What the straight route to `target` meets of the obstacle `o` (see

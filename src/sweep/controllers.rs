@@ -168,8 +168,13 @@ mod tests {
             .map(|e| e.unwrap().path())
             .filter(|p| p.extension().is_some_and(|e| e == "toml"))
             .collect();
-        steps.sort();
-        assert_eq!(steps.len(), 7);
+        // In the order of their numbers (10 after 9, not after 1).
+        let number = |p: &std::path::PathBuf| -> u32 {
+            let name = p.file_name().unwrap().to_str().unwrap();
+            name.split('-').next().unwrap().parse().unwrap()
+        };
+        steps.sort_by_key(number);
+        assert_eq!(steps.iter().map(number).collect::<Vec<_>>(), (1..=11).collect::<Vec<_>>());
         let case_a = omnifuzz_launcher::catalog::load_scenario("case-a", None).unwrap();
         let configs: Vec<_> = steps
             .iter()

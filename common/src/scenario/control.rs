@@ -157,21 +157,21 @@ pub struct ControllerConfig {
     /// standing one (its speed within σ_v + 0.1 m/s of zero) is taken as still and is not
     /// guarded. Without this an obstacle parked beside the target holds the robot in
     /// orbit, and one running beside it in an escort, the "turn away" and "go to the
-    /// target" rules in balance. `inf` (the default): never, the law as it was. Not yet
-    /// the default (fis/README.md, "Work in progress"). m.
+    /// target" rules in balance. `inf`: never, the law as it was (fis/README.md, ablation
+    /// step 9). m.
     pub clear_route_m: f64,
     /// A lost track (the estimator had no measurement for `estimator.lost_after_s`) is
     /// still avoided for this long after it was lost: where it was, moved on at its
     /// velocity, taken nearer by `coast_margin_m` plus its velocity's σ times the time
-    /// since. 0 (the default): forgotten at once, the law as it was. Not yet the default
-    /// (fis/README.md, "Work in progress"). s.
+    /// since. 0: forgotten at once, the law as it was (fis/README.md, ablation step 10). s.
     pub remember_lost_s: f64,
     /// Estimate older than this: the controller commands a stop. s.
     pub stop_after_s: f64,
     /// Deceleration of that stop, m/s².
     pub stop_decel: f64,
-    /// The avoidance guard over the fuzzy law (`[controller.guard]`; absent = off, the
-    /// paper's law alone). See [`GuardConfig`].
+    /// The avoidance guard over the fuzzy law (`[controller.guard]`, on by default;
+    /// `guard = false`: off, the paper's law alone). See [`GuardConfig`].
+    #[serde(with = "guard_or_off")]
     pub guard: Option<GuardConfig>,
 }
 
@@ -204,6 +204,54 @@ pub struct GuardConfig {
     /// The obstacle's turn rate is read from its estimated velocity over this long, s
     /// (the EKF's velocity is noisy from one cycle to the next).
     pub turn_window_s: f64,
+    /// A detour: when the straight route to the target is blocked and the fuzzy command
+    /// heads more than this away from the target, the robot takes instead the direction
+    /// nearest the target's that the guard's prediction clears by `steer_extra_m` more
+    /// than the margin, if it is nearer the target's than the command. Table 3 answers an
+    /// obstacle behind the robot with "straight on", so one chasing it, or running beside
+    /// it at its speed (an escort), leads the robot away from its target for as long as
+    /// it follows; this passes behind or beside it. 180: never (fis/README.md, ablation
+    /// step 11). Degrees.
+    pub detour_deg: f64,
+}
+
+/// `[controller.guard]` as a table (on, with those settings), or `guard = false` (off) /
+/// `true` (on, the defaults): a guard that is on by default must be possible to turn off.
+mod guard_or_off {
+    use super::GuardConfig;
+    use serde::de::{self, MapAccess, Visitor};
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(guard: &Option<GuardConfig>, s: S) -> Result<S::Ok, S::Error> {
+        match guard {
+            Some(g) => g.serialize(s),
+            None => s.serialize_bool(false),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<GuardConfig>, D::Error> {
+        d.deserialize_any(OnOrOff)
+    }
+
+    /// A visitor rather than an untagged enum, so that a table's own errors (an unknown
+    /// field, a wrong type) reach the user as they are.
+    struct OnOrOff;
+
+    impl<'de> Visitor<'de> for OnOrOff {
+        type Value = Option<GuardConfig>;
+
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a [controller.guard] table, or false (off) or true (the defaults)")
+        }
+
+        fn visit_bool<E: de::Error>(self, on: bool) -> Result<Self::Value, E> {
+            Ok(on.then(GuardConfig::default))
+        }
+
+        fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<Self::Value, A::Error> {
+            GuardConfig::deserialize(de::value::MapAccessDeserializer::new(map)).map(Some)
+        }
+    }
 }
 
 impl Default for GuardConfig {
@@ -214,7 +262,16 @@ impl Default for GuardConfig {
         // 0.2–0.45 m, steer extra 0–0.4 m. At 2 s every setting collided on some seed; at
         // 2.5 s, 0.2 + 0.2 m was the one with none in 20 that kept the most encounters
         // (wider margins keep the robot waiting for the obstacle to go by).
-        GuardConfig { horizon_s: 2.5, margin_m: 0.2, steer_extra_m: 0.2, directions: 16, turn_window_s: 0.25 }
+        GuardConfig {
+            horizon_s: 2.5,
+            margin_m: 0.2,
+            steer_extra_m: 0.2,
+            directions: 16,
+            turn_window_s: 0.25,
+            // Chosen with `remember_lost_s` on sweeps of seeds 21 and 31 (90°, 120°; 3 s,
+            // 6 s), never the README's seed: fis/README.md, step 11.
+            detour_deg: 120.0,
+        }
     }
 }
 
@@ -236,11 +293,13 @@ impl Default for ControllerConfig {
             receding_discount_s: 2.0,
             coast_after_cycles: 3,
             coast_margin_m: 0.5,
-            clear_route_m: f64::INFINITY,
-            remember_lost_s: 0.0,
+            // The three below were chosen on sweeps of seeds 21 and 31 with every family
+            // (fis/README.md, steps 8–11; the README reports seed 61).
+            clear_route_m: 0.2,
+            remember_lost_s: 6.0,
             stop_after_s: 1.0,
             stop_decel: 1.0,
-            guard: None,
+            guard: Some(GuardConfig::default()),
         }
     }
 }

@@ -398,7 +398,7 @@ impl Scenario {
             "must be 0 or more (inf: never)",
         )?;
         if let Some(g) = &k.guard {
-            finite(&[g.horizon_s, g.margin_m, g.steer_extra_m, g.turn_window_s], "controller.guard")?;
+            finite(&[g.horizon_s, g.margin_m, g.steer_extra_m, g.turn_window_s, g.detour_deg], "controller.guard")?;
             check(
                 (0.0..=5.0).contains(&g.steer_extra_m),
                 "controller.guard.steer_extra_m",
@@ -408,6 +408,7 @@ impl Scenario {
             check((0.5..=4.0).contains(&g.horizon_s), "controller.guard.horizon_s", "must be in [0.5, 4] s")?;
             check((0.0..=5.0).contains(&g.margin_m), "controller.guard.margin_m", "must be in [0, 5] m")?;
             check((4..=256).contains(&g.directions), "controller.guard.directions", "must be in [4, 256]")?;
+            check((0.0..=180.0).contains(&g.detour_deg), "controller.guard.detour_deg", "must be in [0, 180] degrees")?;
             check(
                 (0.01..=5.0).contains(&g.turn_window_s),
                 "controller.guard.turn_window_s",
@@ -558,6 +559,8 @@ mod tests {
             ("[controller.guard]\nsteer_extra_m = nan", "controller.guard"),
             ("[controller.guard]\ndirections = 2", "controller.guard.directions"),
             ("[controller.guard]\nturn_window_s = 0.0", "controller.guard.turn_window_s"),
+            ("[controller.guard]\ndetour_deg = 181.0", "controller.guard.detour_deg"),
+            ("[controller.guard]\ndetour_deg = -1.0", "controller.guard.detour_deg"),
             ("[controller.guard]\nlook = 1.0", "unknown field"),
             ("[watchdog]\nevade_force_n = 0.0", "watchdog.evade_force_n"),
         ] {
