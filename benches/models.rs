@@ -61,6 +61,19 @@ fn bench_models(c: &mut Criterion) {
             black_box(ctl.step(black_box(r), Some(*ob)).torques)
         })
     });
+    // The fuzzy law without our additions (fis/ablation/7-near-force.toml), beside the
+    // default: what the guard's prediction, the detour and the clear route cost a step.
+    let mut plain = s.clone();
+    (plain.controller.guard, plain.controller.clear_route_m, plain.controller.remember_lost_s) =
+        (None, f64::INFINITY, 0.0);
+    let ctl = Controller::from_scenario(&plain).unwrap();
+    c.bench_function("controller_step_law_alone", |b| {
+        b.iter(|| {
+            j = (j + 1) & 4095;
+            let (r, ob) = &states[j];
+            black_box(ctl.step(black_box(r), Some(*ob)).torques)
+        })
+    });
 }
 
 fn bench_sim(c: &mut Criterion) {

@@ -221,7 +221,10 @@ mod soak_tests {
     fn soak(guarded: bool, seed: u64) -> Summary {
         let mut s = omnifuzz_launcher::catalog::load_scenario("soak", Some(seed)).unwrap();
         if !guarded {
-            (s.controller.guard, s.watchdog.evade) = (None, false);
+            // The fuzzy law alone (ablation step 7) and a safe stop that brakes.
+            let c = &mut s.controller;
+            (c.guard, c.clear_route_m, c.remember_lost_s, s.watchdog.evade) =
+                (None, f64::INFINITY, 0.0, false);
         }
         let mix = FaultMix { kill_every_s: Some(4.0), stall_every_s: Some(7.0) };
         let o = SimOptions { duration_s: Some(600.0), faults: Some(mix), ..Default::default() };

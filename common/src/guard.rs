@@ -259,7 +259,11 @@ impl Guard {
     /// straight one unless it turns not at all.
     fn paths(&self, o: &ObstacleState, turn_rate: f64) -> ([Path; 2], usize) {
         let straight = self.path(o, 0.0);
-        if turn_rate.abs() < 1e-6 { ([straight, straight], 1) } else { ([self.path(o, turn_rate), straight], 2) }
+        if turn_rate.abs() < 1e-6 {
+            ([straight, straight], 1)
+        } else {
+            ([self.path(o, turn_rate), straight], 2)
+        }
     }
 }
 
@@ -348,6 +352,39 @@ mod tests {
                 "{w}"
             );
         }
+    }
+
+    #[test]
+    fn the_detour_is_the_safe_direction_nearest_the_target_s_never_through_the_obstacle() {
+        let g = guard();
+        // Running at 0.7 m/s from a chaser 1.8 m behind at 0.56 m/s; the target is behind
+        // both. Straight back would meet the chaser head on.
+        let robot = RobotState { vx: 0.7, ..Default::default() };
+        let chaser = ObstacleState { x: -1.8, y: 0.0, vx: 0.56, vy: 0.0 };
+        let back = (-1.0, 0.0);
+        assert_eq!(
+            g.check(&robot, &chaser, turning(0.0), 0.0, (1.0, 0.0), 14.0),
+            Verdict::Keep,
+            "running is safe"
+        );
+        assert!(g.clearance(&robot, &[g.path(&chaser, 0.0)], back, 14.0) < 0.0, "straight back hits it");
+        let Verdict::Steer { direction, force, clearance } =
+            g.detour(&robot, &chaser, turning(0.0), 0.0, back, 14.0)
+        else {
+            panic!("some way back clears it")
+        };
+        assert!(clearance >= steered() && force == 14.0, "{clearance} {force}");
+        assert!(direction.0 < 0.0 && direction.1.abs() > 0.3, "back, and aside: {direction:?}");
+        // None nearer the target's is safe: each of the 16 nearer fails the prediction.
+        let near = direction.0 * back.0 + direction.1 * back.1;
+        for &u in &g.directions {
+            if u.0 * back.0 + u.1 * back.1 > near + 1e-9 {
+                assert!(g.clearance(&robot, &[g.path(&chaser, 0.0)], u, 14.0) < steered(), "{u:?}");
+            }
+        }
+        // Out of reach, the target's direction is the caller's to take.
+        let far = ObstacleState { x: -30.0, ..chaser };
+        assert_eq!(g.detour(&robot, &far, turning(0.0), 0.0, back, 14.0), Verdict::Keep);
     }
 
     #[test]

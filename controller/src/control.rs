@@ -687,16 +687,39 @@ mod tests {
         assert!(!clear(creeping, 0.0));
         assert!(clear(creeping, 0.1));
         assert!(!clear(creeping, f64::INFINITY), "no number is no trust");
-        // Off (the default), nothing is ever clear, and the law is what it was.
-        let off = controller(ControllerConfig::default());
+        // Off (`inf`), nothing is ever clear, and the law reads the obstacle as it is.
+        let off = controller(ControllerConfig { clear_route_m: f64::INFINITY, ..Default::default() });
         assert_eq!(off.route_past([10.0, 0.0], &robot, &at_rest(5.0, 9.0), 0.0, 0.0), Route::Blocked);
         let o = Some(at_rest(10.9, 0.0));
-        assert_eq!(
-            off.step(&near, o),
-            controller(ControllerConfig { clear_route_m: f64::INFINITY, ..Default::default() })
-                .step(&near, o)
-        );
+        assert!(off.step(&near, o).inputs.r12 < 10.0);
         assert_eq!(k.step(&near, o).inputs.r12, 1e6, "a clear route reads as no obstacle");
+    }
+
+    #[test]
+    fn the_detour_turns_a_robot_running_from_a_chaser_back_towards_its_target() {
+        use omnifuzz_common::scenario::GuardConfig;
+        // The target behind the robot, and between them a chaser that follows it: Table 3
+        // steers straight on (the obstacle is behind), away from the target.
+        let with = |detour_deg| {
+            controller(ControllerConfig {
+                guard: Some(GuardConfig { detour_deg, ..GuardConfig::default() }),
+                ..Default::default()
+            })
+        };
+        let robot = moving();
+        let chaser = Some(ObstacleState { x: -1.8, y: 0.1, vx: 0.56, vy: 0.0 });
+        let target = [-8.0, 0.5];
+        let toward = |out: &ControlOutput| {
+            let dir = out.inputs.reference + out.alpha;
+            let (dx, dy) = (target[0] - robot.x, target[1] - robot.y);
+            (dir.cos() * dx + dir.sin() * dy) / length(dx, dy)
+        };
+        let step = |k: &Controller| k.step_to(target, &robot, chaser, TrackMotion::default(), 0.0);
+        let (off, on) = (step(&with(180.0)), step(&with(120.0)));
+        assert!(toward(&off) < -0.5 && !off.guarded, "the law runs on: {}", toward(&off));
+        assert!(on.guarded && toward(&on) > toward(&off) + 0.5, "{} vs {}", toward(&on), toward(&off));
+        // Only the direction is the detour's: the force is the law's.
+        assert_eq!(on.force, off.force);
     }
 
     #[test]

@@ -456,8 +456,16 @@ mod tests {
     const O: Origin = Origin(0);
 
     fn node() -> ControllerNode {
+        node_with(ControllerConfig::default())
+    }
+
+    fn node_with(config: ControllerConfig) -> ControllerNode {
         let fis = |n| Fis::from_fis_str(systems::builtin(n).unwrap(), n).unwrap();
-        let c = Controller::builder(fis("force"), fis("angle")).target([7.2, 0.8]).build().unwrap();
+        let c = Controller::builder(fis("force"), fis("angle"))
+            .config(config)
+            .target([7.2, 0.8])
+            .build()
+            .unwrap();
         let mut n = ControllerNode::new(c, RATE);
         n.follow_plant(O);
         n.follow_estimator(O);
@@ -663,15 +671,8 @@ mod tests {
 
     #[test]
     fn a_lost_track_is_remembered_for_remember_lost_s_moving_on_then_forgotten() {
-        let remembering = |keep: f64| {
-            let fis = |n| Fis::from_fis_str(systems::builtin(n).unwrap(), n).unwrap();
-            let config = ControllerConfig { remember_lost_s: keep, ..Default::default() };
-            let c = Controller::builder(fis("force"), fis("angle")).config(config).build().unwrap();
-            let mut n = ControllerNode::new(c, RATE);
-            n.follow_plant(O);
-            n.follow_estimator(O);
-            n
-        };
+        let remembering =
+            |keep: f64| node_with(ControllerConfig { remember_lost_s: keep, ..Default::default() });
         // Lost at cycle 0 just ahead of the robot, drifting across its path at 0.5 m/s.
         let lost = |k| ObstacleEstimate {
             status: TrackStatus::Lost.to_wire(),
@@ -707,7 +708,7 @@ mod tests {
     }
 
     #[test]
-    fn a_lost_track_is_not_avoided_and_a_coasting_one_is() {
+    fn a_lost_track_forgotten_at_once_steers_like_none_and_a_coasting_one_is_avoided() {
         // The obstacle right in the robot's way (it moves at (0.1, −0.3) from (6, 10)).
         let in_the_way = |status: TrackStatus| ObstacleEstimate {
             status: status.to_wire(),
@@ -715,7 +716,7 @@ mod tests {
             ..estimate(0)
         };
         let answer = |status: Option<TrackStatus>| {
-            let mut n = node();
+            let mut n = node_with(ControllerConfig { remember_lost_s: 0.0, ..Default::default() });
             n.on_frame(&frame(0), O, 0);
             let e = status.map_or(
                 ObstacleEstimate { status: TrackStatus::Uninitialized.to_wire(), ..estimate(0) },

@@ -398,7 +398,10 @@ impl Scenario {
             "must be 0 or more (inf: never)",
         )?;
         if let Some(g) = &k.guard {
-            finite(&[g.horizon_s, g.margin_m, g.steer_extra_m, g.turn_window_s, g.detour_deg], "controller.guard")?;
+            finite(
+                &[g.horizon_s, g.margin_m, g.steer_extra_m, g.turn_window_s, g.detour_deg],
+                "controller.guard",
+            )?;
             check(
                 (0.0..=5.0).contains(&g.steer_extra_m),
                 "controller.guard.steer_extra_m",
@@ -408,7 +411,11 @@ impl Scenario {
             check((0.5..=4.0).contains(&g.horizon_s), "controller.guard.horizon_s", "must be in [0.5, 4] s")?;
             check((0.0..=5.0).contains(&g.margin_m), "controller.guard.margin_m", "must be in [0, 5] m")?;
             check((4..=256).contains(&g.directions), "controller.guard.directions", "must be in [4, 256]")?;
-            check((0.0..=180.0).contains(&g.detour_deg), "controller.guard.detour_deg", "must be in [0, 180] degrees")?;
+            check(
+                (0.0..=180.0).contains(&g.detour_deg),
+                "controller.guard.detour_deg",
+                "must be in [0, 180] degrees",
+            )?;
             check(
                 (0.01..=5.0).contains(&g.turn_window_s),
                 "controller.guard.turn_window_s",
@@ -539,9 +546,9 @@ mod tests {
     }
 
     #[test]
-    fn the_guard_and_the_evading_stop_are_off_unless_asked_checked_and_passed_on_to_the_children() {
+    fn the_guard_is_on_unless_turned_off_the_evading_stop_off_unless_asked_both_checked_and_passed_on() {
         let plain = with_target("position = [2.0, 2.0]", STILL).unwrap();
-        assert_eq!((plain.controller.guard, plain.watchdog.evade), (None, false), "the paper's law alone");
+        assert_eq!((plain.controller.guard, plain.watchdog.evade), (Some(GuardConfig::default()), false));
         let on = |extra: &str| {
             let text = format!(
                 "name = 'g'\nseed = 1\n[robot]\nstart = [1.0, 1.0]\n[target]\nposition = [2.0, 2.0]\n[obstacle.motion]\n{STILL}\n{extra}"
@@ -553,7 +560,14 @@ mod tests {
         assert!(s.watchdog.evade);
         let again = Scenario::from_toml_str(&s.to_effective_toml().unwrap(), "effective").unwrap();
         assert_eq!(again, s);
+        // Off, and still off in the file the children are given; `true` is the defaults.
+        let off = on("[controller]\nguard = false").unwrap();
+        assert_eq!(off.controller.guard, None);
+        let again = Scenario::from_toml_str(&off.to_effective_toml().unwrap(), "effective").unwrap();
+        assert_eq!(again, off);
+        assert_eq!(on("[controller]\nguard = true").unwrap().controller.guard, Some(GuardConfig::default()));
         for (extra, says) in [
+            ("[controller]\nguard = 1", "controller.guard"),
             ("[controller.guard]\nhorizon_s = 0.0", "controller.guard.horizon_s"),
             ("[controller.guard]\nmargin_m = -0.1", "controller.guard.margin_m"),
             ("[controller.guard]\nsteer_extra_m = nan", "controller.guard"),
