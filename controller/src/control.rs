@@ -35,11 +35,20 @@ use crate::fuzzy::{Fis, FisLoadError, FisParseError};
 use omnifuzz_common::guard::{Guard, TrackMotion, Verdict};
 
 /// Fastest an obstacle may move (its velocity less its uncertainty) and still count as
-/// standing, m/s: a standing obstacle's clear route needs `clear_route_m` and no guard; a
-/// moving one's needs [`MOVING_EXTRA_M`] and σ_v·`lookahead_s`/2 more, and the guard
-/// still checks the command (with a standing one's room alone the robot cut in front of
-/// crossers: seed 31's constant-velocity family 0 → 8 collisions).
+/// standing, m/s. Only a standing obstacle's route is ever clear: with a moving one's
+/// counted clear too (0.5 m more room, and the guard still checking the command), the
+/// soak's sentry, which turns at its walls without warning, hit the robot in 8 of 20
+/// faulted 10-minute runs (seeds 11–30) against 2 without, and the sweep gained nothing
+/// the detour had not (seeds 21 and 31: 99.8 % and 100 % both ways).
 const STANDING_MPS: f64 = 0.1;
+
+/// An obstacle follows the robot, for the detour, when its velocity is within 60° of the
+/// command's direction.
+const FOLLOWING_COS: f64 = 0.5;
+
+/// The most uncertain velocity (σ_v, m/s) a standing obstacle may have: as sure as the
+/// guard wants a turn rate's track to be (`docs/models.md`).
+const SURE_SIGMA_MPS: f64 = 0.2;
 
 /// When within [t0, t1] the relative position `a + b·t` is nearest the origin (t0 when the
 /// two do not move apart or together).
@@ -48,18 +57,13 @@ fn closest_time(a: (f64, f64), b: (f64, f64), t0: f64, t1: f64) -> f64 {
     if bb > 1e-12 { (-(a.0 * b.0 + a.1 * b.1) / bb).clamp(t0, t1) } else { t0 }
 }
 
-/// How much more room a moving obstacle's clear route asks, m.
-const MOVING_EXTRA_M: f64 = 0.5;
-
 /// What the straight route to the target meets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Route {
-    /// The obstacle, or the room it asks.
+    /// The obstacle, or the room it asks, or a moving obstacle.
     Blocked,
     /// Nothing: the obstacle stands clear of it (the guard is not asked).
-    ClearOfStanding,
-    /// Nothing: the obstacle moves clear of it (the guard still checks the command).
-    ClearOfMover,
+    Clear,
 }
 
 /// The fuzzy systems' inputs of one step (logged with every cycle).
@@ -403,14 +407,14 @@ impl Controller {
         let dir = wrap_angle(inputs.reference + alpha);
         let (mut ux, mut uy) = (dir.cos(), dir.sin());
         let mut guarded = false;
-        if let (Some(guard), Some(o), false) = (&self.guard, obstacle, route == Route::ClearOfStanding)
+        if let (Some(guard), Some(o), Route::Blocked) = (&self.guard, obstacle, route)
             && let Verdict::Steer { direction, force: f, .. } =
                 guard.check(robot, &o, motion, margin, (ux, uy), force)
         {
             ((ux, uy), force, guarded) = (direction, f, true);
             alpha = if f > 0.0 { wrap_angle(uy.atan2(ux) - inputs.reference) } else { 0.0 };
         } else if let (Some(guard), Some(o), Route::Blocked) = (&self.guard, obstacle, route)
-            && let Some(toward) = self.detour_wanted(guard.config(), target, robot, (ux, uy), force)
+            && let Some(toward) = self.detour_wanted(guard.config(), target, robot, &o, (ux, uy), force)
             && let Verdict::Steer { direction, .. } = guard.detour(robot, &o, motion, margin, toward, force)
             && direction.0 * toward.0 + direction.1 * toward.1 > ux * toward.0 + uy * toward.1
         {
@@ -439,18 +443,25 @@ impl Controller {
     }
 
     /// The target's direction (a unit vector) when the command (force `force` along the
-    /// unit vector `u`) heads more than `detour_deg` away from it, for the guard's detour.
+    /// unit vector `u`) heads more than `detour_deg` away from it and the obstacle `o`
+    /// follows the robot (its velocity within 60° of the command's), for the guard's
+    /// detour. An obstacle crossing the route the robot backs away from is left to the
+    /// law: the soak's sentry, turning at its walls, hit a robot that detoured round it
+    /// (seeds 12 and 21 of 20).
     fn detour_wanted(
         &self,
         g: &GuardConfig,
         target: [f64; 2],
         robot: &RobotState,
+        o: &ObstacleState,
         u: (f64, f64),
         force: f64,
     ) -> Option<(f64, f64)> {
         let (dx, dy) = (target[0] - robot.x, target[1] - robot.y);
         let r2 = length(dx, dy);
-        if g.detour_deg >= 180.0 || force <= 0.0 || r2 < 1e-9 {
+        let speed = length(o.vx, o.vy);
+        let follows = speed > STANDING_MPS && o.vx * u.0 + o.vy * u.1 >= FOLLOWING_COS * speed;
+        if g.detour_deg >= 180.0 || force <= 0.0 || r2 < 1e-9 || !follows {
             return None;
         }
         let toward = (dx / r2, dy / r2);
@@ -460,11 +471,11 @@ impl Controller {
     /// What the straight route to `target` meets of the obstacle `o` (see
     /// `ControllerConfig::clear_route_m`): over the next `lookahead_s`, the robot at its
     /// cruise speed along the route and at rest once there, the obstacle on its velocity
-    /// (a standing one's, within its uncertainty `velocity_sigma` of zero, taken as zero);
-    /// clear when the closest approach leaves `clear_route_m` + `margin` edge to edge, and
-    /// for a moving one [`MOVING_EXTRA_M`] + σ_v·`lookahead_s`/2 more. Both pieces of
-    /// that motion are straight lines relative to each other, so the closest approach of
-    /// each is in closed form.
+    /// (its velocity, within its uncertainty `velocity_sigma` of zero, taken as zero);
+    /// clear when the obstacle is standing ([`STANDING_MPS`]) and the closest approach
+    /// leaves `clear_route_m` + `margin` edge to edge. Both pieces of that motion are
+    /// straight lines relative to each other, so the closest approach of each is in
+    /// closed form.
     fn route_past(
         &self,
         target: [f64; 2],
@@ -484,12 +495,12 @@ impl Controller {
         // wander is the uncertainty itself, so it asks for no more room.
         let speed = length(o.vx, o.vy);
         let keep = if speed > velocity_sigma { 1.0 - velocity_sigma / speed } else { 0.0 };
-        let standing = speed * keep <= STANDING_MPS;
-        let (o, needed) = if standing {
-            (ObstacleState { vx: o.vx * keep, vy: o.vy * keep, ..*o }, needed)
-        } else {
-            (*o, needed + MOVING_EXTRA_M + velocity_sigma * horizon / 2.0)
-        };
+        // A young track (a restarted estimator's starts at rest, σ_v 1 m/s) is within its
+        // uncertainty of anything: unknown, not standing.
+        if speed * keep > STANDING_MPS || velocity_sigma > SURE_SIGMA_MPS {
+            return Route::Blocked;
+        }
+        let o = ObstacleState { vx: o.vx * keep, vy: o.vy * keep, ..*o };
         let (dx, dy) = (target[0] - robot.x, target[1] - robot.y);
         let r2 = length(dx, dy);
         let arrive = r2 / self.cruise;
@@ -506,11 +517,7 @@ impl Controller {
         } else {
             f64::INFINITY
         };
-        match (driving.min(there) >= needed, standing) {
-            (false, _) => Route::Blocked,
-            (true, true) => Route::ClearOfStanding,
-            (true, false) => Route::ClearOfMover,
-        }
+        if driving.min(there) >= needed { Route::Clear } else { Route::Blocked }
     }
 
     /// The potential field's step: its acceleration, then the same heading hold, feedback
@@ -668,19 +675,12 @@ mod tests {
         assert!(!clear(at_rest(1.5, 0.0), 0.0));
         assert!(!clear(at_rest(1.5, 0.7), 0.0));
         assert!(clear(at_rest(1.5, 0.8), 0.0));
-        // A crosser on its way through the route blocks it; gone past, it does not, but
-        // asks for more room than a standing one (and the guard still checks the law).
+        // A moving obstacle never leaves the route clear, on its way through the route or
+        // gone past it: its next turn is not foreseen.
         let crosser = ObstacleState { x: 1.4, y: 1.4, vx: 0.0, vy: -0.7 };
         assert!(!clear(crosser, 0.0));
-        assert_eq!(
-            k.route_past([10.0, 0.0], &robot, &ObstacleState { y: -1.4, ..crosser }, 0.0, 0.0),
-            Route::ClearOfMover
-        );
-        assert_eq!(k.route_past([10.0, 0.0], &robot, &at_rest(1.5, 0.8), 0.0, 0.0), Route::ClearOfStanding);
-        assert!(
-            !clear(ObstacleState { x: 1.5, y: 1.2, vx: 0.3, vy: 0.0 }, 0.0),
-            "beside, moving: 1.25 m asked"
-        );
+        assert!(!clear(ObstacleState { y: -1.4, ..crosser }, 0.0));
+        assert!(!clear(ObstacleState { x: 5.0, y: 9.0, vx: 0.3, vy: 0.0 }, 0.0), "far, moving");
         // A velocity within its uncertainty of zero is zero: an estimate creeping at
         // 0.15 m/s is a mover when it is sure, a standing obstacle when σ_v is 0.1 m/s.
         let creeping = ObstacleState { vx: 0.0, vy: -0.15, ..at_rest(2.0, 1.5) };
