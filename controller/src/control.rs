@@ -681,6 +681,9 @@ mod tests {
         assert!(!clear(crosser, 0.0));
         assert!(!clear(ObstacleState { y: -1.4, ..crosser }, 0.0));
         assert!(!clear(ObstacleState { x: 5.0, y: 9.0, vx: 0.3, vy: 0.0 }, 0.0), "far, moving");
+        // A young track (a restarted estimator's: at rest, σ_v 1 m/s) is not known to stand.
+        assert!(clear(at_rest(1.5, 0.8), 0.2));
+        assert!(!clear(at_rest(1.5, 0.8), 0.3));
         // A velocity within its uncertainty of zero is zero: an estimate creeping at
         // 0.15 m/s is a mover when it is sure, a standing obstacle when σ_v is 0.1 m/s.
         let creeping = ObstacleState { vx: 0.0, vy: -0.15, ..at_rest(2.0, 1.5) };
@@ -707,7 +710,8 @@ mod tests {
             })
         };
         let robot = moving();
-        let chaser = Some(ObstacleState { x: -1.8, y: 0.1, vx: 0.56, vy: 0.0 });
+        let follower = ObstacleState { x: -1.8, y: 0.1, vx: 0.56, vy: 0.0 };
+        let chaser = Some(follower);
         let target = [-8.0, 0.5];
         let toward = |out: &ControlOutput| {
             let dir = out.inputs.reference + out.alpha;
@@ -720,6 +724,17 @@ mod tests {
         assert!(on.guarded && toward(&on) > toward(&off) + 0.5, "{} vs {}", toward(&on), toward(&off));
         // Only the direction is the detour's: the force is the law's.
         assert_eq!(on.force, off.force);
+        // Running from the target (+x, the target behind): wanted from a follower, not from
+        // an obstacle crossing the way back, a standing one, or with no force.
+        let k = with(120.0);
+        let g = k.guard.as_ref().unwrap().config();
+        let wanted = |o: ObstacleState, force| k.detour_wanted(g, target, &robot, &o, (1.0, 0.0), force);
+        assert!(wanted(follower, 14.0).is_some());
+        assert!(wanted(ObstacleState { vx: 0.0, vy: 0.56, ..follower }, 14.0).is_none(), "crossing");
+        assert!(wanted(ObstacleState { vx: 0.05, ..follower }, 14.0).is_none(), "standing");
+        assert!(wanted(follower, 0.0).is_none(), "braking");
+        // Nor when the command heads within 120° of the target.
+        assert!(k.detour_wanted(g, target, &robot, &follower, (-0.4f64, 0.9165f64), 14.0).is_none());
     }
 
     #[test]

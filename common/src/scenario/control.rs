@@ -149,16 +149,14 @@ pub struct ControllerConfig {
     pub receding_discount_s: f64,
     /// How much nearer a coasted obstacle is taken to be (R12 lowered), m.
     pub coast_margin_m: f64,
-    /// The obstacle counts as far (R12 in FA: the angle system seeks the target) while the
-    /// straight route to the target clears it by at least this, edge to edge, over the
-    /// next `lookahead_s`: the robot driving to the target at its cruise speed and
-    /// stopping there, the obstacle on its estimated velocity. A moving obstacle asks for
-    /// 0.5 m more plus σ_v · `lookahead_s` / 2, and the guard still checks the command; a
-    /// standing one (its speed within σ_v + 0.1 m/s of zero) is taken as still and is not
-    /// guarded. Without this an obstacle parked beside the target holds the robot in
-    /// orbit, and one running beside it in an escort, the "turn away" and "go to the
-    /// target" rules in balance. `inf`: never, the law as it was (fis/README.md, ablation
-    /// step 9). m.
+    /// A standing obstacle (its speed within σ_v + 0.1 m/s of zero, σ_v at most 0.2 m/s)
+    /// counts as far (R12 in FA: the angle system seeks the target), and is not guarded,
+    /// while the straight route to the target clears it by at least this, edge to edge,
+    /// over the next `lookahead_s`: the robot driving to the target at its cruise speed
+    /// and stopping there. Without this an obstacle parked beside the target holds the
+    /// robot in orbit, the "turn away" and "go to the target" rules in balance. A moving
+    /// obstacle is never clear: its next turn is not foreseen. `inf`: never, the law as
+    /// it was (fis/README.md, ablation step 9). m.
     pub clear_route_m: f64,
     /// A lost track (the estimator had no measurement for `estimator.lost_after_s`) is
     /// still avoided for this long after it was lost: where it was, moved on at its
@@ -204,8 +202,9 @@ pub struct GuardConfig {
     /// The obstacle's turn rate is read from its estimated velocity over this long, s
     /// (the EKF's velocity is noisy from one cycle to the next).
     pub turn_window_s: f64,
-    /// A detour: when the straight route to the target is blocked and the fuzzy command
-    /// heads more than this away from the target, the robot takes instead the direction
+    /// A detour: when the straight route to the target is blocked, the fuzzy command heads
+    /// more than this away from the target and the obstacle follows the robot (its velocity
+    /// within 60° of the command's), the robot takes instead the direction
     /// nearest the target's that the guard's prediction clears by `steer_extra_m` more
     /// than the margin, if it is nearer the target's than the command. Table 3 answers an
     /// obstacle behind the robot with "straight on", so one chasing it, or running beside
