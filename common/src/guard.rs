@@ -175,11 +175,9 @@ impl Guard {
         fuzzy: (f64, f64),
         force: f64,
     ) -> Verdict {
-        let need = self.need(motion, margin);
-        if self.out_of_reach(robot, o, need, force) {
+        let Some((paths, need)) = self.within_reach(robot, o, motion, margin, force) else {
             return Verdict::Keep;
-        }
-        let paths = self.paths(o, motion.turn_rate);
+        };
         let paths = &paths.0[..paths.1];
         if self.clearance(robot, paths, fuzzy, force) >= need {
             return Verdict::Keep;
@@ -220,11 +218,9 @@ impl Guard {
         toward: (f64, f64),
         force: f64,
     ) -> Verdict {
-        let need = self.need(motion, margin);
-        if self.out_of_reach(robot, o, need, force) {
+        let Some((paths, need)) = self.within_reach(robot, o, motion, margin, force) else {
             return Verdict::Keep;
-        }
-        let paths = self.paths(o, motion.turn_rate);
+        };
         let paths = &paths.0[..paths.1];
         let steer_need = need + self.config.steer_extra_m;
         let mut best: Option<((f64, f64), f64, f64)> = None;
@@ -241,18 +237,23 @@ impl Guard {
         best.map_or(Verdict::Keep, |(direction, _, clearance)| Verdict::Steer { direction, force, clearance })
     }
 
-    /// The predicted clearance a command must keep, m: the margin, the caller's, and half
-    /// the horizon times the velocity's uncertainty.
-    fn need(&self, motion: TrackMotion, margin: f64) -> f64 {
-        self.config.margin_m + margin + motion.velocity_sigma * self.config.horizon_s / 2.0
-    }
-
-    /// Nothing the horizon can bring within reach: neither body moves farther than its
-    /// speed (the robot's growing to the force law's) allows.
-    fn out_of_reach(&self, robot: &RobotState, o: &ObstacleState, need: f64, force: f64) -> bool {
+    /// The obstacle's paths and the predicted clearance a command must keep (m: the margin,
+    /// the caller's, and half the horizon times the velocity's uncertainty), or `None`
+    /// when the horizon can bring nothing within reach: neither body moves farther than
+    /// its speed (the robot's growing to the force law's) allows.
+    fn within_reach(
+        &self,
+        robot: &RobotState,
+        o: &ObstacleState,
+        motion: TrackMotion,
+        margin: f64,
+        force: f64,
+    ) -> Option<(([Path; 2], usize), f64)> {
+        let need = self.config.margin_m + margin + motion.velocity_sigma * self.config.horizon_s / 2.0;
         let reach = (o.vx.hypot(o.vy) + robot.vx.hypot(robot.vy)) * self.config.horizon_s
             + self.full_force.max(force) * self.w[SAMPLES - 1];
-        (o.x - robot.x).hypot(o.y - robot.y) - self.radii - need > reach
+        let far = (o.x - robot.x).hypot(o.y - robot.y) - self.radii - need > reach;
+        (!far).then(|| (self.paths(o, motion.turn_rate), need))
     }
 
     /// The obstacle's paths to check (the first `.1` of `.0`): the turning one, and the
