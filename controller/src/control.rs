@@ -29,7 +29,7 @@ use nalgebra::Vector3;
 use omnifuzz_common::bearing::{length, wrap_angle};
 use omnifuzz_common::obstacle::ObstacleState;
 use omnifuzz_common::robot::{Dynamics, RobotParams, RobotState, WheelTorques};
-use omnifuzz_common::scenario::{ControllerConfig, ControllerKind, FisRef, GuardConfig, Scenario};
+use omnifuzz_common::scenario::{ControllerConfig, ControllerKind, FisRef, Scenario};
 
 use crate::fuzzy::{Fis, FisLoadError, FisParseError};
 use omnifuzz_common::guard::{Guard, TrackMotion, Verdict};
@@ -407,19 +407,22 @@ impl Controller {
         let dir = wrap_angle(inputs.reference + alpha);
         let (mut ux, mut uy) = (dir.cos(), dir.sin());
         let mut guarded = false;
-        if let (Some(guard), Some(o), Route::Blocked) = (&self.guard, obstacle, route)
-            && let Verdict::Steer { direction, force: f, .. } =
+        if let (Some(guard), Some(o), Route::Blocked) = (&self.guard, obstacle, route) {
+            // The guard first: an unsafe command is overridden. A safe one heading away
+            // from the target may give way to the detour, if that is nearer the target's.
+            if let Verdict::Steer { direction, force: f, .. } =
                 guard.check(robot, &o, motion, margin, (ux, uy), force)
-        {
-            ((ux, uy), force, guarded) = (direction, f, true);
-            alpha = if f > 0.0 { wrap_angle(uy.atan2(ux) - inputs.reference) } else { 0.0 };
-        } else if let (Some(guard), Some(o), Route::Blocked) = (&self.guard, obstacle, route)
-            && let Some(toward) = self.detour_wanted(guard.config(), target, robot, &o, (ux, uy), force)
-            && let Verdict::Steer { direction, .. } = guard.detour(robot, &o, motion, margin, toward, force)
-            && direction.0 * toward.0 + direction.1 * toward.1 > ux * toward.0 + uy * toward.1
-        {
-            ((ux, uy), guarded) = (direction, true);
-            alpha = wrap_angle(uy.atan2(ux) - inputs.reference);
+            {
+                ((ux, uy), force, guarded) = (direction, f, true);
+                alpha = if f > 0.0 { wrap_angle(uy.atan2(ux) - inputs.reference) } else { 0.0 };
+            } else if let Some(toward) = self.detour_wanted(target, robot, &o, (ux, uy), force)
+                && let Verdict::Steer { direction, .. } =
+                    guard.detour(robot, &o, motion, margin, toward, force)
+                && direction.0 * toward.0 + direction.1 * toward.1 > ux * toward.0 + uy * toward.1
+            {
+                ((ux, uy), guarded) = (direction, true);
+                alpha = wrap_angle(uy.atan2(ux) - inputs.reference);
+            }
         }
         let m = self.params.mass_kg;
         let b = self.config.damping;
@@ -450,13 +453,13 @@ impl Controller {
     /// (seeds 12 and 21 of 20).
     fn detour_wanted(
         &self,
-        g: &GuardConfig,
         target: [f64; 2],
         robot: &RobotState,
         o: &ObstacleState,
         u: (f64, f64),
         force: f64,
     ) -> Option<(f64, f64)> {
+        let g = self.guard.as_ref()?.config();
         let (dx, dy) = (target[0] - robot.x, target[1] - robot.y);
         let r2 = length(dx, dy);
         let speed = length(o.vx, o.vy);
@@ -727,14 +730,13 @@ mod tests {
         // Running from the target (+x, the target behind): wanted from a follower, not from
         // an obstacle crossing the way back, a standing one, or with no force.
         let k = with(120.0);
-        let g = k.guard.as_ref().unwrap().config();
-        let wanted = |o: ObstacleState, force| k.detour_wanted(g, target, &robot, &o, (1.0, 0.0), force);
+        let wanted = |o: ObstacleState, force| k.detour_wanted(target, &robot, &o, (1.0, 0.0), force);
         assert!(wanted(follower, 14.0).is_some());
         assert!(wanted(ObstacleState { vx: 0.0, vy: 0.56, ..follower }, 14.0).is_none(), "crossing");
         assert!(wanted(ObstacleState { vx: 0.05, ..follower }, 14.0).is_none(), "standing");
         assert!(wanted(follower, 0.0).is_none(), "braking");
         // Nor when the command heads within 120° of the target.
-        assert!(k.detour_wanted(g, target, &robot, &follower, (-0.4f64, 0.9165f64), 14.0).is_none());
+        assert!(k.detour_wanted(target, &robot, &follower, (-0.4f64, 0.9165f64), 14.0).is_none());
     }
 
     #[test]
