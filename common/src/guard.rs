@@ -207,7 +207,8 @@ impl Guard {
 
     /// The detour (`GuardConfig::detour_deg`): of the directions the guard tries, the one
     /// nearest the unit vector `toward` whose predicted clearance under `force` N leaves
-    /// `steer_extra_m` more than the margin, as `Verdict::Steer`; `Keep` when none does or
+    /// `steer_extra_m` + `detour_extra_m` more than the margin, as `Verdict::Steer`;
+    /// `Keep` when none does or
     /// the obstacle is out of reach (then `toward` itself is safe and the caller's to take).
     pub fn detour(
         &self,
@@ -222,7 +223,7 @@ impl Guard {
             return Verdict::Keep;
         };
         let paths = &paths.0[..paths.1];
-        let steer_need = need + self.config.steer_extra_m;
+        let detour_need = need + self.config.steer_extra_m + self.config.detour_extra_m;
         let mut best: Option<((f64, f64), f64, f64)> = None;
         for &u in &self.directions {
             let near = u.0 * toward.0 + u.1 * toward.1;
@@ -230,7 +231,7 @@ impl Guard {
                 continue;
             }
             let c = self.clearance(robot, paths, u, force);
-            if c >= steer_need {
+            if c >= detour_need {
                 best = Some((u, near, c));
             }
         }
@@ -275,6 +276,11 @@ mod tests {
     /// The clearance a steered direction keeps when one can.
     fn steered() -> f64 {
         GuardConfig::default().margin_m + GuardConfig::default().steer_extra_m
+    }
+
+    /// The clearance a detour keeps: more than a steer's.
+    fn detoured() -> f64 {
+        steered() + GuardConfig::default().detour_extra_m
     }
 
     fn turning(turn_rate: f64) -> TrackMotion {
@@ -374,15 +380,20 @@ mod tests {
         else {
             panic!("some way back clears it")
         };
-        assert!(clearance >= steered() && force == 14.0, "{clearance} {force}");
+        assert!(clearance >= detoured() && force == 14.0, "{clearance} {force}");
         assert!(direction.0 < 0.0 && direction.1.abs() > 0.3, "back, and aside: {direction:?}");
-        // None nearer the target's is safe: each of the 16 nearer fails the prediction.
+        // None nearer the target's keeps a detour's room, and one at least keeps only a
+        // steer's: the detour does not trade room for progress.
         let near = direction.0 * back.0 + direction.1 * back.1;
+        let mut steer_room_only = 0;
         for &u in &g.directions {
             if u.0 * back.0 + u.1 * back.1 > near + 1e-9 {
-                assert!(g.clearance(&robot, &[g.path(&chaser, 0.0)], u, 14.0) < steered(), "{u:?}");
+                let c = g.clearance(&robot, &[g.path(&chaser, 0.0)], u, 14.0);
+                assert!(c < detoured(), "{u:?}");
+                steer_room_only += usize::from(c >= steered());
             }
         }
+        assert!(steer_room_only > 0, "the test's chaser leaves no direction between the two rooms");
         // Out of reach, the target's direction is the caller's to take.
         let far = ObstacleState { x: -30.0, ..chaser };
         assert_eq!(g.detour(&robot, &far, turning(0.0), 0.0, back, 14.0), Verdict::Keep);

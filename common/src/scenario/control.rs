@@ -205,13 +205,21 @@ pub struct GuardConfig {
     /// A detour: when the straight route to the target is blocked, the fuzzy command heads
     /// more than this away from the target and the obstacle follows the robot (its velocity
     /// within 60° of the command's), the robot takes instead the direction
-    /// nearest the target's that the guard's prediction clears by `steer_extra_m` more
-    /// than the margin, if it is nearer the target's than the command. Table 3 answers an
+    /// nearest the target's that the guard's prediction clears by `steer_extra_m` +
+    /// `detour_extra_m` more than the margin, if it is nearer the target's than the
+    /// command. Table 3 answers an
     /// obstacle behind the robot with "straight on", so one chasing it, or running beside
     /// it at its speed (an escort), leads the robot away from its target for as long as
     /// it follows; this passes behind or beside it. 180: never (fis/README.md, ablation
     /// step 11). Degrees.
     pub detour_deg: f64,
+    /// A detour's direction must clear by this much more than a steered one's, m. A steer
+    /// answers a predicted contact and takes the least room that will do; a detour is
+    /// taken for progress while the fuzzy command is safe, so it must not trade room for
+    /// it: with a steer's room, case A's circling arm escorted a robot that detoured
+    /// round it 0.50 m away for 10 s (the law alone passes 1.43 m away), and 4 of 40
+    /// faulted soak replays touched the sentry (guard alone: 1).
+    pub detour_extra_m: f64,
 }
 
 /// `[controller.guard]` as a table (on, with those settings), or `guard = false` (off) /
@@ -270,6 +278,9 @@ impl Default for GuardConfig {
             // Chosen with `remember_lost_s` on sweeps of seeds 21 and 31 (90°, 120°; 3 s,
             // 6 s), never the README's seed: fis/README.md, step 11.
             detour_deg: 120.0,
+            // Chosen on case A, the soak's 40 faulted replays and seed 61 (0, 0.4, 0.6 m:
+            // 0.6 gained no room and lost a case); the README reports seed 81.
+            detour_extra_m: 0.4,
         }
     }
 }
@@ -293,7 +304,7 @@ impl Default for ControllerConfig {
             coast_after_cycles: 3,
             coast_margin_m: 0.5,
             // The three below were chosen on sweeps of seeds 21 and 31 with every family
-            // (fis/README.md, steps 8–11; the README reports seed 61).
+            // (fis/README.md, steps 8–11; the README reports seed 81).
             clear_route_m: 0.2,
             remember_lost_s: 6.0,
             stop_after_s: 1.0,

@@ -399,12 +399,17 @@ impl Scenario {
         )?;
         if let Some(g) = &k.guard {
             finite(
-                &[g.horizon_s, g.margin_m, g.steer_extra_m, g.turn_window_s, g.detour_deg],
+                &[g.horizon_s, g.margin_m, g.steer_extra_m, g.turn_window_s, g.detour_deg, g.detour_extra_m],
                 "controller.guard",
             )?;
             check(
                 (0.0..=5.0).contains(&g.steer_extra_m),
                 "controller.guard.steer_extra_m",
+                "must be in [0, 5] m",
+            )?;
+            check(
+                (0.0..=5.0).contains(&g.detour_extra_m),
+                "controller.guard.detour_extra_m",
                 "must be in [0, 5] m",
             )?;
             // Its 20 instants must stay close enough that no contact slips between them.
@@ -575,6 +580,8 @@ mod tests {
             ("[controller.guard]\nturn_window_s = 0.0", "controller.guard.turn_window_s"),
             ("[controller.guard]\ndetour_deg = 181.0", "controller.guard.detour_deg"),
             ("[controller.guard]\ndetour_deg = -1.0", "controller.guard.detour_deg"),
+            ("[controller.guard]\ndetour_extra_m = -0.1", "controller.guard.detour_extra_m"),
+            ("[controller.guard]\ndetour_extra_m = inf", "controller.guard"),
             ("[controller.guard]\nlook = 1.0", "unknown field"),
             ("[watchdog]\nevade_force_n = 0.0", "watchdog.evade_force_n"),
         ] {
