@@ -250,12 +250,13 @@ fn a_partition_and_packet_loss_are_survived_and_reported() {
         return;
     }
     // The partition before the encounter (the robot stops in open floor), the loss phase
-    // well after it, both while the run goes on; through the bridges, then with the plant
-    // and the controller on zenoh themselves. (The partition puts the robot 2 s behind the
-    // circling obstacle: the closest pass moves from 8.8 s to about 11 s, and a loss phase
-    // from 12 s braked the robot beside it on a busy CI machine, where the obstacle hit
-    // it at 13.8 s — a true collision, the safe stop's known limit in a moving world, not
-    // what this test is about.)
+    // after it, both while the run goes on; through the bridges, then with the plant and
+    // the controller on zenoh themselves. The plant's safe stop evades (`watchdog.evade`,
+    // as the soak's does): on a busy CI machine the bridged link also drops what the loss
+    // phase does not, the robot braked to rest again and again beside the circling
+    // obstacle, and a braking safe stop in a moving world is hit (at 13.8 s, before the loss
+    // phase, at stop 44; the robot goes round either side after the partition, reaching at
+    // 20–30 s). That is the safe stop's known limit, not what this test is about.
     for placement in ["bridged", "direct"] {
         faults_survived(placement);
     }
@@ -265,12 +266,16 @@ fn a_partition_and_packet_loss_are_survived_and_reported() {
 /// names a rig file and sets fields of it (what a CI job would run); direct, from flags.
 fn faults_survived(placement: &str) {
     let base = tmp(&format!("net-faults-{placement}"));
+    let case_a = std::fs::read_to_string(scenario("case-a")).unwrap();
+    assert!(!case_a.contains("[watchdog]"), "case A sets its own watchdog now: merge, do not append");
+    let evading = base.join("case-a-evading.toml");
+    std::fs::write(&evading, format!("{case_a}\n[watchdog]\nevade = true\n")).unwrap();
     let (ns, out, o) = if placement == "bridged" {
         let ns = namespace("net-faults-plan");
         std::fs::create_dir_all(base.join("rigs")).unwrap();
         std::fs::write(
             base.join("rigs/split.toml"),
-            "scenario = \"case-a\"\nrate_hz = 250.0\n[roles]\ncontroller = { remote = { host = \"netns\" } }\n\
+            "scenario = \"../case-a-evading.toml\"\nrate_hz = 250.0\n[roles]\ncontroller = { remote = { host = \"netns\" } }\n\
              [network]\npartition = \"2:2\"\n",
         )
         .unwrap();
@@ -305,7 +310,14 @@ fn faults_survived(placement: &str) {
             "15:4:5",
             "--direct",
         ];
-        let o = run_loop("case-a", "realtime", &ns, &base, &flags);
+        let o = omnifuzz(&ns)
+            .args(["run", "--scenario"])
+            .arg(&evading)
+            .args(["--mode", "realtime", "--namespace", &ns, "--no-plots", "--out"])
+            .arg(&base)
+            .args(flags)
+            .output()
+            .unwrap();
         (ns, base.clone(), o)
     };
     let stderr = String::from_utf8_lossy(&o.stderr).to_string();
