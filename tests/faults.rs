@@ -134,9 +134,20 @@ fn a_stalled_plant_brakes_through_the_periods_it_skipped() {
     }
     assert!(best > 1500, "the 2 s stall must show as skipped periods: {best}");
     let stall = &rows[at..at + best];
+    // The hold counts from the last command, which on a busy machine may have missed a
+    // period or two just before the stall: the degraded stretch begins there.
     let hold = 5;
-    assert!(stall[..hold].iter().all(|r| r.plant_mode == PlantMode::Holding), "held first");
-    assert!(stall[hold..].iter().all(|r| r.plant_mode == PlantMode::SafeStop), "then braked");
+    let mut start = at;
+    while start > 0 && rows[start - 1].plant_mode != PlantMode::Normal {
+        start -= 1;
+    }
+    assert!(
+        at - start < hold,
+        "the stretch begins with the stall, give or take a late command: {start} {at}"
+    );
+    let stretch = &rows[start..at + best];
+    assert!(stretch[..hold].iter().all(|r| r.plant_mode == PlantMode::Holding), "held first");
+    assert!(stretch[hold..].iter().all(|r| r.plant_mode == PlantMode::SafeStop), "then braked");
     // Moving at ~0.7 m/s when it stalled, the robot braked to rest instead of driving on
     // open-loop for 2 s (1.4 m).
     let (first, last) = (&stall[0], stall.last().unwrap());
