@@ -208,8 +208,8 @@ impl Guard {
     /// The detour (`GuardConfig::detour_deg`): of the directions the guard tries, the one
     /// nearest the unit vector `toward` whose predicted clearance under `force` N leaves
     /// `steer_extra_m` + `detour_extra_m` more than the margin, as `Verdict::Steer`;
-    /// `Keep` when none does or
-    /// the obstacle is out of reach (then `toward` itself is safe and the caller's to take).
+    /// `Keep` when none does or the obstacle is out of reach (then `toward` itself is
+    /// safe and the caller's to take).
     pub fn detour(
         &self,
         robot: &RobotState,
