@@ -310,14 +310,7 @@ fn faults_survived(placement: &str) {
             "15:4:5",
             "--direct",
         ];
-        let o = omnifuzz(&ns)
-            .args(["run", "--scenario"])
-            .arg(&evading)
-            .args(["--mode", "realtime", "--namespace", &ns, "--no-plots", "--out"])
-            .arg(&base)
-            .args(flags)
-            .output()
-            .unwrap();
+        let o = loop_command_of(&evading, "realtime", &ns, &base, &flags).output().unwrap();
         (ns, base.clone(), o)
     };
     let stderr = String::from_utf8_lossy(&o.stderr).to_string();

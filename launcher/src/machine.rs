@@ -108,14 +108,16 @@ pub struct Snapshot {
 /// exactly on a tickless kernel, so busy = elapsed × CPUs − idle − steal.
 pub fn parse_proc_stat(text: &str) -> Option<(u64, u64, usize)> {
     let line = text.lines().find(|l| l.starts_with("cpu "))?;
-    let v: Vec<u64> = line.split_whitespace().skip(1).map(|x| x.parse().unwrap_or(0)).collect();
+    let (idle, steal) = idle_and_steal(line.split_whitespace().skip(1));
+    Some((idle, steal, parse_proc_stat_per_cpu(text).len().max(1)))
+}
+
+/// One `/proc/stat` CPU line's counters (after its name): ticks idle (+ iowait) and stolen.
+fn idle_and_steal<'a>(fields: impl Iterator<Item = &'a str>) -> (u64, u64) {
+    let v: Vec<u64> = fields.map(|x| x.parse().unwrap_or(0)).collect();
     let at = |i: usize| v.get(i).copied().unwrap_or(0);
-    let cpus = text
-        .lines()
-        .filter(|l| l.starts_with("cpu") && l.as_bytes().get(3).is_some_and(u8::is_ascii_digit))
-        .count();
     // user nice system idle iowait irq softirq steal …
-    Some((at(3) + at(4), at(7), cpus.max(1)))
+    (at(3) + at(4), at(7))
 }
 
 /// Parses `/proc/stat`'s per-CPU lines: each CPU's number, ticks idle (+ iowait) and stolen.
@@ -124,9 +126,8 @@ pub fn parse_proc_stat_per_cpu(text: &str) -> Vec<(usize, u64, u64)> {
         .filter_map(|l| {
             let mut it = l.split_whitespace();
             let cpu = it.next()?.strip_prefix("cpu")?.parse().ok()?;
-            let v: Vec<u64> = it.map(|x| x.parse().unwrap_or(0)).collect();
-            let at = |i: usize| v.get(i).copied().unwrap_or(0);
-            Some((cpu, at(3) + at(4), at(7)))
+            let (idle, steal) = idle_and_steal(it);
+            Some((cpu, idle, steal))
         })
         .collect()
 }

@@ -8,6 +8,9 @@
 //! let rt = RealtimeOptions { pin: Some(vec![0]), ..Default::default() };
 //! let (cpus, _) = assign_cpus(Placement::Spread, &rt)?;
 //! assert!(cpus.iter().all(|(_, c)| c.as_deref() == Some(&[0][..])));
+//! assert_eq!(omnifuzz_launcher::placement::confined_to(&cpus), Some(vec![0]));
+//! let (spread, _) = assign_cpus(Placement::Spread, &RealtimeOptions::default())?;
+//! assert_eq!(omnifuzz_launcher::placement::confined_to(&spread), None);
 //! assert!(assign_cpus(Placement::SameCore(Some(4096)), &RealtimeOptions::default()).is_err());
 //! # Ok::<(), anyhow::Error>(())
 //! ```
@@ -108,6 +111,16 @@ pub fn describe_cpus(cpus: &CpuAssignment) -> String {
         })
         .collect::<Vec<_>>()
         .join(", ")
+}
+
+/// The CPUs the three processes are confined to together, sorted, if every one of them
+/// is confined (`None` when any is left to the OS).
+pub fn confined_to(cpus: &CpuAssignment) -> Option<Vec<usize>> {
+    let sets = cpus.iter().map(|(_, c)| c.clone()).collect::<Option<Vec<_>>>()?;
+    let mut all = sets.concat();
+    all.sort_unstable();
+    all.dedup();
+    Some(all)
 }
 
 /// SCHED_FIFO, CPU pinning, memory locking and busy-polling for the three processes.

@@ -371,12 +371,7 @@ pub fn run(o: &RunOptions, products: &dyn Products) -> anyhow::Result<LoopSummar
         }
     }
     // Judged where the loop ran too: a neighbour pinned there disturbs it unseen machine-wide.
-    let loop_cpus = Role::ALL.iter().map(|&r| cpus[r].clone()).collect::<Option<Vec<_>>>().map(|sets| {
-        let mut all = sets.concat();
-        all.sort_unstable();
-        all.dedup();
-        all
-    });
+    let loop_cpus = crate::placement::confined_to(&cpus);
     summary.conditions =
         Some(crate::machine::Snapshot::take().conditions_on(&before, "run", loop_cpus.as_deref()));
     crate::output::write_summary(&summary, &out.join("summary.json"))?;

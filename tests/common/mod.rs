@@ -120,8 +120,15 @@ pub fn run_loop(case: &str, mode: &str, ns: &str, out: &Path, extra: &[&str]) ->
 
 /// The command line of `omnifuzz run` of a case.
 pub fn loop_command(case: &str, mode: &str, ns: &str, out: &Path, extra: &[&str]) -> Command {
+    loop_command_of(Path::new(&scenario(case)), mode, ns, out, extra)
+}
+
+/// The same for a scenario file of the test's own.
+pub fn loop_command_of(scenario: &Path, mode: &str, ns: &str, out: &Path, extra: &[&str]) -> Command {
     let mut c = omnifuzz(ns);
-    c.args(["run", "--scenario", &scenario(case), "--mode", mode, "--namespace", ns, "--no-plots", "--out"])
+    c.args(["run", "--scenario"])
+        .arg(scenario)
+        .args(["--mode", mode, "--namespace", ns, "--no-plots", "--out"])
         .arg(out)
         .args(extra);
     c
