@@ -4,6 +4,7 @@
 //! Each part needs something beyond a Rust toolchain and says `skipped: …` without it
 //! (`.ci/run` installs them all and requires them).
 
+use std::io::{BufRead, Read};
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
 
@@ -51,6 +52,32 @@ fn foxglove_chromium_and_hdrhistogram_read_a_realtime_run_as_it_is_meant() {
         Err(tungstenite::Error::Http(r)) => assert_eq!(r.status(), 400),
         other => panic!("a client offering no subprotocol was let in: {:?}", other.map(|x| x.1)),
     }
+    // Studio is started first and the run only once it has the stream open (it says so on
+    // stderr): on a busy machine the app can take longer to load than case A takes to run.
+    let live_shot = shots().join("live.png");
+    let studio = browser_ok.then(|| {
+        let mut c = node("viewer.mjs", &["live", &url, layout, live_shot.to_str().unwrap(), "120"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut err = std::io::BufReader::new(c.stderr.take().unwrap());
+        let mut said = String::new();
+        loop {
+            let mut l = String::new();
+            if err.read_line(&mut l).unwrap() == 0 || l.contains("the source is open") {
+                break;
+            }
+            said.push_str(&l);
+        }
+        // Its later lines go on being read, so a full pipe never blocks it.
+        let rest = std::thread::spawn(move || {
+            let mut rest = String::new();
+            let _ = err.read_to_string(&mut rest);
+            said + &rest
+        });
+        (c, rest)
+    });
     let mut run = Launched::start({
         let mut c = omnifuzz(&ns);
         c.args([
@@ -67,26 +94,17 @@ fn foxglove_chromium_and_hdrhistogram_read_a_realtime_run_as_it_is_meant() {
         .arg(&out);
         c
     });
-    let live_shot = shots().join("live.png");
-    let checks: Vec<(&str, std::process::Child)> = [
-        node_ok.then(|| ("live: Foxglove's parser", node("check.mjs", &["live", &url, "5"]))),
-        browser_ok.then(|| {
-            (
-                "live: Foxglove Studio",
-                node("viewer.mjs", &["live", &url, layout, live_shot.to_str().unwrap(), "10"]),
-            )
-        }),
-    ]
-    .into_iter()
-    .flatten()
-    .map(|(what, mut c)| (what, c.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()))
-    .collect();
-    for (what, c) in checks {
-        let o = c.wait_with_output().unwrap();
-        let v = report(what, &o);
-        if what.contains("parser") {
-            assert_eq!(v["channels"].as_array().unwrap().len(), 4, "{v}");
-        }
+    let parser = node_ok.then(|| {
+        node("check.mjs", &["live", &url, "5"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
+    });
+    if let Some(c) = parser {
+        let v = report("live: Foxglove's parser", &c.wait_with_output().unwrap());
+        assert_eq!(v["channels"].as_array().unwrap().len(), 4, "{v}");
+    }
+    if let Some((c, rest)) = studio {
+        let mut o = c.wait_with_output().unwrap();
+        o.stderr = rest.join().unwrap().into_bytes();
+        report("live: Foxglove Studio", &o);
     }
     assert!(run.wait(180).success(), "the run beside the viewers failed");
     stop_view(&mut view);
@@ -110,7 +128,7 @@ fn foxglove_chromium_and_hdrhistogram_read_a_realtime_run_as_it_is_meant() {
         let shot = shots().join("recorded.png");
         let v = report(
             "recorded: Foxglove Studio",
-            &node("viewer.mjs", &["mcap", mcap.to_str().unwrap(), layout, shot.to_str().unwrap(), "15"])
+            &node("viewer.mjs", &["mcap", mcap.to_str().unwrap(), layout, shot.to_str().unwrap(), "120"])
                 .output()
                 .unwrap(),
         );

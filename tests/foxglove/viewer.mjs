@@ -7,6 +7,9 @@
 //   node viewer.mjs mcap FILE LAYOUT SHOT.png [SECONDS]
 //   node viewer.mjs live ws://HOST:PORT LAYOUT SHOT.png [SECONDS]
 //
+// SECONDS (default 60) bounds each wait: for the source to open, for the playback, for the
+// Problems tab; each is ended by what the page shows, not by the clock.
+//
 // Prints one JSON object; exits 1 when a panel of the layout is missing or the app names a
 // problem with a topic. Driven by tests/foxglove_checks.rs.
 
@@ -125,6 +128,10 @@ const query =
     ? `ds=remote-file&ds.url=${encodeURIComponent(`${base}/run.mcap`)}&layoutId=omnifuzz`
     : `ds=foxglove-websocket&ds.url=${encodeURIComponent(source)}&layoutId=omnifuzz`;
 
+// The longest the app may take for each thing it is waited for (the source opening, the
+// playback, the Problems tab); a wait that runs out is a failure naming what did not happen.
+const limit = Number(secs ?? 60) * 1000;
+const waits = [];
 const browser = await launch();
 const logs = [];
 let out;
@@ -133,15 +140,45 @@ try {
   page.on("console", (m) => logs.push(`${m.type()}: ${m.text()}`.slice(0, 400)));
   page.on("pageerror", (e) => logs.push(`pageerror: ${e.message}`.slice(0, 400)));
   await page.goto(`${base}/?${query}`, { waitUntil: "load" });
-  // The app loads, the source opens, the panels subscribe and draw.
-  await page.waitForTimeout(Number(secs ?? 20) * 1000);
-  if (mode === "mcap") {
-    // Play the file a few seconds, so the panels show the run under way.
-    await page.keyboard.press("Space").catch(() => {});
-    await page.waitForTimeout(4000);
-    await page.keyboard.press("Space").catch(() => {});
-    await page.waitForTimeout(1000);
-  }
+  // The app loads, the source opens, the panels subscribe and draw: each waited for by what
+  // the page shows, not by a fixed time (a 14 MiB file on a busy machine takes longer than
+  // on an idle one). A source that fails says so in the page, which ends the wait. Polled
+  // once a second on textContent, which needs no layout: innerText every 250 ms slowed the
+  // playback it waits for to a crawl.
+  const waitFor = (what, fn, arg) =>
+    page
+      .waitForFunction(fn, arg, { timeout: limit, polling: 1000 })
+      .then(() => true)
+      .catch(() => {
+        waits.push(`${what} did not happen within ${limit / 1000} s`);
+        return false;
+      });
+  const shows = (want) => {
+    const text = document.body.textContent;
+    return want.every((w) => text.includes(w)) || /Error initializing|Connection failed/i.test(text);
+  };
+  // Open: the topic list shows the schemas (a live source advertises them before its
+  // first message). A file's player is ready when the raw messages panel shows the first
+  // message (a Space before then is ignored).
+  const opened = mode === "mcap" ? ["foxglove.SceneUpdate", "omnifuzz.Cycle @"] : ["foxglove.SceneUpdate"];
+  await waitFor(`the source to open (the page to show ${opened.map((w) => `"${w}"`).join(" and ")})`, shows, opened);
+  // Said on stderr, so a test can start the run it watches only now.
+  console.error("viewer: the source is open");
+  if (mode === "live") await waitFor(`a message of the run (the page to show "omnifuzz.Cycle @")`, shows, ["omnifuzz.Cycle @"]);
+  if (mode === "mcap") await page.keyboard.press("Space").catch(() => {});
+  // Two seconds of the run through the raw messages panel (played, or live), so the
+  // screenshot shows it under way.
+  await waitFor(
+    "two seconds of the run",
+    () => {
+      const m = /omnifuzz\.Cycle @\s*(\d+(?:\.\d+)?)\s*sec/.exec(document.body.textContent);
+      if (!m) return false;
+      window.__firstStamp ??= Number(m[1]);
+      return Number(m[1]) - window.__firstStamp >= 2;
+    },
+    undefined,
+  );
+  if (mode === "mcap") await page.keyboard.press("Space").catch(() => {});
   await page.screenshot({ path: shot });
   out = await page.evaluate(() => {
     const text = document.body.innerText;
@@ -151,7 +188,14 @@ try {
   // The data source's Problems tab: what the app could not read (a schema it refused, a
   // message it could not decode) is listed there.
   await page.getByRole("tab", { name: "Problems" }).click();
-  await page.waitForTimeout(500);
+  await waitFor(
+    "the Problems tab to show",
+    () => {
+      const panel = document.querySelector('[role="tabpanel"]') ?? document.body;
+      return /No problems found|Error|Warn/i.test(panel.innerText);
+    },
+    undefined,
+  );
   out.problems = await page.evaluate(() => {
     const panel = document.querySelector('[role="tabpanel"]') ?? document.body;
     return panel.innerText;
@@ -168,6 +212,7 @@ const problems = clean ? [] : [out.problems.split("Problems\n")[1]?.slice(0, 600
 const failures = [];
 for (const [k, ok] of Object.entries(panels)) if (!ok) failures.push(`the ${k} panel is not shown`);
 for (const p of problems) failures.push(`the Problems tab lists: ${p}`);
+for (const w of waits) failures.push(w);
 const report = { ok: failures.length === 0, failures, panels, problems, canvases: out.canvases, text: out.text.slice(0, 1500), logs: logs.slice(0, 40) };
 console.log(JSON.stringify(report, null, 1));
 process.exit(report.ok ? 0 : 1);
