@@ -197,10 +197,14 @@ def main() -> int:
             c.t_estimate_ns = now_ns()
             c.estimate[:] = [nan] * 4
         c.compute_ns = now_ns() - t0
-        for _ in range(2 if a.answer_twice else 1):
-            c.t_command_ns = now_ns()
+        c.t_command_ns = now_ns()
+        commands.send_copy(c)
+        wake_plant.notify()
+        if a.answer_twice:
+            # The broken example's second answer: sent, not notified — the plant meets it
+            # when it next looks, and the first answer's time is not spent on a second
+            # wake-up of the plant on the loop's CPU.
             commands.send_copy(c)
-            wake_plant.notify()
 
     while not stop.requested:
         waitset.wait_and_process_with_timeout(iox2.Duration.from_millis(20))
