@@ -378,8 +378,11 @@ fn third_peers_on_the_link_change_nothing_and_over_plain_tcp_one_is_caught() {
             "--netns",
             "--intruder",
             "no-certificate,other-authority",
+            // A guard against a hang, not a bound on speed: 31 s on a quiet machine, and
+            // over 120 s on a busy CI machine (lockstep at 1 kHz over zenoh, every cycle a
+            // round trip); the error says whether the run was stuck or only slow.
             "--time-limit",
-            "120",
+            "600",
         ],
     );
     let stderr = String::from_utf8_lossy(&o.stderr).to_string();
@@ -415,7 +418,7 @@ fn third_peers_on_the_link_change_nothing_and_over_plain_tcp_one_is_caught() {
         &out,
         &[
             &["--rate", "250", "--duration", "4", "--remote", "controller", "--netns", "--insecure-tcp"][..],
-            &["--intruder", "insecure-tcp", "--time-limit", "120"],
+            &["--intruder", "insecure-tcp", "--time-limit", "600"],
         ]
         .concat(),
     );

@@ -57,6 +57,19 @@ pub(crate) fn log_size(out: &std::path::Path) -> u64 {
     std::fs::metadata(out.join("trajectory.csv")).map_or(0, |m| m.len())
 }
 
+/// Why a run over its time limit of `limit` s was stopped, the plant's log having last
+/// grown `since_log_grew` s before: slow (it grew a moment ago) or stuck.
+fn over_time_limit(limit: f64, since_log_grew: f64) -> String {
+    let how = if since_log_grew < 5.0 {
+        format!("still running, slowly: the plant wrote its log {since_log_grew:.1} s ago")
+    } else {
+        format!(
+            "stuck: the plant has not written its log for {since_log_grew:.1} s (a process that stopped answering?)"
+        )
+    };
+    format!("the run did not end within its time limit of {limit} s: {how}")
+}
+
 /// Watches the children until the run is over: injects the faults, applies the
 /// supervision rule to every exit, forwards a stop.
 // The run's parts as the launcher holds them; a struct of them would be read once, here.
@@ -89,6 +102,9 @@ pub(crate) fn supervise_loop(
     let mut exits = PerRole::from_fn(|_| "running".to_string());
     let mut progress = Progress::new("  ");
     let mut forwarded = false;
+    // When the plant's log last grew (s into the run) and to what size: a run over its time
+    // limit is told apart as slow (it still grew a moment ago) or stuck (not for seconds).
+    let mut log_grew = (0.0, plant_log_at_start);
     let event = |role, event, detail: String| FaultEvent {
         t_s: started.elapsed().as_secs_f64(),
         role,
@@ -98,14 +114,16 @@ pub(crate) fn supervise_loop(
     loop {
         boards.refresh();
         let t = started.elapsed().as_secs_f64();
+        let size = log_size(out);
+        if size != log_grew.1 {
+            log_grew = (t, size);
+        }
         if let Some(limit) = o.time_limit_s
             && t > limit
             && !stop.requested()
         {
             running.stop_all();
-            bail!(
-                "the run did not end within its time limit of {limit} s (a process that stopped answering?)"
-            );
+            bail!("{}", over_time_limit(limit, t - log_grew.0));
         }
         for i in schedule.due(t) {
             let term = matches!(i, Injection::Term(_));
@@ -279,5 +297,19 @@ pub(crate) fn supervise_loop(
         progress.tick();
         // The launcher is off the loop's path: a coarse poll of its children is enough.
         std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::over_time_limit;
+
+    #[test]
+    fn a_run_over_its_time_limit_is_called_slow_or_stuck_by_its_log() {
+        assert!(
+            over_time_limit(120.0, 0.2).ends_with("still running, slowly: the plant wrote its log 0.2 s ago")
+        );
+        let stuck = over_time_limit(120.0, 42.0);
+        assert!(stuck.contains("time limit of 120 s: stuck") && stuck.contains("for 42.0 s"), "{stuck}");
     }
 }
