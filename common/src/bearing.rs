@@ -25,7 +25,7 @@
 //! assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-12);
 //! ```
 
-use std::f64::consts::{FRAC_PI_2, PI, TAU};
+use core::f64::consts::{FRAC_PI_2, PI, TAU};
 
 /// Size of one "step" of the rotation angle α (the angle system's output terms
 /// 1SL/1SR sit at ±STEP, 2SL/2SR at ±2·STEP). 45° lets "2 steps" turn the force
@@ -37,7 +37,7 @@ pub const ALPHA_STEP: f64 = PI / 4.0;
 /// near, and which costs several times the square root on the loop's every cycle.
 #[inline]
 pub fn length(x: f64, y: f64) -> f64 {
-    (x * x + y * y).sqrt()
+    crate::math::sqrt(x * x + y * y)
 }
 
 /// Wraps an angle into `(-π, π]`.
@@ -49,7 +49,7 @@ pub fn wrap_angle(a: f64) -> f64 {
     if a > -PI && a <= PI {
         return a;
     }
-    let mut w = a.rem_euclid(TAU); // [0, 2π)
+    let mut w = crate::math::rem_euclid(a, TAU); // [0, 2π)
     if w > PI {
         w -= TAU;
     }
@@ -59,7 +59,7 @@ pub fn wrap_angle(a: f64) -> f64 {
 /// Bearing of `to` seen from `from`, relative to the reference direction `reference`
 /// (an absolute world angle), in the convention of this module.
 pub fn bearing_from(reference: f64, from: (f64, f64), to: (f64, f64)) -> f64 {
-    let absolute = (to.1 - from.1).atan2(to.0 - from.0);
+    let absolute = crate::math::atan2(to.1 - from.1, to.0 - from.0);
     wrap_angle(absolute - reference)
 }
 

@@ -34,6 +34,7 @@
 //! assert_eq!(guard.check(&robot, &far, straight, 0.0, (1.0, 0.0), 14.0), Verdict::Keep);
 //! ```
 
+use crate::math;
 use crate::obstacle::ObstacleState;
 use crate::robot::RobotState;
 use crate::scenario::GuardConfig;
@@ -82,9 +83,13 @@ pub struct Guard {
     h: [f64; SAMPLES],
     w: [f64; SAMPLES],
     t: [f64; SAMPLES],
-    /// The directions tried, unit vectors.
-    directions: Vec<(f64, f64)>,
+    /// The directions tried, unit vectors (at most [`MAX_DIRECTIONS`]).
+    directions: heapless::Vec<(f64, f64), MAX_DIRECTIONS>,
 }
+
+/// The most directions a guard tries (a scenario's `controller.guard.directions` is checked
+/// against it): fixed, so that a guard needs no allocator.
+pub const MAX_DIRECTIONS: usize = 256;
 
 /// The obstacle's position at each instant on one path, relative to nothing yet.
 type Path = [(f64, f64); SAMPLES];
@@ -105,17 +110,18 @@ impl Guard {
             // keeps its digits.
             if damping > 1e-9 {
                 let x = tk / tau;
-                let one_minus = -(-x).exp_m1();
+                let one_minus = -math::exp_m1(-x);
                 (h[k], w[k]) = (tau * one_minus, tau * (x - one_minus) / damping);
             } else {
                 (h[k], w[k]) = (tk, tk * tk / (2.0 * mass));
             }
         }
-        let n = config.directions.max(1);
+        // A scenario file is refused beyond the bound; a config built in code is held to it.
+        let n = config.directions.clamp(1, MAX_DIRECTIONS as u32);
         let directions = (0..n)
             .map(|j| {
-                let a = std::f64::consts::TAU * j as f64 / n as f64;
-                let (s, c) = a.sin_cos();
+                let a = core::f64::consts::TAU * j as f64 / n as f64;
+                let (s, c) = math::sin_cos(a);
                 (c, s)
             })
             .collect();
@@ -139,7 +145,7 @@ impl Guard {
         }
         // x(t) = x₀ + (v sin ωt + J v (1 − cos ωt))/ω with J the quarter turn; the sines
         // and cosines of kΔ by rotation from one sin_cos.
-        let (s1, c1) = (turn_rate * self.t[0]).sin_cos();
+        let (s1, c1) = math::sin_cos(turn_rate * self.t[0]);
         let (mut s, mut c) = (s1, c1);
         for q in p.iter_mut() {
             let (a, b) = (s / turn_rate, (1.0 - c) / turn_rate);
@@ -160,7 +166,7 @@ impl Guard {
                 d2 = d2.min(x * x + y * y);
             }
         }
-        d2.sqrt() - self.radii
+        math::sqrt(d2) - self.radii
     }
 
     /// The guard's verdict on the fuzzy command (force `force` N along the unit vector
@@ -251,9 +257,9 @@ impl Guard {
         force: f64,
     ) -> Option<(([Path; 2], usize), f64)> {
         let need = self.config.margin_m + margin + motion.velocity_sigma * self.config.horizon_s / 2.0;
-        let reach = (o.vx.hypot(o.vy) + robot.vx.hypot(robot.vy)) * self.config.horizon_s
+        let reach = (math::hypot(o.vx, o.vy) + math::hypot(robot.vx, robot.vy)) * self.config.horizon_s
             + self.full_force.max(force) * self.w[SAMPLES - 1];
-        let far = (o.x - robot.x).hypot(o.y - robot.y) - self.radii - need > reach;
+        let far = math::hypot(o.x - robot.x, o.y - robot.y) - self.radii - need > reach;
         (!far).then(|| (self.paths(o, motion.turn_rate), need))
     }
 

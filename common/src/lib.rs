@@ -21,22 +21,35 @@
 //! assert_eq!(frames.admit(&f, plant), Admission::Accepted(Sequence::Restart));
 //! ```
 
+// Without `std` (a microcontroller's controller, processor-in-the-loop): the modules the
+// controller needs, which neither allocate nor need an OS.
+#![cfg_attr(not(feature = "std"), no_std)]
+
 pub mod bearing;
-pub mod camera;
 pub mod counts;
 pub mod guard;
 pub mod intake;
-pub mod latency;
-pub mod link_security;
+pub mod math;
 pub mod messages;
-pub mod mode;
 pub mod obstacle;
-pub mod record;
 pub mod robot;
-pub mod roster;
-pub mod route;
 pub mod scenario;
 pub mod wire;
+
+#[cfg(feature = "std")]
+pub mod camera;
+#[cfg(feature = "std")]
+pub mod latency;
+#[cfg(feature = "std")]
+pub mod link_security;
+#[cfg(feature = "std")]
+pub mod mode;
+#[cfg(feature = "std")]
+pub mod record;
+#[cfg(feature = "std")]
+pub mod roster;
+#[cfg(feature = "std")]
+pub mod route;
 
 #[cfg(feature = "ipc")]
 pub mod clock;

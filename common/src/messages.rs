@@ -63,14 +63,14 @@ macro_rules! flag_set {
             }
         }
 
-        impl std::ops::BitOr for $name {
+        impl core::ops::BitOr for $name {
             type Output = $name;
             fn bitor(self, rhs: $name) -> $name {
                 $name { bits: self.bits | rhs.bits }
             }
         }
 
-        impl std::ops::BitOrAssign for $name {
+        impl core::ops::BitOrAssign for $name {
             fn bitor_assign(&mut self, rhs: $name) {
                 self.bits |= rhs.bits;
             }
@@ -318,7 +318,7 @@ impl Reject {
 }
 
 /// What every loop message offers its receivers and its transport.
-pub trait LoopMessage: Copy + std::fmt::Debug + 'static {
+pub trait LoopMessage: Copy + core::fmt::Debug + 'static {
     /// The message's name in logs ("frame", "estimate", "command").
     const KIND: &'static str;
 

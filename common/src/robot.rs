@@ -38,7 +38,7 @@ use serde::{Deserialize, Serialize};
 
 /// Body-frame angles of the three wheels (see the module doc for why these).
 pub const WHEEL_ANGLES: [f64; 3] =
-    [5.0 * std::f64::consts::PI / 6.0, std::f64::consts::PI / 6.0, 3.0 * std::f64::consts::FRAC_PI_2];
+    [5.0 * core::f64::consts::PI / 6.0, core::f64::consts::PI / 6.0, 3.0 * core::f64::consts::FRAC_PI_2];
 
 /// `(sin φ_i, cos φ_i)` of [`WHEEL_ANGLES`], exactly (to the nearest double): the drive
 /// directions at any heading follow from one `sin_cos(θ)` by the angle-addition formulas,
@@ -131,13 +131,19 @@ impl RobotState {
 /// The wheel inputs `u = [u1, u2, u3]ᵀ`, N·m.
 pub type WheelTorques = Vector3<f64>;
 
+/// x², as `powi(2)` gives it (one rounding), in core.
+#[inline]
+fn sq(x: f64) -> f64 {
+    x * x
+}
+
 impl RobotParams {
     fn translational_denominator(&self) -> f64 {
-        3.0 * self.wheel_inertia + 2.0 * self.mass_kg * self.wheel_radius_m.powi(2)
+        3.0 * self.wheel_inertia + 2.0 * self.mass_kg * sq(self.wheel_radius_m)
     }
 
     fn rotational_denominator(&self) -> f64 {
-        3.0 * self.wheel_inertia * self.wheel_base_m.powi(2) + self.body_inertia * self.wheel_radius_m.powi(2)
+        3.0 * self.wheel_inertia * sq(self.wheel_base_m) + self.body_inertia * sq(self.wheel_radius_m)
     }
 
     /// A(x) of eq. 15.
@@ -145,7 +151,7 @@ impl RobotParams {
         let dt = self.translational_denominator();
         let c = -3.0 * self.wheel_friction / dt;
         let g = 3.0 * self.wheel_inertia * s.omega / dt;
-        let rot = -3.0 * self.wheel_friction * self.wheel_base_m.powi(2) / self.rotational_denominator();
+        let rot = -3.0 * self.wheel_friction * sq(self.wheel_base_m) / self.rotational_denominator();
         Matrix3::new(c, -g, 0.0, g, c, 0.0, 0.0, 0.0, rot)
     }
 
@@ -190,7 +196,7 @@ impl RobotParams {
         Dynamics {
             friction: -3.0 * self.wheel_friction / dt,
             gyro: 3.0 * self.wheel_inertia / dt,
-            rotation: -3.0 * self.wheel_friction * self.wheel_base_m.powi(2) / self.rotational_denominator(),
+            rotation: -3.0 * self.wheel_friction * sq(self.wheel_base_m) / self.rotational_denominator(),
             kt,
             kr,
             inv_kt: 2.0 / (3.0 * kt),
@@ -281,7 +287,7 @@ impl Dynamics {
     #[inline]
     pub fn acceleration_with(&self, s: &RobotState, drive: &BodyDrive) -> Vector3<f64> {
         let g = self.gyro * s.omega;
-        let (st, ct) = s.theta.sin_cos();
+        let (st, ct) = crate::math::sin_cos(s.theta);
         let (px, py) = drive.push;
         Vector3::new(
             self.friction * s.vx - g * s.vy + (ct * px - st * py),
@@ -321,7 +327,7 @@ pub struct BodyDrive {
 /// The wheels' drive directions `d_i = (−sin(θ+φ_i), cos(θ+φ_i))` in the world frame.
 #[inline]
 fn drive_directions(theta: f64) -> [(f64, f64); 3] {
-    let (st, ct) = theta.sin_cos();
+    let (st, ct) = crate::math::sin_cos(theta);
     WHEEL_SIN_COS.map(|(sp, cp)| (-(st * cp + ct * sp), ct * cp - st * sp))
 }
 

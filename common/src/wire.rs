@@ -87,7 +87,7 @@ impl Take<'_> {
         f64::from_le_bytes(self.bytes())
     }
     fn f64s<const N: usize>(&mut self) -> [f64; N] {
-        std::array::from_fn(|_| self.f64())
+        core::array::from_fn(|_| self.f64())
     }
 }
 

@@ -25,13 +25,18 @@
 //!    paper's law.
 //! 5. `u = B(x)⁻¹(u* − A(x)x)` (eq. 16), then the actuator limit, applied by scaling.
 
+use omnifuzz_common::math;
 use nalgebra::Vector3;
 use omnifuzz_common::bearing::{length, wrap_angle};
 use omnifuzz_common::obstacle::ObstacleState;
 use omnifuzz_common::robot::{Dynamics, RobotParams, RobotState, WheelTorques};
-use omnifuzz_common::scenario::{ControllerConfig, ControllerKind, FisRef, Scenario};
+use omnifuzz_common::scenario::{ControllerConfig, ControllerKind};
+#[cfg(feature = "std")]
+use omnifuzz_common::scenario::{FisRef, Scenario};
 
-use crate::fuzzy::{Fis, FisLoadError, FisParseError};
+use crate::fuzzy::Fis;
+#[cfg(feature = "std")]
+use crate::fuzzy::{FisLoadError, FisParseError};
 use omnifuzz_common::guard::{Guard, TrackMotion, Verdict};
 
 /// Fastest an obstacle may move (its velocity less its uncertainty) and still count as
@@ -109,6 +114,7 @@ pub struct ControlOutput {
 pub enum ControllerError {
     /// A scenario's relative `.fis` path, which is the scenario file's directory's, could
     /// not be loaded (say so: a copied scenario keeps paths that were right where it was).
+    #[cfg(feature = "std")]
     #[error("controller.{field} = \"{given}\" is relative to the scenario file's directory ({dir})")]
     ScenarioFis {
         /// `force_fis` or `angle_fis`.
@@ -122,12 +128,15 @@ pub enum ControllerError {
         source: Box<ControllerError>,
     },
     /// A `.fis` file could not be read or parsed.
+    #[cfg(feature = "std")]
     #[error(transparent)]
     Fis(#[from] FisLoadError),
     /// A built-in system's text did not parse (a build defect).
+    #[cfg(feature = "std")]
     #[error(transparent)]
     Parse(#[from] FisParseError),
     /// A scenario names a built-in system that does not exist.
+    #[cfg(feature = "std")]
     #[error("no built-in fuzzy system '{name}' (built in: {known})")]
     UnknownBuiltin {
         /// The name asked for.
@@ -141,11 +150,11 @@ pub enum ControllerError {
     )]
     Shape {
         /// The system's file or built-in name.
-        source_name: String,
+        source_name: crate::fuzzy::spec::Name,
         /// "force" or "angle".
         role: &'static str,
         /// Inputs the role takes ("1 or 2").
-        inputs: String,
+        inputs: &'static str,
         /// Inputs it has.
         got_in: usize,
         /// Outputs it has.
@@ -172,12 +181,13 @@ pub struct Controller {
     cruise: f64,
 }
 
-fn check_shape(fis: &Fis, role: &'static str, inputs: &[usize]) -> Result<(), ControllerError> {
+/// `inputs` are the input counts the role takes, `shown` them as a message says them.
+fn check_shape(fis: &Fis, role: &'static str, inputs: &[usize], shown: &'static str) -> Result<(), ControllerError> {
     if !inputs.contains(&fis.num_inputs()) || fis.num_outputs() != 1 {
         return Err(ControllerError::Shape {
-            source_name: fis.spec().name.to_string(),
+            source_name: fis.spec().name.clone(),
             role,
-            inputs: inputs.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(" or "),
+            inputs: shown,
             got_in: fis.num_inputs(),
             got_out: fis.num_outputs(),
         });
@@ -225,8 +235,8 @@ impl ControllerBuilder {
     /// The controller, if the systems have the shapes their roles need (force: 1 input,
     /// R2, as Table 2 has it, or 2, R2 and R12; angle: 3; one output each).
     pub fn build(self) -> Result<Controller, ControllerError> {
-        check_shape(&self.0.force_fis, "force", &[1, 2])?;
-        check_shape(&self.0.angle_fis, "angle", &[3])?;
+        check_shape(&self.0.force_fis, "force", &[1, 2], "1 or 2")?;
+        check_shape(&self.0.angle_fis, "angle", &[3], "3")?;
         let mut c = self.0;
         c.dynamics = c.params.dynamics();
         let mut far = [0.0];
@@ -266,6 +276,7 @@ impl Controller {
 
     /// The controller of a scenario: its systems (built in, or files relative to the
     /// scenario), robot, settings, target and start heading.
+    #[cfg(feature = "std")]
     pub fn from_scenario(s: &Scenario) -> Result<Controller, ControllerError> {
         let load = |field: &'static str, r: &FisRef| {
             crate::systems::load(&s.resolve(r)).map_err(|e| match (r, &s.base_dir) {
@@ -313,16 +324,16 @@ impl Controller {
         let vb = self.config.reference_blend_speed;
         let (rx, ry) = (robot.vx + vb * tx, robot.vy + vb * ty);
         let (reference, ahead) = if rx == 0.0 && ry == 0.0 {
-            (robot.theta, robot.theta.sin_cos())
+            (robot.theta, math::sin_cos(robot.theta))
         } else {
-            (ry.atan2(rx), (ry, rx))
+            (math::atan2(ry, rx), (ry, rx))
         };
         // A bearing from ψ as one atan2 of (ψ̂ × v, ψ̂ · v), with no angle subtracted and
         // wrapped; −π (behind, exactly) is π, as `wrap_angle` has it.
         let bearing = |(vx, vy): (f64, f64)| {
             let (sy, sx) = ahead;
-            let b = (sx * vy - sy * vx).atan2(sx * vx + sy * vy);
-            if b > -std::f64::consts::PI { b } else { std::f64::consts::PI }
+            let b = math::atan2(sx * vy - sy * vx, sx * vx + sy * vy);
+            if b > -core::f64::consts::PI { b } else { core::f64::consts::PI }
         };
         let theta2 = if r2 > 1e-12 { bearing((dx, dy)) } else { 0.0 };
         let (theta1, r12) = match obstacle {
@@ -340,7 +351,7 @@ impl Controller {
                 (bearing((qx, qy)), r1 - r2.min(self.config.target_horizon_m))
             }
             // Far beyond any R12 range (the systems clamp it to FA), and printable in a log.
-            None => (std::f64::consts::PI, 1e6),
+            None => (core::f64::consts::PI, 1e6),
         };
         FuzzyInputs { r2, theta1, theta2, r12, reference }
     }
@@ -405,7 +416,7 @@ impl Controller {
             .unwrap_or(true);
         let (mut force, mut alpha) = (f[0], a[0]);
         let dir = wrap_angle(inputs.reference + alpha);
-        let (mut ux, mut uy) = (dir.cos(), dir.sin());
+        let (mut ux, mut uy) = (math::cos(dir), math::sin(dir));
         let mut guarded = false;
         if let (Some(guard), Some(o), Route::Blocked) = (&self.guard, obstacle, route) {
             // The guard first: an unsafe command is overridden. A safe one heading away
@@ -414,14 +425,14 @@ impl Controller {
                 guard.check(robot, &o, motion, margin, (ux, uy), force)
             {
                 ((ux, uy), force, guarded) = (direction, f, true);
-                alpha = if f > 0.0 { wrap_angle(uy.atan2(ux) - inputs.reference) } else { 0.0 };
+                alpha = if f > 0.0 { wrap_angle(math::atan2(uy, ux) - inputs.reference) } else { 0.0 };
             } else if let Some(toward) = self.detour_wanted(target, robot, &o, (ux, uy), force)
                 && let Verdict::Steer { direction, .. } =
                     guard.detour(robot, &o, motion, margin, toward, force)
                 && direction.0 * toward.0 + direction.1 * toward.1 > ux * toward.0 + uy * toward.1
             {
                 ((ux, uy), guarded) = (direction, true);
-                alpha = wrap_angle(uy.atan2(ux) - inputs.reference);
+                alpha = wrap_angle(math::atan2(uy, ux) - inputs.reference);
             }
         }
         let m = self.params.mass_kg;
@@ -468,7 +479,7 @@ impl Controller {
             return None;
         }
         let toward = (dx / r2, dy / r2);
-        (u.0 * toward.0 + u.1 * toward.1 < g.detour_deg.to_radians().cos()).then_some(toward)
+        (u.0 * toward.0 + u.1 * toward.1 < math::cos(g.detour_deg.to_radians())).then_some(toward)
     }
 
     /// What the straight route to `target` meets of the obstacle `o` (see
@@ -540,7 +551,7 @@ impl Controller {
         let desired_accel = Vector3::new(ax, ay, self.heading_accel(robot));
         let raw = self.linearize(robot, &desired_accel);
         let (torques, saturated) = self.params.saturate(&raw);
-        let alpha = if ax == 0.0 && ay == 0.0 { 0.0 } else { wrap_angle(ay.atan2(ax) - inputs.reference) };
+        let alpha = if ax == 0.0 && ay == 0.0 { 0.0 } else { wrap_angle(math::atan2(ay, ax) - inputs.reference) };
         ControlOutput {
             inputs,
             force: self.params.mass_kg * length(ax, ay),

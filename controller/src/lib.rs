@@ -28,10 +28,15 @@
 //! ```
 
 #![forbid(unsafe_code)]
+// Without `std` the engine, the systems' texts, the law and the node build for a
+// microcontroller (firmware/, processor-in-the-loop); parsing `.fis` text needs `std`.
+#![cfg_attr(not(feature = "std"), no_std)]
 
 pub mod control;
 pub mod fuzzy;
 pub mod node;
+#[cfg(feature = "pil")]
+pub mod pil;
 pub mod potential;
 #[cfg(feature = "process")]
 pub mod process;

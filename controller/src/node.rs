@@ -39,6 +39,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+use omnifuzz_common::math;
 use heapless::Deque;
 use omnifuzz_common::counts::ReceiverCounts;
 use omnifuzz_common::intake::{Admission, Intake, Origin, Sequence};
@@ -123,11 +124,11 @@ impl ControllerNode {
     pub fn new(controller: Controller, rate_hz: f64) -> ControllerNode {
         let cfg = controller.config();
         let turn = cfg.guard.map(|g| TurnRate::new(g.turn_window_s));
-        let period_ns = (1e9 / rate_hz).round() as u64;
+        let period_ns = math::round(1e9 / rate_hz) as u64;
         ControllerNode {
             period_s: 1.0 / rate_hz,
             coast_check_ns: (cfg.coast_after_cycles as u64 + 1) * period_ns,
-            stop_after_cycles: (cfg.stop_after_s * rate_hz).ceil() as u64,
+            stop_after_cycles: math::ceil(cfg.stop_after_s * rate_hz) as u64,
             controller,
             frames: Intake::default(),
             estimates: Intake::default(),
@@ -433,7 +434,7 @@ impl ControllerNode {
 fn velocity_sigma(e: &ObstacleEstimate) -> f64 {
     let v = e.covariance[5] + e.covariance[15];
     // A covariance that is no number trusts nothing (the link refuses one; a bug would not).
-    if v.is_finite() { v.max(0.0).sqrt() } else { f64::INFINITY }
+    if v.is_finite() { math::sqrt(v.max(0.0)) } else { f64::INFINITY }
 }
 
 /// How a frame is answered.

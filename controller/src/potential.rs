@@ -145,7 +145,7 @@ mod tests {
         let o = ObstacleState { x: 2.0, y: 0.4, vx: -0.2, vy: 0.1 };
         let u = |r: &RobotState| {
             let (px, py) = (o.x - r.x, o.y - r.y);
-            let centre = px.hypot(py);
+            let centre = omnifuzz_common::math::hypot(px, py);
             let rho_s = centre - 0.6;
             let v_ro = ((r.vx - o.vx) * px + (r.vy - o.vy) * py) / centre;
             let rho_m = v_ro * v_ro / (2.0 * c.max_accel);

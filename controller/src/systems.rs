@@ -12,11 +12,15 @@
 //! # Ok::<(), omnifuzz_controller::ControllerError>(())
 //! ```
 
+#[cfg(feature = "std")]
 use std::sync::OnceLock;
 
+#[cfg(feature = "std")]
 use omnifuzz_common::scenario::FisRef;
 
+#[cfg(feature = "std")]
 use crate::ControllerError;
+#[cfg(feature = "std")]
 use crate::fuzzy::Fis;
 
 /// The built-in systems: name and `.fis` text.
@@ -39,12 +43,14 @@ fn builtin_index(name: &str) -> Option<usize> {
 }
 
 /// The names of the built-in systems, for messages.
+#[cfg(feature = "std")]
 pub fn builtin_names() -> String {
     BUILTIN.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
 }
 
 /// Loads a system: a built-in one, or a `.fis` file (a relative path is the working
 /// directory's; resolve it against the scenario first, `Scenario::resolve`).
+#[cfg(feature = "std")]
 pub fn load(r: &FisRef) -> Result<Fis, ControllerError> {
     match r {
         FisRef::Builtin(name) => {
@@ -65,7 +71,7 @@ pub fn load(r: &FisRef) -> Result<Fis, ControllerError> {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "std"))]
 mod tests {
     use super::*;
 

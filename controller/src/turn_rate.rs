@@ -21,6 +21,8 @@
 //! assert!((w.rate() - 0.77).abs() < 1e-3);
 //! ```
 
+use omnifuzz_common::math;
+
 /// Slower than this (m/s), the velocity's direction is noise.
 pub const MIN_SPEED: f64 = 0.05;
 
@@ -30,7 +32,7 @@ pub const TRUSTED_SIGMA: f64 = 0.2;
 
 /// Turn rates beyond this (rad/s) are clamped: a full turn a second is more than any
 /// obstacle the camera can follow at these ranges.
-pub const MAX_RATE: f64 = std::f64::consts::TAU;
+pub const MAX_RATE: f64 = core::f64::consts::TAU;
 
 /// The smoothed turn rate of one track (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,7 +62,7 @@ impl TurnRate {
             (self.rate, self.last) = (0.0, None);
             return;
         }
-        let moving = v.0.hypot(v.1) >= MIN_SPEED;
+        let moving = math::hypot(v.0, v.1) >= MIN_SPEED;
         let Some((e, c, before)) = self.last.filter(|&(e, c, _)| e == epoch && c < cycle) else {
             // A new run, or an estimate out of order (a restart of the estimator within
             // the run): start over.
@@ -76,8 +78,8 @@ impl TurnRate {
             return;
         }
         let weight = (dt / self.window_s).min(1.0);
-        if moving && before.0.hypot(before.1) >= MIN_SPEED {
-            let turn = (before.0 * v.1 - before.1 * v.0).atan2(before.0 * v.0 + before.1 * v.1);
+        if moving && math::hypot(before.0, before.1) >= MIN_SPEED {
+            let turn = math::atan2(before.0 * v.1 - before.1 * v.0, before.0 * v.0 + before.1 * v.1);
             self.rate += weight * (turn / dt - self.rate);
             self.rate = self.rate.clamp(-MAX_RATE, MAX_RATE);
         } else {

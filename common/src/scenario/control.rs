@@ -52,7 +52,8 @@ impl ControllerKind {
     }
 }
 
-impl std::str::FromStr for ControllerKind {
+#[cfg(feature = "std")]
+impl core::str::FromStr for ControllerKind {
     type Err = String;
 
     fn from_str(s: &str) -> Result<ControllerKind, String> {
@@ -63,8 +64,8 @@ impl std::str::FromStr for ControllerKind {
     }
 }
 
-impl std::fmt::Display for ControllerKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+impl core::fmt::Display for ControllerKind {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.pad(self.name())
     }
 }
@@ -113,7 +114,8 @@ pub struct ControllerConfig {
     /// The potential field's gains (used by `kind = "potential-field"`).
     pub potential_field: PotentialFieldConfig,
     /// The force system (paper Table 2): `builtin:force` (the default) or a `.fis` path,
-    /// relative to the scenario file.
+    /// relative to the scenario file. (Without the standard library the systems come
+    /// parsed, not named: there is no file to read.)
     pub force_fis: FisRef,
     /// The rotation-angle system (paper Table 3): `builtin:angle` (the default; also
     /// `builtin:angle-paper`, `builtin:angle-swapped`) or a `.fis` path.
@@ -229,15 +231,18 @@ mod guard_or_off {
     use serde::de::{self, MapAccess, Visitor};
     use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
+    // A binary format (the processor-in-the-loop link's) carries the option as an option:
+    // it cannot tell a table from a boolean by looking, as TOML and JSON can.
     pub fn serialize<S: Serializer>(guard: &Option<GuardConfig>, s: S) -> Result<S::Ok, S::Error> {
         match guard {
+            _ if !s.is_human_readable() => guard.serialize(s),
             Some(g) => g.serialize(s),
             None => s.serialize_bool(false),
         }
     }
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<GuardConfig>, D::Error> {
-        d.deserialize_any(OnOrOff)
+        if d.is_human_readable() { d.deserialize_any(OnOrOff) } else { Option::deserialize(d) }
     }
 
     /// A visitor rather than an untagged enum, so that a table's own errors (an unknown
@@ -247,7 +252,7 @@ mod guard_or_off {
     impl<'de> Visitor<'de> for OnOrOff {
         type Value = Option<GuardConfig>;
 
-        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        fn expecting(&self, f: &mut core::fmt::Formatter) -> core::fmt::Result {
             f.write_str("a [controller.guard] table, or false (off) or true (the defaults)")
         }
 
@@ -290,8 +295,14 @@ impl Default for ControllerConfig {
         ControllerConfig {
             kind: ControllerKind::Fuzzy,
             potential_field: PotentialFieldConfig::default(),
+            #[cfg(feature = "std")]
             force_fis: FisRef::Builtin("force".into()),
+            #[cfg(feature = "std")]
             angle_fis: FisRef::Builtin("angle".into()),
+            #[cfg(not(feature = "std"))]
+            force_fis: FisRef,
+            #[cfg(not(feature = "std"))]
+            angle_fis: FisRef,
             damping: 20.0,
             heading_kp: 4.0,
             heading_kd: 4.0,

@@ -6,6 +6,11 @@
 //! assert_eq!(FisRef::parse("fis/x.fis").to_string(), "fis/x.fis");
 //! ```
 
+#[cfg(feature = "std")]
+pub use named::FisRef;
+
+#[cfg(feature = "std")]
+mod named {
 use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
@@ -55,5 +60,27 @@ impl<'de> Deserialize<'de> for FisRef {
             return Err(serde::de::Error::custom("a FIS reference must not be empty"));
         }
         Ok(FisRef::parse(&s))
+    }
+}
+}
+
+/// Without the standard library (the processor-in-the-loop target) a system is never
+/// named: it arrives parsed. A configuration still carries the field, so that it has the
+/// host's layout; the name the host sent is read and dropped.
+#[cfg(not(feature = "std"))]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct FisRef;
+
+#[cfg(not(feature = "std"))]
+impl serde::Serialize for FisRef {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str("")
+    }
+}
+
+#[cfg(not(feature = "std"))]
+impl<'de> serde::Deserialize<'de> for FisRef {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<FisRef, D::Error> {
+        <&str as serde::Deserialize>::deserialize(d).map(|_| FisRef)
     }
 }

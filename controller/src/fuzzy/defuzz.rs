@@ -243,7 +243,7 @@ fn from_pieces(pieces: &Pieces<'_>, range: (f64, f64), method: Defuzzification) 
                     let r = half - acc;
                     let k = (m1 - m0) / (2.0 * h);
                     let disc = (m0 * m0 + 4.0 * k * r).max(0.0);
-                    let s = 2.0 * r / (m0 + disc.sqrt());
+                    let s = 2.0 * r / (m0 + omnifuzz_common::math::sqrt(disc));
                     found = Some((x0 + s.clamp(0.0, h)).min(x1));
                 }
                 acc += a;
@@ -458,7 +458,7 @@ fn envelope<F: FnMut(f64, f64, f64, f64) + ?Sized>(x0: f64, x1: f64, lines: &[(f
             sort_small(&mut ts);
             let env = |t: f64| lines.iter().fold(0.0f64, |m, &(a, b)| m.max(a + (b - a) * t));
             let (mut t_prev, mut m_prev) = (0.0, env(0.0));
-            for &t in ts.iter().chain(std::iter::once(&1.0)) {
+            for &t in ts.iter().chain(core::iter::once(&1.0)) {
                 if t <= t_prev {
                     continue;
                 }

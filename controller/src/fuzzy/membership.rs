@@ -13,7 +13,8 @@
 //! assert!(MembershipFunction::new("trimf", &[2.0, 1.0, 0.0]).is_err());
 //! ```
 
-use std::fmt;
+use omnifuzz_common::math;
+use core::fmt;
 
 /// The largest parameter magnitude accepted: far beyond any real universe, and small
 /// enough that no difference, product or square of parameters overflows.
@@ -23,6 +24,7 @@ pub const MAX_PARAMETER: f64 = 1e100;
 // The fields are the MATLAB parameters each variant's doc names and constrains.
 #[allow(missing_docs)]
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum MembershipFunction {
     /// `trimf [a b c]`, `a ≤ b ≤ c`: 0 at `a`, 1 at `b`, 0 at `c`.
     Triangle { a: f64, b: f64, c: f64 },
@@ -46,7 +48,7 @@ pub enum MembershipError {
     #[error(
         "unknown membership function type '{0}' (known: trimf, trapmf, gaussmf, gauss2mf, gbellmf, sigmf)"
     )]
-    UnknownType(String),
+    UnknownType(crate::fuzzy::spec::Name),
     /// Too many or too few parameters.
     #[error("'{kind}' takes {expected} parameters, got {got}")]
     ParameterCount {
@@ -84,7 +86,17 @@ impl MembershipFunction {
             "gauss2mf" => ("gauss2mf", 4),
             "gbellmf" => ("gbellmf", 3),
             "sigmf" => ("sigmf", 2),
-            other => return Err(MembershipError::UnknownType(other.to_string())),
+            other => {
+                // The name as far as it fits (a name is at most `MAX_NAME` bytes, cut at a
+                // character's boundary): no allocation, so the target's engine has it too.
+                let mut name = crate::fuzzy::spec::Name::new();
+                for ch in other.chars() {
+                    if name.push(ch).is_err() {
+                        break;
+                    }
+                }
+                return Err(MembershipError::UnknownType(name));
+            }
         };
         if p.len() != expected {
             return Err(MembershipError::ParameterCount { kind: name, expected, got: p.len() });
@@ -171,27 +183,27 @@ impl MembershipFunction {
             MembershipFunction::Trapezoid { a, b, c, d } => trapezoid_degree(&[a, b, c, d], x),
             MembershipFunction::Gaussian { sigma, c } => {
                 let z = (x - c) / sigma;
-                (-0.5 * z * z).exp()
+                math::exp(-0.5 * z * z)
             }
             MembershipFunction::Gaussian2 { sigma1, c1, sigma2, c2 } => {
                 let left = if x < c1 {
                     let z = (x - c1) / sigma1;
-                    (-0.5 * z * z).exp()
+                    math::exp(-0.5 * z * z)
                 } else {
                     1.0
                 };
                 let right = if x > c2 {
                     let z = (x - c2) / sigma2;
-                    (-0.5 * z * z).exp()
+                    math::exp(-0.5 * z * z)
                 } else {
                     1.0
                 };
                 left * right
             }
             MembershipFunction::GeneralizedBell { a, b, c } => {
-                1.0 / (1.0 + ((x - c) / a).abs().powf(2.0 * b))
+                1.0 / (1.0 + math::powf(((x - c) / a).abs(), 2.0 * b))
             }
-            MembershipFunction::Sigmoid { a, c } => 1.0 / (1.0 + (-a * (x - c)).exp()),
+            MembershipFunction::Sigmoid { a, c } => 1.0 / (1.0 + math::exp(-a * (x - c))),
         }
     }
 

@@ -18,12 +18,14 @@
 //! ```
 
 pub mod defuzz;
+#[cfg(feature = "std")]
 pub mod fis_format;
 pub mod kernel;
 pub mod membership;
 pub mod spec;
 pub mod system;
 
+#[cfg(feature = "std")]
 pub use fis_format::{FisLoadError, FisParseError};
 pub use kernel::NoKernel;
 pub use membership::{MembershipError, MembershipFunction};

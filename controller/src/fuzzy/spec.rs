@@ -27,6 +27,7 @@ pub type Name = heapless::String<MAX_NAME>;
 
 /// One linguistic term of a variable: a name and its membership function.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Term {
     /// Its name (`Z`, `FA`, …).
     pub name: Name,
@@ -36,6 +37,7 @@ pub struct Term {
 
 /// An input or output variable: its range (the universe of discourse) and its terms.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Variable {
     /// Its name.
     pub name: Name,
@@ -59,6 +61,7 @@ impl Variable {
 
 /// How the antecedents of one rule combine.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Connective {
     /// All antecedents (the system's AND method).
     And,
@@ -69,6 +72,7 @@ pub enum Connective {
 /// One rule, in `.fis` terms: per variable a 1-based term index, 0 for "don't care", a
 /// negative index for NOT that term.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Rule {
     /// Per input: the term index (1-based), 0 for don't care, negative for NOT.
     pub antecedent: heapless::Vec<i8, MAX_INPUTS>,
@@ -82,6 +86,7 @@ pub struct Rule {
 
 /// AND operator.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum AndMethod {
     /// The minimum.
     Min,
@@ -91,6 +96,7 @@ pub enum AndMethod {
 
 /// OR operator.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum OrMethod {
     /// The maximum.
     Max,
@@ -100,6 +106,7 @@ pub enum OrMethod {
 
 /// Implication: how a rule's firing strength shapes its output set.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Implication {
     /// Clip the set at the firing strength.
     Min,
@@ -109,6 +116,7 @@ pub enum Implication {
 
 /// Aggregation of the implied sets of all rules into one output set.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Aggregation {
     /// Pointwise maximum.
     Max,
@@ -120,6 +128,7 @@ pub enum Aggregation {
 
 /// Defuzzification: how the aggregated set becomes one number.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Defuzzification {
     /// Centre of area.
     Centroid,
@@ -167,6 +176,7 @@ fis_names! {
 /// The definition of a Mamdani system, as a `.fis` file states it. Build one by hand or
 /// read one with `Fis::from_fis_str`; `Fis::compile` checks it and makes it runnable.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct FisSpec {
     /// The system's name.
     pub name: Name,

@@ -117,7 +117,7 @@ pub struct Fis {
     kernel: Result<Kernel, NoKernel>,
 }
 
-impl std::ops::Deref for Fis {
+impl core::ops::Deref for Fis {
     type Target = FisSpec;
     fn deref(&self) -> &FisSpec {
         &self.spec

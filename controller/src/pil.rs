@@ -1,0 +1,424 @@
+//! The controller node served over a byte link: processor-in-the-loop. The target (a
+//! microcontroller, `firmware/`) runs a [`Server`]; the host's driver, in the controller
+//! role's process, makes the same calls on it that the iceoryx2 driver makes on a
+//! [`ControllerNode`] of its own, each as one [`omnifuzz_link`] frame, and gets one
+//! answer per call, in order. The calls carry the driver's clock, so the node on the
+//! target decides on the host's time, as a node in the host's process would.
+//!
+//! What crosses the link:
+//!
+//! * [`kind::SETUP`] chunks, then [`kind::START`]: a [`Setup`] (postcard) — the two fuzzy
+//!   systems parsed on the host, the robot, the law's settings, target, heading, rate and
+//!   mode. The target builds its controller from it and answers [`kind::READY`] (with a
+//!   reason if it refused).
+//! * [`kind::CALL`]: one [`Call`] (`op` byte, then its fields); the messages in their
+//!   wire forms ([`Wire`]), publishers as one-byte tags the host assigns (the node only
+//!   compares them). Answered by one [`kind::ANSWER`] each, but [`Call::Poll`], which is
+//!   answered by one frame per command and then one with the node's [`WakePlan`].
+//!
+//! ```
+//! use omnifuzz_controller::pil::{Call, Server, kind};
+//! let mut server = Server::new();
+//! let mut said = Vec::new();
+//! // No setup yet: a call is refused, not a panic.
+//! let mut buf = [0u8; 256];
+//! let n = Call::Poll { now_ns: 0 }.encode(&mut buf);
+//! server.handle(kind::CALL, &buf[..n], &mut |k, p| said.push((k, p.to_vec())));
+//! assert_eq!(said[0].0, kind::READY);
+//! ```
+
+use omnifuzz_common::intake::Origin;
+use omnifuzz_common::messages::{ObstacleEstimate, SensorFrame, WheelCommand};
+use omnifuzz_common::robot::RobotParams;
+use omnifuzz_common::scenario::ControllerConfig;
+use omnifuzz_common::wire::Wire;
+use serde::{Deserialize, Serialize};
+
+use crate::fuzzy::{Fis, FisSpec};
+use crate::node::{ControllerNode, FrameIntake, WakePlan};
+use crate::Controller;
+
+/// The link's frame kinds.
+pub mod kind {
+    /// Host → target: the next chunk of the [`super::Setup`].
+    pub const SETUP: u8 = 1;
+    /// Host → target: the setup is whole; build the node.
+    pub const START: u8 = 2;
+    /// Host → target: one [`super::Call`].
+    pub const CALL: u8 = 3;
+    /// Target → host: the answer to one call.
+    pub const ANSWER: u8 = 4;
+    /// Target → host: the node is built (empty payload), or why not (text).
+    pub const READY: u8 = 5;
+}
+
+/// The most bytes a setup may take on the target.
+pub const MAX_SETUP: usize = 16 * 1024;
+
+/// Everything the target's controller is built from: what `Controller::from_scenario`
+/// reads of a scenario, with the systems already parsed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Setup {
+    /// The force system (Table 2).
+    pub force: FisSpec,
+    /// The angle system (Table 3).
+    pub angle: FisSpec,
+    /// The robot.
+    pub robot: RobotParams,
+    /// The law's settings.
+    pub config: ControllerConfig,
+    /// The builder's target (the node steers to each frame's), m.
+    pub target: [f64; 2],
+    /// The heading to hold, rad.
+    pub heading: f64,
+    /// The obstacle's radius, m.
+    pub obstacle_radius_m: f64,
+    /// The loop's rate, Hz.
+    pub rate_hz: f64,
+    /// Lockstep (the node's `set_lockstep`).
+    pub lockstep: bool,
+}
+
+impl Setup {
+    /// The node it describes, or why it cannot be built.
+    pub fn build(&self) -> Result<ControllerNode, &'static str> {
+        let force = Fis::compile(self.force.clone()).map_err(|_| "the force system does not compile")?;
+        let angle = Fis::compile(self.angle.clone()).map_err(|_| "the angle system does not compile")?;
+        let controller = Controller::builder(force, angle)
+            .robot(self.robot)
+            .config(self.config.clone())
+            .target(self.target)
+            .heading(self.heading)
+            .obstacle_radius(self.obstacle_radius_m)
+            .build()
+            .map_err(|_| "the systems do not have the shapes their roles need")?;
+        let mut node = ControllerNode::new(controller, self.rate_hz);
+        node.set_lockstep(self.lockstep);
+        Ok(node)
+    }
+}
+
+/// One call on the node, as the driver makes it (see [`ControllerNode`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Call {
+    /// `estimator_check_due(now)`; answered with one byte, 1 if due.
+    Check {
+        /// The driver's clock, ns.
+        now_ns: u64,
+    },
+    /// `estimator_gone(gone)`; answered empty.
+    Gone(bool),
+    /// `follow_plant` of the publisher tagged so; answered empty.
+    FollowPlant(u8),
+    /// `follow_estimator` of the publisher tagged so; answered empty.
+    FollowEstimator(u8),
+    /// `on_frame`; answered with one byte, 1 if it ended the run.
+    Frame {
+        /// The publisher's tag.
+        from: u8,
+        /// When it arrived, ns.
+        now_ns: u64,
+        /// The frame.
+        frame: SensorFrame,
+    },
+    /// `on_estimate`; answered empty.
+    Estimate {
+        /// The publisher's tag.
+        from: u8,
+        /// When it arrived, ns.
+        now_ns: u64,
+        /// The estimate.
+        estimate: ObstacleEstimate,
+    },
+    /// `next_command(now)` until `None`, then `wake_plan(now)`: answered by one frame per
+    /// command (`1`, its wire form) and a last one with the plan (`0`, deadline `u64`,
+    /// listen-to-frames `u8`).
+    Poll {
+        /// The driver's clock, ns.
+        now_ns: u64,
+    },
+    /// `counts()`; answered with its seven `u64`s in the order of `ReceiverCounts`.
+    Counts,
+}
+
+/// Why bytes are not a call.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum CallError {
+    /// An op byte no call has.
+    #[error("no call with op {0}")]
+    Op(u8),
+    /// Fewer or more bytes than the call's.
+    #[error("a call of op {op} takes {expected} bytes, got {got}")]
+    Size {
+        /// The op.
+        op: u8,
+        /// Its size.
+        expected: usize,
+        /// What came.
+        got: usize,
+    },
+}
+
+mod op {
+    pub const CHECK: u8 = 1;
+    pub const GONE: u8 = 2;
+    pub const FOLLOW_PLANT: u8 = 3;
+    pub const FOLLOW_ESTIMATOR: u8 = 4;
+    pub const FRAME: u8 = 5;
+    pub const ESTIMATE: u8 = 6;
+    pub const POLL: u8 = 7;
+    pub const COUNTS: u8 = 8;
+}
+
+impl Call {
+    /// The most bytes a call takes (an estimate's).
+    pub const MAX_SIZE: usize = 1 + 1 + 8 + ObstacleEstimate::WIRE_SIZE;
+
+    /// Writes it into `out` (at least [`Call::MAX_SIZE`] bytes); returns its length.
+    pub fn encode(&self, out: &mut [u8]) -> usize {
+        let time = |out: &mut [u8], at: usize, t: u64| out[at..at + 8].copy_from_slice(&t.to_le_bytes());
+        match *self {
+            Call::Check { now_ns } => {
+                out[0] = op::CHECK;
+                time(out, 1, now_ns);
+                9
+            }
+            Call::Gone(gone) => {
+                out[..2].copy_from_slice(&[op::GONE, gone as u8]);
+                2
+            }
+            Call::FollowPlant(tag) => {
+                out[..2].copy_from_slice(&[op::FOLLOW_PLANT, tag]);
+                2
+            }
+            Call::FollowEstimator(tag) => {
+                out[..2].copy_from_slice(&[op::FOLLOW_ESTIMATOR, tag]);
+                2
+            }
+            Call::Frame { from, now_ns, frame } => {
+                out[..2].copy_from_slice(&[op::FRAME, from]);
+                time(out, 2, now_ns);
+                frame.encode(&mut out[10..10 + SensorFrame::WIRE_SIZE]);
+                10 + SensorFrame::WIRE_SIZE
+            }
+            Call::Estimate { from, now_ns, estimate } => {
+                out[..2].copy_from_slice(&[op::ESTIMATE, from]);
+                time(out, 2, now_ns);
+                estimate.encode(&mut out[10..10 + ObstacleEstimate::WIRE_SIZE]);
+                10 + ObstacleEstimate::WIRE_SIZE
+            }
+            Call::Poll { now_ns } => {
+                out[0] = op::POLL;
+                time(out, 1, now_ns);
+                9
+            }
+            Call::Counts => {
+                out[0] = op::COUNTS;
+                1
+            }
+        }
+    }
+
+    /// Reads one back.
+    pub fn decode(b: &[u8]) -> Result<Call, CallError> {
+        let Some(&code) = b.first() else { return Err(CallError::Op(0)) };
+        let size = |expected: usize| {
+            if b.len() == expected { Ok(()) } else { Err(CallError::Size { op: code, expected, got: b.len() }) }
+        };
+        let time = |at: usize| u64::from_le_bytes(b[at..at + 8].try_into().unwrap_or_default());
+        let wire = |e| CallError::Size { op: code, expected: b.len(), got: e };
+        Ok(match code {
+            op::CHECK => {
+                size(9)?;
+                Call::Check { now_ns: time(1) }
+            }
+            op::GONE => {
+                size(2)?;
+                Call::Gone(b[1] != 0)
+            }
+            op::FOLLOW_PLANT => {
+                size(2)?;
+                Call::FollowPlant(b[1])
+            }
+            op::FOLLOW_ESTIMATOR => {
+                size(2)?;
+                Call::FollowEstimator(b[1])
+            }
+            op::FRAME => {
+                size(10 + SensorFrame::WIRE_SIZE)?;
+                let frame = SensorFrame::decode(&b[10..]).map_err(|_| wire(b.len()))?;
+                Call::Frame { from: b[1], now_ns: time(2), frame }
+            }
+            op::ESTIMATE => {
+                size(10 + ObstacleEstimate::WIRE_SIZE)?;
+                let estimate = ObstacleEstimate::decode(&b[10..]).map_err(|_| wire(b.len()))?;
+                Call::Estimate { from: b[1], now_ns: time(2), estimate }
+            }
+            op::POLL => {
+                size(9)?;
+                Call::Poll { now_ns: time(1) }
+            }
+            op::COUNTS => {
+                size(1)?;
+                Call::Counts
+            }
+            other => return Err(CallError::Op(other)),
+        })
+    }
+}
+
+/// A publisher as the node on the target knows it: the host's tag for it. Tags are
+/// distinct per publisher, and the node only ever compares publishers.
+pub fn origin_of(tag: u8) -> Origin {
+    Origin(u128::from(tag) + 1)
+}
+
+/// One answer to [`Call::Poll`], as the host reads it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PollAnswer {
+    /// A command, more to follow.
+    Command(WheelCommand),
+    /// The last: the node's wake plan.
+    Plan(WakePlan),
+}
+
+impl PollAnswer {
+    /// Reads one from an answer's payload.
+    pub fn decode(b: &[u8]) -> Option<PollAnswer> {
+        match b.first()? {
+            1 => WheelCommand::decode(&b[1..]).ok().map(PollAnswer::Command),
+            0 if b.len() == 10 => Some(PollAnswer::Plan(WakePlan {
+                deadline_ns: u64::from_le_bytes(b[1..9].try_into().ok()?),
+                listen_frames: b[9] != 0,
+            })),
+            _ => None,
+        }
+    }
+}
+
+/// The target's side: the node, built from the setup the host sends, answering calls.
+pub struct Server {
+    setup: [u8; MAX_SETUP],
+    setup_len: usize,
+    node: Option<ControllerNode>,
+}
+
+impl Default for Server {
+    fn default() -> Self {
+        Server::new()
+    }
+}
+
+impl Server {
+    /// A server waiting for its setup.
+    pub const fn new() -> Server {
+        Server { setup: [0; MAX_SETUP], setup_len: 0, node: None }
+    }
+
+    /// Whether the node is built.
+    pub fn ready(&self) -> bool {
+        self.node.is_some()
+    }
+
+    /// Handles one frame of `kind` from the host; every frame it answers goes to
+    /// `say(kind, payload)`, in order.
+    pub fn handle(&mut self, kind: u8, payload: &[u8], say: &mut dyn FnMut(u8, &[u8])) {
+        match kind {
+            kind::SETUP => {
+                // A setup again (the host restarted): it starts over.
+                if self.node.is_some() {
+                    self.node = None;
+                    self.setup_len = 0;
+                }
+                let end = self.setup_len + payload.len();
+                if end > MAX_SETUP {
+                    self.setup_len = MAX_SETUP + 1;
+                } else {
+                    self.setup[self.setup_len..end].copy_from_slice(payload);
+                    self.setup_len = end;
+                }
+            }
+            kind::START => {
+                let built = if self.setup_len > MAX_SETUP {
+                    Err("the setup is larger than the target keeps")
+                } else {
+                    postcard::from_bytes::<Setup>(&self.setup[..self.setup_len])
+                        .map_err(|_| "the setup does not decode")
+                        .and_then(|s| s.build())
+                };
+                self.setup_len = 0;
+                match built {
+                    Ok(node) => {
+                        self.node = Some(node);
+                        say(kind::READY, &[]);
+                    }
+                    Err(why) => {
+                        self.node = None;
+                        say(kind::READY, why.as_bytes());
+                    }
+                }
+            }
+            kind::CALL => {
+                let Some(node) = &mut self.node else {
+                    say(kind::READY, b"no setup yet");
+                    return;
+                };
+                match Call::decode(payload) {
+                    Ok(call) => serve(node, call, say),
+                    Err(_) => say(kind::ANSWER, &[0xFF]),
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+/// Makes `call` on `node`, answering through `say`.
+pub fn serve(node: &mut ControllerNode, call: Call, say: &mut dyn FnMut(u8, &[u8])) {
+    match call {
+        Call::Check { now_ns } => say(kind::ANSWER, &[node.estimator_check_due(now_ns) as u8]),
+        Call::Gone(gone) => {
+            node.estimator_gone(gone);
+            say(kind::ANSWER, &[]);
+        }
+        Call::FollowPlant(tag) => {
+            node.follow_plant(origin_of(tag));
+            say(kind::ANSWER, &[]);
+        }
+        Call::FollowEstimator(tag) => {
+            node.follow_estimator(origin_of(tag));
+            say(kind::ANSWER, &[]);
+        }
+        Call::Frame { from, now_ns, frame } => {
+            let ended = node.on_frame(&frame, origin_of(from), now_ns) == FrameIntake::EndOfRun;
+            say(kind::ANSWER, &[ended as u8]);
+        }
+        Call::Estimate { from, now_ns, estimate } => {
+            node.on_estimate(&estimate, origin_of(from), now_ns);
+            say(kind::ANSWER, &[]);
+        }
+        Call::Poll { now_ns } => {
+            let mut out = [0u8; 1 + WheelCommand::WIRE_SIZE];
+            while let Some(command) = node.next_command(now_ns) {
+                out[0] = 1;
+                command.encode(&mut out[1..]);
+                say(kind::ANSWER, &out);
+            }
+            let plan = node.wake_plan(now_ns);
+            out[0] = 0;
+            out[1..9].copy_from_slice(&plan.deadline_ns.to_le_bytes());
+            out[9] = plan.listen_frames as u8;
+            say(kind::ANSWER, &out[..10]);
+        }
+        Call::Counts => {
+            let c = node.counts();
+            let mut out = [0u8; 56];
+            for (k, v) in
+                [c.processed, c.degraded, c.rejected, c.foreign, c.malformed, c.resets, c.misstamped].iter().enumerate()
+            {
+                out[8 * k..8 * k + 8].copy_from_slice(&v.to_le_bytes());
+            }
+            say(kind::ANSWER, &out);
+        }
+    }
+}
