@@ -25,9 +25,9 @@
 //!    paper's law.
 //! 5. `u = B(x)⁻¹(u* − A(x)x)` (eq. 16), then the actuator limit, applied by scaling.
 
-use omnifuzz_common::math;
 use nalgebra::Vector3;
 use omnifuzz_common::bearing::{length, wrap_angle};
+use omnifuzz_common::math;
 use omnifuzz_common::obstacle::ObstacleState;
 use omnifuzz_common::robot::{Dynamics, RobotParams, RobotState, WheelTorques};
 use omnifuzz_common::scenario::{ControllerConfig, ControllerKind};
@@ -182,7 +182,12 @@ pub struct Controller {
 }
 
 /// `inputs` are the input counts the role takes, `shown` them as a message says them.
-fn check_shape(fis: &Fis, role: &'static str, inputs: &[usize], shown: &'static str) -> Result<(), ControllerError> {
+fn check_shape(
+    fis: &Fis,
+    role: &'static str,
+    inputs: &[usize],
+    shown: &'static str,
+) -> Result<(), ControllerError> {
     if !inputs.contains(&fis.num_inputs()) || fis.num_outputs() != 1 {
         return Err(ControllerError::Shape {
             source_name: fis.spec().name.clone(),
@@ -551,7 +556,8 @@ impl Controller {
         let desired_accel = Vector3::new(ax, ay, self.heading_accel(robot));
         let raw = self.linearize(robot, &desired_accel);
         let (torques, saturated) = self.params.saturate(&raw);
-        let alpha = if ax == 0.0 && ay == 0.0 { 0.0 } else { wrap_angle(math::atan2(ay, ax) - inputs.reference) };
+        let alpha =
+            if ax == 0.0 && ay == 0.0 { 0.0 } else { wrap_angle(math::atan2(ay, ax) - inputs.reference) };
         ControlOutput {
             inputs,
             force: self.params.mass_kg * length(ax, ay),

@@ -39,10 +39,10 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
-use omnifuzz_common::math;
 use heapless::Deque;
 use omnifuzz_common::counts::ReceiverCounts;
 use omnifuzz_common::intake::{Admission, Intake, Origin, Sequence};
+use omnifuzz_common::math;
 use omnifuzz_common::messages::{
     CommandFlags, EstimateFlags, ObstacleEstimate, SensorFrame, TrackStatus, WheelCommand,
 };

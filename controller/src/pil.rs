@@ -34,9 +34,9 @@ use omnifuzz_common::scenario::ControllerConfig;
 use omnifuzz_common::wire::Wire;
 use serde::{Deserialize, Serialize};
 
+use crate::Controller;
 use crate::fuzzy::{Fis, FisSpec};
 use crate::node::{ControllerNode, FrameIntake, WakePlan};
-use crate::Controller;
 
 /// The link's frame kinds.
 pub mod kind {
@@ -223,7 +223,11 @@ impl Call {
     pub fn decode(b: &[u8]) -> Result<Call, CallError> {
         let Some(&code) = b.first() else { return Err(CallError::Op(0)) };
         let size = |expected: usize| {
-            if b.len() == expected { Ok(()) } else { Err(CallError::Size { op: code, expected, got: b.len() }) }
+            if b.len() == expected {
+                Ok(())
+            } else {
+                Err(CallError::Size { op: code, expected, got: b.len() })
+            }
         };
         let time = |at: usize| u64::from_le_bytes(b[at..at + 8].try_into().unwrap_or_default());
         let wire = |e| CallError::Size { op: code, expected: b.len(), got: e };
@@ -274,6 +278,9 @@ pub fn origin_of(tag: u8) -> Origin {
 }
 
 /// One answer to [`Call::Poll`], as the host reads it.
+// By value, as the estimator's `EstimatorStep`: the crate builds without an allocator
+// (no `Box` on the target), and boxing would allocate once per command on the host.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PollAnswer {
     /// A command, more to follow.
@@ -414,7 +421,9 @@ pub fn serve(node: &mut ControllerNode, call: Call, say: &mut dyn FnMut(u8, &[u8
             let c = node.counts();
             let mut out = [0u8; 56];
             for (k, v) in
-                [c.processed, c.degraded, c.rejected, c.foreign, c.malformed, c.resets, c.misstamped].iter().enumerate()
+                [c.processed, c.degraded, c.rejected, c.foreign, c.malformed, c.resets, c.misstamped]
+                    .iter()
+                    .enumerate()
             {
                 out[8 * k..8 * k + 8].copy_from_slice(&v.to_le_bytes());
             }

@@ -8,8 +8,8 @@ use serde::{Deserialize, Serialize};
 use crate::camera::CameraConfig;
 
 use super::{
-    Bounds, ControllerConfig, ControllerKind, EstimatorConfig, FisRef, GuardConfig, Motion, ObstacleConfig,
-    PotentialFieldConfig, RobotConfig, TargetConfig, WatchdogConfig,
+    Bounds, ControllerConfig, EstimatorConfig, FisRef, Motion, ObstacleConfig, RobotConfig, TargetConfig,
+    WatchdogConfig,
 };
 
 /// A whole run's configuration.
@@ -390,7 +390,11 @@ impl Scenario {
             // Its 20 instants must stay close enough that no contact slips between them.
             check((0.5..=4.0).contains(&g.horizon_s), "controller.guard.horizon_s", "must be in [0.5, 4] s")?;
             check((0.0..=5.0).contains(&g.margin_m), "controller.guard.margin_m", "must be in [0, 5] m")?;
-            check((4..=crate::guard::MAX_DIRECTIONS as u32).contains(&g.directions), "controller.guard.directions", "must be in [4, 256]")?;
+            check(
+                (4..=crate::guard::MAX_DIRECTIONS as u32).contains(&g.directions),
+                "controller.guard.directions",
+                "must be in [4, 256]",
+            )?;
             check(
                 (0.0..=180.0).contains(&g.detour_deg),
                 "controller.guard.detour_deg",
@@ -427,6 +431,7 @@ impl Scenario {
 
 #[cfg(test)]
 mod tests {
+    use super::super::GuardConfig;
     use super::*;
 
     fn with_target(target: &str, motion: &str) -> Result<Scenario, String> {

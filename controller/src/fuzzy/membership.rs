@@ -13,8 +13,8 @@
 //! assert!(MembershipFunction::new("trimf", &[2.0, 1.0, 0.0]).is_err());
 //! ```
 
-use omnifuzz_common::math;
 use core::fmt;
+use omnifuzz_common::math;
 
 /// The largest parameter magnitude accepted: far beyond any real universe, and small
 /// enough that no difference, product or square of parameters overflows.
