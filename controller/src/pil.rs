@@ -431,3 +431,254 @@ pub fn serve(node: &mut ControllerNode, call: Call, say: &mut dyn FnMut(u8, &[u8
         }
     }
 }
+
+#[cfg(all(test, feature = "std"))]
+mod tests {
+    use omnifuzz_common::messages::TrackStatus;
+    use omnifuzz_common::scenario::Scenario;
+
+    use super::*;
+    use crate::systems;
+
+    const PERIOD_NS: u64 = 1_000_000;
+    const PLANT: u8 = 1;
+    const ESTIMATOR: u8 = 2;
+    const STRANGER: u8 = 3;
+
+    fn case_a() -> Scenario {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/case-a.toml");
+        Scenario::from_file(&path).unwrap()
+    }
+
+    /// What `Controller::from_scenario` reads of `s`, the systems parsed.
+    fn setup_of(s: &Scenario) -> Setup {
+        Setup {
+            force: systems::load(&s.controller.force_fis).unwrap().spec().clone(),
+            angle: systems::load(&s.controller.angle_fis).unwrap().spec().clone(),
+            robot: s.robot.params,
+            config: s.controller.clone(),
+            target: s.target.first(),
+            heading: s.robot.theta,
+            obstacle_radius_m: s.obstacle.radius_m,
+            rate_hz: s.rate_hz,
+            lockstep: false,
+        }
+    }
+
+    /// Everything a handling said.
+    fn call(server: &mut Server, kind: u8, payload: &[u8]) -> Vec<(u8, Vec<u8>)> {
+        let mut said = Vec::new();
+        server.handle(kind, payload, &mut |k, p| said.push((k, p.to_vec())));
+        said
+    }
+
+    /// A server given `setup` in chunks of at most 250 bytes, then started.
+    fn started(setup: &Setup) -> Box<Server> {
+        let mut buf = vec![0u8; 64 * 1024];
+        let bytes = postcard::to_slice(setup, &mut buf).unwrap();
+        assert!(bytes.len() <= MAX_SETUP, "a setup of {} bytes", bytes.len());
+        let mut server = Box::new(Server::new());
+        for chunk in bytes.chunks(250) {
+            assert_eq!(call(&mut server, kind::SETUP, chunk), []);
+        }
+        assert!(!server.ready());
+        assert_eq!(call(&mut server, kind::START, &[]), [(kind::READY, vec![])]);
+        assert!(server.ready());
+        server
+    }
+
+    fn frame(k: u64) -> SensorFrame {
+        let t = k as f64 * 1e-3;
+        SensorFrame {
+            epoch: 1,
+            cycle: k,
+            t_sensor_ns: k * PERIOD_NS,
+            sim_time: t,
+            robot: [6.0 + 0.1 * t, 10.0 - 0.5 * t, 0.02 * t, 0.1, -0.5, 0.02],
+            target: [7.2, 0.8],
+            ..Default::default()
+        }
+    }
+
+    fn estimate(k: u64) -> ObstacleEstimate {
+        let phase = 3.0 + 0.35 * k as f64 * 1e-3;
+        let (s, c) = (phase.sin(), phase.cos());
+        let mut covariance = [0.0; 16];
+        for i in 0..4 {
+            covariance[5 * i] = 0.01;
+        }
+        ObstacleEstimate {
+            epoch: 1,
+            cycle: k,
+            t_sensor_ns: k * PERIOD_NS,
+            t_estimate_ns: k * PERIOD_NS + 200_000,
+            status: TrackStatus::Tracking.to_wire(),
+            state: [6.6 + 1.5 * c, -0.525 * s, 5.5 + 1.5 * s, 0.525 * c],
+            covariance,
+            nis: 0.5,
+            ..Default::default()
+        }
+    }
+
+    /// The calls of ~200 cycles: a robot on its way, the estimate of each cycle (but a gap
+    /// of them, so the node coasts), a stranger's frame, a poll per cycle and between.
+    fn calls() -> Vec<Call> {
+        let mut calls = vec![Call::FollowPlant(PLANT), Call::FollowEstimator(ESTIMATOR)];
+        for k in 0..200 {
+            let now = k * PERIOD_NS;
+            calls.push(Call::Check { now_ns: now });
+            calls.push(Call::Gone(false));
+            calls.push(Call::Frame { from: PLANT, now_ns: now + 10_000, frame: frame(k) });
+            if k == 50 {
+                calls.push(Call::Frame { from: STRANGER, now_ns: now + 20_000, frame: frame(k + 1) });
+            }
+            calls.push(Call::Poll { now_ns: now + 30_000 });
+            if !(120..140).contains(&k) {
+                calls.push(Call::Estimate { from: ESTIMATOR, now_ns: now + 200_000, estimate: estimate(k) });
+            }
+            calls.push(Call::Poll { now_ns: now + 210_000 });
+            calls.push(Call::Poll { now_ns: now + 900_000 });
+        }
+        calls.push(Call::Counts);
+        calls
+    }
+
+    /// What a node in the host's process answers to `call`: the same methods, the answers
+    /// written out by hand (not through [`serve`]).
+    fn direct(node: &mut ControllerNode, call: Call, commands: &mut Vec<WheelCommand>) -> Vec<Vec<u8>> {
+        match call {
+            Call::Check { now_ns } => vec![vec![node.estimator_check_due(now_ns) as u8]],
+            Call::Gone(gone) => {
+                node.estimator_gone(gone);
+                vec![vec![]]
+            }
+            Call::FollowPlant(tag) => {
+                node.follow_plant(origin_of(tag));
+                vec![vec![]]
+            }
+            Call::FollowEstimator(tag) => {
+                node.follow_estimator(origin_of(tag));
+                vec![vec![]]
+            }
+            Call::Frame { from, now_ns, frame } => {
+                vec![vec![(node.on_frame(&frame, origin_of(from), now_ns) == FrameIntake::EndOfRun) as u8]]
+            }
+            Call::Estimate { from, now_ns, estimate } => {
+                node.on_estimate(&estimate, origin_of(from), now_ns);
+                vec![vec![]]
+            }
+            Call::Poll { now_ns } => {
+                let mut said = Vec::new();
+                while let Some(c) = node.next_command(now_ns) {
+                    let mut b = vec![0u8; 1 + WheelCommand::WIRE_SIZE];
+                    b[0] = 1;
+                    c.encode(&mut b[1..]);
+                    said.push(b);
+                    commands.push(c);
+                }
+                let plan = node.wake_plan(now_ns);
+                let mut b = vec![0];
+                b.extend_from_slice(&plan.deadline_ns.to_le_bytes());
+                b.push(plan.listen_frames as u8);
+                said.push(b);
+                said
+            }
+            Call::Counts => {
+                let c = node.counts();
+                let all =
+                    [c.processed, c.degraded, c.rejected, c.foreign, c.malformed, c.resets, c.misstamped];
+                vec![all.iter().flat_map(|v| v.to_le_bytes()).collect()]
+            }
+        }
+    }
+
+    #[test]
+    fn the_served_node_answers_bit_for_bit_as_the_host_s_own() {
+        let s = case_a();
+        let mut server = started(&setup_of(&s));
+        let mut node = ControllerNode::new(Controller::from_scenario(&s).unwrap(), s.rate_hz);
+        node.set_lockstep(false);
+        let (mut commands, mut served) = (Vec::new(), 0);
+        let mut buf = [0u8; Call::MAX_SIZE];
+        for c in calls() {
+            let n = c.encode(&mut buf);
+            let said = call(&mut server, kind::CALL, &buf[..n]);
+            let expected = direct(&mut node, c, &mut commands);
+            assert!(said.iter().all(|(k, _)| *k == kind::ANSWER), "{c:?}: {said:?}");
+            let said: Vec<Vec<u8>> = said.into_iter().map(|(_, p)| p).collect();
+            assert_eq!(said, expected, "{c:?}");
+            if let Call::Poll { .. } = c {
+                for (p, e) in said.iter().zip(&expected) {
+                    match PollAnswer::decode(p) {
+                        Some(PollAnswer::Command(got)) => {
+                            let want = WheelCommand::decode(&e[1..]).unwrap();
+                            assert_eq!(got.torques.map(f64::to_bits), want.torques.map(f64::to_bits));
+                            served += 1;
+                        }
+                        Some(PollAnswer::Plan(plan)) => assert_eq!(
+                            plan,
+                            node.wake_plan(match c {
+                                Call::Poll { now_ns } => now_ns,
+                                _ => unreachable!(),
+                            })
+                        ),
+                        None => panic!("{c:?}: an answer {p:?} that is no poll answer"),
+                    }
+                }
+            }
+        }
+        // A command per cycle but the gap's first three (their estimates were not yet overdue
+        // when the next frame superseded them), the rest of the gap's made without one.
+        let unanswered: Vec<u64> = (0..200).filter(|k| !commands.iter().any(|c| c.cycle == *k)).collect();
+        assert_eq!((commands.len(), served, unanswered), (197, 197, vec![120, 121, 122]));
+        assert!(commands.iter().any(|c| c.flags.contains(omnifuzz_common::messages::CommandFlags::COASTING)));
+        let counts = node.counts();
+        assert!(counts.foreign >= 1 && counts.degraded >= 1, "{counts:?}");
+    }
+
+    #[test]
+    fn every_call_reads_back_as_written() {
+        let calls = [
+            Call::Check { now_ns: 0x0102_0304_0506_0708 },
+            Call::Gone(true),
+            Call::Gone(false),
+            Call::FollowPlant(7),
+            Call::FollowEstimator(255),
+            Call::Frame { from: 9, now_ns: u64::MAX, frame: frame(17) },
+            Call::Estimate { from: 4, now_ns: 12_345, estimate: estimate(17) },
+            Call::Poll { now_ns: 1 },
+            Call::Counts,
+        ];
+        let mut buf = [0u8; Call::MAX_SIZE];
+        for c in calls {
+            let n = c.encode(&mut buf);
+            assert_eq!(Call::decode(&buf[..n]), Ok(c));
+            // One byte short is refused.
+            assert!(Call::decode(&buf[..n - 1]).is_err(), "{c:?}");
+        }
+    }
+
+    #[test]
+    fn a_garbled_call_is_answered_ff_and_one_before_setup_with_a_reason() {
+        let mut buf = [0u8; Call::MAX_SIZE];
+        let n = Call::Poll { now_ns: 5 }.encode(&mut buf);
+        let mut fresh = Server::new();
+        let said = call(&mut fresh, kind::CALL, &buf[..n]);
+        assert_eq!(said.len(), 1);
+        assert_eq!(said[0].0, kind::READY);
+        assert!(!said[0].1.is_empty(), "a reason");
+        // A setup that does not decode is refused with a reason, not built.
+        assert_eq!(call(&mut fresh, kind::SETUP, &[0xFF; 3]), []);
+        let said = call(&mut fresh, kind::START, &[]);
+        assert!(said.len() == 1 && said[0].0 == kind::READY && !said[0].1.is_empty(), "{said:?}");
+        assert!(!fresh.ready());
+
+        let mut server = started(&setup_of(&case_a()));
+        for garbled in [&[][..], &[0][..], &[99, 1, 2][..], &buf[..n - 1], &[op::FRAME; 12][..]] {
+            assert_eq!(call(&mut server, kind::CALL, garbled), [(kind::ANSWER, vec![0xFF])], "{garbled:?}");
+        }
+        // It still serves.
+        let said = call(&mut server, kind::CALL, &buf[..n]);
+        assert!(matches!(PollAnswer::decode(&said[0].1), Some(PollAnswer::Plan(_))), "{said:?}");
+    }
+}
