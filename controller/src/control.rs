@@ -283,6 +283,20 @@ impl Controller {
     /// scenario), robot, settings, target and start heading.
     #[cfg(feature = "std")]
     pub fn from_scenario(s: &Scenario) -> Result<Controller, ControllerError> {
+        let (force, angle) = Controller::systems_of(s)?;
+        Controller::builder(force, angle)
+            .robot(s.robot.params)
+            .config(s.controller.clone())
+            .target(s.target.first())
+            .heading(s.robot.theta)
+            .obstacle_radius(s.obstacle.radius_m)
+            .build()
+    }
+
+    /// A scenario's force and angle systems, loaded as [`Controller::from_scenario`] loads
+    /// them (a relative `.fis` path from the scenario's directory).
+    #[cfg(feature = "std")]
+    pub fn systems_of(s: &Scenario) -> Result<(Fis, Fis), ControllerError> {
         let load = |field: &'static str, r: &FisRef| {
             crate::systems::load(&s.resolve(r)).map_err(|e| match (r, &s.base_dir) {
                 (FisRef::File(p), Some(dir)) if p.is_relative() => ControllerError::ScenarioFis {
@@ -294,15 +308,7 @@ impl Controller {
                 _ => e,
             })
         };
-        let force = load("force_fis", &s.controller.force_fis)?;
-        let angle = load("angle_fis", &s.controller.angle_fis)?;
-        Controller::builder(force, angle)
-            .robot(s.robot.params)
-            .config(s.controller.clone())
-            .target(s.target.first())
-            .heading(s.robot.theta)
-            .obstacle_radius(s.obstacle.radius_m)
-            .build()
+        Ok((load("force_fis", &s.controller.force_fis)?, load("angle_fis", &s.controller.angle_fis)?))
     }
 
     /// The control law's settings.

@@ -40,6 +40,10 @@ pub mod pil;
 pub mod potential;
 #[cfg(feature = "process")]
 pub mod process;
+#[cfg(feature = "pil-host")]
+pub mod qemu;
+#[cfg(all(feature = "pil", feature = "std"))]
+pub mod remote;
 pub mod systems;
 pub mod turn_rate;
 

@@ -80,6 +80,24 @@ pub struct Setup {
 }
 
 impl Setup {
+    /// What [`Controller::from_scenario`] builds from `s`, with the systems parsed here:
+    /// the target's node, built from it, is the node this host would run.
+    #[cfg(feature = "std")]
+    pub fn of(s: &omnifuzz_common::scenario::Scenario, lockstep: bool) -> Result<Setup, crate::ControllerError> {
+        let (force, angle) = Controller::systems_of(s)?;
+        Ok(Setup {
+            force: force.spec().clone(),
+            angle: angle.spec().clone(),
+            robot: s.robot.params,
+            config: s.controller.clone(),
+            target: s.target.first(),
+            heading: s.robot.theta,
+            obstacle_radius_m: s.obstacle.radius_m,
+            rate_hz: s.rate_hz,
+            lockstep,
+        })
+    }
+
     /// The node it describes, or why it cannot be built.
     pub fn build(&self) -> Result<ControllerNode, &'static str> {
         let force = Fis::compile(self.force.clone()).map_err(|_| "the force system does not compile")?;
@@ -139,6 +157,57 @@ pub enum Call {
     },
     /// `counts()`; answered with its seven `u64`s in the order of `ReceiverCounts`.
     Counts,
+    /// What the target measured of its own work: answered with a [`Cost`] (its four
+    /// `u64`s), all 0 on a target without a clock.
+    Cost,
+}
+
+/// What the target's clock measured of the steps it computed: the polls that answered at
+/// least one command, each from the poll's arrival to its last answer's start, in ticks
+/// of the target's clock; and how many ticks [`CALIBRATION_INSTRUCTIONS`] instructions
+/// took, so a host can turn ticks into instructions when the clock counts them (QEMU's
+/// `-icount`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Cost {
+    /// Polls that answered a command (a controller step each, sometimes more).
+    pub steps: u64,
+    /// Their ticks, summed.
+    pub ticks: u64,
+    /// The most ticks one took.
+    pub max_ticks: u64,
+    /// The ticks of the firmware's calibration loop, [`CALIBRATION_INSTRUCTIONS`] long.
+    pub calibration_ticks: u64,
+}
+
+/// The instructions of the firmware's calibration loop (`firmware/src/main.rs`).
+pub const CALIBRATION_INSTRUCTIONS: u64 = 1_000_000;
+
+impl Cost {
+    /// The answer's bytes.
+    pub fn encode(&self) -> [u8; 32] {
+        let mut out = [0u8; 32];
+        for (k, v) in [self.steps, self.ticks, self.max_ticks, self.calibration_ticks].iter().enumerate() {
+            out[8 * k..8 * k + 8].copy_from_slice(&v.to_le_bytes());
+        }
+        out
+    }
+
+    /// Read back from an answer.
+    pub fn decode(b: &[u8]) -> Option<Cost> {
+        let v = |k: usize| Some(u64::from_le_bytes(b.get(8 * k..8 * k + 8)?.try_into().ok()?));
+        (b.len() == 32).then_some(())?;
+        Some(Cost { steps: v(0)?, ticks: v(1)?, max_ticks: v(2)?, calibration_ticks: v(3)? })
+    }
+
+    /// Instructions per step, mean and most, if the clock counts instructions and the
+    /// calibration ran.
+    pub fn instructions_per_step(&self) -> Option<(f64, f64)> {
+        if self.steps == 0 || self.calibration_ticks == 0 {
+            return None;
+        }
+        let per_tick = CALIBRATION_INSTRUCTIONS as f64 / self.calibration_ticks as f64;
+        Some((self.ticks as f64 / self.steps as f64 * per_tick, self.max_ticks as f64 * per_tick))
+    }
 }
 
 /// Why bytes are not a call.
@@ -168,6 +237,7 @@ mod op {
     pub const ESTIMATE: u8 = 6;
     pub const POLL: u8 = 7;
     pub const COUNTS: u8 = 8;
+    pub const COST: u8 = 9;
 }
 
 impl Call {
@@ -214,6 +284,10 @@ impl Call {
             }
             Call::Counts => {
                 out[0] = op::COUNTS;
+                1
+            }
+            Call::Cost => {
+                out[0] = op::COST;
                 1
             }
         }
@@ -266,6 +340,10 @@ impl Call {
                 size(1)?;
                 Call::Counts
             }
+            op::COST => {
+                size(1)?;
+                Call::Cost
+            }
             other => return Err(CallError::Op(other)),
         })
     }
@@ -308,6 +386,9 @@ pub struct Server {
     setup: [u8; MAX_SETUP],
     setup_len: usize,
     node: Option<ControllerNode>,
+    /// The target's clock (a down-counter, as SysTick's, `mask` wide), if it has one.
+    clock: Option<(fn() -> u32, u32)>,
+    cost: Cost,
 }
 
 impl Default for Server {
@@ -319,7 +400,22 @@ impl Default for Server {
 impl Server {
     /// A server waiting for its setup.
     pub const fn new() -> Server {
-        Server { setup: [0; MAX_SETUP], setup_len: 0, node: None }
+        Server { setup: [0; MAX_SETUP], setup_len: 0, node: None, clock: None, cost: Cost {
+            steps: 0,
+            ticks: 0,
+            max_ticks: 0,
+            calibration_ticks: 0,
+        } }
+    }
+
+    /// A server that measures its steps with `clock`, a counter counting *down* and
+    /// wrapping at `mask` (SysTick's 24 bits: `0xFF_FFFF`), which took
+    /// `calibration_ticks` for [`CALIBRATION_INSTRUCTIONS`] instructions.
+    pub const fn with_clock(clock: fn() -> u32, mask: u32, calibration_ticks: u64) -> Server {
+        let mut s = Server::new();
+        s.clock = Some((clock, mask));
+        s.cost.calibration_ticks = calibration_ticks;
+        s
     }
 
     /// Whether the node is built.
@@ -371,6 +467,26 @@ impl Server {
                     return;
                 };
                 match Call::decode(payload) {
+                    Ok(Call::Cost) => say(kind::ANSWER, &self.cost.encode()),
+                    Ok(call @ Call::Poll { .. }) => {
+                        // Timed from the poll's arrival to its first answer: the step,
+                        // not the link (the answers' bytes are sent inside `say`).
+                        let (clock, cost) = (self.clock, &mut self.cost);
+                        let t0 = clock.map(|(read, _)| read());
+                        let mut first = true;
+                        serve(node, call, &mut |k, p| {
+                            if first && p.first() == Some(&1) {
+                                if let (Some((read, mask)), Some(t0)) = (clock, t0) {
+                                    let ticks = u64::from(t0.wrapping_sub(read()) & mask);
+                                    cost.steps += 1;
+                                    cost.ticks += ticks;
+                                    cost.max_ticks = cost.max_ticks.max(ticks);
+                                }
+                            }
+                            first = false;
+                            say(k, p)
+                        });
+                    }
                     Ok(call) => serve(node, call, say),
                     Err(_) => say(kind::ANSWER, &[0xFF]),
                 }
@@ -417,6 +533,8 @@ pub fn serve(node: &mut ControllerNode, call: Call, say: &mut dyn FnMut(u8, &[u8
             out[9] = plan.listen_frames as u8;
             say(kind::ANSWER, &out[..10]);
         }
+        // Answered by the server, which keeps the measure.
+        Call::Cost => say(kind::ANSWER, &Cost::default().encode()),
         Call::Counts => {
             let c = node.counts();
             let mut out = [0u8; 56];
@@ -438,7 +556,6 @@ mod tests {
     use omnifuzz_common::scenario::Scenario;
 
     use super::*;
-    use crate::systems;
 
     const PERIOD_NS: u64 = 1_000_000;
     const PLANT: u8 = 1;
@@ -448,21 +565,6 @@ mod tests {
     fn case_a() -> Scenario {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/case-a.toml");
         Scenario::from_file(&path).unwrap()
-    }
-
-    /// What `Controller::from_scenario` reads of `s`, the systems parsed.
-    fn setup_of(s: &Scenario) -> Setup {
-        Setup {
-            force: systems::load(&s.controller.force_fis).unwrap().spec().clone(),
-            angle: systems::load(&s.controller.angle_fis).unwrap().spec().clone(),
-            robot: s.robot.params,
-            config: s.controller.clone(),
-            target: s.target.first(),
-            heading: s.robot.theta,
-            obstacle_radius_m: s.obstacle.radius_m,
-            rate_hz: s.rate_hz,
-            lockstep: false,
-        }
     }
 
     /// Everything a handling said.
@@ -583,6 +685,7 @@ mod tests {
                 said.push(b);
                 said
             }
+            Call::Cost => vec![Cost::default().encode().to_vec()],
             Call::Counts => {
                 let c = node.counts();
                 let all =
@@ -595,7 +698,7 @@ mod tests {
     #[test]
     fn the_served_node_answers_bit_for_bit_as_the_host_s_own() {
         let s = case_a();
-        let mut server = started(&setup_of(&s));
+        let mut server = started(&Setup::of(&s, false).unwrap());
         let mut node = ControllerNode::new(Controller::from_scenario(&s).unwrap(), s.rate_hz);
         node.set_lockstep(false);
         let (mut commands, mut served) = (Vec::new(), 0);
@@ -673,7 +776,7 @@ mod tests {
         assert!(said.len() == 1 && said[0].0 == kind::READY && !said[0].1.is_empty(), "{said:?}");
         assert!(!fresh.ready());
 
-        let mut server = started(&setup_of(&case_a()));
+        let mut server = started(&Setup::of(&case_a(), false).unwrap());
         for garbled in [&[][..], &[0][..], &[99, 1, 2][..], &buf[..n - 1], &[op::FRAME; 12][..]] {
             assert_eq!(call(&mut server, kind::CALL, garbled), [(kind::ANSWER, vec![0xFF])], "{garbled:?}");
         }

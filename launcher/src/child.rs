@@ -52,6 +52,10 @@ pub struct ChildOptions {
     /// (`run --remote controller --direct`), so the plant does too, with no bridge.
     #[serde(default)]
     pub link: Option<PlantLink>,
+    /// The controller only: its node runs on an emulated microcontroller
+    /// (processor-in-the-loop), this process relaying to it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pil: Option<omnifuzz_controller::qemu::QemuTarget>,
 }
 
 /// The zenoh link of a plant whose controller is on another host.
@@ -162,7 +166,11 @@ fn run_body(s: &Scenario, o: &ChildOptions, stop: &Termination) -> anyhow::Resul
             write_report(&o.report, &omnifuzz_estimator::process::run(s, &o.process, stop)?)
         }
         RoleOptions::Controller => {
-            write_report(&o.report, &omnifuzz_controller::process::run(s, &o.process, stop)?)
+            let report = match &o.pil {
+                None => omnifuzz_controller::process::run(s, &o.process, stop)?,
+                Some(target) => omnifuzz_controller::qemu::run(s, &o.process, target, stop)?,
+            };
+            write_report(&o.report, &report)
         }
     }
 }

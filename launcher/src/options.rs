@@ -83,6 +83,9 @@ pub struct RunOptions {
     /// Per role, a program of someone else's (and its arguments) to run as that role
     /// instead of ours (see [`crate::children::ExternalEnv`] for what it is told).
     pub external: PerRole<Option<Vec<String>>>,
+    /// The controller's node on an emulated microcontroller instead of in its process
+    /// (processor in the loop).
+    pub pil: Option<omnifuzz_controller::qemu::QemuTarget>,
 }
 
 impl RunOptions {
@@ -117,6 +120,7 @@ impl RunOptions {
             partitions: Vec::new(),
             losses: Vec::new(),
             external: PerRole::default(),
+            pil: None,
         }
     }
 }

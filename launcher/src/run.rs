@@ -165,7 +165,8 @@ pub fn run(o: &RunOptions, products: &dyn Products) -> anyhow::Result<LoopSummar
                 report: out.join("bridge-near.json"),
             }
         });
-        ChildOptions { process, report: Some(report), parent: Some(std::process::id()), role, link }
+        let pil = o.pil.clone().filter(|_| role.role() == Role::Controller);
+        ChildOptions { process, report: Some(report), parent: Some(std::process::id()), role, link, pil }
     };
     let mut spawner = Spawner::new(&scenario_path, &out)?;
     for role in Role::ALL {

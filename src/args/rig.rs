@@ -107,6 +107,17 @@ pub struct RigArgs {
     /// controller.log. `omnifuzz conformance` checks it first.
     #[arg(long, value_name = "COMMAND")]
     pub controller_cmd: Option<String>,
+    /// Run our controller's node on an emulated microcontroller (processor in the loop):
+    /// `qemu`, QEMU's MPS2-AN386 (a Cortex-M4F) running firmware/, its UART relayed to
+    /// the loop by the controller's process (README, "Processor in the loop").
+    #[arg(long, value_name = "EMULATOR", value_parser = ["qemu"], conflicts_with_all = ["controller_cmd", "direct"])]
+    pub controller_pil: Option<String>,
+    /// With --controller-pil: the firmware ELF [default: the project's build of firmware/].
+    #[arg(long, value_name = "ELF", requires = "controller_pil")]
+    pub firmware: Option<PathBuf>,
+    /// With --controller-pil qemu: the emulator [default: qemu-system-arm on PATH].
+    #[arg(long, value_name = "PROGRAM", requires = "controller_pil")]
+    pub qemu: Option<PathBuf>,
     /// Run your own estimator instead of ours (as --controller-cmd).
     #[arg(long, value_name = "COMMAND")]
     pub estimator_cmd: Option<String>,
@@ -232,6 +243,13 @@ impl RigArgs {
             self.controller_cmd.as_deref(),
             ["--estimator-cmd", "--controller-cmd"],
         )?;
+        if self.controller_pil.is_some() {
+            rig.roles.controller = RoleSpec::Pil(omnifuzz_launcher::rig::PilSpec {
+                emulator: omnifuzz_launcher::rig::PilEmulator::Qemu,
+                firmware: self.firmware.clone(),
+                qemu: self.qemu.clone(),
+            });
+        }
         for role in [Role::Estimator, Role::Controller] {
             if let Some(c) = &commands[role] {
                 *rig.roles.get_mut(role) = match rig.roles.get_mut(role).clone() {
@@ -263,6 +281,9 @@ impl RigArgs {
                     direct: r.direct || (self.direct && role == Role::Controller),
                     ..r
                 }),
+                RoleSpec::Pil(_) if far => anyhow::bail!(
+                    "--remote controller with a controller on an emulated target (pil): the target's link is a serial port on this host"
+                ),
                 other if far => RoleSpec::Remote(RemoteSpec {
                     host: if self.netns {
                         RemoteHost::Netns

@@ -47,6 +47,10 @@ fn check(rig: &Rig) -> anyhow::Result<String> {
             omnifuzz_launcher::rig::RoleSpec::Builtin => format!("{role} ours"),
             omnifuzz_launcher::rig::RoleSpec::Command(c) => format!("{role} `{}`", c.join(" ")),
             omnifuzz_launcher::rig::RoleSpec::Remote(r) => format!("{role} remote ({:?})", r.host),
+            omnifuzz_launcher::rig::RoleSpec::Pil(p) => format!(
+                "{role} ours on an emulated Cortex-M4F ({})",
+                p.firmware.as_ref().map_or("the project's firmware".to_string(), |f| f.display().to_string())
+            ),
         })
         .collect();
     let warnings: String = checked.warnings.iter().map(|w| format!("; warning: {w}")).collect();

@@ -78,6 +78,17 @@ pub struct ShimArgs {
     /// Plant, with --zenoh-listen: how the link authenticates the controller.
     #[command(flatten, next_help_heading = "Link security (the plant's --zenoh-listen)")]
     pub security: LinkSecurityArgs,
+    /// Controller: run the node on an emulated Cortex-M4F (processor in the loop), this
+    /// process relaying frames, estimates and commands over its serial port (README,
+    /// "Processor in the loop").
+    #[arg(long, value_name = "EMULATOR", value_parser = ["qemu"])]
+    pub pil: Option<String>,
+    /// Controller, with --pil: the firmware ELF [default: the project's build of firmware/].
+    #[arg(long, value_name = "ELF")]
+    pub firmware: Option<PathBuf>,
+    /// Controller, with --pil qemu: the emulator [default: qemu-system-arm on PATH].
+    #[arg(long, value_name = "PROGRAM")]
+    pub qemu: Option<PathBuf>,
     /// Real-time settings.
     #[command(flatten)]
     pub realtime: ProcessRealtimeArgs,
@@ -178,7 +189,18 @@ impl ShimArgs {
             }),
             _ => None,
         };
-        Ok((s, ChildOptions { process, report, parent, role, link }))
+        let pil = match (&self.pil, role.role()) {
+            (None, _) => None,
+            (Some(_), Role::Controller) => Some(omnifuzz_controller::qemu::QemuTarget::resolve(
+                self.firmware.as_deref(),
+                self.qemu.as_deref(),
+            )?),
+            (Some(_), other) => bail!("--pil runs the controller's node on a target: the {other} has none"),
+        };
+        if pil.is_none() && (self.firmware.is_some() || self.qemu.is_some()) {
+            bail!("--firmware and --qemu go with --pil qemu");
+        }
+        Ok((s, ChildOptions { process, report, parent, role, link, pil }))
     }
 }
 

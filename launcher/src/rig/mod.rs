@@ -183,6 +183,31 @@ pub enum RoleSpec {
     Command(Vec<String>),
     /// Behind a pair of zenoh bridges, as if on another host.
     Remote(RemoteSpec),
+    /// The controller only: our node on an emulated microcontroller (processor in the
+    /// loop), our process relaying to it over its serial port.
+    Pil(PilSpec),
+}
+
+/// A controller whose node runs on an emulated microcontroller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PilSpec {
+    /// The emulator: `qemu` (QEMU's MPS2-AN386, a Cortex-M4F).
+    pub emulator: PilEmulator,
+    /// The firmware ELF [default: the project's build of `firmware/`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub firmware: Option<std::path::PathBuf>,
+    /// The emulator's program [default: `qemu-system-arm` on PATH].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub qemu: Option<std::path::PathBuf>,
+}
+
+/// The emulators a processor-in-the-loop controller runs on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PilEmulator {
+    /// `qemu-system-arm -machine mps2-an386`.
+    Qemu,
 }
 
 impl RoleSpec {
@@ -192,6 +217,7 @@ impl RoleSpec {
             RoleSpec::Builtin => None,
             RoleSpec::Command(c) => Some(c),
             RoleSpec::Remote(r) => r.command.as_deref(),
+            RoleSpec::Pil(_) => None,
         }
     }
 }

@@ -68,6 +68,18 @@ impl Rig {
     /// named). What the launcher itself refuses is [`Rig::check`]'s.
     pub fn options(&self) -> anyhow::Result<RunOptions> {
         let Rig { roles, placement: p, faults: f, network: n, output: out, .. } = self;
+        for (role, spec) in roles.iter() {
+            if matches!(spec, RoleSpec::Pil(_)) && role != Role::Controller {
+                bail!("roles.{role}: only the controller runs on an emulated target (pil)");
+            }
+        }
+        let pil = match &roles.controller {
+            RoleSpec::Pil(p) => Some(omnifuzz_controller::qemu::QemuTarget::resolve(
+                p.firmware.as_deref(),
+                p.qemu.as_deref(),
+            )?),
+            _ => None,
+        };
         if self.resume && !self.supervise {
             bail!("resume (--resume) restarts a plant from its last state: it needs supervise (--supervise)");
         }
@@ -132,6 +144,7 @@ impl Rig {
                 estimator: roles.estimator.command().map(<[String]>::to_vec),
                 controller: roles.controller.command().map(<[String]>::to_vec),
             },
+            pil,
         })
     }
 
@@ -182,7 +195,14 @@ impl From<&RunOptions> for Rig {
                     command,
                     direct: r.direct && role == Role::Controller,
                 }),
-                _ => command.map_or(RoleSpec::Builtin, RoleSpec::Command),
+                _ => match (&o.pil, command) {
+                    (Some(t), None) if role == Role::Controller => RoleSpec::Pil(super::PilSpec {
+                        emulator: super::PilEmulator::Qemu,
+                        firmware: Some(t.firmware.clone()),
+                        qemu: Some(t.qemu.clone()),
+                    }),
+                    (_, command) => command.map_or(RoleSpec::Builtin, RoleSpec::Command),
+                },
             }
         };
         let (cpus, cpu) = match o.placement {
