@@ -21,6 +21,7 @@ mod foreign_tools;
 mod house;
 mod live;
 mod mcap;
+mod pil;
 mod reports;
 mod rig;
 mod sim;

@@ -7,7 +7,7 @@
 //! is followed and anyone else is rejected by the node.
 
 use omnifuzz_common::clock::monotonic_ns;
-use omnifuzz_common::ipc::{Contesters, Loop, wait};
+use omnifuzz_common::ipc::{Contesters, Loop, Wakeable, wait};
 use omnifuzz_common::mode::{Mode, Role};
 use omnifuzz_common::process::{ConnectWait, ProcessOptions, ReceiverReport};
 use omnifuzz_common::rusage::Window;
@@ -51,6 +51,13 @@ pub trait DrivenNode {
     fn next_command(&mut self, now_ns: u64) -> anyhow::Result<Option<WheelCommand>>;
     /// See [`ControllerNode::counts`].
     fn counts(&mut self) -> anyhow::Result<ReceiverCounts>;
+    /// The most messages of one stream the driver hands over before it turns to the
+    /// other and to the commands. A node in this process takes every message waiting (a
+    /// microsecond each); one whose every call takes longer than a period would otherwise
+    /// never finish draining the estimates, and never see a frame.
+    fn drain_limit(&self) -> usize {
+        usize::MAX
+    }
 }
 
 impl DrivenNode for ControllerNode {
@@ -105,6 +112,7 @@ pub fn drive(node: &mut impl DrivenNode, o: &ProcessOptions, stop: &Termination)
     let mut window: Option<Window> = None;
     tracing::info!(namespace = %o.namespace, "waiting for the plant's first frame");
     let mut connecting = Some(ConnectWait::new(&o.namespace, monotonic_ns(), o.connect_timeout_s));
+    let mut backlog = false;
     'run: while !stop.requested() {
         if let Some(c) = &mut connecting
             && c.check(monotonic_ns())?
@@ -112,7 +120,9 @@ pub fn drive(node: &mut impl DrivenNode, o: &ProcessOptions, stop: &Termination)
             tracing::info!(namespace = %o.namespace, "still waiting for the plant");
         }
         let plan = node.wake_plan(monotonic_ns())?;
-        if plan.listen_frames {
+        if backlog {
+            // A drain stopped at its limit: what is left raised no new event to wait for.
+        } else if plan.listen_frames {
             wait(o.wait, &[&estimates, &frames], plan.deadline_ns)?;
         } else {
             // The frame events pile up undrained, which costs nothing: iceoryx2 sends one
@@ -123,7 +133,12 @@ pub fn drive(node: &mut impl DrivenNode, o: &ProcessOptions, stop: &Termination)
         if node.estimator_check_due(monotonic_ns())? {
             node.estimator_gone(!estimator.alive())?;
         }
-        while let Some(d) = frames.receive()? {
+        let limit = node.drain_limit();
+        let mut taken = 0;
+        while taken < limit
+            && let Some(d) = frames.receive()?
+        {
+            taken += 1;
             if let Some(owner) = plant.changed_owner(&lp.sensor, node.owners().0, d.origin, &d.message) {
                 node.follow_plant(owner)?;
             }
@@ -136,7 +151,12 @@ pub fn drive(node: &mut impl DrivenNode, o: &ProcessOptions, stop: &Termination)
                 FrameIntake::Taken => {}
             }
         }
-        while let Some(d) = estimates.receive()? {
+        backlog = taken == limit && frames.ready();
+        taken = 0;
+        while taken < limit
+            && let Some(d) = estimates.receive()?
+        {
+            taken += 1;
             if let Some(owner) = estimator.changed_owner(&lp.estimate, node.owners().1, d.origin, &d.message)
             {
                 node.follow_estimator(owner)?;
@@ -146,6 +166,7 @@ pub fn drive(node: &mut impl DrivenNode, o: &ProcessOptions, stop: &Termination)
             }
             node.on_estimate(&d.message, d.origin, monotonic_ns())?;
         }
+        backlog |= taken == limit && estimates.ready();
         loop {
             let t0 = monotonic_ns();
             let Some(mut command) = node.next_command(t0)? else { break };

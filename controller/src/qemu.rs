@@ -239,4 +239,9 @@ impl<L: Read + Write> DrivenNode for RemoteNode<L> {
     fn counts(&mut self) -> anyhow::Result<ReceiverCounts> {
         Ok(RemoteNode::counts(self)?)
     }
+    fn drain_limit(&self) -> usize {
+        // A call takes milliseconds over the UART: one message of each stream, then the
+        // commands, then round again (nothing waits: the wait returns at once).
+        1
+    }
 }

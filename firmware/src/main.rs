@@ -59,7 +59,8 @@ fn wait_for_byte() {
         write_volatile(INTSTATUS, RX_INT);
         write_volatile(NVIC_ICPR0, UART0_RX_IRQ);
         if read_volatile(STATE) & RX_FULL == 0 {
-            core::arch::asm!("wfi", options(nomem, nostack, preserves_flags));
+            // Not `nomem`: it must stay after the register accesses above.
+            core::arch::asm!("wfi", options(nostack, preserves_flags));
         }
     }
 }
@@ -103,14 +104,15 @@ fn calibrate() -> u64 {
     let iterations = (omnifuzz_controller::pil::CALIBRATION_INSTRUCTIONS / 2) as u32;
     let t0 = systick();
     // SAFETY: a register-only countdown loop: touches no memory, clobbers only its own
-    // register and the flags, which `asm!` is told of.
+    // register and the flags (which `asm!` assumes clobbered).
     unsafe {
         core::arch::asm!(
             "2:",
             "subs {n}, {n}, #1",
             "bne 2b",
             n = inout(reg) iterations => _,
-            options(nomem, nostack),
+            // Not `nomem`: the compiler must keep the SysTick reads on either side of it.
+            options(nostack),
         );
     }
     u64::from(t0.wrapping_sub(systick()) & SYST_MASK)

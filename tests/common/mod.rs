@@ -6,7 +6,7 @@ pub mod need;
 pub mod serial;
 
 pub use need::{Need, has_for};
-pub use serial::BATTERIES;
+pub use serial::{BATTERIES, EMULATED_TARGETS};
 
 use std::io::BufRead;
 use std::path::{Path, PathBuf};

@@ -27,6 +27,9 @@ pub enum Need {
     Chromium,
     /// Java with HdrHistogram's jar (Debian's `libhdrhistogram-java`).
     Java,
+    /// Processor in the loop: Debian's bare-metal Rust toolchain and QEMU (`rustc-web
+    /// cargo-web rust-web-src lld-22 qemu-system-arm`).
+    Pil,
 }
 
 impl Need {
@@ -40,6 +43,7 @@ impl Need {
             Need::Node => "node",
             Need::Chromium => "chromium",
             Need::Java => "java",
+            Need::Pil => "pil",
         }
     }
 
@@ -71,6 +75,17 @@ impl Need {
             Need::Chromium => (!Path::new(&chromium()).is_file()).then(|| {
                 format!("no Chromium at {} (install Debian's chromium, or set CHROMIUM)", chromium())
             }),
+            Need::Pil => {
+                let toolchain = ["/usr/bin/rustc", "/usr/bin/cargo", "/usr/bin/rust-lld", PIL_CORE_SOURCE];
+                match toolchain.iter().find(|p| !Path::new(p).exists()) {
+                    Some(p) => Some(format!(
+                        "no {p}: the firmware needs Debian's bare-metal toolchain (apt-get install rustc-web cargo-web rust-web-src lld-22 qemu-system-arm)"
+                    )),
+                    None => on_path("qemu-system-arm")
+                        .is_none()
+                        .then(|| "`qemu-system-arm` is not on PATH (apt-get install qemu-system-arm)".to_string()),
+                }
+            }
             Need::Java => {
                 if on_path("java").is_none() {
                     Some("`java` is not on PATH (install a JRE)".to_string())
@@ -84,10 +99,16 @@ impl Need {
     }
 }
 
-/// Whether `OMNIFUZZ_REQUIRE` (`all`, or names separated by commas) asks for `need`.
+/// Whether `OMNIFUZZ_REQUIRE` (`all`, or names separated by commas) asks for `need`, or
+/// `OMNIFUZZ_REQUIRE_<NAME>=1` does (`OMNIFUZZ_REQUIRE_PIL=1`).
 pub fn required(need: Need) -> bool {
+    let own = format!("OMNIFUZZ_REQUIRE_{}", need.name().to_uppercase());
     std::env::var("OMNIFUZZ_REQUIRE").is_ok_and(|list| asks(&list, need))
+        || std::env::var(own).is_ok_and(|v| v.trim() == "1")
 }
+
+/// Debian's source of `core`, which the firmware's build compiles for the target.
+pub const PIL_CORE_SOURCE: &str = "/usr/lib/rustlib/src/rust/library/core/Cargo.toml";
 
 /// Whether a requirement list (`all`, or names separated by commas) names `need`.
 fn asks(list: &str, need: Need) -> bool {

@@ -21,6 +21,11 @@ pub static BATTERIES: Kind = Kind(Mutex::new(()));
 /// Loops split across network namespaces.
 pub static SPLIT_LOOPS: Kind = Kind(Mutex::new(()));
 
+/// Loops with the controller on an emulated target: each QEMU's UART is slow enough
+/// alone (`tests/pil.rs`), and two of them on one CPU made each cycle's calls take longer
+/// than a period.
+pub static EMULATED_TARGETS: Kind = Kind(Mutex::new(()));
+
 impl Kind {
     /// Waits for this kind's turn.
     pub fn one_at_a_time(&'static self) -> MutexGuard<'static, ()> {
