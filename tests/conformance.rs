@@ -16,7 +16,12 @@ fn battery(role: Role, command: Vec<String>, tag: &str) -> Vec<(String, String, 
 }
 
 /// [`battery`] with more of conformance's options (`--scenario …`).
-fn battery_on(role: Role, command: Vec<String>, tag: &str, options: &[&str]) -> Vec<(String, String, String)> {
+fn battery_on(
+    role: Role,
+    command: Vec<String>,
+    tag: &str,
+    options: &[&str],
+) -> Vec<(String, String, String)> {
     // Beside other tests (never beside another battery), the deadline check counts their
     // CPU time as the machine's disturbance and runs again or says inconclusive, never
     // passes on it (`common::serial`).
@@ -93,14 +98,14 @@ fn the_batteries_pass_our_candidates_and_fail_the_broken_one_on_exactly_what_it_
 /// Processor in the loop (`tests/pil.rs`): our controller's node on QEMU's Cortex-M4F, the
 /// relay given as the candidate's command, at a rate QEMU's UART sustains.
 fn our_controller_on_the_emulated_cortex_m4_passes_every_check() {
-    let Some(fw) = crate::pil::ready("conformance::the_batteries…: the battery of the PIL controller") else {
+    let Some(fw) = crate::pil::ready("conformance::the_batteries…: the battery of the PIL controller")
+    else {
         return;
     };
-    let dir = crate::common::tmp("conformance-pil");
-    let scenario = crate::pil::case_a_at(10.0, &dir);
     let controller = env!("CARGO_BIN_EXE_omnifuzz-controller");
-    let command = [controller, "--pil", "qemu", "--firmware", &fw.display().to_string()].map(String::from).to_vec();
-    let checks = battery_on(Role::Controller, command, "pil", &["--scenario", &scenario.display().to_string()]);
+    let command =
+        [controller, "--pil", "qemu", "--firmware", &fw.display().to_string()].map(String::from).to_vec();
+    let checks = battery_on(Role::Controller, command, "pil", &["--rate", "10"]);
     assert_eq!(checks.len(), 10);
     assert!(failed(&checks).is_empty(), "our controller on the emulated target: {checks:#?}");
 }

@@ -21,13 +21,19 @@ fn firmware() -> &'static Result<PathBuf, String> {
     static BUILT: OnceLock<Result<PathBuf, String>> = OnceLock::new();
     BUILT.get_or_init(|| {
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/build-firmware");
-        let out = std::process::Command::new(&script).output().map_err(|e| format!("cannot run {}: {e}", script.display()))?;
+        let out = std::process::Command::new(&script)
+            .output()
+            .map_err(|e| format!("cannot run {}: {e}", script.display()))?;
         if !out.status.success() {
             return Err(format!("scripts/build-firmware failed: {}", String::from_utf8_lossy(&out.stderr)));
         }
         let text = String::from_utf8_lossy(&out.stdout);
         let path = PathBuf::from(text.lines().last().unwrap_or("").trim());
-        if path.is_file() { Ok(path) } else { Err(format!("scripts/build-firmware printed no firmware: {text}")) }
+        if path.is_file() {
+            Ok(path)
+        } else {
+            Err(format!("scripts/build-firmware printed no firmware: {text}"))
+        }
     })
 }
 
@@ -57,12 +63,14 @@ fn pil_args(firmware: &Path) -> Vec<String> {
 
 /// The QEMU running under the controller process `controller` (its child).
 fn qemu_under(controller: u32) -> Option<u32> {
-    std::fs::read_dir("/proc").ok()?.filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok()).find(|pid| {
-        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-        let (comm, rest) = (stat.split(')').next().unwrap_or(""), stat.rsplit(')').next().unwrap_or(""));
-        let ppid = rest.split_whitespace().nth(1).and_then(|p| p.parse::<u32>().ok());
-        comm.ends_with("qemu-system-arm") && ppid == Some(controller)
-    })
+    std::fs::read_dir("/proc").ok()?.filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok()).find(
+        |pid| {
+            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+            let (comm, rest) = (stat.split(')').next().unwrap_or(""), stat.rsplit(')').next().unwrap_or(""));
+            let ppid = rest.split_whitespace().nth(1).and_then(|p| p.parse::<u32>().ok());
+            comm.ends_with("qemu-system-arm") && ppid == Some(controller)
+        },
+    )
 }
 
 #[test]
@@ -130,9 +138,13 @@ fn qemu_killed_mid_run_is_restarted_under_supervise_and_the_watchdog_bridges_the
     // relaying to it.
     wait_for_logged_rows(&out.join("trajectory.csv"), 50);
     let controller = run.pids[2];
-    let qemu = qemu_under(controller).unwrap_or_else(|| panic!("no QEMU under the controller (pid {controller})"));
-    rustix::process::kill_process(rustix::process::Pid::from_raw(qemu as i32).unwrap(), rustix::process::Signal::KILL)
-        .unwrap();
+    let qemu =
+        qemu_under(controller).unwrap_or_else(|| panic!("no QEMU under the controller (pid {controller})"));
+    rustix::process::kill_process(
+        rustix::process::Pid::from_raw(qemu as i32).unwrap(),
+        rustix::process::Signal::KILL,
+    )
+    .unwrap();
     let st = run.wait(300);
     assert!(st.success(), "the supervised run failed: {st}");
     let s = summary(&out);
@@ -147,7 +159,11 @@ fn qemu_killed_mid_run_is_restarted_under_supervise_and_the_watchdog_bridges_the
     assert_eq!(events, [c("died"), c("restarted")], "{s}");
     let log = std::fs::read_to_string(out.join("controller.log")).unwrap();
     assert!(log.contains(&format!("QEMU (pid {qemu})")), "the relay did not say its target ended: {log}");
-    assert_eq!(log.matches("runs on the emulated Cortex-M4F").count(), 2, "a second target was not started: {log}");
+    assert_eq!(
+        log.matches("runs on the emulated Cortex-M4F").count(),
+        2,
+        "a second target was not started: {log}"
+    );
     // The plant's watchdog held the last command, then braked, and the loop recovered.
     let stretches = s["faults"]["stretches"].as_array().unwrap();
     assert!(!stretches.is_empty(), "{s}");

@@ -27,7 +27,9 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
-#![forbid(unsafe_code)]
+// No unsafe code, but the one `pre_exec` hook that ties QEMU's life to its relay's (`qemu`).
+#![cfg_attr(not(feature = "pil-host"), forbid(unsafe_code))]
+#![cfg_attr(feature = "pil-host", deny(unsafe_code))]
 // Without `std` the engine, the systems' texts, the law and the node build for a
 // microcontroller (firmware/, processor-in-the-loop); parsing `.fis` text needs `std`.
 #![cfg_attr(not(feature = "std"), no_std)]

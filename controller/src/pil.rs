@@ -83,7 +83,10 @@ impl Setup {
     /// What [`Controller::from_scenario`] builds from `s`, with the systems parsed here:
     /// the target's node, built from it, is the node this host would run.
     #[cfg(feature = "std")]
-    pub fn of(s: &omnifuzz_common::scenario::Scenario, lockstep: bool) -> Result<Setup, crate::ControllerError> {
+    pub fn of(
+        s: &omnifuzz_common::scenario::Scenario,
+        lockstep: bool,
+    ) -> Result<Setup, crate::ControllerError> {
         let (force, angle) = Controller::systems_of(s)?;
         Ok(Setup {
             force: force.spec().clone(),
@@ -241,6 +244,21 @@ mod op {
 }
 
 impl Call {
+    /// Its name, for errors.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Call::Check { .. } => "check",
+            Call::Gone(_) => "gone",
+            Call::FollowPlant(_) => "follow-plant",
+            Call::FollowEstimator(_) => "follow-estimator",
+            Call::Frame { .. } => "frame",
+            Call::Estimate { .. } => "estimate",
+            Call::Poll { .. } => "poll",
+            Call::Counts => "counts",
+            Call::Cost => "cost",
+        }
+    }
+
     /// The most bytes a call takes (an estimate's).
     pub const MAX_SIZE: usize = 1 + 1 + 8 + ObstacleEstimate::WIRE_SIZE;
 
@@ -400,12 +418,13 @@ impl Default for Server {
 impl Server {
     /// A server waiting for its setup.
     pub const fn new() -> Server {
-        Server { setup: [0; MAX_SETUP], setup_len: 0, node: None, clock: None, cost: Cost {
-            steps: 0,
-            ticks: 0,
-            max_ticks: 0,
-            calibration_ticks: 0,
-        } }
+        Server {
+            setup: [0; MAX_SETUP],
+            setup_len: 0,
+            node: None,
+            clock: None,
+            cost: Cost { steps: 0, ticks: 0, max_ticks: 0, calibration_ticks: 0 },
+        }
     }
 
     /// A server that measures its steps with `clock`, a counter counting *down* and
@@ -475,13 +494,14 @@ impl Server {
                         let t0 = clock.map(|(read, _)| read());
                         let mut first = true;
                         serve(node, call, &mut |k, p| {
-                            if first && p.first() == Some(&1) {
-                                if let (Some((read, mask)), Some(t0)) = (clock, t0) {
-                                    let ticks = u64::from(t0.wrapping_sub(read()) & mask);
-                                    cost.steps += 1;
-                                    cost.ticks += ticks;
-                                    cost.max_ticks = cost.max_ticks.max(ticks);
-                                }
+                            if first
+                                && p.first() == Some(&1)
+                                && let (Some((read, mask)), Some(t0)) = (clock, t0)
+                            {
+                                let ticks = u64::from(t0.wrapping_sub(read()) & mask);
+                                cost.steps += 1;
+                                cost.ticks += ticks;
+                                cost.max_ticks = cost.max_ticks.max(ticks);
                             }
                             first = false;
                             say(k, p)

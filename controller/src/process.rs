@@ -98,7 +98,11 @@ impl DrivenNode for ControllerNode {
 }
 
 /// Drives `node` over iceoryx2 until the end-of-run frame or a signal.
-pub fn drive(node: &mut impl DrivenNode, o: &ProcessOptions, stop: &Termination) -> anyhow::Result<ReceiverReport> {
+pub fn drive(
+    node: &mut impl DrivenNode,
+    o: &ProcessOptions,
+    stop: &Termination,
+) -> anyhow::Result<ReceiverReport> {
     let lp = Loop::open_as(&o.namespace, Role::Controller.name(), o.trust)?;
     let frames = lp.sensor.inbox()?;
     let estimates = lp.estimate.inbox()?;

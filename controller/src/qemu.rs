@@ -9,6 +9,7 @@
 
 use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -56,9 +57,14 @@ impl QemuTarget {
         let firmware = match firmware {
             Some(f) => cwd.join(f),
             None => {
-                let exe_project = std::env::current_exe().ok().and_then(|e| Some(e.parent()?.parent()?.parent()?.to_path_buf()));
-                let candidates: Vec<PathBuf> =
-                    [Some(cwd.clone()), exe_project].into_iter().flatten().map(|d| d.join(FIRMWARE_IN_PROJECT)).collect();
+                let exe_project = std::env::current_exe()
+                    .ok()
+                    .and_then(|e| Some(e.parent()?.parent()?.parent()?.to_path_buf()));
+                let candidates: Vec<PathBuf> = [Some(cwd.clone()), exe_project]
+                    .into_iter()
+                    .flatten()
+                    .map(|d| d.join(FIRMWARE_IN_PROJECT))
+                    .collect();
                 match candidates.iter().find(|c| c.is_file()) {
                     Some(found) => found.clone(),
                     None => bail!(
@@ -71,7 +77,10 @@ impl QemuTarget {
         if !firmware.is_file() {
             bail!("--firmware {}: no such file", firmware.display());
         }
-        Ok(QemuTarget { qemu: qemu.map_or_else(|| PathBuf::from("qemu-system-arm"), Path::to_path_buf), firmware })
+        Ok(QemuTarget {
+            qemu: qemu.map_or_else(|| PathBuf::from("qemu-system-arm"), Path::to_path_buf),
+            firmware,
+        })
     }
 }
 
@@ -97,8 +106,28 @@ impl Qemu {
         let listener =
             UnixListener::bind(&socket).with_context(|| format!("cannot listen on {}", socket.display()))?;
         listener.set_nonblocking(true).context("cannot make the serial socket non-blocking")?;
-        let child = Command::new(&target.qemu)
+        let mut command = Command::new(&target.qemu);
+        // A process group of its own: a SIGTERM or SIGSTOP for the role (sent to its
+        // group) is this relay's to answer — it stops, then ends QEMU itself — not QEMU's,
+        // whose death would look to the relay like the target failing. A supervisor that
+        // ends the role's tree still finds QEMU (its mark, its parent).
+        command.process_group(0);
+        // SAFETY: the hook runs in the forked child before exec and makes one system call
+        // (prctl), which is async-signal-safe: QEMU is killed when this relay dies, even
+        // by SIGKILL, rather than left running with nobody on its serial port.
+        #[allow(unsafe_code)]
+        unsafe {
+            command.pre_exec(|| {
+                rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::KILL))
+                    .map_err(std::io::Error::from)
+            });
+        }
+        let child = command
             .args(["-machine", "mps2-an386", "-cpu", "cortex-m4", "-nographic", "-monitor", "none"])
+            // One instruction per nanosecond of the guest's clock: SysTick, at the board's
+            // 25 MHz, then counts one tick per 40 instructions, and the firmware's
+            // calibration says so (`pil::Cost`).
+            .args(["-icount", "shift=0"])
             .args(["-chardev"])
             .arg(format!("socket,id=link,path={}", socket.display()))
             .args(["-serial", "chardev:link", "-kernel"])
@@ -162,7 +191,12 @@ impl Drop for Qemu {
 }
 
 /// The controller role with its node in QEMU, until the end-of-run frame or a signal.
-pub fn run(s: &Scenario, o: &ProcessOptions, target: &QemuTarget, stop: &Termination) -> anyhow::Result<ReceiverReport> {
+pub fn run(
+    s: &Scenario,
+    o: &ProcessOptions,
+    target: &QemuTarget,
+    stop: &Termination,
+) -> anyhow::Result<ReceiverReport> {
     let lockstep = o.mode == Mode::Lockstep;
     let setup = Setup::of(s, lockstep)?;
     let started = Instant::now();

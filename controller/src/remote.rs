@@ -46,7 +46,9 @@ pub enum RemoteError {
     #[error("the target closed the link")]
     Closed,
     /// The target's answers skipped a frame: one was lost or refused on the way.
-    #[error("an answer from the target was lost (its frame {got} came after {expected_before}; {rejected} refused by the checksum so far)")]
+    #[error(
+        "an answer from the target was lost (its frame {got} came after {expected_before}; {rejected} refused by the checksum so far)"
+    )]
     Lost {
         /// The sequence number expected.
         expected_before: u16,
@@ -59,13 +61,13 @@ pub enum RemoteError {
     #[error("the target refused: {0}")]
     Refused(String),
     /// The target said it could not read a call (it came garbled).
-    #[error("the target could not read call {0:?}")]
-    Garbled(Call),
+    #[error("the target could not read a {0} call")]
+    Garbled(&'static str),
     /// The answer is not what the call is answered with.
-    #[error("the target answered {call:?} with {answer:?}")]
+    #[error("the target answered a {call} call with {answer:?}")]
     Unexpected {
-        /// The call.
-        call: Call,
+        /// The call's name.
+        call: &'static str,
         /// The answer's bytes.
         answer: Vec<u8>,
     },
@@ -132,7 +134,7 @@ impl<L: Read + Write> RemoteNode<L> {
         match (k, payload.is_empty()) {
             (kind::READY, true) => Ok(()),
             (kind::READY, false) => Err(RemoteError::Refused(String::from_utf8_lossy(&payload).into_owned())),
-            _ => Err(RemoteError::Unexpected { call: Call::Counts, answer: payload }),
+            _ => Err(RemoteError::Unexpected { call: "start", answer: payload }),
         }
     }
 
@@ -210,9 +212,9 @@ impl<L: Read + Write> RemoteNode<L> {
 
     fn answer(&mut self, call: Call) -> Result<Vec<u8>, RemoteError> {
         match self.receive()? {
-            (kind::ANSWER, a) if a == [0xFF] => Err(RemoteError::Garbled(call)),
+            (kind::ANSWER, a) if a == [0xFF] => Err(RemoteError::Garbled(call.name())),
             (kind::ANSWER, a) => Ok(a),
-            (_, answer) => Err(RemoteError::Unexpected { call, answer }),
+            (_, answer) => Err(RemoteError::Unexpected { call: call.name(), answer }),
         }
     }
 
@@ -222,7 +224,7 @@ impl<L: Read + Write> RemoteNode<L> {
         self.plan = None;
         match self.call(call)? {
             a if a.is_empty() => Ok(()),
-            answer => Err(RemoteError::Unexpected { call, answer }),
+            answer => Err(RemoteError::Unexpected { call: call.name(), answer }),
         }
     }
 
@@ -230,7 +232,7 @@ impl<L: Read + Write> RemoteNode<L> {
         self.plan = None;
         match self.call(call)?.as_slice() {
             [b @ (0 | 1)] => Ok(*b == 1),
-            answer => Err(RemoteError::Unexpected { call, answer: answer.to_vec() }),
+            answer => Err(RemoteError::Unexpected { call: call.name(), answer: answer.to_vec() }),
         }
     }
 
@@ -245,7 +247,7 @@ impl<L: Read + Write> RemoteNode<L> {
                     self.plan = Some(p);
                     return Ok(());
                 }
-                None => return Err(RemoteError::Unexpected { call, answer }),
+                None => return Err(RemoteError::Unexpected { call: call.name(), answer }),
             }
             answer = self.answer(call)?;
         }
@@ -302,7 +304,12 @@ impl<L: Read + Write> RemoteNode<L> {
     }
 
     /// See [`crate::ControllerNode::on_frame`].
-    pub fn on_frame(&mut self, frame: &SensorFrame, origin: Origin, now_ns: u64) -> Result<FrameIntake, RemoteError> {
+    pub fn on_frame(
+        &mut self,
+        frame: &SensorFrame,
+        origin: Origin,
+        now_ns: u64,
+    ) -> Result<FrameIntake, RemoteError> {
         let from = self.plant.filter(|p| p.0 == origin).map_or(0, |p| p.1);
         let ended = self.call_flag(Call::Frame { from, now_ns, frame: *frame })?;
         Ok(if ended { FrameIntake::EndOfRun } else { FrameIntake::Taken })
@@ -347,12 +354,15 @@ impl<L: Read + Write> RemoteNode<L> {
     pub fn cost(&mut self) -> Result<Cost, RemoteError> {
         let call = Call::Cost;
         let a = self.call(call)?;
-        Cost::decode(&a).ok_or(RemoteError::Unexpected { call, answer: a })
+        Cost::decode(&a).ok_or(RemoteError::Unexpected { call: call.name(), answer: a })
     }
 
     /// Each kind of call's count and mean round trip so far, µs.
     pub fn round_trips(&self) -> impl Iterator<Item = (&'static str, u64, f64)> + '_ {
-        self.round_trips.iter().filter(|(_, (n, _))| *n > 0).map(|(name, (n, ns))| (*name, *n, *ns as f64 / *n as f64 / 1e3))
+        self.round_trips
+            .iter()
+            .filter(|(_, (n, _))| *n > 0)
+            .map(|(name, (n, ns))| (*name, *n, *ns as f64 / *n as f64 / 1e3))
     }
 
     /// See [`crate::ControllerNode::counts`].
@@ -360,7 +370,7 @@ impl<L: Read + Write> RemoteNode<L> {
         let call = Call::Counts;
         let a = self.call(call)?;
         if a.len() != 56 {
-            return Err(RemoteError::Unexpected { call, answer: a });
+            return Err(RemoteError::Unexpected { call: call.name(), answer: a });
         }
         let v = |k: usize| u64::from_le_bytes(a[8 * k..8 * k + 8].try_into().unwrap_or_default());
         Ok(ReceiverCounts {
@@ -433,5 +443,70 @@ impl Read for Loopback {
             *slot = byte;
         }
         Ok(n)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use omnifuzz_common::scenario::Scenario;
+
+    use super::*;
+
+    fn started(corrupt: Option<(usize, u8)>) -> RemoteNode<Loopback> {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/case-a.toml");
+        let s = Scenario::from_file(&path).unwrap();
+        let mut node = RemoteNode::new(Loopback::new(Box::default()), false);
+        node.start(&Setup::of(&s, false).unwrap()).unwrap();
+        node.link_mut().corrupt = corrupt;
+        node
+    }
+
+    fn frame(k: u64) -> SensorFrame {
+        SensorFrame {
+            epoch: 1,
+            cycle: k,
+            t_sensor_ns: k * 1_000_000,
+            sim_time: k as f64 * 1e-3,
+            robot: [6.0, 10.0, 0.0, 0.0, 0.0, 0.0],
+            target: [7.2, 0.8],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn only_the_followed_publisher_s_frames_are_the_owner_s_on_the_target() {
+        let mut node = started(None);
+        let (plant, stranger) = (Origin(0xABCD_0000_0000_0001), Origin(0xABCD_0000_0000_0002));
+        node.follow_plant(plant).unwrap();
+        assert_eq!(node.owners(), (Some(plant), None));
+        node.on_frame(&frame(0), plant, 10).unwrap();
+        node.on_frame(&frame(1), stranger, 20).unwrap();
+        // A restarted plant is a new publisher: followed, its old self is a stranger now.
+        let restarted = Origin(0xABCD_0000_0000_0003);
+        node.follow_plant(restarted).unwrap();
+        node.on_frame(&frame(2), plant, 30).unwrap();
+        node.on_frame(&frame(2), restarted, 40).unwrap();
+        let counts = node.counts().unwrap();
+        assert_eq!(counts.foreign, 2, "{counts:?}");
+        assert_eq!(counts.rejected, 2, "{counts:?}");
+    }
+
+    #[test]
+    fn a_corrupted_answer_is_refused_by_the_checksum_counted_and_fails_the_call() {
+        // The 6th byte of the next answer flipped: its CRC no longer holds.
+        let mut node = started(Some((5, 0x20)));
+        let err = node.on_frame(&frame(0), Origin(1), 10).unwrap_err();
+        assert!(matches!(err, RemoteError::Io(_)), "{err}");
+        assert_eq!(node.link_counts().rejected(), 1);
+        assert_eq!(node.link_counts().frames, 1, "only the setup's answer came whole");
+    }
+
+    #[test]
+    fn a_lost_answer_shows_as_a_gap_in_the_target_s_sequence() {
+        let mut node = started(None);
+        // The target's next frame is numbered as if one had been lost on the way.
+        node.their_seq = node.their_seq.map(|s| s.wrapping_sub(1));
+        let err = node.counts().unwrap_err();
+        assert!(matches!(err, RemoteError::Lost { .. }), "{err}");
     }
 }

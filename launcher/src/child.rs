@@ -18,6 +18,7 @@
 //!     parent: Some(4242),
 //!     role: RoleOptions::Estimator,
 //!     link: None,
+//!     pil: None,
 //! };
 //! assert_eq!(ChildOptions::from_arg(&o.to_arg())?, o);
 //! # Ok::<(), anyhow::Error>(())
@@ -275,6 +276,10 @@ mod tests {
                 process: process.clone(),
                 report: Some("r.json".into()),
                 parent: Some(1),
+                pil: (role == RoleOptions::Controller).then(|| omnifuzz_controller::qemu::QemuTarget {
+                    qemu: "qemu-system-arm".into(),
+                    firmware: "/fw.elf".into(),
+                }),
                 role,
                 link: None,
             };

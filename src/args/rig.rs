@@ -374,6 +374,40 @@ mod tests {
     }
 
     #[test]
+    fn the_controller_on_an_emulated_target_is_a_role_of_its_own() {
+        let rig = applied("", &["--controller-pil", "qemu", "--firmware", "fw.elf", "--qemu", "/opt/qemu"]);
+        assert_eq!(
+            rig.roles.controller,
+            RoleSpec::Pil(omnifuzz_launcher::rig::PilSpec {
+                emulator: omnifuzz_launcher::rig::PilEmulator::Qemu,
+                firmware: Some("fw.elf".into()),
+                qemu: Some("/opt/qemu".into()),
+            })
+        );
+        // The same in a rig file, and back out of one.
+        let text = "[roles]\ncontroller = { pil = { emulator = \"qemu\", firmware = \"fw.elf\", qemu = \"/opt/qemu\" } }\n";
+        assert_eq!(Rig::from_toml_str(text, "rig").unwrap(), rig);
+        // A firmware that is not there is refused before anything starts.
+        let err = rig.options().unwrap_err().to_string();
+        assert!(err.contains("fw.elf"), "{err}");
+        let parse =
+            |flags: &[&str]| Flags::try_parse_from(std::iter::once("run").chain(flags.iter().copied()));
+        for refused in [
+            &["--firmware", "fw.elf"][..],
+            &["--controller-pil", "qemu", "--controller-cmd", "./c"],
+            &["--controller-pil", "renode"],
+        ] {
+            assert!(parse(refused).is_err(), "{refused:?}");
+        }
+        let far = parse(&["--controller-pil", "qemu", "--remote", "controller"]).unwrap();
+        let err = far.rig.apply(&mut Rig::default()).unwrap_err().to_string();
+        assert!(err.contains("serial port"), "{err}");
+        let estimator =
+            Rig::from_toml_str("[roles]\nestimator = { pil = { emulator = \"qemu\" } }\n", "rig").unwrap();
+        assert!(estimator.options().unwrap_err().to_string().contains("only the controller"));
+    }
+
+    #[test]
     fn a_role_made_remote_joins_the_rigs_far_side() {
         let rig =
             applied("[roles]\ncontroller = { remote = { host = \"netns\" } }\n", &["--remote", "estimator"]);

@@ -14,6 +14,12 @@ pub struct Args {
     /// The scenario of every run (built-in name or TOML path).
     #[arg(long, default_value = "case-a")]
     pub scenario: String,
+    /// Every run's loop rate, Hz, the patrol's included [default: each scenario's own,
+    /// 1000 for case-a]: for a candidate that cannot keep up with 1 kHz (a controller on
+    /// an emulated target, README "Processor in the loop"), the deadline is judged at
+    /// this rate.
+    #[arg(long, value_name = "HZ")]
+    pub rate: Option<f64>,
     /// Where the runs go [default: runs/conformance-<role>].
     #[arg(long)]
     pub out: Option<std::path::PathBuf>,
@@ -39,6 +45,8 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     o.scenario = a.scenario;
     o.min_clearance_m = a.min_clearance;
     o.max_miss_pct = a.max_miss_pct;
+    // Checked with each run's other fields (between 1 Hz and 100 kHz).
+    o.rate_hz = a.rate;
     if let Some(out) = a.out {
         o.out = out;
     }

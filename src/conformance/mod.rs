@@ -99,6 +99,8 @@ pub struct ConformanceOptions {
     pub min_clearance_m: f64,
     /// The deadline check's most deadline misses, % of ticks.
     pub max_miss_pct: f64,
+    /// Every run's loop rate, Hz (the scenarios' own if `None`).
+    pub rate_hz: Option<f64>,
 }
 
 impl ConformanceOptions {
@@ -113,6 +115,7 @@ impl ConformanceOptions {
             namespace: format!("omnifuzz-conf-{}", std::process::id()),
             min_clearance_m: 0.1,
             max_miss_pct: 1.0,
+            rate_hz: None,
         }
     }
 }
@@ -160,6 +163,7 @@ impl Trial {
         let role = o.role;
         let mut base = Rig {
             scenario: (&o.scenario).into(),
+            rate_hz: o.rate_hz,
             namespace: Some(format!("{}-{}", o.namespace, self.name())),
             // A candidate that stops answering a lockstep plant would hang the run, and one
             // that never connects is told so in 20 s, not a minute per run.

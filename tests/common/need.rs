@@ -81,9 +81,9 @@ impl Need {
                     Some(p) => Some(format!(
                         "no {p}: the firmware needs Debian's bare-metal toolchain (apt-get install rustc-web cargo-web rust-web-src lld-22 qemu-system-arm)"
                     )),
-                    None => on_path("qemu-system-arm")
-                        .is_none()
-                        .then(|| "`qemu-system-arm` is not on PATH (apt-get install qemu-system-arm)".to_string()),
+                    None => on_path("qemu-system-arm").is_none().then(|| {
+                        "`qemu-system-arm` is not on PATH (apt-get install qemu-system-arm)".to_string()
+                    }),
                 }
             }
             Need::Java => {
