@@ -445,12 +445,7 @@ fn supervised_loop_survives_killing_controller_and_estimator_and_reaches_the_tar
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s = summary(&out);
     assert_eq!(s["outcome"], "reached");
-    let events: Vec<(String, String)> = s["faults"]["events"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| (e["role"].as_str().unwrap().to_string(), e["event"].as_str().unwrap().to_string()))
-        .collect();
+    let events = fault_events(&s);
     for role in ["controller", "estimator"] {
         for ev in ["killed", "died", "restarted"] {
             assert!(events.contains(&(role.to_string(), ev.to_string())), "{role} {ev} missing: {events:?}");

@@ -16,7 +16,7 @@ fn battery(role: Role, command: Vec<String>, tag: &str) -> Vec<(String, String, 
 }
 
 /// [`battery`] with more of conformance's options (`--scenario …`).
-fn battery_on(
+pub(crate) fn battery_on(
     role: Role,
     command: Vec<String>,
     tag: &str,
@@ -92,22 +92,6 @@ fn the_batteries_pass_our_candidates_and_fail_the_broken_one_on_exactly_what_it_
     our_own_estimator_passes_every_check();
     the_python_example_controller_passes_every_check();
     the_broken_controller_fails_exactly_the_checks_it_breaks();
-    our_controller_on_the_emulated_cortex_m4_passes_every_check();
-}
-
-/// Processor in the loop (`tests/pil.rs`): our controller's node on QEMU's Cortex-M4F, the
-/// relay given as the candidate's command, at a rate QEMU's UART sustains.
-fn our_controller_on_the_emulated_cortex_m4_passes_every_check() {
-    let Some(fw) = crate::pil::ready("conformance::the_batteries…: the battery of the PIL controller")
-    else {
-        return;
-    };
-    let controller = env!("CARGO_BIN_EXE_omnifuzz-controller");
-    let command =
-        [controller, "--pil", "qemu", "--firmware", &fw.display().to_string()].map(String::from).to_vec();
-    let checks = battery_on(Role::Controller, command, "pil", &["--rate", "10"]);
-    assert_eq!(checks.len(), 10);
-    assert!(failed(&checks).is_empty(), "our controller on the emulated target: {checks:#?}");
 }
 
 fn our_own_controller_passes_every_check() {

@@ -9,10 +9,13 @@
 //! The loops run slowly: every call crosses QEMU's UART a byte at a time (~40 µs a byte
 //! on the test machine; docs in the README, "Processor in the loop"), some 400 bytes a
 //! cycle, so the realtime runs are at 10 Hz and lockstep's at 100 Hz, one at a time
-//! ([`EMULATED_TARGETS`]).
+//! and never beside a battery or a split loop ([`serial::emulated_target_turn`]).
 
 use std::path::{Path, PathBuf};
+use std::process::Command;
 use std::sync::OnceLock;
+
+use omnifuzz_common::mode::Role;
 
 use crate::common::*;
 
@@ -57,8 +60,29 @@ pub fn case_a_at(rate_hz: f64, dir: &Path) -> PathBuf {
     path
 }
 
-fn pil_args(firmware: &Path) -> Vec<String> {
-    vec!["--controller-pil".into(), "qemu".into(), "--firmware".into(), firmware.display().to_string()]
+/// A run of case A at `rate_hz` in `mode` with the controller's node on the target, as
+/// test `tag`'s: its namespace, its run directory, and the command that starts it.
+fn pil_loop(tag: &str, rate_hz: f64, mode: &str, fw: &Path, extra: &[&str]) -> (String, PathBuf, Command) {
+    let (ns, dir) = (namespace(tag), tmp(tag));
+    let scenario = case_a_at(rate_hz, &dir);
+    let out = dir.join("run");
+    let fw = fw.display().to_string();
+    let args: Vec<&str> =
+        ["--controller-pil", "qemu", "--firmware", &fw].into_iter().chain(extra.iter().copied()).collect();
+    let cmd = loop_command_of(&scenario, mode, &ns, &out, &args);
+    (ns, out, cmd)
+}
+
+/// Runs `cmd` to its end: it must succeed and reach the target, with the node on the
+/// target (its log says so). Returns the summary and the controller's log.
+fn reached(mut cmd: Command, out: &Path) -> (serde_json::Value, String) {
+    let o = cmd.output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(out);
+    assert_eq!(s["outcome"], "reached", "{s}");
+    let log = std::fs::read_to_string(out.join("controller.log")).unwrap();
+    assert!(log.contains("runs on the emulated Cortex-M4F"), "the node was not on the target: {log}");
+    (s, log)
 }
 
 /// The QEMU running under the controller process `controller` (its child).
@@ -77,19 +101,9 @@ fn qemu_under(controller: u32) -> Option<u32> {
 fn a_lockstep_run_with_the_node_on_the_emulated_cortex_m4_equals_sim_byte_for_byte() {
     let test = "pil lockstep";
     let Some(fw) = ready(test) else { return };
-    let _turn = EMULATED_TARGETS.one_at_a_time();
-    let ns = namespace("pil-lockstep");
-    let dir = tmp("pil-lockstep");
-    let scenario = case_a_at(100.0, &dir);
-    let out = dir.join("run");
-    let args = pil_args(&fw);
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    let o = loop_command_of(&scenario, "lockstep", &ns, &out, &args).output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s = summary(&out);
-    assert_eq!(s["outcome"], "reached", "{s}");
-    let log = std::fs::read_to_string(out.join("controller.log")).unwrap();
-    assert!(log.contains("runs on the emulated Cortex-M4F"), "the node was not on the target: {log}");
+    let _turn = serial::emulated_target_turn();
+    let (ns, out, cmd) = pil_loop("pil-lockstep", 100.0, "lockstep", &fw, &[]);
+    let (_, log) = reached(cmd, &out);
     assert!(log.contains("instructions_per_step="), "the target measured no step: {log}");
     // The run's own effective scenario, simulated in one process with the host's node.
     let run = std::fs::read(out.join("trajectory.csv")).unwrap();
@@ -103,21 +117,12 @@ fn a_lockstep_run_with_the_node_on_the_emulated_cortex_m4_equals_sim_byte_for_by
 fn a_realtime_run_with_the_node_on_the_emulated_cortex_m4_reaches_the_target() {
     let test = "pil realtime";
     let Some(fw) = ready(test) else { return };
-    let _turn = EMULATED_TARGETS.one_at_a_time();
-    let ns = namespace("pil-realtime");
-    let dir = tmp("pil-realtime");
-    let scenario = case_a_at(10.0, &dir);
-    let out = dir.join("run");
-    let args = pil_args(&fw);
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    let o = loop_command_of(&scenario, "realtime", &ns, &out, &args).output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s = summary(&out);
-    assert_eq!(s["outcome"], "reached", "{s}");
+    let _turn = serial::emulated_target_turn();
+    let (ns, out, cmd) = pil_loop("pil-realtime", 10.0, "realtime", &fw, &[]);
+    let (s, log) = reached(cmd, &out);
     // Every frame the node on the target answered: no process died, none restarted.
-    assert_eq!(s["faults"]["events"].as_array().map(Vec::len), Some(0), "{s}");
-    let log = std::fs::read_to_string(out.join("controller.log")).unwrap();
-    assert!(log.contains("runs on the emulated Cortex-M4F") && log.contains("refused=0"), "{log}");
+    assert!(fault_events(&s).is_empty(), "{s}");
+    assert!(log.contains("refused=0"), "the link refused frames: {log}");
     assert_clean(&ns);
 }
 
@@ -125,15 +130,9 @@ fn a_realtime_run_with_the_node_on_the_emulated_cortex_m4_reaches_the_target() {
 fn qemu_killed_mid_run_is_restarted_under_supervise_and_the_watchdog_bridges_the_gap() {
     let test = "pil kill";
     let Some(fw) = ready(test) else { return };
-    let _turn = EMULATED_TARGETS.one_at_a_time();
-    let ns = namespace("pil-kill");
-    let dir = tmp("pil-kill");
-    let scenario = case_a_at(10.0, &dir);
-    let out = dir.join("run");
-    let mut args = pil_args(&fw);
-    args.push("--supervise".into());
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    let mut run = Launched::start(loop_command_of(&scenario, "realtime", &ns, &out, &args));
+    let _turn = serial::emulated_target_turn();
+    let (ns, out, cmd) = pil_loop("pil-kill", 10.0, "realtime", &fw, &["--supervise"]);
+    let mut run = Launched::start(cmd);
     // 5 s into the run (50 cycles at 10 Hz), the target is killed, not the process
     // relaying to it.
     wait_for_logged_rows(&out.join("trajectory.csv"), 50);
@@ -149,14 +148,8 @@ fn qemu_killed_mid_run_is_restarted_under_supervise_and_the_watchdog_bridges_the
     assert!(st.success(), "the supervised run failed: {st}");
     let s = summary(&out);
     assert_eq!(s["outcome"], "reached", "{s}");
-    let events: Vec<(String, String)> = s["faults"]["events"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| (e["role"].as_str().unwrap().to_string(), e["event"].as_str().unwrap().to_string()))
-        .collect();
     let c = |e: &str| ("controller".to_string(), e.to_string());
-    assert_eq!(events, [c("died"), c("restarted")], "{s}");
+    assert_eq!(fault_events(&s), [c("died"), c("restarted")], "{s}");
     let log = std::fs::read_to_string(out.join("controller.log")).unwrap();
     assert!(log.contains(&format!("QEMU (pid {qemu})")), "the relay did not say its target ended: {log}");
     assert_eq!(
@@ -173,5 +166,16 @@ fn qemu_killed_mid_run_is_restarted_under_supervise_and_the_watchdog_bridges_the
     assert_clean(&ns);
 }
 
-// `omnifuzz conformance` of the PIL controller is one of conformance's batteries
-// (`conformance::the_batteries_…`): batteries take turns.
+/// Processor in the loop in `omnifuzz conformance`: our controller's node on QEMU's
+/// Cortex-M4F, the relay given as the candidate's command, at a rate QEMU's UART sustains.
+#[test]
+fn conformance_passes_the_controller_on_the_emulated_cortex_m4() {
+    let Some(fw) = ready("pil conformance") else { return };
+    let _turn = serial::emulated_target_turn();
+    let controller = env!("CARGO_BIN_EXE_omnifuzz-controller");
+    let command =
+        [controller, "--pil", "qemu", "--firmware", &fw.display().to_string()].map(String::from).to_vec();
+    let checks = crate::conformance::battery_on(Role::Controller, command, "pil", &["--rate", "10"]);
+    assert_eq!(checks.len(), 10);
+    assert!(checks.iter().all(|c| c.1 != "fail"), "our controller on the emulated target: {checks:#?}");
+}

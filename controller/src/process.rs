@@ -28,7 +28,7 @@ pub fn run(s: &Scenario, o: &ProcessOptions, stop: &Termination) -> anyhow::Resu
 }
 
 /// What the driver calls on a node: the [`ControllerNode`] in this process, or a
-/// [`crate::remote::RemoteNode`] standing in for one on a target. The driver calls
+/// `remote::RemoteNode` standing in for one on a target (feature `pil-host`). The driver calls
 /// `next_command` until `None`, then `wake_plan`, every time round its loop.
 pub trait DrivenNode {
     /// See [`ControllerNode::wake_plan`].

@@ -6,7 +6,7 @@ pub mod need;
 pub mod serial;
 
 pub use need::{Need, has_for};
-pub use serial::{BATTERIES, EMULATED_TARGETS};
+pub use serial::BATTERIES;
 
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
@@ -155,6 +155,16 @@ pub fn sim_trajectory_for(
     omnifuzz_launcher::output::write_trajectory(&rows, &sim_csv).unwrap();
     let csv = std::fs::read(&sim_csv).unwrap();
     (rows, csv)
+}
+
+/// The fault events of a run's summary, as `(role, event)`: `("controller", "died")`, …
+pub fn fault_events(summary: &serde_json::Value) -> Vec<(String, String)> {
+    summary["faults"]["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| (e["role"].as_str().unwrap().to_string(), e["event"].as_str().unwrap().to_string()))
+        .collect()
 }
 
 /// `summary.json` of a run.

@@ -21,10 +21,19 @@ pub static BATTERIES: Kind = Kind(Mutex::new(()));
 /// Loops split across network namespaces.
 pub static SPLIT_LOOPS: Kind = Kind(Mutex::new(()));
 
-/// Loops with the controller on an emulated target: each QEMU's UART is slow enough
-/// alone (`tests/pil.rs`), and two of them on one CPU made each cycle's calls take longer
-/// than a period.
+/// Loops with the controller on an emulated target (`tests/pil.rs`): each QEMU's UART is
+/// slow enough alone, and two of them on one CPU made each cycle's calls take longer than
+/// a period.
 pub static EMULATED_TARGETS: Kind = Kind(Mutex::new(()));
+
+/// The turn of a loop with its controller on an emulated target: QEMU takes a third of a
+/// CPU at 10 Hz and all of one in lockstep, and beside the batteries and the split loops
+/// it made them miss what they judge (the Python battery's patrol over its time limit,
+/// a bridged run at load 11 timing out). Taken in this order, the one order every test
+/// that holds more than one of them uses.
+pub fn emulated_target_turn() -> [MutexGuard<'static, ()>; 3] {
+    [SPLIT_LOOPS.one_at_a_time(), BATTERIES.one_at_a_time(), EMULATED_TARGETS.one_at_a_time()]
+}
 
 impl Kind {
     /// Waits for this kind's turn.

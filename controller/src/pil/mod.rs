@@ -29,14 +29,14 @@
 
 use omnifuzz_common::intake::Origin;
 use omnifuzz_common::messages::{ObstacleEstimate, SensorFrame, WheelCommand};
-use omnifuzz_common::robot::RobotParams;
-use omnifuzz_common::scenario::ControllerConfig;
 use omnifuzz_common::wire::Wire;
-use serde::{Deserialize, Serialize};
 
-use crate::Controller;
-use crate::fuzzy::{Fis, FisSpec};
 use crate::node::{ControllerNode, FrameIntake, WakePlan};
+
+mod cost;
+mod setup;
+pub use cost::{CALIBRATION_INSTRUCTIONS, Cost};
+pub use setup::Setup;
 
 /// The link's frame kinds.
 pub mod kind {
@@ -54,70 +54,6 @@ pub mod kind {
 
 /// The most bytes a setup may take on the target.
 pub const MAX_SETUP: usize = 16 * 1024;
-
-/// Everything the target's controller is built from: what `Controller::from_scenario`
-/// reads of a scenario, with the systems already parsed.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Setup {
-    /// The force system (Table 2).
-    pub force: FisSpec,
-    /// The angle system (Table 3).
-    pub angle: FisSpec,
-    /// The robot.
-    pub robot: RobotParams,
-    /// The law's settings.
-    pub config: ControllerConfig,
-    /// The builder's target (the node steers to each frame's), m.
-    pub target: [f64; 2],
-    /// The heading to hold, rad.
-    pub heading: f64,
-    /// The obstacle's radius, m.
-    pub obstacle_radius_m: f64,
-    /// The loop's rate, Hz.
-    pub rate_hz: f64,
-    /// Lockstep (the node's `set_lockstep`).
-    pub lockstep: bool,
-}
-
-impl Setup {
-    /// What [`Controller::from_scenario`] builds from `s`, with the systems parsed here:
-    /// the target's node, built from it, is the node this host would run.
-    #[cfg(feature = "std")]
-    pub fn of(
-        s: &omnifuzz_common::scenario::Scenario,
-        lockstep: bool,
-    ) -> Result<Setup, crate::ControllerError> {
-        let (force, angle) = Controller::systems_of(s)?;
-        Ok(Setup {
-            force: force.spec().clone(),
-            angle: angle.spec().clone(),
-            robot: s.robot.params,
-            config: s.controller.clone(),
-            target: s.target.first(),
-            heading: s.robot.theta,
-            obstacle_radius_m: s.obstacle.radius_m,
-            rate_hz: s.rate_hz,
-            lockstep,
-        })
-    }
-
-    /// The node it describes, or why it cannot be built.
-    pub fn build(&self) -> Result<ControllerNode, &'static str> {
-        let force = Fis::compile(self.force.clone()).map_err(|_| "the force system does not compile")?;
-        let angle = Fis::compile(self.angle.clone()).map_err(|_| "the angle system does not compile")?;
-        let controller = Controller::builder(force, angle)
-            .robot(self.robot)
-            .config(self.config.clone())
-            .target(self.target)
-            .heading(self.heading)
-            .obstacle_radius(self.obstacle_radius_m)
-            .build()
-            .map_err(|_| "the systems do not have the shapes their roles need")?;
-        let mut node = ControllerNode::new(controller, self.rate_hz);
-        node.set_lockstep(self.lockstep);
-        Ok(node)
-    }
-}
 
 /// One call on the node, as the driver makes it (see [`ControllerNode`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -163,54 +99,6 @@ pub enum Call {
     /// What the target measured of its own work: answered with a [`Cost`] (its four
     /// `u64`s), all 0 on a target without a clock.
     Cost,
-}
-
-/// What the target's clock measured of the steps it computed: the polls that answered at
-/// least one command, each from the poll's arrival to its last answer's start, in ticks
-/// of the target's clock; and how many ticks [`CALIBRATION_INSTRUCTIONS`] instructions
-/// took, so a host can turn ticks into instructions when the clock counts them (QEMU's
-/// `-icount`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct Cost {
-    /// Polls that answered a command (a controller step each, sometimes more).
-    pub steps: u64,
-    /// Their ticks, summed.
-    pub ticks: u64,
-    /// The most ticks one took.
-    pub max_ticks: u64,
-    /// The ticks of the firmware's calibration loop, [`CALIBRATION_INSTRUCTIONS`] long.
-    pub calibration_ticks: u64,
-}
-
-/// The instructions of the firmware's calibration loop (`firmware/src/main.rs`).
-pub const CALIBRATION_INSTRUCTIONS: u64 = 1_000_000;
-
-impl Cost {
-    /// The answer's bytes.
-    pub fn encode(&self) -> [u8; 32] {
-        let mut out = [0u8; 32];
-        for (k, v) in [self.steps, self.ticks, self.max_ticks, self.calibration_ticks].iter().enumerate() {
-            out[8 * k..8 * k + 8].copy_from_slice(&v.to_le_bytes());
-        }
-        out
-    }
-
-    /// Read back from an answer.
-    pub fn decode(b: &[u8]) -> Option<Cost> {
-        let v = |k: usize| Some(u64::from_le_bytes(b.get(8 * k..8 * k + 8)?.try_into().ok()?));
-        (b.len() == 32).then_some(())?;
-        Some(Cost { steps: v(0)?, ticks: v(1)?, max_ticks: v(2)?, calibration_ticks: v(3)? })
-    }
-
-    /// Instructions per step, mean and most, if the clock counts instructions and the
-    /// calibration ran.
-    pub fn instructions_per_step(&self) -> Option<(f64, f64)> {
-        if self.steps == 0 || self.calibration_ticks == 0 {
-            return None;
-        }
-        let per_tick = CALIBRATION_INSTRUCTIONS as f64 / self.calibration_ticks as f64;
-        Some((self.ticks as f64 / self.steps as f64 * per_tick, self.max_ticks as f64 * per_tick))
-    }
 }
 
 /// Why bytes are not a call.
@@ -572,6 +460,7 @@ pub fn serve(node: &mut ControllerNode, call: Call, say: &mut dyn FnMut(u8, &[u8
 
 #[cfg(all(test, feature = "std"))]
 mod tests {
+    use crate::Controller;
     use omnifuzz_common::messages::TrackStatus;
     use omnifuzz_common::scenario::Scenario;
 
