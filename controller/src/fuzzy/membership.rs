@@ -41,6 +41,12 @@ pub enum MembershipFunction {
     Sigmoid { a: f64, c: f64 },
 }
 
+/// Longest name (of a system, variable or term), in bytes.
+pub const MAX_NAME: usize = 32;
+
+/// A bounded name.
+pub type Name = heapless::String<MAX_NAME>;
+
 /// Why a membership function's parameters were refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MembershipError {
@@ -48,7 +54,7 @@ pub enum MembershipError {
     #[error(
         "unknown membership function type '{0}' (known: trimf, trapmf, gaussmf, gauss2mf, gbellmf, sigmf)"
     )]
-    UnknownType(crate::fuzzy::spec::Name),
+    UnknownType(Name),
     /// Too many or too few parameters.
     #[error("'{kind}' takes {expected} parameters, got {got}")]
     ParameterCount {
@@ -89,7 +95,7 @@ impl MembershipFunction {
             other => {
                 // The name as far as it fits (a name is at most `MAX_NAME` bytes, cut at a
                 // character's boundary): no allocation, so the target's engine has it too.
-                let mut name = crate::fuzzy::spec::Name::new();
+                let mut name = Name::new();
                 for ch in other.chars() {
                     if name.push(ch).is_err() {
                         break;

@@ -19,11 +19,9 @@ pub const MAX_OUTPUTS: usize = 4;
 pub const MAX_TERMS: usize = 16;
 /// Most rules a system may have.
 pub const MAX_RULES: usize = 256;
-/// Longest name (of a system, variable or term), in bytes.
-pub const MAX_NAME: usize = 32;
-
-/// A bounded name.
-pub type Name = heapless::String<MAX_NAME>;
+// Defined beside the membership functions, whose errors name an unknown type with one
+// (a module below this one: importing it back would make a circle).
+pub use super::membership::{MAX_NAME, Name};
 
 /// One linguistic term of a variable: a name and its membership function.
 #[derive(Debug, Clone, PartialEq)]
