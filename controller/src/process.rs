@@ -51,8 +51,9 @@ pub trait DrivenNode {
     fn next_command(&mut self, now_ns: u64) -> anyhow::Result<Option<WheelCommand>>;
     /// See [`ControllerNode::counts`].
     fn counts(&mut self) -> anyhow::Result<ReceiverCounts>;
-    /// The most messages of one stream the driver hands over before it turns to the
-    /// other and to the commands. A node in this process takes every message waiting (a
+    /// The most of its owner's messages of one stream the driver hands over before it
+    /// turns to the other and to the commands (others' messages are counted and dropped
+    /// at once, and do not count). A node in this process takes every message waiting (a
     /// microsecond each); one whose every call takes longer than a period would otherwise
     /// never finish draining the estimates, and never see a frame.
     fn drain_limit(&self) -> usize {
@@ -142,11 +143,12 @@ pub fn drive(
         while taken < limit
             && let Some(d) = frames.receive()?
         {
-            taken += 1;
             if let Some(owner) = plant.changed_owner(&lp.sensor, node.owners().0, d.origin, &d.message) {
                 node.follow_plant(owner)?;
             }
-            if node.owners().0 != Some(d.origin) {
+            if node.owners().0 == Some(d.origin) {
+                taken += 1;
+            } else {
                 contesters.note(&plant, &lp.sensor, d.origin);
             }
             match node.on_frame(&d.message, d.origin, monotonic_ns())? {
@@ -160,12 +162,13 @@ pub fn drive(
         while taken < limit
             && let Some(d) = estimates.receive()?
         {
-            taken += 1;
             if let Some(owner) = estimator.changed_owner(&lp.estimate, node.owners().1, d.origin, &d.message)
             {
                 node.follow_estimator(owner)?;
             }
-            if node.owners().1 != Some(d.origin) {
+            if node.owners().1 == Some(d.origin) {
+                taken += 1;
+            } else {
                 contesters.note(&estimator, &lp.estimate, d.origin);
             }
             node.on_estimate(&d.message, d.origin, monotonic_ns())?;

@@ -8,6 +8,10 @@
 //! publisher each stream follows (only `follow_*` changes that, on either side), and tags
 //! a message with its stream owner's tag or with 0, "not the owner": the node only ever
 //! asks whether a message comes from its owner, and so answers exactly as it would here.
+//! A message that is not the owner's changes nothing in the node but its counts (see
+//! `Intake::admit`), so it never crosses the link: the host counts it and adds it to the
+//! target's counts. A flood of forged messages costs the link nothing, and the owner's
+//! frames do not queue behind it.
 //!
 //! The link is trusted to deliver in order or not at all: every answer frame's checksum is
 //! checked and a frame refused is counted ([`RemoteNode::link_counts`]); a refused or lost
@@ -96,6 +100,8 @@ pub struct RemoteNode<L> {
     /// The last poll's plan, until the driver's next `wake_plan` (nothing changed since).
     plan: Option<WakePlan>,
     calls: u64,
+    /// Messages not from their stream's owner, counted here and never sent.
+    foreign: u64,
     /// Per kind of call: how many, and their round trips' sum, ns.
     round_trips: [(&'static str, (u64, u64)); 4],
 }
@@ -118,6 +124,7 @@ impl<L: Read + Write> RemoteNode<L> {
             commands: VecDeque::new(),
             plan: None,
             calls: 0,
+            foreign: 0,
             round_trips: [("frame", (0, 0)), ("estimate", (0, 0)), ("poll", (0, 0)), ("other", (0, 0))],
         }
     }
@@ -310,7 +317,10 @@ impl<L: Read + Write> RemoteNode<L> {
         origin: Origin,
         now_ns: u64,
     ) -> Result<FrameIntake, RemoteError> {
-        let from = self.plant.filter(|p| p.0 == origin).map_or(0, |p| p.1);
+        let Some(from) = self.plant.filter(|p| p.0 == origin).map(|p| p.1) else {
+            self.foreign += 1;
+            return Ok(FrameIntake::Taken);
+        };
         let ended = self.call_flag(Call::Frame { from, now_ns, frame: *frame })?;
         Ok(if ended { FrameIntake::EndOfRun } else { FrameIntake::Taken })
     }
@@ -322,7 +332,10 @@ impl<L: Read + Write> RemoteNode<L> {
         origin: Origin,
         now_ns: u64,
     ) -> Result<(), RemoteError> {
-        let from = self.estimator.filter(|e| e.0 == origin).map_or(0, |e| e.1);
+        let Some(from) = self.estimator.filter(|e| e.0 == origin).map(|e| e.1) else {
+            self.foreign += 1;
+            return Ok(());
+        };
         self.call_empty(Call::Estimate { from, now_ns, estimate: *estimate })
     }
 
@@ -376,8 +389,8 @@ impl<L: Read + Write> RemoteNode<L> {
         Ok(ReceiverCounts {
             processed: v(0),
             degraded: v(1),
-            rejected: v(2),
-            foreign: v(3),
+            rejected: v(2) + self.foreign,
+            foreign: v(3) + self.foreign,
             malformed: v(4),
             resets: v(5),
             misstamped: v(6),
@@ -492,13 +505,51 @@ mod tests {
     }
 
     #[test]
+    fn a_stranger_s_messages_never_cross_the_link_and_are_counted_as_the_node_would() {
+        let mut node = started(None);
+        let (plant, estimator, stranger) = (Origin(11), Origin(12), Origin(13));
+        node.follow_plant(plant).unwrap();
+        node.follow_estimator(estimator).unwrap();
+        let calls = node.calls();
+        for k in 0..1000 {
+            node.on_frame(&frame(k), stranger, 10 + k).unwrap();
+            node.on_estimate(&ObstacleEstimate::default(), stranger, 10 + k).unwrap();
+            // Before anyone is followed, everyone is a stranger: the estimator's stream here.
+            node.on_frame(&frame(k), estimator, 10 + k).unwrap();
+        }
+        assert_eq!(node.calls(), calls, "a forged message made a call on the target");
+        node.on_frame(&frame(0), plant, 2000).unwrap();
+        assert_eq!(node.calls(), calls + 1);
+        let counts = node.counts().unwrap();
+        assert_eq!((counts.foreign, counts.rejected), (3000, 3000), "{counts:?}");
+        // What a node in this process counts for the same messages.
+        let s = Scenario::from_file(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/case-a.toml"),
+        )
+        .unwrap();
+        let mut here = crate::ControllerNode::new(crate::Controller::from_scenario(&s).unwrap(), s.rate_hz);
+        here.follow_plant(plant);
+        here.follow_estimator(estimator);
+        for k in 0..1000 {
+            here.on_frame(&frame(k), stranger, 10 + k);
+            here.on_estimate(&ObstacleEstimate::default(), stranger, 10 + k);
+            here.on_frame(&frame(k), estimator, 10 + k);
+        }
+        here.on_frame(&frame(0), plant, 2000);
+        let theirs = here.counts();
+        assert_eq!((theirs.foreign, theirs.rejected), (counts.foreign, counts.rejected));
+    }
+
+    #[test]
     fn a_corrupted_answer_is_refused_by_the_checksum_counted_and_fails_the_call() {
         // The 6th byte of the next answer flipped: its CRC no longer holds.
-        let mut node = started(Some((5, 0x20)));
+        let mut node = started(None);
+        node.follow_plant(Origin(1)).unwrap();
+        node.link_mut().corrupt = Some((5, 0x20));
         let err = node.on_frame(&frame(0), Origin(1), 10).unwrap_err();
         assert!(matches!(err, RemoteError::Io(_)), "{err}");
         assert_eq!(node.link_counts().rejected(), 1);
-        assert_eq!(node.link_counts().frames, 1, "only the setup's answer came whole");
+        assert_eq!(node.link_counts().frames, 2, "only the setup's and the follow's answers came whole");
     }
 
     #[test]
