@@ -87,12 +87,14 @@ pub enum Command {
     /// Check a process of your own against the protocol: run it as the controller or the
     /// estimator beside our other two, through a fixed battery of runs, and judge each.
     ///
-    /// The checks: answers every frame exactly once (right epoch and cycle); only valid
+    /// The ten checks: answers every frame exactly once (right epoch and cycle); only valid
     /// messages (version, finite, in range); exits 0 after the end of run; the closed-loop
-    /// outcome on the scenario (reached, clearance); ignores forged traffic (a lockstep run
+    /// outcome on the scenario (reached, clearance); follows a route of waypoints (the
+    /// built-in patrol); ignores forged traffic (a lockstep run
     /// with a rogue publisher equals the clean one row by row); meets the deadline at the
     /// scenario's rate (with its hop's p50/p99); follows a plant restart; exits 128 + 15 on
-    /// SIGTERM; comes back after SIGKILL. About 25 s. Writes conformance.json and each
+    /// SIGTERM; comes back after SIGKILL. About 50 s on two cores (a candidate that is slow
+    /// to start takes longer). Writes conformance.json and each
     /// run's directory; exits 1 if a check fails, 3 if none failed but one could not be
     /// judged (the deadline, when the machine was disturbed in each of its three
     /// realtime runs: other tenants' steal, say). The candidate gets the environment of

@@ -6,11 +6,20 @@ use std::io::{BufRead, Write};
 use std::path::Path;
 
 use anyhow::{Context, bail};
+use omnifuzz_common::scenario::FisRef;
 use omnifuzz_controller::fuzzy::{Connective, Fis};
 
-/// Loads a `.fis` file; the error names the file, line and reason.
+/// Loads a `.fis` file, or the built-in system `path` names where there is no such file
+/// (`angle`, `builtin:angle`, or `fis/angle.fis` outside a clone: the systems travel inside
+/// the binary); the error names the file, line and reason.
 pub fn load(path: &Path) -> anyhow::Result<Fis> {
-    Ok(Fis::from_file(path)?)
+    match omnifuzz_launcher::catalog::fis_arg(path)? {
+        FisRef::File(file) => Ok(Fis::from_file(file)?),
+        FisRef::Builtin(name) => {
+            let text = omnifuzz_controller::systems::builtin(&name).context("a built-in system vanished")?;
+            Ok(Fis::from_fis_str(text, &format!("{}{name}", FisRef::BUILTIN_PREFIX))?)
+        }
+    }
 }
 
 /// Reads rows of inputs from `input` and writes one row of outputs per row to `output`.

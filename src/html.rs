@@ -282,8 +282,33 @@ pub fn pngs_in(dir: &Path) -> Vec<PathBuf> {
             out.push(p);
         }
     }
-    out.sort();
+    in_report_order(&mut out);
     out
+}
+
+/// Puts a run's plots in the order a reader wants them, `run`'s report and `sim`'s alike:
+/// the path first (Figs 5–13), then the estimate (Figs 2–4) and its error, the control, the
+/// modes, the timing; anything else after, by name.
+pub fn in_report_order(plots: &mut [PathBuf]) {
+    const ORDER: [&str; 12] = [
+        "path-xy",
+        "path-xt",
+        "path-yt",
+        "estimate-xy",
+        "estimate-xt",
+        "estimate-yt",
+        "estimate-error",
+        "nis",
+        "control",
+        "modes",
+        "latency",
+        "latency-over-time",
+    ];
+    let rank = |p: &PathBuf| {
+        let stem = p.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
+        ORDER.iter().position(|o| *o == stem).unwrap_or(ORDER.len())
+    };
+    plots.sort_by(|a, b| (rank(a), a).cmp(&(rank(b), b)));
 }
 
 fn escape(s: &str) -> String {
@@ -307,6 +332,22 @@ pub fn base64(bytes: &[u8]) -> String {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
+    #[test]
+    fn plots_come_path_first_then_estimate_control_modes_timing_then_the_rest_by_name() {
+        let mut v: Vec<PathBuf> =
+            ["zz.png", "latency.png", "modes.png", "aa.png", "path-xy.png", "nis.png", "estimate-xy.png"]
+                .map(PathBuf::from)
+                .to_vec();
+        in_report_order(&mut v);
+        let names: Vec<_> = v.iter().map(|p| p.display().to_string()).collect();
+        assert_eq!(
+            names,
+            ["path-xy.png", "estimate-xy.png", "nis.png", "modes.png", "latency.png", "aa.png", "zz.png"]
+        );
+    }
+
     #[test]
     fn base64_matches_rfc_4648_test_vectors() {
         for (plain, coded) in [

@@ -49,6 +49,11 @@ pub mod view;
 /// (default `info`), so stdout stays machine readable for commands like `fis eval`; and
 /// writes past a file-size limit reported as errors rather than killing the process.
 pub fn init_process() {
+    // Started from `/proc/<pid>/exe` (the launcher's own image, see `ThisExecutable`), a
+    // child would be called "exe" by `ps` and `top`.
+    if std::fs::read("/proc/self/comm").is_ok_and(|c| c == b"exe\n") {
+        let _ = rustix::thread::set_name(c"omnifuzz");
+    }
     if let Err(e) = omnifuzz_common::signals::Termination::survive_file_size_limit() {
         omnifuzz_launcher::note!(
             "warning: cannot catch SIGXFSZ ({e}): a file-size limit will kill this process"

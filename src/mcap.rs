@@ -150,7 +150,7 @@ impl Export<'_> {
             target: Some(self.scenario.target.waypoint(row.leg)),
         };
         self.w.write(self.pose, row.cycle, ns, ns, &foxglove::pose(ns, scene.robot))?;
-        self.w.write(self.scene, row.cycle, ns, ns, &self.geometry.update(&scene))?;
+        self.w.write(self.scene, row.cycle, ns, ns, &self.geometry.scene_update(&scene))?;
         self.w.write(self.cycle, row.cycle, ns, ns, &foxglove::cycle(row, true))
     }
 
@@ -357,7 +357,7 @@ impl<'a> McapFile<'a> {
         cycle: u64,
         log_ns: u64,
         publish_ns: u64,
-        msg: &Value,
+        msg: &impl serde::Serialize,
     ) -> anyhow::Result<()> {
         self.buf.clear();
         serde_json::to_writer(&mut self.buf, msg)?;

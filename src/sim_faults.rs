@@ -216,7 +216,7 @@ mod soak_tests {
     use crate::sim::{SimOptions, run_into};
     use omnifuzz_launcher::summary::{Summary, SummaryBuilder};
 
-    /// The README soak's faults (`--chaos 4 --chaos-stall 7`) on the built-in `soak` for
+    /// The soak's faults of docs/running.md (`--chaos 4 --chaos-stall 7`) on the built-in `soak` for
     /// its 10 minutes, in this process.
     fn soak(guarded: bool, seed: u64) -> Summary {
         let mut s = omnifuzz_launcher::catalog::load_scenario("soak", Some(seed)).unwrap();

@@ -47,9 +47,9 @@ type Outgoing = (u32, u64, Arc<Vec<u8>>);
 /// The channel id that stands for a `time` message in a client's queue (no channel has it).
 const TIME: u32 = 0;
 
-/// Serves the loop in `namespace` on `listen` until SIGINT/SIGTERM, drawing the scene at
-/// `geometry`'s sizes.
-pub fn serve(namespace: &str, listen: &str, geometry: Geometry) -> anyhow::Result<()> {
+/// Serves the loop in `namespace` on `listen` until SIGINT/SIGTERM (or, `once`, until the
+/// first run's end), drawing the scene at `geometry`'s sizes.
+pub fn serve(namespace: &str, listen: &str, geometry: Geometry, once: bool) -> anyhow::Result<()> {
     omnifuzz_common::ipc::check_namespace(namespace)?;
     let stop = omnifuzz_common::signals::Termination::install()?;
     let listener = TcpListener::bind(listen).with_context(|| format!("cannot listen on {listen}"))?;
@@ -78,6 +78,11 @@ pub fn serve(namespace: &str, listen: &str, geometry: Geometry) -> anyhow::Resul
         // services would make the next run find its namespace in use), then waits for the
         // next loop.
         'loops: while !tap_stop.requested() {
+            if !omnifuzz_common::ipc::loop_exists(&ns) {
+                omnifuzz_launcher::note!(
+                    "view: no loop in namespace '{ns}' yet: waiting for one (Ctrl-C to stop)"
+                );
+            }
             let tap = match Tap::open(&ns, Duration::MAX, &|| tap_stop.requested()) {
                 Ok(t) => t,
                 Err(_) if tap_stop.requested() => break,
@@ -101,6 +106,13 @@ pub fn serve(namespace: &str, listen: &str, geometry: Geometry) -> anyhow::Resul
                 }
                 if ended {
                     drop(tap);
+                    if once {
+                        omnifuzz_launcher::note!("view: the run in namespace '{ns}' ended (--once): exiting");
+                        break 'loops;
+                    }
+                    omnifuzz_launcher::note!(
+                        "view: the run in namespace '{ns}' ended; serving the next one there (--once exits at a run's end)"
+                    );
                     // Let go until the loop's services are gone, then wait for the next:
                     // to open them again now would keep them alive, and the next run
                     // would find its namespace in use.

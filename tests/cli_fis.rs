@@ -134,3 +134,29 @@ fn plot_writes_a_png_per_variable_and_the_surface() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("two input numbers"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn outside_a_clone_the_built_in_systems_are_shown_by_name_and_by_the_docs_paths() {
+    // The systems travel inside the binary: in a directory with no fis/ at all, every
+    // README example still works, and shows what the clone's file does.
+    let in_clone = omnifuzz(&["fis", "show", "fis/angle.fis"], "");
+    assert!(in_clone.status.success(), "{}", String::from_utf8_lossy(&in_clone.stderr));
+    let elsewhere = std::env::temp_dir();
+    for name in ["angle", "builtin:angle", "fis/angle.fis", "builtin:angle.fis"] {
+        let o = Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+            .args(["fis", "show", name])
+            .current_dir(&elsewhere)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "fis show {name}: {}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(o.stdout, in_clone.stdout, "fis show {name}");
+    }
+    let o = Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+        .args(["fis", "show", "nosuch"])
+        .current_dir(&elsewhere)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("no fuzzy system nosuch") && err.contains("angle-paper"), "{err}");
+}

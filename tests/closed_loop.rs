@@ -703,3 +703,34 @@ fn the_launcher_needs_nothing_but_its_own_executable_and_finds_builtin_scenarios
     assert_clean(&ns);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_launcher_whose_executable_is_replaced_mid_run_still_starts_and_restarts_its_children() {
+    // What a rebuild beside a battery does: cargo replaces the file the launcher was
+    // started from. Its children (and a restart, well after the file is gone) are started
+    // from the image it runs, and are the same version as the launcher.
+    let ns = namespace("replaced-exe");
+    let out = tmp("replaced-exe");
+    let copy = out.join("omnifuzz");
+    std::fs::copy(env!("CARGO_BIN_EXE_omnifuzz"), &copy).unwrap();
+    let mut c = tagged(Command::new(&copy), &ns);
+    c.args(["run", "--scenario"])
+        .arg(scenario("case-a"))
+        .args(["--mode", "realtime", "--rate", "100", "--duration", "4", "--namespace", &ns, "--no-plots"])
+        .args(["--supervise", "--kill", "controller@1.5", "--out"])
+        .arg(out.join("run"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    // `spawn` returns once the program is exec'd: the file can go at once, and is gone
+    // long before the controller's restart at 1.5 s.
+    let child = c.spawn().unwrap();
+    std::fs::remove_file(&copy).unwrap();
+    let o = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(!stderr.contains("deleted"), "{stderr}");
+    let events = fault_events(&summary(&out.join("run")));
+    assert!(events.contains(&("controller".to_string(), "restarted".to_string())), "{events:?}\n{stderr}");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}

@@ -194,3 +194,37 @@ fn a_view_left_running_lets_the_next_run_have_its_namespace() {
     stop_view(&mut view);
     assert_clean(&ns);
 }
+
+#[test]
+fn a_view_says_it_waits_for_a_loop_and_with_once_exits_when_the_run_ends() {
+    let ns = namespace("view-once");
+    let mut view = KillOnDrop(
+        omnifuzz(&ns)
+            .args(["view", "--once", "--namespace", &ns, "--listen", "127.0.0.1:0"])
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let err = std::io::BufReader::new(view.0.stderr.take().unwrap());
+    let (lines_tx, lines) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for l in err.lines() {
+            let _ = lines_tx.send(l.unwrap());
+        }
+    });
+    // Before any loop: it says it is waiting, not silence.
+    let waiting = lines.recv_timeout(std::time::Duration::from_secs(60)).unwrap();
+    let waiting = if waiting.contains("ws://") { lines.recv().unwrap() } else { waiting };
+    assert!(waiting.contains(&format!("no loop in namespace '{ns}' yet")), "{waiting}");
+    let out = tmp("view-once");
+    let o = run_loop("case-a", "realtime", &ns, &out, &["--duration", "2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The run is over: the view ends by itself (bounded), 0, saying why.
+    wait_gone(&[view.0.id()], 30);
+    let status = view.0.wait().unwrap();
+    assert!(status.success(), "{status}");
+    let rest: Vec<String> = lines.iter().collect();
+    assert!(rest.iter().any(|l| l.contains("ended (--once): exiting")), "{rest:?}");
+    assert_clean(&ns);
+    std::fs::remove_dir_all(&out).unwrap();
+}

@@ -7,7 +7,7 @@
 //! binary, by `scripts/build-firmware` as a user builds it.
 //!
 //! The loops run slowly: every call crosses QEMU's UART a byte at a time (~40 µs a byte
-//! on the test machine; docs in the README, "Processor in the loop"), some 400 bytes a
+//! on the test machine; docs in docs/pil.md), some 400 bytes a
 //! cycle, so the realtime runs are at 10 Hz and lockstep's at 100 Hz, one at a time
 //! and never beside a battery or a split loop ([`serial::emulated_target_turn`]).
 

@@ -122,6 +122,18 @@ impl Hop {
         }
     }
 
+    /// What it measures, in a few words (the terminal's latency table says it beside each
+    /// row, so nobody has to look the hops up).
+    pub fn meaning(self) -> &'static str {
+        match self {
+            Hop::EstimatorHop => "frame sent → its estimate sent",
+            Hop::ControllerHop => "estimate sent → its command sent",
+            Hop::ReturnHop => "command sent → the plant took it",
+            Hop::Loop => "frame sent → its command taken",
+            Hop::TickLateness => "how late the plant woke for a tick",
+        }
+    }
+
     fn index(self) -> usize {
         self as usize
     }

@@ -68,7 +68,7 @@ impl QemuTarget {
                 match candidates.iter().find(|c| c.is_file()) {
                     Some(found) => found.clone(),
                     None => bail!(
-                        "no firmware at {}: build it with scripts/build-firmware, or give --firmware (README, \"Processor in the loop\")",
+                        "no firmware at {}: build it with scripts/build-firmware, or give --firmware (docs/pil.md)",
                         candidates.iter().map(|c| c.display().to_string()).collect::<Vec<_>>().join(" or ")
                     ),
                 }
@@ -95,7 +95,7 @@ impl Qemu {
     pub fn start(target: &QemuTarget) -> anyhow::Result<(Qemu, UnixStream)> {
         if !target.firmware.is_file() {
             bail!(
-                "no firmware at {}: build it with scripts/build-firmware (README, \"Processor in the loop\")",
+                "no firmware at {}: build it with scripts/build-firmware (docs/pil.md)",
                 target.firmware.display()
             );
         }
@@ -135,10 +135,7 @@ impl Qemu {
             .stdin(Stdio::null())
             .spawn()
             .with_context(|| {
-                format!(
-                    "cannot start {} (install qemu-system-arm: README, \"Processor in the loop\")",
-                    target.qemu.display()
-                )
+                format!("cannot start {} (install qemu-system-arm: docs/pil.md)", target.qemu.display())
             })?;
         let mut qemu = Qemu { child, socket };
         let stream = qemu.accept(&listener)?;

@@ -182,12 +182,13 @@ impl<'de> serde::Deserialize<'de> for ScenarioSource {
 
 /// A fuzzy system named on the command line: the file at `arg` if there is one (made
 /// absolute, so a child process in another directory finds it), else the built-in system
-/// its file name names.
+/// its file name names (`fis/angle.fis` outside a clone, `angle`, `builtin:angle`).
 pub fn fis_arg(arg: &Path) -> anyhow::Result<FisRef> {
     if arg.is_file() {
         return Ok(FisRef::File(std::path::absolute(arg)?));
     }
-    let name = arg.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+    let name = arg.to_str().and_then(|a| a.strip_prefix(FisRef::BUILTIN_PREFIX));
+    let name = name.or_else(|| arg.file_name().and_then(|n| n.to_str())).unwrap_or_default();
     let name = name.strip_suffix(".fis").unwrap_or(name);
     if omnifuzz_controller::systems::builtin(name).is_some() {
         return Ok(FisRef::Builtin(name.to_string()));

@@ -18,9 +18,46 @@ use crate::supervise::Exit;
 /// How long a child may take to exit after SIGTERM before it is SIGKILLed.
 const STOP_GRACE: Duration = Duration::from_secs(3);
 
+/// This process's own executable, as its children are started from it.
+///
+/// `program` is the image this process runs (`/proc/<pid>/exe`), not the path it was
+/// started from: a rebuild while a battery, plan or sweep of runs goes on replaces the
+/// file at that path (cargo writes a new one), and every later child would fail to start
+/// ("… (deleted)") or run another version than its launcher. The pid, not `self`, because
+/// a wrapper (`ip netns exec`, a `--prefix`) execs it from another process; the launcher
+/// outlives its children. `shown` is the path people know, for `argv[0]` and messages.
+#[derive(Debug, Clone)]
+pub struct ThisExecutable {
+    /// What to exec.
+    pub program: PathBuf,
+    /// The path this executable was started from (" (deleted)" cut once it is replaced).
+    pub shown: PathBuf,
+}
+
+impl ThisExecutable {
+    /// This process's.
+    pub fn get() -> anyhow::Result<ThisExecutable> {
+        let shown = std::env::current_exe().context("cannot find the running executable")?;
+        let shown = match shown.to_str().and_then(|s| s.strip_suffix(" (deleted)")) {
+            Some(path) => PathBuf::from(path),
+            None => shown,
+        };
+        let program = PathBuf::from(format!("/proc/{}/exe", std::process::id()));
+        Ok(ThisExecutable { program: if program.exists() { program } else { shown.clone() }, shown })
+    }
+
+    /// A command that runs this executable, `argv[0]` its path.
+    pub fn command(&self) -> Command {
+        use std::os::unix::process::CommandExt as _;
+        let mut c = Command::new(&self.program);
+        c.arg0(&self.shown);
+        c
+    }
+}
+
 /// What every start of a child needs.
 pub struct Spawner {
-    exe: PathBuf,
+    exe: ThisExecutable,
     scenario: PathBuf,
     out: PathBuf,
     /// Per role, what its command line starts with (e.g. `ip netns exec <ns>`).
@@ -68,7 +105,7 @@ impl Spawner {
     /// Children of this executable, on the effective scenario at `scenario`, logging to
     /// `<out>/<role>.log`.
     pub fn new(scenario: &Path, out: &Path) -> anyhow::Result<Spawner> {
-        let exe = std::env::current_exe().context("cannot find the running executable")?;
+        let exe = ThisExecutable::get()?;
         Ok(Spawner {
             exe,
             scenario: scenario.to_path_buf(),
@@ -98,7 +135,10 @@ impl Spawner {
 
     /// The command that starts this executable with `args`, under `prefix`.
     fn command(&self, prefix: &[String]) -> Command {
-        command_under(prefix, self.exe.as_os_str())
+        match prefix {
+            [] => self.exe.command(),
+            _ => command_under(prefix, self.exe.program.as_os_str()),
+        }
     }
 
     /// Starts a helper process (`omnifuzz <args>`, e.g. a bridge) under `prefix`, its
@@ -110,7 +150,7 @@ impl Spawner {
         crate::contain::spawn(
             self.command(prefix).args(args).stdin(Stdio::null()).stdout(Stdio::null()).stderr(log_file),
         )
-        .with_context(|| format!("cannot start the {name} ({})", self.exe.display()))
+        .with_context(|| format!("cannot start the {name} ({})", self.exe.shown.display()))
     }
 
     /// The run directory.
@@ -150,7 +190,7 @@ impl Spawner {
                 .stdout(Stdio::null())
                 .stderr(log_file),
         )
-        .with_context(|| format!("cannot start the {role} ({})", self.exe.display()))
+        .with_context(|| format!("cannot start the {role} ({})", self.exe.shown.display()))
     }
 
     /// The role's log, continued by a restart (`append`), else new.

@@ -55,7 +55,7 @@ pub mod summary;
 pub mod supervise;
 pub mod watch;
 
-pub use children::{Helpers, Spawner};
+pub use children::{Helpers, Spawner, ThisExecutable};
 pub use collect::{DegradedStretch, Faults, LoopSummary, ProcessInfo, degraded_stretches};
 pub use faults::{FaultEvent, FaultKind, FaultSchedule, Injection, Kill, Stall, parse_kills, parse_stalls};
 pub use namespace_lock::NamespaceLock;

@@ -123,7 +123,43 @@ impl RunOptions {
             pil: None,
         }
     }
+
+    /// What a user should be told before a run that kills a process nobody will restart
+    /// (`--kill` or `--chaos` without `--supervise`): the loop then holds and brakes to
+    /// rest, and runs on braked to its timeout, which looks like a hang.
+    pub fn unsupervised_kills(&self) -> Option<String> {
+        if self.supervise || (self.kills.is_empty() && self.chaos_s.is_none()) {
+            return None;
+        }
+        let what = match self.kills.first() {
+            Some(k) => format!("the {} killed at {} s", k.role, k.at_s),
+            None => "a process --chaos kills".to_string(),
+        };
+        Some(format!(
+            "{what} is not restarted without --supervise: the plant holds, then brakes to rest, and the run goes on braked to its timeout (add --supervise to see the loop recover)"
+        ))
+    }
 }
 
 /// The fastest loop a run may ask for, Hz (the scenario files' limit).
 pub const MAX_RATE_HZ: f64 = 100_000.0;
+
+#[cfg(test)]
+mod tests {
+    use omnifuzz_common::mode::Role;
+
+    use super::*;
+
+    #[test]
+    fn a_kill_nobody_restarts_is_pointed_out_and_a_supervised_one_is_not() {
+        let mut o = RunOptions::new("case-a");
+        assert_eq!(o.unsupervised_kills(), None);
+        o.kills.push(Kill { role: Role::Controller, at_s: 2.0 });
+        let note = o.unsupervised_kills().unwrap();
+        assert!(note.starts_with("the controller killed at 2 s") && note.contains("--supervise"), "{note}");
+        o.supervise = true;
+        assert_eq!(o.unsupervised_kills(), None);
+        let chaos = RunOptions { chaos_s: Some(4.0), ..RunOptions::new("case-a") };
+        assert!(chaos.unsupervised_kills().unwrap().contains("--chaos"));
+    }
+}

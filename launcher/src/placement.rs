@@ -1,7 +1,6 @@
 //! Where the three processes run. The loop is a chain — only one process works at a time
 //! — and on these 2-vCPU VMs waking a process on another vCPU costs tens of µs against
-//! ~1 µs on the same one: measured, one core halves the loop's latency (README,
-//! Benchmarking), so all three share one CPU by default.
+//! ~1 µs on the same one: measured, one core halves the loop's latency (docs/benchmarks.md), so all three share one CPU by default.
 //!
 //! ```
 //! use omnifuzz_launcher::{Placement, RealtimeOptions, assign_cpus};

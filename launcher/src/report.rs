@@ -91,34 +91,44 @@ pub fn report_text(x: &LoopSummary) -> String {
             x.holding_cycles, x.safe_stops, x.safe_stop_cycles
         );
     }
-    let _ = writeln!(out, "  latency (µs)           p50      p90      p99    p99.9      max  samples");
+    // The period, to judge the tail against: a loop slower than it missed its deadline.
+    let period = match x.mode {
+        Mode::Realtime => format!("the period is {:.0} µs", 1e6 / x.sim.rate_hz),
+        Mode::Lockstep => "lockstep: no deadline".to_string(),
+    };
+    let _ = writeln!(
+        out,
+        "  latency (µs)           p50      p90      p99    p99.9      max  samples  ({period})"
+    );
     for hop in Hop::ALL {
         let v = x.timing[hop];
         if v.samples == 0 {
             let _ = writeln!(
                 out,
-                "  {:<16} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
+                "  {:<16} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}  {}",
                 hop.label(),
                 "n/a",
                 "n/a",
                 "n/a",
                 "n/a",
                 "n/a",
-                0
+                0,
+                hop.meaning()
             );
             continue;
         }
         let us = |n: u64| n as f64 / 1000.0;
         let _ = writeln!(
             out,
-            "  {:<16} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8}",
+            "  {:<16} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8}  {}",
             hop.label(),
             us(v.p50_ns),
             us(v.p90_ns),
             us(v.p99_ns),
             us(v.p999_ns),
             us(v.max_ns),
-            v.samples
+            v.samples,
+            hop.meaning()
         );
     }
     let c = x.tick_lateness_corrected;

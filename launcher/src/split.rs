@@ -115,17 +115,22 @@ pub(crate) fn direct_controller(
     cpus: &CpuAssignment,
 ) -> anyhow::Result<Vec<String>> {
     let SplitLink { remote: r, netns, certs } = *link;
-    let exe =
-        std::env::current_exe().context("cannot find this executable to start the direct controller")?;
-    let mut args: Vec<String> = [exe.display().to_string(), "bridge".into(), "--as-controller".into()]
-        .into_iter()
-        .chain(["--link", namespace, "--remote", "plant,estimator"].map(String::from))
-        .chain(["--connect".into(), endpoint(r, netns)])
-        .chain(["--scenario".into(), scenario.display().to_string(), "--mode".into(), o.mode.name().into()])
-        .chain(["--report".into(), out.join("bridge-far.json").display().to_string()])
-        .chain(["--parent".into(), std::process::id().to_string()])
-        .chain(network::end_args(certs, FAR, NEAR))
-        .collect();
+    let exe = crate::ThisExecutable::get()?;
+    let mut args: Vec<String> =
+        [exe.program.display().to_string(), "bridge".into(), "--as-controller".into()]
+            .into_iter()
+            .chain(["--link", namespace, "--remote", "plant,estimator"].map(String::from))
+            .chain(["--connect".into(), endpoint(r, netns)])
+            .chain([
+                "--scenario".into(),
+                scenario.display().to_string(),
+                "--mode".into(),
+                o.mode.name().into(),
+            ])
+            .chain(["--report".into(), out.join("bridge-far.json").display().to_string()])
+            .chain(["--parent".into(), std::process::id().to_string()])
+            .chain(network::end_args(certs, FAR, NEAR))
+            .collect();
     if let Some(c) = &cpus[Role::Controller] {
         args.extend(["--pin".into(), omnifuzz_common::realtime::format_cpu_list(c)]);
     }

@@ -276,9 +276,13 @@ impl PlantNode {
     }
 
     /// Measures latencies (hops, lateness, compute times) into histograms, allocated here,
-    /// before the loop: what the plant process does (realtime or lockstep). Without it
-    /// [`PlantNode::stats`] has no timing, which is right on `sim`'s simulated clock.
+    /// before the loop, and logs the watchdog's steps in and out of the safe stop: what the
+    /// plant process does (realtime or lockstep). Without it [`PlantNode::stats`] has no
+    /// timing and the log no safe stops, which is right on `sim`'s simulated clock (its
+    /// summary counts them).
     pub fn measuring_latency(mut self) -> PlantNode {
+        // The process's log says when its watchdog stepped in, in wall-clock time.
+        self.watchdog = self.watchdog.announcing();
         self.latency = Some(Box::new(Latencies {
             hops: HopHistograms::new(),
             estimator_compute: latency::histogram(),

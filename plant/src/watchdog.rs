@@ -39,18 +39,27 @@ pub struct Watchdog {
     hold_cycles: u32,
     silent: u32,
     counts: WatchdogCounts,
+    /// Whether entering and leaving the safe stop is logged (the plant process's log;
+    /// `sim` counts them, in simulated time, and a chaos sim would print hundreds).
+    announce: bool,
 }
 
 impl Watchdog {
     /// A watchdog that holds for `hold_cycles` periods.
     pub fn new(hold_cycles: u32) -> Watchdog {
-        Watchdog { hold_cycles, silent: 0, counts: WatchdogCounts::default() }
+        Watchdog { hold_cycles, silent: 0, counts: WatchdogCounts::default(), announce: false }
+    }
+
+    /// The same, logging (`tracing`, warn) each entry into the safe stop and each return.
+    pub fn announcing(mut self) -> Watchdog {
+        self.announce = true;
+        self
     }
 
     /// One period, with (`true`) or without a fresh command: the mode to run it in.
     pub fn period(&mut self, fresh_command: bool) -> PlantMode {
         if fresh_command {
-            if self.silent > self.hold_cycles {
+            if self.announce && self.silent > self.hold_cycles {
                 tracing::warn!("commands are back: leaving the safe stop");
             }
             self.silent = 0;
@@ -63,7 +72,9 @@ impl Watchdog {
         }
         if self.silent == self.hold_cycles + 1 {
             self.counts.safe_stops += 1;
-            tracing::warn!(hold = self.hold_cycles, "no command for the hold time: safe stop");
+            if self.announce {
+                tracing::warn!(hold = self.hold_cycles, "no command for the hold time: safe stop");
+            }
         }
         self.counts.safe_stop_cycles += 1;
         PlantMode::SafeStop

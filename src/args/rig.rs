@@ -48,8 +48,8 @@ pub struct RigArgs {
     /// Also write run.mcap (robot pose, 3D scene, every cycle and tick) for Foxglove.
     #[arg(long)]
     pub mcap: bool,
-    /// same-core: pin all three processes to one CPU (measured fastest here, see the
-    /// README); spread: let the OS place them [default: same-core].
+    /// same-core: pin all three processes to one CPU (measured fastest here, see
+    /// docs/benchmarks.md); spread: let the OS place them [default: same-core].
     #[arg(long, value_enum)]
     pub placement: Option<PlacementArg>,
     /// The CPU for --placement same-core [default: the last one available].
@@ -109,7 +109,7 @@ pub struct RigArgs {
     pub controller_cmd: Option<String>,
     /// Run our controller's node on an emulated microcontroller (processor in the loop):
     /// `qemu`, QEMU's MPS2-AN386 (a Cortex-M4F) running firmware/, its UART relayed to
-    /// the loop by the controller's process (README, "Processor in the loop").
+    /// the loop by the controller's process (docs/pil.md).
     #[arg(long, value_name = "EMULATOR", value_parser = ["qemu"], conflicts_with_all = ["controller_cmd", "direct"])]
     pub controller_pil: Option<String>,
     /// With --controller-pil: the firmware ELF [default: the project's build of firmware/].

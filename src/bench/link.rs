@@ -149,7 +149,7 @@ pub fn measure(
 ) -> anyhow::Result<LinkResult> {
     // Each part of the phase is waited for whole: a stop between (or during) them ends it.
     let go_on = || if stop.requested() { bail!("interrupted") } else { Ok(()) };
-    let exe = std::env::current_exe().context("cannot find the running executable")?;
+    let exe = omnifuzz_launcher::ThisExecutable::get()?;
     // Left to the OS, as the bridges are.
     let pin: Vec<String> = Vec::new();
     // zenoh's own ping-pong over mutual TLS (as a split run's link is by default), then
@@ -171,7 +171,7 @@ pub fn measure(
                 let mut c = Command::new("ip");
                 c.args(["netns", "exec", ns])
                     .args(&pin)
-                    .arg(&exe)
+                    .arg(&exe.program)
                     .args(["zenoh-ping-pong", "--side", side, "--link", &link, flag, &endpoint])
                     .args(&security)
                     .args(["--rate", &rate.to_string(), "--duration", &duration_s.to_string()])

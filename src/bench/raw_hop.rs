@@ -13,7 +13,7 @@
 //! histogram. The same subcommand runs the three sides of the raw ring (`bench::side`).
 
 use std::path::PathBuf;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
@@ -247,13 +247,13 @@ pub(super) fn run_sides<const N: usize>(
     what: &str,
     stop: &Termination,
 ) -> anyhow::Result<[HopReport; N]> {
-    let exe = std::env::current_exe().context("cannot find the running executable")?;
+    let exe = omnifuzz_launcher::ThisExecutable::get()?;
     let log = |side: Side| o.out.join(format!("{}.log", side.names().1));
     let spawn = |side: Side, cpus: &Option<Vec<usize>>| -> anyhow::Result<std::process::Child> {
         let log = log(side);
         let log_file =
             std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
-        let mut cmd = Command::new(&exe);
+        let mut cmd = exe.command();
         cmd.args(["raw-hop", "--side", side.names().0, "--namespace", &o.namespace])
             .args(["--rate", &o.rate_hz.to_string(), "--duration", &o.duration_s.to_string()])
             .arg("--out")

@@ -16,7 +16,7 @@ pub struct Args {
     pub scenario: String,
     /// Every run's loop rate, Hz, the patrol's included [default: each scenario's own,
     /// 1000 for case-a]: for a candidate that cannot keep up with 1 kHz (a controller on
-    /// an emulated target, README "Processor in the loop"), the deadline is judged at
+    /// an emulated target, docs/pil.md), the deadline is judged at
     /// this rate.
     #[arg(long, value_name = "HZ")]
     pub rate: Option<f64>,

@@ -55,6 +55,9 @@ pub fn read_rig(path: &std::path::Path) -> anyhow::Result<omnifuzz_launcher::rig
 /// Runs the command.
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let o = a.rig()?.options()?;
+    if let Some(note) = o.unsupervised_kills() {
+        omnifuzz_launcher::note!("note: {note}");
+    }
     let summary = omnifuzz_launcher::run(&o, &crate::products::Standard)?;
     let mut text = omnifuzz_launcher::report_text(&summary);
     let images = if summary.plotted { crate::html::pngs_in(&summary.out_dir) } else { Vec::new() };

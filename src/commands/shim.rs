@@ -79,8 +79,7 @@ pub struct ShimArgs {
     #[command(flatten, next_help_heading = "Link security (the plant's --zenoh-listen)")]
     pub security: LinkSecurityArgs,
     /// Controller: run the node on an emulated Cortex-M4F (processor in the loop), this
-    /// process relaying frames, estimates and commands over its serial port (README,
-    /// "Processor in the loop").
+    /// process relaying frames, estimates and commands over its serial port (docs/pil.md).
     #[arg(long, value_name = "EMULATOR", value_parser = ["qemu"])]
     pub pil: Option<String>,
     /// Controller, with --pil: the firmware ELF [default: the project's build of firmware/].

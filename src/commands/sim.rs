@@ -78,6 +78,12 @@ fn body(a: Args) -> anyhow::Result<()> {
     let limit = a.duration.map_or(s.timeout_s, |d| d.min(s.timeout_s));
     omnifuzz_launcher::budget::Budget { rate_hz: s.rate_hz, seconds: limit, max_log_mb: a.budget.max_log_mb }
         .check(&out)?;
+    if out.join("summary.json").exists() {
+        omnifuzz_launcher::note!(
+            "replacing the earlier run in {} (give --out DIR to keep it)",
+            out.display()
+        );
+    }
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     // An earlier run's plots or run.mcap must not sit beside this run's summary.
     omnifuzz_launcher::output::clear_products(&out, &[])?;
@@ -112,13 +118,28 @@ fn body(a: Args) -> anyhow::Result<()> {
     let summary = summary.finish(outcome);
     omnifuzz_launcher::output::write_summary(&summary, &out.join("summary.json"))?;
     let rows = plot.into_rows();
-    let plots = if a.no_plots || rows.is_empty() {
+    let mut plots = if a.no_plots || rows.is_empty() {
         Vec::new()
     } else {
         crate::plot::run::plot_run(&s, &rows, outcome, &out)?
     };
+    crate::html::in_report_order(&mut plots);
     let mcap = if a.mcap { Some(crate::mcap::export(&out, &s, &out.join("run.mcap"))?) } else { None };
     let mut text = summary.text();
+    if a.truth {
+        // The controller saw the obstacle's truth in place of the estimate: an error of 0
+        // would read as a perfect filter.
+        text = text
+            .lines()
+            .map(|l| match l.starts_with("  EKF position RMSE") {
+                true => "  obstacle          its true state (--truth): the EKF's estimate was not used"
+                    .to_string(),
+                false => l.to_string(),
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+            + "\n";
+    }
     if let Some(f) = faults {
         let every = |v: Option<f64>| v.map_or("none".to_string(), |s| format!("every ~{s} s"));
         text += &format!(

@@ -14,7 +14,7 @@ pub struct Args {
     /// Seed of the generated cases (case i is a function of the seed and i alone).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// The families the generated cases take turns in (80 %; README, "Navigation quality"):
+    /// The families the generated cases take turns in (80 %; docs/navigation.md):
     /// constant-velocity, circular, random-acceleration (timed to meet the robot),
     /// parked-near-target,
     /// late-seen (a crosser in view < 2 s before the meeting), fast-crosser, escort,

@@ -5,7 +5,9 @@ use std::process::ExitCode;
 /// `omnifuzz view`: serves a running loop to Foxglove over its WebSocket protocol, on the
 /// channels of `run.mcap` (`/robot/pose`, `/scene`, `/omnifuzz/cycle`, `/omnifuzz/tick`), so
 /// one layout (docs/foxglove-layout.json) shows both. In Foxglove: Open connection →
-/// Foxglove WebSocket → ws://127.0.0.1:8765.
+/// Foxglove WebSocket → ws://127.0.0.1:8765. It serves one run after another in the
+/// namespace (saying when it waits for one) until Ctrl-C, or with --once until the first
+/// run's end.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// The loop's namespace.
@@ -18,6 +20,10 @@ pub struct Args {
     /// scene draws the robot and the obstacle at: the loop's messages do not carry them.
     #[arg(long, default_value = "case-a")]
     pub scenario: String,
+    /// Exit once the run being watched has ended (its end-of-run frame), instead of
+    /// waiting for the next run in the namespace.
+    #[arg(long)]
+    pub once: bool,
     /// Where this tool runs (--cpu).
     #[command(flatten)]
     pub cpu: crate::args::CpuArgs,
@@ -31,5 +37,5 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         robot_radius: s.robot.params.radius_m,
         obstacle_radius: s.obstacle.radius_m,
     };
-    crate::view::serve(&a.namespace, &a.listen, geometry).map(|()| ExitCode::SUCCESS)
+    crate::view::serve(&a.namespace, &a.listen, geometry, a.once).map(|()| ExitCode::SUCCESS)
 }

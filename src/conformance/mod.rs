@@ -420,11 +420,20 @@ pub fn report_text(role: Role, command: &[String], checks: &[Check]) -> String {
             Verdict::Fail => "FAIL",
             Verdict::Inconclusive => "????",
         };
-        // The first line: a failed run's reason goes on with its log, in conformance.json.
-        // An unjudged check shows all of it: each run and what disturbed it.
+        // The first line, and of a failed run's log (the rest, in conformance.json) its
+        // last line: where a candidate could not start, that is why (a Python traceback
+        // ends with its error). An unjudged check shows all of it: each run and what
+        // disturbed it.
         let reason = match c.verdict {
             Verdict::Inconclusive => c.reason.replace('\n', "\n        "),
-            _ => c.reason.lines().next().unwrap_or("").to_string(),
+            _ => {
+                let mut lines = c.reason.lines().filter(|l| !l.trim().is_empty());
+                let first = lines.next().unwrap_or("").to_string();
+                match lines.next_back() {
+                    Some(last) => format!("{first}\n  {:<32} … {}", "", last.trim()),
+                    None => first,
+                }
+            }
         };
         t += &format!("  {v}  {:<26} {reason}\n", c.name);
     }
@@ -488,5 +497,24 @@ mod tests {
             "{text}"
         );
         assert!(text.contains("1 of 2 checks passed, 1 could not be judged"), "{text}");
+    }
+
+    #[test]
+    fn a_candidate_that_cannot_start_shows_why_on_each_failed_check_s_line() {
+        let failed = Check::fail(
+            judge::CLOSED_LOOP,
+            "the controller exited early (exit code 1); its log (runs/x/controller.log):\n\
+             Traceback (most recent call last):\n  File \"c.py\", line 3, in <module>\n\
+             ModuleNotFoundError: No module named 'iceoryx2'\n\n",
+        );
+        let text = report_text(
+            Role::Controller,
+            &["c".into()],
+            &[failed, Check::fail(judge::ANSWERS_ONCE, "twice")],
+        );
+        let lines: Vec<&str> = text.lines().collect();
+        assert!(lines[1].contains("FAIL  closed-loop") && lines[1].contains("exited early"), "{text}");
+        assert!(lines[2].ends_with("… ModuleNotFoundError: No module named 'iceoryx2'"), "{text}");
+        assert!(lines[3].contains("FAIL  answers") && lines[3].ends_with("twice"), "{text}");
     }
 }

@@ -117,11 +117,14 @@ pub fn line_chart(
         .y_desc(labels.y)
         .label_style((FONT_FAMILY, 14))
         .light_line_style(RGBColor(235, 235, 235))
+        .x_label_formatter(&|v| tick(*v, xr.1 - xr.0))
+        .y_label_formatter(&|v| tick(*v, yr.1 - yr.0))
         .draw()?;
     for s in series {
         draw_curve(&mut chart, s, if s.points.len() < 10 { 5 } else { 1 }, 2)?;
     }
-    draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
+    let points = series.iter().flat_map(|s| s.points.iter().copied());
+    draw_legend(&mut chart, emptiest_corner(points, xr, yr))?;
     root.present().with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }
@@ -184,6 +187,8 @@ pub fn band_chart(
         .y_desc(labels.y)
         .label_style((FONT_FAMILY, 14))
         .light_line_style(RGBColor(235, 235, 235))
+        .x_label_formatter(&|v| tick(*v, xr.1 - xr.0))
+        .y_label_formatter(&|v| tick(*v, yr.1 - yr.0))
         .draw()?;
     for b in bands {
         let color = b.color;
@@ -215,9 +220,46 @@ pub fn band_chart(
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(1)));
         }
     }
-    draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
+    let points = series
+        .iter()
+        .flat_map(|s| s.points.iter().copied())
+        .chain(bands.iter().flat_map(|b| b.points.iter().flat_map(|p| [(p.0, p.1), (p.0, p.2)])));
+    draw_legend(&mut chart, emptiest_corner(points, xr, yr))?;
     root.present().with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
+}
+
+/// An axis tick's label on an axis `span` long: the value to six significant places,
+/// shortest form, and never "-0" (a tick at zero that came out as -0.0, or as -3e-17 of
+/// rounding on an axis metres long).
+pub fn tick(v: f64, span: f64) -> String {
+    if !v.is_finite() {
+        return format!("{v}");
+    }
+    let v = if v.abs() <= span.abs() * 1e-9 { 0.0 } else { v };
+    let r: f64 = format!("{v:.6e}").parse().unwrap_or(v);
+    if r == 0.0 { "0".to_string() } else { format!("{r}") }
+}
+
+/// The corner of the plot area (each 40 % wide, 30 % high) with the fewest of `points` in
+/// it, where the legend hides the least data; the upper right on a tie.
+pub fn emptiest_corner(
+    points: impl Iterator<Item = (f64, f64)>,
+    x: (f64, f64),
+    y: (f64, f64),
+) -> SeriesLabelPosition {
+    use SeriesLabelPosition::{LowerLeft, LowerRight, UpperLeft, UpperRight};
+    let mut count = [0usize; 4];
+    let (w, h) = (x.1 - x.0, y.1 - y.0);
+    for (px, py) in points.filter(|p| p.0.is_finite() && p.1.is_finite()) {
+        let (fx, fy) = ((px - x.0) / w, (py - y.0) / h);
+        let (left, right, top, bottom) = (fx < 0.4, fx > 0.6, fy > 0.7, fy < 0.3);
+        for (k, inside) in [(0, top && right), (1, top && left), (2, bottom && right), (3, bottom && left)] {
+            count[k] += inside as usize;
+        }
+    }
+    let best = (0..4).min_by_key(|&k| (count[k], k)).unwrap_or(0);
+    [UpperRight, UpperLeft, LowerRight, LowerLeft][best].clone()
 }
 
 /// Draws one series (its finite points) with its legend entry: dots of radius `dot`, or a
@@ -328,4 +370,28 @@ pub fn heatmap(
     }))?;
     root.present().with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_tick_at_zero_is_zero_never_minus_zero_and_others_keep_their_value() {
+        assert_eq!(tick(-0.0, 2.0), "0");
+        assert_eq!(tick(-2.7755575615628914e-17, 2.0), "0");
+        assert_eq!(tick(-0.25, 2.0), "-0.25");
+        assert_eq!(tick(0.1 + 0.2, 2.0), "0.3");
+        assert_eq!(tick(1500.0, 3000.0), "1500");
+        assert_eq!(tick(2e-12, 1e-11), "0.000000000002");
+    }
+
+    #[test]
+    fn the_legend_goes_where_the_points_are_not() {
+        let top_right: Vec<(f64, f64)> = (0..50).map(|i| (9.0 + i as f64 * 0.01, 9.5)).collect();
+        let c = emptiest_corner(top_right.iter().copied(), (0.0, 10.0), (0.0, 10.0));
+        assert!(matches!(c, SeriesLabelPosition::UpperLeft), "{c:?}");
+        let c = emptiest_corner(std::iter::empty(), (0.0, 10.0), (0.0, 10.0));
+        assert!(matches!(c, SeriesLabelPosition::UpperRight), "{c:?}");
+    }
 }

@@ -132,7 +132,7 @@ impl Family {
         Family::Control,
     ];
 
-    /// The families of the first sweeps (README's first tables; `--families` names them).
+    /// The families of the first sweeps (docs/navigation.md's first tables; `--families` names them).
     pub const FIRST: [Family; 4] =
         [Family::ConstantVelocity, Family::Circular, Family::RandomAcceleration, Family::Control];
 

@@ -438,18 +438,20 @@ pub fn text(a: &Aggregates, controllers: &[String]) -> String {
     if !conflicts.is_empty() {
         let _ = writeln!(s, "\ntime to goal on the cases both reached (median, controller / baseline)");
         for c in conflicts {
+            // No case both reached: no times to set side by side (not "NaN s / NaN s").
+            let times = match c.both_reached {
+                0 => "no times to compare".to_string(),
+                _ => format!(
+                    "{:.2} s / {:.2} s = {}",
+                    c.time_median_s,
+                    c.baseline_time_median_s,
+                    val(c.median_time_ratio, 3)
+                ),
+            };
             let _ = writeln!(
                 s,
-                "  {:width$} / {:width$}  {:>9}  {:>5} both, {:.2} s / {:.2} s = {}; only one reached: {} / {}",
-                c.controller,
-                c.baseline,
-                c.group,
-                c.both_reached,
-                c.time_median_s,
-                c.baseline_time_median_s,
-                val(c.median_time_ratio, 3),
-                c.only_controller,
-                c.only_baseline
+                "  {:width$} / {:width$}  {:>9}  {:>5} both, {times}; only one reached: {} / {}",
+                c.controller, c.baseline, c.group, c.both_reached, c.only_controller, c.only_baseline
             );
         }
     }

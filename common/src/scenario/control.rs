@@ -284,7 +284,7 @@ impl Default for GuardConfig {
             // 6 s), never the README's seed: fis/README.md, step 11.
             detour_deg: 120.0,
             // Chosen on case A, the soak's 40 faulted replays and seed 61 (0, 0.4, 0.6 m:
-            // 0.6 gained no room and lost a case); the README reports seed 81.
+            // 0.6 gained no room and lost a case); docs/navigation.md reports seed 81.
             detour_extra_m: 0.4,
         }
     }
@@ -315,7 +315,7 @@ impl Default for ControllerConfig {
             coast_after_cycles: 3,
             coast_margin_m: 0.5,
             // The three below were chosen on sweeps of seeds 21 and 31 with every family
-            // (fis/README.md, steps 8–11; the README reports seed 81).
+            // (fis/README.md, steps 8–11; docs/navigation.md reports seed 81..
             clear_route_m: 0.2,
             remember_lost_s: 6.0,
             stop_after_s: 1.0,
