@@ -84,6 +84,19 @@ pub fn misses(out: &Path, rates: &[RateResult]) -> anyhow::Result<()> {
         .draw_series(LineSeries::new([(x_lo, 0.1), (x_hi, 0.1)], RGBColor(90, 90, 90).stroke_width(2)))?
         .label("0.1% of periods")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(90, 90, 90).stroke_width(2)));
+    // The legend where no point is (on the log axis as drawn): over the raw ring's point
+    // at the lowest rate, the upper left hid it.
+    let log = |p: &(f64, f64)| (p.0.log10(), p.1);
+    let corner = crate::plot::emptiest_corner(
+        loop_pts
+            .iter()
+            .chain(&floor_pts)
+            .chain(&ring_pts)
+            .map(log)
+            .chain([(x_lo.log10(), 0.1), (x_hi.log10(), 0.1)]),
+        (x_lo.log10(), x_hi.log10()),
+        (0.0, y_hi),
+    );
     // The loop drawn last, as a filled dot inside the others' rings: at one rate the three
     // often coincide, and a dot drawn over the loop's hid it.
     for (label, pts, color, size, filled) in [
@@ -98,7 +111,7 @@ pub fn misses(out: &Path, rates: &[RateResult]) -> anyhow::Result<()> {
             .label(label)
             .legend(move |(x, y)| Circle::new((x + 10, y), size.min(6), style));
     }
-    draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
+    draw_legend(&mut chart, corner)?;
     root.present().with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }

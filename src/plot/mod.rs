@@ -172,7 +172,24 @@ pub fn band_chart(
         .chain(levels.iter().map(|l| l.y))
         .filter(|v| v.is_finite());
     let (y0, y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
-    let (xr, yr) = (padded(x0, x1), padded(y0, y1));
+    let (xr, mut yr) = (padded(x0, x1), padded(y0, y1));
+    // The legend in the corner with the fewest points; where every corner has some (a
+    // cloud of NIS values), in headroom above them instead.
+    let points = || {
+        series
+            .iter()
+            .flat_map(|s| s.points.iter().copied())
+            .chain(bands.iter().flat_map(|b| b.points.iter().flat_map(|p| [(p.0, p.1), (p.0, p.2)])))
+            // A level line crosses both corners of its height.
+            .chain(levels.iter().flat_map(|l| [(xr.0, l.y), (xr.1, l.y)]))
+    };
+    let legend = match emptiest_corner_counted(points(), xr, yr) {
+        (corner, 0) => corner,
+        _ => {
+            yr.1 += 0.3 * (yr.1 - yr.0);
+            SeriesLabelPosition::UpperRight
+        }
+    };
     let root = BitMapBackend::new(path, (1000, 500)).into_drawing_area();
     root.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(&root)
@@ -220,11 +237,7 @@ pub fn band_chart(
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(1)));
         }
     }
-    let points = series
-        .iter()
-        .flat_map(|s| s.points.iter().copied())
-        .chain(bands.iter().flat_map(|b| b.points.iter().flat_map(|p| [(p.0, p.1), (p.0, p.2)])));
-    draw_legend(&mut chart, emptiest_corner(points, xr, yr))?;
+    draw_legend(&mut chart, legend)?;
     root.present().with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }
@@ -248,6 +261,15 @@ pub fn emptiest_corner(
     x: (f64, f64),
     y: (f64, f64),
 ) -> SeriesLabelPosition {
+    emptiest_corner_counted(points, x, y).0
+}
+
+/// [`emptiest_corner`], and how many of the points are in it.
+fn emptiest_corner_counted(
+    points: impl Iterator<Item = (f64, f64)>,
+    x: (f64, f64),
+    y: (f64, f64),
+) -> (SeriesLabelPosition, usize) {
     use SeriesLabelPosition::{LowerLeft, LowerRight, UpperLeft, UpperRight};
     let mut count = [0usize; 4];
     let (w, h) = (x.1 - x.0, y.1 - y.0);
@@ -259,7 +281,7 @@ pub fn emptiest_corner(
         }
     }
     let best = (0..4).min_by_key(|&k| (count[k], k)).unwrap_or(0);
-    [UpperRight, UpperLeft, LowerRight, LowerLeft][best].clone()
+    ([UpperRight, UpperLeft, LowerRight, LowerLeft][best].clone(), count[best])
 }
 
 /// Draws one series (its finite points) with its legend entry: dots of radius `dot`, or a

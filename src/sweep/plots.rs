@@ -68,12 +68,15 @@ fn success_panel(
     // Zoom in on what differs: from a round figure below the lowest interval to 100 %.
     let lo = ((floor * 100.0 - 5.0) / 10.0).floor().clamp(0.0, 9.0) * 10.0;
     let n = groups.len().max(1) as f64;
+    // Bars fill the plot from its floor: the legend goes in a band of headroom above 100 %,
+    // where no bar or interval is (its axis unlabelled).
+    let top = 100.5 + 0.32 * (100.5 - lo);
     let mut chart = ChartBuilder::on(area)
         .caption("Success rate per family (95% CI)", (FONT_FAMILY, 18))
         .margin(12)
-        .x_label_area_size(50)
+        .x_label_area_size(120)
         .y_label_area_size(50)
-        .build_cartesian_2d(0.0..n, lo..100.5)?;
+        .build_cartesian_2d(0.0..n, lo..top)?;
     let names = groups.clone();
     chart
         .configure_mesh()
@@ -82,13 +85,19 @@ fn success_panel(
         .x_label_formatter(&move |x| {
             let i = x.floor() as usize;
             if (x - x.floor() - 0.5).abs() < 0.01 && i < names.len() {
-                names[i].trim_start_matches("family:").to_string()
+                // Stood on end, a label is centred on its tick: as many spaces before it
+                // as it has letters put it wholly below the axis.
+                let name = names[i].trim_start_matches("family:");
+                format!("{}{name}", " ".repeat(name.chars().count() + 4))
             } else {
                 String::new()
             }
         })
         .y_desc("reached (%)")
+        .y_label_formatter(&|y| if *y <= 100.5 { crate::plot::tick(*y, top - lo) } else { String::new() })
         .label_style((FONT_FAMILY, 13))
+        // A dozen family names side by side run into each other: stood on end.
+        .x_label_style(TextStyle::from((FONT_FAMILY, 12)).transform(FontTransform::Rotate90))
         .draw()?;
     let width = 0.8 / controllers.len().max(1) as f64;
     for (ci, c) in controllers.iter().enumerate() {
@@ -113,7 +122,7 @@ fn success_panel(
             PathElement::new(vec![(mid, 100.0 * l), (mid, 100.0 * h)], BLACK.stroke_width(2))
         }))?;
     }
-    draw_legend(&mut chart, SeriesLabelPosition::LowerLeft)
+    draw_legend(&mut chart, SeriesLabelPosition::UpperRight)
 }
 
 fn cdf_panel(
