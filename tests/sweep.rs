@@ -157,3 +157,104 @@ fn a_stopped_sweep_into_a_used_out_marks_its_partial_results_and_keeps_none_of_t
     assert!(!out.join("INTERRUPTED").exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+fn merge(out: &Path, dirs: &[&Path]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_omnifuzz"))
+        .args(["sweep", "merge"])
+        .args(dirs)
+        .arg("--out")
+        .arg(out)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("omnifuzz runs")
+}
+
+fn refused(o: &Output) -> String {
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(1), "not refused:\n{err}");
+    err
+}
+
+#[test]
+fn three_shards_in_separate_processes_merge_into_the_unsharded_sweep_byte_for_byte() {
+    let dir = crate::common::tmp("sweep-shards");
+    // A scenario file beside the generated cases (it is case 0, shard 0's), a failing
+    // controller (so failures/ has files), 3 shards of 17 cases: uneven shares.
+    let args = ["scenarios/case-b.toml", "--count", "16", "--seed", "5", "--controllers", "fuzzy,fuzzy-paper"];
+    let whole = dir.join("whole");
+    ok(&sweep(&whole, &args));
+    let shards: Vec<std::path::PathBuf> = (0..3).map(|k| dir.join(format!("shard-{k}"))).collect();
+    // In separate processes, one at a time and in another order than 0, 1, 2.
+    for k in [2, 0, 1] {
+        let text = ok(&sweep(&shards[k], &[&args[..], &["--shard", &format!("{k}/3")]].concat()));
+        assert!(text.contains(&format!("sweep shard {k}/3")), "{text}");
+        assert!(!shards[k].join("sweep.csv").exists(), "a shard writes no sweep.csv of its own");
+    }
+    let merged = dir.join("merged");
+    let text = ok(&merge(&merged, &[&shards[1], &shards[2], &shards[0]]));
+    assert!(text.contains("17 cases") || text.contains("34 runs"), "{text}");
+    for file in ["sweep.csv", "sweep.json", "sweep.png"] {
+        let (a, b) = (std::fs::read(whole.join(file)).unwrap(), std::fs::read(merged.join(file)).unwrap());
+        assert!(a == b, "{file} differs between the unsharded sweep and the merged shards");
+    }
+    let names = |d: &Path| -> Vec<(String, Vec<u8>)> {
+        let mut v: Vec<_> = std::fs::read_dir(d.join("failures"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()))
+            .collect();
+        v.sort();
+        v
+    };
+    let failures = names(&whole);
+    assert!(!failures.is_empty(), "fuzzy-paper fails some case: the test needs failures to compare");
+    assert_eq!(failures, names(&merged), "failures/ differs");
+    let speed: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(merged.join("speed.json")).unwrap()).unwrap();
+    assert_eq!(speed["shards"].as_array().unwrap().len(), 3);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn merge_refuses_a_missing_a_duplicated_an_interrupted_shard_and_one_of_another_sweep() {
+    let dir = crate::common::tmp("sweep-shard-refusals");
+    let args = ["--count", "6", "--seed", "5", "--controllers", "potential-field", "--no-plots"];
+    let shard = |name: &str, k: usize, extra: &[&str]| {
+        let d = dir.join(name);
+        ok(&sweep(&d, &[&args[..], extra, &["--shard", &format!("{k}/3")]].concat()));
+        d
+    };
+    let (s0, s1, s2) = (shard("s0", 0, &[]), shard("s1", 1, &[]), shard("s2", 2, &[]));
+    let out = dir.join("out");
+    let err = refused(&merge(&out, &[&s0, &s2]));
+    assert!(err.contains("shard 1/3") && err.contains("missing"), "{err}");
+    let err = refused(&merge(&out, &[&s0, &s1, &s2, &s1]));
+    assert!(err.contains("shard 1/3 is given twice") && err.contains("s1"), "{err}");
+    let other_seed = shard("other-seed", 1, &["--seed", "6"]);
+    let err = refused(&merge(&out, &[&s0, &other_seed, &s2]));
+    assert!(err.contains("another sweep") && err.contains("seed") && err.contains("other-seed"), "{err}");
+    let other_split = dir.join("split-two-ways");
+    ok(&sweep(&other_split, &[&args[..], &["--shard", "1/2"]].concat()));
+    let err = refused(&merge(&out, &[&s0, &other_split, &s2]));
+    assert!(err.contains("two ways"), "{err}");
+    // A shard that did not finish (its manifest says so from its start: here, as a
+    // killed one leaves it) is refused, and so are records that are not the shard's.
+    let manifest = s1.join("shard.json");
+    let whole = std::fs::read_to_string(&manifest).unwrap();
+    std::fs::write(&manifest, whole.replace("\"complete\": true", "\"complete\": false")).unwrap();
+    let err = refused(&merge(&out, &[&s0, &s1, &s2]));
+    assert!(err.contains("shard 1/3 is not complete"), "{err}");
+    std::fs::write(&manifest, &whole).unwrap();
+    let records = s1.join("records.tsv");
+    let text = std::fs::read_to_string(&records).unwrap();
+    let cut: String = text.lines().skip(1).map(|l| format!("{l}\n")).collect();
+    std::fs::write(&records, cut).unwrap();
+    let err = refused(&merge(&out, &[&s0, &s1, &s2]));
+    assert!(err.contains("records.tsv"), "{err}");
+    std::fs::write(&records, &text).unwrap();
+    let err = refused(&merge(&out, &[&s0, &dir.join("nowhere"), &s2]));
+    assert!(err.contains("not a shard directory"), "{err}");
+    // Whole again: it merges, and nothing of the refusals was written.
+    ok(&merge(&out, &[&s2, &s1, &s0]));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -199,6 +199,10 @@ pub const TIGHT_ROOM_M: f64 = 0.25;
 /// A generated scenario and its label.
 #[derive(Debug, Clone)]
 pub struct Case {
+    /// Its index in the sweep: the scenario files first, then the generated cases (as
+    /// [`generate`] makes it, the generated case's own index; the sweep shifts it past the
+    /// files).
+    pub index: usize,
     /// The scenario, validated as a scenario file would be.
     pub scenario: Scenario,
     /// What it is.
@@ -260,7 +264,7 @@ pub fn generate(seed: u64, index: usize, families: &[Family], drop_rates: &[f64]
             feasible: feasible(&scenario),
             target_room_m: target_room_m(&scenario),
         };
-        return Ok(Case { scenario, label });
+        return Ok(Case { index, scenario, label });
     }
     bail!("case {index} ({}): no scenario met the family's conditions in {ATTEMPTS} draws", family.name())
 }

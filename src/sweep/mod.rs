@@ -20,8 +20,10 @@
 
 pub mod controllers;
 pub mod families;
+pub mod merge;
 pub mod plots;
 pub mod report;
+pub mod shard;
 
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -59,6 +61,8 @@ pub struct SweepOptions {
     pub out: PathBuf,
     /// Draw the comparison plot.
     pub plots: bool,
+    /// Run only this shard's cases and write a shard directory ([`shard`]).
+    pub shard: Option<shard::Shard>,
 }
 
 impl SweepOptions {
@@ -78,7 +82,35 @@ impl SweepOptions {
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             out,
             plots: true,
+            shard: None,
         }
+    }
+
+    /// Which sweep this is ([`shard::SweepIdentity`]), the bytes of the files it reads
+    /// included.
+    pub fn identity(&self) -> anyhow::Result<shard::SweepIdentity> {
+        let mut inputs: Vec<Vec<u8>> = Vec::new();
+        for path in scenario_files(&self.files)? {
+            inputs.push(std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?);
+        }
+        for c in &self.controllers {
+            let file = Path::new(c.name.trim_end_matches(":truth"));
+            if file.is_file() {
+                inputs.push(std::fs::read(file).with_context(|| format!("cannot read {}", file.display()))?);
+            }
+        }
+        let meta = omnifuzz_launcher::meta::RunMeta::now();
+        Ok(shard::SweepIdentity {
+            seed: self.seed,
+            count: self.count,
+            files: self.files.clone(),
+            families: self.families.iter().map(|f| f.name().to_string()).collect(),
+            drop_rates: self.drop_rates.clone(),
+            controllers: self.controllers.iter().map(|c| c.name.clone()).collect(),
+            inputs_digest: shard::digest(inputs.iter().map(Vec::as_slice)),
+            version: meta.version.clone(),
+            commit: meta.commit.clone().unwrap_or_else(|| "unknown".to_string()),
+        })
     }
 }
 
@@ -121,23 +153,29 @@ pub fn cases(o: &SweepOptions) -> anyhow::Result<Vec<Case>> {
             bail!("--families: '{}' is listed twice", f.name());
         }
     }
+    // A shard's cases only: case i of the sweep is a function of the seed and i alone.
+    let mine = |i: usize| o.shard.is_none_or(|s| s.owns(i));
     let mut out = Vec::new();
-    for path in scenario_files(&o.files)? {
-        let scenario = Scenario::from_file(&path)?;
+    let files = scenario_files(&o.files)?;
+    for (index, path) in files.iter().enumerate().filter(|(i, _)| mine(*i)) {
+        let scenario = Scenario::from_file(path)?;
         let label = families::label_of(&scenario)?;
-        out.push(Case { scenario, label });
+        out.push(Case { index, scenario, label });
     }
     if o.drop_rates.iter().any(|d| !(0.0..1.0).contains(d)) {
         bail!("--drop-rates: each must be in [0, 1)");
     }
-    let generated = parallel_map(
-        o.count,
+    let generated: Vec<usize> = (0..o.count).filter(|i| mine(files.len() + i)).collect();
+    let made = parallel_map(
+        generated.len(),
         o.threads,
-        |i| families::generate(o.seed, i, &o.families, &o.drop_rates),
+        |k| families::generate(o.seed, generated[k], &o.families, &o.drop_rates),
         |_, _| {},
     );
-    for c in generated {
-        out.push(c?);
+    for c in made {
+        let mut c = c?;
+        c.index += files.len();
+        out.push(c);
     }
     Ok(out)
 }
@@ -197,7 +235,7 @@ pub fn run_cases_until(
     let records = parallel_map_until(
         cases.len() * n,
         threads,
-        |j| run_one(j / n, &cases[j / n], &controllers[j % n]),
+        |j| run_one(&cases[j / n], &controllers[j % n]),
         progress,
         stopped,
     );
@@ -205,7 +243,7 @@ pub fn run_cases_until(
 }
 
 /// One run, reduced to its record.
-fn run_one(index: usize, case: &Case, spec: &ControllerSpec) -> anyhow::Result<Record> {
+fn run_one(case: &Case, spec: &ControllerSpec) -> anyhow::Result<Record> {
     let s = spec.apply(&case.scenario);
     let mut b = SummaryBuilder::new(&s);
     let o = SimOptions { duration_s: None, obstacle: spec.obstacle, faults: None };
@@ -217,7 +255,7 @@ fn run_one(index: usize, case: &Case, spec: &ControllerSpec) -> anyhow::Result<R
         Err(e) => return Err(e.context(format!("{} with {}", s.name, spec.name))),
     };
     let summary = b.finish(outcome.unwrap_or(Outcome::Stopped));
-    Ok(Record::new(index, case, spec, &summary, outcome.is_err()))
+    Ok(Record::new(case.index, case, spec, &summary, outcome.is_err()))
 }
 
 /// `f(0..n)` on `threads` threads, in index order; `progress(done, n)` on this thread.
@@ -282,8 +320,16 @@ fn parallel_map_until<T: Send>(
 
 /// What a sweep writes into its `--out`: removed when a sweep starts there, so an earlier
 /// sweep's results never look like this one's (a stopped sweep's are marked as such).
-const OUTPUTS: [&str; 6] =
-    ["sweep.csv", "sweep.json", "speed.json", "sweep.png", "report.html", INTERRUPTED_FILE];
+const OUTPUTS: [&str; 8] = [
+    "sweep.csv",
+    "sweep.json",
+    "speed.json",
+    "sweep.png",
+    "report.html",
+    INTERRUPTED_FILE,
+    shard::MANIFEST,
+    shard::RECORDS,
+];
 
 /// The marker beside an interrupted sweep's partial results: what stopped it.
 pub const INTERRUPTED_FILE: &str = "INTERRUPTED";
@@ -300,13 +346,31 @@ pub fn run(o: &SweepOptions) -> anyhow::Result<SweepResult> {
     }
     let stop = omnifuzz_common::signals::Termination::install()?;
     let generation = Instant::now();
-    omnifuzz_launcher::note!("sweep: generating {} cases (seed {}) …", o.count, o.seed);
+    let identity = o.identity()?;
+    let sweep_cases = scenario_files(&o.files)?.len() + o.count;
+    let who = match o.shard {
+        Some(s) => {
+            // Marked unfinished from the start: a shard killed before its end is refused
+            // by `merge` as such, not mistaken for another kind of directory.
+            write_manifest(o, &identity, s, sweep_cases, None, 0.0, 0, 0)?;
+            omnifuzz_launcher::note!(
+                "sweep shard {s}: generating its {} of the {sweep_cases} cases (seed {}) …",
+                s.cases_of(sweep_cases),
+                o.seed
+            );
+            format!("sweep shard {s}")
+        }
+        None => {
+            omnifuzz_launcher::note!("sweep: generating {} cases (seed {}) …", o.count, o.seed);
+            "sweep".to_string()
+        }
+    };
     let cases = cases(o)?;
     let total = cases.len() * o.controllers.len();
     // No more threads than runs: the count reported is the count that ran.
     let threads = o.threads.clamp(1, total.max(1));
     omnifuzz_launcher::note!(
-        "sweep: {} cases × {} controllers = {total} runs on {threads} thread{} ({:.1} s to generate)",
+        "{who}: {} cases × {} controllers = {total} runs on {threads} thread{} ({:.1} s to generate)",
         cases.len(),
         o.controllers.len(),
         if threads == 1 { "" } else { "s" },
@@ -326,7 +390,7 @@ pub fn run(o: &SweepOptions) -> anyhow::Result<SweepResult> {
                 let t = started.elapsed().as_secs_f64();
                 let left = if done > 0 { t * (n - done) as f64 / done as f64 } else { f64::NAN };
                 omnifuzz_launcher::note!(
-                    "  {done}/{n} runs ({:.0} %), {t:.0} s, ~{left:.0} s left",
+                    "  {who}: {done}/{n} runs ({:.0} %), {t:.0} s, ~{left:.0} s left",
                     100.0 * done as f64 / n as f64
                 );
             }
@@ -343,8 +407,89 @@ pub fn run(o: &SweepOptions) -> anyhow::Result<SweepResult> {
     }
     let cycles = records.iter().map(|r| r.cycles).sum();
     let result = SweepResult { records, wall_s, cycles, threads, conditions, interrupted_by };
-    write_outputs(o, &cases, &result)?;
+    match o.shard {
+        Some(s) => write_shard(o, &identity, s, sweep_cases, &cases, &result)?,
+        None => write_outputs(o, &cases, &result)?,
+    }
     Ok(result)
+}
+
+/// A shard's directory: its records exactly, its failures, and last its manifest (so a
+/// manifest that says complete comes after everything it vouches for).
+fn write_shard(
+    o: &SweepOptions,
+    identity: &shard::SweepIdentity,
+    s: shard::Shard,
+    sweep_cases: usize,
+    cases: &[Case],
+    r: &SweepResult,
+) -> anyhow::Result<()> {
+    let why = r.interrupted_why(cases.len() * o.controllers.len());
+    if let Some(why) = &why {
+        omnifuzz_launcher::note!("{why}");
+        omnifuzz_launcher::output::write_whole(&o.out.join(INTERRUPTED_FILE), format!("{why}\n").as_bytes())?;
+    }
+    shard::write_records(&o.out.join(shard::RECORDS), &r.records)?;
+    let failures = write_failures(&o.out, cases, &r.records, &o.controllers)?;
+    write_manifest(o, identity, s, sweep_cases, Some(why.clone()), r.wall_s, r.threads, r.cycles)?;
+    let rate = r.cycles as f64 / r.wall_s.max(1e-9);
+    let mut text = match &why {
+        Some(why) => format!("INTERRUPTED: {why}\n"),
+        None => String::new(),
+    };
+    text += &format!(
+        "sweep shard {s}: {} runs ({} cases × {} controllers), {} simulated cycles in {:.1} s on {} thread{}: {rate:.0} cycles/s ({:.0} per thread); {failures} cases some controller did not reach\n",
+        r.records.len(),
+        cases.len(),
+        o.controllers.len(),
+        r.cycles,
+        r.wall_s,
+        r.threads,
+        if r.threads == 1 { "" } else { "s" },
+        rate / r.threads.max(1) as f64
+    );
+    text += &format!(
+        "wrote {} ({}, {}{}): merge the {} shards with `omnifuzz sweep merge DIR… --out OUT`\n",
+        o.out.display(),
+        shard::MANIFEST,
+        shard::RECORDS,
+        if failures > 0 { ", failures/" } else { "" },
+        s.count
+    );
+    omnifuzz_launcher::output::print(&text)
+}
+
+/// `shard.json`; `finished` is `None` while the shard runs, else why it stopped early (if
+/// it did).
+#[allow(clippy::too_many_arguments)]
+fn write_manifest(
+    o: &SweepOptions,
+    identity: &shard::SweepIdentity,
+    s: shard::Shard,
+    sweep_cases: usize,
+    finished: Option<Option<String>>,
+    wall_s: f64,
+    threads: usize,
+    simulated_cycles: u64,
+) -> anyhow::Result<()> {
+    let (complete, interrupted_why) = match finished {
+        None => (false, Some("it was still running (or was killed before it finished)".to_string())),
+        Some(None) => (true, None),
+        Some(Some(why)) => (false, Some(why)),
+    };
+    let m = shard::Manifest {
+        sweep: identity.clone(),
+        shard: s,
+        sweep_cases,
+        runs: s.cases_of(sweep_cases) * o.controllers.len(),
+        complete,
+        interrupted_why,
+        wall_s,
+        threads,
+        simulated_cycles,
+    };
+    let text = serde_json::to_string_pretty(&m)? + "\n";
+    omnifuzz_launcher::output::write_whole(&o.out.join(shard::MANIFEST), text.as_bytes())
 }
 
 fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::Result<()> {
@@ -354,28 +499,7 @@ fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::R
         omnifuzz_launcher::note!("{why}");
         omnifuzz_launcher::output::write_whole(&o.out.join(INTERRUPTED_FILE), format!("{why}\n").as_bytes())?;
     }
-    let names: Vec<String> = o.controllers.iter().map(|c| c.name.clone()).collect();
-    let csv = o.out.join("sweep.csv");
-    std::fs::write(&csv, report::csv(&r.records))
-        .with_context(|| format!("cannot write {}", csv.display()))?;
-    let aggregates = report::aggregate(&r.records, &names);
-    let json = o.out.join("sweep.json");
-    let doc = serde_json::json!({
-        "interrupted": why.is_some(),
-        "interrupted_by": r.interrupted_by,
-        "interrupted_why": why,
-        "seed": o.seed,
-        "count": o.count,
-        "files": o.files,
-        "families": o.families.iter().map(|f| f.name()).collect::<Vec<_>>(),
-        "drop_rates": o.drop_rates,
-        "controllers": names,
-        "cases": cases.len(),
-        "runs": r.records.len(),
-        "groups": aggregates.groups,
-        "comparisons": aggregates.comparisons,
-    });
-    write_json(&json, &doc)?;
+    let identity = o.identity()?;
     let speed = serde_json::json!({
         "interrupted": why.is_some(),
         "interrupted_why": why,
@@ -387,16 +511,9 @@ fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::R
         "machine": omnifuzz_launcher::machine::Machine::probe(),
         "conditions": r.conditions,
     });
-    write_json(&o.out.join("speed.json"), &speed)?;
     let failures = write_failures(&o.out, cases, &r.records, &o.controllers)?;
-    let plot = if o.plots { Some(plots::plot_sweep(&o.out, &aggregates, &r.records, &names)?) } else { None };
-    let mut text = String::new();
-    if let Some(why) = &why {
-        text += &format!("INTERRUPTED: {why}\n\n");
-    }
-    text += &report::text(&aggregates, &names);
-    text += &format!(
-        "\n{} runs, {} simulated cycles in {:.1} s on {} thread{}: {:.0} cycles/s ({:.0} per thread)\n",
+    let speed_line = format!(
+        "{} runs, {} simulated cycles in {:.1} s on {} thread{}: {:.0} cycles/s ({:.0} per thread)\n",
         r.records.len(),
         r.cycles,
         r.wall_s,
@@ -405,26 +522,94 @@ fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::R
         r.cycles as f64 / r.wall_s.max(1e-9),
         r.cycles as f64 / r.wall_s.max(1e-9) / r.threads.max(1) as f64
     );
-    text += &format!("wrote {} (sweep.csv, sweep.json, speed.json", o.out.display());
-    if failures > 0 {
-        text += &format!(", failures/ with the {failures} cases some controller did not reach");
-    }
-    if let Some(p) = &plot {
-        text += &format!(", {}", p.file_name().and_then(|n| n.to_str()).unwrap_or_default());
-    }
-    text += ", report.html)\n";
-    // The page shows the aggregates and the speed, not a row per run (sweep.csv has those).
-    let mut page_doc = doc.clone();
-    page_doc["speed"] = speed;
-    if page_doc.get("context").is_none() {
-        page_doc["context"] = serde_json::to_value(omnifuzz_launcher::meta::RunMeta::now())?;
-    }
-    let images: Vec<_> = plot.into_iter().collect();
-    crate::html::Page { title: "sweep", text: &text, summary: &page_doc, images: &images }.write(&o.out)?;
-    omnifuzz_launcher::output::print(&text)
+    let results = Results {
+        out: &o.out,
+        plots: o.plots,
+        identity: &identity,
+        cases: cases.len(),
+        records: &r.records,
+        why: why.as_deref(),
+        interrupted_by: r.interrupted_by,
+        failures,
+    };
+    results.publish(speed, &speed_line)
 }
 
-fn write_json(path: &Path, v: &serde_json::Value) -> anyhow::Result<()> {
+/// What a sweep publishes, from one process or merged from shards: the same files from
+/// the same records.
+pub(crate) struct Results<'a> {
+    pub out: &'a Path,
+    pub plots: bool,
+    pub identity: &'a shard::SweepIdentity,
+    /// The sweep's cases.
+    pub cases: usize,
+    /// Its records, in case order.
+    pub records: &'a [Record],
+    /// Why it is not complete, if it is not.
+    pub why: Option<&'a str>,
+    pub interrupted_by: Option<i32>,
+    /// Cases some controller did not reach (their files are in `failures/`).
+    pub failures: usize,
+}
+
+impl Results<'_> {
+    /// Writes `sweep.csv`, `sweep.json`, `speed.json` (`speed`), the plot and the page,
+    /// and prints the table (`speed_line` under it).
+    pub fn publish(&self, speed: serde_json::Value, speed_line: &str) -> anyhow::Result<()> {
+        let (o, why) = (self.identity, self.why);
+        let names = &o.controllers;
+        let csv = self.out.join("sweep.csv");
+        std::fs::write(&csv, report::csv(self.records))
+            .with_context(|| format!("cannot write {}", csv.display()))?;
+        let aggregates = report::aggregate(self.records, names);
+        let doc = serde_json::json!({
+            "interrupted": why.is_some(),
+            "interrupted_by": self.interrupted_by,
+            "interrupted_why": why,
+            "seed": o.seed,
+            "count": o.count,
+            "files": o.files,
+            "families": o.families,
+            "drop_rates": o.drop_rates,
+            "controllers": names,
+            "cases": self.cases,
+            "runs": self.records.len(),
+            "groups": aggregates.groups,
+            "comparisons": aggregates.comparisons,
+        });
+        write_json(&self.out.join("sweep.json"), &doc)?;
+        write_json(&self.out.join("speed.json"), &speed)?;
+        let plot =
+            if self.plots { Some(plots::plot_sweep(self.out, &aggregates, self.records, names)?) } else { None };
+        let mut text = String::new();
+        if let Some(why) = why {
+            text += &format!("INTERRUPTED: {why}\n\n");
+        }
+        text += &report::text(&aggregates, names);
+        text += "\n";
+        text += speed_line;
+        let failures = self.failures;
+        text += &format!("wrote {} (sweep.csv, sweep.json, speed.json", self.out.display());
+        if failures > 0 {
+            text += &format!(", failures/ with the {failures} cases some controller did not reach");
+        }
+        if let Some(p) = &plot {
+            text += &format!(", {}", p.file_name().and_then(|n| n.to_str()).unwrap_or_default());
+        }
+        text += ", report.html)\n";
+        // The page shows the aggregates and the speed, not a row per run (sweep.csv has those).
+        let mut page_doc = doc.clone();
+        page_doc["speed"] = speed;
+        if page_doc.get("context").is_none() {
+            page_doc["context"] = serde_json::to_value(omnifuzz_launcher::meta::RunMeta::now())?;
+        }
+        let images: Vec<_> = plot.into_iter().collect();
+        crate::html::Page { title: "sweep", text: &text, summary: &page_doc, images: &images }.write(self.out)?;
+        omnifuzz_launcher::output::print(&text)
+    }
+}
+
+pub(crate) fn write_json(path: &Path, v: &serde_json::Value) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(v)? + "\n";
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
@@ -432,7 +617,7 @@ fn write_json(path: &Path, v: &serde_json::Value) -> anyhow::Result<()> {
 /// Writes each failed run as a scenario file with its controller in it, headed by how it
 /// failed, so `omnifuzz sim --scenario failures/<case>--<controller>.toml` replays it
 /// (with `--truth` for a `:truth` controller). Returns how many cases had a failure.
-fn write_failures(
+pub(crate) fn write_failures(
     out: &Path,
     cases: &[Case],
     records: &[Record],

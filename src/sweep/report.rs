@@ -105,6 +105,91 @@ impl Record {
     pub fn reached(&self) -> bool {
         self.outcome == "reached"
     }
+
+    /// The record as one line of tab-separated fields that [`Record::from_exact_line`]
+    /// reads back equal: numbers in Rust's shortest round-trip form (`NaN`, `inf`
+    /// included), text with its tabs, line breaks and backslashes escaped. A shard's
+    /// records travel so, and the merged sweep is the unsharded one to the bit.
+    pub fn to_exact_line(&self) -> String {
+        let text = |s: &str| s.replace('\\', "\\\\").replace('\t', "\\t").replace('\n', "\\n").replace('\r', "\\r");
+        let time = self.time_to_goal_s.map_or(String::new(), |t| t.to_string());
+        [
+            self.case.to_string(),
+            text(&self.scenario),
+            text(&self.family),
+            text(&self.motion),
+            self.drop_rate.to_string(),
+            self.straight_miss_m.to_string(),
+            self.straight_length_m.to_string(),
+            self.feasible.to_string(),
+            self.target_room_m.to_string(),
+            text(&self.controller),
+            text(&self.obstacle_source),
+            text(&self.outcome),
+            time,
+            self.duration_s.to_string(),
+            self.min_clearance_m.to_string(),
+            self.path_length_m.to_string(),
+            self.ekf_rmse_m.to_string(),
+            self.lost_cycles.to_string(),
+            self.saturated_cycles.to_string(),
+            self.cycles.to_string(),
+        ]
+        .join("\t")
+    }
+
+    /// Reads what [`Record::to_exact_line`] wrote.
+    pub fn from_exact_line(line: &str) -> anyhow::Result<Record> {
+        use anyhow::Context as _;
+        let cells: Vec<&str> = line.split('\t').collect();
+        anyhow::ensure!(cells.len() == 20, "{} fields, not the 20 of a record", cells.len());
+        let text = |s: &str| -> anyhow::Result<String> {
+            let mut out = String::with_capacity(s.len());
+            let mut chars = s.chars();
+            while let Some(c) = chars.next() {
+                if c != '\\' {
+                    out.push(c);
+                    continue;
+                }
+                out.push(match chars.next() {
+                    Some('\\') => '\\',
+                    Some('t') => '\t',
+                    Some('n') => '\n',
+                    Some('r') => '\r',
+                    other => anyhow::bail!("a bad escape \\{}", other.map(String::from).unwrap_or_default()),
+                });
+            }
+            Ok(out)
+        };
+        let f = |k: usize| -> anyhow::Result<f64> {
+            cells[k].parse().with_context(|| format!("field {}: {:?} is not a number", k + 1, cells[k]))
+        };
+        let u = |k: usize| -> anyhow::Result<u64> {
+            cells[k].parse().with_context(|| format!("field {}: {:?} is not a count", k + 1, cells[k]))
+        };
+        Ok(Record {
+            case: usize::try_from(u(0)?)?,
+            scenario: text(cells[1])?,
+            family: text(cells[2])?,
+            motion: text(cells[3])?,
+            drop_rate: f(4)?,
+            straight_miss_m: f(5)?,
+            straight_length_m: f(6)?,
+            feasible: cells[7].parse().with_context(|| format!("field 8: {:?} is not true or false", cells[7]))?,
+            target_room_m: f(8)?,
+            controller: text(cells[9])?,
+            obstacle_source: text(cells[10])?,
+            outcome: text(cells[11])?,
+            time_to_goal_s: if cells[12].is_empty() { None } else { Some(f(12)?) },
+            duration_s: f(13)?,
+            min_clearance_m: f(14)?,
+            path_length_m: f(15)?,
+            ekf_rmse_m: f(16)?,
+            lost_cycles: u(17)?,
+            saturated_cycles: u(18)?,
+            cycles: u(19)?,
+        })
+    }
 }
 
 /// The header of `sweep.csv`.
@@ -491,6 +576,35 @@ mod tests {
             lost_cycles: 0,
             saturated_cycles: 0,
             cycles: 1000,
+        }
+    }
+
+    #[test]
+    fn a_record_travels_as_an_exact_line_and_comes_back_to_the_bit() {
+        let mut r = record(7, "ablation/r\t12.toml", "escort", "timeout", None, -0.0);
+        r.scenario = "a\\b\nc,d".into();
+        r.ekf_rmse_m = f64::NAN;
+        r.straight_miss_m = 0.1 + 0.2;
+        r.path_length_m = f64::MIN_POSITIVE;
+        let line = r.to_exact_line();
+        assert!(!line.contains('\n'));
+        let back = Record::from_exact_line(&line).unwrap();
+        assert_eq!(back.to_exact_line(), line);
+        assert_eq!((back.scenario.as_str(), back.controller.as_str()), ("a\\b\nc,d", "ablation/r\t12.toml"));
+        let bits = |r: &Record| {
+            [r.drop_rate, r.straight_miss_m, r.straight_length_m, r.target_room_m, r.duration_s, r.min_clearance_m]
+                .into_iter()
+                .chain([r.path_length_m, r.ekf_rmse_m])
+                .map(f64::to_bits)
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(&back), bits(&r));
+        assert_eq!(back.time_to_goal_s, None);
+        let mut reached = r.clone();
+        reached.time_to_goal_s = Some(12.345678901234567);
+        assert_eq!(Record::from_exact_line(&reached.to_exact_line()).unwrap().time_to_goal_s, reached.time_to_goal_s);
+        for bad in ["", "1\t2", &line.replace("NaN", "nan?"), &line.replacen("7", "-7", 1)] {
+            assert!(Record::from_exact_line(bad).is_err(), "{bad}");
         }
     }
 
