@@ -180,7 +180,8 @@ fn three_shards_in_separate_processes_merge_into_the_unsharded_sweep_byte_for_by
     let dir = crate::common::tmp("sweep-shards");
     // A scenario file beside the generated cases (it is case 0, shard 0's), a failing
     // controller (so failures/ has files), 3 shards of 17 cases: uneven shares.
-    let args = ["scenarios/case-b.toml", "--count", "16", "--seed", "5", "--controllers", "fuzzy,fuzzy-paper"];
+    let args =
+        ["scenarios/case-b.toml", "--count", "16", "--seed", "5", "--controllers", "fuzzy,fuzzy-paper"];
     let whole = dir.join("whole");
     ok(&sweep(&whole, &args));
     let shards: Vec<std::path::PathBuf> = (0..3).map(|k| dir.join(format!("shard-{k}"))).collect();
@@ -218,23 +219,23 @@ fn three_shards_in_separate_processes_merge_into_the_unsharded_sweep_byte_for_by
 #[test]
 fn merge_refuses_a_missing_a_duplicated_an_interrupted_shard_and_one_of_another_sweep() {
     let dir = crate::common::tmp("sweep-shard-refusals");
-    let args = ["--count", "6", "--seed", "5", "--controllers", "potential-field", "--no-plots"];
-    let shard = |name: &str, k: usize, extra: &[&str]| {
+    let args = ["--count", "6", "--controllers", "potential-field", "--no-plots"];
+    let shard = |name: &str, k: usize, seed: &str| {
         let d = dir.join(name);
-        ok(&sweep(&d, &[&args[..], extra, &["--shard", &format!("{k}/3")]].concat()));
+        ok(&sweep(&d, &[&args[..], &["--seed", seed, "--shard", &format!("{k}/3")]].concat()));
         d
     };
-    let (s0, s1, s2) = (shard("s0", 0, &[]), shard("s1", 1, &[]), shard("s2", 2, &[]));
+    let (s0, s1, s2) = (shard("s0", 0, "5"), shard("s1", 1, "5"), shard("s2", 2, "5"));
     let out = dir.join("out");
     let err = refused(&merge(&out, &[&s0, &s2]));
     assert!(err.contains("shard 1/3") && err.contains("missing"), "{err}");
     let err = refused(&merge(&out, &[&s0, &s1, &s2, &s1]));
     assert!(err.contains("shard 1/3 is given twice") && err.contains("s1"), "{err}");
-    let other_seed = shard("other-seed", 1, &["--seed", "6"]);
+    let other_seed = shard("other-seed", 1, "6");
     let err = refused(&merge(&out, &[&s0, &other_seed, &s2]));
     assert!(err.contains("another sweep") && err.contains("seed") && err.contains("other-seed"), "{err}");
     let other_split = dir.join("split-two-ways");
-    ok(&sweep(&other_split, &[&args[..], &["--shard", "1/2"]].concat()));
+    ok(&sweep(&other_split, &[&args[..], &["--seed", "5", "--shard", "1/2"]].concat()));
     let err = refused(&merge(&out, &[&s0, &other_split, &s2]));
     assert!(err.contains("two ways"), "{err}");
     // A shard that did not finish (its manifest says so from its start: here, as a

@@ -68,11 +68,14 @@ pub fn merge(dirs: &[PathBuf], out: &Path, plots: bool) -> anyhow::Result<()> {
     results.publish(speed, &speed_line)
 }
 
+/// A shard directory and its manifest.
+type Shard = (PathBuf, Manifest);
+
 /// Every shard's manifest (in shard order, with its directory) and all records in case
 /// order, after every check.
-fn gather(dirs: &[PathBuf]) -> anyhow::Result<(Vec<(PathBuf, Manifest)>, Vec<Record>)> {
+fn gather(dirs: &[PathBuf]) -> anyhow::Result<(Vec<Shard>, Vec<Record>)> {
     let Some(first_dir) = dirs.first() else { bail!("no shard directories to merge") };
-    let mut manifests: Vec<(PathBuf, Manifest)> = Vec::with_capacity(dirs.len());
+    let mut manifests: Vec<Shard> = Vec::with_capacity(dirs.len());
     for dir in dirs {
         let m = shard::read_manifest(dir)?;
         if !m.complete {
@@ -124,8 +127,7 @@ fn gather(dirs: &[PathBuf]) -> anyhow::Result<(Vec<(PathBuf, Manifest)>, Vec<Rec
             if missing.len() == 1 { "is" } else { "are" }
         );
     }
-    let manifests: Vec<(PathBuf, Manifest)> =
-        by_index.into_iter().flatten().map(|k| manifests[k].clone()).collect();
+    let manifests: Vec<Shard> = by_index.into_iter().flatten().map(|k| manifests[k].clone()).collect();
     // Every run of the sweep once: each shard's records are exactly its cases × the
     // controllers, in order.
     let controllers = &base.sweep.controllers;
@@ -147,11 +149,17 @@ fn gather(dirs: &[PathBuf]) -> anyhow::Result<(Vec<(PathBuf, Manifest)>, Vec<Rec
                     r.controller,
                     m.shard
                 ),
-                None => bail!("{}:{}: more records than shard {} has runs", path.display(), line + 1, m.shard),
+                None => {
+                    bail!("{}:{}: more records than shard {} has runs", path.display(), line + 1, m.shard)
+                }
             }
         }
         if let Some((c, name)) = expected.next() {
-            bail!("{}: shard {}'s case {c} with {name} is missing (records cut short)", path.display(), m.shard);
+            bail!(
+                "{}: shard {}'s case {c} with {name} is missing (records cut short)",
+                path.display(),
+                m.shard
+            );
         }
         shards.push(records);
     }
@@ -169,7 +177,7 @@ fn gather(dirs: &[PathBuf]) -> anyhow::Result<(Vec<(PathBuf, Manifest)>, Vec<Rec
 /// The shards' `failures/` files into `out/failures/` (only theirs: stale ones are
 /// removed); returns how many cases some controller did not reach, as the records say.
 fn copy_failures(
-    manifests: &[(PathBuf, Manifest)],
+    manifests: &[Shard],
     out: &Path,
     records: &[Record],
     controllers: usize,
@@ -190,7 +198,8 @@ fn copy_failures(
             let p = e.path();
             if p.extension().is_some_and(|x| x == "toml") {
                 let to = dir.join(e.file_name());
-                std::fs::copy(&p, &to).with_context(|| format!("cannot copy {} to {}", p.display(), to.display()))?;
+                std::fs::copy(&p, &to)
+                    .with_context(|| format!("cannot copy {} to {}", p.display(), to.display()))?;
             }
         }
     }

@@ -579,8 +579,11 @@ impl Results<'_> {
         });
         write_json(&self.out.join("sweep.json"), &doc)?;
         write_json(&self.out.join("speed.json"), &speed)?;
-        let plot =
-            if self.plots { Some(plots::plot_sweep(self.out, &aggregates, self.records, names)?) } else { None };
+        let plot = if self.plots {
+            Some(plots::plot_sweep(self.out, &aggregates, self.records, names)?)
+        } else {
+            None
+        };
         let mut text = String::new();
         if let Some(why) = why {
             text += &format!("INTERRUPTED: {why}\n\n");
@@ -604,7 +607,8 @@ impl Results<'_> {
             page_doc["context"] = serde_json::to_value(omnifuzz_launcher::meta::RunMeta::now())?;
         }
         let images: Vec<_> = plot.into_iter().collect();
-        crate::html::Page { title: "sweep", text: &text, summary: &page_doc, images: &images }.write(self.out)?;
+        crate::html::Page { title: "sweep", text: &text, summary: &page_doc, images: &images }
+            .write(self.out)?;
         omnifuzz_launcher::output::print(&text)
     }
 }

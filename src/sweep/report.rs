@@ -111,7 +111,8 @@ impl Record {
     /// included), text with its tabs, line breaks and backslashes escaped. A shard's
     /// records travel so, and the merged sweep is the unsharded one to the bit.
     pub fn to_exact_line(&self) -> String {
-        let text = |s: &str| s.replace('\\', "\\\\").replace('\t', "\\t").replace('\n', "\\n").replace('\r', "\\r");
+        let text =
+            |s: &str| s.replace('\\', "\\\\").replace('\t', "\\t").replace('\n', "\\n").replace('\r', "\\r");
         let time = self.time_to_goal_s.map_or(String::new(), |t| t.to_string());
         [
             self.case.to_string(),
@@ -175,7 +176,9 @@ impl Record {
             drop_rate: f(4)?,
             straight_miss_m: f(5)?,
             straight_length_m: f(6)?,
-            feasible: cells[7].parse().with_context(|| format!("field 8: {:?} is not true or false", cells[7]))?,
+            feasible: cells[7]
+                .parse()
+                .with_context(|| format!("field 8: {:?} is not true or false", cells[7]))?,
             target_room_m: f(8)?,
             controller: text(cells[9])?,
             obstacle_source: text(cells[10])?,
@@ -592,17 +595,27 @@ mod tests {
         assert_eq!(back.to_exact_line(), line);
         assert_eq!((back.scenario.as_str(), back.controller.as_str()), ("a\\b\nc,d", "ablation/r\t12.toml"));
         let bits = |r: &Record| {
-            [r.drop_rate, r.straight_miss_m, r.straight_length_m, r.target_room_m, r.duration_s, r.min_clearance_m]
-                .into_iter()
-                .chain([r.path_length_m, r.ekf_rmse_m])
-                .map(f64::to_bits)
-                .collect::<Vec<_>>()
+            [
+                r.drop_rate,
+                r.straight_miss_m,
+                r.straight_length_m,
+                r.target_room_m,
+                r.duration_s,
+                r.min_clearance_m,
+            ]
+            .into_iter()
+            .chain([r.path_length_m, r.ekf_rmse_m])
+            .map(f64::to_bits)
+            .collect::<Vec<_>>()
         };
         assert_eq!(bits(&back), bits(&r));
         assert_eq!(back.time_to_goal_s, None);
         let mut reached = r.clone();
         reached.time_to_goal_s = Some(12.345678901234567);
-        assert_eq!(Record::from_exact_line(&reached.to_exact_line()).unwrap().time_to_goal_s, reached.time_to_goal_s);
+        assert_eq!(
+            Record::from_exact_line(&reached.to_exact_line()).unwrap().time_to_goal_s,
+            reached.time_to_goal_s
+        );
         for bad in ["", "1\t2", &line.replace("NaN", "nan?"), &line.replacen("7", "-7", 1)] {
             assert!(Record::from_exact_line(bad).is_err(), "{bad}");
         }

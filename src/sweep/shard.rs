@@ -76,15 +76,20 @@ impl Shard {
                     bail!("--shard-count {c} and SLURM_ARRAY_TASK_COUNT={n} disagree")
                 }
                 (Some(n), _) | (None, Some(n)) => n,
-                (None, None) => bail!("SLURM_ARRAY_TASK_ID is set but not SLURM_ARRAY_TASK_COUNT: give --shard-count N"),
+                (None, None) => {
+                    bail!("SLURM_ARRAY_TASK_ID is set but not SLURM_ARRAY_TASK_COUNT: give --shard-count N")
+                }
             };
             if number("SLURM_ARRAY_TASK_STEP")?.is_some_and(|s| s != 1) {
-                bail!("a sharded sweep's array must be consecutive (--array=0-{}, no step)", n.saturating_sub(1));
+                bail!(
+                    "a sharded sweep's array must be consecutive (--array=0-{}, no step)",
+                    n.saturating_sub(1)
+                );
             }
             let min = number("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
-            let index = id.checked_sub(min).with_context(|| {
-                format!("SLURM_ARRAY_TASK_ID={id} is below SLURM_ARRAY_TASK_MIN={min}")
-            })?;
+            let index = id
+                .checked_sub(min)
+                .with_context(|| format!("SLURM_ARRAY_TASK_ID={id} is below SLURM_ARRAY_TASK_MIN={min}"))?;
             return Shard::new(index, n).context("from Slurm's array variables");
         }
         if let Some(index) = number("JOB_COMPLETION_INDEX")? {
@@ -116,7 +121,9 @@ impl std::str::FromStr for Shard {
     type Err = anyhow::Error;
 
     fn from_str(s: &str) -> anyhow::Result<Shard> {
-        let Some((k, n)) = s.split_once('/') else { bail!("'{s}': a shard is K/N, as 0/4 (the first of four)") };
+        let Some((k, n)) = s.split_once('/') else {
+            bail!("'{s}': a shard is K/N, as 0/4 (the first of four)")
+        };
         let k = k.trim().parse().with_context(|| format!("'{s}': K is not a whole number"))?;
         let n = n.trim().parse().with_context(|| format!("'{s}': N is not a whole number"))?;
         Shard::new(k, n)
@@ -241,7 +248,10 @@ pub fn read_records(path: &Path) -> anyhow::Result<Vec<Record>> {
 pub fn read_manifest(dir: &Path) -> anyhow::Result<Manifest> {
     let path = dir.join(MANIFEST);
     let text = std::fs::read_to_string(&path).with_context(|| {
-        format!("{}: not a shard directory (no {MANIFEST}; `omnifuzz sweep --shard K/N` makes one)", dir.display())
+        format!(
+            "{}: not a shard directory (no {MANIFEST}; `omnifuzz sweep --shard K/N` makes one)",
+            dir.display()
+        )
     })?;
     serde_json::from_str(&text).with_context(|| format!("{}: not a shard manifest", path.display()))
 }
@@ -283,7 +293,8 @@ mod tests {
 
     #[test]
     fn the_schedulers_variables_say_which_shard() {
-        let slurm = [("SLURM_ARRAY_TASK_ID", "4"), ("SLURM_ARRAY_TASK_COUNT", "4"), ("SLURM_ARRAY_TASK_MIN", "1")];
+        let slurm =
+            [("SLURM_ARRAY_TASK_ID", "4"), ("SLURM_ARRAY_TASK_COUNT", "4"), ("SLURM_ARRAY_TASK_MIN", "1")];
         assert_eq!(Shard::from_env(env(&slurm), None).unwrap(), Shard { index: 3, count: 4 });
         let k8s = [("JOB_COMPLETION_INDEX", "2")];
         assert_eq!(Shard::from_env(env(&k8s), Some(3)).unwrap(), Shard { index: 2, count: 3 });
@@ -292,7 +303,8 @@ mod tests {
         assert!(e.contains("--shard-count"), "{e}");
         let e = Shard::from_env(env(&[]), None).unwrap_err().to_string();
         assert!(e.contains("SLURM_ARRAY_TASK_ID") && e.contains("JOB_COMPLETION_INDEX"), "{e}");
-        let stepped = [("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_COUNT", "2"), ("SLURM_ARRAY_TASK_STEP", "2")];
+        let stepped =
+            [("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_COUNT", "2"), ("SLURM_ARRAY_TASK_STEP", "2")];
         assert!(Shard::from_env(env(&stepped), None).is_err());
         let beyond = [("JOB_COMPLETION_INDEX", "3")];
         assert!(Shard::from_env(env(&beyond), Some(3)).is_err());
