@@ -182,14 +182,7 @@ fn copy_failures(
     records: &[Record],
     controllers: usize,
 ) -> anyhow::Result<usize> {
-    let dir = out.join("failures");
-    if dir.is_dir() {
-        for e in std::fs::read_dir(&dir)?.flatten() {
-            if e.path().extension().is_some_and(|x| x == "toml") {
-                std::fs::remove_file(e.path())?;
-            }
-        }
-    }
+    let dir = super::fresh_failures(out)?;
     for (shard_dir, _) in manifests {
         let from = shard_dir.join("failures");
         let Ok(list) = std::fs::read_dir(&from) else { continue };

@@ -618,6 +618,20 @@ pub(crate) fn write_json(path: &Path, v: &serde_json::Value) -> anyhow::Result<(
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// `<out>/failures`, emptied of an earlier sweep's scenario files: only this sweep's
+/// failures are there after it, a stale file would claim a failure that is gone.
+pub(crate) fn fresh_failures(out: &Path) -> anyhow::Result<PathBuf> {
+    let dir = out.join("failures");
+    if dir.is_dir() {
+        for e in std::fs::read_dir(&dir)?.flatten() {
+            if e.path().extension().is_some_and(|x| x == "toml") {
+                std::fs::remove_file(e.path())?;
+            }
+        }
+    }
+    Ok(dir)
+}
+
 /// Writes each failed run as a scenario file with its controller in it, headed by how it
 /// failed, so `omnifuzz sim --scenario failures/<case>--<controller>.toml` replays it
 /// (with `--truth` for a `:truth` controller). Returns how many cases had a failure.
@@ -627,15 +641,7 @@ pub(crate) fn write_failures(
     records: &[Record],
     controllers: &[ControllerSpec],
 ) -> anyhow::Result<usize> {
-    let dir = out.join("failures");
-    if dir.is_dir() {
-        // Only this sweep's failures: a stale file would claim a failure that is gone.
-        for e in std::fs::read_dir(&dir)?.flatten() {
-            if e.path().extension().is_some_and(|x| x == "toml") {
-                std::fs::remove_file(e.path())?;
-            }
-        }
-    }
+    let dir = fresh_failures(out)?;
     // A controller given as a file is named by its stem (`ablation/r12.toml` → `r12`),
     // unless two share one.
     let stem = |name: &str| {

@@ -1,6 +1,6 @@
 //! A sweep split across machines: shard `K/N` runs the cases whose index is `K` modulo `N`
 //! (every controller on each), and writes them as a shard directory that says which shard
-//! of which sweep it is; [`merge`](super::merge) puts `N` of them back together into what
+//! of which sweep it is; `omnifuzz sweep merge` puts `N` of them back together into what
 //! one unsharded sweep writes, byte for byte.
 //!
 //! Round robin rather than contiguous blocks: the families take turns by index, and a
