@@ -8,8 +8,11 @@
 //!
 //! The loops run slowly: every call crosses QEMU's UART a byte at a time (~40 µs a byte
 //! on the test machine; docs in docs/pil.md), some 400 bytes a
-//! cycle, so the realtime runs are at 10 Hz and lockstep's at 100 Hz, one at a time
-//! and never beside a battery or a split loop ([`serial::emulated_target_turn`]).
+//! cycle, so the realtime runs are slow and lockstep's at 100 Hz, one at a time and never
+//! beside a battery or a split loop ([`serial::emulated_target_turn`]). The run that must
+//! reach is at 5 Hz: a cycle's calls take 25–35 ms on an idle machine, but 73 ms at the
+//! median with other tests using half the loop's CPU (QEMU then gets less of it), and at
+//! 10 Hz that run missed 66 of 114 ticks, braked into the obstacle's path and was hit.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -118,7 +121,7 @@ fn a_realtime_run_with_the_node_on_the_emulated_cortex_m4_reaches_the_target() {
     let test = "pil realtime";
     let Some(fw) = ready(test) else { return };
     let _turn = serial::emulated_target_turn();
-    let (ns, out, cmd) = pil_loop("pil-realtime", 10.0, "realtime", &fw, &[]);
+    let (ns, out, cmd) = pil_loop("pil-realtime", 5.0, "realtime", &fw, &[]);
     let (s, log) = reached(cmd, &out);
     // Every frame the node on the target answered: no process died, none restarted.
     assert!(fault_events(&s).is_empty(), "{s}");
