@@ -352,7 +352,7 @@ pub fn run(o: &SweepOptions) -> anyhow::Result<SweepResult> {
         Some(s) => {
             // Marked unfinished from the start: a shard killed before its end is refused
             // by `merge` as such, not mistaken for another kind of directory.
-            write_manifest(o, &identity, s, sweep_cases, None, 0.0, 0, 0)?;
+            shard::Manifest::started(identity.clone(), s, sweep_cases, o.controllers.len()).write(&o.out)?;
             omnifuzz_launcher::note!(
                 "sweep shard {s}: generating its {} of the {sweep_cases} cases (seed {}) …",
                 s.cases_of(sweep_cases),
@@ -431,7 +431,15 @@ fn write_shard(
     }
     shard::write_records(&o.out.join(shard::RECORDS), &r.records)?;
     let failures = write_failures(&o.out, cases, &r.records, &o.controllers)?;
-    write_manifest(o, identity, s, sweep_cases, Some(why.clone()), r.wall_s, r.threads, r.cycles)?;
+    let manifest = shard::Manifest {
+        complete: why.is_none(),
+        interrupted_why: why.clone(),
+        wall_s: r.wall_s,
+        threads: r.threads,
+        simulated_cycles: r.cycles,
+        ..shard::Manifest::started(identity.clone(), s, sweep_cases, o.controllers.len())
+    };
+    manifest.write(&o.out)?;
     let rate = r.cycles as f64 / r.wall_s.max(1e-9);
     let mut text = match &why {
         Some(why) => format!("INTERRUPTED: {why}\n"),
@@ -457,39 +465,6 @@ fn write_shard(
         s.count
     );
     omnifuzz_launcher::output::print(&text)
-}
-
-/// `shard.json`; `finished` is `None` while the shard runs, else why it stopped early (if
-/// it did).
-#[allow(clippy::too_many_arguments)]
-fn write_manifest(
-    o: &SweepOptions,
-    identity: &shard::SweepIdentity,
-    s: shard::Shard,
-    sweep_cases: usize,
-    finished: Option<Option<String>>,
-    wall_s: f64,
-    threads: usize,
-    simulated_cycles: u64,
-) -> anyhow::Result<()> {
-    let (complete, interrupted_why) = match finished {
-        None => (false, Some("it was still running (or was killed before it finished)".to_string())),
-        Some(None) => (true, None),
-        Some(Some(why)) => (false, Some(why)),
-    };
-    let m = shard::Manifest {
-        sweep: identity.clone(),
-        shard: s,
-        sweep_cases,
-        runs: s.cases_of(sweep_cases) * o.controllers.len(),
-        complete,
-        interrupted_why,
-        wall_s,
-        threads,
-        simulated_cycles,
-    };
-    let text = serde_json::to_string_pretty(&m)? + "\n";
-    omnifuzz_launcher::output::write_whole(&o.out.join(shard::MANIFEST), text.as_bytes())
 }
 
 fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::Result<()> {

@@ -219,6 +219,30 @@ pub struct Manifest {
     pub simulated_cycles: u64,
 }
 
+impl Manifest {
+    /// A shard's manifest as it starts: not complete until it is rewritten at its end, so a
+    /// shard killed before then is refused as unfinished.
+    pub fn started(sweep: SweepIdentity, shard: Shard, sweep_cases: usize, controllers: usize) -> Manifest {
+        Manifest {
+            sweep,
+            shard,
+            sweep_cases,
+            runs: shard.cases_of(sweep_cases) * controllers,
+            complete: false,
+            interrupted_why: Some("it was still running (or was killed before it finished)".to_string()),
+            wall_s: 0.0,
+            threads: 0,
+            simulated_cycles: 0,
+        }
+    }
+
+    /// Writes it as `<dir>/shard.json`, whole or not at all.
+    pub fn write(&self, dir: &Path) -> anyhow::Result<()> {
+        let text = serde_json::to_string_pretty(self)? + "\n";
+        omnifuzz_launcher::output::write_whole(&dir.join(MANIFEST), text.as_bytes())
+    }
+}
+
 /// The file names of a shard directory.
 pub const MANIFEST: &str = "shard.json";
 /// (See [`MANIFEST`].)
