@@ -259,3 +259,87 @@ fn merge_refuses_a_missing_a_duplicated_an_interrupted_shard_and_one_of_another_
     ok(&merge(&out, &[&s2, &s1, &s0]));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The fenced blocks of `docs/cluster.md`'s section `heading`, in order.
+fn cluster_doc_blocks(heading: &str) -> Vec<String> {
+    let doc = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/cluster.md")).unwrap();
+    let section =
+        doc.split("\n## ").find(|s| s.starts_with(heading)).expect("the section is in docs/cluster.md");
+    let section = section.split("\n## ").next().unwrap();
+    section.split("```").skip(1).step_by(2).map(|b| b.split_once('\n').unwrap().1.to_string()).collect()
+}
+
+#[test]
+fn the_documented_slurm_array_of_three_tasks_and_its_merge_job_give_the_unsharded_sweep() {
+    use crate::common::{Need, assert_clean, has_for, namespace, slurm::Cluster, tmp};
+    if !has_for("sweep: a Slurm job array", &[Need::Slurm, Need::Root]) {
+        return;
+    }
+    let (dir, ns) = (tmp("sweep-slurm"), namespace("sweep-slurm"));
+    // docs/cluster.md's job script and its submission, as a user copies them: only the
+    // campaign made small (the array and CPUs are given on the command line, which
+    // overrides the script's #SBATCH lines, as a user trying it out would).
+    let blocks = cluster_doc_blocks("Slurm: a job array");
+    let (script, submit) = (&blocks[0], &blocks[1]);
+    let (big, small) = ("--count 100000 --seed 81", "--count 12 --seed 7");
+    assert!(script.contains(big) && script.contains("--shard-from-env"), "{script}");
+    let script = script.replace(big, small);
+    let merge_cmd =
+        submit.split("--wrap '").nth(1).and_then(|r| r.split('\'').next()).expect("a --wrap merge");
+    assert!(submit.contains("sbatch --parsable sweep.sbatch") && submit.contains("--dependency=afterok:"));
+    let work = dir.join("work");
+    std::fs::create_dir_all(&work).unwrap();
+    std::fs::write(work.join("sweep.sbatch"), &script).unwrap();
+    let whole = dir.join("whole");
+    let args: Vec<&str> = small.split(' ').chain(["--no-plots"]).collect();
+    ok(&sweep(&whole, &args));
+    {
+        let cluster = Cluster::start(&dir.join("cluster"), &ns);
+        let exe_dir = Path::new(env!("CARGO_BIN_EXE_omnifuzz")).parent().unwrap().to_path_buf();
+        let path = format!("{}:{}", exe_dir.display(), std::env::var("PATH").unwrap_or_default());
+        let sbatch = |args: &[&str]| {
+            let mut cmd = cluster.client("sbatch");
+            cmd.env("PATH", &path).current_dir(&work).args(args);
+            cmd
+        };
+        let array =
+            sbatch(&["--parsable", "--array=0-2", "--cpus-per-task=1", "sweep.sbatch"]).output().unwrap();
+        assert!(array.status.success(), "sbatch: {}", String::from_utf8_lossy(&array.stderr));
+        let job = String::from_utf8_lossy(&array.stdout).trim().to_string();
+        // The merge job runs once every task succeeded: waiting for it waits for them.
+        let mut merge_job =
+            sbatch(&["--parsable", "--wait", &format!("--dependency=afterok:{job}"), "--wrap", merge_cmd]);
+        let merged = cluster.wait_for(&mut merge_job, 600);
+        let merge_id =
+            String::from_utf8_lossy(&merged.stdout).lines().next().unwrap_or("").trim().to_string();
+        let logs: Vec<String> = (0..3)
+            .map(|k| std::fs::read_to_string(work.join(format!("slurm-{job}_{k}.out"))).unwrap_or_default())
+            .collect();
+        // What Slurm says of each job, not sbatch's exit code: a job cancelled before it
+        // ran (its dependency failed) leaves `sbatch --wait` exiting 0.
+        let tasks = cluster.job_states(&job);
+        let merge_state = cluster.job_states(&merge_id);
+        let done = ["JobState=COMPLETED".to_string(), "ExitCode=0:0".to_string()];
+        assert!(
+            merged.status.success()
+                && tasks.len() == 3
+                && tasks.iter().chain(&merge_state).all(|t| t[1..] == done),
+            "the array's tasks {tasks:?} and the merge job {merge_state:?} did not all complete: {}\ntasks:\n{}",
+            String::from_utf8_lossy(&merged.stderr),
+            logs.join("\n---\n")
+        );
+        let mut ran: Vec<&str> = tasks.iter().map(|t| t[0].as_str()).collect();
+        ran.sort();
+        assert_eq!(ran, ["ArrayTaskId=0", "ArrayTaskId=1", "ArrayTaskId=2"]);
+        for (k, log) in logs.iter().enumerate() {
+            assert!(log.contains(&format!("sweep shard {k}/3")), "task {k} did not run shard {k}/3:\n{log}");
+        }
+    }
+    assert_clean(&ns);
+    for file in ["sweep.csv", "sweep.json"] {
+        let a = std::fs::read(whole.join(file)).unwrap();
+        let b = std::fs::read(work.join("runs/campaign").join(file)).unwrap();
+        assert!(a == b, "{file} differs between the unsharded sweep and the Slurm job's merge");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -4,6 +4,7 @@
 
 pub mod need;
 pub mod serial;
+pub mod slurm;
 
 pub use need::{Need, has_for};
 pub use serial::BATTERIES;

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 /// Something a test needs that a fresh machine with only a Rust toolchain may lack.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Need {
-    /// Root: network namespaces, veth pairs and nftables rules need it.
+    /// Root: network namespaces, veth pairs and nftables rules need it, and a Slurm node.
     Root,
     /// `ip` (iproute2) on `PATH`: the launcher makes namespaces and links with it.
     Ip,
@@ -30,6 +30,9 @@ pub enum Need {
     /// Processor in the loop: Debian's bare-metal Rust toolchain and QEMU (`rustc-web
     /// cargo-web rust-web-src lld-22 qemu-system-arm`).
     Pil,
+    /// A Slurm cluster of one node, started by the test: Debian's `slurmctld slurmd
+    /// slurm-client munge`.
+    Slurm,
 }
 
 impl Need {
@@ -44,6 +47,7 @@ impl Need {
             Need::Chromium => "chromium",
             Need::Java => "java",
             Need::Pil => "pil",
+            Need::Slurm => "slurm",
         }
     }
 
@@ -51,7 +55,7 @@ impl Need {
     fn missing(self) -> Option<String> {
         match self {
             Need::Root => (!rustix::process::geteuid().is_root())
-                .then(|| "network namespaces need root (run the tests as root, as CI does)".to_string()),
+                .then(|| "it needs root (run the tests as root, as CI does)".to_string()),
             Need::Ip => on_path("ip")
                 .is_none()
                 .then(|| "`ip` is not on PATH (install the iproute2 package)".to_string()),
@@ -86,6 +90,9 @@ impl Need {
                     }),
                 }
             }
+            Need::Slurm => super::slurm::PROGRAMS.iter().find(|p| on_path(p).is_none()).map(|p| {
+                format!("`{p}` is not on PATH (apt-get install slurmctld slurmd slurm-client munge)")
+            }),
             Need::Java => {
                 if on_path("java").is_none() {
                     Some("`java` is not on PATH (install a JRE)".to_string())
