@@ -113,6 +113,18 @@ fn bad_arguments_are_refused_with_reasons() {
         assert!(!out.status.success() && err.contains(expect), "{args:?}: {err}");
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
+    // Two scenario files of one name: their failures would be one file, so refused before
+    // any run (it kept whichever came last).
+    let dup = dir.join("dup");
+    std::fs::create_dir_all(&dup).unwrap();
+    let case_b =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/case-b.toml")).unwrap();
+    for f in ["one.toml", "two.toml"] {
+        std::fs::write(dup.join(f), &case_b).unwrap();
+    }
+    let out = sweep(&dir.join("o"), &[dup.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("both name their scenario 'case-b'"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -255,6 +267,39 @@ fn merge_refuses_a_missing_a_duplicated_an_interrupted_shard_and_one_of_another_
     std::fs::write(&records, &text).unwrap();
     let err = refused(&merge(&out, &[&s0, &dir.join("nowhere"), &s2]));
     assert!(err.contains("not a shard directory"), "{err}");
+    // Not what the shard wrote: a number edited in its records, its failures/ lost on
+    // the way (shard 0 has the one failed run, case 3), a stray file in it.
+    let edited = text.replacen(".", "9.", 1);
+    assert_ne!(edited, text);
+    std::fs::write(&records, &edited).unwrap();
+    let err = refused(&merge(&out, &[&s0, &s1, &s2]));
+    assert!(err.contains("not the records shard 1/3 wrote"), "{err}");
+    std::fs::write(&records, &text).unwrap();
+    let (failures, lost) = (s0.join("failures"), dir.join("lost"));
+    std::fs::rename(&failures, &lost).unwrap();
+    let err = refused(&merge(&out, &[&s0, &s1, &s2]));
+    assert!(err.contains("s5-00003-parked-near-target--potential-field.toml is missing"), "{err}");
+    std::fs::rename(&lost, &failures).unwrap();
+    std::fs::write(failures.join("stale--potential-field.toml"), "name = \"stale\"\n").unwrap();
+    let err = refused(&merge(&out, &[&s0, &s1, &s2]));
+    assert!(err.contains("stale--potential-field.toml is no failed run"), "{err}");
+    std::fs::remove_file(failures.join("stale--potential-field.toml")).unwrap();
+    // Shards of another executable (as their manifests would say) are not merged by this
+    // one; and a merge never writes into one of its shards.
+    let manifests: Vec<_> = [&s0, &s1, &s2].iter().map(|d| d.join("shard.json")).collect();
+    let originals: Vec<String> = manifests.iter().map(|m| std::fs::read_to_string(m).unwrap()).collect();
+    for (m, t) in manifests.iter().zip(&originals) {
+        let i = t.find("\"executable\": \"").unwrap() + 15;
+        let end = i + t[i..].find('"').unwrap();
+        std::fs::write(m, format!("{}crc32:00000000:1{}", &t[..i], &t[end..])).unwrap();
+    }
+    let err = refused(&merge(&out, &[&s0, &s1, &s2]));
+    assert!(err.contains("another omnifuzz executable"), "{err}");
+    for (m, t) in manifests.iter().zip(&originals) {
+        std::fs::write(m, t).unwrap();
+    }
+    let err = refused(&merge(&s1, &[&s0, &s1, &s2]));
+    assert!(err.contains("is the shard directory"), "{err}");
     // Whole again: it merges, and nothing of the refusals was written.
     ok(&merge(&out, &[&s2, &s1, &s0]));
     std::fs::remove_dir_all(&dir).unwrap();
@@ -282,8 +327,8 @@ fn the_documented_slurm_array_of_three_tasks_and_its_merge_job_give_the_unsharde
     let blocks = cluster_doc_blocks("Slurm: a job array");
     let (script, submit) = (&blocks[0], &blocks[1]);
     let (big, small) = ("--count 100000 --seed 81", "--count 12 --seed 7");
-    assert!(script.contains(big) && script.contains("--shard-from-env"), "{script}");
-    let script = script.replace(big, small);
+    assert!(script.contains(big) && script.contains("--shard-from-env --shard-count 4"), "{script}");
+    let script = script.replace(big, small).replace("--shard-count 4", "--shard-count 3");
     let merge_cmd =
         submit.split("--wrap '").nth(1).and_then(|r| r.split('\'').next()).expect("a --wrap merge");
     assert!(submit.contains("sbatch --parsable sweep.sbatch") && submit.contains("--dependency=afterok:"));
@@ -302,22 +347,29 @@ fn the_documented_slurm_array_of_three_tasks_and_its_merge_job_give_the_unsharde
             cmd.env("PATH", &path).current_dir(&work).args(args);
             cmd
         };
-        let array =
-            sbatch(&["--parsable", "--array=0-2", "--cpus-per-task=1", "sweep.sbatch"]).output().unwrap();
-        assert!(array.status.success(), "sbatch: {}", String::from_utf8_lossy(&array.stderr));
-        let job = String::from_utf8_lossy(&array.stdout).trim().to_string();
+        // Tasks 0 and 2, then task 1 alone, as a rerun of a failed one is submitted: each
+        // array tells its tasks another size, the shards are still k/3.
+        let submit = |tasks: &str| {
+            let o = sbatch(&["--parsable", tasks, "--cpus-per-task=1", "sweep.sbatch"]).output().unwrap();
+            assert!(o.status.success(), "sbatch {tasks}: {}", String::from_utf8_lossy(&o.stderr));
+            String::from_utf8_lossy(&o.stdout).trim().to_string()
+        };
+        let (job, rerun) = (submit("--array=0,2"), submit("--array=1"));
         // The merge job runs once every task succeeded: waiting for it waits for them.
-        let mut merge_job =
-            sbatch(&["--parsable", "--wait", &format!("--dependency=afterok:{job}"), "--wrap", merge_cmd]);
+        let after = format!("--dependency=afterok:{job}:{rerun}");
+        let mut merge_job = sbatch(&["--parsable", "--wait", &after, "--wrap", merge_cmd]);
         let merged = cluster.wait_for(&mut merge_job, 600);
         let merge_id =
             String::from_utf8_lossy(&merged.stdout).lines().next().unwrap_or("").trim().to_string();
-        let logs: Vec<String> = (0..3)
-            .map(|k| std::fs::read_to_string(work.join(format!("slurm-{job}_{k}.out"))).unwrap_or_default())
+        let logs: Vec<String> = [(&job, 0), (&rerun, 1), (&job, 2)]
+            .iter()
+            .map(|(j, k)| {
+                std::fs::read_to_string(work.join(format!("slurm-{j}_{k}.out"))).unwrap_or_default()
+            })
             .collect();
         // What Slurm says of each job, not sbatch's exit code: a job cancelled before it
         // ran (its dependency failed) leaves `sbatch --wait` exiting 0.
-        let tasks = cluster.job_states(&job);
+        let tasks = [cluster.job_states(&job), cluster.job_states(&rerun)].concat();
         let merge_state = cluster.job_states(&merge_id);
         let done = ["JobState=COMPLETED".to_string(), "ExitCode=0:0".to_string()];
         assert!(

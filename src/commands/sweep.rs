@@ -61,9 +61,11 @@ pub struct Args {
     /// --shard-count (docs/cluster.md).
     #[arg(long)]
     pub shard_from_env: bool,
-    /// How many shards, with --shard-from-env where the scheduler does not say
-    /// (Kubernetes: the Job's completions).
-    #[arg(long, value_name = "N", requires = "shard_from_env")]
+    /// How many shards, with --shard-from-env: needed where the scheduler does not say
+    /// (Kubernetes: the Job's completions); with Slurm, the array's task IDs are then the
+    /// shards' indices as they are, so an array of some of them (a rerun: --array=2) runs
+    /// those shards.
+    #[arg(long, value_name = "N", requires = "shard_from_env", conflicts_with = "shard")]
     pub shard_count: Option<usize>,
 }
 
@@ -138,6 +140,7 @@ mod tests {
             "omnifuzz sweep --shard 1",
             "omnifuzz sweep --shard 0/2 --shard-from-env",
             "omnifuzz sweep --shard-count 4",
+            "omnifuzz sweep --shard 0/3 --shard-count 5",
             "omnifuzz sweep merge",
             "omnifuzz sweep merge a --count 3",
         ] {

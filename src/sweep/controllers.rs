@@ -72,6 +72,20 @@ impl ControllerSpec {
         Ok(ControllerSpec { name: spec.to_string(), law, obstacle })
     }
 
+    /// The FIS files its `[controller]` file names (absolute), if it is one.
+    pub fn fis_files(&self) -> Vec<std::path::PathBuf> {
+        match &self.law {
+            Law::File(c) => [&c.force_fis, &c.angle_fis]
+                .into_iter()
+                .filter_map(|f| match f {
+                    FisRef::File(p) => Some(p.clone()),
+                    FisRef::Builtin(_) => None,
+                })
+                .collect(),
+            _ => Vec::new(),
+        }
+    }
+
     /// `s` with this controller.
     pub fn apply(&self, s: &Scenario) -> Scenario {
         let mut s = s.clone();

@@ -15,13 +15,32 @@ use super::shard::{self, Manifest};
 /// Merges the shard directories `dirs` into `out`.
 pub fn merge(dirs: &[PathBuf], out: &Path, plots: bool) -> anyhow::Result<()> {
     let started = Instant::now();
-    let (manifests, records) = gather(dirs)?;
+    // The merge writes over its --out: never one of the shards it reads.
+    if let Ok(o) = out.canonicalize() {
+        if let Some(d) = dirs.iter().find(|d| d.canonicalize().is_ok_and(|d| d == o)) {
+            bail!(
+                "--out {} is the shard directory {}: merge into a directory of its own (the shard would be overwritten)",
+                out.display(),
+                d.display()
+            );
+        }
+    }
+    let (manifests, records, failure_files) = gather(dirs)?;
     let first = &manifests[0].1;
+    // The records become sweep.csv and sweep.json by this executable's code: the one
+    // that ran the shards.
+    let ours = shard::executable()?;
+    if first.sweep.executable != ours {
+        bail!(
+            "the shards were run by another omnifuzz executable ({}) than this one ({ours}): merge with the one that ran them",
+            first.sweep.executable
+        );
+    }
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     for name in super::OUTPUTS {
         omnifuzz_launcher::output::remove_earlier(&out.join(name), "sweep")?;
     }
-    let failures = copy_failures(&manifests, out, &records, first.sweep.controllers.len())?;
+    let failures = write_failures(out, &failure_files, &records, first.sweep.controllers.len())?;
     let cycles: u64 = manifests.iter().map(|(_, m)| m.simulated_cycles).sum();
     let longest = manifests.iter().map(|(_, m)| m.wall_s).fold(0.0, f64::max);
     let shard_s: f64 = manifests.iter().map(|(_, m)| m.wall_s).sum();
@@ -71,9 +90,12 @@ pub fn merge(dirs: &[PathBuf], out: &Path, plots: bool) -> anyhow::Result<()> {
 /// A shard directory and its manifest.
 type Shard = (PathBuf, Manifest);
 
-/// Every shard's manifest (in shard order, with its directory) and all records in case
-/// order, after every check.
-fn gather(dirs: &[PathBuf]) -> anyhow::Result<(Vec<Shard>, Vec<Record>)> {
+/// The failure files of all shards, by name.
+type FailureFiles = std::collections::BTreeMap<String, Vec<u8>>;
+
+/// Every shard's manifest (in shard order, with its directory), all records in case
+/// order, and all failure files, after every check.
+fn gather(dirs: &[PathBuf]) -> anyhow::Result<(Vec<Shard>, Vec<Record>, FailureFiles)> {
     let Some(first_dir) = dirs.first() else { bail!("no shard directories to merge") };
     let mut manifests: Vec<Shard> = Vec::with_capacity(dirs.len());
     for dir in dirs {
@@ -131,10 +153,20 @@ fn gather(dirs: &[PathBuf]) -> anyhow::Result<(Vec<Shard>, Vec<Record>)> {
     // Every run of the sweep once: each shard's records are exactly its cases × the
     // controllers, in order.
     let controllers = &base.sweep.controllers;
+    let names = super::failures::FileNames::of_names(controllers);
     let mut shards: Vec<Vec<Record>> = Vec::with_capacity(n);
+    let mut failure_files = FailureFiles::new();
     for (dir, m) in &manifests {
         let path = dir.join(shard::RECORDS);
-        let records = shard::read_records(&path)?;
+        let (records, digest) = shard::read_records(&path)?;
+        if m.records_digest.as_ref() != Some(&digest) {
+            bail!(
+                "{}: not the records shard {} wrote (their digest is not the one {} gives): run the shard again",
+                path.display(),
+                m.shard,
+                shard::MANIFEST
+            );
+        }
         let mut expected = (0..base.sweep_cases)
             .filter(|&c| m.shard.owns(c))
             .flat_map(|c| controllers.iter().map(move |name| (c, name)));
@@ -161,6 +193,34 @@ fn gather(dirs: &[PathBuf]) -> anyhow::Result<(Vec<Shard>, Vec<Record>)> {
                 m.shard
             );
         }
+        // failures/: exactly the files the records call for, with the bytes vouched for.
+        let files = super::failures::read_all(dir)?;
+        let want = names.expected(&records)?;
+        let stray = files.keys().find(|f| !want.contains(f));
+        let absent = want.iter().find(|f| !files.contains_key(*f));
+        if let Some(f) = stray {
+            bail!(
+                "{}: {f} is no failed run of shard {}'s records",
+                dir.join(super::failures::DIR).display(),
+                m.shard
+            );
+        }
+        if let Some(f) = absent {
+            bail!(
+                "{}: {f} is missing (shard {}'s records have that run failing): copy the whole shard directory",
+                dir.join(super::failures::DIR).display(),
+                m.shard
+            );
+        }
+        if m.failures_digest.as_deref() != Some(super::failures::digest_of(&files).as_str()) {
+            bail!(
+                "{}: not the files shard {} wrote (their digest is not the one {} gives)",
+                dir.join(super::failures::DIR).display(),
+                m.shard,
+                shard::MANIFEST
+            );
+        }
+        failure_files.extend(files);
         shards.push(records);
     }
     // Case order: case c is shard c mod n's (c / n)-th.
@@ -171,30 +231,27 @@ fn gather(dirs: &[PathBuf]) -> anyhow::Result<(Vec<Shard>, Vec<Record>)> {
             records.push(iters[c % n].next().context("a shard's records ran out")?);
         }
     }
-    Ok((manifests, records))
+    // Two shards' cases whose files would share a name: refused as the unsharded sweep
+    // refuses them.
+    names.expected(&records)?;
+    Ok((manifests, records, failure_files))
 }
 
-/// The shards' `failures/` files into `out/failures/` (only theirs: stale ones are
-/// removed); returns how many cases some controller did not reach, as the records say.
-fn copy_failures(
-    manifests: &[Shard],
+/// The shards' failure files into `out/failures/` (only theirs: stale ones are removed);
+/// returns how many cases some controller did not reach, as the records say.
+fn write_failures(
     out: &Path,
+    files: &FailureFiles,
     records: &[Record],
     controllers: usize,
 ) -> anyhow::Result<usize> {
-    let dir = super::fresh_failures(out)?;
-    for (shard_dir, _) in manifests {
-        let from = shard_dir.join("failures");
-        let Ok(list) = std::fs::read_dir(&from) else { continue };
+    let dir = super::failures::fresh(out)?;
+    if !files.is_empty() {
         std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        for e in list.flatten() {
-            let p = e.path();
-            if p.extension().is_some_and(|x| x == "toml") {
-                let to = dir.join(e.file_name());
-                std::fs::copy(&p, &to)
-                    .with_context(|| format!("cannot copy {} to {}", p.display(), to.display()))?;
-            }
-        }
+    }
+    for (name, bytes) in files {
+        let to = dir.join(name);
+        std::fs::write(&to, bytes).with_context(|| format!("cannot write {}", to.display()))?;
     }
     Ok(records.chunks(controllers.max(1)).filter(|runs| runs.iter().any(|r| !r.reached())).count())
 }

@@ -19,6 +19,7 @@
 //! ```
 
 pub mod controllers;
+pub mod failures;
 pub mod families;
 pub mod merge;
 pub mod plots;
@@ -90,14 +91,28 @@ impl SweepOptions {
     /// included.
     pub fn identity(&self) -> anyhow::Result<shard::SweepIdentity> {
         let mut inputs: Vec<Vec<u8>> = Vec::new();
+        let mut fis = Vec::new();
         for path in scenario_files(&self.files)? {
             inputs.push(std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?);
+            let s = Scenario::from_file(&path)?;
+            for r in [&s.controller.force_fis, &s.controller.angle_fis] {
+                if let omnifuzz_common::scenario::FisRef::File(p) = s.resolve(r) {
+                    fis.push(p);
+                }
+            }
         }
         for c in &self.controllers {
             let file = Path::new(c.name.trim_end_matches(":truth"));
             if file.is_file() {
                 inputs.push(std::fs::read(file).with_context(|| format!("cannot read {}", file.display()))?);
             }
+            fis.extend(c.fis_files());
+        }
+        // A FIS file by the absolute path failures/ names it with, and its bytes.
+        for f in fis {
+            let f = std::path::absolute(&f).unwrap_or(f);
+            inputs.push(f.display().to_string().into_bytes());
+            inputs.push(std::fs::read(&f).with_context(|| format!("cannot read {}", f.display()))?);
         }
         let meta = omnifuzz_launcher::meta::RunMeta::now();
         Ok(shard::SweepIdentity {
@@ -110,6 +125,7 @@ impl SweepOptions {
             inputs_digest: shard::digest(inputs.iter().map(Vec::as_slice)),
             version: meta.version.clone(),
             commit: meta.commit.clone().unwrap_or_else(|| "unknown".to_string()),
+            executable: shard::executable()?,
         })
     }
 }
@@ -157,8 +173,11 @@ pub fn cases(o: &SweepOptions) -> anyhow::Result<Vec<Case>> {
     let mine = |i: usize| o.shard.is_none_or(|s| s.owns(i));
     let mut out = Vec::new();
     let files = scenario_files(&o.files)?;
-    for (index, path) in files.iter().enumerate().filter(|(i, _)| mine(*i)) {
-        let scenario = Scenario::from_file(path)?;
+    // Every file is read (a shard's included), for names its failures would share.
+    let scenarios: Vec<(PathBuf, Scenario)> =
+        files.iter().map(|p| Ok((p.clone(), Scenario::from_file(p)?))).collect::<anyhow::Result<_>>()?;
+    failures::check_names(&scenarios)?;
+    for (index, (_, scenario)) in scenarios.into_iter().enumerate().filter(|(i, _)| mine(*i)) {
         let label = families::label_of(&scenario)?;
         out.push(Case { index, scenario, label });
     }
@@ -337,6 +356,21 @@ pub const INTERRUPTED_FILE: &str = "INTERRUPTED";
 /// Runs a whole sweep: cases, runs, `sweep.csv`, `sweep.json`, `speed.json`, the failing
 /// cases' scenario files and the plot; prints the table.
 pub fn run(o: &SweepOptions) -> anyhow::Result<SweepResult> {
+    let r = run_to_outputs(o);
+    if let (Err(e), Some(_)) = (&r, o.shard) {
+        // A shard that failed says so where `merge` looks, not "still running". (Any
+        // manifest there is this run's: an earlier one was removed first.)
+        if let Ok(mut m) = shard::read_manifest(&o.out) {
+            if !m.complete {
+                m.interrupted_why = Some(format!("it failed: {e:#}"));
+                let _ = m.write(&o.out);
+            }
+        }
+    }
+    r
+}
+
+fn run_to_outputs(o: &SweepOptions) -> anyhow::Result<SweepResult> {
     if o.files.is_empty() && o.count == 0 {
         bail!("nothing to run: give scenario files or directories, or --count N generated cases");
     }
@@ -366,6 +400,12 @@ pub fn run(o: &SweepOptions) -> anyhow::Result<SweepResult> {
         }
     };
     let cases = cases(o)?;
+    if let Some(s) = o.shard.filter(|_| cases.is_empty()) {
+        omnifuzz_launcher::note!(
+            "warning: shard {s} has none of the sweep's {sweep_cases} cases (more shards than cases); it is still one of the {} that merge takes",
+            s.count
+        );
+    }
     let total = cases.len() * o.controllers.len();
     // No more threads than runs: the count reported is the count that ran.
     let threads = o.threads.clamp(1, total.max(1));
@@ -429,14 +469,16 @@ fn write_shard(
         omnifuzz_launcher::note!("{why}");
         omnifuzz_launcher::output::write_whole(&o.out.join(INTERRUPTED_FILE), format!("{why}\n").as_bytes())?;
     }
-    shard::write_records(&o.out.join(shard::RECORDS), &r.records)?;
-    let failures = write_failures(&o.out, cases, &r.records, &o.controllers)?;
+    let records_digest = shard::write_records(&o.out.join(shard::RECORDS), &r.records)?;
+    let failures = failures::write(&o.out, cases, &r.records, &o.controllers)?;
     let manifest = shard::Manifest {
         complete: why.is_none(),
         interrupted_why: why.clone(),
         wall_s: r.wall_s,
         threads: r.threads,
         simulated_cycles: r.cycles,
+        records_digest: Some(records_digest),
+        failures_digest: Some(failures::digest_of(&failures::read_all(&o.out)?)),
         ..shard::Manifest::started(identity.clone(), s, sweep_cases, o.controllers.len())
     };
     manifest.write(&o.out)?;
@@ -486,7 +528,7 @@ fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::R
         "machine": omnifuzz_launcher::machine::Machine::probe(),
         "conditions": r.conditions,
     });
-    let failures = write_failures(&o.out, cases, &r.records, &o.controllers)?;
+    let failures = failures::write(&o.out, cases, &r.records, &o.controllers)?;
     let speed_line = format!(
         "{} runs, {} simulated cycles in {:.1} s on {} thread{}: {:.0} cycles/s ({:.0} per thread)\n",
         r.records.len(),
@@ -593,74 +635,6 @@ pub(crate) fn write_json(path: &Path, v: &serde_json::Value) -> anyhow::Result<(
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// `<out>/failures`, emptied of an earlier sweep's scenario files: only this sweep's
-/// failures are there after it, a stale file would claim a failure that is gone.
-pub(crate) fn fresh_failures(out: &Path) -> anyhow::Result<PathBuf> {
-    let dir = out.join("failures");
-    if dir.is_dir() {
-        for e in std::fs::read_dir(&dir)?.flatten() {
-            if e.path().extension().is_some_and(|x| x == "toml") {
-                std::fs::remove_file(e.path())?;
-            }
-        }
-    }
-    Ok(dir)
-}
-
-/// Writes each failed run as a scenario file with its controller in it, headed by how it
-/// failed, so `omnifuzz sim --scenario failures/<case>--<controller>.toml` replays it
-/// (with `--truth` for a `:truth` controller). Returns how many cases had a failure.
-pub(crate) fn write_failures(
-    out: &Path,
-    cases: &[Case],
-    records: &[Record],
-    controllers: &[ControllerSpec],
-) -> anyhow::Result<usize> {
-    let dir = fresh_failures(out)?;
-    // A controller given as a file is named by its stem (`ablation/r12.toml` → `r12`),
-    // unless two share one.
-    let stem = |name: &str| {
-        let base = name.trim_end_matches(":truth");
-        let stem = Path::new(base).file_stem().and_then(|s| s.to_str()).unwrap_or(base);
-        if name.ends_with(":truth") { format!("{stem}-truth") } else { stem.to_string() }
-    };
-    let stems: Vec<String> = controllers.iter().map(|c| stem(&c.name)).collect();
-    let file_names: std::collections::HashMap<&String, String> = controllers
-        .iter()
-        .zip(&stems)
-        .map(|(c, s)| {
-            let unique = stems.iter().filter(|x| *x == s).count() == 1;
-            (&c.name, sanitize(if unique { s } else { &c.name }))
-        })
-        .collect();
-    let mut n = 0;
-    for (case, runs) in cases.iter().zip(records.chunks(controllers.len().max(1))) {
-        let mut failed = false;
-        for (r, spec) in runs.iter().zip(controllers).filter(|(r, _)| !r.reached()) {
-            failed = true;
-            std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-            let mut text = format!(
-                "# omnifuzz sweep: {} with {}: {} (min clearance {:.3} m, straight-line miss {:.3} m)\n",
-                case.scenario.name, r.controller, r.outcome, r.min_clearance_m, case.label.straight_miss_m
-            );
-            if spec.obstacle == ObstacleSource::Truth {
-                text += "# the controller saw the true obstacle state: replay with `omnifuzz sim --truth`\n";
-            }
-            let mut s = spec.apply(&case.scenario);
-            s.base_dir = None;
-            text += &s.to_effective_toml()?;
-            let path = dir.join(format!("{}--{}.toml", sanitize(&s.name), file_names[&r.controller]));
-            std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
-        }
-        n += failed as usize;
-    }
-    Ok(n)
-}
-
-fn sanitize(name: &str) -> String {
-    name.chars().map(|c| if c.is_ascii_alphanumeric() || "-_.".contains(c) { c } else { '_' }).collect()
-}
-
 /// What the controller is told, for reports.
 pub fn source_name(o: ObstacleSource) -> &'static str {
     match o {
@@ -672,6 +646,27 @@ pub fn source_name(o: ObstacleSource) -> &'static str {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_sweep_is_another_when_a_fis_file_its_controller_file_names_changes() {
+        let dir = std::env::temp_dir().join(format!("omnifuzz-identity-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("fis/ablation");
+        for f in ["2-force.toml", "force-mfs.fis"] {
+            std::fs::copy(root.join(f), dir.join(f)).unwrap();
+        }
+        let mut o = SweepOptions::new(dir.join("out"));
+        o.count = 3;
+        o.controllers = controllers::parse_list(&[dir.join("2-force.toml").display().to_string()]).unwrap();
+        let before = o.identity().unwrap();
+        assert_eq!(before, o.identity().unwrap(), "the identity is a function of the inputs");
+        let fis = dir.join("force-mfs.fis");
+        let text = std::fs::read_to_string(&fis).unwrap();
+        std::fs::write(&fis, text + "\n").unwrap();
+        let after = o.identity().unwrap();
+        assert!(before.difference(&after).is_some_and(|d| d.starts_with("inputs_digest")));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn parallel_map_keeps_index_order_whatever_the_threads() {

@@ -56,9 +56,10 @@ impl Shard {
     }
 
     /// The shard a scheduler's task is, from its environment (`var` reads one variable):
-    /// a Slurm job array's `SLURM_ARRAY_TASK_ID` and `SLURM_ARRAY_TASK_COUNT` (offset by
-    /// `SLURM_ARRAY_TASK_MIN`, so `--array=1-4` works too), or a Kubernetes Indexed Job's
-    /// `JOB_COMPLETION_INDEX` with `count` (its `completions`, which the pod is not told).
+    /// a Slurm job array's `SLURM_ARRAY_TASK_ID` as the index of `count` shards, or
+    /// without `count` of `SLURM_ARRAY_TASK_COUNT` (offset by `SLURM_ARRAY_TASK_MIN`, so
+    /// `--array=1-4` works too); or a Kubernetes Indexed Job's `JOB_COMPLETION_INDEX` with
+    /// `count` (its `completions`, which the pod is not told).
     pub fn from_env(var: impl Fn(&str) -> Option<String>, count: Option<usize>) -> anyhow::Result<Shard> {
         let number = |name: &str| -> anyhow::Result<Option<usize>> {
             match var(name) {
@@ -71,22 +72,28 @@ impl Shard {
             }
         };
         if let Some(id) = number("SLURM_ARRAY_TASK_ID")? {
-            let n = match (number("SLURM_ARRAY_TASK_COUNT")?, count) {
-                (Some(n), Some(c)) if n != c => {
-                    bail!("--shard-count {c} and SLURM_ARRAY_TASK_COUNT={n} disagree")
-                }
-                (Some(n), _) | (None, Some(n)) => n,
-                (None, None) => {
-                    bail!("SLURM_ARRAY_TASK_ID is set but not SLURM_ARRAY_TASK_COUNT: give --shard-count N")
-                }
+            // With --shard-count the task ID is the shard's index as it is: an array of
+            // some of the shards (a rerun of one, `--array=2`) is still those shards.
+            if let Some(n) = count {
+                return Shard::new(id, n).with_context(|| {
+                    format!("SLURM_ARRAY_TASK_ID={id} with --shard-count {n}: the array's task IDs are the shards' indices, 0 to {}", n.saturating_sub(1))
+                });
+            }
+            let Some(n) = number("SLURM_ARRAY_TASK_COUNT")? else {
+                bail!("SLURM_ARRAY_TASK_ID is set but not SLURM_ARRAY_TASK_COUNT: give --shard-count N")
             };
             if number("SLURM_ARRAY_TASK_STEP")?.is_some_and(|s| s != 1) {
                 bail!(
-                    "a sharded sweep's array must be consecutive (--array=0-{}, no step)",
+                    "a sharded sweep's array must be consecutive (--array=0-{}, no step), or give --shard-count N",
                     n.saturating_sub(1)
                 );
             }
             let min = number("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+            if n == 1 && min > 0 {
+                bail!(
+                    "an array of the one task {id}: a rerun of one task of a bigger array, which Slurm does not say the size of; give --shard-count N (the whole array's size)"
+                );
+            }
             let index = id
                 .checked_sub(min)
                 .with_context(|| format!("SLURM_ARRAY_TASK_ID={id} is below SLURM_ARRAY_TASK_MIN={min}"))?;
@@ -124,8 +131,11 @@ impl std::str::FromStr for Shard {
         let Some((k, n)) = s.split_once('/') else {
             bail!("'{s}': a shard is K/N, as 0/4 (the first of four)")
         };
-        let k = k.trim().parse().with_context(|| format!("'{s}': K is not a whole number"))?;
-        let n = n.trim().parse().with_context(|| format!("'{s}': N is not a whole number"))?;
+        let k = k.trim().parse().with_context(|| format!("'{s}': K is not a shard number (0 to N − 1)"))?;
+        let n = n
+            .trim()
+            .parse()
+            .with_context(|| format!("'{s}': N is not a count of shards (1 to {MAX_SHARDS})"))?;
         Shard::new(k, n)
     }
 }
@@ -154,24 +164,35 @@ pub struct SweepIdentity {
     /// The controllers, by name, in order.
     pub controllers: Vec<String>,
     /// A digest of the bytes of every file the sweep read (scenario files, controller
-    /// files): the same paths with other contents are another sweep.
+    /// files, the FIS files either names, with the absolute paths those are written into
+    /// failures with): the same paths with other contents are another sweep.
     pub inputs_digest: String,
     /// The omnifuzz that ran it: the version and the commit it was built from.
     pub version: String,
     /// (See `version`.)
     pub commit: String,
+    /// Its executable's bytes ([`executable`]): a rebuild of the same commit with other
+    /// code, or another build's floating point, is another sweep.
+    pub executable: String,
 }
 
 impl SweepIdentity {
     /// The first field in which `other` differs, as "field: ours ≠ theirs".
     pub fn difference(&self, other: &SweepIdentity) -> Option<String> {
-        let a = serde_json::to_value(self).ok()?;
-        let b = serde_json::to_value(other).ok()?;
-        let (a, b) = (a.as_object()?, b.as_object()?);
-        a.iter().find(|(k, v)| b.get(*k) != Some(v)).map(|(k, v)| {
+        let as_map = |i: &SweepIdentity| match serde_json::to_value(i) {
+            Ok(serde_json::Value::Object(m)) => Some(m),
+            _ => None,
+        };
+        let (Some(a), Some(b)) = (as_map(self), as_map(other)) else {
+            // Not comparable field by field: only equal if equal.
+            return (self != other).then(|| "an identity that cannot be compared".to_string());
+        };
+        let field = a.iter().find(|(k, v)| b.get(*k) != Some(v)).map(|(k, v)| {
             let theirs = b.get(k).map_or("nothing".to_string(), |x| x.to_string());
             format!("{k} {theirs} ≠ {v}")
-        })
+        });
+        // NaN drop rates compare unequal as values but equal as JSON (null).
+        field.or_else(|| (self != other).then(|| "a drop rate that is not a number".to_string()))
     }
 }
 
@@ -192,6 +213,20 @@ pub fn digest<'a>(parts: impl IntoIterator<Item = &'a [u8]>) -> String {
         }
     }
     format!("{h:016x}")
+}
+
+/// The running executable's digest: CRC-32 and length of its bytes (read once a process:
+/// ~0.1 s for the 170 MB of a debug-info build), as `crc32:<hex>:<bytes>`.
+pub fn executable() -> anyhow::Result<String> {
+    static DIGEST: std::sync::OnceLock<Result<String, String>> = std::sync::OnceLock::new();
+    let d = DIGEST.get_or_init(|| {
+        // /proc/self/exe: this process's image even if its file was replaced since.
+        let bytes = std::fs::read("/proc/self/exe")
+            .or_else(|_| std::env::current_exe().and_then(std::fs::read))
+            .map_err(|e| format!("cannot read this executable to digest it: {e}"))?;
+        Ok(format!("crc32:{:08x}:{}", crc32fast::hash(&bytes), bytes.len()))
+    });
+    d.clone().map_err(anyhow::Error::msg)
 }
 
 /// `shard.json`: what a shard directory is.
@@ -217,6 +252,11 @@ pub struct Manifest {
     pub threads: usize,
     /// Simulated cycles.
     pub simulated_cycles: u64,
+    /// A digest of `records.tsv`'s bytes, when complete.
+    pub records_digest: Option<String>,
+    /// A digest of `failures/` (names and bytes, as the failures module takes it), when
+    /// complete.
+    pub failures_digest: Option<String>,
 }
 
 impl Manifest {
@@ -233,6 +273,8 @@ impl Manifest {
             wall_s: 0.0,
             threads: 0,
             simulated_cycles: 0,
+            records_digest: None,
+            failures_digest: None,
         }
     }
 
@@ -249,23 +291,26 @@ pub const MANIFEST: &str = "shard.json";
 pub const RECORDS: &str = "records.tsv";
 
 /// Writes a shard's records, exactly (every number as Rust's shortest round-trip form,
-/// `NaN` and `inf` included), one per line.
-pub fn write_records(path: &Path, records: &[Record]) -> anyhow::Result<()> {
+/// `NaN` and `inf` included), one per line; returns the digest of what it wrote.
+pub fn write_records(path: &Path, records: &[Record]) -> anyhow::Result<String> {
     let mut s = String::with_capacity(220 * (records.len() + 1));
     for r in records {
         s += &r.to_exact_line();
         s.push('\n');
     }
-    omnifuzz_launcher::output::write_whole(path, s.as_bytes())
+    omnifuzz_launcher::output::write_whole(path, s.as_bytes())?;
+    Ok(digest([s.as_bytes()]))
 }
 
 /// Reads what [`write_records`] wrote.
-pub fn read_records(path: &Path) -> anyhow::Result<Vec<Record>> {
+pub fn read_records(path: &Path) -> anyhow::Result<(Vec<Record>, String)> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    text.lines()
+    let records = text
+        .lines()
         .enumerate()
         .map(|(i, l)| Record::from_exact_line(l).with_context(|| format!("{}:{}", path.display(), i + 1)))
-        .collect()
+        .collect::<anyhow::Result<_>>()?;
+    Ok((records, digest([text.as_bytes()])))
 }
 
 /// Reads a shard directory's manifest.
@@ -277,7 +322,11 @@ pub fn read_manifest(dir: &Path) -> anyhow::Result<Manifest> {
             dir.display()
         )
     })?;
-    serde_json::from_str(&text).with_context(|| format!("{}: not a shard manifest", path.display()))
+    let m: Manifest =
+        serde_json::from_str(&text).with_context(|| format!("{}: not a shard manifest", path.display()))?;
+    // What the merge indexes by and allocates for, checked before it does.
+    Shard::new(m.shard.index, m.shard.count).with_context(|| format!("{}: not a shard", path.display()))?;
+    Ok(m)
 }
 
 #[cfg(test)]
@@ -334,8 +383,17 @@ mod tests {
         assert!(Shard::from_env(env(&beyond), Some(3)).is_err());
         let garbled = [("JOB_COMPLETION_INDEX", "two")];
         assert!(format!("{:#}", Shard::from_env(env(&garbled), Some(3)).unwrap_err()).contains("two"));
-        let disagree = [("SLURM_ARRAY_TASK_ID", "0"), ("SLURM_ARRAY_TASK_COUNT", "4")];
-        assert!(Shard::from_env(env(&disagree), Some(3)).is_err());
+        // A rerun of one task of a 4-task array (`sbatch --array=2`): Slurm says an array
+        // of one; with --shard-count the task ID is the shard's index, without it refused.
+        let rerun =
+            [("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_COUNT", "1"), ("SLURM_ARRAY_TASK_MIN", "2")];
+        assert_eq!(Shard::from_env(env(&rerun), Some(4)).unwrap(), Shard { index: 2, count: 4 });
+        let e = Shard::from_env(env(&rerun), None).unwrap_err().to_string();
+        assert!(e.contains("--shard-count"), "{e}");
+        // With --shard-count the IDs are indices: an array from 1 does not fit.
+        let from_one =
+            [("SLURM_ARRAY_TASK_ID", "4"), ("SLURM_ARRAY_TASK_COUNT", "4"), ("SLURM_ARRAY_TASK_MIN", "1")];
+        assert!(format!("{:#}", Shard::from_env(env(&from_one), Some(4)).unwrap_err()).contains("0 to 3"));
     }
 
     #[test]
