@@ -153,31 +153,35 @@ pub(crate) fn write(
     Ok(n)
 }
 
-/// The `*.toml` files of `<dir>/failures` by name, with their bytes (none if there is no
-/// such directory).
-pub fn read_all(dir: &Path) -> anyhow::Result<BTreeMap<String, Vec<u8>>> {
+/// The `*.toml` files of `<dir>/failures`, by name (none if there is no such directory).
+pub fn list(dir: &Path) -> anyhow::Result<BTreeMap<String, PathBuf>> {
     let from = dir.join(DIR);
     let mut files = BTreeMap::new();
-    let list = match std::fs::read_dir(&from) {
+    let entries = match std::fs::read_dir(&from) {
         Ok(l) => l,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(files),
         Err(e) => return Err(e).with_context(|| format!("cannot read {}", from.display())),
     };
-    for e in list {
+    for e in entries {
         let p = e.with_context(|| format!("cannot read {}", from.display()))?.path();
         if p.extension().is_some_and(|x| x == "toml") {
             let name = p.file_name().and_then(|n| n.to_str()).map(str::to_string);
-            let name = name.with_context(|| format!("{}: not a UTF-8 name", p.display()))?;
-            let bytes = std::fs::read(&p).with_context(|| format!("cannot read {}", p.display()))?;
-            files.insert(name, bytes);
+            files.insert(name.with_context(|| format!("{}: not a UTF-8 name", p.display()))?, p);
         }
     }
     Ok(files)
 }
 
-/// A digest of a `failures/` directory's files, names and bytes, in name order.
-pub fn digest_of(files: &BTreeMap<String, Vec<u8>>) -> String {
-    super::shard::digest(files.iter().flat_map(|(n, b)| [n.as_bytes(), b.as_slice()]))
+/// A digest of failure files, their names and bytes in name order, read one at a time
+/// (a campaign's can be gigabytes).
+pub fn digest_of(files: &BTreeMap<String, PathBuf>) -> anyhow::Result<String> {
+    let mut parts: Vec<Vec<u8>> = Vec::with_capacity(2 * files.len());
+    for (name, path) in files {
+        let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        parts.push(name.clone().into_bytes());
+        parts.push(super::shard::digest([bytes.as_slice()]).into_bytes());
+    }
+    Ok(super::shard::digest(parts.iter().map(Vec::as_slice)))
 }
 
 fn sanitize(name: &str) -> String {

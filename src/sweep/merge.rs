@@ -91,7 +91,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, plots: bool) -> anyhow::Result<()> {
 type Shard = (PathBuf, Manifest);
 
 /// The failure files of all shards, by name.
-type FailureFiles = std::collections::BTreeMap<String, Vec<u8>>;
+type FailureFiles = std::collections::BTreeMap<String, PathBuf>;
 
 /// Every shard's manifest (in shard order, with its directory), all records in case
 /// order, and all failure files, after every check.
@@ -194,9 +194,9 @@ fn gather(dirs: &[PathBuf]) -> anyhow::Result<(Vec<Shard>, Vec<Record>, FailureF
             );
         }
         // failures/: exactly the files the records call for, with the bytes vouched for.
-        let files = super::failures::read_all(dir)?;
-        let want = names.expected(&records)?;
-        let stray = files.keys().find(|f| !want.contains(f));
+        let files = super::failures::list(dir)?;
+        let want: std::collections::BTreeSet<String> = names.expected(&records)?.into_iter().collect();
+        let stray = files.keys().find(|f| !want.contains(*f));
         let absent = want.iter().find(|f| !files.contains_key(*f));
         if let Some(f) = stray {
             bail!(
@@ -212,7 +212,7 @@ fn gather(dirs: &[PathBuf]) -> anyhow::Result<(Vec<Shard>, Vec<Record>, FailureF
                 m.shard
             );
         }
-        if m.failures_digest.as_deref() != Some(super::failures::digest_of(&files).as_str()) {
+        if m.failures_digest.as_deref() != Some(super::failures::digest_of(&files)?.as_str()) {
             bail!(
                 "{}: not the files shard {} wrote (their digest is not the one {} gives)",
                 dir.join(super::failures::DIR).display(),
@@ -249,9 +249,10 @@ fn write_failures(
     if !files.is_empty() {
         std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
-    for (name, bytes) in files {
+    for (name, from) in files {
         let to = dir.join(name);
-        std::fs::write(&to, bytes).with_context(|| format!("cannot write {}", to.display()))?;
+        std::fs::copy(from, &to)
+            .with_context(|| format!("cannot copy {} to {}", from.display(), to.display()))?;
     }
     Ok(records.chunks(controllers.max(1)).filter(|runs| runs.iter().any(|r| !r.reached())).count())
 }

@@ -478,7 +478,7 @@ fn write_shard(
         threads: r.threads,
         simulated_cycles: r.cycles,
         records_digest: Some(records_digest),
-        failures_digest: Some(failures::digest_of(&failures::read_all(&o.out)?)),
+        failures_digest: Some(failures::digest_of(&failures::list(&o.out)?)?),
         ..shard::Manifest::started(identity.clone(), s, sweep_cases, o.controllers.len())
     };
     manifest.write(&o.out)?;

@@ -401,11 +401,13 @@ fn stats(controller: &str, group: &str, runs: &[&Record]) -> GroupStats {
 
 /// The aggregates of a sweep's records over its `controllers` (in their order).
 pub fn aggregate(records: &[Record], controllers: &[String]) -> Aggregates {
+    // Each record's groups once (a campaign has 10⁵–10⁶ records).
+    let tagged: Vec<(&Record, Vec<String>)> = records.iter().map(|r| (r, groups_of(r))).collect();
     let mut names: Vec<String> = Vec::new();
-    for r in records {
-        for g in groups_of(r) {
-            if !names.contains(&g) {
-                names.push(g);
+    for (_, gs) in &tagged {
+        for g in gs {
+            if !names.contains(g) {
+                names.push(g.clone());
             }
         }
     }
@@ -420,8 +422,11 @@ pub fn aggregate(records: &[Record], controllers: &[String]) -> Aggregates {
     let mut groups = Vec::new();
     for c in controllers {
         for g in &names {
-            let runs: Vec<&Record> =
-                records.iter().filter(|r| &r.controller == c && groups_of(r).contains(g)).collect();
+            let runs: Vec<&Record> = tagged
+                .iter()
+                .filter(|(r, gs)| &r.controller == c && gs.contains(g))
+                .map(|(r, _)| *r)
+                .collect();
             if !runs.is_empty() {
                 groups.push(stats(c, g, &runs));
             }
@@ -431,7 +436,7 @@ pub fn aggregate(records: &[Record], controllers: &[String]) -> Aggregates {
     for (i, c) in controllers.iter().enumerate() {
         for b in &controllers[i + 1..] {
             for g in ["conflicts", "controls", "files"] {
-                if let Some(x) = compare(records, c, b, g) {
+                if let Some(x) = compare(&tagged, c, b, g) {
                     comparisons.push(x);
                 }
             }
@@ -440,19 +445,32 @@ pub fn aggregate(records: &[Record], controllers: &[String]) -> Aggregates {
     Aggregates { groups, comparisons }
 }
 
-fn compare(records: &[Record], controller: &str, baseline: &str, group: &str) -> Option<Comparison> {
-    let in_group = |r: &&Record| groups_of(r).iter().any(|g| g == group);
+fn compare(
+    records: &[(&Record, Vec<String>)],
+    controller: &str,
+    baseline: &str,
+    group: &str,
+) -> Option<Comparison> {
     let of = |name: &str| -> Vec<&Record> {
-        records.iter().filter(|r| r.controller == name).filter(in_group).collect()
+        records
+            .iter()
+            .filter(|(r, gs)| r.controller == name && gs.iter().any(|g| g == group))
+            .map(|(r, _)| *r)
+            .collect()
     };
     let (mine, theirs) = (of(controller), of(baseline));
     if mine.is_empty() {
         return None;
     }
+    // The baseline's run of each case (the first, were there two), found by case.
+    let mut by_case: std::collections::HashMap<usize, &Record> = std::collections::HashMap::new();
+    for t in &theirs {
+        by_case.entry(t.case).or_insert(t);
+    }
     let mut pairs = Vec::new();
     let (mut only_controller, mut only_baseline) = (0, 0);
     for m in &mine {
-        let Some(t) = theirs.iter().find(|t| t.case == m.case) else { continue };
+        let Some(t) = by_case.get(&m.case) else { continue };
         match (m.time_to_goal_s, t.time_to_goal_s) {
             (Some(a), Some(b)) => pairs.push((a, b)),
             (Some(_), None) => only_controller += 1,

@@ -171,8 +171,8 @@ pub struct SweepIdentity {
     pub version: String,
     /// (See `version`.)
     pub commit: String,
-    /// Its executable's bytes ([`executable`]): a rebuild of the same commit with other
-    /// code, or another build's floating point, is another sweep.
+    /// Its executable's and shared libraries' bytes ([`executable`]): a rebuild of the
+    /// same commit with other code, or another C library's math, is another sweep.
     pub executable: String,
 }
 
@@ -215,16 +215,33 @@ pub fn digest<'a>(parts: impl IntoIterator<Item = &'a [u8]>) -> String {
     format!("{h:016x}")
 }
 
-/// The running executable's digest: CRC-32 and length of its bytes (read once a process:
-/// ~0.1 s for the 170 MB of a debug-info build), as `crc32:<hex>:<bytes>`.
+/// The running program's digest: CRC-32 and length of the bytes of its executable and of
+/// every shared library it runs with (the C library's `libm` does some of the plant's
+/// math), as `crc32:<hex>:<bytes>`. Read once a process: ~0.1 s for a debug-info build.
 pub fn executable() -> anyhow::Result<String> {
     static DIGEST: std::sync::OnceLock<Result<String, String>> = std::sync::OnceLock::new();
     let d = DIGEST.get_or_init(|| {
+        let mut h = crc32fast::Hasher::new();
+        let mut len = 0usize;
         // /proc/self/exe: this process's image even if its file was replaced since.
-        let bytes = std::fs::read("/proc/self/exe")
-            .or_else(|_| std::env::current_exe().and_then(std::fs::read))
-            .map_err(|e| format!("cannot read this executable to digest it: {e}"))?;
-        Ok(format!("crc32:{:08x}:{}", crc32fast::hash(&bytes), bytes.len()))
+        let exe = std::fs::read("/proc/self/exe").map_err(|e| format!("cannot read this executable: {e}"))?;
+        let me = std::fs::read_link("/proc/self/exe").ok();
+        let maps = std::fs::read_to_string("/proc/self/maps").unwrap_or_default();
+        let mut libraries: Vec<&str> = maps
+            .lines()
+            .filter(|l| l.split_whitespace().nth(1).is_some_and(|perms| perms.contains('x')))
+            .filter_map(|l| l.split_whitespace().nth(5))
+            .filter(|p| p.starts_with('/') && me.as_deref() != Some(Path::new(p)))
+            .collect();
+        libraries.sort_unstable();
+        libraries.dedup();
+        for part in std::iter::once(Ok(exe)).chain(libraries.iter().map(std::fs::read)) {
+            let bytes = part.map_err(|e| format!("cannot read a library this executable runs with: {e}"))?;
+            h.update(&(bytes.len() as u64).to_le_bytes());
+            h.update(&bytes);
+            len += bytes.len();
+        }
+        Ok(format!("crc32:{:08x}:{len}", h.finalize()))
     });
     d.clone().map_err(anyhow::Error::msg)
 }
