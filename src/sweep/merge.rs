@@ -16,14 +16,14 @@ use super::shard::{self, Manifest};
 pub fn merge(dirs: &[PathBuf], out: &Path, plots: bool) -> anyhow::Result<()> {
     let started = Instant::now();
     // The merge writes over its --out: never one of the shards it reads.
-    if let Ok(o) = out.canonicalize() {
-        if let Some(d) = dirs.iter().find(|d| d.canonicalize().is_ok_and(|d| d == o)) {
-            bail!(
-                "--out {} is the shard directory {}: merge into a directory of its own (the shard would be overwritten)",
-                out.display(),
-                d.display()
-            );
-        }
+    if let Ok(o) = out.canonicalize()
+        && let Some(d) = dirs.iter().find(|d| d.canonicalize().is_ok_and(|d| d == o))
+    {
+        bail!(
+            "--out {} is the shard directory {}: merge into a directory of its own (the shard would be overwritten)",
+            out.display(),
+            d.display()
+        );
     }
     let (manifests, records, failure_files) = gather(dirs)?;
     let first = &manifests[0].1;

@@ -360,11 +360,11 @@ pub fn run(o: &SweepOptions) -> anyhow::Result<SweepResult> {
     if let (Err(e), Some(_)) = (&r, o.shard) {
         // A shard that failed says so where `merge` looks, not "still running". (Any
         // manifest there is this run's: an earlier one was removed first.)
-        if let Ok(mut m) = shard::read_manifest(&o.out) {
-            if !m.complete {
-                m.interrupted_why = Some(format!("it failed: {e:#}"));
-                let _ = m.write(&o.out);
-            }
+        if let Ok(mut m) = shard::read_manifest(&o.out)
+            && !m.complete
+        {
+            m.interrupted_why = Some(format!("it failed: {e:#}"));
+            let _ = m.write(&o.out);
         }
     }
     r
