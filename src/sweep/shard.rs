@@ -171,8 +171,8 @@ pub struct SweepIdentity {
     pub version: String,
     /// (See `version`.)
     pub commit: String,
-    /// Its executable's and shared libraries' bytes ([`executable`]): a rebuild of the
-    /// same commit with other code, or another C library's math, is another sweep.
+    /// Its executable's and C library's bytes ([`executable`]): a rebuild of the same
+    /// commit with other code, or another C library's math, is another sweep.
     pub executable: String,
 }
 
@@ -216,8 +216,10 @@ pub fn digest<'a>(parts: impl IntoIterator<Item = &'a [u8]>) -> String {
 }
 
 /// The running program's digest: CRC-32 and length of the bytes of its executable and of
-/// every shared library it runs with (the C library's `libm` does some of the plant's
-/// math), as `crc32:<hex>:<bytes>`. Read once a process: ~0.1 s for a debug-info build.
+/// the C library it runs with (`libc`, `libm`: the plant's trigonometry is theirs), as
+/// `crc32:<hex>:<bytes>`. Read once a process: ~0.1 s for a debug-info build. Only those
+/// two libraries, always mapped from the start: one a process loads later (an NSS module
+/// for a user name, say) would make two runs of one program differ.
 pub fn executable() -> anyhow::Result<String> {
     static DIGEST: std::sync::OnceLock<Result<String, String>> = std::sync::OnceLock::new();
     let d = DIGEST.get_or_init(|| {
@@ -232,6 +234,10 @@ pub fn executable() -> anyhow::Result<String> {
             .filter(|l| l.split_whitespace().nth(1).is_some_and(|perms| perms.contains('x')))
             .filter_map(|l| l.split_whitespace().nth(5))
             .filter(|p| p.starts_with('/') && me.as_deref() != Some(Path::new(p)))
+            .filter(|p| {
+                let name = Path::new(p).file_name().and_then(|n| n.to_str()).unwrap_or("");
+                ["libc.", "libc-", "libm.", "libm-"].iter().any(|c| name.starts_with(c))
+            })
             .collect();
         libraries.sort_unstable();
         libraries.dedup();
