@@ -193,28 +193,9 @@ mod tests {
     use super::*;
 
     fn record(case: usize, scenario: &str, controller: &str, outcome: &str) -> Record {
-        Record {
-            case,
-            scenario: scenario.into(),
-            family: "file".into(),
-            motion: "circular".into(),
-            drop_rate: 0.0,
-            straight_miss_m: -0.1,
-            straight_length_m: 10.0,
-            feasible: true,
-            target_room_m: f64::INFINITY,
-            controller: controller.into(),
-            obstacle_source: "estimate".into(),
-            outcome: outcome.into(),
-            time_to_goal_s: None,
-            duration_s: 60.0,
-            min_clearance_m: 0.5,
-            path_length_m: 11.0,
-            ekf_rmse_m: 0.01,
-            lost_cycles: 0,
-            saturated_cycles: 0,
-            cycles: 1000,
-        }
+        let mut r = super::super::report::tests::record(case, controller, "file", outcome, None, 0.5);
+        r.scenario = scenario.into();
+        r
     }
 
     #[test]

@@ -565,10 +565,11 @@ pub fn text(a: &Aggregates, controllers: &[String]) -> String {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn record(
+    /// A record for tests (the failures module's too).
+    pub(crate) fn record(
         case: usize,
         controller: &str,
         family: &str,
