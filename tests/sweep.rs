@@ -299,7 +299,14 @@ fn merge_refuses_a_missing_a_duplicated_an_interrupted_shard_and_one_of_another_
         std::fs::write(m, t).unwrap();
     }
     let err = refused(&merge(&s1, &[&s0, &s1, &s2]));
-    assert!(err.contains("is the shard directory"), "{err}");
+    assert!(err.contains("overlaps the shard directory"), "{err}");
+    // Nor through its failures/: a link into a shard's (whose files it would remove).
+    let linked = dir.join("linked");
+    std::fs::create_dir_all(&linked).unwrap();
+    std::os::unix::fs::symlink(&failures, linked.join("failures")).unwrap();
+    let err = refused(&merge(&linked, &[&s0, &s1, &s2]));
+    assert!(err.contains("overlaps the shard directory") && err.contains("s0"), "{err}");
+    assert!(failures.join("s5-00003-parked-near-target--potential-field.toml").is_file());
     // Whole again: it merges, and nothing of the refusals was written.
     ok(&merge(&out, &[&s2, &s1, &s0]));
     std::fs::remove_dir_all(&dir).unwrap();

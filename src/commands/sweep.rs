@@ -109,10 +109,21 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     o.plots = !a.no_plots;
     o.shard = match (a.shard, a.shard_from_env) {
         (Some(s), _) => Some(s),
-        (None, true) => Some(crate::sweep::shard::Shard::from_env(|k| std::env::var(k).ok(), a.shard_count)?),
+        (None, true) => {
+            let s = crate::sweep::shard::Shard::from_env(|k| std::env::var(k).ok(), a.shard_count)?;
+            if s.count == 1 {
+                omnifuzz_launcher::note!(
+                    "note: a one-task array is shard 0/1, the whole sweep; to rerun one task of a bigger array give --shard-count N"
+                );
+            }
+            Some(s)
+        }
         (None, false) => None,
     };
     let r = crate::sweep::run(&o)?;
+    if r.inputs_changed.is_some() {
+        return Ok(ExitCode::FAILURE);
+    }
     Ok(ExitCode::from(omnifuzz_common::signals::Termination::exit_code(r.interrupted_by)))
 }
 

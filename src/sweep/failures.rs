@@ -108,10 +108,17 @@ pub fn check_names(files: &[(PathBuf, Scenario)]) -> anyhow::Result<()> {
 /// failures are there after it, a stale file would claim a failure that is gone.
 pub(crate) fn fresh(out: &Path) -> anyhow::Result<PathBuf> {
     let dir = out.join(DIR);
+    // Its files are removed: never through a link into somewhere else (a shard's).
+    if std::fs::symlink_metadata(&dir).is_ok_and(|m| m.file_type().is_symlink()) {
+        bail!("{} is a symbolic link: a sweep writes its own {DIR}/ there; remove the link", dir.display());
+    }
     if dir.is_dir() {
-        for e in std::fs::read_dir(&dir)?.flatten() {
-            if e.path().extension().is_some_and(|x| x == "toml") {
-                std::fs::remove_file(e.path())?;
+        let list = std::fs::read_dir(&dir).with_context(|| format!("cannot read {}", dir.display()))?;
+        for e in list.flatten() {
+            let p = e.path();
+            if p.extension().is_some_and(|x| x == "toml") {
+                std::fs::remove_file(&p)
+                    .with_context(|| format!("cannot remove the earlier sweep's {}", p.display()))?;
             }
         }
     }

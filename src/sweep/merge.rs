@@ -15,15 +15,17 @@ use super::shard::{self, Manifest};
 /// Merges the shard directories `dirs` into `out`.
 pub fn merge(dirs: &[PathBuf], out: &Path, plots: bool) -> anyhow::Result<()> {
     let started = Instant::now();
-    // The merge writes over its --out: never one of the shards it reads.
-    if let Ok(o) = out.canonicalize()
-        && let Some(d) = dirs.iter().find(|d| d.canonicalize().is_ok_and(|d| d == o))
-    {
-        bail!(
-            "--out {} is the shard directory {}: merge into a directory of its own (the shard would be overwritten)",
-            out.display(),
-            d.display()
-        );
+    // The merge writes over its --out and its failures/: never into a shard it reads.
+    let (o, of) = (resolved(out), resolved(&out.join(super::failures::DIR)));
+    for d in dirs {
+        let d_at = resolved(d);
+        if o == d_at || of.starts_with(&d_at) || d_at.starts_with(&of) {
+            bail!(
+                "--out {} overlaps the shard directory {} (the merge would write into it): merge into a directory of its own",
+                out.display(),
+                d.display()
+            );
+        }
     }
     let (manifests, records, failure_files) = gather(dirs)?;
     let first = &manifests[0].1;
@@ -85,6 +87,25 @@ pub fn merge(dirs: &[PathBuf], out: &Path, plots: bool) -> anyhow::Result<()> {
         failures,
     };
     results.publish(speed, &speed_line)
+}
+
+/// `p` absolute, with every link of the part of it that exists followed.
+fn resolved(p: &Path) -> PathBuf {
+    let p = std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let mut rest = Vec::new();
+    let mut at = p.as_path();
+    loop {
+        if let Ok(c) = at.canonicalize() {
+            return rest.iter().rev().fold(c, |acc, part| acc.join(part));
+        }
+        match (at.parent(), at.file_name()) {
+            (Some(parent), Some(name)) => {
+                rest.push(name.to_os_string());
+                at = parent;
+            }
+            _ => return p,
+        }
+    }
 }
 
 /// A shard directory and its manifest.

@@ -146,11 +146,19 @@ pub struct SweepResult {
     /// The signal that stopped the sweep before every run was done, if one did: then
     /// `records` holds the runs that finished.
     pub interrupted_by: Option<i32>,
+    /// How its inputs changed while it ran, if they did (a `.fis` file edited, say): its
+    /// runs then mix two versions, and it is no result.
+    pub inputs_changed: Option<String>,
 }
 
 impl SweepResult {
     /// Why the sweep is not complete, if it is not.
     pub fn interrupted_why(&self, total: usize) -> Option<String> {
+        if let Some(d) = &self.inputs_changed {
+            return Some(format!(
+                "its inputs changed while it ran ({d}): its runs mix two versions of them; run it again"
+            ));
+        }
         self.interrupted_by.map(|s| {
             format!(
                 "interrupted by signal {s} after {:.1} s: {} of {total} runs were done, and what is here is only those",
@@ -446,7 +454,9 @@ fn run_to_outputs(o: &SweepOptions) -> anyhow::Result<SweepResult> {
         omnifuzz_launcher::note!("warning: while the sweep ran, {n}: its speed is not a clean measurement");
     }
     let cycles = records.iter().map(|r| r.cycles).sum();
-    let result = SweepResult { records, wall_s, cycles, threads, conditions, interrupted_by };
+    // Files are read again by every run: the same files as at the start, or no result.
+    let inputs_changed = identity.difference(&o.identity()?);
+    let result = SweepResult { records, wall_s, cycles, threads, conditions, interrupted_by, inputs_changed };
     match o.shard {
         Some(s) => write_shard(o, &identity, s, sweep_cases, &cases, &result)?,
         None => write_outputs(o, &cases, &result)?,

@@ -217,7 +217,7 @@ pub fn digest<'a>(parts: impl IntoIterator<Item = &'a [u8]>) -> String {
 
 /// The running program's digest: CRC-32 and length of the bytes of its executable and of
 /// the C library it runs with (`libc`, `libm`: the plant's trigonometry is theirs), as
-/// `crc32:<hex>:<bytes>`. Read once a process: ~0.1 s for a debug-info build. Only those
+/// `crc32:<hex>:<bytes>:<the CPU's math features>`. Read once a process: ~0.1 s for a debug-info build. Only those
 /// two libraries, always mapped from the start: one a process loads later (an NSS module
 /// for a user name, say) would make two runs of one program differ.
 pub fn executable() -> anyhow::Result<String> {
@@ -247,9 +247,29 @@ pub fn executable() -> anyhow::Result<String> {
             h.update(&bytes);
             len += bytes.len();
         }
-        Ok(format!("crc32:{:08x}:{len}", h.finalize()))
+        Ok(format!("crc32:{:08x}:{len}:{}", h.finalize(), math_features()))
     });
     d.clone().map_err(anyhow::Error::msg)
+}
+
+/// The CPU features glibc's `libm` picks its `sin`, `cos`, `atan`… by at load time (its
+/// IFUNC variants: SSE2, AVX, AVX2 with FMA), so two CPUs that differ there are other
+/// sweeps.
+fn math_features() -> String {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let has = [
+            ("avx", std::arch::is_x86_feature_detected!("avx")),
+            ("avx2", std::arch::is_x86_feature_detected!("avx2")),
+            ("fma", std::arch::is_x86_feature_detected!("fma")),
+        ];
+        let names: Vec<&str> = has.iter().filter(|(_, y)| *y).map(|(n, _)| *n).collect();
+        if names.is_empty() { "sse2".to_string() } else { names.join("+") }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        std::env::consts::ARCH.to_string()
+    }
 }
 
 /// `shard.json`: what a shard directory is.
