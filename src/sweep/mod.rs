@@ -459,7 +459,7 @@ fn run_to_outputs(o: &SweepOptions) -> anyhow::Result<SweepResult> {
     let result = SweepResult { records, wall_s, cycles, threads, conditions, interrupted_by, inputs_changed };
     match o.shard {
         Some(s) => write_shard(o, &identity, s, sweep_cases, &cases, &result)?,
-        None => write_outputs(o, &cases, &result)?,
+        None => write_outputs(o, &identity, &cases, &result)?,
     }
     Ok(result)
 }
@@ -519,14 +519,18 @@ fn write_shard(
     omnifuzz_launcher::output::print(&text)
 }
 
-fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::Result<()> {
+fn write_outputs(
+    o: &SweepOptions,
+    identity: &shard::SweepIdentity,
+    cases: &[Case],
+    r: &SweepResult,
+) -> anyhow::Result<()> {
     let why = r.interrupted_why(cases.len() * o.controllers.len());
     if let Some(why) = &why {
         // Before anything else is written: a stopped sweep's files are never unmarked.
         omnifuzz_launcher::note!("{why}");
         omnifuzz_launcher::output::write_whole(&o.out.join(INTERRUPTED_FILE), format!("{why}\n").as_bytes())?;
     }
-    let identity = o.identity()?;
     let speed = serde_json::json!({
         "interrupted": why.is_some(),
         "interrupted_why": why,
@@ -552,7 +556,7 @@ fn write_outputs(o: &SweepOptions, cases: &[Case], r: &SweepResult) -> anyhow::R
     let results = Results {
         out: &o.out,
         plots: o.plots,
-        identity: &identity,
+        identity,
         cases: cases.len(),
         records: &r.records,
         why: why.as_deref(),
